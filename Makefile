@@ -1,0 +1,40 @@
+# Thin wrappers around the tools. `make run` and `make test` set everything up
+# themselves on a fresh clone (a virtual environment in .venv).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: setup derive check-generated test test-fast lint bench run clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+derive: $(STAMP)
+	$(BIN)/isp derive
+
+check-generated: $(STAMP)
+	$(BIN)/isp derive --check
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow"
+
+lint: $(STAMP)
+	$(BIN)/python -m compileall -q derive isp_codegen tests
+
+bench: $(STAMP)
+	$(BIN)/isp bench
+
+run: $(STAMP)
+	$(BIN)/isp derive --if-stale
+
+clean:
+	rm -rf $(VENV) out build *.egg-info

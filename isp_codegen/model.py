@@ -1,0 +1,60 @@
+"""Load the generated CasADi functions of the contract.
+
+``load("dynamics_full")`` returns a ``casadi.Function`` with named inputs and
+outputs; call it as ``f(q=..., dq=..., ...)["ddq"]``. The functions come from
+``generated/functions.json``, written by ``make derive``; this module never
+imports SymPy.
+
+The folder is ``generated/`` beside the package, or the one the environment
+variable ``ISP_CODEGEN_GENERATED`` names.
+"""
+from __future__ import annotations
+
+import json
+import os
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+
+#: The contract's functions (others may be generated beside them).
+CONTRACT_FUNCTIONS = ("kinematics", "a_terms", "mass_matrix", "generalized_torques",
+                      "dynamics_full", "dynamics_simplified", "los_rates")
+
+
+def generated_dir() -> Path:
+    """Folder that holds the generated files."""
+    override = os.environ.get("ISP_CODEGEN_GENERATED")
+    return Path(override) if override else Path(__file__).resolve().parent.parent / "generated"
+
+
+@lru_cache(maxsize=4)
+def _catalog(folder: Path) -> dict:
+    path = folder / "functions.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} is missing: run `make derive` to generate it")
+    return json.loads(path.read_text())["functions"]
+
+
+def names() -> list[str]:
+    """Names of every generated function."""
+    return sorted(_catalog(generated_dir()))
+
+
+@lru_cache(maxsize=None)
+def _load(folder: Path, name: str) -> ca.Function:
+    catalog = _catalog(folder)
+    if name not in catalog:
+        raise KeyError(f"no generated function {name!r}; known: {', '.join(sorted(catalog))}")
+    return ca.Function.deserialize(catalog[name]["serialized"])
+
+
+def load(name: str) -> ca.Function:
+    """The generated ``casadi.Function`` called ``name`` (see the contract's table)."""
+    return _load(generated_dir(), name)
+
+
+def banner() -> list[str]:
+    """The banner of the generated files: sources and SymPy/CasADi versions."""
+    path = generated_dir() / "functions.json"
+    return json.loads(path.read_text())["banner"]

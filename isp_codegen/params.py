@@ -1,0 +1,65 @@
+"""Gimbal parameters: the paper's values (Table 2) as named defaults.
+
+Vectors follow the contract: ``inertia`` (9) = [I_Rx, I_Ry, I_Rz, I_Px, I_Py, I_Pz,
+I_Yx, I_Yy, I_Yz] [kg m^2]; ``viscous`` (3) = [D_R, D_P, D_Y] [N m s];
+``coulomb`` (3) = [F_R, F_P, F_Y] [N m].
+
+The paper prints friction for the roll joint only (D_PR = 0.01 N m s,
+F_PR = 0.01 N m); the same values are assumed for pitch and yaw.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+INERTIA_NAMES = ("I_Rx", "I_Ry", "I_Rz", "I_Px", "I_Py", "I_Pz", "I_Yx", "I_Yy", "I_Yz")
+AXES = ("roll", "pitch", "yaw")
+
+#: Table 2 [kg m^2].
+PAPER_INERTIA = (4e-4, 2.53e-4, 2.53e-4, 4.98e-3, 2.02e-3, 3.46e-3, 6.55e-3, 1.46e-3, 5.46e-3)
+#: Table 2, roll joint, assumed for all three [N m s] and [N m].
+PAPER_VISCOUS = (0.01, 0.01, 0.01)
+PAPER_COULOMB = (0.01, 0.01, 0.01)
+
+
+def _array(values) -> np.ndarray:
+    return np.array(values, dtype=float)
+
+
+@dataclass(frozen=True)
+class Gimbal:
+    """Inertia and joint friction of the three gimbals."""
+
+    inertia: np.ndarray = field(default_factory=lambda: _array(PAPER_INERTIA))
+    viscous: np.ndarray = field(default_factory=lambda: _array(PAPER_VISCOUS))
+    coulomb: np.ndarray = field(default_factory=lambda: _array(PAPER_COULOMB))
+
+    def __post_init__(self):
+        for name, size in (("inertia", 9), ("viscous", 3), ("coulomb", 3)):
+            value = _array(getattr(self, name))
+            if value.shape != (size,):
+                raise ValueError(f"gimbal.{name} needs {size} values, got {value.size}")
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"gimbal.{name} has a non-finite value")
+            object.__setattr__(self, name, value)
+        if np.any(self.inertia <= 0):
+            bad = [INERTIA_NAMES[k] for k in np.flatnonzero(self.inertia <= 0)]
+            raise ValueError(f"gimbal.inertia: {', '.join(bad)} must be positive")
+        for name in ("viscous", "coulomb"):
+            if np.any(getattr(self, name) < 0):
+                raise ValueError(f"gimbal.{name} must not be negative")
+
+    def inertia_of(self, name: str) -> float:
+        """One principal inertia by name, e.g. ``inertia_of("I_Rx")`` [kg m^2]."""
+        return float(self.inertia[INERTIA_NAMES.index(name)])
+
+    def with_inertia(self, **values: float) -> "Gimbal":
+        """A copy with some inertias changed by name."""
+        inertia = self.inertia.copy()
+        for name, value in values.items():
+            inertia[INERTIA_NAMES.index(name)] = value
+        return replace(self, inertia=inertia)
+
+    def frictionless(self) -> "Gimbal":
+        return replace(self, viscous=np.zeros(3), coulomb=np.zeros(3))

@@ -1,0 +1,102 @@
+"""The symbolic derivation: its two routes, and SymPy vs CasADi vs compiled C."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import casadi as ca
+import numpy as np
+import pytest
+
+sp = pytest.importorskip("sympy")
+from conftest import random_inputs  # noqa: E402
+from derive.functions import derive_all  # noqa: E402
+from derive.lagrange import derive_dynamics_lagrange  # noqa: E402
+from isp_codegen import model  # noqa: E402
+
+#: SymPy (NumPy), CasADi's virtual machine and gcc's C evaluate the same
+#: expressions in double precision, in different orders: rounding only.
+BACKEND_RTOL = 1e-12
+STRICT_CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-fPIC", "-shared"]
+
+
+@pytest.fixture(scope="module")
+def derivation():
+    return derive_all()
+
+
+def test_newton_euler_and_lagrange_give_the_same_mass_matrix(derivation):
+    lag = derive_dynamics_lagrange(derivation.chain, derivation.kinematics)
+    difference = (lag.mass_matrix - derivation.dynamics.mass_matrix).applyfunc(sp.simplify)
+    assert difference == sp.zeros(3, 3)
+
+
+def test_newton_euler_and_lagrange_give_the_same_generalized_torques(derivation, rng):
+    lag = derive_dynamics_lagrange(derivation.chain, derivation.kinematics)
+    s = derivation.chain.syms
+    args = [*s.q, *s.dq, *s.w, *s.dw, *s.tau, *s.inertia, *s.viscous, *s.coulomb]
+    f_ne = sp.lambdify(args, derivation.dynamics.generalized_torques, "numpy")
+    f_lag = sp.lambdify(args, lag.generalized_torques, "numpy")
+    for _ in range(100):
+        x = random_inputs(rng)
+        values = np.concatenate([x[k] for k in ("q", "dq", "w", "dw", "tau", "inertia",
+                                                 "viscous", "coulomb")])
+        a, b = np.ravel(f_ne(*values)), np.ravel(f_lag(*values))
+        np.testing.assert_allclose(a, b, rtol=0, atol=BACKEND_RTOL * np.linalg.norm(b))
+
+
+def test_mass_matrix_has_the_papers_zero_pattern(derivation):
+    """App. A1 Eq. (1)-(2): no ddtheta in the roll equation, no ddphi in the pitch one."""
+    m = derivation.dynamics.mass_matrix
+    assert m[0, 1] == 0 and m[1, 0] == 0
+    assert sp.simplify(m - m.T) == sp.zeros(3, 3)
+
+
+def test_simplified_model_is_the_full_one_under_assumption_1(derivation):
+    s = derivation.chain.syms
+    full = derivation.dynamics.mass_matrix.subs(s.inertia[2], s.inertia[1])
+    diff = (full - derivation.simplified.mass_matrix).applyfunc(sp.simplify)
+    assert diff == sp.zeros(3, 3)
+    # ... and the coupling terms A_Ppsi = A_Ytheta are exactly what it drops.
+    assert sp.simplify(derivation.simplified.mass_matrix[1, 2]) == 0
+
+
+def _sympy_function(spec):
+    args = [sym for _, column in spec.inputs for sym in column]
+    outs = spec.explicit_outputs()
+    f = sp.lambdify(args, outs, "numpy", cse=True)
+    return lambda values: [np.array(o, dtype=float) for o in f(*values)]
+
+
+@pytest.fixture(scope="module")
+def compiled_library(tmp_path_factory):
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not available")
+    out = tmp_path_factory.mktemp("c") / "libisp_model.so"
+    source = model.generated_dir() / "isp_model.c"
+    subprocess.run(["gcc", *STRICT_CFLAGS, str(source), "-o", str(out), "-lm"], check=True,
+                   capture_output=True, text=True)
+    return out
+
+
+@pytest.mark.parametrize("name", ["kinematics", "a_terms", "mass_matrix", "generalized_torques",
+                                  "dynamics_full", "dynamics_simplified", "los_rates",
+                                  "kinetic_energy"])
+def test_sympy_casadi_and_c_agree(name, derivation, compiled_library, rng):
+    spec = derivation.functions[name]
+    sympy_f = _sympy_function(spec)
+    casadi_f = model.load(name)
+    c_f = ca.external(f"isp_{name}", str(compiled_library))
+    assert list(c_f.name_in()) == list(casadi_f.name_in())
+    for _ in range(50):
+        x = random_inputs(rng)
+        x["q"][1] = rng.uniform(-1.4, 1.4)  # los_rates is singular at theta = +-90 deg
+        inputs = [x[n] for n, _ in spec.inputs]
+        expected = sympy_f(np.concatenate(inputs))
+        via_casadi = casadi_f.call(inputs)
+        via_c = c_f.call(inputs)
+        for k, ref in enumerate(expected):
+            ref = ref.reshape(np.array(via_casadi[k]).shape)
+            tol = BACKEND_RTOL * max(np.linalg.norm(ref), 1e-300)
+            np.testing.assert_allclose(np.array(via_casadi[k]), ref, rtol=0, atol=tol)
+            np.testing.assert_allclose(np.array(via_c[k]), ref, rtol=0, atol=tol)
