@@ -63,3 +63,52 @@ class Gimbal:
 
     def frictionless(self) -> "Gimbal":
         return replace(self, viscous=np.zeros(3), coulomb=np.zeros(3))
+
+
+# --- Controllers (paper Table 3); every vector is per axis [roll, pitch, yaw]. ---------
+
+def _matrix(rows) -> np.ndarray:
+    return np.array(rows, dtype=float)
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """tau = -(kp e + ki integral(e) dt + kd de), e = q - q_ref (Table 3)."""
+
+    kp: np.ndarray = field(default_factory=lambda: _array((6.0, 6.0, 8.0)))    # [N m/rad]
+    ki: np.ndarray = field(default_factory=lambda: _array((20.0, 6.0, 20.0)))  # [N m/(rad s)]
+    kd: np.ndarray = field(default_factory=lambda: _array((2.0, 2.0, 2.0)))    # [N m s/rad]
+
+
+@dataclass(frozen=True)
+class SlidingModeParams:
+    """Adaptive fuzzy sliding-mode law of Eq. (16-29, 42), Table 3 defaults.
+
+    s = de + c e;  tau = -((a + sigma) s + f u_f);
+    df_ij/dt = gamma_ij s_i u_f,j;  dsigma_i/dt = eta_i s_i^2 - leak_i sigma_i.
+
+    ``breakpoints`` are the seven [a1..a7] per axis of Table 3: fuzzy set k
+    (NB, NM, ZO, PM, PB for k = 1..5) has its feet at a_k and a_(k+2) and its
+    peak at a_(k+1); s is clamped to [a2, a6] so that the outer sets saturate.
+    ``outputs`` are the five output values Phi per axis [N m].
+    """
+
+    c: np.ndarray = field(default_factory=lambda: _array((10.0, 30.0, 10.0)))   # [1/s]
+    a: np.ndarray = field(default_factory=lambda: _array((1.0, 3.0, 1.0)))      # [N m s/rad]
+    gamma: np.ndarray = field(default_factory=lambda: _matrix(
+        [[10.0, 0.0, 1.0], [0.0, 10.0, 0.0], [1.0, 0.0, 10.0]]))
+    eta: np.ndarray = field(default_factory=lambda: _array((16.0, 16.0, 16.0)))
+    breakpoints: np.ndarray = field(default_factory=lambda: _matrix(
+        [[-0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5],
+         [-1.0, -0.6, -0.5, 0.0, 0.5, 0.6, 1.0],
+         [-7.0, -3.0, -1.0, 0.0, 1.0, 3.0, 7.0]]))
+    outputs: np.ndarray = field(default_factory=lambda: _matrix(
+        [[-1.0, -0.5, 0.0, 0.5, 1.0],
+         [-3.0, -1.5, 0.0, 1.5, 3.0],
+         [-1.0, -0.5, 0.0, 0.5, 1.0]]))
+    #: Leakage on sigma [1/s]; 0 as in the paper (sigma then only ever grows).
+    sigma_leak: np.ndarray = field(default_factory=lambda: _array((0.0, 0.0, 0.0)))
+    #: Initial adaptive gains: the paper does not give them; identity lets each
+    #: axis's fuzzy output act on its own axis from the start.
+    f0: np.ndarray = field(default_factory=lambda: np.eye(3))
+    sigma0: np.ndarray = field(default_factory=lambda: _array((0.0, 0.0, 0.0)))
