@@ -1,0 +1,147 @@
+"""`isp config`: print the default configuration as a TOML file to start from."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+
+from ..config import Config, load_config
+from ..errors import UserError
+
+#: Comments printed above each section and beside each key: units first.
+_SECTION_NOTES = {
+    "gimbal": "Gimbal inertias and joint friction (paper Table 2). Friction on axis i:\n"
+              "-viscous_i*dq_i - coulomb_i*sign(dq_i). The paper prints the roll joint's\n"
+              "friction only; the same values are assumed for pitch and yaw.",
+    "simulation": "Closed-loop integration.",
+    "pid": "PID: tau = -(kp e + ki integral(e) dt + kd de), e = q - q_ref (paper Table 3).\n"
+           "Vectors are per axis [roll, pitch, yaw].",
+    "afsmc": "Adaptive fuzzy sliding-mode controller (paper Eq. 16-29, 42, Table 3).\n"
+             "s = de + c e; tau = -((a + sigma) s + f u_f); df_ij/dt = gamma_ij s_i u_f,j;\n"
+             "dsigma_i/dt = eta_i s_i^2 - sigma_leak_i sigma_i. Rows are [roll, pitch, yaw].",
+    "smc": "Sliding-mode controller used for comparison; same fields as [afsmc].",
+    "motion.sine": "`--motion sine`: angle_i = amplitude_i sin(2 pi frequency_i t + phase_i),\n"
+                   "base ZYX Euler angles [roll, pitch, yaw].",
+    "motion.boat": "`--motion boat`: synthetic sea (wave spectrum, seeded random phases)\n"
+                   "through second-order roll, pitch and yaw responses of a small hull.\n"
+                   "Defaults are typical small-craft values, not measurements.",
+    "metrics": "What `isp compare` measures.",
+}
+_KEY_NOTES = {
+    "gimbal.inertia": "[kg m^2] I_Rx, I_Ry, I_Rz, I_Px, I_Py, I_Pz, I_Yx, I_Yy, I_Yz",
+    "gimbal.viscous": "[N m s] D_R, D_P, D_Y",
+    "gimbal.coulomb": "[N m] F_R, F_P, F_Y",
+    "simulation.step": "[s] fixed integration step",
+    "simulation.duration": "[s] simulated time",
+    "simulation.log_every": "keep every k-th step in the results",
+    "simulation.plant": '"full" (derived model) or "simplified" (paper Eq. 12)',
+    "pid.kp": "[N m/rad]",
+    "pid.ki": "[N m/(rad s)]",
+    "pid.kd": "[N m s/rad]",
+    "c": "[1/s] sliding-surface slope",
+    "a": "[N m s/rad] fixed gain on s",
+    "gamma": "[-] adaptation rates of f, 3 x 3",
+    "eta": "adaptation rate of sigma",
+    "breakpoints": "a1..a7 of the five fuzzy sets of s, per axis (3 x 7)",
+    "outputs": "[N m] outputs of NB, NM, ZO, PM, PB per axis (3 x 5)",
+    "sigma_leak": "[1/s] leakage on sigma (0 in the paper)",
+    "f0": "[-] initial adaptive matrix f (the paper does not give it)",
+    "sigma0": "[N m s/rad] initial sigma",
+    "motion.sine.amplitude_deg": "[deg]",
+    "motion.sine.frequency": "[Hz]",
+    "motion.sine.phase_deg": "[deg]",
+    "motion.boat.hs": "[m] significant wave height",
+    "motion.boat.tp": "[s] peak period",
+    "motion.boat.spectrum": '"jonswap" or "pierson-moskowitz"',
+    "motion.boat.peak_enhancement": "[-] JONSWAP gamma (3.3 standard)",
+    "motion.boat.heading_deg": "[deg] mean wave direction off the bow (0 head seas, 90 beam)",
+    "motion.boat.spreading": "cos^2 directional spreading (short-crested sea)",
+    "motion.boat.natural_period": "[s] hull natural periods [roll, pitch, yaw]",
+    "motion.boat.damping": "[-] damping ratios [roll, pitch, yaw]",
+    "motion.boat.yaw_gain": "[-] yaw excitation per wave slope, relative to roll and pitch",
+    "motion.boat.trim_deg": "[deg] mean attitude [roll, pitch, yaw]",
+    "motion.boat.harmonics": "number of wave components",
+    "motion.boat.seed": "seed of the random phases, frequencies and directions",
+    "metrics.skip": "[s] initial transient left out of the metrics (paper: none)",
+    "metrics.hf_cutoff": "[Hz] torque power above this counts as chattering",
+}
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("config", help="print the default configuration (TOML) to start from")
+    p.add_argument("--out", type=Path, default=None,
+                   help="write the file here instead of printing it")
+    p.add_argument("--config", type=Path, default=None,
+                   help="print this file's settings, defaults filled in, instead of the defaults")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    text = default_toml(load_config(args.config))
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    write_text_atomic(args.out, text)
+    print(args.out)
+    return 0
+
+
+def default_toml(config: Config | None = None) -> str:
+    """The configuration as a commented TOML document that loads back to ``config``."""
+    plain = (config or Config()).to_dict()
+    lines = ["# isp_codegen configuration. Every key is optional: delete what you do not",
+             "# change. SI units and radians unless the key name says deg.",
+             "# Per-axis vectors are [roll, pitch, yaw].", ""]
+    sections: list[tuple[str, dict]] = [(name, plain[name]) for name in
+                                        ("gimbal", "simulation", "pid", "afsmc", "smc")]
+    sections += [(f"motion.{name}", table) for name, table in plain["motion"].items()]
+    sections.append(("metrics", plain["metrics"]))
+    for name, table in sections:
+        lines += [f"# {line}" for line in _SECTION_NOTES[name].splitlines()]
+        lines.append(f"[{name}]")
+        for key, value in table.items():
+            note = _KEY_NOTES.get(f"{name}.{key}") or _KEY_NOTES.get(key)
+            line = f"{key} = {_toml_value(value)}"
+            if note and ("\n" in line or len(line) + len(note) > 96):
+                lines += [f"# {key}: {note}", line]  # too long to share a line
+            else:
+                lines.append(line + (f"  # {note}" if note else ""))
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, float):
+        return repr(value)  # shortest text that reads back to the same double
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, list):
+        if value and isinstance(value[0], list):  # a matrix: one row a line
+            return "[\n" + "".join(f"    {_toml_value(row)},\n" for row in value) + "]"
+        return "[" + ", ".join(_toml_value(float(v)) for v in value) + "]"
+    raise TypeError(f"no TOML text for {value!r}")
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file, so no half file is left."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise UserError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,358 @@
+"""The TOML configuration file: gimbal, controllers, simulation, base motions, metrics.
+
+Every key is optional; what is left out takes the paper's value (Tables 2 and 3,
+see :mod:`isp_codegen.params`) or the documented default of the section.
+``isp config`` prints the whole file with every default, to start from.
+
+Sections and keys (vectors are per axis [roll, pitch, yaw] unless said)::
+
+    [gimbal]      inertia (9) [kg m^2], viscous (3) [N m s], coulomb (3) [N m]
+    [simulation]  step [s], duration [s], log_every (log every k-th step), plant
+                  ("full" | "simplified")
+    [pid]         kp [N m/rad], ki [N m/(rad s)], kd [N m s/rad]
+    [afsmc], [smc] the fields of SlidingModeParams: c, a, gamma (3x3), eta,
+                  breakpoints (3x7), outputs (3x5), sigma_leak, f0 (3x3), sigma0
+    [motion.sine] amplitude_deg, frequency [Hz], phase_deg
+    [motion.boat] the synthetic sea and hull (see BoatSettings)
+    [metrics]     skip [s], hf_cutoff [Hz]
+
+Unknown sections or keys, values of the wrong shape or type, non-finite values
+and values that make no physical sense (a non-positive inertia or step, negative
+friction, ...) raise :class:`~isp_codegen.errors.UserError` naming the file, the
+key (``gimbal.inertia``) and the problem.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import UserError
+from .params import Gimbal, PidGains, SlidingModeParams
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+PLANTS = ("full", "simplified")
+SPECTRA = ("jonswap", "pierson-moskowitz")
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Integration settings of the closed loop."""
+
+    step: float = 1e-4        #: fixed integration step [s]
+    duration: float = 60.0    #: simulated time [s]
+    log_every: int = 10       #: keep every k-th step in the Result
+    plant: str = "full"       #: "full" (derived model) or "simplified" (paper Eq. 12)
+
+
+def _vec(*values: float):
+    return field(default_factory=lambda: np.array(values, dtype=float))
+
+
+@dataclass(frozen=True)
+class SineSettings:
+    """Sinusoidal base attitude: angle_i(t) = amplitude_i sin(2 pi f_i t + phase_i).
+
+    The angles are the base's ZYX Euler angles [roll, pitch, yaw]; the body rates
+    follow from them through the kinematic relation (see :mod:`isp_codegen.motion`).
+    """
+
+    amplitude_deg: np.ndarray = _vec(5.0, 3.0, 2.0)   #: [deg]
+    frequency: np.ndarray = _vec(0.2, 0.15, 0.1)      #: [Hz]
+    phase_deg: np.ndarray = _vec(0.0, 0.0, 0.0)       #: [deg]
+
+
+@dataclass(frozen=True)
+class BoatSettings:
+    """Synthetic sea and small-hull response (see :class:`isp_codegen.motion.BoatMotion`).
+
+    Defaults are typical of a small craft (6-12 m) in a moderate sea (sea state 3-4),
+    not measurements of any particular boat:
+
+    - ``hs`` 1 m and ``tp`` 5 s: a moderate, fetch-limited sea; JONSWAP with the
+      standard peak enhancement 3.3.
+    - ``natural_period`` [roll, pitch, yaw] = [3, 2.5, 8] s: roll from the
+      rule of thumb T = 0.8 B / sqrt(GM) with beam B ~ 3 m and GM ~ 0.8 m; pitch
+      periods of small hulls are 2-3 s; yaw has no hydrostatic restoring moment, its
+      "period" stands for the helmsman's or autopilot's course-keeping loop.
+    - ``damping`` [roll, pitch, yaw] = [0.1, 0.4, 0.7]: lightly damped roll
+      (0.05-0.15 is the usual range without bilge keels or fins), heavily damped
+      pitch, a well-damped course-keeping loop.
+    - ``heading_deg`` 60: waves from 60 deg off the bow (bow quartering seas),
+      which excite all three axes; directions spread as cos^2 (ITTC).
+    - ``yaw_gain`` 1.0: yaw moment per unit wave slope relative to roll and
+      pitch (it scales sin(2 beta); a free parameter, chosen so that yaw is
+      about a degree rms).
+    """
+
+    hs: float = 1.0                  #: significant wave height [m]
+    tp: float = 5.0                  #: peak period [s]
+    spectrum: str = "jonswap"        #: "jonswap" | "pierson-moskowitz"
+    peak_enhancement: float = 3.3    #: JONSWAP gamma [-]
+    heading_deg: float = 60.0        #: mean wave direction off the bow [deg]
+    spreading: bool = True           #: cos^2 directional spreading (short-crested sea)
+    natural_period: np.ndarray = _vec(3.0, 2.5, 8.0)   #: [s], [roll, pitch, yaw]
+    damping: np.ndarray = _vec(0.1, 0.4, 0.7)          #: damping ratios [-]
+    yaw_gain: float = 1.0            #: yaw excitation relative to roll and pitch [-]
+    trim_deg: np.ndarray = _vec(0.0, 0.0, 0.0)         #: mean attitude [deg]
+    harmonics: int = 150             #: number of wave components
+    seed: int = 1                    #: seed of phases, frequencies and directions
+
+
+@dataclass(frozen=True)
+class MotionSettings:
+    """Parameters of the base motions that have any (``csv:PATH`` has none)."""
+
+    sine: SineSettings = field(default_factory=SineSettings)
+    boat: BoatSettings = field(default_factory=BoatSettings)
+
+
+@dataclass(frozen=True)
+class MetricsSettings:
+    """What the metrics leave out and where "high frequency" starts."""
+
+    skip: float = 0.0          #: initial transient left out of every metric [s] (paper: none)
+    hf_cutoff: float = 20.0    #: torque power above this counts as chattering [Hz]
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything a run needs besides the controller name and the motion spec."""
+
+    gimbal: Gimbal = field(default_factory=Gimbal)
+    pid: PidGains = field(default_factory=PidGains)
+    afsmc: SlidingModeParams = field(default_factory=SlidingModeParams)
+    smc: SlidingModeParams = field(default_factory=SlidingModeParams)
+    simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    motion: MotionSettings = field(default_factory=MotionSettings)
+    metrics: MetricsSettings = field(default_factory=MetricsSettings)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (lists, floats, str): JSON- and TOML-able."""
+        return _to_plain(self)
+
+
+# --- Loading ---------------------------------------------------------------------------
+
+#: Top-level sections and the dataclass each is read into; "motion" nests.
+_SECTIONS: dict[str, type] = {
+    "gimbal": Gimbal, "pid": PidGains, "afsmc": SlidingModeParams, "smc": SlidingModeParams,
+    "simulation": SimulationSettings, "metrics": MetricsSettings,
+}
+_MOTION_SECTIONS: dict[str, type] = {"sine": SineSettings, "boat": BoatSettings}
+
+
+def load_config(path: Path | None) -> Config:
+    """Read a TOML configuration file; ``None`` gives the defaults.
+
+    Parameters
+    ----------
+    path : Path or None
+        The TOML file. Every key is optional.
+
+    Returns
+    -------
+    Config
+        Frozen; arrays are float numpy arrays of the documented shapes.
+
+    Raises
+    ------
+    UserError
+        Missing or unreadable file, TOML syntax error, unknown section or key,
+        wrong shape or type, non-finite value, or a value without physical sense;
+        the message names the file and the key.
+    """
+    if path is None:
+        return Config()
+    path = Path(path)
+    try:
+        with path.open("rb") as handle:
+            data = tomllib.load(handle)
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such configuration file") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: not valid TOML: {exc}") from None
+    return config_from_dict(data, source=str(path))
+
+
+def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
+    """Build a :class:`Config` from the parsed TOML tables (see :func:`load_config`)."""
+    known = sorted([*_SECTIONS, "motion"])
+    for name in data:
+        if name not in _SECTIONS and name != "motion":
+            raise UserError(f"{source}: unknown section [{name}] (known: {', '.join(known)})")
+    parts: dict[str, Any] = {}
+    for name, cls in _SECTIONS.items():
+        if name in data:
+            parts[name] = _section(cls, data[name], name, source)
+    if "motion" in data:
+        table = data["motion"]
+        if not isinstance(table, dict):
+            raise UserError(f"{source}: motion must be a table ([motion.sine], [motion.boat])")
+        motion_parts = {}
+        for name, value in table.items():
+            if name not in _MOTION_SECTIONS:
+                raise UserError(f"{source}: unknown section [motion.{name}] "
+                                f"(known: {', '.join(_MOTION_SECTIONS)})")
+            motion_parts[name] = _section(_MOTION_SECTIONS[name], value, f"motion.{name}", source)
+        parts["motion"] = MotionSettings(**motion_parts)
+    config = Config(**parts)
+    _check_physics(config, source)
+    return config
+
+
+def _section(cls: type, table: Any, prefix: str, source: str):
+    """One dataclass from one TOML table, each value shaped and typed like its default."""
+    if not isinstance(table, dict):
+        raise UserError(f"{source}: {prefix} must be a table [{prefix}], got a {_kind(table)}")
+    defaults = cls()
+    names = [f.name for f in fields(cls)]
+    values = {}
+    for key, raw in table.items():
+        where = f"{prefix}.{key}"
+        if key not in names:
+            raise UserError(f"{source}: unknown key {where} (known: {', '.join(names)})")
+        values[key] = _coerce(raw, getattr(defaults, key), where, source)
+    try:
+        return cls(**values)
+    except ValueError as exc:
+        # Gimbal validates itself; its messages already name the key.
+        raise UserError(f"{source}: {exc}") from None
+
+
+def _kind(value: Any) -> str:
+    return {dict: "table", list: "list", str: "string", bool: "boolean"}.get(
+        type(value), type(value).__name__)
+
+
+def _coerce(raw: Any, default: Any, where: str, source: str) -> Any:
+    """``raw`` converted to the type and shape of ``default``."""
+    if isinstance(default, np.ndarray):
+        try:
+            is_number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
+            if not isinstance(raw, list) or not _all_leaves(raw, is_number):
+                raise TypeError
+            value = np.array(raw, dtype=float)
+        except (TypeError, ValueError):
+            raise UserError(f"{source}: {where} must be {_shape_words(default.shape)} of numbers") \
+                from None
+        if value.shape != default.shape:
+            raise UserError(f"{source}: {where} must be {_shape_words(default.shape)}, "
+                            f"got shape {value.shape}")
+        if not np.all(np.isfinite(value)):
+            raise UserError(f"{source}: {where} has a non-finite value")
+        return value
+    if isinstance(default, bool):
+        if not isinstance(raw, bool):
+            raise UserError(f"{source}: {where} must be true or false, got {raw!r}")
+        return raw
+    if isinstance(default, int):
+        if isinstance(raw, bool) or not isinstance(raw, int):
+            raise UserError(f"{source}: {where} must be an integer, got {raw!r}")
+        return raw
+    if isinstance(default, float):
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+            raise UserError(f"{source}: {where} must be a number, got {raw!r}")
+        if not math.isfinite(raw):
+            raise UserError(f"{source}: {where} must be finite, got {raw!r}")
+        return float(raw)
+    if isinstance(default, str):
+        if not isinstance(raw, str):
+            raise UserError(f"{source}: {where} must be a string, got {raw!r}")
+        return raw
+    raise TypeError(f"no TOML conversion for {where}")  # a programming error, not bad input
+
+
+def _all_leaves(value: Any, test) -> bool:
+    if isinstance(value, list):
+        return all(_all_leaves(v, test) for v in value)
+    return test(value)
+
+
+def _shape_words(shape: tuple[int, ...]) -> str:
+    if len(shape) == 1:
+        return f"a list of {shape[0]}"
+    return f"a {' x '.join(map(str, shape))} nested list"
+
+
+def _check_physics(config: Config, source: str) -> None:
+    """Values of the right shape that still make no physical sense."""
+    def fail(key: str, problem: str):
+        raise UserError(f"{source}: {key} {problem}")
+
+    sim = config.simulation
+    if sim.step <= 0:
+        fail("simulation.step", f"must be positive, got {sim.step}")
+    if sim.duration <= 0:
+        fail("simulation.duration", f"must be positive, got {sim.duration}")
+    if sim.step > sim.duration:
+        fail("simulation.step", f"({sim.step} s) is longer than simulation.duration")
+    if sim.log_every < 1:
+        fail("simulation.log_every", f"must be at least 1, got {sim.log_every}")
+    if sim.plant not in PLANTS:
+        fail("simulation.plant", f"must be one of {', '.join(PLANTS)}, got {sim.plant!r}")
+
+    for key in ("kp", "ki", "kd"):
+        if np.any(getattr(config.pid, key) < 0):
+            fail(f"pid.{key}", "must not be negative")
+
+    for name in ("afsmc", "smc"):
+        smc = getattr(config, name)
+        if np.any(smc.c <= 0):
+            fail(f"{name}.c", "must be positive (the sliding surface s = de + c e)")
+        for key in ("a", "eta", "sigma_leak", "sigma0"):
+            if np.any(getattr(smc, key) < 0):
+                fail(f"{name}.{key}", "must not be negative")
+        if np.any(smc.gamma < 0):
+            fail(f"{name}.gamma", "must not be negative (adaptation rates)")
+        if np.any(np.diff(smc.breakpoints, axis=1) <= 0):
+            row = int(np.flatnonzero(np.any(np.diff(smc.breakpoints, axis=1) <= 0, axis=1))[0])
+            fail(f"{name}.breakpoints", f"row {row + 1} must be strictly increasing")
+
+    sine = config.motion.sine
+    if np.any(sine.frequency < 0):
+        fail("motion.sine.frequency", "must not be negative")
+
+    boat = config.motion.boat
+    if boat.hs < 0:
+        fail("motion.boat.hs", f"must not be negative, got {boat.hs}")
+    if boat.tp <= 0:
+        fail("motion.boat.tp", f"must be positive, got {boat.tp}")
+    if boat.spectrum not in SPECTRA:
+        fail("motion.boat.spectrum", f"must be one of {', '.join(SPECTRA)}, got {boat.spectrum!r}")
+    if boat.peak_enhancement < 1:
+        fail("motion.boat.peak_enhancement", f"must be at least 1, got {boat.peak_enhancement}")
+    if np.any(boat.natural_period <= 0):
+        fail("motion.boat.natural_period", "must be positive")
+    if np.any(boat.damping <= 0):
+        fail("motion.boat.damping", "must be positive")
+    if boat.yaw_gain < 0:
+        fail("motion.boat.yaw_gain", "must not be negative")
+    if boat.harmonics < 1:
+        fail("motion.boat.harmonics", f"must be at least 1, got {boat.harmonics}")
+    if boat.seed < 0:
+        fail("motion.boat.seed", f"must not be negative, got {boat.seed}")
+
+    metrics = config.metrics
+    if metrics.skip < 0:
+        fail("metrics.skip", f"must not be negative, got {metrics.skip}")
+    if metrics.hf_cutoff <= 0:
+        fail("metrics.hf_cutoff", f"must be positive, got {metrics.hf_cutoff}")
+
+
+def _to_plain(value: Any) -> Any:
+    if hasattr(value, "__dataclass_fields__"):
+        return {f.name: _to_plain(getattr(value, f.name)) for f in fields(value)}
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value
