@@ -12,6 +12,7 @@ from functools import lru_cache
 
 import sympy as sp
 
+from .controllers import controller_laws
 from .dynamics import derive_dynamics, kinetic_energy, solve_accelerations
 from .frames import make_chain
 from .kinematics import derive_kinematics
@@ -118,6 +119,7 @@ def derive_all() -> Derivation:
             (("T", sp.Matrix([kinetic_energy(chain, kin)])),),
         ),
     ]
+    specs += [FunctionSpec(law.name, law.doc, law.inputs, law.outputs) for law in controller_laws()]
     return Derivation(
         chain=chain,
         kinematics=kin,

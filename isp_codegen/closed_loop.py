@@ -1,0 +1,197 @@
+"""The closed loop, composed in CasADi from the generated functions.
+
+State x = [q, dq, q_ref, z] with z the controller's states (sigma and f for the
+sliding-mode laws, the error integral for PID). The reference q_ref is the
+line of sight held inertially still: it is integrated from the generated
+``los_rates`` along with the plant, from the angles that point the camera at
+its target at t = 0.
+
+One RK4 step is a CasADi function of (x, the base motion at t, t + h/2, t + h,
+h, p), where p packs every parameter (gimbal, friction options, controller) so
+that changing a parameter never needs a new compile. The C of this step and of
+the logged outputs is what ``compiled`` turns into a driver loop.
+
+Why the default step is 1e-4 s: the paper's gains put fast closed-loop poles
+near -kd/I_Rx = -2/4e-4 = -5000 rad/s (roll PID) and -a/I_Rx = -2500 rad/s (the
+linear part of the sliding-mode law). RK4 is stable for h |lambda| < 2.78, so
+h = 1e-3 s diverges and 1e-4 s (h |lambda| = 0.5) is accurate.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import model
+from .params import Gimbal, PidGains, SlidingModeParams
+
+CONTROLLERS = ("afsmc", "pid", "smc")
+PLANTS = {"full": "dynamics_full", "simplified": "dynamics_simplified"}
+#: Base motion at one instant: [p, q, r, dp, dq, dr].
+MOTION_SIZE = 6
+
+
+@dataclass(frozen=True)
+class Block:
+    name: str
+    size: int
+    shape: tuple[int, ...] = ()
+
+    @property
+    def array_shape(self) -> tuple[int, ...]:
+        return self.shape or (self.size,)
+
+
+class Layout:
+    """Named blocks packed into one flat vector (state, parameters, outputs)."""
+
+    def __init__(self, blocks: list[Block]):
+        self.blocks = blocks
+        self.offsets = {}
+        offset = 0
+        for block in blocks:
+            self.offsets[block.name] = (offset, block)
+            offset += block.size
+        self.size = offset
+
+    def split(self, flat):
+        """Symbolic or numeric views of each block; along the last axis for arrays."""
+        out = {}
+        for name, (offset, block) in self.offsets.items():
+            out[name] = flat[..., offset:offset + block.size] if isinstance(flat, np.ndarray) \
+                else flat[offset:offset + block.size]
+        return out
+
+    def pack(self, values: dict[str, np.ndarray]) -> np.ndarray:
+        flat = np.zeros(self.size)
+        for name, (offset, block) in self.offsets.items():
+            value = np.asarray(values[name], dtype=float).reshape(-1)
+            if value.size != block.size:
+                raise ValueError(f"{name} needs {block.size} values, got {value.size}")
+            flat[offset:offset + block.size] = value
+        return flat
+
+    def unpack_log(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        """Split a log of shape (n, size) into arrays of shape (n, *block shape)."""
+        return {name: flat[:, offset:offset + block.size].reshape(len(flat), *block.array_shape)
+                for name, (offset, block) in self.offsets.items()}
+
+
+_SLIDING_PARAMS = [Block("c", 3), Block("a", 3), Block("gamma", 9), Block("eta", 3),
+                   Block("leak", 3), Block("breakpoints", 21), Block("outputs", 15)]
+_PID_PARAMS = [Block("kp", 3), Block("ki", 3), Block("kd", 3)]
+_COMMON_PARAMS = [Block("inertia", 9), Block("viscous", 3), Block("coulomb", 3),
+                  # > 0: Coulomb friction F tanh(dq / eps) instead of F sign(dq) [rad/s]
+                  Block("friction_smoothing", 1),
+                  Block("torque_limit", 3)]      # |tau_i| <= limit_i [N m]; inf: none
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    """Options of the closed loop that are not gimbal or controller parameters."""
+
+    torque_limit: tuple[float, float, float] = (np.inf, np.inf, np.inf)  # [N m]
+    friction_smoothing: float = 0.0  # [rad/s]; 0 keeps F sign(dq)
+
+
+class ClosedLoop:
+    """The closed loop of one controller on one plant, as CasADi functions."""
+
+    def __init__(self, controller: str, plant: str = "full"):
+        if controller not in CONTROLLERS:
+            raise ValueError(f"unknown controller {controller!r}; choose from {CONTROLLERS}")
+        if plant not in PLANTS:
+            raise ValueError(f"unknown plant {plant!r}; choose from {tuple(PLANTS)}")
+        self.controller, self.plant = controller, plant
+        sliding = controller != "pid"
+        self.law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
+        law_states = [Block("sigma", 3), Block("f", 9, (3, 3))] if sliding \
+            else [Block("integral", 3)]
+        self.state = Layout([Block("q", 3), Block("dq", 3), Block("q_ref", 3), *law_states])
+        self.params = Layout(_COMMON_PARAMS + (_SLIDING_PARAMS if sliding else _PID_PARAMS))
+        extras = [Block("s", 3), Block("u_f", 3)] if sliding else []
+        self.outputs = Layout([Block("tau", 3), Block("dq_ref", 3), Block("ddq_ref", 3),
+                               *extras])
+        self._build()
+
+    # -- composition --------------------------------------------------------------
+    def _law(self, e, de, x, p):
+        law_in = {"e": e, "de": de}
+        for name in self.law.name_in():
+            if name in law_in:
+                continue
+            law_in[name] = x[name] if name in x else p[name]
+        return self.law(**law_in)
+
+    def _rhs_and_outputs(self, xs, motion, ps):
+        x, p = self.state.split(xs), self.params.split(ps)
+        w, dw = motion[:3], motion[3:]
+        los = model.load("los_rates")(q=x["q_ref"], w=w, dw=dw)
+        e, de = x["q"] - x["q_ref"], x["dq"] - los["dq"]
+        law = self._law(e, de, x, p)
+        limit = p["torque_limit"]
+        tau = ca.fmin(ca.fmax(law["tau"], -limit), limit)
+        smooth = p["friction_smoothing"]
+        # Smooth Coulomb friction is added as a torque with the plant's own Coulomb
+        # term switched off: -F tanh(dq/eps) in place of -F sign(dq).
+        smoothing_on = smooth > 0
+        smooth_friction = -p["coulomb"] * ca.tanh(x["dq"] / ca.fmax(smooth, 1e-300))
+        plant_tau = tau + ca.if_else(smoothing_on, smooth_friction, ca.DM.zeros(3))
+        plant_coulomb = ca.if_else(smoothing_on, ca.DM.zeros(3), p["coulomb"])
+        ddq = model.load(PLANTS[self.plant])(
+            q=x["q"], dq=x["dq"], w=w, dw=dw, tau=plant_tau, inertia=p["inertia"],
+            viscous=p["viscous"], coulomb=plant_coulomb)["ddq"]
+        if self.controller == "pid":
+            dz = [law["dintegral"]]
+            extras = []
+        else:
+            dz = [law["dsigma"], law["df"]]
+            extras = [law["s"], law["u_f"]]
+        rhs = ca.vertcat(x["dq"], ddq, los["dq"], *dz)
+        outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras)
+        return rhs, outputs
+
+    def _build(self):
+        xs = ca.SX.sym("x", self.state.size)
+        ps = ca.SX.sym("p", self.params.size)
+        m0, m_half, m1 = (ca.SX.sym(n, MOTION_SIZE) for n in ("motion0", "motion_half", "motion1"))
+        h = ca.SX.sym("h")
+        f = ca.Function("rhs", [xs, m0, ps], list(self._rhs_and_outputs(xs, m0, ps)))
+        k1 = f(xs, m0, ps)[0]
+        k2 = f(xs + h / 2 * k1, m_half, ps)[0]
+        k3 = f(xs + h / 2 * k2, m_half, ps)[0]
+        k4 = f(xs + h * k3, m1, ps)[0]
+        x_next = xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.rhs = f
+        self.step = ca.Function("isp_cl_step", [xs, m0, m_half, m1, h, ps], [x_next],
+                                ["x", "motion0", "motion_half", "motion1", "h", "p"], ["x_next"])
+        self.output = ca.Function("isp_cl_output", [xs, m0, ps], [f(xs, m0, ps)[1]],
+                                  ["x", "motion", "p"], ["y"])
+
+    # -- numbers ------------------------------------------------------------------
+    def parameter_vector(self, gimbal: Gimbal, law_params, options: LoopOptions) -> np.ndarray:
+        values = {"inertia": gimbal.inertia, "viscous": gimbal.viscous,
+                  "coulomb": gimbal.coulomb,
+                  "friction_smoothing": [options.friction_smoothing],
+                  "torque_limit": options.torque_limit}
+        if self.controller == "pid":
+            if not isinstance(law_params, PidGains):
+                raise TypeError("pid needs PidGains")
+            values.update(kp=law_params.kp, ki=law_params.ki, kd=law_params.kd)
+        else:
+            if not isinstance(law_params, SlidingModeParams):
+                raise TypeError(f"{self.controller} needs SlidingModeParams")
+            values.update(c=law_params.c, a=law_params.a, gamma=law_params.gamma,
+                          eta=law_params.eta, leak=law_params.sigma_leak,
+                          breakpoints=law_params.breakpoints, outputs=law_params.outputs)
+        return self.params.pack(values)
+
+    def initial_state(self, q0: np.ndarray, law_params) -> np.ndarray:
+        """Plant at rest on the reference angles q0 (the paper's zero initial conditions)."""
+        values = {"q": q0, "dq": np.zeros(3), "q_ref": q0}
+        if self.controller == "pid":
+            values["integral"] = np.zeros(3)
+        else:
+            values.update(sigma=law_params.sigma0, f=law_params.f0)
+        return self.state.pack(values)

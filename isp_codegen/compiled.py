@@ -1,0 +1,202 @@
+"""The closed loop compiled to C: CasADi's code for one RK4 step plus a driver loop.
+
+The driver runs N steps in C, logs every k-th state and output, and stops at
+the first non-finite state. It is compiled once with gcc into a shared library,
+cached on disk under a hash of the C source, the compiler and its flags, and
+loaded with ctypes. The cache folder is ``$ISP_CODEGEN_CACHE``, else
+``$XDG_CACHE_HOME/isp_codegen``, else ``~/.cache/isp_codegen``.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .closed_loop import MOTION_SIZE, ClosedLoop
+
+#: -O2 without -ffast-math: the driver's isfinite() checks must survive.
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared")
+
+_DRIVER = r"""
+/* Driver loop: n_steps RK4 steps from x (updated in place).
+ * motion: (2 n_steps + 1) rows of MOTION_SIZE, the base motion at t0 + j h/2.
+ * Logs x and the outputs before step k when (k + log_phase) % log_every == 0.
+ * Returns -1 when all steps were finite, else the index of the step whose result
+ * was not finite (x then holds that non-finite result). */
+#include <math.h>
+#include <stdlib.h>
+
+CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, double h,
+    const double* p, long long n_steps, long long log_every, long long log_phase,
+    double* x_log, double* y_log, long long* n_logged) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, a2, r2, i2, w2;
+  isp_cl_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  isp_cl_output_work(&a2, &r2, &i2, &w2);
+  if (a2 > sz_arg) sz_arg = a2;
+  if (r2 > sz_res) sz_res = r2;
+  if (i2 > sz_iw) sz_iw = i2;
+  if (w2 > sz_w) sz_w = w2;
+  const casadi_real** arg = malloc(sizeof(casadi_real*) * (size_t)sz_arg);
+  casadi_real** res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
+  casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
+  casadi_real* w = malloc(sizeof(casadi_real) * (size_t)(sz_w > 0 ? sz_w : 1));
+  double x_next[NX];
+  long long bad = -1, logged = 0, k;
+  int i;
+  for (k = 0; k < n_steps; ++k) {
+    const double* m0 = motion + (2 * k) * MOTION_SIZE;
+    if ((k + log_phase) % log_every == 0) {
+      for (i = 0; i < NX; ++i) x_log[logged * NX + i] = x[i];
+      arg[0] = x; arg[1] = m0; arg[2] = p;
+      res[0] = y_log + logged * NY;
+      isp_cl_output(arg, res, iw, w, 0);
+      ++logged;
+    }
+    arg[0] = x; arg[1] = m0; arg[2] = m0 + MOTION_SIZE; arg[3] = m0 + 2 * MOTION_SIZE;
+    arg[4] = &h; arg[5] = p;
+    res[0] = x_next;
+    isp_cl_step(arg, res, iw, w, 0);
+    for (i = 0; i < NX; ++i) x[i] = x_next[i];
+    for (i = 0; i < NX; ++i) {
+      if (!isfinite(x[i])) { bad = k; break; }
+    }
+    if (bad >= 0) break;
+  }
+  free((void*)arg); free(res); free(iw); free(w);
+  *n_logged = logged;
+  return bad;
+}
+"""
+
+
+def cache_dir() -> Path:
+    if os.environ.get("ISP_CODEGEN_CACHE"):
+        return Path(os.environ["ISP_CODEGEN_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "isp_codegen"
+
+
+def compiler() -> str | None:
+    """The C compiler to use ($CC, else gcc), or None when there is none."""
+    return shutil.which(os.environ.get("CC", "gcc"))
+
+
+def c_source(loop: ClosedLoop) -> str:
+    """C of the step and output functions and the driver loop, one translation unit."""
+    gen = ca.CodeGenerator("isp_cl.c", {"with_header": False, "verbose": False})
+    gen.add(loop.step)
+    gen.add(loop.output)
+    with tempfile.TemporaryDirectory() as tmp:
+        gen.generate(tmp + "/")
+        source = (Path(tmp) / "isp_cl.c").read_text()
+    defines = (f"#define NX {loop.state.size}\n#define NY {loop.outputs.size}\n"
+               f"#define MOTION_SIZE {MOTION_SIZE}\n")
+    return source + defines + _DRIVER
+
+
+@dataclass
+class CompiledLibrary:
+    path: Path
+    compiled: bool          # False when it came from the cache
+    seconds: float          # time spent compiling (or finding it in the cache)
+    handle: ctypes.CDLL
+
+
+class CompileError(RuntimeError):
+    pass
+
+
+def build(loop: ClosedLoop, cc: str | None = None) -> CompiledLibrary:
+    """Compile the loop's C (or take it from the cache) and load it."""
+    start = time.perf_counter()
+    cc = cc or compiler()
+    if cc is None:
+        raise CompileError("no C compiler found (set CC or install gcc)")
+    source = c_source(loop)
+    version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
+    key = hashlib.sha256("\0".join([source, cc, version, *CFLAGS]).encode()).hexdigest()[:20]
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{key}.so"
+    compiled = False
+    if not library.exists():
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            src = Path(tmp) / "isp_cl.c"
+            src.write_text(source)
+            out = Path(tmp) / library.name
+            proc = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"],
+                                  capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise CompileError(f"{cc} failed: {proc.stderr.strip()[:2000]}")
+            os.replace(out, library)  # atomic: a concurrent run sees all or nothing
+        compiled = True
+    handle = ctypes.CDLL(str(library))
+    handle.isp_cl_run.restype = ctypes.c_longlong
+    handle.isp_cl_run.argtypes = [
+        _DOUBLE_P, _DOUBLE_P, ctypes.c_double, _DOUBLE_P, ctypes.c_longlong,
+        ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P,
+        ctypes.POINTER(ctypes.c_longlong)]
+    return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
+
+
+_DOUBLE_P = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+
+
+class CompiledBackend:
+    """Runs chunks of steps in the compiled driver."""
+
+    name = "compiled"
+
+    def __init__(self, loop: ClosedLoop, library: CompiledLibrary):
+        self.loop, self.library = loop, library
+
+    def run(self, x: np.ndarray, motion: np.ndarray, h: float, p: np.ndarray, n_steps: int,
+            log_every: int, log_phase: int):
+        """Advance x by n_steps; return (x, logged states, logged outputs, bad step or None)."""
+        x = np.array(x, dtype=np.float64)
+        n_log_max = n_steps // log_every + 2
+        x_log = np.empty((n_log_max, self.loop.state.size))
+        y_log = np.empty((n_log_max, self.loop.outputs.size))
+        n_logged = ctypes.c_longlong(0)
+        bad = self.library.handle.isp_cl_run(
+            x, np.ascontiguousarray(motion, dtype=np.float64), h,
+            np.ascontiguousarray(p, dtype=np.float64), n_steps, log_every, log_phase,
+            x_log, y_log, ctypes.byref(n_logged))
+        n = n_logged.value
+        return x, x_log[:n], y_log[:n], (None if bad < 0 else int(bad))
+
+
+class CasadiBackend:
+    """The same steps evaluated by CasADi's virtual machine (no C compiler needed)."""
+
+    name = "casadi"
+
+    def __init__(self, loop: ClosedLoop):
+        self.loop = loop
+
+    def run(self, x, motion, h, p, n_steps, log_every, log_phase):
+        step, output = self.loop.step, self.loop.output
+        x = np.array(x, dtype=np.float64)
+        xs, ys = [], []
+        for k in range(n_steps):
+            m = motion[2 * k:2 * k + 3]
+            if (k + log_phase) % log_every == 0:
+                xs.append(x.copy())
+                ys.append(np.array(output(x, m[0], p)).ravel())
+            x = np.array(step(x, m[0], m[1], m[2], h, p)).ravel()
+            if not np.all(np.isfinite(x)):
+                return x, _stack(xs, self.loop.state.size), _stack(ys, self.loop.outputs.size), k
+        return x, _stack(xs, self.loop.state.size), _stack(ys, self.loop.outputs.size), None
+
+
+def _stack(rows, width):
+    return np.array(rows).reshape(-1, width)

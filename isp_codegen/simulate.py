@@ -1,0 +1,294 @@
+"""Closed-loop simulation: a controller against base motion, on the full or simplified plant.
+
+``simulate(controller, motion, duration)`` integrates the closed loop of
+``closed_loop.ClosedLoop`` with fixed-step RK4 (default h = 1e-4 s; see
+``closed_loop`` for why 1e-3 s diverges), in the compiled C driver when a C
+compiler is there and in CasADi's virtual machine otherwise (with a warning).
+The run goes in chunks of about a second of simulated time, so that memory stays
+bounded and progress can be reported.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from . import __version__
+from .closed_loop import CONTROLLERS, MOTION_SIZE, PLANTS, ClosedLoop, LoopOptions
+from .compiled import CasadiBackend, CompiledBackend, CompileError, build
+from .errors import SimulationDiverged, UserError
+from .params import AXES, Gimbal, PidGains, SlidingModeParams
+
+DEFAULT_STEP = 1e-4       # [s]
+DEFAULT_LOG_EVERY = 10    # log every 10th step: 1 kHz at the default step
+#: Steps per chunk (rounded to a multiple of log_every): ~2 s of simulated time.
+CHUNK_STEPS = 20000
+
+_LOOPS: dict[tuple[str, str], ClosedLoop] = {}
+_BACKENDS: dict[tuple[str, str, str], object] = {}
+
+
+def closed_loop(controller: str, plant: str) -> ClosedLoop:
+    key = (controller, plant)
+    if key not in _LOOPS:
+        _LOOPS[key] = ClosedLoop(controller, plant)
+    return _LOOPS[key]
+
+
+def backend_for(controller: str, plant: str, backend: str = "auto"):
+    """The compiled backend (built or taken from the cache), else CasADi's."""
+    if backend not in ("auto", "compiled", "casadi"):
+        raise ValueError(f"unknown backend {backend!r}")
+    key = (controller, plant, backend)
+    if key in _BACKENDS:
+        return _BACKENDS[key]
+    loop = closed_loop(controller, plant)
+    if backend == "casadi":
+        chosen = CasadiBackend(loop)
+    else:
+        try:
+            chosen = CompiledBackend(loop, build(loop))
+        except CompileError as exc:
+            if backend == "compiled":
+                raise
+            warnings.warn(f"{exc}; falling back to CasADi's evaluation, which is much slower",
+                          RuntimeWarning, stacklevel=2)
+            chosen = CasadiBackend(loop)
+    _BACKENDS[key] = chosen
+    return chosen
+
+
+@dataclass
+class Result:
+    """A logged closed-loop run. Arrays have time along the first axis; axes [roll, pitch, yaw].
+
+    t [s]; q, q_ref [rad]; dq, dq_ref [rad/s]; e = q - q_ref [rad]; de [rad/s];
+    tau: controller torque [N m]; w, dw: base rates in B [rad/s], [rad/s^2];
+    states: the controller's ("sigma" (n, 3), "f" (n, 3, 3); or "integral" (n, 3));
+    extras: "ddq_ref" (n, 3) and, for the sliding-mode laws, "s" and "u_f" (n, 3).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    q_ref: np.ndarray
+    dq_ref: np.ndarray
+    e: np.ndarray
+    de: np.ndarray
+    tau: np.ndarray
+    w: np.ndarray
+    dw: np.ndarray
+    states: dict[str, np.ndarray]
+    extras: dict[str, np.ndarray]
+    metadata: dict = field(default_factory=dict)
+
+    ARRAYS = ("t", "q", "dq", "q_ref", "dq_ref", "e", "de", "tau", "w", "dw")
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out = {name: getattr(self, name) for name in self.ARRAYS}
+        out.update(self.states)
+        out.update(self.extras)
+        return out
+
+    def save(self, path: Path) -> Path:
+        """Write .npz (arrays + metadata as JSON) or .csv (one column per component).
+
+        The file is written to a temporary name and moved into place, so a failed
+        write never leaves a partial file.
+        """
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix not in (".npz", ".csv"):
+            raise UserError(f"{path}: output must end in .npz or .csv")
+        if not path.parent.exists():
+            raise UserError(f"{path}: folder {path.parent} does not exist")
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+        os.close(fd)
+        try:
+            if suffix == ".npz":
+                np.savez_compressed(tmp, metadata=np.array(json.dumps(self.metadata)),
+                                    **self.arrays())
+            else:
+                header, columns = _csv_columns(self.arrays())
+                comment = "# " + json.dumps(self.metadata)
+                np.savetxt(tmp, np.column_stack(columns), delimiter=",", header=header,
+                           comments="", fmt="%.10g")
+                text = Path(tmp).read_text()
+                Path(tmp).write_text(comment + "\n" + text)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+
+def _csv_columns(arrays: dict[str, np.ndarray]) -> tuple[str, list[np.ndarray]]:
+    names, columns = [], []
+    for name, value in arrays.items():
+        if value.ndim == 1:
+            names.append(name)
+            columns.append(value)
+        elif value.ndim == 2:
+            for k in range(value.shape[1]):
+                names.append(f"{name}_{AXES[k]}" if value.shape[1] == 3 else f"{name}_{k}")
+                columns.append(value[:, k])
+        else:
+            for i in range(value.shape[1]):
+                for j in range(value.shape[2]):
+                    names.append(f"{name}_{i}{j}")
+                    columns.append(value[:, i, j])
+    return ",".join(names), columns
+
+
+def _settings(config, controller):
+    """Gimbal, law parameters and simulation settings from a Config, or the paper's defaults."""
+    if config is None:
+        law = PidGains() if controller == "pid" else SlidingModeParams()
+        return Gimbal(), law, None
+    law = getattr(config, controller)
+    return config.gimbal, law, getattr(config, "simulation", None)
+
+
+def simulate(controller: str, motion, duration: float, config=None, *,
+             step: float | None = None, log_every: int | None = None, plant: str | None = None,
+             progress: Callable[[float, float], None] | None = None, backend: str = "auto",
+             options: LoopOptions | None = None, q0=None) -> Result:
+    """Fly ``controller`` ("afsmc", "pid", "smc") against ``motion`` for ``duration`` [s].
+
+    Parameters
+    ----------
+    motion : object with ``rates(t) -> (w, dw)``, arrays (n, 3) in B [rad/s], [rad/s^2],
+        optionally ``end_time`` [s] and ``describe() -> dict``.
+    config : a ``config.Config`` (gimbal, controller parameters, simulation settings),
+        or None for the paper's values.
+    step, log_every, plant : override the config's simulation settings.
+    progress : called as ``progress(simulated_s, total_s)`` after each chunk.
+    backend : "auto" (compiled C, else CasADi with a warning), "compiled" or "casadi".
+    options : torque limits and smooth friction (``LoopOptions``).
+    q0 : relative angles [rad] that point the camera at its target at t = 0
+        (default zeros); the plant starts there at rest.
+    """
+    if controller not in CONTROLLERS:
+        raise UserError(f"unknown controller {controller!r}; choose from {', '.join(CONTROLLERS)}")
+    gimbal, law_params, sim = _settings(config, controller)
+    step = step if step is not None else getattr(sim, "step", DEFAULT_STEP)
+    log_every = log_every if log_every is not None else getattr(sim, "log_every", DEFAULT_LOG_EVERY)
+    plant = plant or getattr(sim, "plant", "full")
+    if plant not in PLANTS:
+        raise UserError(f"unknown plant {plant!r}; choose from {', '.join(PLANTS)}")
+    if not (np.isfinite(step) and step > 0):
+        raise UserError(f"step must be a positive number of seconds, got {step}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise UserError(f"duration must be a positive number of seconds, got {duration}")
+    if int(log_every) != log_every or log_every < 1:
+        raise UserError(f"log_every must be a positive integer, got {log_every}")
+    log_every = int(log_every)
+    end_time = getattr(motion, "end_time", None)
+    if end_time is not None and duration > end_time + 1e-9:
+        raise UserError(f"duration {duration} s is longer than the motion ({end_time:g} s)")
+    n_steps = int(round(duration / step))
+    if n_steps < 1:
+        raise UserError(f"duration {duration} s is shorter than one step ({step} s)")
+
+    options = options or LoopOptions()
+    loop = closed_loop(controller, plant)
+    runner = backend_for(controller, plant, backend)
+    p = loop.parameter_vector(gimbal, law_params, options)
+    q0 = np.zeros(3) if q0 is None else np.asarray(q0, dtype=float)
+    x = loop.initial_state(q0, law_params)
+
+    chunk = max(log_every, CHUNK_STEPS // log_every * log_every)
+    x_logs, y_logs, m_logs = [], [], []
+    done = 0
+    while done < n_steps:
+        n = min(chunk, n_steps - done)
+        times = (done + 0.5 * np.arange(2 * n + 1)) * step
+        w, dw = motion.rates(times)
+        motion_grid = np.ascontiguousarray(np.hstack([w, dw]), dtype=np.float64)
+        if not np.all(np.isfinite(motion_grid)):
+            raise UserError("the base motion has non-finite rates")
+        x_new, x_log, y_log, bad = runner.run(x, motion_grid, step, p, n, log_every,
+                                              done % log_every)
+        x_logs.append(x_log)
+        y_logs.append(y_log)
+        m_logs.append(motion_grid[0:2 * n:2][(np.arange(n) + done) % log_every == 0])
+        if bad is not None:
+            raise _diverged(loop, x_new, done + bad, step)
+        x = x_new
+        done += n
+        if progress is not None:
+            progress(done * step, n_steps * step)
+    if n_steps % log_every == 0:  # log the final state too
+        w, dw = motion.rates(np.array([n_steps * step]))
+        m_end = np.hstack([w, dw])[0]
+        x_logs.append(x[None, :])
+        y_logs.append(np.array(loop.output(x, m_end, p)).reshape(1, -1))
+        m_logs.append(m_end[None, :])
+    return _result(loop, np.vstack(x_logs), np.vstack(y_logs), np.vstack(m_logs), step,
+                   log_every, _metadata(loop, runner, motion, gimbal, law_params, options,
+                                        step, log_every, duration, q0))
+
+
+def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, h: float) -> SimulationDiverged:
+    bad = []
+    for name, value in loop.state.split(x_bad).items():
+        value = np.asarray(value)
+        for k in np.flatnonzero(~np.isfinite(value)):
+            bad.append(f"{name}[{AXES[k]}]" if value.size == 3 else f"{name}[{k}]")
+    t = (step_index + 1) * h
+    return SimulationDiverged(
+        f"the simulation diverged at t = {t:.6g} s (step {step_index + 1}): "
+        f"{', '.join(bad[:6])} became non-finite; the step h = {h:g} s is too large for "
+        f"this closed loop, use a smaller one (e.g. --step {h / 10:g})")
+
+
+def _result(loop, x_log, y_log, m_log, step, log_every, metadata) -> Result:
+    xs = loop.state.unpack_log(x_log)
+    ys = loop.outputs.unpack_log(y_log)
+    n = len(x_log)
+    t = np.arange(n) * step * log_every
+    states = {k: v for k, v in xs.items() if k not in ("q", "dq", "q_ref")}
+    extras = {k: v for k, v in ys.items() if k not in ("tau", "dq_ref")}
+    return Result(
+        t=t, q=xs["q"], dq=xs["dq"], q_ref=xs["q_ref"], dq_ref=ys["dq_ref"],
+        e=xs["q"] - xs["q_ref"], de=xs["dq"] - ys["dq_ref"], tau=ys["tau"],
+        w=m_log[:, :3], dw=m_log[:, 3:], states=states, extras=extras, metadata=metadata)
+
+
+def _plain(value):
+    """JSON-able: arrays to lists, and inf (no torque limit) to the string "inf"."""
+    if isinstance(value, (np.ndarray, tuple, list)):
+        return [_plain(v) for v in np.asarray(value, dtype=float).ravel()] \
+            if np.asarray(value).dtype.kind == "f" else np.asarray(value).tolist()
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else str(float(value))
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def _metadata(loop, runner, motion, gimbal, law_params, options, step, log_every, duration, q0):
+    describe = getattr(motion, "describe", None)
+    return {
+        "controller": loop.controller,
+        "plant": loop.plant,
+        "backend": runner.name,
+        "step_s": step,
+        "log_every": log_every,
+        "duration_s": duration,
+        "q0": q0.tolist(),
+        "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
+        "gimbal": {k: _plain(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")},
+        "controller_params": {k: _plain(v) for k, v in vars(law_params).items()},
+        "options": {k: _plain(v) for k, v in vars(options).items()},
+        "versions": {"isp_codegen": __version__, "casadi": ca.__version__,
+                     "numpy": np.__version__, "python": platform.python_version()},
+    }
