@@ -16,6 +16,7 @@ from .errors import UserError
 COMMAND_MODULES = (
     "isp_codegen.commands.derive",
     "isp_codegen.commands.config",
+    "isp_codegen.commands.simulate",
 )
 
 

@@ -17,6 +17,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -115,8 +116,12 @@ class CompileError(RuntimeError):
     pass
 
 
-def build(loop: ClosedLoop, cc: str | None = None) -> CompiledLibrary:
-    """Compile the loop's C (or take it from the cache) and load it."""
+def build(loop: ClosedLoop, cc: str | None = None,
+          notify: Callable[[str], None] | None = None) -> CompiledLibrary:
+    """Compile the loop's C (or take it from the cache) and load it.
+
+    ``notify`` hears one message before a compile that is not in the cache.
+    """
     start = time.perf_counter()
     cc = cc or compiler()
     if cc is None:
@@ -129,6 +134,9 @@ def build(loop: ClosedLoop, cc: str | None = None) -> CompiledLibrary:
     library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{key}.so"
     compiled = False
     if not library.exists():
+        if notify is not None:
+            notify(f"compiling the {loop.controller} closed loop ({loop.plant} plant) to C; "
+                   f"cached in {folder}")
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             src = Path(tmp) / "isp_cl.c"
             src.write_text(source)

@@ -43,7 +43,8 @@ def closed_loop(controller: str, plant: str) -> ClosedLoop:
     return _LOOPS[key]
 
 
-def backend_for(controller: str, plant: str, backend: str = "auto"):
+def backend_for(controller: str, plant: str, backend: str = "auto",
+                notify: Callable[[str], None] | None = None):
     """The compiled backend (built or taken from the cache), else CasADi's."""
     if backend not in ("auto", "compiled", "casadi"):
         raise ValueError(f"unknown backend {backend!r}")
@@ -55,7 +56,7 @@ def backend_for(controller: str, plant: str, backend: str = "auto"):
         chosen = CasadiBackend(loop)
     else:
         try:
-            chosen = CompiledBackend(loop, build(loop))
+            chosen = CompiledBackend(loop, build(loop, notify=notify))
         except CompileError as exc:
             if backend == "compiled":
                 raise
@@ -200,7 +201,7 @@ def simulate(controller: str, motion, duration: float, config=None, *,
 
     options = options or LoopOptions()
     loop = closed_loop(controller, plant)
-    runner = backend_for(controller, plant, backend)
+    runner = backend_for(controller, plant, backend, getattr(progress, "note", None))
     p = loop.parameter_vector(gimbal, law_params, options)
     q0 = np.zeros(3) if q0 is None else np.asarray(q0, dtype=float)
     x = loop.initial_state(q0, law_params)

@@ -1,0 +1,54 @@
+"""`isp simulate`: one closed-loop run, optionally written to .npz or .csv."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..closed_loop import CONTROLLERS, PLANTS
+from ..config import load_config
+from ..errors import UserError
+from ..params import AXES
+from ..progress import Progress
+from ..simulate import simulate
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("simulate", help="one closed-loop run of a controller")
+    p.add_argument("--controller", required=True, choices=CONTROLLERS)
+    p.add_argument("--motion", required=True, help="sine, boat or csv:PATH")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time [s] (default: the config's, 60 s)")
+    p.add_argument("--step", type=float, default=None, help="RK4 step [s] (default 1e-4)")
+    p.add_argument("--log-every", type=int, default=None, help="log every k-th step (default 10)")
+    p.add_argument("--plant", choices=tuple(PLANTS), default=None,
+                   help="full coupled dynamics (default) or the paper's simplified Eq. 12")
+    p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
+    p.add_argument("--out", type=Path, default=None, help="write the run to FILE.npz or FILE.csv")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..motion import motion_from_spec  # numpy-heavy set-up only when a run is asked for
+
+    config = load_config(args.config)
+    duration = args.duration if args.duration is not None else config.simulation.duration
+    motion = motion_from_spec(args.motion, config)
+    if args.out is not None and args.out.suffix.lower() not in (".npz", ".csv"):
+        raise UserError(f"{args.out}: --out must end in .npz or .csv")
+    progress = Progress(f"simulate {args.controller}")
+    result = simulate(args.controller, motion, duration, config, step=args.step,
+                      log_every=args.log_every, plant=args.plant, progress=progress)
+    progress.close()
+    mae = np.mean(np.abs(result.e), axis=0)
+    print(f"{args.controller} on {args.motion}, {duration:g} s, step {result.metadata['step_s']:g} s "
+          f"({result.metadata['backend']}, {result.metadata['plant']} plant)")
+    for k, axis in enumerate(AXES):
+        print(f"  {axis:5s}  MAE {mae[k]:.3e} rad   max |e| {np.max(np.abs(result.e[:, k])):.3e} rad"
+              f"   torque rms {np.sqrt(np.mean(result.tau[:, k] ** 2)):.3e} N m")
+    if args.out is not None:
+        result.save(args.out)
+        print(f"wrote {args.out}", file=sys.stderr)
+    return 0

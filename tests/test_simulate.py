@@ -1,0 +1,184 @@
+"""The closed loop: logged laws, adaptation, backends, RK4's order, divergence, output files."""
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import reference_controllers as ref
+from isp_codegen import cli, compiled, simulate as sim_module
+from isp_codegen.config import Config
+from isp_codegen.errors import SimulationDiverged, UserError
+from isp_codegen.model import load
+from isp_codegen.params import Gimbal, PidGains, SlidingModeParams
+from isp_codegen.simulate import simulate
+
+#: The logged torque and the law recomputed from the logged e, de and states are
+#: the same double-precision arithmetic in another order.
+LAW_RTOL = 1e-9
+#: Compiled C and CasADi's virtual machine run the same expression graph;
+#: after thousands of steps only rounding differs.
+BACKEND_RTOL = 1e-12
+
+
+class Sinusoid:
+    """Base rates p, q, r = A_i 2 pi f_i cos(2 pi f_i t): smooth, for the loop tests."""
+
+    name = "test-sinusoid"
+    end_time = None
+
+    def __init__(self, amplitude=(0.087, 0.05, 0.035), frequency=(0.2, 0.15, 0.1)):
+        self.a, self.omega = np.array(amplitude), 2 * np.pi * np.array(frequency)
+
+    def rates(self, t):
+        phase = np.outer(t, self.omega)
+        return self.a * self.omega * np.cos(phase), -self.a * self.omega ** 2 * np.sin(phase)
+
+    def describe(self):
+        return {"name": self.name}
+
+
+def config(**changes) -> Config:
+    return dataclasses.replace(Config(), **changes)
+
+
+@pytest.mark.parametrize("controller", ["afsmc", "smc", "pid"])
+def test_logged_torque_is_the_law_of_the_logged_errors_and_states(controller):
+    cfg = Config()
+    result = simulate(controller, Sinusoid(), 1.0, cfg, log_every=7)
+    params = getattr(cfg, controller)
+    for k in range(0, len(result.t), 5):
+        e, de = result.e[k], result.de[k]
+        if controller == "pid":
+            expected = ref.pid_torque(e, de, result.states["integral"][k], params)
+        else:
+            expected = ref.sliding_mode_torque(e, de, result.states["sigma"][k],
+                                               result.states["f"][k], params,
+                                               fuzzy=controller == "afsmc")
+        scale = max(np.linalg.norm(expected), 1e-12)
+        np.testing.assert_allclose(result.tau[k], expected, rtol=0, atol=LAW_RTOL * scale)
+
+
+#: sigma is integrated by RK4 with s at the stages; the check integrates the logged
+#: s^2 by the trapezoid rule on the step grid, whose error is O(h^2 s'') ~ 1e-6 here
+#: once the start-up transient (time constant a/I_Rx ~ 0.4 ms, a few steps) is over.
+SIGMA_RTOL = 1e-4
+TRANSIENT_S = 0.05
+
+
+def test_sigma_grows_by_eta_times_the_integral_of_s_squared():
+    cfg = Config()
+    result = simulate("afsmc", Sinusoid(), 0.5, cfg, log_every=1)
+    after = result.t >= TRANSIENT_S
+    t, s2 = result.t[after], result.extras["s"][after] ** 2
+    integral = np.sum(0.5 * (s2[1:] + s2[:-1]) * np.diff(t)[:, None], axis=0)
+    growth = result.states["sigma"][after][-1] - result.states["sigma"][after][0]
+    assert np.all(integral > 0)
+    np.testing.assert_allclose(growth, cfg.afsmc.eta * integral, rtol=SIGMA_RTOL)
+
+
+def test_sigma_leakage_bounds_sigma():
+    leaky = dataclasses.replace(SlidingModeParams(), sigma_leak=np.full(3, 50.0))
+    base = simulate("afsmc", Sinusoid(), 0.5, Config(), log_every=50)
+    damped = simulate("afsmc", Sinusoid(), 0.5, config(afsmc=leaky), log_every=50)
+    assert np.all(damped.states["sigma"][-1] < base.states["sigma"][-1])
+
+
+@pytest.mark.parametrize("controller", ["afsmc", "pid"])
+def test_compiled_c_and_casadi_agree(controller):
+    fast = simulate(controller, Sinusoid(), 0.2, Config(), backend="compiled", log_every=20)
+    slow = simulate(controller, Sinusoid(), 0.2, Config(), backend="casadi", log_every=20)
+    assert fast.metadata["backend"] == "compiled" and slow.metadata["backend"] == "casadi"
+    for name in ("q", "dq", "q_ref", "tau"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        np.testing.assert_allclose(a, b, rtol=0, atol=BACKEND_RTOL * np.abs(b).max())
+
+
+def test_rk4_error_shrinks_at_fourth_order_without_coulomb_friction():
+    """Halving h divides the error by 2^4 = 16 on a smooth loop (PID, no Coulomb)."""
+    smooth = config(gimbal=Gimbal(coulomb=np.zeros(3)))
+    steps = (1e-4, 5e-5, 2.5e-5)
+    finals = []
+    for h in steps:
+        r = simulate("pid", Sinusoid(), 0.1, smooth, step=h, log_every=int(round(1e-3 / h)))
+        finals.append(np.concatenate([r.q[-1], r.dq[-1]]))
+    ratio = np.linalg.norm(finals[0] - finals[1]) / np.linalg.norm(finals[1] - finals[2])
+    assert 12 < ratio < 20, ratio
+
+
+def test_line_of_sight_reference_keeps_the_camera_still():
+    result = simulate("pid", Sinusoid(), 1.0, Config(), log_every=100)
+    kin = load("kinematics")
+    for k in range(len(result.t)):
+        w_roll = np.array(kin(q=result.q_ref[k], dq=result.dq_ref[k], w=result.w[k])["w_roll"])
+        assert np.linalg.norm(w_roll) < 1e-12
+
+
+def test_too_large_a_step_stops_with_a_clear_error():
+    with pytest.raises(SimulationDiverged, match=r"diverged at t = .* smaller one"):
+        simulate("pid", Sinusoid(), 1.0, Config(), step=2e-3)
+
+
+def test_cli_reports_divergence_in_one_line(capsys, tmp_path):
+    out = tmp_path / "run.npz"
+    status = cli.main(["simulate", "--controller", "pid", "--motion", "sine", "--duration", "1",
+                       "--step", "2e-3", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2
+    assert len(err) == 1 or all(not line.startswith("Traceback") for line in err)
+    assert err[-1].startswith("isp: error: the simulation diverged")
+    assert not out.exists()
+
+
+def test_bad_numbers_are_user_errors():
+    for kwargs in ({"step": 0.0}, {"step": -1e-4}, {"step": float("nan")}, {"log_every": 0}):
+        with pytest.raises(UserError):
+            simulate("pid", Sinusoid(), 0.1, Config(), **kwargs)
+    with pytest.raises(UserError, match="controller"):
+        simulate("lqr", Sinusoid(), 0.1)
+    with pytest.raises(UserError, match="duration"):
+        simulate("pid", Sinusoid(), -1.0)
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".csv"])
+def test_results_are_written_with_every_array(tmp_path, suffix):
+    result = simulate("afsmc", Sinusoid(), 0.05, Config(), log_every=10)
+    path = result.save(tmp_path / f"run{suffix}")
+    if suffix == ".npz":
+        data = np.load(path)
+        for name in ("t", "q", "dq", "q_ref", "dq_ref", "e", "de", "tau", "w", "dw", "sigma", "f"):
+            assert data[name].shape[0] == len(result.t), name
+        assert data["f"].shape[1:] == (3, 3)
+        meta = json.loads(str(data["metadata"]))
+        assert meta["controller"] == "afsmc" and meta["step_s"] == 1e-4
+    else:
+        lines = path.read_text().splitlines()
+        assert json.loads(lines[0][2:])["controller"] == "afsmc"
+        header = lines[1].split(",")
+        assert header[:2] == ["t", "q_roll"] and "f_22" in header
+        assert len(lines) == 2 + len(result.t)
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary left
+
+
+def test_second_build_comes_from_the_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("ISP_CODEGEN_CACHE", str(tmp_path))
+    loop = sim_module.closed_loop("pid", "simplified")
+    first = compiled.build(loop)
+    second = compiled.build(loop)
+    assert first.compiled and not second.compiled
+    assert first.path == second.path and first.path.parent == tmp_path
+
+
+def test_without_a_compiler_it_falls_back_to_casadi(monkeypatch):
+    monkeypatch.setenv("CC", "no-such-compiler-here")
+    monkeypatch.setattr(sim_module, "_BACKENDS", {})
+    with pytest.warns(RuntimeWarning, match="falling back to CasADi"):
+        result = simulate("pid", Sinusoid(), 0.01, Config())
+    assert result.metadata["backend"] == "casadi"
+
+
+def test_simplified_plant_is_selectable():
+    result = simulate("pid", Sinusoid(), 0.1, Config(), plant="simplified", log_every=100)
+    assert result.metadata["plant"] == "simplified"
