@@ -1,0 +1,130 @@
+"""`isp verify`: the paper's simplifying assumptions, checked numerically.
+
+Prints a Markdown report (or, with ``--json``, one JSON object) and exits 0 when
+every check holds, 1 when one fails, 2 on bad input. Assumption 4 is about the
+base motion: it is checked, and counted, only when ``--motion`` names one; the
+closed-loop comparison (full vs simplified plant) runs on that motion too unless
+``--no-closed-loop``. A violated Assumption 2 exits 1 although the derived model
+does not need it: the report says both.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from .. import verify as checks
+from ..errors import UserError
+
+#: Largest envelope sample accepted: ~1 GB of intermediate arrays beyond this.
+MAX_SAMPLES = 2_000_000
+DEFAULT_SAMPLES = 20000
+DEFAULT_SEED = 0
+_ENV = checks.Envelope()
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return value
+
+
+def _nonnegative(text: str) -> float:
+    value = _finite(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return value
+
+
+def _positive(text: str) -> float:
+    value = _finite(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
+    return value
+
+
+def _samples(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 1 <= value <= MAX_SAMPLES:
+        raise argparse.ArgumentTypeError(f"must be 1 to {MAX_SAMPLES}: {text!r}")
+    return value
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "verify", help="check the simplifying assumptions numerically (exit 1 when one fails)",
+        description="Check the paper's four simplifying assumptions and its control-coefficient "
+                    "signs for a gimbal, and measure what the simplified models cost over the "
+                    "operating envelope. Exit status: 0 all hold, 1 one fails, 2 bad input.")
+    p.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                   help="gimbal, controller and motion parameters (default: the paper's)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead")
+    p.add_argument("--samples", type=_samples, default=DEFAULT_SAMPLES, metavar="N",
+                   help=f"envelope samples (default {DEFAULT_SAMPLES})")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED, metavar="S",
+                   help=f"seed of the envelope samples (default {DEFAULT_SEED})")
+    p.add_argument("--motion", default=None, metavar="M",
+                   help="base motion for Assumption 4 and the closed loop: sine, boat or "
+                        "csv:PATH (default: none; Assumption 4 is then not checked)")
+    p.add_argument("--duration", type=_positive, default=checks.DEFAULT_DURATION, metavar="S",
+                   help=f"seconds of motion (default {checks.DEFAULT_DURATION:g})")
+    p.add_argument("--controller", default="afsmc", choices=("afsmc", "pid", "smc"),
+                   help="controller flown in the closed-loop comparison (default afsmc)")
+    p.add_argument("--no-closed-loop", action="store_true",
+                   help="with --motion, check Assumption 4 only, without flying the two plants")
+    env = p.add_argument_group("operating envelope (angles in degrees)")
+    env.add_argument("--pitch-range", type=_finite, nargs=2, default=_ENV.pitch_deg,
+                     metavar=("LOW", "HIGH"),
+                     help="pitch joint range [deg] (default: the paper's -10 0)")
+    env.add_argument("--roll-range", type=_finite, nargs=2, default=_ENV.roll_deg,
+                     metavar=("LOW", "HIGH"), help="roll joint range [deg] (default -180 180)")
+    env.add_argument("--yaw-range", type=_finite, nargs=2, default=_ENV.yaw_deg,
+                     metavar=("LOW", "HIGH"), help="yaw joint range [deg] (default -180 180)")
+    env.add_argument("--max-joint-rate", type=_nonnegative, default=_ENV.joint_rate,
+                     metavar="RAD_S", help=f"|dq| limit [rad/s] (default {_ENV.joint_rate:g})")
+    env.add_argument("--max-base-rate", type=_nonnegative, default=_ENV.base_rate,
+                     metavar="RAD_S", help=f"|w| limit [rad/s] (default {_ENV.base_rate:g})")
+    env.add_argument("--max-base-accel", type=_nonnegative, default=_ENV.base_accel,
+                     metavar="RAD_S2",
+                     help=f"|dw| limit [rad/s^2] (default {_ENV.base_accel:g})")
+    env.add_argument("--max-torque", type=_nonnegative, default=_ENV.torque, metavar="NM",
+                     help=f"|tau| limit [N m] (default {_ENV.torque:g})")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..config import load_config
+    from ..motion import motion_from_spec, require_duration
+
+    config = load_config(args.config)
+    envelope = checks.Envelope(
+        pitch_deg=tuple(args.pitch_range), roll_deg=tuple(args.roll_range),
+        yaw_deg=tuple(args.yaw_range), joint_rate=args.max_joint_rate,
+        base_rate=args.max_base_rate, base_accel=args.max_base_accel, torque=args.max_torque)
+    motion = runner = None
+    if args.motion is not None:
+        motion = motion_from_spec(args.motion, config)
+        require_duration(motion, args.duration)
+        if not args.no_closed_loop:
+            runner = checks.simulation_runner(args.controller, motion, args.duration, config)
+    elif args.no_closed_loop:
+        raise UserError("--no-closed-loop needs --motion (without a motion nothing is flown)")
+    report = checks.verify(
+        gimbal=config.gimbal, envelope=envelope, samples=args.samples, seed=args.seed,
+        motion=motion, motion_name=args.motion, duration=args.duration, closed_loop=runner,
+        controller=args.controller if runner else None)
+    if args.json:
+        json.dump(report.to_dict(), sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        sys.stdout.write(checks.to_markdown(report))
+    return report.exit_status
