@@ -13,6 +13,7 @@ from conftest import random_inputs  # noqa: E402
 from derive.functions import derive_all  # noqa: E402
 from derive.lagrange import derive_dynamics_lagrange  # noqa: E402
 from isp_codegen import model  # noqa: E402
+from isp_codegen.params import PidGains, SlidingModeParams  # noqa: E402
 
 #: SymPy (NumPy), CasADi's virtual machine and gcc's C evaluate the same
 #: expressions in double precision, in different orders: rounding only.
@@ -79,9 +80,22 @@ def compiled_library(tmp_path_factory):
     return out
 
 
+def _law_inputs(rng) -> dict[str, np.ndarray]:
+    """Random errors and adaptive states; Table 3's gains and fuzzy sets."""
+    sliding, pid = SlidingModeParams(), PidGains()
+    return {
+        "e": rng.uniform(-0.05, 0.05, 3), "de": rng.uniform(-2, 2, 3),
+        "sigma": rng.uniform(0, 5, 3), "f": rng.uniform(-1, 2, 9),
+        "integral": rng.uniform(-0.1, 0.1, 3),
+        "c": sliding.c, "a": sliding.a, "gamma": sliding.gamma.ravel(), "eta": sliding.eta,
+        "leak": rng.uniform(0, 1, 3), "breakpoints": sliding.breakpoints.ravel(),
+        "outputs": sliding.outputs.ravel(), "kp": pid.kp, "ki": pid.ki, "kd": pid.kd,
+    }
+
+
 @pytest.mark.parametrize("name", ["kinematics", "a_terms", "mass_matrix", "generalized_torques",
                                   "dynamics_full", "dynamics_simplified", "los_rates",
-                                  "kinetic_energy"])
+                                  "kinetic_energy", "afsmc_law", "smc_law", "pid_law"])
 def test_sympy_casadi_and_c_agree(name, derivation, compiled_library, rng):
     spec = derivation.functions[name]
     sympy_f = _sympy_function(spec)
@@ -89,7 +103,7 @@ def test_sympy_casadi_and_c_agree(name, derivation, compiled_library, rng):
     c_f = ca.external(f"isp_{name}", str(compiled_library))
     assert list(c_f.name_in()) == list(casadi_f.name_in())
     for _ in range(50):
-        x = random_inputs(rng)
+        x = {**random_inputs(rng), **_law_inputs(rng)}
         x["q"][1] = rng.uniform(-1.4, 1.4)  # los_rates is singular at theta = +-90 deg
         inputs = [x[n] for n, _ in spec.inputs]
         expected = sympy_f(np.concatenate(inputs))
