@@ -80,30 +80,38 @@ class BoatSettings:
     - ``hs`` 1 m and ``tp`` 5 s: a moderate, fetch-limited sea; JONSWAP with the
       standard peak enhancement 3.3.
     - ``natural_period`` [roll, pitch, yaw] = [3, 2.5, 8] s: roll from the
-      rule of thumb T = 0.8 B / sqrt(GM) with beam B ~ 3 m and GM ~ 0.8 m; pitch
-      periods of small hulls are 2-3 s; yaw has no hydrostatic restoring moment, its
-      "period" stands for the helmsman's or autopilot's course-keeping loop.
-    - ``damping`` [roll, pitch, yaw] = [0.1, 0.4, 0.7]: lightly damped roll
-      (0.05-0.15 is the usual range without bilge keels or fins), heavily damped
-      pitch, a well-damped course-keeping loop.
-    - ``heading_deg`` 60: waves from 60 deg off the bow (bow quartering seas),
+      rule of thumb T = 0.8 B / sqrt(GM) with beam B ~ 3 m and GM ~ 0.6-0.8 m;
+      pitch periods of small hulls are 2-3 s; yaw has no hydrostatic restoring
+      moment, its "period" stands for the helmsman's or autopilot's
+      course-keeping loop (our assumption).
+    - ``damping`` [roll, pitch, yaw] = [0.15, 0.4, 0.7]: lightly damped roll
+      (0.05-0.2 is the usual range for small hulls), heavily damped pitch, a
+      well-damped course-keeping loop.
+    - ``effective_slope`` 0.7: the hull feels a fraction of the surface wave
+      slope (the effective wave slope coefficient r of the IMO weather
+      criterion, about 0.7 for small craft).
+    - ``heading_deg`` 45: waves from 45 deg off the bow (bow quartering seas),
       which excite all three axes; directions spread as cos^2 (ITTC).
-    - ``yaw_gain`` 1.0: yaw moment per unit wave slope relative to roll and
-      pitch (it scales sin(2 beta); a free parameter, chosen so that yaw is
-      about a degree rms).
+    - ``yaw_gain`` 2.0: yaw moment per unit wave slope relative to roll and
+      pitch (it scales sin(2 beta)); a free parameter, chosen so that yaw is
+      under a degree rms.
+
+    With these, roll is about 4 deg rms, pitch about 2.5 deg and yaw about
+    0.8 deg (seeds 1 and 2, 20 min records).
     """
 
     hs: float = 1.0                  #: significant wave height [m]
     tp: float = 5.0                  #: peak period [s]
     spectrum: str = "jonswap"        #: "jonswap" | "pierson-moskowitz"
     peak_enhancement: float = 3.3    #: JONSWAP gamma [-]
-    heading_deg: float = 60.0        #: mean wave direction off the bow [deg]
+    heading_deg: float = 45.0        #: mean wave direction off the bow [deg]
     spreading: bool = True           #: cos^2 directional spreading (short-crested sea)
     natural_period: np.ndarray = _vec(3.0, 2.5, 8.0)   #: [s], [roll, pitch, yaw]
-    damping: np.ndarray = _vec(0.1, 0.4, 0.7)          #: damping ratios [-]
-    yaw_gain: float = 1.0            #: yaw excitation relative to roll and pitch [-]
+    damping: np.ndarray = _vec(0.15, 0.4, 0.7)         #: damping ratios [-]
+    effective_slope: float = 0.7     #: fraction of the wave slope the hull feels [-]
+    yaw_gain: float = 2.0            #: yaw excitation relative to roll and pitch [-]
     trim_deg: np.ndarray = _vec(0.0, 0.0, 0.0)         #: mean attitude [deg]
-    harmonics: int = 150             #: number of wave components
+    harmonics: int = 100             #: number of wave components
     seed: int = 1                    #: seed of phases, frequencies and directions
 
 
@@ -336,6 +344,8 @@ def _check_physics(config: Config, source: str) -> None:
         fail("motion.boat.natural_period", "must be positive")
     if np.any(boat.damping <= 0):
         fail("motion.boat.damping", "must be positive")
+    if not 0 < boat.effective_slope <= 1:
+        fail("motion.boat.effective_slope", f"must be in (0, 1], got {boat.effective_slope}")
     if boat.yaw_gain < 0:
         fail("motion.boat.yaw_gain", "must not be negative")
     if boat.harmonics < 1:

@@ -62,6 +62,7 @@ _KEY_NOTES = {
     "motion.boat.spreading": "cos^2 directional spreading (short-crested sea)",
     "motion.boat.natural_period": "[s] hull natural periods [roll, pitch, yaw]",
     "motion.boat.damping": "[-] damping ratios [roll, pitch, yaw]",
+    "motion.boat.effective_slope": "[-] fraction of the wave slope the hull feels",
     "motion.boat.yaw_gain": "[-] yaw excitation per wave slope, relative to roll and pitch",
     "motion.boat.trim_deg": "[deg] mean attitude [roll, pitch, yaw]",
     "motion.boat.harmonics": "number of wave components",

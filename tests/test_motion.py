@@ -1,0 +1,257 @@
+"""Base motions: body rates consistent with the attitude, the sea, and IMU logs."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from isp_codegen import motion as mo
+from isp_codegen.config import BoatSettings, Config, SineSettings
+from isp_codegen.errors import UserError
+
+#: RK4 with a 1 ms step over 20 s: global error ~ (w h)^4 T w, far below this [rad].
+INTEGRATION_TOL = 1e-8
+#: Central differences with h = 1e-5 s: truncation ~h^2 |d3w|, rounding ~eps |w| / h.
+DERIVATIVE_RTOL = 1e-6
+#: A spline through 1 kHz samples of a 1 Hz sinusoid: error ~ (2 pi f h)^4 / 384 relative.
+SPLINE_TOL = 1e-9
+SPLINE_DERIVATIVE_TOL = 1e-6
+
+
+def _rot(axis: int, angle: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    r = np.zeros(angle.shape + (3, 3))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    r[..., axis, axis] = 1
+    r[..., i, i], r[..., j, j] = c, c
+    r[..., i, j], r[..., j, i] = -s, s
+    return r
+
+
+def _inertial_R_base(angles: np.ndarray) -> np.ndarray:
+    """Rz(psi) Ry(theta) Rx(phi), the ZYX convention, shape (n, 3, 3)."""
+    return _rot(2, angles[:, 2]) @ _rot(1, angles[:, 1]) @ _rot(0, angles[:, 0])
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+
+
+def _integrate_attitude(motion, duration: float, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """RK4 on dR/dt = R [w]x (w: body rates in B) from the motion's attitude at 0."""
+    n = int(round(duration / step))
+    times = np.arange(n + 1) * step
+    w_half = motion.rates(np.arange(2 * n + 1) * step / 2)[0]   # rates on the half-step grid
+    r = _inertial_R_base(motion.attitude(times[:1]))[0]
+    out = [r]
+    for k in range(n):
+        w0, wm, w1 = w_half[2 * k], w_half[2 * k + 1], w_half[2 * k + 2]
+        k1 = r @ _skew(w0)
+        k2 = (r + step / 2 * k1) @ _skew(wm)
+        k3 = (r + step / 2 * k2) @ _skew(wm)
+        k4 = (r + step * k3) @ _skew(w1)
+        r = r + step / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(r)
+    return times, np.array(out)
+
+
+def _rotation_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle [rad] of a^T b for stacks of rotation matrices."""
+    rel = np.swapaxes(a, -1, -2) @ b
+    skew = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0],
+                     rel[:, 1, 0] - rel[:, 0, 1]], axis=1)
+    return np.arctan2(np.linalg.norm(skew, axis=1) / 2, (np.trace(rel, axis1=1, axis2=2) - 1) / 2)
+
+
+@pytest.mark.parametrize("motion", [
+    mo.SineMotion(),
+    # Large angles so that rates and Euler rates differ by far more than the tolerance.
+    mo.SineMotion(SineSettings(amplitude_deg=np.array([40.0, 30.0, 60.0]),
+                               frequency=np.array([0.3, 0.2, 0.25]),
+                               phase_deg=np.array([10.0, 70.0, -30.0]))),
+    mo.BoatMotion(BoatSettings(trim_deg=np.array([2.0, -3.0, 20.0]))),
+], ids=["sine-default", "sine-large", "boat"])
+def test_integrating_body_rates_gives_back_the_attitude(motion):
+    times, integrated = _integrate_attitude(motion, duration=20.0, step=1e-3)
+    expected = _inertial_R_base(motion.attitude(times))
+    assert np.max(_rotation_angle(integrated, expected)) < INTEGRATION_TOL
+
+
+def test_body_rates_are_not_the_euler_rates():
+    motion = mo.SineMotion(SineSettings(amplitude_deg=np.array([40.0, 30.0, 60.0])))
+    t = np.linspace(0.0, 10.0, 101)
+    w, _ = motion.rates(t)
+    assert np.max(np.abs(w - motion.euler_rates(t))) > 1e-2
+
+
+@pytest.mark.parametrize("motion", [mo.SineMotion(), mo.BoatMotion()], ids=["sine", "boat"])
+def test_dw_is_the_time_derivative_of_w(motion):
+    t = np.linspace(0.5, 30.0, 257)
+    h = 1e-5
+    w, dw = motion.rates(t)
+    numeric = (motion.rates(t + h)[0] - motion.rates(t - h)[0]) / (2 * h)
+    assert np.max(np.abs(numeric - dw)) < DERIVATIVE_RTOL * np.max(np.abs(dw))
+
+
+def test_shapes_and_protocol():
+    for motion in (mo.SineMotion(), mo.BoatMotion()):
+        assert isinstance(motion, mo.Motion)
+        w, dw = motion.rates(np.linspace(0, 1, 7))
+        assert w.shape == dw.shape == motion.attitude(np.linspace(0, 1, 7)).shape == (7, 3)
+        assert motion.end_time is None
+        assert motion.describe()["name"] == motion.name
+
+
+def test_sine_defaults_are_the_issue_values():
+    t = np.linspace(0, 20, 20001)
+    angles = mo.SineMotion().attitude(t)
+    np.testing.assert_allclose(np.degrees(np.max(angles, axis=0)), [5.0, 3.0, 2.0], rtol=1e-6)
+
+
+def test_pierson_moskowitz_holds_the_variance_of_hs():
+    # Closed form: the two-parameter spectrum integrates to m0 = Hs^2 / 16.
+    omega = np.linspace(0.05, 60.0, 400001)
+    s = mo.wave_spectrum(omega, hs=2.0, tp=7.0, kind="pierson-moskowitz")
+    area = np.sum(np.diff(omega) * (s[1:] + s[:-1]) / 2)   # trapezoid rule
+    assert area == pytest.approx(2.0 ** 2 / 16, rel=1e-4)
+    assert omega[np.argmax(s)] == pytest.approx(2 * np.pi / 7.0, rel=1e-3)
+
+
+def test_boat_is_reproducible_from_the_seed():
+    t = np.linspace(0, 30, 301)
+    a = mo.BoatMotion(BoatSettings(seed=5)).attitude(t)
+    np.testing.assert_array_equal(a, mo.BoatMotion(BoatSettings(seed=5)).attitude(t))
+    assert not np.allclose(a, mo.BoatMotion(BoatSettings(seed=6)).attitude(t))
+
+
+def test_boat_default_rolls_a_few_degrees_rms():
+    t = np.arange(0.0, 1200.0, 0.05)
+    rms = np.degrees(np.std(mo.BoatMotion().attitude(t), axis=0))
+    assert 2.0 < rms[0] < 6.0           # roll
+    assert 1.0 < rms[1] < rms[0]        # pitch
+    assert 0.2 < rms[2] < rms[1]        # yaw
+
+
+def test_boat_trim_is_the_mean_attitude_and_calm_sea_is_still():
+    settings = BoatSettings(hs=0.0, trim_deg=np.array([1.0, -2.0, 30.0]))
+    motion = mo.BoatMotion(settings)
+    t = np.linspace(0, 10, 11)
+    np.testing.assert_allclose(np.degrees(motion.attitude(t)), np.tile([1.0, -2.0, 30.0], (11, 1)))
+    w, dw = motion.rates(t)
+    assert np.all(w == 0) and np.all(dw == 0)
+
+
+def test_boat_uniform_grid_shortcut_matches_the_direct_sum():
+    motion = mo.BoatMotion()
+    grid = 3.0 + np.arange(10000) * 5e-5
+    scattered = grid + np.linspace(0, 1e-9, grid.size) ** 2 * 1e6  # off the grid by up to 1 us
+    for t in (grid, scattered):
+        direct = (np.exp(np.outer(t, 1j * motion._omega)) @ motion._coef).real
+        np.testing.assert_allclose(motion.attitude(t), direct, atol=1e-14)
+
+
+# --- csv -------------------------------------------------------------------------------
+
+def _write_log(path: Path, header: str, rows: list[str]) -> Path:
+    path.write_text("\n".join([header, *rows]) + "\n")
+    return path
+
+
+def _smooth_log(tmp_path: Path, header: str = "t,p,q,r", scale: float = 1.0,
+                t0: float = 0.0) -> Path:
+    t = np.arange(0.0, 2.0 + 1e-9, 1e-3)
+    rows = [f"{t0 + ti:.17g},{scale * np.sin(2 * np.pi * ti):.17g},{scale * 0.5 * np.cos(2 * np.pi * ti):.17g},"
+            f"{scale * 0.1 * ti:.17g}" for ti in t]
+    return _write_log(tmp_path / "imu.csv", header, rows)
+
+
+def _expected(t):
+    w = np.column_stack([np.sin(2 * np.pi * t), 0.5 * np.cos(2 * np.pi * t), 0.1 * t])
+    dw = np.column_stack([2 * np.pi * np.cos(2 * np.pi * t), -np.pi * np.sin(2 * np.pi * t),
+                          0.1 + 0 * t])
+    return w, dw
+
+
+def test_csv_spline_resamples_and_differentiates(tmp_path):
+    motion = mo.motion_from_spec(f"csv:{_smooth_log(tmp_path)}", Config())
+    assert isinstance(motion, mo.CsvMotion) and motion.end_time == pytest.approx(2.0)
+    t = np.linspace(0.2, 1.8, 777)   # away from the natural ends, where the spline bends to d2=0
+    w, dw = motion.rates(t)
+    w_ref, dw_ref = _expected(t)
+    assert np.max(np.abs(w - w_ref)) < SPLINE_TOL
+    assert np.max(np.abs(dw - dw_ref)) < SPLINE_DERIVATIVE_TOL
+    assert motion.attitude(t) is None
+
+
+def test_csv_degrees_per_second_and_time_offset(tmp_path):
+    path = _smooth_log(tmp_path, header="time [s], p [deg/s], q_deg_s, r (dps), ax",
+                       scale=180 / np.pi, t0=100.0)
+    # The extra column "ax" holds nothing: rows have four cells, it is ignored.
+    motion = mo.CsvMotion(path)
+    t = np.linspace(0.2, 1.8, 55)
+    assert np.max(np.abs(motion.rates(t)[0] - _expected(t)[0])) < SPLINE_TOL
+    assert motion.t0 == 100.0
+
+
+def test_csv_columns_in_any_order_with_comments(tmp_path):
+    rows = [f"{3 * k},{2 * k},{k},{0.1 * k}" for k in range(6)]
+    path = tmp_path / "imu.csv"
+    path.write_text("# logged on deck\n\nR, Q, P, T\n" + "\n".join(rows) + "\n")
+    motion = mo.CsvMotion(path)
+    assert motion.end_time == pytest.approx(0.5)
+    w, _ = motion.rates(np.array([0.1, 0.4]))
+    np.testing.assert_allclose(w, [[1.0, 2.0, 3.0], [4.0, 8.0, 12.0]], atol=1e-12)
+
+
+def test_spline_hits_the_knots_exactly():
+    x = np.array([0.0, 0.3, 0.5, 1.4, 2.0])
+    y = np.array([[1.0], [-2.0], [0.5], [4.0], [3.0]])
+    spline = mo.NaturalCubicSpline(x, y)
+    np.testing.assert_allclose(spline(x), y, atol=1e-14)
+    # A straight line is reproduced with its slope, ends included.
+    line = mo.NaturalCubicSpline(x, 2 * x[:, None] - 1)
+    np.testing.assert_allclose(line(np.array([0.0, 0.7, 2.0]), derivative=1), 2.0, atol=1e-13)
+
+
+@pytest.mark.parametrize("header, rows, words", [
+    ("t,p,q,r", ["0,0,0,0", "0.1,nan,0,0", "0.2,0,0,0", "0.3,0,0,0"], ["line 3", "'p'", "finite"]),
+    ("t,p,q,r", ["0,0,0,0", "0.1,0,0,0", "0.2,0,x,0", "0.3,0,0,0"], ["line 4", "'q'", "not a number"]),
+    ("t,p,q", ["0,0,0", "0.1,0,0", "0.2,0,0", "0.3,0,0"], ["line 1", "missing column r"]),
+    ("time,x,y,z", ["0,0,0,0"], ["missing columns p, q, r"]),
+    ("t,p,q,r", ["0,0,0,0", "0.2,0,0,0", "0.1,0,0,0", "0.3,0,0,0"], ["line 4", "backwards"]),
+    ("t,p,q,r", ["0,0,0,0", "0.1,0,0,0", "0.1,0,0,0", "0.3,0,0,0"], ["line 4", "repeats"]),
+    ("t,p,q,r", ["0,0,0,0", "0.1,0,0,0", "0.2,0,0,0"], ["too short", "3 samples"]),
+    ("t,p [rpm],q,r", ["0,0,0,0"], ["column 2", "unknown unit"]),
+    ("t,p,q,r", ["0,0,0,0", "0.1,0,0", "0.2,0,0,0", "0.3,0,0,0"], ["line 3", "no value"]),
+    ("t,p,p,r", ["0,0,0,0"], ["twice"]),
+])
+def test_bad_logs_name_the_file_line_and_problem(tmp_path, header, rows, words):
+    path = _write_log(tmp_path / "bad.csv", header, rows)
+    with pytest.raises(UserError) as info:
+        mo.CsvMotion(path)
+    message = str(info.value)
+    assert str(path) in message and "\n" not in message
+    for word in words:
+        assert word in message
+
+
+def test_empty_and_missing_logs(tmp_path):
+    (tmp_path / "empty.csv").write_text("# nothing\n\n")
+    with pytest.raises(UserError, match="empty log"):
+        mo.CsvMotion(tmp_path / "empty.csv")
+    with pytest.raises(UserError, match="no such file"):
+        mo.motion_from_spec(f"csv:{tmp_path / 'absent.csv'}")
+
+
+def test_a_log_shorter_than_the_duration_is_refused(tmp_path):
+    motion = mo.CsvMotion(_smooth_log(tmp_path))
+    mo.require_duration(motion, 2.0)
+    with pytest.raises(UserError, match="shorter than the requested duration"):
+        mo.require_duration(motion, 2.5)
+
+
+@pytest.mark.parametrize("spec", ["wave", "csv:", "Sine", ""])
+def test_unknown_motion_spec(spec):
+    with pytest.raises(UserError, match="unknown motion"):
+        mo.motion_from_spec(spec)
