@@ -365,10 +365,31 @@ def _grid(envelope: Envelope, pitch_deg: tuple[float, float] | None = None) -> _
     low, high = pitch_deg or envelope.pitch_deg
     theta = np.deg2rad(np.linspace(low, high, GRID_PITCH_POINTS))
     r_low, r_high = envelope.roll_deg
+    # M depends on phi through sin^2, cos^2 and sin cos only: period 180 deg.
+    r_high = min(r_high, r_low + 180.0)
     steps = max(2, int(round((r_high - r_low) / GRID_ROLL_STEP_DEG)) + 1)
     phi = np.deg2rad(np.linspace(r_low, r_high, steps))
     pp, tt = np.meshgrid(phi, theta, indexing="ij")
     return _Grid(pp.ravel(), tt.ravel())
+
+
+@lru_cache(maxsize=8)
+def _grid_terms_cached(inertia: tuple[float, ...], pitch_deg: tuple[float, float],
+                       roll_deg: tuple[float, float]) -> tuple[_Grid, dict[str, np.ndarray]]:
+    grid = _grid(Envelope(pitch_deg=pitch_deg, roll_deg=roll_deg))
+    values = {k: x[:, 0] for k, x in evaluate("a_terms", grid.n, q=grid.q,
+                                              inertia=np.array(inertia)).items()}
+    values["M"] = evaluate("mass_matrix", grid.n, q=grid.q, inertia=np.array(inertia))["M"]
+    return grid, values
+
+
+def _grid_terms(inertia: np.ndarray, envelope: Envelope,
+                pitch_deg: tuple[float, float] | None = None) -> tuple[_Grid, dict[str, np.ndarray]]:
+    """The grid and the A-terms (n,) and mass matrix (n, 3, 3) on it, computed once
+    per inertia and ranges (several checks need the same)."""
+    grid, values = _grid_terms_cached(tuple(float(x) for x in inertia),
+                                      tuple(pitch_deg or envelope.pitch_deg), envelope.roll_deg)
+    return grid, {k: x.copy() for k, x in values.items()}
 
 
 def _where(grid: _Grid, k: int) -> dict[str, float]:
@@ -394,13 +415,12 @@ def check_assumption_1(gimbal: Gimbal, envelope: Envelope) -> Check:
     inertia = gimbal.inertia
     i_ry, i_rz = inertia[1], inertia[2]
     rel_diff = abs(i_ry - i_rz) / max(i_ry, i_rz)
-    grid = _grid(envelope)
-    terms = evaluate("a_terms", grid.n, q=grid.q, inertia=inertia)
-    coupling = np.abs(terms["A_Ppsi"][:, 0])
-    diagonal = np.sqrt(terms["A_Ptheta"][:, 0] * terms["A_Ypsi"][:, 0])
+    grid, terms = _grid_terms(inertia, envelope)
+    coupling = np.abs(terms["A_Ppsi"])
+    diagonal = np.sqrt(terms["A_Ptheta"] * terms["A_Ypsi"])
     coupling_rel = coupling / diagonal
-    mass = evaluate("mass_matrix", grid.n, q=grid.q, inertia=inertia)["M"]
-    mass_s = evaluate("mass_matrix", grid.n, q=grid.q, inertia=simplified_inertia(inertia))["M"]
+    mass = terms["M"]
+    mass_s = _grid_terms(simplified_inertia(inertia), envelope)[1]["M"]
     bound = np.linalg.norm(np.linalg.solve(mass_s, mass - mass_s), ord=2, axis=(1, 2))
     worst = int(np.argmax(bound))
     k_coupling = int(np.argmax(coupling_rel))
@@ -469,19 +489,20 @@ def check_assumption_2(gimbal: Gimbal, envelope: Envelope) -> Check:
     inertia = gimbal.inertia
     i_yz, i_px = inertia[8], inertia[3]
     margin = i_yz - i_px
-    grid = _grid(envelope)
-    full_grid = _grid(envelope, pitch_deg=(-89.0, 89.0))
     derived = {}
-    for label, g in (("pitch_range", grid), ("any_pitch", full_grid)):
-        terms = evaluate("a_terms", g.n, q=g.q, inertia=inertia)
-        coefficient = terms["A_Ypsi"][:, 0] - inertia[0] * np.sin(g.theta) ** 2
-        mass = evaluate("mass_matrix", g.n, q=g.q, inertia=inertia)["M"]
+    for label, pitch in (("pitch_range", None), ("any_pitch", (-89.0, 89.0))):
+        g, terms = _grid_terms(inertia, envelope, pitch)
+        coefficient = terms["A_Ypsi"] - inertia[0] * np.sin(g.theta) ** 2
         k = int(np.argmin(coefficient))
         derived[label] = {
             "coefficient_min": float(coefficient[k]),
             "coefficient_min_at": _where(g, k),
-            "mass_matrix_min_eigenvalue": float(np.linalg.eigvalsh(mass).min()),
+            "mass_matrix_min_eigenvalue": float(np.linalg.eigvalsh(terms["M"]).min()),
         }
+        if label == "pitch_range":
+            grid = g
+        else:
+            full_grid = g
     paper_range = paper_coefficient(grid.phi, grid.theta, inertia)
     paper_any = paper_coefficient(full_grid.phi, full_grid.theta, inertia)
     # At theta = +-90 deg the printed coefficient is exactly I_Yz - I_Px.
@@ -539,8 +560,8 @@ def check_assumption_3(gimbal: Gimbal, envelope: Envelope) -> Check:
     with A_Ypsi the derived one.
     """
     inertia = gimbal.inertia
-    grid = _grid(envelope)
-    a_ypsi = evaluate("a_terms", grid.n, q=grid.q, inertia=inertia)["A_Ypsi"][:, 0]
+    grid, terms = _grid_terms(inertia, envelope)
+    a_ypsi = terms["A_Ypsi"]
     neglected = inertia[0] * np.sin(grid.theta) ** 2
     ratio = neglected / a_ypsi
     k = int(np.argmax(ratio))
@@ -720,8 +741,8 @@ def check_assumption_4(q_ref: np.ndarray | None, motion_name: str | None = None,
 def check_control_coefficient(gimbal: Gimbal, envelope: Envelope) -> Check:
     """A_Ypsi - I_Rx sin^2(theta) > 0 over the range (Eq. 13-14), with the derived A_Ypsi."""
     inertia = gimbal.inertia
-    grid = _grid(envelope)
-    a_ypsi = evaluate("a_terms", grid.n, q=grid.q, inertia=inertia)["A_Ypsi"][:, 0]
+    grid, terms = _grid_terms(inertia, envelope)
+    a_ypsi = terms["A_Ypsi"]
     coefficient = a_ypsi - inertia[0] * np.sin(grid.theta) ** 2
     k = int(np.argmin(coefficient))
     return Check(
@@ -738,12 +759,12 @@ def check_control_coefficient(gimbal: Gimbal, envelope: Envelope) -> Check:
 
 def check_det_f(gimbal: Gimbal, envelope: Envelope) -> Check:
     """det F > 0 over the pitch range, F the paper's Eq. (22) (its Eq. 23 is det F)."""
-    grid = _grid(envelope)
+    grid, terms = _grid_terms(gimbal.inertia, envelope)
     theta = np.unique(grid.theta)
     det = np.linalg.det(eq22_f_matrix(theta, gimbal.inertia))
     k = int(np.argmin(det))
     # F ddq-model error: F b - M^-1 b = (F M - I) ddq, so ||F M - I||_2 is its worst case.
-    mass = evaluate("mass_matrix", grid.n, q=grid.q, inertia=gimbal.inertia)["M"]
+    mass = terms["M"]
     f_error = np.linalg.norm(eq22_f_matrix(grid.theta, gimbal.inertia) @ mass - np.eye(3),
                              ord=2, axis=(1, 2))
     worst = int(np.argmax(f_error))

@@ -1,0 +1,455 @@
+"""`isp verify`: each check with a gimbal that passes and one that fails, the envelope
+figures against an independent NumPy evaluation, and the exit statuses 0/1/2."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+import reference_gimbal as ref
+from conftest import SEED
+from isp_codegen import verify as v
+from isp_codegen.cli import main
+from isp_codegen.params import Gimbal
+
+#: Agreement of two exact evaluations of the same quantity (generated CasADi vs the
+#: NumPy Newton-Euler model): only rounding differs.
+EXACT_RTOL = 1e-9
+#: A relative error that is pure rounding: the paper's gimbal has I_Ry = I_Rz, so the
+#: simplified and full models are the same function written two ways.
+ROUNDING = 1e-12
+#: RK4 at 1 ms on base motions of a few tenths of a hertz: the error is ~(h f)^4, far
+#: below this; used for the line-of-sight reference against its closed form.
+REFERENCE_ATOL = 1e-8   # [rad]
+#: Envelope samples in the fast tests: enough for stable percentiles of these smooth
+#: errors, few enough that the NumPy model reproduces them in well under a second.
+N_SAMPLES = 300
+
+PAPER = Gimbal()
+#: Assumption 1 fails: the roll gimbal is 50 % stiffer about z than about y.
+UNEQUAL_ROLL = PAPER.with_inertia(I_Rz=1.5 * PAPER.inertia_of("I_Ry"))
+#: Assumption 1 holds: 0.01 % difference, a machining tolerance.
+NEARLY_EQUAL_ROLL = PAPER.with_inertia(I_Rz=1.0001 * PAPER.inertia_of("I_Ry"))
+#: Assumption 2 fails: I_Px above I_Yz.
+HEAVY_PITCH_X = PAPER.with_inertia(I_Px=6.0e-3)
+
+
+def write_config(tmp_path, gimbal: Gimbal) -> str:
+    path = tmp_path / "gimbal.toml"
+    path.write_text("[gimbal]\ninertia = [" + ", ".join(repr(float(x)) for x in gimbal.inertia)
+                    + "]\n")
+    return str(path)
+
+
+# --- Assumption 1 ------------------------------------------------------------------------
+
+def test_assumption_1_holds_for_the_paper(paper_gimbal):
+    check = v.check_assumption_1(paper_gimbal, v.Envelope())
+    assert check.status == v.HOLDS
+    assert check.figures["relative_difference"] == 0.0
+    assert check.figures["coupling_max_abs"] == 0.0
+    assert check.figures["ddq_worst_case_relative_error"] < ROUNDING
+
+
+def test_assumption_1_holds_within_its_tolerance():
+    check = v.check_assumption_1(NEARLY_EQUAL_ROLL, v.Envelope())
+    assert check.status == v.HOLDS
+    assert 0 < check.figures["ddq_worst_case_relative_error"] < v.ASSUMPTION_1_TOLERANCE
+
+
+def test_assumption_1_fails_for_an_unequal_roll_gimbal():
+    check = v.check_assumption_1(UNEQUAL_ROLL, v.Envelope())
+    assert check.status == v.FAILS and check.margin < 0
+    i_ry, i_rz = UNEQUAL_ROLL.inertia[1:3]
+    assert check.figures["relative_difference"] == pytest.approx(1 / 3)
+    # Eq. (7)/(10): |A_Ppsi| = |I_Ry - I_Rz| |sin(phi) cos(phi)| cos(theta), largest at
+    # phi = 45 deg (mod 90) and theta = 0, where it is |I_Ry - I_Rz| / 2.
+    assert check.figures["coupling_max_abs"] == pytest.approx(abs(i_ry - i_rz) / 2, rel=1e-12)
+
+
+def test_assumption_1_worst_case_bounds_the_sampled_error_independently(rng):
+    """The worst case ||M_s^-1 (M - M_s)||_2 is reproduced with the NumPy model at its
+    angle, and no sampled state of the envelope exceeds it."""
+    check = v.check_assumption_1(UNEQUAL_ROLL, v.Envelope())
+    at = check.figures["ddq_worst_case_at"]
+    q = np.deg2rad([at["roll_deg"], at["pitch_deg"], 0.0])
+    mass = ref.mass_matrix(q, UNEQUAL_ROLL.inertia)
+    mass_s = ref.mass_matrix(q, v.simplified_inertia(UNEQUAL_ROLL.inertia))
+    bound = np.linalg.norm(np.linalg.solve(mass_s, mass - mass_s), 2)
+    assert check.figures["ddq_worst_case_relative_error"] == pytest.approx(bound, rel=EXACT_RTOL)
+    states = v.sample_envelope(v.Envelope(), N_SAMPLES, SEED)
+    errors = v.model_errors(UNEQUAL_ROLL, states)["ddq_simplified"]
+    assert errors.max() <= bound * (1 + EXACT_RTOL)
+
+
+# --- Assumption 2 ------------------------------------------------------------------------
+
+def test_assumption_2_holds_for_the_paper_with_its_margin(paper_gimbal):
+    check = v.check_assumption_2(paper_gimbal, v.Envelope())
+    assert check.status == v.HOLDS
+    assert check.margin == pytest.approx(5.46e-3 - 4.98e-3)
+    assert check.figures["needed_by_derived_model"] is False
+
+
+def test_assumption_2_fails_but_the_derived_model_does_not_need_it():
+    check = v.check_assumption_2(HEAVY_PITCH_X, v.Envelope())
+    assert check.status == v.FAILS
+    assert check.margin == pytest.approx(5.46e-3 - 6.0e-3)
+    derived = check.figures["derived"]["any_pitch"]
+    assert derived["coefficient_min"] > 0
+    assert derived["mass_matrix_min_eigenvalue"] > 0
+    # The paper's printed coefficient (Eq. 13) reaches I_Yz - I_Px < 0 at theta = +-90 deg.
+    assert check.figures["paper_coefficient_min_any_pitch"] == pytest.approx(check.margin)
+    assert "derived model stays positive-definite" in check.summary
+    assert any("not needed by the correct model" in note for note in check.notes)
+
+
+def test_assumption_2_derived_coefficient_independently():
+    """The smallest A_Ypsi - I_Rx sin^2(theta), from the NumPy model's mass matrix
+    (its [psi, psi] entry is A_Ypsi) at the reported angle."""
+    check = v.check_assumption_2(HEAVY_PITCH_X, v.Envelope())
+    for label in ("pitch_range", "any_pitch"):
+        figures = check.figures["derived"][label]
+        at = figures["coefficient_min_at"]
+        q = np.deg2rad([at["roll_deg"], at["pitch_deg"], 0.0])
+        expected = (ref.mass_matrix(q, HEAVY_PITCH_X.inertia)[2, 2]
+                    - HEAVY_PITCH_X.inertia[0] * np.sin(q[1]) ** 2)
+        assert figures["coefficient_min"] == pytest.approx(expected, rel=EXACT_RTOL)
+
+
+# --- Assumption 3 ------------------------------------------------------------------------
+
+def test_assumption_3_holds_for_the_paper(paper_gimbal):
+    check = v.check_assumption_3(paper_gimbal, v.Envelope())
+    assert check.status == v.HOLDS
+    at = check.figures["max_ratio_at"]
+    q = np.deg2rad([at["roll_deg"], at["pitch_deg"], 0.0])
+    expected = paper_gimbal.inertia[0] * np.sin(q[1]) ** 2 / ref.mass_matrix(
+        q, paper_gimbal.inertia)[2, 2]
+    assert check.figures["max_ratio"] == pytest.approx(expected, rel=EXACT_RTOL)
+    assert at["pitch_deg"] == pytest.approx(-10.0)
+
+
+def test_assumption_3_fails_on_a_wide_pitch_range(paper_gimbal):
+    check = v.check_assumption_3(paper_gimbal, v.Envelope(pitch_deg=(-60.0, 0.0)))
+    assert check.status == v.FAILS
+    assert check.figures["max_ratio"] > v.ASSUMPTION_3_TOLERANCE
+
+
+# --- Assumption 4 ------------------------------------------------------------------------
+
+def zyx_body_rates(angles, dangles):
+    """Body rates of B = Rz(psi) Ry(theta) Rx(phi), in B, from Euler rates (by hand)."""
+    phi, theta = angles[:, 0], angles[:, 1]
+    dphi, dtheta, dpsi = dangles.T
+    return np.column_stack([dphi - np.sin(theta) * dpsi,
+                            np.cos(phi) * dtheta + np.sin(phi) * np.cos(theta) * dpsi,
+                            -np.sin(phi) * dtheta + np.cos(phi) * np.cos(theta) * dpsi])
+
+
+@dataclass
+class SineAttitude:
+    """Base Euler angles offset_i + amplitude_i sin(2 pi f_i t) [rad], for the tests."""
+
+    offset: np.ndarray
+    amplitude: np.ndarray
+    frequency: np.ndarray
+
+    def attitude(self, t):
+        t = np.asarray(t, float)[:, None]
+        return self.offset + self.amplitude * np.sin(2 * np.pi * self.frequency * t)
+
+    def rates(self, t):
+        t = np.asarray(t, float)[:, None]
+        omega = 2 * np.pi * self.frequency
+        dangles = self.amplitude * omega * np.cos(omega * t)
+        # dw is not needed by the reference (dq_ref depends on q and w only).
+        return zyx_body_rates(self.attitude(t[:, 0]), dangles), np.zeros((t.size, 3))
+
+
+@dataclass
+class RatesOnly:
+    """A motion known by its rates only (like a gyro log): no attitude."""
+
+    inner: SineAttitude
+
+    def rates(self, t):
+        return self.inner.rates(t)
+
+
+def pitch_only(offset_deg: float, amplitude_deg: float) -> SineAttitude:
+    return SineAttitude(np.deg2rad([0.0, offset_deg, 0.0]), np.deg2rad([0.0, amplitude_deg, 0.0]),
+                        np.array([0.0, 0.15, 0.0]))
+
+
+def test_reference_pitch_cancels_a_pure_base_pitch():
+    motion = pitch_only(5.0, 3.0)
+    t, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    np.testing.assert_allclose(q_ref[:, 1], -motion.attitude(t)[:, 1], atol=REFERENCE_ATOL)
+    np.testing.assert_allclose(q_ref[:, [0, 2]], 0.0, atol=REFERENCE_ATOL)
+
+
+def test_reference_keeps_the_camera_inertially_still():
+    """Three-axis base motion: base_R_camera(t) = R_IB(t)^T R_IC(0) for all t, with the
+    rotations built by the NumPy model from the frame definitions."""
+    motion = SineAttitude(np.deg2rad([2.0, 4.0, 10.0]), np.deg2rad([8.0, 3.0, 2.0]),
+                          np.array([0.2, 0.15, 0.1]))
+
+    def rot_zyx(angles_zyx_order):
+        psi, theta, phi = angles_zyx_order
+        return (ref.rotation(ref.E_Z, psi) @ ref.rotation(ref.E_Y, theta)
+                @ ref.rotation(ref.E_X, phi))
+
+    q0 = v.initial_reference(motion)
+    t, q_ref = v.reference_trajectory(motion, 8.0, q0=q0)
+    att = motion.attitude(t)
+    cameras = [rot_zyx(a[::-1]) @ rot_zyx(q[::-1]) for a, q in zip(att[::500], q_ref[::500])]
+    # Level at t = 0: the camera's z axis is the inertial z axis.
+    np.testing.assert_allclose(cameras[0][2], [0, 0, 1], atol=1e-12)
+    for camera in cameras[1:]:
+        np.testing.assert_allclose(camera, cameras[0], atol=REFERENCE_ATOL)
+
+
+def test_assumption_4_holds_for_a_bow_up_trim():
+    motion = pitch_only(5.0, 3.0)
+    _, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    check = v.check_assumption_4(q_ref, "test")
+    assert check.status == v.HOLDS
+    assert check.figures["reference_pitch_min_deg"] == pytest.approx(-8.0, abs=1e-4)
+    assert check.figures["reference_pitch_max_deg"] == pytest.approx(-2.0, abs=1e-4)
+    assert check.margin == pytest.approx(2.0, abs=1e-4)
+
+
+def test_assumption_4_fails_for_a_symmetric_sea():
+    motion = pitch_only(0.0, 3.0)
+    _, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    check = v.check_assumption_4(q_ref, "test")
+    assert check.status == v.FAILS
+    assert check.margin == pytest.approx(-3.0, abs=1e-4)
+
+
+def test_assumption_4_rates_only_motion_starts_from_zero():
+    motion = RatesOnly(pitch_only(5.0, 3.0))
+    np.testing.assert_array_equal(v.initial_reference(motion), np.zeros(3))
+    _, q_ref = v.reference_trajectory(motion, 10.0)
+    # Without an attitude the base is taken as level at t = 0: only the swing is seen.
+    assert np.rad2deg(q_ref[:, 1]).max() == pytest.approx(3.0, abs=1e-4)
+
+
+def test_assumption_4_not_checked_without_a_motion():
+    check = v.check_assumption_4(None)
+    assert check.status == v.NOT_CHECKED and not check.failed
+
+
+# --- Section 2-5 -------------------------------------------------------------------------
+
+def test_control_coefficient_and_det_f_hold_for_the_paper(paper_gimbal):
+    coefficient = v.check_control_coefficient(paper_gimbal, v.Envelope())
+    det_f = v.check_det_f(paper_gimbal, v.Envelope())
+    assert coefficient.status == det_f.status == v.HOLDS
+    i_rx, i_ry, i_rz, _, i_py, i_pz, _, _, i_yz = paper_gimbal.inertia
+    k = i_yz + i_pz + i_rz
+    s2 = np.sin(np.deg2rad(-10.0)) ** 2
+    # Eq. (23), in the form that is not garbled: (K - I_Rx s^2) / (I_Rx (I_Py + I_Ry) K^2).
+    assert det_f.margin == pytest.approx((k - i_rx * s2) / (i_rx * (i_py + i_ry) * k ** 2),
+                                         rel=EXACT_RTOL)
+    # At theta = 0 the derived coefficient is I_Yz + I_Pz + I_Rz cos^2 + I_Ry sin^2 = K.
+    assert coefficient.margin == pytest.approx(k, rel=1e-6)
+
+
+def test_det_f_fails_when_the_roll_inertia_outweighs_the_yaw_axis(paper_gimbal):
+    """det F < 0 once I_Rx sin^2(theta) > K: a heavy roll gimbal on a wide pitch range."""
+    gimbal = paper_gimbal.with_inertia(I_Rx=0.02)
+    check = v.check_det_f(gimbal, v.Envelope(pitch_deg=(-80.0, 0.0)))
+    assert check.status == v.FAILS and check.margin < 0
+
+
+def test_derived_control_coefficient_cannot_fail_for_positive_inertias(rng):
+    """The failing parameter set of this check does not exist: with the derived A_Ypsi the
+    coefficient is a sum of positive terms (the sign error is the paper's, Assumption 2)."""
+    envelope = v.Envelope(pitch_deg=(-89.0, 89.0))
+    for _ in range(5):
+        gimbal = Gimbal(inertia=10 ** rng.uniform(-5, -1, 9))
+        assert v.check_control_coefficient(gimbal, envelope).status == v.HOLDS
+
+
+# --- Envelope sweep, reproduced independently --------------------------------------------
+
+def eq22_by_hand(theta, inertia):
+    """Eq. (22), typed again here so that the test does not reuse verify's transcription."""
+    i_rx, i_ry, i_rz, _, i_py, i_pz, _, _, i_yz = inertia
+    k = i_yz + i_pz + i_rz
+    s = np.sin(theta)
+    return np.array([[1 / i_rx, 0, s / k], [0, 1 / (i_py + i_ry), 0], [s / k, 0, 1 / k]])
+
+
+def independent_errors(gimbal: Gimbal, states) -> dict[str, np.ndarray]:
+    inertia_s = v.simplified_inertia(gimbal.inertia)
+    out = {"ddq_simplified": [], "ddq_eq22": [], "inverse_mass_eq22": []}
+    for q, dq, w, dw, tau in zip(*(states[k] for k in ("q", "dq", "w", "dw", "tau"))):
+        rhs = ref.generalized_torques(q, dq, w, dw, tau, gimbal.inertia, gimbal.viscous,
+                                      gimbal.coulomb)
+        mass = ref.mass_matrix(q, gimbal.inertia)
+        full = np.linalg.solve(mass, rhs)
+        # Eq. (12) as the derivation defines it: M with I_Rz = I_Ry, MXR..MZY exact.
+        simple = np.linalg.solve(ref.mass_matrix(q, inertia_s), rhs)
+        f = eq22_by_hand(q[1], gimbal.inertia)
+        inverse = np.linalg.inv(mass)
+        out["ddq_simplified"].append(np.linalg.norm(simple - full) / np.linalg.norm(full))
+        out["ddq_eq22"].append(np.linalg.norm(f @ rhs - full) / np.linalg.norm(full))
+        out["inverse_mass_eq22"].append(np.linalg.norm(f - inverse) / np.linalg.norm(inverse))
+    return {k: np.array(x) for k, x in out.items()}
+
+
+@pytest.mark.parametrize("gimbal", [PAPER, UNEQUAL_ROLL], ids=["paper", "unequal_roll"])
+def test_envelope_figures_reproduced_by_the_numpy_model(gimbal):
+    envelope = v.Envelope()
+    states = v.sample_envelope(envelope, N_SAMPLES, SEED)
+    expected = independent_errors(gimbal, states)
+    stats = v.envelope_errors(gimbal, envelope, N_SAMPLES, SEED)
+    for key, values in expected.items():
+        if key == "ddq_simplified" and gimbal is PAPER:
+            # Both are rounding only: the same model written two ways.
+            assert stats[key].max < ROUNDING and values.max() < ROUNDING
+            continue
+        p50, p95, p99 = np.percentile(values, v.PERCENTILES)
+        got = stats[key]
+        assert got.samples == N_SAMPLES
+        # Relative errors of nearly equal accelerations lose digits to cancellation:
+        # compare them to 1e-6 of their own size, still far below any figure reported.
+        for a, b in ((got.max, values.max()), (got.p50, p50), (got.p95, p95), (got.p99, p99)):
+            assert a == pytest.approx(b, rel=1e-6)
+
+
+def test_sampling_is_seeded_and_in_the_envelope():
+    envelope = v.Envelope(torque=0.2)
+    a = v.sample_envelope(envelope, 100, 7)
+    b = v.sample_envelope(envelope, 100, 7)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    pitch = np.rad2deg(a["q"][:, 1])
+    assert pitch.min() >= -10 and pitch.max() <= 0
+    assert np.abs(a["tau"]).max() <= 0.2
+
+
+def test_eq22_transcription_matches_the_test_one(paper_gimbal):
+    theta = np.deg2rad([-10.0, -3.0, 0.0])
+    f = v.eq22_f_matrix(theta, paper_gimbal.inertia)
+    for k, th in enumerate(theta):
+        np.testing.assert_array_equal(f[k], eq22_by_hand(th, paper_gimbal.inertia))
+
+
+# --- Closed loop -------------------------------------------------------------------------
+
+@dataclass
+class FakeRun:
+    q: np.ndarray
+    dq: np.ndarray
+    w: np.ndarray
+    dw: np.ndarray
+    tau: np.ndarray
+    e: np.ndarray
+
+
+def test_closed_loop_comparison_on_given_runs(paper_gimbal):
+    states = v.sample_envelope(v.Envelope(), 50, SEED)
+    runs = {"full": FakeRun(e=np.full((50, 3), 1e-3), **states),
+            "simplified": FakeRun(e=np.full((50, 3), 1.5e-3), **states)}
+    out = v.closed_loop_comparison(lambda plant: runs[plant], paper_gimbal)
+    assert out["mae"]["full"]["pitch"] == pytest.approx(1e-3)
+    assert out["mae_difference"]["yaw"] == pytest.approx(5e-4)
+    assert out["mae_difference_relative"]["roll"] == pytest.approx(0.5)
+    assert out["errors_on_flown_states"]["ddq_simplified"]["max"] < ROUNDING
+
+
+def test_closed_loop_with_the_simulator(paper_gimbal):
+    """A short run of both plants: on the paper's gimbal they are the same model."""
+    motion = pitch_only(5.0, 3.0)
+    runner = v.simulation_runner("afsmc", motion, 0.5)
+    report = v.verify(samples=200, seed=SEED, motion=motion, motion_name="test", duration=0.5,
+                      closed_loop=runner, controller="afsmc")
+    cl = report.closed_loop
+    assert cl["controller"] == "afsmc"
+    for axis in ("roll", "pitch", "yaw"):
+        assert abs(cl["mae_difference"][axis]) <= ROUNDING + 1e-9 * cl["mae"]["full"][axis]
+    assert cl["errors_on_flown_states"]["ddq_simplified"]["max"] < ROUNDING
+    assert report.check("assumption_4").status == v.HOLDS
+
+
+# --- The whole report and the command ----------------------------------------------------
+
+def test_report_for_the_paper_holds_and_serializes(paper_gimbal):
+    report = v.verify(paper_gimbal, samples=200, seed=SEED)
+    assert report.all_hold and report.exit_status == 0
+    data = json.loads(json.dumps(report.to_dict(), allow_nan=False))
+    assert set(data["checks"]) == {"assumption_1", "assumption_2", "assumption_3",
+                                   "assumption_4", "control_coefficient", "det_f"}
+    assert data["checks"]["assumption_4"]["status"] == v.NOT_CHECKED
+    assert set(data["envelope_errors"]) == {"ddq_simplified", "ddq_eq22", "inverse_mass_eq22"}
+    assert set(data["envelope_errors"]["ddq_eq22"]) == {"samples", "max", "p50", "p95", "p99"}
+    text = v.to_markdown(report)
+    assert "Verdict: every check holds" in text and "| p50 | p95 | p99 | max |" in text
+
+
+def test_cli_exit_0_for_the_paper(capsys):
+    assert main(["verify", "--samples", "200"]) == 0
+    assert "every check holds" in capsys.readouterr().out
+
+
+def test_cli_exit_1_for_an_unequal_roll_gimbal(tmp_path, capsys):
+    config = write_config(tmp_path, UNEQUAL_ROLL)
+    assert main(["verify", "--config", config, "--samples", "200", "--json"]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data["exit_status"] == 1
+    assert data["checks"]["assumption_1"]["status"] == v.FAILS
+    assert data["checks"]["assumption_2"]["status"] == v.HOLDS
+
+
+def test_cli_exit_1_for_assumption_2_with_the_correct_model_statement(tmp_path, capsys):
+    config = write_config(tmp_path, HEAVY_PITCH_X)
+    assert main(["verify", "--config", config, "--samples", "200"]) == 1
+    out = capsys.readouterr().out
+    assert "Assumption 2: I_Yz > I_Px (Eq. 9): fails" in out
+    assert "derived model stays positive-definite" in out
+
+
+def test_cli_exit_1_when_the_motion_leaves_the_pitch_range(capsys):
+    assert main(["verify", "--samples", "200", "--motion", "sine", "--duration", "5",
+                 "--no-closed-loop", "--json"]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data["checks"]["assumption_4"]["status"] == v.FAILS
+    assert data["closed_loop"] is None
+
+
+def test_cli_exit_1_on_a_wide_pitch_range(capsys):
+    assert main(["verify", "--samples", "200", "--pitch-range", "-60", "0"]) == 1
+
+
+@pytest.mark.parametrize("argv", [
+    ["verify", "--samples", "0"],
+    ["verify", "--pitch-range", "-95", "0"],
+    ["verify", "--max-torque", "-1"],
+    ["verify", "--max-torque", "nan"],
+    ["verify", "--no-closed-loop"],
+    ["verify", "--motion", "waves"],
+    ["verify", "--config", "no/such/file.toml"],
+    ["verify", "--pitch-range", "0", "-10"],
+])
+def test_cli_exit_2_on_bad_input(argv, capsys):
+    try:
+        status = main(argv)
+    except SystemExit as exc:  # argparse's usage errors leave through SystemExit
+        status = exc.code
+    assert status == 2
+    err = capsys.readouterr().err
+    assert err.startswith("isp: error:") and len(err.strip().splitlines()) == 1
+
+
+def test_cli_exit_2_on_a_nonphysical_config(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text("[gimbal]\ninertia = [-4e-4, 2.53e-4, 2.53e-4, 4.98e-3, 2.02e-3, 3.46e-3, "
+                    "6.55e-3, 1.46e-3, 5.46e-3]\n")
+    assert main(["verify", "--config", str(path)]) == 2
+    assert capsys.readouterr().err.startswith("isp: error:")
