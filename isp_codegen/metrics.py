@@ -1,0 +1,152 @@
+"""Figures of merit of a closed-loop run: tracking error, torque, chattering, pointing.
+
+Every figure is computed on the logged samples of a
+:class:`isp_codegen.simulate.Result` (every ``log_every``-th integration step,
+1 kHz at the defaults), from ``t0 + skip`` on; the paper leaves out no initial
+transient, so ``skip`` defaults to 0. Axes are [roll, pitch, yaw].
+
+Definitions (e: tracking error q - q_ref [rad], tau: control torque [N m],
+n logged samples, T the time they span):
+
+- ``mae``: mean absolute error, sum |e_i| / n, the paper's Eq. (43) [rad].
+- ``rmse``: sqrt(sum e_i^2 / n) [rad]; ``max_abs``: max |e_i| [rad].
+- ``torque_rms``: sqrt(sum tau_i^2 / n); ``torque_peak``: max |tau_i| [N m].
+- ``chattering``: total variation of the torque per second,
+  sum |tau_(i+1) - tau_i| / T [N m/s]. A smooth torque of amplitude A at
+  frequency f scores 4 A f; switching adds to it. It sees what the log
+  resolves (variations up to its Nyquist frequency).
+- ``torque_hf_share``: share of the torque's power above ``hf_cutoff`` (20 Hz
+  by default, well above the sea's band of a few tenths of a hertz and below
+  the 500 Hz Nyquist frequency of the default log): the mean is removed, a
+  Hann window applied against leakage, and sum |X_k|^2 over f_k > cutoff
+  divided by the sum over all f_k > 0 [-]. ``None`` when the log cannot resolve
+  the cutoff (Nyquist <= cutoff) or the torque is constant.
+- ``pointing_error_mean``, ``pointing_error_max``: the angle [rad] between the
+  camera's actual and desired lines of sight. The line of sight is x of R,
+  in B: base_R_yaw(psi) yaw_R_pitch(theta) pitch_R_roll(phi) e_x =
+  Rz(psi) Ry(theta) e_x, evaluated at q and at q_ref at the same instant (the
+  base attitude, common to both, drops out of the angle). Roll about the line
+  of sight rotates the image but does not move the line of sight, so it does
+  not enter this figure.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .params import AXES
+
+#: Default cutoff of the high-frequency torque share [Hz].
+DEFAULT_HF_CUTOFF = 20.0
+
+
+def line_of_sight(q: np.ndarray) -> np.ndarray:
+    """The camera's line of sight (x of R) in B for relative angles q.
+
+    Parameters
+    ----------
+    q : ndarray, shape (n, 3)
+        Gimbal angles [phi, theta, psi] [rad] (roll, pitch, yaw).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Unit vectors Rz(psi) Ry(theta) Rx(phi) e_x = [c_psi c_theta, s_psi c_theta, -s_theta].
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    theta, psi = q[:, 1], q[:, 2]
+    return np.column_stack([np.cos(psi) * np.cos(theta), np.sin(psi) * np.cos(theta),
+                            -np.sin(theta)])
+
+
+def pointing_error(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+    """Angle [rad] between the lines of sight of q and q_ref, shape (n,).
+
+    atan2(|a x b|, a . b) rather than arccos(a . b): it keeps full precision for
+    the micro-radian angles a good stabilizer leaves.
+    """
+    a, b = line_of_sight(q), line_of_sight(q_ref)
+    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.sum(a * b, axis=1))
+
+
+def total_variation_rate(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Total variation per second, sum |x_(i+1) - x_i| / (t_end - t_0), per column."""
+    span = t[-1] - t[0]
+    return np.sum(np.abs(np.diff(x, axis=0)), axis=0) / span
+
+
+def high_frequency_share(t: np.ndarray, x: np.ndarray, cutoff: float) -> list[float | None]:
+    """Share of each column's power above ``cutoff`` [Hz] (see the module docstring).
+
+    ``t`` must be evenly spaced (a Result's log is).
+    """
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    freq = np.fft.rfftfreq(t.size, dt)
+    if freq[-1] <= cutoff:
+        return [None] * x.shape[1]
+    # Periodic Hann window: its leakage off a tone's bin stops at the neighbouring bins.
+    window = (0.5 - 0.5 * np.cos(2 * np.pi * np.arange(t.size) / t.size))[:, None]
+    power = np.abs(np.fft.rfft((x - x.mean(axis=0)) * window, axis=0)) ** 2
+    total = power[1:].sum(axis=0)
+    high = power[freq > cutoff].sum(axis=0)
+    return [float(h / s) if s > 0 else None for h, s in zip(high, total)]
+
+
+def _per_axis(values) -> dict[str, Any]:
+    return {axis: (None if v is None else float(v)) for axis, v in zip(AXES, values)}
+
+
+def compute_metrics(result, skip: float = 0.0,
+                    hf_cutoff: float = DEFAULT_HF_CUTOFF) -> dict[str, Any]:
+    """The figures of merit of one run (definitions in the module docstring).
+
+    Parameters
+    ----------
+    result : Result
+        Needs ``t`` (n,) [s], ``e``, ``tau``, ``q``, ``q_ref`` (n, 3).
+    skip : float
+        Leave out the first ``skip`` seconds [s] (default 0, as the paper).
+    hf_cutoff : float
+        Cutoff of ``torque_hf_share`` [Hz].
+
+    Returns
+    -------
+    dict
+        ``mae``, ``rmse``, ``max_abs``, ``torque_rms``, ``torque_peak``,
+        ``chattering``, ``torque_hf_share``: each {"roll", "pitch", "yaw"};
+        ``pointing_error_mean``, ``pointing_error_max`` [rad]; ``skip_s``,
+        ``hf_cutoff_hz``, ``samples``.
+
+    Raises
+    ------
+    ValueError
+        Fewer than two samples left after ``skip``.
+    """
+    t = np.asarray(result.t, dtype=float)
+    keep = t >= t[0] + skip - 1e-12 * max(1.0, abs(t[-1]))
+    if np.count_nonzero(keep) < 2:
+        raise ValueError(f"fewer than two samples after skipping {skip} s of a {t[-1] - t[0]:g} s run")
+    t = t[keep]
+    e = np.asarray(result.e)[keep]
+    tau = np.asarray(result.tau)[keep]
+    los = pointing_error(np.asarray(result.q)[keep], np.asarray(result.q_ref)[keep])
+    return {
+        "mae": _per_axis(np.mean(np.abs(e), axis=0)),
+        "rmse": _per_axis(np.sqrt(np.mean(e ** 2, axis=0))),
+        "max_abs": _per_axis(np.max(np.abs(e), axis=0)),
+        "torque_rms": _per_axis(np.sqrt(np.mean(tau ** 2, axis=0))),
+        "torque_peak": _per_axis(np.max(np.abs(tau), axis=0)),
+        "chattering": _per_axis(total_variation_rate(t, tau)),
+        "torque_hf_share": _per_axis(high_frequency_share(t, tau, hf_cutoff)),
+        "pointing_error_mean": float(np.mean(los)),
+        "pointing_error_max": float(np.max(los)),
+        "skip_s": float(skip),
+        "hf_cutoff_hz": float(hf_cutoff),
+        "samples": int(t.size),
+    }
+
+
+def reduction_percent(baseline: dict[str, float], ours: dict[str, float]) -> dict[str, float]:
+    """Error reduction 100 (1 - ours / baseline) per axis [%], as the paper states it."""
+    return {axis: 100.0 * (1.0 - ours[axis] / baseline[axis]) for axis in AXES}

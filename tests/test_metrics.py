@@ -1,0 +1,127 @@
+"""Metrics on synthetic signals whose figures are known in closed form."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from isp_codegen import metrics
+from isp_codegen.paper_values import (REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION,
+                                      TABLE1_MAE)
+
+#: Mean of |sin| by the rectangle rule at 1000 samples a period: error O(h^2) from the kinks.
+SAMPLED_MEAN_RTOL = 1e-5
+#: Exact in exact arithmetic (whole periods, samples on the peaks): rounding only.
+EXACT_RTOL = 1e-10
+
+
+def _result(t, e=None, tau=None, q=None, q_ref=None):
+    n = t.size
+    zeros = np.zeros((n, 3))
+    q = zeros if q is None else q
+    q_ref = zeros if q_ref is None else q_ref
+    return SimpleNamespace(t=t, e=q - q_ref if e is None else e,
+                           tau=zeros if tau is None else tau, q=q, q_ref=q_ref)
+
+
+def test_error_figures_of_a_sinusoid():
+    amplitude = np.array([1e-3, 2e-3, 5e-4])
+    t = np.arange(10000) * 1e-3               # 10 s, 1000 samples per period of 1 Hz
+    e = amplitude * np.sin(2 * np.pi * t)[:, None]
+    m = metrics.compute_metrics(_result(t, e=e))
+    for k, axis in enumerate(("roll", "pitch", "yaw")):
+        assert m["mae"][axis] == pytest.approx(2 * amplitude[k] / np.pi, rel=SAMPLED_MEAN_RTOL)
+        assert m["rmse"][axis] == pytest.approx(amplitude[k] / np.sqrt(2), rel=EXACT_RTOL)
+        assert m["max_abs"][axis] == pytest.approx(amplitude[k], rel=EXACT_RTOL)
+
+
+def test_mae_is_eq43_on_a_few_numbers():
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    e = np.array([[1.0, -2.0, 0.0], [-3.0, 2.0, 0.0], [0.0, 2.0, 0.0], [4.0, -2.0, 1.0]])
+    m = metrics.compute_metrics(_result(t, e=e))
+    assert m["mae"] == {"roll": 2.0, "pitch": 2.0, "yaw": 0.25}
+    assert m["max_abs"] == {"roll": 4.0, "pitch": 2.0, "yaw": 1.0}
+
+
+def test_torque_figures_and_total_variation_of_a_sinusoid():
+    amplitude, freq = np.array([0.1, 0.2, 0.05]), 2.0
+    t = np.linspace(0.0, 5.0, 20001)          # 10 whole periods, ends included, peaks sampled
+    tau = amplitude * np.sin(2 * np.pi * freq * t)[:, None]
+    m = metrics.compute_metrics(_result(t, tau=tau))
+    for k, axis in enumerate(("roll", "pitch", "yaw")):
+        assert m["torque_peak"][axis] == pytest.approx(amplitude[k], rel=EXACT_RTOL)
+        assert m["torque_rms"][axis] == pytest.approx(amplitude[k] / np.sqrt(2), rel=1e-4)
+        # Total variation per second of A sin(2 pi f t) is 4 A f.
+        assert m["chattering"][axis] == pytest.approx(4 * amplitude[k] * freq, rel=EXACT_RTOL)
+
+
+def test_switching_torque_has_a_large_total_variation():
+    t = np.arange(1001) * 1e-3
+    square = 0.1 * np.sign(np.sin(2 * np.pi * 100 * t + 0.1))   # +-0.1 N m at 100 Hz
+    tau = np.column_stack([square, 0 * t, 0 * t])
+    m = metrics.compute_metrics(_result(t, tau=tau))
+    # 200 switches of 0.2 N m in one second.
+    assert m["chattering"]["roll"] == pytest.approx(200 * 0.2, rel=1e-2)
+    assert m["chattering"]["pitch"] == 0.0
+
+
+def test_high_frequency_share_of_two_tones():
+    t = np.arange(4000) * 1e-3                # 4 s: both tones on whole periods
+    low, high = 0.1, 0.02
+    tau = low * np.sin(2 * np.pi * 2.0 * t) + high * np.sin(2 * np.pi * 50.0 * t)
+    m = metrics.compute_metrics(_result(t, tau=np.column_stack([tau, 0.1 * np.sin(2 * np.pi * t),
+                                                                 0 * t])))
+    assert m["torque_hf_share"]["roll"] == pytest.approx(high ** 2 / (low ** 2 + high ** 2),
+                                                          rel=1e-9)
+    assert m["torque_hf_share"]["pitch"] == pytest.approx(0.0, abs=1e-12)
+    assert m["torque_hf_share"]["yaw"] is None            # constant torque: no power at all
+    coarse = metrics.compute_metrics(_result(t[::40], tau=np.zeros((100, 3))), hf_cutoff=20.0)
+    assert coarse["torque_hf_share"]["roll"] is None      # 25 Hz sampling: Nyquist 12.5 Hz
+
+
+def test_pointing_error_closed_forms():
+    a, b = 1e-3, 2e-3
+    t = np.arange(4.0)
+    q_ref = np.tile([0.3, -0.2, 0.4], (4, 1))
+    offsets = np.array([[0.5, 0, 0],      # roll only: the line of sight does not move
+                        [0, a, 0],        # pitch: angle a
+                        [0, 0, b],        # yaw at pitch -0.2: cos(angle) = ... (below)
+                        [0, 0, 0]])
+    m = metrics.pointing_error(q_ref + offsets, q_ref)
+    assert m[0] == pytest.approx(0.0, abs=1e-15)
+    assert m[1] == pytest.approx(a, rel=1e-9)
+    # A yaw step b at elevation theta moves the line of sight by 2 asin(cos(theta) sin(b/2)).
+    assert m[2] == pytest.approx(2 * np.arcsin(np.cos(-0.2) * np.sin(b / 2)), rel=1e-9)
+    assert m[3] == 0.0
+    # Pitch and yaw from level: cos(angle) = cos(theta) cos(psi).
+    both = metrics.pointing_error(np.array([[0.0, 0.3, 0.4]]), np.zeros((1, 3)))
+    assert both[0] == pytest.approx(np.arccos(np.cos(0.3) * np.cos(0.4)), rel=1e-12)
+    summary = metrics.compute_metrics(_result(t, q=q_ref + offsets, q_ref=q_ref))
+    assert summary["pointing_error_max"] == pytest.approx(m.max())
+    assert summary["pointing_error_mean"] == pytest.approx(m.mean())
+
+
+def test_line_of_sight_is_x_of_the_roll_frame():
+    q = np.array([[0.0, 0.0, 0.0], [0.7, 0.0, np.pi / 2], [0.0, np.pi / 2, 0.0]])
+    np.testing.assert_allclose(metrics.line_of_sight(q), [[1, 0, 0], [0, 1, 0], [0, 0, -1]],
+                               atol=1e-15)
+
+
+def test_skip_leaves_out_the_transient():
+    t = np.arange(2001) * 1e-3
+    e = np.where(t[:, None] < 0.5, 1.0, 1e-3) * np.ones((1, 3))
+    assert metrics.compute_metrics(_result(t, e=e))["max_abs"]["roll"] == 1.0
+    skipped = metrics.compute_metrics(_result(t, e=e), skip=0.5)
+    assert skipped["max_abs"]["roll"] == 1e-3 and skipped["mae"]["yaw"] == pytest.approx(1e-3)
+    with pytest.raises(ValueError, match="fewer than two samples"):
+        metrics.compute_metrics(_result(t, e=e), skip=5.0)
+
+
+def test_paper_reductions_follow_from_its_table():
+    pid = TABLE1_MAE["PID"]
+    simulation = metrics.reduction_percent(pid, TABLE1_MAE["Fuzzy-adaptive (simulation)"])
+    experiment = metrics.reduction_percent(pid, TABLE1_MAE["Fuzzy-adaptive (experiments)"])
+    for axis in ("roll", "pitch", "yaw"):
+        assert round(simulation[axis]) == REDUCTION_PERCENT_SIMULATION[axis]
+        assert round(experiment[axis]) == REDUCTION_PERCENT_EXPERIMENT[axis]
