@@ -11,6 +11,12 @@ h, p), where p packs every parameter (gimbal, friction options, controller) so
 that changing a parameter never needs a new compile. The C of this step and of
 the logged outputs is what ``compiled`` turns into a driver loop.
 
+A sampled controller (``sampled=True``) runs at its own period T_s, a whole
+number of steps: at each sample it computes the torque from the current errors,
+holds it (zero-order hold, state ``tau_held``) and advances its adaptive states
+by forward Euler over T_s, the way a digital implementation does; between
+samples the plant and the reference are integrated with the held torque.
+
 Why the default step is 1e-4 s: the paper's gains put fast closed-loop poles
 near -kd/I_Rx = -2/4e-4 = -5000 rad/s (roll PID) and -a/I_Rx = -2500 rad/s (the
 linear part of the sliding-mode law). RK4 is stable for h |lambda| < 2.78, so
@@ -98,18 +104,23 @@ class LoopOptions:
 class ClosedLoop:
     """The closed loop of one controller on one plant, as CasADi functions."""
 
-    def __init__(self, controller: str, plant: str = "full"):
+    def __init__(self, controller: str, plant: str = "full", sampled: bool = False):
         if controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {controller!r}; choose from {CONTROLLERS}")
         if plant not in PLANTS:
             raise ValueError(f"unknown plant {plant!r}; choose from {tuple(PLANTS)}")
-        self.controller, self.plant = controller, plant
+        self.controller, self.plant, self.sampled = controller, plant, sampled
         sliding = controller != "pid"
         self.law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
         law_states = [Block("sigma", 3), Block("f", 9, (3, 3))] if sliding \
             else [Block("integral", 3)]
-        self.state = Layout([Block("q", 3), Block("dq", 3), Block("q_ref", 3), *law_states])
-        self.params = Layout(_COMMON_PARAMS + (_SLIDING_PARAMS if sliding else _PID_PARAMS))
+        held = [Block("tau_held", 3)] if sampled else []
+        self.state = Layout([Block("q", 3), Block("dq", 3), Block("q_ref", 3), *law_states,
+                             *held])
+        self.law_state_names = [b.name for b in law_states]
+        sample = [Block("sample_time", 1)] if sampled else []   # [s]
+        self.params = Layout(_COMMON_PARAMS + (_SLIDING_PARAMS if sliding else _PID_PARAMS)
+                             + sample)
         extras = [Block("s", 3), Block("u_f", 3)] if sliding else []
         self.outputs = Layout([Block("tau", 3), Block("dq_ref", 3), Block("ddq_ref", 3),
                                *extras])
@@ -124,14 +135,24 @@ class ClosedLoop:
             law_in[name] = x[name] if name in x else p[name]
         return self.law(**law_in)
 
-    def _rhs_and_outputs(self, xs, motion, ps):
-        x, p = self.state.split(xs), self.params.split(ps)
-        w, dw = motion[:3], motion[3:]
-        los = model.load("los_rates")(q=x["q_ref"], w=w, dw=dw)
+    def _controller(self, x, p, los):
+        """The law at state x: (limited torque, controller state rates, logged extras)."""
         e, de = x["q"] - x["q_ref"], x["dq"] - los["dq"]
         law = self._law(e, de, x, p)
         limit = p["torque_limit"]
         tau = ca.fmin(ca.fmax(law["tau"], -limit), limit)
+        if self.controller == "pid":
+            return tau, [law["dintegral"]], []
+        return tau, [law["dsigma"], law["df"]], [law["s"], law["u_f"]]
+
+    def _rhs_and_outputs(self, xs, motion, ps):
+        x, p = self.state.split(xs), self.params.split(ps)
+        w, dw = motion[:3], motion[3:]
+        los = model.load("los_rates")(q=x["q_ref"], w=w, dw=dw)
+        tau, dz, extras = self._controller(x, p, los)
+        if self.sampled:  # held between samples: the controller's states do not move
+            tau = x["tau_held"]
+            dz = [ca.SX.zeros(v.shape) for v in dz] + [ca.SX.zeros(3)]
         smooth = p["friction_smoothing"]
         # Smooth Coulomb friction is added as a torque with the plant's own Coulomb
         # term switched off: -F tanh(dq/eps) in place of -F sign(dq).
@@ -142,12 +163,6 @@ class ClosedLoop:
         ddq = model.load(PLANTS[self.plant])(
             q=x["q"], dq=x["dq"], w=w, dw=dw, tau=plant_tau, inertia=p["inertia"],
             viscous=p["viscous"], coulomb=plant_coulomb)["ddq"]
-        if self.controller == "pid":
-            dz = [law["dintegral"]]
-            extras = []
-        else:
-            dz = [law["dsigma"], law["df"]]
-            extras = [law["s"], law["u_f"]]
         rhs = ca.vertcat(x["dq"], ddq, los["dq"], *dz)
         outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras)
         return rhs, outputs
@@ -168,13 +183,29 @@ class ClosedLoop:
                                 ["x", "motion0", "motion_half", "motion1", "h", "p"], ["x_next"])
         self.output = ca.Function("isp_cl_output", [xs, m0, ps], [f(xs, m0, ps)[1]],
                                   ["x", "motion", "p"], ["y"])
+        self.sample = self._sample_function(xs, m0, ps) if self.sampled else None
+
+    def _sample_function(self, xs, motion, ps) -> ca.Function:
+        """x at a sample instant: new held torque, states advanced by forward Euler over T_s."""
+        x, p = self.state.split(xs), self.params.split(ps)
+        los = model.load("los_rates")(q=x["q_ref"], w=motion[:3], dw=motion[3:])
+        tau, dz, _ = self._controller(x, p, los)
+        sample_time = p["sample_time"]
+        new_states = [x[name] + sample_time * rate
+                      for name, rate in zip(self.law_state_names, dz)]
+        x_new = ca.vertcat(x["q"], x["dq"], x["q_ref"], *new_states, tau)
+        return ca.Function("isp_cl_sample", [xs, motion, ps], [x_new],
+                           ["x", "motion", "p"], ["x_sampled"])
 
     # -- numbers ------------------------------------------------------------------
-    def parameter_vector(self, gimbal: Gimbal, law_params, options: LoopOptions) -> np.ndarray:
+    def parameter_vector(self, gimbal: Gimbal, law_params, options: LoopOptions,
+                         sample_time: float | None = None) -> np.ndarray:
         values = {"inertia": gimbal.inertia, "viscous": gimbal.viscous,
                   "coulomb": gimbal.coulomb,
                   "friction_smoothing": [options.friction_smoothing],
                   "torque_limit": options.torque_limit}
+        if self.sampled:
+            values["sample_time"] = [sample_time]
         if self.controller == "pid":
             if not isinstance(law_params, PidGains):
                 raise TypeError("pid needs PidGains")
@@ -194,4 +225,6 @@ class ClosedLoop:
             values["integral"] = np.zeros(3)
         else:
             values.update(sigma=law_params.sigma0, f=law_params.f0)
+        if self.sampled:
+            values["tau_held"] = np.zeros(3)  # the first sample, at t = 0, sets it
         return self.state.pack(values)

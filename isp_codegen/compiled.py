@@ -30,32 +30,52 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared")
 _DRIVER = r"""
 /* Driver loop: n_steps RK4 steps from x (updated in place).
  * motion: (2 n_steps + 1) rows of MOTION_SIZE, the base motion at t0 + j h/2.
- * Logs x and the outputs before step k when (k + log_phase) % log_every == 0.
- * Returns -1 when all steps were finite, else the index of the step whose result
- * was not finite (x then holds that non-finite result). */
+ * step_offset is the global index of the first step. Before global step k: a
+ * sampled controller samples when k % sample_every == 0, then x and the outputs
+ * are logged when k % log_every == 0.
+ * Returns -1 when all steps were finite, else the index (in this call) of the
+ * step whose result was not finite; x then holds that non-finite result. */
 #include <math.h>
 #include <stdlib.h>
 
+static void grow(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w,
+                 int (*work)(casadi_int*, casadi_int*, casadi_int*, casadi_int*)) {
+  casadi_int a2, r2, i2, w2;
+  work(&a2, &r2, &i2, &w2);
+  if (a2 > *a) *a = a2;
+  if (r2 > *r) *r = r2;
+  if (i2 > *i) *i = i2;
+  if (w2 > *w) *w = w2;
+}
+
 CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, double h,
-    const double* p, long long n_steps, long long log_every, long long log_phase,
-    double* x_log, double* y_log, long long* n_logged) {
-  casadi_int sz_arg, sz_res, sz_iw, sz_w, a2, r2, i2, w2;
-  isp_cl_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  isp_cl_output_work(&a2, &r2, &i2, &w2);
-  if (a2 > sz_arg) sz_arg = a2;
-  if (r2 > sz_res) sz_res = r2;
-  if (i2 > sz_iw) sz_iw = i2;
-  if (w2 > sz_w) sz_w = w2;
+    const double* p, long long n_steps, long long log_every, long long step_offset,
+    long long sample_every, double* x_log, double* y_log, long long* n_logged) {
+  casadi_int sz_arg = 0, sz_res = 0, sz_iw = 1, sz_w = 1;
+  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_step_work);
+  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_output_work);
+#if SAMPLED
+  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_sample_work);
+#endif
   const casadi_real** arg = malloc(sizeof(casadi_real*) * (size_t)sz_arg);
   casadi_real** res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
-  casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
-  casadi_real* w = malloc(sizeof(casadi_real) * (size_t)(sz_w > 0 ? sz_w : 1));
+  casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
+  casadi_real* w = malloc(sizeof(casadi_real) * (size_t)sz_w);
   double x_next[NX];
   long long bad = -1, logged = 0, k;
   int i;
+  (void)sample_every;
   for (k = 0; k < n_steps; ++k) {
     const double* m0 = motion + (2 * k) * MOTION_SIZE;
-    if ((k + log_phase) % log_every == 0) {
+#if SAMPLED
+    if ((k + step_offset) % sample_every == 0) {
+      arg[0] = x; arg[1] = m0; arg[2] = p;
+      res[0] = x_next;
+      isp_cl_sample(arg, res, iw, w, 0);
+      for (i = 0; i < NX; ++i) x[i] = x_next[i];
+    }
+#endif
+    if ((k + step_offset) % log_every == 0) {
       for (i = 0; i < NX; ++i) x_log[logged * NX + i] = x[i];
       arg[0] = x; arg[1] = m0; arg[2] = p;
       res[0] = y_log + logged * NY;
@@ -96,11 +116,13 @@ def c_source(loop: ClosedLoop) -> str:
     gen = ca.CodeGenerator("isp_cl.c", {"with_header": False, "verbose": False})
     gen.add(loop.step)
     gen.add(loop.output)
+    if loop.sampled:
+        gen.add(loop.sample)
     with tempfile.TemporaryDirectory() as tmp:
         gen.generate(tmp + "/")
         source = (Path(tmp) / "isp_cl.c").read_text()
     defines = (f"#define NX {loop.state.size}\n#define NY {loop.outputs.size}\n"
-               f"#define MOTION_SIZE {MOTION_SIZE}\n")
+               f"#define MOTION_SIZE {MOTION_SIZE}\n#define SAMPLED {int(loop.sampled)}\n")
     return source + defines + _DRIVER
 
 
@@ -131,7 +153,8 @@ def build(loop: ClosedLoop, cc: str | None = None,
     key = hashlib.sha256("\0".join([source, cc, version, *CFLAGS]).encode()).hexdigest()[:20]
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
-    library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{key}.so"
+    mode = "sampled" if loop.sampled else "continuous"
+    library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{key}.so"
     compiled = False
     if not library.exists():
         if notify is not None:
@@ -151,7 +174,7 @@ def build(loop: ClosedLoop, cc: str | None = None,
     handle.isp_cl_run.restype = ctypes.c_longlong
     handle.isp_cl_run.argtypes = [
         _DOUBLE_P, _DOUBLE_P, ctypes.c_double, _DOUBLE_P, ctypes.c_longlong,
-        ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P,
+        ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P,
         ctypes.POINTER(ctypes.c_longlong)]
     return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
 
@@ -168,8 +191,12 @@ class CompiledBackend:
         self.loop, self.library = loop, library
 
     def run(self, x: np.ndarray, motion: np.ndarray, h: float, p: np.ndarray, n_steps: int,
-            log_every: int, log_phase: int):
-        """Advance x by n_steps; return (x, logged states, logged outputs, bad step or None)."""
+            log_every: int, step_offset: int, sample_every: int = 1):
+        """Advance x by n_steps; return (x, logged states, logged outputs, bad step or None).
+
+        ``step_offset`` is the global index of the first step (it sets which steps
+        log and sample); ``sample_every`` only matters for a sampled controller.
+        """
         x = np.array(x, dtype=np.float64)
         n_log_max = n_steps // log_every + 2
         x_log = np.empty((n_log_max, self.loop.state.size))
@@ -177,8 +204,8 @@ class CompiledBackend:
         n_logged = ctypes.c_longlong(0)
         bad = self.library.handle.isp_cl_run(
             x, np.ascontiguousarray(motion, dtype=np.float64), h,
-            np.ascontiguousarray(p, dtype=np.float64), n_steps, log_every, log_phase,
-            x_log, y_log, ctypes.byref(n_logged))
+            np.ascontiguousarray(p, dtype=np.float64), n_steps, log_every, step_offset,
+            sample_every, x_log, y_log, ctypes.byref(n_logged))
         n = n_logged.value
         return x, x_log[:n], y_log[:n], (None if bad < 0 else int(bad))
 
@@ -191,13 +218,15 @@ class CasadiBackend:
     def __init__(self, loop: ClosedLoop):
         self.loop = loop
 
-    def run(self, x, motion, h, p, n_steps, log_every, log_phase):
-        step, output = self.loop.step, self.loop.output
+    def run(self, x, motion, h, p, n_steps, log_every, step_offset, sample_every=1):
+        step, output, sample = self.loop.step, self.loop.output, self.loop.sample
         x = np.array(x, dtype=np.float64)
         xs, ys = [], []
         for k in range(n_steps):
             m = motion[2 * k:2 * k + 3]
-            if (k + log_phase) % log_every == 0:
+            if sample is not None and (k + step_offset) % sample_every == 0:
+                x = np.array(sample(x, m[0], p)).ravel()
+            if (k + step_offset) % log_every == 0:
                 xs.append(x.copy())
                 ys.append(np.array(output(x, m[0], p)).ravel())
             x = np.array(step(x, m[0], m[1], m[2], h, p)).ravel()

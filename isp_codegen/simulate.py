@@ -32,26 +32,26 @@ DEFAULT_LOG_EVERY = 10    # log every 10th step: 1 kHz at the default step
 #: Steps per chunk (rounded to a multiple of log_every): ~2 s of simulated time.
 CHUNK_STEPS = 20000
 
-_LOOPS: dict[tuple[str, str], ClosedLoop] = {}
-_BACKENDS: dict[tuple[str, str, str], object] = {}
+_LOOPS: dict[tuple[str, str, bool], ClosedLoop] = {}
+_BACKENDS: dict[tuple[str, str, bool, str], object] = {}
 
 
-def closed_loop(controller: str, plant: str) -> ClosedLoop:
-    key = (controller, plant)
+def closed_loop(controller: str, plant: str, sampled: bool = False) -> ClosedLoop:
+    key = (controller, plant, sampled)
     if key not in _LOOPS:
-        _LOOPS[key] = ClosedLoop(controller, plant)
+        _LOOPS[key] = ClosedLoop(controller, plant, sampled)
     return _LOOPS[key]
 
 
 def backend_for(controller: str, plant: str, backend: str = "auto",
-                notify: Callable[[str], None] | None = None):
+                notify: Callable[[str], None] | None = None, sampled: bool = False):
     """The compiled backend (built or taken from the cache), else CasADi's."""
     if backend not in ("auto", "compiled", "casadi"):
         raise ValueError(f"unknown backend {backend!r}")
-    key = (controller, plant, backend)
+    key = (controller, plant, sampled, backend)
     if key in _BACKENDS:
         return _BACKENDS[key]
-    loop = closed_loop(controller, plant)
+    loop = closed_loop(controller, plant, sampled)
     if backend == "casadi":
         chosen = CasadiBackend(loop)
     else:
@@ -161,7 +161,8 @@ def _settings(config, controller):
 def simulate(controller: str, motion, duration: float, config=None, *,
              step: float | None = None, log_every: int | None = None, plant: str | None = None,
              progress: Callable[[float, float], None] | None = None, backend: str = "auto",
-             options: LoopOptions | None = None, q0=None) -> Result:
+             options: LoopOptions | None = None, q0=None,
+             controller_rate: float | None = None) -> Result:
     """Fly ``controller`` ("afsmc", "pid", "smc") against ``motion`` for ``duration`` [s].
 
     Parameters
@@ -176,6 +177,8 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     options : torque limits and smooth friction (``LoopOptions``).
     q0 : relative angles [rad] that point the camera at its target at t = 0
         (default zeros); the plant starts there at rest.
+    controller_rate : sample the controller at this rate [Hz] with zero-order hold
+        (its period must be a whole number of steps); None or 0: continuous.
     """
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; choose from {', '.join(CONTROLLERS)}")
@@ -199,10 +202,23 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     if n_steps < 1:
         raise UserError(f"duration {duration} s is shorter than one step ({step} s)")
 
+    if controller_rate is None:
+        controller_rate = getattr(sim, "controller_rate", 0.0) or 0.0
+    sampled = controller_rate > 0
+    sample_every = 1
+    if sampled:
+        ratio = 1.0 / (controller_rate * step)
+        sample_every = int(round(ratio))
+        if sample_every < 1 or abs(ratio - sample_every) > 1e-6 * ratio:
+            raise UserError(f"controller_rate {controller_rate:g} Hz: its period must be a whole "
+                            f"number of steps of {step:g} s")
+    elif controller_rate < 0 or not np.isfinite(controller_rate):
+        raise UserError(f"controller_rate must be >= 0 Hz (0: continuous), got {controller_rate}")
+
     options = options or LoopOptions()
-    loop = closed_loop(controller, plant)
-    runner = backend_for(controller, plant, backend, getattr(progress, "note", None))
-    p = loop.parameter_vector(gimbal, law_params, options)
+    loop = closed_loop(controller, plant, sampled)
+    runner = backend_for(controller, plant, backend, getattr(progress, "note", None), sampled)
+    p = loop.parameter_vector(gimbal, law_params, options, sample_every * step)
     q0 = np.zeros(3) if q0 is None else np.asarray(q0, dtype=float)
     x = loop.initial_state(q0, law_params)
 
@@ -216,13 +232,13 @@ def simulate(controller: str, motion, duration: float, config=None, *,
         motion_grid = np.ascontiguousarray(np.hstack([w, dw]), dtype=np.float64)
         if not np.all(np.isfinite(motion_grid)):
             raise UserError("the base motion has non-finite rates")
-        x_new, x_log, y_log, bad = runner.run(x, motion_grid, step, p, n, log_every,
-                                              done % log_every)
+        x_new, x_log, y_log, bad = runner.run(x, motion_grid, step, p, n, log_every, done,
+                                              sample_every)
         x_logs.append(x_log)
         y_logs.append(y_log)
         m_logs.append(motion_grid[0:2 * n:2][(np.arange(n) + done) % log_every == 0])
         if bad is not None:
-            raise _diverged(loop, x_new, done + bad, step)
+            raise _diverged(loop, x_new, done + bad, step, controller_rate)
         x = x_new
         done += n
         if progress is not None:
@@ -230,25 +246,33 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     if n_steps % log_every == 0:  # log the final state too
         w, dw = motion.rates(np.array([n_steps * step]))
         m_end = np.hstack([w, dw])[0]
+        if sampled and n_steps % sample_every == 0:  # a sample falls on the last instant
+            x = np.array(loop.sample(x, m_end, p)).ravel()
         x_logs.append(x[None, :])
         y_logs.append(np.array(loop.output(x, m_end, p)).reshape(1, -1))
         m_logs.append(m_end[None, :])
     return _result(loop, np.vstack(x_logs), np.vstack(y_logs), np.vstack(m_logs), step,
                    log_every, _metadata(loop, runner, motion, gimbal, law_params, options,
-                                        step, log_every, duration, q0))
+                                        step, log_every, duration, q0, controller_rate))
 
 
-def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, h: float) -> SimulationDiverged:
+def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, h: float,
+              controller_rate: float) -> SimulationDiverged:
     bad = []
     for name, value in loop.state.split(x_bad).items():
         value = np.asarray(value)
         for k in np.flatnonzero(~np.isfinite(value)):
             bad.append(f"{name}[{AXES[k]}]" if value.size == 3 else f"{name}[{k}]")
     t = (step_index + 1) * h
+    where = (f"the simulation diverged at t = {t:.6g} s (step {step_index + 1}): "
+             f"{', '.join(bad[:6])} became non-finite; ")
+    if loop.sampled:
+        return SimulationDiverged(
+            where + f"the controller sampled at {controller_rate:g} Hz is too slow for this "
+            f"loop (its fast poles need a period well below I/kd), raise the controller rate")
     return SimulationDiverged(
-        f"the simulation diverged at t = {t:.6g} s (step {step_index + 1}): "
-        f"{', '.join(bad[:6])} became non-finite; the step h = {h:g} s is too large for "
-        f"this closed loop, use a smaller one (e.g. --step {h / 10:g})")
+        where + f"the step h = {h:g} s is too large for this closed loop, use a smaller one "
+        f"(e.g. --step {h / 10:g})")
 
 
 def _result(loop, x_log, y_log, m_log, step, log_every, metadata) -> Result:
@@ -256,7 +280,7 @@ def _result(loop, x_log, y_log, m_log, step, log_every, metadata) -> Result:
     ys = loop.outputs.unpack_log(y_log)
     n = len(x_log)
     t = np.arange(n) * step * log_every
-    states = {k: v for k, v in xs.items() if k not in ("q", "dq", "q_ref")}
+    states = {k: v for k, v in xs.items() if k not in ("q", "dq", "q_ref", "tau_held")}
     extras = {k: v for k, v in ys.items() if k not in ("tau", "dq_ref")}
     return Result(
         t=t, q=xs["q"], dq=xs["dq"], q_ref=xs["q_ref"], dq_ref=ys["dq_ref"],
@@ -276,11 +300,13 @@ def _plain(value):
     return value
 
 
-def _metadata(loop, runner, motion, gimbal, law_params, options, step, log_every, duration, q0):
+def _metadata(loop, runner, motion, gimbal, law_params, options, step, log_every, duration, q0,
+              controller_rate):
     describe = getattr(motion, "describe", None)
     return {
         "controller": loop.controller,
         "plant": loop.plant,
+        "controller_rate_hz": controller_rate if loop.sampled else "continuous",
         "backend": runner.name,
         "step_s": step,
         "log_every": log_every,

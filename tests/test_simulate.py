@@ -182,3 +182,39 @@ def test_without_a_compiler_it_falls_back_to_casadi(monkeypatch):
 def test_simplified_plant_is_selectable():
     result = simulate("pid", Sinusoid(), 0.1, Config(), plant="simplified", log_every=100)
     assert result.metadata["plant"] == "simplified"
+
+
+def test_sampled_pid_holds_the_torque_of_each_sample():
+    """At 2.5 kHz (every 4 steps) tau is the law at the sample, then held."""
+    gains = PidGains()
+    result = simulate("pid", Sinusoid(), 0.05, Config(), log_every=1, controller_rate=2500)
+    held = result.tau.reshape(-1, 4, 3)[:-1] if len(result.t) % 4 == 0 else \
+        result.tau[:len(result.t) // 4 * 4].reshape(-1, 4, 3)
+    np.testing.assert_array_equal(held, np.repeat(held[:, :1], 4, axis=1))
+    sample_time = 4 * 1e-4
+    for k in range(0, len(result.t), 4):
+        e, de = result.e[k], result.de[k]
+        # The logged integral is already advanced by forward Euler over the period.
+        integral_before = result.states["integral"][k] - sample_time * e
+        expected = ref.pid_torque(e, de, integral_before, gains)
+        np.testing.assert_allclose(result.tau[k], expected, rtol=0,
+                                   atol=LAW_RTOL * max(np.linalg.norm(expected), 1e-12))
+
+
+#: A 10 kHz zero-order hold delays the torque by half a period (50 us); against
+#: a base motion of 0.1-0.2 Hz that moves the tracking error by a few percent.
+ZOH_10KHZ_SHARE = 0.05
+
+
+def test_fast_sampling_approaches_the_continuous_controller():
+    continuous = simulate("afsmc", Sinusoid(), 0.5, Config(), log_every=100)
+    sampled = simulate("afsmc", Sinusoid(), 0.5, Config(), log_every=100, controller_rate=10000)
+    scale = np.abs(continuous.e).max()
+    np.testing.assert_allclose(sampled.e, continuous.e, rtol=0, atol=ZOH_10KHZ_SHARE * scale)
+
+
+def test_too_slow_a_controller_is_reported_as_such():
+    with pytest.raises(SimulationDiverged, match="raise the controller rate"):
+        simulate("pid", Sinusoid(), 0.5, Config(), controller_rate=1000)
+    with pytest.raises(UserError, match="whole number of steps"):
+        simulate("pid", Sinusoid(), 0.1, Config(), controller_rate=3000)

@@ -25,6 +25,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--log-every", type=int, default=None, help="log every k-th step (default 10)")
     p.add_argument("--plant", choices=tuple(PLANTS), default=None,
                    help="full coupled dynamics (default) or the paper's simplified Eq. 12")
+    p.add_argument("--controller-rate", type=float, default=None,
+                   help="sample the controller at this rate [Hz] with zero-order hold "
+                        "(default: the config's; 0 = continuous)")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
     p.add_argument("--out", type=Path, default=None, help="write the run to FILE.npz or FILE.csv")
     p.set_defaults(run=run)
@@ -40,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{args.out}: --out must end in .npz or .csv")
     progress = Progress(f"simulate {args.controller}")
     result = simulate(args.controller, motion, duration, config, step=args.step,
-                      log_every=args.log_every, plant=args.plant, progress=progress)
+                      log_every=args.log_every, plant=args.plant, progress=progress,
+                      controller_rate=args.controller_rate)
     progress.close()
     mae = np.mean(np.abs(result.e), axis=0)
     print(f"{args.controller} on {args.motion}, {duration:g} s, step {result.metadata['step_s']:g} s "
