@@ -159,6 +159,9 @@ class Check:
     margin: float | None
     margin_unit: str
     summary: str
+    #: The measured quantity the verdict is about, and the condition it must meet.
+    value: float | list[float] | None = None
+    limit: str = ""
     figures: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
@@ -431,6 +434,8 @@ def check_assumption_1(gimbal: Gimbal, envelope: Envelope) -> Check:
         status=HOLDS if holds else FAILS,
         margin=float(ASSUMPTION_1_TOLERANCE - bound[worst]),
         margin_unit="relative ddq error below the tolerance",
+        value=float(bound[worst]),
+        limit=f"worst-case relative ddq error <= {ASSUMPTION_1_TOLERANCE:g}",
         summary=(f"|I_Ry - I_Rz| / max = {rel_diff:.3g}; dropped coupling A_Ppsi = A_Ytheta up to "
                  f"{coupling_rel[k_coupling]:.3g} of sqrt(A_Ptheta A_Ypsi); worst-case relative "
                  f"ddq error of the simplified model {bound[worst]:.3g} "
@@ -539,6 +544,8 @@ def check_assumption_2(gimbal: Gimbal, envelope: Envelope) -> Check:
         status=HOLDS if holds else FAILS,
         margin=float(margin),
         margin_unit="kg m^2 (I_Yz - I_Px)",
+        value=float(margin),
+        limit="I_Yz - I_Px > 0 [kg m^2]",
         summary=summary,
         figures={
             "I_Yz": float(i_yz), "I_Px": float(i_px),
@@ -572,6 +579,8 @@ def check_assumption_3(gimbal: Gimbal, envelope: Envelope) -> Check:
         status=HOLDS if holds else FAILS,
         margin=float(ASSUMPTION_3_TOLERANCE - ratio[k]),
         margin_unit="share of A_Ypsi below the tolerance",
+        value=float(ratio[k]),
+        limit=f"I_Rx sin^2(theta) / A_Ypsi <= {ASSUMPTION_3_TOLERANCE:g}",
         summary=(f"I_Rx sin^2(theta) / A_Ypsi up to {ratio[k]:.3g} over the pitch range "
                  f"(tolerance {ASSUMPTION_3_TOLERANCE:g})"),
         figures={
@@ -703,6 +712,7 @@ def check_assumption_4(q_ref: np.ndarray | None, motion_name: str | None = None,
     if q_ref is None:
         return Check(
             key="assumption_4", title=title, status=NOT_CHECKED, margin=None, margin_unit="deg",
+            limit=f"reference pitch within [{low:g}, {high:g}] deg",
             summary="not checked: it is about the base motion; give one with --motion",
             notes=["the sign and size checks below use the paper's pitch range itself"])
     pitch = np.rad2deg(np.asarray(q_ref, float)[:, 1])
@@ -716,6 +726,8 @@ def check_assumption_4(q_ref: np.ndarray | None, motion_name: str | None = None,
         status=HOLDS if holds else FAILS,
         margin=float(margin),
         margin_unit="deg (distance of the reference pitch from the nearer end of the range)",
+        value=[p_min, p_max],
+        limit=f"reference pitch within [{low:g}, {high:g}] deg",
         summary=(f"motion {motion_name or '?'}: the line-of-sight reference needs pitch from "
                  f"{p_min:.3g} to {p_max:.3g} deg; the paper assumes {low:g} to {high:g} deg"),
         figures={
@@ -751,6 +763,8 @@ def check_control_coefficient(gimbal: Gimbal, envelope: Envelope) -> Check:
         status=HOLDS if coefficient[k] > 0 else FAILS,
         margin=float(coefficient[k]),
         margin_unit="kg m^2 (smallest value)",
+        value=float(coefficient[k]),
+        limit="smallest value > 0 [kg m^2]",
         summary=f"smallest value {coefficient[k]:.4g} kg m^2 over the range",
         figures={"min": float(coefficient[k]), "min_at": _where(grid, k)},
         notes=["over the pitch range, every roll angle; the mass matrix does not depend on yaw"],
@@ -774,6 +788,8 @@ def check_det_f(gimbal: Gimbal, envelope: Envelope) -> Check:
         status=HOLDS if det[k] > 0 else FAILS,
         margin=float(det[k]),
         margin_unit="1/(kg m^2)^3 (smallest value)",
+        value=float(det[k]),
+        limit="smallest value > 0 [(kg m^2)^-3]",
         summary=f"smallest det F {det[k]:.4g} (kg m^2)^-3 at pitch {np.rad2deg(theta[k]):.3g} deg",
         figures={"min": float(det[k]), "min_at_pitch_deg": float(np.rad2deg(theta[k])),
                  "max": float(det.max()),
@@ -1004,12 +1020,17 @@ def to_markdown(report: VerifyReport) -> str:
         f" deg; |dq| <= {env.joint_rate:g} rad/s, |w| <= {env.base_rate:g} rad/s, "
         f"|dw| <= {env.base_accel:g} rad/s^2, |tau| <= {env.torque:g} N m.",
         "",
-        "| check | status | margin | |",
+        "| check | status | measured | needs |",
         "|---|---|---:|---|",
     ]
     for c in report.checks:
-        margin = "-" if c.margin is None else f"{c.margin:.4g}"
-        lines.append(f"| {c.title} | **{c.status}** | {margin} | {c.margin_unit} |")
+        if c.value is None:
+            value = "-"
+        elif isinstance(c.value, list):
+            value = " .. ".join(f"{x:.3g}" for x in c.value)
+        else:
+            value = f"{c.value:.4g}"
+        lines.append(f"| {c.title} | **{c.status}** | {value} | {c.limit} |")
     lines.append("")
     for c in report.checks:
         lines += [f"## {c.title}: {c.status}", "", c.summary + ".", ""]
