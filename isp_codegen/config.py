@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from .errors import UserError
-from .params import Gimbal, PidGains, SlidingModeParams
+from .params import Gimbal, PidGains, SlidingModeParams, SwitchingModeParams
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -138,7 +138,7 @@ class Config:
     gimbal: Gimbal = field(default_factory=Gimbal)
     pid: PidGains = field(default_factory=PidGains)
     afsmc: SlidingModeParams = field(default_factory=SlidingModeParams)
-    smc: SlidingModeParams = field(default_factory=SlidingModeParams)
+    smc: SwitchingModeParams = field(default_factory=SwitchingModeParams)
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     motion: MotionSettings = field(default_factory=MotionSettings)
     metrics: MetricsSettings = field(default_factory=MetricsSettings)
@@ -152,7 +152,7 @@ class Config:
 
 #: Top-level sections and the dataclass each is read into; "motion" nests.
 _SECTIONS: dict[str, type] = {
-    "gimbal": Gimbal, "pid": PidGains, "afsmc": SlidingModeParams, "smc": SlidingModeParams,
+    "gimbal": Gimbal, "pid": PidGains, "afsmc": SlidingModeParams, "smc": SwitchingModeParams,
     "simulation": SimulationSettings, "metrics": MetricsSettings,
 }
 _MOTION_SECTIONS: dict[str, type] = {"sine": SineSettings, "boat": BoatSettings}

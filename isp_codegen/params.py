@@ -112,3 +112,21 @@ class SlidingModeParams:
     #: axis's fuzzy output act on its own axis from the start.
     f0: np.ndarray = field(default_factory=lambda: np.eye(3))
     sigma0: np.ndarray = field(default_factory=lambda: _array((0.0, 0.0, 0.0)))
+
+
+@dataclass(frozen=True)
+class SwitchingModeParams(SlidingModeParams):
+    """The ``smc`` baseline: the sliding-mode law with u_f = Phi_PB sign(s).
+
+    Same fields and defaults as the afsmc law except that adaptation is off
+    (gamma = 0, eta = 0), so f and sigma stay at f0 and sigma0. With the
+    adaptation on, the sign term's chattering at the integration step keeps
+    s_i away from zero, so eta s^2 and gamma s u_f pump sigma and f up without
+    bound until the linear pole -(a + sigma)/I leaves RK4's stability region: at
+    h = 1e-4 s on the default sine motion the run diverged at t = 1.03 s (sigma
+    and f adapting) and at t = 8.1 s (sigma only). Set gamma and eta in [smc]
+    to fly the adaptive version anyway.
+    """
+
+    gamma: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+    eta: np.ndarray = field(default_factory=lambda: np.zeros(3))

@@ -25,7 +25,7 @@ from . import __version__
 from .closed_loop import CONTROLLERS, MOTION_SIZE, PLANTS, ClosedLoop, LoopOptions
 from .compiled import CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
-from .params import AXES, Gimbal, PidGains, SlidingModeParams
+from .params import AXES, Gimbal, PidGains, SlidingModeParams, SwitchingModeParams
 
 DEFAULT_STEP = 1e-4       # [s]
 DEFAULT_LOG_EVERY = 10    # log every 10th step: 1 kHz at the default step
@@ -152,7 +152,7 @@ def _csv_columns(arrays: dict[str, np.ndarray]) -> tuple[str, list[np.ndarray]]:
 def _settings(config, controller):
     """Gimbal, law parameters and simulation settings from a Config, or the paper's defaults."""
     if config is None:
-        law = PidGains() if controller == "pid" else SlidingModeParams()
+        law = {"pid": PidGains, "afsmc": SlidingModeParams, "smc": SwitchingModeParams}[controller]()
         return Gimbal(), law, None
     law = getattr(config, controller)
     return config.gimbal, law, getattr(config, "simulation", None)
