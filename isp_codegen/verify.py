@@ -692,7 +692,8 @@ def reference_trajectory(motion: Motion, duration: float, step: float = DEFAULT_
 
 
 def check_assumption_4(q_ref: np.ndarray | None, motion_name: str | None = None,
-                       pitch_range_deg: tuple[float, float] = PAPER_PITCH_RANGE_DEG) -> Check:
+                       pitch_range_deg: tuple[float, float] = PAPER_PITCH_RANGE_DEG,
+                       envelope: Envelope | None = None) -> Check:
     """Assumption 4, pitch within (-10 deg, 0) (Eq. 11, 15), along a reference trajectory.
 
     Parameters
@@ -706,6 +707,9 @@ def check_assumption_4(q_ref: np.ndarray | None, motion_name: str | None = None,
         The range to judge against [deg]; the paper's by default. Its ends count as
         inside (to ``PITCH_RANGE_SLACK``): at theta = 0 sin(theta) = 0 and nothing the
         range protects (Eq. 13-15) breaks.
+    envelope : Envelope, optional
+        The envelope the other checks used; the report says when the motion needs
+        pitch angles outside it.
     """
     low, high = pitch_range_deg
     title = "Assumption 4: pitch within (-10 deg, 0) (Eq. 11)"
@@ -720,6 +724,18 @@ def check_assumption_4(q_ref: np.ndarray | None, motion_name: str | None = None,
     slack = np.rad2deg(PITCH_RANGE_SLACK)
     margin = min(p_min - low, high - p_max)
     holds = margin >= -slack
+    notes = ["reference: dq_ref from the generated los_rates, integrated along the base "
+             "motion from the camera level on the horizon at t = 0 (from zero when the "
+             "motion has no attitude, i.e. a log of rates)",
+             "a reference pitch of both signs means the base pitches both ways through the "
+             "horizon; the paper's range assumes it pitches bow-up by 0-10 deg (a trim)"]
+    if envelope is not None:
+        e_low, e_high = envelope.pitch_deg
+        if p_min < e_low - slack or p_max > e_high + slack:
+            notes.append(f"the other checks used pitch {e_low:g}..{e_high:g} deg; to check the "
+                         f"models where this motion flies, add --pitch-range "
+                         f"{math.floor(min(p_min, e_low) + 1e-6)} "
+                         f"{math.ceil(max(p_max, e_high) - 1e-6)}")
     return Check(
         key="assumption_4",
         title=title,
@@ -740,11 +756,7 @@ def check_assumption_4(q_ref: np.ndarray | None, motion_name: str | None = None,
                 [q_ref[:, 2].min(), q_ref[:, 2].max()])],
             "range_deg": [low, high],
         },
-        notes=["reference: dq_ref from the generated los_rates, integrated along the base "
-               "motion from the camera level on the horizon at t = 0 (from zero when the "
-               "motion has no attitude, i.e. a log of rates)",
-               "a reference pitch of both signs means the base pitches both ways through the "
-               "horizon; the paper's range assumes it pitches bow-up by 0-10 deg (a trim)"],
+        notes=notes,
     )
 
 
@@ -966,7 +978,7 @@ def verify(gimbal: Gimbal | None = None, envelope: Envelope | None = None, sampl
         check_assumption_1(gimbal, envelope),
         check_assumption_2(gimbal, envelope),
         check_assumption_3(gimbal, envelope),
-        check_assumption_4(q_ref, motion_name),
+        check_assumption_4(q_ref, motion_name, envelope=envelope),
         check_control_coefficient(gimbal, envelope),
         check_det_f(gimbal, envelope),
     ]

@@ -119,6 +119,21 @@ def test_assumption_2_derived_coefficient_independently():
         assert figures["coefficient_min"] == pytest.approx(expected, rel=EXACT_RTOL)
 
 
+def test_assumption_2_reads_the_crosscheck_entry(tmp_path, monkeypatch):
+    (tmp_path / "crosscheck.json").write_text(json.dumps([
+        {"id": "A_Rphi", "verdict": "match"},
+        {"id": "A_Ypsi", "paper_eq": "App. A1 Eq. 9", "verdict": "mismatch",
+         "max_abs_diff": 1e-2, "max_rel_diff": 1.0, "note": "sign of I_Px"}]))
+    monkeypatch.setattr(v.model, "generated_dir", lambda: tmp_path)
+    assert v._crosscheck_entry("A_Ypsi")["verdict"] == "mismatch"
+    assert v._crosscheck_entry("eq22_F") is None
+
+
+def test_assumption_2_runs_without_a_crosscheck_report(tmp_path, monkeypatch):
+    monkeypatch.setattr(v.model, "generated_dir", lambda: tmp_path)
+    assert v._crosscheck_entry("A_Ypsi") is None
+
+
 # --- Assumption 3 ------------------------------------------------------------------------
 
 def test_assumption_3_holds_for_the_paper(paper_gimbal):
@@ -236,6 +251,13 @@ def test_assumption_4_rates_only_motion_starts_from_zero():
     _, q_ref = v.reference_trajectory(motion, 10.0)
     # Without an attitude the base is taken as level at t = 0: only the swing is seen.
     assert np.rad2deg(q_ref[:, 1]).max() == pytest.approx(3.0, abs=1e-4)
+
+
+def test_assumption_4_says_how_to_check_the_models_where_the_motion_flies():
+    motion = pitch_only(0.0, 3.0)
+    _, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    check = v.check_assumption_4(q_ref, "test", envelope=v.Envelope())
+    assert any("--pitch-range -10 3" in note for note in check.notes)
 
 
 def test_assumption_4_not_checked_without_a_motion():
