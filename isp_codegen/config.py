@@ -51,6 +51,12 @@ class SimulationSettings:
     duration: float = 60.0    #: simulated time [s]
     log_every: int = 10       #: keep every k-th step in the Result
     plant: str = "full"       #: "full" (derived model) or "simplified" (paper Eq. 12)
+    #: sample the controller at this rate with zero-order hold [Hz]; 0: continuous
+    controller_rate: float = 0.0
+    #: per-axis torque limit |tau_i| <= limit_i [N m]; 0: no limit on that axis
+    torque_limit: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    #: > 0: Coulomb friction as F tanh(dq / eps) with eps this [rad/s]; 0: F sign(dq)
+    friction_smoothing: float = 0.0
 
 
 def _vec(*values: float):
@@ -309,6 +315,12 @@ def _check_physics(config: Config, source: str) -> None:
         fail("simulation.log_every", f"must be at least 1, got {sim.log_every}")
     if sim.plant not in PLANTS:
         fail("simulation.plant", f"must be one of {', '.join(PLANTS)}, got {sim.plant!r}")
+    if not sim.controller_rate >= 0:
+        fail("simulation.controller_rate", f"must be >= 0 Hz, got {sim.controller_rate}")
+    if np.any(sim.torque_limit < 0):
+        fail("simulation.torque_limit", "must not be negative (0: no limit)")
+    if not sim.friction_smoothing >= 0:
+        fail("simulation.friction_smoothing", f"must be >= 0, got {sim.friction_smoothing}")
 
     for key in ("kp", "ki", "kd"):
         if np.any(getattr(config.pid, key) < 0):

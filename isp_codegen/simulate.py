@@ -158,6 +158,15 @@ def _settings(config, controller):
     return config.gimbal, law, getattr(config, "simulation", None)
 
 
+def _loop_options(sim) -> LoopOptions:
+    """Torque limits and friction smoothing from the [simulation] settings (0: off)."""
+    if sim is None:
+        return LoopOptions()
+    limit = np.asarray(getattr(sim, "torque_limit", np.zeros(3)), dtype=float)
+    return LoopOptions(torque_limit=tuple(np.where(limit > 0, limit, np.inf)),
+                       friction_smoothing=float(getattr(sim, "friction_smoothing", 0.0)))
+
+
 def simulate(controller: str, motion, duration: float, config=None, *,
              step: float | None = None, log_every: int | None = None, plant: str | None = None,
              progress: Callable[[float, float], None] | None = None, backend: str = "auto",
@@ -215,7 +224,7 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     elif controller_rate < 0 or not np.isfinite(controller_rate):
         raise UserError(f"controller_rate must be >= 0 Hz (0: continuous), got {controller_rate}")
 
-    options = options or LoopOptions()
+    options = options or _loop_options(sim)
     loop = closed_loop(controller, plant, sampled)
     runner = backend_for(controller, plant, backend, getattr(progress, "note", None), sampled)
     p = loop.parameter_vector(gimbal, law_params, options, sample_every * step)

@@ -218,3 +218,12 @@ def test_too_slow_a_controller_is_reported_as_such():
         simulate("pid", Sinusoid(), 0.5, Config(), controller_rate=1000)
     with pytest.raises(UserError, match="whole number of steps"):
         simulate("pid", Sinusoid(), 0.1, Config(), controller_rate=3000)
+
+
+def test_torque_limit_and_smooth_friction_from_the_config():
+    limited = dataclasses.replace(Config().simulation, torque_limit=np.array([0.005, 0.0, 0.005]),
+                                  friction_smoothing=0.01)
+    result = simulate("pid", Sinusoid(), 0.3, config(simulation=limited), log_every=10)
+    assert np.all(np.abs(result.tau[:, [0, 2]]) <= 0.005 + 1e-15)
+    assert np.abs(result.tau[:, 1]).max() > 0.005  # pitch left unlimited
+    assert result.metadata["options"]["friction_smoothing"] == 0.01
