@@ -134,7 +134,7 @@ def _toml_value(value: Any) -> str:
     raise TypeError(f"no TOML text for {value!r}")
 
 
-def write_text_atomic(path: Path, text: str) -> None:
+def write_text_atomic(path: Path, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file, so no half file is left."""
     path = Path(path)
     try:
@@ -149,3 +149,4 @@ def write_text_atomic(path: Path, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return path

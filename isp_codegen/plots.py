@@ -1,0 +1,250 @@
+"""Figures of a comparison: base motion, tracking errors, torques, MAE bars, chattering.
+
+matplotlib with the Agg backend (no display needed), PNG files, every axis
+labelled with its unit. The figures follow the paper's: Fig. 4 (base motion),
+Fig. 5 (tracking error), Fig. 6a (control torques); the MAE bars put the
+paper's Table 1 beside ours.
+
+Each file is drawn into a temporary file in the output folder and moved into
+place (``os.replace``), so an interrupted run leaves no half-written PNG.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .paper_values import TABLE1_MAE, paper_row
+from .params import AXES
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .motion import Motion
+
+#: Colours per controller, the same in every figure.
+COLORS = {"afsmc": "tab:blue", "pid": "tab:red", "smc": "tab:green"}
+LABELS = {"afsmc": "AFSMC (adaptive fuzzy sliding mode)", "pid": "PID", "smc": "SMC"}
+AXIS_LABELS = {"roll": "roll (phi)", "pitch": "pitch (theta)", "yaw": "yaw (psi)"}
+#: Length of the chattering zoom window [s], and the start-up it avoids [s].
+ZOOM_WINDOW = 0.2
+ZOOM_AVOID_START = 1.0
+DPI = 120
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg", force=True)   # headless: never try to open a window
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    plt = _pyplot()
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=DPI, format="png")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
+    return path
+
+
+def _label(name: str) -> str:
+    return LABELS.get(name, name)
+
+
+def plot_base_motion(results: dict, motion: Motion, path: Path) -> Path:
+    """Base attitude [deg] and body rates [deg/s] (the paper's Fig. 4)."""
+    plt = _pyplot()
+    result = next(iter(results.values()))
+    t = result.t
+    attitude = motion.attitude(t)
+    rows = 2 if attitude is not None else 1
+    fig, axes = plt.subplots(rows, 1, figsize=(10, 3.2 * rows + 0.6), sharex=True, squeeze=False)
+    axes = axes[:, 0]
+    if attitude is not None:
+        for k, axis in enumerate(AXES):
+            axes[0].plot(t, np.degrees(attitude[:, k]), label=AXIS_LABELS[axis], lw=1)
+        axes[0].set_ylabel("base attitude [deg]")
+        axes[0].set_title("Base attitude (ZYX Euler angles of B)")
+        axes[0].legend(loc="upper right", ncol=3, fontsize="small")
+    for k, name in enumerate(("p", "q", "r")):
+        axes[-1].plot(t, np.degrees(result.w[:, k]), label=f"{name} (about {'xyz'[k]} of B)", lw=1)
+    axes[-1].set_ylabel("base body rate [deg/s]")
+    axes[-1].set_title("Base body rates w = [p, q, r] in B")
+    axes[-1].legend(loc="upper right", ncol=3, fontsize="small")
+    axes[-1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"Base motion: {motion.name}")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_tracking_error(results: dict, path: Path) -> Path:
+    """Tracking error e = q - q_ref per axis (rows) for each controller (columns), in mrad.
+
+    Each panel has its own scale: the controllers' errors differ by an order of
+    magnitude, and a shared scale would flatten the best one (the paper's Fig. 5
+    shows one controller).
+    """
+    plt = _pyplot()
+    names = list(results)
+    fig, axes = plt.subplots(3, len(names), figsize=(4.2 * len(names) + 1, 7.5), sharex=True,
+                             squeeze=False)
+    for j, name in enumerate(names):
+        result = results[name]
+        for k, axis in enumerate(AXES):
+            ax = axes[k, j]
+            e = 1e3 * result.e[:, k]
+            ax.plot(result.t, e, color=COLORS.get(name), lw=0.8)
+            mae = np.mean(np.abs(result.e[:, k]))
+            ax.set_title(f"{name}: {axis}, MAE {mae:.2e} rad", fontsize="small")
+            ax.grid(True, alpha=0.3)
+            if j == 0:
+                ax.set_ylabel(f"{axis} error [mrad]")
+        axes[-1, j].set_xlabel("time [s]")
+    fig.suptitle("Tracking error e = q - q_ref (cf. the paper's Fig. 5)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_torques(results: dict, path: Path) -> Path:
+    """Control torque per axis (rows) for each controller (columns) [N m] (the paper's Fig. 6a).
+
+    Each panel has its own scale, for the same reason as the tracking errors.
+    """
+    plt = _pyplot()
+    names = list(results)
+    fig, axes = plt.subplots(3, len(names), figsize=(4.2 * len(names) + 1, 7.5), sharex=True,
+                             squeeze=False)
+    for j, name in enumerate(names):
+        result = results[name]
+        for k, axis in enumerate(AXES):
+            ax = axes[k, j]
+            ax.plot(result.t, result.tau[:, k], color=COLORS.get(name), lw=0.7)
+            rms = np.sqrt(np.mean(result.tau[:, k] ** 2))
+            ax.set_title(f"{name}: {axis}, RMS {rms:.2e} N m", fontsize="small")
+            ax.grid(True, alpha=0.3)
+            if j == 0:
+                ax.set_ylabel(f"{axis} torque [N m]")
+        axes[-1, j].set_xlabel("time [s]")
+    fig.suptitle("Control torques (cf. the paper's Fig. 6a)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_mae_bars(results: dict, motion_name: str, path: Path) -> Path:
+    """MAE per axis per controller, ours solid and the paper's Table 1 hatched, log scale."""
+    plt = _pyplot()
+    bars: list[tuple[str, dict[str, float], dict]] = []
+    for name, result in results.items():
+        mae = np.mean(np.abs(result.e), axis=0)
+        bars.append((f"{name} (ours)", dict(zip(AXES, mae)),
+                     {"color": COLORS.get(name)}))
+    for name in results:
+        row = paper_row(name, motion_name)
+        if row is not None:
+            bars.append((f"{name}: paper, {row}", TABLE1_MAE[row],
+                         {"color": COLORS.get(name), "alpha": 0.45, "hatch": "//",
+                          "edgecolor": "black"}))
+    fig, ax = plt.subplots(figsize=(10, 5.8))
+    width = 0.8 / len(bars)
+    x = np.arange(len(AXES))
+    for i, (label, values, style) in enumerate(bars):
+        heights = [values[axis] for axis in AXES]
+        ax.bar(x + (i - (len(bars) - 1) / 2) * width, heights, width, label=label, **style)
+    ax.set_yscale("log")
+    ax.set_xticks(x, [AXIS_LABELS[a] for a in AXES])
+    ax.set_ylabel("mean absolute error [rad] (log scale)")
+    ax.set_title(f"MAE per axis (Eq. 43), {motion_name} motion; hatched: the paper's Table 1")
+    ax.grid(True, axis="y", which="both", alpha=0.3)
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=3, fontsize="small")
+    fig.tight_layout(rect=(0, 0.12, 1, 1))   # room below the axes for the legend
+    return _save(fig, path)
+
+
+def zoom_window(t: np.ndarray, tau: np.ndarray, window: float = ZOOM_WINDOW,
+                avoid_start: float = ZOOM_AVOID_START) -> tuple[float, float]:
+    """The ``window`` [s] of one run where its torque varies most (sum of |d tau| over axes).
+
+    The first ``avoid_start`` seconds are passed over (the start-up transient is
+    not chattering) when the run is long enough.
+    """
+    dt = (t[-1] - t[0]) / max(t.size - 1, 1)
+    width = max(2, int(round(window / dt)))
+    if t.size <= width + 1:
+        return float(t[0]), float(t[-1])
+    variation = np.abs(np.diff(tau, axis=0)).sum(axis=1)
+    running = np.convolve(variation, np.ones(width), mode="valid")
+    first = int(np.searchsorted(t, t[0] + avoid_start)) if t[-1] - t[0] > 2 * avoid_start else 0
+    first = min(first, running.size - 1)
+    start = first + int(np.argmax(running[first:]))
+    return float(t[start]), float(t[min(start + width, t.size - 1)])
+
+
+def plot_chattering_zoom(results: dict, path: Path) -> Path:
+    """A short window of each controller's torque (columns), each logged sample marked.
+
+    The window is, for each controller, where its torque varies most: if it
+    chatters anywhere, it shows there.
+    """
+    plt = _pyplot()
+    names = list(results)
+    fig, axes = plt.subplots(3, len(names), figsize=(4.2 * len(names) + 1, 7.5), squeeze=False)
+    for j, name in enumerate(names):
+        result = results[name]
+        start, end = zoom_window(result.t, result.tau)
+        keep = (result.t >= start) & (result.t <= end)
+        for k, axis in enumerate(AXES):
+            ax = axes[k, j]
+            ax.plot(result.t[keep], result.tau[keep, k], color=COLORS.get(name), lw=0.8,
+                    marker=".", ms=2.5)
+            ax.set_title(f"{name}: {axis}, {start:.2f}-{end:.2f} s", fontsize="small")
+            ax.grid(True, alpha=0.3)
+            if j == 0:
+                ax.set_ylabel(f"{axis} torque [N m]")
+        axes[-1, j].set_xlabel("time [s]")
+    t = next(iter(results.values())).t
+    dt_ms = 1e3 * (t[1] - t[0]) if t.size > 1 else float("nan")
+    fig.suptitle(f"Torque zoom: {ZOOM_WINDOW:g} s where each controller's torque varies most "
+                 f"(dots: logged samples, every {dt_ms:.3g} ms)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def write_plots(results: dict, motion: Motion, out_dir: Path) -> list[Path]:
+    """Write every figure of a comparison as PNG into ``out_dir``.
+
+    Parameters
+    ----------
+    results : dict[str, Result]
+        Controller name -> its run, all on the same motion and time grid.
+    motion : Motion
+        The base motion of the runs (its attitude, when known, is plotted).
+    out_dir : Path
+        Created if missing.
+
+    Returns
+    -------
+    list of Path
+        base_motion.png, tracking_error.png, torques.png, mae_bars.png,
+        chattering_zoom.png.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return [
+        plot_base_motion(results, motion, out_dir / "base_motion.png"),
+        plot_tracking_error(results, out_dir / "tracking_error.png"),
+        plot_torques(results, out_dir / "torques.png"),
+        plot_mae_bars(results, motion.name, out_dir / "mae_bars.png"),
+        plot_chattering_zoom(results, out_dir / "chattering_zoom.png"),
+    ]
