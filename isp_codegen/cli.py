@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "isp_codegen.commands.derive",
     "isp_codegen.commands.config",
     "isp_codegen.commands.simulate",
+    "isp_codegen.commands.compare",
     "isp_codegen.commands.bench",
     "isp_codegen.commands.verify",
 )
