@@ -12,6 +12,13 @@ assumptions:
 3. A_Ypsi - I_Rx sin^2(theta) ~ A_Ypsi (Eq. 10).
 4. The pitch joint stays within (-10 deg, 0) (Eq. 11, 15).
 
+Verdicts. Each check "holds", "fails" or is "not checked"; the report's exit
+status is 1 when any fails. Assumption 2 is judged as the paper states it, so
+I_Px >= I_Yz fails (exit 1) although the derived model does not need it; the
+check's figures say what it means for the correct model. Assumption 4 is about
+the base motion and is checked only when one is given. The Section 2-5 checks
+count too: a control coefficient or det F that is not positive fails.
+
 :func:`verify` runs every check and returns a :class:`VerifyReport`, plain data;
 :func:`to_markdown` renders it for people and ``VerifyReport.to_dict()`` for
 machines. Nothing here prints, reads flags or exits: ``isp verify`` does that.
