@@ -189,6 +189,8 @@ def _write_all(folder: Path) -> None:
     _write_functions_json(folder, functions)
     _write_c(folder, functions)
     _write_equations(folder)
+    from .crosscheck import write_crosscheck  # imports export's banner: keep it out of the module top
+    write_crosscheck(folder)
 
 
 def write_generated(folder: Path) -> list[Path]:
