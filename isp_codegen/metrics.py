@@ -147,6 +147,11 @@ def compute_metrics(result, skip: float = 0.0,
     }
 
 
-def reduction_percent(baseline: dict[str, float], ours: dict[str, float]) -> dict[str, float]:
-    """Error reduction 100 (1 - ours / baseline) per axis [%], as the paper states it."""
-    return {axis: 100.0 * (1.0 - ours[axis] / baseline[axis]) for axis in AXES}
+def reduction_percent(baseline: dict[str, float],
+                      ours: dict[str, float]) -> dict[str, float | None]:
+    """Error reduction 100 (1 - ours / baseline) per axis [%], as the paper states it.
+
+    ``None`` on an axis where the baseline's error is zero (a base that does not move).
+    """
+    return {axis: (100.0 * (1.0 - ours[axis] / baseline[axis]) if baseline[axis] > 0 else None)
+            for axis in AXES}

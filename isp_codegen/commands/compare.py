@@ -144,7 +144,8 @@ def format_table(payload: dict[str, Any]) -> str:
     if "reduction_percent_afsmc_vs_pid" in payload:
         ours = payload["reduction_percent_afsmc_vs_pid"]
         head = ["Error reduction, AFSMC vs PID", *(c.capitalize() + " [%]" for c in PAPER_COLUMNS)]
-        rows = [[f"ours ({motion_name})", *(f"{ours[c]:.0f}" for c in PAPER_COLUMNS)],
+        rows = [[f"ours ({motion_name})", *("-" if ours[c] is None else f"{ours[c]:.0f}"
+                                            for c in PAPER_COLUMNS)],
                 ["paper, simulation", *(f"{REDUCTION_PERCENT_SIMULATION[c]:.0f}"
                                         for c in PAPER_COLUMNS)],
                 ["paper, experiments", *(f"{REDUCTION_PERCENT_EXPERIMENT[c]:.0f}"

@@ -1,0 +1,126 @@
+"""`isp compare`: the contract's JSON, the paper-shaped table, and bad input."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from isp_codegen import cli
+from isp_codegen.paper_values import TABLE1_MAE
+
+CONTRACT_KEYS = ("mae", "rmse", "max_abs", "torque_rms", "chattering")
+AXES = ("roll", "pitch", "yaw")
+#: Short runs keep the suite quick; the figures' shape does not depend on the length.
+SHORT = "0.3"
+
+
+def _compare(capsys, *args: str) -> tuple[int, str, str]:
+    status = cli.main(["compare", *args])
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
+def _check_contract(payload: dict, motion: str, duration: float) -> None:
+    assert payload["motion"] == motion
+    assert payload["duration_s"] == duration
+    assert set(payload["controllers"]) == {"afsmc", "pid", "smc"}
+    for figures in payload["controllers"].values():
+        for key in CONTRACT_KEYS:
+            assert set(figures[key]) == set(AXES)
+            assert all(math.isfinite(figures[key][a]) for a in AXES)
+        assert math.isfinite(figures["pointing_error_mean"])
+
+
+def test_json_follows_the_contract(capsys):
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json")
+    assert status == 0
+    payload = json.loads(out)
+    _check_contract(payload, "sine", float(SHORT))
+    assert payload["paper"]["table1_mae"]["PID"] == TABLE1_MAE["PID"]
+
+
+def test_table_has_the_paper_values_beside_ours(capsys):
+    status, out, _ = _compare(capsys, "--motion", "boat", "--duration", SHORT)
+    assert status == 0
+    header = next(line for line in out.splitlines() if line.startswith("Algorithm"))
+    assert header.index("Yaw") < header.index("Pitch") < header.index("Roll")   # as Table 1
+    for text in ("4.80e-02", "1.20e-02", "2.20e-02",      # PID, yaw/pitch/roll
+                 "2.70e-03", "1.20e-03", "3.10e-03",      # fuzzy-adaptive, simulation
+                 "AFSMC (ours", "PID (ours", "SMC (ours"):
+        assert text in out
+    reduction = next(line for line in out.splitlines() if line.startswith("paper, simulation"))
+    assert reduction.split()[-3:] == ["94", "90", "86"]   # yaw, pitch, roll as the paper states
+
+
+def test_out_and_plots_write_every_file(tmp_path, capsys):
+    out_dir = tmp_path / "out"
+    status, out, err = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
+                                "--out", str(out_dir), "--plots")
+    assert status == 0
+    names = sorted(p.name for p in out_dir.iterdir())
+    assert names == sorted(["compare.json", "compare.txt", "base_motion.png", "tracking_error.png",
+                            "torques.png", "mae_bars.png", "chattering_zoom.png"])
+    assert json.loads((out_dir / "compare.json").read_text()) == json.loads(out)
+    assert "wrote" in err
+
+
+def test_an_imu_log_runs(tmp_path, capsys):
+    t = np.arange(0.0, 1.0 + 1e-9, 0.005)
+    rows = [f"{x:.3f},{10 * np.sin(2 * np.pi * 0.5 * x):.6f},{3 * np.cos(x):.6f},0.5"
+            for x in t]
+    log = tmp_path / "boat_imu.csv"
+    log.write_text("time [s],p [deg/s],q [deg/s],r [deg/s],ax\n" + "\n".join(rows) + "\n")
+    status, out, _ = _compare(capsys, "--motion", f"csv:{log}", "--duration", "0.5", "--json")
+    assert status == 0
+    _check_contract(json.loads(out), f"csv:{log}", 0.5)
+
+
+def _bad_log(tmp_path: Path, text: str, name: str) -> str:
+    path = tmp_path / f"{name}.csv"
+    path.write_text(text)
+    return f"csv:{path}"
+
+
+@pytest.mark.parametrize("case", ["nan", "missing", "backwards", "short", "too_long", "config",
+                                  "motion", "skip"])
+def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, case):
+    good = "t,p,q,r\n" + "\n".join(f"{0.1 * k:.1f},0,0,0" for k in range(11)) + "\n"
+    args = {
+        "nan": ["--motion", _bad_log(tmp_path, good.replace("0.3,0,0,0", "0.3,nan,0,0"), "nan")],
+        "missing": ["--motion", _bad_log(tmp_path, good.replace("t,p,q,r", "t,p,q,rr"), "missing")],
+        "backwards": ["--motion", _bad_log(tmp_path, good.replace("0.4,0", "0.2,0"), "backwards")],
+        "short": ["--motion", _bad_log(tmp_path, "t,p,q,r\n0,0,0,0\n0.1,0,0,0\n", "short")],
+        "too_long": ["--motion", _bad_log(tmp_path, good, "too_long"), "--duration", "5"],
+        "config": ["--motion", "sine", "--config", str(tmp_path / "c.toml")],
+        "motion": ["--motion", "waves"],
+        "skip": ["--motion", "sine", "--skip", "1"],
+    }[case]
+    (tmp_path / "c.toml").write_text("[gimbal]\ninertia = [0, 1, 1, 1, 1, 1, 1, 1, 1]\n")
+    if "--duration" not in args:
+        args += ["--duration", SHORT]
+    out_dir = tmp_path / "out"
+    status, out, err = _compare(capsys, *args, "--json", "--out", str(out_dir), "--plots")
+    assert status == 2
+    assert err.startswith("isp: error:") and err.count("\n") == 1 and "Traceback" not in err
+    assert out == ""
+    assert not out_dir.exists()
+    if case in ("nan", "missing", "backwards", "short", "too_long"):
+        assert f"{case}.csv" in err
+    expected = {"nan": "line 5", "missing": "missing column r", "backwards": "line 6",
+                "short": "too short", "too_long": "shorter than the requested duration",
+                "motion": "unknown motion", "skip": "--skip"}
+    if case in expected:
+        assert expected[case] in err
+    if case == "config":
+        assert "gimbal.inertia" in err and "c.toml" in err
+
+
+@pytest.mark.slow
+def test_boat_sixty_seconds_json(capsys):
+    status, out, _ = _compare(capsys, "--motion", "boat", "--duration", "60", "--json")
+    assert status == 0
+    payload = json.loads(out)
+    _check_contract(payload, "boat", 60.0)
