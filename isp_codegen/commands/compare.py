@@ -146,9 +146,9 @@ def format_table(payload: dict[str, Any]) -> str:
         head = ["Error reduction, AFSMC vs PID", *(c.capitalize() + " [%]" for c in PAPER_COLUMNS)]
         rows = [[f"ours ({motion_name})", *("-" if ours[c] is None else f"{ours[c]:.0f}"
                                             for c in PAPER_COLUMNS)],
-                ["paper, simulation", *(f"{REDUCTION_PERCENT_SIMULATION[c]:.0f}"
+                ["paper, simulation (boat)", *(f"{REDUCTION_PERCENT_SIMULATION[c]:.0f}"
                                         for c in PAPER_COLUMNS)],
-                ["paper, experiments", *(f"{REDUCTION_PERCENT_EXPERIMENT[c]:.0f}"
+                ["paper, experiments (boat)", *(f"{REDUCTION_PERCENT_EXPERIMENT[c]:.0f}"
                                          for c in PAPER_COLUMNS)]]
         lines += [*_grid(head, rows), ""]
 
