@@ -23,7 +23,8 @@ _SECTION_NOTES = {
     "afsmc": "Adaptive fuzzy sliding-mode controller (paper Eq. 16-29, 42, Table 3).\n"
              "s = de + c e; tau = -((a + sigma) s + f u_f); df_ij/dt = gamma_ij s_i u_f,j;\n"
              "dsigma_i/dt = eta_i s_i^2 - sigma_leak_i sigma_i. Rows are [roll, pitch, yaw].",
-    "smc": "Sliding-mode controller used for comparison; same fields as [afsmc].",
+    "smc": "Sliding-mode baseline, u_f = Phi_PB sign(s): the fields of [afsmc], with the\n"
+           "adaptation off by default (gamma = 0, eta = 0; set them to turn it on).",
     "motion.sine": "`--motion sine`: angle_i = amplitude_i sin(2 pi frequency_i t + phase_i),\n"
                    "base ZYX Euler angles [roll, pitch, yaw].",
     "motion.boat": "`--motion boat`: synthetic sea (wave spectrum, seeded random phases)\n"
