@@ -28,6 +28,7 @@ difference.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -66,6 +67,8 @@ PAPER_INERTIA = (4e-4, 2.53e-4, 2.53e-4, 4.98e-3, 2.02e-3, 3.46e-3, 6.55e-3, 1.4
 #: gimbal is larger than its yaw gimbal, I_Px > I_Yz: what Assumption 2 excludes.
 LARGE_PITCH_GIMBAL = (4e-4, 2.53e-4, 2.53e-4, 8e-3, 5e-3, 5e-3, 1.5e-3, 1.5e-3, 2e-3)
 LARGE_PITCH_ANGLE_DEG = -80.0
+#: Beyond the operating range, for scale only: pitch within 80 degrees of level.
+WIDE_PITCH_DEG = (-80.0, 80.0)
 
 IDS = ("A_Rphi", "A_Rpsi", "A_Ptheta", "A_Ppsi", "A_Yphi", "A_Ypsi", "A_Ytheta",
        "MXR", "MYP", "MZY", "eq3_yaw_accel", "eq7_phi", "eq7_theta", "eq7_psi",
@@ -252,9 +255,14 @@ class Finding:
         return "garbled" if self.id in GARBLED else "match"
 
 
-def _decide(id_: str, symbolic: SymbolicResult | None, abs_rel: tuple[float, float],
-            **facts) -> Finding:
-    """Combine the symbolic and the numeric answer; they must agree."""
+def _decide(id_: str, symbolic: SymbolicResult | None, abs_rel: tuple[float, float], *,
+            also_required: bool = True, **facts) -> Finding:
+    """Combine the symbolic and the numeric answer; they must agree.
+
+    ``also_required`` is a further condition for equality that the id needs (a second
+    line of the same equation, a second route to it); the differences reported stay
+    those of the main comparison.
+    """
     max_abs, max_rel = abs_rel
     numeric_equal = max_rel <= MATCH_RTOL
     if symbolic is not None and symbolic.decided and symbolic.zero != numeric_equal:
@@ -262,7 +270,8 @@ def _decide(id_: str, symbolic: SymbolicResult | None, abs_rel: tuple[float, flo
                              f"(max rel {max_rel:.3g}) comparisons disagree")
     if max_rel < ROUNDOFF_RTOL:
         max_abs = max_rel = 0.0
-    return Finding(id_, numeric_equal, symbolic, _rounded(max_abs), _rounded(max_rel), facts)
+    return Finding(id_, numeric_equal and also_required, symbolic, _rounded(max_abs),
+                   _rounded(max_rel), facts)
 
 
 @dataclass(frozen=True)
@@ -334,7 +343,7 @@ def _differing_inertias(ctx: Context, remainder: sp.Expr) -> list[str]:
 
 
 #: Corrections of the printed MZY to try, each one sign of one printed group.
-def _mzy_corrections(s) -> dict[str, tuple[str, callable]]:
+def _mzy_corrections(s) -> dict[str, tuple[str, Callable[[sp.Expr], sp.Expr]]]:
     dr = s.dw[2]
     return {
         "yaw_gyro": ("the sign of the yaw gimbal's gyroscopic term "
@@ -479,11 +488,25 @@ def _check_eq22(ctx: Context) -> tuple[Finding, dict]:
     inverse_full = np.linalg.inv(evaluate(ctx.d.dynamics.mass_matrix, level_values).reshape(-1, 3, 3))
     num = differences(evaluate(f_printed, level_values), inverse_full.reshape(-1, 9))
     approximation = approximation_figures(ctx)
-    finding = _decide("eq22_F", sym, num, follows_from_eq12=follows.decided and follows.zero,
-                      approximation=approximation)
-    if not (follows.decided and follows.zero):
-        finding.equal = False
+    follows_from_eq12 = follows.decided and follows.zero
+    finding = _decide("eq22_F", sym, num, also_required=follows_from_eq12,
+                      follows_from_eq12=follows_from_eq12, approximation=approximation)
     return finding, approximation
+
+
+#: The entries of F that are not zero, (row, column) in [phi, theta, psi].
+F_ENTRIES = {"F_phi_phi": (0, 0), "F_phi_psi": (0, 2), "F_theta_theta": (1, 1),
+             "F_psi_psi": (2, 2)}
+
+
+def _entry_errors(f: np.ndarray, exact: np.ndarray) -> dict[str, np.ndarray]:
+    """|F_ij / exact_ij - 1| per sample for the entries of ``F_ENTRIES``.
+
+    F_phi_psi and its exact value both vanish with sin(theta); their ratio is still
+    well defined (both are sin(theta) times a smooth function) and the random
+    samples never hit theta = 0 exactly.
+    """
+    return {name: np.abs(f[:, i, j] / exact[:, i, j] - 1) for name, (i, j) in F_ENTRIES.items()}
 
 
 def approximation_figures(ctx: Context) -> dict:
@@ -509,16 +532,7 @@ def approximation_figures(ctx: Context) -> dict:
         return {"max": float(np.max(x)), "p50": float(np.percentile(x, 50)),
                 "p95": float(np.percentile(x, 95)), "p99": float(np.percentile(x, 99))}
 
-    entries = {}
-    for name, (i, j) in (("F_phi_phi", (0, 0)), ("F_phi_psi", (0, 2)),
-                         ("F_theta_theta", (1, 1)), ("F_psi_psi", (2, 2))):
-        exact = inv_full[:, i, j]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rel = np.where(exact == 0, np.abs(f[:, i, j]), np.abs(f[:, i, j] / exact - 1))
-        # sin(theta) -> 0 at the top of the range makes F_phi_psi's relative error
-        # the ratio of two vanishing numbers; it is well defined (both are sin(theta)
-        # times a smooth function), and the samples never hit theta = 0 exactly.
-        entries[name] = stats(rel)
+    entries = {name: stats(rel) for name, rel in _entry_errors(f, inv_full).items()}
     a_ypsi = evaluate(d.dynamics.a_terms["A_Ypsi"], values)[:, 0]
     a_ypsi_printed = evaluate(paper.a_terms(s)["A_Ypsi"], values)[:, 0]
     i = dict(zip((str(x) for x in s.inertia), PAPER_INERTIA))
@@ -526,7 +540,16 @@ def approximation_figures(ctx: Context) -> dict:
     reduced = a_ypsi - i["I_Rx"] * np.sin(theta) ** 2
     reduced_printed = a_ypsi_printed - i["I_Rx"] * np.sin(theta) ** 2
     det_f = evaluate(paper.eq23_det_f(s), values)[:, 0]
+    # For scale: the same gimbal with the pitch anywhere away from gimbal lock.
+    wide = random_values(ctx.rng, d, N_SAMPLES, inertia=PAPER_INERTIA, pitch_deg=WIDE_PITCH_DEG)
+    f_wide = evaluate(paper.eq22_matrix_f(s), wide).reshape(-1, 3, 3)
+    inv_wide = np.linalg.inv(evaluate(d.dynamics.mass_matrix, wide).reshape(-1, 3, 3))
     return {
+        "F_vs_exact_inverse_wide": stats(spectral(f_wide, inv_wide)),
+        "F_worst_entry_wide": stats(np.max(np.column_stack(
+            list(_entry_errors(f_wide, inv_wide).values())), axis=1)),
+        "F_worst_entry": stats(np.max(np.column_stack(
+            list(_entry_errors(f, inv_full).values())), axis=1)),
         "samples": N_SAMPLES,
         "pitch_deg": list(OPERATING_PITCH_DEG),
         "F_vs_exact_inverse": stats(spectral(f, inv_full)),
@@ -554,12 +577,10 @@ def _check_eq23(ctx: Context) -> Finding:
     sym_literal = symbolic_difference(literal, det_of_f, ctx.angles)
     literal_rel = differences(evaluate(literal, ctx.values), det_values)[1]
     # The verdict is on the best reading: line one, and line two as the factorization.
-    best = _decide("eq23_detF", sym1, num1)
-    plausible_finding = _decide("eq23_detF", sym_plausible, num_plausible)
-    best.equal = best.equal and plausible_finding.equal
-    best.facts.update(literal_equal=sym_literal.decided and sym_literal.zero,
-                      literal_rel=_rounded(literal_rel))
-    return best
+    plausible_equal = _decide("eq23_detF", sym_plausible, num_plausible).equal
+    return _decide("eq23_detF", sym1, num1, also_required=plausible_equal,
+                   literal_equal=sym_literal.decided and sym_literal.zero,
+                   literal_rel=_rounded(literal_rel))
 
 
 # --- Evidence: which side is right ------------------------------------------------------
@@ -765,7 +786,7 @@ def _note(f: Finding, ev: dict, ctx: Context) -> str:
             f"operating range (pitch -10..0 deg, any roll and yaw, Table 2 gimbal) its relative "
             f"error against the exact inverse mass matrix is at most "
             f"{_g(a['F_vs_exact_inverse']['max'])} (median {_g(a['F_vs_exact_inverse']['p50'])}, "
-            f"spectral norm); against the simplified model's inverse the same "
+            f"spectral norm), entry by entry at most {_g(a['F_worst_entry']['max'])}; against the simplified model's inverse the same "
             f"({_g(a['F_vs_simplified_inverse']['max'])}), since Table 2 has I_Ry = I_Rz. "
             "See the Approximations section of crosscheck.md.")
     if f.id == "eq23_detF":
@@ -884,12 +905,16 @@ def _markdown(check: CrossCheck) -> str:
     a = check.approximation
     out += ["## Approximations: Eq. (22)'s F over the operating range", "",
             f"Table 2 gimbal, pitch uniform in [{a['pitch_deg'][0]:g}, {a['pitch_deg'][1]:g}] deg, "
-            f"roll and yaw over the whole circle, {a['samples']} samples. Relative errors.", "",
+            f"roll and yaw over the whole circle, {a['samples']} samples. Relative errors: "
+            "||F - M^-1|| / ||M^-1|| in the spectral norm (which the large 1/I_Rx entry "
+            "dominates), and |F_ij / (M^-1)_ij - 1| entry by entry.", "",
             "| quantity | max | median | 95 % | 99 % |", "|---|---|---|---|---|"]
 
+    def number(x):
+        return f"<{ROUNDOFF_RTOL:g}" if abs(x) < ROUNDOFF_RTOL else f"{x:.3g}"
+
     def row(label, st):
-        return (f"| {label} | {st['max']:.3g} | {st['p50']:.3g} | {st['p95']:.3g} | "
-                f"{st['p99']:.3g} |")
+        return "| " + " | ".join([label] + [number(st[k]) for k in ("max", "p50", "p95", "p99")]) + " |"
 
     out.append(row("F vs exact M^-1 (spectral norm)", a["F_vs_exact_inverse"]))
     out.append(row("F vs simplified M_s^-1 (spectral norm)", a["F_vs_simplified_inverse"]))
@@ -898,8 +923,13 @@ def _markdown(check: CrossCheck) -> str:
     out.append(row("Assumption 3: I_Rx sin^2(theta) / A_Ypsi", a["assumption3"]))
     out.append(row("Eq. (14): (I_Yz+I_Pz+I_Rz) / (A_Ypsi - I_Rx sin^2) - 1", a["eq14"]))
     out.append(row("Eq. (14) with the printed A_Ypsi", a["eq14_with_printed_a_ypsi"]))
+    out.append(row("F, worst of its entries vs exact", a["F_worst_entry"]))
+    wide = f"pitch {WIDE_PITCH_DEG[0]:g}..{WIDE_PITCH_DEG[1]:g} deg"
+    out.append(row(f"for scale, {wide}: F vs exact M^-1 (spectral norm)",
+                   a["F_vs_exact_inverse_wide"]))
+    out.append(row(f"for scale, {wide}: F, worst of its entries", a["F_worst_entry_wide"]))
     out += ["", f"Exact and simplified inverses differ by at most "
-            f"{a['full_vs_simplified_inverse']:.3g} here (Table 2 has I_Ry = I_Rz). "
+            f"{number(a['full_vs_simplified_inverse'])} here (Table 2 has I_Ry = I_Rz). "
             f"det F (Eq. 23) is at least {a['det_f_min']:.4g} over the range.", ""]
     return "\n".join(out)
 
