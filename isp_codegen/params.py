@@ -120,12 +120,15 @@ class SwitchingModeParams(SlidingModeParams):
 
     Same fields and defaults as the afsmc law except that adaptation is off
     (gamma = 0, eta = 0), so f and sigma stay at f0 and sigma0. With the
-    adaptation on, the sign term's chattering at the integration step keeps
-    s_i away from zero, so eta s^2 and gamma s u_f pump sigma and f up without
-    bound until the linear pole -(a + sigma)/I leaves RK4's stability region: at
-    h = 1e-4 s on the default sine motion the run diverged at t = 1.03 s (sigma
-    and f adapting) and at t = 8.1 s (sigma only). Set gamma and eta in [smc]
-    to fly the adaptive version anyway.
+    adaptation on, the sign term's chattering keeps s_i away from zero, so
+    eta s^2 and gamma s u_f pump sigma and f up without bound until the loop
+    goes unstable: on the default sine motion, sampled at 10 kHz, the run
+    diverged at t = 1.02 s (sigma and f adapting) and at t = 7.1 s (sigma only).
+    Set gamma and eta in [smc] to fly the adaptive version anyway.
+
+    Being discontinuous, this law is always flown sampled with zero-order hold
+    (at 1/step unless [simulation] controller_rate says otherwise): see
+    ``simulate``.
     """
 
     gamma: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))

@@ -187,7 +187,8 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     q0 : relative angles [rad] that point the camera at its target at t = 0
         (default zeros); the plant starts there at rest.
     controller_rate : sample the controller at this rate [Hz] with zero-order hold
-        (its period must be a whole number of steps); None or 0: continuous.
+        (its period must be a whole number of steps); None: the config's; 0:
+        continuous, except for smc, whose discontinuous law is then sampled at 1/step.
     """
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; choose from {', '.join(CONTROLLERS)}")
@@ -213,6 +214,11 @@ def simulate(controller: str, motion, duration: float, config=None, *,
 
     if controller_rate is None:
         controller_rate = getattr(sim, "controller_rate", 0.0) or 0.0
+    if controller == "smc" and controller_rate == 0:
+        # sign(s) is discontinuous: inside one RK4 step the four stages see torques
+        # of opposite signs, and the torque the plant integrates is none of them.
+        # A digital switching law holds its torque over a sample; hold it over a step.
+        controller_rate = 1.0 / step
     sampled = controller_rate > 0
     sample_every = 1
     if sampled:

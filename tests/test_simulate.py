@@ -227,3 +227,29 @@ def test_torque_limit_and_smooth_friction_from_the_config():
     assert np.all(np.abs(result.tau[:, [0, 2]]) <= 0.005 + 1e-15)
     assert np.abs(result.tau[:, 1]).max() > 0.005  # pitch left unlimited
     assert result.metadata["options"]["friction_smoothing"] == 0.01
+
+
+def test_smc_logged_torque_is_the_torque_the_plant_integrates():
+    """smc is sampled (held over each step): one RK4 step of the generated plant with
+    the logged torque held reproduces the next logged state."""
+    motion, h = Sinusoid(), 1e-4
+    result = simulate("smc", motion, 0.01, Config(), log_every=1)
+    assert result.metadata["controller_rate_hz"] == pytest.approx(1 / h)
+    dynamics, gimbal = load("dynamics_full"), Gimbal()
+
+    def accel(q, dq, t, tau):
+        w, dw = motion.rates(np.array([t]))
+        return np.array(dynamics(q, dq, w[0], dw[0], tau, gimbal.inertia, gimbal.viscous,
+                                 gimbal.coulomb)).ravel()
+
+    for k in range(0, len(result.t) - 1, 9):
+        t, q, dq, tau = result.t[k], result.q[k], result.dq[k], result.tau[k]
+        k1q, k1v = dq, accel(q, dq, t, tau)
+        k2q, k2v = dq + h / 2 * k1v, accel(q + h / 2 * k1q, dq + h / 2 * k1v, t + h / 2, tau)
+        k3q, k3v = dq + h / 2 * k2v, accel(q + h / 2 * k2q, dq + h / 2 * k2v, t + h / 2, tau)
+        k4q, k4v = dq + h * k3v, accel(q + h * k3q, dq + h * k3v, t + h, tau)
+        dq_next = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        q_next = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        np.testing.assert_allclose(result.dq[k + 1], dq_next, rtol=0,
+                                   atol=BACKEND_RTOL * max(np.abs(dq_next).max(), 1.0))
+        np.testing.assert_allclose(result.q[k + 1], q_next, rtol=0, atol=1e-15)

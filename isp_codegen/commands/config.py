@@ -40,7 +40,8 @@ _KEY_NOTES = {
     "simulation.duration": "[s] simulated time",
     "simulation.log_every": "keep every k-th step in the results",
     "simulation.plant": '"full" (derived model) or "simplified" (paper Eq. 12)',
-    "simulation.controller_rate": "[Hz] zero-order-hold sampling of the controller; 0: continuous",
+    "simulation.controller_rate": "[Hz] zero-order-hold sampling of the controller; "
+                                  "0: continuous (smc: sampled at 1/step)",
     "simulation.torque_limit": "[N m] per-axis |tau| limit; 0: none",
     "simulation.friction_smoothing": "[rad/s] > 0: Coulomb friction F tanh(dq/eps); 0: F sign(dq)",
     "pid.kp": "[N m/rad]",
