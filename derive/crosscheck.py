@@ -763,8 +763,9 @@ def _note(f: Finding, ev: dict, ctx: Context) -> str:
                 f"equals the full model too (max relative {_g(facts['vs_full_axisymmetric'])}); "
                 f"on the general random gimbals it differs from the full model by up to "
                 f"{_g(facts['vs_full_general'])} (their I_Ry and I_Rz differ by up to a factor 100): "
-                "what Assumption 1 costs there. The paper's "
-                "Table 2 gimbal has I_Ry = I_Rz, so for it Eq. (12) is exact.")
+                "what Assumption 1 costs there."
+                + (" The paper's Table 2 gimbal has I_Ry = I_Rz, so for it Eq. (12) is exact."
+                   if PAPER_INERTIA[1] == PAPER_INERTIA[2] else ""))
         if f.id != "eq12a":
             text += (" With the printed A_Ypsi (App. A1 Eq. 9) in place of the derived one, "
                      f"Eq. ({f.id[2:]}) differs from the simplified model by up to "
@@ -796,8 +797,11 @@ def _note(f: Finding, ev: dict, ctx: Context) -> str:
                f"difference {_g(f.facts['literal_rel'])}; read as 1/((I_Py+I_Ry)K) x (1/I_Rx - "
                "sin^2/K) it is." if not f.facts["literal_equal"] else
                "Line two as printed equals it too.")
-            + f" det F stays positive over the operating range for Table 2 (smallest "
-            f"{f.facts.get('det_f_min', float('nan')):.3g} 1/(kg m^2)^3), as the paper says.")
+            + (f" det F stays positive over the operating range for Table 2 (smallest "
+               f"{f.facts['det_f_min']:.3g} 1/(kg m^2)^3), as the paper says."
+               if f.facts["det_f_min"] > 0 else
+               f" det F is not positive over the operating range for Table 2 (smallest "
+               f"{f.facts['det_f_min']:.3g}), against the paper's claim."))
     return " ".join(parts)
 
 
@@ -822,9 +826,14 @@ def _mzy_note(f: Finding, ev: dict) -> str:
         removed = [i for i in differing if i not in remaining[group]]
         if removed:
             lines.append(f"Flipping {text} removes the difference in {', '.join(removed)}.")
-    if facts["all_corrections_match"]:
-        lines.append("With all three flipped the printed MZY equals the derived one "
-                     "symbolically: these three signs are the whole difference.")
+    if not facts["all_corrections_match"]:
+        # The explanation below is for those three signs only; anything else is new.
+        lines.append("The three sign corrections do not account for the whole difference; "
+                     "see derive.crosscheck._mzy_terms_facts.")
+        lines.append(f"Also garbled: {GARBLED['MZY']}.")
+        return " ".join(lines)
+    lines.append("With all three flipped the printed MZY equals the derived one "
+                 "symbolically: these three signs are the whole difference.")
     lines.append(
         "The derived signs are right. (1) Euler's equation for the yaw gimbal, z row: "
         "I_Yz dw_z + (I_Yy - I_Yx) w_x w_y, so the right-hand side gets -(I_Yy - I_Yx) w_Yx w_Yy, "

@@ -188,25 +188,26 @@ def joint_torques(s: GimbalSymbols) -> sp.Matrix:
 def _brackets(s: GimbalSymbols) -> dict[str, sp.Expr]:
     """The square brackets the appendix repeats, each exactly as it is printed.
 
-    Their names say what they are in the derivation's terms (the bias part, without
-    ddq, of a component of a gimbal's angular acceleration); the comparison does not
-    rely on that, it compares the assembled MXR, MYP, MZY.
+    The names are handles only ("x_rates" is the bracket that, times c_theta, starts
+    the x component of the pitch gimbal's angular acceleration); nothing relies on
+    what they stand for: the comparison is of the assembled MXR, MYP, MZY.
     """
     phi, theta, psi, dphi, dtheta, dpsi, p, q, r, dp, dq, dr = _names(s)
-    s_p, c_p, s_t, c_t = sp.sin(psi), sp.cos(psi), sp.sin(theta), sp.cos(theta)
+    s_psi, c_psi = sp.sin(psi), sp.cos(psi)
+    s_t, c_t = sp.sin(theta), sp.cos(theta)
     return {
         # [(p. + q psi.) c_psi + (q. - p psi.) s_psi - (r + psi.) theta.]
-        "x_rates": (dp + q * dpsi) * c_p + (dq - p * dpsi) * s_p - (r + dpsi) * dtheta,
+        "x_rates": (dp + q * dpsi) * c_psi + (dq - p * dpsi) * s_psi - (r + dpsi) * dtheta,
         # (p c_psi + q s_psi)
-        "pc_qs": p * c_p + q * s_p,
+        "pc_qs": p * c_psi + q * s_psi,
         # [(q. - p psi.) c_psi - (p. + q psi.) s_psi]
-        "y_rates": (dq - p * dpsi) * c_p - (dp + q * dpsi) * s_p,
+        "y_rates": (dq - p * dpsi) * c_psi - (dp + q * dpsi) * s_psi,
         # (q c_psi - p s_psi + theta.)
-        "qc_ps_dtheta": q * c_p - p * s_p + dtheta,
+        "qc_ps_dtheta": q * c_psi - p * s_psi + dtheta,
         # [(q. - p psi.) s_psi + (p. + q psi.) c_psi - (r + psi.) theta.]
-        "x_rates_reordered": (dq - p * dpsi) * s_p + (dp + q * dpsi) * c_p - (r + dpsi) * dtheta,
+        "x_rates_reordered": (dq - p * dpsi) * s_psi + (dp + q * dpsi) * c_psi - (r + dpsi) * dtheta,
         # [(r + psi.) c_theta + (p c_psi + q s_psi) s_theta]
-        "z_rate": (r + dpsi) * c_t + (p * c_p + q * s_p) * s_t,
+        "z_rate": (r + dpsi) * c_t + (p * c_psi + q * s_psi) * s_t,
     }
 
 
@@ -299,7 +300,8 @@ def mzy_terms(s: GimbalSymbols, w_yaw: sp.Matrix, w_pitch: sp.Matrix,
     - ``c_theta_roll``: ... + s_phi (I_RY ...) ... )
 
     Reading: the label "ZY" is MZY. The yaw gimbal's rates are printed
-    ``omega^Y_YYX omega^Y_YYY``: read as omega^Y_IYx omega^Y_IYy. The roll part of the
+    ``omega^Y_YYX omega^Y_YYY``: read as omega^Y_IYx omega^Y_IYy; the pitch gimbal's
+    ``omega^P_PZ omega^P_PY`` (no I) as omega^P_IPz omega^P_IPy. The roll part of the
     c_theta group is garbled: after ``+ s_phi (I_RY {{...} s_phi + {(q. - p psi.) c_psi -
     (p. + q psi.) s_psi`` two lines repeat fragments of the z-bracket, then the text
     resumes with ``...] s_theta) c_phi - [...] s_phi) + (I_RY - I_RX) omega omega)``, the

@@ -288,6 +288,11 @@ def test_verdicts_agree_with_their_numbers(check):
             assert r["max_rel_diff"] <= crosscheck.MATCH_RTOL, r["id"]
 
 
+def test_crosscheck_uses_the_papers_gimbal():
+    from isp_codegen.params import PAPER_INERTIA
+    assert crosscheck.PAPER_INERTIA == PAPER_INERTIA
+
+
 def test_normal_form_decides_trig_identities():
     x, y = sp.symbols("x y", real=True)
     assert crosscheck.trig_normal_form(sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1, (x, y)) == 0
