@@ -33,8 +33,11 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/isp bench
 
+# The main job: boat motion, 60 s, every controller; the table on stdout, the JSON,
+# the table and the figures in out/.
 run: $(STAMP)
 	$(BIN)/isp derive --if-stale
+	$(BIN)/isp compare --motion boat --duration 60 --out out --plots
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -110,7 +110,7 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
                               repeats)
         # The three agree: the same step, evaluated three ways.
         x_c = compiled_backend.run(x0, motion[:2 * python_steps + 1], STEP, p, python_steps,
-                                   10, 0)[0]
+                                   10, 0).x
         x_p = _python_rk4(loop, x0, motion, STEP, p, python_steps)
         agreement = float(np.max(np.abs(x_c - x_p)) / np.max(np.abs(x_p)))
 

@@ -173,14 +173,18 @@ class ClosedLoop:
         m0, m_half, m1 = (ca.SX.sym(n, MOTION_SIZE) for n in ("motion0", "motion_half", "motion1"))
         h = ca.SX.sym("h")
         f = ca.Function("rhs", [xs, m0, ps], list(self._rhs_and_outputs(xs, m0, ps)))
-        k1 = f(xs, m0, ps)[0]
-        k2 = f(xs + h / 2 * k1, m_half, ps)[0]
-        k3 = f(xs + h / 2 * k2, m_half, ps)[0]
-        k4 = f(xs + h * k3, m1, ps)[0]
+        k1, y1 = f(xs, m0, ps)
+        k2, y2 = f(xs + h / 2 * k1, m_half, ps)
+        k3, y3 = f(xs + h / 2 * k2, m_half, ps)
+        k4, y4 = f(xs + h * k3, m1, ps)
         x_next = xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        # The torque this step integrates, weighted as RK4 weights the stages (the
+        # held torque itself for a sampled controller): what the torque statistics use.
+        tau_step = (y1[:3] + 2 * y2[:3] + 2 * y3[:3] + y4[:3]) / 6
         self.rhs = f
-        self.step = ca.Function("isp_cl_step", [xs, m0, m_half, m1, h, ps], [x_next],
-                                ["x", "motion0", "motion_half", "motion1", "h", "p"], ["x_next"])
+        self.step = ca.Function("isp_cl_step", [xs, m0, m_half, m1, h, ps], [x_next, tau_step],
+                                ["x", "motion0", "motion_half", "motion1", "h", "p"],
+                                ["x_next", "tau_step"])
         self.output = ca.Function("isp_cl_output", [xs, m0, ps], [f(xs, m0, ps)[1]],
                                   ["x", "motion", "p"], ["y"])
         self.sample = self._sample_function(xs, m0, ps) if self.sampled else None

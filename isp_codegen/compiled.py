@@ -48,9 +48,44 @@ static void grow(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w,
   if (w2 > *w) *w = w2;
 }
 
+/* Torque statistics of one log interval (the steps from one logged state to the
+ * next), from the torque each step integrates: mean, mean square, peak |tau|,
+ * and total variation (including the jump from the previous interval's last step). */
+#define N_STATS 12
+typedef struct { double sum[3], sq[3], peak[3], tv[3]; long long n; } interval_stats;
+
+static void stats_reset(interval_stats* s) {
+  int i;
+  for (i = 0; i < 3; ++i) s->sum[i] = s->sq[i] = s->peak[i] = s->tv[i] = 0.0;
+  s->n = 0;
+}
+
+static void stats_add(interval_stats* s, const double* tau, double* tau_prev) {
+  int i;
+  for (i = 0; i < 3; ++i) {
+    s->sum[i] += tau[i];
+    s->sq[i] += tau[i] * tau[i];
+    if (fabs(tau[i]) > s->peak[i]) s->peak[i] = fabs(tau[i]);
+    if (isfinite(tau_prev[i])) s->tv[i] += fabs(tau[i] - tau_prev[i]);
+    tau_prev[i] = tau[i];
+  }
+  s->n += 1;
+}
+
+static void stats_write(const interval_stats* s, double* row) {
+  int i;
+  for (i = 0; i < 3; ++i) {
+    row[i] = s->sum[i] / (double)s->n;
+    row[3 + i] = s->sq[i] / (double)s->n;
+    row[6 + i] = s->peak[i];
+    row[9 + i] = s->tv[i];
+  }
+}
+
 CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, double h,
     const double* p, long long n_steps, long long log_every, long long step_offset,
-    long long sample_every, double* x_log, double* y_log, long long* n_logged) {
+    long long sample_every, double* x_log, double* y_log, double* stats_log,
+    double* tau_prev, long long* n_logged) {
   casadi_int sz_arg = 0, sz_res = 0, sz_iw = 1, sz_w = 1;
   grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_step_work);
   grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_output_work);
@@ -61,10 +96,12 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, doubl
   casadi_real** res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
   casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
   casadi_real* w = malloc(sizeof(casadi_real) * (size_t)sz_w);
-  double x_next[NX];
+  double x_next[NX], tau_step[3];
+  interval_stats stats;
   long long bad = -1, logged = 0, k;
   int i;
   (void)sample_every;
+  stats_reset(&stats);
   for (k = 0; k < n_steps; ++k) {
     const double* m0 = motion + (2 * k) * MOTION_SIZE;
 #if SAMPLED
@@ -76,7 +113,10 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, doubl
     }
 #endif
     if ((k + step_offset) % log_every == 0) {
+      if (logged > 0 && stats.n > 0) stats_write(&stats, stats_log + (logged - 1) * N_STATS);
+      stats_reset(&stats);
       for (i = 0; i < NX; ++i) x_log[logged * NX + i] = x[i];
+      for (i = 0; i < N_STATS; ++i) stats_log[logged * N_STATS + i] = NAN;
       arg[0] = x; arg[1] = m0; arg[2] = p;
       res[0] = y_log + logged * NY;
       isp_cl_output(arg, res, iw, w, 0);
@@ -84,14 +124,16 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, doubl
     }
     arg[0] = x; arg[1] = m0; arg[2] = m0 + MOTION_SIZE; arg[3] = m0 + 2 * MOTION_SIZE;
     arg[4] = &h; arg[5] = p;
-    res[0] = x_next;
+    res[0] = x_next; res[1] = tau_step;
     isp_cl_step(arg, res, iw, w, 0);
     for (i = 0; i < NX; ++i) x[i] = x_next[i];
+    stats_add(&stats, tau_step, tau_prev);
     for (i = 0; i < NX; ++i) {
       if (!isfinite(x[i])) { bad = k; break; }
     }
     if (bad >= 0) break;
   }
+  if (logged > 0 && stats.n > 0) stats_write(&stats, stats_log + (logged - 1) * N_STATS);
   free((void*)arg); free(res); free(iw); free(w);
   *n_logged = logged;
   return bad;
@@ -175,7 +217,7 @@ def build(loop: ClosedLoop, cc: str | None = None,
     handle.isp_cl_run.argtypes = [
         _DOUBLE_P, _DOUBLE_P, ctypes.c_double, _DOUBLE_P, ctypes.c_longlong,
         ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P,
-        ctypes.POINTER(ctypes.c_longlong)]
+        _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
     return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
 
 
@@ -191,23 +233,24 @@ class CompiledBackend:
         self.loop, self.library = loop, library
 
     def run(self, x: np.ndarray, motion: np.ndarray, h: float, p: np.ndarray, n_steps: int,
-            log_every: int, step_offset: int, sample_every: int = 1):
-        """Advance x by n_steps; return (x, logged states, logged outputs, bad step or None).
-
-        ``step_offset`` is the global index of the first step (it sets which steps
-        log and sample); ``sample_every`` only matters for a sampled controller.
-        """
+            log_every: int, step_offset: int, sample_every: int = 1,
+            tau_prev: np.ndarray | None = None) -> Chunk:
+        """Advance x by n_steps from global step ``step_offset`` (which sets the steps
+        that log and sample); ``tau_prev`` (3,) carries the last step's torque across
+        chunks for the total variation and is updated in place."""
         x = np.array(x, dtype=np.float64)
+        tau_prev = _tau_prev(tau_prev)
         n_log_max = n_steps // log_every + 2
         x_log = np.empty((n_log_max, self.loop.state.size))
         y_log = np.empty((n_log_max, self.loop.outputs.size))
+        stats = np.empty((n_log_max, N_STATS))
         n_logged = ctypes.c_longlong(0)
         bad = self.library.handle.isp_cl_run(
             x, np.ascontiguousarray(motion, dtype=np.float64), h,
             np.ascontiguousarray(p, dtype=np.float64), n_steps, log_every, step_offset,
-            sample_every, x_log, y_log, ctypes.byref(n_logged))
+            sample_every, x_log, y_log, stats, tau_prev, ctypes.byref(n_logged))
         n = n_logged.value
-        return x, x_log[:n], y_log[:n], (None if bad < 0 else int(bad))
+        return Chunk(x, x_log[:n], y_log[:n], stats[:n], None if bad < 0 else int(bad))
 
 
 class CasadiBackend:
@@ -218,21 +261,81 @@ class CasadiBackend:
     def __init__(self, loop: ClosedLoop):
         self.loop = loop
 
-    def run(self, x, motion, h, p, n_steps, log_every, step_offset, sample_every=1):
+    def run(self, x, motion, h, p, n_steps, log_every, step_offset, sample_every=1,
+            tau_prev=None) -> Chunk:
         step, output, sample = self.loop.step, self.loop.output, self.loop.sample
         x = np.array(x, dtype=np.float64)
-        xs, ys = [], []
+        tau_prev = _tau_prev(tau_prev)
+        xs, ys, rows = [], [], []
+        interval = None
+        bad = None
         for k in range(n_steps):
             m = motion[2 * k:2 * k + 3]
             if sample is not None and (k + step_offset) % sample_every == 0:
                 x = np.array(sample(x, m[0], p)).ravel()
             if (k + step_offset) % log_every == 0:
+                if interval is not None:
+                    rows.append(interval.row())
+                interval = IntervalStats()
                 xs.append(x.copy())
                 ys.append(np.array(output(x, m[0], p)).ravel())
-            x = np.array(step(x, m[0], m[1], m[2], h, p)).ravel()
+            x_next, tau_step = step(x, m[0], m[1], m[2], h, p)
+            x = np.array(x_next).ravel()
+            if interval is not None:
+                interval.add(np.array(tau_step).ravel(), tau_prev)
             if not np.all(np.isfinite(x)):
-                return x, _stack(xs, self.loop.state.size), _stack(ys, self.loop.outputs.size), k
-        return x, _stack(xs, self.loop.state.size), _stack(ys, self.loop.outputs.size), None
+                bad = k
+                break
+        if interval is not None:
+            rows.append(interval.row())
+        return Chunk(x, _stack(xs, self.loop.state.size), _stack(ys, self.loop.outputs.size),
+                     _stack(rows, N_STATS), bad)
+
+
+#: Per log interval: torque mean (3), mean square (3), peak |tau| (3), total variation (3).
+N_STATS = 12
+
+
+@dataclass
+class Chunk:
+    """What one call of a backend returns."""
+
+    x: np.ndarray            # state after the last step (non-finite if it diverged)
+    states: np.ndarray       # logged states (n, nx)
+    outputs: np.ndarray      # logged outputs (n, ny)
+    torque_stats: np.ndarray  # (n, N_STATS): the steps from each logged state to the next
+    diverged_at: int | None  # index in this chunk of the step that went non-finite
+
+
+class IntervalStats:
+    """Python twin of the C driver's per-interval torque statistics."""
+
+    def __init__(self):
+        self.sum, self.sq, self.peak, self.tv = (np.zeros(3) for _ in range(4))
+        self.n = 0
+
+    def add(self, tau: np.ndarray, tau_prev: np.ndarray) -> None:
+        self.sum += tau
+        self.sq += tau * tau
+        self.peak = np.maximum(self.peak, np.abs(tau))
+        jump = np.abs(tau - tau_prev)
+        self.tv += np.where(np.isfinite(jump), jump, 0.0)
+        tau_prev[:] = tau
+        self.n += 1
+
+    def row(self) -> np.ndarray:
+        if self.n == 0:
+            return np.full(N_STATS, np.nan)
+        return np.concatenate([self.sum / self.n, self.sq / self.n, self.peak, self.tv])
+
+
+def _tau_prev(tau_prev) -> np.ndarray:
+    if tau_prev is None:
+        return np.full(3, np.nan)
+    if not (isinstance(tau_prev, np.ndarray) and tau_prev.dtype == np.float64
+            and tau_prev.flags.c_contiguous and tau_prev.shape == (3,)):
+        raise TypeError("tau_prev must be a float64 array of shape (3,), updated in place")
+    return tau_prev
 
 
 def _stack(rows, width):

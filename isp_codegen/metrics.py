@@ -13,14 +13,22 @@ n logged samples, T the time they span):
 - ``torque_rms``: sqrt(sum tau_i^2 / n); ``torque_peak``: max |tau_i| [N m].
 - ``chattering``: total variation of the torque per second,
   sum |tau_(i+1) - tau_i| / T [N m/s]. A smooth torque of amplitude A at
-  frequency f scores 4 A f; switching adds to it. It sees what the log
-  resolves (variations up to its Nyquist frequency).
+  frequency f scores 4 A f; switching adds to it.
 - ``torque_hf_share``: share of the torque's power above ``hf_cutoff`` (20 Hz
   by default, well above the sea's band of a few tenths of a hertz and below
   the 500 Hz Nyquist frequency of the default log): the mean is removed, a
   Hann window applied against leakage, and sum |X_k|^2 over f_k > cutoff
   divided by the sum over all f_k > 0 [-]. ``None`` when the log cannot resolve
   the cutoff (Nyquist <= cutoff) or the torque is constant.
+
+The three torque figures use every integration step when the Result carries
+the simulator's per-interval statistics (``tau_step_*``, see ``simulate.Result``):
+a torque that switches at the step rate would otherwise alias in a log of every
+10th step. Then RMS and peak are over all steps, the total variation sums every
+step-to-step jump, and the power above the cutoff is the windowed share of the
+interval means plus all the variance inside the intervals (which lies above the
+log rate, hence above the cutoff). Without them (a Result built by hand), the
+logged samples are used as they are.
 - ``pointing_error_mean``, ``pointing_error_max``: the angle [rad] between the
   camera's actual and desired lines of sight. The line of sight is x of R,
   in B: base_R_yaw(psi) yaw_R_pitch(theta) pitch_R_roll(phi) e_x =
@@ -129,22 +137,59 @@ def compute_metrics(result, skip: float = 0.0,
         raise ValueError(f"fewer than two samples after skipping {skip} s of a {t[-1] - t[0]:g} s run")
     t = t[keep]
     e = np.asarray(result.e)[keep]
-    tau = np.asarray(result.tau)[keep]
     los = pointing_error(np.asarray(result.q)[keep], np.asarray(result.q_ref)[keep])
+    torque = _step_torque_figures(result, keep, t, hf_cutoff)
+    if torque is None:
+        tau = np.asarray(result.tau)[keep]
+        torque = (np.sqrt(np.mean(tau ** 2, axis=0)), np.max(np.abs(tau), axis=0),
+                  total_variation_rate(t, tau), high_frequency_share(t, tau, hf_cutoff))
+    rms, peak, variation, hf_share = torque
     return {
         "mae": _per_axis(np.mean(np.abs(e), axis=0)),
         "rmse": _per_axis(np.sqrt(np.mean(e ** 2, axis=0))),
         "max_abs": _per_axis(np.max(np.abs(e), axis=0)),
-        "torque_rms": _per_axis(np.sqrt(np.mean(tau ** 2, axis=0))),
-        "torque_peak": _per_axis(np.max(np.abs(tau), axis=0)),
-        "chattering": _per_axis(total_variation_rate(t, tau)),
-        "torque_hf_share": _per_axis(high_frequency_share(t, tau, hf_cutoff)),
+        "torque_rms": _per_axis(rms),
+        "torque_peak": _per_axis(peak),
+        "chattering": _per_axis(variation),
+        "torque_hf_share": _per_axis(hf_share),
         "pointing_error_mean": float(np.mean(los)),
         "pointing_error_max": float(np.max(los)),
         "skip_s": float(skip),
         "hf_cutoff_hz": float(hf_cutoff),
         "samples": int(t.size),
     }
+
+
+def _step_torque_figures(result, keep: np.ndarray, t: np.ndarray, hf_cutoff: float):
+    """Torque RMS, peak, total variation per second and HF share over every step.
+
+    Uses the simulator's per-interval statistics (the steps from each logged row
+    to the next); None when the Result has none.
+    """
+    extras = getattr(result, "extras", None) or {}
+    if "tau_step_ms" not in extras:
+        return None
+    mean, ms, peak, tv = (np.asarray(extras[f"tau_step_{k}"])[keep]
+                          for k in ("mean", "ms", "peak", "tv"))
+    rows = np.all(np.isfinite(ms), axis=1)  # the last row has no interval after it
+    if np.count_nonzero(rows) < 2:
+        return None
+    mean, ms, peak, tv, t_rows = mean[rows], ms[rows], peak[rows], tv[rows], t[rows]
+    # Each valid row covers the interval up to the next row; a valid last row (a run
+    # that does not end on a logged step) covers about one more log interval.
+    span = t[-1] - t[0] + (np.median(np.diff(t)) if rows[-1] else 0.0)
+    within = np.mean(np.maximum(ms - mean ** 2, 0.0), axis=0)  # variance inside the intervals
+    between = np.var(mean, axis=0)                                # variance of their means
+    share_of_means = high_frequency_share(t_rows, mean, hf_cutoff)
+    hf_share = []
+    for k in range(3):
+        total = within[k] + between[k]
+        if share_of_means[k] is None or total == 0:
+            hf_share.append(None)
+        else:
+            hf_share.append((within[k] + (share_of_means[k] or 0.0) * between[k]) / total)
+    return (np.sqrt(np.mean(ms, axis=0)), np.max(peak, axis=0), np.sum(tv, axis=0) / span,
+            hf_share)
 
 
 def reduction_percent(baseline: dict[str, float],

@@ -23,12 +23,14 @@ import numpy as np
 
 from . import __version__
 from .closed_loop import CONTROLLERS, MOTION_SIZE, PLANTS, ClosedLoop, LoopOptions
-from .compiled import CasadiBackend, CompiledBackend, CompileError, build
+from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
 from .params import AXES, Gimbal, PidGains, SlidingModeParams, SwitchingModeParams
 
 DEFAULT_STEP = 1e-4       # [s]
 DEFAULT_LOG_EVERY = 10    # log every 10th step: 1 kHz at the default step
+#: Names of the per-interval torque statistics in Result.extras, in the driver's order.
+TORQUE_STAT_NAMES = ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv")
 #: Steps per chunk (rounded to a multiple of log_every): ~2 s of simulated time.
 CHUNK_STEPS = 20000
 
@@ -74,7 +76,12 @@ class Result:
     t [s]; q, q_ref [rad]; dq, dq_ref [rad/s]; e = q - q_ref [rad]; de [rad/s];
     tau: controller torque [N m]; w, dw: base rates in B [rad/s], [rad/s^2];
     states: the controller's ("sigma" (n, 3), "f" (n, 3, 3); or "integral" (n, 3));
-    extras: "ddq_ref" (n, 3) and, for the sliding-mode laws, "s" and "u_f" (n, 3).
+    extras: "ddq_ref" (n, 3) and, for the sliding-mode laws, "s" and "u_f" (n, 3);
+    and the statistics of the torque that every integration step applied (not only
+    the logged ones), over the steps from each logged row to the next (NaN on the
+    last row): "tau_step_mean", "tau_step_ms" (mean square), "tau_step_peak" (max
+    |tau|) [N m, N^2 m^2], and "tau_step_tv" (total variation) [N m], each (n, 3).
+    Chattering at the step rate would alias in a decimated log; these do not.
     """
 
     t: np.ndarray
@@ -238,7 +245,8 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     x = loop.initial_state(q0, law_params)
 
     chunk = max(log_every, CHUNK_STEPS // log_every * log_every)
-    x_logs, y_logs, m_logs = [], [], []
+    x_logs, y_logs, m_logs, stat_logs = [], [], [], []
+    tau_prev = np.full(3, np.nan)  # the last step's torque, for the total variation
     done = 0
     while done < n_steps:
         n = min(chunk, n_steps - done)
@@ -247,14 +255,16 @@ def simulate(controller: str, motion, duration: float, config=None, *,
         motion_grid = np.ascontiguousarray(np.hstack([w, dw]), dtype=np.float64)
         if not np.all(np.isfinite(motion_grid)):
             raise UserError("the base motion has non-finite rates")
-        x_new, x_log, y_log, bad = runner.run(x, motion_grid, step, p, n, log_every, done,
-                                              sample_every)
-        x_logs.append(x_log)
-        y_logs.append(y_log)
+        chunk_log = runner.run(x, motion_grid, step, p, n, log_every, done, sample_every,
+                               tau_prev)
+        x_logs.append(chunk_log.states)
+        y_logs.append(chunk_log.outputs)
+        stat_logs.append(chunk_log.torque_stats)
         m_logs.append(motion_grid[0:2 * n:2][(np.arange(n) + done) % log_every == 0])
-        if bad is not None:
-            raise _diverged(loop, x_new, done + bad, step, controller_rate)
-        x = x_new
+        if chunk_log.diverged_at is not None:
+            raise _diverged(loop, chunk_log.x, done + chunk_log.diverged_at, step,
+                            controller_rate)
+        x = chunk_log.x
         done += n
         if progress is not None:
             progress(done * step, n_steps * step)
@@ -266,7 +276,9 @@ def simulate(controller: str, motion, duration: float, config=None, *,
         x_logs.append(x[None, :])
         y_logs.append(np.array(loop.output(x, m_end, p)).reshape(1, -1))
         m_logs.append(m_end[None, :])
-    return _result(loop, np.vstack(x_logs), np.vstack(y_logs), np.vstack(m_logs), step,
+        stat_logs.append(np.full((1, N_STATS), np.nan))  # no step follows the last state
+    return _result(loop, np.vstack(x_logs), np.vstack(y_logs), np.vstack(m_logs),
+                   np.vstack(stat_logs), step,
                    log_every, _metadata(loop, runner, motion, gimbal, law_params, options,
                                         step, log_every, duration, q0, controller_rate))
 
@@ -290,13 +302,15 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, h: float,
         f"(e.g. --step {h / 10:g})")
 
 
-def _result(loop, x_log, y_log, m_log, step, log_every, metadata) -> Result:
+def _result(loop, x_log, y_log, m_log, stat_log, step, log_every, metadata) -> Result:
     xs = loop.state.unpack_log(x_log)
     ys = loop.outputs.unpack_log(y_log)
     n = len(x_log)
     t = np.arange(n) * step * log_every
     states = {k: v for k, v in xs.items() if k not in ("q", "dq", "q_ref", "tau_held")}
     extras = {k: v for k, v in ys.items() if k not in ("tau", "dq_ref")}
+    for k, name in enumerate(TORQUE_STAT_NAMES):
+        extras[name] = stat_log[:, 3 * k:3 * k + 3]
     return Result(
         t=t, q=xs["q"], dq=xs["dq"], q_ref=xs["q_ref"], dq_ref=ys["dq_ref"],
         e=xs["q"] - xs["q_ref"], de=xs["dq"] - ys["dq_ref"], tau=ys["tau"],

@@ -125,3 +125,27 @@ def test_paper_reductions_follow_from_its_table():
     for axis in ("roll", "pitch", "yaw"):
         assert round(simulation[axis]) == REDUCTION_PERCENT_SIMULATION[axis]
         assert round(experiment[axis]) == REDUCTION_PERCENT_EXPERIMENT[axis]
+
+
+def test_torque_figures_of_a_decimated_log_match_the_full_rate_torque():
+    """The per-step statistics let a log of every 10th step measure a torque that
+    switches every step (smc, held over each step)."""
+    import dataclasses
+
+    from isp_codegen.config import Config
+    from isp_codegen.motion import motion_from_spec
+    from isp_codegen.simulate import simulate
+
+    motion, duration = motion_from_spec("sine"), 0.2
+    held = simulate("smc", motion, duration, Config(), log_every=1).tau[:-1]  # one per step
+    expected = {"torque_rms": np.sqrt(np.mean(held ** 2, axis=0)),
+                "torque_peak": np.max(np.abs(held), axis=0),
+                "chattering": np.sum(np.abs(np.diff(held, axis=0)), axis=0) / duration}
+    decimated = simulate("smc", motion, duration, Config(), log_every=10)
+    figures = metrics.compute_metrics(decimated)
+    for key, values in expected.items():
+        for k, axis in enumerate(("roll", "pitch", "yaw")):
+            assert figures[key][axis] == pytest.approx(values[k], rel=1e-9), (key, axis)
+    # The decimated log alone would alias the switching away:
+    aliased = metrics.compute_metrics(dataclasses.replace(decimated, extras={}))
+    assert aliased["chattering"]["roll"] < 0.5 * figures["chattering"]["roll"]

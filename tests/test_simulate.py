@@ -253,3 +253,28 @@ def test_smc_logged_torque_is_the_torque_the_plant_integrates():
         np.testing.assert_allclose(result.dq[k + 1], dq_next, rtol=0,
                                    atol=BACKEND_RTOL * max(np.abs(dq_next).max(), 1.0))
         np.testing.assert_allclose(result.q[k + 1], q_next, rtol=0, atol=1e-15)
+
+
+def test_torque_statistics_cover_every_step_not_only_the_logged_ones():
+    """smc chatters at the step rate: a log every 10th step would alias it; the
+    per-interval statistics agree with the full-rate torque."""
+    full = simulate("smc", Sinusoid(), 0.05, Config(), log_every=1)
+    decimated = simulate("smc", Sinusoid(), 0.05, Config(), log_every=10)
+    tau = full.tau[:-1]  # the torque held over each step
+    np.testing.assert_allclose(full.extras["tau_step_mean"][:-1], tau, rtol=0, atol=1e-15)
+    blocks = tau.reshape(-1, 10, 3)
+    x = decimated.extras
+    np.testing.assert_allclose(x["tau_step_mean"][:-1], blocks.mean(axis=1), atol=1e-14)
+    np.testing.assert_allclose(x["tau_step_ms"][:-1], (blocks ** 2).mean(axis=1), rtol=1e-12)
+    np.testing.assert_allclose(x["tau_step_peak"][:-1], np.abs(blocks).max(axis=1), atol=1e-15)
+    np.testing.assert_allclose(np.nansum(x["tau_step_tv"], axis=0),
+                               np.abs(np.diff(tau, axis=0)).sum(axis=0), rtol=1e-12)
+    assert np.all(np.isnan(x["tau_step_mean"][-1]))
+
+
+def test_torque_statistics_agree_between_backends():
+    fast = simulate("afsmc", Sinusoid(), 0.05, Config(), backend="compiled", log_every=25)
+    slow = simulate("afsmc", Sinusoid(), 0.05, Config(), backend="casadi", log_every=25)
+    for name in ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv"):
+        a, b = fast.extras[name][:-1], slow.extras[name][:-1]
+        np.testing.assert_allclose(a, b, rtol=0, atol=BACKEND_RTOL * np.abs(b).max())
