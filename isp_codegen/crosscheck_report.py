@@ -54,6 +54,15 @@ def load_crosscheck() -> list[dict]:
     return records
 
 
+def find_entry(entry_id: str) -> dict | None:
+    """The record of ``entry_id``, or None when the report has not been generated."""
+    try:
+        records = load_crosscheck()
+    except FileNotFoundError:
+        return None
+    return next((r for r in records if r["id"] == entry_id), None)
+
+
 def _first_sentence(text: str, limit: int = 240) -> str:
     sentence = text.split(". ")[0].rstrip(".") + "."
     return sentence if len(sentence) <= limit else sentence[:limit - 3] + "..."

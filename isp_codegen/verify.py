@@ -38,17 +38,15 @@ inertia with I_Rz replaced by I_Ry: that is how the derivation defines Eq. (12)
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
-from pathlib import Path
 from typing import Any, Callable, Protocol
 
 import casadi as ca
 import numpy as np
 
-from . import model
+from . import crosscheck_report, model
 from .errors import UserError
 from .params import INERTIA_NAMES, Gimbal
 
@@ -208,6 +206,8 @@ class VerifyReport:
     envelope_errors: dict[str, ErrorStats]
     motion: dict[str, Any] | None = None
     closed_loop: dict[str, Any] | None = None
+    #: The paper cross-check's summary (generated/crosscheck.json), for people.
+    crosscheck: list[str] = field(default_factory=list)
 
     @property
     def all_hold(self) -> bool:
@@ -241,6 +241,7 @@ class VerifyReport:
             "envelope_errors": {k: asdict(v) for k, v in self.envelope_errors.items()},
             "motion": self.motion,
             "closed_loop": self.closed_loop,
+            "crosscheck": self.crosscheck,
         })
 
 
@@ -467,25 +468,6 @@ def check_assumption_1(gimbal: Gimbal, envelope: Envelope) -> Check:
     )
 
 
-def _crosscheck_entry(entry_id: str) -> dict[str, Any] | None:
-    """The cross-check report's entry ``entry_id`` (generated/crosscheck.json), if any.
-
-    The report is optional at run time: verify still runs, and says so, when it
-    has not been generated.
-    """
-    path = model.generated_dir() / "crosscheck.json"
-    try:
-        entries = json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
-    if isinstance(entries, dict):
-        entries = entries.get("entries", [])
-    for entry in entries if isinstance(entries, list) else []:
-        if isinstance(entry, dict) and entry.get("id") == entry_id:
-            return entry
-    return None
-
-
 def check_assumption_2(gimbal: Gimbal, envelope: Envelope) -> Check:
     """Assumption 2, I_Yz > I_Px (Eq. 9): the paper's margin and what the derivation needs.
 
@@ -520,7 +502,7 @@ def check_assumption_2(gimbal: Gimbal, envelope: Envelope) -> Check:
     # At theta = +-90 deg the printed coefficient is exactly I_Yz - I_Px.
     paper_worst = min(float(paper_any.min()), float(margin))
     holds = margin > 0
-    crosscheck = _crosscheck_entry("A_Ypsi")
+    crosscheck = crosscheck_report.find_entry("A_Ypsi")
     if holds:
         summary = (f"I_Yz - I_Px = {margin:.3g} kg m^2 ({margin / i_yz:.1%} of I_Yz); the derived "
                    f"model does not need it: A_Ypsi - I_Rx sin^2 >= "
@@ -1002,7 +984,15 @@ def verify(gimbal: Gimbal | None = None, envelope: Envelope | None = None, sampl
         envelope_errors=envelope_errors(gimbal, envelope, samples, seed),
         motion=motion_info,
         closed_loop=comparison,
+        crosscheck=_crosscheck_summary(),
     )
+
+
+def _crosscheck_summary() -> list[str]:
+    try:
+        return crosscheck_report.summary_lines()
+    except FileNotFoundError as exc:
+        return [f"Paper cross-check: not available ({exc})"]
 
 
 # --- Markdown ----------------------------------------------------------------------------
@@ -1055,6 +1045,9 @@ def to_markdown(report: VerifyReport) -> str:
         lines += [f"## {c.title}: {c.status}", "", c.summary + ".", ""]
         lines += [f"- {note}" for note in c.notes]
         lines.append("")
+    if report.crosscheck:
+        lines += ["## The paper's equations against the derivation", "", "```",
+                  *report.crosscheck, "```", ""]
     lines += [f"## Envelope sweep ({report.samples} samples, seed {report.seed})", ""]
     lines += _error_table(report.envelope_errors)
     lines.append("")

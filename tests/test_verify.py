@@ -10,6 +10,7 @@ import pytest
 
 import reference_gimbal as ref
 from conftest import SEED
+from isp_codegen import crosscheck_report, model
 from isp_codegen import verify as v
 from isp_codegen.cli import main
 from isp_codegen.params import Gimbal
@@ -119,19 +120,28 @@ def test_assumption_2_derived_coefficient_independently():
         assert figures["coefficient_min"] == pytest.approx(expected, rel=EXACT_RTOL)
 
 
-def test_assumption_2_reads_the_crosscheck_entry(tmp_path, monkeypatch):
-    (tmp_path / "crosscheck.json").write_text(json.dumps([
-        {"id": "A_Rphi", "verdict": "match"},
-        {"id": "A_Ypsi", "paper_eq": "App. A1 Eq. 9", "verdict": "mismatch",
-         "max_abs_diff": 1e-2, "max_rel_diff": 1.0, "note": "sign of I_Px"}]))
-    monkeypatch.setattr(v.model, "generated_dir", lambda: tmp_path)
-    assert v._crosscheck_entry("A_Ypsi")["verdict"] == "mismatch"
-    assert v._crosscheck_entry("eq22_F") is None
+def test_assumption_2_quotes_the_crosscheck_entry(paper_gimbal):
+    check = v.check_assumption_2(paper_gimbal, v.Envelope())
+    entry = crosscheck_report.find_entry("A_Ypsi")
+    assert entry is not None and entry["verdict"] == "mismatch"
+    assert any(note.startswith("cross-check report, A_Ypsi: mismatch") for note in check.notes)
 
 
-def test_assumption_2_runs_without_a_crosscheck_report(tmp_path, monkeypatch):
-    monkeypatch.setattr(v.model, "generated_dir", lambda: tmp_path)
-    assert v._crosscheck_entry("A_Ypsi") is None
+def test_verify_runs_without_a_crosscheck_report(tmp_path, monkeypatch, paper_gimbal):
+    for name in ("functions.json",):  # the model itself must still load
+        (tmp_path / name).write_bytes((model.generated_dir() / name).read_bytes())
+    monkeypatch.setenv("ISP_CODEGEN_GENERATED", str(tmp_path))
+    assert crosscheck_report.find_entry("A_Ypsi") is None
+    check = v.check_assumption_2(paper_gimbal, v.Envelope())
+    assert any("not found" in note for note in check.notes)
+    assert v._crosscheck_summary()[0].startswith("Paper cross-check: not available")
+
+
+def test_report_includes_the_crosscheck_summary():
+    report = v.verify(samples=200)
+    assert report.crosscheck[0].startswith("Paper cross-check (19 equations")
+    assert "The paper's equations against the derivation" in v.to_markdown(report)
+    assert report.to_dict()["crosscheck"] == report.crosscheck
 
 
 # --- Assumption 3 ------------------------------------------------------------------------
