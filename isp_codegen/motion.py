@@ -567,3 +567,33 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+class RatesMemo:
+    """A motion that remembers the rates it computed, up to ``limit_bytes``.
+
+    ``isp compare`` flies every controller over the same time grid: evaluating a
+    boat's hundred harmonics once instead of once per controller. Everything
+    else is the wrapped motion's.
+    """
+
+    def __init__(self, motion: Motion, limit_bytes: int = 256 * 2 ** 20):
+        self.motion = motion
+        self.limit_bytes = limit_bytes
+        self._memo: dict[tuple[int, float, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._bytes = 0
+
+    def __getattr__(self, name: str):
+        return getattr(self.motion, name)
+
+    def rates(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        key = (t.size, float(t[0]), float(t[-1])) if t.size else (0, 0.0, 0.0)
+        if key in self._memo:
+            return self._memo[key]
+        w, dw = self.motion.rates(t)
+        size = w.nbytes + dw.nbytes
+        if self._bytes + size <= self.limit_bytes:
+            self._memo[key] = (w, dw)
+            self._bytes += size
+        return w, dw

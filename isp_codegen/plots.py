@@ -117,10 +117,39 @@ def plot_tracking_error(results: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
+def torque_band(result) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Torque to draw: (t, mean, spread) per log interval [s, N m, N m], shapes (n,), (n, 3).
+
+    With the simulator's per-step statistics, the mean is what the plant
+    integrated over each interval and the spread the standard deviation of the
+    torque inside it, so a torque that switches every step shows as a band rather
+    than aliasing into a misleading line. Without them, the logged samples and
+    no spread.
+    """
+    extras = getattr(result, "extras", None) or {}
+    if "tau_step_mean" in extras:
+        mean, ms = np.asarray(extras["tau_step_mean"]), np.asarray(extras["tau_step_ms"])
+        rows = np.all(np.isfinite(mean), axis=1)
+        if np.count_nonzero(rows) >= 2:
+            spread = np.sqrt(np.maximum(ms[rows] - mean[rows] ** 2, 0.0))
+            return np.asarray(result.t)[rows], mean[rows], spread
+    tau = np.asarray(result.tau)
+    return np.asarray(result.t), tau, np.zeros_like(tau)
+
+
+def _draw_torque(ax, t, mean, spread, color, **line):
+    ax.plot(t, mean, color=color, **line)
+    if np.any(spread > 0):
+        ax.fill_between(t, mean - spread, mean + spread, color=color, alpha=0.3, lw=0,
+                        label="±1 std inside each log interval")
+
+
 def plot_torques(results: dict, path: Path) -> Path:
     """Control torque per axis (rows) for each controller (columns) [N m] (the paper's Fig. 6a).
 
-    Each panel has its own scale, for the same reason as the tracking errors.
+    Each panel has its own scale, for the same reason as the tracking errors. The
+    line is the torque averaged over each log interval, the band its spread inside
+    the interval (see :func:`torque_band`).
     """
     plt = _pyplot()
     names = list(results)
@@ -128,16 +157,18 @@ def plot_torques(results: dict, path: Path) -> Path:
                              squeeze=False)
     for j, name in enumerate(names):
         result = results[name]
+        t, mean, spread = torque_band(result)
         for k, axis in enumerate(AXES):
             ax = axes[k, j]
-            ax.plot(result.t, result.tau[:, k], color=COLORS.get(name), lw=0.7)
-            rms = np.sqrt(np.mean(result.tau[:, k] ** 2))
+            _draw_torque(ax, t, mean[:, k], spread[:, k], COLORS.get(name), lw=0.7)
+            rms = np.sqrt(np.mean(mean[:, k] ** 2 + spread[:, k] ** 2))
             ax.set_title(f"{name}: {axis}, RMS {rms:.2e} N m", fontsize="small")
             ax.grid(True, alpha=0.3)
             if j == 0:
                 ax.set_ylabel(f"{axis} torque [N m]")
         axes[-1, j].set_xlabel("time [s]")
-    fig.suptitle("Control torques (cf. the paper's Fig. 6a)")
+    fig.suptitle("Control torques (cf. the paper's Fig. 6a): mean over each log interval, "
+                 "band ±1 std inside it")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -202,12 +233,13 @@ def plot_chattering_zoom(results: dict, path: Path) -> Path:
     fig, axes = plt.subplots(3, len(names), figsize=(4.2 * len(names) + 1, 7.5), squeeze=False)
     for j, name in enumerate(names):
         result = results[name]
-        start, end = zoom_window(result.t, result.tau)
-        keep = (result.t >= start) & (result.t <= end)
+        t, mean, spread = torque_band(result)
+        start, end = zoom_window(t, mean + spread)
+        keep = (t >= start) & (t <= end)
         for k, axis in enumerate(AXES):
             ax = axes[k, j]
-            ax.plot(result.t[keep], result.tau[keep, k], color=COLORS.get(name), lw=0.8,
-                    marker=".", ms=2.5)
+            _draw_torque(ax, t[keep], mean[keep, k], spread[keep, k], COLORS.get(name), lw=0.8,
+                         marker=".", ms=2.5)
             ax.set_title(f"{name}: {axis}, {start:.2f}-{end:.2f} s", fontsize="small")
             ax.grid(True, alpha=0.3)
             if j == 0:
@@ -216,7 +248,7 @@ def plot_chattering_zoom(results: dict, path: Path) -> Path:
     t = next(iter(results.values())).t
     dt_ms = 1e3 * (t[1] - t[0]) if t.size > 1 else float("nan")
     fig.suptitle(f"Torque zoom: {ZOOM_WINDOW:g} s where each controller's torque varies most "
-                 f"(dots: logged samples, every {dt_ms:.3g} ms)")
+                 f"(dots: means over each {dt_ms:.3g} ms log interval; band: ±1 std inside it)")
     fig.tight_layout()
     return _save(fig, path)
 

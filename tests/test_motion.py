@@ -255,3 +255,27 @@ def test_a_log_shorter_than_the_duration_is_refused(tmp_path):
 def test_unknown_motion_spec(spec):
     with pytest.raises(UserError, match="unknown motion"):
         mo.motion_from_spec(spec)
+
+
+def test_rates_memo_returns_the_same_rates_and_evaluates_once():
+    from isp_codegen.motion import RatesMemo, motion_from_spec
+
+    calls = []
+    base = motion_from_spec("sine")
+
+    class Counting:
+        name, end_time = base.name, base.end_time
+
+        def rates(self, t):
+            calls.append(len(t))
+            return base.rates(t)
+
+    memo = RatesMemo(Counting())
+    t = np.linspace(0.0, 1.0, 101)
+    first, again = memo.rates(t), memo.rates(t.copy())
+    assert calls == [101]
+    np.testing.assert_array_equal(first[0], base.rates(t)[0])
+    assert again[0] is first[0] and memo.name == base.name
+    tiny = RatesMemo(Counting(), limit_bytes=10)   # over the limit: nothing kept
+    tiny.rates(t), tiny.rates(t)
+    assert calls == [101, 101, 101]

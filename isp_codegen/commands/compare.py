@@ -41,7 +41,7 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     # Heavy imports only when a comparison is asked for (`isp --help` stays quick).
     from ..metrics import compute_metrics
-    from ..motion import motion_from_spec, require_duration
+    from ..motion import RatesMemo, motion_from_spec, require_duration
     from ..progress import Progress
     from ..simulate import simulate
 
@@ -59,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{out_dir}: --out must be a folder, and this is a file")
     motion = motion_from_spec(args.motion, config)
     require_duration(motion, duration)
+    motion = RatesMemo(motion)  # the same grid for every controller: evaluate it once
 
     results = {}
     for index, name in enumerate(CONTROLLERS, start=1):
