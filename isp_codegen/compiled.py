@@ -24,8 +24,10 @@ import numpy as np
 
 from .closed_loop import MOTION_SIZE, ClosedLoop
 
-#: -O2 without -ffast-math: the driver's isfinite() checks must survive.
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared")
+#: No -ffast-math (the driver's isfinite() checks must survive it) and no
+#: -march=native (a cache folder may be shared by machines of different CPUs);
+#: -fno-math-errno lets gcc pair sin and cos of one angle into one sincos call.
+CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared")
 
 _DRIVER = r"""
 /* Driver loop: n_steps RK4 steps from x (updated in place).
