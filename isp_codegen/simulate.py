@@ -26,6 +26,7 @@ from .closed_loop import CONTROLLERS, MOTION_SIZE, PLANTS, ClosedLoop, LoopOptio
 from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
 from .params import AXES, Gimbal, PidGains, SlidingModeParams, SwitchingModeParams
+from .reference import initial_reference
 
 DEFAULT_STEP = 1e-4       # [s]
 DEFAULT_LOG_EVERY = 10    # log every 10th step: 1 kHz at the default step
@@ -191,8 +192,10 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     progress : called as ``progress(simulated_s, total_s)`` after each chunk.
     backend : "auto" (compiled C, else CasADi with a warning), "compiled" or "casadi".
     options : torque limits and smooth friction (``LoopOptions``).
-    q0 : relative angles [rad] that point the camera at its target at t = 0
-        (default zeros); the plant starts there at rest.
+    q0 : relative angles [rad] that point the camera at its target at t = 0; the
+        plant starts there at rest. Default: the camera level on the horizon along
+        the base's heading (``reference.initial_reference``), zeros for a motion
+        without attitude (a log of rates).
     controller_rate : sample the controller at this rate [Hz] with zero-order hold
         (its period must be a whole number of steps); None: the config's; 0:
         continuous, except for smc, whose discontinuous law is then sampled at 1/step.
@@ -241,7 +244,7 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     loop = closed_loop(controller, plant, sampled)
     runner = backend_for(controller, plant, backend, getattr(progress, "note", None), sampled)
     p = loop.parameter_vector(gimbal, law_params, options, sample_every * step)
-    q0 = np.zeros(3) if q0 is None else np.asarray(q0, dtype=float)
+    q0 = initial_reference(motion) if q0 is None else np.asarray(q0, dtype=float)
     x = loop.initial_state(q0, law_params)
 
     chunk = max(log_every, CHUNK_STEPS // log_every * log_every)

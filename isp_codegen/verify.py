@@ -47,6 +47,7 @@ import casadi as ca
 import numpy as np
 
 from . import crosscheck_report, model
+from .reference import initial_reference
 from .errors import UserError
 from .params import INERTIA_NAMES, Gimbal
 
@@ -584,47 +585,6 @@ def check_assumption_3(gimbal: Gimbal, envelope: Envelope) -> Check:
         notes=["coefficient_change_max: relative change of 1/(A_Ypsi - I_Rx sin^2) that "
                "the approximation makes, r / (1 - r)"],
     )
-
-
-def leveling_angles(base_attitude: np.ndarray) -> np.ndarray:
-    """Joint angles that level the camera (roll and pitch zero) on a base at this attitude.
-
-    With base_R_roll = Rz(psi) Ry(theta) Rx(phi) and the base's ZYX Euler angles
-    [phi_b, theta_b, psi_b], the camera keeps the base's heading and is level when
-    base_R_roll = Rx(-phi_b) Ry(-theta_b); its ZYX angles are the joint angles.
-
-    Parameters
-    ----------
-    base_attitude : ndarray
-        Base ZYX Euler angles [roll, pitch, yaw] [rad], shape (3,).
-
-    Returns
-    -------
-    ndarray
-        [phi, theta, psi] [rad], shape (3,); about -[phi_b, theta_b, 0] for small angles.
-    """
-    phi_b, theta_b, _ = np.asarray(base_attitude, float)
-    c, s = np.cos, np.sin
-    rx = np.array([[1, 0, 0], [0, c(-phi_b), -s(-phi_b)], [0, s(-phi_b), c(-phi_b)]])
-    ry = np.array([[c(-theta_b), 0, s(-theta_b)], [0, 1, 0], [-s(-theta_b), 0, c(-theta_b)]])
-    g = rx @ ry
-    return np.array([math.atan2(g[2, 1], g[2, 2]), -math.asin(float(np.clip(g[2, 0], -1, 1))),
-                     math.atan2(g[1, 0], g[0, 0])])
-
-
-def initial_reference(motion: Motion) -> np.ndarray:
-    """Where the line-of-sight reference starts [rad], shape (3,).
-
-    Level, on the horizon, when the motion knows its attitude (``attitude(t)``,
-    as sine and boat do): Assumption 4 is about the pitch relative to the
-    horizon. Zero otherwise (a log of rates only: the paper's zero initial
-    conditions, the base taken as level at t = 0).
-    """
-    attitude = getattr(motion, "attitude", None)
-    base = attitude(np.zeros(1)) if callable(attitude) else None
-    if base is None:
-        return np.zeros(3)
-    return leveling_angles(np.asarray(base, float).reshape(-1, 3)[0])
 
 
 def reference_trajectory(motion: Motion, duration: float, step: float = DEFAULT_REFERENCE_STEP,

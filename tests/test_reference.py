@@ -1,0 +1,33 @@
+"""The line of sight's starting point: level on the horizon along the base's heading."""
+from __future__ import annotations
+
+import numpy as np
+
+from isp_codegen.metrics import line_of_sight
+from isp_codegen.reference import initial_reference, leveling_angles
+
+
+def _rot(axis: int, angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    r = np.eye(3)
+    r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
+    return r
+
+
+def test_leveling_angles_put_the_line_of_sight_on_the_horizon(rng):
+    for _ in range(100):
+        roll, pitch, yaw = rng.uniform(-0.3, 0.3, 3)
+        inertial_R_base = _rot(2, yaw) @ _rot(1, pitch) @ _rot(0, roll)   # ZYX
+        q = leveling_angles(np.array([roll, pitch, yaw]))
+        los = inertial_R_base @ line_of_sight(q)[0]
+        assert abs(los[2]) < 1e-12                        # on the horizon
+        heading = np.arctan2(los[1], los[0])
+        assert abs(heading - yaw) < 1e-12                 # along the base's heading
+
+
+def test_a_log_of_rates_starts_from_zero():
+    class RatesOnly:
+        def attitude(self, t):
+            return None
+    np.testing.assert_array_equal(initial_reference(RatesOnly()), np.zeros(3))
