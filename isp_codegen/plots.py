@@ -89,6 +89,25 @@ def plot_base_motion(results: dict, motion: Motion, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _controller_grid(names: list[str], sharex: bool = True):
+    """A figure with one row per axis [roll, pitch, yaw] and one column per controller."""
+    plt = _pyplot()
+    return plt.subplots(3, len(names), figsize=(4.2 * len(names) + 1, 7.5), sharex=sharex,
+                        squeeze=False)
+
+
+def _finish_grid(fig: Figure, axes, quantity: str, title: str) -> None:
+    """Grid lines, "<axis> <quantity>" on the first column, time on the bottom row, title."""
+    for k, axis in enumerate(AXES):
+        axes[k, 0].set_ylabel(f"{axis} {quantity}")
+        for ax in axes[k]:
+            ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+
+
 def plot_tracking_error(results: dict, path: Path) -> Path:
     """Tracking error e = q - q_ref per axis (rows) for each controller (columns), in mrad.
 
@@ -96,24 +115,14 @@ def plot_tracking_error(results: dict, path: Path) -> Path:
     magnitude, and a shared scale would flatten the best one (the paper's Fig. 5
     shows one controller).
     """
-    plt = _pyplot()
-    names = list(results)
-    fig, axes = plt.subplots(3, len(names), figsize=(4.2 * len(names) + 1, 7.5), sharex=True,
-                             squeeze=False)
-    for j, name in enumerate(names):
-        result = results[name]
+    fig, axes = _controller_grid(list(results))
+    for j, (name, result) in enumerate(results.items()):
         for k, axis in enumerate(AXES):
             ax = axes[k, j]
-            e = 1e3 * result.e[:, k]
-            ax.plot(result.t, e, color=COLORS.get(name), lw=0.8)
+            ax.plot(result.t, 1e3 * result.e[:, k], color=COLORS.get(name), lw=0.8)
             mae = np.mean(np.abs(result.e[:, k]))
             ax.set_title(f"{name}: {axis}, MAE {mae:.2e} rad", fontsize="small")
-            ax.grid(True, alpha=0.3)
-            if j == 0:
-                ax.set_ylabel(f"{axis} error [mrad]")
-        axes[-1, j].set_xlabel("time [s]")
-    fig.suptitle("Tracking error e = q - q_ref (cf. the paper's Fig. 5)")
-    fig.tight_layout()
+    _finish_grid(fig, axes, "error [mrad]", "Tracking error e = q - q_ref (cf. the paper's Fig. 5)")
     return _save(fig, path)
 
 
@@ -151,25 +160,15 @@ def plot_torques(results: dict, path: Path) -> Path:
     line is the torque averaged over each log interval, the band its spread inside
     the interval (see :func:`torque_band`).
     """
-    plt = _pyplot()
-    names = list(results)
-    fig, axes = plt.subplots(3, len(names), figsize=(4.2 * len(names) + 1, 7.5), sharex=True,
-                             squeeze=False)
-    for j, name in enumerate(names):
-        result = results[name]
+    fig, axes = _controller_grid(list(results))
+    for j, (name, result) in enumerate(results.items()):
         t, mean, spread = torque_band(result)
         for k, axis in enumerate(AXES):
-            ax = axes[k, j]
-            _draw_torque(ax, t, mean[:, k], spread[:, k], COLORS.get(name), lw=0.7)
+            _draw_torque(axes[k, j], t, mean[:, k], spread[:, k], COLORS.get(name), lw=0.7)
             rms = np.sqrt(np.mean(mean[:, k] ** 2 + spread[:, k] ** 2))
-            ax.set_title(f"{name}: {axis}, RMS {rms:.2e} N m", fontsize="small")
-            ax.grid(True, alpha=0.3)
-            if j == 0:
-                ax.set_ylabel(f"{axis} torque [N m]")
-        axes[-1, j].set_xlabel("time [s]")
-    fig.suptitle("Control torques (cf. the paper's Fig. 6a): mean over each log interval, "
-                 "band ±1 std inside it")
-    fig.tight_layout()
+            axes[k, j].set_title(f"{name}: {axis}, RMS {rms:.2e} N m", fontsize="small")
+    _finish_grid(fig, axes, "torque [N m]", "Control torques (cf. the paper's Fig. 6a): mean "
+                 "over each log interval, band ±1 std inside it")
     return _save(fig, path)
 
 
@@ -228,28 +227,20 @@ def plot_chattering_zoom(results: dict, path: Path) -> Path:
     The window is, for each controller, where its torque varies most: if it
     chatters anywhere, it shows there.
     """
-    plt = _pyplot()
-    names = list(results)
-    fig, axes = plt.subplots(3, len(names), figsize=(4.2 * len(names) + 1, 7.5), squeeze=False)
-    for j, name in enumerate(names):
-        result = results[name]
+    fig, axes = _controller_grid(list(results), sharex=False)
+    for j, (name, result) in enumerate(results.items()):
         t, mean, spread = torque_band(result)
         start, end = zoom_window(t, mean + spread)
         keep = (t >= start) & (t <= end)
         for k, axis in enumerate(AXES):
-            ax = axes[k, j]
-            _draw_torque(ax, t[keep], mean[keep, k], spread[keep, k], COLORS.get(name), lw=0.8,
-                         marker=".", ms=2.5)
-            ax.set_title(f"{name}: {axis}, {start:.2f}-{end:.2f} s", fontsize="small")
-            ax.grid(True, alpha=0.3)
-            if j == 0:
-                ax.set_ylabel(f"{axis} torque [N m]")
-        axes[-1, j].set_xlabel("time [s]")
+            _draw_torque(axes[k, j], t[keep], mean[keep, k], spread[keep, k], COLORS.get(name),
+                         lw=0.8, marker=".", ms=2.5)
+            axes[k, j].set_title(f"{name}: {axis}, {start:.2f}-{end:.2f} s", fontsize="small")
     t = next(iter(results.values())).t
     dt_ms = 1e3 * (t[1] - t[0]) if t.size > 1 else float("nan")
-    fig.suptitle(f"Torque zoom: {ZOOM_WINDOW:g} s where each controller's torque varies most "
+    _finish_grid(fig, axes, "torque [N m]",
+                 f"Torque zoom: {ZOOM_WINDOW:g} s where each controller's torque varies most "
                  f"(dots: means over each {dt_ms:.3g} ms log interval; band: ±1 std inside it)")
-    fig.tight_layout()
     return _save(fig, path)
 
 
