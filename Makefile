@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup derive check-generated test test-fast lint bench run clean
+.PHONY: setup derive check-generated test test-fast lint bench run golden clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,10 @@ test-fast: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/python -m compileall -q derive isp_codegen tests
+
+# Rewrite the golden closed-loop runs of tests/golden/ (only after a deliberate change).
+golden: $(STAMP)
+	$(BIN)/python tests/golden_runs.py --refresh
 
 bench: $(STAMP)
 	$(BIN)/isp bench
