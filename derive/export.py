@@ -166,8 +166,8 @@ def _write_equations(folder: Path) -> None:
             "$[\\phi, \\theta, \\psi]$:", "",
             f"$$M = {_latex(d.dynamics.mass_matrix)}$$", ""]
     for name, expr in d.dynamics.a_terms.items():
-        label = name.replace("A_", "A_{") + "}"
-        out += [f"$$ {label} = {_latex(expr)} $$", ""]
+        gimbal, angle = name[2], name[3:]  # "A_Ypsi" -> Y, psi
+        out += [f"$$ A_{{{gimbal}\\{angle}}} = {_latex(expr)} $$", ""]
     out += ["## Generalized torques (App. A1 Eq. 11-13)", "",
             "Joint torque $M_i = \\tau_i - D_i \\dot q_i - F_i\\,\\mathrm{sign}(\\dot q_i)$ minus "
             "the Euler terms that do not multiply $\\ddot q$.", ""]
@@ -180,7 +180,17 @@ def _write_equations(folder: Path) -> None:
             f"$$M_s^{{-1}} = {_latex(d.simplified.inverse_mass_matrix)}$$", "",
             "## Line-of-sight rates", "",
             "Joint rates that keep $\\omega_{\\mathrm{roll}} = 0$:", "",
-            f"$$\\dot q_{{ref}} = {_latex(d.los.dq)}$$", ""]
+            f"$$\\dot q_{{ref}} = {_latex(d.los.dq)}$$", "",
+            "## Controller laws (Eq. 16-29, 42)", "",
+            "Generated as `afsmc_law`, `smc_law` and `pid_law` (see derive/controllers.py "
+            "for how the paper's ambiguities are read), with $e = q - q_{ref}$:", "",
+            "$$s = \\dot e + c\\,e, \\qquad \\tau = -\\left((a + \\sigma)\\,s + f\\,u_f\\right), "
+            "\\qquad \\dot f_{ij} = \\gamma_{ij}\\,s_i\\,u_{f,j}, \\qquad "
+            "\\dot\\sigma_i = \\eta_i s_i^2 - \\lambda_i \\sigma_i$$", "",
+            "$u_{f,i}$ is the weighted mean (Eq. 42) of five triangular sets on $s_i$ "
+            "(set $k$: feet $a_k$, $a_{k+2}$, peak $a_{k+1}$; $s_i$ clamped to "
+            "$[a_2, a_6]$) for `afsmc_law`, and $\\Phi_{i,PB}\\,\\mathrm{sign}(s_i)$ for "
+            "`smc_law`; `pid_law` is $\\tau = -(K_p e + K_i \\int e\\,dt + K_d \\dot e)$.", ""]
     (folder / "equations.md").write_text("\n".join(out))
 
 
