@@ -25,11 +25,10 @@ from . import __version__
 from .closed_loop import CONTROLLERS, MOTION_SIZE, PLANTS, ClosedLoop, LoopOptions
 from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
-from .params import AXES, Gimbal, PidGains, SlidingModeParams, SwitchingModeParams
+from .config import Config, SimulationSettings
+from .params import AXES
 from .reference import initial_reference
 
-DEFAULT_STEP = 1e-4       # [s]
-DEFAULT_LOG_EVERY = 10    # log every 10th step: 1 kHz at the default step
 #: Names of the per-interval torque statistics in Result.extras, in the driver's order.
 TORQUE_STAT_NAMES = ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv")
 #: Steps per chunk (rounded to a multiple of log_every): ~2 s of simulated time.
@@ -157,22 +156,11 @@ def _csv_columns(arrays: dict[str, np.ndarray]) -> tuple[str, list[np.ndarray]]:
     return ",".join(names), columns
 
 
-def _settings(config, controller):
-    """Gimbal, law parameters and simulation settings from a Config, or the paper's defaults."""
-    if config is None:
-        law = {"pid": PidGains, "afsmc": SlidingModeParams, "smc": SwitchingModeParams}[controller]()
-        return Gimbal(), law, None
-    law = getattr(config, controller)
-    return config.gimbal, law, getattr(config, "simulation", None)
-
-
-def _loop_options(sim) -> LoopOptions:
+def _loop_options(sim: SimulationSettings) -> LoopOptions:
     """Torque limits and friction smoothing from the [simulation] settings (0: off)."""
-    if sim is None:
-        return LoopOptions()
-    limit = np.asarray(getattr(sim, "torque_limit", np.zeros(3)), dtype=float)
+    limit = np.asarray(sim.torque_limit, dtype=float)
     return LoopOptions(torque_limit=tuple(np.where(limit > 0, limit, np.inf)),
-                       friction_smoothing=float(getattr(sim, "friction_smoothing", 0.0)))
+                       friction_smoothing=float(sim.friction_smoothing))
 
 
 def simulate(controller: str, motion, duration: float, config=None, *,
@@ -202,10 +190,11 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     """
     if controller not in CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; choose from {', '.join(CONTROLLERS)}")
-    gimbal, law_params, sim = _settings(config, controller)
-    step = step if step is not None else getattr(sim, "step", DEFAULT_STEP)
-    log_every = log_every if log_every is not None else getattr(sim, "log_every", DEFAULT_LOG_EVERY)
-    plant = plant or getattr(sim, "plant", "full")
+    config = config if config is not None else Config()
+    gimbal, law_params, sim = config.gimbal, getattr(config, controller), config.simulation
+    step = step if step is not None else sim.step
+    log_every = log_every if log_every is not None else sim.log_every
+    plant = plant or sim.plant
     if plant not in PLANTS:
         raise UserError(f"unknown plant {plant!r}; choose from {', '.join(PLANTS)}")
     if not (np.isfinite(step) and step > 0):
@@ -223,7 +212,7 @@ def simulate(controller: str, motion, duration: float, config=None, *,
         raise UserError(f"duration {duration} s is shorter than one step ({step} s)")
 
     if controller_rate is None:
-        controller_rate = getattr(sim, "controller_rate", 0.0) or 0.0
+        controller_rate = sim.controller_rate
     if controller == "smc" and controller_rate == 0:
         # sign(s) is discontinuous: inside one RK4 step the four stages see torques
         # of opposite signs, and the torque the plant integrates is none of them.
