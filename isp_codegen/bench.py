@@ -26,20 +26,16 @@ import numpy as np
 
 from .closed_loop import LoopOptions
 from .compiled import CasadiBackend, CompiledBackend, build
+from .motion import motion_from_spec
 from .params import Gimbal, SlidingModeParams
 from .simulate import closed_loop
 
 STEP = 1e-4  # [s]
-_SINE_AMPLITUDE = np.array([0.087, 0.05, 0.035])        # [rad]
-_SINE_OMEGA = 2 * np.pi * np.array([0.2, 0.15, 0.1])    # [rad/s]
 
 
 def _motion_grid(n_steps: int, h: float) -> np.ndarray:
-    """Base rates [p, q, r, dp, dq, dr] at the half-step grid of n_steps."""
-    t = 0.5 * h * np.arange(2 * n_steps + 1)
-    phase = np.outer(t, _SINE_OMEGA)
-    w = _SINE_AMPLITUDE * _SINE_OMEGA * np.cos(phase)
-    dw = -_SINE_AMPLITUDE * _SINE_OMEGA ** 2 * np.sin(phase)
+    """The default sine motion's [p, q, r, dp, dq, dr] at the half-step grid of n_steps."""
+    w, dw = motion_from_spec("sine").rates(0.5 * h * np.arange(2 * n_steps + 1))
     return np.ascontiguousarray(np.hstack([w, dw]))
 
 
