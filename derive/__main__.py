@@ -1,4 +1,4 @@
-"""`python -m derive [FOLDER]`: regenerate generated/ (what `isp derive` runs)."""
+"""`python -m isp_codegen.derive [FOLDER]`: regenerate generated/ (what `isp derive` runs)."""
 from __future__ import annotations
 
 import sys

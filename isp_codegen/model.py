@@ -5,8 +5,9 @@ outputs; call it as ``f(q=..., dq=..., ...)["ddq"]``. The functions come from
 ``generated/functions.json``, written by ``make derive``; this module never
 imports SymPy.
 
-The folder is ``generated/`` beside the package, or the one the environment
-variable ``ISP_CODEGEN_GENERATED`` names.
+The folder is the one the environment variable ``ISP_CODEGEN_GENERATED`` names,
+else ``isp_codegen/generated`` inside an installed wheel (package data), else
+``generated/`` at the top of a checkout (editable installs).
 """
 from __future__ import annotations
 
@@ -25,7 +26,11 @@ CONTRACT_FUNCTIONS = ("kinematics", "a_terms", "mass_matrix", "generalized_torqu
 def generated_dir() -> Path:
     """Folder that holds the generated files."""
     override = os.environ.get("ISP_CODEGEN_GENERATED")
-    return Path(override) if override else Path(__file__).resolve().parent.parent / "generated"
+    if override:
+        return Path(override)
+    package = Path(__file__).resolve().parent
+    installed = package / "generated"
+    return installed if installed.is_dir() else package.parent / "generated"
 
 
 @lru_cache(maxsize=4)

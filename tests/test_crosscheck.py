@@ -16,8 +16,8 @@ import pytest
 sp = pytest.importorskip("sympy")
 import reference_gimbal as ref  # noqa: E402
 from conftest import random_inputs  # noqa: E402
-from derive import crosscheck, paper  # noqa: E402
-from derive.functions import derive_all  # noqa: E402
+from isp_codegen.derive import crosscheck, paper  # noqa: E402
+from isp_codegen.derive.functions import derive_all  # noqa: E402
 from isp_codegen import crosscheck_report, model  # noqa: E402
 
 #: Hand values are small rationals evaluated in double precision: only rounding.

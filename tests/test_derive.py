@@ -10,8 +10,8 @@ import pytest
 
 sp = pytest.importorskip("sympy")
 from conftest import random_inputs  # noqa: E402
-from derive.functions import derive_all  # noqa: E402
-from derive.lagrange import derive_dynamics_lagrange  # noqa: E402
+from isp_codegen.derive.functions import derive_all  # noqa: E402
+from isp_codegen.derive.lagrange import derive_dynamics_lagrange  # noqa: E402
 from isp_codegen import model  # noqa: E402
 from isp_codegen.params import PidGains, SlidingModeParams  # noqa: E402
 

@@ -32,7 +32,7 @@ def test_run_time_does_not_import_sympy():
 
 def test_generated_is_fresh():
     pytest.importorskip("sympy")
-    from derive.export import diff_generated
+    from isp_codegen.derive.export import diff_generated
 
     diff = diff_generated(model.generated_dir())
     assert not diff, "generated/ is stale; run `make derive`:\n" + diff

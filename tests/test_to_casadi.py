@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 sp = pytest.importorskip("sympy")
-from derive.to_casadi import SympyToCasadi, UnsupportedExpression, to_casadi  # noqa: E402
+from isp_codegen.derive.to_casadi import SympyToCasadi, UnsupportedExpression, to_casadi  # noqa: E402
 
 x, y = sp.symbols("x y", real=True)
 

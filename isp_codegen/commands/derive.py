@@ -24,9 +24,9 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     try:
         # Build time only: the derivation needs SymPy, run time never does.
-        from derive import export
+        from ..derive import export
     except ImportError as exc:
-        raise UserError(f"`isp derive` needs SymPy ({exc}); install with `pip install -e .[derive]`")
+        raise UserError(f"`isp derive` needs SymPy ({exc}); install with `pip install sympy==1.14.0`")
     folder = args.out or generated_dir()
     if args.check:
         diff = export.diff_generated(folder)
