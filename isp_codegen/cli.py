@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from .errors import UserError
 
@@ -39,17 +40,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings to a user (a step past the stable limit, no C compiler) as one line."""
+    sys.stderr.write(f"isp: warning: {message}\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.run(args) or 0)
-    except UserError as exc:
-        sys.stderr.write(f"isp: error: {exc}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("isp: interrupted\n")
-        return 130
+    with warnings.catch_warnings():  # restores the caller's warning display on return
+        warnings.showwarning = _one_line_warning
+        try:
+            return int(args.run(args) or 0)
+        except UserError as exc:
+            sys.stderr.write(f"isp: error: {exc}\n")
+            return 2
+        except KeyboardInterrupt:
+            sys.stderr.write("isp: interrupted\n")
+            return 130
 
 
 if __name__ == "__main__":

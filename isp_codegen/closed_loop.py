@@ -222,9 +222,15 @@ class ClosedLoop:
                           breakpoints=law_params.breakpoints, outputs=law_params.outputs)
         return self.params.pack(values)
 
-    def initial_state(self, q0: np.ndarray, law_params) -> np.ndarray:
-        """Plant at rest on the reference angles q0 (the paper's zero initial conditions)."""
-        values = {"q": q0, "dq": np.zeros(3), "q_ref": q0}
+    def initial_state(self, q0: np.ndarray, law_params, dq0=None) -> np.ndarray:
+        """Plant on the reference angles q0 [rad], moving at dq0 [rad/s] (default: at rest).
+
+        ``simulate`` passes the reference's own rates as dq0 by default, so that the
+        plant starts exactly on the reference; at rest is the paper's zero initial
+        conditions (``[simulation] start = "rest"``).
+        """
+        dq0 = np.zeros(3) if dq0 is None else dq0
+        values = {"q": q0, "dq": dq0, "q_ref": q0}
         if self.controller == "pid":
             values["integral"] = np.zeros(3)
         else:

@@ -8,7 +8,8 @@ Sections and keys (vectors are per axis [roll, pitch, yaw] unless said)::
 
     [gimbal]      inertia (9) [kg m^2], viscous (3) [N m s], coulomb (3) [N m]
     [simulation]  step [s], duration [s], log_every (log every k-th step), plant
-                  ("full" | "simplified")
+                  ("full" | "simplified"), controller_rate [Hz], torque_limit [N m],
+                  friction_smoothing [rad/s], start ("reference" | "rest")
     [pid]         kp [N m/rad], ki [N m/(rad s)], kd [N m s/rad]
     [afsmc], [smc] the fields of SlidingModeParams: c, a, gamma (3x3), eta,
                   breakpoints (3x7), outputs (3x5), sigma_leak, f0 (3x3), sigma0
@@ -40,6 +41,8 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 PLANTS = ("full", "simplified")
+#: How the plant starts (see SimulationSettings.start).
+STARTS = ("reference", "rest")
 SPECTRA = ("jonswap", "pierson-moskowitz")
 
 
@@ -57,6 +60,10 @@ class SimulationSettings:
     torque_limit: np.ndarray = field(default_factory=lambda: np.zeros(3))
     #: > 0: Coulomb friction as F tanh(dq / eps) with eps this [rad/s]; 0: F sign(dq)
     friction_smoothing: float = 0.0
+    #: "reference": the plant starts on the reference, its rates too (dq = dq_ref at
+    #: t = 0), so no start-up kick enters the metrics; "rest": at rest on the
+    #: reference angles (dq = 0, the paper's zero initial conditions)
+    start: str = "reference"
 
 
 def _vec(*values: float):
@@ -319,6 +326,8 @@ def _check_physics(config: Config, source: str) -> None:
         fail("simulation.controller_rate", f"must be >= 0 Hz, got {sim.controller_rate}")
     if np.any(sim.torque_limit < 0):
         fail("simulation.torque_limit", "must not be negative (0: no limit)")
+    if sim.start not in STARTS:
+        fail("simulation.start", f"must be one of {', '.join(STARTS)}, got {sim.start!r}")
     if not sim.friction_smoothing >= 0:
         fail("simulation.friction_smoothing", f"must be >= 0, got {sim.friction_smoothing}")
 

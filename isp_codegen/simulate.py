@@ -21,11 +21,12 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from . import __version__
+from . import __version__, model
+from .analysis.stability import check_step
 from .closed_loop import CONTROLLERS, MOTION_SIZE, PLANTS, ClosedLoop, LoopOptions
 from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
-from .config import Config, SimulationSettings
+from .config import STARTS, Config, SimulationSettings
 from .params import AXES
 from .reference import initial_reference
 
@@ -167,7 +168,7 @@ def simulate(controller: str, motion, duration: float, config=None, *,
              step: float | None = None, log_every: int | None = None, plant: str | None = None,
              progress: Callable[[float, float], None] | None = None, backend: str = "auto",
              options: LoopOptions | None = None, q0=None,
-             controller_rate: float | None = None) -> Result:
+             controller_rate: float | None = None, start: str | None = None) -> Result:
     """Fly ``controller`` ("afsmc", "pid", "smc") against ``motion`` for ``duration`` [s].
 
     Parameters
@@ -181,9 +182,12 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     backend : "auto" (compiled C, else CasADi with a warning), "compiled" or "casadi".
     options : torque limits and smooth friction (``LoopOptions``).
     q0 : relative angles [rad] that point the camera at its target at t = 0; the
-        plant starts there at rest. Default: the camera level on the horizon along
+        plant starts there. Default: the camera level on the horizon along
         the base's heading (``reference.initial_reference``), zeros for a motion
         without attitude (a log of rates).
+    start : "reference" (the plant's rates start on the reference's, dq = dq_ref,
+        so no start-up kick) or "rest" (dq = 0); None: the config's
+        ``[simulation] start``.
     controller_rate : sample the controller at this rate [Hz] with zero-order hold
         (its period must be a whole number of steps); None: the config's; 0:
         continuous, except for smc, whose discontinuous law is then sampled at 1/step.
@@ -234,7 +238,10 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     runner = backend_for(controller, plant, backend, getattr(progress, "note", None), sampled)
     p = loop.parameter_vector(gimbal, law_params, options, sample_every * step)
     q0 = initial_reference(motion) if q0 is None else np.asarray(q0, dtype=float)
-    x = loop.initial_state(q0, law_params)
+    start = start or sim.start
+    x = loop.initial_state(q0, law_params, initial_rates(motion, q0, start))
+    check_step(controller, plant, gimbal, law_params, options, q0, step,
+               sample_every * step if sampled else None)
 
     chunk = max(log_every, CHUNK_STEPS // log_every * log_every)
     x_logs, y_logs, m_logs, stat_logs = [], [], [], []
@@ -272,7 +279,22 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     return _result(loop, np.vstack(x_logs), np.vstack(y_logs), np.vstack(m_logs),
                    np.vstack(stat_logs), step,
                    log_every, _metadata(loop, runner, motion, gimbal, law_params, options,
-                                        step, log_every, duration, q0, controller_rate))
+                                        step, log_every, duration, q0, controller_rate,
+                                        start))
+
+
+def initial_rates(motion, q0: np.ndarray, start: str) -> np.ndarray:
+    """The plant's joint rates at t = 0 [rad/s]: the reference's for "reference", else zero.
+
+    The reference's rates are the generated ``los_rates`` at q0 and the base
+    motion at t = 0: those that keep the camera inertially still.
+    """
+    if start == "rest":
+        return np.zeros_like(q0)
+    if start != "reference":
+        raise UserError(f"start must be one of {', '.join(STARTS)}, got {start!r}")
+    w, dw = motion.rates(np.zeros(1))
+    return np.array(model.load("los_rates")(q=q0, w=w[0], dw=dw[0])["dq"], dtype=float).ravel()
 
 
 def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, h: float,
@@ -322,7 +344,7 @@ def _plain(value):
 
 
 def _metadata(loop, runner, motion, gimbal, law_params, options, step, log_every, duration, q0,
-              controller_rate):
+              controller_rate, start):
     describe = getattr(motion, "describe", None)
     return {
         "controller": loop.controller,
@@ -333,6 +355,7 @@ def _metadata(loop, runner, motion, gimbal, law_params, options, step, log_every
         "log_every": log_every,
         "duration_s": duration,
         "q0": q0.tolist(),
+        "start": start,
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
         "gimbal": {k: _plain(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")},
         "controller_params": {k: _plain(v) for k, v in vars(law_params).items()},

@@ -44,6 +44,8 @@ _KEY_NOTES = {
                                   "0: continuous (smc: sampled at 1/step)",
     "simulation.torque_limit": "[N m] per-axis |tau| limit; 0: none",
     "simulation.friction_smoothing": "[rad/s] > 0: Coulomb friction F tanh(dq/eps); 0: F sign(dq)",
+    "simulation.start": '"reference": on the reference, rates too (dq = dq_ref); '
+                        '"rest": dq = 0 (the paper\'s zero initial conditions)',
     "pid.kp": "[N m/rad]",
     "pid.ki": "[N m/(rad s)]",
     "pid.kd": "[N m s/rad]",

@@ -1,0 +1,135 @@
+"""The largest step at which the integrator, or a sampled controller, keeps the loop stable.
+
+Classical RK4 applied to dx/dt = lambda x multiplies x by
+R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 per step, z = h lambda; it is stable while
+|R(z)| <= 1. On the negative real axis the region ends at |z| = 2.785; along
+another direction from the origin the boundary is found numerically (the
+first r > 0 with |R(r e^(i arg lambda))| = 1). The largest stable step of a
+linear loop is the smallest r / |lambda| over its poles; the loop's fastest
+pole usually sets it.
+
+A controller sampled at period T with zero-order hold (the smc baseline is
+flown at T = h) is limited by the sampled loop instead: x_(k+1) = (Phi + Gamma
+K) x_k with Phi = e^(A_open T), Gamma = integral_0^T e^(A_open t) dt B_tau; its
+limit is the largest T with every eigenvalue inside the unit circle, found by
+bisection.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.optimize import brentq
+
+#: RK4's stability boundary on the negative real axis, |h lambda| (2.7853).
+RK4_REAL_LIMIT = 2.785293563405282
+#: Poles this small [rad/s] are the frozen states' zeros (the reference on a still
+#: base, the adaptive gains): exactly 0 in practice; they do not limit the step.
+ZERO_POLE = 1e-9
+#: Scan step along a ray for the first crossing of |R| = 1 (the region's radius is
+#: at most 2.83 in any direction, so 1e-3 brackets every crossing).
+_SCAN = 1e-3
+#: Relative precision of the sampled-loop bisection.
+_BISECT_RTOL = 1e-6
+#: Spectral radius above this is unstable (1 + rounding of expm and eig).
+_UNIT = 1.0 + 1e-9
+
+
+def rk4_amplification(z: complex | np.ndarray) -> complex | np.ndarray:
+    """R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24, RK4's growth factor per step."""
+    return 1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24
+
+
+def boundary_radius(angle: float) -> float:
+    """First r > 0 with |R(r e^(i angle))| = 1: where the ray leaves RK4's stability region.
+
+    Parameters
+    ----------
+    angle : float
+        Direction from the origin [rad]; pi is the negative real axis.
+
+    Returns
+    -------
+    float
+        The radius; 0 for directions into the right half plane, where |R| > 1 at once.
+    """
+    direction = complex(math.cos(angle), math.sin(angle))
+    if direction.real > 0:
+        return 0.0
+
+    def excess(r: float) -> float:
+        return abs(rk4_amplification(r * direction)) - 1.0
+
+    r = _SCAN
+    while r < 4.0:
+        if excess(r) > 0:
+            return brentq(excess, r - _SCAN, r, xtol=1e-14, rtol=1e-13)
+        r += _SCAN
+    return 4.0  # not reached: the region lies inside |z| < 2.9
+
+
+def max_stable_rk4_step(poles: np.ndarray) -> tuple[float, complex | None]:
+    """Largest RK4 step [s] at which every pole stays in the stability region.
+
+    Parameters
+    ----------
+    poles : ndarray, complex, [rad/s]
+
+    Returns
+    -------
+    step : float
+        [s]; inf when every pole is zero, 0 when a pole lies in the right half plane.
+    limiting : complex or None
+        The pole that sets it.
+    """
+    best, limiting = math.inf, None
+    for pole in np.asarray(poles, dtype=complex):
+        magnitude = abs(pole)
+        if magnitude <= ZERO_POLE:
+            continue
+        step = boundary_radius(math.atan2(pole.imag, pole.real)) / magnitude
+        if step < best:
+            best, limiting = step, complex(pole)
+    return best, limiting
+
+
+def _zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
+    n, m = b.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = a * period, b * period
+    e = expm(block)
+    return e[:n, :n], e[:n, n:]
+
+
+def sampled_spectral_radius(a_open: np.ndarray, b_tau: np.ndarray, k: np.ndarray,
+                            period: float) -> float:
+    """Spectral radius of the loop sampled with zero-order hold at ``period`` [s]."""
+    phi, gamma = _zoh(a_open, b_tau, period)
+    return float(np.max(np.abs(np.linalg.eigvals(phi + gamma @ k))))
+
+
+def max_stable_sample_period(a_open: np.ndarray, b_tau: np.ndarray, k: np.ndarray,
+                             upper: float = 1.0) -> float:
+    """Largest zero-order-hold period [s] that keeps the sampled loop stable.
+
+    Bisection between a period short enough to be stable (the continuous loop is
+    taken as stable) and ``upper`` [s]; ``upper`` itself when it is still stable.
+    The frozen states' unit eigenvalues are to be removed by the caller.
+    """
+    if sampled_spectral_radius(a_open, b_tau, k, upper) <= _UNIT:
+        return upper
+    low, high = 0.0, upper
+    # Grow the stable side from a tiny period upwards, so the bisection brackets
+    # the first instability, not a later stable window.
+    probe = upper
+    while probe > 1e-9 and sampled_spectral_radius(a_open, b_tau, k, probe) > _UNIT:
+        high, probe = probe, probe / 2
+    low = probe
+    while high - low > _BISECT_RTOL * high:
+        mid = 0.5 * (low + high)
+        if sampled_spectral_radius(a_open, b_tau, k, mid) <= _UNIT:
+            low = mid
+        else:
+            high = mid
+    return low

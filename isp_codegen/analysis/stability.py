@@ -1,0 +1,100 @@
+"""Which steps and sample periods keep the linearized loop stable, and the warning before a run.
+
+``stability_limits`` gives, from ``linearize``'s model, the poles, the fastest
+one, the largest stable RK4 step of the continuous loop and the largest
+zero-order-hold period of the sampled one. ``check_step`` is the hook that
+``simulate`` calls before flying: a step (or sample period) beyond the limit
+makes the loop diverge near its operating point, and it says so with a
+``StepWarning`` before the run rather than a non-finite state after it.
+
+The limits are those of the linearization (see ``linearize``'s operating
+point). Coulomb friction, which has no linearization at dq = 0, is a relay in
+the loop: its switching can kick the lightly damped fast mode of a step close
+to the limit, so a run with F sign(dq) may diverge a little below it (on the
+sine motion afsmc survives 0.9 of the limit and diverged at 0.95 when it
+started at rest). With friction off or smoothed the limit is sharp.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .linearize import LinearModel, linearize
+from .rk4 import max_stable_rk4_step, max_stable_sample_period
+
+
+class StepWarning(UserWarning):
+    """The integration step or the controller's sample period is past the stable limit."""
+
+
+@dataclass(frozen=True)
+class StabilityLimits:
+    """Stability figures of one linearized loop.
+
+    poles [rad/s] (complex, fastest first); fastest_pole_rad_s = |fastest| [rad/s];
+    max_stable_rk4_step_s: the continuous law integrated by RK4 [s];
+    limiting_pole: the pole that sets it; max_stable_sample_period_s: the law
+    sampled with zero-order hold, the plant integrated exactly [s].
+    """
+
+    poles: np.ndarray
+    fastest_pole_rad_s: float
+    max_stable_rk4_step_s: float
+    limiting_pole: complex | None
+    max_stable_sample_period_s: float
+
+
+def open_loop(linear: LinearModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A_open, B_tau, K) of the moving states: A_open = A - B_tau K, the plant with tau held."""
+    keep = linear.moving()
+    a_open = linear.A - linear.B_tau @ linear.K
+    return a_open[np.ix_(keep, keep)], linear.B_tau[keep], linear.K[:, keep]
+
+
+def stability_limits(linear: LinearModel) -> StabilityLimits:
+    """The poles of ``linear`` and the largest stable step and sample period."""
+    poles = linear.poles
+    step, limiting = max_stable_rk4_step(poles)
+    a_open, b_tau, k = open_loop(linear)
+    period = max_stable_sample_period(a_open, b_tau, k)
+    fastest = float(np.max(np.abs(poles))) if poles.size else 0.0
+    return StabilityLimits(poles=poles, fastest_pole_rad_s=fastest, max_stable_rk4_step_s=step,
+                           limiting_pole=limiting, max_stable_sample_period_s=period)
+
+
+def check_step(controller: str, plant: str, gimbal, law_params, options, q0, step: float,
+               sample_period: float | None = None) -> StabilityLimits:
+    """Warn (``StepWarning``) when ``step`` or ``sample_period`` [s] will make the loop diverge.
+
+    Parameters
+    ----------
+    controller, plant, gimbal, law_params, options : as ``simulate`` flies them
+    q0 : joint angles the run starts at [rad]; the loop is linearized there
+    step : RK4 step [s]
+    sample_period : the controller's zero-order-hold period [s]; None: continuous
+
+    Returns
+    -------
+    StabilityLimits
+    """
+    limits = stability_limits(linearize(controller, gimbal, law_params, plant=plant,
+                                        options=options, q0=q0))
+    if sample_period is None:
+        limit, what = limits.max_stable_rk4_step_s, f"the RK4 step h = {step:g} s"
+        value, advice = step, "use a smaller --step"
+    else:
+        limit, what = limits.max_stable_sample_period_s, \
+            f"the controller's sample period {sample_period:g} s"
+        value, advice = sample_period, "sample faster (controller_rate) or use a smaller --step"
+    if math.isfinite(limit) and value > limit:
+        pole = limits.limiting_pole
+        where = f" (pole {pole.real:.4g}{pole.imag:+.4g}j rad/s)" if pole is not None \
+            and sample_period is None else ""
+        warnings.warn(
+            f"{controller}: {what} is above the stable limit {limit:.4g} s of the linearized "
+            f"loop{where}; the run will diverge: {advice} (see `isp analyze`)",
+            StepWarning, stacklevel=3)
+    return limits
