@@ -4,11 +4,11 @@ The operating point (``OPERATING_POINT``): the reference at rest and the plant
 on it, q = q_ref = q0 (zeros unless given), dq = 0, a still base (w = dw = 0),
 the controller's states at their initial values (sigma0, f0 for the
 sliding-mode laws, a zero integral for PID). There s = 0, which lies in the
-fuzzy sets' linear region (see ``equivalent_gains``), so the afsmc law acts as
-a linear PD there. Coulomb friction is left out: F sign(dq) has no derivative
-at dq = 0 (CasADi's Jacobian of sign is 0, the same as leaving it out, and
-F tanh(dq/eps) would put an artificial damping F/eps in its place); viscous
-friction stays. The adaptation rates eta s^2 and gamma s u_f vanish to first
+fuzzy sets' linear region (see ``equivalent``), so the afsmc law acts as
+a linear PD there. Coulomb friction F sign(dq) is left out: it has no
+derivative at dq = 0 (CasADi's Jacobian of sign is 0, the same as leaving it
+out). A loop flown with smoothed friction F tanh(dq/eps) keeps it, with its
+slope F/eps at dq = 0. Viscous friction stays. The adaptation rates eta s^2 and gamma s u_f vanish to first
 order at s = 0, so sigma and f are frozen in the linear model, as the
 reference is on a still base.
 
@@ -38,7 +38,8 @@ from ..params import AXES, Gimbal
 #: What ``linearize`` linearizes about, said in every report.
 OPERATING_POINT = ("reference at rest, plant on it (q = q_ref = q0, dq = 0), still base "
                    "(w = dw = 0), controller states at their initial values (s = 0, in the "
-                   "fuzzy sets' linear region), Coulomb friction left out, viscous kept")
+                   "fuzzy sets' linear region), Coulomb friction F sign(dq) left out (smoothed "
+                   "F tanh(dq/eps) kept), viscous friction kept")
 #: Entries below this are structural zeros of a Jacobian (exact zeros in practice;
 #: the bound only guards against a -0.0 or a 1e-300 from a product of zeros).
 ZERO_ENTRY = 1e-300
@@ -173,10 +174,16 @@ def _jacobians(loop: ClosedLoop) -> ca.Function:
 
 
 def linear_point(gimbal: Gimbal, options: LoopOptions | None = None) -> tuple[Gimbal, LoopOptions]:
-    """The gimbal and loop options the linearization uses: Coulomb friction out."""
+    """The gimbal and loop options the linearization uses.
+
+    Coulomb friction F sign(dq) is taken out (it has no derivative at dq = 0);
+    smoothed, F tanh(dq / eps), it stays: its slope F / eps is a damping the
+    flown loop really has.
+    """
     options = options or LoopOptions()
-    return (replace(gimbal, coulomb=np.zeros_like(gimbal.coulomb)),
-            replace(options, friction_smoothing=0.0))
+    if options.friction_smoothing > 0:
+        return gimbal, options
+    return replace(gimbal, coulomb=np.zeros_like(gimbal.coulomb)), options
 
 
 def linearize(controller: str, gimbal: Gimbal, law_params, *, plant: str = "full",

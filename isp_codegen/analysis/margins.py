@@ -10,6 +10,7 @@ gain margin) is ``None`` in the JSON.
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 from .linearize import LinearModel
@@ -27,18 +28,23 @@ def joint_margins(linear: LinearModel, joint: int) -> dict[str, Any]:
     -------
     dict
         ``gain_db`` [dB], ``phase_deg`` [deg], ``crossover_hz`` [Hz],
-        ``phase_crossover_hz`` [Hz], ``stability_margin`` (least distance of
-        the Nyquist curve to -1) [-]; ``None`` where a margin does not exist.
+        ``phase_crossover_hz`` [Hz]; ``None`` where a margin does not exist.
+        (python-control's stability margin, the least distance to -1, comes
+        from a polynomial fit that is ill-conditioned for these loops, whose
+        poles span four decades, and is left out.)
     """
     import control
 
-    gm, pm, sm, wpc, wgc, _ = control.stability_margins(linear.loop_gain(joint))
+    with warnings.catch_warnings():
+        # python-control compares NaNs while it looks for a phase crossover that
+        # does not exist; the margins it returns are right, the warning is noise.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        gm, pm, sm, wpc, wgc, _ = control.stability_margins(linear.loop_gain(joint))
     return {
         "gain_db": _finite(20 * math.log10(gm)) if gm > 0 and math.isfinite(gm) else None,
         "phase_deg": _finite(pm),
         "crossover_hz": _finite(wgc, 1 / (2 * math.pi)),
         "phase_crossover_hz": _finite(wpc, 1 / (2 * math.pi)),
-        "stability_margin": _finite(sm),
     }
 
 

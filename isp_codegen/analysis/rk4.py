@@ -30,6 +30,8 @@ ZERO_POLE = 1e-9
 #: Scan step along a ray for the first crossing of |R| = 1 (the region's radius is
 #: at most 2.83 in any direction, so 1e-3 brackets every crossing).
 _SCAN = 1e-3
+#: |cos(angle)| below this is the imaginary axis (cos(pi/2) is 6e-17, not 0).
+_AXIS = 1e-12
 #: Relative precision of the sampled-loop bisection.
 _BISECT_RTOL = 1e-6
 #: Spectral radius above this is unstable (1 + rounding of expm and eig).
@@ -55,7 +57,7 @@ def boundary_radius(angle: float) -> float:
         The radius; 0 for directions into the right half plane, where |R| > 1 at once.
     """
     direction = complex(math.cos(angle), math.sin(angle))
-    if direction.real > 0:
+    if direction.real > _AXIS:  # a growing mode: unstable whatever the step
         return 0.0
 
     def excess(r: float) -> float:

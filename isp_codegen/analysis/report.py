@@ -1,0 +1,102 @@
+"""What `isp analyze` reports for one controller: poles, step limits, margins, equivalent gains."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .equivalent import equivalent_gains
+from .linearize import OPERATING_POINT, linearize
+from .margins import all_margins
+from .stability import stability_limits
+
+
+def _pair(z: complex) -> list[float]:
+    return [float(z.real), float(z.imag)]
+
+
+def analyze_controller(controller: str, config, plant: str | None = None) -> dict[str, Any]:
+    """The linear analysis of ``controller`` with ``config``'s gimbal and gains.
+
+    Returns
+    -------
+    dict
+        ``poles`` (list of [re, im] [rad/s], fastest first), ``frozen_states``
+        (states that do not move at the operating point; each adds a pole at
+        0), ``fastest_pole_rad_s``, ``limiting_pole``, ``max_stable_rk4_step_s``
+        (the continuous law under RK4) [s], ``max_stable_sample_period_s`` (the
+        law sampled with zero-order hold) [s], ``flown_limit_s`` (the limit that
+        applies to how ``isp simulate`` flies it by default: the sample period
+        for smc, which is sampled at 1/step, the RK4 step otherwise),
+        ``margins`` per joint, and for afsmc and smc ``equivalent_gains`` per
+        joint.
+    """
+    from ..simulate import _loop_options
+
+    plant = plant or config.simulation.plant
+    params = getattr(config, controller)
+    linear = linearize(controller, config.gimbal, params, plant=plant,
+                       options=_loop_options(config.simulation))
+    limits = stability_limits(linear)
+    sampled_by_default = controller == "smc" or config.simulation.controller_rate > 0
+    out: dict[str, Any] = {
+        "plant": plant,
+        "poles": [_pair(z) for z in limits.poles],
+        "frozen_states": [name for name, f in zip(linear.state_names, linear.frozen) if f],
+        "fastest_pole_rad_s": limits.fastest_pole_rad_s,
+        "limiting_pole": None if limits.limiting_pole is None else _pair(limits.limiting_pole),
+        "max_stable_rk4_step_s": limits.max_stable_rk4_step_s,
+        "max_stable_sample_period_s": limits.max_stable_sample_period_s,
+        "flown_limit_s": (limits.max_stable_sample_period_s if sampled_by_default
+                          else limits.max_stable_rk4_step_s),
+        "margins": all_margins(linear),
+    }
+    if controller in ("afsmc", "smc"):
+        out["equivalent_gains"] = equivalent_gains(controller, params)
+    return out
+
+
+def analyze(controllers, config, plant: str | None = None) -> dict[str, Any]:
+    """The JSON of `isp analyze`: the operating point and each controller's analysis."""
+    return {"operating_point": OPERATING_POINT,
+            "controllers": {c: analyze_controller(c, config, plant) for c in controllers}}
+
+
+def _fmt(value, spec: str = ".4g") -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def format_analysis(payload: dict[str, Any]) -> str:
+    """The analysis as text for people."""
+    lines = [f"Linearized at: {payload['operating_point']}.", ""]
+    for name, c in payload["controllers"].items():
+        moving = [complex(*p) for p in c["poles"] if abs(complex(*p)) > 1e-9]
+        lines.append(f"{name} ({c['plant']} plant)")
+        lines.append("  poles [rad/s]: " + ", ".join(
+            f"{z.real:.4g}" if abs(z.imag) < 1e-9 else f"{z.real:.4g}{z.imag:+.4g}j"
+            for z in moving) + (f"; and {len(c['poles']) - len(moving)} at 0 (states that "
+                                f"stand still on a still base: the reference"
+                                f"{', the adaptive gains' if c['frozen_states'] else ''})"
+                                if len(moving) < len(c["poles"]) else ""))
+        lines.append(f"  fastest pole {c['fastest_pole_rad_s']:.4g} rad/s: largest stable RK4 "
+                     f"step {_fmt(c['max_stable_rk4_step_s'])} s; sampled with zero-order hold: "
+                     f"period up to {_fmt(c['max_stable_sample_period_s'])} s")
+        lines.append("  margins (loop broken at each torque input):")
+        for joint, m in c["margins"].items():
+            gain = "inf" if m["gain_db"] is None else f"{m['gain_db']:.3g} dB"
+            lines.append(f"    {joint:5s} gain {gain:>10s}   phase {_fmt(m['phase_deg'], '.3g'):>5s} deg"
+                         f"   crossover {_fmt(m['crossover_hz'], '.4g')} Hz")
+        if "equivalent_gains" in c:
+            lines.append("  equivalent linear gains at s = 0:")
+            for joint, g in c["equivalent_gains"].items():
+                text = f"    {joint:5s} kd {g['kd']:.4g} N m s/rad, kp {g['kp']:.4g} N m/rad"
+                if g.get("linear_region_s") is not None:
+                    lo, hi = g["linear_region_s"]
+                    elo, ehi = g["linear_region_e_rad"]
+                    text += (f"; linear for s in [{lo:.3g}, {hi:.3g}] rad/s "
+                             f"(|e| up to {min(abs(elo), abs(ehi)):.3g} rad at rest)")
+                elif name == "smc":
+                    text += f"; plus {g['switching_nm']:.3g} N m sign(s): no linear region"
+                lines.append(text)
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,35 @@
+"""`isp analyze`: the closed loop linearized at a stated operating point (see the contract)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..closed_loop import CONTROLLERS, PLANTS
+from ..config import load_config
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "analyze", help="poles, stable step, margins and equivalent gains of the linearized loop")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="one controller (default: all)")
+    p.add_argument("--plant", choices=tuple(PLANTS), default=None,
+                   help="full (default) or simplified plant")
+    p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..analysis.report import analyze, format_analysis
+
+    config = load_config(args.config)
+    controllers = [args.controller] if args.controller else list(CONTROLLERS)
+    payload = analyze(controllers, config, args.plant)
+    if args.json:
+        sys.stdout.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+    else:
+        sys.stdout.write(format_analysis(payload))
+    return 0

@@ -1,0 +1,198 @@
+"""`isp analyze`: the linearized loop's poles predict RK4's divergence; margins, gains, bad input."""
+from __future__ import annotations
+
+import cmath
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from isp_codegen import cli
+from isp_codegen.analysis.equivalent import fuzzy_linear_region
+from isp_codegen.analysis.linearize import linearize
+from isp_codegen.analysis.margins import joint_margins
+from isp_codegen.analysis.rk4 import (RK4_REAL_LIMIT, boundary_radius, max_stable_rk4_step,
+                                      rk4_amplification)
+from isp_codegen.analysis.stability import StepWarning
+from isp_codegen.config import Config, config_from_dict
+from isp_codegen.errors import SimulationDiverged
+from isp_codegen.motion import motion_from_spec
+from isp_codegen.params import AXES
+from isp_codegen.simulate import simulate
+
+#: Each side of the predicted limit is flown this far from it (relative). Without
+#: Coulomb friction the loop diverges within 1% above the limit and runs within
+#: 1% below (measured); 3% keeps the test clear of rounding in the bisection.
+SIDE = 0.03
+#: Long enough for a mode with |R| = 1.03^4 - 1 per step to grow from rounding
+#: (1e-16) to overflow: a few thousand steps.
+DIVERGE_DURATION = 3.0
+#: Margins from a frequency grid agree with python-control's to the grid's
+#: resolution (2e4 points over 7 decades: 8e-4 relative per point).
+GRID_RTOL = 2e-3
+#: Jacobian entries against the gains worked by hand: rounding only.
+GAIN_RTOL = 1e-12
+
+
+def _frequency_response(system, omega: np.ndarray) -> np.ndarray:
+    """C (j omega - A)^-1 B + D of a SISO state-space model: one batched solve."""
+    a, b, c, d = (np.asarray(m) for m in (system.A, system.B, system.C, system.D))
+    shifted = 1j * omega[:, None, None] * np.eye(len(a)) - a
+    x = np.linalg.solve(shifted, np.broadcast_to(b, (len(omega), *b.shape)))
+    return (c @ x).reshape(len(omega)) + d.item()
+
+
+def _analyze_json(capsys, *args) -> dict:
+    assert cli.main(["analyze", "--json", *args]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.fixture(scope="module")
+def frictionless() -> Config:
+    return config_from_dict({"gimbal": {"coulomb": [0.0, 0.0, 0.0]}})
+
+
+def test_rk4_stability_boundary():
+    assert boundary_radius(math.pi) == pytest.approx(RK4_REAL_LIMIT, rel=1e-12)
+    assert abs(rk4_amplification(-RK4_REAL_LIMIT)) == pytest.approx(1.0, abs=1e-12)
+    # On the imaginary axis the region reaches 2 sqrt(2).
+    assert boundary_radius(math.pi / 2) == pytest.approx(2 * math.sqrt(2), rel=1e-9)
+    for angle in (0.6 * math.pi, 0.75 * math.pi, 0.9 * math.pi):
+        r = boundary_radius(angle)
+        z = r * cmath.exp(1j * angle)
+        assert abs(rk4_amplification(z)) == pytest.approx(1.0, abs=1e-10)
+        assert abs(rk4_amplification(0.99 * z)) < 1.0
+    step, pole = max_stable_rk4_step(np.array([-100.0, -1000.0, 0.0]))
+    assert pole == -1000.0 and step == pytest.approx(RK4_REAL_LIMIT / 1000.0)
+
+
+def test_analyze_json_has_the_contract_keys(capsys):
+    payload = _analyze_json(capsys)
+    assert set(payload["controllers"]) == {"afsmc", "pid", "smc"}
+    for c in payload["controllers"].values():
+        assert all(len(p) == 2 for p in c["poles"])
+        moduli = [abs(complex(*p)) for p in c["poles"]]
+        assert c["fastest_pole_rad_s"] == pytest.approx(max(moduli))
+        assert c["max_stable_rk4_step_s"] > 0
+        for joint in AXES:
+            assert {"gain_db", "phase_deg", "crossover_hz"} <= set(c["margins"][joint])
+
+
+@pytest.mark.parametrize("controller", ["afsmc", "pid", "smc"])
+def test_the_predicted_limit_separates_stable_from_diverging_runs(controller, frictionless,
+                                                                   tmp_path, capsys):
+    """Fly just below and just above the limit `isp analyze` predicts (no Coulomb friction)."""
+    path = tmp_path / "frictionless.toml"
+    path.write_text("[gimbal]\ncoulomb = [0.0, 0.0, 0.0]\n")
+    analysis = _analyze_json(capsys, "--controller", controller, "--config", str(path))
+    limit = analysis["controllers"][controller]["flown_limit_s"]
+    motion = motion_from_spec("sine", frictionless)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StepWarning)  # below the limit: no warning either
+        run = simulate(controller, motion, DIVERGE_DURATION, frictionless,
+                       step=limit * (1 - SIDE), log_every=100)
+    assert np.all(np.isfinite(run.q))
+    with pytest.warns(StepWarning, match="above the stable limit"):
+        with pytest.raises(SimulationDiverged):
+            simulate(controller, motion, DIVERGE_DURATION, frictionless,
+                     step=limit * (1 + SIDE), log_every=100)
+
+
+def test_afsmc_limit_is_the_fuzzy_pd_on_the_roll_inertia():
+    """The fastest pole is -(a + f k)/I_Rx (plus viscous): what explains 2e-4 s diverging."""
+    config = Config()
+    linear = linearize("afsmc", config.gimbal, config.afsmc)
+    fastest = linear.poles[0]
+    kd = 1.0 + 5.0 + 0.01            # a + slope of u_f (0.5 N m per 0.1 rad/s) + D_R
+    assert fastest.real == pytest.approx(-kd / config.gimbal.inertia[0], rel=1e-2)
+    step, _ = max_stable_rk4_step(linear.poles)
+    assert 1e-4 < step < 2e-4
+
+
+@pytest.mark.parametrize("controller", ["afsmc", "pid", "smc"])
+def test_margins_are_python_controls_on_the_same_model(controller, capsys):
+    import control
+
+    config = Config()
+    payload = _analyze_json(capsys, "--controller", controller)["controllers"][controller]
+    linear = linearize(controller, config.gimbal, getattr(config, controller))
+    omega = np.logspace(-2, 5, 20_000) * 2 * np.pi
+    for k, joint in enumerate(linear.joints):
+        loop = linear.loop_gain(k)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            gm, pm, _, _, wgc, _ = control.stability_margins(loop)
+        ours = payload["margins"][joint]
+        assert ours == joint_margins(linear, k)
+        assert ours["phase_deg"] == pytest.approx(pm, rel=1e-12)
+        assert ours["crossover_hz"] == pytest.approx(wgc / (2 * np.pi), rel=1e-12)
+        if math.isfinite(gm):
+            assert ours["gain_db"] == pytest.approx(20 * math.log10(gm), rel=1e-12)
+        else:
+            assert ours["gain_db"] is None
+        # The same figures from the frequency response on a grid (independent of
+        # python-control's polynomial method).
+        response = _frequency_response(loop, omega)
+        cross = int(np.argmin(np.abs(np.log(np.abs(response)))))
+        assert omega[cross] / (2 * np.pi) == pytest.approx(ours["crossover_hz"], rel=GRID_RTOL)
+        phase = 180 + np.degrees(np.angle(response[cross]))
+        assert phase == pytest.approx(ours["phase_deg"], abs=0.05)
+        # Closing the broken loop again gives back the closed loop's own poles.
+        closed = np.sort_complex(control.feedback(loop, 1).poles())
+        moving = linear.A[np.ix_(linear.moving(), linear.moving())]
+        expected = np.sort_complex(np.linalg.eigvals(moving))
+        assert np.allclose(closed, expected, rtol=1e-6, atol=1e-6)
+
+
+def test_equivalent_gains_are_the_jacobian_of_the_law(capsys):
+    config = Config()
+    gains = _analyze_json(capsys, "--controller", "afsmc")["controllers"]["afsmc"][
+        "equivalent_gains"]
+    linear = linearize("afsmc", config.gimbal, config.afsmc)
+    names = linear.state_names
+    for i, joint in enumerate(AXES):
+        dtau_dq = linear.K[i, names.index(f"q[{joint}]")]
+        dtau_ddq = linear.K[i, names.index(f"dq[{joint}]")]
+        assert -dtau_ddq == pytest.approx(gains[joint]["kd"], rel=GAIN_RTOL)
+        assert -dtau_dq == pytest.approx(gains[joint]["kp"], rel=GAIN_RTOL)
+    # Table 3: roll's outputs are evenly spaced over its peaks, so the whole of
+    # [a2, a6] is linear; pitch and yaw change slope at a3 and a5.
+    assert gains["roll"]["linear_region_s"] == [-0.2, 0.2]
+    assert gains["pitch"]["linear_region_s"] == [-0.5, 0.5]
+    assert gains["yaw"]["linear_region_s"] == [-1.0, 1.0]
+
+
+def test_fuzzy_linear_region_at_a_kink_and_when_saturated():
+    kink = fuzzy_linear_region(np.array([-3, -2, -1, 0, 2, 4, 6.0]), np.arange(-2, 3.0))
+    assert kink["region"] == [0.0, 0.0] and kink["slope"] == pytest.approx(0.75)
+    saturated = fuzzy_linear_region(np.array([1, 2, 3, 4, 5, 6, 7.0]), np.arange(5.0))
+    assert saturated["region"] is None and saturated["slope"] == 0.0
+
+
+def test_no_warning_at_the_default_step():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StepWarning)
+        for controller in ("afsmc", "pid", "smc"):
+            simulate(controller, motion_from_spec("sine"), 0.05, Config())
+
+
+def test_cli_warns_in_one_line_before_a_diverging_run(capsys):
+    status = cli.main(["simulate", "--controller", "afsmc", "--motion", "sine", "--duration",
+                       "1", "--step", "2e-4"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2
+    assert err[0].startswith("isp: warning: afsmc: the RK4 step h = 0.0002 s is above")
+    assert err[-1].startswith("isp: error: the simulation diverged")
+
+
+@pytest.mark.parametrize("args", [["--controller", "lqr"], ["--config", "/nonexistent.toml"],
+                                  ["--plant", "rigid"]])
+def test_bad_input_is_exit_2(args, capsys):
+    with pytest.raises(SystemExit) as exc:
+        status = cli.main(["analyze", *args])
+        raise SystemExit(status)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("isp: error:")
