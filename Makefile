@@ -38,10 +38,12 @@ bench: $(STAMP)
 	$(BIN)/isp bench
 
 # The main job: boat motion, 60 s, every controller; the table on stdout, the JSON,
-# the table and the figures in out/.
+# the table and the figures in out/; then the disturbance-rejection sweep
+# (out/isolation.json, out/isolation.png).
 run: $(STAMP)
 	$(BIN)/isp derive --if-stale
 	$(BIN)/isp compare --motion boat --duration 60 --out out --plots
+	$(BIN)/isp isolation --out out
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

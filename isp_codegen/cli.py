@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "isp_codegen.commands.bench",
     "isp_codegen.commands.verify",
     "isp_codegen.commands.analyze",
+    "isp_codegen.commands.isolation",
 )
 
 

@@ -63,12 +63,14 @@ def boundary_radius(angle: float) -> float:
     def excess(r: float) -> float:
         return abs(rk4_amplification(r * direction)) - 1.0
 
-    r = _SCAN
-    while r < 4.0:
-        if excess(r) > 0:
-            return brentq(excess, r - _SCAN, r, xtol=1e-14, rtol=1e-13)
-        r += _SCAN
-    return 4.0  # not reached: the region lies inside |z| < 2.9
+    radii = np.arange(1, int(4.0 / _SCAN) + 1) * _SCAN
+    # Near the origin on the imaginary axis |R| = 1 - r^6/144 rounds to 1 (or a bit
+    # above): a crossing must clear the rounding.
+    outside = np.flatnonzero(np.abs(rk4_amplification(radii * direction)) > 1.0 + 1e-12)
+    if outside.size == 0:
+        return 4.0  # not reached: the region lies inside |z| < 2.9
+    r = float(radii[outside[0]])
+    return brentq(excess, r - _SCAN, r, xtol=1e-14, rtol=1e-13)
 
 
 def max_stable_rk4_step(poles: np.ndarray) -> tuple[float, complex | None]:
@@ -112,25 +114,34 @@ def sampled_spectral_radius(a_open: np.ndarray, b_tau: np.ndarray, k: np.ndarray
 
 
 def max_stable_sample_period(a_open: np.ndarray, b_tau: np.ndarray, k: np.ndarray,
-                             upper: float = 1.0) -> float:
+                             guess: float | None = None) -> float:
     """Largest zero-order-hold period [s] that keeps the sampled loop stable.
 
-    Bisection between a period short enough to be stable (the continuous loop is
-    taken as stable) and ``upper`` [s]; ``upper`` itself when it is still stable.
-    The frozen states' unit eigenvalues are to be removed by the caller.
+    The first instability going up from short periods (the continuous loop is
+    taken as stable): from ``guess`` (default 1/|fastest closed-loop pole|, near
+    where a real pole's sampled loop goes unstable at 2/|lambda|) the bracket is
+    halved or doubled until it holds the change, then bisected. The frozen
+    states' unit eigenvalues are to be removed by the caller. inf when the loop
+    is stable at every period tried up to 1e3 s.
     """
-    if sampled_spectral_radius(a_open, b_tau, k, upper) <= _UNIT:
-        return upper
-    low, high = 0.0, upper
-    # Grow the stable side from a tiny period upwards, so the bisection brackets
-    # the first instability, not a later stable window.
-    probe = upper
-    while probe > 1e-9 and sampled_spectral_radius(a_open, b_tau, k, probe) > _UNIT:
-        high, probe = probe, probe / 2
-    low = probe
+    if guess is None:
+        fastest = np.max(np.abs(np.linalg.eigvals(a_open + b_tau @ k)), initial=0.0)
+        guess = 1.0 / fastest if fastest > 0 else 1.0
+    stable = lambda period: sampled_spectral_radius(a_open, b_tau, k, period) <= _UNIT  # noqa: E731
+    low = high = guess
+    if stable(guess):
+        while stable(high):
+            low, high = high, 2 * high
+            if high > 1e3:
+                return math.inf
+    else:
+        while not stable(low):
+            high, low = low, low / 2
+            if low < 1e-12:
+                return 0.0
     while high - low > _BISECT_RTOL * high:
         mid = 0.5 * (low + high)
-        if sampled_spectral_radius(a_open, b_tau, k, mid) <= _UNIT:
+        if stable(mid):
             low = mid
         else:
             high = mid

@@ -18,12 +18,17 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from .linearize import LinearModel, linearize
 from .rk4 import max_stable_rk4_step, max_stable_sample_period
+
+
+#: check_step's results by parameters: a sweep or a tuning flies the same loop many times.
+_CHECKED: dict[tuple, "StabilityLimits"] = {}
+_CHECKED_MAX = 256
 
 
 class StepWarning(UserWarning):
@@ -54,15 +59,25 @@ def open_loop(linear: LinearModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return a_open[np.ix_(keep, keep)], linear.B_tau[keep], linear.K[:, keep]
 
 
-def stability_limits(linear: LinearModel) -> StabilityLimits:
-    """The poles of ``linear`` and the largest stable step and sample period."""
+def stability_limits(linear: LinearModel, sampled: bool = True) -> StabilityLimits:
+    """The poles of ``linear`` and the largest stable step and sample period.
+
+    ``sampled=False`` skips the sample period (NaN), which costs the most.
+    """
     poles = linear.poles
     step, limiting = max_stable_rk4_step(poles)
-    a_open, b_tau, k = open_loop(linear)
-    period = max_stable_sample_period(a_open, b_tau, k)
+    period = math.nan
+    if sampled:
+        period = max_stable_sample_period(*open_loop(linear))
     fastest = float(np.max(np.abs(poles))) if poles.size else 0.0
     return StabilityLimits(poles=poles, fastest_pole_rad_s=fastest, max_stable_rk4_step_s=step,
                            limiting_pole=limiting, max_stable_sample_period_s=period)
+
+
+def _exact(params) -> tuple:
+    """A dataclass's values to the last bit, as a hashable key."""
+    return tuple((f.name, np.asarray(getattr(params, f.name), dtype=float).tobytes())
+                 for f in fields(params))
 
 
 def check_step(controller: str, plant: str, gimbal, law_params, options, q0, step: float,
@@ -80,8 +95,16 @@ def check_step(controller: str, plant: str, gimbal, law_params, options, q0, ste
     -------
     StabilityLimits
     """
-    limits = stability_limits(linearize(controller, gimbal, law_params, plant=plant,
-                                        options=options, q0=q0))
+    key = (controller, plant, _exact(gimbal), _exact(law_params), _exact(options),
+           np.asarray(q0, dtype=float).tobytes(), sample_period is not None)
+    limits = _CHECKED.get(key)
+    if limits is None:
+        limits = stability_limits(linearize(controller, gimbal, law_params, plant=plant,
+                                            options=options, q0=q0),
+                                  sampled=sample_period is not None)
+        if len(_CHECKED) >= _CHECKED_MAX:
+            _CHECKED.clear()
+        _CHECKED[key] = limits
     if sample_period is None:
         limit, what = limits.max_stable_rk4_step_s, f"the RK4 step h = {step:g} s"
         value, advice = step, "use a smaller --step"

@@ -1,0 +1,97 @@
+"""Disturbance rejection: sine sweeps through the compiled loop beside the linear model."""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from isp_codegen import cli
+from isp_codegen.analysis.figures import plot_isolation
+from isp_codegen.analysis.isolation import (default_frequencies, fundamental, isolation_payload,
+                                            sweep, without_coulomb)
+from isp_codegen.config import Config
+from isp_codegen.params import AXES
+
+#: Nonlinear against linear, no Coulomb friction, base rate 0.01 rad/s. Measured
+#: within 0.5%: the residue of the slowest mode after six time constants (0.25%)
+#: and, at 20 Hz for afsmc, RK4's error on the fastest pole (h |lambda| = 1.5 at
+#: h = 1e-4 s; it falls to 1e-4 at h = 2.5e-5 s).
+ISOLATION_RTOL = 1e-2
+#: A balanced gimbal without friction passes no base rotation about a joint's own
+#: axis to the camera: what is left is the inertial cross-coupling of the
+#: other axes at these 1e-3 rad angles, measured below 1e-7.
+FRICTIONLESS_ATOL = 1e-6
+SMALL_AMPLITUDE = 0.01  # [rad/s]
+
+
+def test_fundamental_fit_recovers_a_known_sine(rng):
+    t = np.linspace(0, 2.0, 2001)
+    x = 0.3 * np.sin(2 * np.pi * 1.5 * t + 0.4) + 0.05 * np.sin(2 * np.pi * 4.5 * t) + 0.2
+    assert fundamental(t, x[:, None], 1.5)[0] == pytest.approx(0.3, rel=1e-3)
+
+
+def test_default_sweep_spans_0_05_to_50_hz():
+    f = default_frequencies()
+    assert f[0] == pytest.approx(0.05) and f[-1] == pytest.approx(50.0) and len(f) == 10
+
+
+@pytest.mark.parametrize("controller", ["afsmc", "pid"])
+def test_nonlinear_agrees_with_linear_without_coulomb_at_small_amplitude(controller):
+    config = without_coulomb(Config())
+    result = sweep(controller, config, np.array([0.5, 5.0, 20.0]), amplitude=SMALL_AMPLITUDE)
+    assert np.all(result.linear > 0)
+    np.testing.assert_allclose(result.nonlinear, result.linear, rtol=ISOLATION_RTOL)
+
+
+def test_without_any_friction_the_camera_is_isolated():
+    config = replace(Config(), gimbal=Config().gimbal.frictionless())
+    result = sweep("afsmc", config, np.array([1.0]), amplitude=SMALL_AMPLITUDE)
+    assert np.all(result.nonlinear < FRICTIONLESS_ATOL)
+    assert np.all(result.linear < FRICTIONLESS_ATOL)
+
+
+def test_coulomb_friction_passes_far_more_than_the_linear_model(tmp_path):
+    payload = isolation_payload(["pid"], Config(), np.array([5.0, 50.0]),
+                                amplitude=SMALL_AMPLITUDE)
+    assert set(payload["controllers"]["pid"]) == set(AXES)
+    for joint in AXES:
+        curves = payload["controllers"]["pid"][joint]
+        assert set(curves) == {"nonlinear", "linear", "nonlinear_viscous_only"}
+        # F = 0.01 N m of Coulomb friction against 0.01 rad/s of base rate: far above
+        # the viscous 1e-4 N m the linear model has.
+        assert all(n > 10 * lin for n, lin in zip(curves["nonlinear"], curves["linear"]))
+    json.dumps(payload, allow_nan=False)
+    path = plot_isolation(payload, tmp_path / "isolation.png")
+    assert path.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_cli_writes_json_and_figure(tmp_path, capsys):
+    status = cli.main(["isolation", "--controller", "afsmc", "--per-decade", "1", "--periods",
+                       "1", "--json", "--out", str(tmp_path)])
+    assert status == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert len(payload["frequencies_hz"]) == 4
+    assert len(payload["controllers"]["afsmc"]["roll"]["nonlinear"]) == 4
+    assert (tmp_path / "isolation.png").exists() and (tmp_path / "isolation.json").exists()
+
+
+@pytest.mark.parametrize("args", [["--per-decade", "0"], ["--amplitude", "-1"],
+                                  ["--controller", "lqr"], ["--periods", "0"]])
+def test_bad_input_is_exit_2(args, capsys):
+    try:
+        status = cli.main(["isolation", *args])
+    except SystemExit as exc:
+        status = exc.code
+    assert status == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("isp: error:")
+
+
+def test_out_must_be_a_folder(tmp_path, capsys):
+    target = tmp_path / "file.txt"
+    target.write_text("x")
+    assert cli.main(["isolation", "--out", str(target)]) == 2
+    assert capsys.readouterr().err.startswith("isp: error:")
