@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "isp_codegen.commands.verify",
     "isp_codegen.commands.analyze",
     "isp_codegen.commands.isolation",
+    "isp_codegen.commands.tune",
 )
 
 

@@ -35,6 +35,11 @@ def add_parser(subparsers) -> None:
                    help="folder for compare.json, compare.txt and (with --plots) the figures")
     p.add_argument("--plots", action="store_true",
                    help="write the figures as PNG into --out (default folder: out)")
+    p.add_argument("--tuned", type=Path, nargs="?", const=Path("out"), default=None,
+                   metavar="DIR",
+                   help="add rows tuned_pid and tuned_afsmc, flown with the gains of "
+                        "DIR/tuned_pid.toml and DIR/tuned_afsmc.toml (written by `isp tune`; "
+                        "default DIR: out)")
     p.set_defaults(run=run)
 
 
@@ -61,18 +66,27 @@ def run(args: argparse.Namespace) -> int:
     require_duration(motion, duration)
     motion = RatesMemo(motion)  # the same grid for every controller: evaluate it once
 
-    results = {}
-    for index, name in enumerate(CONTROLLERS, start=1):
-        progress = Progress(f"compare {name} ({index}/{len(CONTROLLERS)})")
+    runs = [(name, name, config) for name in CONTROLLERS]
+    if args.tuned is not None:
+        runs += tuned_runs(args.tuned, config)
+    results, configs = {}, {}
+    for index, (name, controller, run_config) in enumerate(runs, start=1):
+        progress = Progress(f"compare {name} ({index}/{len(runs)})")
         try:
-            results[name] = simulate(name, motion, duration, config, step=args.step,
+            results[name] = simulate(controller, motion, duration, run_config, step=args.step,
                                      progress=progress)
+            configs[name] = run_config
         except SimulationDiverged as exc:
             raise SimulationDiverged(f"{name}: {exc}") from None
         finally:
             progress.close()
     figures = {name: compute_metrics(result, skip=skip, hf_cutoff=config.metrics.hf_cutoff)
                for name, result in results.items()}
+    from ..analysis.fuzzy_usage import fuzzy_usage
+    usages = {name: fuzzy_usage(results[name], configs[name].afsmc)
+              for name, controller, _ in runs if controller == "afsmc"}
+    for name, usage in usages.items():
+        figures[name]["fuzzy_usage"] = usage
     payload = comparison_payload(args.motion, duration, figures, results, motion, config)
     try:
         text_json = json.dumps(payload, indent=2, allow_nan=False) + "\n"
@@ -87,10 +101,31 @@ def run(args: argparse.Namespace) -> int:
         if args.plots:
             from ..plots import write_plots
             written += write_plots(results, motion, out_dir)
+            from ..analysis.figures import plot_fuzzy_usage
+            written.append(plot_fuzzy_usage(results, usages, out_dir / "fuzzy_usage.png"))
         for path in written:
             print(f"wrote {path}", file=sys.stderr)
     sys.stdout.write(text_json if args.json else table)
     return 0
+
+
+#: Controllers `--tuned` adds, each flown with the gains of DIR/tuned_<controller>.toml.
+TUNED = ("pid", "afsmc")
+
+
+def tuned_runs(folder: Path, config: Config) -> list[tuple[str, str, Config]]:
+    """(row name, controller, config) of each tuned row: the tuned file's gains, else ``config``."""
+    from dataclasses import replace
+
+    runs = []
+    for controller in TUNED:
+        path = folder / f"tuned_{controller}.toml"
+        if not path.is_file():
+            raise UserError(f"{path}: no tuned gains; run `isp tune --controller {controller} "
+                            f"--motion M --duration S --out {path}` first")
+        tuned = getattr(load_config(path), controller)
+        runs.append((f"tuned_{controller}", controller, replace(config, **{controller: tuned})))
+    return runs
 
 
 def comparison_payload(motion_spec: str, duration: float, figures: dict[str, dict],
@@ -107,6 +142,9 @@ def comparison_payload(motion_spec: str, duration: float, figures: dict[str, dic
     if "afsmc" in figures and "pid" in figures:
         payload["reduction_percent_afsmc_vs_pid"] = reduction_percent(
             figures["pid"]["mae"], figures["afsmc"]["mae"])
+    if "tuned_afsmc" in figures and "tuned_pid" in figures:
+        payload["reduction_percent_tuned_afsmc_vs_tuned_pid"] = reduction_percent(
+            figures["tuned_pid"]["mae"], figures["tuned_afsmc"]["mae"])
     payload["paper"] = {
         "table1_mae": {row: dict(values) for row, values in TABLE1_MAE.items()},
         "reduction_percent_simulation": dict(REDUCTION_PERCENT_SIMULATION),
@@ -147,6 +185,10 @@ def format_table(payload: dict[str, Any]) -> str:
         head = ["Error reduction, AFSMC vs PID", *(c.capitalize() + " [%]" for c in PAPER_COLUMNS)]
         rows = [[f"ours ({motion_name})", *("-" if ours[c] is None else f"{ours[c]:.0f}"
                                             for c in PAPER_COLUMNS)],
+                *([[f"ours, both tuned ({motion_name})",
+                    *("-" if tuned[c] is None else f"{tuned[c]:.0f}" for c in PAPER_COLUMNS)]]
+                  if (tuned := payload.get("reduction_percent_tuned_afsmc_vs_tuned_pid"))
+                  else []),
                 ["paper, simulation (boat)", *(f"{REDUCTION_PERCENT_SIMULATION[c]:.0f}"
                                         for c in PAPER_COLUMNS)],
                 ["paper, experiments (boat)", *(f"{REDUCTION_PERCENT_EXPERIMENT[c]:.0f}"
@@ -170,6 +212,10 @@ def format_table(payload: dict[str, Any]) -> str:
                          else f"{100 * f['torque_hf_share'][a]:.2g}" for a in AXES)
         rows.append([name, _e(f["pointing_error_mean"]), _e(f["pointing_error_max"]), share])
     lines += [*_grid(head, rows), ""]
+    for name, f in figures.items():
+        if "fuzzy_usage" in f:
+            from ..analysis.fuzzy_usage import format_usage
+            lines += [*format_usage(name, f["fuzzy_usage"]), ""]
     lines.append("Paper values: Table 1 and Section 4 of the paper, whose simulation is driven by a "
                  "measured boat motion that is not published; ours are synthetic or your log.")
     return "\n".join(lines) + "\n"
