@@ -62,7 +62,8 @@ def test_out_and_plots_write_every_file(tmp_path, capsys):
     assert status == 0
     names = sorted(p.name for p in out_dir.iterdir())
     assert names == sorted(["compare.json", "compare.txt", "base_motion.png", "tracking_error.png",
-                            "torques.png", "mae_bars.png", "chattering_zoom.png"])
+                            "torques.png", "mae_bars.png", "chattering_zoom.png",
+                            "fuzzy_usage.png"])
     assert json.loads((out_dir / "compare.json").read_text()) == json.loads(out)
     assert "wrote" in err
 

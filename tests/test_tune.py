@@ -1,0 +1,124 @@
+"""`isp tune`: tuned gains beat the starting ones on the objective; files; `compare --tuned`."""
+from __future__ import annotations
+
+import json
+import types
+
+import numpy as np
+import pytest
+
+from isp_codegen import cli
+from isp_codegen.analysis.fuzzy_usage import SETS, dominant_set, fuzzy_usage
+from isp_codegen.analysis.tune import Objective, score, tune
+from isp_codegen.config import Config, load_config
+from isp_codegen.motion import motion_from_spec
+from isp_codegen.params import AXES, SlidingModeParams
+
+#: A short tuning: 2 s of the sine motion, a dozen runs (a few seconds in all).
+TUNE_MOTION, TUNE_DURATION, TUNE_BUDGET = "sine", "2", "12"
+#: The tuned file, flown again, gives the J the tuner recorded: the same compiled
+#: loop on the same inputs, so only the TOML round trip of the gains (repr of
+#: doubles: exact) could move it.
+REPLAY_RTOL = 1e-12
+
+
+def _tune(tmp_path, capsys, controller: str) -> dict:
+    out = tmp_path / f"tuned_{controller}.toml"
+    status = cli.main(["tune", "--controller", controller, "--motion", TUNE_MOTION, "--duration",
+                       TUNE_DURATION, "--budget", TUNE_BUDGET, "--out", str(out), "--json"])
+    assert status == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("controller", ["pid", "afsmc"])
+def test_tuned_gains_beat_the_papers_on_their_objective(controller, tmp_path, capsys):
+    payload = _tune(tmp_path, capsys, controller)
+    assert payload["evaluations"] == int(TUNE_BUDGET)
+    assert payload["best"]["score"] < payload["start"]["score"]
+    assert payload["start"]["score"] == pytest.approx(3 * 1.2)   # m (1 + W_TORQUE + W_CHATTER)
+    assert min(payload["history"]) == payload["best"]["score"]
+    for name in ("toml", "json"):
+        assert (tmp_path / f"tuned_{controller}.{name}").exists()
+    assert (tmp_path / f"tuned_{controller}_history.png").stat().st_size > 5_000
+
+    # The written configuration reproduces the tuned score through `simulate`.
+    config = Config()
+    objective = Objective(controller, motion_from_spec(TUNE_MOTION), float(TUNE_DURATION), config)
+    reference = objective.figures(getattr(config, controller))
+    tuned = getattr(load_config(tmp_path / f"tuned_{controller}.toml"), controller)
+    replay = score(objective.figures(tuned), reference)
+    assert replay == pytest.approx(payload["best"]["score"], rel=REPLAY_RTOL)
+    assert cli.main(["simulate", "--controller", controller, "--motion", "sine", "--duration",
+                     "0.5", "--config", str(tmp_path / f"tuned_{controller}.toml")]) == 0
+
+
+@pytest.mark.slow
+def test_differential_evolution_is_seeded():
+    runs = [tune("pid", motion_from_spec("sine"), 1.0, Config(), method="de", budget=10, seed=3)
+            for _ in range(2)]
+    assert runs[0].history == runs[1].history
+    assert runs[0].best_score <= runs[0].start_score
+
+
+def test_compare_tuned_adds_rows(tmp_path, capsys):
+    for controller in ("pid", "afsmc"):
+        _tune(tmp_path, capsys, controller)
+    status = cli.main(["compare", "--motion", "sine", "--duration", "0.5", "--json",
+                       "--tuned", str(tmp_path)])
+    assert status == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert list(payload["controllers"]) == ["afsmc", "pid", "smc", "tuned_pid", "tuned_afsmc"]
+    assert set(payload["reduction_percent_tuned_afsmc_vs_tuned_pid"]) == set(AXES)
+    assert "fuzzy_usage" in payload["controllers"]["tuned_afsmc"]
+
+
+def test_compare_tuned_without_files_is_exit_2(tmp_path, capsys):
+    status = cli.main(["compare", "--motion", "sine", "--duration", "0.3", "--tuned",
+                       str(tmp_path)])
+    assert status == 2
+    assert capsys.readouterr().err.startswith("isp: error:")
+
+
+@pytest.mark.parametrize("args", [
+    ["--budget", "1"], ["--duration", "-1"], ["--out", "tuned.txt"], ["--torque-limit", "0"],
+    ["--motion", "waves"], ["--method", "random"]])
+def test_bad_input_is_exit_2_and_no_file(args, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    base = {"--controller": "pid", "--motion": "sine", "--duration": "1"}
+    for flag, value in zip(args[::2], args[1::2]):
+        base[flag] = value
+    argv = ["tune", *[x for pair in base.items() for x in pair]]
+    try:
+        status = cli.main(argv)
+    except SystemExit as exc:
+        status = exc.code
+    assert status == 2
+    assert capsys.readouterr().err.strip().startswith("isp: error:")
+    assert not any(tmp_path.rglob("*.toml"))
+
+
+def test_dominant_set_changes_halfway_between_peaks():
+    breakpoints = SlidingModeParams().breakpoints[0]     # peaks -0.2, -0.1, 0, 0.1, 0.2
+    s = np.array([-1.0, -0.16, -0.14, -0.04, 0.0, 0.06, 0.14, 0.16, 3.0])
+    assert [SETS[k] for k in dominant_set(s, breakpoints)] == \
+        ["NB", "NB", "NM", "ZO", "ZO", "PM", "PM", "PB", "PB"]
+
+
+def test_fuzzy_usage_of_a_known_run():
+    params = SlidingModeParams()
+    n = 10
+    s = np.zeros((n, 3))
+    s[:5, 0] = 0.04            # roll: half in ZO, all inside the linear region [-0.2, 0.2]
+    s[5:, 0] = 0.3             # ... half saturated in PB
+    sigma = np.outer(np.linspace(0, 1, n), [1.0, 2.0, 3.0])
+    f = np.repeat(np.eye(3)[None], n, axis=0)
+    f[-1, 0, 1] = 0.25
+    run = types.SimpleNamespace(extras={"s": s}, states={"sigma": sigma, "f": f})
+    usage = fuzzy_usage(run, params)
+    roll = usage["joints"]["roll"]
+    assert roll["set_share"]["ZO"] == 0.5 and roll["set_share"]["PB"] == 0.5
+    assert roll["linear_share"] == 0.5 and roll["saturated_share"] == 0.5
+    assert usage["joints"]["yaw"]["sigma_end"] == 3.0
+    assert usage["f_max_change"] == 0.25
+    for joint in AXES:
+        assert sum(usage["joints"][joint]["set_share"].values()) == pytest.approx(1.0)
