@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "isp_codegen.commands.analyze",
     "isp_codegen.commands.isolation",
     "isp_codegen.commands.tune",
+    "isp_codegen.commands.sensitivity",
 )
 
 

@@ -1,0 +1,93 @@
+"""How much the AFSMC-vs-PID comparison rests on f0 and sigma0, which the paper does not give.
+
+Each variant flies afsmc with another initial adaptive matrix f0 and initial
+sigma0 (everything else the config's) on the same motion as one PID run, and
+reports afsmc's MAE per joint, the reduction against PID (100 (1 - afsmc /
+pid), as the paper states it) and the linearized loop's largest stable RK4
+step (f0 scales the fuzzy term's gain, so the fastest pole with it). A
+variant that diverges at the config's step is reported as such (its MAE None).
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+from typing import Any, Callable
+
+import numpy as np
+
+#: (label, f0 as a multiple of the identity, sigma0 on every joint [N m s/rad]).
+VARIANTS = (
+    ("f0 = I, sigma0 = 0 (default)", 1.0, 0.0),
+    ("f0 = 0", 0.0, 0.0),
+    ("f0 = 0.5 I", 0.5, 0.0),
+    ("f0 = 2 I", 2.0, 0.0),
+    ("sigma0 = 1", 1.0, 1.0),
+    ("f0 = 0, sigma0 = 1", 0.0, 1.0),
+)
+
+
+def sensitivity(motion, duration: float, config, variants=VARIANTS,
+                progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The comparison for each (label, f0 scale, sigma0) in ``variants``.
+
+    Returns
+    -------
+    dict
+        ``pid_mae`` per joint [rad]; ``variants``: a list of {``label``, ``f0_scale``,
+        ``sigma0``, ``mae`` per joint [rad], ``reduction_percent`` per joint,
+        ``max_stable_rk4_step_s``}.
+    """
+    from ..metrics import compute_metrics, reduction_percent
+    from ..simulate import _loop_options, simulate
+    from ..errors import SimulationDiverged
+    from .linearize import linearize
+    from .stability import StepWarning, stability_limits
+
+    skip, cutoff = config.metrics.skip, config.metrics.hf_cutoff
+    pid = compute_metrics(simulate("pid", motion, duration, config), skip=skip,
+                          hf_cutoff=cutoff)["mae"]
+    m = len(config.gimbal.viscous)
+    rows = []
+    for label, f0_scale, sigma0 in variants:
+        params = replace(config.afsmc, f0=f0_scale * np.eye(m), sigma0=np.full(m, sigma0))
+        run_config = replace(config, afsmc=params)
+        limits = stability_limits(linearize("afsmc", config.gimbal, params,
+                                            plant=config.simulation.plant,
+                                            options=_loop_options(config.simulation)),
+                                  sampled=False)
+        row = {"label": label, "f0_scale": f0_scale, "sigma0": sigma0,
+               "max_stable_rk4_step_s": limits.max_stable_rk4_step_s, "diverged": None}
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", StepWarning)  # the row reports the limit
+                run = simulate("afsmc", motion, duration, run_config)
+            mae = compute_metrics(run, skip=skip, hf_cutoff=cutoff)["mae"]
+            row.update(mae=mae, reduction_percent=reduction_percent(pid, mae))
+        except SimulationDiverged as exc:
+            row.update(mae={j: None for j in pid}, reduction_percent={j: None for j in pid},
+                       diverged=str(exc))
+        rows.append(row)
+        if progress is not None:
+            progress(label)
+    return {"pid_mae": pid, "variants": rows}
+
+
+def format_sensitivity(payload: dict[str, Any], motion: str, duration: float) -> str:
+    """The table for people (and the README)."""
+    joints = list(payload["pid_mae"])
+    head = ["afsmc variant", *(f"{j} MAE [rad]" for j in joints),
+            *(f"{j} vs PID [%]" for j in joints), "max RK4 step [s]"]
+    rows = [["PID (reference)", *(f"{payload['pid_mae'][j]:.2e}" for j in joints),
+             *("" for _ in joints), ""]]
+    for v in payload["variants"]:
+        rows.append([v["label"], *("diverged" if v["mae"][j] is None else f"{v['mae'][j]:.2e}"
+                                   for j in joints),
+                     *("-" if v["reduction_percent"][j] is None
+                       else f"{v['reduction_percent'][j]:.0f}" for j in joints),
+                     f"{v['max_stable_rk4_step_s']:.3g}"])
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    fmt = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w)  # noqa: E731
+                                  for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
+    return "\n".join([f"Sensitivity to afsmc's initial adaptive gains: {motion}, {duration:g} s",
+                      fmt(head), "  ".join("-" * w for w in widths),
+                      *(fmt(r) for r in rows)]) + "\n"

@@ -1,0 +1,47 @@
+"""`isp sensitivity`: the comparison moves with f0 and sigma0 as the equivalent gains say."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from isp_codegen import cli
+from isp_codegen.analysis.sensitivity import sensitivity
+from isp_codegen.config import Config
+from isp_codegen.motion import motion_from_spec
+
+#: Short runs: the ordering of the errors shows within a second of the sine motion.
+DURATION = 1.0
+
+
+def test_a_stiffer_equivalent_pd_tracks_better():
+    variants = (("f0 = 0", 0.0, 0.0), ("f0 = I", 1.0, 0.0), ("sigma0 = 1", 1.0, 1.0))
+    payload = sensitivity(motion_from_spec("sine"), DURATION, Config(), variants)
+    mae = np.array([[v["mae"][j] for j in ("roll", "pitch", "yaw")] for v in payload["variants"]])
+    # kd = a + sigma0 + f0 k grows down the list on every axis, and the error falls.
+    assert np.all(np.diff(mae, axis=0) < 0)
+    steps = [v["max_stable_rk4_step_s"] for v in payload["variants"]]
+    assert steps[0] > steps[1] > steps[2]
+
+
+def test_a_variant_past_the_step_limit_is_reported_as_diverged():
+    payload = sensitivity(motion_from_spec("sine"), DURATION, Config(), (("f0 = 5 I", 5.0, 0.0),))
+    row = payload["variants"][0]
+    assert row["max_stable_rk4_step_s"] < Config().simulation.step
+    assert row["diverged"] and all(v is None for v in row["mae"].values())
+
+
+def test_cli_json(capsys):
+    assert cli.main(["sensitivity", "--motion", "sine", "--duration", "0.3", "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["variants"][0]["label"].startswith("f0 = I")
+    assert set(payload["pid_mae"]) == {"roll", "pitch", "yaw"}
+
+
+@pytest.mark.parametrize("args", [["--duration", "0"], ["--motion", "waves"]])
+def test_bad_input_is_exit_2(args, capsys):
+    base = {"--motion": "sine", "--duration": "1"}
+    base.update(dict(zip(args[::2], args[1::2])))
+    assert cli.main(["sensitivity", *[x for kv in base.items() for x in kv]]) == 2
+    assert capsys.readouterr().err.strip().startswith("isp: error:")
