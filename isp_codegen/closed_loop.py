@@ -17,10 +17,14 @@ holds it (zero-order hold, state ``tau_held``) and advances its adaptive states
 by forward Euler over T_s, the way a digital implementation does; between
 samples the plant and the reference are integrated with the held torque.
 
-Why the default step is 1e-4 s: the paper's gains put fast closed-loop poles
-near -kd/I_Rx = -2/4e-4 = -5000 rad/s (roll PID) and -a/I_Rx = -2500 rad/s (the
-linear part of the sliding-mode law). RK4 is stable for h |lambda| < 2.78, so
-h = 1e-3 s diverges and 1e-4 s (h |lambda| = 0.5) is accurate.
+Why the default step is 1e-4 s: the paper's gains put the fastest closed-loop
+poles at -15015 rad/s for afsmc (roll: (a + f0 k)/I_Rx with the fuzzy term's
+slope k = 5 N m s/rad beside a = 1), -5022 rad/s for pid (kd/I_Rx) and -2515
+rad/s for smc (a/I_Rx, its sign term having no slope). RK4 is stable for
+h |lambda| < 2.785 on the negative real axis, so afsmc diverges above
+1.855e-4 s and pid above 5.55e-4 s; smc, sampled at 1/step, above 8.0e-4 s (the
+zero-order-hold limit). ``isp analyze`` computes these from the linearized
+loop and ``simulate`` warns before a step beyond them.
 """
 from __future__ import annotations
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from isp_codegen import cli
-from isp_codegen.analysis.equivalent import fuzzy_linear_region
+from isp_codegen.analysis.equivalent import equivalent_gains, fuzzy_linear_region
 from isp_codegen.analysis.linearize import linearize
 from isp_codegen.analysis.margins import joint_margins
 from isp_codegen.analysis.rk4 import (RK4_REAL_LIMIT, boundary_radius, max_stable_rk4_step,
@@ -34,6 +34,10 @@ DIVERGE_DURATION = 3.0
 GRID_RTOL = 2e-3
 #: Jacobian entries against the gains worked by hand: rounding only.
 GAIN_RTOL = 1e-12
+#: afsmc against a PD with its equivalent gains, MAE per axis over 5 s of the sine
+#: motion: the adaptation (sigma and f move by under 1%) is the difference;
+#: measured 0.13% at most (yaw, where sigma grows most).
+EQUIVALENT_PD_RTOL = 0.01
 
 
 def _frequency_response(system, omega: np.ndarray) -> np.ndarray:
@@ -196,3 +200,26 @@ def test_bad_input_is_exit_2(args, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("isp: error:")
+
+
+def test_afsmc_flies_as_its_equivalent_pd():
+    """In the linear region the afsmc law is the PD `isp analyze` gives: same errors.
+
+    The sine motion keeps |s| below 0.01 rad/s, far inside the linear region,
+    and sigma and f move by under 1% in 5 s; what is left between the two runs
+    is that adaptation.
+    """
+    from dataclasses import replace
+
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.params import PidGains
+
+    config = Config()
+    gains = equivalent_gains("afsmc", config.afsmc)
+    pd = PidGains(kp=np.array([gains[j]["kp"] for j in AXES]), ki=np.zeros(3),
+                  kd=np.array([gains[j]["kd"] for j in AXES]))
+    motion = motion_from_spec("sine")
+    afsmc = compute_metrics(simulate("afsmc", motion, 5.0, config))["mae"]
+    as_pd = compute_metrics(simulate("pid", motion, 5.0, replace(config, pid=pd)))["mae"]
+    for joint in AXES:
+        assert as_pd[joint] == pytest.approx(afsmc[joint], rel=EQUIVALENT_PD_RTOL)

@@ -38,7 +38,7 @@ from ..errors import SimulationDiverged, UserError
 W_TORQUE = 0.1
 W_CHATTER = 0.1
 #: Each tuned value stays within this factor of its starting value (both ways).
-BOUND_FACTOR = 10.0
+BOUND_FACTOR = 100.0
 #: A candidate whose predicted largest stable step is below this times the run's
 #: step is not flown: RK4 close to its stability limit is stable but its fast
 #: mode is wrong (at h |lambda| = 2.2 its factor per step is 0.33 against
