@@ -73,18 +73,19 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
 
 
 def format_sensitivity(payload: dict[str, Any], motion: str, duration: float) -> str:
-    """The table for people (and the README)."""
+    """The table for people (and the README): one column of MAEs, one of reductions."""
     joints = list(payload["pid_mae"])
-    head = ["afsmc variant", *(f"{j} MAE [rad]" for j in joints),
-            *(f"{j} vs PID [%]" for j in joints), "max RK4 step [s]"]
-    rows = [["PID (reference)", *(f"{payload['pid_mae'][j]:.2e}" for j in joints),
-             *("" for _ in joints), ""]]
+    names = "/".join(joints)
+    head = ["afsmc variant", f"MAE {names} [rad]", f"vs PID {names} [%]", "max RK4 step [s]"]
+
+    def maes(values):
+        return " ".join("diverged" if values[j] is None else f"{values[j]:.2e}" for j in joints)
+
+    rows = [["PID (reference)", maes(payload["pid_mae"]), "", ""]]
     for v in payload["variants"]:
-        rows.append([v["label"], *("diverged" if v["mae"][j] is None else f"{v['mae'][j]:.2e}"
-                                   for j in joints),
-                     *("-" if v["reduction_percent"][j] is None
-                       else f"{v['reduction_percent'][j]:.0f}" for j in joints),
-                     f"{v['max_stable_rk4_step_s']:.3g}"])
+        reductions = " ".join("-" if v["reduction_percent"][j] is None
+                              else f"{v['reduction_percent'][j]:.0f}" for j in joints)
+        rows.append([v["label"], maes(v["mae"]), reductions, f"{v['max_stable_rk4_step_s']:.3g}"])
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
     fmt = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w)  # noqa: E731
                                   for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
