@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from .linearize import LinearModel, linearize
-from .rk4 import max_stable_rk4_step, max_stable_sample_period
+from .rk4 import (UNIT_RADIUS, max_stable_rk4_step, max_stable_sample_period,
+                  sampled_spectral_radius)
 
 
 #: check_step's results by parameters: a sweep or a tuning flies the same loop many times.
@@ -94,14 +95,24 @@ def check_step(controller: str, plant: str, gimbal, law_params, options, q0, ste
     Returns
     -------
     StabilityLimits
+        Its ``max_stable_sample_period_s`` is inf when ``sample_period`` is stable
+        (the limit is not searched for then) and NaN for a continuous law.
     """
     key = (controller, plant, _exact(gimbal), _exact(law_params), _exact(options),
-           np.asarray(q0, dtype=float).tobytes(), sample_period is not None)
+           np.asarray(q0, dtype=float).tobytes(), sample_period)
     limits = _CHECKED.get(key)
     if limits is None:
-        limits = stability_limits(linearize(controller, gimbal, law_params, plant=plant,
-                                            options=options, q0=q0),
-                                  sampled=sample_period is not None)
+        linear = linearize(controller, gimbal, law_params, plant=plant, options=options, q0=q0)
+        limits = stability_limits(linear, sampled=False)
+        if sample_period is not None:
+            # One matrix exponential says whether this period is stable; the bisection
+            # for the limit itself runs only to word the warning.
+            a_open, b_tau, k = open_loop(linear)
+            if sampled_spectral_radius(a_open, b_tau, k, sample_period) > UNIT_RADIUS:
+                period = max_stable_sample_period(a_open, b_tau, k)
+            else:
+                period = math.inf  # stable: the limit lies above, not needed here
+            limits = replace(limits, max_stable_sample_period_s=period)
         if len(_CHECKED) >= _CHECKED_MAX:
             _CHECKED.clear()
         _CHECKED[key] = limits
