@@ -13,8 +13,12 @@ from isp_codegen import cli
 from isp_codegen.analysis.equivalent import equivalent_gains, fuzzy_linear_region
 from isp_codegen.analysis.linearize import linearize
 from isp_codegen.analysis.margins import joint_margins
-from isp_codegen.analysis.rk4 import (RK4_REAL_LIMIT, boundary_radius, max_stable_rk4_step,
-                                      rk4_amplification)
+from isp_codegen.analysis.rk4 import (
+    RK4_REAL_LIMIT,
+    boundary_radius,
+    max_stable_rk4_step,
+    rk4_amplification,
+)
 from isp_codegen.analysis.stability import StepWarning
 from isp_codegen.config import Config, config_from_dict
 from isp_codegen.errors import SimulationDiverged

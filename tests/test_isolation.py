@@ -9,8 +9,13 @@ import pytest
 
 from isp_codegen import cli
 from isp_codegen.analysis.figures import plot_isolation
-from isp_codegen.analysis.isolation import (default_frequencies, fundamental, isolation_payload,
-                                            sweep, without_coulomb)
+from isp_codegen.analysis.isolation import (
+    default_frequencies,
+    fundamental,
+    isolation_payload,
+    sweep,
+    without_coulomb,
+)
 from isp_codegen.config import Config
 from isp_codegen.params import AXES
 

@@ -48,7 +48,7 @@ def fuzzy_linear_region(breakpoints: np.ndarray, outputs: np.ndarray) -> dict[st
         return {"slope": 0.0, "region": None, "saturation": saturation}
     right = int(np.searchsorted(peaks, 0.0, side="right")) - 1   # segment holding 0+
     left = right - 1 if np.isclose(peaks[right], 0.0, rtol=0, atol=0) else right
-    same = lambda a, b: abs(a - b) <= SLOPE_RTOL * max(abs(a), abs(b))  # noqa: E731
+    same = lambda a, b: abs(a - b) <= SLOPE_RTOL * max(abs(a), abs(b))
     if not same(slopes[left], slopes[right]):
         return {"slope": float(0.5 * (slopes[left] + slopes[right])), "region": [0.0, 0.0],
                 "saturation": saturation}

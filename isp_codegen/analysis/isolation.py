@@ -22,15 +22,16 @@ the linear model is that of its linear part only (sign(s) has none).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from .. import model
 from ..config import Config, SineSettings
 from ..motion import SineMotion
-from .linearize import LinearModel, OPERATING_POINT, linearize
+from .linearize import OPERATING_POINT, LinearModel, linearize
 
 #: Default sweep: 0.05 to 50 Hz.
 LOW_HZ, HIGH_HZ = 0.05, 50.0

@@ -39,7 +39,7 @@ def joint_margins(linear: LinearModel, joint: int) -> dict[str, Any]:
         # python-control compares NaNs while it looks for a phase crossover that
         # does not exist; the margins it returns are right, the warning is noise.
         warnings.simplefilter("ignore", RuntimeWarning)
-        gm, pm, sm, wpc, wgc, _ = control.stability_margins(linear.loop_gain(joint))
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(linear.loop_gain(joint))
     return {
         "gain_db": _finite(20 * math.log10(gm)) if gm > 0 and math.isfinite(gm) else None,
         "phase_deg": _finite(pm),

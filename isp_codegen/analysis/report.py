@@ -3,8 +3,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from .equivalent import equivalent_gains
 from .linearize import OPERATING_POINT, linearize
 from .margins import all_margins

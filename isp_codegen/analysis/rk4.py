@@ -127,7 +127,7 @@ def max_stable_sample_period(a_open: np.ndarray, b_tau: np.ndarray, k: np.ndarra
     if guess is None:
         fastest = np.max(np.abs(np.linalg.eigvals(a_open + b_tau @ k)), initial=0.0)
         guess = 1.0 / fastest if fastest > 0 else 1.0
-    stable = lambda period: sampled_spectral_radius(a_open, b_tau, k, period) <= UNIT_RADIUS  # noqa: E731
+    stable = lambda period: sampled_spectral_radius(a_open, b_tau, k, period) <= UNIT_RADIUS
     low = high = guess
     if stable(guess):
         while stable(high):

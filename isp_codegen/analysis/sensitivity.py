@@ -10,8 +10,9 @@ variant that diverges at the config's step is reported as such (its MAE None).
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -37,9 +38,9 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
         ``sigma0``, ``mae`` per joint [rad], ``reduction_percent`` per joint,
         ``max_stable_rk4_step_s``}.
     """
+    from ..errors import SimulationDiverged
     from ..metrics import compute_metrics, reduction_percent
     from ..simulate import _loop_options, simulate
-    from ..errors import SimulationDiverged
     from .linearize import linearize
     from .stability import StepWarning, stability_limits
 
@@ -87,7 +88,7 @@ def format_sensitivity(payload: dict[str, Any], motion: str, duration: float) ->
                               else f"{v['reduction_percent'][j]:.0f}" for j in joints)
         rows.append([v["label"], maes(v["mae"]), reductions, f"{v['max_stable_rk4_step_s']:.3g}"])
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    fmt = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w)  # noqa: E731
+    fmt = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
                                   for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
     return "\n".join([f"Sensitivity to afsmc's initial adaptive gains: {motion}, {duration:g} s",
                       fmt(head), "  ".join("-" * w for w in widths),

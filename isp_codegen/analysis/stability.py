@@ -23,12 +23,15 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from .linearize import LinearModel, linearize
-from .rk4 import (UNIT_RADIUS, max_stable_rk4_step, max_stable_sample_period,
-                  sampled_spectral_radius)
-
+from .rk4 import (
+    UNIT_RADIUS,
+    max_stable_rk4_step,
+    max_stable_sample_period,
+    sampled_spectral_radius,
+)
 
 #: check_step's results by parameters: a sweep or a tuning flies the same loop many times.
-_CHECKED: dict[tuple, "StabilityLimits"] = {}
+_CHECKED: dict[tuple, StabilityLimits] = {}
 _CHECKED_MAX = 256
 
 

@@ -26,8 +26,9 @@ worse than the start, which is evaluated first.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -137,8 +138,8 @@ class Objective:
         """(3, m) figures of a run with ``params``; None when predicted unstable or diverged."""
         import warnings
 
-        from ..analysis.stability import StepWarning, stability_limits
         from ..analysis.linearize import linearize
+        from ..analysis.stability import StepWarning, stability_limits
         from ..metrics import compute_metrics
         from ..simulate import simulate
 
