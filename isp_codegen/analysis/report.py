@@ -1,12 +1,17 @@
 """What `isp analyze` reports for one controller: poles, step limits, margins, equivalent gains."""
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from .equivalent import equivalent_gains
 from .linearize import OPERATING_POINT, linearize
 from .margins import all_margins
 from .stability import stability_limits
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
 
 
 def _pair(z: complex) -> list[float]:
@@ -43,10 +48,11 @@ def analyze_controller(controller: str, config, plant: str | None = None) -> dic
         "frozen_states": [name for name, f in zip(linear.state_names, linear.frozen) if f],
         "fastest_pole_rad_s": limits.fastest_pole_rad_s,
         "limiting_pole": None if limits.limiting_pole is None else _pair(limits.limiting_pole),
-        "max_stable_rk4_step_s": limits.max_stable_rk4_step_s,
-        "max_stable_sample_period_s": limits.max_stable_sample_period_s,
-        "flown_limit_s": (limits.max_stable_sample_period_s if sampled_by_default
-                          else limits.max_stable_rk4_step_s),
+        # None: no limit (every pole at 0, or stable at every period tried)
+        "max_stable_rk4_step_s": _finite(limits.max_stable_rk4_step_s),
+        "max_stable_sample_period_s": _finite(limits.max_stable_sample_period_s),
+        "flown_limit_s": _finite(limits.max_stable_sample_period_s if sampled_by_default
+                                 else limits.max_stable_rk4_step_s),
         "margins": all_margins(linear),
     }
     if controller in ("afsmc", "smc"):
