@@ -15,7 +15,6 @@ import difflib
 import hashlib
 import json
 import os
-import re
 import tempfile
 from pathlib import Path
 
@@ -26,6 +25,8 @@ from .functions import FunctionSpec, derive_all
 from .to_casadi import SympyToCasadi
 
 C_BASENAME = "isp_model"
+#: Lines of diff shown per stale file (a stamp change alone touches every banner).
+DIFF_LINES_SHOWN = 200
 DERIVE_DIR = Path(__file__).resolve().parent
 
 
@@ -109,29 +110,17 @@ def _write_c(folder: Path, functions: dict[str, ca.Function]) -> None:
         for suffix in (".c", ".h"):
             text = (Path(tmp) / f"{C_BASENAME}{suffix}").read_text()
             if suffix == ".c":
-                text = _mark_unused_parameters(text)
+                text = _C_PROLOGUE + text + _C_EPILOGUE
             (folder / f"{C_BASENAME}{suffix}").write_text(_c_banner() + text)
 
 
-_C_FUNCTION_OPENING = re.compile(r"^(?:static |CASADI_SYMBOL_EXPORT )\w[\w ]*?\b\w+\((?P<params>[^)]*)\) \{$")
-
-
-def _mark_unused_parameters(c_source: str) -> str:
-    """Add ``(void)param;`` to each function CasADi writes.
-
-    CasADi's functions share one signature, and many never touch some of their
-    parameters (the work arrays, ``mem``); under ``-Wall -Wextra -Werror`` that is
-    an error. Casting each parameter to void is the C idiom for "unused on
-    purpose" and changes nothing else.
-    """
-    out = []
-    for line in c_source.splitlines(True):
-        out.append(line)
-        match = _C_FUNCTION_OPENING.match(line.rstrip("\n"))
-        if match and match["params"].strip() not in ("", "void"):
-            names = [p.strip().split()[-1].lstrip("*") for p in match["params"].split(",")]
-            out.append("  " + " ".join(f"(void){n};" for n in names) + "\n")
-    return "".join(out)
+#: CasADi gives every function it writes one signature, and many never touch some
+#: of their parameters (the work arrays, ``mem``): under -Wextra -Werror that is an
+#: error. The warning is switched off for the generated file only, with the pragma
+#: GCC and Clang both read, rather than by editing CasADi's output.
+_C_PROLOGUE = ('#pragma GCC diagnostic push\n'
+               '#pragma GCC diagnostic ignored "-Wunused-parameter"\n')
+_C_EPILOGUE = '#pragma GCC diagnostic pop\n'
 
 
 def _renamed(f: ca.Function, name: str) -> ca.Function:
@@ -231,6 +220,9 @@ def diff_generated(committed: Path) -> str:
             old = (committed / name).read_text().splitlines(True) if (committed / name).exists() else []
             new = (fresh / name).read_text().splitlines(True) if (fresh / name).exists() else []
             if old != new:
-                diff = difflib.unified_diff(old, new, f"generated/{name}", f"fresh/{name}", n=1)
-                chunks.append("".join(list(diff)[:200]))
+                diff = list(difflib.unified_diff(old, new, f"generated/{name}", f"fresh/{name}", n=1))
+                shown = diff[:DIFF_LINES_SHOWN]
+                if len(diff) > len(shown):  # say so: a cut diff must not pass for a whole one
+                    shown.append(f"... {len(diff) - len(shown)} more lines of diff in generated/{name}\n")
+                chunks.append("".join(shown))
         return "".join(chunks)
