@@ -24,10 +24,10 @@ import time
 
 import numpy as np
 
-from .closed_loop import LoopOptions
+from .run_spec import LoopOptions
 from .compiled import CasadiBackend, CompiledBackend, build
 from .motion import motion_from_spec
-from .params import Gimbal, SlidingModeParams
+from .params import Gimbal, AfsmcParams
 from .simulate import closed_loop
 
 STEP = 1e-4  # [s]
@@ -79,7 +79,7 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
               python_steps: int = 1_000, repeats: int = 3, with_memory: bool = True) -> dict:
     """Measure every figure of `isp bench`; returns a JSON-able dict."""
     loop = closed_loop("afsmc", "full")
-    params = SlidingModeParams()
+    params = AfsmcParams()
     p = loop.parameter_vector(Gimbal(), params, LoopOptions())
     x0 = loop.initial_state(np.zeros(3), params)
 

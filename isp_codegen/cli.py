@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
+import signal
 import sys
 
 from .errors import UserError
@@ -24,7 +26,12 @@ COMMAND_MODULES = (
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line and exit status 2."""
+    """argparse, but a usage error is one line and exit status 2, and a negative
+    number in scientific notation (``--step -1e-4``) is a value, not a flag."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-inf$")
 
     def error(self, message: str):  # noqa: D102 - argparse's hook
         sys.stderr.write(f"isp: error: {message}\n")
@@ -39,17 +46,56 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Settings (config keys) that a flag of the same command can set, and the flag.
+SETTING_FLAGS = {
+    "simulation.step": "step",
+    "simulation.duration": "duration",
+    "simulation.log_every": "log_every",
+    "simulation.plant": "plant",
+    "simulation.controller_rate": "controller_rate",
+    "metrics.skip": "skip",
+    "controller": "controller",
+}
+
+
+def setting_message(exc: UserError, args: argparse.Namespace) -> str:
+    """The error in the user's words: the flag when a flag set the value, else the key
+    (in the config file they gave, or the default)."""
+    key = getattr(exc, "key", None)
+    if key is None:
+        return str(exc)
+    flag = SETTING_FLAGS.get(key)
+    if flag is not None and getattr(args, flag, None) is not None:
+        return f"--{flag.replace('_', '-')} {exc.problem}"
+    config = getattr(args, "config", None)
+    return f"{config}: {exc}" if config is not None else f"{exc} (the default)"
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised as an exception so that every partial output is cleaned up."""
+
+
+def _raise_terminated(signum, frame):
+    raise _Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         return int(args.run(args) or 0)
     except UserError as exc:
-        sys.stderr.write(f"isp: error: {exc}\n")
+        sys.stderr.write(f"isp: error: {setting_message(exc, args)}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("isp: interrupted\n")
         return 130
+    except _Terminated:
+        sys.stderr.write("isp: terminated\n")
+        return 143
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -30,10 +30,9 @@ import casadi as ca
 import numpy as np
 
 from . import model
-from .params import Gimbal, PidGains, SlidingModeParams
+from .params import CONTROLLERS, PLANTS, AfsmcParams, Gimbal, PidGains
+from .run_spec import LoopOptions
 
-CONTROLLERS = ("afsmc", "pid", "smc")
-PLANTS = {"full": "dynamics_full", "simplified": "dynamics_simplified"}
 #: Base motion at one instant: [p, q, r, dp, dq, dr].
 MOTION_SIZE = 6
 
@@ -93,14 +92,6 @@ _COMMON_PARAMS = [Block("inertia", 9), Block("viscous", 3), Block("coulomb", 3),
                   Block("torque_limit", 3)]      # |tau_i| <= limit_i [N m]; inf: none
 
 
-@dataclass(frozen=True)
-class LoopOptions:
-    """Options of the closed loop that are not gimbal or controller parameters."""
-
-    torque_limit: tuple[float, float, float] = (np.inf, np.inf, np.inf)  # [N m]
-    friction_smoothing: float = 0.0  # [rad/s]; 0 keeps F sign(dq)
-
-
 class ClosedLoop:
     """The closed loop of one controller on one plant, as CasADi functions."""
 
@@ -108,7 +99,7 @@ class ClosedLoop:
         if controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {controller!r}; choose from {CONTROLLERS}")
         if plant not in PLANTS:
-            raise ValueError(f"unknown plant {plant!r}; choose from {tuple(PLANTS)}")
+            raise ValueError(f"unknown plant {plant!r}; choose from {PLANTS}")
         self.controller, self.plant, self.sampled = controller, plant, sampled
         sliding = controller != "pid"
         self.law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
@@ -160,7 +151,7 @@ class ClosedLoop:
         smooth_friction = -p["coulomb"] * ca.tanh(x["dq"] / ca.fmax(smooth, 1e-300))
         plant_tau = tau + ca.if_else(smoothing_on, smooth_friction, ca.DM.zeros(3))
         plant_coulomb = ca.if_else(smoothing_on, ca.DM.zeros(3), p["coulomb"])
-        ddq = model.load(PLANTS[self.plant])(
+        ddq = model.load(f"dynamics_{self.plant}")(
             q=x["q"], dq=x["dq"], w=w, dw=dw, tau=plant_tau, inertia=p["inertia"],
             viscous=p["viscous"], coulomb=plant_coulomb)["ddq"]
         rhs = ca.vertcat(x["dq"], ddq, los["dq"], *dz)
@@ -215,8 +206,8 @@ class ClosedLoop:
                 raise TypeError("pid needs PidGains")
             values.update(kp=law_params.kp, ki=law_params.ki, kd=law_params.kd)
         else:
-            if not isinstance(law_params, SlidingModeParams):
-                raise TypeError(f"{self.controller} needs SlidingModeParams")
+            if not isinstance(law_params, AfsmcParams):
+                raise TypeError(f"{self.controller} needs AfsmcParams")
             values.update(c=law_params.c, a=law_params.a, gamma=law_params.gamma,
                           eta=law_params.eta, leak=law_params.sigma_leak,
                           breakpoints=law_params.breakpoints, outputs=law_params.outputs)

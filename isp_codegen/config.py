@@ -10,7 +10,7 @@ Sections and keys (vectors are per axis [roll, pitch, yaw] unless said)::
     [simulation]  step [s], duration [s], log_every (log every k-th step), plant
                   ("full" | "simplified")
     [pid]         kp [N m/rad], ki [N m/(rad s)], kd [N m s/rad]
-    [afsmc], [smc] the fields of SlidingModeParams: c, a, gamma (3x3), eta,
+    [afsmc], [smc] the fields of AfsmcParams: c, a, gamma (3x3), eta,
                   breakpoints (3x7), outputs (3x5), sigma_leak, f0 (3x3), sigma0
     [motion.sine] amplitude_deg, frequency [Hz], phase_deg
     [motion.boat] the synthetic sea and hull (see BoatSettings)
@@ -32,15 +32,17 @@ from typing import Any
 import numpy as np
 
 from .errors import UserError
-from .params import Gimbal, PidGains, SlidingModeParams, SwitchingModeParams
+from .params import PLANTS, AfsmcParams, Gimbal, PidGains, SmcParams
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-PLANTS = ("full", "simplified")
 SPECTRA = ("jonswap", "pierson-moskowitz")
+#: Most wave components of the boat motion: a few hundred already resolve the
+#: spectrum, and each costs memory and time at every evaluated instant.
+MAX_HARMONICS = 10000
 
 
 @dataclass(frozen=True)
@@ -53,8 +55,8 @@ class SimulationSettings:
     plant: str = "full"       #: "full" (derived model) or "simplified" (paper Eq. 12)
     #: sample the controller at this rate with zero-order hold [Hz]; 0: continuous
     controller_rate: float = 0.0
-    #: per-axis torque limit |tau_i| <= limit_i [N m]; 0: no limit on that axis
-    torque_limit: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    #: per-axis torque limit |tau_i| <= limit_i [N m]; inf (TOML's `inf`): no limit
+    torque_limit: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
     #: > 0: Coulomb friction as F tanh(dq / eps) with eps this [rad/s]; 0: F sign(dq)
     friction_smoothing: float = 0.0
 
@@ -143,8 +145,8 @@ class Config:
 
     gimbal: Gimbal = field(default_factory=Gimbal)
     pid: PidGains = field(default_factory=PidGains)
-    afsmc: SlidingModeParams = field(default_factory=SlidingModeParams)
-    smc: SwitchingModeParams = field(default_factory=SwitchingModeParams)
+    afsmc: AfsmcParams = field(default_factory=AfsmcParams)
+    smc: SmcParams = field(default_factory=SmcParams)
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     motion: MotionSettings = field(default_factory=MotionSettings)
     metrics: MetricsSettings = field(default_factory=MetricsSettings)
@@ -158,7 +160,7 @@ class Config:
 
 #: Top-level sections and the dataclass each is read into; "motion" nests.
 _SECTIONS: dict[str, type] = {
-    "gimbal": Gimbal, "pid": PidGains, "afsmc": SlidingModeParams, "smc": SwitchingModeParams,
+    "gimbal": Gimbal, "pid": PidGains, "afsmc": AfsmcParams, "smc": SmcParams,
     "simulation": SimulationSettings, "metrics": MetricsSettings,
 }
 _MOTION_SECTIONS: dict[str, type] = {"sine": SineSettings, "boat": BoatSettings}
@@ -249,6 +251,10 @@ def _kind(value: Any) -> str:
         type(value), type(value).__name__)
 
 
+#: Keys whose values may be +inf (TOML's `inf`), meaning "none".
+_INFINITY_ALLOWED = frozenset({"simulation.torque_limit"})
+
+
 def _coerce(raw: Any, default: Any, where: str, source: str) -> Any:
     """``raw`` converted to the type and shape of ``default``."""
     if isinstance(default, np.ndarray):
@@ -257,13 +263,16 @@ def _coerce(raw: Any, default: Any, where: str, source: str) -> Any:
             if not isinstance(raw, list) or not _all_leaves(raw, is_number):
                 raise TypeError
             value = np.array(raw, dtype=float)
+        except OverflowError:
+            raise UserError(f"{source}: {where} holds a number too large for a double") from None
         except (TypeError, ValueError):
             raise UserError(f"{source}: {where} must be {_shape_words(default.shape)} of numbers") \
                 from None
         if value.shape != default.shape:
             raise UserError(f"{source}: {where} must be {_shape_words(default.shape)}, "
                             f"got shape {value.shape}")
-        if not np.all(np.isfinite(value)):
+        finite = np.isfinite(value) | ((value == np.inf) & (where in _INFINITY_ALLOWED))
+        if not np.all(finite):
             raise UserError(f"{source}: {where} has a non-finite value")
         return value
     if isinstance(default, bool):
@@ -273,13 +282,21 @@ def _coerce(raw: Any, default: Any, where: str, source: str) -> Any:
     if isinstance(default, int):
         if isinstance(raw, bool) or not isinstance(raw, int):
             raise UserError(f"{source}: {where} must be an integer, got {raw!r}")
+        if not -2 ** 63 <= raw < 2 ** 63:  # seeds and counts are 64-bit integers
+            raise UserError(f"{source}: {where} is too large, got an integer of "
+                            f"{len(str(abs(raw)))} digits")
         return raw
     if isinstance(default, float):
         if isinstance(raw, bool) or not isinstance(raw, (int, float)):
             raise UserError(f"{source}: {where} must be a number, got {raw!r}")
-        if not math.isfinite(raw):
+        try:
+            value = float(raw)
+        except OverflowError:  # an integer beyond any double
+            raise UserError(f"{source}: {where} is too large, got an integer of "
+                            f"{len(str(raw))} digits") from None
+        if not math.isfinite(value):
             raise UserError(f"{source}: {where} must be finite, got {raw!r}")
-        return float(raw)
+        return value
     if isinstance(default, str):
         if not isinstance(raw, str):
             raise UserError(f"{source}: {where} must be a string, got {raw!r}")
@@ -317,8 +334,8 @@ def _check_physics(config: Config, source: str) -> None:
         fail("simulation.plant", f"must be one of {', '.join(PLANTS)}, got {sim.plant!r}")
     if not sim.controller_rate >= 0:
         fail("simulation.controller_rate", f"must be >= 0 Hz, got {sim.controller_rate}")
-    if np.any(sim.torque_limit < 0):
-        fail("simulation.torque_limit", "must not be negative (0: no limit)")
+    if not np.all(sim.torque_limit > 0):
+        fail("simulation.torque_limit", "must be positive [N m] on every axis (inf: no limit)")
     if not sim.friction_smoothing >= 0:
         fail("simulation.friction_smoothing", f"must be >= 0, got {sim.friction_smoothing}")
 
@@ -360,8 +377,9 @@ def _check_physics(config: Config, source: str) -> None:
         fail("motion.boat.effective_slope", f"must be in (0, 1], got {boat.effective_slope}")
     if boat.yaw_gain < 0:
         fail("motion.boat.yaw_gain", "must not be negative")
-    if boat.harmonics < 1:
-        fail("motion.boat.harmonics", f"must be at least 1, got {boat.harmonics}")
+    if not 1 <= boat.harmonics <= MAX_HARMONICS:
+        fail("motion.boat.harmonics", f"must be between 1 and {MAX_HARMONICS}, "
+             f"got {boat.harmonics}")
     if boat.seed < 0:
         fail("motion.boat.seed", f"must not be negative, got {boat.seed}")
 

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from .errors import UserError
+from .files import json_safe
 
 if TYPE_CHECKING:
     from .config import BoatSettings, Config, SineSettings
@@ -162,7 +163,7 @@ class SineMotion(_AttitudeMotion):
         return a * s, a * w * c, -a * w ** 2 * s
 
     def describe(self) -> dict[str, Any]:
-        return {"name": self.name, **_plain(asdict(self.settings))}
+        return {"name": self.name, **json_safe(asdict(self.settings))}
 
 
 # --- boat ------------------------------------------------------------------------------
@@ -292,7 +293,7 @@ class BoatMotion(_AttitudeMotion):
         return np.exp(np.outer(t, jw)), np.ones_like(jw)
 
     def describe(self) -> dict[str, Any]:
-        return {"name": self.name, **_plain(asdict(self.settings))}
+        return {"name": self.name, **json_safe(asdict(self.settings))}
 
 
 def _cos2_directions(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -552,21 +553,9 @@ def require_duration(motion: Motion, duration: float) -> None:
     """UserError when ``motion`` ends before ``duration`` [s] (a log that is too short)."""
     if isinstance(motion, CsvMotion):
         motion.require(duration)
-    elif motion.end_time is not None and duration > motion.end_time:
+    elif getattr(motion, "end_time", None) is not None and duration > motion.end_time:
         raise UserError(f"motion {motion.name} ends at {motion.end_time:g} s, "
                         f"before the requested duration {duration:g} s")
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 class RatesMemo:

@@ -13,6 +13,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+#: The controllers, in the order of every table and JSON object.
+CONTROLLERS = ("afsmc", "pid", "smc")
+#: The plant models a run can fly: the derived coupled dynamics, or the paper's Eq. 12.
+PLANTS = ("full", "simplified")
+
 INERTIA_NAMES = ("I_Rx", "I_Ry", "I_Rz", "I_Px", "I_Py", "I_Pz", "I_Yx", "I_Yy", "I_Yz")
 AXES = ("roll", "pitch", "yaw")
 
@@ -81,8 +86,8 @@ class PidGains:
 
 
 @dataclass(frozen=True)
-class SlidingModeParams:
-    """Adaptive fuzzy sliding-mode law of Eq. (16-29, 42), Table 3 defaults.
+class AfsmcParams:
+    """The ``afsmc`` controller: the adaptive fuzzy sliding-mode law of Eq. (16-29, 42), Table 3 defaults.
 
     s = de + c e;  tau = -((a + sigma) s + f u_f);
     df_ij/dt = gamma_ij s_i u_f,j;  dsigma_i/dt = eta_i s_i^2 - leak_i sigma_i.
@@ -115,7 +120,7 @@ class SlidingModeParams:
 
 
 @dataclass(frozen=True)
-class SwitchingModeParams(SlidingModeParams):
+class SmcParams(AfsmcParams):
     """The ``smc`` baseline: the sliding-mode law with u_f = Phi_PB sign(s).
 
     Same fields and defaults as the afsmc law except that adaptation is off

@@ -10,13 +10,12 @@ place (``os.replace``), so an interrupted run leaves no half-written PNG.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .files import atomic_write
 from .paper_values import TABLE1_MAE, paper_row
 from .params import AXES
 
@@ -43,18 +42,10 @@ def _pyplot():
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    plt = _pyplot()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=DPI, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"))
     finally:
-        plt.close(fig)
-    return path
+        _pyplot().close(fig)
 
 
 def _label(name: str) -> str:

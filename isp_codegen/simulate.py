@@ -10,9 +10,7 @@ bounded and progress can be reported.
 from __future__ import annotations
 
 import json
-import os
 import platform
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,18 +20,17 @@ import casadi as ca
 import numpy as np
 
 from . import __version__
-from .closed_loop import CONTROLLERS, MOTION_SIZE, PLANTS, ClosedLoop, LoopOptions
+from .closed_loop import ClosedLoop
+from .run_spec import LoopOptions, RunSpec
 from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
-from .config import Config, SimulationSettings
+from .files import atomic_write, json_safe
 from .params import AXES
 from .reference import initial_reference
 
+
 #: Names of the per-interval torque statistics in Result.extras, in the driver's order.
 TORQUE_STAT_NAMES = ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv")
-#: Steps per chunk (rounded to a multiple of log_every): ~2 s of simulated time.
-CHUNK_STEPS = 20000
-
 _LOOPS: dict[tuple[str, str, bool], ClosedLoop] = {}
 _BACKENDS: dict[tuple[str, str, bool, str], object] = {}
 
@@ -116,25 +113,20 @@ class Result:
         suffix = path.suffix.lower()
         if suffix not in (".npz", ".csv"):
             raise UserError(f"{path}: output must end in .npz or .csv")
-        if not path.parent.exists():
-            raise UserError(f"{path}: folder {path.parent} does not exist")
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-        os.close(fd)
-        try:
+        metadata = json.dumps(json_safe(self.metadata))
+
+        def write(tmp: Path) -> None:
             if suffix == ".npz":
-                np.savez_compressed(tmp, metadata=np.array(json.dumps(self.metadata)),
-                                    **self.arrays())
-            else:
-                header, columns = _csv_columns(self.arrays())
-                comment = "# " + json.dumps(self.metadata)
-                np.savetxt(tmp, np.column_stack(columns), delimiter=",", header=header,
+                with tmp.open("wb") as handle:  # a handle: savez would append .npz to a name
+                    np.savez_compressed(handle, metadata=np.array(metadata), **self.arrays())
+                return
+            header, columns = _csv_columns(self.arrays())
+            with tmp.open("w", encoding="utf-8") as handle:
+                handle.write("# " + metadata + "\n")
+                np.savetxt(handle, np.column_stack(columns), delimiter=",", header=header,
                            comments="", fmt="%.10g")
-                text = Path(tmp).read_text()
-                Path(tmp).write_text(comment + "\n" + text)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+
+        atomic_write(path, write)
         return path
 
 
@@ -156,14 +148,7 @@ def _csv_columns(arrays: dict[str, np.ndarray]) -> tuple[str, list[np.ndarray]]:
     return ",".join(names), columns
 
 
-def _loop_options(sim: SimulationSettings) -> LoopOptions:
-    """Torque limits and friction smoothing from the [simulation] settings (0: off)."""
-    limit = np.asarray(sim.torque_limit, dtype=float)
-    return LoopOptions(torque_limit=tuple(np.where(limit > 0, limit, np.inf)),
-                       friction_smoothing=float(sim.friction_smoothing))
-
-
-def simulate(controller: str, motion, duration: float, config=None, *,
+def simulate(controller: str, motion, duration: float | None = None, config=None, *,
              step: float | None = None, log_every: int | None = None, plant: str | None = None,
              progress: Callable[[float, float], None] | None = None, backend: str = "auto",
              options: LoopOptions | None = None, q0=None,
@@ -173,110 +158,98 @@ def simulate(controller: str, motion, duration: float, config=None, *,
     Parameters
     ----------
     motion : object with ``rates(t) -> (w, dw)``, arrays (n, 3) in B [rad/s], [rad/s^2],
-        optionally ``end_time`` [s] and ``describe() -> dict``.
+        optionally ``end_time`` [s] and ``describe() -> dict`` (see ``motion.Motion``).
+    duration, step, log_every, plant, controller_rate : override the config's
+        [simulation] settings (None: the config's). ``controller_rate`` [Hz] samples
+        the controller with zero-order hold (its period a whole number of steps); 0
+        is continuous, except for smc, whose discontinuous law is then sampled at 1/step.
     config : a ``config.Config`` (gimbal, controller parameters, simulation settings),
         or None for the paper's values.
-    step, log_every, plant : override the config's simulation settings.
     progress : called as ``progress(simulated_s, total_s)`` after each chunk.
     backend : "auto" (compiled C, else CasADi with a warning), "compiled" or "casadi".
-    options : torque limits and smooth friction (``LoopOptions``).
+    options : torque limits and smooth friction (``LoopOptions``); None: the config's.
     q0 : relative angles [rad] that point the camera at its target at t = 0; the
         plant starts there at rest. Default: the camera level on the horizon along
         the base's heading (``reference.initial_reference``), zeros for a motion
         without attitude (a log of rates).
-    controller_rate : sample the controller at this rate [Hz] with zero-order hold
-        (its period must be a whole number of steps); None: the config's; 0:
-        continuous, except for smc, whose discontinuous law is then sampled at 1/step.
+
+    Raises ``run_spec.SettingError`` (a ``UserError``) for settings that cannot be
+    flown, ``SimulationDiverged`` when the state becomes non-finite.
     """
-    if controller not in CONTROLLERS:
-        raise UserError(f"unknown controller {controller!r}; choose from {', '.join(CONTROLLERS)}")
-    config = config if config is not None else Config()
-    gimbal, law_params, sim = config.gimbal, getattr(config, controller), config.simulation
-    step = step if step is not None else sim.step
-    log_every = log_every if log_every is not None else sim.log_every
-    plant = plant or sim.plant
-    if plant not in PLANTS:
-        raise UserError(f"unknown plant {plant!r}; choose from {', '.join(PLANTS)}")
-    if not (np.isfinite(step) and step > 0):
-        raise UserError(f"step must be a positive number of seconds, got {step}")
-    if not (np.isfinite(duration) and duration > 0):
-        raise UserError(f"duration must be a positive number of seconds, got {duration}")
-    if int(log_every) != log_every or log_every < 1:
-        raise UserError(f"log_every must be a positive integer, got {log_every}")
-    log_every = int(log_every)
-    end_time = getattr(motion, "end_time", None)
-    if end_time is not None and duration > end_time + 1e-9:
-        raise UserError(f"duration {duration} s is longer than the motion ({end_time:g} s)")
-    n_steps = int(round(duration / step))
-    if n_steps < 1:
-        raise UserError(f"duration {duration} s is shorter than one step ({step} s)")
+    spec = RunSpec.build(controller, config, duration=duration, step=step, log_every=log_every,
+                         plant=plant, controller_rate=controller_rate, options=options,
+                         motion=motion)
+    return fly(spec, motion, progress=progress, backend=backend, q0=q0)
 
-    if controller_rate is None:
-        controller_rate = sim.controller_rate
-    if controller == "smc" and controller_rate == 0:
-        # sign(s) is discontinuous: inside one RK4 step the four stages see torques
-        # of opposite signs, and the torque the plant integrates is none of them.
-        # A digital switching law holds its torque over a sample; hold it over a step.
-        controller_rate = 1.0 / step
-    sampled = controller_rate > 0
-    sample_every = 1
-    if sampled:
-        ratio = 1.0 / (controller_rate * step)
-        sample_every = int(round(ratio))
-        if sample_every < 1 or abs(ratio - sample_every) > 1e-6 * ratio:
-            raise UserError(f"controller_rate {controller_rate:g} Hz: its period must be a whole "
-                            f"number of steps of {step:g} s")
-    elif controller_rate < 0 or not np.isfinite(controller_rate):
-        raise UserError(f"controller_rate must be >= 0 Hz (0: continuous), got {controller_rate}")
 
-    options = options or _loop_options(sim)
-    loop = closed_loop(controller, plant, sampled)
-    runner = backend_for(controller, plant, backend, getattr(progress, "note", None), sampled)
-    p = loop.parameter_vector(gimbal, law_params, options, sample_every * step)
+def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | None = None,
+        backend: str = "auto", q0=None) -> Result:
+    """Fly a validated run: chunks of steps through the backend, then the logged result."""
+    loop = closed_loop(spec.controller, spec.plant, spec.sampled)
+    runner = backend_for(spec.controller, spec.plant, backend, getattr(progress, "note", None),
+                         spec.sampled)
+    p = loop.parameter_vector(spec.gimbal, spec.law_params, spec.options, spec.sample_time)
     q0 = initial_reference(motion) if q0 is None else np.asarray(q0, dtype=float)
-    x = loop.initial_state(q0, law_params)
-
-    chunk = max(log_every, CHUNK_STEPS // log_every * log_every)
-    x_logs, y_logs, m_logs, stat_logs = [], [], [], []
+    x = loop.initial_state(q0, spec.law_params)
+    log = _RunLog()
     tau_prev = np.full(3, np.nan)  # the last step's torque, for the total variation
-    done = 0
-    while done < n_steps:
-        n = min(chunk, n_steps - done)
-        times = (done + 0.5 * np.arange(2 * n + 1)) * step
-        w, dw = motion.rates(times)
-        motion_grid = np.ascontiguousarray(np.hstack([w, dw]), dtype=np.float64)
-        if not np.all(np.isfinite(motion_grid)):
-            raise UserError("the base motion has non-finite rates")
-        chunk_log = runner.run(x, motion_grid, step, p, n, log_every, done, sample_every,
-                               tau_prev)
-        x_logs.append(chunk_log.states)
-        y_logs.append(chunk_log.outputs)
-        stat_logs.append(chunk_log.torque_stats)
-        m_logs.append(motion_grid[0:2 * n:2][(np.arange(n) + done) % log_every == 0])
-        if chunk_log.diverged_at is not None:
-            raise _diverged(loop, chunk_log.x, done + chunk_log.diverged_at, step,
-                            controller_rate)
-        x = chunk_log.x
-        done += n
+    for done, n in _chunks(spec):
+        times = (done + 0.5 * np.arange(2 * n + 1)) * spec.step
+        motion_grid = _motion_grid(motion, times)
+        chunk = runner.run(x, motion_grid, spec.step, p, n, spec.log_every, done,
+                           spec.sample_every, tau_prev)
+        log.add(chunk.states, chunk.outputs, chunk.torque_stats,
+                motion_grid[0:2 * n:2][(np.arange(n) + done) % spec.log_every == 0])
+        if chunk.diverged_at is not None:
+            raise _diverged(loop, chunk.x, done + chunk.diverged_at, spec)
+        x = chunk.x
         if progress is not None:
-            progress(done * step, n_steps * step)
-    if n_steps % log_every == 0:  # log the final state too
-        w, dw = motion.rates(np.array([n_steps * step]))
-        m_end = np.hstack([w, dw])[0]
-        if sampled and n_steps % sample_every == 0:  # a sample falls on the last instant
+            progress((done + n) * spec.step, spec.n_steps * spec.step)
+    if spec.n_steps % spec.log_every == 0:  # log the final state too
+        m_end = _motion_grid(motion, np.array([spec.n_steps * spec.step]))[0]
+        if spec.sampled and spec.n_steps % spec.sample_every == 0:  # a sample falls on it
             x = np.array(loop.sample(x, m_end, p)).ravel()
-        x_logs.append(x[None, :])
-        y_logs.append(np.array(loop.output(x, m_end, p)).reshape(1, -1))
-        m_logs.append(m_end[None, :])
-        stat_logs.append(np.full((1, N_STATS), np.nan))  # no step follows the last state
-    return _result(loop, np.vstack(x_logs), np.vstack(y_logs), np.vstack(m_logs),
-                   np.vstack(stat_logs), step,
-                   log_every, _metadata(loop, runner, motion, gimbal, law_params, options,
-                                        step, log_every, duration, q0, controller_rate))
+        log.add(x[None, :], np.array(loop.output(x, m_end, p)).reshape(1, -1),
+                np.full((1, N_STATS), np.nan), m_end[None, :])  # no step follows the last state
+    return _result(loop, log, spec, _metadata(loop, runner, motion, spec, q0))
 
 
-def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, h: float,
-              controller_rate: float) -> SimulationDiverged:
+#: Steps per chunk (rounded to a multiple of log_every): ~2 s of simulated time.
+CHUNK_STEPS = 20000
+
+
+def _chunks(spec: RunSpec):
+    """(first step, number of steps) of each chunk; a chunk is a whole number of logs."""
+    size = max(spec.log_every, CHUNK_STEPS // spec.log_every * spec.log_every)
+    for done in range(0, spec.n_steps, size):
+        yield done, min(size, spec.n_steps - done)
+
+
+def _motion_grid(motion, times: np.ndarray) -> np.ndarray:
+    """The base motion [w, dw] at ``times``, shape (n, MOTION_SIZE), checked finite."""
+    w, dw = motion.rates(times)
+    grid = np.ascontiguousarray(np.hstack([w, dw]), dtype=np.float64)
+    if not np.all(np.isfinite(grid)):
+        raise UserError("the base motion has non-finite rates")
+    return grid
+
+
+class _RunLog:
+    """The logged rows of every chunk, stacked at the end."""
+
+    def __init__(self):
+        self.states, self.outputs, self.stats, self.motion = [], [], [], []
+
+    def add(self, states, outputs, stats, motion) -> None:
+        self.states.append(states)
+        self.outputs.append(outputs)
+        self.stats.append(stats)
+        self.motion.append(motion)
+
+
+def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int,
+              spec: RunSpec) -> SimulationDiverged:
+    h, controller_rate = spec.step, spec.controller_rate
     bad = []
     for name, value in loop.state.split(x_bad).items():
         value = np.asarray(value)
@@ -294,11 +267,13 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, h: float,
         f"(e.g. --step {h / 10:g})")
 
 
-def _result(loop, x_log, y_log, m_log, stat_log, step, log_every, metadata) -> Result:
+def _result(loop: ClosedLoop, log: _RunLog, spec: RunSpec, metadata: dict) -> Result:
+    x_log, y_log = np.vstack(log.states), np.vstack(log.outputs)
+    m_log, stat_log = np.vstack(log.motion), np.vstack(log.stats)
     xs = loop.state.unpack_log(x_log)
     ys = loop.outputs.unpack_log(y_log)
     n = len(x_log)
-    t = np.arange(n) * step * log_every
+    t = np.arange(n) * spec.step * spec.log_every
     states = {k: v for k, v in xs.items() if k not in ("q", "dq", "q_ref", "tau_held")}
     extras = {k: v for k, v in ys.items() if k not in ("tau", "dq_ref")}
     for k, name in enumerate(TORQUE_STAT_NAMES):
@@ -309,34 +284,22 @@ def _result(loop, x_log, y_log, m_log, stat_log, step, log_every, metadata) -> R
         w=m_log[:, :3], dw=m_log[:, 3:], states=states, extras=extras, metadata=metadata)
 
 
-def _plain(value):
-    """JSON-able: arrays to lists, and inf (no torque limit) to the string "inf"."""
-    if isinstance(value, (np.ndarray, tuple, list)):
-        return [_plain(v) for v in np.asarray(value, dtype=float).ravel()] \
-            if np.asarray(value).dtype.kind == "f" else np.asarray(value).tolist()
-    if isinstance(value, (float, np.floating)):
-        return float(value) if np.isfinite(value) else str(float(value))
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
-
-
-def _metadata(loop, runner, motion, gimbal, law_params, options, step, log_every, duration, q0,
-              controller_rate):
+def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -> dict:
     describe = getattr(motion, "describe", None)
+    gimbal, law_params, options = spec.gimbal, spec.law_params, spec.options
     return {
         "controller": loop.controller,
         "plant": loop.plant,
-        "controller_rate_hz": controller_rate if loop.sampled else "continuous",
+        "controller_rate_hz": spec.controller_rate if loop.sampled else "continuous",
         "backend": runner.name,
-        "step_s": step,
-        "log_every": log_every,
-        "duration_s": duration,
+        "step_s": spec.step,
+        "log_every": spec.log_every,
+        "duration_s": spec.duration,
         "q0": q0.tolist(),
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
-        "gimbal": {k: _plain(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")},
-        "controller_params": {k: _plain(v) for k, v in vars(law_params).items()},
-        "options": {k: _plain(v) for k, v in vars(options).items()},
+        "gimbal": {k: json_safe(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")},
+        "controller_params": {k: json_safe(v) for k, v in vars(law_params).items()},
+        "options": {k: json_safe(v) for k, v in vars(options).items()},
         "versions": {"isp_codegen": __version__, "casadi": ca.__version__,
                      "numpy": np.__version__, "python": platform.python_version()},
     }

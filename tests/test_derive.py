@@ -13,7 +13,7 @@ from conftest import random_inputs  # noqa: E402
 from isp_codegen.derive.functions import derive_all  # noqa: E402
 from isp_codegen.derive.lagrange import derive_dynamics_lagrange  # noqa: E402
 from isp_codegen import model  # noqa: E402
-from isp_codegen.params import PidGains, SlidingModeParams  # noqa: E402
+from isp_codegen.params import PidGains, AfsmcParams  # noqa: E402
 
 #: SymPy (NumPy), CasADi's virtual machine and gcc's C evaluate the same
 #: expressions in double precision, in different orders: rounding only.
@@ -82,7 +82,7 @@ def compiled_library(tmp_path_factory):
 
 def _law_inputs(rng) -> dict[str, np.ndarray]:
     """Random errors and adaptive states; Table 3's gains and fuzzy sets."""
-    sliding, pid = SlidingModeParams(), PidGains()
+    sliding, pid = AfsmcParams(), PidGains()
     return {
         "e": rng.uniform(-0.05, 0.05, 3), "de": rng.uniform(-2, 2, 3),
         "sigma": rng.uniform(0, 5, 3), "f": rng.uniform(-1, 2, 9),

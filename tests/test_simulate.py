@@ -12,7 +12,7 @@ from isp_codegen import cli, compiled, simulate as sim_module
 from isp_codegen.config import Config
 from isp_codegen.errors import SimulationDiverged, UserError
 from isp_codegen.model import load
-from isp_codegen.params import Gimbal, PidGains, SlidingModeParams
+from isp_codegen.params import Gimbal, PidGains, AfsmcParams
 from isp_codegen.simulate import simulate
 
 #: The logged torque and the law recomputed from the logged e, de and states are
@@ -80,7 +80,7 @@ def test_sigma_grows_by_eta_times_the_integral_of_s_squared():
 
 
 def test_sigma_leakage_bounds_sigma():
-    leaky = dataclasses.replace(SlidingModeParams(), sigma_leak=np.full(3, 50.0))
+    leaky = dataclasses.replace(AfsmcParams(), sigma_leak=np.full(3, 50.0))
     base = simulate("afsmc", Sinusoid(), 0.5, Config(), log_every=50)
     damped = simulate("afsmc", Sinusoid(), 0.5, config(afsmc=leaky), log_every=50)
     assert np.all(damped.states["sigma"][-1] < base.states["sigma"][-1])
@@ -221,11 +221,14 @@ def test_too_slow_a_controller_is_reported_as_such():
 
 
 def test_torque_limit_and_smooth_friction_from_the_config():
-    limited = dataclasses.replace(Config().simulation, torque_limit=np.array([0.005, 0.0, 0.005]),
+    # Different limits per axis, so that a limit applied in the wrong axis order shows.
+    limit = np.array([0.005, np.inf, 0.003])
+    limited = dataclasses.replace(Config().simulation, torque_limit=limit,
                                   friction_smoothing=0.01)
     result = simulate("pid", Sinusoid(), 0.3, config(simulation=limited), log_every=10)
-    assert np.all(np.abs(result.tau[:, [0, 2]]) <= 0.005 + 1e-15)
-    assert np.abs(result.tau[:, 1]).max() > 0.005  # pitch left unlimited
+    peak = np.abs(result.tau).max(axis=0)
+    assert peak[0] == pytest.approx(0.005) and peak[2] == pytest.approx(0.003)  # both saturate
+    assert peak[1] > 0.005  # pitch left unlimited
     assert result.metadata["options"]["friction_smoothing"] == 0.01
 
 

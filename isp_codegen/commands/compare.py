@@ -7,15 +7,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..params import CONTROLLERS
 from ..config import Config, load_config
 from ..errors import SimulationDiverged, UserError
+from ..files import ensure_folder, write_text_atomic
 from ..params import AXES
+from ..run_spec import SettingError, RunSpec
 from ..paper_values import (REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION,
                             TABLE1_MAE, paper_row)
-from .config import write_text_atomic
 
-#: The controllers compared, in the order of the table and the JSON.
-CONTROLLERS = ("afsmc", "pid", "smc")
 #: Table 1 prints its columns in this order; we keep it for the paper-shaped table.
 PAPER_COLUMNS = ("yaw", "pitch", "roll")
 
@@ -41,32 +41,29 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     # Heavy imports only when a comparison is asked for (`isp --help` stays quick).
     from ..metrics import compute_metrics
-    from ..motion import RatesMemo, motion_from_spec, require_duration
+    from ..motion import RatesMemo, motion_from_spec
     from ..progress import Progress
-    from ..simulate import simulate
+    from ..simulate import fly
 
     config = load_config(args.config)
-    duration = args.duration if args.duration is not None else config.simulation.duration
-    if not duration > 0:
-        raise UserError(f"--duration must be positive, got {duration:g}")
-    if args.step is not None and not args.step > 0:
-        raise UserError(f"--step must be positive, got {args.step:g}")
+    motion = motion_from_spec(args.motion, config)
+    # Every run is specified and checked before the first one flies.
+    specs = {name: RunSpec.build(name, config, duration=args.duration, step=args.step,
+                                 motion=motion) for name in CONTROLLERS}
+    duration = specs[CONTROLLERS[0]].duration
     skip = args.skip if args.skip is not None else config.metrics.skip
     if not 0 <= skip < duration:
-        raise UserError(f"--skip must be in [0, duration), got {skip:g}")
+        raise SettingError("metrics.skip", f"must be in [0, duration), got {skip:g}")
     out_dir = args.out if args.out is not None else (Path("out") if args.plots else None)
     if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"{out_dir}: --out must be a folder, and this is a file")
-    motion = motion_from_spec(args.motion, config)
-    require_duration(motion, duration)
     motion = RatesMemo(motion)  # the same grid for every controller: evaluate it once
 
     results = {}
     for index, name in enumerate(CONTROLLERS, start=1):
         progress = Progress(f"compare {name} ({index}/{len(CONTROLLERS)})")
         try:
-            results[name] = simulate(name, motion, duration, config, step=args.step,
-                                     progress=progress)
+            results[name] = fly(specs[name], motion, progress=progress)
         except SimulationDiverged as exc:
             raise SimulationDiverged(f"{name}: {exc}") from None
         finally:
@@ -82,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     table = format_table(payload)
 
     if out_dir is not None:
+        ensure_folder(out_dir)
         written = [write_text_atomic(out_dir / "compare.json", text_json),
                    write_text_atomic(out_dir / "compare.txt", table)]
         if args.plots:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -11,6 +12,7 @@ from typing import Any
 
 from ..config import Config, load_config
 from ..errors import UserError
+from ..files import ensure_folder, write_text_atomic
 
 #: Comments printed above each section and beside each key: units first.
 _SECTION_NOTES = {
@@ -42,7 +44,7 @@ _KEY_NOTES = {
     "simulation.plant": '"full" (derived model) or "simplified" (paper Eq. 12)',
     "simulation.controller_rate": "[Hz] zero-order-hold sampling of the controller; "
                                   "0: continuous (smc: sampled at 1/step)",
-    "simulation.torque_limit": "[N m] per-axis |tau| limit; 0: none",
+    "simulation.torque_limit": "[N m] per-axis |tau| limit; inf: none",
     "simulation.friction_smoothing": "[rad/s] > 0: Coulomb friction F tanh(dq/eps); 0: F sign(dq)",
     "pid.kp": "[N m/rad]",
     "pid.ki": "[N m/(rad s)]",
@@ -91,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None:
         sys.stdout.write(text)
         return 0
+    ensure_folder(args.out.parent)
     write_text_atomic(args.out, text)
     print(args.out)
     return 0
@@ -126,6 +129,8 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, float):
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"  # TOML's own spelling
         return repr(value)  # shortest text that reads back to the same double
     if isinstance(value, int):
         return str(value)
@@ -134,21 +139,3 @@ def _toml_value(value: Any) -> str:
             return "[\n" + "".join(f"    {_toml_value(row)},\n" for row in value) + "]"
         return "[" + ", ".join(_toml_value(float(v)) for v in value) + "]"
     raise TypeError(f"no TOML text for {value!r}")
-
-
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file, so no half file is left."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise UserError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path

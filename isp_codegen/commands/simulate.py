@@ -7,12 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..closed_loop import CONTROLLERS, PLANTS
+from ..params import CONTROLLERS, PLANTS
 from ..config import load_config
 from ..errors import UserError
 from ..params import AXES
 from ..progress import Progress
-from ..simulate import simulate
+from ..run_spec import RunSpec
+from ..simulate import fly
 
 
 def add_parser(subparsers) -> None:
@@ -37,15 +38,21 @@ def run(args: argparse.Namespace) -> int:
     from ..motion import motion_from_spec  # numpy-heavy set-up only when a run is asked for
 
     config = load_config(args.config)
-    duration = args.duration if args.duration is not None else config.simulation.duration
     motion = motion_from_spec(args.motion, config)
-    if args.out is not None and args.out.suffix.lower() not in (".npz", ".csv"):
-        raise UserError(f"{args.out}: --out must end in .npz or .csv")
+    spec = RunSpec.build(args.controller, config, duration=args.duration, step=args.step,
+                         log_every=args.log_every, plant=args.plant,
+                         controller_rate=args.controller_rate, motion=motion)
+    duration = spec.duration
+    if args.out is not None:  # refuse an unwritable output before the run, not after it
+        if args.out.suffix.lower() not in (".npz", ".csv"):
+            raise UserError(f"{args.out}: --out must end in .npz or .csv")
+        if args.out.is_dir() or not args.out.parent.is_dir():
+            raise UserError(f"{args.out}: --out must be a file in an existing folder")
     progress = Progress(f"simulate {args.controller}")
-    result = simulate(args.controller, motion, duration, config, step=args.step,
-                      log_every=args.log_every, plant=args.plant, progress=progress,
-                      controller_rate=args.controller_rate)
-    progress.close()
+    try:
+        result = fly(spec, motion, progress=progress)
+    finally:
+        progress.close()
     mae = np.mean(np.abs(result.e), axis=0)
     print(f"{args.controller} on {args.motion}, {duration:g} s, step {result.metadata['step_s']:g} s "
           f"({result.metadata['backend']}, {result.metadata['plant']} plant)")

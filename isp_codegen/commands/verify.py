@@ -17,6 +17,7 @@ from pathlib import Path
 
 from .. import verify as checks
 from ..errors import UserError
+from ..params import CONTROLLERS
 
 #: Largest envelope sample accepted: ~1 GB of intermediate arrays beyond this.
 MAX_SAMPLES = 2_000_000
@@ -77,7 +78,7 @@ def add_parser(subparsers) -> None:
                         "csv:PATH (default: none; Assumption 4 is then not checked)")
     p.add_argument("--duration", type=_positive, default=checks.DEFAULT_DURATION, metavar="S",
                    help=f"seconds of motion (default {checks.DEFAULT_DURATION:g})")
-    p.add_argument("--controller", default="afsmc", choices=("afsmc", "pid", "smc"),
+    p.add_argument("--controller", default="afsmc", choices=CONTROLLERS,
                    help="controller flown in the closed-loop comparison (default afsmc)")
     p.add_argument("--no-closed-loop", action="store_true",
                    help="with --motion, check Assumption 4 only, without flying the two plants")

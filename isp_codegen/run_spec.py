@@ -1,0 +1,179 @@
+"""What one closed-loop run is, built and validated once: the run specification.
+
+``RunSpec.build(controller, config, ...)`` resolves the configuration and any
+overrides (the command line's flags, a library caller's keywords) into the
+numbers the simulator flies: step, number of steps, logging and sampling
+periods in steps, the loop options and the controller's parameters. Every check
+of those numbers lives here, and nothing that fails them reaches the C driver
+(an integer period of zero steps would be a division by zero there).
+
+A problem is a :class:`SettingError` that names the setting by its config key
+(``simulation.step``); the command line maps keys to its flags
+(:func:`isp_codegen.commands.flags.explain`), so the library never speaks of flags.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .config import Config
+from .errors import UserError
+from .motion import require_duration
+from .params import CONTROLLERS, PLANTS, Gimbal
+
+#: Largest number of steps (or of steps per log or sample) one run may have: the
+#: driver counts steps in 64-bit integers, and 1e12 steps would take days anyway.
+MAX_STEPS = 10 ** 12
+#: A controller period may differ from a whole number of steps by this relative
+#: amount (floating-point rounding of 1 / (rate * step)).
+SAMPLE_PERIOD_RTOL = 1e-6
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    """Options of the closed loop that are not gimbal or controller parameters."""
+
+    #: |tau_i| <= torque_limit_i [N m]; inf: no limit on that axis
+    torque_limit: tuple[float, float, float] = (np.inf, np.inf, np.inf)
+    friction_smoothing: float = 0.0  # [rad/s]; 0 keeps F sign(dq)
+
+
+class SettingError(UserError):
+    """A setting that cannot be flown; ``key`` is its config key (``simulation.step``)."""
+
+    def __init__(self, key: str, problem: str):
+        super().__init__(f"{key} {problem}")
+        self.key, self.problem = key, problem
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One closed-loop run, resolved and validated.
+
+    Times are in seconds; ``log_every`` and ``sample_every`` are in steps.
+    ``controller_rate`` is the rate the controller is flown at [Hz], 0 for
+    continuous (smc is always sampled: see :meth:`build`).
+    """
+
+    controller: str
+    plant: str
+    step: float
+    duration: float
+    n_steps: int
+    log_every: int
+    controller_rate: float
+    sample_every: int
+    options: LoopOptions
+    gimbal: Gimbal
+    law_params: Any
+
+    @property
+    def sampled(self) -> bool:
+        return self.controller_rate > 0
+
+    @property
+    def sample_time(self) -> float:
+        """The controller's sample period [s] (the step for a continuous one)."""
+        return self.sample_every * self.step
+
+    @classmethod
+    def build(cls, controller: str, config: Config | None = None, *,
+              duration: float | None = None, step: float | None = None,
+              log_every: int | None = None, plant: str | None = None,
+              controller_rate: float | None = None, options: LoopOptions | None = None,
+              motion=None) -> RunSpec:
+        """Resolve ``config`` plus overrides (None: the config's value) and check them.
+
+        ``motion``: when given, it must cover the duration (a log must be long enough).
+        Raises :class:`SettingError` naming the setting, or the motion's UserError.
+        """
+        if controller not in CONTROLLERS:
+            raise SettingError("controller", f"must be one of {', '.join(CONTROLLERS)}, "
+                               f"got {controller!r}")
+        config = config if config is not None else Config()
+        sim = config.simulation
+        step = _positive_seconds("simulation.step", sim.step if step is None else step)
+        duration = _positive_seconds("simulation.duration",
+                                     sim.duration if duration is None else duration)
+        plant = sim.plant if plant is None else plant
+        if plant not in PLANTS:
+            raise SettingError("simulation.plant", f"must be one of {', '.join(PLANTS)}, "
+                               f"got {plant!r}")
+        if step > duration:
+            raise SettingError("simulation.step", f"({step:g} s) is longer than the duration "
+                               f"({duration:g} s)")
+        n_steps = int(round(duration / step))
+        if n_steps > MAX_STEPS:
+            raise SettingError("simulation.duration", f"({duration:g} s) is {n_steps:.3g} steps "
+                               f"of {step:g} s, more than {MAX_STEPS:.0e}")
+        if motion is not None:
+            require_duration(motion, duration)
+        log_every = _steps("simulation.log_every", sim.log_every if log_every is None
+                           else log_every, n_steps)
+        rate = sim.controller_rate if controller_rate is None else controller_rate
+        rate, sample_every = _sampling(controller, rate, step, n_steps)
+        return cls(controller=controller, plant=plant, step=step, duration=duration,
+                   n_steps=n_steps, log_every=log_every, controller_rate=rate,
+                   sample_every=sample_every,
+                   options=options if options is not None else loop_options(config),
+                   gimbal=config.gimbal, law_params=getattr(config, controller))
+
+
+def loop_options(config: Config) -> LoopOptions:
+    """Torque limits and friction smoothing of the [simulation] settings."""
+    sim = config.simulation
+    return LoopOptions(torque_limit=tuple(float(v) for v in sim.torque_limit),
+                       friction_smoothing=float(sim.friction_smoothing))
+
+
+def _number(key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise SettingError(key, f"must be a number, got {value!r}")
+    try:
+        return float(value)
+    except OverflowError:  # an integer beyond any float
+        raise SettingError(key, "is too large") from None
+
+
+def _positive_seconds(key: str, value: Any) -> float:
+    seconds = _number(key, value)
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise SettingError(key, f"must be a positive number of seconds, got {value!r}")
+    return seconds
+
+
+def _steps(key: str, value: Any, n_steps: int) -> int:
+    """A whole number of steps, at least 1 and at most the run's."""
+    if isinstance(value, bool) or int(value) != value:
+        raise SettingError(key, f"must be a whole number of steps, got {value!r}")
+    value = int(value)
+    if not 1 <= value <= max(n_steps, 1):
+        raise SettingError(key, f"must be between 1 and the run's {n_steps} steps, got {value}")
+    return value
+
+
+def _sampling(controller: str, rate: Any, step: float, n_steps: int) -> tuple[float, int]:
+    """(rate flown [Hz], steps per sample) from the requested controller rate."""
+    key = "simulation.controller_rate"
+    rate = _number(key, rate)
+    if not (math.isfinite(rate) and rate >= 0):
+        raise SettingError(key, f"must be >= 0 Hz (0: continuous), got {rate:g}")
+    if rate == 0:
+        if controller != "smc":
+            return 0.0, 1
+        # sign(s) is discontinuous: inside one RK4 step the four stages see torques
+        # of opposite signs, and the torque the plant integrates is none of them. A
+        # digital switching law holds its torque over a sample: hold it over a step.
+        return 1.0 / step, 1
+    ratio = 1.0 / (rate * step)
+    if not ratio <= n_steps:
+        raise SettingError(key, f"({rate:g} Hz) samples less than once in the run "
+                           f"({n_steps} steps of {step:g} s)")
+    sample_every = int(round(ratio))
+    if sample_every < 1 or abs(ratio - sample_every) > SAMPLE_PERIOD_RTOL * ratio:
+        raise SettingError(key, f"({rate:g} Hz): its period must be a whole number of "
+                           f"steps of {step:g} s")
+    return rate, sample_every
