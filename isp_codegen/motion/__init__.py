@@ -1,0 +1,127 @@
+"""Base motions: the boat's body rates w = [p, q, r] in B and their derivatives dw.
+
+A motion is any object with
+
+- ``name: str``
+- ``rates(t) -> (w, dw)``: body rates of B, in B [rad/s] and their time
+  derivatives [rad/s^2], each shape (n, 3), at the times ``t`` [s], shape (n,);
+  vectorized, any times in [0, end_time] in any order.
+- ``attitude(t) -> ndarray (n, 3) | None``: the base's ZYX Euler angles
+  [roll, pitch, yaw] = [phi, theta, psi] [rad] relative to the inertial frame,
+  where known (``None`` for a log of rates only).
+- ``end_time: float | None``: the last time the motion is defined at [s]
+  (``None``: forever).
+- ``describe() -> dict``: JSON-able parameters, for the run's metadata.
+
+The motions live in ``sine``, ``boat`` and ``imu_log``;
+:func:`motion_from_spec` turns ``"sine"``, ``"boat"`` or ``"csv:PATH"`` into one.
+
+The attitude motions (sine, boat) give angles and their first two time
+derivatives analytically; body rates follow from the ZYX kinematic relation
+(:func:`body_rates_from_euler`), so that w integrates back to the attitude
+exactly, and dw is the exact derivative of w.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from ..errors import UserError
+from .attitude import body_rates_from_euler
+from .boat import GRAVITY, BoatMotion, wave_spectrum
+from .imu_log import MIN_LOG_SAMPLES, CsvMotion, NaturalCubicSpline
+from .sine import SineMotion
+
+if TYPE_CHECKING:
+    from ..config import Config
+
+__all__ = ["GRAVITY", "MIN_LOG_SAMPLES", "BoatMotion", "CsvMotion", "Motion", "NaturalCubicSpline",
+           "RatesMemo", "SineMotion", "body_rates_from_euler", "motion_from_spec",
+           "require_duration", "wave_spectrum"]
+
+
+@runtime_checkable
+class Motion(Protocol):
+    """What the simulator needs from a base motion (see the module docstring)."""
+
+    name: str
+    end_time: float | None
+
+    def rates(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def attitude(self, t: np.ndarray) -> np.ndarray | None: ...
+
+    def describe(self) -> dict[str, Any]: ...
+
+
+# --- from the command line -------------------------------------------------------------
+
+MOTION_SPECS = ("sine", "boat", "csv:PATH")
+
+
+def motion_from_spec(spec: str, config: Config | None = None) -> Motion:
+    """The motion a ``--motion`` value names.
+
+    Parameters
+    ----------
+    spec : str
+        ``"sine"``, ``"boat"`` or ``"csv:PATH"``.
+    config : Config or None
+        Its ``motion.sine`` / ``motion.boat`` settings are used; None = defaults.
+
+    Raises
+    ------
+    UserError
+        Any other spec, or a log that cannot be used.
+    """
+    if config is None:
+        from ..config import Config
+        config = Config()
+    if spec == "sine":
+        return SineMotion(config.motion.sine)
+    if spec == "boat":
+        return BoatMotion(config.motion.boat)
+    if spec.startswith("csv:") and len(spec) > 4:
+        return CsvMotion(Path(spec[4:]))
+    raise UserError(f"unknown motion {spec!r} (use {', '.join(MOTION_SPECS)})")
+
+
+def require_duration(motion: Motion, duration: float) -> None:
+    """UserError when ``motion`` ends before ``duration`` [s] (a log that is too short)."""
+    if isinstance(motion, CsvMotion):
+        motion.require(duration)
+    elif getattr(motion, "end_time", None) is not None and duration > motion.end_time:
+        raise UserError(f"motion {motion.name} ends at {motion.end_time:g} s, "
+                        f"before the requested duration {duration:g} s")
+
+
+class RatesMemo:
+    """A motion that remembers the rates it computed, up to ``limit_bytes``.
+
+    ``isp compare`` flies every controller over the same time grid: evaluating a
+    boat's hundred harmonics once instead of once per controller. Everything
+    else is the wrapped motion's.
+    """
+
+    def __init__(self, motion: Motion, limit_bytes: int = 256 * 2 ** 20):
+        self.motion = motion
+        self.limit_bytes = limit_bytes
+        self._memo: dict[tuple[int, float, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._bytes = 0
+
+    def __getattr__(self, name: str):
+        return getattr(self.motion, name)
+
+    def rates(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        key = (t.size, float(t[0]), float(t[-1])) if t.size else (0, 0.0, 0.0)
+        if key in self._memo:
+            return self._memo[key]
+        w, dw = self.motion.rates(t)
+        size = w.nbytes + dw.nbytes
+        if self._bytes + size <= self.limit_bytes:
+            self._memo[key] = (w, dw)
+            self._bytes += size
+        return w, dw

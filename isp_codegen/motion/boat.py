@@ -1,0 +1,158 @@
+"""The ``boat`` motion: a seeded random sea through a small hull's roll, pitch and yaw."""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..files import json_safe
+from .attitude import _AttitudeMotion
+
+if TYPE_CHECKING:
+    from ..config import BoatSettings
+
+#: Standard gravity [m/s^2], deep-water dispersion k = omega^2 / g.
+GRAVITY = 9.80665
+#: Evaluate sums of harmonics in blocks of this many times: (block, harmonics)
+#: complex arrays stay a few MB even when the caller asks for a million times.
+_BLOCK = 4096
+#: Times this close to an even grid [s] count as on it: the phase error w * tol
+#: (w < 10 rad/s) stays below 1e-11 rad, far under the integrator's error.
+_UNIFORM_TOL = 1e-12
+
+
+def wave_spectrum(omega: np.ndarray, hs: float, tp: float, kind: str = "jonswap",
+                  peak_enhancement: float = 3.3) -> np.ndarray:
+    """One-sided wave elevation spectrum S(omega) [m^2 s/rad].
+
+    Pierson-Moskowitz in its two-parameter (Bretschneider / ITTC) form,
+    S = 5/16 Hs^2 wp^4 / w^5 exp(-5/4 (wp/w)^4), times gamma^r for JONSWAP with
+    r = exp(-(w - wp)^2 / (2 sigma^2 wp^2)), sigma 0.07 below the peak and 0.09
+    above. The JONSWAP form is not renormalized here; :class:`BoatMotion` scales
+    its realization to the variance (Hs/4)^2 anyway.
+
+    Parameters
+    ----------
+    omega : ndarray
+        Wave frequencies [rad/s], positive.
+    hs, tp : float
+        Significant wave height [m] and peak period [s].
+    """
+    omega = np.asarray(omega, dtype=float)
+    wp = 2 * np.pi / tp
+    s = 5.0 / 16.0 * hs ** 2 * wp ** 4 / omega ** 5 * np.exp(-1.25 * (wp / omega) ** 4)
+    if kind == "jonswap":
+        sigma = np.where(omega <= wp, 0.07, 0.09)
+        s = s * peak_enhancement ** np.exp(-((omega - wp) ** 2) / (2 * sigma ** 2 * wp ** 2))
+    elif kind != "pierson-moskowitz":
+        raise ValueError(f"unknown spectrum {kind!r}")
+    return s
+
+
+class BoatMotion(_AttitudeMotion):
+    """Synthetic sea motion of a small boat: waves through a second-order hull.
+
+    The sea is a seeded sum of ``harmonics`` wave components: frequencies
+    spread over [0.4, 4] times the peak frequency (one random frequency in each
+    equal band, so the record does not repeat), amplitudes a_k = sqrt(2 S(w_k)
+    dw) from :func:`wave_spectrum` scaled so that the elevation variance is
+    exactly (Hs/4)^2, random phases, and (short-crested sea) directions drawn
+    from the ITTC cos^2 spreading around the mean heading beta_0.
+
+    Each component's wave slope k_k a_k (deep water, k = w^2/g), times the
+    effective slope coefficient, excites the hull as a long-wave slope follower: roll by sin(beta), pitch by cos(beta),
+    yaw by ``yaw_gain`` sin(2 beta), each through a second-order response with
+    unit static gain, H_i(w) = wn_i^2 / (wn_i^2 - w^2 + 2 j zeta_i wn_i w).
+    The angle is the sum of the responses plus the mean trim; it and its
+    derivatives are analytic (a finite sum of sinusoids), so the motion is
+    smooth and reproducible from the seed. The boat keeps station (no forward
+    speed, hence no encounter-frequency shift); yaw is about a mean heading.
+
+    Defaults (see :class:`isp_codegen.config.BoatSettings`) are typical
+    small-craft values from seakeeping practice, not measurements of a boat.
+    """
+
+    name = "boat"
+    #: Band of wave frequencies, as multiples of the peak frequency: it holds
+    #: all but a fraction of a percent of the variance of either spectrum.
+    BAND = (0.4, 4.0)
+
+    def __init__(self, settings: BoatSettings | None = None):
+        if settings is None:
+            from ..config import BoatSettings
+            settings = BoatSettings()
+        self.settings = s = settings
+        rng = np.random.default_rng(s.seed)
+        n = s.harmonics
+        wp = 2 * np.pi / s.tp
+        edges = np.linspace(self.BAND[0] * wp, self.BAND[1] * wp, n + 1)
+        width = np.diff(edges)
+        omega = edges[:-1] + width * rng.uniform(0.0, 1.0, n)
+        phase = rng.uniform(0.0, 2 * np.pi, n)
+        direction = _cos2_directions(rng, n) if s.spreading else np.zeros(n)
+        amplitude = np.sqrt(2 * wave_spectrum(omega, s.hs, s.tp, s.spectrum,
+                                              s.peak_enhancement) * width)
+        if s.hs > 0:
+            amplitude *= (s.hs / 4) / math.sqrt(0.5 * np.sum(amplitude ** 2))
+        slope = s.effective_slope * amplitude * omega ** 2 / GRAVITY   # [rad]
+        beta = np.radians(s.heading_deg) + direction
+        excitation = np.stack([np.sin(beta), np.cos(beta), s.yaw_gain * np.sin(2 * beta)])
+        wn = 2 * np.pi / np.asarray(s.natural_period, dtype=float)[:, None]
+        zeta = np.asarray(s.damping, dtype=float)[:, None]
+        response = wn ** 2 / (wn ** 2 - omega ** 2 + 2j * zeta * wn * omega)  # (3, n)
+        #: Complex amplitude of each axis and component: angle = Re sum C e^{j w t}.
+        self._coef = (excitation * slope * response * np.exp(1j * phase)).T  # (n, 3)
+        self._omega = omega
+        self._trim = np.radians(s.trim_deg)
+        self._table: np.ndarray | None = None
+        self._table_key: float | None = None
+
+    def _euler(self, t):
+        out = np.empty((t.size, 9))
+        jw = 1j * self._omega
+        # One product gives the angle and both derivatives: columns [C, jwC, -w^2 C].
+        coef = np.hstack([self._coef, jw[:, None] * self._coef, (jw ** 2)[:, None] * self._coef])
+        for start in range(0, t.size, _BLOCK):
+            block = t[start:start + _BLOCK]
+            rotor, shift = self._rotor(block)
+            shifted = coef * shift[:, None]
+            # Re(R @ C) as one real product: R viewed as [Re, Im] pairs, C as [Re, -Im].
+            real_coef = np.empty((2 * shifted.shape[0], 9))
+            real_coef[0::2], real_coef[1::2] = shifted.real, -shifted.imag
+            out[start:start + block.size] = rotor.view(float) @ real_coef
+        return out[:, 0:3] + self._trim, out[:, 3:6], out[:, 6:9]
+
+    def _rotor(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(R, shift) with exp(j w_k t_i) = R[i, k] shift[k], R of shape (len(t), harmonics).
+
+        The simulator asks for evenly spaced times; then R is a cached table
+        exp(j w k h) and shift = exp(j w t_0), which saves an exp per entry.
+        Any other times take the direct exp (shift = 1).
+        """
+        jw = 1j * self._omega
+        if t.size > 2:
+            k = np.arange(t.size)
+            # Reuse the table when these times lie on its grid (the spacing a
+            # caller computes varies in the last bits from chunk to chunk).
+            if self._table_key is None or \
+                    np.max(np.abs(t - (t[0] + k * self._table_key))) > _UNIFORM_TOL:
+                h = (t[-1] - t[0]) / (t.size - 1)
+                if h > 0 and np.max(np.abs(t - (t[0] + k * h))) <= _UNIFORM_TOL:
+                    self._table = np.exp(np.outer(np.arange(_BLOCK) * h, jw))
+                    self._table_key = h
+                else:
+                    return np.exp(np.outer(t, jw)), np.ones_like(jw)
+            return self._table[:t.size], np.exp(t[0] * jw)
+        return np.exp(np.outer(t, jw)), np.ones_like(jw)
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, **json_safe(asdict(self.settings))}
+
+
+def _cos2_directions(rng: np.random.Generator, n: int) -> np.ndarray:
+    """n directions [rad] drawn from D(theta) = 2/pi cos^2(theta) on [-pi/2, pi/2]."""
+    grid = np.linspace(-np.pi / 2, np.pi / 2, 2001)
+    cdf = (grid + np.pi / 2) / np.pi + np.sin(2 * grid) / (2 * np.pi)
+    return np.interp(rng.uniform(0.0, 1.0, n), cdf, grid)
