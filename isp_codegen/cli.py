@@ -11,6 +11,7 @@ import importlib
 import re
 import signal
 import sys
+import warnings
 
 from .errors import UserError
 
@@ -80,22 +81,30 @@ def _raise_terminated(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command. Warnings are held until it ends: one ``isp: warning:`` line
+    each when it completes; dropped when it stops on bad input, whose one error line
+    says what matters (a NumPy overflow warning is a symptom of the bad value)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
-    try:
-        return int(args.run(args) or 0)
-    except UserError as exc:
-        sys.stderr.write(f"isp: error: {setting_message(exc, args)}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("isp: interrupted\n")
-        return 130
-    except _Terminated:
-        sys.stderr.write("isp: terminated\n")
-        return 143
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            status = int(args.run(args) or 0)
+        except UserError as exc:
+            sys.stderr.write(f"isp: error: {setting_message(exc, args)}\n")
+            return 2
+        except KeyboardInterrupt:
+            sys.stderr.write("isp: interrupted\n")
+            return 130
+        except _Terminated:
+            sys.stderr.write("isp: terminated\n")
+            return 143
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+    for message in dict.fromkeys(str(w.message).splitlines()[0] for w in caught):
+        sys.stderr.write(f"isp: warning: {message}\n")
+    return status
 
 
 if __name__ == "__main__":

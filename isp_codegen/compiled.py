@@ -8,6 +8,7 @@ loaded with ctypes. The cache folder is ``$ISP_CODEGEN_CACHE``, else
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import hashlib
 import os
@@ -15,6 +16,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -84,7 +86,9 @@ def build(loop: ClosedLoop, cc: str | None = None,
           notify: Callable[[str], None] | None = None) -> CompiledLibrary:
     """Compile the loop's C (or take it from the cache) and load it.
 
-    ``notify`` hears one message before a compile that is not in the cache.
+    ``notify`` hears one message before a compile that is not in the cache. A cached
+    library is loaded only when its SHA-256 matches the one recorded when it was
+    built; a damaged one (truncated, emptied, overwritten) is rebuilt.
     """
     start = time.perf_counter()
     cc = cc or compiler()
@@ -93,32 +97,83 @@ def build(loop: ClosedLoop, cc: str | None = None,
     source = c_source(loop)
     version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
     key = hashlib.sha256("\0".join([source, cc, version, *CFLAGS]).encode()).hexdigest()[:20]
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = usable_cache_dir()
     mode = "sampled" if loop.sampled else "continuous"
     library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{key}.so"
     compiled = False
-    if not library.exists():
+    handle = _load_verified(library)
+    if handle is None:
         if notify is not None:
             notify(f"compiling the {loop.controller} closed loop ({loop.plant} plant) to C; "
                    f"cached in {folder}")
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            src = Path(tmp) / "isp_cl.c"
-            src.write_text(source)
-            out = Path(tmp) / library.name
-            proc = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"],
-                                  capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise CompileError(f"{cc} failed: {proc.stderr.strip()[:2000]}")
-            os.replace(out, library)  # atomic: a concurrent run sees all or nothing
+        _compile(cc, source, library)
         compiled = True
-    handle = ctypes.CDLL(str(library))
+        handle = _load_verified(library)
+        if handle is None:
+            raise CompileError(f"{library}: the library just built does not load")
     handle.isp_cl_run.restype = ctypes.c_longlong
     handle.isp_cl_run.argtypes = [
         _DOUBLE_P, _DOUBLE_P, ctypes.c_double, _DOUBLE_P, ctypes.c_longlong,
         ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P,
         _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
     return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
+
+
+def _digest_path(library: Path) -> Path:
+    return library.with_name(library.name + ".sha256")
+
+
+def _compile(cc: str, source: str, library: Path) -> None:
+    """Build ``library``; its digest is in place before the library appears."""
+    with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
+        src = Path(tmp) / "isp_cl.c"
+        src.write_text(source)
+        out = Path(tmp) / library.name
+        proc = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise CompileError(f"{cc} failed: {proc.stderr.strip()[:2000]}")
+        digest = Path(tmp) / "digest"
+        digest.write_text(hashlib.sha256(out.read_bytes()).hexdigest() + "\n")
+        os.replace(digest, _digest_path(library))
+        os.replace(out, library)  # atomic: a concurrent run sees all or nothing
+
+
+def _load_verified(library: Path) -> ctypes.CDLL | None:
+    """The cached library, loaded, when it is whole; None when missing or damaged."""
+    try:
+        recorded = _digest_path(library).read_text().strip()
+        actual = hashlib.sha256(library.read_bytes()).hexdigest()
+    except OSError:
+        return None
+    if recorded != actual:
+        return None
+    try:
+        return ctypes.CDLL(str(library))
+    except OSError:
+        return None
+
+
+_FALLBACK_CACHE: list[Path] = []
+
+
+def usable_cache_dir() -> Path:
+    """The cache folder, created; or, when it cannot be written, a temporary folder
+    for this process (with a warning), so a bad cache setting never stops a run."""
+    folder = cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
+            pass
+        return folder
+    except OSError as exc:
+        if not _FALLBACK_CACHE:
+            warnings.warn(f"the compile cache {folder} is not usable ({exc.strerror or exc}); "
+                          f"compiling into a temporary folder for this run (set "
+                          f"ISP_CODEGEN_CACHE to a writable folder)", RuntimeWarning, stacklevel=3)
+            _FALLBACK_CACHE.append(Path(tempfile.mkdtemp(prefix="isp_codegen-cache-")))
+            atexit.register(shutil.rmtree, _FALLBACK_CACHE[0], True)
+        return _FALLBACK_CACHE[0]
 
 
 _DOUBLE_P = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")

@@ -1,0 +1,60 @@
+"""The compile cache verifies what it loads and survives a bad cache setting."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from isp_codegen import compiled
+from isp_codegen.closed_loop import ClosedLoop
+from isp_codegen.compiled import build, compiler
+
+pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler")
+
+
+@pytest.fixture
+def loop():
+    return ClosedLoop("pid", "full", sampled=False)
+
+
+@pytest.mark.parametrize("damage", ["truncated", "emptied", "overwritten"])
+def test_a_damaged_cached_library_is_rebuilt(damage, loop, tmp_path, monkeypatch):
+    monkeypatch.setenv("ISP_CODEGEN_CACHE", str(tmp_path))
+    first = build(loop)
+    assert first.compiled
+    data = first.path.read_bytes()
+    # Damage a copy and move it in: writing into the file this process has mapped
+    # would fault here (another process damaging it is the case being tested).
+    damaged = tmp_path / "damaged"
+    damaged.write_bytes({"truncated": data[: len(data) // 3], "emptied": b"",
+                         "overwritten": data[::-1]}[damage])
+    damaged.replace(first.path)
+    again = build(loop)
+    assert again.compiled, "the damaged library was loaded instead of rebuilt"
+    assert again.path.read_bytes() == data  # gcc is deterministic for one source and flags
+    assert not build(loop).compiled  # and the rebuilt one is trusted next time
+
+
+@pytest.mark.parametrize("setting", ["a_file", "read_only"])
+def test_an_unusable_cache_falls_back_to_a_temporary_folder(setting, loop, tmp_path, monkeypatch):
+    if setting == "a_file":
+        target = tmp_path / "not-a-folder"
+        target.write_text("x")
+    else:
+        target = tmp_path / "ro"
+        target.mkdir()
+        target.chmod(0o500)
+        probe = target / "probe"
+        try:  # root ignores permissions: then the case cannot be made here
+            probe.write_text("x")
+            probe.unlink()
+            pytest.skip("running as a user that can write a read-only folder")
+        except OSError:
+            pass
+    monkeypatch.setenv("ISP_CODEGEN_CACHE", str(target))
+    monkeypatch.setattr(compiled, "_FALLBACK_CACHE", [])
+    with pytest.warns(RuntimeWarning, match="not usable"):
+        library = build(loop)
+    assert not library.path.is_relative_to(target)
+    x = np.zeros(loop.state.size)
+    assert np.isfinite(x).all()  # the library loaded: isp_cl_run is callable
+    assert library.handle.isp_cl_run is not None
