@@ -1,23 +1,19 @@
 """The paper cross-check, as generated into generated/crosscheck.json: read it at run time.
 
 ``make derive`` compares each of the paper's printed equations with the SymPy
-derivation (derive/crosscheck.py) and writes one record per equation:
+derivation (derive/crosscheck/) and writes one record per equation:
 ``{"id", "paper_eq", "verdict", "max_abs_diff", "max_rel_diff", "note"}`` with
-verdict ``match``, ``mismatch`` or ``garbled``. This module only reads that file;
-it never imports SymPy, so `isp verify` can show the summary anywhere.
+verdict ``match``, ``mismatch`` or ``garbled``, and beside them ``summary``, one
+line that says what the verdict rests on (``crosscheck_contract``, which the
+writer imports too). This module only reads that file; it never imports SymPy,
+so `isp verify` can show the summary anywhere.
 """
 from __future__ import annotations
 
 import json
 
+from .crosscheck_contract import CROSSCHECK_IDS, RECORD_KEYS, VERDICTS
 from .model import generated_dir
-
-#: The contract's ids, in the contract's order.
-CROSSCHECK_IDS = ("A_Rphi", "A_Rpsi", "A_Ptheta", "A_Ppsi", "A_Yphi", "A_Ypsi", "A_Ytheta",
-                  "MXR", "MYP", "MZY", "eq3_yaw_accel", "eq7_phi", "eq7_theta", "eq7_psi",
-                  "eq12a", "eq12b", "eq12c", "eq22_F", "eq23_detF")
-VERDICTS = ("match", "mismatch", "garbled")
-_KEYS = ("id", "paper_eq", "verdict", "max_abs_diff", "max_rel_diff", "note")
 
 
 def load_crosscheck() -> list[dict]:
@@ -41,7 +37,7 @@ def load_crosscheck() -> list[dict]:
     if not isinstance(records, list):
         raise ValueError(f"{path}: expected a list of records")
     for record in records:
-        missing = [k for k in _KEYS if not isinstance(record, dict) or k not in record]
+        missing = [k for k in RECORD_KEYS if not isinstance(record, dict) or k not in record]
         if missing:
             raise ValueError(f"{path}: a record lacks {', '.join(missing)}")
         if record["verdict"] not in VERDICTS:
@@ -72,7 +68,7 @@ def summary_lines() -> list[str]:
     """A few lines for people: the counts, then one line per id that is not a plain match.
 
     A mismatch line gives the id, its equation, its largest relative difference and
-    the start of its note; crosscheck.md beside the JSON has everything.
+    its summary (what differs); crosscheck.md beside the JSON has everything.
     """
     records = load_crosscheck()
     counts = {v: sum(r["verdict"] == v for r in records) for v in VERDICTS}
@@ -80,9 +76,8 @@ def summary_lines() -> list[str]:
              + ", ".join(f"{counts[v]} {v}" for v in VERDICTS)]
     for r in records:
         if r["verdict"] == "mismatch":
-            detail = r["note"].removeprefix("Differs from the derivation: ")
             lines.append(f"  mismatch {r['id']} ({r['paper_eq']}), max rel diff "
-                         f"{r['max_rel_diff']:.3g}: {_first_sentence(detail)}")
+                         f"{r['max_rel_diff']:.3g}: {_first_sentence(r['summary'])}")
         elif r["verdict"] == "garbled":
             lines.append(f"  garbled  {r['id']} ({r['paper_eq']}): the best reading matches")
     lines.append(f"  details: {generated_dir() / 'crosscheck.md'}")

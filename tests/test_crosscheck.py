@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,8 +18,14 @@ sp = pytest.importorskip("sympy")
 import reference_gimbal as ref  # noqa: E402
 from conftest import random_inputs  # noqa: E402
 from isp_codegen.derive import crosscheck, paper  # noqa: E402
+from isp_codegen.derive.crosscheck import a_terms, eq23, torques  # noqa: E402
+from isp_codegen.derive.crosscheck.findings import (  # noqa: E402
+    MATCH_RTOL, ROUNDOFF_RTOL, Finding, entry)
+from isp_codegen.derive.crosscheck.sampling import PAPER_INERTIA as CROSSCHECK_INERTIA  # noqa: E402
+from isp_codegen.derive.crosscheck.symbolic import SymbolicResult, trig_normal_form  # noqa: E402
 from isp_codegen.derive.functions import derive_all  # noqa: E402
 from isp_codegen import crosscheck_report, model  # noqa: E402
+from isp_codegen.crosscheck_contract import CROSSCHECK_IDS, RECORD_KEYS  # noqa: E402
 
 #: Hand values are small rationals evaluated in double precision: only rounding.
 HAND_TOL = 1e-12
@@ -262,8 +269,8 @@ def test_energy_evidence(check):
     A_Ypsi and the printed MZY do not; the printed A_Ypsi makes M indefinite for a gimbal
     with I_Px > I_Yz."""
     ev = check.evidence
-    assert ev["power_derived"] < crosscheck.ROUNDOFF_RTOL
-    assert ev["power_mzy_roll_sign_fixed"] < crosscheck.ROUNDOFF_RTOL
+    assert ev["power_derived"] < ROUNDOFF_RTOL
+    assert ev["power_mzy_roll_sign_fixed"] < ROUNDOFF_RTOL
     assert ev["power_printed_a_ypsi"] > FINDING_RTOL
     assert ev["power_printed_mzy"] > FINDING_RTOL
     assert ev["large_pitch_min_eig_printed"] < 0 < ev["large_pitch_min_eig_derived"]
@@ -276,39 +283,38 @@ def test_eq22_approximation_over_operating_range(check):
     assert a["F_vs_exact_inverse"]["max"] < F_APPROXIMATION_BOUND
     assert a["F_vs_simplified_inverse"]["max"] < F_APPROXIMATION_BOUND
     assert a["F_worst_entry"]["max"] < F_APPROXIMATION_BOUND
-    assert a["det_f_min"] > 0
+    assert check.findings["eq23_detF"].facts["det_f_min"] > 0
 
 
 def test_verdicts_agree_with_their_numbers(check):
     for r in check.records:
         if r["verdict"] == "mismatch":
-            assert r["max_rel_diff"] > crosscheck.MATCH_RTOL, r["id"]
+            assert r["max_rel_diff"] > MATCH_RTOL, r["id"]
             assert r["note"].startswith("Differs from the derivation"), r["id"]
         else:
-            assert r["max_rel_diff"] <= crosscheck.MATCH_RTOL, r["id"]
+            assert r["max_rel_diff"] <= MATCH_RTOL, r["id"]
 
 
 def test_crosscheck_uses_the_papers_gimbal():
     from isp_codegen.params import PAPER_INERTIA
-    assert crosscheck.PAPER_INERTIA == PAPER_INERTIA
+    assert CROSSCHECK_INERTIA == PAPER_INERTIA
 
 
 def test_normal_form_decides_trig_identities():
     x, y = sp.symbols("x y", real=True)
-    assert crosscheck.trig_normal_form(sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1, (x, y)) == 0
-    assert crosscheck.trig_normal_form(sp.cos(x) ** 4 - (1 - sp.sin(x) ** 2) ** 2, (x, y)) == 0
-    assert crosscheck.trig_normal_form(sp.sin(2 * x) - 2 * sp.sin(x) * sp.cos(x), (x, y)) == 0
-    assert crosscheck.trig_normal_form(sp.sin(x) * sp.cos(y) - sp.cos(x) * sp.sin(y), (x, y)) != 0
+    assert trig_normal_form(sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1, (x, y)) == 0
+    assert trig_normal_form(sp.cos(x) ** 4 - (1 - sp.sin(x) ** 2) ** 2, (x, y)) == 0
+    assert trig_normal_form(sp.sin(2 * x) - 2 * sp.sin(x) * sp.cos(x), (x, y)) == 0
+    assert trig_normal_form(sp.sin(x) * sp.cos(y) - sp.cos(x) * sp.sin(y), (x, y)) != 0
 
 
 # --- The generated report --------------------------------------------------------------
 
 def test_generated_crosscheck_json_has_every_contract_id():
     records = json.loads((model.generated_dir() / "crosscheck.json").read_text())
-    assert [r["id"] for r in records] == list(crosscheck_report.CROSSCHECK_IDS)
-    assert tuple(crosscheck_report.CROSSCHECK_IDS) == crosscheck.IDS
+    assert [r["id"] for r in records] == list(CROSSCHECK_IDS)
     for r in records:
-        assert set(r) == {"id", "paper_eq", "verdict", "max_abs_diff", "max_rel_diff", "note"}
+        assert tuple(r) == RECORD_KEYS
         assert r["verdict"] in ("match", "mismatch", "garbled")
         assert r["note"]
 
@@ -324,3 +330,101 @@ def test_summary_reads_without_sympy():
             "print(lines[0])")
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
     assert "15 match, 2 mismatch, 2 garbled" in out.stdout
+
+
+def test_summary_lines_quote_the_summary_field(tmp_path, monkeypatch):
+    """isp verify's mismatch line is the record's summary, not a slice of its note."""
+    records = crosscheck_report.load_crosscheck()
+    for r in records:
+        if r["id"] == "A_Ypsi":
+            r["summary"] = "a summary that the note does not contain"
+    (tmp_path / "crosscheck.json").write_text(json.dumps(records))
+    monkeypatch.setenv("ISP_CODEGEN_GENERATED", str(tmp_path))
+    line = next(x for x in crosscheck_report.summary_lines() if "mismatch A_Ypsi" in x)
+    assert line.endswith(": a summary that the note does not contain.")
+
+
+def test_a_record_without_its_summary_is_refused(tmp_path, monkeypatch):
+    records = crosscheck_report.load_crosscheck()
+    del records[3]["summary"]
+    (tmp_path / "crosscheck.json").write_text(json.dumps(records))
+    monkeypatch.setenv("ISP_CODEGEN_GENERATED", str(tmp_path))
+    with pytest.raises(ValueError, match="lacks summary"):
+        crosscheck_report.load_crosscheck()
+
+
+# --- The seams of the cross-check package ------------------------------------------------
+
+def test_every_contract_id_has_exactly_one_check():
+    declared = [i for group in crosscheck.CHECKS for i in group.IDS]
+    assert sorted(declared) == sorted(CROSSCHECK_IDS)
+    assert len(declared) == len(set(declared))
+
+
+def test_every_id_has_one_entry_whose_note_opens_with_its_summary(check):
+    assert list(check.entries) == [i for group in crosscheck.CHECKS for i in group.IDS]
+    for id_, e in check.entries.items():
+        assert e.finding.id == id_
+        assert e.summary and "\n" not in e.summary and ". " not in e.summary, id_
+        if e.finding.verdict == "mismatch":
+            opening = "Differs from the derivation: " + e.summary
+        else:
+            opening = e.summary[0].upper() + e.summary[1:]
+        assert e.note.startswith(opening + "."), id_
+    summaries = [check.entries[i].summary for i in CROSSCHECK_IDS]
+    assert [r["summary"] for r in check.records] == summaries
+
+
+def _fake_group(declared, decided):
+    """A check module's stand-in: declares some ids, decides others."""
+    return SimpleNamespace(__name__=f"fake_{'_'.join(declared)}", IDS=tuple(declared),
+                           check=lambda ctx: [entry(Finding(i, True, None, 0.0, 0.0))
+                                              for i in decided])
+
+
+def test_run_checks_refuses_an_id_decided_twice(monkeypatch):
+    one = ["A_Rphi"]
+    monkeypatch.setattr(crosscheck, "CHECKS", (_fake_group(one, one), _fake_group(one, one)))
+    with pytest.raises(AssertionError, match="again"):
+        crosscheck.run_checks(None)
+
+
+def test_run_checks_refuses_undeclared_and_missing_ids(monkeypatch):
+    monkeypatch.setattr(crosscheck, "CHECKS", (_fake_group(["A_Rphi"], ["A_Rpsi"]),))
+    with pytest.raises(AssertionError, match="declares"):
+        crosscheck.run_checks(None)
+    monkeypatch.setattr(crosscheck, "CHECKS", (_fake_group(["A_Rphi"], ["A_Rphi"]),))
+    with pytest.raises(AssertionError, match="without a check"):
+        crosscheck.run_checks(None)
+
+
+def test_a_ypsi_explanation_needs_the_difference_it_explains(syms):
+    """App. A1 Eq. (9): the why is written for derived - printed = 2 I_Px sin^2(theta) only;
+    the evidence is not even read otherwise (an empty dict would raise)."""
+    i_rx, i_px, theta = syms.inertia[0], syms.inertia[3], syms.q[1]
+    ctx = SimpleNamespace(s=syms, evidence={})
+    other = SymbolicResult(True, False, 2 * i_px * sp.sin(theta) ** 2 + i_rx)
+    assert a_terms._a_ypsi_explanation(Finding("A_Ypsi", False, other, 1.0, 1.0), ctx) == ""
+
+
+def test_mzy_why_only_when_the_three_signs_are_the_whole_difference():
+    """App. A1 Eq. (13): with a difference the corrections leave, no 'derived signs right'."""
+    facts = {"differing_inertias": ["I_Yx", "I_Yy"],
+             "remaining_after_each_correction": {"yaw_gyro": ["I_Yy"]},
+             "all_corrections_match": False, "corrections": {"yaw_gyro": "the sign of a term"},
+             "friction_equal": True}
+    f = Finding("MZY", False, SymbolicResult(True, False, sp.Symbol("x")), 1.0, 1.0, facts,
+                reading="a reading")
+    text = torques._mzy_explanation(f, {})
+    assert "do not account for the whole difference" in text
+    assert "derived signs are right" not in text
+    assert "removes the difference in I_Yx." in text
+    assert not torques._mzy_summary(f).startswith("exactly three printed signs")
+
+
+def test_eq23_does_not_claim_a_positive_det_f_it_did_not_find():
+    facts = {"det_f_min": -1.0, "literal_equal": False, "plausible_equal": False,
+             "literal_rel": 2.0}
+    text = eq23._explanation(Finding("eq23_detF", False, None, 1.0, 1.0, facts))
+    assert "is not positive" in text and "as the paper says" not in text
+    assert "it is not either." in text
