@@ -17,6 +17,7 @@ from .dynamics import derive_dynamics, kinetic_energy, solve_accelerations
 from .frames import make_chain
 from .kinematics import derive_kinematics
 from .los import derive_los_rates
+from .paper_functions import printed_formulas
 from .simplified import derive_simplified
 
 
@@ -120,6 +121,8 @@ def derive_all() -> Derivation:
         ),
     ]
     specs += [FunctionSpec(law.name, law.doc, law.inputs, law.outputs) for law in controller_laws()]
+    # The paper's printed F and A_Ypsi, for isp verify to judge (not part of the model).
+    specs += [FunctionSpec(f.name, f.doc, f.inputs, f.outputs) for f in printed_formulas(s)]
     return Derivation(
         chain=chain,
         kinematics=kin,
