@@ -14,6 +14,8 @@ from isp_codegen import crosscheck_report, model
 from isp_codegen import verify as v
 from isp_codegen.cli import main
 from isp_codegen.params import Gimbal
+from isp_codegen.reference import initial_reference, reference_trajectory
+from isp_codegen.verify.report import crosscheck_summary
 
 #: Agreement of two exact evaluations of the same quantity (generated CasADi vs the
 #: NumPy Newton-Euler model): only rounding differs.
@@ -24,6 +26,9 @@ ROUNDING = 1e-12
 #: RK4 at 1 ms on base motions of a few tenths of a hertz: the error is ~(h f)^4, far
 #: below this; used for the line-of-sight reference against its closed form.
 REFERENCE_ATOL = 1e-8   # [rad]
+#: The generated printed formula (paper_eq22_F) and a NumPy transcription of it evaluate
+#: the same expression in different orders: a few units in the last place.
+PRINTED_FORMULA_RTOL = 1e-14
 #: Envelope samples in the fast tests: enough for stable percentiles of these smooth
 #: errors, few enough that the NumPy model reproduces them in well under a second.
 N_SAMPLES = 300
@@ -134,7 +139,7 @@ def test_verify_runs_without_a_crosscheck_report(tmp_path, monkeypatch, paper_gi
     assert crosscheck_report.find_entry("A_Ypsi") is None
     check = v.check_assumption_2(paper_gimbal, v.Envelope())
     assert any("not found" in note for note in check.notes)
-    assert v._crosscheck_summary()[0].startswith("Paper cross-check: not available")
+    assert crosscheck_summary()[0].startswith("Paper cross-check: not available")
 
 
 def test_report_includes_the_crosscheck_summary():
@@ -211,7 +216,7 @@ def pitch_only(offset_deg: float, amplitude_deg: float) -> SineAttitude:
 
 def test_reference_pitch_cancels_a_pure_base_pitch():
     motion = pitch_only(5.0, 3.0)
-    t, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    t, q_ref = reference_trajectory(motion, 10.0, q0=initial_reference(motion))
     np.testing.assert_allclose(q_ref[:, 1], -motion.attitude(t)[:, 1], atol=REFERENCE_ATOL)
     np.testing.assert_allclose(q_ref[:, [0, 2]], 0.0, atol=REFERENCE_ATOL)
 
@@ -227,8 +232,8 @@ def test_reference_keeps_the_camera_inertially_still():
         return (ref.rotation(ref.E_Z, psi) @ ref.rotation(ref.E_Y, theta)
                 @ ref.rotation(ref.E_X, phi))
 
-    q0 = v.initial_reference(motion)
-    t, q_ref = v.reference_trajectory(motion, 8.0, q0=q0)
+    q0 = initial_reference(motion)
+    t, q_ref = reference_trajectory(motion, 8.0, q0=q0)
     att = motion.attitude(t)
     cameras = [rot_zyx(a[::-1]) @ rot_zyx(q[::-1]) for a, q in zip(att[::500], q_ref[::500])]
     # Level at t = 0: the camera's z axis is the inertial z axis.
@@ -239,7 +244,7 @@ def test_reference_keeps_the_camera_inertially_still():
 
 def test_assumption_4_holds_for_a_bow_up_trim():
     motion = pitch_only(5.0, 3.0)
-    _, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    _, q_ref = reference_trajectory(motion, 10.0, q0=initial_reference(motion))
     check = v.check_assumption_4(q_ref, "test")
     assert check.status == v.HOLDS
     assert check.figures["reference_pitch_min_deg"] == pytest.approx(-8.0, abs=1e-4)
@@ -249,7 +254,7 @@ def test_assumption_4_holds_for_a_bow_up_trim():
 
 def test_assumption_4_fails_for_a_symmetric_sea():
     motion = pitch_only(0.0, 3.0)
-    _, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    _, q_ref = reference_trajectory(motion, 10.0, q0=initial_reference(motion))
     check = v.check_assumption_4(q_ref, "test")
     assert check.status == v.FAILS
     assert check.margin == pytest.approx(-3.0, abs=1e-4)
@@ -257,15 +262,15 @@ def test_assumption_4_fails_for_a_symmetric_sea():
 
 def test_assumption_4_rates_only_motion_starts_from_zero():
     motion = RatesOnly(pitch_only(5.0, 3.0))
-    np.testing.assert_array_equal(v.initial_reference(motion), np.zeros(3))
-    _, q_ref = v.reference_trajectory(motion, 10.0)
+    np.testing.assert_array_equal(initial_reference(motion), np.zeros(3))
+    _, q_ref = reference_trajectory(motion, 10.0)
     # Without an attitude the base is taken as level at t = 0: only the swing is seen.
     assert np.rad2deg(q_ref[:, 1]).max() == pytest.approx(3.0, abs=1e-4)
 
 
 def test_assumption_4_says_how_to_check_the_models_where_the_motion_flies():
     motion = pitch_only(0.0, 3.0)
-    _, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    _, q_ref = reference_trajectory(motion, 10.0, q0=initial_reference(motion))
     check = v.check_assumption_4(q_ref, "test", envelope=v.Envelope())
     assert any("--pitch-range -10 3" in note for note in check.notes)
 
@@ -366,11 +371,12 @@ def test_sampling_is_seeded_and_in_the_envelope():
     assert np.abs(a["tau"]).max() <= 0.2
 
 
-def test_eq22_transcription_matches_the_test_one(paper_gimbal):
+def test_generated_eq22_matches_the_test_transcription(paper_gimbal):
     theta = np.deg2rad([-10.0, -3.0, 0.0])
     f = v.eq22_f_matrix(theta, paper_gimbal.inertia)
     for k, th in enumerate(theta):
-        np.testing.assert_array_equal(f[k], eq22_by_hand(th, paper_gimbal.inertia))
+        np.testing.assert_allclose(f[k], eq22_by_hand(th, paper_gimbal.inertia),
+                                   rtol=PRINTED_FORMULA_RTOL, atol=0)
 
 
 # --- Closed loop -------------------------------------------------------------------------
