@@ -95,7 +95,8 @@ def _law_inputs(rng) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize("name", ["kinematics", "a_terms", "mass_matrix", "generalized_torques",
                                   "dynamics_full", "dynamics_simplified", "los_rates",
-                                  "kinetic_energy", "afsmc_law", "smc_law", "pid_law"])
+                                  "kinetic_energy", "afsmc_law", "smc_law", "pid_law",
+                                  "paper_eq22_F", "paper_a_ypsi"])
 def test_sympy_casadi_and_c_agree(name, derivation, compiled_library, rng):
     spec = derivation.functions[name]
     sympy_f = _sympy_function(spec)

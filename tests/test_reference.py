@@ -4,7 +4,9 @@ from __future__ import annotations
 import numpy as np
 
 from isp_codegen.metrics import line_of_sight
-from isp_codegen.reference import initial_reference, leveling_angles
+from isp_codegen.motion import BoatMotion
+from isp_codegen.reference import initial_reference, leveling_angles, reference_trajectory
+from isp_codegen.simulate import simulate
 
 
 def _rot(axis: int, angle: float) -> np.ndarray:
@@ -31,3 +33,21 @@ def test_a_log_of_rates_starts_from_zero():
         def attitude(self, t):
             return None
     np.testing.assert_array_equal(initial_reference(RatesOnly()), np.zeros(3))
+
+
+#: The simulator integrates q_ref inside its compiled closed-loop RK4 step, the reference
+#: integrator on its own: the same stages in a different evaluation order, rounding only
+#: over a few thousand steps of angles below a radian [rad].
+SAME_SCHEME_ATOL = 1e-12
+
+
+def test_the_simulator_flies_the_reference_the_integrator_gives():
+    """One ODE, one RK4: q_ref inside the closed loop equals reference_trajectory's on the
+    same step and motion samples, whatever the plant does."""
+    motion = BoatMotion()
+    step, duration = 1e-4, 0.3
+    result = simulate("pid", motion, duration, step=step, log_every=1)
+    t, q_ref = reference_trajectory(motion, duration, step=step, q0=initial_reference(motion))
+    np.testing.assert_allclose(t, result.t, rtol=0, atol=1e-12)
+    assert np.ptp(q_ref, axis=0).max() > 1e-3  # the base moves: the test compares something
+    np.testing.assert_allclose(result.q_ref, q_ref, rtol=0, atol=SAME_SCHEME_ATOL)

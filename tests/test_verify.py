@@ -15,6 +15,7 @@ from isp_codegen import verify as v
 from isp_codegen.cli import main
 from isp_codegen.params import Gimbal
 from isp_codegen.reference import initial_reference, reference_trajectory
+from isp_codegen.verify import grid
 from isp_codegen.verify.report import crosscheck_summary
 
 #: Agreement of two exact evaluations of the same quantity (generated CasADi vs the
@@ -310,6 +311,87 @@ def test_derived_control_coefficient_cannot_fail_for_positive_inertias(rng):
     for _ in range(5):
         gimbal = Gimbal(inertia=10 ** rng.uniform(-5, -1, 9))
         assert v.check_control_coefficient(gimbal, envelope).status == v.HOLDS
+
+
+def test_control_coefficient_minimum_where_the_roll_term_matters():
+    """A gimbal whose coefficient A_Ypsi - I_Rx sin^2(theta) is smallest at the wide end of
+    the pitch range, where I_Rx sin^2(theta) is a tenth of it: the margin is reproduced by
+    the NumPy model's [psi, psi] mass-matrix entry (A_Ypsi) on a grid of its own."""
+    # Small I_Px: the coefficient I_Yz + I_Px s^2 + c^2 (I_Pz + ...) falls with s^2, so
+    # its minimum is at theta = -40 deg, not at theta = 0 where the I_Rx term vanishes.
+    gimbal = PAPER.with_inertia(I_Rx=2.0e-3, I_Px=1.0e-3)
+    envelope = v.Envelope(pitch_deg=(-40.0, 0.0))
+    check = v.check_control_coefficient(gimbal, envelope)
+    i_rx = gimbal.inertia[0]
+    expected, at = np.inf, None
+    for theta in np.deg2rad(np.linspace(-40.0, 0.0, 41)):
+        for phi in np.deg2rad(np.arange(-180.0, 1.0, 15.0)):
+            q = np.array([phi, theta, 0.0])
+            value = ref.mass_matrix(q, gimbal.inertia)[2, 2] - i_rx * np.sin(theta) ** 2
+            if value < expected:
+                expected, at = value, np.rad2deg(theta)
+    assert at == pytest.approx(-40.0)
+    assert check.figures["min_at"]["pitch_deg"] == pytest.approx(-40.0)
+    # The term the test is about moves the figure by far more than the tolerance.
+    assert i_rx * np.sin(np.deg2rad(40.0)) ** 2 > 0.1 * expected
+    assert check.margin == pytest.approx(expected, rel=EXACT_RTOL)
+    assert check.status == v.HOLDS
+
+
+# --- A check that cannot be computed -----------------------------------------------------
+
+def test_a_check_whose_figure_is_not_finite_fails():
+    check = v.Check(key="k", title="t", status=v.HOLDS, margin=float("nan"), margin_unit="-",
+                    summary="s", value=float("nan"), limit="x > 0", notes=["its own note"])
+    assert check.status == v.FAILS and check.failed
+    assert check.notes[0].startswith("could not be computed: ")
+    assert check.notes[1] == "its own note"
+    for value, margin in ((None, 1.0), (1.0, float("inf")), ([0.0, float("nan")], 1.0)):
+        check = v.Check(key="k", title="t", status=v.HOLDS, margin=margin, margin_unit="-",
+                        summary="s", value=value)
+        assert check.status == v.FAILS
+    not_run = v.Check(key="k", title="t", status=v.NOT_CHECKED, margin=None, margin_unit="-",
+                      summary="s")
+    assert not_run.status == v.NOT_CHECKED and not not_run.notes
+
+
+@pytest.fixture
+def nan_at_one_grid_point(monkeypatch):
+    """The generated A-terms and mass matrix come out NaN at one (roll, pitch) grid point,
+    as a generated function evaluated where it breaks down would."""
+    real = grid.grid_terms
+
+    def broken(*args, **kwargs):
+        points, terms = real(*args, **kwargs)  # copies: the cache stays clean
+        for value in terms.values():
+            value[points.n // 2] = np.nan
+        return points, terms
+
+    monkeypatch.setattr(grid, "grid_terms", broken)
+
+
+def test_checks_that_cannot_be_computed_fail_the_report(nan_at_one_grid_point, paper_gimbal):
+    report = v.verify(paper_gimbal, samples=200, seed=SEED)
+    for key in ("assumption_1", "assumption_3", "control_coefficient"):
+        check = report.check(key)
+        assert check.status == v.FAILS, key
+        assert check.notes[0].startswith("could not be computed: "), key
+    # Assumption 2's figure is I_Yz - I_Px and det F's is the printed F: both still known.
+    assert report.check("assumption_2").status == v.HOLDS
+    assert report.check("det_f").status == v.HOLDS
+    assert not report.all_hold and report.exit_status == 1
+    data = json.loads(json.dumps(report.to_dict(), allow_nan=False))
+    assert data["checks"]["assumption_1"]["value"] is None
+    assert "could not be computed" in v.to_markdown(report)
+
+
+def test_a_diverged_reference_fails_assumption_4():
+    motion = pitch_only(5.0, 3.0)
+    _, q_ref = reference_trajectory(motion, 10.0, q0=initial_reference(motion))
+    q_ref[-1, 1] = np.nan
+    check = v.check_assumption_4(q_ref, "test", envelope=v.Envelope())
+    assert check.status == v.FAILS
+    assert check.notes[0].startswith("could not be computed: ")
 
 
 # --- Envelope sweep, reproduced independently --------------------------------------------

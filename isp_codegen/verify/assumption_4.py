@@ -1,4 +1,4 @@
-"""Assumption 4, the pitch joint within (-10 deg, 0) (Eq. 11, 15), along the line-of-sight reference.
+"""Assumption 4, the pitch joint within (-10 deg, 0) (Eq. 11, 15) along the line of sight.
 
 It is about the base motion: the reference (``reference.reference_trajectory``,
 from the camera level on the horizon) says which pitch angles the motion needs.

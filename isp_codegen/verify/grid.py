@@ -193,7 +193,7 @@ def spectral_norms(a: np.ndarray) -> np.ndarray:
 
 
 def min_eigenvalue(a: np.ndarray) -> float:
-    """Smallest eigenvalue over a stack of symmetric matrices (n, 3, 3); NaN if one is not finite."""
+    """Smallest eigenvalue of a stack (n, 3, 3) of symmetric matrices; NaN if one is not finite."""
     if not _finite_rows(a).all():
         return float("nan")
     return float(np.linalg.eigvalsh(a).min())

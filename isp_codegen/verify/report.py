@@ -124,7 +124,8 @@ def to_markdown(report: VerifyReport) -> str:
         "",
         f"**Verdict: {verdict}** (exit status {report.exit_status}).",
         "",
-        "Gimbal inertia [kg m^2]: " + ", ".join(f"{k} = {v:.4g}" for k, v in report.inertia.items()),
+        "Gimbal inertia [kg m^2]: "
+        + ", ".join(f"{k} = {v:.4g}" for k, v in report.inertia.items()),
         "",
         f"Envelope: pitch {env.pitch_deg[0]:g}..{env.pitch_deg[1]:g} deg, roll "
         f"{env.roll_deg[0]:g}..{env.roll_deg[1]:g} deg, yaw {env.yaw_deg[0]:g}..{env.yaw_deg[1]:g}"
