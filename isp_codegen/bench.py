@@ -24,10 +24,10 @@ import time
 
 import numpy as np
 
-from .run_spec import LoopOptions
 from .compiled import CasadiBackend, CompiledBackend, build
 from .motion import motion_from_spec
-from .params import Gimbal, AfsmcParams
+from .params import AfsmcParams, Gimbal
+from .run_spec import LoopOptions
 from .simulate import closed_loop
 
 STEP = 1e-4  # [s]

@@ -16,7 +16,7 @@ on the same step and motion (the tests check it).
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -24,17 +24,12 @@ import numpy as np
 from . import model
 from .errors import UserError
 
+if TYPE_CHECKING:
+    from .motion import Motion
+
 #: Default step of :func:`reference_trajectory` [s]: RK4 with an error ~(h f)^4 for base
 #: motions of a few tenths of a hertz, negligible at 1 ms.
 DEFAULT_REFERENCE_STEP = 1e-3
-
-
-class _HasAttitude(Protocol):
-    def attitude(self, t: np.ndarray) -> np.ndarray | None: ...
-
-
-class _HasRates(Protocol):
-    def rates(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 def leveling_angles(base_attitude: np.ndarray) -> np.ndarray:
@@ -63,7 +58,7 @@ def leveling_angles(base_attitude: np.ndarray) -> np.ndarray:
                      math.atan2(g[1, 0], g[0, 0])])
 
 
-def initial_reference(motion: _HasAttitude) -> np.ndarray:
+def initial_reference(motion: Motion) -> np.ndarray:
     """Where the line-of-sight reference starts [rad], shape (3,).
 
     Level, on the horizon, when the motion knows its attitude (``attitude(t)``,
@@ -78,7 +73,7 @@ def initial_reference(motion: _HasAttitude) -> np.ndarray:
     return leveling_angles(np.asarray(base, float).reshape(-1, 3)[0])
 
 
-def reference_trajectory(motion: _HasRates, duration: float,
+def reference_trajectory(motion: Motion, duration: float,
                          step: float = DEFAULT_REFERENCE_STEP,
                          q0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Integrate the line-of-sight reference dq_ref = los_rates(q_ref, w)["dq"] (RK4).

@@ -21,13 +21,12 @@ import numpy as np
 
 from . import __version__
 from .closed_loop import ClosedLoop
-from .run_spec import LoopOptions, RunSpec
 from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
 from .files import atomic_write, json_safe
 from .params import AXES
 from .reference import initial_reference
-
+from .run_spec import LoopOptions, RunSpec
 
 #: Names of the per-interval torque statistics in Result.extras, in the driver's order.
 TORQUE_STAT_NAMES = ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv")

@@ -7,14 +7,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..params import CONTROLLERS
 from ..config import Config, load_config
 from ..errors import SimulationDiverged, UserError
 from ..files import ensure_folder, write_text_atomic
-from ..params import AXES
-from ..run_spec import SettingError, RunSpec
-from ..paper_values import (REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION,
-                            TABLE1_MAE, paper_row)
+from ..paper_values import REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION, TABLE1_MAE, paper_row
+from ..params import AXES, CONTROLLERS
+from ..run_spec import RunSpec, SettingError
 
 #: Table 1 prints its columns in this order; we keep it for the paper-shaped table.
 PAPER_COLUMNS = ("yaw", "pitch", "roll")

@@ -3,15 +3,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
-
 from ..config import Config, load_config
-from ..errors import UserError
 from ..files import ensure_folder, write_text_atomic
 
 #: Comments printed above each section and beside each key: units first.

@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..params import CONTROLLERS, PLANTS
 from ..config import load_config
 from ..errors import UserError
-from ..params import AXES
+from ..params import AXES, CONTROLLERS, PLANTS
 from ..progress import Progress
 from ..run_spec import RunSpec
 from ..simulate import fly

@@ -33,13 +33,14 @@ the generated functions (:mod:`.grid`).
 """
 from __future__ import annotations
 
+from ..motion import Motion
 from .assumption_1 import ASSUMPTION_1_TOLERANCE, check_assumption_1
 from .assumption_2 import check_assumption_2
 from .assumption_3 import ASSUMPTION_3_TOLERANCE, check_assumption_3
 from .assumption_4 import PITCH_RANGE_SLACK, check_assumption_4
 from .check import FAILS, HOLDS, MODEL_ERROR_TOLERANCE, NOT_CHECKED, Check
 from .closed_loop import CLOSED_LOOP_MAX_STATES, closed_loop_comparison, simulation_runner
-from .envelope import PAPER_PITCH_RANGE_DEG, Envelope, Motion, sample_envelope
+from .envelope import PAPER_PITCH_RANGE_DEG, Envelope, sample_envelope
 from .grid import eq22_f_matrix, evaluate, paper_coefficient, simplified_inertia
 from .report import VerifyReport, to_markdown
 from .run import DEFAULT_DURATION, verify

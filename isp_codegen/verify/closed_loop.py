@@ -6,8 +6,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..motion import Motion
 from ..params import Gimbal
-from .envelope import Motion
 from .sweep import ErrorStats, model_errors
 
 #: Most states of a closed-loop run the flown-state errors are evaluated at; a

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -51,13 +50,6 @@ class Envelope:
             if not math.isfinite(value) or value < 0:
                 raise UserError(f"envelope {name}: must be finite and >= 0, got {value}")
             object.__setattr__(self, name, value)
-
-
-class Motion(Protocol):
-    """A base motion: body rates of B and their derivatives at given times."""
-
-    def rates(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """w [rad/s] and dw [rad/s^2] in B, each shape (n, 3), at times t [s], shape (n,)."""
 
 
 def sample_envelope(envelope: Envelope, samples: int, seed: int) -> dict[str, np.ndarray]:

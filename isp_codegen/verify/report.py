@@ -5,13 +5,11 @@ lays them out.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-import numpy as np
-
 from .. import crosscheck_report
+from ..files import json_safe
 from .assumption_1 import ASSUMPTION_1_TOLERANCE
 from .assumption_3 import ASSUMPTION_3_TOLERANCE
 from .check import Check
@@ -51,7 +49,7 @@ class VerifyReport:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (str, float, int, bool, list, None): JSON-able."""
-        return _plain({
+        return json_safe({
             "all_hold": self.all_hold,
             "exit_status": self.exit_status,
             "inertia": self.inertia,
@@ -70,24 +68,6 @@ class VerifyReport:
             "closed_loop": self.closed_loop,
             "crosscheck": self.crosscheck,
         })
-
-
-def _plain(value):
-    """JSON-able: arrays to lists, NumPy scalars to Python ones, NaN and inf to None."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
 
 
 def crosscheck_summary() -> list[str]:

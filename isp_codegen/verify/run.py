@@ -6,6 +6,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import UserError
+from ..motion import Motion
 from ..params import INERTIA_NAMES, Gimbal
 from ..reference import initial_reference, reference_trajectory
 from .assumption_1 import check_assumption_1
@@ -13,7 +14,7 @@ from .assumption_2 import check_assumption_2
 from .assumption_3 import check_assumption_3
 from .assumption_4 import check_assumption_4
 from .closed_loop import closed_loop_comparison
-from .envelope import Envelope, Motion
+from .envelope import Envelope
 from .report import VerifyReport, crosscheck_summary
 from .sign_checks import check_control_coefficient, check_det_f
 from .sweep import envelope_errors
