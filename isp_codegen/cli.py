@@ -72,6 +72,17 @@ def setting_message(exc: UserError, args: argparse.Namespace) -> str:
     return f"{config}: {exc}" if config is not None else f"{exc} (the default)"
 
 
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror or exc}"
+    if isinstance(exc, MemoryError):
+        return "out of memory: the run asked for more than this machine has (a shorter run, " \
+               "a coarser log or fewer harmonics?)"
+    if isinstance(exc, OverflowError):
+        return f"a number out of range: {exc} (a setting too large for a double?)"
+    return str(exc) or type(exc).__name__
+
+
 class _Terminated(BaseException):
     """SIGTERM, raised as an exception so that every partial output is cleaned up."""
 
@@ -93,6 +104,12 @@ def main(argv: list[str] | None = None) -> int:
             status = int(args.run(args) or 0)
         except UserError as exc:
             sys.stderr.write(f"isp: error: {setting_message(exc, args)}\n")
+            return 2
+        except (OSError, UnicodeError, OverflowError, MemoryError) as exc:
+            # The last line of defence: what the operating system, a decoder or the
+            # floating-point range refused is the user's input or environment, and
+            # gets one line, never a traceback (the specific checks say more).
+            sys.stderr.write(f"isp: error: {_describe(exc)}\n")
             return 2
         except KeyboardInterrupt:
             sys.stderr.write("isp: interrupted\n")

@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from .closed_loop import MOTION_SIZE, ClosedLoop
+from .errors import UserError
 
 #: No -ffast-math (the driver's isfinite() checks must survive it) and no
 #: -march=native (a cache folder may be shared by machines of different CPUs);
@@ -78,8 +79,8 @@ class CompiledLibrary:
     handle: ctypes.CDLL
 
 
-class CompileError(RuntimeError):
-    pass
+class CompileError(UserError):
+    """No C compiler, or it failed: ``simulate`` falls back to CasADi, other commands stop."""
 
 
 def build(loop: ClosedLoop, cc: str | None = None,

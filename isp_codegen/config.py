@@ -43,6 +43,11 @@ SPECTRA = ("jonswap", "pierson-moskowitz")
 #: Most wave components of the boat motion: a few hundred already resolve the
 #: spectrum, and each costs memory and time at every evaluated instant.
 MAX_HARMONICS = 10000
+#: Largest significant wave height [m] and peak period [s] accepted: beyond the
+#: highest seas measured (Hs about 20 m, Tp about 25 s), where the linear wave
+#: model stops meaning anything.
+MAX_HS = 30.0
+MAX_TP = 40.0
 
 
 @dataclass(frozen=True)
@@ -198,6 +203,8 @@ def load_config(path: Path | None) -> Config:
         raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not UTF-8 text (byte {exc.start}): TOML files are UTF-8") from None
     return config_from_dict(data, source=str(path))
 
 
@@ -361,10 +368,10 @@ def _check_physics(config: Config, source: str) -> None:
         fail("motion.sine.frequency", "must not be negative")
 
     boat = config.motion.boat
-    if boat.hs < 0:
-        fail("motion.boat.hs", f"must not be negative, got {boat.hs}")
-    if boat.tp <= 0:
-        fail("motion.boat.tp", f"must be positive, got {boat.tp}")
+    if not 0 <= boat.hs <= MAX_HS:
+        fail("motion.boat.hs", f"must be in [0, {MAX_HS:g}] m, got {boat.hs:g}")
+    if not 0 < boat.tp <= MAX_TP:
+        fail("motion.boat.tp", f"must be in (0, {MAX_TP:g}] s, got {boat.tp:g}")
     if boat.spectrum not in SPECTRA:
         fail("motion.boat.spectrum", f"must be one of {', '.join(SPECTRA)}, got {boat.spectrum!r}")
     if boat.peak_enhancement < 1:

@@ -20,6 +20,9 @@ PLANTS = ("full", "simplified")
 
 INERTIA_NAMES = ("I_Rx", "I_Ry", "I_Rz", "I_Px", "I_Py", "I_Pz", "I_Yx", "I_Yy", "I_Yz")
 AXES = ("roll", "pitch", "yaw")
+#: Relative slack of the triangle inequality of inertia: a flat plate meets it with
+#: equality, and rounding of typed-in values must not reject it.
+TRIANGLE_RTOL = 1e-9
 
 #: Table 2 [kg m^2].
 PAPER_INERTIA = (4e-4, 2.53e-4, 2.53e-4, 4.98e-3, 2.02e-3, 3.46e-3, 6.55e-3, 1.46e-3, 5.46e-3)
@@ -54,6 +57,15 @@ class Gimbal:
         for name in ("viscous", "coulomb"):
             if np.any(getattr(self, name) < 0):
                 raise ValueError(f"gimbal.{name} must not be negative")
+        for body in range(3):  # a rigid body's principal moments obey the triangle inequality
+            moments = self.inertia[3 * body:3 * body + 3]
+            for k in range(3):
+                others = moments.sum() - moments[k]
+                if moments[k] > others * (1 + TRIANGLE_RTOL):
+                    raise ValueError(
+                        f"gimbal.inertia: {INERTIA_NAMES[3 * body + k]} = {moments[k]:g} is larger "
+                        f"than the sum of the body's other two ({others:g}); no rigid body has "
+                        f"such moments (I_xx <= I_yy + I_zz)")
 
     def inertia_of(self, name: str) -> float:
         """One principal inertia by name, e.g. ``inertia_of("I_Rx")`` [kg m^2]."""

@@ -95,27 +95,34 @@ class RunSpec:
                                f"got {controller!r}")
         config = config if config is not None else Config()
         sim = config.simulation
-        step = _positive_seconds("simulation.step", sim.step if step is None else step)
-        duration = _positive_seconds("simulation.duration",
-                                     sim.duration if duration is None else duration)
+        step_s = _positive_seconds("simulation.step", sim.step if step is None else step)
+        duration_s = _positive_seconds("simulation.duration",
+                                       sim.duration if duration is None else duration)
         plant = sim.plant if plant is None else plant
         if plant not in PLANTS:
             raise SettingError("simulation.plant", f"must be one of {', '.join(PLANTS)}, "
                                f"got {plant!r}")
-        if step > duration:
-            raise SettingError("simulation.step", f"({step:g} s) is longer than the duration "
-                               f"({duration:g} s)")
-        n_steps = int(round(duration / step))
+        if step_s > duration_s:
+            if duration is not None and step is None:  # the duration is what was asked for
+                raise SettingError("simulation.duration", f"({duration_s:g} s) is shorter than "
+                                   f"one step ({step_s:g} s)")
+            raise SettingError("simulation.step", f"({step_s:g} s) is longer than the duration "
+                               f"({duration_s:g} s)")
+        n_steps = int(round(duration_s / step_s))
         if n_steps > MAX_STEPS:
-            raise SettingError("simulation.duration", f"({duration:g} s) is {n_steps:.3g} steps "
-                               f"of {step:g} s, more than {MAX_STEPS:.0e}")
+            raise SettingError("simulation.duration", f"({duration_s:g} s) is {n_steps:.3g} steps "
+                               f"of {step_s:g} s, more than {MAX_STEPS:.0e}")
         if motion is not None:
-            require_duration(motion, duration)
+            require_duration(motion, duration_s)
+        if log_every is None and sim.log_every > n_steps:  # the duration is the problem
+            raise SettingError("simulation.duration", f"({duration_s:g} s) is too short to log "
+                               f"twice: at least simulation.log_every x step = "
+                               f"{sim.log_every * step_s:g} s")
         log_every = _steps("simulation.log_every", sim.log_every if log_every is None
                            else log_every, n_steps)
         rate = sim.controller_rate if controller_rate is None else controller_rate
-        rate, sample_every = _sampling(controller, rate, step, n_steps)
-        return cls(controller=controller, plant=plant, step=step, duration=duration,
+        rate, sample_every = _sampling(controller, rate, step_s, n_steps)
+        return cls(controller=controller, plant=plant, step=step_s, duration=duration_s,
                    n_steps=n_steps, log_every=log_every, controller_rate=rate,
                    sample_every=sample_every,
                    options=options if options is not None else loop_options(config),

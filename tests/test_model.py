@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import random_inputs
+from conftest import random_inputs, random_rigid_inertia
 from isp_codegen import model
 from isp_codegen.params import Gimbal
 import reference_gimbal as ref
@@ -84,7 +84,7 @@ def test_generalized_torques_and_dynamics_match_reference(rng):
 
 
 def test_mass_matrix_symmetric_positive_definite_over_all_angles(rng, paper_gimbal):
-    gimbals = [paper_gimbal] + [Gimbal(inertia=10 ** rng.uniform(-4, -2, 9)) for _ in range(20)]
+    gimbals = [paper_gimbal] + [Gimbal(inertia=random_rigid_inertia(rng)) for _ in range(20)]
     f = model.load("mass_matrix")
     for gimbal in gimbals:
         for q in rng.uniform(-np.pi, np.pi, (100, 3)):

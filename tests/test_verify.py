@@ -10,6 +10,7 @@ import pytest
 
 import reference_gimbal as ref
 from conftest import SEED
+from conftest import random_rigid_inertia
 from isp_codegen import crosscheck_report, model
 from isp_codegen import verify as v
 from isp_codegen.cli import main
@@ -40,7 +41,8 @@ UNEQUAL_ROLL = PAPER.with_inertia(I_Rz=1.5 * PAPER.inertia_of("I_Ry"))
 #: Assumption 1 holds: 0.01 % difference, a machining tolerance.
 NEARLY_EQUAL_ROLL = PAPER.with_inertia(I_Rz=1.0001 * PAPER.inertia_of("I_Ry"))
 #: Assumption 2 fails: I_Px above I_Yz.
-HEAVY_PITCH_X = PAPER.with_inertia(I_Px=6.0e-3)
+# I_Py raised with I_Px so that the pitch body stays a rigid body (I_Px <= I_Py + I_Pz).
+HEAVY_PITCH_X = PAPER.with_inertia(I_Px=6.0e-3, I_Py=2.6e-3)
 
 
 def write_config(tmp_path, gimbal: Gimbal) -> str:
@@ -299,7 +301,8 @@ def test_control_coefficient_and_det_f_hold_for_the_paper(paper_gimbal):
 
 def test_det_f_fails_when_the_roll_inertia_outweighs_the_yaw_axis(paper_gimbal):
     """det F < 0 once I_Rx sin^2(theta) > K: a heavy roll gimbal on a wide pitch range."""
-    gimbal = paper_gimbal.with_inertia(I_Rx=0.02)
+    # I_Ry + I_Rz just above I_Rx: the heaviest roll body about x that is still a rigid body.
+    gimbal = paper_gimbal.with_inertia(I_Rx=0.02, I_Ry=0.0101, I_Rz=0.0101)
     check = v.check_det_f(gimbal, v.Envelope(pitch_deg=(-80.0, 0.0)))
     assert check.status == v.FAILS and check.margin < 0
 
@@ -309,7 +312,7 @@ def test_derived_control_coefficient_cannot_fail_for_positive_inertias(rng):
     coefficient is a sum of positive terms (the sign error is the paper's, Assumption 2)."""
     envelope = v.Envelope(pitch_deg=(-89.0, 89.0))
     for _ in range(5):
-        gimbal = Gimbal(inertia=10 ** rng.uniform(-5, -1, 9))
+        gimbal = Gimbal(inertia=random_rigid_inertia(rng, -5, -1))
         assert v.check_control_coefficient(gimbal, envelope).status == v.HOLDS
 
 
@@ -319,7 +322,8 @@ def test_control_coefficient_minimum_where_the_roll_term_matters():
     the NumPy model's [psi, psi] mass-matrix entry (A_Ypsi) on a grid of its own."""
     # Small I_Px: the coefficient I_Yz + I_Px s^2 + c^2 (I_Pz + ...) falls with s^2, so
     # its minimum is at theta = -40 deg, not at theta = 0 where the I_Rx term vanishes.
-    gimbal = PAPER.with_inertia(I_Rx=2.0e-3, I_Px=1.0e-3)
+    # (I_Ry, I_Rz and I_Py raised so that both bodies stay rigid bodies)
+    gimbal = PAPER.with_inertia(I_Rx=3.0e-3, I_Ry=1.515e-3, I_Rz=1.515e-3, I_Px=1.0e-3, I_Py=2.5e-3)
     envelope = v.Envelope(pitch_deg=(-40.0, 0.0))
     check = v.check_control_coefficient(gimbal, envelope)
     i_rx = gimbal.inertia[0]

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
+from ..files import ensure_folder
 from ..model import generated_dir
 
 
@@ -27,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
         from ..derive import export
     except ImportError as exc:
         raise UserError(f"`isp derive` needs SymPy ({exc}); install with `pip install sympy==1.14.0`")
-    folder = args.out or generated_dir()
+    folder = ensure_folder(args.out) if args.out is not None else generated_dir()
     if args.check:
         diff = export.diff_generated(folder)
         if diff:

@@ -50,6 +50,17 @@ def _positive(text: str) -> float:
     return value
 
 
+def _seed(text: str) -> int:
+    """A seed for NumPy's generator: a whole number in [0, 2^63)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if not 0 <= value < 2 ** 63:
+        raise argparse.ArgumentTypeError(f"must be in [0, 2^63), got {value}")
+    return value
+
+
 def _samples(text: str) -> int:
     try:
         value = int(text)
@@ -71,7 +82,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
     p.add_argument("--samples", type=_samples, default=DEFAULT_SAMPLES, metavar="N",
                    help=f"envelope samples (default {DEFAULT_SAMPLES})")
-    p.add_argument("--seed", type=int, default=DEFAULT_SEED, metavar="S",
+    p.add_argument("--seed", type=_seed, default=DEFAULT_SEED, metavar="S",
                    help=f"seed of the envelope samples (default {DEFAULT_SEED})")
     p.add_argument("--motion", default=None, metavar="M",
                    help="base motion for Assumption 4 and the closed loop: sine, boat or "
