@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup derive check-generated test test-fast lint bench run golden clean
+.PHONY: setup derive check-generated test test-fast lint bench run golden clean embedded embedded-arm
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -36,6 +36,14 @@ golden: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/isp bench
+
+# The standalone C of every controller, for a board (README, "On your board").
+EMBEDDED_OUT ?= build/embedded
+EMBEDDED_CONTROLLERS := afsmc pid smc
+
+embedded: $(STAMP)
+	mkdir -p $(EMBEDDED_OUT)
+	for c in $(EMBEDDED_CONTROLLERS); do $(BIN)/isp embed --controller $$c --out $(EMBEDDED_OUT) || exit 1; done
 
 # The main job: boat motion, 60 s, every controller; the table on stdout, the JSON,
 # the table and the figures in out/.

@@ -201,6 +201,9 @@ def _write_all(folder: Path) -> None:
     _write_equations(folder)
     from .crosscheck import write_crosscheck  # imports export's banner: keep it out of the module top
     write_crosscheck(folder)
+    from .embedded import EMBEDDED_DIR, write_embedded  # likewise
+    d = derive_all()
+    write_embedded(folder / EMBEDDED_DIR, d.los.dq, d.chain.syms.q, d.chain.syms.w)
 
 
 def write_generated(folder: Path) -> list[Path]:
@@ -213,9 +216,13 @@ def write_generated(folder: Path) -> list[Path]:
     with tempfile.TemporaryDirectory(dir=folder.parent, prefix=".generated-") as tmp:
         _write_all(Path(tmp))
         written = []
-        for path in sorted(Path(tmp).iterdir()):
-            os.replace(path, folder / path.name)
-            written.append(folder / path.name)
+        for path in sorted(Path(tmp).rglob("*")):
+            if path.is_dir():
+                (folder / path.relative_to(tmp)).mkdir(exist_ok=True)
+                continue
+            target = folder / path.relative_to(tmp)
+            os.replace(path, target)
+            written.append(target)
     return written
 
 
@@ -224,8 +231,10 @@ def diff_generated(committed: Path) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         fresh = Path(tmp)
         _write_all(fresh)
-        names = sorted({p.name for p in fresh.iterdir()} |
-                       {p.name for p in committed.iterdir() if p.is_file()})
+        # Relative paths, so that files in subfolders (embedded/) are compared too.
+        names = sorted({str(p.relative_to(fresh)) for p in fresh.rglob("*") if p.is_file()} |
+                       {str(p.relative_to(committed)) for p in committed.rglob("*")
+                        if p.is_file()})
         chunks = []
         for name in names:
             old = (committed / name).read_text().splitlines(True) if (committed / name).exists() else []

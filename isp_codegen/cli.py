@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "isp_codegen.commands.compare",
     "isp_codegen.commands.bench",
     "isp_codegen.commands.verify",
+    "isp_codegen.commands.embed",
 )
 
 

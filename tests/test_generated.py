@@ -11,7 +11,9 @@ from isp_codegen import model
 
 
 def test_every_generated_file_has_a_banner():
-    for path in sorted(model.generated_dir().iterdir()):
+    for path in sorted(model.generated_dir().rglob("*")):
+        if path.is_dir():
+            continue
         if path.suffix == ".json":
             doc = json.loads(path.read_text())
             banner = doc["banner"] if isinstance(doc, dict) else None
