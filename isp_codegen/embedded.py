@@ -146,6 +146,12 @@ def wrap_angle(x: np.ndarray) -> np.ndarray:
 class DiscreteController:
     """``isp_<ctrl>_step`` in Python: the generated CasADi law and the C's discrete rules.
 
+    The reference and the adaptive states are advanced in NumPy in the C's order
+    of operations (CasADi would simplify the compensated sum away); the law and
+    the line-of-sight rates are the generated CasADi functions, each called with
+    one packed vector per sample (the parameters folded in as constants), which
+    is what keeps a Python loop over samples affordable.
+
     Parameters
     ----------
     controller : "afsmc", "pid" or "smc".
@@ -161,18 +167,19 @@ class DiscreteController:
         self.values = parameter_values(controller, law_params, sample_time, torque_limit,
                                        q_ref0, hold_initial)
         self.sample_time = float(sample_time)
-        self.law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
-        self.los = model.load("los_rates")
         if controller == "pid":
-            self.law_params = {k: getattr(law_params, k) for k in ("kp", "ki", "kd")}
+            constants = {k: getattr(law_params, k) for k in ("kp", "ki", "kd")}
             self.rates = {"dintegral": "integral"}
+            sizes = {"integral": 3}
         else:
-            self.law_params = {"c": law_params.c, "a": law_params.a,
-                               "gamma": law_params.gamma.ravel(), "eta": law_params.eta,
-                               "leak": law_params.sigma_leak,
-                               "breakpoints": law_params.breakpoints.ravel(),
-                               "outputs": law_params.outputs.ravel()}
+            constants = {"c": law_params.c, "a": law_params.a, "gamma": law_params.gamma.ravel(),
+                         "eta": law_params.eta, "leak": law_params.sigma_leak,
+                         "breakpoints": law_params.breakpoints.ravel(),
+                         "outputs": law_params.outputs.ravel()}
             self.rates = {"dsigma": "sigma", "df": "f"}
+            sizes = {"sigma": 3, "f": 9}
+        self._state_sizes = sizes
+        self._ref, self._law = _twin_functions(controller, constants, sizes)
         self.reset()
 
     def reset(self) -> None:
@@ -182,6 +189,7 @@ class DiscreteController:
         self.q_ref_carry = np.zeros(3)
         self.dq_ref = np.zeros(3)
         self.started = False
+        self.s = np.full(3, np.nan)  # the sliding variable at the last sample (sliding laws)
         if self.controller == "pid":
             self.states = {"integral": np.zeros(3)}
         else:
@@ -189,7 +197,7 @@ class DiscreteController:
 
     def reference_rate(self, q_ref: np.ndarray, w: np.ndarray) -> np.ndarray:
         """The generated los_rates' dq [rad/s] at q_ref [rad], base rates w in B [rad/s]."""
-        return np.array(self.los(q=q_ref, w=w, dw=np.zeros(3))["dq"]).ravel()
+        return np.array(self._ref(np.concatenate([q_ref, w]))).ravel()
 
     def step(self, q, dq, w) -> np.ndarray:
         """One sample: joint angles q [rad], joint rates dq [rad/s], base rates w [p, q, r]
@@ -211,10 +219,36 @@ class DiscreteController:
         self.dq_ref = self.reference_rate(self.q_ref, w)
         e = wrap_angle(q - self.q_ref)
         de = dq - self.dq_ref
-        out = self.law(e=e, de=de, **self.states, **self.law_params)
-        tau = np.array(out["tau"]).ravel()
-        limit = self.values["torque_limit"]
-        tau = np.where(limit > 0, np.clip(tau, -limit, limit), tau)
+        packed = np.concatenate([e, de, *(self.states[k] for k in self._state_sizes)])
+        out = np.array(self._law(packed)).ravel()
+        tau = out[:3]
+        offset = 3
         for rate, state in self.rates.items():
-            self.states[state] = self.states[state] + T * np.array(out[rate]).ravel()
-        return tau
+            n = self._state_sizes[state]
+            self.states[state] = self.states[state] + T * out[offset:offset + n]
+            offset += n
+        if self.controller != "pid":
+            self.s = out[offset:offset + 3]
+        limit = self.values["torque_limit"]
+        return np.where(limit > 0, np.clip(tau, -limit, limit), tau)
+
+
+def _twin_functions(controller: str, constants: dict, sizes: dict):
+    """(reference rate of [q_ref, w], law of [e, de, states] -> [tau, rates, s]) in CasADi."""
+    import casadi as ca
+
+    v = ca.SX.sym("q_ref_w", 6)
+    los = model.load("los_rates")
+    ref = ca.Function("reference_rate", [v], [los(q=v[:3], w=v[3:], dw=ca.DM.zeros(3))["dq"]])
+    law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
+    n_states = sum(sizes.values())
+    x = ca.SX.sym("e_de_states", 6 + n_states)
+    inputs = {"e": x[:3], "de": x[3:6]}
+    offset = 6
+    for name, n in sizes.items():
+        inputs[name] = x[offset:offset + n]
+        offset += n
+    inputs.update({k: ca.DM(np.asarray(val, dtype=float)) for k, val in constants.items()})
+    out = law(**inputs)
+    rates = [out["dintegral"]] if controller == "pid" else [out["dsigma"], out["df"], out["s"]]
+    return ref, ca.Function("law", [x], [ca.vertcat(out["tau"], *rates)])
