@@ -15,6 +15,11 @@ Sections and keys (vectors are per axis [roll, pitch, yaw] unless said)::
     [motion.sine] amplitude_deg, frequency [Hz], phase_deg
     [motion.boat] the synthetic sea and hull (see BoatSettings)
     [metrics]     skip [s], hf_cutoff [Hz]
+    [hardware]    sensors, sample rate and motor of `isp compare --hardware` (see
+                  HardwareSettings): sample_rate [Hz], computation_delay, encoder_counts
+                  [counts/turn], joint_rate, gyro_noise_density [rad/s/sqrt(Hz)],
+                  gyro_bias [rad/s], gyro_bias_instability [rad/s], gyro_bias_time [s],
+                  motor_bandwidth [Hz], precision, seed; preset = "small-gimbal"
 
 Unknown sections or keys, values of the wrong shape or type, non-finite values
 and values that make no physical sense (a non-positive inertia or step, negative
@@ -25,7 +30,7 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +66,63 @@ class SimulationSettings:
 
 def _vec(*values: float):
     return field(default_factory=lambda: np.array(values, dtype=float))
+
+
+#: Rates of the joints the embedded controller is fed: "ideal" the true ones,
+#: "encoder" the difference of the encoder angles over the sample period.
+JOINT_RATE_SOURCES = ("ideal", "encoder")
+PRECISIONS = ("double", "float")
+HARDWARE_PRESETS = ("small-gimbal",)
+
+
+@dataclass(frozen=True)
+class HardwareSettings:
+    """Sensors, sample rate and motors of the hardware-in-the-loop run, each off by default.
+
+    ``isp compare --hardware`` flies the embedded C controller (generated/embedded)
+    sampled with zero-order hold against the full plant through these; the torque
+    limit is [simulation]'s. ``preset = "small-gimbal"`` starts from the values of
+    :data:`SMALL_GIMBAL` (documented there); the keys given beside it override them.
+    With every item off the run is the embedded controller at 1/step on exact
+    measurements.
+    """
+
+    preset: str = ""                  #: "" or "small-gimbal"
+    #: controller sample rate [Hz]; its period must be a whole number of steps; 0: 1/step
+    sample_rate: float = 0.0
+    #: the torque computed at a sample is applied at the next one (one sample of delay)
+    computation_delay: bool = False
+    encoder_counts: int = 0           #: encoder resolution [counts per turn]; 0: exact angles
+    joint_rate: str = "ideal"         #: "ideal" | "encoder" (difference of encoder angles / T_s)
+    #: rate-gyro white noise [rad/s/sqrt(Hz)], the angle random walk in [rad/sqrt(s)]
+    gyro_noise_density: float = 0.0
+    gyro_bias: np.ndarray = _vec(0.0, 0.0, 0.0)  #: constant gyro bias [rad/s], in B
+    #: bias instability [rad/s]: the standard deviation of a first-order Gauss-Markov bias
+    gyro_bias_instability: float = 0.0
+    gyro_bias_time: float = 100.0     #: correlation time of that bias [s]
+    #: motor current loop bandwidth [Hz]: torque = first-order lag of the command; 0: none
+    motor_bandwidth: float = 0.0
+    precision: str = "double"         #: "double" | "float": which build of the C flies
+    seed: int = 0                     #: seed of the gyro's noise and bias instability
+
+
+#: ``[hardware] preset = "small-gimbal"``: a camera gimbal of a few hundred grams on a
+#: small boat, with typical parts (datasheet values; the README says more):
+#: - sample rate 10 kHz with one sample of computation delay: a loop run in the
+#:   interrupt of a 10 kHz motor PWM, as FOC drivers of gimbal motors do, its torque
+#:   written out at the next interrupt;
+#: - 14-bit magnetic absolute encoders (16384 counts per turn, as the AS5048A/AS5047P
+#:   common on gimbal motors); joint rates from the true rates (a motor speed
+#:   observer; set joint_rate = "encoder" for the raw encoder difference);
+#: - a MEMS gyro of the ICM-42688-P class: noise density 2.8 mdps/sqrt(Hz)
+#:   = 4.9e-5 rad/s/sqrt(Hz); bias calibrated out at start-up, leaving the bias
+#:   instability, 5 deg/h = 2.4e-5 rad/s with a 100 s correlation time;
+#: - a current loop of 1 kHz bandwidth (the L/R and current-loop corners of small
+#:   gimbal motors and their drivers are 0.5-2 kHz).
+SMALL_GIMBAL = HardwareSettings(
+    preset="small-gimbal", sample_rate=10000.0, computation_delay=True, encoder_counts=16384,
+    joint_rate="ideal", gyro_noise_density=4.9e-5, gyro_bias_instability=2.4e-5,
+    gyro_bias_time=100.0, motor_bandwidth=1000.0)
 
 
 @dataclass(frozen=True)
@@ -148,6 +210,7 @@ class Config:
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     motion: MotionSettings = field(default_factory=MotionSettings)
     metrics: MetricsSettings = field(default_factory=MetricsSettings)
+    hardware: HardwareSettings = field(default_factory=HardwareSettings)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (lists, floats, str): JSON- and TOML-able."""
@@ -159,7 +222,7 @@ class Config:
 #: Top-level sections and the dataclass each is read into; "motion" nests.
 _SECTIONS: dict[str, type] = {
     "gimbal": Gimbal, "pid": PidGains, "afsmc": SlidingModeParams, "smc": SwitchingModeParams,
-    "simulation": SimulationSettings, "metrics": MetricsSettings,
+    "simulation": SimulationSettings, "metrics": MetricsSettings, "hardware": HardwareSettings,
 }
 _MOTION_SECTIONS: dict[str, type] = {"sine": SineSettings, "boat": BoatSettings}
 
@@ -209,6 +272,8 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
     for name, cls in _SECTIONS.items():
         if name in data:
             parts[name] = _section(cls, data[name], name, source)
+    if "hardware" in parts:
+        parts["hardware"] = _with_preset(parts["hardware"], data["hardware"], source)
     if "motion" in data:
         table = data["motion"]
         if not isinstance(table, dict):
@@ -242,6 +307,17 @@ def _section(cls: type, table: Any, prefix: str, source: str):
     except ValueError as exc:
         # Gimbal validates itself; its messages already name the key.
         raise UserError(f"{source}: {exc}") from None
+
+
+def _with_preset(settings: HardwareSettings, table: dict, source: str) -> HardwareSettings:
+    """The named preset's values, overridden by the keys the table gives."""
+    if settings.preset == "":
+        return settings
+    if settings.preset not in HARDWARE_PRESETS:
+        raise UserError(f"{source}: hardware.preset must be one of {', '.join(HARDWARE_PRESETS)} "
+                        f"or \"\", got {settings.preset!r}")
+    given = {key: getattr(settings, key) for key in table if key != "preset"}
+    return replace(SMALL_GIMBAL, **given)
 
 
 def _kind(value: Any) -> str:
@@ -364,6 +440,24 @@ def _check_physics(config: Config, source: str) -> None:
         fail("motion.boat.harmonics", f"must be at least 1, got {boat.harmonics}")
     if boat.seed < 0:
         fail("motion.boat.seed", f"must not be negative, got {boat.seed}")
+
+    hw = config.hardware
+    if not hw.sample_rate >= 0:
+        fail("hardware.sample_rate", f"must be >= 0 Hz (0: every step), got {hw.sample_rate}")
+    if hw.encoder_counts < 0:
+        fail("hardware.encoder_counts", f"must not be negative (0: exact), got {hw.encoder_counts}")
+    if hw.joint_rate not in JOINT_RATE_SOURCES:
+        fail("hardware.joint_rate", f"must be one of {', '.join(JOINT_RATE_SOURCES)}, "
+             f"got {hw.joint_rate!r}")
+    for key in ("gyro_noise_density", "gyro_bias_instability", "motor_bandwidth"):
+        if getattr(hw, key) < 0:
+            fail(f"hardware.{key}", f"must not be negative (0: off), got {getattr(hw, key)}")
+    if hw.gyro_bias_time <= 0:
+        fail("hardware.gyro_bias_time", f"must be positive, got {hw.gyro_bias_time}")
+    if hw.precision not in PRECISIONS:
+        fail("hardware.precision", f"must be one of {', '.join(PRECISIONS)}, got {hw.precision!r}")
+    if hw.seed < 0:
+        fail("hardware.seed", f"must not be negative, got {hw.seed}")
 
     metrics = config.metrics
     if metrics.skip < 0:

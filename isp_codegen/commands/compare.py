@@ -35,6 +35,9 @@ def add_parser(subparsers) -> None:
                    help="folder for compare.json, compare.txt and (with --plots) the figures")
     p.add_argument("--plots", action="store_true",
                    help="write the figures as PNG into --out (default folder: out)")
+    p.add_argument("--hardware", action="store_true",
+                   help="also fly each controller's embedded C, sampled, through the config's "
+                        "[hardware] sensors and motor: rows C@hardware")
     p.set_defaults(run=run)
 
 
@@ -71,9 +74,15 @@ def run(args: argparse.Namespace) -> int:
             raise SimulationDiverged(f"{name}: {exc}") from None
         finally:
             progress.close()
+    diverged = {}
+    if args.hardware:
+        diverged = _hardware_rows(results, motion, duration, config, args.step)
     figures = {name: compute_metrics(result, skip=skip, hf_cutoff=config.metrics.hf_cutoff)
                for name, result in results.items()}
     payload = comparison_payload(args.motion, duration, figures, results, motion, config)
+    if args.hardware:
+        payload["hardware"] = config.to_dict()["hardware"]
+        payload["diverged"] = diverged
     try:
         text_json = json.dumps(payload, indent=2, allow_nan=False) + "\n"
     except ValueError:
@@ -90,7 +99,28 @@ def run(args: argparse.Namespace) -> int:
         for path in written:
             print(f"wrote {path}", file=sys.stderr)
     sys.stdout.write(text_json if args.json else table)
-    return 0
+    return 1 if diverged else 0
+
+
+def _hardware_rows(results: dict, motion, duration: float, config: Config,
+                   step: float | None) -> dict[str, str]:
+    """Add ``C@hardware`` to ``results`` for each controller: the embedded C through the
+    [hardware] sensors and motor. A row that diverges is left out and returned, with why."""
+    from ..hardware import simulate_hardware
+    from ..progress import Progress
+
+    diverged = {}
+    for index, name in enumerate(CONTROLLERS, start=1):
+        row = f"{name}@hardware"
+        progress = Progress(f"compare {row} ({index}/{len(CONTROLLERS)})")
+        try:
+            results[row] = simulate_hardware(name, motion, duration, config, step=step,
+                                              progress=progress)
+        except SimulationDiverged as exc:
+            diverged[row] = str(exc)
+        finally:
+            progress.close()
+    return diverged
 
 
 def comparison_payload(motion_spec: str, duration: float, figures: dict[str, dict],
@@ -134,7 +164,9 @@ def format_table(payload: dict[str, Any]) -> str:
     head = ["Algorithm", *(c.capitalize() + " [rad]" for c in PAPER_COLUMNS)]
     rows: list[list[str]] = []
     for name in figures:
-        rows.append([f"{name.upper()} (ours, {motion_name})",
+        base, _, variant = name.partition("@")
+        label = base.upper() + (f"@{variant}" if variant else "")
+        rows.append([f"{label} (ours, {motion_name})",
                      *(_e(figures[name]["mae"][c]) for c in PAPER_COLUMNS)])
         row = paper_row(name, motion_name)
         if row is not None:
@@ -170,6 +202,11 @@ def format_table(payload: dict[str, Any]) -> str:
                          else f"{100 * f['torque_hf_share'][a]:.2g}" for a in AXES)
         rows.append([name, _e(f["pointing_error_mean"]), _e(f["pointing_error_max"]), share])
     lines += [*_grid(head, rows), ""]
+    for name, why in payload.get("diverged", {}).items():
+        lines.append(f"{name}: diverged: {why}")
+    if "hardware" in payload:
+        lines.append("C@hardware: the embedded C controller, sampled, through the [hardware] sensors "
+                     "and motor; errors against the true line of sight.")
     lines.append("Paper values: Table 1 and Section 4 of the paper, whose simulation is driven by a "
                  "measured boat motion that is not published; ours are synthetic or your log.")
     return "\n".join(lines) + "\n"
