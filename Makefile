@@ -45,6 +45,31 @@ embedded: $(STAMP)
 	mkdir -p $(EMBEDDED_OUT)
 	for c in $(EMBEDDED_CONTROLLERS); do $(BIN)/isp embed --controller $$c --out $(EMBEDDED_OUT) || exit 1; done
 
+# Each controller for a Cortex-M4F in single precision (needs arm-none-eabi-gcc, Debian's
+# gcc-arm-none-eabi; nothing else does): the object's code (text) and data sizes, its stack
+# use, and a bare image with newlib's libm beside the same image without the controller.
+ARM_CC   ?= arm-none-eabi-gcc
+ARM_SIZE ?= arm-none-eabi-size
+ARM_OUT  := $(EMBEDDED_OUT)/cortex-m4f
+ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -Os -DISP_REAL_FLOAT \
+             -std=c99 -Wall -Wextra -Werror -pedantic -ffunction-sections -fdata-sections
+
+embedded-arm: embedded
+	@command -v $(ARM_CC) >/dev/null 2>&1 || { echo "make embedded-arm: $(ARM_CC) not found (Debian: apt-get install gcc-arm-none-eabi)" >&2; exit 1; }
+	mkdir -p $(ARM_OUT)
+	$(ARM_CC) $(ARM_FLAGS) tests/c/board_image.c --specs=nosys.specs -Wl,--gc-sections -o $(ARM_OUT)/no_controller.elf
+	for c in $(EMBEDDED_CONTROLLERS); do \
+	  $(ARM_CC) $(ARM_FLAGS) -fstack-usage -c $(EMBEDDED_OUT)/isp_$$c.c -o $(ARM_OUT)/isp_$$c.o || exit 1; \
+	  $(ARM_CC) $(ARM_FLAGS) -I$(EMBEDDED_OUT) -DISP_CTRL=$$c '-DISP_HEADER="isp_'$$c'.h"' tests/c/board_image.c \
+	    $(ARM_OUT)/isp_$$c.o --specs=nosys.specs -Wl,--gc-sections -lm -o $(ARM_OUT)/isp_$$c.elf || exit 1; \
+	done
+	@echo "Cortex-M4F, single precision, -Os: the controller objects (text = code, data + bss = RAM)"
+	@$(ARM_SIZE) $(ARM_OUT)/isp_*.o
+	@echo "Bare images with newlib's libm (the difference to no_controller.elf is what a firmware adds)"
+	@$(ARM_SIZE) $(ARM_OUT)/no_controller.elf $(ARM_OUT)/isp_*.elf
+	@echo "Stack per function [bytes]"
+	@cat $(ARM_OUT)/isp_*.su
+
 # The main job: boat motion, 60 s, every controller; the table on stdout, the JSON,
 # the table and the figures in out/.
 run: $(STAMP)
