@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "isp_codegen.commands.bench",
     "isp_codegen.commands.verify",
     "isp_codegen.commands.embed",
+    "isp_codegen.commands.sample_rate",
 )
 
 

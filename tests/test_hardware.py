@@ -232,3 +232,29 @@ def test_compare_hardware_reports_a_row_that_diverges(capsys, tmp_path):
     assert "afsmc@hardware" in payload["diverged"]
     assert "afsmc@hardware" not in payload["controllers"]
     assert "afsmc" in payload["controllers"]
+
+
+def test_the_search_finds_the_slowest_period_that_holds(monkeypatch):
+    """The bisection over whole plant steps, on a synthetic criterion: holds at 3 kHz and up."""
+    from isp_codegen import sample_rate
+
+    def fake(controller, every, hardware, motion, duration, config, threshold):
+        rate = 1.0 / (every * sample_rate.BASE_STEP)
+        holds = rate >= 3000.0
+        return sample_rate.Probe(rate, holds, 1e-4 if holds else None, None)
+
+    monkeypatch.setattr(sample_rate, "_probe", fake)
+    found = sample_rate.slowest_sample_rate("pid", HardwareSettings(), None, 1.0)
+    assert found.slowest_hz == pytest.approx(1.0 / (33 * sample_rate.BASE_STEP))  # 3030 Hz
+    rates = [p.rate_hz for p in found.probes]
+    assert rates == sorted(rates, reverse=True) and len(rates) < 15
+    assert found.threshold == pytest.approx(sample_rate.FACTOR * 1e-4)
+
+
+@pytest.mark.slow
+def test_pid_holds_down_to_its_sampled_stability_bound():
+    """PID's derivative pole -kd/I_Rx needs T < 2 I_Rx/kd = 0.4 ms: 2.5 kHz."""
+    from isp_codegen.sample_rate import slowest_sample_rate
+
+    found = slowest_sample_rate("pid", HardwareSettings(), _boat(), 2.0)
+    assert 2200.0 < found.slowest_hz <= 2500.0

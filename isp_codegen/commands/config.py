@@ -31,6 +31,9 @@ _SECTION_NOTES = {
                    "through second-order roll, pitch and yaw responses of a small hull.\n"
                    "Defaults are typical small-craft values, not measurements.",
     "metrics": "What `isp compare` measures.",
+    "hardware": "`isp compare --hardware`: the embedded C controller, sampled, through these\n"
+                "sensors and motor; each item off by default. preset = \"small-gimbal\" starts\n"
+                "from typical values (README, \"On your board\"); keys beside it override them.",
 }
 _KEY_NOTES = {
     "gimbal.inertia": "[kg m^2] I_Rx, I_Ry, I_Rz, I_Px, I_Py, I_Pz, I_Yx, I_Yy, I_Yz",
@@ -72,6 +75,18 @@ _KEY_NOTES = {
     "motion.boat.trim_deg": "[deg] mean attitude [roll, pitch, yaw]",
     "motion.boat.harmonics": "number of wave components",
     "motion.boat.seed": "seed of the random phases, frequencies and directions",
+    "hardware.preset": '"" or "small-gimbal"',
+    "hardware.sample_rate": "[Hz] controller sample rate, whole steps; 0: every step",
+    "hardware.computation_delay": "apply each torque one sample after it is computed",
+    "hardware.encoder_counts": "[counts/turn] encoder resolution; 0: exact angles",
+    "hardware.joint_rate": '"ideal" or "encoder" (encoder difference over the sample)',
+    "hardware.gyro_noise_density": "[rad/s/sqrt(Hz)] white noise (angle random walk)",
+    "hardware.gyro_bias": "[rad/s] constant bias of the base gyro, in B",
+    "hardware.gyro_bias_instability": "[rad/s] std of a Gauss-Markov bias; 0: none",
+    "hardware.gyro_bias_time": "[s] correlation time of that bias",
+    "hardware.motor_bandwidth": "[Hz] current loop as a first-order lag; 0: none",
+    "hardware.precision": '"double" or "float": the build of the C that flies',
+    "hardware.seed": "seed of the gyro noise and bias instability",
     "metrics.skip": "[s] initial transient left out of the metrics (paper: none)",
     "metrics.hf_cutoff": "[Hz] torque power above this counts as chattering",
 }
@@ -106,6 +121,7 @@ def default_toml(config: Config | None = None) -> str:
                                         ("gimbal", "simulation", "pid", "afsmc", "smc")]
     sections += [(f"motion.{name}", table) for name, table in plain["motion"].items()]
     sections.append(("metrics", plain["metrics"]))
+    sections.append(("hardware", plain["hardware"]))
     for name, table in sections:
         lines += [f"# {line}" for line in _SECTION_NOTES[name].splitlines()]
         lines.append(f"[{name}]")

@@ -1,0 +1,87 @@
+"""`isp sample-rate`: the slowest sample rate at which each embedded controller holds the
+line of sight, for ideal sensors, the small-gimbal preset and the config's [hardware].
+
+The criterion and the search are in isp_codegen/sample_rate.py. Each probe is a run of
+the compiled hardware loop at a plant step of 10 us: the whole search takes minutes.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+from ..config import SMALL_GIMBAL, HardwareSettings, load_config
+from ..embedded import CONTROLLERS
+from ..errors import UserError
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "sample-rate", help="slowest sample rate at which each embedded controller holds the "
+                            "line of sight (bisection)")
+    p.add_argument("--controller", action="append", choices=CONTROLLERS, default=None,
+                   help="repeatable; default: all")
+    p.add_argument("--motion", default="boat", help="sine, boat or csv:PATH (default boat)")
+    p.add_argument("--duration", type=float, default=10.0, help="length of each run [s] (10)")
+    p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..metrics import compute_metrics
+    from ..motion import RatesMemo, motion_from_spec, require_duration
+    from ..sample_rate import BASE_STEP, FACTOR, LOG_EVERY, slowest_sample_rate
+    from ..simulate import simulate
+
+    if not args.duration > 0:
+        raise UserError(f"--duration must be positive, got {args.duration:g}")
+    config = load_config(args.config)
+    motion = motion_from_spec(args.motion, config)
+    require_duration(motion, args.duration)
+    motion = RatesMemo(motion)
+    sensor_sets = {"ideal": HardwareSettings(), "small-gimbal": SMALL_GIMBAL}
+    if config.to_dict()["hardware"] != config.__class__().to_dict()["hardware"]:
+        sensor_sets["config"] = config.hardware
+    results, continuous = [], {}
+    for controller in args.controller or CONTROLLERS:
+        # The continuous controller at the same plant step, for how close each rate comes
+        # (smc's law is sampled at 1/step, simulate's default for it).
+        figures = compute_metrics(simulate(controller, motion, args.duration, config,
+                                           step=BASE_STEP, log_every=LOG_EVERY))
+        continuous[controller] = {"mae": figures["mae"],
+                                  "pointing_max": figures["pointing_error_max"]}
+        for name, hardware in sensor_sets.items():
+            def report(probe, controller=controller, name=name):
+                state = "holds" if probe.holds else (probe.note or "fails")
+                pointing = "-" if probe.pointing_max is None else f"{probe.pointing_max:.3e}"
+                print(f"  {controller} / {name}: {probe.rate_hz:9.1f} Hz  pointing max "
+                      f"{pointing} rad  {state}", file=sys.stderr, flush=True)
+            results.append(slowest_sample_rate(controller, hardware, motion, args.duration,
+                                               config, name, report))
+    payload = {"motion": args.motion, "duration_s": args.duration, "plant_step_s": BASE_STEP,
+               "criterion": f"finite, and max pointing error <= {FACTOR:g} x the same "
+                            f"controller's and sensors' at {1 / BASE_STEP:g} Hz",
+               "continuous": continuous, "results": [asdict(r) for r in results]}
+    if args.json:
+        print(json.dumps(payload, indent=2))
+        return 0
+    print(f"Slowest sample rate that holds the line of sight ({payload['criterion']}); "
+          f"{args.motion}, {args.duration:g} s")
+    for r in results:
+        slowest = "faster than the fastest tried" if r.slowest_hz is None else f"{r.slowest_hz:.0f} Hz"
+        print(f"  {r.controller:5s} {r.sensors:13s} {slowest:>10s}")
+    print("Each rate tried: max pointing error [rad] (x: fails), and the largest per-axis "
+          "MAE relative to the continuous controller's")
+    for r in results:
+        reference = continuous[r.controller]["mae"]
+        for p in r.probes:
+            if p.mae is None:
+                print(f"  {r.controller:5s} {r.sensors:13s} {p.rate_hz:9.1f} Hz  diverged")
+                continue
+            ratio = max(p.mae[a] / reference[a] for a in reference if reference[a] > 0)
+            print(f"  {r.controller:5s} {r.sensors:13s} {p.rate_hz:9.1f} Hz  "
+                  f"{p.pointing_max:.3e}{'' if p.holds else ' x'}  MAE x {ratio:.4f}")
+    return 0

@@ -1,0 +1,117 @@
+"""The slowest sample rate at which an embedded controller still holds the line of sight.
+
+Criterion: flown through the given sensors and motor (``hardware``, its sample rate
+replaced) on the base motion for ``duration`` seconds, the run stays finite and the
+camera's largest pointing error (the angle between its line of sight and the
+inertially fixed one, ``metrics.pointing_error``) is at most ``FACTOR`` times the
+same controller's with the same sensors sampled at ``1 / BASE_STEP``, the fastest
+rate tried. The rate is searched over whole multiples of the plant step
+``BASE_STEP`` (the sample period k BASE_STEP, k = 1, 2, 4, ... until the criterion
+fails, then bisection on k), assuming that a controller that holds at a rate holds
+at every faster one. Each probe is one run of the compiled hardware loop.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Callable
+
+import numpy as np
+
+from .config import Config, HardwareSettings
+from .errors import SimulationDiverged
+from .hardware import simulate_hardware
+from .metrics import compute_metrics
+
+#: Plant step of the search [s]: 100 kHz is the fastest rate tried.
+BASE_STEP = 1e-5
+#: "Holds": the largest pointing error at most doubled against the fastest rate's.
+FACTOR = 2.0
+#: The slowest rate tried: periods up to this many plant steps (100 Hz).
+MAX_PERIOD_STEPS = 1000
+#: Log every so many plant steps (1 kHz): the metrics need no more.
+LOG_EVERY = 100
+
+
+@dataclass(frozen=True)
+class Probe:
+    """One run at one sample rate."""
+
+    rate_hz: float
+    holds: bool
+    pointing_max: float | None   # [rad]; None when the run diverged
+    mae: dict | None             # [rad] per axis
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class SlowestRate:
+    controller: str
+    sensors: str
+    slowest_hz: float | None     # None: not even the fastest rate holds
+    threshold: float | None      # [rad] the pointing error the criterion allows
+    probes: tuple[Probe, ...]
+
+
+def _probe(controller: str, every: int, hardware: HardwareSettings, motion, duration: float,
+           config: Config, threshold: float | None) -> Probe:
+    rate = 1.0 / (every * BASE_STEP)
+    try:
+        run = simulate_hardware(controller, motion, duration, config, step=BASE_STEP,
+                                log_every=LOG_EVERY, hardware=replace(hardware, sample_rate=rate))
+    except SimulationDiverged:
+        return Probe(rate, False, None, None, "diverged")
+    figures = compute_metrics(run, hf_cutoff=config.metrics.hf_cutoff)
+    pointing = figures["pointing_error_max"]
+    holds = bool(np.isfinite(pointing)) and (threshold is None or pointing <= threshold)
+    return Probe(rate, holds, pointing, figures["mae"])
+
+
+def slowest_sample_rate(controller: str, hardware: HardwareSettings, motion, duration: float,
+                        config: Config | None = None, sensors: str = "",
+                        report: Callable[[Probe], None] | None = None) -> SlowestRate:
+    """Search the slowest rate that satisfies the module's criterion (see there).
+
+    Parameters
+    ----------
+    controller : "afsmc", "pid" or "smc", with the parameters of ``config``.
+    hardware : the sensors and motor; its ``sample_rate`` is what is searched.
+    motion : base motion, as for ``simulate``.
+    duration : length of each run [s].
+    sensors : a name for the report.
+    report : called with each probe as it completes.
+
+    Returns
+    -------
+    SlowestRate
+        The slowest rate that holds [Hz] and every probe, fastest first.
+    """
+    config = config or Config()
+    probes = []
+
+    def probe(every: int, threshold: float | None) -> Probe:
+        result = _probe(controller, every, hardware, motion, duration, config, threshold)
+        probes.append(result)
+        if report is not None:
+            report(result)
+        return result
+
+    fastest = probe(1, None)
+    if not fastest.holds:
+        return SlowestRate(controller, sensors, None, None, tuple(probes))
+    threshold = FACTOR * fastest.pointing_max
+    good, bad = 1, None
+    every = 2
+    while every <= MAX_PERIOD_STEPS:
+        if probe(every, threshold).holds:
+            good, every = every, every * 2
+        else:
+            bad = every
+            break
+    while bad is not None and bad - good > 1:
+        middle = (good + bad) // 2
+        if probe(middle, threshold).holds:
+            good = middle
+        else:
+            bad = middle
+    ordered = tuple(sorted(probes, key=lambda p: -p.rate_hz))
+    return SlowestRate(controller, sensors, 1.0 / (good * BASE_STEP), threshold, ordered)
