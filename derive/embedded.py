@@ -242,7 +242,7 @@ class _Printer(C99CodePrinter):
         if exp.is_Integer and 0 < int(exp) <= 4:
             return "(" + " * ".join([b] * int(exp)) + ")"
         if exp.is_Integer and -4 <= int(exp) < 0:
-            return f"(ISP_R(1) / (" + " * ".join([b] * -int(exp)) + "))"
+            return "(ISP_R(1) / (" + " * ".join([b] * -int(exp)) + "))"
         if exp == sp.Rational(1, 2):
             return f"ISP_SQRT({self._print(base)})"
         return f"ISP_POW({self._print(base)}, {self._print(exp)})"
@@ -354,7 +354,7 @@ def _reference_rate_function(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms
 
 def _struct(ctrl: Controller, kind: str, fields: tuple[Field, ...]) -> list[str]:
     width = max(len(f.declaration()) for f in fields)
-    lines = [f"typedef struct {{"]
+    lines = ["typedef struct {"]
     for f in fields:
         lines.append(f"  {f.declaration():<{width}}  /* [{f.unit}] {f.doc} */")
     lines.append(f"}} isp_{ctrl.name}_{kind};")
@@ -397,7 +397,8 @@ _USAGE = """\
 
 
 def _banner() -> str:
-    from .export import banner_lines  # export imports this module: keep it out of the top
+    # export imports this module: keep the import out of the module's top
+    from .export import banner_lines
     return "/*\n" + "".join(f" * {line}\n" for line in banner_lines()) + " */\n"
 
 

@@ -45,10 +45,9 @@ import math
 import os
 import subprocess
 import tempfile
-import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -538,8 +537,9 @@ def simulate_hardware(controller: str, motion, duration: float, config: Config |
             t_bad = (done + bad + 1) * step
             raise SimulationDiverged(
                 f"the embedded {controller} controller in the loop diverged at t = {t_bad:.6g} s "
-                f"(sampled at {1.0 / sample_time:g} Hz): the sample rate, the delay or the motor "
-                f"lag is too much for this loop's fast poles")
+                f"(sampled at {1.0 / sample_time:g} Hz): for this loop's fast poles the sample "
+                f"rate is too slow, or the delay, the motor lag or the sensor noise too much "
+                f"(`isp sample-rate` finds the slowest rate that holds)")
         done += n
         if progress is not None:
             progress(done * step, n_steps * step)

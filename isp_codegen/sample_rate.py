@@ -12,8 +12,8 @@ at every faster one. Each probe is one run of the compiled hardware loop.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable
 
 import numpy as np
 

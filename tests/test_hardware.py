@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from isp_codegen import cli
-from isp_codegen.config import Config, HardwareSettings, SMALL_GIMBAL, config_from_dict
+from isp_codegen.config import SMALL_GIMBAL, HardwareSettings, config_from_dict
 from isp_codegen.errors import UserError
 from isp_codegen.hardware import simulate_hardware
 from isp_codegen.metrics import compute_metrics
