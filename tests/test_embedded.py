@@ -67,6 +67,14 @@ def _params(controller: str):
     return getattr(Config(), controller)
 
 
+#: A float build must not promote to double anywhere (soft-float double on a
+#: single-precision FPU): gcc says so where it would.
+NO_PROMOTION = {"double": [], "float": ["-Wdouble-promotion"]}
+#: The Cortex-M4F build of `make embedded-arm`.
+CORTEX_M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Os",
+              "-DISP_REAL_FLOAT"]
+
+
 @pytest.fixture(scope="module")
 def objects(tmp_path_factory) -> dict[tuple[str, str], Path]:
     gcc = _gcc()
@@ -76,8 +84,8 @@ def objects(tmp_path_factory) -> dict[tuple[str, str], Path]:
         source = embedded.embedded_dir() / f"isp_{controller}.c"
         for precision, flags in PRECISIONS.items():
             obj = folder / f"isp_{controller}_{precision}.o"
-            proc = subprocess.run([gcc, *STRICT, "-O2", *flags, "-c", str(source), "-o", str(obj)],
-                                  capture_output=True, text=True)
+            proc = subprocess.run([gcc, *STRICT, *NO_PROMOTION[precision], "-O2", *flags, "-c",
+                                   str(source), "-o", str(obj)], capture_output=True, text=True)
             assert proc.returncode == 0, f"{controller} ({precision}):\n{proc.stderr}"
             assert proc.stderr == "", proc.stderr
             out[controller, precision] = obj
@@ -107,6 +115,26 @@ def test_objects_call_only_math_h_and_hold_no_mutable_data(objects):
                    if len(line.split()) == 3 and line.split()[1] == "T"}
         assert defined == {f"isp_{controller}_{name}" for name in
                            ("default_params", "init", "set_reference", "step")}
+
+
+def test_the_cortex_m4f_build_does_no_double_arithmetic(tmp_path):
+    """Where arm-none-eabi-gcc is installed: no soft-float double helper (__aeabi_d*) is
+    called, so every operation runs on the single-precision FPU."""
+    arm = shutil.which("arm-none-eabi-gcc")
+    arm_nm = shutil.which("arm-none-eabi-nm")
+    if arm is None or arm_nm is None:
+        pytest.skip("arm-none-eabi-gcc is not installed (Debian: gcc-arm-none-eabi)")
+    for controller in embedded.CONTROLLERS:
+        obj = tmp_path / f"isp_{controller}.o"
+        subprocess.run([arm, *STRICT, *CORTEX_M4F, "-c",
+                        str(embedded.embedded_dir() / f"isp_{controller}.c"), "-o", str(obj)],
+                       check=True, capture_output=True, text=True)
+        undefined = subprocess.run([arm_nm, "-u", str(obj)], check=True, capture_output=True,
+                                   text=True).stdout.split()
+        symbols = {name for name in undefined if name != "U"}
+        assert not any(name.startswith("__aeabi_d") for name in symbols), symbols
+        assert symbols <= {f"{name}f" for name in ("sin", "cos", "tan", "sincos", "floor",
+                                                   "fabs", "sqrt")}, symbols
 
 
 def test_sources_include_only_math_h():
