@@ -19,7 +19,9 @@ def _header(text: str) -> str:
 def test_every_generated_file_has_a_banner():
     """Each file opens with the banner of functions.json: same sources, versions and stamp."""
     stamped = model.banner()
-    for path in sorted(model.generated_dir().iterdir()):
+    for path in sorted(model.generated_dir().rglob("*")):
+        if path.is_dir() or "__pycache__" in path.parts:
+            continue
         if path.suffix == ".json":
             doc = json.loads(path.read_text())
             if isinstance(doc, list):
