@@ -11,11 +11,16 @@ Sections and keys (vectors are per axis [roll, pitch, yaw] unless said)::
                   ("full" | "simplified"), controller_rate [Hz], torque_limit [N m],
                   friction_smoothing [rad/s], start ("reference" | "rest")
     [pid]         kp [N m/rad], ki [N m/(rad s)], kd [N m s/rad]
-    [afsmc], [smc] the fields of SlidingModeParams: c, a, gamma (3x3), eta,
+    [afsmc], [smc] the fields of AfsmcParams: c, a, gamma (3x3), eta,
                   breakpoints (3x7), outputs (3x5), sigma_leak, f0 (3x3), sigma0
     [motion.sine] amplitude_deg, frequency [Hz], phase_deg
     [motion.boat] the synthetic sea and hull (see BoatSettings)
     [metrics]     skip [s], hf_cutoff [Hz]
+    [hardware]    sensors, sample rate and motor of `isp compare --hardware` (see
+                  HardwareSettings): sample_rate [Hz], computation_delay, encoder_counts
+                  [counts/turn], joint_rate, gyro_noise_density [rad/s/sqrt(Hz)],
+                  gyro_bias [rad/s], gyro_bias_instability [rad/s], gyro_bias_time [s],
+                  motor_bandwidth [Hz], precision, seed; preset = "small-gimbal"
 
 Unknown sections or keys, values of the wrong shape or type, non-finite values
 and values that make no physical sense (a non-positive inertia or step, negative
@@ -26,24 +31,31 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .errors import UserError
-from .params import Gimbal, PidGains, SlidingModeParams, SwitchingModeParams
+from .params import PLANTS, AfsmcParams, Gimbal, PidGains, SmcParams
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-PLANTS = ("full", "simplified")
 #: How the plant starts (see SimulationSettings.start).
 STARTS = ("reference", "rest")
 SPECTRA = ("jonswap", "pierson-moskowitz")
+#: Most wave components of the boat motion: a few hundred already resolve the
+#: spectrum, and each costs memory and time at every evaluated instant.
+MAX_HARMONICS = 10000
+#: Largest significant wave height [m] and peak period [s] accepted: beyond the
+#: highest seas measured (Hs about 20 m, Tp about 25 s), where the linear wave
+#: model stops meaning anything.
+MAX_HS = 30.0
+MAX_TP = 40.0
 
 
 @dataclass(frozen=True)
@@ -56,8 +68,8 @@ class SimulationSettings:
     plant: str = "full"       #: "full" (derived model) or "simplified" (paper Eq. 12)
     #: sample the controller at this rate with zero-order hold [Hz]; 0: continuous
     controller_rate: float = 0.0
-    #: per-axis torque limit |tau_i| <= limit_i [N m]; 0: no limit on that axis
-    torque_limit: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    #: per-axis torque limit |tau_i| <= limit_i [N m]; inf (TOML's `inf`): no limit
+    torque_limit: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
     #: > 0: Coulomb friction as F tanh(dq / eps) with eps this [rad/s]; 0: F sign(dq)
     friction_smoothing: float = 0.0
     #: "reference": the plant starts on the reference, its rates too (dq = dq_ref at
@@ -68,6 +80,63 @@ class SimulationSettings:
 
 def _vec(*values: float):
     return field(default_factory=lambda: np.array(values, dtype=float))
+
+
+#: Rates of the joints the embedded controller is fed: "ideal" the true ones,
+#: "encoder" the difference of the encoder angles over the sample period.
+JOINT_RATE_SOURCES = ("ideal", "encoder")
+PRECISIONS = ("double", "float")
+HARDWARE_PRESETS = ("small-gimbal",)
+
+
+@dataclass(frozen=True)
+class HardwareSettings:
+    """Sensors, sample rate and motors of the hardware-in-the-loop run, each off by default.
+
+    ``isp compare --hardware`` flies the embedded C controller (generated/embedded)
+    sampled with zero-order hold against the full plant through these; the torque
+    limit is [simulation]'s. ``preset = "small-gimbal"`` starts from the values of
+    :data:`SMALL_GIMBAL` (documented there); the keys given beside it override them.
+    With every item off the run is the embedded controller at 1/step on exact
+    measurements.
+    """
+
+    preset: str = ""                  #: "" or "small-gimbal"
+    #: controller sample rate [Hz]; its period must be a whole number of steps; 0: 1/step
+    sample_rate: float = 0.0
+    #: the torque computed at a sample is applied at the next one (one sample of delay)
+    computation_delay: bool = False
+    encoder_counts: int = 0           #: encoder resolution [counts per turn]; 0: exact angles
+    joint_rate: str = "ideal"         #: "ideal" | "encoder" (difference of encoder angles / T_s)
+    #: rate-gyro white noise [rad/s/sqrt(Hz)], the angle random walk in [rad/sqrt(s)]
+    gyro_noise_density: float = 0.0
+    gyro_bias: np.ndarray = _vec(0.0, 0.0, 0.0)  #: constant gyro bias [rad/s], in B
+    #: bias instability [rad/s]: the standard deviation of a first-order Gauss-Markov bias
+    gyro_bias_instability: float = 0.0
+    gyro_bias_time: float = 100.0     #: correlation time of that bias [s]
+    #: motor current loop bandwidth [Hz]: torque = first-order lag of the command; 0: none
+    motor_bandwidth: float = 0.0
+    precision: str = "double"         #: "double" | "float": which build of the C flies
+    seed: int = 0                     #: seed of the gyro's noise and bias instability
+
+
+#: ``[hardware] preset = "small-gimbal"``: a camera gimbal of a few hundred grams on a
+#: small boat, with typical parts (datasheet values; the README says more):
+#: - sample rate 10 kHz with one sample of computation delay: a loop run in the
+#:   interrupt of a 10 kHz motor PWM, as FOC drivers of gimbal motors do, its torque
+#:   written out at the next interrupt;
+#: - 14-bit magnetic absolute encoders (16384 counts per turn, as the AS5048A/AS5047P
+#:   common on gimbal motors); joint rates from the true rates (a motor speed
+#:   observer; set joint_rate = "encoder" for the raw encoder difference);
+#: - a MEMS gyro of the ICM-42688-P class: noise density 2.8 mdps/sqrt(Hz)
+#:   = 4.9e-5 rad/s/sqrt(Hz); bias calibrated out at start-up, leaving the bias
+#:   instability, 5 deg/h = 2.4e-5 rad/s with a 100 s correlation time;
+#: - a current loop of 1 kHz bandwidth (the L/R and current-loop corners of small
+#:   gimbal motors and their drivers are 0.5-2 kHz).
+SMALL_GIMBAL = HardwareSettings(
+    preset="small-gimbal", sample_rate=10000.0, computation_delay=True, encoder_counts=16384,
+    joint_rate="ideal", gyro_noise_density=4.9e-5, gyro_bias_instability=2.4e-5,
+    gyro_bias_time=100.0, motor_bandwidth=1000.0)
 
 
 @dataclass(frozen=True)
@@ -150,11 +219,12 @@ class Config:
 
     gimbal: Gimbal = field(default_factory=Gimbal)
     pid: PidGains = field(default_factory=PidGains)
-    afsmc: SlidingModeParams = field(default_factory=SlidingModeParams)
-    smc: SwitchingModeParams = field(default_factory=SwitchingModeParams)
+    afsmc: AfsmcParams = field(default_factory=AfsmcParams)
+    smc: SmcParams = field(default_factory=SmcParams)
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     motion: MotionSettings = field(default_factory=MotionSettings)
     metrics: MetricsSettings = field(default_factory=MetricsSettings)
+    hardware: HardwareSettings = field(default_factory=HardwareSettings)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (lists, floats, str): JSON- and TOML-able."""
@@ -165,8 +235,8 @@ class Config:
 
 #: Top-level sections and the dataclass each is read into; "motion" nests.
 _SECTIONS: dict[str, type] = {
-    "gimbal": Gimbal, "pid": PidGains, "afsmc": SlidingModeParams, "smc": SwitchingModeParams,
-    "simulation": SimulationSettings, "metrics": MetricsSettings,
+    "gimbal": Gimbal, "pid": PidGains, "afsmc": AfsmcParams, "smc": SmcParams,
+    "simulation": SimulationSettings, "metrics": MetricsSettings, "hardware": HardwareSettings,
 }
 _MOTION_SECTIONS: dict[str, type] = {"sine": SineSettings, "boat": BoatSettings}
 
@@ -203,6 +273,8 @@ def load_config(path: Path | None) -> Config:
         raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not UTF-8 text (byte {exc.start}): TOML files are UTF-8") from None
     return config_from_dict(data, source=str(path))
 
 
@@ -216,6 +288,8 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
     for name, cls in _SECTIONS.items():
         if name in data:
             parts[name] = _section(cls, data[name], name, source)
+    if "hardware" in parts:
+        parts["hardware"] = _with_preset(parts["hardware"], data["hardware"], source)
     if "motion" in data:
         table = data["motion"]
         if not isinstance(table, dict):
@@ -251,9 +325,24 @@ def _section(cls: type, table: Any, prefix: str, source: str):
         raise UserError(f"{source}: {exc}") from None
 
 
+def _with_preset(settings: HardwareSettings, table: dict, source: str) -> HardwareSettings:
+    """The named preset's values, overridden by the keys the table gives."""
+    if settings.preset == "":
+        return settings
+    if settings.preset not in HARDWARE_PRESETS:
+        raise UserError(f"{source}: hardware.preset must be one of {', '.join(HARDWARE_PRESETS)} "
+                        f"or \"\", got {settings.preset!r}")
+    given = {key: getattr(settings, key) for key in table if key != "preset"}
+    return replace(SMALL_GIMBAL, **given)
+
+
 def _kind(value: Any) -> str:
     return {dict: "table", list: "list", str: "string", bool: "boolean"}.get(
         type(value), type(value).__name__)
+
+
+#: Keys whose values may be +inf (TOML's `inf`), meaning "none".
+_INFINITY_ALLOWED = frozenset({"simulation.torque_limit"})
 
 
 def _coerce(raw: Any, default: Any, where: str, source: str) -> Any:
@@ -264,13 +353,16 @@ def _coerce(raw: Any, default: Any, where: str, source: str) -> Any:
             if not isinstance(raw, list) or not _all_leaves(raw, is_number):
                 raise TypeError
             value = np.array(raw, dtype=float)
+        except OverflowError:
+            raise UserError(f"{source}: {where} holds a number too large for a double") from None
         except (TypeError, ValueError):
             raise UserError(f"{source}: {where} must be {_shape_words(default.shape)} of numbers") \
                 from None
         if value.shape != default.shape:
             raise UserError(f"{source}: {where} must be {_shape_words(default.shape)}, "
                             f"got shape {value.shape}")
-        if not np.all(np.isfinite(value)):
+        finite = np.isfinite(value) | ((value == np.inf) & (where in _INFINITY_ALLOWED))
+        if not np.all(finite):
             raise UserError(f"{source}: {where} has a non-finite value")
         return value
     if isinstance(default, bool):
@@ -280,13 +372,21 @@ def _coerce(raw: Any, default: Any, where: str, source: str) -> Any:
     if isinstance(default, int):
         if isinstance(raw, bool) or not isinstance(raw, int):
             raise UserError(f"{source}: {where} must be an integer, got {raw!r}")
+        if not -2 ** 63 <= raw < 2 ** 63:  # seeds and counts are 64-bit integers
+            raise UserError(f"{source}: {where} is too large, got an integer of "
+                            f"{len(str(abs(raw)))} digits")
         return raw
     if isinstance(default, float):
         if isinstance(raw, bool) or not isinstance(raw, (int, float)):
             raise UserError(f"{source}: {where} must be a number, got {raw!r}")
-        if not math.isfinite(raw):
+        try:
+            value = float(raw)
+        except OverflowError:  # an integer beyond any double
+            raise UserError(f"{source}: {where} is too large, got an integer of "
+                            f"{len(str(raw))} digits") from None
+        if not math.isfinite(value):
             raise UserError(f"{source}: {where} must be finite, got {raw!r}")
-        return float(raw)
+        return value
     if isinstance(default, str):
         if not isinstance(raw, str):
             raise UserError(f"{source}: {where} must be a string, got {raw!r}")
@@ -324,8 +424,8 @@ def _check_physics(config: Config, source: str) -> None:
         fail("simulation.plant", f"must be one of {', '.join(PLANTS)}, got {sim.plant!r}")
     if not sim.controller_rate >= 0:
         fail("simulation.controller_rate", f"must be >= 0 Hz, got {sim.controller_rate}")
-    if np.any(sim.torque_limit < 0):
-        fail("simulation.torque_limit", "must not be negative (0: no limit)")
+    if not np.all(sim.torque_limit > 0):
+        fail("simulation.torque_limit", "must be positive [N m] on every axis (inf: no limit)")
     if sim.start not in STARTS:
         fail("simulation.start", f"must be one of {', '.join(STARTS)}, got {sim.start!r}")
     if not sim.friction_smoothing >= 0:
@@ -353,10 +453,10 @@ def _check_physics(config: Config, source: str) -> None:
         fail("motion.sine.frequency", "must not be negative")
 
     boat = config.motion.boat
-    if boat.hs < 0:
-        fail("motion.boat.hs", f"must not be negative, got {boat.hs}")
-    if boat.tp <= 0:
-        fail("motion.boat.tp", f"must be positive, got {boat.tp}")
+    if not 0 <= boat.hs <= MAX_HS:
+        fail("motion.boat.hs", f"must be in [0, {MAX_HS:g}] m, got {boat.hs:g}")
+    if not 0 < boat.tp <= MAX_TP:
+        fail("motion.boat.tp", f"must be in (0, {MAX_TP:g}] s, got {boat.tp:g}")
     if boat.spectrum not in SPECTRA:
         fail("motion.boat.spectrum", f"must be one of {', '.join(SPECTRA)}, got {boat.spectrum!r}")
     if boat.peak_enhancement < 1:
@@ -369,10 +469,29 @@ def _check_physics(config: Config, source: str) -> None:
         fail("motion.boat.effective_slope", f"must be in (0, 1], got {boat.effective_slope}")
     if boat.yaw_gain < 0:
         fail("motion.boat.yaw_gain", "must not be negative")
-    if boat.harmonics < 1:
-        fail("motion.boat.harmonics", f"must be at least 1, got {boat.harmonics}")
+    if not 1 <= boat.harmonics <= MAX_HARMONICS:
+        fail("motion.boat.harmonics", f"must be between 1 and {MAX_HARMONICS}, "
+             f"got {boat.harmonics}")
     if boat.seed < 0:
         fail("motion.boat.seed", f"must not be negative, got {boat.seed}")
+
+    hw = config.hardware
+    if not hw.sample_rate >= 0:
+        fail("hardware.sample_rate", f"must be >= 0 Hz (0: every step), got {hw.sample_rate}")
+    if hw.encoder_counts < 0:
+        fail("hardware.encoder_counts", f"must not be negative (0: exact), got {hw.encoder_counts}")
+    if hw.joint_rate not in JOINT_RATE_SOURCES:
+        fail("hardware.joint_rate", f"must be one of {', '.join(JOINT_RATE_SOURCES)}, "
+             f"got {hw.joint_rate!r}")
+    for key in ("gyro_noise_density", "gyro_bias_instability", "motor_bandwidth"):
+        if getattr(hw, key) < 0:
+            fail(f"hardware.{key}", f"must not be negative (0: off), got {getattr(hw, key)}")
+    if hw.gyro_bias_time <= 0:
+        fail("hardware.gyro_bias_time", f"must be positive, got {hw.gyro_bias_time}")
+    if hw.precision not in PRECISIONS:
+        fail("hardware.precision", f"must be one of {', '.join(PRECISIONS)}, got {hw.precision!r}")
+    if hw.seed < 0:
+        fail("hardware.seed", f"must not be negative, got {hw.seed}")
 
     metrics = config.metrics
     if metrics.skip < 0:

@@ -186,13 +186,22 @@ def test_no_warning_at_the_default_step():
             simulate(controller, motion_from_spec("sine"), 0.05, Config())
 
 
-def test_cli_warns_in_one_line_before_a_diverging_run(capsys):
+def test_cli_names_the_predicted_limit_when_a_run_diverges(capsys):
     status = cli.main(["simulate", "--controller", "afsmc", "--motion", "sine", "--duration",
                        "1", "--step", "2e-4"])
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2
-    assert err[0].startswith("isp: warning: afsmc: the RK4 step h = 0.0002 s is above")
-    assert err[-1].startswith("isp: error: the simulation diverged")
+    assert len(err) == 1 and err[0].startswith("isp: error: the simulation diverged")
+    assert "stable up to a step of 0.0001855 s" in err[0]
+
+
+def test_cli_warns_after_a_run_past_the_limit_that_survives(capsys):
+    """A run past the limit that does not blow up within its length: one warning line."""
+    status = cli.main(["simulate", "--controller", "afsmc", "--motion", "sine", "--duration",
+                       "0.05", "--step", "2e-4"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 0
+    assert [line for line in err if line.startswith("isp: warning: afsmc: the RK4 step")]
 
 
 @pytest.mark.parametrize("args", [["--controller", "lqr"], ["--config", "/nonexistent.toml"],

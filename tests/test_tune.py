@@ -12,7 +12,7 @@ from isp_codegen.analysis.fuzzy_usage import SETS, dominant_set, fuzzy_usage
 from isp_codegen.analysis.tune import Objective, score, tune
 from isp_codegen.config import Config, load_config
 from isp_codegen.motion import motion_from_spec
-from isp_codegen.params import AXES, SlidingModeParams
+from isp_codegen.params import AXES, AfsmcParams
 
 #: A short tuning: 2 s of the sine motion, a dozen runs (a few seconds in all).
 TUNE_MOTION, TUNE_DURATION, TUNE_BUDGET = "sine", "2", "12"
@@ -98,14 +98,14 @@ def test_bad_input_is_exit_2_and_no_file(args, tmp_path, capsys, monkeypatch):
 
 
 def test_dominant_set_changes_halfway_between_peaks():
-    breakpoints = SlidingModeParams().breakpoints[0]     # peaks -0.2, -0.1, 0, 0.1, 0.2
+    breakpoints = AfsmcParams().breakpoints[0]     # peaks -0.2, -0.1, 0, 0.1, 0.2
     s = np.array([-1.0, -0.16, -0.14, -0.04, 0.0, 0.06, 0.14, 0.16, 3.0])
     assert [SETS[k] for k in dominant_set(s, breakpoints)] == \
         ["NB", "NB", "NM", "ZO", "ZO", "PM", "PM", "PB", "PB"]
 
 
 def test_fuzzy_usage_of_a_known_run():
-    params = SlidingModeParams()
+    params = AfsmcParams()
     n = 10
     s = np.zeros((n, 3))
     s[:5, 0] = 0.04            # roll: half in ZO, all inside the linear region [-0.2, 0.2]

@@ -10,10 +10,14 @@ import pytest
 
 import reference_gimbal as ref
 from conftest import SEED
+from conftest import random_rigid_inertia
 from isp_codegen import crosscheck_report, model
 from isp_codegen import verify as v
 from isp_codegen.cli import main
 from isp_codegen.params import Gimbal
+from isp_codegen.reference import initial_reference, reference_trajectory
+from isp_codegen.verify import grid
+from isp_codegen.verify.report import crosscheck_summary
 
 #: Agreement of two exact evaluations of the same quantity (generated CasADi vs the
 #: NumPy Newton-Euler model): only rounding differs.
@@ -24,6 +28,9 @@ ROUNDING = 1e-12
 #: RK4 at 1 ms on base motions of a few tenths of a hertz: the error is ~(h f)^4, far
 #: below this; used for the line-of-sight reference against its closed form.
 REFERENCE_ATOL = 1e-8   # [rad]
+#: The generated printed formula (paper_eq22_F) and a NumPy transcription of it evaluate
+#: the same expression in different orders: a few units in the last place.
+PRINTED_FORMULA_RTOL = 1e-14
 #: Envelope samples in the fast tests: enough for stable percentiles of these smooth
 #: errors, few enough that the NumPy model reproduces them in well under a second.
 N_SAMPLES = 300
@@ -34,7 +41,8 @@ UNEQUAL_ROLL = PAPER.with_inertia(I_Rz=1.5 * PAPER.inertia_of("I_Ry"))
 #: Assumption 1 holds: 0.01 % difference, a machining tolerance.
 NEARLY_EQUAL_ROLL = PAPER.with_inertia(I_Rz=1.0001 * PAPER.inertia_of("I_Ry"))
 #: Assumption 2 fails: I_Px above I_Yz.
-HEAVY_PITCH_X = PAPER.with_inertia(I_Px=6.0e-3)
+# I_Py raised with I_Px so that the pitch body stays a rigid body (I_Px <= I_Py + I_Pz).
+HEAVY_PITCH_X = PAPER.with_inertia(I_Px=6.0e-3, I_Py=2.6e-3)
 
 
 def write_config(tmp_path, gimbal: Gimbal) -> str:
@@ -134,7 +142,7 @@ def test_verify_runs_without_a_crosscheck_report(tmp_path, monkeypatch, paper_gi
     assert crosscheck_report.find_entry("A_Ypsi") is None
     check = v.check_assumption_2(paper_gimbal, v.Envelope())
     assert any("not found" in note for note in check.notes)
-    assert v._crosscheck_summary()[0].startswith("Paper cross-check: not available")
+    assert crosscheck_summary()[0].startswith("Paper cross-check: not available")
 
 
 def test_report_includes_the_crosscheck_summary():
@@ -211,7 +219,7 @@ def pitch_only(offset_deg: float, amplitude_deg: float) -> SineAttitude:
 
 def test_reference_pitch_cancels_a_pure_base_pitch():
     motion = pitch_only(5.0, 3.0)
-    t, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    t, q_ref = reference_trajectory(motion, 10.0, q0=initial_reference(motion))
     np.testing.assert_allclose(q_ref[:, 1], -motion.attitude(t)[:, 1], atol=REFERENCE_ATOL)
     np.testing.assert_allclose(q_ref[:, [0, 2]], 0.0, atol=REFERENCE_ATOL)
 
@@ -227,8 +235,8 @@ def test_reference_keeps_the_camera_inertially_still():
         return (ref.rotation(ref.E_Z, psi) @ ref.rotation(ref.E_Y, theta)
                 @ ref.rotation(ref.E_X, phi))
 
-    q0 = v.initial_reference(motion)
-    t, q_ref = v.reference_trajectory(motion, 8.0, q0=q0)
+    q0 = initial_reference(motion)
+    t, q_ref = reference_trajectory(motion, 8.0, q0=q0)
     att = motion.attitude(t)
     cameras = [rot_zyx(a[::-1]) @ rot_zyx(q[::-1]) for a, q in zip(att[::500], q_ref[::500])]
     # Level at t = 0: the camera's z axis is the inertial z axis.
@@ -239,7 +247,7 @@ def test_reference_keeps_the_camera_inertially_still():
 
 def test_assumption_4_holds_for_a_bow_up_trim():
     motion = pitch_only(5.0, 3.0)
-    _, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    _, q_ref = reference_trajectory(motion, 10.0, q0=initial_reference(motion))
     check = v.check_assumption_4(q_ref, "test")
     assert check.status == v.HOLDS
     assert check.figures["reference_pitch_min_deg"] == pytest.approx(-8.0, abs=1e-4)
@@ -249,7 +257,7 @@ def test_assumption_4_holds_for_a_bow_up_trim():
 
 def test_assumption_4_fails_for_a_symmetric_sea():
     motion = pitch_only(0.0, 3.0)
-    _, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    _, q_ref = reference_trajectory(motion, 10.0, q0=initial_reference(motion))
     check = v.check_assumption_4(q_ref, "test")
     assert check.status == v.FAILS
     assert check.margin == pytest.approx(-3.0, abs=1e-4)
@@ -257,15 +265,15 @@ def test_assumption_4_fails_for_a_symmetric_sea():
 
 def test_assumption_4_rates_only_motion_starts_from_zero():
     motion = RatesOnly(pitch_only(5.0, 3.0))
-    np.testing.assert_array_equal(v.initial_reference(motion), np.zeros(3))
-    _, q_ref = v.reference_trajectory(motion, 10.0)
+    np.testing.assert_array_equal(initial_reference(motion), np.zeros(3))
+    _, q_ref = reference_trajectory(motion, 10.0)
     # Without an attitude the base is taken as level at t = 0: only the swing is seen.
     assert np.rad2deg(q_ref[:, 1]).max() == pytest.approx(3.0, abs=1e-4)
 
 
 def test_assumption_4_says_how_to_check_the_models_where_the_motion_flies():
     motion = pitch_only(0.0, 3.0)
-    _, q_ref = v.reference_trajectory(motion, 10.0, q0=v.initial_reference(motion))
+    _, q_ref = reference_trajectory(motion, 10.0, q0=initial_reference(motion))
     check = v.check_assumption_4(q_ref, "test", envelope=v.Envelope())
     assert any("--pitch-range -10 3" in note for note in check.notes)
 
@@ -293,7 +301,8 @@ def test_control_coefficient_and_det_f_hold_for_the_paper(paper_gimbal):
 
 def test_det_f_fails_when_the_roll_inertia_outweighs_the_yaw_axis(paper_gimbal):
     """det F < 0 once I_Rx sin^2(theta) > K: a heavy roll gimbal on a wide pitch range."""
-    gimbal = paper_gimbal.with_inertia(I_Rx=0.02)
+    # I_Ry + I_Rz just above I_Rx: the heaviest roll body about x that is still a rigid body.
+    gimbal = paper_gimbal.with_inertia(I_Rx=0.02, I_Ry=0.0101, I_Rz=0.0101)
     check = v.check_det_f(gimbal, v.Envelope(pitch_deg=(-80.0, 0.0)))
     assert check.status == v.FAILS and check.margin < 0
 
@@ -303,8 +312,90 @@ def test_derived_control_coefficient_cannot_fail_for_positive_inertias(rng):
     coefficient is a sum of positive terms (the sign error is the paper's, Assumption 2)."""
     envelope = v.Envelope(pitch_deg=(-89.0, 89.0))
     for _ in range(5):
-        gimbal = Gimbal(inertia=10 ** rng.uniform(-5, -1, 9))
+        gimbal = Gimbal(inertia=random_rigid_inertia(rng, -5, -1))
         assert v.check_control_coefficient(gimbal, envelope).status == v.HOLDS
+
+
+def test_control_coefficient_minimum_where_the_roll_term_matters():
+    """A gimbal whose coefficient A_Ypsi - I_Rx sin^2(theta) is smallest at the wide end of
+    the pitch range, where I_Rx sin^2(theta) is a tenth of it: the margin is reproduced by
+    the NumPy model's [psi, psi] mass-matrix entry (A_Ypsi) on a grid of its own."""
+    # Small I_Px: the coefficient I_Yz + I_Px s^2 + c^2 (I_Pz + ...) falls with s^2, so
+    # its minimum is at theta = -40 deg, not at theta = 0 where the I_Rx term vanishes.
+    # (I_Ry, I_Rz and I_Py raised so that both bodies stay rigid bodies)
+    gimbal = PAPER.with_inertia(I_Rx=3.0e-3, I_Ry=1.515e-3, I_Rz=1.515e-3, I_Px=1.0e-3, I_Py=2.5e-3)
+    envelope = v.Envelope(pitch_deg=(-40.0, 0.0))
+    check = v.check_control_coefficient(gimbal, envelope)
+    i_rx = gimbal.inertia[0]
+    expected, at = np.inf, None
+    for theta in np.deg2rad(np.linspace(-40.0, 0.0, 41)):
+        for phi in np.deg2rad(np.arange(-180.0, 1.0, 15.0)):
+            q = np.array([phi, theta, 0.0])
+            value = ref.mass_matrix(q, gimbal.inertia)[2, 2] - i_rx * np.sin(theta) ** 2
+            if value < expected:
+                expected, at = value, np.rad2deg(theta)
+    assert at == pytest.approx(-40.0)
+    assert check.figures["min_at"]["pitch_deg"] == pytest.approx(-40.0)
+    # The term the test is about moves the figure by far more than the tolerance.
+    assert i_rx * np.sin(np.deg2rad(40.0)) ** 2 > 0.1 * expected
+    assert check.margin == pytest.approx(expected, rel=EXACT_RTOL)
+    assert check.status == v.HOLDS
+
+
+# --- A check that cannot be computed -----------------------------------------------------
+
+def test_a_check_whose_figure_is_not_finite_fails():
+    check = v.Check(key="k", title="t", status=v.HOLDS, margin=float("nan"), margin_unit="-",
+                    summary="s", value=float("nan"), limit="x > 0", notes=["its own note"])
+    assert check.status == v.FAILS and check.failed
+    assert check.notes[0].startswith("could not be computed: ")
+    assert check.notes[1] == "its own note"
+    for value, margin in ((None, 1.0), (1.0, float("inf")), ([0.0, float("nan")], 1.0)):
+        check = v.Check(key="k", title="t", status=v.HOLDS, margin=margin, margin_unit="-",
+                        summary="s", value=value)
+        assert check.status == v.FAILS
+    not_run = v.Check(key="k", title="t", status=v.NOT_CHECKED, margin=None, margin_unit="-",
+                      summary="s")
+    assert not_run.status == v.NOT_CHECKED and not not_run.notes
+
+
+@pytest.fixture
+def nan_at_one_grid_point(monkeypatch):
+    """The generated A-terms and mass matrix come out NaN at one (roll, pitch) grid point,
+    as a generated function evaluated where it breaks down would."""
+    real = grid.grid_terms
+
+    def broken(*args, **kwargs):
+        points, terms = real(*args, **kwargs)  # copies: the cache stays clean
+        for value in terms.values():
+            value[points.n // 2] = np.nan
+        return points, terms
+
+    monkeypatch.setattr(grid, "grid_terms", broken)
+
+
+def test_checks_that_cannot_be_computed_fail_the_report(nan_at_one_grid_point, paper_gimbal):
+    report = v.verify(paper_gimbal, samples=200, seed=SEED)
+    for key in ("assumption_1", "assumption_3", "control_coefficient"):
+        check = report.check(key)
+        assert check.status == v.FAILS, key
+        assert check.notes[0].startswith("could not be computed: "), key
+    # Assumption 2's figure is I_Yz - I_Px and det F's is the printed F: both still known.
+    assert report.check("assumption_2").status == v.HOLDS
+    assert report.check("det_f").status == v.HOLDS
+    assert not report.all_hold and report.exit_status == 1
+    data = json.loads(json.dumps(report.to_dict(), allow_nan=False))
+    assert data["checks"]["assumption_1"]["value"] is None
+    assert "could not be computed" in v.to_markdown(report)
+
+
+def test_a_diverged_reference_fails_assumption_4():
+    motion = pitch_only(5.0, 3.0)
+    _, q_ref = reference_trajectory(motion, 10.0, q0=initial_reference(motion))
+    q_ref[-1, 1] = np.nan
+    check = v.check_assumption_4(q_ref, "test", envelope=v.Envelope())
+    assert check.status == v.FAILS
+    assert check.notes[0].startswith("could not be computed: ")
 
 
 # --- Envelope sweep, reproduced independently --------------------------------------------
@@ -366,11 +457,12 @@ def test_sampling_is_seeded_and_in_the_envelope():
     assert np.abs(a["tau"]).max() <= 0.2
 
 
-def test_eq22_transcription_matches_the_test_one(paper_gimbal):
+def test_generated_eq22_matches_the_test_transcription(paper_gimbal):
     theta = np.deg2rad([-10.0, -3.0, 0.0])
     f = v.eq22_f_matrix(theta, paper_gimbal.inertia)
     for k, th in enumerate(theta):
-        np.testing.assert_array_equal(f[k], eq22_by_hand(th, paper_gimbal.inertia))
+        np.testing.assert_allclose(f[k], eq22_by_hand(th, paper_gimbal.inertia),
+                                   rtol=PRINTED_FORMULA_RTOL, atol=0)
 
 
 # --- Closed loop -------------------------------------------------------------------------

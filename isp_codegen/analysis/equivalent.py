@@ -68,7 +68,7 @@ def equivalent_gains(controller: str, params) -> dict[str, dict[str, Any]]:
     Parameters
     ----------
     controller : "afsmc" or "smc"
-    params : SlidingModeParams (its sigma0 and f0 are the adaptive gains used)
+    params : AfsmcParams (its sigma0 and f0 are the adaptive gains used)
 
     Returns
     -------

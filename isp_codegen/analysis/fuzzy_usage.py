@@ -42,7 +42,7 @@ def fuzzy_usage(result, params) -> dict[str, Any]:
     Parameters
     ----------
     result : simulate.Result of an afsmc run (extras "s"; states "sigma", "f")
-    params : the run's SlidingModeParams (breakpoints, outputs)
+    params : the run's AfsmcParams (breakpoints, outputs)
 
     Returns
     -------

@@ -141,10 +141,10 @@ def sweep(controller: str, config: Config, frequencies: np.ndarray,
     Sweep
         ``nonlinear`` and ``linear``, each (len(frequencies), m) [-].
     """
-    from ..simulate import _loop_options
+    from ..run_spec import loop_options
 
     linear = linearize(controller, config.gimbal, getattr(config, controller),
-                       plant=config.simulation.plant, options=_loop_options(config.simulation))
+                       plant=config.simulation.plant, options=loop_options(config))
     settle = settle_time(linear)
     m = len(linear.joints)
     nonlinear = np.empty((len(frequencies), m))

@@ -32,8 +32,9 @@ import casadi as ca
 import numpy as np
 
 from .. import model
-from ..closed_loop import MOTION_SIZE, PLANTS, ClosedLoop, LoopOptions
+from ..closed_loop import MOTION_SIZE, ClosedLoop
 from ..params import AXES, Gimbal
+from ..run_spec import LoopOptions
 
 #: What ``linearize`` linearizes about, said in every report.
 OPERATING_POINT = ("reference at rest, plant on it (q = q_ref = q0, dq = 0), still base "
@@ -159,7 +160,7 @@ def _jacobians(loop: ClosedLoop) -> ca.Function:
     # The plant's own response to a torque added at its input (the same plant the
     # loop flies); friction smoothing adds a torque and does not change it.
     v = ca.SX.sym("tau_in", m)
-    ddq = model.load(PLANTS[loop.plant])(
+    ddq = model.load(f"dynamics_{loop.plant}")(
         q=x["q"], dq=x["dq"], w=w, dw=dw, tau=v, inertia=p["inertia"], viscous=p["viscous"],
         coulomb=ca.DM.zeros(m))["ddq"]
     w_cam = model.load("kinematics")(q=x["q"], dq=x["dq"], w=w)["w_roll"]
@@ -194,7 +195,7 @@ def linearize(controller: str, gimbal: Gimbal, law_params, *, plant: str = "full
     ----------
     controller : "afsmc", "pid" or "smc"
     gimbal : Gimbal (its Coulomb friction is left out, see the module docstring)
-    law_params : the controller's parameters (PidGains or SlidingModeParams)
+    law_params : the controller's parameters (PidGains or AfsmcParams)
     plant : "full" or "simplified"
     options : torque limits (they do not act at tau = 0 unless a limit is 0)
     q0 : joint angles of the operating point [rad], shape (m,); default zeros

@@ -34,12 +34,12 @@ def analyze_controller(controller: str, config, plant: str | None = None) -> dic
         ``margins`` per joint, and for afsmc and smc ``equivalent_gains`` per
         joint.
     """
-    from ..simulate import _loop_options
+    from ..run_spec import loop_options
 
     plant = plant or config.simulation.plant
     params = getattr(config, controller)
     linear = linearize(controller, config.gimbal, params, plant=plant,
-                       options=_loop_options(config.simulation))
+                       options=loop_options(config))
     limits = stability_limits(linear)
     sampled_by_default = controller == "smc" or config.simulation.controller_rate > 0
     out: dict[str, Any] = {

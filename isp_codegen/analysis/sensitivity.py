@@ -40,7 +40,8 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
     """
     from ..errors import SimulationDiverged
     from ..metrics import compute_metrics, reduction_percent
-    from ..simulate import _loop_options, simulate
+    from ..run_spec import loop_options
+    from ..simulate import simulate
     from .linearize import linearize
     from .stability import StepWarning, stability_limits
 
@@ -54,7 +55,7 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
         run_config = replace(config, afsmc=params)
         limits = stability_limits(linearize("afsmc", config.gimbal, params,
                                             plant=config.simulation.plant,
-                                            options=_loop_options(config.simulation)),
+                                            options=loop_options(config)),
                                   sampled=False)
         row = {"label": label, "f0_scale": f0_scale, "sigma0": sigma0,
                "max_stable_rk4_step_s": limits.max_stable_rk4_step_s, "diverged": None}

@@ -84,23 +84,25 @@ def _exact(params) -> tuple:
                  for f in fields(params))
 
 
-def check_step(controller: str, plant: str, gimbal, law_params, options, q0, step: float,
-               sample_period: float | None = None) -> StabilityLimits:
-    """Warn (``StepWarning``) when ``step`` or ``sample_period`` [s] will make the loop diverge.
+def check_step(spec, q0) -> StabilityLimits:
+    """Warn (``StepWarning``) when a run's step or sample period will make its loop diverge.
 
     Parameters
     ----------
-    controller, plant, gimbal, law_params, options : as ``simulate`` flies them
+    spec : run_spec.RunSpec: controller, plant, gimbal, law parameters, loop
+        options, step [s] and, for a sampled controller, its period [s]
     q0 : joint angles the run starts at [rad]; the loop is linearized there
-    step : RK4 step [s]
-    sample_period : the controller's zero-order-hold period [s]; None: continuous
 
     Returns
     -------
     StabilityLimits
-        Its ``max_stable_sample_period_s`` is inf when ``sample_period`` is stable
+        Its ``max_stable_sample_period_s`` is inf when the sample period is stable
         (the limit is not searched for then) and NaN for a continuous law.
     """
+    controller, plant, gimbal, law_params, options = (
+        spec.controller, spec.plant, spec.gimbal, spec.law_params, spec.options)
+    step = spec.step
+    sample_period = spec.sample_time if spec.sampled else None
     key = (controller, plant, _exact(gimbal), _exact(law_params), _exact(options),
            np.asarray(q0, dtype=float).tobytes(), sample_period)
     limits = _CHECKED.get(key)
@@ -135,3 +137,14 @@ def check_step(controller: str, plant: str, gimbal, law_params, options, q0, ste
             f"loop{where}; the run will diverge: {advice} (see `isp analyze`)",
             StepWarning, stacklevel=3)
     return limits
+
+
+def limit_note(limits: StabilityLimits | None, sampled: bool) -> str:
+    """"; the linearized loop is stable up to X s (`isp analyze`)" for a divergence message."""
+    if limits is None:
+        return ""
+    limit = limits.max_stable_sample_period_s if sampled else limits.max_stable_rk4_step_s
+    if not math.isfinite(limit):
+        return ""
+    what = "a sample period" if sampled else "a step"
+    return f"; the linearized loop is stable up to {what} of {limit:.4g} s (see `isp analyze`)"

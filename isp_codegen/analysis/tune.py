@@ -121,14 +121,14 @@ class Objective:
 
     def __init__(self, controller: str, motion, duration: float, config: Config,
                  skip: float = 0.0):
-        from ..simulate import _loop_options
+        from ..run_spec import loop_options
 
         self.controller, self.motion, self.duration, self.config = \
             controller, motion, duration, config
         self.skip = skip
         self.params0 = getattr(config, controller)
         self.start = _vector(controller, self.params0)
-        self.options = _loop_options(config.simulation)
+        self.options = loop_options(config)
         self.joints = None
         self.reference = None
         self.history: list[float] = []

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..closed_loop import CONTROLLERS, PLANTS
+from ..params import CONTROLLERS, PLANTS
 from ..config import load_config
 
 

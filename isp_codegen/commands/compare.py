@@ -9,13 +9,11 @@ from typing import Any
 
 from ..config import Config, load_config
 from ..errors import SimulationDiverged, UserError
-from ..params import AXES
-from ..paper_values import (REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION,
-                            TABLE1_MAE, paper_row)
-from .config import write_text_atomic
+from ..files import ensure_folder, write_text_atomic
+from ..paper_values import REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION, TABLE1_MAE, paper_row
+from ..params import AXES, CONTROLLERS
+from ..run_spec import RunSpec, SettingError
 
-#: The controllers compared, in the order of the table and the JSON.
-CONTROLLERS = ("afsmc", "pid", "smc")
 #: Table 1 prints its columns in this order; we keep it for the paper-shaped table.
 PAPER_COLUMNS = ("yaw", "pitch", "roll")
 
@@ -35,6 +33,9 @@ def add_parser(subparsers) -> None:
                    help="folder for compare.json, compare.txt and (with --plots) the figures")
     p.add_argument("--plots", action="store_true",
                    help="write the figures as PNG into --out (default folder: out)")
+    p.add_argument("--hardware", action="store_true",
+                   help="also fly each controller's embedded C, sampled, through the config's "
+                        "[hardware] sensors and motor: rows C@hardware")
     p.add_argument("--tuned", type=Path, nargs="?", const=Path("out"), default=None,
                    metavar="DIR",
                    help="add rows tuned_pid and tuned_afsmc, flown with the gains of "
@@ -46,48 +47,51 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     # Heavy imports only when a comparison is asked for (`isp --help` stays quick).
     from ..metrics import compute_metrics
-    from ..motion import RatesMemo, motion_from_spec, require_duration
+    from ..motion import RatesMemo, motion_from_spec
     from ..progress import Progress
-    from ..simulate import simulate
+    from ..simulate import fly
 
     config = load_config(args.config)
-    duration = args.duration if args.duration is not None else config.simulation.duration
-    if not duration > 0:
-        raise UserError(f"--duration must be positive, got {duration:g}")
-    if args.step is not None and not args.step > 0:
-        raise UserError(f"--step must be positive, got {args.step:g}")
-    skip = args.skip if args.skip is not None else config.metrics.skip
-    if not 0 <= skip < duration:
-        raise UserError(f"--skip must be in [0, duration), got {skip:g}")
-    out_dir = args.out if args.out is not None else (Path("out") if args.plots else None)
-    if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
-        raise UserError(f"{out_dir}: --out must be a folder, and this is a file")
     motion = motion_from_spec(args.motion, config)
-    require_duration(motion, duration)
-    motion = RatesMemo(motion)  # the same grid for every controller: evaluate it once
-
+    # Every run is specified and checked before the first one flies.
     runs = [(name, name, config) for name in CONTROLLERS]
     if args.tuned is not None:
         runs += tuned_runs(args.tuned, config)
-    results, configs = {}, {}
-    for index, (name, controller, run_config) in enumerate(runs, start=1):
+    specs = {name: RunSpec.build(controller, run_config, duration=args.duration,
+                                 step=args.step, motion=motion)
+             for name, controller, run_config in runs}
+    duration = specs[CONTROLLERS[0]].duration
+    skip = args.skip if args.skip is not None else config.metrics.skip
+    if not 0 <= skip < duration:
+        raise SettingError("metrics.skip", f"must be in [0, duration), got {skip:g}")
+    out_dir = args.out if args.out is not None else (Path("out") if args.plots else None)
+    if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"{out_dir}: --out must be a folder, and this is a file")
+    motion = RatesMemo(motion)  # the same grid for every controller: evaluate it once
+
+    results = {}
+    for index, (name, _, _) in enumerate(runs, start=1):
         progress = Progress(f"compare {name} ({index}/{len(runs)})")
         try:
-            results[name] = simulate(controller, motion, duration, run_config, step=args.step,
-                                     progress=progress)
-            configs[name] = run_config
+            results[name] = fly(specs[name], motion, progress=progress)
         except SimulationDiverged as exc:
             raise SimulationDiverged(f"{name}: {exc}") from None
         finally:
             progress.close()
+    diverged = {}
+    if args.hardware:
+        diverged = _hardware_rows(results, motion, duration, config, args.step)
     figures = {name: compute_metrics(result, skip=skip, hf_cutoff=config.metrics.hf_cutoff)
                for name, result in results.items()}
     from ..analysis.fuzzy_usage import fuzzy_usage
-    usages = {name: fuzzy_usage(results[name], configs[name].afsmc)
+    usages = {name: fuzzy_usage(results[name], specs[name].law_params)
               for name, controller, _ in runs if controller == "afsmc"}
     for name, usage in usages.items():
         figures[name]["fuzzy_usage"] = usage
     payload = comparison_payload(args.motion, duration, figures, results, motion, config)
+    if args.hardware:
+        payload["hardware"] = config.to_dict()["hardware"]
+        payload["diverged"] = diverged
     try:
         text_json = json.dumps(payload, indent=2, allow_nan=False) + "\n"
     except ValueError:
@@ -96,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     table = format_table(payload)
 
     if out_dir is not None:
+        ensure_folder(out_dir)
         written = [write_text_atomic(out_dir / "compare.json", text_json),
                    write_text_atomic(out_dir / "compare.txt", table)]
         if args.plots:
@@ -106,7 +111,28 @@ def run(args: argparse.Namespace) -> int:
         for path in written:
             print(f"wrote {path}", file=sys.stderr)
     sys.stdout.write(text_json if args.json else table)
-    return 0
+    return 1 if diverged else 0
+
+
+def _hardware_rows(results: dict, motion, duration: float, config: Config,
+                   step: float | None) -> dict[str, str]:
+    """Add ``C@hardware`` to ``results`` for each controller: the embedded C through the
+    [hardware] sensors and motor. A row that diverges is left out and returned, with why."""
+    from ..hardware import simulate_hardware
+    from ..progress import Progress
+
+    diverged = {}
+    for index, name in enumerate(CONTROLLERS, start=1):
+        row = f"{name}@hardware"
+        progress = Progress(f"compare {row} ({index}/{len(CONTROLLERS)})")
+        try:
+            results[row] = simulate_hardware(name, motion, duration, config, step=step,
+                                              progress=progress)
+        except SimulationDiverged as exc:
+            diverged[row] = str(exc)
+        finally:
+            progress.close()
+    return diverged
 
 
 #: Controllers `--tuned` adds, each flown with the gains of DIR/tuned_<controller>.toml.
@@ -172,7 +198,9 @@ def format_table(payload: dict[str, Any]) -> str:
     head = ["Algorithm", *(c.capitalize() + " [rad]" for c in PAPER_COLUMNS)]
     rows: list[list[str]] = []
     for name in figures:
-        rows.append([f"{name.upper()} (ours, {motion_name})",
+        base, _, variant = name.partition("@")
+        label = base.upper() + (f"@{variant}" if variant else "")
+        rows.append([f"{label} (ours, {motion_name})",
                      *(_e(figures[name]["mae"][c]) for c in PAPER_COLUMNS)])
         row = paper_row(name, motion_name)
         if row is not None:
@@ -216,6 +244,11 @@ def format_table(payload: dict[str, Any]) -> str:
         if "fuzzy_usage" in f:
             from ..analysis.fuzzy_usage import format_usage
             lines += [*format_usage(name, f["fuzzy_usage"]), ""]
+    for name, why in payload.get("diverged", {}).items():
+        lines.append(f"{name}: diverged: {why}")
+    if "hardware" in payload:
+        lines.append("C@hardware: the embedded C controller, sampled, through the [hardware] sensors "
+                     "and motor; errors against the true line of sight.")
     lines.append("Paper values: Table 1 and Section 4 of the paper, whose simulation is driven by a "
                  "measured boat motion that is not published; ours are synthetic or your log.")
     return "\n".join(lines) + "\n"

@@ -2,15 +2,13 @@
 from __future__ import annotations
 
 import argparse
-import os
+import math
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
-
 from ..config import Config, load_config
-from ..errors import UserError
+from ..files import ensure_folder, write_text_atomic
 
 #: Comments printed above each section and beside each key: units first.
 _SECTION_NOTES = {
@@ -31,6 +29,9 @@ _SECTION_NOTES = {
                    "through second-order roll, pitch and yaw responses of a small hull.\n"
                    "Defaults are typical small-craft values, not measurements.",
     "metrics": "What `isp compare` measures.",
+    "hardware": "`isp compare --hardware`: the embedded C controller, sampled, through these\n"
+                "sensors and motor; each item off by default. preset = \"small-gimbal\" starts\n"
+                "from typical values (README, \"On your board\"); keys beside it override them.",
 }
 _KEY_NOTES = {
     "gimbal.inertia": "[kg m^2] I_Rx, I_Ry, I_Rz, I_Px, I_Py, I_Pz, I_Yx, I_Yy, I_Yz",
@@ -42,7 +43,7 @@ _KEY_NOTES = {
     "simulation.plant": '"full" (derived model) or "simplified" (paper Eq. 12)',
     "simulation.controller_rate": "[Hz] zero-order-hold sampling of the controller; "
                                   "0: continuous (smc: sampled at 1/step)",
-    "simulation.torque_limit": "[N m] per-axis |tau| limit; 0: none",
+    "simulation.torque_limit": "[N m] per-axis |tau| limit; inf: none",
     "simulation.friction_smoothing": "[rad/s] > 0: Coulomb friction F tanh(dq/eps); 0: F sign(dq)",
     "simulation.start": '"reference": on the reference, rates too (dq = dq_ref); '
                         '"rest": dq = 0 (the paper\'s zero initial conditions)',
@@ -74,6 +75,18 @@ _KEY_NOTES = {
     "motion.boat.trim_deg": "[deg] mean attitude [roll, pitch, yaw]",
     "motion.boat.harmonics": "number of wave components",
     "motion.boat.seed": "seed of the random phases, frequencies and directions",
+    "hardware.preset": '"" or "small-gimbal"',
+    "hardware.sample_rate": "[Hz] controller sample rate, whole steps; 0: every step",
+    "hardware.computation_delay": "apply each torque one sample after it is computed",
+    "hardware.encoder_counts": "[counts/turn] encoder resolution; 0: exact angles",
+    "hardware.joint_rate": '"ideal" or "encoder" (encoder difference over the sample)',
+    "hardware.gyro_noise_density": "[rad/s/sqrt(Hz)] white noise (angle random walk)",
+    "hardware.gyro_bias": "[rad/s] constant bias of the base gyro, in B",
+    "hardware.gyro_bias_instability": "[rad/s] std of a Gauss-Markov bias; 0: none",
+    "hardware.gyro_bias_time": "[s] correlation time of that bias",
+    "hardware.motor_bandwidth": "[Hz] current loop as a first-order lag; 0: none",
+    "hardware.precision": '"double" or "float": the build of the C that flies',
+    "hardware.seed": "seed of the gyro noise and bias instability",
     "metrics.skip": "[s] initial transient left out of the metrics (paper: none)",
     "metrics.hf_cutoff": "[Hz] torque power above this counts as chattering",
 }
@@ -93,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None:
         sys.stdout.write(text)
         return 0
+    ensure_folder(args.out.parent)
     write_text_atomic(args.out, text)
     print(args.out)
     return 0
@@ -108,6 +122,7 @@ def default_toml(config: Config | None = None) -> str:
                                         ("gimbal", "simulation", "pid", "afsmc", "smc")]
     sections += [(f"motion.{name}", table) for name, table in plain["motion"].items()]
     sections.append(("metrics", plain["metrics"]))
+    sections.append(("hardware", plain["hardware"]))
     for name, table in sections:
         lines += [f"# {line}" for line in _SECTION_NOTES[name].splitlines()]
         lines.append(f"[{name}]")
@@ -128,6 +143,8 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, float):
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"  # TOML's own spelling
         return repr(value)  # shortest text that reads back to the same double
     if isinstance(value, int):
         return str(value)
@@ -136,21 +153,3 @@ def _toml_value(value: Any) -> str:
             return "[\n" + "".join(f"    {_toml_value(row)},\n" for row in value) + "]"
         return "[" + ", ".join(_toml_value(float(v)) for v in value) + "]"
     raise TypeError(f"no TOML text for {value!r}")
-
-
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file, so no half file is left."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise UserError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path

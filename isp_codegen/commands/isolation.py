@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..closed_loop import CONTROLLERS
+from ..params import CONTROLLERS
 from ..config import load_config
 from ..errors import UserError
 from .config import write_text_atomic

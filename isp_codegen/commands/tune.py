@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..closed_loop import CONTROLLERS
+from ..params import CONTROLLERS
 from ..config import load_config
 from ..errors import UserError
 from .config import default_toml, write_text_atomic

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from .. import verify as checks
 from ..errors import UserError
+from ..params import CONTROLLERS
 
 #: Largest envelope sample accepted: ~1 GB of intermediate arrays beyond this.
 MAX_SAMPLES = 2_000_000
@@ -49,6 +50,17 @@ def _positive(text: str) -> float:
     return value
 
 
+def _seed(text: str) -> int:
+    """A seed for NumPy's generator: a whole number in [0, 2^63)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if not 0 <= value < 2 ** 63:
+        raise argparse.ArgumentTypeError(f"must be in [0, 2^63), got {value}")
+    return value
+
+
 def _samples(text: str) -> int:
     try:
         value = int(text)
@@ -70,14 +82,14 @@ def add_parser(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
     p.add_argument("--samples", type=_samples, default=DEFAULT_SAMPLES, metavar="N",
                    help=f"envelope samples (default {DEFAULT_SAMPLES})")
-    p.add_argument("--seed", type=int, default=DEFAULT_SEED, metavar="S",
+    p.add_argument("--seed", type=_seed, default=DEFAULT_SEED, metavar="S",
                    help=f"seed of the envelope samples (default {DEFAULT_SEED})")
     p.add_argument("--motion", default=None, metavar="M",
                    help="base motion for Assumption 4 and the closed loop: sine, boat or "
                         "csv:PATH (default: none; Assumption 4 is then not checked)")
     p.add_argument("--duration", type=_positive, default=checks.DEFAULT_DURATION, metavar="S",
                    help=f"seconds of motion (default {checks.DEFAULT_DURATION:g})")
-    p.add_argument("--controller", default="afsmc", choices=("afsmc", "pid", "smc"),
+    p.add_argument("--controller", default="afsmc", choices=CONTROLLERS,
                    help="controller flown in the closed-loop comparison (default afsmc)")
     p.add_argument("--no-closed-loop", action="store_true",
                    help="with --motion, check Assumption 4 only, without flying the two plants")
