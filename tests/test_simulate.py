@@ -9,6 +9,7 @@ import pytest
 
 import reference_controllers as ref
 from isp_codegen import cli, compiled, simulate as sim_module
+from isp_codegen.analysis.stability import StepWarning
 from isp_codegen.config import Config
 from isp_codegen.errors import SimulationDiverged, UserError
 from isp_codegen.model import load
@@ -117,7 +118,8 @@ def test_line_of_sight_reference_keeps_the_camera_still():
 
 
 def test_too_large_a_step_stops_with_a_clear_error():
-    with pytest.raises(SimulationDiverged, match=r"diverged at t = .* smaller one"):
+    with pytest.warns(StepWarning), \
+            pytest.raises(SimulationDiverged, match=r"diverged at t = .* smaller one"):
         simulate("pid", Sinusoid(), 1.0, Config(), step=2e-3)
 
 
@@ -214,7 +216,8 @@ def test_fast_sampling_approaches_the_continuous_controller():
 
 
 def test_too_slow_a_controller_is_reported_as_such():
-    with pytest.raises(SimulationDiverged, match="raise the controller rate"):
+    with pytest.warns(StepWarning), \
+            pytest.raises(SimulationDiverged, match="raise the controller rate"):
         simulate("pid", Sinusoid(), 0.5, Config(), controller_rate=1000)
     with pytest.raises(UserError, match="whole number of steps"):
         simulate("pid", Sinusoid(), 0.1, Config(), controller_rate=3000)
