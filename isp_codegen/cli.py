@@ -15,6 +15,7 @@ from .errors import UserError
 #: Sub-command modules, in the order `isp --help` lists them.
 COMMAND_MODULES = (
     "isp_codegen.commands.derive",
+    "isp_codegen.commands.gimbals",
     "isp_codegen.commands.config",
     "isp_codegen.commands.simulate",
     "isp_codegen.commands.compare",

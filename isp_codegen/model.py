@@ -8,6 +8,12 @@ imports SymPy.
 The folder is the one the environment variable ``ISP_CODEGEN_GENERATED`` names,
 else ``isp_codegen/generated`` inside an installed wheel (package data), else
 ``generated/`` at the top of a checkout (editable installs).
+
+``load(NAME, gimbal=PRESET_OR_PATH)`` returns the functions of any gimbal
+(``mass_matrix``, ``generalized_forces``, ``dynamics``, ``los_rates``,
+``kinetic_energy``, ``potential_energy``, ``kinematics``): a preset's from
+``generated/gimbals/<preset>/``, a gimbal file's from the cache, where it is
+derived on first use (see :mod:`isp_codegen.gimbal_functions`).
 """
 from __future__ import annotations
 
@@ -54,9 +60,27 @@ def _load(folder: Path, name: str) -> ca.Function:
     return ca.Function.deserialize(catalog[name]["serialized"])
 
 
-def load(name: str) -> ca.Function:
-    """The generated ``casadi.Function`` called ``name`` (see the contract's table)."""
-    return _load(generated_dir(), name)
+def load(name: str, gimbal: str | os.PathLike[str] | None = None) -> ca.Function:
+    """The generated ``casadi.Function`` called ``name`` (see the contract's tables).
+
+    Parameters
+    ----------
+    name : str
+        A function name; without ``gimbal``, one of the paper's functions.
+    gimbal : str or path, optional
+        A preset's name (``isp gimbals``) or a gimbal file (derived on first use).
+
+    Raises
+    ------
+    KeyError
+        No such function.
+    UserError
+        A gimbal file that cannot be read or is not valid.
+    """
+    if gimbal is None:
+        return _load(generated_dir(), name)
+    from .gimbal_functions import gimbal_folder
+    return _load(gimbal_folder(gimbal), name)
 
 
 def banner() -> list[str]:

@@ -1,0 +1,122 @@
+"""Where a gimbal's generated functions live; a user's file is derived on first use.
+
+- A preset (``isp gimbals``) has its folder in the package's generated files,
+  ``generated/gimbals/<preset>/``, written by ``make derive``.
+- A gimbal file is derived the first time it is used, into the cache:
+  ``isp_codegen.compiled.cache_dir() / "gimbals" / <key>``, the key a hash of the
+  file's bytes, the tool's version, the derivation's sources and the SymPy and
+  CasADi versions (so a changed file or a new tool never reads a stale folder).
+  The user is told once on stderr. The files are written into a temporary
+  folder that is then renamed into place, so a concurrent first use never sees
+  half a folder: whichever process renames first wins, the other uses its copy.
+
+The derivation needs SymPy (a dependency of the package); it is imported only
+when a file is derived.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import importlib.util
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Callable
+
+import casadi as ca
+
+from . import __version__
+from .errors import UserError
+from .gimbal_file import GimbalDescription, is_preset, load_gimbal
+from .model import generated_dir
+
+
+def preset_folder(name: str) -> Path:
+    """The generated folder of a preset."""
+    return generated_dir() / "gimbals" / name
+
+
+def _derivation_sources_digest() -> str:
+    spec = importlib.util.find_spec("isp_codegen.derive")
+    digest = hashlib.sha256()
+    for location in (spec.submodule_search_locations or []) if spec else []:
+        root = Path(location)
+        for path in sorted(root.rglob("*.py")):
+            digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+def _version(package: str) -> str:
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return "absent"
+
+
+def cache_key(gimbal: GimbalDescription) -> str:
+    """Hash of the file's content and of everything that turns it into functions."""
+    parts = [f"isp_codegen {__version__}", f"sympy {_version('sympy')}",
+             f"casadi {ca.__version__}", _derivation_sources_digest(), gimbal.content_hash]
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
+
+
+def cache_folder(gimbal: GimbalDescription) -> Path:
+    """Where a gimbal file's derivation is cached."""
+    from .compiled import cache_dir  # the project's one cache folder
+    return cache_dir() / "gimbals" / cache_key(gimbal)
+
+
+def _tell(message: str) -> None:
+    sys.stderr.write(f"isp: {message}\n")
+    sys.stderr.flush()
+
+
+def derive_into_cache(gimbal: GimbalDescription,
+                      notify: Callable[[str], None] | None = _tell) -> Path:
+    """The cached folder of ``gimbal``, derived now if it is not there yet.
+
+    ``notify`` hears one message before a derivation (not when the folder is cached).
+    """
+    folder = cache_folder(gimbal)
+    if (folder / "functions.json").is_file():
+        return folder
+    if notify is not None:
+        notify(f"deriving the gimbal {gimbal.name!r} of {gimbal.source} (first use, a few "
+               f"seconds); cached in {folder}")
+    try:
+        from .derive.gimbal.export import write_files
+    except ImportError as exc:  # pragma: no cover - SymPy is a dependency
+        raise UserError(f"deriving a gimbal file needs SymPy ({exc}): "
+                        "pip install sympy==1.14.0") from None
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}-"))
+    try:
+        write_files(gimbal.to_dict(), staging,
+                    source=f"{Path(gimbal.source).name} (sha256 {gimbal.content_hash[:16]})",
+                    regenerate=f"isp derive --gimbal {gimbal.source}")
+        publish(staging, folder)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return folder
+
+
+def publish(staging: Path, folder: Path) -> None:
+    """Rename a complete ``staging`` folder to ``folder``, unless another process did first.
+
+    Two first uses of one file derive the same functions; the rename is atomic,
+    so the loser's copy is simply dropped (the caller removes ``staging``).
+    """
+    try:
+        os.rename(staging, folder)
+    except OSError:
+        if not (folder / "functions.json").is_file():
+            raise
+
+
+def gimbal_folder(gimbal: str | os.PathLike[str]) -> Path:
+    """The folder of generated functions for a preset name or a gimbal file."""
+    if is_preset(gimbal):
+        return preset_folder(str(gimbal))
+    return derive_into_cache(load_gimbal(gimbal))
