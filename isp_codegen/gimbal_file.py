@@ -250,9 +250,9 @@ def _description(data: dict[str, Any], source: str, content_hash: str,
         if names.index(joint.name) != k:
             fail(f"joint[{k}].name", f"{joint.name!r} is already joint[{names.index(joint.name)}]'s")
     for k in range(1, len(joints)):
-        if AXES[joints[k].axis] in (AXES[joints[k - 1].axis],
-                                    tuple(-a for a in AXES[joints[k - 1].axis])):
-            fail(f"joint[{k}].axis", f"{joints[k].axis!r} is parallel to joint[{k - 1}]'s axis "
+        if _parallel(joints[k].axis, joints[k - 1].axis):
+            fail(f"{_joint_key(k, joints[k].name)}.axis",
+                 f"{joints[k].axis!r} is parallel to joint[{k - 1}] ({joints[k - 1].name})'s axis "
                  f"{joints[k - 1].axis!r}: two joints in a row on one axis are one joint")
 
     default_stabilize = "attitude" if len(joints) == 3 else "direction"
@@ -264,8 +264,7 @@ def _description(data: dict[str, Any], source: str, content_hash: str,
              f"this gimbal has {len(joints)} (\"attitude\": 3, \"direction\": 2)")
     los_axis = _axis(data.get("los_axis", "x"), "los_axis", fail)
     inner = joints[-1]
-    if stabilize == "direction" and AXES[los_axis] in (AXES[inner.axis],
-                                                        tuple(-a for a in AXES[inner.axis])):
+    if stabilize == "direction" and _parallel(los_axis, inner.axis):
         fail("los_axis", f"{los_axis!r} is the innermost joint's axis ({inner.name}: "
              f"{inner.axis!r}): turning it cannot move the line of sight")
     gravity = _number(data.get("gravity", DEFAULT_GRAVITY), "gravity", fail)
@@ -279,14 +278,16 @@ def _description(data: dict[str, Any], source: str, content_hash: str,
 def _joint(table: dict[str, Any], k: int, fail) -> Joint:
     where = f"joint[{k}]"
     _unknown_keys(table, _JOINT_KEYS, where + ".", fail)
-    for key in ("name", "axis", "inertia"):
-        if key not in table:
-            fail(f"{where}.{key}", "missing")
+    if "name" not in table:
+        fail(f"{where}.name", "missing")
     name = _string(table["name"], f"{where}.name", fail)
     if not _IDENTIFIER.match(name):
         fail(f"{where}.name", f"{name!r} must start with a letter and hold only letters, "
              "digits and _ (it names the generated functions' outputs)")
-    where = f"joint[{k}] ({name})"
+    where = _joint_key(k, name)
+    for key in ("axis", "inertia"):
+        if key not in table:
+            fail(f"{where}.{key}", "missing")
     axis = _axis(table["axis"], f"{where}.axis", fail)
     inertia = _numbers(table["inertia"], 6, f"{where}.inertia", fail)
     _check_inertia(inertia, f"{where}.inertia", fail)
@@ -300,6 +301,14 @@ def _joint(table: dict[str, Any], k: int, fail) -> Joint:
         if friction[key] < 0:
             fail(f"{where}.{key}", f"must not be negative, got {friction[key]}")
     return Joint(name=name, axis=axis, inertia=inertia, mass=mass, com=com, **friction)
+
+
+def _joint_key(k: int, name: str) -> str:
+    return f"joint[{k}] ({name})"
+
+
+def _parallel(a: str, b: str) -> bool:
+    return a.lstrip("-") == b.lstrip("-")
 
 
 def _check_inertia(inertia: tuple[float, ...], key: str, fail) -> None:
@@ -323,13 +332,13 @@ def _unknown_keys(table: dict[str, Any], known: tuple[str, ...], prefix: str, fa
 
 
 def _kind(value: Any) -> str:
-    return {dict: "table", list: "list", str: "string", bool: "boolean"}.get(
-        type(value), type(value).__name__)
+    return {dict: "a table", list: "a list", str: "a string", bool: "a boolean",
+            int: "an integer", float: "a number"}.get(type(value), type(value).__name__)
 
 
 def _string(value: Any, key: str, fail) -> str:
     if not isinstance(value, str):
-        fail(key, f"must be a string, got a {_kind(value)}")
+        fail(key, f"must be a string, got {_kind(value)}")
     return value
 
 
@@ -342,7 +351,7 @@ def _axis(value: Any, key: str, fail) -> str:
 
 def _number(value: Any, key: str, fail) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        fail(key, f"must be a number, got a {_kind(value)}")
+        fail(key, f"must be a number, got {_kind(value)}")
     if not math.isfinite(value):
         fail(key, f"must be finite, got {value}")
     return float(value)
@@ -350,7 +359,7 @@ def _number(value: Any, key: str, fail) -> float:
 
 def _numbers(value: Any, size: int, key: str, fail) -> tuple[float, ...]:
     if not isinstance(value, list):
-        fail(key, f"must be a list of {size} numbers, got a {_kind(value)}")
+        fail(key, f"must be a list of {size} numbers, got {_kind(value)}")
     if len(value) != size:
         fail(key, f"must be a list of {size} numbers, got {len(value)}")
     return tuple(_number(v, f"{key}[{i}]", fail) for i, v in enumerate(value))

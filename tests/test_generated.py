@@ -12,6 +12,8 @@ from isp_codegen import model
 
 def test_every_generated_file_has_a_banner():
     for path in sorted(model.generated_dir().iterdir()):
+        if path.is_dir():  # generated/gimbals/<preset>/: checked in test_gimbal_routes
+            continue
         if path.suffix == ".json":
             doc = json.loads(path.read_text())
             banner = doc["banner"] if isinstance(doc, dict) else None
