@@ -7,7 +7,6 @@ by sympy.physics.mechanics from the same file (``kane_gimbal``).
 """
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 pytest.importorskip("sympy")
