@@ -8,6 +8,7 @@ loaded with ctypes. The cache folder is ``$ISP_CODEGEN_CACHE``, else
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import hashlib
 import os
@@ -15,6 +16,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -29,118 +31,16 @@ from .closed_loop import MOTION_SIZE, ClosedLoop
 #: -fno-math-errno lets gcc pair sin and cos of one angle into one sincos call.
 CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared")
 
-_DRIVER = r"""
-/* Driver loop: n_steps RK4 steps from x (updated in place).
- * motion: (2 n_steps + 1) rows of MOTION_SIZE, the base motion at t0 + j h/2.
- * step_offset is the global index of the first step. Before global step k: a
- * sampled controller samples when k % sample_every == 0, then x and the outputs
- * are logged when k % log_every == 0.
- * Returns -1 when all steps were finite, else the index (in this call) of the
- * step whose result was not finite; x then holds that non-finite result. */
-#include <math.h>
-#include <stdlib.h>
+#: The driver loop, a C file of the package compiled after CasADi's functions.
+DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "driver.c"
 
-static void grow(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w,
-                 int (*work)(casadi_int*, casadi_int*, casadi_int*, casadi_int*)) {
-  casadi_int a2, r2, i2, w2;
-  work(&a2, &r2, &i2, &w2);
-  if (a2 > *a) *a = a2;
-  if (r2 > *r) *r = r2;
-  if (i2 > *i) *i = i2;
-  if (w2 > *w) *w = w2;
-}
-
-/* Torque statistics of one log interval (the steps from one logged state to the
- * next), from the torque each step integrates: mean, mean square, peak |tau|,
- * and total variation (including the jump from the previous interval's last step). */
-#define N_STATS 12
-typedef struct { double sum[3], sq[3], peak[3], tv[3]; long long n; } interval_stats;
-
-static void stats_reset(interval_stats* s) {
-  int i;
-  for (i = 0; i < 3; ++i) s->sum[i] = s->sq[i] = s->peak[i] = s->tv[i] = 0.0;
-  s->n = 0;
-}
-
-static void stats_add(interval_stats* s, const double* tau, double* tau_prev) {
-  int i;
-  for (i = 0; i < 3; ++i) {
-    s->sum[i] += tau[i];
-    s->sq[i] += tau[i] * tau[i];
-    if (fabs(tau[i]) > s->peak[i]) s->peak[i] = fabs(tau[i]);
-    if (isfinite(tau_prev[i])) s->tv[i] += fabs(tau[i] - tau_prev[i]);
-    tau_prev[i] = tau[i];
-  }
-  s->n += 1;
-}
-
-static void stats_write(const interval_stats* s, double* row) {
-  int i;
-  for (i = 0; i < 3; ++i) {
-    row[i] = s->sum[i] / (double)s->n;
-    row[3 + i] = s->sq[i] / (double)s->n;
-    row[6 + i] = s->peak[i];
-    row[9 + i] = s->tv[i];
-  }
-}
-
-CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, double h,
-    const double* p, long long n_steps, long long log_every, long long step_offset,
-    long long sample_every, double* x_log, double* y_log, double* stats_log,
-    double* tau_prev, long long* n_logged) {
-  casadi_int sz_arg = 0, sz_res = 0, sz_iw = 1, sz_w = 1;
-  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_step_work);
-  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_output_work);
-#if SAMPLED
-  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_sample_work);
-#endif
-  const casadi_real** arg = malloc(sizeof(casadi_real*) * (size_t)sz_arg);
-  casadi_real** res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
-  casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
-  casadi_real* w = malloc(sizeof(casadi_real) * (size_t)sz_w);
-  double x_next[NX], tau_step[3];
-  interval_stats stats;
-  long long bad = -1, logged = 0, k;
-  int i;
-  (void)sample_every;
-  stats_reset(&stats);
-  for (k = 0; k < n_steps; ++k) {
-    const double* m0 = motion + (2 * k) * MOTION_SIZE;
-#if SAMPLED
-    if ((k + step_offset) % sample_every == 0) {
-      arg[0] = x; arg[1] = m0; arg[2] = p;
-      res[0] = x_next;
-      isp_cl_sample(arg, res, iw, w, 0);
-      for (i = 0; i < NX; ++i) x[i] = x_next[i];
-    }
-#endif
-    if ((k + step_offset) % log_every == 0) {
-      if (logged > 0 && stats.n > 0) stats_write(&stats, stats_log + (logged - 1) * N_STATS);
-      stats_reset(&stats);
-      for (i = 0; i < NX; ++i) x_log[logged * NX + i] = x[i];
-      for (i = 0; i < N_STATS; ++i) stats_log[logged * N_STATS + i] = NAN;
-      arg[0] = x; arg[1] = m0; arg[2] = p;
-      res[0] = y_log + logged * NY;
-      isp_cl_output(arg, res, iw, w, 0);
-      ++logged;
-    }
-    arg[0] = x; arg[1] = m0; arg[2] = m0 + MOTION_SIZE; arg[3] = m0 + 2 * MOTION_SIZE;
-    arg[4] = &h; arg[5] = p;
-    res[0] = x_next; res[1] = tau_step;
-    isp_cl_step(arg, res, iw, w, 0);
-    for (i = 0; i < NX; ++i) x[i] = x_next[i];
-    stats_add(&stats, tau_step, tau_prev);
-    for (i = 0; i < NX; ++i) {
-      if (!isfinite(x[i])) { bad = k; break; }
-    }
-    if (bad >= 0) break;
-  }
-  if (logged > 0 && stats.n > 0) stats_write(&stats, stats_log + (logged - 1) * N_STATS);
-  free((void*)arg); free(res); free(iw); free(w);
-  *n_logged = logged;
-  return bad;
-}
-"""
+#: CasADi gives every function it writes the same signature, and many never touch
+#: some of their parameters (the work arrays, ``mem``): under -Wextra that is a
+#: warning. It is switched off for CasADi's part of the translation unit only, so
+#: the driver is held to the strict flags in full.
+_CASADI_PROLOGUE = ('#pragma GCC diagnostic push\n'
+                    '#pragma GCC diagnostic ignored "-Wunused-parameter"\n')
+_CASADI_EPILOGUE = '#pragma GCC diagnostic pop\n'
 
 
 def cache_dir() -> Path:
@@ -167,7 +67,7 @@ def c_source(loop: ClosedLoop) -> str:
         source = (Path(tmp) / "isp_cl.c").read_text()
     defines = (f"#define NX {loop.state.size}\n#define NY {loop.outputs.size}\n"
                f"#define MOTION_SIZE {MOTION_SIZE}\n#define SAMPLED {int(loop.sampled)}\n")
-    return source + defines + _DRIVER
+    return _CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + DRIVER_SOURCE.read_text()
 
 
 @dataclass
@@ -186,7 +86,9 @@ def build(loop: ClosedLoop, cc: str | None = None,
           notify: Callable[[str], None] | None = None) -> CompiledLibrary:
     """Compile the loop's C (or take it from the cache) and load it.
 
-    ``notify`` hears one message before a compile that is not in the cache.
+    ``notify`` hears one message before a compile that is not in the cache. A cached
+    library is loaded only when its SHA-256 matches the one recorded when it was
+    built; a damaged one (truncated, emptied, overwritten) is rebuilt.
     """
     start = time.perf_counter()
     cc = cc or compiler()
@@ -195,32 +97,83 @@ def build(loop: ClosedLoop, cc: str | None = None,
     source = c_source(loop)
     version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
     key = hashlib.sha256("\0".join([source, cc, version, *CFLAGS]).encode()).hexdigest()[:20]
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = usable_cache_dir()
     mode = "sampled" if loop.sampled else "continuous"
     library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{key}.so"
     compiled = False
-    if not library.exists():
+    handle = _load_verified(library)
+    if handle is None:
         if notify is not None:
             notify(f"compiling the {loop.controller} closed loop ({loop.plant} plant) to C; "
                    f"cached in {folder}")
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            src = Path(tmp) / "isp_cl.c"
-            src.write_text(source)
-            out = Path(tmp) / library.name
-            proc = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"],
-                                  capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise CompileError(f"{cc} failed: {proc.stderr.strip()[:2000]}")
-            os.replace(out, library)  # atomic: a concurrent run sees all or nothing
+        _compile(cc, source, library)
         compiled = True
-    handle = ctypes.CDLL(str(library))
+        handle = _load_verified(library)
+        if handle is None:
+            raise CompileError(f"{library}: the library just built does not load")
     handle.isp_cl_run.restype = ctypes.c_longlong
     handle.isp_cl_run.argtypes = [
         _DOUBLE_P, _DOUBLE_P, ctypes.c_double, _DOUBLE_P, ctypes.c_longlong,
         ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P,
         _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
     return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
+
+
+def _digest_path(library: Path) -> Path:
+    return library.with_name(library.name + ".sha256")
+
+
+def _compile(cc: str, source: str, library: Path) -> None:
+    """Build ``library``; its digest is in place before the library appears."""
+    with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
+        src = Path(tmp) / "isp_cl.c"
+        src.write_text(source)
+        out = Path(tmp) / library.name
+        proc = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise CompileError(f"{cc} failed: {proc.stderr.strip()[:2000]}")
+        digest = Path(tmp) / "digest"
+        digest.write_text(hashlib.sha256(out.read_bytes()).hexdigest() + "\n")
+        os.replace(digest, _digest_path(library))
+        os.replace(out, library)  # atomic: a concurrent run sees all or nothing
+
+
+def _load_verified(library: Path) -> ctypes.CDLL | None:
+    """The cached library, loaded, when it is whole; None when missing or damaged."""
+    try:
+        recorded = _digest_path(library).read_text().strip()
+        actual = hashlib.sha256(library.read_bytes()).hexdigest()
+    except OSError:
+        return None
+    if recorded != actual:
+        return None
+    try:
+        return ctypes.CDLL(str(library))
+    except OSError:
+        return None
+
+
+_FALLBACK_CACHE: list[Path] = []
+
+
+def usable_cache_dir() -> Path:
+    """The cache folder, created; or, when it cannot be written, a temporary folder
+    for this process (with a warning), so a bad cache setting never stops a run."""
+    folder = cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
+            pass
+        return folder
+    except OSError as exc:
+        if not _FALLBACK_CACHE:
+            warnings.warn(f"the compile cache {folder} is not usable ({exc.strerror or exc}); "
+                          f"compiling into a temporary folder for this run (set "
+                          f"ISP_CODEGEN_CACHE to a writable folder)", RuntimeWarning, stacklevel=3)
+            _FALLBACK_CACHE.append(Path(tempfile.mkdtemp(prefix="isp_codegen-cache-")))
+            atexit.register(shutil.rmtree, _FALLBACK_CACHE[0], True)
+        return _FALLBACK_CACHE[0]
 
 
 _DOUBLE_P = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")

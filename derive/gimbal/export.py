@@ -24,7 +24,7 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from ..export import _mark_unused_parameters, _renamed
+from ..export import _C_EPILOGUE, _C_PROLOGUE, _renamed
 from .functions import SIGNATURES, derive_gimbal, gimbal_functions
 
 C_BASENAME = "isp_gimbal"
@@ -102,8 +102,8 @@ def write_files(description: dict[str, Any], folder: Path, source: str,
         gen.generate(tmp + "/")
         for suffix in (".c", ".h"):
             text = (Path(tmp) / f"{C_BASENAME}{suffix}").read_text()
-            if suffix == ".c":
-                text = _mark_unused_parameters(text)
+            if suffix == ".c":  # the paper's files' way of keeping -Wextra -Werror clean
+                text = _C_PROLOGUE + text + _C_EPILOGUE
             (folder / f"{C_BASENAME}{suffix}").write_text(c_banner + text)
     return sorted(folder.iterdir())
 
