@@ -63,9 +63,13 @@ def cache_key(gimbal: GimbalDescription) -> str:
 
 
 def cache_folder(gimbal: GimbalDescription) -> Path:
-    """Where a gimbal file's derivation is cached."""
-    from .compiled import cache_dir  # the project's one cache folder
-    return cache_dir() / "gimbals" / cache_key(gimbal)
+    """Where a gimbal file's derivation is cached.
+
+    The project's one cache folder; when it cannot be written, the temporary one the
+    compile cache falls back to for this process (it warns once).
+    """
+    from .compiled import usable_cache_dir
+    return usable_cache_dir() / "gimbals" / cache_key(gimbal)
 
 
 def _tell(message: str) -> None:

@@ -122,7 +122,7 @@ def _energy_run(gimbal_name: str, base, rng):
 
     state = np.concatenate([rng.uniform(-1, 1, n), dq0, [0.0, 0.0]])
     rows = []
-    for k in range(int(round(ENERGY_DURATION / h))):
+    for k in range(round(ENERGY_DURATION / h)):
         e, parts = balance(k * h, state)
         rows.append([float(e), *np.array(parts).ravel(), *state[n:2 * n]])
         state = np.array(step(k * h, state)).ravel()
@@ -202,7 +202,8 @@ def test_mass_matrix_symmetric_positive_definite_over_all_angles(gimbal, rng):
 
 # --- Line of sight ---------------------------------------------------------------------
 
-#: The held rates are zero up to rounding of terms of order |w| and |dw|.
+#: The held rates are zero up to rounding of terms of order |w| (|dw| for the
+#: accelerations): observed 2e-15 of them.
 LOS_ATOL = 1e-12
 
 
@@ -221,7 +222,7 @@ def test_los_rates_hold_the_camera(gimbal, rng):
         moved = call(kin, {**x, "dq": out["dq"], "ddq": out["ddq"]})
         w_cam, dw_cam = moved[f"w_{camera}"], moved[f"dw_{camera}"]
         assert np.linalg.norm(w_cam[held]) < LOS_ATOL * max(1.0, np.linalg.norm(x["w"]))
-        assert np.linalg.norm(dw_cam[held]) < LOS_ATOL * max(1.0, np.linalg.norm(x["dw"])) * 10
+        assert np.linalg.norm(dw_cam[held]) < LOS_ATOL * max(1.0, np.linalg.norm(x["dw"]))
         # The base really moved the camera: without the rates it would turn.
         still = call(kin, {**x, "dq": np.zeros(g.n_joints), "ddq": np.zeros(g.n_joints)})
         assert np.linalg.norm(still[f"w_{camera}"][held]) > 1e-3
