@@ -230,9 +230,11 @@ def diff_generated(committed: Path) -> str:
         fresh = Path(tmp)
         _write_all(fresh)
         # Relative paths, so that files in subfolders (embedded/) are compared too.
-        names = sorted({str(p.relative_to(fresh)) for p in fresh.rglob("*") if p.is_file()} |
-                       {str(p.relative_to(committed)) for p in committed.rglob("*")
-                        if p.is_file()})
+        # gimbals/ holds the presets' folders, written and diffed by derive/gimbal/export.
+        names = sorted(name for name in
+                       {str(p.relative_to(fresh)) for p in fresh.rglob("*") if p.is_file()} |
+                       {str(p.relative_to(committed)) for p in committed.rglob("*") if p.is_file()}
+                       if Path(name).parts[0] not in ("gimbals", "__pycache__"))
         chunks = []
         for name in names:
             old = (committed / name).read_text().splitlines(True) if (committed / name).exists() else []

@@ -20,7 +20,9 @@ def test_every_generated_file_has_a_banner():
     """Each file opens with the banner of functions.json: same sources, versions and stamp."""
     stamped = model.banner()
     for path in sorted(model.generated_dir().rglob("*")):
-        if path.is_dir() or "__pycache__" in path.parts:
+        # generated/gimbals/<preset>/ carry their own stamps: checked in test_gimbal_routes.
+        relative = path.relative_to(model.generated_dir()).parts
+        if path.is_dir() or "__pycache__" in relative or relative[0] == "gimbals":
             continue
         if path.suffix == ".json":
             doc = json.loads(path.read_text())
