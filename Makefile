@@ -27,8 +27,9 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -m "not slow"
 
+# ruff, configured in pyproject.toml ([tool.ruff]); tests/test_lint.py keeps the suite under it.
 lint: $(STAMP)
-	$(BIN)/python -m compileall -q derive isp_codegen tests
+	$(BIN)/ruff check derive isp_codegen tests
 
 # Rewrite the golden closed-loop runs of tests/golden/ (only after a deliberate change).
 golden: $(STAMP)
