@@ -53,6 +53,7 @@ import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from .controllers import N_BREAKPOINTS, N_SETS, LawSpec, controller_laws
+from .stamp import banner_lines, source_stamp
 
 CONTROLLERS = ("afsmc", "pid", "smc")
 #: Subfolder of generated/ that holds the files, and the manifest's name.
@@ -398,7 +399,6 @@ _USAGE = """\
 
 def _banner() -> str:
     # export imports this module: keep the import out of the module's top
-    from .export import banner_lines
     return "/*\n" + "".join(f" * {line}\n" for line in banner_lines()) + " */\n"
 
 
@@ -588,7 +588,6 @@ def _nested(value):
 
 def write_embedded(folder: Path, los_dq: sp.Matrix, q_syms, w_syms) -> list[Path]:
     """Write isp_<ctrl>.h/.c for every controller and the manifest into ``folder``."""
-    from .export import banner_lines, source_stamp
 
     folder.mkdir(parents=True, exist_ok=True)
     controllers = embedded_controllers()

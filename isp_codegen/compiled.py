@@ -8,7 +8,6 @@ loaded with ctypes. The cache folder is ``$ISP_CODEGEN_CACHE``, else
 """
 from __future__ import annotations
 
-import atexit
 import ctypes
 import hashlib
 import os
@@ -16,7 +15,6 @@ import shutil
 import subprocess
 import tempfile
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -25,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from .closed_loop import MOTION_SIZE, ClosedLoop
+from .cache import cache_dir, usable_cache_dir
 from .errors import UserError
 
 #: No -ffast-math (the driver's isfinite() checks must survive it) and no
@@ -42,13 +41,6 @@ DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "driver.c"
 _CASADI_PROLOGUE = ('#pragma GCC diagnostic push\n'
                     '#pragma GCC diagnostic ignored "-Wunused-parameter"\n')
 _CASADI_EPILOGUE = '#pragma GCC diagnostic pop\n'
-
-
-def cache_dir() -> Path:
-    if os.environ.get("ISP_CODEGEN_CACHE"):
-        return Path(os.environ["ISP_CODEGEN_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "isp_codegen"
 
 
 def compiler() -> str | None:
@@ -153,28 +145,6 @@ def _load_verified(library: Path) -> ctypes.CDLL | None:
         return ctypes.CDLL(str(library))
     except OSError:
         return None
-
-
-_FALLBACK_CACHE: list[Path] = []
-
-
-def usable_cache_dir() -> Path:
-    """The cache folder, created; or, when it cannot be written, a temporary folder
-    for this process (with a warning), so a bad cache setting never stops a run."""
-    folder = cache_dir()
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
-            pass
-        return folder
-    except OSError as exc:
-        if not _FALLBACK_CACHE:
-            warnings.warn(f"the compile cache {folder} is not usable ({exc.strerror or exc}); "
-                          f"compiling into a temporary folder for this run (set "
-                          f"ISP_CODEGEN_CACHE to a writable folder)", RuntimeWarning, stacklevel=3)
-            _FALLBACK_CACHE.append(Path(tempfile.mkdtemp(prefix="isp_codegen-cache-")))
-            atexit.register(shutil.rmtree, _FALLBACK_CACHE[0], True)
-        return _FALLBACK_CACHE[0]
 
 
 _DOUBLE_P = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")

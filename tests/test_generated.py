@@ -57,23 +57,23 @@ def test_source_stamp_covers_subpackages(tmp_path, monkeypatch):
     """A change to a module in a subfolder of derive/ makes generated/ stale, and the
     banner names it by its path relative to derive/."""
     pytest.importorskip("sympy")
-    from isp_codegen.derive import export
+    from isp_codegen.derive import stamp
 
     (tmp_path / "sub").mkdir()
     (tmp_path / "top.py").write_text("A = 1\n")
     (tmp_path / "sub" / "inner.py").write_text("B = 1\n")
-    monkeypatch.setattr(export, "DERIVE_DIR", tmp_path)
-    assert [export.source_name(p) for p in export.source_files()] == ["sub/inner.py", "top.py"]
-    assert "derive/sub/inner.py" in export.banner_lines()[1]
-    before = export.source_stamp()
+    monkeypatch.setattr(stamp, "DERIVE_DIR", tmp_path)
+    assert [stamp.source_name(p) for p in stamp.source_files()] == ["sub/inner.py", "top.py"]
+    assert "derive/sub/inner.py" in stamp.banner_lines()[1]
+    before = stamp.source_stamp()
     (tmp_path / "sub" / "inner.py").write_text("B = 2\n")
-    assert export.source_stamp() != before
+    assert stamp.source_stamp() != before
 
 
 def test_the_real_sources_include_the_crosscheck_package():
     pytest.importorskip("sympy")
-    from isp_codegen.derive import export
+    from isp_codegen.derive import stamp
 
-    names = [export.source_name(p) for p in export.source_files()]
-    assert "crosscheck/__init__.py" in names and "export.py" in names
+    names = [stamp.source_name(p) for p in stamp.source_files()]
+    assert "crosscheck/__init__.py" in names and "stamp.py" in names
     assert names == sorted(names)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 from isp_codegen.crosscheck_contract import CROSSCHECK_IDS, PAPER_EQ
 
-from ..export import banner_lines
+from ..stamp import banner_lines
 from .findings import ROUNDOFF_RTOL, Entry
 from .sampling import N_SAMPLES, SEED, WIDE_PITCH_DEG
 

@@ -24,7 +24,9 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from ..export import _C_EPILOGUE, _C_PROLOGUE, _renamed
+from ..export import _renamed
+from ..stamp import C_EPILOGUE as _C_EPILOGUE
+from ..stamp import C_PROLOGUE as _C_PROLOGUE
 from .functions import SIGNATURES, derive_gimbal, gimbal_functions
 
 C_BASENAME = "isp_gimbal"
@@ -34,7 +36,8 @@ DERIVE_DIR = GIMBAL_DIR.parent
 
 def source_files() -> list[Path]:
     """The modules every gimbal folder is generated from."""
-    return sorted(GIMBAL_DIR.glob("*.py")) + [DERIVE_DIR / "to_casadi.py", DERIVE_DIR / "export.py"]
+    return sorted(GIMBAL_DIR.glob("*.py")) + [DERIVE_DIR / "to_casadi.py", DERIVE_DIR / "export.py",
+                                                 DERIVE_DIR / "stamp.py"]
 
 
 def gimbal_stamp(description: dict[str, Any]) -> str:
