@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from .closed_loop import MOTION_SIZE, ClosedLoop
-from .cache import cache_dir, usable_cache_dir
+from .folders import cache_dir, usable_cache_dir
 from .errors import UserError
 
 #: No -ffast-math (the driver's isfinite() checks must survive it) and no

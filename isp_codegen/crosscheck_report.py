@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 
 from .crosscheck_contract import CROSSCHECK_IDS, RECORD_KEYS, VERDICTS
-from .model import generated_dir
+from .folders import generated_dir
 
 
 def load_crosscheck() -> list[dict]:

@@ -3,7 +3,7 @@
 - A preset (``isp gimbals``) has its folder in the package's generated files,
   ``generated/gimbals/<preset>/``, written by ``make derive``.
 - A gimbal file is derived the first time it is used, into the cache:
-  ``isp_codegen.cache.cache_dir() / "gimbals" / <key>``, the key a hash of the
+  ``isp_codegen.folders.cache_dir() / "gimbals" / <key>``, the key a hash of the
   file's bytes, the tool's version, the derivation's sources and the SymPy and
   CasADi versions (so a changed file or a new tool never reads a stale folder).
   The user is told once on stderr. The files are written into a temporary
@@ -28,10 +28,10 @@ from pathlib import Path
 import casadi as ca
 
 from . import __version__
-from .cache import usable_cache_dir
+from .folders import usable_cache_dir
 from .errors import UserError
 from .gimbal_file import GimbalDescription, is_preset, load_gimbal
-from .model import generated_dir
+from .folders import generated_dir
 
 
 def preset_folder(name: str) -> Path:

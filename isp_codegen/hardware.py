@@ -55,7 +55,7 @@ import numpy as np
 from . import __version__, embedded, model
 from .closed_loop import MOTION_SIZE
 from .params import CONTROLLERS, PLANTS
-from .cache import cache_dir
+from .folders import cache_dir
 from .compiled import CFLAGS, N_STATS, CompileError, compiler
 from .config import Config, HardwareSettings
 from .errors import SimulationDiverged, UserError

@@ -24,19 +24,11 @@ from pathlib import Path
 
 import casadi as ca
 
+from .folders import generated_dir  # noqa: F401 - part of this module's API
+
 #: The contract's functions (others may be generated beside them).
 CONTRACT_FUNCTIONS = ("kinematics", "a_terms", "mass_matrix", "generalized_torques",
                       "dynamics_full", "dynamics_simplified", "los_rates")
-
-
-def generated_dir() -> Path:
-    """Folder that holds the generated files."""
-    override = os.environ.get("ISP_CODEGEN_GENERATED")
-    if override:
-        return Path(override)
-    package = Path(__file__).resolve().parent
-    installed = package / "generated"
-    return installed if installed.is_dir() else package.parent / "generated"
 
 
 @lru_cache(maxsize=4)

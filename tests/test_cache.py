@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isp_codegen import cache
+from isp_codegen import folders
 from isp_codegen.closed_loop import ClosedLoop
 from isp_codegen.compiled import build, compiler
 
@@ -51,7 +51,7 @@ def test_an_unusable_cache_falls_back_to_a_temporary_folder(setting, loop, tmp_p
         except OSError:
             pass
     monkeypatch.setenv("ISP_CODEGEN_CACHE", str(target))
-    monkeypatch.setattr(cache, "_FALLBACK_CACHE", [])
+    monkeypatch.setattr(folders, "_FALLBACK_CACHE", [])
     with pytest.warns(RuntimeWarning, match="not usable"):
         library = build(loop)
     assert not library.path.is_relative_to(target)

@@ -1,6 +1,8 @@
-"""The on-disk cache: compiled closed loops and the functions derived from gimbal files.
+"""Where the tool reads and writes its files: the generated functions and the cache.
 
-The folder is ``$ISP_CODEGEN_CACHE``, else ``$XDG_CACHE_HOME/isp_codegen``, else
+``generated_dir()``: the generated functions (package data, or a checkout's generated/).
+``cache_dir()``: compiled closed loops and the functions derived from gimbal files:
+``$ISP_CODEGEN_CACHE``, else ``$XDG_CACHE_HOME/isp_codegen``, else
 ``~/.cache/isp_codegen``. When it cannot be written, a temporary folder stands in
 for this process, with a warning, so a bad cache setting never stops a run.
 """
@@ -14,7 +16,19 @@ import warnings
 from pathlib import Path
 
 
+def generated_dir() -> Path:
+    """Folder of the generated files: ``$ISP_CODEGEN_GENERATED``, else the package's
+    ``generated/`` (an installed wheel), else the checkout's top-level ``generated/``."""
+    override = os.environ.get("ISP_CODEGEN_GENERATED")
+    if override:
+        return Path(override)
+    package = Path(__file__).resolve().parent
+    installed = package / "generated"
+    return installed if installed.is_dir() else package.parent / "generated"
+
+
 def cache_dir() -> Path:
+    """The cache folder as configured (it may not exist or be writable: see below)."""
     if os.environ.get("ISP_CODEGEN_CACHE"):
         return Path(os.environ["ISP_CODEGEN_CACHE"])
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
