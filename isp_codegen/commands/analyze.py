@@ -6,8 +6,8 @@ import json
 import sys
 from pathlib import Path
 
-from ..params import CONTROLLERS, PLANTS
 from ..config import load_config
+from ..params import CONTROLLERS, PLANTS
 
 
 def add_parser(subparsers) -> None:

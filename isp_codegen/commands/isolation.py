@@ -6,9 +6,9 @@ import json
 import sys
 from pathlib import Path
 
-from ..params import CONTROLLERS
 from ..config import load_config
 from ..errors import UserError
+from ..params import CONTROLLERS
 from .config import write_text_atomic
 
 

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..params import CONTROLLERS
 from ..config import load_config
 from ..errors import UserError
+from ..params import CONTROLLERS
 from .config import default_toml, write_text_atomic
 
 
