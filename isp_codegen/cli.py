@@ -52,6 +52,7 @@ SETTING_FLAGS = {
     "simulation.step": "step",
     "simulation.duration": "duration",
     "simulation.log_every": "log_every",
+    "simulation.log_rate": "log_rate",
     "simulation.plant": "plant",
     "simulation.controller_rate": "controller_rate",
     "metrics.skip": "skip",

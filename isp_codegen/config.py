@@ -15,6 +15,9 @@ Sections and keys (vectors are per axis [roll, pitch, yaw] unless said)::
     [motion.sine] amplitude_deg, frequency [Hz], phase_deg
     [motion.boat] the synthetic sea and hull (see BoatSettings)
     [metrics]     skip [s], hf_cutoff [Hz]
+    [health]      what a run's health check calls a problem (see HealthSettings and
+                  :mod:`isp_codegen.health`): joint_range_deg (3 x 2), at_limit_share,
+                  hf_share, switching_rate [Hz], growth_window, growth_share
 
 Unknown sections or keys, values of the wrong shape or type, non-finite values
 and values that make no physical sense (a non-positive inertia or step, negative
@@ -139,6 +142,33 @@ class MetricsSettings:
     hf_cutoff: float = 20.0    #: torque power above this counts as chattering [Hz]
 
 
+def _joint_range():
+    return field(default_factory=lambda: np.array([[-45.0, 45.0], [-90.0, 45.0], [-180.0, 180.0]]))
+
+
+@dataclass(frozen=True)
+class HealthSettings:
+    """Thresholds of the run health check (:mod:`isp_codegen.health`).
+
+    ``joint_range_deg`` rows are [min, max] of each joint [roll, pitch, yaw] [deg].
+    The paper gives no range; the default is an assumption typical of small
+    camera gimbals, not a property of the paper's: roll +-45 deg, pitch (tilt)
+    from 90 deg down (-90) to 45 deg up, yaw (pan) +-180 deg. Set your gimbal's.
+    """
+
+    joint_range_deg: np.ndarray = _joint_range()
+    #: a joint whose torque sits at its limit more than this share of the time [-]
+    at_limit_share: float = 0.01
+    #: ... and a torque with more than this share of its power above metrics.hf_cutoff [-]
+    hf_share: float = 0.5
+    #: ... that swings more often than this [1/s] (see health.switching_rate) chatters
+    switching_rate: float = 100.0
+    #: the last part of the run over which an adaptive gain's trend is measured [-]
+    growth_window: float = 0.25
+    #: a gain that grows by more than this share of itself over that window is still growing
+    growth_share: float = 0.05
+
+
 @dataclass(frozen=True)
 class Config:
     """Everything a run needs besides the controller name and the motion spec."""
@@ -150,6 +180,7 @@ class Config:
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     motion: MotionSettings = field(default_factory=MotionSettings)
     metrics: MetricsSettings = field(default_factory=MetricsSettings)
+    health: HealthSettings = field(default_factory=HealthSettings)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (lists, floats, str): JSON- and TOML-able."""
@@ -162,6 +193,7 @@ class Config:
 _SECTIONS: dict[str, type] = {
     "gimbal": Gimbal, "pid": PidGains, "afsmc": AfsmcParams, "smc": SmcParams,
     "simulation": SimulationSettings, "metrics": MetricsSettings,
+    "health": HealthSettings,
 }
 _MOTION_SECTIONS: dict[str, type] = {"sine": SineSettings, "boat": BoatSettings}
 
@@ -388,6 +420,15 @@ def _check_physics(config: Config, source: str) -> None:
         fail("metrics.skip", f"must not be negative, got {metrics.skip}")
     if metrics.hf_cutoff <= 0:
         fail("metrics.hf_cutoff", f"must be positive, got {metrics.hf_cutoff}")
+
+    health = config.health
+    if np.any(health.joint_range_deg[:, 0] >= health.joint_range_deg[:, 1]):
+        fail("health.joint_range_deg", "rows must be [min, max] with min < max")
+    for key in ("at_limit_share", "hf_share", "growth_window", "growth_share"):
+        if not 0 < getattr(health, key) < 1:
+            fail(f"health.{key}", f"must be in (0, 1), got {getattr(health, key)}")
+    if health.switching_rate <= 0:
+        fail("health.switching_rate", f"must be positive, got {health.switching_rate}")
 
 
 def _to_plain(value: Any) -> Any:

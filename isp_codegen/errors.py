@@ -7,4 +7,14 @@ class UserError(Exception):
 
 
 class SimulationDiverged(UserError):
-    """The integration produced a non-finite state: the step is too large."""
+    """The integration produced a non-finite state.
+
+    ``t`` is the simulated time of the first non-finite state [s], ``step`` its
+    step index (from 1) and ``states`` the names of the components that went
+    non-finite (``q[roll]``), when known; ``controller`` the controller flown.
+    """
+
+    def __init__(self, message: str, *, t: float | None = None, step: int | None = None,
+                 states: tuple[str, ...] = (), controller: str | None = None):
+        super().__init__(message)
+        self.t, self.step, self.states, self.controller = t, step, tuple(states), controller

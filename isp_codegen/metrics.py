@@ -200,3 +200,42 @@ def reduction_percent(baseline: dict[str, float],
     """
     return {axis: (100.0 * (1.0 - ours[axis] / baseline[axis]) if baseline[axis] > 0 else None)
             for axis in AXES}
+
+
+#: Names of the base's body rates w = [p, q, r] about x, y, z of B.
+RATE_NAMES = ("p", "q", "r")
+
+
+def _rms_peak_mean(x: np.ndarray, names) -> dict[str, dict[str, float]]:
+    return {"rms": dict(zip(names, np.sqrt(np.mean(x ** 2, axis=0)).tolist())),
+            "peak": dict(zip(names, np.max(np.abs(x), axis=0).tolist())),
+            "mean": dict(zip(names, np.mean(x, axis=0).tolist()))}
+
+
+def base_motion_statistics(t: np.ndarray, w: np.ndarray, dw: np.ndarray,
+                           attitude: np.ndarray | None = None) -> dict[str, Any]:
+    """RMS, peak |.| and mean of the base motion per axis, over the samples given.
+
+    Parameters
+    ----------
+    t : ndarray (n,) [s]
+    w, dw : ndarray (n, 3): body rates [p, q, r] of B in B [rad/s] and their
+        derivatives [rad/s^2].
+    attitude : ndarray (n, 3) or None: the base's ZYX Euler angles [roll, pitch,
+        yaw] [rad], when the motion knows them (a log of rates does not).
+
+    Returns
+    -------
+    dict
+        ``attitude_rad`` (None without attitude), ``rate_rad_s``, ``accel_rad_s2``:
+        each {"rms", "peak", "mean"} -> {axis: value}; ``samples``, ``span_s``.
+        The RMS is about zero (not about the mean), as a sea state's roll is quoted.
+    """
+    t = np.asarray(t, dtype=float)
+    return {
+        "attitude_rad": None if attitude is None else _rms_peak_mean(np.asarray(attitude), AXES),
+        "rate_rad_s": _rms_peak_mean(np.asarray(w), RATE_NAMES),
+        "accel_rad_s2": _rms_peak_mean(np.asarray(dw), RATE_NAMES),
+        "samples": int(t.size),
+        "span_s": float(t[-1] - t[0]) if t.size else 0.0,
+    }

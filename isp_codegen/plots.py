@@ -5,16 +5,33 @@ labelled with its unit. The figures follow the paper's: Fig. 4 (base motion),
 Fig. 5 (tracking error), Fig. 6a (control torques); the MAE bars put the
 paper's Table 1 beside ours.
 
-Each file is drawn into a temporary file in the output folder and moved into
-place (``os.replace``), so an interrupted run leaves no half-written PNG.
+So that they stay readable on any run:
+
+- the time series are scaled to the run after its start-up (the first
+  :attr:`FigureOptions.startup` seconds): a start-up transient that would
+  squash the rest is shaded and noted in the panel ("start-up off scale: peak
+  ..."), not allowed to set the scale;
+- a series longer than :data:`ENVELOPE_COLUMNS` x 2 points is drawn as its
+  envelope per pixel column (the min-max band of each of ENVELOPE_COLUMNS bins,
+  and the bins' means as a line), not as a block of overdrawn lines;
+- :attr:`FigureOptions.window` draws only [T0, T1] of the run.
+
+Every figure carries what produced it: a footer line (tool, version, generated
+code stamp, command line) and the whole record (:mod:`isp_codegen.record`) in the
+PNG's text chunk ``isp-record``. Each file is drawn in memory and written through
+``files.atomic_write``, so an interrupted run leaves no half-written PNG.
 """
 from __future__ import annotations
 
+import io
+import json
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import __version__
 from .files import atomic_write
 from .paper_values import TABLE1_MAE, paper_row
 from .params import AXES
@@ -32,6 +49,34 @@ AXIS_LABELS = {"roll": "roll (phi)", "pitch": "pitch (theta)", "yaw": "yaw (psi)
 ZOOM_WINDOW = 0.2
 ZOOM_AVOID_START = 1.0
 DPI = 120
+#: Bins of a long series' envelope: about the pixel width of a panel at DPI (a
+#: 4.2 in panel is 504 px), so each bin is a pixel column or two.
+ENVELOPE_COLUMNS = 500
+#: Start-up left out of the vertical scale by default [s]: the plant starts on
+#: the reference at rest, and the loop's start-up kick and the adaptation's first
+#: transient are over well within it at the paper's gains.
+DEFAULT_STARTUP_S = 0.5
+#: The scale after the start-up gets this margin on either side [share of its range].
+SCALE_MARGIN = 0.05
+#: File names of the figures, in the order they are drawn.
+FIGURE_NAMES = ("base_motion.png", "tracking_error.png", "torques.png", "mae_bars.png",
+                "chattering_zoom.png")
+
+
+@dataclass(frozen=True)
+class FigureOptions:
+    """How the figures are drawn (see the module docstring).
+
+    window : (T0, T1) [s] or None for the whole run.
+    startup : the start-up left out of the vertical scale [s]; 0 to scale to everything.
+    footer : one line of what produced the figure, printed at its bottom.
+    record : the record stored in each PNG's text chunk ``isp-record`` (JSON).
+    """
+
+    window: tuple[float, float] | None = None
+    startup: float = DEFAULT_STARTUP_S
+    footer: str = ""
+    record: dict[str, Any] | None = None
 
 
 def _pyplot():
@@ -41,43 +86,153 @@ def _pyplot():
     return plt
 
 
-def _save(fig: Figure, path: Path) -> Path:
+def _png(fig: Figure, options: FigureOptions) -> bytes:
+    """The figure as PNG bytes, its footer drawn and its record in the text chunk."""
+    from .record import PNG_KEY
+
     try:
-        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"))
+        if options.footer:
+            fig.text(0.005, 0.004, _footer_text(fig, options.footer), fontsize=6.5, color="0.35",
+                     ha="left", va="bottom")
+        metadata = {"Software": f"isp_codegen {__version__}"}
+        if options.record is not None:
+            metadata[PNG_KEY] = json.dumps(options.record, allow_nan=False)
+        buffer = io.BytesIO()
+        fig.savefig(buffer, dpi=DPI, format="png", metadata=metadata)
+        return buffer.getvalue()
     finally:
         _pyplot().close(fig)
+
+
+def _save(fig: Figure, path: Path, options: FigureOptions | None = None) -> Path:
+    data = _png(fig, options or FigureOptions())
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
 
 
 def _label(name: str) -> str:
     return LABELS.get(name, name)
 
 
-def plot_base_motion(results: dict, motion: Motion, path: Path) -> Path:
+#: Characters of the footer a line per inch of figure width (6.5 pt type).
+FOOTER_CHARS_PER_INCH = 19
+#: Height of one footer line [in].
+FOOTER_LINE_IN = 0.11
+
+
+def _footer_text(fig: Figure, footer: str) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(footer, int(fig.get_figwidth() * FOOTER_CHARS_PER_INCH)))
+
+
+def _tight(fig: Figure, options: FigureOptions, bottom: float = 0.0) -> None:
+    """tight_layout leaving room for the footer (and ``bottom`` more, a share of the height)."""
+    lines = _footer_text(fig, options.footer).count("\n") + 1 if options.footer else 0
+    room = (lines * FOOTER_LINE_IN + 0.04 * bool(lines)) / fig.get_figheight()
+    fig.tight_layout(rect=(0, bottom + room, 1, 1))
+
+
+# --- drawing long series readably ------------------------------------------------------
+
+def window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray:
+    """The samples of ``t`` inside ``window`` [s] (all of them for None)."""
+    t = np.asarray(t)
+    if window is None:
+        return np.ones(t.shape, dtype=bool)
+    return (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
+
+
+def envelope(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, mid: np.ndarray,
+             columns: int = ENVELOPE_COLUMNS):
+    """Per-bin (t, min of lo, max of hi, mean of mid) over ``columns`` bins of equal count.
+
+    Returns the inputs unchanged when there are no more than 2 x ``columns`` points.
+    """
+    n = len(t)
+    if n <= 2 * columns:
+        return t, lo, hi, mid
+    edges = np.linspace(0, n, columns + 1).astype(int)
+    starts = edges[:-1]
+    return (np.add.reduceat(t, starts) / np.diff(edges), np.minimum.reduceat(lo, starts),
+            np.maximum.reduceat(hi, starts), np.add.reduceat(mid, starts) / np.diff(edges))
+
+
+def _draw(ax, t, mid, color, lo=None, hi=None, label=None, **line):
+    """A series as a line, with a band where lo/hi differ from it; its envelope when long."""
+    lo = mid if lo is None else lo
+    hi = mid if hi is None else hi
+    te, loe, hie, mide = envelope(np.asarray(t), np.asarray(lo), np.asarray(hi), np.asarray(mid))
+    ax.plot(te, mide, color=color, label=label, **line)
+    if np.any(hie > loe):
+        ax.fill_between(te, loe, hie, color=color, alpha=0.3, lw=0)
+    return te
+
+
+def scale_after_startup(ax, t: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                        startup_end: float | None) -> None:
+    """Set the vertical scale from the samples after ``startup_end`` [s]; shade and note a
+    start-up that falls outside it. Nothing to do when the whole series is start-up."""
+    if startup_end is None:
+        return
+    t, lo, hi = np.asarray(t), np.asarray(lo), np.asarray(hi)
+    after = t >= startup_end
+    if np.count_nonzero(after) < 2 or np.all(after):
+        return
+    bottom, top = float(np.min(lo[after])), float(np.max(hi[after]))
+    pad = SCALE_MARGIN * (top - bottom) or max(abs(top), 1e-12) * SCALE_MARGIN
+    bottom, top = bottom - pad, top + pad
+    ax.set_ylim(bottom, top)
+    before = ~after
+    peak_low, peak_high = float(np.min(lo[before])), float(np.max(hi[before]))
+    if peak_low < bottom or peak_high > top:
+        ax.axvspan(float(t[0]), startup_end, color="0.85", alpha=0.6, lw=0)
+        peak = peak_high if abs(peak_high) >= abs(peak_low) else peak_low
+        ax.text(0.01, 0.97, f"start-up off scale (to {startup_end:g} s): peak {peak:.3g}",
+                transform=ax.transAxes, fontsize="x-small", va="top", color="0.25")
+
+
+def _startup_end(t: np.ndarray, options: FigureOptions) -> float | None:
+    """The end of the start-up [s] when it lies inside the drawn span, else None."""
+    if options.startup <= 0 or len(t) < 2:
+        return None
+    end = float(t[0]) + options.startup
+    return end if end < float(t[-1]) else None
+
+
+def _window_title(options: FigureOptions) -> str:
+    return "" if options.window is None else f", {options.window[0]:g}-{options.window[1]:g} s"
+
+
+# --- the figures -----------------------------------------------------------------------
+
+def figure_base_motion(results: dict, motion: Motion, options: FigureOptions) -> Figure:
     """Base attitude [deg] and body rates [deg/s] (the paper's Fig. 4)."""
     plt = _pyplot()
     result = next(iter(results.values()))
-    t = result.t
+    keep = window_mask(result.t, options.window)
+    t = result.t[keep]
     attitude = motion.attitude(t)
     rows = 2 if attitude is not None else 1
     fig, axes = plt.subplots(rows, 1, figsize=(10, 3.2 * rows + 0.6), sharex=True, squeeze=False)
     axes = axes[:, 0]
     if attitude is not None:
         for k, axis in enumerate(AXES):
-            axes[0].plot(t, np.degrees(attitude[:, k]), label=AXIS_LABELS[axis], lw=1)
+            _draw(axes[0], t, np.degrees(attitude[:, k]), f"C{k}", label=AXIS_LABELS[axis], lw=1)
         axes[0].set_ylabel("base attitude [deg]")
         axes[0].set_title("Base attitude (ZYX Euler angles of B)")
         axes[0].legend(loc="upper right", ncol=3, fontsize="small")
     for k, name in enumerate(("p", "q", "r")):
-        axes[-1].plot(t, np.degrees(result.w[:, k]), label=f"{name} (about {'xyz'[k]} of B)", lw=1)
+        _draw(axes[-1], t, np.degrees(result.w[keep, k]), f"C{k}",
+              label=f"{name} (about {'xyz'[k]} of B)", lw=1)
     axes[-1].set_ylabel("base body rate [deg/s]")
     axes[-1].set_title("Base body rates w = [p, q, r] in B")
     axes[-1].legend(loc="upper right", ncol=3, fontsize="small")
     axes[-1].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    fig.suptitle(f"Base motion: {motion.name}")
-    fig.tight_layout()
-    return _save(fig, path)
+    fig.suptitle(f"Base motion: {motion.name}{_window_title(options)}")
+    _tight(fig, options)
+    return fig
 
 
 def _controller_grid(names: list[str], sharex: bool = True):
@@ -87,7 +242,8 @@ def _controller_grid(names: list[str], sharex: bool = True):
                         squeeze=False)
 
 
-def _finish_grid(fig: Figure, axes, quantity: str, title: str) -> None:
+def _finish_grid(fig: Figure, axes, quantity: str, title: str,
+                 options: FigureOptions | None = None) -> None:
     """Grid lines, "<axis> <quantity>" on the first column, time on the bottom row, title."""
     for k, axis in enumerate(AXES):
         axes[k, 0].set_ylabel(f"{axis} {quantity}")
@@ -96,25 +252,31 @@ def _finish_grid(fig: Figure, axes, quantity: str, title: str) -> None:
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
     fig.suptitle(title)
-    fig.tight_layout()
+    _tight(fig, options or FigureOptions())
 
 
-def plot_tracking_error(results: dict, path: Path) -> Path:
+def figure_tracking_error(results: dict, options: FigureOptions) -> Figure:
     """Tracking error e = q - q_ref per axis (rows) for each controller (columns), in mrad.
 
     Each panel has its own scale: the controllers' errors differ by an order of
     magnitude, and a shared scale would flatten the best one (the paper's Fig. 5
-    shows one controller).
+    shows one controller). The MAE in each title is the whole run's.
     """
     fig, axes = _controller_grid(list(results))
     for j, (name, result) in enumerate(results.items()):
+        keep = window_mask(result.t, options.window)
+        t = result.t[keep]
+        startup = _startup_end(result.t, options)
         for k, axis in enumerate(AXES):
             ax = axes[k, j]
-            ax.plot(result.t, 1e3 * result.e[:, k], color=COLORS.get(name), lw=0.8)
+            y = 1e3 * result.e[keep, k]
+            _draw(ax, t, y, COLORS.get(name), lw=0.8)
+            scale_after_startup(ax, t, y, y, startup)
             mae = np.mean(np.abs(result.e[:, k]))
             ax.set_title(f"{name}: {axis}, MAE {mae:.2e} rad", fontsize="small")
-    _finish_grid(fig, axes, "error [mrad]", "Tracking error e = q - q_ref (cf. the paper's Fig. 5)")
-    return _save(fig, path)
+    _finish_grid(fig, axes, "error [mrad]", "Tracking error e = q - q_ref (cf. the paper's Fig. 5)"
+                 + _window_title(options), options)
+    return fig
 
 
 def torque_band(result) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -137,33 +299,31 @@ def torque_band(result) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.asarray(result.t), tau, np.zeros_like(tau)
 
 
-def _draw_torque(ax, t, mean, spread, color, **line):
-    ax.plot(t, mean, color=color, **line)
-    if np.any(spread > 0):
-        ax.fill_between(t, mean - spread, mean + spread, color=color, alpha=0.3, lw=0,
-                        label="±1 std inside each log interval")
-
-
-def plot_torques(results: dict, path: Path) -> Path:
+def figure_torques(results: dict, options: FigureOptions) -> Figure:
     """Control torque per axis (rows) for each controller (columns) [N m] (the paper's Fig. 6a).
 
     Each panel has its own scale, for the same reason as the tracking errors. The
     line is the torque averaged over each log interval, the band its spread inside
-    the interval (see :func:`torque_band`).
+    the interval (see :func:`torque_band`); the RMS in each title is the whole run's.
     """
     fig, axes = _controller_grid(list(results))
     for j, (name, result) in enumerate(results.items()):
-        t, mean, spread = torque_band(result)
+        t_all, mean_all, spread_all = torque_band(result)
+        keep = window_mask(t_all, options.window)
+        t, mean, spread = t_all[keep], mean_all[keep], spread_all[keep]
+        startup = _startup_end(t_all, options)
         for k, axis in enumerate(AXES):
-            _draw_torque(axes[k, j], t, mean[:, k], spread[:, k], COLORS.get(name), lw=0.7)
-            rms = np.sqrt(np.mean(mean[:, k] ** 2 + spread[:, k] ** 2))
+            lo, hi = mean[:, k] - spread[:, k], mean[:, k] + spread[:, k]
+            _draw(axes[k, j], t, mean[:, k], COLORS.get(name), lo=lo, hi=hi, lw=0.7)
+            scale_after_startup(axes[k, j], t, lo, hi, startup)
+            rms = np.sqrt(np.mean(mean_all[:, k] ** 2 + spread_all[:, k] ** 2))
             axes[k, j].set_title(f"{name}: {axis}, RMS {rms:.2e} N m", fontsize="small")
     _finish_grid(fig, axes, "torque [N m]", "Control torques (cf. the paper's Fig. 6a): mean "
-                 "over each log interval, band ±1 std inside it")
-    return _save(fig, path)
+                 "over each log interval, band ±1 std inside it" + _window_title(options), options)
+    return fig
 
 
-def plot_mae_bars(results: dict, motion_name: str, path: Path) -> Path:
+def figure_mae_bars(results: dict, motion_name: str, options: FigureOptions) -> Figure:
     """MAE per axis per controller, ours solid and the paper's Table 1 hatched, log scale."""
     plt = _pyplot()
     bars: list[tuple[str, dict[str, float], dict]] = []
@@ -189,8 +349,8 @@ def plot_mae_bars(results: dict, motion_name: str, path: Path) -> Path:
     ax.set_title(f"MAE per axis (Eq. 43), {motion_name} motion; hatched: the paper's Table 1")
     ax.grid(True, axis="y", which="both", alpha=0.3)
     fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=3, fontsize="small")
-    fig.tight_layout(rect=(0, 0.12, 1, 1))   # room below the axes for the legend
-    return _save(fig, path)
+    _tight(fig, options, bottom=0.12)   # room below the axes for the legend
+    return fig
 
 
 def zoom_window(t: np.ndarray, tau: np.ndarray, window: float = ZOOM_WINDOW,
@@ -212,31 +372,39 @@ def zoom_window(t: np.ndarray, tau: np.ndarray, window: float = ZOOM_WINDOW,
     return float(t[start]), float(t[min(start + width, t.size - 1)])
 
 
-def plot_chattering_zoom(results: dict, path: Path) -> Path:
+def figure_chattering_zoom(results: dict, options: FigureOptions) -> Figure:
     """A short window of each controller's torque (columns), each logged sample marked.
 
-    The window is, for each controller, where its torque varies most: if it
-    chatters anywhere, it shows there.
+    The window is, for each controller, where its torque varies most (inside
+    ``options.window`` when given): if it chatters anywhere, it shows there.
     """
     fig, axes = _controller_grid(list(results), sharex=False)
     for j, (name, result) in enumerate(results.items()):
         t, mean, spread = torque_band(result)
+        inside = window_mask(t, options.window)
+        if np.count_nonzero(inside) >= 2:
+            t, mean, spread = t[inside], mean[inside], spread[inside]
         start, end = zoom_window(t, mean + spread)
         keep = (t >= start) & (t <= end)
         for k, axis in enumerate(AXES):
-            _draw_torque(axes[k, j], t[keep], mean[keep, k], spread[keep, k], COLORS.get(name),
-                         lw=0.8, marker=".", ms=2.5)
+            _draw(axes[k, j], t[keep], mean[keep, k], COLORS.get(name),
+                  lo=mean[keep, k] - spread[keep, k], hi=mean[keep, k] + spread[keep, k],
+                  lw=0.8, marker=".", ms=2.5)
             axes[k, j].set_title(f"{name}: {axis}, {start:.2f}-{end:.2f} s", fontsize="small")
     t = next(iter(results.values())).t
     dt_ms = 1e3 * (t[1] - t[0]) if t.size > 1 else float("nan")
     _finish_grid(fig, axes, "torque [N m]",
                  f"Torque zoom: {ZOOM_WINDOW:g} s where each controller's torque varies most "
-                 f"(dots: means over each {dt_ms:.3g} ms log interval; band: ±1 std inside it)")
-    return _save(fig, path)
+                 f"(dots: means over each {dt_ms:.3g} ms log interval; band: ±1 std inside it)",
+                 options)
+    return fig
 
 
-def write_plots(results: dict, motion: Motion, out_dir: Path) -> list[Path]:
-    """Write every figure of a comparison as PNG into ``out_dir``.
+# --- the figures of a comparison -------------------------------------------------------
+
+def render_figures(results: dict, motion: Motion, options: FigureOptions | None = None,
+                   motion_name: str | None = None) -> dict[str, bytes]:
+    """Every figure of a comparison as PNG bytes, by file name (:data:`FIGURE_NAMES`).
 
     Parameters
     ----------
@@ -244,8 +412,33 @@ def write_plots(results: dict, motion: Motion, out_dir: Path) -> list[Path]:
         Controller name -> its run, all on the same motion and time grid.
     motion : Motion
         The base motion of the runs (its attitude, when known, is plotted).
-    out_dir : Path
-        Created if missing.
+    options : FigureOptions or None
+        Window, start-up, footer and record (None: the defaults).
+    motion_name : the name the MAE bars look the paper's rows up by (default motion.name).
+    """
+    options = options or FigureOptions()
+    name = motion_name or motion.name
+    draw = {
+        "base_motion.png": lambda: figure_base_motion(results, motion, options),
+        "tracking_error.png": lambda: figure_tracking_error(results, options),
+        "torques.png": lambda: figure_torques(results, options),
+        "mae_bars.png": lambda: figure_mae_bars(results, name, options),
+        "chattering_zoom.png": lambda: figure_chattering_zoom(results, options),
+    }
+    return {file: _png(make(), options) for file, make in draw.items()}
+
+
+def write_figures(figures: dict[str, bytes], out_dir: Path) -> list[Path]:
+    """Write PNG bytes by file name into ``out_dir`` (created if missing)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return [atomic_write(out_dir / file, lambda tmp, data=data: tmp.write_bytes(data))
+            for file, data in figures.items()]
+
+
+def write_plots(results: dict, motion: Motion, out_dir: Path,
+                options: FigureOptions | None = None) -> list[Path]:
+    """Write every figure of a comparison as PNG into ``out_dir`` (see :func:`render_figures`).
 
     Returns
     -------
@@ -253,12 +446,38 @@ def write_plots(results: dict, motion: Motion, out_dir: Path) -> list[Path]:
         base_motion.png, tracking_error.png, torques.png, mae_bars.png,
         chattering_zoom.png.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    return [
-        plot_base_motion(results, motion, out_dir / "base_motion.png"),
-        plot_tracking_error(results, out_dir / "tracking_error.png"),
-        plot_torques(results, out_dir / "torques.png"),
-        plot_mae_bars(results, motion.name, out_dir / "mae_bars.png"),
-        plot_chattering_zoom(results, out_dir / "chattering_zoom.png"),
-    ]
+    return write_figures(render_figures(results, motion, options), out_dir)
+
+
+# --- one figure each, to a file (the library's single-figure calls) --------------------
+
+def plot_base_motion(results: dict, motion: Motion, path: Path,
+                     options: FigureOptions | None = None) -> Path:
+    """Base attitude and body rates (the paper's Fig. 4) into ``path``."""
+    options = options or FigureOptions()
+    return _save(figure_base_motion(results, motion, options), path, options)
+
+
+def plot_tracking_error(results: dict, path: Path, options: FigureOptions | None = None) -> Path:
+    """Tracking errors (the paper's Fig. 5) into ``path``."""
+    options = options or FigureOptions()
+    return _save(figure_tracking_error(results, options), path, options)
+
+
+def plot_torques(results: dict, path: Path, options: FigureOptions | None = None) -> Path:
+    """Control torques (the paper's Fig. 6a) into ``path``."""
+    options = options or FigureOptions()
+    return _save(figure_torques(results, options), path, options)
+
+
+def plot_mae_bars(results: dict, motion_name: str, path: Path,
+                  options: FigureOptions | None = None) -> Path:
+    """MAE bars beside the paper's Table 1 into ``path``."""
+    options = options or FigureOptions()
+    return _save(figure_mae_bars(results, motion_name, options), path, options)
+
+
+def plot_chattering_zoom(results: dict, path: Path, options: FigureOptions | None = None) -> Path:
+    """The torque zoom into ``path``."""
+    options = options or FigureOptions()
+    return _save(figure_chattering_zoom(results, options), path, options)

@@ -84,10 +84,13 @@ class RunSpec:
               duration: float | None = None, step: float | None = None,
               log_every: int | None = None, plant: str | None = None,
               controller_rate: float | None = None, options: LoopOptions | None = None,
-              motion=None) -> RunSpec:
+              motion=None, log_rate: float | None = None) -> RunSpec:
         """Resolve ``config`` plus overrides (None: the config's value) and check them.
 
         ``motion``: when given, it must cover the duration (a log must be long enough).
+        ``log_rate`` [Hz]: log this many rows a second instead of every ``log_every``-th
+        step (its period a whole number of steps; the key it is checked under is
+        ``simulation.log_rate``, which the command line's ``--log-rate`` sets).
         Raises :class:`SettingError` naming the setting, or the motion's UserError.
         """
         if controller not in CONTROLLERS:
@@ -111,6 +114,8 @@ class RunSpec:
                                f"of {step:g} s, more than {MAX_STEPS:.0e}")
         if motion is not None:
             require_duration(motion, duration)
+        if log_rate is not None:
+            log_every = _rate_steps("simulation.log_rate", log_rate, step, n_steps)
         log_every = _steps("simulation.log_every", sim.log_every if log_every is None
                            else log_every, n_steps)
         rate = sim.controller_rate if controller_rate is None else controller_rate
@@ -153,6 +158,22 @@ def _steps(key: str, value: Any, n_steps: int) -> int:
     if not 1 <= value <= max(n_steps, 1):
         raise SettingError(key, f"must be between 1 and the run's {n_steps} steps, got {value}")
     return value
+
+
+def _rate_steps(key: str, rate: Any, step: float, n_steps: int) -> int:
+    """Steps per period of a rate [Hz] that must be a whole number of steps, >= 1."""
+    rate = _number(key, rate)
+    if not (math.isfinite(rate) and rate > 0):
+        raise SettingError(key, f"must be a positive rate [Hz], got {rate:g}")
+    ratio = 1.0 / (rate * step)
+    periods = int(round(ratio))
+    if periods < 1 or abs(ratio - periods) > SAMPLE_PERIOD_RTOL * ratio:
+        raise SettingError(key, f"({rate:g} Hz): its period must be a whole number of steps "
+                           f"of {step:g} s")
+    if periods > n_steps:
+        raise SettingError(key, f"({rate:g} Hz) is less than once in the run "
+                           f"({n_steps} steps of {step:g} s)")
+    return periods
 
 
 def _sampling(controller: str, rate: Any, step: float, n_steps: int) -> tuple[float, int]:

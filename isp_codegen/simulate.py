@@ -19,11 +19,11 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from . import __version__
+from . import __version__, model
 from .closed_loop import ClosedLoop
 from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
-from .files import atomic_write, json_safe
+from .files import atomic_write, json_safe, write_text_atomic
 from .params import AXES
 from .reference import initial_reference
 from .run_spec import LoopOptions, RunSpec
@@ -102,49 +102,173 @@ class Result:
         out.update(self.extras)
         return out
 
-    def save(self, path: Path) -> Path:
+    def decimated(self, every: int) -> Result:
+        """Every ``every``-th logged row, the per-step torque statistics re-aggregated.
+
+        Row j of the result is row j * every of this one; its ``tau_step_*`` cover
+        the steps up to row (j + 1) * every, as if the run had logged that often:
+        the mean and mean square are averaged over the rows' equal intervals, the
+        peak is their largest and the total variation their sum.
+        """
+        every = int(every)
+        if every <= 1:
+            return self
+        rows = np.arange(0, len(self.t), every)
+        take = {name: getattr(self, name)[rows] for name in self.ARRAYS}
+        extras = {name: (_aggregate(value, every, name) if name in TORQUE_STAT_NAMES
+                         else value[rows]) for name, value in self.extras.items()}
+        return Result(**take, states={k: v[rows] for k, v in self.states.items()},
+                      extras=extras, metadata=dict(self.metadata))
+
+    def save(self, path: Path, log_rate: float | None = None) -> Path:
         """Write .npz (arrays + metadata as JSON) or .csv (one column per component).
 
-        The file is written to a temporary name and moved into place, so a failed
-        write never leaves a partial file.
+        A .csv holds one header line of column names that say what each is and its
+        unit (``joint_angle_roll_rad``, ``base_rate_p_rad_s``, ``torque_roll_Nm``),
+        then numbers only; its metadata and the meaning of every column go to the
+        sidecar ``FILE.csv.json`` (:func:`sidecar_path`). ``log_rate`` [Hz]: keep
+        about that many rows a second, at least that many (the log's rows thinned
+        by a whole factor, the torque statistics re-aggregated: :meth:`decimated`);
+        None keeps every row of a .npz and :data:`DEFAULT_CSV_LOG_RATE` rows a
+        second of a .csv.
+
+        Every file is written to a temporary name and moved into place, so a failed
+        write never leaves a partial file (nor a CSV without its sidecar).
         """
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix not in (".npz", ".csv"):
             raise UserError(f"{path}: output must end in .npz or .csv")
-        metadata = json.dumps(json_safe(self.metadata))
+        if log_rate is None and suffix == ".csv":
+            log_rate = DEFAULT_CSV_LOG_RATE
+        interval = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
+        every = 1
+        if log_rate is not None and interval > 0:
+            every = max(1, int(np.floor(1.0 / (log_rate * interval) + 1e-9)))
+        result = self.decimated(every)
+        metadata = {**self.metadata, "file_row_interval_s": interval * every}
+        if suffix == ".npz":
+            text = json.dumps(json_safe(metadata))
 
-        def write(tmp: Path) -> None:
-            if suffix == ".npz":
+            def write_npz(tmp: Path) -> None:
                 with tmp.open("wb") as handle:  # a handle: savez would append .npz to a name
-                    np.savez_compressed(handle, metadata=np.array(metadata), **self.arrays())
-                return
-            header, columns = _csv_columns(self.arrays())
-            with tmp.open("w", encoding="utf-8") as handle:
-                handle.write("# " + metadata + "\n")
-                np.savetxt(handle, np.column_stack(columns), delimiter=",", header=header,
-                           comments="", fmt="%.10g")
+                    np.savez_compressed(handle, metadata=np.array(text), **result.arrays())
 
-        atomic_write(path, write)
+            return atomic_write(path, write_npz)
+        columns = csv_columns(result.arrays())
+        side = {"file": path.name, "rows": len(result.t), "row_interval_s": interval * every,
+                "columns": [{"name": c.name, "unit": c.unit, "description": c.description}
+                            for c in columns],
+                "metadata": json_safe(metadata)}
+
+        def write_csv(tmp: Path) -> None:
+            with tmp.open("w", encoding="utf-8", newline="") as handle:
+                np.savetxt(handle, np.column_stack([c.values for c in columns]), delimiter=",",
+                           header=",".join(c.name for c in columns), comments="",
+                           fmt=CSV_FORMAT)
+
+        atomic_write(path, write_csv)
+        try:
+            write_text_atomic(sidecar_path(path), json.dumps(side, indent=1, allow_nan=False) + "\n")
+        except BaseException:
+            path.unlink(missing_ok=True)  # no CSV without its description
+            raise
         return path
 
 
-def _csv_columns(arrays: dict[str, np.ndarray]) -> tuple[str, list[np.ndarray]]:
-    names, columns = [], []
+#: Rows a second of a run's CSV unless asked otherwise [Hz]: well above the sea's
+#: band (below 2 Hz); a 10-minute run of afsmc (61 columns) is then 60001 rows of
+#: about 725 bytes, some 44 MB (the torque statistics still cover every step).
+DEFAULT_CSV_LOG_RATE = 100.0
+#: Eight significant digits: a relative 1e-8, finer than the integrator's own error;
+#: each further digit would add 61 bytes a row.
+CSV_FORMAT = "%.8g"
+
+
+def sidecar_path(path: Path) -> Path:
+    """Where a CSV's metadata goes: ``run.csv`` -> ``run.csv.json``."""
+    path = Path(path)
+    return path.with_name(path.name + ".json")
+
+
+def _aggregate(stat: np.ndarray, every: int, name: str) -> np.ndarray:
+    """Per-interval torque statistics (n, 3) over groups of ``every`` rows (see decimated)."""
+    n, width = stat.shape
+    groups = -(-n // every)
+    blocks = np.full((groups * every, width), np.nan)
+    blocks[:n] = stat
+    blocks = blocks.reshape(groups, every, width)
+    missing = np.isnan(blocks)   # the last row has no interval after it
+    filled = np.where(missing, 0.0, blocks)
+    if name == "tau_step_peak":
+        out = np.max(np.where(missing, -np.inf, blocks), axis=1)
+    elif name == "tau_step_tv":
+        out = np.sum(filled, axis=1)
+    else:  # mean, mean square: equal intervals, so the mean of the rows' values
+        out = np.sum(filled, axis=1) / np.maximum(np.sum(~missing, axis=1), 1)
+    out[np.all(missing, axis=1)] = np.nan
+    return out
+
+
+@dataclass(frozen=True)
+class CsvColumn:
+    """One column of a run's CSV: its name, unit, meaning and values."""
+
+    name: str
+    unit: str
+    description: str
+    values: np.ndarray
+
+
+#: Result arrays -> (column stem, unit as the name spells it, unit, what it is).
+_CSV_MEANING = {
+    "t": ("t", "s", "s", "simulated time"),
+    "q": ("joint_angle", "rad", "rad", "gimbal joint angle (phi, theta, psi), relative to its parent"),
+    "dq": ("joint_rate", "rad_s", "rad/s", "joint angle rate"),
+    "q_ref": ("ref_angle", "rad", "rad", "reference joint angle: the line of sight held still"),
+    "dq_ref": ("ref_rate", "rad_s", "rad/s", "reference joint rate"),
+    "ddq_ref": ("ref_accel", "rad_s2", "rad/s^2", "reference joint acceleration"),
+    "e": ("error", "rad", "rad", "tracking error e = q - q_ref"),
+    "de": ("error_rate", "rad_s", "rad/s", "tracking error rate de = dq - dq_ref"),
+    "tau": ("torque", "Nm", "N m", "control torque on the joint (after its limit)"),
+    "w": ("base_rate", "rad_s", "rad/s", "base (boat) body rate about x, y, z of B, in B"),
+    "dw": ("base_accel", "rad_s2", "rad/s^2", "base body angular acceleration, in B"),
+    "sigma": ("sigma", "Nms_rad", "N m s/rad", "adaptive gain sigma of the sliding-mode law"),
+    "f": ("f", "", "-", "adaptive fuzzy gain matrix f (row joint, column joint)"),
+    "integral": ("error_integral", "rad_s", "rad s", "PID integral of the error"),
+    "s": ("s", "rad_s", "rad/s", "sliding variable s = de + c e"),
+    "u_f": ("u_f", "Nm", "N m", "fuzzy (afsmc) or switching (smc) output"),
+    "tau_step_mean": ("torque_step_mean", "Nm", "N m",
+                      "mean of every integration step's torque from this row to the next"),
+    "tau_step_ms": ("torque_step_ms", "Nm2", "N^2 m^2", "mean square of those steps' torque"),
+    "tau_step_peak": ("torque_step_peak", "Nm", "N m", "largest |torque| over those steps"),
+    "tau_step_tv": ("torque_step_tv", "Nm", "N m", "total variation of the torque over those steps"),
+}
+#: Components that are not joints: the base rates p, q, r about x, y, z of B.
+_COMPONENTS = {"w": ("p", "q", "r"), "dw": ("p", "q", "r")}
+
+
+def csv_columns(arrays: dict[str, np.ndarray]) -> list[CsvColumn]:
+    """The CSV columns of a Result's arrays, named ``<stem>_<component>_<unit>``."""
+    columns = []
     for name, value in arrays.items():
+        stem, unit, unit_text, meaning = _CSV_MEANING.get(name, (name, "", "-", name))
+        tail = f"_{unit}" if unit else ""
         if value.ndim == 1:
-            names.append(name)
-            columns.append(value)
+            columns.append(CsvColumn(f"{stem}{tail}", unit_text, meaning, value))
         elif value.ndim == 2:
-            for k in range(value.shape[1]):
-                names.append(f"{name}_{AXES[k]}" if value.shape[1] == 3 else f"{name}_{k}")
-                columns.append(value[:, k])
+            parts = _COMPONENTS.get(name, AXES if value.shape[1] == 3 else
+                                    tuple(str(k) for k in range(value.shape[1])))
+            for k, part in enumerate(parts):
+                columns.append(CsvColumn(f"{stem}_{part}{tail}", unit_text,
+                                         f"{meaning} ({part})", value[:, k]))
         else:
             for i in range(value.shape[1]):
                 for j in range(value.shape[2]):
-                    names.append(f"{name}_{i}{j}")
-                    columns.append(value[:, i, j])
-    return ",".join(names), columns
+                    a, b = (AXES[i], AXES[j]) if value.shape[1:] == (3, 3) else (i, j)
+                    columns.append(CsvColumn(f"{stem}_{a}_{b}{tail}", unit_text,
+                                             f"{meaning} ({a}, {b})", value[:, i, j]))
+    return columns
 
 
 def simulate(controller: str, motion, duration: float | None = None, config=None, *,
@@ -200,7 +324,7 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
         log.add(chunk.states, chunk.outputs, chunk.torque_stats,
                 motion_grid[0:2 * n:2][(np.arange(n) + done) % spec.log_every == 0])
         if chunk.diverged_at is not None:
-            raise _diverged(loop, chunk.x, done + chunk.diverged_at, spec)
+            raise _diverged(loop, chunk.x, done + chunk.diverged_at, spec, x)
         x = chunk.x
         if progress is not None:
             progress((done + n) * spec.step, spec.n_steps * spec.step)
@@ -246,9 +370,59 @@ class _RunLog:
         self.motion.append(motion)
 
 
-def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int,
-              spec: RunSpec) -> SimulationDiverged:
-    h, controller_rate = spec.step, spec.controller_rate
+#: RK4 is stable on a real pole lambda for h |lambda| below this (its stability interval).
+RK4_STABLE_H_LAMBDA = 2.785
+#: A zero-order-held derivative feedback K de on an inertia I is stable (to first
+#: order) for K T_s / I below this: the discrete pole 1 - K T_s / I inside the unit circle.
+ZOH_STABLE_POLE_T = 2.0
+
+
+def _nice_below(x: float) -> float:
+    """The largest of 1, 2, 5 times a power of ten at or below ``x`` (a step to suggest)."""
+    power = 10.0 ** np.floor(np.log10(x))
+    return float(max(m * power for m in (1.0, 2.0, 5.0) if m * power <= x * (1 + 1e-12)))
+
+
+def _fastest_pole(loop: ClosedLoop, spec: RunSpec, x_last: np.ndarray):
+    """(axis, derivative gain, its name, inertia, pole [rad/s], sigma grown or None) of the
+    axis whose derivative feedback over its inertia is fastest, at the state ``x_last``."""
+    state = loop.state.split(np.asarray(x_last, dtype=float))
+    mass = np.array(model.load("mass_matrix")(q=state["q"], inertia=spec.gimbal.inertia)["M"])
+    inertia = np.diag(mass)
+    params = spec.law_params
+    if loop.controller == "pid":
+        gain, name, sigma = np.asarray(params.kd, dtype=float), "kd", None
+    else:
+        sigma = np.asarray(state["sigma"], dtype=float)
+        gain, name = np.asarray(params.a, dtype=float) + sigma, "a + sigma"
+        if loop.controller == "afsmc":
+            # The fuzzy output is linear in s near s = 0 (between a4 and a5): its slope,
+            # through f's diagonal, adds to the gain on s. (smc's sign(s) has no slope.)
+            bp, out = np.asarray(params.breakpoints), np.asarray(params.outputs)
+            slope = (out[:, 3] - out[:, 2]) / (bp[:, 4] - bp[:, 3])
+            gain = gain + np.diag(np.asarray(state["f"]).reshape(3, 3)) * slope
+            name = "a + sigma + f dPhi/ds"
+    pole = gain / inertia
+    k = int(np.argmax(pole))
+    grown = None
+    if sigma is not None and sigma[k] > np.asarray(params.sigma0, dtype=float)[k] + 0.1 * params.a[k]:
+        grown = float(sigma[k])
+    return AXES[k], float(gain[k]), name, float(inertia[k]), float(pole[k]), grown
+
+
+def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpec,
+              x_before: np.ndarray) -> SimulationDiverged:
+    """The error for a run whose state went non-finite, with advice for its controller.
+
+    The advice estimates the loop's fastest pole as the gain on de over the joint's
+    inertia (the mass matrix's diagonal), at ``x_before``, the state at the start of
+    the chunk that diverged (up to a chunk before the blow-up, whose own states are
+    its effect rather than its cause): kd / M_ii for PID, (a + sigma) / M_ii for
+    smc, (a + sigma + f_ii dPhi_i/ds) / M_ii for afsmc, whose fuzzy output adds its
+    slope at s = 0; sigma is what the adaptation made of it by then. RK4 needs
+    h |lambda| < 2.785, a zero-order hold lambda T_s < 2.
+    """
+    h, controller = spec.step, loop.controller
     bad = []
     for name, value in loop.state.split(x_bad).items():
         value = np.asarray(value)
@@ -257,13 +431,31 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int,
     t = (step_index + 1) * h
     where = (f"the simulation diverged at t = {t:.6g} s (step {step_index + 1}): "
              f"{', '.join(bad[:6])} became non-finite; ")
-    if loop.sampled:
-        return SimulationDiverged(
-            where + f"the controller sampled at {controller_rate:g} Hz is too slow for this "
-            f"loop (its fast poles need a period well below I/kd), raise the controller rate")
-    return SimulationDiverged(
-        where + f"the step h = {h:g} s is too large for this closed loop, use a smaller one "
-        f"(e.g. --step {h / 10:g})")
+    axis, gain, gain_name, inertia, pole, grown = _fastest_pole(loop, spec, x_before)
+    why = (f"{controller}'s {gain_name} = {gain:.3g} N m s/rad on {axis} over its inertia "
+           f"{inertia:.3g} kg m^2 puts a pole near {pole:.3g} rad/s")
+    adapted = ""
+    if grown is not None:
+        adapted = (f"; the adaptation had raised sigma[{axis}] to {grown:.3g} (bound it with "
+                   f"{controller}.sigma_leak > 0 or a lower {controller}.eta)")
+    held_every_step = spec.sample_every == 1
+    if loop.sampled and not held_every_step:
+        period = spec.sample_time
+        fix = "raise the controller rate"
+        if pole * period >= ZOH_STABLE_POLE_T:
+            lower = {"pid": "pid.kd", "afsmc": "afsmc.a or the slope of afsmc.outputs at s = 0"}
+            fix += (f" above {pole / ZOH_STABLE_POLE_T:.3g} Hz or lower "
+                    f"{lower.get(controller, f'{controller}.a')}")
+        message = (where + f"the controller sampled at {spec.controller_rate:g} Hz is too slow "
+                   f"for this loop: {why}, and a zero-order hold is stable only for pole x "
+                   f"T_s < {ZOH_STABLE_POLE_T:g} (here {pole * period:.3g}); {fix}{adapted}")
+    else:
+        suggest = _nice_below(min(h / 10, 0.5 * RK4_STABLE_H_LAMBDA / pole))
+        message = (where + f"the step h = {h:g} s is too large for this closed loop: {why} "
+                   f"(h |lambda| = {h * pole:.3g}; RK4 is stable below {RK4_STABLE_H_LAMBDA:g}); "
+                   f"use a smaller one (e.g. --step {suggest:g}){adapted}")
+    return SimulationDiverged(message, t=t, step=step_index + 1, states=tuple(bad),
+                              controller=controller)
 
 
 def _result(loop: ClosedLoop, log: _RunLog, spec: RunSpec, metadata: dict) -> Result:

@@ -1,7 +1,17 @@
-"""`isp compare`: every controller on the same base motion; the paper's Table 1 beside ours."""
+"""`isp compare`: every controller on the same base motion; the paper's Table 1 beside ours.
+
+Every controller that can complete does: one that diverges gets a row that says
+when and how, and the exit status is 1. So is it when a ``--require`` is not met
+(0: every controller ran and every requirement holds; 2: bad input). Each run's
+health (:mod:`isp_codegen.health`) and the base motion's statistics are printed
+and stored in the JSON, with the record of what produced it
+(:mod:`isp_codegen.record`), from which ``--from-record`` reruns it.
+"""
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import json
 import sys
 from pathlib import Path
@@ -13,62 +23,132 @@ from ..files import ensure_folder, write_text_atomic
 from ..paper_values import REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION, TABLE1_MAE, paper_row
 from ..params import AXES, CONTROLLERS
 from ..run_spec import RunSpec, SettingError
+from .common import grid as _grid
 
 #: Table 1 prints its columns in this order; we keep it for the paper-shaped table.
 PAPER_COLUMNS = ("yaw", "pitch", "roll")
+#: The flags that define the run (the record's), and their defaults.
+RUN_FLAGS = {"motion": None, "duration": None, "step": None, "config": None, "skip": None,
+             "controllers": None, "log_rate": None, "window": None, "require": None}
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "compare", help="every controller on the same motion: the paper's Table 1 beside ours")
-    p.add_argument("--motion", required=True, help="sine, boat or csv:PATH")
+    p.add_argument("--motion", default=None, help="sine, boat or csv:PATH (required unless "
+                                                  "--from-record)")
     p.add_argument("--duration", type=float, default=None,
                    help="simulated time [s] (default: the config's, 60 s)")
     p.add_argument("--step", type=float, default=None, help="RK4 step [s] (default 1e-4)")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
     p.add_argument("--skip", type=float, default=None,
                    help="leave the first SKIP seconds out of the metrics (default 0, as the paper)")
+    p.add_argument("--controllers", default=None,
+                   help="comma-separated controllers to fly and show (default: "
+                        f"{','.join(CONTROLLERS)})")
+    p.add_argument("--log-rate", type=float, default=None, metavar="HZ",
+                   help="log this many samples a second (default: every 10th step, 1 kHz)")
+    p.add_argument("--require", action="append", default=None, metavar="NAME=VALUE",
+                   help="an upper bound on a figure (pointing_max=1e-3, mae_roll=2e-4, "
+                        "afsmc:torque_rms_max=0.5; repeatable): exit 1 when one is not met")
+    p.add_argument("--window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
+                   help="draw only this part of the run in the figures [s]")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--out", type=Path, default=None,
-                   help="folder for compare.json, compare.txt and (with --plots) the figures")
+                   help="folder for compare.json, compare.txt, metrics.csv and (with --plots) "
+                        "the figures")
     p.add_argument("--plots", action="store_true",
                    help="write the figures as PNG into --out (default folder: out)")
+    p.add_argument("--report", type=Path, default=None, metavar="FILE.html",
+                   help="write a self-contained HTML report: table, health, motion, figures, record")
+    p.add_argument("--from-record", type=Path, default=None, metavar="FILE",
+                   help="rerun what FILE records (a compare.json, figure or report)")
     p.set_defaults(run=run)
+
+
+def parse_controllers(text: str | None) -> tuple[str, ...]:
+    """--controllers a,b: known names, in the order of every table."""
+    if text is None:
+        return CONTROLLERS
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in CONTROLLERS]
+    if unknown or not names:
+        raise UserError(f"--controllers {text!r}: use names among {', '.join(CONTROLLERS)}")
+    return tuple(n for n in CONTROLLERS if n in names)
 
 
 def run(args: argparse.Namespace) -> int:
     # Heavy imports only when a comparison is asked for (`isp --help` stays quick).
+    from .. import record as records
+    from ..health import assess, problem_lines
     from ..metrics import compute_metrics
     from ..motion import RatesMemo, motion_from_spec
     from ..progress import Progress
+    from ..requirements import check, parse_all
     from ..simulate import fly
+    from .common import base_motion, check_report_path, check_window, motion_argument, warn_problems
 
-    config = load_config(args.config)
+    if args.from_record is not None:
+        config = records.apply(args, "compare", RUN_FLAGS)
+    else:
+        config = load_config(args.config)
+    if args.motion is None:
+        raise UserError("--motion is required (sine, boat or csv:PATH), or --from-record FILE")
+    controllers = parse_controllers(args.controllers)
+    requirements = parse_all(args.require, controllers)
     motion = motion_from_spec(args.motion, config)
     # Every run is specified and checked before the first one flies.
     specs = {name: RunSpec.build(name, config, duration=args.duration, step=args.step,
-                                 motion=motion) for name in CONTROLLERS}
-    duration = specs[CONTROLLERS[0]].duration
+                                 motion=motion, log_rate=args.log_rate) for name in controllers}
+    first = specs[controllers[0]]
+    duration = first.duration
     skip = args.skip if args.skip is not None else config.metrics.skip
     if not 0 <= skip < duration:
         raise SettingError("metrics.skip", f"must be in [0, duration), got {skip:g}")
+    window = check_window(args.window, duration)
     out_dir = args.out if args.out is not None else (Path("out") if args.plots else None)
     if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"{out_dir}: --out must be a folder, and this is a file")
+    check_report_path(args.report, out_dir)
+    arguments = {"motion": motion_argument(args.motion), "duration": duration, "step": first.step,
+                 "skip": float(skip), "controllers": ",".join(controllers),
+                 "log_rate": args.log_rate, "window": None if window is None else list(window),
+                 "require": [r.text for r in requirements] or None}
+    record = records.build("compare", arguments, config, motion, args.config)
     motion = RatesMemo(motion)  # the same grid for every controller: evaluate it once
 
-    results = {}
-    for index, name in enumerate(CONTROLLERS, start=1):
-        progress = Progress(f"compare {name} ({index}/{len(CONTROLLERS)})")
+    results, diverged = {}, {}
+    for index, name in enumerate(controllers, start=1):
+        progress = Progress(f"compare {name} ({index}/{len(controllers)})")
         try:
             results[name] = fly(specs[name], motion, progress=progress)
         except SimulationDiverged as exc:
-            raise SimulationDiverged(f"{name}: {exc}") from None
+            diverged[name] = exc
         finally:
             progress.close()
-    figures = {name: compute_metrics(result, skip=skip, hf_cutoff=config.metrics.hf_cutoff)
-               for name, result in results.items()}
-    payload = comparison_payload(args.motion, duration, figures, results, motion, config)
+    figures: dict[str, dict] = {}
+    for name in controllers:
+        if name in results:
+            f = compute_metrics(results[name], skip=skip, hf_cutoff=config.metrics.hf_cutoff)
+            f["health"] = assess(results[name], config.health, figures=f, skip=skip,
+                                 hf_cutoff=config.metrics.hf_cutoff,
+                                 torque_limit=specs[name].options.torque_limit,
+                                 law_params=specs[name].law_params)
+            figures[name] = {"status": "ok", **f}
+        else:
+            exc = diverged[name]
+            figures[name] = {"status": "diverged", "diverged_at_s": exc.t, "message": str(exc),
+                             "non_finite": list(exc.states)}
+    problems = problem_lines({n: f.get("health") for n, f in figures.items()})
+    checked = check(requirements, {n: (f if f["status"] == "ok" else None)
+                                   for n, f in figures.items()},
+                    {n: str(e) for n, e in diverged.items()})
+    status = 1 if diverged or any(not r["met"] for r in checked) else 0
+    payload = comparison_payload(
+        args.motion, duration, figures, results, motion, config,
+        settings=_settings(first, results), diverged={n: str(e) for n, e in diverged.items()},
+        base=(base_motion(next(iter(results.values())), motion, config) if results else None),
+        requirements=checked, problems=problems, record=record, status=status)
     try:
         text_json = json.dumps(payload, indent=2, allow_nan=False) + "\n"
     except ValueError:
@@ -76,46 +156,83 @@ def run(args: argparse.Namespace) -> int:
                         "try a smaller --step") from None
     table = format_table(payload)
 
+    pictures: dict[str, bytes] = {}
+    if (args.plots or args.report is not None) and results:
+        from ..plots import DEFAULT_STARTUP_S, FigureOptions, render_figures
+        from .common import footer
+        options = FigureOptions(window=window, startup=max(skip, DEFAULT_STARTUP_S),
+                                footer=footer(record), record=record)
+        pictures = render_figures(results, motion, options, motion_name=_motion_name(args.motion))
+    written = []
     if out_dir is not None:
         ensure_folder(out_dir)
-        written = [write_text_atomic(out_dir / "compare.json", text_json),
-                   write_text_atomic(out_dir / "compare.txt", table)]
+        written += [write_text_atomic(out_dir / "compare.json", text_json),
+                    write_text_atomic(out_dir / "compare.txt", table),
+                    *write_metrics_csv(out_dir / "metrics.csv", payload)]
         if args.plots:
-            from ..plots import write_plots
-            written += write_plots(results, motion, out_dir)
-        for path in written:
-            print(f"wrote {path}", file=sys.stderr)
+            from ..plots import write_figures
+            written += write_figures(pictures, out_dir)
+    if args.report is not None:
+        from ..report import html_report
+        written.append(write_text_atomic(args.report, html_report(payload, table, pictures,
+                                                                  record)))
+    for path in written:
+        print(f"wrote {path}", file=sys.stderr)
+    warn_problems(problems)
     sys.stdout.write(text_json if args.json else table)
-    return 0
+    return status
+
+
+def _settings(spec: RunSpec, results: dict) -> dict[str, Any]:
+    first = next(iter(results.values()), None)
+    meta = first.metadata if first is not None else {}
+    return {"step_s": spec.step, "log_every": spec.log_every, "plant": spec.plant,
+            "backend": meta.get("backend"),
+            "controller_rate_hz": spec.controller_rate if spec.sampled else "continuous"}
+
+
+def _motion_name(spec: str) -> str:
+    return spec if spec in ("sine", "boat") else "csv"
 
 
 def comparison_payload(motion_spec: str, duration: float, figures: dict[str, dict],
-                       results: dict, motion, config: Config) -> dict[str, Any]:
-    """The contract's object, with the paper's values and the settings beside it."""
+                       results: dict, motion, config: Config, *,
+                       settings: dict[str, Any] | None = None,
+                       diverged: dict[str, str] | None = None, base: dict | None = None,
+                       requirements: list | None = None, problems: list | None = None,
+                       record: dict | None = None, status: int = 0) -> dict[str, Any]:
+    """The contract's object, with the paper's values, the settings, the health, the base
+    motion's statistics, the requirements and the record beside it."""
+    from ..files import json_safe
     from ..metrics import reduction_percent
 
-    first = next(iter(results.values()))
     payload: dict[str, Any] = {
         "motion": motion_spec,
         "duration_s": float(duration),
         "controllers": figures,
     }
-    if "afsmc" in figures and "pid" in figures:
+    ok = {n: f for n, f in figures.items() if f.get("status", "ok") == "ok"}
+    if "afsmc" in ok and "pid" in ok:
         payload["reduction_percent_afsmc_vs_pid"] = reduction_percent(
-            figures["pid"]["mae"], figures["afsmc"]["mae"])
+            ok["pid"]["mae"], ok["afsmc"]["mae"])
     payload["paper"] = {
         "table1_mae": {row: dict(values) for row, values in TABLE1_MAE.items()},
         "reduction_percent_simulation": dict(REDUCTION_PERCENT_SIMULATION),
         "reduction_percent_experiment": dict(REDUCTION_PERCENT_EXPERIMENT),
     }
-    payload["settings"] = {
-        "step_s": first.metadata.get("step_s"),
-        "log_every": first.metadata.get("log_every"),
-        "plant": first.metadata.get("plant"),
-        "backend": first.metadata.get("backend"),
-        "motion": motion.describe(),
-    }
-    return payload
+    if settings is None:
+        first = next(iter(results.values()))
+        settings = {key: first.metadata.get(key) for key in ("step_s", "log_every", "plant",
+                                                              "backend")}
+    payload["settings"] = {**settings, "motion": motion.describe()}
+    payload["exit_status"] = status
+    payload["diverged"] = diverged or {}
+    payload["requirements"] = requirements or []
+    payload["problems"] = problems or []
+    payload["base_motion"] = base
+    if record is not None:
+        payload["record"] = record
+    return json_safe(payload)
 
 
 def _e(value: float | None) -> str:
@@ -123,15 +240,23 @@ def _e(value: float | None) -> str:
 
 
 def format_table(payload: dict[str, Any]) -> str:
-    """The paper's Table 1 (columns Yaw, Pitch, Roll) with our rows beside its rows."""
-    figures = payload["controllers"]
+    """The paper's Table 1 (columns Yaw, Pitch, Roll) with our rows beside its rows, then
+    the per-axis figures, the diverged runs, the requirements, the health and the motion."""
+    from ..requirements import summary_lines
+    from .common import base_motion_lines, health_lines
+
+    every = payload["controllers"]
+    figures = {n: f for n, f in every.items() if f.get("status", "ok") == "ok"}
     motion = payload["motion"]
-    motion_name = "sine" if motion == "sine" else ("boat" if motion == "boat" else "csv")
+    motion_name = _motion_name(motion)
     head = ["Algorithm", *(c.capitalize() + " [rad]" for c in PAPER_COLUMNS)]
     rows: list[list[str]] = []
-    for name in figures:
-        rows.append([f"{name.upper()} (ours, {motion_name})",
-                     *(_e(figures[name]["mae"][c]) for c in PAPER_COLUMNS)])
+    for name, f in every.items():
+        label = f"{name.upper()} (ours, {motion_name})"
+        if name in figures:
+            rows.append([label, *(_e(f["mae"][c]) for c in PAPER_COLUMNS)])
+        else:
+            rows.append([label, f"diverged at t = {f['diverged_at_s']:.4g} s", "", ""])
         row = paper_row(name, motion_name)
         if row is not None:
             rows.append([f"  paper: {row}", *(_e(TABLE1_MAE[row][c]) for c in PAPER_COLUMNS)])
@@ -149,33 +274,113 @@ def format_table(payload: dict[str, Any]) -> str:
                                          for c in PAPER_COLUMNS)]]
         lines += [*_grid(head, rows), ""]
 
-    head = ["Ours, per axis [roll, pitch, yaw]", "RMSE [rad]", "max |e| [rad]",
-            "torque RMS [N m]", "peak [N m]", "TV [N m/s]"]
-    rows = []
-    for name, f in figures.items():
-        for axis in AXES:
-            rows.append([f"{name} {axis}", _e(f["rmse"][axis]),
-                         _e(f["max_abs"][axis]), _e(f["torque_rms"][axis]),
-                         _e(f["torque_peak"][axis]), _e(f["chattering"][axis])])
-    lines += [*_grid(head, rows), ""]
-    head = ["Ours", "pointing mean [rad]", "pointing max [rad]",
-            f"torque power > {next(iter(figures.values()))['hf_cutoff_hz']:g} Hz [%] (r/p/y)"]
-    rows = []
-    for name, f in figures.items():
-        share = "/".join("-" if f["torque_hf_share"][a] is None
-                         else f"{100 * f['torque_hf_share'][a]:.2g}" for a in AXES)
-        rows.append([name, _e(f["pointing_error_mean"]), _e(f["pointing_error_max"]), share])
-    lines += [*_grid(head, rows), ""]
+    if figures:
+        head = ["Ours, per axis [roll, pitch, yaw]", "RMSE [rad]", "max |e| [rad]",
+                "torque RMS [N m]", "peak [N m]", "TV [N m/s]"]
+        rows = []
+        for name, f in figures.items():
+            for axis in AXES:
+                rows.append([f"{name} {axis}", _e(f["rmse"][axis]),
+                             _e(f["max_abs"][axis]), _e(f["torque_rms"][axis]),
+                             _e(f["torque_peak"][axis]), _e(f["chattering"][axis])])
+        lines += [*_grid(head, rows), ""]
+        head = ["Ours", "pointing mean [rad]", "pointing max [rad]",
+                f"torque power > {next(iter(figures.values()))['hf_cutoff_hz']:g} Hz [%] (r/p/y)"]
+        rows = []
+        for name, f in figures.items():
+            share = "/".join("-" if f["torque_hf_share"][a] is None
+                             else f"{100 * f['torque_hf_share'][a]:.2g}" for a in AXES)
+            rows.append([name, _e(f["pointing_error_mean"]), _e(f["pointing_error_max"]), share])
+        lines += [*_grid(head, rows), ""]
+    for name, why in payload.get("diverged", {}).items():
+        lines.append(f"{name}: diverged: {why}")
+    if payload.get("diverged"):
+        lines.append("")
+    if payload.get("requirements"):
+        lines += ["Requirements:", *(f"  {line}" for line in summary_lines(payload["requirements"])),
+                  ""]
+    health = {n: f.get("health") for n, f in figures.items() if f.get("health")}
+    if health:
+        lines += [*health_lines(health), ""]
+    if payload.get("base_motion"):
+        lines += [*base_motion_lines(payload["base_motion"]), ""]
     lines.append("Paper values: Table 1 and Section 4 of the paper, whose simulation is driven by a "
                  "measured boat motion that is not published; ours are synthetic or your log.")
     return "\n".join(lines) + "\n"
 
 
-def _grid(head: list[str], rows: list[list[str]]) -> list[str]:
-    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+#: Stands for the row's joint in a METRICS_COLUMNS path.
+_JOINT = object()
+#: metrics.csv: (column, unit or "", what it is, the keys that lead to it in a
+#: controller's figures, _JOINT standing for the row's joint).
+METRICS_COLUMNS = (
+    ("controller", "", "controller flown", None),
+    ("joint", "", "joint (roll, pitch, yaw)", None),
+    ("status", "", "ok, or diverged (the other columns then empty)", None),
+    ("mae_rad", "rad", "mean absolute tracking error, Eq. (43)", ("mae", _JOINT)),
+    ("rmse_rad", "rad", "root mean square tracking error", ("rmse", _JOINT)),
+    ("max_abs_error_rad", "rad", "largest |tracking error|", ("max_abs", _JOINT)),
+    ("torque_rms_Nm", "N m", "RMS of the torque over every step", ("torque_rms", _JOINT)),
+    ("torque_peak_Nm", "N m", "largest |torque| over every step", ("torque_peak", _JOINT)),
+    ("torque_tv_Nm_s", "N m/s", "total variation of the torque per second", ("chattering", _JOINT)),
+    ("torque_hf_share", "-", "share of the torque's power above metrics.hf_cutoff",
+     ("torque_hf_share", _JOINT)),
+    ("at_limit_share", "-", "share of the time at the torque limit (empty: no limit)",
+     ("health", "joints", _JOINT, "at_limit_share")),
+    ("switching_rate_hz", "1/s", "torque swings per second (health)",
+     ("health", "joints", _JOINT, "switching_rate_hz")),
+    ("oscillation", "", "limit_cycle, chattering or empty (health)",
+     ("health", "joints", _JOINT, "oscillation")),
+    ("pointing_mean_rad", "rad", "mean line-of-sight pointing error (per controller)",
+     ("pointing_error_mean",)),
+    ("pointing_max_rad", "rad", "largest line-of-sight pointing error (per controller)",
+     ("pointing_error_max",)),
+    ("problems", "", "kinds of health problem on this joint, ';'-separated", None),
+)
 
-    def fmt(cells):
-        return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
-                         for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
 
-    return [fmt(head), "  ".join("-" * w for w in widths), *(fmt(r) for r in rows)]
+def metrics_rows(payload: dict[str, Any]) -> list[list[Any]]:
+    """One row per controller and joint (see :data:`METRICS_COLUMNS`)."""
+    rows = []
+    for name, f in payload["controllers"].items():
+        for axis in AXES:
+            row: list[Any] = []
+            for column, _, _, path in METRICS_COLUMNS:
+                if column == "controller":
+                    row.append(name)
+                elif column == "joint":
+                    row.append(axis)
+                elif column == "status":
+                    row.append(f.get("status", "ok"))
+                elif column == "problems":
+                    kinds = [p["kind"] for p in (f.get("health") or {}).get("problems", [])
+                             if axis in p["where"]]
+                    row.append(";".join(kinds))
+                elif f.get("status", "ok") != "ok":
+                    row.append("")
+                else:
+                    value: Any = f
+                    for key in path:
+                        value = value[axis if key is _JOINT else key]
+                    row.append("" if value is None else value)
+            rows.append(row)
+    return rows
+
+
+def write_metrics_csv(path: Path, payload: dict[str, Any]) -> list[Path]:
+    """metrics.csv (one row per controller and joint) and its sidecar metrics.csv.json
+    (the columns' meanings and the record)."""
+    from ..simulate import sidecar_path
+
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow([c[0] for c in METRICS_COLUMNS])
+    for row in metrics_rows(payload):
+        writer.writerow([f"{v:.8g}" if isinstance(v, float) else v for v in row])
+    side = {"file": path.name,
+            "columns": [{"name": c, "unit": u or "-", "description": d}
+                        for c, u, d, _ in METRICS_COLUMNS],
+            "record": payload.get("record")}
+    written = [write_text_atomic(path, buffer.getvalue())]
+    written.append(write_text_atomic(sidecar_path(path), json.dumps(side, indent=1) + "\n"))
+    return written

@@ -29,6 +29,8 @@ _SECTION_NOTES = {
                    "through second-order roll, pitch and yaw responses of a small hull.\n"
                    "Defaults are typical small-craft values, not measurements.",
     "metrics": "What `isp compare` measures.",
+    "health": "What the run health check of `isp simulate` and `isp compare` calls a problem:\n"
+              "each one is a warning line and an entry in the JSON (see the README).",
 }
 _KEY_NOTES = {
     "gimbal.inertia": "[kg m^2] I_Rx, I_Ry, I_Rz, I_Px, I_Py, I_Pz, I_Yx, I_Yy, I_Yz",
@@ -72,6 +74,13 @@ _KEY_NOTES = {
     "motion.boat.seed": "seed of the random phases, frequencies and directions",
     "metrics.skip": "[s] initial transient left out of the metrics (paper: none)",
     "metrics.hf_cutoff": "[Hz] torque power above this counts as chattering",
+    "health.joint_range_deg": "[deg] [min, max] per joint [roll, pitch, yaw]; assumed, "
+                              "set your gimbal's",
+    "health.at_limit_share": "[-] torque at its limit longer than this share of the run",
+    "health.hf_share": "[-] torque power above metrics.hf_cutoff beyond this share ...",
+    "health.switching_rate": "[1/s] ... with more swings a second than this: chattering",
+    "health.growth_window": "[-] last part of the run an adaptive gain's trend is taken over",
+    "health.growth_share": "[-] a gain growing more than this share over it is still growing",
 }
 
 
@@ -104,9 +113,12 @@ def default_toml(config: Config | None = None) -> str:
     sections: list[tuple[str, dict]] = [(name, plain[name]) for name in
                                         ("gimbal", "simulation", "pid", "afsmc", "smc")]
     sections += [(f"motion.{name}", table) for name, table in plain["motion"].items()]
-    sections.append(("metrics", plain["metrics"]))
+    # Every other section, in the Config's order: a section added to Config is printed
+    # (and so recorded with every result) without a change here.
+    sections += [(name, table) for name, table in plain.items()
+                 if name not in ("gimbal", "simulation", "pid", "afsmc", "smc", "motion")]
     for name, table in sections:
-        lines += [f"# {line}" for line in _SECTION_NOTES[name].splitlines()]
+        lines += [f"# {line}" for line in _SECTION_NOTES.get(name, "").splitlines()]
         lines.append(f"[{name}]")
         for key, value in table.items():
             note = _KEY_NOTES.get(f"{name}.{key}") or _KEY_NOTES.get(key)

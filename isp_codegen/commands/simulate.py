@@ -1,11 +1,17 @@
-"""`isp simulate`: one closed-loop run, optionally written to .npz or .csv."""
+"""`isp simulate`: one closed-loop run, optionally written to .npz or .csv.
+
+It prints the run's figures, its health (each problem also an ``isp: warning:``
+line) and the base motion's statistics; ``--require`` makes the exit status 1
+when a bound is not met. A .csv gets a sidecar FILE.csv.json with the meaning of
+every column and the record of what produced it; a .npz keeps the same in its
+``metadata``. ``--from-record FILE`` reruns what FILE records.
+"""
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
-
-import numpy as np
 
 from ..config import load_config
 from ..errors import UserError
@@ -14,51 +20,123 @@ from ..progress import Progress
 from ..run_spec import RunSpec
 from ..simulate import fly
 
+#: The flags that define the run (the record's), and their defaults.
+RUN_FLAGS = {"controller": None, "motion": None, "duration": None, "step": None,
+             "log_every": None, "log_rate": None, "plant": None, "controller_rate": None,
+             "config": None, "skip": None, "require": None}
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("simulate", help="one closed-loop run of a controller")
-    p.add_argument("--controller", required=True, choices=CONTROLLERS)
-    p.add_argument("--motion", required=True, help="sine, boat or csv:PATH")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="the controller (required unless --from-record)")
+    p.add_argument("--motion", default=None, help="sine, boat or csv:PATH (required unless "
+                                                  "--from-record)")
     p.add_argument("--duration", type=float, default=None,
                    help="simulated time [s] (default: the config's, 60 s)")
     p.add_argument("--step", type=float, default=None, help="RK4 step [s] (default 1e-4)")
     p.add_argument("--log-every", type=int, default=None, help="log every k-th step (default 10)")
+    p.add_argument("--log-rate", type=float, default=None, metavar="HZ",
+                   help="log this many samples a second, and write them; without it a .csv "
+                        "keeps 100 rows a second of the run's 1 kHz log")
     p.add_argument("--plant", choices=tuple(PLANTS), default=None,
                    help="full coupled dynamics (default) or the paper's simplified Eq. 12")
     p.add_argument("--controller-rate", type=float, default=None,
                    help="sample the controller at this rate [Hz] with zero-order hold "
                         "(default: the config's; 0 = continuous)")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
-    p.add_argument("--out", type=Path, default=None, help="write the run to FILE.npz or FILE.csv")
+    p.add_argument("--skip", type=float, default=None,
+                   help="leave the first SKIP seconds out of the figures (default: the config's)")
+    p.add_argument("--require", action="append", default=None, metavar="NAME=VALUE",
+                   help="an upper bound on a figure (pointing_max=1e-3, mae_roll=2e-4; "
+                        "repeatable): exit 1 when one is not met")
+    p.add_argument("--json", action="store_true",
+                   help="print the figures, health, requirements and record as one JSON object")
+    p.add_argument("--out", type=Path, default=None,
+                   help="write the run to FILE.npz or FILE.csv (+ FILE.csv.json)")
+    p.add_argument("--from-record", type=Path, default=None, metavar="FILE",
+                   help="rerun what FILE records (a run's .csv.json or .npz)")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..motion import motion_from_spec  # numpy-heavy set-up only when a run is asked for
+    # numpy-heavy set-up only when a run is asked for
+    from .. import record as records
+    from ..files import json_safe
+    from ..health import assess
+    from ..metrics import compute_metrics
+    from ..motion import motion_from_spec
+    from ..requirements import check, parse_all, summary_lines
+    from ..run_spec import SettingError
+    from .common import base_motion, base_motion_lines, health_lines, motion_argument, warn_problems
 
-    config = load_config(args.config)
+    if args.from_record is not None:
+        config = records.apply(args, "simulate", RUN_FLAGS)
+    else:
+        config = load_config(args.config)
+    if args.controller is None or args.motion is None:
+        raise UserError("--controller and --motion are required, or --from-record FILE")
+    if args.log_every is not None and args.log_rate is not None:
+        raise UserError("give --log-every or --log-rate, not both")
+    requirements = parse_all(args.require, (args.controller,))
     motion = motion_from_spec(args.motion, config)
     spec = RunSpec.build(args.controller, config, duration=args.duration, step=args.step,
                          log_every=args.log_every, plant=args.plant,
-                         controller_rate=args.controller_rate, motion=motion)
-    duration = spec.duration
+                         controller_rate=args.controller_rate, motion=motion,
+                         log_rate=args.log_rate)
+    skip = args.skip if args.skip is not None else config.metrics.skip
+    if not 0 <= skip < spec.duration:
+        raise SettingError("metrics.skip", f"must be in [0, duration), got {skip:g}")
     if args.out is not None:  # refuse an unwritable output before the run, not after it
         if args.out.suffix.lower() not in (".npz", ".csv"):
             raise UserError(f"{args.out}: --out must end in .npz or .csv")
         if args.out.is_dir() or not args.out.parent.is_dir():
             raise UserError(f"{args.out}: --out must be a file in an existing folder")
+    arguments = {"controller": spec.controller, "motion": motion_argument(args.motion),
+                 "duration": spec.duration, "step": spec.step,
+                 "log_every": spec.log_every if args.log_rate is None else None,
+                 "log_rate": args.log_rate, "plant": spec.plant,
+                 "controller_rate": spec.controller_rate if args.controller_rate is not None
+                 else None, "skip": float(skip), "require": [r.text for r in requirements] or None}
+    record = records.build("simulate", arguments, config, motion, args.config)
     progress = Progress(f"simulate {args.controller}")
     try:
         result = fly(spec, motion, progress=progress)
     finally:
         progress.close()
-    mae = np.mean(np.abs(result.e), axis=0)
-    print(f"{args.controller} on {args.motion}, {duration:g} s, step {result.metadata['step_s']:g} s "
-          f"({result.metadata['backend']}, {result.metadata['plant']} plant)")
-    for k, axis in enumerate(AXES):
-        print(f"  {axis:5s}  MAE {mae[k]:.3e} rad   max |e| {np.max(np.abs(result.e[:, k])):.3e} rad"
-              f"   torque rms {np.sqrt(np.mean(result.tau[:, k] ** 2)):.3e} N m")
+    figures = compute_metrics(result, skip=skip, hf_cutoff=config.metrics.hf_cutoff)
+    health = assess(result, config.health, figures=figures, skip=skip,
+                    hf_cutoff=config.metrics.hf_cutoff, torque_limit=spec.options.torque_limit,
+                    law_params=spec.law_params)
+    checked = check(requirements, {spec.controller: figures})
+    stats = base_motion(result, motion, config)
+    status = 1 if any(not r["met"] for r in checked) else 0
+    summary = {"controller": spec.controller, "motion": args.motion, "duration_s": spec.duration,
+               "exit_status": status, "metrics": figures, "health": health,
+               "requirements": checked, "problems": [p["message"] for p in health["problems"]],
+               "base_motion": stats, "record": record}
+    result.metadata.update(record=record, health=health, requirements=checked,
+                           base_motion=stats)
+    if args.json:
+        sys.stdout.write(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
+    else:
+        meta = result.metadata
+        print(f"{args.controller} on {args.motion}, {spec.duration:g} s, step {meta['step_s']:g} s "
+              f"({meta['backend']}, {meta['plant']} plant)")
+        for axis in AXES:
+            print(f"  {axis:5s}  MAE {figures['mae'][axis]:.3e} rad   max |e| "
+                  f"{figures['max_abs'][axis]:.3e} rad   torque rms "
+                  f"{figures['torque_rms'][axis]:.3e} N m")
+        print(f"  pointing error mean {figures['pointing_error_mean']:.3e} rad, max "
+              f"{figures['pointing_error_max']:.3e} rad")
+        for line in summary_lines(checked):
+            print(f"  requirement: {line}")
+        print()
+        print("\n".join(health_lines({spec.controller: health})))
+        print()
+        print("\n".join(base_motion_lines(stats)))
     if args.out is not None:
-        result.save(args.out)
+        result.save(args.out, log_rate=args.log_rate)
         print(f"wrote {args.out}", file=sys.stderr)
-    return 0
+    warn_problems([p["message"] for p in health["problems"]])
+    return status

@@ -23,6 +23,18 @@ _BLOCK = 4096
 _UNIFORM_TOL = 1e-12
 
 
+def sea_steepness(hs: float, tp: float) -> dict[str, float]:
+    """The sea's significant steepness: Hs over the deep-water wavelength of the peak.
+
+    L_p = g Tp^2 / (2 pi) [m]; steepness S = Hs / L_p = 2 pi Hs / (g Tp^2) [-]. The
+    hull follows the wave slope (about pi S), so two seas of equal steepness move
+    it alike: Hs 1 m, Tp 5 s and Hs 2 m, Tp 7 s are both near S = 1/39.
+    """
+    wavelength = GRAVITY * tp ** 2 / (2 * math.pi)
+    return {"hs_m": float(hs), "tp_s": float(tp), "peak_wavelength_m": wavelength,
+            "steepness": float(hs) / wavelength}
+
+
 def wave_spectrum(omega: np.ndarray, hs: float, tp: float, kind: str = "jonswap",
                   peak_enhancement: float = 3.3) -> np.ndarray:
     """One-sided wave elevation spectrum S(omega) [m^2 s/rad].

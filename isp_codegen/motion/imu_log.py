@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import math
 import re
 from pathlib import Path
@@ -118,6 +119,11 @@ class CsvMotion:
     two are consistent. The log's attitude is not known: :meth:`attitude`
     returns ``None``.
 
+    A run may last up to one sample interval (the log's median) past the last
+    sample: a log of 120000 samples at 200 Hz lasts 599.995 s and still flies
+    ``--duration 600``. Over that last bit the spline continues its end
+    polynomial, and :meth:`describe` records how long (``extrapolated_s``).
+
     Parameters
     ----------
     path : Path
@@ -139,7 +145,11 @@ class CsvMotion:
         self.t0 = float(t[0])
         self.samples = int(t.size)
         self.end_time = float(t[-1] - t[0])
+        #: the median spacing of the samples [s]
+        self.sample_interval = float(np.median(np.diff(t)))
         self._spline = NaturalCubicSpline(t - t[0], rates)
+        self._sha256 = hashlib.sha256(self.path.read_bytes()).hexdigest()
+        self._duration: float | None = None
 
     def rates(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Body rates [p, q, r] of B in B [rad/s] and their derivatives, shape (n, 3).
@@ -154,14 +164,20 @@ class CsvMotion:
         return None
 
     def require(self, duration: float) -> None:
-        """UserError when the log is shorter than ``duration`` [s]."""
-        if duration > self.end_time * (1 + 1e-12):
-            raise UserError(f"{self.path}: the log lasts {self.end_time:g} s, shorter than the "
-                            f"requested duration {duration:g} s")
+        """UserError when the log ends more than one sample interval before ``duration`` [s]."""
+        if duration > (self.end_time + self.sample_interval) * (1 + 1e-12):
+            raise UserError(f"{self.path}: the log lasts {self.end_time:g} s (samples every "
+                            f"{self.sample_interval:g} s), shorter than the requested duration "
+                            f"{duration:g} s")
+        self._duration = float(duration)
 
     def describe(self) -> dict[str, Any]:
-        return {"name": self.name, "path": str(self.path), "samples": self.samples,
-                "t0": self.t0, "end_time": self.end_time, "columns": self._columns}
+        """The log: path, SHA-256 of its bytes (what a record checks), samples, times [s]."""
+        extrapolated = max(0.0, (self._duration or 0.0) - self.end_time)
+        return {"name": self.name, "path": str(self.path), "sha256": self._sha256,
+                "samples": self.samples, "t0": self.t0, "end_time": self.end_time,
+                "sample_interval": self.sample_interval,
+                "extrapolated_s": extrapolated, "columns": self._columns}
 
 
 def _read_log(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, str]]:

@@ -1,0 +1,145 @@
+"""What `isp simulate` and `isp compare` share: run health warnings, the base motion's
+statistics as text, output paths checked before a run, and the record's footer line."""
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import UserError
+from ..params import AXES
+
+
+class RunHealthWarning(UserWarning):
+    """A problem the run health check found (printed as ``isp: warning: ...``)."""
+
+
+def warn_problems(messages: list[str]) -> None:
+    """Each problem as one warning; the command line prints them when the command ends."""
+    for message in messages:
+        warnings.warn(message, RunHealthWarning, stacklevel=2)
+
+
+def motion_argument(spec: str) -> str:
+    """The motion as the record keeps it: a log's path made absolute, so the record
+    reproduces from any folder."""
+    if spec.startswith("csv:") and len(spec) > 4:
+        return "csv:" + str(Path(spec[4:]).resolve())
+    return spec
+
+
+def base_motion(result, motion, config) -> dict[str, Any]:
+    """The base motion's statistics over the run's logged samples (and the sea's steepness)."""
+    from ..metrics import base_motion_statistics
+    from ..motion.boat import sea_steepness
+
+    stats = base_motion_statistics(result.t, result.w, result.dw, motion.attitude(result.t))
+    stats["motion"] = motion.name
+    if motion.name == "boat":
+        stats["sea"] = sea_steepness(config.motion.boat.hs, config.motion.boat.tp)
+    return stats
+
+
+def base_motion_lines(stats: dict[str, Any]) -> list[str]:
+    """The base motion's RMS and peak per axis, in degrees, as a small table."""
+    head = ["Base motion", "roll/p", "pitch/q", "yaw/r"]
+    rows = []
+    attitude = stats.get("attitude_rad")
+    if attitude is not None:
+        for what in ("rms", "peak"):
+            rows.append([f"attitude {what} [deg]",
+                         *(f"{math.degrees(attitude[what][a]):.3g}" for a in AXES)])
+    for what in ("rms", "peak"):
+        rows.append([f"rate {what} [deg/s]",
+                     *(f"{math.degrees(stats['rate_rad_s'][what][c]):.3g}" for c in "pqr")])
+    for what in ("rms", "peak"):
+        rows.append([f"acceleration {what} [deg/s^2]",
+                     *(f"{math.degrees(stats['accel_rad_s2'][what][c]):.3g}" for c in "pqr")])
+    lines = grid(head, rows)
+    sea = stats.get("sea")
+    note = f"{stats['motion']}, over {stats['samples']} logged samples ({stats['span_s']:g} s)"
+    if sea is not None:
+        note += (f"; sea Hs {sea['hs_m']:g} m, Tp {sea['tp_s']:g} s: steepness Hs/L_p = "
+                 f"1/{1 / sea['steepness']:.3g} (L_p = g Tp^2/(2 pi) = "
+                 f"{sea['peak_wavelength_m']:.3g} m); the hull follows the wave slope, so "
+                 f"equally steep seas move it alike") if sea["steepness"] > 0 else "; a calm sea"
+    if attitude is None:
+        note += "; a log of rates has no attitude"
+    return [*lines, note]
+
+
+def health_lines(health_by_controller: dict[str, dict | None]) -> list[str]:
+    """Per controller and joint: time at the limit, HF share, swings, angles against range."""
+    head = ["Run health", "at limit [%]", "power > cutoff [%]", "swings [1/s]",
+            "oscillation", "q_ref span [deg]", "range [deg]"]
+    rows = []
+    for name, health in health_by_controller.items():
+        if health is None:
+            continue
+        for axis in AXES:
+            j = health["joints"][axis]
+            share = "-" if j["at_limit_share"] is None else f"{100 * j['at_limit_share']:.3g}"
+            hf = "-" if j["torque_hf_share"] is None else f"{100 * j['torque_hf_share']:.3g}"
+            span = f"{math.degrees(j['q_ref_min_rad']):.3g}..{math.degrees(j['q_ref_max_rad']):.3g}"
+            lo, hi = j["range_rad"]
+            rows.append([f"{name} {axis}", share, hf, f"{j['switching_rate_hz']:.3g}",
+                         j["oscillation"] or "-", span,
+                         f"{math.degrees(lo):.3g}..{math.degrees(hi):.3g}"])
+    lines = grid(head, rows) if rows else []
+    for name, health in health_by_controller.items():
+        if health is None:
+            continue
+        growing = [g for g, v in health["gains"].items() if v["growing"]]
+        largest = max(health["gains"].items(), key=lambda kv: kv[1]["max_abs"], default=None)
+        if health["gains"]:
+            trend = "still growing: " + ", ".join(growing) if growing else "level at the end"
+            lines.append(f"{name}: adaptive gains {trend} (largest {largest[0]} = "
+                         f"{largest[1]['end']:.3g})")
+        lines.append(f"{name}: " + ("healthy" if health["healthy"] else
+                                    f"{len(health['problems'])} problem(s), listed as warnings"))
+    return lines
+
+
+def grid(head: list[str], rows: list[list[str]]) -> list[str]:
+    """A plain-text table: the first column left-aligned, the others right-aligned."""
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+
+    def fmt(cells):
+        return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                         for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
+
+    return [fmt(head), "  ".join("-" * w for w in widths), *(fmt(r) for r in rows)]
+
+
+def check_report_path(path: Path | None, out_dir: Path | None = None) -> None:
+    """Refuse a --report that cannot be written, before any run (its folder must exist,
+    or be the --out folder the command creates)."""
+    if path is None:
+        return
+    if path.suffix.lower() not in (".html", ".htm"):
+        raise UserError(f"{path}: --report must end in .html")
+    in_out = out_dir is not None and path.parent.resolve() == Path(out_dir).resolve()
+    if path.is_dir() or not (path.parent.is_dir() or in_out):
+        raise UserError(f"{path}: --report must be a file in an existing folder")
+
+
+def check_window(window, duration: float) -> tuple[float, float] | None:
+    """--window T0 T1 [s]: 0 <= T0 < T1 <= duration."""
+    if window is None:
+        return None
+    t0, t1 = (float(v) for v in window)
+    if not (np.isfinite(t0) and np.isfinite(t1) and 0 <= t0 < t1 <= duration * (1 + 1e-12)):
+        raise UserError(f"--window {t0:g} {t1:g}: needs 0 <= T0 < T1 <= the duration "
+                        f"({duration:g} s)")
+    return t0, t1
+
+
+def footer(record: dict[str, Any]) -> str:
+    """One line of what produced a figure: tool, generated-code stamp, command line."""
+    return (f"{record['tool']['name']} {record['tool']['version']}, generated code "
+            f"{record['generated']['stamp']}: {record['command_line']} (the whole record is in "
+            f"this PNG's text chunk isp-record: isp {record['command']} --from-record THIS.png "
+            f"reruns it)")

@@ -1,0 +1,305 @@
+"""Run health: what a closed-loop run did that its figures of merit do not show.
+
+A run can track well on paper and still be one a designer must not trust: a
+motor held at its torque limit, a torque that switches back and forth hundreds
+of times a second (a limit cycle at the limit, or chattering below it), an
+adaptive gain that is still growing when the run ends, or a reference that asks
+a joint to turn past its stops. :func:`assess` measures each of these on a
+:class:`~isp_codegen.simulate.Result`, per joint [roll, pitch, yaw], and lists
+every one that crosses its threshold (``[health]`` of the configuration,
+:class:`~isp_codegen.config.HealthSettings`) as a problem: a one-line message
+the command line prints as ``isp: warning: ...`` and an entry in the JSON.
+
+Definitions (from ``t0 + skip`` on, as the metrics, except the angles, which
+cover the whole run):
+
+- ``at_limit_share``: share of the logged samples whose torque is at its limit,
+  |tau_i| >= limit_i (1 - :data:`AT_LIMIT_RTOL`) [-]. None without a limit.
+- ``torque_hf_share``: the metrics' share of the torque's power above
+  ``metrics.hf_cutoff`` (:func:`isp_codegen.metrics.compute_metrics`) [-].
+- ``switching_rate_hz``: full swings of the torque per second, its total
+  variation per second over its standard deviation, TV / (2 std) [1/s],
+  both over every integration step when the Result carries the per-step torque
+  statistics. A square wave switching N times a second between +-A scores N;
+  a sine of frequency f scores 2 sqrt(2) f; a torque that follows the sea
+  (below 1 Hz) a few per second.
+- ``oscillation``: "limit_cycle" when both the HF share and the switching rate
+  pass their thresholds and the joint is at its limit for more than
+  ``at_limit_share`` of the time (bang-bang between the limits), "chattering"
+  when they pass with the torque inside its limits, else None.
+- Adaptive gains (sigma_i and f_ij of the sliding-mode laws; PID has none): the
+  least-squares slope of the gain over the last ``growth_window`` of the run,
+  times the window's length, signed so that positive means a growing |gain|,
+  over the gain's scale: a_i + |sigma_i| for sigma (sigma adds to the fixed gain
+  a), max(1, |f_ij|) for f (f0 = identity). ``growing`` when that share exceeds
+  ``growth_share``. A gain that levels off scores near 0; one that grows like
+  the cube root of time (eta s^2 against a steady disturbance) 9 % over the
+  last quarter; one that grows linearly 25 %.
+- Angles: the smallest and largest joint angle q_i and reference q_ref,i over
+  the run [rad], against ``joint_range_deg``.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .params import AXES
+
+#: A torque within this relative distance of its limit is at the limit. The loop
+#: clamps with fmin/fmax, so a clamped torque equals the limit to the last bit;
+#: the margin only absorbs the limit's round trip through the parameter vector.
+AT_LIMIT_RTOL = 1e-9
+
+#: Problem kinds, in the order they are listed.
+KINDS = ("torque_limit", "limit_cycle", "chattering", "gain_growth", "reference_range",
+         "angle_range")
+
+
+def _settings(settings):
+    if settings is None:
+        from .config import HealthSettings
+        settings = HealthSettings()
+    return settings
+
+
+def _as_limits(value) -> np.ndarray:
+    """Torque limits [N m] from a vector or from the metadata's JSON-safe form ("inf")."""
+    if value is None:
+        return np.full(3, np.inf)
+    return np.array([float(v) for v in value], dtype=float)
+
+
+def _number(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def switching_rate(variation_per_s: float, std: float) -> float:
+    """Full swings per second, TV rate / (2 std) [1/s] (see the module docstring); 0 if std is 0."""
+    return float(variation_per_s / (2.0 * std)) if std > 0 else 0.0
+
+
+def torque_std(result, keep: np.ndarray) -> np.ndarray:
+    """Standard deviation of each joint's torque [N m], over every step when the Result
+    has the per-step statistics (within-interval plus between-interval variance)."""
+    extras = getattr(result, "extras", None) or {}
+    if "tau_step_ms" in extras:
+        mean = np.asarray(extras["tau_step_mean"])[keep]
+        ms = np.asarray(extras["tau_step_ms"])[keep]
+        rows = np.all(np.isfinite(ms), axis=1)
+        if np.count_nonzero(rows) >= 2:
+            variance = np.mean(ms[rows], axis=0) - np.mean(mean[rows], axis=0) ** 2
+            return np.sqrt(np.maximum(variance, 0.0))
+    return np.std(np.asarray(result.tau)[keep], axis=0)
+
+
+def gain_trend(t: np.ndarray, g: np.ndarray, window: float, scale: float) -> dict[str, Any]:
+    """Trend of one gain over the last ``window`` share of ``t`` (see the module docstring).
+
+    Parameters
+    ----------
+    t : ndarray (n,) [s]; g : ndarray (n,), the gain's logged values.
+    window : share of the run's span, in (0, 1).
+    scale : the magnitude against which its growth is judged (> 0).
+    """
+    start = t[-1] - window * (t[-1] - t[0])
+    last = t >= start
+    if np.count_nonzero(last) < 2:
+        last = np.zeros_like(t, dtype=bool)
+        last[-2:] = True
+    tw, gw = t[last], g[last]
+    slope = float(np.polyfit(tw - tw[0], gw, 1)[0]) if np.ptp(gw) > 0 else 0.0
+    end = float(g[-1])
+    direction = 1.0 if end >= 0 else -1.0
+    span = float(tw[-1] - tw[0])
+    share = direction * slope * span / max(scale, abs(end))
+    return {"start": float(g[0]), "end": end, "max_abs": float(np.max(np.abs(g))),
+            "slope_per_s": slope, "window_s": span, "growth_share": share}
+
+
+def assess(result, settings=None, *, figures: dict | None = None, skip: float = 0.0,
+           hf_cutoff: float | None = None, torque_limit=None, law_params=None) -> dict[str, Any]:
+    """The health of one run: per-joint figures, adaptive gains, and the problems found.
+
+    Parameters
+    ----------
+    result : Result
+        The run (``t``, ``q``, ``q_ref``, ``tau``, ``states``, ``extras``, ``metadata``).
+    settings : HealthSettings or None
+        The thresholds (None: the defaults).
+    figures : dict or None
+        The run's :func:`~isp_codegen.metrics.compute_metrics` output (computed here
+        when None, with ``skip`` and ``hf_cutoff``).
+    torque_limit : (3,) [N m] or None
+        None: the run's own, from its metadata.
+    law_params : the controller's parameters or None (from the metadata): ``a``
+        sets the scale of sigma's growth.
+
+    Returns
+    -------
+    dict
+        ``joints`` {axis: {...}}, ``gains`` {"sigma[roll]": {...}, "f[roll,pitch]": ...},
+        ``thresholds``, ``problems`` (list of {"kind", "controller", "message", ...})
+        and ``healthy`` (no problem).
+    """
+    from .metrics import DEFAULT_HF_CUTOFF, compute_metrics
+
+    settings = _settings(settings)
+    meta = getattr(result, "metadata", None) or {}
+    controller = meta.get("controller", "run")
+    hf_cutoff = DEFAULT_HF_CUTOFF if hf_cutoff is None else hf_cutoff
+    if figures is None:
+        figures = compute_metrics(result, skip=skip, hf_cutoff=hf_cutoff)
+    skip = figures.get("skip_s", skip)
+    limits = _as_limits(torque_limit if torque_limit is not None
+                        else meta.get("options", {}).get("torque_limit"))
+    t = np.asarray(result.t, dtype=float)
+    keep = t >= t[0] + skip - 1e-12 * max(1.0, abs(t[-1]))
+    tau = np.asarray(result.tau)[keep]
+    std = torque_std(result, keep)
+
+    joints: dict[str, dict[str, Any]] = {}
+    range_rad = np.radians(np.asarray(settings.joint_range_deg, dtype=float))
+    q, q_ref = np.asarray(result.q), np.asarray(result.q_ref)
+    for k, axis in enumerate(AXES):
+        limit = limits[k]
+        at_limit = (float(np.mean(np.abs(tau[:, k]) >= limit * (1 - AT_LIMIT_RTOL)))
+                    if math.isfinite(limit) else None)
+        hf = figures["torque_hf_share"][axis]
+        rate = switching_rate(figures["chattering"][axis], float(std[k]))
+        swings = rate >= settings.switching_rate and (hf is None or hf >= settings.hf_share)
+        oscillation = None
+        if swings:
+            oscillation = ("limit_cycle" if at_limit is not None and at_limit >= settings.at_limit_share
+                           else "chattering")
+        joints[axis] = {
+            "torque_limit_Nm": _number(limit) if math.isfinite(limit) else "inf",
+            "at_limit_share": at_limit,
+            "torque_hf_share": hf,
+            "switching_rate_hz": rate,
+            "oscillation": oscillation,
+            "q_min_rad": float(q[:, k].min()), "q_max_rad": float(q[:, k].max()),
+            "q_ref_min_rad": float(q_ref[:, k].min()), "q_ref_max_rad": float(q_ref[:, k].max()),
+            "range_rad": [float(range_rad[k, 0]), float(range_rad[k, 1])],
+        }
+
+    gains = _gains(result, keep, settings, law_params if law_params is not None
+                   else meta.get("controller_params", {}))
+    problems = _problems(controller, joints, gains, figures, settings, hf_cutoff, meta)
+    return {
+        "joints": joints,
+        "gains": gains,
+        "thresholds": {
+            "at_limit_share": settings.at_limit_share, "hf_share": settings.hf_share,
+            "hf_cutoff_hz": float(hf_cutoff), "switching_rate_hz": settings.switching_rate,
+            "growth_window": settings.growth_window, "growth_share": settings.growth_share,
+            "joint_range_deg": np.asarray(settings.joint_range_deg, dtype=float).tolist(),
+        },
+        "problems": problems,
+        "healthy": not problems,
+    }
+
+
+def _param(params, name: str):
+    value = params.get(name) if isinstance(params, dict) else getattr(params, name, None)
+    return None if value is None else np.asarray(value, dtype=float)
+
+
+def _gains(result, keep: np.ndarray, settings, params) -> dict[str, dict[str, Any]]:
+    """The trend of each adaptive gain (sigma_i, f_ij), over the kept samples."""
+    states = getattr(result, "states", None) or {}
+    if "sigma" not in states:
+        return {}
+    t = np.asarray(result.t, dtype=float)[keep]
+    a = _param(params, "a")
+    a = np.zeros(3) if a is None else a
+    gains = {}
+    sigma = np.asarray(states["sigma"])[keep]
+    for i, axis in enumerate(AXES):
+        trend = gain_trend(t, sigma[:, i], settings.growth_window, a[i] + abs(float(sigma[-1, i])))
+        gains[f"sigma[{axis}]"] = {**trend, "growing": trend["growth_share"] > settings.growth_share}
+    f = np.asarray(states["f"])[keep]
+    for i, row in enumerate(AXES):
+        for j, col in enumerate(AXES):
+            trend = gain_trend(t, f[:, i, j], settings.growth_window, 1.0)
+            gains[f"f[{row},{col}]"] = {**trend,
+                                        "growing": trend["growth_share"] > settings.growth_share}
+    return gains
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.3g}%"
+
+
+def _problems(controller: str, joints: dict, gains: dict, figures: dict, settings,
+              hf_cutoff: float, meta: dict) -> list[dict[str, Any]]:
+    problems: list[dict[str, Any]] = []
+
+    def add(kind: str, where: list[str], message: str, **extra) -> None:
+        problems.append({"kind": kind, "controller": controller, "where": where,
+                         "message": f"{controller}: {message}", **extra})
+
+    rate_note = ""
+    if meta.get("controller_rate_hz") not in (None, "continuous"):
+        rate_note = f" (controller sampled at {float(meta['controller_rate_hz']):g} Hz)"
+
+    saturated = [a for a in AXES if (joints[a]["at_limit_share"] or 0) > settings.at_limit_share]
+    if saturated:
+        parts = [f"{a} {_pct(joints[a]['at_limit_share'])} of the time at its "
+                 f"{joints[a]['torque_limit_Nm']:g} N m limit (torque RMS "
+                 f"{figures['torque_rms'][a]:.3g} N m, max |e| {figures['max_abs'][a]:.3g} rad)"
+                 for a in saturated]
+        add("torque_limit", saturated, "torque saturates: " + "; ".join(parts)
+            + f" [more than health.at_limit_share = {_pct(settings.at_limit_share)}]")
+
+    for kind, words in (("limit_cycle", "torque in a limit cycle, bang-bang between its limits"),
+                        ("chattering", "torque chatters")):
+        hit = [a for a in AXES if joints[a]["oscillation"] == kind]
+        if not hit:
+            continue
+        parts = [f"{a}: {_pct(joints[a]['torque_hf_share'])} of its power above {hf_cutoff:g} Hz, "
+                 f"{joints[a]['switching_rate_hz']:.3g} swings/s" for a in hit]
+        advice = (" - the loop is unstable inside the limits: raise the controller rate or "
+                  "lower the gains" if kind == "limit_cycle" else "")
+        add(kind, hit, f"{words}{rate_note}: " + "; ".join(parts)
+            + f" [health.hf_share {_pct(settings.hf_share)}, health.switching_rate "
+              f"{settings.switching_rate:g}/s]" + advice)
+
+    growing = [name for name, g in gains.items() if g["growing"]]
+    if growing:
+        leak = meta.get("controller_params", {}).get("sigma_leak")
+        parts = [f"{name} {gains[name]['start']:.3g} -> {gains[name]['end']:.3g} "
+                 f"(+{_pct(gains[name]['growth_share'])} over the last "
+                 f"{gains[name]['window_s']:.3g} s)" for name in growing]
+        hint = ""
+        if any(n.startswith("sigma") for n in growing) and leak is not None \
+                and not np.any(np.asarray(leak, dtype=float) > 0):
+            hint = f" - with {controller}.sigma_leak = 0 sigma has no bound"
+        add("gain_growth", growing, "adaptive gains still growing at the end: " + "; ".join(parts)
+            + f" [health.growth_share {_pct(settings.growth_share)}]" + hint)
+
+    for kind, key, words in (("reference_range", "q_ref", "the reference"),
+                             ("angle_range", "q", "the joint angle")):
+        out = []
+        for a in AXES:
+            lo, hi = joints[a]["range_rad"]
+            low, high = joints[a][f"{key}_min_rad"], joints[a][f"{key}_max_rad"]
+            if low < lo or high > hi:
+                out.append((a, low, high, lo, hi))
+        if out:
+            parts = [f"{a} spans {math.degrees(low):.3g}..{math.degrees(high):.3g} deg, outside "
+                     f"{math.degrees(lo):.3g}..{math.degrees(hi):.3g} deg"
+                     for a, low, high, lo, hi in out]
+            add(kind, [o[0] for o in out], f"{words} leaves the joint range: " + "; ".join(parts)
+                + " [health.joint_range_deg, an assumed range: set your gimbal's]")
+    return problems
+
+
+def problem_lines(health_by_controller: dict[str, dict | None]) -> list[str]:
+    """Every problem's message, controller by controller, kind by kind."""
+    lines = []
+    for health in health_by_controller.values():
+        if health:
+            lines += [p["message"] for p in health["problems"]]
+    return lines
