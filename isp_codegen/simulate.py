@@ -25,6 +25,7 @@ from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, bui
 from .errors import SimulationDiverged, UserError
 from .files import atomic_write, json_safe, write_text_atomic
 from .params import AXES
+from .record import generated_stamp
 from .reference import initial_reference
 from .run_spec import LoopOptions, RunSpec
 
@@ -492,5 +493,6 @@ def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -
         "controller_params": {k: json_safe(v) for k, v in vars(law_params).items()},
         "options": {k: json_safe(v) for k, v in vars(options).items()},
         "versions": {"isp_codegen": __version__, "casadi": ca.__version__,
-                     "numpy": np.__version__, "python": platform.python_version()},
+                     "numpy": np.__version__, "python": platform.python_version(),
+                     "generated_stamp": generated_stamp()},
     }

@@ -61,8 +61,9 @@ def test_out_and_plots_write_every_file(tmp_path, capsys):
                                 "--out", str(out_dir), "--plots")
     assert status == 0
     names = sorted(p.name for p in out_dir.iterdir())
-    assert names == sorted(["compare.json", "compare.txt", "base_motion.png", "tracking_error.png",
-                            "torques.png", "mae_bars.png", "chattering_zoom.png"])
+    assert names == sorted(["compare.json", "compare.txt", "metrics.csv", "metrics.csv.json",
+                            "base_motion.png", "tracking_error.png", "torques.png", "mae_bars.png",
+                            "chattering_zoom.png"])
     assert json.loads((out_dir / "compare.json").read_text()) == json.loads(out)
     assert "wrote" in err
 
@@ -124,3 +125,106 @@ def test_boat_sixty_seconds_json(capsys):
     assert status == 0
     payload = json.loads(out)
     _check_contract(payload, "boat", 60.0)
+
+
+# --- every controller that can complete does; requirements --------------------------------
+
+def _toml(tmp_path: Path, text: str) -> str:
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    return str(path)
+
+
+def test_a_diverged_controller_gets_a_row_and_the_others_complete(tmp_path, capsys):
+    # kd = 20 on roll puts PID's pole at kd / I_Rx = 5e4 rad/s: RK4 at 1e-4 s diverges.
+    config = _toml(tmp_path, "[pid]\nkd = [20.0, 2.0, 2.0]\n")
+    out_dir = tmp_path / "out"
+    status, out, err = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--config",
+                                config, "--json", "--out", str(out_dir), "--plots")
+    assert status == 1
+    payload = json.loads(out)
+    pid = payload["controllers"]["pid"]
+    assert pid["status"] == "diverged" and 0 < pid["diverged_at_s"] < float(SHORT)
+    assert "kd = 20" in pid["message"] and "--step" in pid["message"]
+    assert payload["diverged"] == {"pid": pid["message"]}
+    for name in ("afsmc", "smc"):
+        assert payload["controllers"][name]["status"] == "ok"
+        assert all(math.isfinite(v) for v in payload["controllers"][name]["mae"].values())
+    text = (out_dir / "compare.txt").read_text()
+    assert "PID (ours, sine)" in text and "diverged at t =" in text
+    assert "pid: diverged: the simulation diverged at t =" in text
+    assert (out_dir / "torques.png").exists()   # the figures of those that completed
+    assert "Traceback" not in err
+
+
+def test_divergence_advice_fits_the_controller(tmp_path, capsys):
+    config = _toml(tmp_path, "[simulation]\ncontroller_rate = 2000.0\n")
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--config", config,
+                              "--controllers", "afsmc,pid", "--json")
+    payload = json.loads(out)
+    assert status == 1
+    afsmc, pid = payload["controllers"]["afsmc"]["message"], payload["controllers"]["pid"]["message"]
+    # afsmc's gain on s is a + sigma plus the fuzzy output's slope at s = 0 (0.5 / 0.1 on
+    # roll), over I_Rx = 4e-4: 6 / 4e-4 = 1.5e4 rad/s, times T_s = 5e-4 s is 7.5 > 2.
+    assert "a + sigma + f dPhi/ds = 6 " in afsmc and "(here 7.5)" in afsmc
+    assert "kd" not in afsmc and "I/kd" not in afsmc
+    assert "pid's kd = 2 " in pid and "(here 2.5)" in pid and "lower pid.kd" in pid   # 5e3 x 5e-4
+
+
+def test_requirements_set_the_exit_status_and_are_listed(capsys):
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
+                              "--require", "pointing_max=1", "--require", "pid:mae_roll=1")
+    payload = json.loads(out)
+    assert status == 0
+    assert [(r["controller"], r["name"], r["met"]) for r in payload["requirements"]] == [
+        ("afsmc", "pointing_max", True), ("pid", "pointing_max", True),
+        ("smc", "pointing_max", True), ("pid", "mae_roll", True)]
+    for r in payload["requirements"]:
+        f = payload["controllers"][r["controller"]]
+        expected = f["pointing_error_max"] if r["name"] == "pointing_max" else f["mae"]["roll"]
+        assert r["value"] == expected
+    # A bound between the controllers' values: the ones above it fail, exit 1.
+    values = sorted(f["pointing_error_max"] for f in payload["controllers"].values())
+    bound = 0.5 * (values[0] + values[1])
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
+                              "--require", f"pointing_max={bound!r}")
+    payload = json.loads(out)
+    assert status == 1 and payload["exit_status"] == 1
+    failed = {r["controller"] for r in payload["requirements"] if not r["met"]}
+    assert failed == {n for n, f in payload["controllers"].items()
+                      if f["pointing_error_max"] > bound}
+    assert len(failed) == 2
+
+
+@pytest.mark.parametrize("text, words", [("pointing=1e-3", "unknown name"),
+                                         ("mae_roll", "expected NAME=VALUE"),
+                                         ("mae_roll=-1", "positive"),
+                                         ("lqr:mae_roll=1", "unknown controller"),
+                                         ("mae_roll=abc", "not a number")])
+def test_a_bad_requirement_is_bad_input(tmp_path, capsys, text, words):
+    status, out, err = _compare(capsys, "--motion", "sine", "--duration", SHORT,
+                                "--require", text, "--out", str(tmp_path / "out"))
+    assert status == 2 and out == "" and err.startswith("isp: error: --require")
+    assert words in err and err.count("\n") == 1 and not (tmp_path / "out").exists()
+
+
+def test_simulate_takes_requirements_too(capsys):
+    status = cli.main(["simulate", "--controller", "pid", "--motion", "sine", "--duration", SHORT,
+                       "--require", "mae_max=1e-12", "--json"])
+    summary = json.loads(capsys.readouterr().out)
+    assert status == 1
+    (entry,) = summary["requirements"]
+    assert not entry["met"] and entry["value"] == max(summary["metrics"]["mae"].values())
+
+
+def test_controllers_and_window_choose_what_is_drawn(tmp_path, capsys):
+    out_dir = tmp_path / "out"
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", "1", "--controllers",
+                              "pid,afsmc", "--window", "0.2", "0.6", "--out", str(out_dir),
+                              "--plots", "--json")
+    payload = json.loads(out)
+    assert status == 0 and list(payload["controllers"]) == ["afsmc", "pid"]
+    assert payload["record"]["arguments"]["window"] == [0.2, 0.6]
+    status, _, err = _compare(capsys, "--motion", "sine", "--duration", "1", "--window", "0.5",
+                              "2", "--plots", "--out", str(tmp_path / "other"))
+    assert status == 2 and "--window 0.5 2" in err and not (tmp_path / "other").exists()

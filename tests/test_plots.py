@@ -1,6 +1,7 @@
 """Figures: every PNG is written, whole, with no temporary file left behind."""
 from __future__ import annotations
 
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -72,3 +73,61 @@ def test_failed_save_leaves_no_file(tmp_path, results, monkeypatch):
     with pytest.raises(RuntimeError):
         plots.write_plots(runs, motion, tmp_path)
     assert list(tmp_path.iterdir()) == []
+
+
+# --- readable figures: start-up, envelopes, window, record --------------------------------
+
+def test_the_scale_leaves_the_start_up_out_and_says_so():
+    plt = plots._pyplot()
+    fig, ax = plt.subplots()
+    t = np.arange(3001) * 1e-3
+    y = 0.01 * np.sin(2 * np.pi * t)
+    y[:50] = 1.0                               # a start-up kick a hundred times larger
+    ax.plot(t, y)
+    plots.scale_after_startup(ax, t, y, y, 0.5)
+    low, high = ax.get_ylim()
+    after = y[t >= 0.5]
+    span = after.max() - after.min()
+    assert low == pytest.approx(after.min() - plots.SCALE_MARGIN * span)
+    assert high == pytest.approx(after.max() + plots.SCALE_MARGIN * span)
+    notes = [text.get_text() for text in ax.texts]
+    assert notes == ["start-up off scale (to 0.5 s): peak 1"]
+    plt.close(fig)
+
+
+def test_envelope_is_the_min_and_max_of_each_column(rng):
+    t = np.arange(100_000) * 1e-3
+    y = rng.standard_normal(t.size)
+    te, lo, hi, mid = plots.envelope(t, y, y, y, columns=100)
+    assert te.size == 100
+    for k in (0, 37, 99):                     # each bin holds 1000 samples
+        chunk = y[1000 * k:1000 * (k + 1)]
+        assert lo[k] == chunk.min() and hi[k] == chunk.max()
+        assert mid[k] == pytest.approx(chunk.mean())
+    short = plots.envelope(t[:150], y[:150], y[:150], y[:150], columns=100)
+    assert short[0] is not None and short[0].size == 150   # short series are drawn as they are
+
+
+def test_a_long_run_is_drawn_as_envelopes_and_a_window_as_asked(tmp_path, rng):
+    motion = SineMotion()
+    long_runs = {"pid": _fake_result(motion, 1e-3, rng, duration=60.0)}   # 60001 samples
+    options = plots.FigureOptions(window=(10.0, 20.0))
+    fig = plots.figure_tracking_error(long_runs, options)
+    line = fig.axes[0].lines[0]
+    x = line.get_xdata()
+    assert x.min() >= 10.0 and x.max() <= 20.0
+    assert len(x) == plots.ENVELOPE_COLUMNS      # 10001 points in the window, binned
+    plots._pyplot().close(fig)
+
+
+def test_every_figure_carries_its_record(tmp_path, results):
+    from PIL import Image
+
+    motion, runs = results
+    record = {"command": "compare", "n": 1}
+    paths = plots.write_plots(runs, motion, tmp_path, plots.FigureOptions(footer="made by a test",
+                                                                           record=record))
+    for path in paths:
+        with Image.open(path) as image:
+            assert json.loads(image.text["isp-record"]) == record
+            assert image.text["Software"].startswith("isp_codegen")

@@ -155,11 +155,19 @@ def test_results_are_written_with_every_array(tmp_path, suffix):
         assert meta["controller"] == "afsmc" and meta["step_s"] == 1e-4
     else:
         lines = path.read_text().splitlines()
-        assert json.loads(lines[0][2:])["controller"] == "afsmc"
-        header = lines[1].split(",")
-        assert header[:2] == ["t", "q_roll"] and "f_22" in header
-        assert len(lines) == 2 + len(result.t)
-    assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary left
+        header = lines[0].split(",")
+        assert header[:2] == ["t_s", "joint_angle_roll_rad"] and "f_yaw_yaw" in header
+        assert {"base_rate_p_rad_s", "torque_roll_Nm", "sigma_roll_Nms_rad"} <= set(header)
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)   # numbers only below it
+        every = int(round(0.01 / (result.t[1] - result.t[0])))         # 100 rows a second
+        np.testing.assert_allclose(data[:, 0], result.t[::every])
+        np.testing.assert_allclose(data[:, header.index("joint_angle_pitch_rad")],
+                                   result.q[::every, 1], rtol=1e-7, atol=1e-15)
+        side = json.loads(sim_module.sidecar_path(path).read_text())
+        assert side["metadata"]["controller"] == "afsmc" and side["rows"] == len(data)
+        assert [c["name"] for c in side["columns"]] == header
+    written = sorted(p.name for p in tmp_path.iterdir())   # no temporary left
+    assert written == sorted([path.name] + ([path.name + ".json"] if suffix == ".csv" else []))
 
 
 def test_second_build_comes_from_the_cache(tmp_path, monkeypatch):
