@@ -260,8 +260,12 @@ def _problems(controller: str, joints: dict, gains: dict, figures: dict, setting
             continue
         parts = [f"{a}: {_pct(joints[a]['torque_hf_share'])} of its power above {hf_cutoff:g} Hz, "
                  f"{joints[a]['switching_rate_hz']:.3g} swings/s" for a in hit]
-        advice = (" - the loop is unstable inside the limits: raise the controller rate or "
-                  "lower the gains" if kind == "limit_cycle" else "")
+        advice = ""
+        if kind == "limit_cycle":
+            advice = (" - its sign(s) law switches by design, and at the limit it is bang-bang"
+                      if controller == "smc" else
+                      " - the loop is unstable inside the limits: raise the controller rate or "
+                      "lower the gains")
         add(kind, hit, f"{words}{rate_note}: " + "; ".join(parts)
             + f" [health.hf_share {_pct(settings.hf_share)}, health.switching_rate "
               f"{settings.switching_rate:g}/s]" + advice)

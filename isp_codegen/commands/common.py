@@ -92,12 +92,17 @@ def health_lines(health_by_controller: dict[str, dict | None]) -> list[str]:
     for name, health in health_by_controller.items():
         if health is None:
             continue
-        growing = [g for g, v in health["gains"].items() if v["growing"]]
-        largest = max(health["gains"].items(), key=lambda kv: kv[1]["max_abs"], default=None)
-        if health["gains"]:
-            trend = "still growing: " + ", ".join(growing) if growing else "level at the end"
-            lines.append(f"{name}: adaptive gains {trend} (largest {largest[0]} = "
-                         f"{largest[1]['end']:.3g})")
+        gains = health["gains"]
+        growing = [f"{g} {v['start']:.3g} -> {v['end']:.3g} (+{100 * v['growth_share']:.2g}% "
+                   f"over the last {v['window_s']:.3g} s)" for g, v in gains.items() if v["growing"]]
+        if growing:
+            lines.append(f"{name}: adaptive gains still growing: " + "; ".join(growing))
+        elif gains:
+            sigma = "/".join(f"{gains[f'sigma[{a}]']['end']:.3g}" for a in AXES)
+            window = next(iter(gains.values()))["window_s"]
+            share = health["thresholds"]["growth_share"]
+            lines.append(f"{name}: no adaptive gain grows by more than {100 * share:.3g}% of "
+                         f"itself over the last {window:.3g} s (sigma r/p/y ends at {sigma})")
         lines.append(f"{name}: " + ("healthy" if health["healthy"] else
                                     f"{len(health['problems'])} problem(s), listed as warnings"))
     return lines
