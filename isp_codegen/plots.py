@@ -188,7 +188,8 @@ def scale_after_startup(ax, t: np.ndarray, lo: np.ndarray, hi: np.ndarray,
         ax.axvspan(float(t[0]), startup_end, color="0.85", alpha=0.6, lw=0)
         peak = peak_high if abs(peak_high) >= abs(peak_low) else peak_low
         ax.text(0.01, 0.97, f"start-up off scale (to {startup_end:g} s): peak {peak:.3g}",
-                transform=ax.transAxes, fontsize="x-small", va="top", color="0.25")
+                transform=ax.transAxes, fontsize="x-small", va="top", color="0.25",
+                bbox={"facecolor": "white", "alpha": 0.75, "lw": 0, "pad": 1})
 
 
 def _startup_end(t: np.ndarray, options: FigureOptions) -> float | None:

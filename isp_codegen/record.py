@@ -82,8 +82,9 @@ def _word(value: Any) -> str:
 
 
 def build(command: str, arguments: dict[str, Any], config, motion,
-          config_file: Path | None = None) -> dict[str, Any]:
-    """The record of one command (see the module docstring)."""
+          config_file: Path | None = None, reproduced_from: str | None = None) -> dict[str, Any]:
+    """The record of one command (see the module docstring); ``reproduced_from`` names the
+    file whose record it reran, if any."""
     import casadi as ca
 
     from . import model
@@ -99,6 +100,7 @@ def build(command: str, arguments: dict[str, Any], config, motion,
         "command_line": command_line(command, arguments),
         "reproduce": f"isp {command} --from-record FILE (FILE: this JSON, a figure or the report)",
         "config_file": None if config_file is None else str(config_file),
+        "reproduced_from": reproduced_from,
         "config": json_safe(config.to_dict()),
         "config_toml": default_toml(config),
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},

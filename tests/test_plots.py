@@ -120,14 +120,16 @@ def test_a_long_run_is_drawn_as_envelopes_and_a_window_as_asked(tmp_path, rng):
     plots._pyplot().close(fig)
 
 
-def test_every_figure_carries_its_record(tmp_path, results):
+def test_a_figure_carries_its_record_and_footer(tmp_path, results):
     from PIL import Image
 
-    motion, runs = results
+    _, runs = results
     record = {"command": "compare", "n": 1}
-    paths = plots.write_plots(runs, motion, tmp_path, plots.FigureOptions(footer="made by a test",
-                                                                           record=record))
-    for path in paths:
-        with Image.open(path) as image:
-            assert json.loads(image.text["isp-record"]) == record
-            assert image.text["Software"].startswith("isp_codegen")
+    options = plots.FigureOptions(footer="made by a test", record=record)
+    path = plots.plot_mae_bars(runs, "sine", tmp_path / "mae.png", options)
+    with Image.open(path) as image:
+        assert json.loads(image.text["isp-record"]) == record
+        assert image.text["Software"].startswith("isp_codegen")
+    fig = plots.figure_mae_bars(runs, "sine", options)
+    plots._png(fig, options)
+    assert "made by a test" in [text.get_text() for text in fig.texts]

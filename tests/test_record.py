@@ -35,18 +35,18 @@ def _run(capsys, *args: str) -> tuple[int, str, str]:
     return status, captured.out, captured.err
 
 
-@pytest.fixture
-def compared(tmp_path, capsys):
-    """One comparison with figures and a report, and what it printed."""
-    config = tmp_path / "gimbal.toml"
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    """One comparison with figures and a report (drawn once for the module), and its JSON."""
+    folder = tmp_path_factory.mktemp("record")
+    config = folder / "gimbal.toml"
     config.write_text(CONFIG)
-    out = tmp_path / "out"
-    status, text, _ = _run(capsys, "compare", "--motion", "boat", "--duration", "0.4",
-                           "--config", str(config), "--controllers", "afsmc,pid",
-                           "--require", "pointing_max=1", "--out", str(out), "--plots",
-                           "--report", str(out / "report.html"), "--json")
+    out = folder / "out"
+    status = cli.main(["compare", "--motion", "boat", "--duration", "0.4", "--config", str(config),
+                       "--controllers", "afsmc,pid", "--require", "pointing_max=1", "--out",
+                       str(out), "--plots", "--report", str(out / "report.html")])
     assert status == 0
-    return out, json.loads(text)
+    return out, json.loads((out / "compare.json").read_text())
 
 
 def test_the_record_holds_the_whole_configuration(compared):
@@ -64,7 +64,6 @@ def test_the_record_holds_the_whole_configuration(compared):
     # The TOML reads back to the same configuration as the file it came from.
     assert record.config_of(rec, "test").to_dict() == record.config_of(
         {"config_toml": rec["config_toml"]}, "again").to_dict()
-    assert json.loads((out / "compare.json").read_text())["record"] == rec
     assert json.loads((out / "metrics.csv.json").read_text())["record"] == rec
     for name in FIGURE_NAMES:
         with Image.open(out / name) as image:
@@ -82,15 +81,16 @@ def test_one_command_reproduces_the_comparison(compared, capsys, source):
     assert again["requirements"] == payload["requirements"]
 
 
-def test_from_record_refuses_run_flags_and_other_commands(compared, capsys):
+def test_from_record_refuses_run_flags_and_other_commands(compared, capsys, tmp_path):
     out, _ = compared
     status, _, err = _run(capsys, "compare", "--from-record", str(out / "compare.json"),
                           "--duration", "1")
     assert status == 2 and "drop --duration" in err and err.count("\n") == 1
     status, _, err = _run(capsys, "simulate", "--from-record", str(out / "compare.json"))
     assert status == 2 and "isp compare --from-record" in err
-    (out / "plain.json").write_text("{}")
-    status, _, err = _run(capsys, "compare", "--from-record", str(out / "plain.json"))
+    plain = tmp_path / "plain.json"
+    plain.write_text("{}")
+    status, _, err = _run(capsys, "compare", "--from-record", str(plain))
     assert status == 2 and "holds no record" in err
 
 

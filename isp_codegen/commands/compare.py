@@ -114,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
                  "skip": float(skip), "controllers": ",".join(controllers),
                  "log_rate": args.log_rate, "window": None if window is None else list(window),
                  "require": [r.text for r in requirements] or None}
-    record = records.build("compare", arguments, config, motion, args.config)
+    record = records.build("compare", arguments, config, motion, args.config,
+                           getattr(args, "record_source", None))
     motion = RatesMemo(motion)  # the same grid for every controller: evaluate it once
 
     results, diverged = {}, {}
@@ -306,6 +307,11 @@ def format_table(payload: dict[str, Any]) -> str:
         lines += [*base_motion_lines(payload["base_motion"]), ""]
     lines.append("Paper values: Table 1 and Section 4 of the paper, whose simulation is driven by a "
                  "measured boat motion that is not published; ours are synthetic or your log.")
+    record = payload.get("record")
+    if record is not None:
+        lines.append(f"Produced by {record['tool']['name']} {record['tool']['version']} (generated "
+                     f"code {record['generated']['stamp']}): {record['command_line']}; the whole "
+                     f"record is in the JSON (`isp compare --from-record compare.json` reruns it).")
     return "\n".join(lines) + "\n"
 
 

@@ -98,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
                  "log_rate": args.log_rate, "plant": spec.plant,
                  "controller_rate": spec.controller_rate if args.controller_rate is not None
                  else None, "skip": float(skip), "require": [r.text for r in requirements] or None}
-    record = records.build("simulate", arguments, config, motion, args.config)
+    record = records.build("simulate", arguments, config, motion, args.config,
+                           getattr(args, "record_source", None))
     progress = Progress(f"simulate {args.controller}")
     try:
         result = fly(spec, motion, progress=progress)
