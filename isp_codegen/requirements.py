@@ -10,7 +10,8 @@
 
 It holds when the run's figure is <= VALUE (see :mod:`isp_codegen.metrics` for the
 definitions). ``CONTROLLER:NAME=VALUE`` (``afsmc:mae_roll=2e-4``) applies it to one
-controller of a comparison; without a prefix it applies to every controller. A
+controller of a comparison (or one row, ``afsmc@hardware:``); without a prefix it applies
+to every controller. A
 controller that diverged fails every requirement that applies to it.
 """
 from __future__ import annotations
@@ -75,7 +76,7 @@ def parse(text: str) -> Requirement:
         raise UserError(f"--require {text!r}: expected NAME=VALUE (e.g. pointing_max=1e-3)")
     controller, _, name = head.strip().rpartition(":")
     controller, name = controller.strip() or None, name.strip()
-    if controller is not None and controller not in CONTROLLERS:
+    if controller is not None and controller.partition("@")[0] not in CONTROLLERS:
         raise UserError(f"--require {text!r}: unknown controller {controller!r} "
                         f"(one of {', '.join(CONTROLLERS)})")
     if name not in names():

@@ -86,3 +86,30 @@ def test_installed_package_runs_away_from_the_checkout(fresh_env, tmp_path):
     payload = json.loads(compare.stdout)
     assert set(payload["controllers"]) == {"afsmc", "pid", "smc"}
     assert all(v > 0 for v in payload["controllers"]["afsmc"]["mae"].values())
+
+
+def test_wheel_holds_the_gimbal_presets_and_their_derivation(wheel):
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for preset in ("paper", "paper-imbalanced", "pan-tilt", "yaw-roll-pitch"):
+        assert f"isp_codegen/gimbals/{preset}.toml" in names
+        assert f"isp_codegen/generated/gimbals/{preset}/functions.json" in names
+    assert "isp_codegen/derive/gimbal/dynamics.py" in names
+
+
+def test_installed_package_derives_a_gimbal_file(fresh_env, tmp_path):
+    """A plain install is enough for a user's gimbal: the presets ship generated, and a
+    file is derived on first use (SymPy is a dependency) into the cache."""
+    listing = _run(fresh_env, tmp_path, "isp", "gimbals")
+    assert listing.returncode == 0 and listing.stdout.split()[0] == "paper", listing.stderr
+    (tmp_path / "head.toml").write_text(
+        '[[joint]]\nname = "pan"\naxis = "z"\ninertia = [6e-4, 4e-4, 5e-4, 0, 0, 0]\n'
+        'mass = 0.2\ncom = [0.0, 0.001, -0.01]\n'
+        '[[joint]]\nname = "tilt"\naxis = "y"\ninertia = [2e-4, 4e-4, 4e-4, 0, 0, 0]\n')
+    code = ("import os; os.environ['ISP_CODEGEN_CACHE'] = 'cache'; "
+            "from isp_codegen import model; "
+            "print(model.load('dynamics', gimbal='head.toml').size1_in(0), "
+            "model.load('dynamics', gimbal='yaw-roll-pitch').size1_in(0))")
+    proc = _run(fresh_env, tmp_path, "python", "-c", code)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["2", "3"]
+    assert "deriving the gimbal 'head'" in proc.stderr

@@ -29,7 +29,8 @@ from .common import grid as _grid
 PAPER_COLUMNS = ("yaw", "pitch", "roll")
 #: The flags that define the run (the record's), and their defaults.
 RUN_FLAGS = {"motion": None, "duration": None, "step": None, "config": None, "skip": None,
-             "controllers": None, "log_rate": None, "window": None, "require": None}
+             "controllers": None, "log_rate": None, "window": None, "require": None,
+             "hardware": False}
 
 
 def add_parser(subparsers) -> None:
@@ -61,6 +62,9 @@ def add_parser(subparsers) -> None:
                    help="write the figures as PNG into --out (default folder: out)")
     p.add_argument("--report", type=Path, default=None, metavar="FILE.html",
                    help="write a self-contained HTML report: table, health, motion, figures, record")
+    p.add_argument("--hardware", action="store_true",
+                   help="also fly each controller's embedded C, sampled, through the config's "
+                        "[hardware] sensors and motor: rows C@hardware")
     p.add_argument("--from-record", type=Path, default=None, metavar="FILE",
                    help="rerun what FILE records (a compare.json, figure or report)")
     p.set_defaults(run=run)
@@ -95,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
     if args.motion is None:
         raise UserError("--motion is required (sine, boat or csv:PATH), or --from-record FILE")
     controllers = parse_controllers(args.controllers)
-    requirements = parse_all(args.require, controllers)
+    rows = controllers + tuple(f"{name}@hardware" for name in controllers if args.hardware)
+    requirements = parse_all(args.require, rows)
     motion = motion_from_spec(args.motion, config)
     # Every run is specified and checked before the first one flies.
     specs = {name: RunSpec.build(name, config, duration=args.duration, step=args.step,
@@ -113,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     arguments = {"motion": motion_argument(args.motion), "duration": duration, "step": first.step,
                  "skip": float(skip), "controllers": ",".join(controllers),
                  "log_rate": args.log_rate, "window": None if window is None else list(window),
-                 "require": [r.text for r in requirements] or None}
+                 "require": [r.text for r in requirements] or None, "hardware": args.hardware}
     record = records.build("compare", arguments, config, motion, args.config,
                            getattr(args, "record_source", None))
     motion = RatesMemo(motion)  # the same grid for every controller: evaluate it once
@@ -127,14 +132,17 @@ def run(args: argparse.Namespace) -> int:
             diverged[name] = exc
         finally:
             progress.close()
+    if args.hardware:
+        diverged.update(_hardware_rows(results, motion, duration, config, specs))
     figures: dict[str, dict] = {}
-    for name in controllers:
+    for name in rows:
+        spec = specs[name.partition("@")[0]]
         if name in results:
             f = compute_metrics(results[name], skip=skip, hf_cutoff=config.metrics.hf_cutoff)
             f["health"] = assess(results[name], config.health, figures=f, skip=skip,
                                  hf_cutoff=config.metrics.hf_cutoff,
-                                 torque_limit=specs[name].options.torque_limit,
-                                 law_params=specs[name].law_params)
+                                 torque_limit=spec.options.torque_limit,
+                                 law_params=spec.law_params)
             figures[name] = {"status": "ok", **f}
         else:
             exc = diverged[name]
@@ -150,6 +158,8 @@ def run(args: argparse.Namespace) -> int:
         settings=_settings(first, results), diverged={n: str(e) for n, e in diverged.items()},
         base=(base_motion(next(iter(results.values())), motion, config) if results else None),
         requirements=checked, problems=problems, record=record, status=status)
+    if args.hardware:
+        payload["hardware"] = config.to_dict()["hardware"]
     try:
         text_json = json.dumps(payload, indent=2, allow_nan=False) + "\n"
     except ValueError:
@@ -182,6 +192,27 @@ def run(args: argparse.Namespace) -> int:
     warn_problems(problems)
     sys.stdout.write(text_json if args.json else table)
     return status
+
+
+def _hardware_rows(results: dict, motion, duration: float, config: Config,
+                   specs: dict[str, RunSpec]) -> dict[str, SimulationDiverged]:
+    """Add ``C@hardware`` to ``results`` for each controller: the embedded C through the
+    [hardware] sensors and motor. A row that diverges is left out and returned, with why."""
+    from ..hardware import simulate_hardware
+    from ..progress import Progress
+
+    diverged = {}
+    for index, (name, spec) in enumerate(specs.items(), start=1):
+        row = f"{name}@hardware"
+        progress = Progress(f"compare {row} ({index}/{len(specs)})")
+        try:
+            results[row] = simulate_hardware(name, motion, duration, config, step=spec.step,
+                                              log_every=spec.log_every, progress=progress)
+        except SimulationDiverged as exc:
+            diverged[row] = exc
+        finally:
+            progress.close()
+    return diverged
 
 
 def _settings(spec: RunSpec, results: dict) -> dict[str, Any]:
@@ -253,11 +284,13 @@ def format_table(payload: dict[str, Any]) -> str:
     head = ["Algorithm", *(c.capitalize() + " [rad]" for c in PAPER_COLUMNS)]
     rows: list[list[str]] = []
     for name, f in every.items():
-        label = f"{name.upper()} (ours, {motion_name})"
+        base, _, variant = name.partition("@")
+        label = base.upper() + (f"@{variant}" if variant else "") + f" (ours, {motion_name})"
         if name in figures:
             rows.append([label, *(_e(f["mae"][c]) for c in PAPER_COLUMNS)])
         else:
-            rows.append([label, f"diverged at t = {f['diverged_at_s']:.4g} s", "", ""])
+            when = "" if f["diverged_at_s"] is None else f" at t = {f['diverged_at_s']:.4g} s"
+            rows.append([label, f"diverged{when}", "", ""])
         row = paper_row(name, motion_name)
         if row is not None:
             rows.append([f"  paper: {row}", *(_e(TABLE1_MAE[row][c]) for c in PAPER_COLUMNS)])
@@ -297,6 +330,9 @@ def format_table(payload: dict[str, Any]) -> str:
         lines.append(f"{name}: diverged: {why}")
     if payload.get("diverged"):
         lines.append("")
+    if "hardware" in payload:
+        lines.append("C@hardware: the embedded C controller, sampled, through the [hardware] sensors "
+                     "and motor; errors against the true line of sight.")
     if payload.get("requirements"):
         lines += ["Requirements:", *(f"  {line}" for line in summary_lines(payload["requirements"])),
                   ""]
