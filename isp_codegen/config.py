@@ -21,7 +21,7 @@ Sections and keys (vectors are per axis [roll, pitch, yaw] unless said)::
                   gyro_bias [rad/s], gyro_bias_instability [rad/s], gyro_bias_time [s],
                   motor_bandwidth [Hz], precision, seed; preset = "small-gimbal"
     [health]      what a run's health check calls a problem (see HealthSettings and
-                  :mod:`isp_codegen.health`): joint_range_deg (3 x 2), at_limit_share,
+                  :mod:`isp_codegen.health`): joint_range_deg (3 x 2), startup [s], at_limit_share,
                   hf_share, switching_rate [Hz], growth_window, growth_share
 
 Unknown sections or keys, values of the wrong shape or type, non-finite values
@@ -224,6 +224,9 @@ class HealthSettings:
     """
 
     joint_range_deg: np.ndarray = _joint_range()
+    #: the start-up left out of the torque checks [s] (a start-up transient is not a limit
+    #: cycle); a run shorter than twice this is checked from metrics.skip on
+    startup: float = 0.5
     #: a joint whose torque sits at its limit more than this share of the time [-]
     at_limit_share: float = 0.01
     #: ... and a torque with more than this share of its power above metrics.hf_cutoff [-]
@@ -530,6 +533,8 @@ def _check_physics(config: Config, source: str) -> None:
             fail(f"health.{key}", f"must be in (0, 1), got {getattr(health, key)}")
     if health.switching_rate <= 0:
         fail("health.switching_rate", f"must be positive, got {health.switching_rate}")
+    if health.startup < 0:
+        fail("health.startup", f"must not be negative, got {health.startup}")
 
 
 def _to_plain(value: Any) -> Any:

@@ -10,8 +10,10 @@ every one that crosses its threshold (``[health]`` of the configuration,
 :class:`~isp_codegen.config.HealthSettings`) as a problem: a one-line message
 the command line prints as ``isp: warning: ...`` and an entry in the JSON.
 
-Definitions (from ``t0 + skip`` on, as the metrics, except the angles, which
-cover the whole run):
+Definitions (the torque's from ``t0 + max(skip, startup)`` on, so that a start-up
+transient is not taken for a limit cycle, or from ``t0 + skip`` on for a run shorter
+than twice ``startup``; the gains' over the last part of the run; the angles' over
+the whole run):
 
 - ``at_limit_share``: share of the logged samples whose torque is at its limit,
   |tau_i| >= limit_i (1 - :data:`AT_LIMIT_RTOL`) [-]. None without a limit.
@@ -119,7 +121,8 @@ def gain_trend(t: np.ndarray, g: np.ndarray, window: float, scale: float) -> dic
 
 
 def assess(result, settings=None, *, figures: dict | None = None, skip: float = 0.0,
-           hf_cutoff: float | None = None, torque_limit=None, law_params=None) -> dict[str, Any]:
+           hf_cutoff: float | None = None, torque_limit=None, law_params=None,
+           name: str | None = None) -> dict[str, Any]:
     """The health of one run: per-joint figures, adaptive gains, and the problems found.
 
     Parameters
@@ -135,6 +138,7 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
         None: the run's own, from its metadata.
     law_params : the controller's parameters or None (from the metadata): ``a``
         sets the scale of sigma's growth.
+    name : what the messages call the run (default: its controller), e.g. ``afsmc@hardware``.
 
     Returns
     -------
@@ -147,7 +151,7 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
 
     settings = _settings(settings)
     meta = getattr(result, "metadata", None) or {}
-    controller = meta.get("controller", "run")
+    controller = name or meta.get("controller", "run")
     hf_cutoff = DEFAULT_HF_CUTOFF if hf_cutoff is None else hf_cutoff
     if figures is None:
         figures = compute_metrics(result, skip=skip, hf_cutoff=hf_cutoff)
@@ -155,7 +159,12 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     limits = _as_limits(torque_limit if torque_limit is not None
                         else meta.get("options", {}).get("torque_limit"))
     t = np.asarray(result.t, dtype=float)
-    keep = t >= t[0] + skip - 1e-12 * max(1.0, abs(t[-1]))
+    gains_keep = t >= t[0] + skip - 1e-12 * max(1.0, abs(t[-1]))
+    start = skip
+    if t[-1] - t[0] >= 2 * settings.startup and settings.startup > skip:
+        start = settings.startup
+        figures = compute_metrics(result, skip=start, hf_cutoff=hf_cutoff)
+    keep = t >= t[0] + start - 1e-12 * max(1.0, abs(t[-1]))
     tau = np.asarray(result.tau)[keep]
     std = torque_std(result, keep)
 
@@ -184,14 +193,15 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
             "range_rad": [float(range_rad[k, 0]), float(range_rad[k, 1])],
         }
 
-    gains = _gains(result, keep, settings, law_params if law_params is not None
+    gains = _gains(result, gains_keep, settings, law_params if law_params is not None
                    else meta.get("controller_params", {}))
     problems = _problems(controller, joints, gains, figures, settings, hf_cutoff, meta)
     return {
         "joints": joints,
         "gains": gains,
+        "checked_from_s": float(start),
         "thresholds": {
-            "at_limit_share": settings.at_limit_share, "hf_share": settings.hf_share,
+            "startup_s": float(settings.startup), "at_limit_share": settings.at_limit_share, "hf_share": settings.hf_share,
             "hf_cutoff_hz": float(hf_cutoff), "switching_rate_hz": settings.switching_rate,
             "growth_window": settings.growth_window, "growth_share": settings.growth_share,
             "joint_range_deg": np.asarray(settings.joint_range_deg, dtype=float).tolist(),

@@ -78,7 +78,7 @@ def test_a_square_wave_at_the_limit_is_a_limit_cycle():
     t = np.arange(20001) * 1e-4   # 2 s logged at 10 kHz
     switches = 400.0              # sign changes a second
     square = 0.5 * np.where(np.floor(t * switches) % 2 == 0, 1.0, -1.0)
-    sea = 0.01 * np.sin(2 * np.pi * 5.0 * t)   # ten whole periods
+    sea = 0.01 * np.sin(2 * np.pi * 4.0 * t)   # whole periods in the run and after its start-up
     tau = np.column_stack([square, sea, np.clip(sea * 40, -0.3, 0.3)])
     run = _fake_run(tau, t)
     figures = compute_metrics(run, hf_cutoff=20.0)
@@ -89,7 +89,7 @@ def test_a_square_wave_at_the_limit_is_a_limit_cycle():
     assert roll["at_limit_share"] == 1.0 and roll["oscillation"] == "limit_cycle"
     assert roll["switching_rate_hz"] == pytest.approx(switches, rel=SQUARE_RTOL)
     # A sine of frequency f swings 2 sqrt(2) f times a second by this measure.
-    assert pitch["switching_rate_hz"] == pytest.approx(2 * np.sqrt(2) * 5.0, rel=1e-3)
+    assert pitch["switching_rate_hz"] == pytest.approx(2 * np.sqrt(2) * 4.0, rel=1e-3)
     assert pitch["oscillation"] is None and pitch["at_limit_share"] is None
     # yaw's clipped sine sits at its 0.3 N m limit for a share known in closed form:
     # |0.4 sin x| >= 0.3 for |sin x| >= 3/4.
@@ -136,13 +136,15 @@ def test_limit_cycle_at_2khz_with_torque_limits_is_reported(tmp_path, capsys):
     roll = health["joints"]["roll"]
     # The share at the limit lies between the intervals wholly at it (their mean
     # torque is the limit) and those that touch it (their peak is).
-    mean = np.abs(result.extras["tau_step_mean"][:-1, 0])
-    peak = result.extras["tau_step_peak"][:-1, 0]
+    assert health["checked_from_s"] == config.health.startup   # the start-up left out
+    checked = result.t >= config.health.startup
+    mean = np.abs(result.extras["tau_step_mean"][checked][:-1, 0])
+    peak = result.extras["tau_step_peak"][checked][:-1, 0]
     at = 0.5 * (1 - AT_LIMIT_RTOL)
     assert np.mean(mean >= at) - 1e-3 <= roll["at_limit_share"] <= np.mean(peak >= at) + 1e-3
     assert roll["at_limit_share"] > 0.9
     # Its swings a second against the sign changes of the held torque, sample by sample.
-    changes = np.count_nonzero(np.diff(np.sign(result.tau[:, 0])) != 0) / 3.0
+    changes = np.count_nonzero(np.diff(np.sign(result.tau[checked, 0])) != 0) / 2.5
     assert roll["switching_rate_hz"] == pytest.approx(changes, rel=SWING_RTOL)
     assert roll["oscillation"] == "limit_cycle"
 

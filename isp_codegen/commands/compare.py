@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
             f["health"] = assess(results[name], config.health, figures=f, skip=skip,
                                  hf_cutoff=config.metrics.hf_cutoff,
                                  torque_limit=spec.options.torque_limit,
-                                 law_params=spec.law_params)
+                                 law_params=spec.law_params, name=name)
             figures[name] = {"status": "ok", **f}
         else:
             exc = diverged[name]

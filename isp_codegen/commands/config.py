@@ -91,6 +91,7 @@ _KEY_NOTES = {
     "metrics.hf_cutoff": "[Hz] torque power above this counts as chattering",
     "health.joint_range_deg": "[deg] [min, max] per joint [roll, pitch, yaw]; assumed, "
                               "set your gimbal's",
+    "health.startup": "[s] start-up left out of the torque checks",
     "health.at_limit_share": "[-] torque at its limit longer than this share of the run",
     "health.hf_share": "[-] torque power above metrics.hf_cutoff beyond this share ...",
     "health.switching_rate": "[1/s] ... with more swings a second than this: chattering",
