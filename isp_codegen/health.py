@@ -201,7 +201,8 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
         "gains": gains,
         "checked_from_s": float(start),
         "thresholds": {
-            "startup_s": float(settings.startup), "at_limit_share": settings.at_limit_share, "hf_share": settings.hf_share,
+            "startup_s": float(settings.startup), "at_limit_share": settings.at_limit_share,
+            "hf_share": settings.hf_share,
             "hf_cutoff_hz": float(hf_cutoff), "switching_rate_hz": settings.switching_rate,
             "growth_window": settings.growth_window, "growth_share": settings.growth_share,
             "joint_range_deg": np.asarray(settings.joint_range_deg, dtype=float).tolist(),
