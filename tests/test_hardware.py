@@ -230,8 +230,9 @@ def test_compare_hardware_reports_a_row_that_diverges(capsys, tmp_path):
     payload = json.loads(capsys.readouterr().out)
     assert status == 1
     assert "afsmc@hardware" in payload["diverged"]
-    assert "afsmc@hardware" not in payload["controllers"]
-    assert "afsmc" in payload["controllers"]
+    # A diverged row says so (when and how) beside the rows that completed.
+    assert payload["controllers"]["afsmc@hardware"]["status"] == "diverged"
+    assert payload["controllers"]["afsmc"]["status"] == "ok"
 
 
 def test_the_search_finds_the_slowest_period_that_holds(monkeypatch):

@@ -32,6 +32,8 @@ _SECTION_NOTES = {
     "hardware": "`isp compare --hardware`: the embedded C controller, sampled, through these\n"
                 "sensors and motor; each item off by default. preset = \"small-gimbal\" starts\n"
                 "from typical values (README, \"On your board\"); keys beside it override them.",
+    "health": "What the run health check of `isp simulate` and `isp compare` calls a problem:\n"
+              "each one is a warning line and an entry in the JSON (see the README).",
 }
 _KEY_NOTES = {
     "gimbal.inertia": "[kg m^2] I_Rx, I_Ry, I_Rz, I_Px, I_Py, I_Pz, I_Yx, I_Yy, I_Yz",
@@ -89,6 +91,14 @@ _KEY_NOTES = {
     "hardware.seed": "seed of the gyro noise and bias instability",
     "metrics.skip": "[s] initial transient left out of the metrics (paper: none)",
     "metrics.hf_cutoff": "[Hz] torque power above this counts as chattering",
+    "health.joint_range_deg": "[deg] [min, max] per joint [roll, pitch, yaw]; assumed, "
+                              "set your gimbal's",
+    "health.startup": "[s] start-up left out of the torque checks",
+    "health.at_limit_share": "[-] torque at its limit longer than this share of the run",
+    "health.hf_share": "[-] torque power above metrics.hf_cutoff beyond this share ...",
+    "health.switching_rate": "[1/s] ... with more swings a second than this: chattering",
+    "health.growth_window": "[-] last part of the run an adaptive gain's trend is taken over",
+    "health.growth_share": "[-] a gain growing more than this share over it is still growing",
 }
 
 
@@ -121,10 +131,12 @@ def default_toml(config: Config | None = None) -> str:
     sections: list[tuple[str, dict]] = [(name, plain[name]) for name in
                                         ("gimbal", "simulation", "pid", "afsmc", "smc")]
     sections += [(f"motion.{name}", table) for name, table in plain["motion"].items()]
-    sections.append(("metrics", plain["metrics"]))
-    sections.append(("hardware", plain["hardware"]))
+    # Every other section, in the Config's order: a section added to Config is printed
+    # (and so recorded with every result) without a change here.
+    sections += [(name, table) for name, table in plain.items()
+                 if name not in ("gimbal", "simulation", "pid", "afsmc", "smc", "motion")]
     for name, table in sections:
-        lines += [f"# {line}" for line in _SECTION_NOTES[name].splitlines()]
+        lines += [f"# {line}" for line in _SECTION_NOTES.get(name, "").splitlines()]
         lines.append(f"[{name}]")
         for key, value in table.items():
             note = _KEY_NOTES.get(f"{name}.{key}") or _KEY_NOTES.get(key)
