@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from .closed_loop import MOTION_SIZE, ClosedLoop
+from .motion.knots import KNOT_SIZE, Knots, grid_knots, interpolate
 
 #: No -ffast-math (the driver's isfinite() checks must survive it) and no
 #: -march=native (a cache folder may be shared by machines of different CPUs);
@@ -113,9 +114,9 @@ def build(loop: ClosedLoop, cc: str | None = None,
             raise CompileError(f"{library}: the library just built does not load")
     handle.isp_cl_run.restype = ctypes.c_longlong
     handle.isp_cl_run.argtypes = [
-        _DOUBLE_P, _DOUBLE_P, ctypes.c_double, _DOUBLE_P, ctypes.c_longlong,
-        ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P,
-        _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
+        _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_longlong, ctypes.c_double, _DOUBLE_P,
+        ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
+        _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
     return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
 
 
@@ -179,6 +180,14 @@ def usable_cache_dir() -> Path:
 _DOUBLE_P = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 
 
+def as_knots(motion, step_offset: int, h: float) -> Knots:
+    """``motion`` as knots: Knots as they are, or the motion [w, dw] already
+    evaluated at every half step from ``step_offset`` (an array (2n + 1, 6))."""
+    if isinstance(motion, Knots):
+        return motion
+    return grid_knots(motion, step_offset, h)
+
+
 class CompiledBackend:
     """Runs chunks of steps in the compiled driver."""
 
@@ -187,25 +196,36 @@ class CompiledBackend:
     def __init__(self, loop: ClosedLoop, library: CompiledLibrary):
         self.loop, self.library = loop, library
 
-    def run(self, x: np.ndarray, motion: np.ndarray, h: float, p: np.ndarray, n_steps: int,
+    def run(self, x: np.ndarray, motion, h: float, p: np.ndarray, n_steps: int,
             log_every: int, step_offset: int, sample_every: int = 1,
             tau_prev: np.ndarray | None = None) -> Chunk:
         """Advance x by n_steps from global step ``step_offset`` (which sets the steps
-        that log and sample); ``tau_prev`` (3,) carries the last step's torque across
-        chunks for the total variation and is updated in place."""
+        that log and sample and the time t = k h of step k).
+
+        ``motion`` is ``Knots`` covering the chunk (``motion.knots.motion_knots``),
+        or the motion [w, dw] at every half step, shape (2 n_steps + 1, 6).
+        ``tau_prev`` (3,) carries the last step's torque across chunks for the
+        total variation and is updated in place."""
         x = np.array(x, dtype=np.float64)
+        knots = as_knots(motion, step_offset, h)
         tau_prev = _tau_prev(tau_prev)
         n_log_max = n_steps // log_every + 2
         x_log = np.empty((n_log_max, self.loop.state.size))
         y_log = np.empty((n_log_max, self.loop.outputs.size))
+        m_log = np.empty((n_log_max, MOTION_SIZE))
         stats = np.empty((n_log_max, N_STATS))
         n_logged = ctypes.c_longlong(0)
+        knot_v = np.ascontiguousarray(knots.values, dtype=np.float64)
+        if knot_v.ndim != 2 or knot_v.shape[1] != KNOT_SIZE or knot_v.shape[0] < 2 \
+                or knots.t.shape != (knot_v.shape[0],):
+            raise ValueError(f"knots must be (n >= 2, {KNOT_SIZE}) with n times")
         bad = self.library.handle.isp_cl_run(
-            x, np.ascontiguousarray(motion, dtype=np.float64), h,
+            x, np.ascontiguousarray(knots.t, dtype=np.float64), knot_v, knot_v.shape[0], h,
             np.ascontiguousarray(p, dtype=np.float64), n_steps, log_every, step_offset,
-            sample_every, x_log, y_log, stats, tau_prev, ctypes.byref(n_logged))
+            sample_every, x_log, y_log, m_log, stats, tau_prev, ctypes.byref(n_logged))
         n = n_logged.value
-        return Chunk(x, x_log[:n], y_log[:n], stats[:n], None if bad < 0 else int(bad))
+        return Chunk(x, x_log[:n], y_log[:n], stats[:n], None if bad < 0 else int(bad),
+                     m_log[:n])
 
 
 class CasadiBackend:
@@ -220,12 +240,15 @@ class CasadiBackend:
             tau_prev=None) -> Chunk:
         step, output, sample = self.loop.step, self.loop.output, self.loop.sample
         x = np.array(x, dtype=np.float64)
+        knots = as_knots(motion, step_offset, h)
+        # The driver's instants and its interpolant, evaluated here in NumPy.
+        grid = interpolate(knots, (step_offset + 0.5 * np.arange(2 * n_steps + 1)) * h)
         tau_prev = _tau_prev(tau_prev)
-        xs, ys, rows = [], [], []
+        xs, ys, ms, rows = [], [], [], []
         interval = None
         bad = None
         for k in range(n_steps):
-            m = motion[2 * k:2 * k + 3]
+            m = grid[2 * k:2 * k + 3]
             if sample is not None and (k + step_offset) % sample_every == 0:
                 x = np.array(sample(x, m[0], p)).ravel()
             if (k + step_offset) % log_every == 0:
@@ -233,6 +256,7 @@ class CasadiBackend:
                     rows.append(interval.row())
                 interval = IntervalStats()
                 xs.append(x.copy())
+                ms.append(m[0])
                 ys.append(np.array(output(x, m[0], p)).ravel())
             x_next, tau_step = step(x, m[0], m[1], m[2], h, p)
             x = np.array(x_next).ravel()
@@ -244,7 +268,7 @@ class CasadiBackend:
         if interval is not None:
             rows.append(interval.row())
         return Chunk(x, _stack(xs, self.loop.state.size), _stack(ys, self.loop.outputs.size),
-                     _stack(rows, N_STATS), bad)
+                     _stack(rows, N_STATS), bad, _stack(ms, MOTION_SIZE))
 
 
 #: Per log interval: torque mean (3), mean square (3), peak |tau| (3), total variation (3).
@@ -260,6 +284,7 @@ class Chunk:
     outputs: np.ndarray      # logged outputs (n, ny)
     torque_stats: np.ndarray  # (n, N_STATS): the steps from each logged state to the next
     diverged_at: int | None  # index in this chunk of the step that went non-finite
+    motion: np.ndarray | None = None  # logged base motion [w, dw] (n, MOTION_SIZE)
 
 
 class IntervalStats:

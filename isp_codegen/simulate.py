@@ -4,8 +4,10 @@
 ``closed_loop.ClosedLoop`` with fixed-step RK4 (default h = 1e-4 s; see
 ``closed_loop`` for why 1e-3 s diverges), in the compiled C driver when a C
 compiler is there and in CasADi's virtual machine otherwise (with a warning).
-The run goes in chunks of about a second of simulated time, so that memory stays
-bounded and progress can be reported.
+The run goes in chunks of about two seconds of simulated time, so that memory
+stays bounded and progress can be reported. The base motion is sampled once per
+chunk at its own bandwidth and interpolated where the loop runs
+(``motion.knots``): the motion costs a small part of a step, whatever it is.
 """
 from __future__ import annotations
 
@@ -24,6 +26,7 @@ from .closed_loop import ClosedLoop
 from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
 from .files import atomic_write, json_safe
+from .motion.knots import describe_knots, interpolate, motion_knots
 from .params import AXES
 from .reference import initial_reference
 from .run_spec import LoopOptions, RunSpec
@@ -193,19 +196,18 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
     log = _RunLog()
     tau_prev = np.full(3, np.nan)  # the last step's torque, for the total variation
     for done, n in _chunks(spec):
-        times = (done + 0.5 * np.arange(2 * n + 1)) * spec.step
-        motion_grid = _motion_grid(motion, times)
-        chunk = runner.run(x, motion_grid, spec.step, p, n, spec.log_every, done,
+        # The motion sampled at its own bandwidth; the driver interpolates it.
+        knots = motion_knots(motion, done, n, spec.step)
+        chunk = runner.run(x, knots, spec.step, p, n, spec.log_every, done,
                            spec.sample_every, tau_prev)
-        log.add(chunk.states, chunk.outputs, chunk.torque_stats,
-                motion_grid[0:2 * n:2][(np.arange(n) + done) % spec.log_every == 0])
+        log.add(chunk.states, chunk.outputs, chunk.torque_stats, chunk.motion)
         if chunk.diverged_at is not None:
             raise _diverged(loop, chunk.x, done + chunk.diverged_at, spec)
         x = chunk.x
         if progress is not None:
             progress((done + n) * spec.step, spec.n_steps * spec.step)
     if spec.n_steps % spec.log_every == 0:  # log the final state too
-        m_end = _motion_grid(motion, np.array([spec.n_steps * spec.step]))[0]
+        m_end = interpolate(knots, np.array([spec.n_steps * spec.step]))[0]
         if spec.sampled and spec.n_steps % spec.sample_every == 0:  # a sample falls on it
             x = np.array(loop.sample(x, m_end, p)).ravel()
         log.add(x[None, :], np.array(loop.output(x, m_end, p)).reshape(1, -1),
@@ -222,15 +224,6 @@ def _chunks(spec: RunSpec):
     size = max(spec.log_every, CHUNK_STEPS // spec.log_every * spec.log_every)
     for done in range(0, spec.n_steps, size):
         yield done, min(size, spec.n_steps - done)
-
-
-def _motion_grid(motion, times: np.ndarray) -> np.ndarray:
-    """The base motion [w, dw] at ``times``, shape (n, MOTION_SIZE), checked finite."""
-    w, dw = motion.rates(times)
-    grid = np.ascontiguousarray(np.hstack([w, dw]), dtype=np.float64)
-    if not np.all(np.isfinite(grid)):
-        raise UserError("the base motion has non-finite rates")
-    return grid
 
 
 class _RunLog:
@@ -296,6 +289,7 @@ def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -
         "duration_s": spec.duration,
         "q0": q0.tolist(),
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
+        "motion_in_the_loop": describe_knots(motion, spec.step),
         "gimbal": {k: json_safe(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")},
         "controller_params": {k: json_safe(v) for k, v in vars(law_params).items()},
         "options": {k: json_safe(v) for k, v in vars(options).items()},

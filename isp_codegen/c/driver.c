@@ -4,14 +4,58 @@
  * NX, NY, MOTION_SIZE and SAMPLED are #defined before it.
  */
 /* Driver loop: n_steps RK4 steps from x (updated in place).
- * motion: (2 n_steps + 1) rows of MOTION_SIZE, the base motion at t0 + j h/2.
+ * The base motion comes as knots (see isp_codegen/motion/knots.py): knot_t
+ * (n_knots, increasing) and knot_v (n_knots rows of KNOT_SIZE: w, dw, ddw), and
+ * is interpolated here at t_k, t_k + h/2 and t_k + h of each step t_k = k h.
  * step_offset is the global index of the first step. Before global step k: a
- * sampled controller samples when k % sample_every == 0, then x and the outputs
- * are logged when k % log_every == 0.
+ * sampled controller samples when k % sample_every == 0, then x, the outputs and
+ * the motion [w, dw] are logged when k % log_every == 0.
  * Returns -1 when all steps were finite, else the index (in this call) of the
  * step whose result was not finite; x then holds that non-finite result. */
 #include <math.h>
 #include <stdlib.h>
+
+#define KNOT_SIZE 9
+
+/* [w, dw] at time t from the quintic Hermite interpolant of the knots: on
+ * [t_i, t_i+1], each rate is the quintic that matches w, dw and ddw at both ends,
+ * and dw is its derivative. *cursor is the interval of the last call: time moves
+ * forward, so the search is a step or two. Mirrors motion/knots.interpolate. */
+static void motion_at(const double* knot_t, const double* knot_v, long long n_knots,
+                      long long* cursor, double t, double* m) {
+  long long i = *cursor;
+  int c;
+  while (i + 2 < n_knots && t >= knot_t[i + 1]) ++i;
+  while (i > 0 && t < knot_t[i]) --i;
+  *cursor = i;
+  {
+    const double* v0 = knot_v + i * KNOT_SIZE;
+    const double* v1 = v0 + KNOT_SIZE;
+    const double h = knot_t[i + 1] - knot_t[i];
+    const double s = (t - knot_t[i]) / h, inv_h = 1.0 / h;
+    const double s2 = s * s, s3 = s2 * s;
+    const double b0 = 1 + s3 * (-10 + s * (15 - 6 * s));
+    const double b1 = s + s3 * (-6 + s * (8 - 3 * s));
+    const double b2 = 0.5 * s2 * (1 + s * (-3 + s * (3 - s)));
+    const double b3 = s3 * (10 + s * (-15 + 6 * s));
+    const double b4 = s3 * (-4 + s * (7 - 3 * s));
+    const double b5 = 0.5 * s3 * (1 + s * (-2 + s));
+    const double d0 = s2 * (-30 + s * (60 - 30 * s));
+    const double d1 = 1 + s2 * (-18 + s * (32 - 15 * s));
+    const double d2 = 0.5 * s * (2 + s * (-9 + s * (12 - 5 * s)));
+    const double d4 = s2 * (-12 + s * (28 - 15 * s));
+    const double d5 = 0.5 * s2 * (3 + s * (-8 + 5 * s));
+    /* Written so that at a knot (s = 0 or 1) every other term is an exact zero and
+     * w, dw are the knot's own values to the last bit. */
+    for (c = 0; c < 3; ++c) {
+      const double y0 = v0[c], y1 = v1[c];
+      const double e0 = v0[3 + c], e1 = v1[3 + c];
+      const double a0 = v0[6 + c], a1 = v1[6 + c];
+      m[c] = b0 * y0 + b3 * y1 + h * (b1 * e0 + b4 * e1 + h * (b2 * a0 + b5 * a1));
+      m[3 + c] = d0 * (y0 - y1) * inv_h + d1 * e0 + d4 * e1 + h * (d2 * a0 + d5 * a1);
+    }
+  }
+}
 
 static void grow(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w,
                  int (*work)(casadi_int*, casadi_int*, casadi_int*, casadi_int*)) {
@@ -57,10 +101,10 @@ static void stats_write(const interval_stats* s, double* row) {
   }
 }
 
-CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, double h,
-    const double* p, long long n_steps, long long log_every, long long step_offset,
-    long long sample_every, double* x_log, double* y_log, double* stats_log,
-    double* tau_prev, long long* n_logged) {
+CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
+    const double* knot_v, long long n_knots, double h, const double* p, long long n_steps,
+    long long log_every, long long step_offset, long long sample_every, double* x_log,
+    double* y_log, double* m_log, double* stats_log, double* tau_prev, long long* n_logged) {
   casadi_int sz_arg = 0, sz_res = 0, sz_iw = 1, sz_w = 1;
   grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_step_work);
   grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_output_work);
@@ -72,13 +116,16 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, doubl
   casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
   casadi_real* w = malloc(sizeof(casadi_real) * (size_t)sz_w);
   double x_next[NX], tau_step[3];
+  /* The motion at the step's start, middle and end; the end is the next start. */
+  double m0[MOTION_SIZE], m_half[MOTION_SIZE], m1[MOTION_SIZE];
   interval_stats stats;
-  long long bad = -1, logged = 0, k;
+  long long bad = -1, logged = 0, k, cursor = 0;
   int i;
   (void)sample_every;
   stats_reset(&stats);
+  motion_at(knot_t, knot_v, n_knots, &cursor, (double)step_offset * h, m0);
   for (k = 0; k < n_steps; ++k) {
-    const double* m0 = motion + (2 * k) * MOTION_SIZE;
+    const double step_index = (double)(step_offset + k);
 #if SAMPLED
     if ((k + step_offset) % sample_every == 0) {
       arg[0] = x; arg[1] = m0; arg[2] = p;
@@ -91,17 +138,21 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, doubl
       if (logged > 0 && stats.n > 0) stats_write(&stats, stats_log + (logged - 1) * N_STATS);
       stats_reset(&stats);
       for (i = 0; i < NX; ++i) x_log[logged * NX + i] = x[i];
+      for (i = 0; i < MOTION_SIZE; ++i) m_log[logged * MOTION_SIZE + i] = m0[i];
       for (i = 0; i < N_STATS; ++i) stats_log[logged * N_STATS + i] = NAN;
       arg[0] = x; arg[1] = m0; arg[2] = p;
       res[0] = y_log + logged * NY;
       isp_cl_output(arg, res, iw, w, 0);
       ++logged;
     }
-    arg[0] = x; arg[1] = m0; arg[2] = m0 + MOTION_SIZE; arg[3] = m0 + 2 * MOTION_SIZE;
+    motion_at(knot_t, knot_v, n_knots, &cursor, (step_index + 0.5) * h, m_half);
+    motion_at(knot_t, knot_v, n_knots, &cursor, (step_index + 1.0) * h, m1);
+    arg[0] = x; arg[1] = m0; arg[2] = m_half; arg[3] = m1;
     arg[4] = &h; arg[5] = p;
     res[0] = x_next; res[1] = tau_step;
     isp_cl_step(arg, res, iw, w, 0);
     for (i = 0; i < NX; ++i) x[i] = x_next[i];
+    for (i = 0; i < MOTION_SIZE; ++i) m0[i] = m1[i];
     stats_add(&stats, tau_step, tau_prev);
     for (i = 0; i < NX; ++i) {
       if (!isfinite(x[i])) { bad = k; break; }

@@ -45,23 +45,75 @@ def body_rates_from_euler(angles: np.ndarray, dangles: np.ndarray,
     return w, dw
 
 
+def body_rate_jerk(angles: np.ndarray, dangles: np.ndarray, ddangles: np.ndarray,
+                   dddangles: np.ndarray) -> np.ndarray:
+    """Second time derivative ddw of the body rates of :func:`body_rates_from_euler`.
+
+    With A = s_phi c_theta and C = c_phi c_theta (so that q = c_phi dtheta + A dpsi
+    and r = -s_phi dtheta + C dpsi), the product rule applied twice to each rate.
+
+    Parameters
+    ----------
+    angles, dangles, ddangles, dddangles : ndarray, shape (n, 3)
+        [phi, theta, psi] [rad] and their first three time derivatives.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        [ddp, ddq, ddr] [rad/s^3].
+    """
+    phi, theta = angles[:, 0], angles[:, 1]
+    dphi, dtheta, dpsi = dangles.T
+    ddphi, ddtheta, ddpsi = ddangles.T
+    dddphi, dddtheta, dddpsi = dddangles.T
+    sf, cf, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+    a, c = sf * ct, cf * ct
+    da = cf * ct * dphi - sf * st * dtheta
+    dc = -sf * ct * dphi - cf * st * dtheta
+    dda = (-sf * ct * dphi ** 2 - 2 * cf * st * dphi * dtheta + cf * ct * ddphi
+           - sf * ct * dtheta ** 2 - sf * st * ddtheta)
+    ddc = (-cf * ct * dphi ** 2 + 2 * sf * st * dphi * dtheta - sf * ct * ddphi
+           - cf * ct * dtheta ** 2 - cf * st * ddtheta)
+    return np.column_stack([
+        dddphi + st * dtheta ** 2 * dpsi - ct * (ddtheta * dpsi + 2 * dtheta * ddpsi)
+        - st * dddpsi,
+        -cf * dphi ** 2 * dtheta - sf * ddphi * dtheta - 2 * sf * dphi * ddtheta
+        + cf * dddtheta + dda * dpsi + 2 * da * ddpsi + a * dddpsi,
+        sf * dphi ** 2 * dtheta - cf * ddphi * dtheta - 2 * cf * dphi * ddtheta
+        - sf * dddtheta + ddc * dpsi + 2 * dc * ddpsi + c * dddpsi,
+    ])
+
+
 def _times(t: np.ndarray) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     return t.reshape(-1) if t.ndim != 1 else t
 
 
 class _AttitudeMotion:
-    """A motion given by its attitude and its first two derivatives, analytically."""
+    """A motion given by its attitude and its first three derivatives, analytically.
+
+    Subclasses give ``_euler(t, order)``: the angles and their first ``order``
+    derivatives, and ``bandwidth``: the highest angular frequency in the angles
+    [rad/s], which sets how densely the simulator samples the motion (see
+    :mod:`isp_codegen.motion.knots`).
+    """
 
     name = "attitude"
     end_time: float | None = None
+    bandwidth: float = 0.0
 
-    def _euler(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _euler(self, t: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
         raise NotImplementedError
 
     def rates(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Body rates [p, q, r] of B in B [rad/s] and their derivatives, shape (n, 3)."""
         return body_rates_from_euler(*self._euler(_times(t)))
+
+    def rates_with_jerk(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """w [rad/s], dw [rad/s^2] and ddw [rad/s^3] of B in B, each shape (n, 3)."""
+        derivatives = self._euler(_times(t), 3)
+        w, dw = body_rates_from_euler(*derivatives[:3])
+        return w, dw, body_rate_jerk(*derivatives)
 
     def attitude(self, t: np.ndarray) -> np.ndarray:
         """Base ZYX Euler angles [roll, pitch, yaw] [rad], shape (n, 3)."""

@@ -105,24 +105,28 @@ class BoatMotion(_AttitudeMotion):
         #: Complex amplitude of each axis and component: angle = Re sum C e^{j w t}.
         self._coef = (excitation * slope * response * np.exp(1j * phase)).T  # (n, 3)
         self._omega = omega
+        #: The highest wave frequency [rad/s]: the angles hold no higher one.
+        self.bandwidth = float(np.max(omega))
         self._trim = np.radians(s.trim_deg)
         self._table: np.ndarray | None = None
         self._table_key: float | None = None
 
-    def _euler(self, t):
-        out = np.empty((t.size, 9))
+    def _euler(self, t, order=2):
+        columns = 3 * (order + 1)
+        out = np.empty((t.size, columns))
         jw = 1j * self._omega
-        # One product gives the angle and both derivatives: columns [C, jwC, -w^2 C].
-        coef = np.hstack([self._coef, jw[:, None] * self._coef, (jw ** 2)[:, None] * self._coef])
+        # One product gives the angle and its derivatives: columns [C, jwC, -w^2 C, ...].
+        powers = (np.ones_like(jw), jw, jw ** 2, jw ** 3)[:order + 1]
+        coef = np.hstack([power[:, None] * self._coef for power in powers])
         for start in range(0, t.size, _BLOCK):
             block = t[start:start + _BLOCK]
             rotor, shift = self._rotor(block)
             shifted = coef * shift[:, None]
             # Re(R @ C) as one real product: R viewed as [Re, Im] pairs, C as [Re, -Im].
-            real_coef = np.empty((2 * shifted.shape[0], 9))
+            real_coef = np.empty((2 * shifted.shape[0], columns))
             real_coef[0::2], real_coef[1::2] = shifted.real, -shifted.imag
             out[start:start + block.size] = rotor.view(float) @ real_coef
-        return out[:, 0:3] + self._trim, out[:, 3:6], out[:, 6:9]
+        return (out[:, 0:3] + self._trim, *(out[:, 3 * k:3 * k + 3] for k in range(1, order + 1)))
 
     def _rotor(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(R, shift) with exp(j w_k t_i) = R[i, k] shift[k], R of shape (len(t), harmonics).

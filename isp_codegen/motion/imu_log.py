@@ -52,7 +52,7 @@ class NaturalCubicSpline:
         return i, (t - self.x[i])[:, None], self.h[i][:, None]
 
     def __call__(self, t: np.ndarray, derivative: int = 0) -> np.ndarray:
-        """Values (derivative 0) or first derivatives (1) at ``t``, shape (len(t), m)."""
+        """Values (derivative 0), first (1) or second derivatives (2) at ``t``, shape (len(t), m)."""
         i, d, h = self._locate(np.asarray(t, dtype=float))
         y0, y1, m0, m1 = self.y[i], self.y[i + 1], self.m[i], self.m[i + 1]
         b = (y1 - y0) / h - h * (2 * m0 + m1) / 6     # first derivative at x_i
@@ -60,7 +60,9 @@ class NaturalCubicSpline:
             return y0 + d * (b + d * (m0 / 2 + d * (m1 - m0) / (6 * h)))
         if derivative == 1:
             return b + d * (m0 + d * (m1 - m0) / (2 * h))
-        raise ValueError("derivative must be 0 or 1")
+        if derivative == 2:
+            return m0 + d * (m1 - m0) / h
+        raise ValueError("derivative must be 0, 1 or 2")
 
 
 def _solve_tridiagonal(lower: np.ndarray, diag: np.ndarray, upper: np.ndarray,
@@ -148,6 +150,24 @@ class CsvMotion:
         """
         t = _times(t)
         return self._spline(t), self._spline(t, derivative=1)
+
+    def rates_with_jerk(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """w [rad/s], dw [rad/s^2] and ddw [rad/s^3] of the spline, each shape (n, 3)."""
+        t = _times(t)
+        return self._spline(t), self._spline(t, derivative=1), self._spline(t, derivative=2)
+
+    def knot_times(self, t_start: float, t_end: float) -> np.ndarray:
+        """The log's own sample times [s] from the last one at or before ``t_start`` to
+        the first one at or after ``t_end`` (within the log).
+
+        Between two samples the spline is one cubic, which a quintic Hermite
+        interpolant through its values and two derivatives at the samples
+        reproduces exactly (see :mod:`isp_codegen.motion.knots`).
+        """
+        x = self._spline.x
+        first = max(int(np.searchsorted(x, t_start, side="right")) - 1, 0)
+        last = min(int(np.searchsorted(x, t_end, side="left")), x.size - 1)
+        return x[first:max(last, first + 1) + 1]
 
     def attitude(self, t: np.ndarray) -> None:
         """Not known from rates alone."""

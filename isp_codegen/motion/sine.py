@@ -33,12 +33,15 @@ class SineMotion(_AttitudeMotion):
         self._amplitude = np.radians(settings.amplitude_deg)
         self._omega = 2 * np.pi * np.asarray(settings.frequency, dtype=float)
         self._phase = np.radians(settings.phase_deg)
+        #: The highest frequency of the angles [rad/s] (of an axis that moves).
+        self.bandwidth = float(np.max(np.where(self._amplitude != 0, np.abs(self._omega), 0.0)))
 
-    def _euler(self, t):
+    def _euler(self, t, order=2):
         arg = np.outer(t, self._omega) + self._phase
         s, c = np.sin(arg), np.cos(arg)
         a, w = self._amplitude, self._omega
-        return a * s, a * w * c, -a * w ** 2 * s
+        out = (a * s, a * w * c, -a * w ** 2 * s, -a * w ** 3 * c)
+        return out[:order + 1]
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, **json_safe(asdict(self.settings))}
