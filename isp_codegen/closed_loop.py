@@ -8,8 +8,12 @@ its target at t = 0.
 
 One RK4 step is a CasADi function of (x, the base motion at t, t + h/2, t + h,
 h, p), where p packs every parameter (gimbal, friction options, controller) so
-that changing a parameter never needs a new compile. The C of this step and of
-the logged outputs is what ``compiled`` turns into a driver loop.
+that changing a parameter never needs a new compile. What the driver runs is
+that step split by ``rewrite.split_step``: ``prepare(h, p) -> pp`` once per run
+and ``step_hoisted(x, motions, pp)`` once per step (``hoist=False`` keeps the step
+as composed, split trivially, pp = [h, p]: the baseline ``isp bench`` compares
+against). The C of these and of the logged outputs is what ``compiled`` turns
+into a driver loop.
 
 A sampled controller (``sampled=True``) runs at its own period T_s, a whole
 number of steps: at each sample it computes the torque from the current errors,
@@ -30,6 +34,7 @@ import casadi as ca
 import numpy as np
 
 from . import model
+from .rewrite import SplitStep, split_step
 from .params import CONTROLLERS, PLANTS, AfsmcParams, Gimbal, PidGains
 from .run_spec import LoopOptions
 
@@ -95,12 +100,14 @@ _COMMON_PARAMS = [Block("inertia", 9), Block("viscous", 3), Block("coulomb", 3),
 class ClosedLoop:
     """The closed loop of one controller on one plant, as CasADi functions."""
 
-    def __init__(self, controller: str, plant: str = "full", sampled: bool = False):
+    def __init__(self, controller: str, plant: str = "full", sampled: bool = False,
+                 hoist: bool = True):
         if controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {controller!r}; choose from {CONTROLLERS}")
         if plant not in PLANTS:
             raise ValueError(f"unknown plant {plant!r}; choose from {PLANTS}")
         self.controller, self.plant, self.sampled = controller, plant, sampled
+        self.hoist = hoist
         sliding = controller != "pid"
         self.law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
         law_states = [Block("sigma", 3), Block("f", 9, (3, 3))] if sliding \
@@ -179,6 +186,10 @@ class ClosedLoop:
         self.output = ca.Function("isp_cl_output", [xs, m0, ps], [f(xs, m0, ps)[1]],
                                   ["x", "motion", "p"], ["y"])
         self.sample = self._sample_function(xs, m0, ps) if self.sampled else None
+        # What the driver runs: the step split into once per run and once per step.
+        split = split_step(self.step, ("h", "p"), "isp_cl") if self.hoist \
+            else _unsplit(self.step, xs, (m0, m_half, m1), h, ps)
+        self.prepare, self.step_hoisted = split.prepare, split.step
 
     def _sample_function(self, xs, motion, ps) -> ca.Function:
         """x at a sample instant: new held torque, states advanced by forward Euler over T_s."""
@@ -223,3 +234,13 @@ class ClosedLoop:
         if self.sampled:
             values["tau_held"] = np.zeros(3)  # the first sample, at t = 0, sets it
         return self.state.pack(values)
+
+
+def _unsplit(step: ca.Function, xs, motions, h, ps) -> SplitStep:
+    """The step in the split form without hoisting anything: pp = [h, p]."""
+    pp = ca.SX.sym("pp", 1 + ps.numel())
+    prepare = ca.Function("isp_cl_prepare", [h, ps], [ca.vertcat(h, ps)], ["h", "p"], ["pp"])
+    out = step(xs, *motions, pp[0], pp[1:])
+    hoisted = ca.Function("isp_cl_hoisted", [xs, *motions, pp], out,
+                          ["x", "motion0", "motion_half", "motion1", "pp"], step.name_out())
+    return SplitStep(prepare, hoisted, 0)

@@ -29,8 +29,12 @@ from .motion.knots import KNOT_SIZE, Knots, grid_knots, interpolate
 
 #: No -ffast-math (the driver's isfinite() checks must survive it) and no
 #: -march=native (a cache folder may be shared by machines of different CPUs);
-#: -fno-math-errno lets gcc pair sin and cos of one angle into one sincos call.
-CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared")
+#: -fno-math-errno lets gcc pair sin and cos of one angle into one sincos call;
+#: -fno-semantic-interposition lets it inline CasADi's small helpers (casadi_sq,
+#: casadi_sign), which are global functions: in a shared library each would
+#: otherwise be a call through the PLT (about a fifth of the loop's time).
+CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fno-semantic-interposition", "-fPIC",
+          "-shared")
 
 #: The driver loop, a C file of the package compiled after CasADi's functions.
 DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "driver.c"
@@ -59,7 +63,8 @@ def compiler() -> str | None:
 def c_source(loop: ClosedLoop) -> str:
     """C of the step and output functions and the driver loop, one translation unit."""
     gen = ca.CodeGenerator("isp_cl.c", {"with_header": False, "verbose": False})
-    gen.add(loop.step)
+    gen.add(loop.prepare)
+    gen.add(loop.step_hoisted)
     gen.add(loop.output)
     if loop.sampled:
         gen.add(loop.sample)
@@ -67,6 +72,7 @@ def c_source(loop: ClosedLoop) -> str:
         gen.generate(tmp + "/")
         source = (Path(tmp) / "isp_cl.c").read_text()
     defines = (f"#define NX {loop.state.size}\n#define NY {loop.outputs.size}\n"
+               f"#define NPP {loop.prepare.numel_out(0)}\n"
                f"#define MOTION_SIZE {MOTION_SIZE}\n#define SAMPLED {int(loop.sampled)}\n")
     return _CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + DRIVER_SOURCE.read_text()
 
@@ -238,7 +244,8 @@ class CasadiBackend:
 
     def run(self, x, motion, h, p, n_steps, log_every, step_offset, sample_every=1,
             tau_prev=None) -> Chunk:
-        step, output, sample = self.loop.step, self.loop.output, self.loop.sample
+        step, output, sample = self.loop.step_hoisted, self.loop.output, self.loop.sample
+        pp = self.loop.prepare(h, p)
         x = np.array(x, dtype=np.float64)
         knots = as_knots(motion, step_offset, h)
         # The driver's instants and its interpolant, evaluated here in NumPy.
@@ -258,7 +265,7 @@ class CasadiBackend:
                 xs.append(x.copy())
                 ms.append(m[0])
                 ys.append(np.array(output(x, m[0], p)).ravel())
-            x_next, tau_step = step(x, m[0], m[1], m[2], h, p)
+            x_next, tau_step = step(x, m[0], m[1], m[2], pp)
             x = np.array(x_next).ravel()
             if interval is not None:
                 interval.add(np.array(tau_step).ravel(), tau_prev)

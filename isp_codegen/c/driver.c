@@ -1,7 +1,7 @@
 /*
  * isp_codegen: the closed loop's driver loop, compiled after CasADi's code for the
  * step, output and sample functions (one translation unit, see compiled.c_source).
- * NX, NY, MOTION_SIZE and SAMPLED are #defined before it.
+ * NX, NY, NPP, MOTION_SIZE and SAMPLED are #defined before it.
  */
 /* Driver loop: n_steps RK4 steps from x (updated in place).
  * The base motion comes as knots (see isp_codegen/motion/knots.py): knot_t
@@ -106,7 +106,8 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
     long long log_every, long long step_offset, long long sample_every, double* x_log,
     double* y_log, double* m_log, double* stats_log, double* tau_prev, long long* n_logged) {
   casadi_int sz_arg = 0, sz_res = 0, sz_iw = 1, sz_w = 1;
-  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_step_work);
+  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_prepare_work);
+  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_hoisted_work);
   grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_output_work);
 #if SAMPLED
   grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_sample_work);
@@ -115,7 +116,7 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
   casadi_real** res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
   casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
   casadi_real* w = malloc(sizeof(casadi_real) * (size_t)sz_w);
-  double x_next[NX], tau_step[3];
+  double x_next[NX], tau_step[3], pp[NPP + 1];
   /* The motion at the step's start, middle and end; the end is the next start. */
   double m0[MOTION_SIZE], m_half[MOTION_SIZE], m1[MOTION_SIZE];
   interval_stats stats;
@@ -123,6 +124,10 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
   int i;
   (void)sample_every;
   stats_reset(&stats);
+  /* What depends on h and p alone, once for the whole call (see hoist.py). */
+  arg[0] = &h; arg[1] = p;
+  res[0] = pp;
+  isp_cl_prepare(arg, res, iw, w, 0);
   motion_at(knot_t, knot_v, n_knots, &cursor, (double)step_offset * h, m0);
   for (k = 0; k < n_steps; ++k) {
     const double step_index = (double)(step_offset + k);
@@ -147,10 +152,9 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
     }
     motion_at(knot_t, knot_v, n_knots, &cursor, (step_index + 0.5) * h, m_half);
     motion_at(knot_t, knot_v, n_knots, &cursor, (step_index + 1.0) * h, m1);
-    arg[0] = x; arg[1] = m0; arg[2] = m_half; arg[3] = m1;
-    arg[4] = &h; arg[5] = p;
+    arg[0] = x; arg[1] = m0; arg[2] = m_half; arg[3] = m1; arg[4] = pp;
     res[0] = x_next; res[1] = tau_step;
-    isp_cl_step(arg, res, iw, w, 0);
+    isp_cl_hoisted(arg, res, iw, w, 0);
     for (i = 0; i < NX; ++i) x[i] = x_next[i];
     for (i = 0; i < MOTION_SIZE; ++i) m0[i] = m1[i];
     stats_add(&stats, tau_step, tau_prev);
