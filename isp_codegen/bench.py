@@ -1,88 +1,167 @@
-"""Speed of the closed loop, measured side by side (`isp bench`).
+"""Speed of the closed loop, measured side by side in one process (`isp bench`).
 
-Three ways of doing the same work, one RK4 step of the afsmc loop on the full
-plant with the same parameters and base motion:
+The same work, RK4 steps of h = 1e-4 s of the afsmc law on the full plant with
+the paper's parameters, over the boat motion (the interpolant of the same
+knots for every approach, see ``baselines``), done these ways:
 
-- compiled: the generated C step inside the C driver loop (what `simulate` uses);
-- casadi: the same CasADi step function, called once per step from Python and
-  evaluated by CasADi's virtual machine (the fallback without a compiler);
-- python: RK4 written in Python/NumPy that calls the generated closed-loop
-  right-hand side (``ClosedLoop.rhs``) at each of the four stages, the way one
-  would first write it by hand.
+- ``compiled``: the generated C step in the C driver (what ``simulate`` runs),
+  the knots given (the bare loop); ``compiled_composed`` is the same with the
+  step as composed, before ``rewrite.split_step`` (the rewrite's gain);
+- ``casadi``: CasADi at its best without C, the horizon as one ``mapaccum``
+  evaluated by its virtual machine;
+- ``python``: RK4 in Python over SymPy-lambdify'd NumPy of the same model;
+- ``scipy``: SciPy's adaptive ``solve_ivp`` (RK45) on that right-hand side,
+  bounded in wall time and reported as not finished when it runs out;
+- ``end_to_end``: a whole ``simulate`` (motion sampled, interpolated in C, logged
+  at 1 kHz, the Result built), for the boat, the sine and an IMU log; its ratio
+  to the bare loop on the same motion is the cost of everything but the steps.
 
-Each is timed best-of-``repeats``; figures are ratios, and a 100 s run in a fresh
-process gives the peak memory. Tests never assert on any of these times.
+Each time is the median of ``repeats`` (wall clock, ``time.perf_counter``).
+Also: the operation count of one step (CasADi's ``n_instructions``) and the
+nanoseconds per operation; the compile time cold (an empty cache) and cached;
+and, each run in a fresh process that reports its own peak RSS, a 100 s and a
+1000 s run logged at 1 kHz, with the size of their logs. Tests never assert on
+any time (tests/test_bench.py checks that the approaches agree).
 """
 from __future__ import annotations
 
+import json
 import os
 import resource
 import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-from .compiled import CasadiBackend, CompiledBackend, build
-from .motion import motion_from_spec
+from . import baselines
+from .closed_loop import ClosedLoop
+from .compiled import CompiledBackend, build
+from .motion import CsvMotion, motion_from_spec
+from .motion.knots import motion_knots
 from .params import AfsmcParams, Gimbal
+from .reference import initial_reference
 from .run_spec import LoopOptions
-from .simulate import closed_loop
+from .simulate import closed_loop, simulate
 
-STEP = 1e-4  # [s]
+STEP = 1e-4          # [s]
+LOG_EVERY = 10       # 1 kHz logging at STEP
+#: Simulated time of each in-process end-to-end run [s].
+END_TO_END_S = 10.0
+#: The memory runs [s], each in a fresh process.
+MEMORY_RUNS_S = (100.0, 1000.0)
 
 
-def _motion_grid(n_steps: int, h: float) -> np.ndarray:
-    """The default sine motion's [p, q, r, dp, dq, dr] at the half-step grid of n_steps."""
-    w, dw = motion_from_spec("sine").rates(0.5 * h * np.arange(2 * n_steps + 1))
-    return np.ascontiguousarray(np.hstack([w, dw]))
-
-
-def _best_time(fn, repeats: int) -> float:
-    best = np.inf
+def _median_time(fn, repeats: int) -> float:
+    times = []
     for _ in range(repeats):
         start = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - start)
-    return best
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
 
 
-def _python_rk4(loop, x, motion, h, p, n_steps):
-    rhs = loop.rhs
-    for k in range(n_steps):
-        m0, mh, m1 = motion[2 * k], motion[2 * k + 1], motion[2 * k + 2]
-        k1 = np.asarray(rhs(x, m0, p)[0]).ravel()
-        k2 = np.asarray(rhs(x + h / 2 * k1, mh, p)[0]).ravel()
-        k3 = np.asarray(rhs(x + h / 2 * k2, mh, p)[0]).ravel()
-        k4 = np.asarray(rhs(x + h * k3, m1, p)[0]).ravel()
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
+class _Setup:
+    """The loop, its parameters, the boat motion's knots and the initial state."""
+
+    def __init__(self, n_steps: int):
+        self.loop = closed_loop("afsmc", "full")
+        self.params = AfsmcParams()
+        self.p = self.loop.parameter_vector(Gimbal(), self.params, LoopOptions())
+        self.motion = motion_from_spec("boat")
+        self.x0 = self.loop.initial_state(initial_reference(self.motion), self.params)
+        self.knots = motion_knots(self.motion, 0, n_steps, STEP)
 
 
-def _peak_rss_of_100s_run() -> tuple[float, float]:
-    """Peak resident memory [MB] and wall time [s] of `simulate` over 100 s, in a fresh process."""
-    code = (
-        "import time, numpy as np\n"
-        "from isp_codegen.motion import motion_from_spec\n"
-        "from isp_codegen.simulate import simulate\n"
-        "start = time.perf_counter()\n"
-        "simulate('afsmc', motion_from_spec('sine'), 100.0)\n"
-        "print(time.perf_counter() - start)\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    # ru_maxrss of the children is in kilobytes on Linux.
-    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return peak_kb / 1024.0, float(proc.stdout.strip().splitlines()[-1])
+def agreement(n_steps: int = 200, scipy_budget_s: float = 60.0,
+              python: baselines.PythonLoop | None = None) -> dict:
+    """Max differences between the approaches after ``n_steps`` from the same state.
+
+    RK4 ways (compiled, CasADi mapaccum, Python) against the compiled state,
+    relative to its largest component; SciPy (when it finishes) per block of
+    the state (q, dq, q_ref) against the compiled one, relative to the block's
+    largest value.
+    """
+    s = _Setup(n_steps)
+    backend = CompiledBackend(s.loop, build(s.loop))
+    grid = baselines.half_step_motion(s.knots, 0, n_steps, STEP)
+    x_c = backend.run(s.x0, s.knots, STEP, s.p, n_steps, LOG_EVERY, 0).x
+    x_ca = baselines.casadi_run(s.loop, baselines.casadi_horizon(s.loop, n_steps), s.x0,
+                                grid, STEP, s.p)
+    python = python or baselines.PythonLoop(s.loop)
+    x_py = python.rk4(s.x0, grid, STEP, s.p, n_steps)
+    scale = np.max(np.abs(x_c))
+    out = {"steps": n_steps,
+           "casadi_vs_compiled": float(np.max(np.abs(x_ca - x_c)) / scale),
+           "python_vs_compiled": float(np.max(np.abs(x_py - x_c)) / scale)}
+    ivp = baselines.solve_ivp_run(python, s.knots, s.x0, s.p, n_steps * STEP, scipy_budget_s)
+    out["scipy_finished"] = ivp.finished
+    if ivp.finished:
+        got, ref = s.loop.state.split(ivp.x), s.loop.state.split(x_c)
+        out["scipy_vs_compiled"] = {
+            name: float(np.max(np.abs(got[name] - ref[name])) / np.max(np.abs(ref[name])))
+            for name in ("q", "dq", "q_ref")}
+    return out
+
+
+def _imu_log(folder: Path, motion, duration: float) -> CsvMotion:
+    """The boat's rates sampled at 200 Hz as a CSV log, read back as a log."""
+    t = np.arange(0.0, duration + 0.5, 1 / 200)
+    w, _ = motion.rates(t)
+    path = folder / "imu.csv"
+    np.savetxt(path, np.column_stack([t, w]), delimiter=",", header="t,p,q,r", comments="",
+               fmt="%.17g")
+    return CsvMotion(path)
+
+
+def _end_to_end(s: _Setup, backend: CompiledBackend, repeats: int) -> dict:
+    """Whole simulate runs against the bare loop on the same motion and log rate."""
+    n = int(round(END_TO_END_S / STEP))
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        motions = {"boat": s.motion, "sine": motion_from_spec("sine"),
+                   "csv": _imu_log(Path(tmp), s.motion, END_TO_END_S)}
+        for name, motion in motions.items():
+            knots = motion_knots(motion, 0, n, STEP)
+            x0 = s.loop.initial_state(initial_reference(motion), s.params)
+            bare = _median_time(lambda: backend.run(x0, knots, STEP, s.p, n, LOG_EVERY, 0),
+                                repeats)
+            whole = _median_time(lambda: simulate("afsmc", motion, END_TO_END_S,
+                                                  log_every=LOG_EVERY), repeats)
+            out[name] = {"steps_per_s": n / whole, "bare_loop_steps_per_s": n / bare,
+                         "vs_bare_loop": whole / bare}
+    return out
+
+
+def memory_run(duration: float, log_every: int = LOG_EVERY) -> dict:
+    """One boat run of ``duration`` [s] in this process: its peak RSS and its log's size."""
+    start = time.perf_counter()
+    result = simulate("afsmc", motion_from_spec("boat"), duration, log_every=log_every)
+    wall = time.perf_counter() - start
+    log_bytes = sum(a.nbytes for a in result.arrays().values())
+    # ru_maxrss is in kilobytes on Linux.
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return {"duration_s": duration, "peak_rss_mb": peak_kb / 1024.0,
+            "log_mb": log_bytes / 2 ** 20, "wall_s": wall}
+
+
+def _memory_in_a_fresh_process(duration: float) -> dict:
+    code = ("import json, sys\nfrom isp_codegen.bench import memory_run\n"
+            f"print(json.dumps(memory_run({duration!r})))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
-              python_steps: int = 1_000, repeats: int = 3, with_memory: bool = True) -> dict:
-    """Measure every figure of `isp bench`; returns a JSON-able dict."""
-    loop = closed_loop("afsmc", "full")
-    params = AfsmcParams()
-    p = loop.parameter_vector(Gimbal(), params, LoopOptions())
-    x0 = loop.initial_state(np.zeros(3), params)
-
+              python_steps: int = 300, repeats: int = 5, with_memory: bool = True,
+              scipy_horizon_s: float = 0.5, scipy_budget_s: float = 20.0,
+              with_end_to_end: bool = True, with_agreement: bool = True) -> dict:
+    """Measure every figure of `isp bench`; returns a JSON-able dict (keys in the contract)."""
+    s = _Setup(compiled_steps)
+    loop = s.loop
     with tempfile.TemporaryDirectory() as cache:
         saved = os.environ.get("ISP_CODEGEN_CACHE")
         os.environ["ISP_CODEGEN_CACHE"] = cache
@@ -94,34 +173,65 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
                 os.environ.pop("ISP_CODEGEN_CACHE", None)
             else:
                 os.environ["ISP_CODEGEN_CACHE"] = saved
-        compiled_backend = CompiledBackend(loop, cached)
-        casadi_backend = CasadiBackend(loop)
-        motion = _motion_grid(compiled_steps, STEP)
+    backend = CompiledBackend(loop, build(loop))
+    composed_loop = ClosedLoop("afsmc", "full", hoist=False)
+    composed = CompiledBackend(composed_loop, build(composed_loop))
 
-        t_compiled = _best_time(lambda: compiled_backend.run(
-            x0, motion, STEP, p, compiled_steps, 10, 0), repeats)
-        t_casadi = _best_time(lambda: casadi_backend.run(
-            x0, motion[:2 * casadi_steps + 1], STEP, p, casadi_steps, 10, 0), repeats)
-        t_python = _best_time(lambda: _python_rk4(loop, x0, motion, STEP, p, python_steps),
-                              repeats)
-        # The three agree: the same step, evaluated three ways.
-        x_c = compiled_backend.run(x0, motion[:2 * python_steps + 1], STEP, p, python_steps,
-                                   10, 0).x
-        x_p = _python_rk4(loop, x0, motion, STEP, p, python_steps)
-        agreement = float(np.max(np.abs(x_c - x_p)) / np.max(np.abs(x_p)))
+    run_c = lambda b: b.run(s.x0, s.knots, STEP, s.p, compiled_steps, LOG_EVERY, 0)  # noqa: E731
+    t_compiled = _median_time(lambda: run_c(backend), repeats)
+    t_composed = _median_time(lambda: run_c(composed), repeats)
 
+    grid = baselines.half_step_motion(s.knots, 0, casadi_steps, STEP)
+    horizon = baselines.casadi_horizon(loop, casadi_steps)
+    t_casadi = _median_time(lambda: baselines.casadi_run(loop, horizon, s.x0, grid, STEP, s.p),
+                            repeats)
+
+    python = baselines.PythonLoop(loop)
+    grid_py = baselines.half_step_motion(s.knots, 0, python_steps, STEP)
+    t_python = _median_time(lambda: python.rk4(s.x0, grid_py, STEP, s.p, python_steps),
+                            max(1, min(repeats, 3)))
+    ivp = baselines.solve_ivp_run(python, s.knots, s.x0, s.p, scipy_horizon_s, scipy_budget_s)
+
+    ops = loop.step_hoisted.n_instructions()
     out = {
-        "controller": "afsmc", "plant": "full", "step_s": STEP,
+        "controller": "afsmc", "plant": "full", "step_s": STEP, "motion": "boat",
+        "repeats": repeats,
         "compiled_steps_per_s": compiled_steps / t_compiled,
+        "compiled_composed_steps_per_s": compiled_steps / t_composed,
         "casadi_steps_per_s": casadi_steps / t_casadi,
         "python_steps_per_s": python_steps / t_python,
+        "python_setup_s": python.setup_s,
+        "scipy": {"finished": ivp.finished, "horizon_s": scipy_horizon_s,
+                  "budget_s": scipy_budget_s, "simulated_s": ivp.t_reached,
+                  "wall_s": ivp.wall_s, "rhs_evaluations": ivp.rhs_evaluations,
+                  # RK4 steps of h that would cover the same simulated time, per second
+                  "equivalent_steps_per_s": ivp.t_reached / STEP / ivp.wall_s},
         "compile_s_cold": cold.seconds,
         "compile_s_cached": cached.seconds,
-        "compiled_vs_python_max_rel_diff": agreement,
+        "step_ops": ops,
+        "step_ops_composed": composed_loop.step.n_instructions(),
+        "prepare_ops": loop.prepare.n_instructions(),
     }
+    out["ns_per_op"] = 1e9 / (out["compiled_steps_per_s"] * ops)
     out["compiled_vs_python"] = out["compiled_steps_per_s"] / out["python_steps_per_s"]
     out["compiled_vs_casadi"] = out["compiled_steps_per_s"] / out["casadi_steps_per_s"]
+    out["compiled_vs_scipy"] = out["compiled_steps_per_s"] / out["scipy"]["equivalent_steps_per_s"]
+    out["rewrite_speedup"] = out["compiled_steps_per_s"] / out["compiled_composed_steps_per_s"]
     out["seconds_per_100s_simulated_compiled"] = 1e6 / out["compiled_steps_per_s"]
+    if with_end_to_end:
+        e2e = _end_to_end(s, backend, repeats)
+        out["end_to_end"] = e2e
+        out["end_to_end_steps_per_s"] = e2e["boat"]["steps_per_s"]
+        out["end_to_end_vs_bare_loop"] = e2e["boat"]["vs_bare_loop"]
+    if with_agreement:
+        out["agreement"] = agreement(python=python)
     if with_memory:
-        out["peak_rss_mb_100s"], out["wall_s_100s"] = _peak_rss_of_100s_run()
+        runs = {f"{d:g}s": _memory_in_a_fresh_process(d) for d in MEMORY_RUNS_S}
+        out["memory"] = runs
+        out["peak_rss_mb_100s"] = runs["100s"]["peak_rss_mb"]
+        out["peak_rss_mb_1000s"] = runs["1000s"]["peak_rss_mb"]
+        # Above the 100 s run, per MB of the extra log: 1 means only the log grew.
+        grown = runs["1000s"]["log_mb"] - runs["100s"]["log_mb"]
+        out["rss_growth_per_log_mb"] = (runs["1000s"]["peak_rss_mb"]
+                                        - runs["100s"]["peak_rss_mb"]) / grown
     return out

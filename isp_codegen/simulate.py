@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from . import __version__
-from .closed_loop import ClosedLoop
+from .closed_loop import MOTION_SIZE, ClosedLoop
 from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
 from .files import atomic_write, json_safe
@@ -193,7 +193,7 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
     p = loop.parameter_vector(spec.gimbal, spec.law_params, spec.options, spec.sample_time)
     q0 = initial_reference(motion) if q0 is None else np.asarray(q0, dtype=float)
     x = loop.initial_state(q0, spec.law_params)
-    log = _RunLog()
+    log = _RunLog(spec, loop)
     tau_prev = np.full(3, np.nan)  # the last step's torque, for the total variation
     for done, n in _chunks(spec):
         # The motion sampled at its own bandwidth; the driver interpolates it.
@@ -227,16 +227,24 @@ def _chunks(spec: RunSpec):
 
 
 class _RunLog:
-    """The logged rows of every chunk, stacked at the end."""
+    """The logged rows of the whole run, allocated once: each chunk's rows are copied
+    into place, so a run's memory is its log plus one chunk's, never two logs."""
 
-    def __init__(self):
-        self.states, self.outputs, self.stats, self.motion = [], [], [], []
+    def __init__(self, spec: RunSpec, loop: ClosedLoop):
+        rows = -(-spec.n_steps // spec.log_every) + (spec.n_steps % spec.log_every == 0)
+        self.states = np.empty((rows, loop.state.size))
+        self.outputs = np.empty((rows, loop.outputs.size))
+        self.stats = np.empty((rows, N_STATS))
+        self.motion = np.empty((rows, MOTION_SIZE))
+        self.n = 0
 
     def add(self, states, outputs, stats, motion) -> None:
-        self.states.append(states)
-        self.outputs.append(outputs)
-        self.stats.append(stats)
-        self.motion.append(motion)
+        end = self.n + len(states)
+        self.states[self.n:end] = states
+        self.outputs[self.n:end] = outputs
+        self.stats[self.n:end] = stats
+        self.motion[self.n:end] = motion
+        self.n = end
 
 
 def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int,
@@ -260,8 +268,8 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int,
 
 
 def _result(loop: ClosedLoop, log: _RunLog, spec: RunSpec, metadata: dict) -> Result:
-    x_log, y_log = np.vstack(log.states), np.vstack(log.outputs)
-    m_log, stat_log = np.vstack(log.motion), np.vstack(log.stats)
+    x_log, y_log = log.states[:log.n], log.outputs[:log.n]
+    m_log, stat_log = log.motion[:log.n], log.stats[:log.n]
     xs = loop.state.unpack_log(x_log)
     ys = loop.outputs.unpack_log(y_log)
     n = len(x_log)

@@ -1,4 +1,4 @@
-"""`isp bench`: the closed loop's speed, compiled vs CasADi vs Python, side by side."""
+"""`isp bench`: the closed loop's speed, compiled vs CasADi vs Python vs SciPy, side by side."""
 from __future__ import annotations
 
 import argparse
@@ -10,27 +10,50 @@ from ..bench import run_bench
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("bench", help="speed of the closed loop, side by side")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--repeats", type=int, default=3, help="best of N timings (default 3)")
+    p.add_argument("--repeats", type=int, default=5, help="median of N timings (default 5)")
     p.add_argument("--no-memory", action="store_true",
-                   help="skip the 100 s run that measures peak memory")
+                   help="skip the 100 s and 1000 s runs that measure peak memory")
+    p.add_argument("--scipy-budget", type=float, default=20.0,
+                   help="wall time [s] SciPy's solve_ivp may take (default 20)")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    figures = run_bench(repeats=max(1, args.repeats), with_memory=not args.no_memory)
+    figures = run_bench(repeats=max(1, args.repeats), with_memory=not args.no_memory,
+                        scipy_budget_s=max(0.1, args.scipy_budget))
     if args.json:
         print(json.dumps(figures, indent=2))
         return 0
-    print("closed loop: afsmc on the full plant, RK4 at h = 1e-4 s")
-    print(f"  compiled C      {figures['compiled_steps_per_s']:12,.0f} steps/s")
-    print(f"  CasADi VM       {figures['casadi_steps_per_s']:12,.0f} steps/s   "
-          f"(compiled is {figures['compiled_vs_casadi']:.0f}x faster)")
-    print(f"  Python RK4      {figures['python_steps_per_s']:12,.0f} steps/s   "
-          f"(compiled is {figures['compiled_vs_python']:.0f}x faster)")
-    print(f"  100 s simulated: {figures['seconds_per_100s_simulated_compiled']:.2f} s in the C loop")
-    print(f"  compile: {figures['compile_s_cold']:.2f} s cold, "
-          f"{figures['compile_s_cached']:.3f} s from the cache")
-    if "peak_rss_mb_100s" in figures:
-        print(f"  100 s run in a fresh process: {figures['wall_s_100s']:.2f} s, "
-              f"peak RSS {figures['peak_rss_mb_100s']:.0f} MB")
+    f = figures
+    print(f"closed loop: afsmc on the full plant, boat motion, RK4 at h = {f['step_s']:g} s "
+          f"(medians of {f['repeats']})")
+    print(f"  compiled C         {f['compiled_steps_per_s']:12,.0f} steps/s   "
+          f"{f['step_ops']} ops/step, {f['ns_per_op']:.2f} ns/op")
+    print(f"  compiled, as composed {f['compiled_composed_steps_per_s']:9,.0f} steps/s   "
+          f"({f['step_ops_composed']} ops; the rewrite gains {f['rewrite_speedup']:.2f}x)")
+    print(f"  CasADi mapaccum    {f['casadi_steps_per_s']:12,.0f} steps/s   "
+          f"(compiled is {f['compiled_vs_casadi']:.0f}x faster)")
+    print(f"  Python RK4         {f['python_steps_per_s']:12,.0f} steps/s   "
+          f"(compiled is {f['compiled_vs_python']:.0f}x faster; lambdify took "
+          f"{f['python_setup_s']:.1f} s)")
+    ivp = f["scipy"]
+    done = "finished" if ivp["finished"] else \
+        f"NOT finished: {ivp['simulated_s']:.3g} of {ivp['horizon_s']:g} s in {ivp['budget_s']:g} s"
+    print(f"  SciPy solve_ivp    {ivp['equivalent_steps_per_s']:12,.0f} steps/s equivalent "
+          f"({done}; compiled is {f['compiled_vs_scipy']:.0f}x faster)")
+    if "end_to_end" in f:
+        for name, e in f["end_to_end"].items():
+            print(f"  simulate, {name:5s}    {e['steps_per_s']:12,.0f} steps/s   "
+                  f"({e['vs_bare_loop']:.3f}x the bare loop's time per step)")
+    print(f"  compile: {f['compile_s_cold']:.2f} s cold, {f['compile_s_cached']:.3f} s from the cache")
+    if "memory" in f:
+        for name, m in f["memory"].items():
+            print(f"  {name} run, 1 kHz log, fresh process: peak RSS {m['peak_rss_mb']:.0f} MB "
+                  f"(log {m['log_mb']:.0f} MB), {m['wall_s']:.1f} s")
+        print(f"  memory grows {f['rss_growth_per_log_mb']:.2f} MB per MB of log")
+    if "agreement" in f:
+        a = f["agreement"]
+        print(f"  agreement after {a['steps']} steps: CasADi {a['casadi_vs_compiled']:.1e}, "
+              f"Python {a['python_vs_compiled']:.1e}"
+              + (f", SciPy q {a['scipy_vs_compiled']['q']:.1e}" if a["scipy_finished"] else ""))
     return 0
