@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "isp_codegen.commands.simulate",
     "isp_codegen.commands.compare",
     "isp_codegen.commands.bench",
+    "isp_codegen.commands.sweep",
     "isp_codegen.commands.verify",
 )
 

@@ -1,0 +1,75 @@
+"""`isp sweep SWEEP.toml`: many closed-loop runs (Monte Carlo, grids) on Dask."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..errors import UserError
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "sweep", help="many runs (Monte Carlo and grids over config keys) on every core or a "
+                      "Dask cluster")
+    p.add_argument("sweep", type=Path, help="the sweep file (TOML, see the README)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on the Dask cluster of this scheduler (tcp://host:8786) "
+                        "instead of a local one")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local cluster (default: every core)")
+    p.add_argument("--out", type=Path, default=Path("out/sweep"),
+                   help="folder for runs.csv, summary.json and the figure (default out/sweep)")
+    p.add_argument("--resume", action="store_true",
+                   help="run only the runs that --out's runs.csv does not hold yet")
+    p.add_argument("--config-of", type=int, default=None, metavar="RUN",
+                   help="print the config that reproduces run RUN with `isp simulate`, "
+                        "and the command; run nothing")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..progress import Progress
+    from ..sweep import load_sweep, run_config, run_sweep
+
+    sweep = load_sweep(args.sweep)
+    if args.config_of is not None:
+        return _print_config_of(sweep, args.config_of, run_config)
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers must be at least 1, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise UserError("--workers sizes the local cluster; with --scheduler the cluster "
+                        "has the workers it has")
+    progress = Progress(f"sweep {args.sweep.name}", unit="runs")
+    try:
+        outcome = run_sweep(sweep, args.out, scheduler=args.scheduler, workers=args.workers,
+                            resume=args.resume, progress=progress)
+    finally:
+        progress.close()
+    for path in outcome.written:
+        print(f"wrote {path}", file=sys.stderr)
+    t = outcome.timing
+    if outcome.ran:
+        print(f"{outcome.ran} runs on {t['workers']} workers in {t['wall_s']:.1f} s "
+              f"({t['runs_per_s']:.2f} runs/s after {t['startup_s']:.1f} s of start-up; "
+              f"{t['run_s_mean']:.3f} s a run, {t['overhead_s_per_run']:.3f} s of overhead)",
+              file=sys.stderr)
+    print(f"{outcome.done} of {outcome.total} runs in {args.out / 'runs.csv'}"
+          + (f"; {outcome.failed} did not finish (see status)" if outcome.failed else ""))
+    return 1 if outcome.failed else 0
+
+
+def _print_config_of(sweep, run: int, run_config) -> int:
+    from .config import default_toml
+
+    if not 0 <= run < sweep.n_runs:
+        raise UserError(f"--config-of {run}: the sweep has runs 0 to {sweep.n_runs - 1}")
+    from ..sweep import plan
+
+    r = plan(sweep)[run]
+    print(f"# run {run} of {sweep.source}: {r.controller}, grid point {r.grid_point}, "
+          f"draw {r.draw}. Reproduce it with\n"
+          f"#   isp simulate --controller {r.controller} --motion {sweep.motion} "
+          f"--duration {sweep.duration!r} --config THIS_FILE.toml")
+    sys.stdout.write(default_toml(run_config(sweep, run)))
+    return 0

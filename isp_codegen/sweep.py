@@ -1,0 +1,743 @@
+"""Many closed-loop runs, Monte Carlo and grids over any config key, on Dask (`isp sweep`).
+
+The sweep file (TOML)::
+
+    [sweep]
+    controllers = ["afsmc", "pid"]   # any of afsmc, pid, smc
+    motion = "boat"                  # sine, boat or csv:PATH (relative to this file)
+    duration = 10.0                  # [s] of each run
+    runs = 100                       # Monte Carlo draws, per controller and grid point
+    seed = 1                         # draw d uses numpy's default_rng([seed, d])
+    config = "base.toml"             # optional: the config the runs start from
+                                     # (relative to this file; default: the paper's)
+    skip = 0.0                       # optional: [s] left out of the metrics
+
+    [sweep.vary]                     # config key = a distribution, drawn per run
+    "gimbal.inertia" = { relative_uniform = 0.2 }   # each component x (1 + U(-0.2, 0.2))
+    "gimbal.coulomb" = { uniform = [0.005, 0.02] }  # each component U(0.005, 0.02)
+    "motion.boat.seed" = { integers = [0, 1000] }   # an integer in [0, 1000], both ends
+    "afsmc.c.2" = { normal = [30.0, 2.0] }          # one component: mean, standard deviation
+
+    [sweep.grid]                     # config key = the values of a full-factorial grid
+    "afsmc.c" = [[10.0, 30.0, 10.0], [10.0, 30.0, 30.0]]
+
+Keys are the configuration file's keys (``isp config`` prints them all), a
+vector or matrix key optionally followed by the index of one component
+(``afsmc.c.2``, ``afsmc.gamma.0.1``). Distributions: ``uniform = [lo, hi]``,
+``normal = [mean, std]``, ``log_uniform = [lo, hi]`` (lo > 0), ``integers =
+[lo, hi]`` (inclusive), ``choice = [v, ...]``, and relative to the starting
+config's value x, ``relative_uniform = r`` (x (1 + U(-r, r))) and
+``relative_normal = r`` (x (1 + N(0, r))). On a vector key each component is
+drawn on its own. A grid's values are whole values of the key.
+
+Runs are numbered grid point by grid point, draw by draw, controller by
+controller: run = (g * runs + d) * len(controllers) + c. Draw d is the same for
+every controller and grid point (common random numbers), so controllers are
+compared on the same gimbals and seas.
+
+Output folder: ``runs.csv`` (one row per run, written as each run arrives; at the
+end rewritten in run order), ``runs.parquet`` (the same table, where pyarrow is
+installed), ``summary.json`` (each metric's distribution per controller, and
+per grid point), ``mae_distributions.png``, ``timing.json`` (wall time, runs per
+second, the cost of a run inside its worker and Dask's overhead per run) and
+``sweep.json`` (the sweep as read, which ``--resume`` checks). An interrupted
+sweep keeps the rows that finished; ``--resume`` runs only the others and ends
+with the same table as an uninterrupted sweep.
+
+Columns of runs.csv: ``run``, ``controller``, ``grid_point``, ``draw``, every
+varied key's components (``gimbal.inertia.0`` ...), then ``mae_<joint>``,
+``rmse_<joint>``, ``max_abs_<joint>``, ``torque_rms_<joint>``,
+``pointing_mean``, ``pointing_max``, and ``status`` ("ok", "diverged" or
+"invalid": a draw the configuration refuses, such as a negative inertia) with
+``message``. :func:`run_config` gives the config that reproduces a row with
+``isp simulate`` (``isp sweep FILE --config-of RUN`` prints it).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .config import Config, config_from_dict, load_config, tomllib
+from .errors import SimulationDiverged, UserError
+from .files import atomic_write, ensure_folder, json_safe, write_text_atomic
+from .params import AXES, CONTROLLERS
+
+DISTRIBUTIONS = ("uniform", "normal", "log_uniform", "integers", "choice", "relative_uniform",
+                 "relative_normal")
+_SWEEP_KEYS = ("controllers", "motion", "duration", "runs", "seed", "config", "skip")
+METRIC_COLUMNS = tuple(
+    [f"{m}_{axis}" for m in ("mae", "rmse", "max_abs", "torque_rms") for axis in AXES]
+    + ["pointing_mean", "pointing_max"])
+STATUS_COLUMNS = ("status", "message")
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A sweep file, read and checked (see the module docstring)."""
+
+    controllers: tuple[str, ...]
+    motion: str
+    duration: float
+    runs: int
+    seed: int
+    skip: float
+    base: dict[str, Any]                     # the starting config, as plain TOML tables
+    vary: dict[str, tuple[str, Any]]         # key -> (distribution, its argument)
+    grid: dict[str, list[Any]]               # key -> values
+    source: str = ""
+    shapes: dict[str, tuple[int, ...]] = field(default_factory=dict)  # key -> value shape
+
+    @property
+    def grid_points(self) -> list[dict[str, Any]]:
+        keys = list(self.grid)
+        return [dict(zip(keys, values)) for values in itertools.product(*self.grid.values())]
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.grid_points) * self.runs * len(self.controllers)
+
+    def columns(self) -> list[str]:
+        params = [column for key in [*self.grid, *self.vary]
+                  for column in _component_columns(key, self.shapes[key])]
+        return ["run", "controller", "grid_point", "draw", *params, *METRIC_COLUMNS,
+                *STATUS_COLUMNS]
+
+    def describe(self) -> dict[str, Any]:
+        """The sweep as JSON (what ``--resume`` compares)."""
+        return json_safe({"controllers": list(self.controllers), "motion": self.motion,
+                          "duration": self.duration, "runs": self.runs, "seed": self.seed,
+                          "skip": self.skip, "vary": {k: list(v) for k, v in self.vary.items()},
+                          "grid": self.grid, "base": self.base})
+
+
+# --- reading ---------------------------------------------------------------------------
+
+def load_sweep(path: Path) -> Sweep:
+    """Read and check a sweep file; UserError naming the file and the key otherwise."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+        data = tomllib.loads(text)
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such sweep file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: cannot read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: not valid TOML: {exc}") from None
+    return sweep_from_dict(data, path.parent, source=str(path))
+
+
+def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str = "<sweep>"
+                    ) -> Sweep:
+    """A :class:`Sweep` from the parsed TOML; relative paths are taken from ``folder``."""
+    def fail(problem: str):
+        raise UserError(f"{source}: {problem}")
+
+    if set(data) != {"sweep"}:
+        fail("a sweep file has one table, [sweep] (with [sweep.vary] and [sweep.grid])")
+    table = dict(data["sweep"])
+    vary_table = table.pop("vary", {})
+    grid_table = table.pop("grid", {})
+    for key in table:
+        if key not in _SWEEP_KEYS:
+            fail(f"unknown key sweep.{key} (known: {', '.join(_SWEEP_KEYS + ('vary', 'grid'))})")
+    controllers = table.get("controllers", list(CONTROLLERS))
+    if not (isinstance(controllers, list) and controllers
+            and all(c in CONTROLLERS for c in controllers)) or len(set(controllers)) != len(controllers):
+        fail(f"sweep.controllers must be a list of distinct names among {', '.join(CONTROLLERS)}")
+    motion = table.get("motion", "boat")
+    if not isinstance(motion, str):
+        fail("sweep.motion must be a string: sine, boat or csv:PATH")
+    if motion.startswith("csv:"):
+        motion = "csv:" + str((folder / motion[4:]).resolve())
+    duration = _positive(table.get("duration", 10.0), "sweep.duration", fail)
+    runs = table.get("runs", 1)
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        fail(f"sweep.runs must be a positive integer, got {runs!r}")
+    seed = table.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        fail(f"sweep.seed must be a non-negative integer, got {seed!r}")
+    skip = table.get("skip", 0.0)
+    if isinstance(skip, bool) or not isinstance(skip, (int, float)) or not 0 <= skip < duration:
+        fail(f"sweep.skip must be in [0, duration), got {skip!r}")
+    base_config = load_config(folder / table["config"]) if "config" in table else Config()
+    base = base_config.to_dict()
+    if not isinstance(vary_table, dict) or not isinstance(grid_table, dict):
+        fail("sweep.vary and sweep.grid must be tables")
+
+    shapes: dict[str, tuple[int, ...]] = {}
+    for key in [*grid_table, *vary_table]:
+        shapes[key] = np.shape(_get(base, key, source))
+    for key, spec in vary_table.items():
+        leaf = np.ravel(np.asarray(_get(base, key, source), dtype=object))[0]
+        kind = next(iter(spec)) if isinstance(spec, dict) and len(spec) == 1 else None
+        if isinstance(leaf, (bool, str)) and kind != "choice":
+            fail(f"sweep.vary.{key} holds {type(leaf).__name__} values: use choice = [...]")
+        if isinstance(leaf, int) and not isinstance(leaf, bool) \
+                and kind not in ("integers", "choice"):
+            fail(f"sweep.vary.{key} is an integer key: use integers = [lo, hi] or choice")
+    keys = list(shapes)
+    for a, b in itertools.combinations(keys, 2):
+        if a == b or a.startswith(b + ".") or b.startswith(a + "."):
+            fail(f"{a} and {b} set the same value: a key is varied once")
+    vary = {key: _distribution(key, spec, shapes[key], fail) for key, spec in vary_table.items()}
+    grid = {}
+    for key, values in grid_table.items():
+        if not isinstance(values, list) or not values:
+            fail(f"sweep.grid.{key} must be a non-empty list of values")
+        for value in values:
+            if np.shape(value) != shapes[key]:
+                fail(f"sweep.grid.{key}: {value!r} is not shaped like the key's value "
+                     f"{_shape_words(shapes[key])}")
+        grid[key] = values
+    sweep = Sweep(tuple(controllers), motion, float(duration), runs, seed, float(skip), base,
+                  vary, grid, source, shapes)
+    # Every grid point must make a config that loads (a grid value of the wrong type
+    # or without physical sense stops here); a draw that makes no sense is a run of
+    # status "invalid" instead, so one unlucky draw does not stop a sweep.
+    for g, point in enumerate(sweep.grid_points):
+        config = json.loads(json.dumps(base))
+        for key, value in point.items():
+            _set(config, key, value)
+        config_from_dict(config, source=f"{source} (grid point {g}: {point})")
+    return sweep
+
+
+def _positive(value, key, fail) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 \
+            or not math.isfinite(value):
+        fail(f"{key} must be a positive number, got {value!r}")
+    return float(value)
+
+
+def _shape_words(shape: tuple[int, ...]) -> str:
+    return "(a number)" if not shape else f"(shape {shape})"
+
+
+def _split_key(key: str, source: str) -> tuple[list[str], list[int]]:
+    parts = key.split(".")
+    names, indices = [], []
+    for part in parts:
+        if part.isdigit() and names:
+            indices.append(int(part))
+        elif indices:
+            raise UserError(f"{source}: {key}: an index must come last")
+        else:
+            names.append(part)
+    return names, indices
+
+
+def _get(base: dict[str, Any], key: str, source: str) -> Any:
+    """The starting value of a config key (a number, a string or nested lists)."""
+    names, indices = _split_key(key, source)
+    node: Any = base
+    for depth, name in enumerate(names):
+        if not isinstance(node, dict) or name not in node:
+            where = ".".join(names[:depth]) or "the configuration"
+            known = ", ".join(node) if isinstance(node, dict) else "none"
+            raise UserError(f"{source}: {key}: no key {name!r} in {where} (known: {known})")
+        node = node[name]
+    if isinstance(node, dict):
+        raise UserError(f"{source}: {key} is a section, not a value (name one of its keys)")
+    for index in indices:
+        if not isinstance(node, list) or not 0 <= index < len(node):
+            raise UserError(f"{source}: {key}: index {index} is out of range")
+        node = node[index]
+    return node
+
+
+def _set(config: dict[str, Any], key: str, value: Any) -> None:
+    names, indices = _split_key(key, key)
+    node = config
+    for name in names[:-1]:
+        node = node[name]
+    if not indices:
+        node[names[-1]] = value
+        return
+    node = node[names[-1]]
+    for index in indices[:-1]:
+        node = node[index]
+    node[indices[-1]] = value
+
+
+def _distribution(key: str, spec: Any, shape: tuple[int, ...], fail) -> tuple[str, Any]:
+    if not isinstance(spec, dict) or len(spec) != 1:
+        fail(f"sweep.vary.{key} must be one distribution, e.g. {{ uniform = [0.0, 1.0] }}")
+    (name, arg), = spec.items()
+    if name not in DISTRIBUTIONS:
+        fail(f"sweep.vary.{key}: unknown distribution {name!r} (known: {', '.join(DISTRIBUTIONS)})")
+    is_number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
+    if name in ("relative_uniform", "relative_normal"):
+        if not is_number(arg) or arg < 0:
+            fail(f"sweep.vary.{key}: {name} takes one non-negative number, got {arg!r}")
+    elif name == "choice":
+        if not isinstance(arg, list) or not arg:
+            fail(f"sweep.vary.{key}: choice takes a non-empty list of values")
+    else:
+        if not (isinstance(arg, list) and len(arg) == 2 and all(map(is_number, arg))):
+            fail(f"sweep.vary.{key}: {name} takes two numbers, got {arg!r}")
+        lo, hi = arg
+        if name == "normal" and hi < 0:
+            fail(f"sweep.vary.{key}: normal's standard deviation must not be negative")
+        if name in ("uniform", "log_uniform", "integers") and hi < lo:
+            fail(f"sweep.vary.{key}: {name} needs lo <= hi, got {arg!r}")
+        if name == "log_uniform" and lo <= 0:
+            fail(f"sweep.vary.{key}: log_uniform needs lo > 0")
+        if name == "integers" and not all(isinstance(v, int) for v in arg):
+            fail(f"sweep.vary.{key}: integers takes two integers, got {arg!r}")
+    return name, arg
+
+
+# --- the runs -----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Run:
+    """One run of the sweep: its number, controller, grid point and draw."""
+
+    run: int
+    controller: str
+    grid_point: int
+    draw: int
+
+
+def plan(sweep: Sweep) -> list[Run]:
+    """Every run, in run order (see the module docstring)."""
+    runs = []
+    for g in range(len(sweep.grid_points)):
+        for d in range(sweep.runs):
+            for controller in sweep.controllers:
+                runs.append(Run(len(runs), controller, g, d))
+    return runs
+
+
+def draw_values(sweep: Sweep, draw: int) -> dict[str, Any]:
+    """The varied keys' values of draw ``draw``: the same for every controller and grid point."""
+    rng = np.random.default_rng([sweep.seed, draw])
+    out = {}
+    for key, (name, arg) in sweep.vary.items():
+        shape = sweep.shapes[key]
+        base = np.asarray(_get(sweep.base, key, sweep.source))
+        if name == "uniform":
+            value = rng.uniform(arg[0], arg[1], shape)
+        elif name == "normal":
+            value = rng.normal(arg[0], arg[1], shape)
+        elif name == "log_uniform":
+            value = np.exp(rng.uniform(math.log(arg[0]), math.log(arg[1]), shape))
+        elif name == "integers":
+            value = rng.integers(arg[0], arg[1], shape, endpoint=True)
+        elif name == "choice":
+            value = np.asarray(arg, dtype=object)[rng.integers(0, len(arg), shape)]
+        elif name == "relative_uniform":
+            value = base * (1 + rng.uniform(-arg, arg, shape))
+        else:  # relative_normal
+            value = base * (1 + rng.normal(0, arg, shape))
+        out[key] = _plain(value)
+    return out
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays as TOML-able Python values."""
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value] if value.ndim else _plain(value[()])
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
+def run_values(sweep: Sweep, grid_point: int, draw: int) -> dict[str, Any]:
+    """Every varied key's value in one run: its grid point's, then its draw's."""
+    return {**sweep.grid_points[grid_point], **draw_values(sweep, draw)}
+
+
+def run_overrides_config(sweep: Sweep, grid_point: int, draw: int) -> dict[str, Any]:
+    """The plain config tables of one run: the starting config with its values set."""
+    config = json.loads(json.dumps(sweep.base))   # a deep copy of plain data
+    for key, value in run_values(sweep, grid_point, draw).items():
+        _set(config, key, value)
+    return config
+
+
+def run_config(sweep: Sweep, run: int) -> Config:
+    """The configuration that reproduces run ``run`` with ``isp simulate``."""
+    r = plan(sweep)[run]
+    return config_from_dict(run_overrides_config(sweep, r.grid_point, r.draw),
+                            source=f"{sweep.source} (run {run})")
+
+
+@dataclass(frozen=True)
+class Task:
+    """What a worker needs for one run (plain data: cheap to send)."""
+
+    run: Run
+    config: dict[str, Any]
+    values: dict[str, Any]
+    motion: str
+    duration: float
+    skip: float
+
+
+def fly_task(task: Task) -> tuple[dict[str, Any], float]:
+    """Fly one run (on a worker): its row of runs.csv and the seconds it took there.
+
+    The compiled loop comes from this process's backends (compiled or loaded from
+    the disk cache once per worker and controller, then reused).
+    """
+    from .metrics import compute_metrics
+    from .motion import motion_from_spec
+    from .run_spec import RunSpec
+    from .simulate import fly
+
+    start = time.perf_counter()
+    row: dict[str, Any] = {"run": task.run.run, "controller": task.run.controller,
+                           "grid_point": task.run.grid_point, "draw": task.run.draw}
+    for key, value in task.values.items():
+        row.update(_components(key, value))
+    try:
+        config = config_from_dict(task.config, source=f"run {task.run.run}")
+        motion = motion_from_spec(task.motion, config)
+        spec = RunSpec.build(task.run.controller, config, duration=task.duration, motion=motion)
+        result = fly(spec, motion)
+        metrics = compute_metrics(result, skip=task.skip, hf_cutoff=config.metrics.hf_cutoff)
+    except SimulationDiverged as exc:
+        row.update(status="diverged", message=str(exc))
+    except UserError as exc:
+        row.update(status="invalid", message=str(exc))
+    else:
+        for name in ("mae", "rmse", "max_abs", "torque_rms"):
+            for axis in AXES:
+                row[f"{name}_{axis}"] = metrics[name][axis]
+        row.update(pointing_mean=metrics["pointing_error_mean"],
+                   pointing_max=metrics["pointing_error_max"], status="ok", message="")
+    return row, time.perf_counter() - start
+
+
+def _components(key: str, value: Any) -> dict[str, Any]:
+    if not isinstance(value, list):
+        return {key: value}
+    out = {}
+    for index, item in enumerate(value):
+        out.update(_components(f"{key}.{index}", item))
+    return out
+
+
+def _component_columns(key: str, shape: tuple[int, ...]) -> list[str]:
+    if not shape:
+        return [key]
+    return [f"{key}." + ".".join(map(str, index)) for index in np.ndindex(*shape)]
+
+
+def tasks(sweep: Sweep, runs: list[Run] | None = None) -> list[Task]:
+    out = []
+    for r in plan(sweep) if runs is None else runs:
+        values = run_values(sweep, r.grid_point, r.draw)
+        out.append(Task(r, run_overrides_config(sweep, r.grid_point, r.draw), values,
+                        sweep.motion, sweep.duration, sweep.skip))
+    return out
+
+
+# --- the table --------------------------------------------------------------------------
+
+def format_cell(value: Any) -> str:
+    """A value as runs.csv writes it: floats to the last bit, missing as empty."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)
+    return str(value)
+
+
+def _csv_line(cells: list[str]) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerow(cells)
+    return buffer.getvalue()
+
+
+class RunsTable:
+    """runs.csv: rows appended as they arrive, read back on --resume."""
+
+    def __init__(self, path: Path, columns: list[str]):
+        self.path, self.columns = path, columns
+        self.rows: dict[int, list[str]] = {}
+
+    def read(self) -> None:
+        """The rows already there; a last line cut short by an interruption is dropped."""
+        if not self.path.exists():
+            return
+        text = self.path.read_text(encoding="utf-8")
+        if text and not text.endswith("\n"):
+            text = text[:text.rfind("\n") + 1]
+            atomic_write(self.path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+        lines = list(csv.reader(io.StringIO(text)))
+        if not lines:
+            return
+        if lines[0] != self.columns:
+            raise UserError(f"{self.path}: its columns are not this sweep's (another sweep "
+                            f"wrote it); use another --out")
+        for cells in lines[1:]:
+            if len(cells) == len(self.columns):
+                self.rows[int(cells[0])] = cells
+
+    def append(self, row: dict[str, Any]) -> None:
+        cells = [format_cell(row.get(column)) for column in self.columns]
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        with self.path.open("a", encoding="utf-8", newline="") as handle:
+            if new:
+                handle.write(_csv_line(self.columns))
+            handle.write(_csv_line(cells))
+            handle.flush()
+        self.rows[int(row["run"])] = cells
+
+    def rewrite_in_order(self) -> None:
+        text = _csv_line(self.columns) + "".join(_csv_line(self.rows[k]) for k in sorted(self.rows))
+        write_text_atomic(self.path, text)
+
+    def records(self) -> list[dict[str, Any]]:
+        """The rows in run order, numbers as numbers (empty cells as None)."""
+        return [{c: _parse_cell(v) for c, v in zip(self.columns, self.rows[k])}
+                for k in sorted(self.rows)]
+
+
+def _parse_cell(text: str) -> Any:
+    if text == "":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+# --- summaries ------------------------------------------------------------------------------
+
+QUANTILES = {"p05": 5, "p25": 25, "median": 50, "p75": 75, "p95": 95}
+
+
+def distribution(values: list[float]) -> dict[str, Any]:
+    """n, mean, std, min, the quantiles of QUANTILES and max of the finite values."""
+    x = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if x.size == 0:
+        return {"n": 0}
+    out = {"n": int(x.size), "mean": float(np.mean(x)), "std": float(np.std(x)),
+           "min": float(np.min(x))}
+    out.update({name: float(np.percentile(x, q)) for name, q in QUANTILES.items()})
+    out["max"] = float(np.max(x))
+    return out
+
+
+def summarize(sweep: Sweep, records: list[dict[str, Any]]) -> dict[str, Any]:
+    """summary.json: each metric's distribution per controller (and per grid point)."""
+    def group(rows):
+        out = {}
+        for controller in sweep.controllers:
+            mine = [r for r in rows if r["controller"] == controller]
+            counts = {s: sum(r["status"] == s for r in mine) for s in ("ok", "diverged", "invalid")}
+            ok = [r for r in mine if r["status"] == "ok"]
+            out[controller] = {"runs": len(mine), **counts,
+                               "metrics": {m: distribution([r[m] for r in ok])
+                                           for m in METRIC_COLUMNS}}
+        return out
+
+    summary: dict[str, Any] = {"runs": len(records), "controllers": group(records)}
+    if sweep.grid:
+        summary["grid"] = [{"grid_point": g, "values": point,
+                            "controllers": group([r for r in records if r["grid_point"] == g])}
+                           for g, point in enumerate(sweep.grid_points)]
+    summary["sweep"] = sweep.describe()
+    return summary
+
+
+def plot_mae(sweep: Sweep, records: list[dict[str, Any]], path: Path) -> Path:
+    """Box plots of each joint's MAE per controller, runs that finished (log scale)."""
+    from .plots import _pyplot, _save
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(AXES), figsize=(4 * len(AXES), 3.6), squeeze=False)
+    for ax, axis in zip(axes[0], AXES):
+        data = [[r[f"mae_{axis}"] for r in records
+                 if r["controller"] == c and r["status"] == "ok" and r[f"mae_{axis}"]]
+                for c in sweep.controllers]
+        ax.boxplot([d if d else [np.nan] for d in data], showfliers=True)
+        ax.set_xticks(range(1, len(sweep.controllers) + 1), sweep.controllers)
+        if any(d for d in data):
+            ax.set_yscale("log")
+        ax.set_title(f"{axis}: MAE over {max(len(d) for d in data)} runs")
+        ax.set_ylabel("MAE [rad]")
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle(f"{sweep.motion}, {sweep.duration:g} s runs: distribution of the mean "
+                 f"absolute error")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def write_parquet(records: list[dict[str, Any]], columns: list[str], path: Path) -> Path | None:
+    """runs.parquet from the table, where pyarrow is installed (None otherwise)."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return None
+    table = pa.table({c: [r[c] for r in records] for c in columns})
+    return atomic_write(path, lambda tmp: pq.write_table(table, tmp))
+
+
+# --- running -------------------------------------------------------------------------------
+
+@dataclass
+class Outcome:
+    """What one call of :func:`run_sweep` did."""
+
+    ran: int                 # runs flown by this call
+    done: int                # rows in runs.csv now
+    total: int
+    failed: int              # rows whose status is not ok
+    written: list[Path]
+    timing: dict[str, Any]
+
+
+def default_workers() -> int:
+    """Every core this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
+              workers: int | None = None, resume: bool = False, client=None,
+              progress: Callable[[float, float], None] | None = None) -> Outcome:
+    """Fly the sweep's runs on Dask and write the folder (see the module docstring).
+
+    Parameters
+    ----------
+    scheduler : address of an existing Dask scheduler (``tcp://host:8786``); None
+        starts a local cluster of ``workers`` processes (default: every core).
+    client : an existing ``distributed.Client`` to use instead (then neither of
+        the above is used, and it is left open).
+    resume : run only the runs runs.csv does not hold yet.
+    progress : called as ``progress(done, total)`` in runs after each one.
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"{out_dir}: --out must be a folder, and this is a file")
+    ensure_folder(out_dir)
+    table = RunsTable(out_dir / "runs.csv", sweep.columns())
+    described = json.dumps(sweep.describe(), indent=2, sort_keys=True) + "\n"
+    sweep_json = out_dir / "sweep.json"
+    if table.path.exists() and not resume:
+        raise UserError(f"{table.path} exists: add --resume to run only what it lacks, "
+                        f"or choose another --out")
+    if resume and sweep_json.exists() and sweep_json.read_text() != described:
+        raise UserError(f"{out_dir} holds another sweep (its sweep.json differs from "
+                        f"{sweep.source}); use another --out")
+    write_text_atomic(sweep_json, described)
+    if resume:
+        table.read()
+    todo = [r for r in plan(sweep) if r.run not in table.rows]
+    total = sweep.n_runs
+    start = time.perf_counter()
+    run_seconds: list[float] = []
+    clock: dict[str, float] = {}
+    n_workers = 0
+    if todo:
+        n_workers = _fly_on_dask(sweep, todo, table, run_seconds, clock, total, scheduler,
+                                 workers, client, progress)
+    wall = time.perf_counter() - start
+    written = [table.path, sweep_json]
+    records = table.records()
+    if len(table.rows) == total:
+        table.rewrite_in_order()
+        written.append(write_text_atomic(out_dir / "summary.json", json.dumps(
+            json_safe(summarize(sweep, records)), indent=2) + "\n"))
+        written.append(plot_mae(sweep, records, out_dir / "mae_distributions.png"))
+        parquet = write_parquet(records, table.columns, out_dir / "runs.parquet")
+        if parquet is not None:
+            written.append(parquet)
+    timing: dict[str, Any] = {"runs": len(todo), "workers": n_workers, "wall_s": wall}
+    if run_seconds:
+        # From the runs' submission to the last result: the cluster's start-up apart.
+        flying = clock["last"] - clock["submitted"]
+        timing.update(startup_s=clock["submitted"] - start, flying_s=flying,
+                      runs_per_s=len(todo) / flying,
+                      run_s_mean=float(np.mean(run_seconds)),
+                      # Worker-seconds per run beyond the run itself (scheduling, sending
+                      # the task and the row, the first run's compile or cache load).
+                      overhead_s_per_run=flying * n_workers / len(todo)
+                      - float(np.mean(run_seconds)))
+    if todo:
+        written.append(write_text_atomic(out_dir / "timing.json",
+                                         json.dumps(json_safe(timing), indent=2) + "\n"))
+    failed = sum(r["status"] != "ok" for r in records)
+    return Outcome(len(todo), len(table.rows), total, failed, written, timing)
+
+
+def _fly_on_dask(sweep, todo, table, run_seconds, clock, total, scheduler, workers, client,
+                 progress) -> int:
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = own_client = None
+    try:
+        if client is None:
+            if scheduler is not None:
+                try:
+                    own_client = Client(scheduler, timeout="20s")
+                except (OSError, TimeoutError, ValueError) as exc:
+                    raise UserError(f"--scheduler {scheduler}: cannot reach a Dask scheduler "
+                                    f"there ({exc})") from None
+            else:
+                _warm_cache(sweep)   # the local workers then load the compiled loops
+                cluster = LocalCluster(n_workers=workers or default_workers(),
+                                       threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=40)
+                own_client = Client(cluster)
+            client = own_client
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        work = tasks(sweep, todo)
+        clock["submitted"] = time.perf_counter()
+        futures = client.map(fly_task, work, pure=False)
+        done = len(table.rows)
+        try:
+            for future in as_completed(futures):
+                row, seconds = future.result()
+                table.append(row)
+                run_seconds.append(seconds)
+                clock["last"] = time.perf_counter()
+                done += 1
+                if progress is not None:
+                    progress(done, total)
+        finally:
+            client.cancel(futures)
+        return n_workers
+    finally:
+        if own_client is not None:
+            own_client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _warm_cache(sweep: Sweep) -> None:
+    """Compile each controller's loop here once, into the disk cache the workers share
+    (a worker whose run needs another loop, a varied plant, compiles that one)."""
+    from .run_spec import RunSpec
+    from .simulate import backend_for
+
+    config = config_from_dict(json.loads(json.dumps(sweep.base)))
+    for controller in sweep.controllers:
+        spec = RunSpec.build(controller, config, duration=sweep.duration)
+        backend_for(controller, spec.plant, sampled=spec.sampled)
