@@ -126,10 +126,10 @@ def _end_to_end(s: _Setup, backend: CompiledBackend, repeats: int) -> dict:
         for name, motion in motions.items():
             knots = motion_knots(motion, 0, n, STEP)
             x0 = s.loop.initial_state(initial_reference(motion), s.params)
-            bare = _median_time(lambda: backend.run(x0, knots, STEP, s.p, n, LOG_EVERY, 0),
-                                repeats)
-            whole = _median_time(lambda: simulate("afsmc", motion, END_TO_END_S,
-                                                  log_every=LOG_EVERY), repeats)
+            bare = _median_time(lambda x0=x0, knots=knots: backend.run(
+                x0, knots, STEP, s.p, n, LOG_EVERY, 0), repeats)
+            whole = _median_time(lambda motion=motion: simulate(
+                "afsmc", motion, END_TO_END_S, log_every=LOG_EVERY), repeats)
             out[name] = {"steps_per_s": n / whole, "bare_loop_steps_per_s": n / bare,
                          "vs_bare_loop": whole / bare}
     return out
@@ -177,7 +177,7 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
     composed_loop = ClosedLoop("afsmc", "full", hoist=False)
     composed = CompiledBackend(composed_loop, build(composed_loop))
 
-    run_c = lambda b: b.run(s.x0, s.knots, STEP, s.p, compiled_steps, LOG_EVERY, 0)  # noqa: E731
+    run_c = lambda b: b.run(s.x0, s.knots, STEP, s.p, compiled_steps, LOG_EVERY, 0)
     t_compiled = _median_time(lambda: run_c(backend), repeats)
     t_composed = _median_time(lambda: run_c(composed), repeats)
 

@@ -34,8 +34,8 @@ import casadi as ca
 import numpy as np
 
 from . import model
-from .rewrite import SplitStep, split_step
 from .params import CONTROLLERS, PLANTS, AfsmcParams, Gimbal, PidGains
+from .rewrite import SplitStep, split_step
 from .run_spec import LoopOptions
 
 #: Base motion at one instant: [p, q, r, dp, dq, dr].

@@ -109,7 +109,7 @@ class _Rebuild:
         kinds = {v.kind for v in values}
         if _MOVING not in kinds:  # rewrite 1: a value of the fixed inputs alone
             return _Value(_op(op, [v.expr for v in values]), _FIXED if _FIXED in kinds else _CONST)
-        views = lambda: [self.view(n, v) for n, v in zip(names, values)]  # noqa: E731
+        views = lambda: [self.view(n, v) for n, v in zip(names, values)]
         if op == ca.OP_DIV and values[1].kind == _FIXED:  # rewrite 2
             inverse = self.once(("inverse", names[1]),
                                 lambda: _Value(1 / values[1].expr, _FIXED))
@@ -122,9 +122,9 @@ class _Rebuild:
                           + _op(ca.OP_IF_ELSE_ZERO, [_op(ca.OP_NOT, [take_b]), a]), _MOVING)
         if op in (ca.OP_SIN, ca.OP_COS) or (op == ca.OP_TAN and names[0] in with_cos):
             (angle,) = views()   # rewrite 4, and one sin and one cos node per angle
-            sin = lambda: self.once((ca.OP_SIN, names[0]),  # noqa: E731
+            sin = lambda: self.once((ca.OP_SIN, names[0]),
                                     lambda: _Value(ca.sin(angle), _MOVING))
-            cos = lambda: self.once((ca.OP_COS, names[0]),  # noqa: E731
+            cos = lambda: self.once((ca.OP_COS, names[0]),
                                     lambda: _Value(ca.cos(angle), _MOVING))
             if op == ca.OP_SIN:
                 return sin()

@@ -61,9 +61,10 @@ import json
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -186,7 +187,7 @@ def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str 
         if isinstance(leaf, int) and not isinstance(leaf, bool) \
                 and kind not in ("integers", "choice"):
             fail(f"sweep.vary.{key} is an integer key: use integers = [lo, hi] or choice")
-    keys = list(shapes)
+    keys = [*grid_table, *vary_table]   # a key in both is one key twice
     for a, b in itertools.combinations(keys, 2):
         if a == b or a.startswith(b + ".") or b.startswith(a + "."):
             fail(f"{a} and {b} set the same value: a key is varied once")
@@ -276,7 +277,7 @@ def _distribution(key: str, spec: Any, shape: tuple[int, ...], fail) -> tuple[st
     (name, arg), = spec.items()
     if name not in DISTRIBUTIONS:
         fail(f"sweep.vary.{key}: unknown distribution {name!r} (known: {', '.join(DISTRIBUTIONS)})")
-    is_number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
+    is_number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)
     if name in ("relative_uniform", "relative_normal"):
         if not is_number(arg) or arg < 0:
             fail(f"sweep.vary.{key}: {name} takes one non-negative number, got {arg!r}")

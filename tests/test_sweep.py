@@ -1,0 +1,323 @@
+"""`isp sweep`: the sweep file, the draws, the table, resume, reproduction, and Dask clusters."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from isp_codegen.cli import main
+from isp_codegen.commands.config import default_toml
+from isp_codegen.config import Config, config_from_dict, load_config
+from isp_codegen.errors import UserError
+from isp_codegen.sweep import (
+    load_sweep,
+    plan,
+    run_config,
+    run_sweep,
+    sweep_from_dict,
+)
+
+distributed = pytest.importorskip("distributed")
+
+#: A row and `isp simulate` of its parameters fly the same steps in the same order:
+#: only the text round trip of the floats (repr, exact) lies between them.
+REPRODUCE_RTOL = 1e-12
+
+SWEEP = """
+[sweep]
+controllers = ["afsmc", "pid"]
+motion = "boat"
+duration = 0.2
+runs = 3
+seed = 4
+[sweep.vary]
+"gimbal.inertia" = { relative_uniform = 0.2 }
+"gimbal.coulomb" = { uniform = [0.005, 0.02] }
+"motion.boat.seed" = { integers = [0, 1000] }
+"afsmc.c.2" = { normal = [30.0, 2.0] }
+[sweep.grid]
+"afsmc.a" = [[0.5, 0.5, 0.5], [1.0, 1.0, 1.0]]
+"""
+
+
+def _write(tmp_path: Path, text: str = SWEEP, name: str = "sweep.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _sweep(text: str = SWEEP, **kwargs):
+    import tomllib
+    return sweep_from_dict(tomllib.loads(text), **kwargs)
+
+
+@pytest.fixture(scope="module")
+def client():
+    """One local cluster of two worker processes for the module's sweeps."""
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=40)
+    with distributed.Client(cluster) as c:
+        yield c
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory, client):
+    """The example sweep, flown once, uninterrupted."""
+    folder = tmp_path_factory.mktemp("sweep")
+    path = _write(folder)
+    outcome = run_sweep(load_sweep(path), folder / "out", client=client)
+    return path, folder / "out", outcome
+
+
+# --- the sweep file and the draws ----------------------------------------------------------
+
+def test_the_runs_are_numbered_grid_point_draw_controller():
+    sweep = _sweep()
+    runs = plan(sweep)
+    assert sweep.n_runs == len(runs) == 2 * 3 * 2
+    assert [(r.grid_point, r.draw, r.controller) for r in runs[:4]] == \
+        [(0, 0, "afsmc"), (0, 0, "pid"), (0, 1, "afsmc"), (0, 1, "pid")]
+    assert runs[6].grid_point == 1 and runs[6].draw == 0
+
+
+def test_draws_are_seeded_shared_across_controllers_and_within_their_bounds():
+    sweep = _sweep(SWEEP.replace("runs = 3", "runs = 200"))
+    base = np.array(Config().gimbal.inertia)
+    configs = [run_config(sweep, r.run) for r in plan(sweep) if r.grid_point == 0]
+    afsmc = [c for c, r in zip(configs, plan(sweep)) if r.controller == "afsmc"]
+    pid = [c for c, r in zip(configs, plan(sweep)) if r.controller == "pid"]
+    for a, p in zip(afsmc, pid):   # common random numbers
+        np.testing.assert_array_equal(a.gimbal.inertia, p.gimbal.inertia)
+    inertia = np.array([c.gimbal.inertia for c in afsmc])
+    assert np.all(np.abs(inertia / base - 1) <= 0.2) and np.max(np.abs(inertia / base - 1)) > 0.15
+    coulomb = np.array([c.gimbal.coulomb for c in afsmc])
+    assert np.all((coulomb >= 0.005) & (coulomb <= 0.02))
+    seeds = np.array([c.motion.boat.seed for c in afsmc])
+    assert seeds.dtype.kind == "i" and seeds.min() >= 0 and seeds.max() <= 1000
+    c2 = np.array([c.afsmc.c[2] for c in afsmc])
+    assert abs(np.mean(c2) - 30.0) < 0.5 and 1.5 < np.std(c2) < 2.5
+    assert all(np.array_equal(c.afsmc.c[:2], Config().afsmc.c[:2]) for c in afsmc)
+    again = _sweep(SWEEP.replace("runs = 3", "runs = 200"))
+    np.testing.assert_array_equal(run_config(again, 17).gimbal.inertia,
+                                  run_config(sweep, 17).gimbal.inertia)
+
+
+def test_grid_values_are_whole_values_of_their_key():
+    sweep = _sweep()
+    assert [run_config(sweep, r.run).afsmc.a.tolist() for r in plan(sweep)][::6] == \
+        [[0.5, 0.5, 0.5], [1.0, 1.0, 1.0]]
+
+
+@pytest.mark.parametrize("change,words", [
+    (("[sweep.vary]", '[sweep.vary]\n"gimbal.mass" = { uniform = [0.0, 1.0] }'), "no key 'mass'"),
+    (("relative_uniform = 0.2", "triangular = 0.2"), "unknown distribution"),
+    (("uniform = [0.005, 0.02]", "uniform = [0.02, 0.005]"), "lo <= hi"),
+    (("integers = [0, 1000]", "uniform = [0, 1000]"), "integer key"),
+    (('"afsmc.c.2"', '"afsmc.c.5"'), "out of range"),
+    (('"afsmc.a" = [[0.5, 0.5, 0.5]', '"afsmc.a" = [[0.5, 0.5]'), "not shaped like"),
+    (('"afsmc.a"', '"gimbal.inertia"'), "set the same value"),
+    (("runs = 3", "runs = 0"), "sweep.runs"),
+    (("seed = 4", "seed = 4\nworkers = 3"), "unknown key sweep.workers"),
+    (('"afsmc.a" = [[0.5, 0.5, 0.5]', '"afsmc.a" = [[-0.5, 0.5, 0.5]'), "must not be negative"),
+])
+def test_a_bad_sweep_file_is_refused_naming_the_key(change, words):
+    with pytest.raises(UserError, match=words):
+        _sweep(SWEEP.replace(*change))
+
+
+# --- running --------------------------------------------------------------------------------
+
+def _table(folder: Path) -> list[dict[str, str]]:
+    with (folder / "runs.csv").open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_a_sweep_writes_its_table_summary_and_figure(finished):
+    _, out, outcome = finished
+    assert outcome.done == outcome.total == 12 and outcome.failed == 0
+    rows = _table(out)
+    assert [int(r["run"]) for r in rows] == list(range(12))
+    columns = list(rows[0])
+    for column in ("run", "controller", "gimbal.inertia.0", "gimbal.inertia.8", "afsmc.c.2",
+                   "motion.boat.seed", "afsmc.a.1", "mae_roll", "rmse_pitch", "torque_rms_yaw",
+                   "pointing_mean", "status"):
+        assert column in columns, column
+    assert all(r["status"] == "ok" and float(r["mae_roll"]) > 0 for r in rows)
+    summary = json.loads((out / "summary.json").read_text())
+    afsmc = summary["controllers"]["afsmc"]
+    assert afsmc["runs"] == 6 and afsmc["ok"] == 6
+    maes = sorted(float(r["mae_roll"]) for r in rows if r["controller"] == "afsmc")
+    assert afsmc["metrics"]["mae_roll"]["min"] == maes[0]
+    assert afsmc["metrics"]["mae_roll"]["max"] == maes[-1]
+    assert len(summary["grid"]) == 2
+    assert (out / "mae_distributions.png").stat().st_size > 10_000
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["runs"] == 12 and timing["workers"] == 2
+
+
+def test_the_parquet_table_is_the_csv_table(finished):
+    pq = pytest.importorskip("pyarrow.parquet")
+    _, out, _ = finished
+    table = pq.read_table(out / "runs.parquet").to_pylist()
+    rows = _table(out)
+    assert len(table) == len(rows)
+    for a, b in zip(table, rows):
+        assert a["controller"] == b["controller"] and a["mae_yaw"] == float(b["mae_yaw"])
+
+
+def test_an_interrupted_sweep_resumed_gives_the_same_table(finished, client, tmp_path):
+    path, complete, _ = finished
+    out = tmp_path / "out"
+
+    class Interrupt:
+        def __call__(self, done, total):
+            if done >= 5:
+                raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(load_sweep(path), out, client=client, progress=Interrupt())
+    kept = _table(out)
+    assert 5 <= len(kept) < 12 and not (out / "summary.json").exists()
+    # An interruption may also cut the last line short: resume drops it.
+    with (out / "runs.csv").open("a") as handle:
+        handle.write("99,afsmc,0,0,0.1")
+    with pytest.raises(UserError, match="--resume"):
+        run_sweep(load_sweep(path), out, client=client)
+    outcome = run_sweep(load_sweep(path), out, client=client, resume=True)
+    assert outcome.ran == 12 - len(kept)
+    assert (out / "runs.csv").read_text() == (complete / "runs.csv").read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary == json.loads((complete / "summary.json").read_text())
+
+
+def test_resume_refuses_a_folder_of_another_sweep(finished, client):
+    path, complete, _ = finished
+    other = load_sweep(_write(path.parent, SWEEP.replace("seed = 4", "seed = 5"), "other.toml"))
+    with pytest.raises(UserError, match="another sweep"):
+        run_sweep(other, complete, client=client, resume=True)
+
+
+def test_a_row_reproduces_with_isp_simulate(finished, tmp_path):
+    path, out, _ = finished
+    row = _table(out)[7]
+    sweep = load_sweep(path)
+    # The row's own parameters, written into a config by hand, as a user would.
+    config = Config().to_dict()
+    for key, text in row.items():
+        if key.split(".")[0] not in ("gimbal", "afsmc", "motion"):
+            continue
+        *names, last = key.split(".")
+        index = None
+        if last.isdigit():
+            index, last = int(last), names.pop()
+        node = config
+        for name in names:
+            node = node[name]
+        value = int(text) if key == "motion.boat.seed" else float(text)
+        if index is None:
+            node[last] = value
+        else:
+            node[last][index] = value
+    config_path = tmp_path / "row.toml"
+    config_path.write_text(default_toml(config_from_dict(config)))
+    npz = tmp_path / "row.npz"
+    proc = subprocess.run([sys.executable, "-m", "isp_codegen.cli", "simulate",
+                           "--controller", row["controller"], "--motion", sweep.motion,
+                           "--duration", repr(sweep.duration), "--config", str(config_path),
+                           "--out", str(npz)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    e = np.load(npz)["e"]
+    for k, axis in enumerate(("roll", "pitch", "yaw")):
+        np.testing.assert_allclose(np.mean(np.abs(e[:, k])), float(row[f"mae_{axis}"]),
+                                   rtol=REPRODUCE_RTOL)
+
+
+def test_config_of_prints_the_config_of_a_run(finished, capsys):
+    path, _, _ = finished
+    assert main(["sweep", str(path), "--config-of", "7"]) == 0
+    text = capsys.readouterr().out
+    assert "isp simulate --controller pid --motion boat" in text
+    written = path.parent / "run7.toml"
+    written.write_text(text)
+    np.testing.assert_array_equal(load_config(written).gimbal.inertia,
+                                  run_config(load_sweep(path), 7).gimbal.inertia)
+
+
+def test_bad_input_is_one_error_line(tmp_path, capsys):
+    assert main(["sweep", str(tmp_path / "missing.toml")]) == 2
+    assert capsys.readouterr().err.startswith("isp: error:")
+    bad = _write(tmp_path, SWEEP.replace("runs = 3", "runs = -1"))
+    assert main(["sweep", str(bad)]) == 2
+    assert "sweep.runs" in capsys.readouterr().err
+
+
+def test_an_invalid_draw_is_a_row_not_a_crash(client, tmp_path):
+    text = SWEEP.replace('"gimbal.coulomb" = { uniform = [0.005, 0.02] }',
+                         '"gimbal.coulomb" = { uniform = [-0.02, 0.02] }').replace(
+        "runs = 3", "runs = 2").replace("duration = 0.2", "duration = 0.05")
+    outcome = run_sweep(load_sweep(_write(tmp_path, text)), tmp_path / "out", client=client)
+    rows = _table(tmp_path / "out")
+    assert outcome.failed == sum(r["status"] == "invalid" for r in rows) > 0
+    bad = next(r for r in rows if r["status"] == "invalid")
+    assert "gimbal.coulomb" in bad["message"] and bad["mae_roll"] == ""
+
+
+# --- on a Dask cluster started by hand ------------------------------------------------------
+
+def _dask(*args: str) -> list[str]:
+    return [str(Path(sys.executable).with_name("dask")), *args]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("dask", path=str(Path(sys.executable).parent)) is None,
+                    reason="the dask command line is not installed")
+def test_a_sweep_on_a_scheduler_and_worker_started_by_hand_gives_the_same_table(finished,
+                                                                                 tmp_path):
+    path, complete, _ = finished
+    scheduler_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    started = [subprocess.Popen(_dask("scheduler", "--host", "127.0.0.1", "--port", "0",
+                                      "--no-dashboard", "--scheduler-file", str(scheduler_file)),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)]
+    try:
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(scheduler_file.read_text())["address"]
+        started.append(subprocess.Popen(_dask("worker", address, "--nworkers", "2",
+                                              "--nthreads", "1", "--no-dashboard"),
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                        env=env))
+        with distributed.Client(address, timeout="30s") as c:
+            c.wait_for_workers(2, timeout=60)
+        out = tmp_path / "out"
+        proc = subprocess.run([sys.executable, "-m", "isp_codegen.cli", "sweep", str(path),
+                               "--scheduler", address, "--out", str(out)],
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert (out / "runs.csv").read_text() == (complete / "runs.csv").read_text()
+        assert json.loads((out / "timing.json").read_text())["workers"] == 2
+    finally:
+        for process in reversed(started):
+            process.terminate()
+        for process in reversed(started):
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+
+
+def test_an_unreachable_scheduler_is_one_error_line(tmp_path, capsys):
+    path = _write(tmp_path)
+    assert main(["sweep", str(path), "--scheduler", "tcp://127.0.0.1:9",
+                 "--out", str(tmp_path / "out")]) == 2
+    assert "--scheduler" in capsys.readouterr().err
