@@ -80,6 +80,8 @@ METRIC_COLUMNS = tuple(
     [f"{m}_{axis}" for m in ("mae", "rmse", "max_abs", "torque_rms") for axis in AXES]
     + ["pointing_mean", "pointing_max"])
 STATUS_COLUMNS = ("status", "message")
+#: How long to wait for the scheduler of --scheduler to answer [s].
+SCHEDULER_TIMEOUT_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -697,7 +699,7 @@ def _fly_on_dask(sweep, todo, table, run_seconds, clock, total, scheduler, worke
         if client is None:
             if scheduler is not None:
                 try:
-                    own_client = Client(scheduler, timeout="20s")
+                    own_client = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
                 except (OSError, TimeoutError, ValueError) as exc:
                     raise UserError(f"--scheduler {scheduler}: cannot reach a Dask scheduler "
                                     f"there ({exc})") from None

@@ -316,7 +316,10 @@ def test_a_sweep_on_a_scheduler_and_worker_started_by_hand_gives_the_same_table(
                 process.kill()
 
 
-def test_an_unreachable_scheduler_is_one_error_line(tmp_path, capsys):
+def test_an_unreachable_scheduler_is_one_error_line(tmp_path, capsys, monkeypatch):
+    import isp_codegen.sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "SCHEDULER_TIMEOUT_S", 2.0)
     path = _write(tmp_path)
     assert main(["sweep", str(path), "--scheduler", "tcp://127.0.0.1:9",
                  "--out", str(tmp_path / "out")]) == 2
