@@ -19,7 +19,10 @@ The sweep file (TOML)::
     "afsmc.c.2" = { normal = [30.0, 2.0] }          # one component: mean, standard deviation
 
     [sweep.grid]                     # config key = the values of a full-factorial grid
-    "afsmc.c" = [[10.0, 30.0, 10.0], [10.0, 30.0, 30.0]]
+    "afsmc.a" = [[0.5, 0.5, 0.5], [1.0, 1.0, 1.0]]
+
+A key is varied once: a grid key and a drawn key may not overlap (``afsmc.c`` and
+``afsmc.c.2`` set the same value).
 
 Keys are the configuration file's keys (``isp config`` prints them all), a
 vector or matrix key optionally followed by the index of one component
