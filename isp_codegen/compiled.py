@@ -5,6 +5,9 @@ the first non-finite state. It is compiled once with gcc into a shared library,
 cached on disk under a hash of the C source, the compiler and its flags, and
 loaded with ctypes. The cache folder is ``$ISP_CODEGEN_CACHE``, else
 ``$XDG_CACHE_HOME/isp_codegen``, else ``~/.cache/isp_codegen``.
+``$ISP_CODEGEN_CFLAGS`` adds flags of your own after CFLAGS (part of the cache
+key): ``-march=native`` lets gcc use the machine's FMA and AVX (the results then
+differ from the default build's by rounding; measure with ``isp bench``).
 """
 from __future__ import annotations
 
@@ -46,6 +49,13 @@ DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "driver.c"
 _CASADI_PROLOGUE = ('#pragma GCC diagnostic push\n'
                     '#pragma GCC diagnostic ignored "-Wunused-parameter"\n')
 _CASADI_EPILOGUE = '#pragma GCC diagnostic pop\n'
+
+
+def cflags() -> tuple[str, ...]:
+    """CFLAGS, then the flags of ``$ISP_CODEGEN_CFLAGS`` (split as a shell splits words)."""
+    import shlex
+
+    return CFLAGS + tuple(shlex.split(os.environ.get("ISP_CODEGEN_CFLAGS", "")))
 
 
 def cache_dir() -> Path:
@@ -103,7 +113,8 @@ def build(loop: ClosedLoop, cc: str | None = None,
         raise CompileError("no C compiler found (set CC or install gcc)")
     source = c_source(loop)
     version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
-    key = hashlib.sha256("\0".join([source, cc, version, *CFLAGS]).encode()).hexdigest()[:20]
+    flags = cflags()
+    key = hashlib.sha256("\0".join([source, cc, version, *flags]).encode()).hexdigest()[:20]
     folder = usable_cache_dir()
     mode = "sampled" if loop.sampled else "continuous"
     library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{key}.so"
@@ -113,7 +124,7 @@ def build(loop: ClosedLoop, cc: str | None = None,
         if notify is not None:
             notify(f"compiling the {loop.controller} closed loop ({loop.plant} plant) to C; "
                    f"cached in {folder}")
-        _compile(cc, source, library)
+        _compile(cc, source, library, flags)
         compiled = True
         handle = _load_verified(library)
         if handle is None:
@@ -130,13 +141,13 @@ def _digest_path(library: Path) -> Path:
     return library.with_name(library.name + ".sha256")
 
 
-def _compile(cc: str, source: str, library: Path) -> None:
+def _compile(cc: str, source: str, library: Path, flags: tuple[str, ...] = CFLAGS) -> None:
     """Build ``library``; its digest is in place before the library appears."""
     with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
         src = Path(tmp) / "isp_cl.c"
         src.write_text(source)
         out = Path(tmp) / library.name
-        proc = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"],
+        proc = subprocess.run([cc, *flags, str(src), "-o", str(out), "-lm"],
                               capture_output=True, text=True)
         if proc.returncode != 0:
             raise CompileError(f"{cc} failed: {proc.stderr.strip()[:2000]}")
