@@ -133,6 +133,7 @@ class IvpResult:
     x: np.ndarray | None    # state at the horizon (None when not finished)
     rhs_evaluations: int
     wall_s: float
+    cpu_s: float            # CPU time of the calling thread
 
 
 class _OutOfTime(Exception):
@@ -149,7 +150,7 @@ def solve_ivp_run(python: PythonLoop, knots: Knots, x0: np.ndarray, p: np.ndarra
     """
     from scipy.integrate import solve_ivp
 
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.thread_time()
     reached = [0.0]
     count = [0]
 
@@ -163,8 +164,9 @@ def solve_ivp_run(python: PythonLoop, knots: Knots, x0: np.ndarray, p: np.ndarra
     try:
         sol = solve_ivp(fun, (0.0, duration), x0, method="RK45", rtol=rtol, atol=atol)
     except _OutOfTime:
-        return IvpResult(False, reached[0], None, count[0], time.perf_counter() - start)
-    wall = time.perf_counter() - start
+        return IvpResult(False, reached[0], None, count[0], time.perf_counter() - start,
+                         time.thread_time() - cpu_start)
+    wall, cpu = time.perf_counter() - start, time.thread_time() - cpu_start
     if not sol.success:
-        return IvpResult(False, float(sol.t[-1]), None, count[0], wall)
-    return IvpResult(True, duration, sol.y[:, -1], count[0], wall)
+        return IvpResult(False, float(sol.t[-1]), None, count[0], wall, cpu)
+    return IvpResult(True, duration, sol.y[:, -1], count[0], wall, cpu)

@@ -16,7 +16,8 @@ knots for every approach, see ``baselines``), done these ways:
   at 1 kHz, the Result built), for the boat, the sine and an IMU log; its ratio
   to the bare loop on the same motion is the cost of everything but the steps.
 
-Each time is the median of ``repeats`` (wall clock, ``time.perf_counter``).
+Each time is the median of ``repeats``, in CPU time of the calling thread
+(``time.thread_time``; the memory runs' wall times are wall clock).
 Also: the operation count of one step (CasADi's ``n_instructions``) and the
 nanoseconds per operation; the compile time cold (an empty cache) and cached;
 and, each run in a fresh process that reports its own peak RSS, a 100 s and a
@@ -55,11 +56,17 @@ MEMORY_RUNS_S = (100.0, 1000.0)
 
 
 def _median_time(fn, repeats: int) -> float:
+    """Median CPU time [s] of this thread over ``repeats`` calls of ``fn``.
+
+    CPU time, not wall time: on a machine shared with other jobs the wall clock
+    also counts the time they hold the core. Every approach here runs in this
+    thread (NumPy's small operations start no threads of their own).
+    """
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = time.thread_time()
         fn()
-        times.append(time.perf_counter() - start)
+        times.append(time.thread_time() - start)
     return float(np.median(times))
 
 
@@ -203,9 +210,10 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
         "python_setup_s": python.setup_s,
         "scipy": {"finished": ivp.finished, "horizon_s": scipy_horizon_s,
                   "budget_s": scipy_budget_s, "simulated_s": ivp.t_reached,
-                  "wall_s": ivp.wall_s, "rhs_evaluations": ivp.rhs_evaluations,
-                  # RK4 steps of h that would cover the same simulated time, per second
-                  "equivalent_steps_per_s": ivp.t_reached / STEP / ivp.wall_s},
+                  "wall_s": ivp.wall_s, "cpu_s": ivp.cpu_s,
+                  "rhs_evaluations": ivp.rhs_evaluations,
+                  # RK4 steps of h that would cover the same simulated time, per CPU second
+                  "equivalent_steps_per_s": ivp.t_reached / STEP / ivp.cpu_s},
         "compile_s_cold": cold.seconds,
         "compile_s_cached": cached.seconds,
         "step_ops": ops,
