@@ -394,8 +394,9 @@ class Task:
     skip: float
 
 
-def fly_task(task: Task) -> tuple[dict[str, Any], float]:
-    """Fly one run (on a worker): its row of runs.csv and the seconds it took there.
+def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
+    """Fly one run (on a worker): its row of runs.csv, and the wall and CPU seconds it
+    took there (the two differ when the worker shares its core).
 
     The compiled loop comes from this process's backends (compiled or loaded from
     the disk cache once per worker and controller, then reused).
@@ -405,7 +406,7 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float]:
     from .run_spec import RunSpec
     from .simulate import fly
 
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.thread_time()
     row: dict[str, Any] = {"run": task.run.run, "controller": task.run.controller,
                            "grid_point": task.run.grid_point, "draw": task.run.draw}
     for key, value in task.values.items():
@@ -426,7 +427,7 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float]:
                 row[f"{name}_{axis}"] = metrics[name][axis]
         row.update(pointing_mean=metrics["pointing_error_mean"],
                    pointing_max=metrics["pointing_error_max"], status="ok", message="")
-    return row, time.perf_counter() - start
+    return row, time.perf_counter() - start, time.thread_time() - cpu_start
 
 
 def _components(key: str, value: Any) -> dict[str, Any]:
@@ -659,11 +660,12 @@ def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
     total = sweep.n_runs
     start = time.perf_counter()
     run_seconds: list[float] = []
+    run_cpu_seconds: list[float] = []
     clock: dict[str, float] = {}
     n_workers = 0
     if todo:
-        n_workers = _fly_on_dask(sweep, todo, table, run_seconds, clock, total, scheduler,
-                                 workers, client, progress)
+        n_workers = _fly_on_dask(sweep, todo, table, run_seconds, run_cpu_seconds, clock,
+                                 total, scheduler, workers, client, progress)
     wall = time.perf_counter() - start
     written = [table.path, sweep_json]
     records = table.records()
@@ -682,6 +684,7 @@ def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
         timing.update(startup_s=clock["submitted"] - start, flying_s=flying,
                       runs_per_s=len(todo) / flying,
                       run_s_mean=float(np.mean(run_seconds)),
+                      run_cpu_s_mean=float(np.mean(run_cpu_seconds)),
                       # Worker-seconds per run beyond the run itself (scheduling, sending
                       # the task and the row, the first run's compile or cache load).
                       overhead_s_per_run=flying * n_workers / len(todo)
@@ -693,8 +696,8 @@ def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
     return Outcome(len(todo), len(table.rows), total, failed, written, timing)
 
 
-def _fly_on_dask(sweep, todo, table, run_seconds, clock, total, scheduler, workers, client,
-                 progress) -> int:
+def _fly_on_dask(sweep, todo, table, run_seconds, run_cpu_seconds, clock, total, scheduler,
+                 workers, client, progress) -> int:
     from distributed import Client, LocalCluster, as_completed
 
     cluster = own_client = None
@@ -720,9 +723,10 @@ def _fly_on_dask(sweep, todo, table, run_seconds, clock, total, scheduler, worke
         done = len(table.rows)
         try:
             for future in as_completed(futures):
-                row, seconds = future.result()
+                row, seconds, cpu_seconds = future.result()
                 table.append(row)
                 run_seconds.append(seconds)
+                run_cpu_seconds.append(cpu_seconds)
                 clock["last"] = time.perf_counter()
                 done += 1
                 if progress is not None:
