@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -284,10 +283,9 @@ def test_a_sweep_on_a_scheduler_and_worker_started_by_hand_gives_the_same_table(
                                                                                  tmp_path):
     path, complete, _ = finished
     scheduler_file = tmp_path / "scheduler.json"
-    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
     started = [subprocess.Popen(_dask("scheduler", "--host", "127.0.0.1", "--port", "0",
                                       "--no-dashboard", "--scheduler-file", str(scheduler_file)),
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)]
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
         deadline = time.monotonic() + 60
         while not scheduler_file.exists() and time.monotonic() < deadline:
@@ -295,8 +293,7 @@ def test_a_sweep_on_a_scheduler_and_worker_started_by_hand_gives_the_same_table(
         address = json.loads(scheduler_file.read_text())["address"]
         started.append(subprocess.Popen(_dask("worker", address, "--nworkers", "2",
                                               "--nthreads", "1", "--no-dashboard"),
-                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                        env=env))
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with distributed.Client(address, timeout="30s") as c:
             c.wait_for_workers(2, timeout=60)
         out = tmp_path / "out"
