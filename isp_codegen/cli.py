@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "isp_codegen.commands.simulate",
     "isp_codegen.commands.compare",
     "isp_codegen.commands.bench",
+    "isp_codegen.commands.sweep",
     "isp_codegen.commands.verify",
     "isp_codegen.commands.embed",
     "isp_codegen.commands.sample_rate",

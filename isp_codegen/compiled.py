@@ -5,6 +5,9 @@ the first non-finite state. It is compiled once with gcc into a shared library,
 cached on disk under a hash of the C source, the compiler and its flags, and
 loaded with ctypes. The cache folder is ``$ISP_CODEGEN_CACHE``, else
 ``$XDG_CACHE_HOME/isp_codegen``, else ``~/.cache/isp_codegen``.
+``$ISP_CODEGEN_CFLAGS`` adds flags of your own after CFLAGS (part of the cache
+key): ``-march=native`` lets gcc use the machine's FMA and AVX (the results then
+differ from the default build's by rounding; measure with ``isp bench``).
 """
 from __future__ import annotations
 
@@ -25,11 +28,16 @@ import numpy as np
 from .closed_loop import MOTION_SIZE, ClosedLoop
 from .folders import cache_dir, usable_cache_dir
 from .errors import UserError
+from .motion.knots import KNOT_SIZE, Knots, grid_knots, interpolate
 
 #: No -ffast-math (the driver's isfinite() checks must survive it) and no
 #: -march=native (a cache folder may be shared by machines of different CPUs);
-#: -fno-math-errno lets gcc pair sin and cos of one angle into one sincos call.
-CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared")
+#: -fno-math-errno lets gcc pair sin and cos of one angle into one sincos call;
+#: -fno-semantic-interposition lets it inline CasADi's small helpers (casadi_sq,
+#: casadi_sign), which are global functions: in a shared library each would
+#: otherwise be a call through the PLT (about a fifth of the loop's time).
+CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fno-semantic-interposition", "-fPIC",
+          "-shared")
 
 #: The driver loop, a C file of the package compiled after CasADi's functions.
 DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "driver.c"
@@ -43,6 +51,13 @@ _CASADI_PROLOGUE = ('#pragma GCC diagnostic push\n'
 _CASADI_EPILOGUE = '#pragma GCC diagnostic pop\n'
 
 
+def cflags() -> tuple[str, ...]:
+    """CFLAGS, then the flags of ``$ISP_CODEGEN_CFLAGS`` (split as a shell splits words)."""
+    import shlex
+
+    return CFLAGS + tuple(shlex.split(os.environ.get("ISP_CODEGEN_CFLAGS", "")))
+
+
 def compiler() -> str | None:
     """The C compiler to use ($CC, else gcc), or None when there is none."""
     return shutil.which(os.environ.get("CC", "gcc"))
@@ -51,7 +66,8 @@ def compiler() -> str | None:
 def c_source(loop: ClosedLoop) -> str:
     """C of the step and output functions and the driver loop, one translation unit."""
     gen = ca.CodeGenerator("isp_cl.c", {"with_header": False, "verbose": False})
-    gen.add(loop.step)
+    gen.add(loop.prepare)
+    gen.add(loop.step_hoisted)
     gen.add(loop.output)
     if loop.sampled:
         gen.add(loop.sample)
@@ -59,6 +75,7 @@ def c_source(loop: ClosedLoop) -> str:
         gen.generate(tmp + "/")
         source = (Path(tmp) / "isp_cl.c").read_text()
     defines = (f"#define NX {loop.state.size}\n#define NY {loop.outputs.size}\n"
+               f"#define NPP {loop.prepare.numel_out(0)}\n"
                f"#define MOTION_SIZE {MOTION_SIZE}\n#define SAMPLED {int(loop.sampled)}\n")
     return _CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + DRIVER_SOURCE.read_text()
 
@@ -89,7 +106,8 @@ def build(loop: ClosedLoop, cc: str | None = None,
         raise CompileError("no C compiler found (set CC or install gcc)")
     source = c_source(loop)
     version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
-    key = hashlib.sha256("\0".join([source, cc, version, *CFLAGS]).encode()).hexdigest()[:20]
+    flags = cflags()
+    key = hashlib.sha256("\0".join([source, cc, version, *flags]).encode()).hexdigest()[:20]
     folder = usable_cache_dir()
     mode = "sampled" if loop.sampled else "continuous"
     library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{key}.so"
@@ -99,16 +117,16 @@ def build(loop: ClosedLoop, cc: str | None = None,
         if notify is not None:
             notify(f"compiling the {loop.controller} closed loop ({loop.plant} plant) to C; "
                    f"cached in {folder}")
-        _compile(cc, source, library)
+        _compile(cc, source, library, flags)
         compiled = True
         handle = _load_verified(library)
         if handle is None:
             raise CompileError(f"{library}: the library just built does not load")
     handle.isp_cl_run.restype = ctypes.c_longlong
     handle.isp_cl_run.argtypes = [
-        _DOUBLE_P, _DOUBLE_P, ctypes.c_double, _DOUBLE_P, ctypes.c_longlong,
-        ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P,
-        _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
+        _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_longlong, ctypes.c_double, _DOUBLE_P,
+        ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
+        _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
     return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
 
 
@@ -116,13 +134,13 @@ def _digest_path(library: Path) -> Path:
     return library.with_name(library.name + ".sha256")
 
 
-def _compile(cc: str, source: str, library: Path) -> None:
+def _compile(cc: str, source: str, library: Path, flags: tuple[str, ...] = CFLAGS) -> None:
     """Build ``library``; its digest is in place before the library appears."""
     with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
         src = Path(tmp) / "isp_cl.c"
         src.write_text(source)
         out = Path(tmp) / library.name
-        proc = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"],
+        proc = subprocess.run([cc, *flags, str(src), "-o", str(out), "-lm"],
                               capture_output=True, text=True)
         if proc.returncode != 0:
             raise CompileError(f"{cc} failed: {proc.stderr.strip()[:2000]}")
@@ -150,6 +168,14 @@ def _load_verified(library: Path) -> ctypes.CDLL | None:
 _DOUBLE_P = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 
 
+def as_knots(motion, step_offset: int, h: float) -> Knots:
+    """``motion`` as knots: Knots as they are, or the motion [w, dw] already
+    evaluated at every half step from ``step_offset`` (an array (2n + 1, 6))."""
+    if isinstance(motion, Knots):
+        return motion
+    return grid_knots(motion, step_offset, h)
+
+
 class CompiledBackend:
     """Runs chunks of steps in the compiled driver."""
 
@@ -158,25 +184,36 @@ class CompiledBackend:
     def __init__(self, loop: ClosedLoop, library: CompiledLibrary):
         self.loop, self.library = loop, library
 
-    def run(self, x: np.ndarray, motion: np.ndarray, h: float, p: np.ndarray, n_steps: int,
+    def run(self, x: np.ndarray, motion, h: float, p: np.ndarray, n_steps: int,
             log_every: int, step_offset: int, sample_every: int = 1,
             tau_prev: np.ndarray | None = None) -> Chunk:
         """Advance x by n_steps from global step ``step_offset`` (which sets the steps
-        that log and sample); ``tau_prev`` (3,) carries the last step's torque across
-        chunks for the total variation and is updated in place."""
+        that log and sample and the time t = k h of step k).
+
+        ``motion`` is ``Knots`` covering the chunk (``motion.knots.motion_knots``),
+        or the motion [w, dw] at every half step, shape (2 n_steps + 1, 6).
+        ``tau_prev`` (3,) carries the last step's torque across chunks for the
+        total variation and is updated in place."""
         x = np.array(x, dtype=np.float64)
+        knots = as_knots(motion, step_offset, h)
         tau_prev = _tau_prev(tau_prev)
         n_log_max = n_steps // log_every + 2
         x_log = np.empty((n_log_max, self.loop.state.size))
         y_log = np.empty((n_log_max, self.loop.outputs.size))
+        m_log = np.empty((n_log_max, MOTION_SIZE))
         stats = np.empty((n_log_max, N_STATS))
         n_logged = ctypes.c_longlong(0)
+        knot_v = np.ascontiguousarray(knots.values, dtype=np.float64)
+        if knot_v.ndim != 2 or knot_v.shape[1] != KNOT_SIZE or knot_v.shape[0] < 2 \
+                or knots.t.shape != (knot_v.shape[0],):
+            raise ValueError(f"knots must be (n >= 2, {KNOT_SIZE}) with n times")
         bad = self.library.handle.isp_cl_run(
-            x, np.ascontiguousarray(motion, dtype=np.float64), h,
+            x, np.ascontiguousarray(knots.t, dtype=np.float64), knot_v, knot_v.shape[0], h,
             np.ascontiguousarray(p, dtype=np.float64), n_steps, log_every, step_offset,
-            sample_every, x_log, y_log, stats, tau_prev, ctypes.byref(n_logged))
+            sample_every, x_log, y_log, m_log, stats, tau_prev, ctypes.byref(n_logged))
         n = n_logged.value
-        return Chunk(x, x_log[:n], y_log[:n], stats[:n], None if bad < 0 else int(bad))
+        return Chunk(x, x_log[:n], y_log[:n], stats[:n], None if bad < 0 else int(bad),
+                     m_log[:n])
 
 
 class CasadiBackend:
@@ -189,14 +226,18 @@ class CasadiBackend:
 
     def run(self, x, motion, h, p, n_steps, log_every, step_offset, sample_every=1,
             tau_prev=None) -> Chunk:
-        step, output, sample = self.loop.step, self.loop.output, self.loop.sample
+        step, output, sample = self.loop.step_hoisted, self.loop.output, self.loop.sample
+        pp = self.loop.prepare(h, p)
         x = np.array(x, dtype=np.float64)
+        knots = as_knots(motion, step_offset, h)
+        # The driver's instants and its interpolant, evaluated here in NumPy.
+        grid = interpolate(knots, (step_offset + 0.5 * np.arange(2 * n_steps + 1)) * h)
         tau_prev = _tau_prev(tau_prev)
-        xs, ys, rows = [], [], []
+        xs, ys, ms, rows = [], [], [], []
         interval = None
         bad = None
         for k in range(n_steps):
-            m = motion[2 * k:2 * k + 3]
+            m = grid[2 * k:2 * k + 3]
             if sample is not None and (k + step_offset) % sample_every == 0:
                 x = np.array(sample(x, m[0], p)).ravel()
             if (k + step_offset) % log_every == 0:
@@ -204,8 +245,9 @@ class CasadiBackend:
                     rows.append(interval.row())
                 interval = IntervalStats()
                 xs.append(x.copy())
+                ms.append(m[0])
                 ys.append(np.array(output(x, m[0], p)).ravel())
-            x_next, tau_step = step(x, m[0], m[1], m[2], h, p)
+            x_next, tau_step = step(x, m[0], m[1], m[2], pp)
             x = np.array(x_next).ravel()
             if interval is not None:
                 interval.add(np.array(tau_step).ravel(), tau_prev)
@@ -215,7 +257,7 @@ class CasadiBackend:
         if interval is not None:
             rows.append(interval.row())
         return Chunk(x, _stack(xs, self.loop.state.size), _stack(ys, self.loop.outputs.size),
-                     _stack(rows, N_STATS), bad)
+                     _stack(rows, N_STATS), bad, _stack(ms, MOTION_SIZE))
 
 
 #: Per log interval: torque mean (3), mean square (3), peak |tau| (3), total variation (3).
@@ -231,6 +273,7 @@ class Chunk:
     outputs: np.ndarray      # logged outputs (n, ny)
     torque_stats: np.ndarray  # (n, N_STATS): the steps from each logged state to the next
     diverged_at: int | None  # index in this chunk of the step that went non-finite
+    motion: np.ndarray | None = None  # logged base motion [w, dw] (n, MOTION_SIZE)
 
 
 class IntervalStats:

@@ -4,8 +4,10 @@
 ``closed_loop.ClosedLoop`` with fixed-step RK4 (default h = 1e-4 s; see
 ``closed_loop`` for why 1e-3 s diverges), in the compiled C driver when a C
 compiler is there and in CasADi's virtual machine otherwise (with a warning).
-The run goes in chunks of about a second of simulated time, so that memory stays
-bounded and progress can be reported.
+The run goes in chunks of about two seconds of simulated time, so that memory
+stays bounded and progress can be reported. The base motion is sampled once per
+chunk at its own bandwidth and interpolated where the loop runs
+(``motion.knots``): the motion costs a small part of a step, whatever it is.
 """
 from __future__ import annotations
 
@@ -21,10 +23,11 @@ import numpy as np
 
 from . import __version__, model
 from .analysis.stability import check_step, limit_note
-from .closed_loop import ClosedLoop
+from .closed_loop import MOTION_SIZE, ClosedLoop
 from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
 from .errors import SimulationDiverged, UserError
 from .files import atomic_write, json_safe, write_text_atomic
+from .motion.knots import describe_knots, interpolate, motion_knots
 from .params import AXES
 from .record import generated_stamp
 from .reference import initial_reference
@@ -320,22 +323,21 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
     q0 = initial_reference(motion) if q0 is None else np.asarray(q0, dtype=float)
     x = loop.initial_state(q0, spec.law_params, initial_rates(motion, q0, spec.start))
     limits = check_step(spec, q0)
-    log = _RunLog()
+    log = _RunLog(spec, loop)
     tau_prev = np.full(3, np.nan)  # the last step's torque, for the total variation
     for done, n in _chunks(spec):
-        times = (done + 0.5 * np.arange(2 * n + 1)) * spec.step
-        motion_grid = _motion_grid(motion, times)
-        chunk = runner.run(x, motion_grid, spec.step, p, n, spec.log_every, done,
+        # The motion sampled at its own bandwidth; the driver interpolates it.
+        knots = motion_knots(motion, done, n, spec.step)
+        chunk = runner.run(x, knots, spec.step, p, n, spec.log_every, done,
                            spec.sample_every, tau_prev)
-        log.add(chunk.states, chunk.outputs, chunk.torque_stats,
-                motion_grid[0:2 * n:2][(np.arange(n) + done) % spec.log_every == 0])
+        log.add(chunk.states, chunk.outputs, chunk.torque_stats, chunk.motion)
         if chunk.diverged_at is not None:
             raise _diverged(loop, chunk.x, done + chunk.diverged_at, spec, x, limits)
         x = chunk.x
         if progress is not None:
             progress((done + n) * spec.step, spec.n_steps * spec.step)
     if spec.n_steps % spec.log_every == 0:  # log the final state too
-        m_end = _motion_grid(motion, np.array([spec.n_steps * spec.step]))[0]
+        m_end = interpolate(knots, np.array([spec.n_steps * spec.step]))[0]
         if spec.sampled and spec.n_steps % spec.sample_every == 0:  # a sample falls on it
             x = np.array(loop.sample(x, m_end, p)).ravel()
         log.add(x[None, :], np.array(loop.output(x, m_end, p)).reshape(1, -1),
@@ -366,26 +368,25 @@ def _chunks(spec: RunSpec):
         yield done, min(size, spec.n_steps - done)
 
 
-def _motion_grid(motion, times: np.ndarray) -> np.ndarray:
-    """The base motion [w, dw] at ``times``, shape (n, MOTION_SIZE), checked finite."""
-    w, dw = motion.rates(times)
-    grid = np.ascontiguousarray(np.hstack([w, dw]), dtype=np.float64)
-    if not np.all(np.isfinite(grid)):
-        raise UserError("the base motion has non-finite rates")
-    return grid
-
-
 class _RunLog:
-    """The logged rows of every chunk, stacked at the end."""
+    """The logged rows of the whole run, allocated once: each chunk's rows are copied
+    into place, so a run's memory is its log plus one chunk's, never two logs."""
 
-    def __init__(self):
-        self.states, self.outputs, self.stats, self.motion = [], [], [], []
+    def __init__(self, spec: RunSpec, loop: ClosedLoop):
+        rows = -(-spec.n_steps // spec.log_every) + (spec.n_steps % spec.log_every == 0)
+        self.states = np.empty((rows, loop.state.size))
+        self.outputs = np.empty((rows, loop.outputs.size))
+        self.stats = np.empty((rows, N_STATS))
+        self.motion = np.empty((rows, MOTION_SIZE))
+        self.n = 0
 
     def add(self, states, outputs, stats, motion) -> None:
-        self.states.append(states)
-        self.outputs.append(outputs)
-        self.stats.append(stats)
-        self.motion.append(motion)
+        end = self.n + len(states)
+        self.states[self.n:end] = states
+        self.outputs[self.n:end] = outputs
+        self.stats[self.n:end] = stats
+        self.motion[self.n:end] = motion
+        self.n = end
 
 
 #: RK4 is stable on a real pole lambda for h |lambda| below this (its stability interval).
@@ -480,8 +481,8 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpe
 
 
 def _result(loop: ClosedLoop, log: _RunLog, spec: RunSpec, metadata: dict) -> Result:
-    x_log, y_log = np.vstack(log.states), np.vstack(log.outputs)
-    m_log, stat_log = np.vstack(log.motion), np.vstack(log.stats)
+    x_log, y_log = log.states[:log.n], log.outputs[:log.n]
+    m_log, stat_log = log.motion[:log.n], log.stats[:log.n]
     xs = loop.state.unpack_log(x_log)
     ys = loop.outputs.unpack_log(y_log)
     n = len(x_log)
@@ -510,6 +511,7 @@ def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -
         "q0": q0.tolist(),
         "start": spec.start,
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
+        "motion_in_the_loop": describe_knots(motion, spec.step),
         "gimbal": {k: json_safe(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")},
         "controller_params": {k: json_safe(v) for k, v in vars(law_params).items()},
         "options": {k: json_safe(v) for k, v in vars(options).items()},
