@@ -491,7 +491,7 @@ def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms) -> str:
     helpers = [_HELPERS[name] for name in ("isp_min", "isp_max", "isp_sign") if name in printer.used]
     state = {f.name: f for f in ctrl.state}
     init_states = []
-    for rate, field_name in ctrl.integrated:
+    for _rate, field_name in ctrl.integrated:
         f = state[field_name]
         initial = {"sigma": "sigma0", "f": "f0"}.get(field_name)  # the integral starts at 0
         for k in range(f.size()):

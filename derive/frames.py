@@ -67,7 +67,7 @@ class GimbalSymbols:
 
 def make_symbols() -> GimbalSymbols:
     """Create the input symbols, named as the paper names them."""
-    vec = lambda names: sp.Matrix(sp.symbols(names, real=True))  # noqa: E731
+    vec = lambda names: sp.Matrix(sp.symbols(names, real=True))
     return GimbalSymbols(
         q=vec("phi theta psi"),
         dq=vec("dphi dtheta dpsi"),

@@ -42,7 +42,7 @@ class _Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-inf$")
 
-    def error(self, message: str):  # noqa: D102 - argparse's hook
+    def error(self, message: str):
         sys.stderr.write(f"isp: error: {message}\n")
         raise SystemExit(2)
 

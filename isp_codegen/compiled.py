@@ -18,16 +18,16 @@ import shutil
 import subprocess
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import casadi as ca
 import numpy as np
 
 from .closed_loop import MOTION_SIZE, ClosedLoop
-from .folders import cache_dir, usable_cache_dir
 from .errors import UserError
+from .folders import usable_cache_dir
 from .motion.knots import KNOT_SIZE, Knots, grid_knots, interpolate
 
 #: No -ffast-math (the driver's isfinite() checks must survive it) and no

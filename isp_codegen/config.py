@@ -384,7 +384,7 @@ def _coerce(raw: Any, default: Any, where: str, source: str) -> Any:
     """``raw`` converted to the type and shape of ``default``."""
     if isinstance(default, np.ndarray):
         try:
-            is_number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
+            is_number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)
             if not isinstance(raw, list) or not _all_leaves(raw, is_number):
                 raise TypeError
             value = np.array(raw, dtype=float)

@@ -25,7 +25,7 @@ import numpy as np
 
 from . import model
 from .errors import UserError
-from .params import PidGains, AfsmcParams
+from .params import AfsmcParams, PidGains
 
 CONTROLLERS = ("afsmc", "pid", "smc")
 EMBEDDED_DIR = "embedded"
@@ -223,7 +223,7 @@ class DiscreteController:
         out = np.array(self._law(packed)).ravel()
         tau = out[:3]
         offset = 3
-        for rate, state in self.rates.items():
+        for state in self.rates.values():
             n = self._state_sizes[state]
             self.states[state] = self.states[state] + T * out[offset:offset + n]
             offset += n

@@ -28,10 +28,9 @@ from pathlib import Path
 import casadi as ca
 
 from . import __version__
-from .folders import usable_cache_dir
 from .errors import UserError
+from .folders import generated_dir, usable_cache_dir
 from .gimbal_file import GimbalDescription, is_preset, load_gimbal
-from .folders import generated_dir
 
 
 def preset_folder(name: str) -> Path:

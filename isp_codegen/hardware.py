@@ -54,13 +54,13 @@ import numpy as np
 
 from . import __version__, embedded, model
 from .closed_loop import MOTION_SIZE
-from .params import CONTROLLERS, PLANTS
-from .folders import cache_dir
 from .compiled import CFLAGS, N_STATS, CompileError, compiler
 from .config import Config, HardwareSettings
 from .errors import SimulationDiverged, UserError
-from .reference import initial_reference
 from .files import json_safe
+from .folders import cache_dir
+from .params import CONTROLLERS, PLANTS
+from .reference import initial_reference
 from .simulate import CHUNK_STEPS, TORQUE_STAT_NAMES, Result, initial_rates
 
 #: Plant state: q, dq and the true line-of-sight reference q_ref [rad, rad/s, rad].

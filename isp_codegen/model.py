@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import json
 import os
-from functools import lru_cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 import casadi as ca
 
-from .folders import generated_dir  # noqa: F401 - part of this module's API
+from .folders import generated_dir
 
 #: The contract's functions (others may be generated beside them).
 CONTRACT_FUNCTIONS = ("kinematics", "a_terms", "mass_matrix", "generalized_torques",
@@ -44,7 +44,7 @@ def names() -> list[str]:
     return sorted(_catalog(generated_dir()))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load(folder: Path, name: str) -> ca.Function:
     catalog = _catalog(folder)
     if name not in catalog:

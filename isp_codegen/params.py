@@ -71,14 +71,14 @@ class Gimbal:
         """One principal inertia by name, e.g. ``inertia_of("I_Rx")`` [kg m^2]."""
         return float(self.inertia[INERTIA_NAMES.index(name)])
 
-    def with_inertia(self, **values: float) -> "Gimbal":
+    def with_inertia(self, **values: float) -> Gimbal:
         """A copy with some inertias changed by name."""
         inertia = self.inertia.copy()
         for name, value in values.items():
             inertia[INERTIA_NAMES.index(name)] = value
         return replace(self, inertia=inertia)
 
-    def frictionless(self) -> "Gimbal":
+    def frictionless(self) -> Gimbal:
         return replace(self, viscous=np.zeros(3), coulomb=np.zeros(3))
 
 

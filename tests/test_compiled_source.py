@@ -11,8 +11,8 @@ import subprocess
 import pytest
 
 from isp_codegen.closed_loop import ClosedLoop
-from isp_codegen.params import CONTROLLERS
 from isp_codegen.compiled import c_source, compiler
+from isp_codegen.params import CONTROLLERS
 
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
 

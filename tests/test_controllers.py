@@ -2,10 +2,9 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from isp_codegen.model import load
-from isp_codegen.params import PidGains, AfsmcParams
+from isp_codegen.params import AfsmcParams, PidGains
 
 #: The laws are a handful of flops: only rounding differs from the closed forms.
 LAW_RTOL = 1e-12

@@ -17,15 +17,15 @@ import pytest
 sp = pytest.importorskip("sympy")
 import reference_gimbal as ref  # noqa: E402
 from conftest import random_inputs  # noqa: E402
+
+from isp_codegen import crosscheck_report, model  # noqa: E402
+from isp_codegen.crosscheck_contract import CROSSCHECK_IDS, RECORD_KEYS  # noqa: E402
 from isp_codegen.derive import crosscheck, paper  # noqa: E402
 from isp_codegen.derive.crosscheck import a_terms, eq23, torques  # noqa: E402
-from isp_codegen.derive.crosscheck.findings import (  # noqa: E402
-    MATCH_RTOL, ROUNDOFF_RTOL, Finding, entry)
+from isp_codegen.derive.crosscheck.findings import MATCH_RTOL, ROUNDOFF_RTOL, Finding, entry  # noqa: E402
 from isp_codegen.derive.crosscheck.sampling import PAPER_INERTIA as CROSSCHECK_INERTIA  # noqa: E402
 from isp_codegen.derive.crosscheck.symbolic import SymbolicResult, trig_normal_form  # noqa: E402
 from isp_codegen.derive.functions import derive_all  # noqa: E402
-from isp_codegen import crosscheck_report, model  # noqa: E402
-from isp_codegen.crosscheck_contract import CROSSCHECK_IDS, RECORD_KEYS  # noqa: E402
 
 #: Hand values are small rationals evaluated in double precision: only rounding.
 HAND_TOL = 1e-12

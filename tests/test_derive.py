@@ -10,10 +10,11 @@ import pytest
 
 sp = pytest.importorskip("sympy")
 from conftest import random_inputs  # noqa: E402
+
+from isp_codegen import model  # noqa: E402
 from isp_codegen.derive.functions import derive_all  # noqa: E402
 from isp_codegen.derive.lagrange import derive_dynamics_lagrange  # noqa: E402
-from isp_codegen import model  # noqa: E402
-from isp_codegen.params import PidGains, AfsmcParams  # noqa: E402
+from isp_codegen.params import AfsmcParams, PidGains  # noqa: E402
 
 #: SymPy (NumPy), CasADi's virtual machine and gcc's C evaluate the same
 #: expressions in double precision, in different orders: rounding only.

@@ -14,7 +14,7 @@ from isp_codegen import embedded
 from isp_codegen.cli import main
 from isp_codegen.config import Config
 from isp_codegen.motion import BoatMotion
-from isp_codegen.params import PidGains, AfsmcParams, SmcParams
+from isp_codegen.params import AfsmcParams, PidGains, SmcParams
 from isp_codegen.simulate import simulate
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]

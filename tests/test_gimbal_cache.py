@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 pytest.importorskip("sympy")
-from isp_codegen import cli, model  # noqa: E402
-from isp_codegen.gimbal_file import read_gimbal_file  # noqa: E402
-from isp_codegen.gimbal_functions import cache_folder, publish  # noqa: E402
+from isp_codegen import cli, model
+from isp_codegen.gimbal_file import read_gimbal_file
+from isp_codegen.gimbal_functions import cache_folder, publish
 
 GIMBAL = """\
 # A two-axis head for the cache tests.

@@ -9,8 +9,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-
 from gimbal_helpers import call, random_parameters, random_state, relative_error
+
 from isp_codegen import model
 from isp_codegen.gimbal_file import read_preset
 from isp_codegen.params import PAPER_INERTIA

@@ -10,8 +10,14 @@ import pytest
 
 from isp_codegen import cli, model
 from isp_codegen.errors import UserError
-from isp_codegen.gimbal_file import (PRESET_DIR, load_gimbal, parse_gimbal, preset_names,
-                                     read_gimbal_file, read_preset)
+from isp_codegen.gimbal_file import (
+    PRESET_DIR,
+    load_gimbal,
+    parse_gimbal,
+    preset_names,
+    read_gimbal_file,
+    read_preset,
+)
 from isp_codegen.params import PAPER_COULOMB, PAPER_INERTIA, PAPER_VISCOUS
 
 PRESETS = ("paper", "paper-imbalanced", "pan-tilt", "yaw-roll-pitch")

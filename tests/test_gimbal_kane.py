@@ -10,10 +10,11 @@ from __future__ import annotations
 import pytest
 
 pytest.importorskip("sympy")
-from gimbal_helpers import call, random_state, relative_error  # noqa: E402
-from isp_codegen import model  # noqa: E402
-from isp_codegen.gimbal_file import read_gimbal_file  # noqa: E402
-from kane_gimbal import kane_model  # noqa: E402
+from gimbal_helpers import call, random_state, relative_error
+from kane_gimbal import kane_model
+
+from isp_codegen import model
+from isp_codegen.gimbal_file import read_gimbal_file
 
 #: Two exact models in double precision agree to ~1e-15; the contract asks 1e-9.
 KANE_RTOL = 1e-9

@@ -12,6 +12,7 @@ import pytest
 
 sp = pytest.importorskip("sympy")
 from gimbal_helpers import random_parameters, random_state, relative_error  # noqa: E402
+
 from isp_codegen import model  # noqa: E402
 from isp_codegen.derive.functions import derive_all  # noqa: E402
 from isp_codegen.derive.gimbal.export import diff_gimbal  # noqa: E402

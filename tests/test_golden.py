@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from golden_runs import RUNS, fly, golden_path, header
 
 #: Relative to each column's largest value. The loops are stable, so libm or

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from isp_codegen import metrics
-from isp_codegen.paper_values import (REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION,
-                                      TABLE1_MAE)
+from isp_codegen.paper_values import REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION, TABLE1_MAE
 
 #: Mean of |sin| by the rectangle rule at 1000 samples a period: error O(h^2) from the kinks.
 SAMPLED_MEAN_RTOL = 1e-5

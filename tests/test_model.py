@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
+import reference_gimbal as ref
 from conftest import random_inputs, random_rigid_inertia
+
 from isp_codegen import model
 from isp_codegen.params import Gimbal
-import reference_gimbal as ref
 
 #: Agreement with the independent model: both are exact, so only rounding differs;
 #: the states span several orders of magnitude in inertia, hence relative to the norm.

@@ -161,8 +161,8 @@ def _write_log(path: Path, header: str, rows: list[str]) -> Path:
 def _smooth_log(tmp_path: Path, header: str = "t,p,q,r", scale: float = 1.0,
                 t0: float = 0.0) -> Path:
     t = np.arange(0.0, 2.0 + 1e-9, 1e-3)
-    rows = [f"{t0 + ti:.17g},{scale * np.sin(2 * np.pi * ti):.17g},{scale * 0.5 * np.cos(2 * np.pi * ti):.17g},"
-            f"{scale * 0.1 * ti:.17g}" for ti in t]
+    rows = [f"{t0 + ti:.17g},{scale * np.sin(2 * np.pi * ti):.17g},"
+            f"{scale * 0.5 * np.cos(2 * np.pi * ti):.17g},{scale * 0.1 * ti:.17g}" for ti in t]
     return _write_log(tmp_path / "imu.csv", header, rows)
 
 

@@ -6,14 +6,15 @@ import json
 
 import numpy as np
 import pytest
-
 import reference_controllers as ref
-from isp_codegen import cli, compiled, simulate as sim_module
+
+from isp_codegen import cli, compiled
+from isp_codegen import simulate as sim_module
 from isp_codegen.analysis.stability import StepWarning
 from isp_codegen.config import Config
 from isp_codegen.errors import SimulationDiverged, UserError
 from isp_codegen.model import load
-from isp_codegen.params import Gimbal, PidGains, AfsmcParams
+from isp_codegen.params import AfsmcParams, Gimbal, PidGains
 from isp_codegen.simulate import simulate
 
 #: The logged torque and the law recomputed from the logged e, de and states are

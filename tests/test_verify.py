@@ -7,10 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-
 import reference_gimbal as ref
-from conftest import SEED
-from conftest import random_rigid_inertia
+from conftest import SEED, random_rigid_inertia
+
 from isp_codegen import crosscheck_report, model
 from isp_codegen import verify as v
 from isp_codegen.cli import main

@@ -45,7 +45,7 @@ def derive_line_of_sight(chain: Chain, bodies: tuple[BodyMotion, ...]) -> LineOf
     rows = held_components(chain)
     no_rates = {d: 0 for d in chain.vector("dq")}
     no_accels = {a: 0 for a in chain.vector("ddq")}
-    select = lambda m: m.extract(list(rows), list(range(m.cols)))  # noqa: E731
+    select = lambda m: m.extract(list(rows), list(range(m.cols)))
     return LineOfSight(
         rows=rows,
         jacobian=select(camera.jacobian),

@@ -47,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
         from ..derive import export
         from ..derive.gimbal import export as gimbal_export
     except ImportError as exc:
-        raise UserError(f"`isp derive` needs SymPy ({exc}); install with `pip install sympy==1.14.0`")
+        raise UserError(f"`isp derive` needs SymPy ({exc}); install with "
+                        f"`pip install sympy==1.14.0`") from None
     folder = ensure_folder(args.out) if args.out is not None else generated_dir()
     presets = [(read_preset(name), folder / "gimbals" / name) for name in preset_names()]
     if args.check:

@@ -74,8 +74,8 @@ class BoatMotion(_AttitudeMotion):
     from the ITTC cos^2 spreading around the mean heading beta_0.
 
     Each component's wave slope k_k a_k (deep water, k = w^2/g), times the
-    effective slope coefficient, excites the hull as a long-wave slope follower: roll by sin(beta), pitch by cos(beta),
-    yaw by ``yaw_gain`` sin(2 beta), each through a second-order response with
+    effective slope coefficient, excites the hull as a long-wave slope follower: roll by
+    sin(beta), pitch by cos(beta), yaw by ``yaw_gain`` sin(2 beta), each through a second-order response with
     unit static gain, H_i(w) = wn_i^2 / (wn_i^2 - w^2 + 2 j zeta_i wn_i w).
     The angle is the sum of the responses plus the mean trim; it and its
     derivatives are analytic (a finite sum of sinusoids), so the motion is

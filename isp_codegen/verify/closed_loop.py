@@ -1,8 +1,9 @@
 """The closed-loop comparison: one controller flown on the full and on the simplified plant."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

@@ -1,7 +1,8 @@
 """Every step of ``isp verify`` for one gimbal, in order, into one :class:`.VerifyReport`."""
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 

@@ -40,7 +40,7 @@ class ErrorStats:
     p99: float
 
     @classmethod
-    def of(cls, values: np.ndarray) -> "ErrorStats":
+    def of(cls, values: np.ndarray) -> ErrorStats:
         values = np.asarray(values, float).ravel()
         p50, p95, p99 = np.percentile(values, PERCENTILES)
         return cls(int(values.size), float(values.max()), float(p50), float(p95), float(p99))
