@@ -84,15 +84,20 @@ def total_variation_rate(t: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.sum(np.abs(np.diff(x, axis=0)), axis=0) / span
 
 
+def resolves(t: np.ndarray, cutoff: float) -> bool:
+    """Whether a log at the evenly spaced times ``t`` [s] has frequencies above ``cutoff`` [Hz]."""
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    return bool(np.fft.rfftfreq(t.size, dt)[-1] > cutoff)
+
+
 def high_frequency_share(t: np.ndarray, x: np.ndarray, cutoff: float) -> list[float | None]:
     """Share of each column's power above ``cutoff`` [Hz] (see the module docstring).
 
     ``t`` must be evenly spaced (a Result's log is).
     """
-    dt = (t[-1] - t[0]) / (t.size - 1)
-    freq = np.fft.rfftfreq(t.size, dt)
-    if freq[-1] <= cutoff:
+    if not resolves(t, cutoff):
         return [None] * x.shape[1]
+    freq = np.fft.rfftfreq(t.size, (t[-1] - t[0]) / (t.size - 1))
     # Periodic Hann window: its leakage off a tone's bin stops at the neighbouring bins.
     window = (0.5 - 0.5 * np.cos(2 * np.pi * np.arange(t.size) / t.size))[:, None]
     power = np.abs(np.fft.rfft((x - x.mean(axis=0)) * window, axis=0)) ** 2
@@ -184,7 +189,9 @@ def _step_torque_figures(result, keep: np.ndarray, t: np.ndarray, hf_cutoff: flo
     hf_share = []
     for k in range(3):
         total = within[k] + between[k]
-        if share_of_means[k] is None or total == 0:
+        # Interval means that are constant have no share of their own (None), yet the
+        # variance inside the intervals still lies above the cutoff: share 1.
+        if total == 0 or not resolves(t_rows, hf_cutoff):
             hf_share.append(None)
         else:
             hf_share.append((within[k] + (share_of_means[k] or 0.0) * between[k]) / total)

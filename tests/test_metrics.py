@@ -127,6 +127,35 @@ def test_paper_reductions_follow_from_its_table():
         assert round(experiment[axis]) == REDUCTION_PERCENT_EXPERIMENT[axis]
 
 
+#: The high-frequency share of a torque switching every step, from 10-step interval
+#: statistics against the windowed FFT of every step: the window weighs the intervals
+#: unequally, which moves a share of 0.99999 by ~1e-6.
+HF_SHARE_ATOL = 1e-5
+
+
+def test_high_frequency_share_counts_the_variance_inside_the_intervals():
+    """With per-interval statistics (``tau_step_*``), the power inside each log interval
+    lies above the log rate, hence above the cutoff: share = (within + share_of_means *
+    between) / (within + between), here with closed forms for every term."""
+    t = np.arange(4000) * 1e-3                 # 4 s of 1 kHz rows, whole periods of 2 Hz
+    slow = np.array([0.1, 0.04, 0.0])          # [N m] a 2 Hz tone in the interval means
+    within = np.array([0.02, 0.05, 0.03])      # [N m] RMS of +-within inside each interval
+    mean = slow * np.sin(2 * np.pi * 2.0 * t)[:, None]
+    ms = mean ** 2 + within ** 2
+    extras = {"tau_step_mean": mean, "tau_step_ms": ms,
+              "tau_step_peak": np.abs(mean) + within, "tau_step_tv": np.zeros_like(mean)}
+    result = _result(t, tau=mean)
+    result.extras = extras
+    m = metrics.compute_metrics(result)
+    # The means' 2 Hz tone has no power above 20 Hz; their variance is slow^2 / 2.
+    expected = within ** 2 / (within ** 2 + slow ** 2 / 2)
+    for k, axis in enumerate(("roll", "pitch", "yaw")):
+        assert m["torque_hf_share"][axis] == pytest.approx(expected[k], rel=EXACT_RTOL)
+    assert m["torque_hf_share"]["yaw"] == pytest.approx(1.0)   # variance only inside
+    np.testing.assert_allclose([m["torque_rms"][a] for a in ("roll", "pitch", "yaw")],
+                               np.sqrt(slow ** 2 / 2 + within ** 2), rtol=EXACT_RTOL)
+
+
 def test_torque_figures_of_a_decimated_log_match_the_full_rate_torque():
     """The per-step statistics let a log of every 10th step measure a torque that
     switches every step (smc, held over each step)."""
@@ -146,6 +175,11 @@ def test_torque_figures_of_a_decimated_log_match_the_full_rate_torque():
     for key, values in expected.items():
         for k, axis in enumerate(("roll", "pitch", "yaw")):
             assert figures[key][axis] == pytest.approx(values[k], rel=1e-9), (key, axis)
+    # The share above 20 Hz, from the full-rate torque by the windowed FFT of the
+    # definition: the intervals' own variance is all of it (a ~1e-8 share without it).
+    full_rate = metrics.high_frequency_share(np.arange(held.shape[0]) * 1e-4, held, 20.0)
+    for k, axis in enumerate(("roll", "pitch", "yaw")):
+        assert figures["torque_hf_share"][axis] == pytest.approx(full_rate[k], abs=HF_SHARE_ATOL)
     # The decimated log alone would alias the switching away:
     aliased = metrics.compute_metrics(dataclasses.replace(decimated, extras={}))
     assert aliased["chattering"]["roll"] < 0.5 * figures["chattering"]["roll"]

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import reference_controllers as ref
+import reference_gimbal as ref_gimbal
 from isp_codegen import cli, compiled, simulate as sim_module
 from isp_codegen.config import Config
 from isp_codegen.errors import SimulationDiverged, UserError
@@ -179,9 +180,71 @@ def test_without_a_compiler_it_falls_back_to_casadi(monkeypatch):
     assert result.metadata["backend"] == "casadi"
 
 
-def test_simplified_plant_is_selectable():
-    result = simulate("pid", Sinusoid(), 0.1, Config(), plant="simplified", log_every=100)
+def _rk4_replay_error(result, motion, accel, h, every=9):
+    """Largest gap between each logged state and one RK4 step, of ``accel(q, dq, w, dw,
+    tau)``, from the row before with its logged torque held (a sampled law at the step
+    rate holds it over the step): (error in dq [rad/s], error in q [rad], scale of dq)."""
+    def f(q, dq, t, tau):
+        w, dw = motion.rates(np.array([t]))
+        return accel(q, dq, w[0], dw[0], tau)
+
+    err_dq = err_q = scale = 0.0
+    for k in range(0, len(result.t) - 1, every):
+        t, q, dq, tau = result.t[k], result.q[k], result.dq[k], result.tau[k]
+        k1q, k1v = dq, f(q, dq, t, tau)
+        k2q, k2v = dq + h / 2 * k1v, f(q + h / 2 * k1q, dq + h / 2 * k1v, t + h / 2, tau)
+        k3q, k3v = dq + h / 2 * k2v, f(q + h / 2 * k2q, dq + h / 2 * k2v, t + h / 2, tau)
+        k4q, k4v = dq + h * k3v, f(q + h * k3q, dq + h * k3v, t + h, tau)
+        dq_next = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        q_next = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        err_dq = max(err_dq, np.abs(result.dq[k + 1] - dq_next).max())
+        err_q = max(err_q, np.abs(result.q[k + 1] - q_next).max())
+        scale = max(scale, np.abs(dq_next).max())
+    return err_dq, err_q, scale
+
+
+#: The NumPy Newton-Euler model (tests/reference_gimbal.py) and the generated CasADi
+#: agree to rounding; one RK4 step of 1e-4 s moves dq by h ddq ~ 1e-2 rad/s here, so
+#: a wrong model shows as an error ~1e-4 of that, rounding as ~1e-15.
+REPLAY_ATOL = 1e-12   # [rad/s] and [rad]
+#: A roll gimbal twice as stiff about z as about y (still a rigid body:
+#: I_Rz <= I_Rx + I_Ry): here the simplified (Eq. 12) and full plants differ.
+UNEQUAL_ROLL = Gimbal().with_inertia(I_Rz=2 * Gimbal().inertia_of("I_Ry"))
+
+
+def _reference_simplified(gimbal: Gimbal):
+    """Eq. (12) as derive/simplified.py defines it, in NumPy: the mass matrix at
+    I_Rz -> I_Ry (Assumption 1), the generalized torques of the gimbal itself."""
+    assumed = gimbal.inertia.copy()
+    assumed[2] = assumed[1]
+
+    def accel(q, dq, w, dw, tau):
+        rhs = ref_gimbal.generalized_torques(q, dq, w, dw, tau, gimbal.inertia, gimbal.viscous,
+                                             gimbal.coulomb)
+        return np.linalg.solve(ref_gimbal.mass_matrix(q, assumed), rhs)
+    return accel
+
+
+def _reference_full(gimbal: Gimbal, coulomb=None):
+    coulomb = gimbal.coulomb if coulomb is None else coulomb
+    return lambda q, dq, w, dw, tau: ref_gimbal.dynamics_full(q, dq, w, dw, tau, gimbal.inertia,
+                                                              gimbal.viscous, coulomb)
+
+
+def test_simplified_plant_flies_eq12_where_it_differs_from_the_full_one():
+    """plant = "simplified" integrates Eq. (12), checked step by step against the NumPy
+    model, on a gimbal where I_Ry != I_Rz (on the paper's, both plants are one function).
+    Replaces a test that only read the plant's name back from the metadata."""
+    motion = Sinusoid()
+    result = simulate("smc", motion, 0.01, config(gimbal=UNEQUAL_ROLL), plant="simplified",
+                      log_every=1)
     assert result.metadata["plant"] == "simplified"
+    err_dq, err_q, scale = _rk4_replay_error(result, motion, _reference_simplified(UNEQUAL_ROLL),
+                                             1e-4)
+    assert err_dq < REPLAY_ATOL * max(scale, 1.0) and err_q < REPLAY_ATOL
+    # The full plant's step is far from the logged one: the check can tell them apart.
+    wrong, _, _ = _rk4_replay_error(result, motion, _reference_full(UNEQUAL_ROLL), 1e-4)
+    assert wrong > 1e3 * REPLAY_ATOL * max(scale, 1.0)
 
 
 def test_sampled_pid_holds_the_torque_of_each_sample():
@@ -220,16 +283,51 @@ def test_too_slow_a_controller_is_reported_as_such():
         simulate("pid", Sinusoid(), 0.1, Config(), controller_rate=3000)
 
 
-def test_torque_limit_and_smooth_friction_from_the_config():
-    # Different limits per axis, so that a limit applied in the wrong axis order shows.
+def test_torque_limit_per_axis_from_the_config():
+    """Every logged torque is the PID law of the logged errors clipped to its own axis's
+    limit; limits differ per axis so that one applied in [yaw, pitch, roll] order shows."""
     limit = np.array([0.005, np.inf, 0.003])
-    limited = dataclasses.replace(Config().simulation, torque_limit=limit,
-                                  friction_smoothing=0.01)
-    result = simulate("pid", Sinusoid(), 0.3, config(simulation=limited), log_every=10)
+    limited = dataclasses.replace(Config().simulation, torque_limit=limit)
+    cfg = config(simulation=limited)
+    result = simulate("pid", Sinusoid(), 0.3, cfg, log_every=10)
     peak = np.abs(result.tau).max(axis=0)
     assert peak[0] == pytest.approx(0.005) and peak[2] == pytest.approx(0.003)  # both saturate
     assert peak[1] > 0.005  # pitch left unlimited
-    assert result.metadata["options"]["friction_smoothing"] == 0.01
+    clipped = 0
+    for k in range(len(result.t)):
+        law = ref.pid_torque(result.e[k], result.de[k], result.states["integral"][k], cfg.pid)
+        expected = np.clip(law, -limit, limit)
+        clipped += int(np.any(expected != law))
+        np.testing.assert_allclose(result.tau[k], expected, rtol=0,
+                                   atol=LAW_RTOL * max(np.linalg.norm(law), 1e-12))
+    assert clipped > len(result.t) // 4   # the limits act on much of the run
+
+
+#: Smoothing speed of the friction test [rad/s]: of the order of the joint rates the
+#: sinusoid leaves, so that tanh(dq / eps) is neither sign(dq) nor linear.
+SMOOTHING = 0.02
+
+
+def test_smooth_friction_is_f_tanh_of_dq_over_eps():
+    """friction_smoothing = eps > 0 flies -F tanh(dq / eps) in place of -F sign(dq),
+    checked step by step against the NumPy model with a Coulomb torque of each sign added
+    by hand (different F per axis). Replaces a check of the setting in the metadata."""
+    gimbal = dataclasses.replace(UNEQUAL_ROLL, coulomb=np.array([0.03, 0.01, 0.02]))
+    smooth = dataclasses.replace(Config().simulation, friction_smoothing=SMOOTHING)
+    motion = Sinusoid()
+    result = simulate("smc", motion, 0.01, config(gimbal=gimbal, simulation=smooth), log_every=1)
+    assert result.metadata["options"]["friction_smoothing"] == SMOOTHING
+    full = _reference_full(gimbal, coulomb=np.zeros(3))
+
+    def smoothed(sign):
+        return lambda q, dq, w, dw, tau: full(
+            q, dq, w, dw, tau + sign * gimbal.coulomb * np.tanh(dq / SMOOTHING))
+
+    err_dq, err_q, scale = _rk4_replay_error(result, motion, smoothed(-1.0), 1e-4)
+    assert err_dq < REPLAY_ATOL * max(scale, 1.0) and err_q < REPLAY_ATOL
+    for wrong_model in (smoothed(+1.0), _reference_full(gimbal)):   # sign flipped; unsmoothed
+        wrong, _, _ = _rk4_replay_error(result, motion, wrong_model, 1e-4)
+        assert wrong > 1e3 * REPLAY_ATOL * max(scale, 1.0)
 
 
 def test_smc_logged_torque_is_the_torque_the_plant_integrates():
