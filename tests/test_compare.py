@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from isp_codegen import cli
+from isp_codegen.commands.compare import format_table
+from isp_codegen.config import Config, load_config
+from isp_codegen.metrics import DEFAULT_HF_CUTOFF, compute_metrics
+from isp_codegen.motion import motion_from_spec
 from isp_codegen.paper_values import TABLE1_MAE
+from isp_codegen.simulate import simulate
 
 CONTRACT_KEYS = ("mae", "rmse", "max_abs", "torque_rms", "chattering")
 AXES = ("roll", "pitch", "yaw")
@@ -23,7 +28,13 @@ def _compare(capsys, *args: str) -> tuple[int, str, str]:
     return status, captured.out, captured.err
 
 
+#: compare flies each controller through the same RunSpec and fly() as simulate(), on
+#: the same motion: the figures agree to rounding (summation order only).
+SAME_RUN_RTOL = 1e-12
+
+
 def _check_contract(payload: dict, motion: str, duration: float) -> None:
+    """The contract's keys, and the relations every set of figures obeys."""
     assert payload["motion"] == motion
     assert payload["duration_s"] == duration
     assert set(payload["controllers"]) == {"afsmc", "pid", "smc"}
@@ -31,7 +42,36 @@ def _check_contract(payload: dict, motion: str, duration: float) -> None:
         for key in CONTRACT_KEYS:
             assert set(figures[key]) == set(AXES)
             assert all(math.isfinite(figures[key][a]) for a in AXES)
-        assert math.isfinite(figures["pointing_error_mean"])
+        for a in AXES:
+            # mean |e| <= RMS e <= max |e|, and the torque's RMS <= its peak.
+            assert 0 < figures["mae"][a] <= figures["rmse"][a] <= figures["max_abs"][a]
+            assert 0 < figures["torque_rms"][a] <= figures["torque_peak"][a]
+        assert 0 <= figures["pointing_error_mean"] <= figures["pointing_error_max"]
+    mae = {name: payload["controllers"][name]["mae"] for name in ("afsmc", "pid")}
+    for a in AXES:
+        assert payload["reduction_percent_afsmc_vs_pid"][a] == pytest.approx(
+            100 * (1 - mae["afsmc"][a] / mae["pid"][a]), rel=SAME_RUN_RTOL)
+
+
+def _check_figures_of_the_same_runs(payload: dict, motion_spec: str, duration: float,
+                                    config=None, skip: float = 0.0,
+                                    hf_cutoff: float = DEFAULT_HF_CUTOFF) -> None:
+    """Every figure in the payload equals those of the same runs flown by simulate()
+    and measured by compute_metrics with the given skip and cutoff."""
+    config = config or Config()
+    motion = motion_from_spec(motion_spec, config)
+    for name, figures in payload["controllers"].items():
+        expected = compute_metrics(simulate(name, motion, duration, config), skip=skip,
+                                   hf_cutoff=hf_cutoff)
+        assert figures["skip_s"] == skip and figures["hf_cutoff_hz"] == hf_cutoff
+        assert figures["samples"] == expected["samples"]
+        for key, value in expected.items():
+            if isinstance(value, dict):
+                for a in AXES:
+                    assert figures[key][a] == pytest.approx(value[a], rel=SAME_RUN_RTOL), \
+                        (name, key, a)
+            else:
+                assert figures[key] == pytest.approx(value, rel=SAME_RUN_RTOL), (name, key)
 
 
 def test_json_follows_the_contract(capsys):
@@ -39,7 +79,33 @@ def test_json_follows_the_contract(capsys):
     assert status == 0
     payload = json.loads(out)
     _check_contract(payload, "sine", float(SHORT))
+    _check_figures_of_the_same_runs(payload, "sine", float(SHORT))
     assert payload["paper"]["table1_mae"]["PID"] == TABLE1_MAE["PID"]
+
+
+def test_metrics_section_sets_what_compare_measures(tmp_path, capsys):
+    """[metrics] skip and hf_cutoff reach every figure (and --skip overrides the skip):
+    each figure is that of the same run measured with them, and differs from the
+    defaults' (so a key that were ignored would show)."""
+    path = tmp_path / "metrics.toml"
+    path.write_text("[metrics]\nskip = 0.1\nhf_cutoff = 50.0\n")
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
+                              "--config", str(path))
+    assert status == 0
+    payload = json.loads(out)
+    config = load_config(path)
+    _check_figures_of_the_same_runs(payload, "sine", float(SHORT), config, skip=0.1,
+                                    hf_cutoff=50.0)
+    plain = compute_metrics(simulate("pid", motion_from_spec("sine"), float(SHORT), Config()))
+    pid = payload["controllers"]["pid"]
+    assert pid["samples"] < plain["samples"]
+    assert pid["mae"]["roll"] != pytest.approx(plain["mae"]["roll"], rel=1e-3)
+    assert pid["torque_hf_share"]["roll"] != pytest.approx(plain["torque_hf_share"]["roll"],
+                                                            rel=1e-3)
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
+                              "--config", str(path), "--skip", "0.2")
+    _check_figures_of_the_same_runs(json.loads(out), "sine", float(SHORT), config, skip=0.2,
+                                    hf_cutoff=50.0)
 
 
 def test_table_has_the_paper_values_beside_ours(capsys):
@@ -55,6 +121,18 @@ def test_table_has_the_paper_values_beside_ours(capsys):
     assert reduction.split()[-3:] == ["94", "90", "86"]   # yaw, pitch, roll as the paper states
 
 
+def test_table_rows_are_the_json_figures(capsys):
+    """Our rows of the table print the JSON's MAE in the paper's column order."""
+    _, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json")
+    payload = json.loads(out)
+    table = format_table(payload)
+    for name in ("afsmc", "pid", "smc"):
+        row = next(line for line in table.splitlines()
+                   if line.startswith(f"{name.upper()} (ours"))
+        mae = payload["controllers"][name]["mae"]
+        assert row.split()[-3:] == [f"{mae[c]:.2e}" for c in ("yaw", "pitch", "roll")]
+
+
 def test_out_and_plots_write_every_file(tmp_path, capsys):
     out_dir = tmp_path / "out"
     status, out, err = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
@@ -64,6 +142,7 @@ def test_out_and_plots_write_every_file(tmp_path, capsys):
     assert names == sorted(["compare.json", "compare.txt", "base_motion.png", "tracking_error.png",
                             "torques.png", "mae_bars.png", "chattering_zoom.png"])
     assert json.loads((out_dir / "compare.json").read_text()) == json.loads(out)
+    assert (out_dir / "compare.txt").read_text() == format_table(json.loads(out))
     assert "wrote" in err
 
 
@@ -75,7 +154,9 @@ def test_an_imu_log_runs(tmp_path, capsys):
     log.write_text("time [s],p [deg/s],q [deg/s],r [deg/s],ax\n" + "\n".join(rows) + "\n")
     status, out, _ = _compare(capsys, "--motion", f"csv:{log}", "--duration", "0.5", "--json")
     assert status == 0
-    _check_contract(json.loads(out), f"csv:{log}", 0.5)
+    payload = json.loads(out)
+    _check_contract(payload, f"csv:{log}", 0.5)
+    _check_figures_of_the_same_runs(payload, f"csv:{log}", 0.5)
 
 
 def _bad_log(tmp_path: Path, text: str, name: str) -> str:
@@ -124,3 +205,6 @@ def test_boat_sixty_seconds_json(capsys):
     assert status == 0
     payload = json.loads(out)
     _check_contract(payload, "boat", 60.0)
+    # The paper's finding, on our boat: AFSMC's error is below PID's on every axis.
+    for a in AXES:
+        assert payload["reduction_percent_afsmc_vs_pid"][a] > 0, a

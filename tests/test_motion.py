@@ -109,6 +109,35 @@ def test_sine_defaults_are_the_issue_values():
     np.testing.assert_allclose(np.degrees(np.max(angles, axis=0)), [5.0, 3.0, 2.0], rtol=1e-6)
 
 
+#: The closed form and the motion evaluate the same sinusoid: rounding only.
+SINE_RTOL = 1e-12
+
+
+def test_sine_phase_is_in_degrees_from_the_config(tmp_path):
+    """[motion.sine] phase_deg shifts each axis by its phase in degrees: the attitude is
+    the closed form A sin(2 pi f t + phase), and phases 360 f_i T0 make the whole motion
+    (rates too) the phase-0 motion a time T0 later."""
+    from isp_codegen.config import load_config
+
+    frequency, shift = np.array([0.2, 0.15, 0.1]), 1.25        # [Hz], [s]
+    phase = 360.0 * frequency * shift                          # 90, 67.5, 45 deg
+    path = tmp_path / "sine.toml"
+    path.write_text("[motion.sine]\namplitude_deg = [4.0, 3.0, 2.0]\n"
+                    f"frequency = [{', '.join(map(str, frequency))}]\n"
+                    f"phase_deg = [{', '.join(map(str, phase))}]\n")
+    config = load_config(path)
+    phased = mo.motion_from_spec("sine", config)
+    t = np.linspace(0.0, 3.0, 31)
+    closed_form = np.radians([4.0, 3.0, 2.0]) * np.sin(2 * np.pi * np.outer(t, frequency)
+                                                       + np.radians(phase))
+    np.testing.assert_allclose(phased.attitude(t), closed_form, rtol=SINE_RTOL, atol=1e-15)
+    plain = mo.SineMotion(SineSettings(amplitude_deg=np.array([4.0, 3.0, 2.0]),
+                                       frequency=frequency))
+    for a, b in zip(phased.rates(t), plain.rates(t + shift)):
+        np.testing.assert_allclose(a, b, rtol=SINE_RTOL, atol=1e-15)
+    assert np.abs(phased.rates(t)[0] - plain.rates(t)[0]).max() > 1e-3   # the phase matters
+
+
 def test_pierson_moskowitz_holds_the_variance_of_hs():
     # Closed form: the two-parameter spectrum integrates to m0 = Hs^2 / 16.
     omega = np.linspace(0.05, 60.0, 400001)

@@ -307,13 +307,51 @@ def test_det_f_fails_when_the_roll_inertia_outweighs_the_yaw_axis(paper_gimbal):
     assert check.status == v.FAILS and check.margin < 0
 
 
-def test_derived_control_coefficient_cannot_fail_for_positive_inertias(rng):
-    """The failing parameter set of this check does not exist: with the derived A_Ypsi the
-    coefficient is a sum of positive terms (the sign error is the paper's, Assumption 2)."""
+def _derived_coefficient(phi, theta, inertia):
+    """A_Ypsi - I_Rx sin^2(theta) of the derivation, in closed form (Assumption 2's
+    docstring): I_Yz + I_Px s^2 + c^2 (I_Pz + I_Ry sin^2(phi) + I_Rz cos^2(phi))."""
+    i_rx, i_ry, i_rz, i_px, _, i_pz, _, _, i_yz = inertia
+    s2, c2 = np.sin(theta) ** 2, np.cos(theta) ** 2
+    return i_yz + i_px * s2 + c2 * (i_pz + i_ry * np.sin(phi) ** 2 + i_rz * np.cos(phi) ** 2)
+
+
+def test_derived_control_coefficient_is_its_closed_form_on_random_gimbals(rng):
+    """On random rigid gimbals over the widest pitch range, the check's margin is the
+    smallest closed-form coefficient on its grid, found where it says, and positive.
+
+    This replaces a test that only asserted the verdict HOLDS, which cannot fail for
+    positive inertias (the coefficient is a sum of positive terms)."""
     envelope = v.Envelope(pitch_deg=(-89.0, 89.0))
     for _ in range(5):
         gimbal = Gimbal(inertia=random_rigid_inertia(rng, -5, -1))
-        assert v.check_control_coefficient(gimbal, envelope).status == v.HOLDS
+        check = v.check_control_coefficient(gimbal, envelope)
+        points, _ = grid.grid_terms(gimbal.inertia, envelope)
+        values = _derived_coefficient(points.phi, points.theta, gimbal.inertia)
+        assert check.margin == pytest.approx(values.min(), rel=EXACT_RTOL)
+        at = check.figures["min_at"]
+        assert _derived_coefficient(np.deg2rad(at["roll_deg"]), np.deg2rad(at["pitch_deg"]),
+                                    gimbal.inertia) == pytest.approx(values.min(), rel=EXACT_RTOL)
+        assert check.status == v.HOLDS and check.margin > 0
+
+
+def test_paper_coefficient_is_eq13_with_the_printed_a_ypsi(rng):
+    """The printed coefficient (App. A1 Eq. 9's A_Ypsi minus I_Rx sin^2) in closed form,
+    I_Yz - I_Px s^2 + c^2 (I_Pz + I_Rz cos^2(phi) + I_Ry sin^2(phi)), at random angles
+    and as the figure of Assumption 2 over the pitch range."""
+    inertia = HEAVY_PITCH_X.inertia
+    i_rx, i_ry, i_rz, i_px, _, i_pz, _, _, i_yz = inertia
+
+    def printed(phi, theta):
+        return (i_yz - i_px * np.sin(theta) ** 2 + np.cos(theta) ** 2
+                * (i_pz + i_rz * np.cos(phi) ** 2 + i_ry * np.sin(phi) ** 2))
+
+    phi, theta = rng.uniform(-np.pi, np.pi, 50), rng.uniform(-1.5, 1.5, 50)
+    np.testing.assert_allclose(grid.paper_coefficient(phi, theta, inertia), printed(phi, theta),
+                               rtol=EXACT_RTOL)
+    check = v.check_assumption_2(HEAVY_PITCH_X, v.Envelope())
+    points, _ = grid.grid_terms(inertia, v.Envelope())
+    assert check.figures["paper_coefficient_min_pitch_range"] == pytest.approx(
+        printed(points.phi, points.theta).min(), rel=EXACT_RTOL)
 
 
 def test_control_coefficient_minimum_where_the_roll_term_matters():
