@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup derive check-generated test test-fast lint bench run golden clean embedded embedded-arm
+.PHONY: setup derive check-generated test test-fast lint bench run golden clean embedded embedded-arm mutation
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,13 @@ lint: $(STAMP)
 # Rewrite the golden closed-loop runs of tests/golden/ (only after a deliberate change).
 golden: $(STAMP)
 	$(BIN)/python tests/golden_runs.py --refresh
+
+# Mutation testing of the modules in pyproject.toml's [tool.isp-mutation] (cosmic-ray), niced:
+# prints the kill rate and the surviving mutants, and writes build/mutation/report.txt.
+# Not part of CI (a few tens of minutes on two cores). MUTATION_ARGS="--module PATH --sample N".
+mutation: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[test,mutation]'
+	nice -n 19 $(BIN)/python tests/mutation_run.py $(MUTATION_ARGS)
 
 bench: $(STAMP)
 	$(BIN)/isp bench
