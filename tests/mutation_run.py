@@ -12,8 +12,10 @@ kill it. Its tests run through ``--fresh-derivation``, which derives the mutant 
 copy of generated/ and points ``ISP_CODEGEN_GENERATED`` at it, so that the numeric
 tests (the NumPy model, the laws, the closed loop) judge what the mutant derives.
 
-Mutants listed under ``[[tool.isp-mutation.equivalent]]`` (module, operator and the
-source line they change, with the reason) count as neither killed nor surviving.
+Mutants listed under ``[[tool.isp-mutation.equivalent]]`` (module, operator, the
+source line they change and that line mutated, with the reason) count as neither
+killed nor surviving; so does a mutant of the derivation that derives every generated
+file unchanged (source stamps aside), which is checked before its tests run.
 The report (kill rate per module and overall, every survivor with its diff) is
 printed and written to build/mutation/report.txt; the sessions (cosmic-ray's
 SQLite work databases, readable with ``cr-report``) are kept beside it.
@@ -61,7 +63,14 @@ class Equivalent:
     path: str
     operator: str
     line: str     # the source line the mutant changes, stripped
+    mutant: str   # that line as the mutant has it, stripped
     reason: str
+
+
+#: What ``--fresh-derivation`` prints when a mutant derives the committed files again.
+UNCHANGED = "mutation: the mutant derives generated/ unchanged"
+UNCHANGED_REASON = ("derives the same generated files as the committed ones (only the "
+                    "source stamp differs): no test of the results can tell it apart")
 
 
 def load_settings() -> dict:
@@ -75,8 +84,8 @@ def modules_of(settings: dict) -> list[Module]:
 
 
 def equivalents_of(settings: dict) -> list[Equivalent]:
-    return [Equivalent(e["path"], e["operator"], e["line"].strip(), e["reason"])
-            for e in settings.get("equivalent", [])]
+    return [Equivalent(e["path"], e["operator"], e["line"].strip(), e["mutant"].strip(),
+                       e["reason"]) for e in settings.get("equivalent", [])]
 
 
 def test_command(module: Module) -> str:
@@ -114,9 +123,32 @@ def fresh_derivation(tests: list[str]) -> int:
         derived = subprocess.run([sys.executable, "-c", code, str(fresh)])
         if derived.returncode != 0:
             return 1   # the mutant breaks the derivation: `make derive` fails, killed
+        if _same_derivation(committed, fresh):
+            print(UNCHANGED)
+            return 0
         env = dict(os.environ, ISP_CODEGEN_GENERATED=str(fresh))
         return subprocess.run([sys.executable, "-m", "pytest", *PYTEST_OPTIONS, *tests],
                               env=env, cwd=ROOT).returncode
+
+
+def _same_derivation(committed: Path, fresh: Path) -> bool:
+    """Whether every file of ``fresh`` equals its committed one, source stamps aside."""
+    import json
+
+    stamps = [json.loads((folder / "functions.json").read_text())["stamp"]
+              for folder in (committed, fresh)]
+    for path in fresh.rglob("*"):
+        if path.is_dir() or "__pycache__" in path.parts:
+            continue
+        old = committed / path.relative_to(fresh)
+        if not old.exists():
+            return False
+        texts = [p.read_text() for p in (old, path)]
+        for stamp in stamps:
+            texts = [t.replace(stamp, "STAMP") for t in texts]
+        if texts[0] != texts[1]:
+            return False
+    return True
 
 
 # -- one module's session -------------------------------------------------------------------
@@ -179,12 +211,22 @@ def run_module(module: Module, settings: dict, equivalents: list[Equivalent],
             if result.is_killed:
                 summary["killed"] += 1
                 continue
-            match = next((e for e in equivalents if e.path == module.path
-                          and e.operator == operator and e.line == line), None)
+            mutant = _mutated_line(result.diff)
+            match = next((e for e in equivalents if e.path == module.path and e.operator == operator
+                          and e.line == line and e.mutant == mutant), None)
+            reason = match.reason if match else None
+            if reason is None and UNCHANGED in (result.output or ""):
+                reason = UNCHANGED_REASON
             entry = {"line": spec.start_pos[0], "operator": operator, "diff": _short_diff(result.diff),
-                     "reason": match.reason if match else None}
-            summary["equivalent" if match else "survived"].append(entry)
+                     "reason": reason}
+            summary["equivalent" if reason else "survived"].append(entry)
     return summary
+
+
+def _mutated_line(diff: str | None) -> str:
+    added = [ln[1:] for ln in (diff or "").splitlines()
+             if ln.startswith("+") and not ln.startswith("+++")]
+    return added[0].strip() if added else ""
 
 
 def _short_diff(diff: str | None) -> str:

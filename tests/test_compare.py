@@ -131,6 +131,16 @@ def test_table_rows_are_the_json_figures(capsys):
                    if line.startswith(f"{name.upper()} (ours"))
         mae = payload["controllers"][name]["mae"]
         assert row.split()[-3:] == [f"{mae[c]:.2e}" for c in ("yaw", "pitch", "roll")]
+        f = payload["controllers"][name]
+        for a in AXES:   # the per-axis table: RMSE, max |e|, torque RMS, peak, TV
+            row = next(line for line in table.splitlines() if line.startswith(f"{name} {a} "))
+            assert row.split()[2:] == [f"{f[k][a]:.2e}" for k in ("rmse", "max_abs", "torque_rms",
+                                                                  "torque_peak", "chattering")]
+        row = next(line for line in table.splitlines() if line.startswith(f"{name} ")
+                   and "/" in line)   # pointing mean and max, the HF share in percent r/p/y
+        share = "/".join(f"{100 * f['torque_hf_share'][a]:.2g}" for a in AXES)
+        assert row.split()[1:] == [f"{f['pointing_error_mean']:.2e}",
+                                   f"{f['pointing_error_max']:.2e}", share]
 
 
 def test_out_and_plots_write_every_file(tmp_path, capsys):
@@ -166,7 +176,7 @@ def _bad_log(tmp_path: Path, text: str, name: str) -> str:
 
 
 @pytest.mark.parametrize("case", ["nan", "missing", "backwards", "short", "too_long", "config",
-                                  "motion", "skip"])
+                                  "motion", "skip", "negative_skip"])
 def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, case):
     good = "t,p,q,r\n" + "\n".join(f"{0.1 * k:.1f},0,0,0" for k in range(11)) + "\n"
     args = {
@@ -178,6 +188,7 @@ def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, case):
         "config": ["--motion", "sine", "--config", str(tmp_path / "c.toml")],
         "motion": ["--motion", "waves"],
         "skip": ["--motion", "sine", "--skip", "1"],
+        "negative_skip": ["--motion", "sine", "--skip", "-0.1"],
     }[case]
     (tmp_path / "c.toml").write_text("[gimbal]\ninertia = [0, 1, 1, 1, 1, 1, 1, 1, 1]\n")
     if "--duration" not in args:
@@ -192,7 +203,7 @@ def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, case):
         assert f"{case}.csv" in err
     expected = {"nan": "line 5", "missing": "missing column r", "backwards": "line 6",
                 "short": "too short", "too_long": "shorter than the requested duration",
-                "motion": "unknown motion", "skip": "--skip"}
+                "motion": "unknown motion", "skip": "--skip", "negative_skip": "--skip"}
     if case in expected:
         assert expected[case] in err
     if case == "config":

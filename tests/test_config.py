@@ -1,6 +1,7 @@
 """The TOML configuration: defaults, round trip through `isp config`, bad input."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -8,9 +9,14 @@ import pytest
 
 from isp_codegen import cli
 from isp_codegen.commands.config import default_toml
-from isp_codegen.config import Config, load_config
+from isp_codegen.config import SMALL_GIMBAL, Config, load_config
 from isp_codegen.errors import UserError
 from isp_codegen.params import PAPER_INERTIA
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:
+    import tomli as tomllib
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -124,3 +130,134 @@ def test_cli_reports_a_bad_config_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("isp: error:") and err.count("\n") == 1
     assert not out.exists()
+
+
+# Each physical check at its boundary: the value on the forbidden side is refused with
+# the key named, the value on the allowed side loads and is read back as written.
+# (section, key, refused, accepted)
+_INF_TRIPLE = "[1e-9, inf, inf]"
+BOUNDARIES = [
+    ("simulation", "step", "0.0", "1e-9"),
+    ("simulation", "duration", "0.0", "1e-4"),        # = the default step: allowed
+    ("simulation", "step", "60.5", "60.0"),           # step <= duration (60 s)
+    ("simulation", "log_every", "0", "1"),
+    ("simulation", "controller_rate", "-1e-9", "0.0"),
+    ("simulation", "torque_limit", "[0.0, inf, inf]", _INF_TRIPLE),
+    ("simulation", "friction_smoothing", "-1e-9", "0.0"),
+    ("pid", "kp", "[0.0, -1e-9, 0.0]", "[0.0, 0.0, 0.0]"),
+    ("pid", "ki", "[0.0, 0.0, -1e-9]", "[0.0, 0.0, 0.0]"),
+    ("pid", "kd", "[-1e-9, 0.0, 0.0]", "[0.0, 0.0, 0.0]"),
+    ("afsmc", "c", "[1.0, 0.0, 1.0]", "[1.0, 1e-9, 1.0]"),
+    ("smc", "c", "[1.0, 1.0, 0.0]", "[1.0, 1.0, 1e-9]"),
+    ("afsmc", "a", "[-1e-9, 0.0, 0.0]", "[0.0, 0.0, 0.0]"),
+    ("smc", "eta", "[0.0, -1e-9, 0.0]", "[0.0, 0.0, 0.0]"),
+    ("afsmc", "sigma_leak", "[0.0, 0.0, -1e-9]", "[0.0, 0.0, 0.0]"),
+    ("smc", "sigma0", "[-1e-9, 0.0, 0.0]", "[0.0, 0.0, 0.0]"),
+    ("afsmc", "gamma", "[[0, 0, 0], [0, 0, -1e-9], [0, 0, 0]]", "[[0, 0, 0], [0, 0, 0], [0, 0, 0]]"),
+    ("smc", "breakpoints",
+     "[[-3, -2, -1, 0, 1, 2, 3], [-3, -2, -1, 0, 1, 2, 3], [-3, -2, -1, 0, 0, 2, 3]]",
+     "[[-3, -2, -1, 0, 1, 2, 3], [-3, -2, -1, 0, 1, 2, 3], [-3, -2, -1, 0, 1e-9, 2, 3]]"),
+    ("motion.sine", "frequency", "[0.1, -1e-9, 0.1]", "[0.1, 0.0, 0.1]"),
+    ("motion.boat", "hs", "-1e-9", "0.0"),
+    ("motion.boat", "hs", "30.000001", "30.0"),
+    ("motion.boat", "tp", "0.0", "40.0"),
+    ("motion.boat", "tp", "40.000001", "1e-9"),
+    ("motion.boat", "spectrum", '"bretschneider"', '"pierson-moskowitz"'),
+    ("motion.boat", "peak_enhancement", "0.999999", "1.0"),
+    ("motion.boat", "natural_period", "[1.0, 0.0, 1.0]", "[1.0, 1e-9, 1.0]"),
+    ("motion.boat", "damping", "[0.0, 0.1, 0.1]", "[1e-9, 0.1, 0.1]"),
+    ("motion.boat", "effective_slope", "0.0", "1.0"),
+    ("motion.boat", "effective_slope", "1.000001", "1e-9"),
+    ("motion.boat", "yaw_gain", "-1e-9", "0.0"),
+    ("motion.boat", "harmonics", "0", "1"),
+    ("motion.boat", "harmonics", "10001", "10000"),
+    ("motion.boat", "seed", "-1", "0"),
+    ("hardware", "sample_rate", "-1e-9", "0.0"),
+    ("hardware", "encoder_counts", "-1", "0"),
+    ("hardware", "joint_rate", '"gyro"', '"encoder"'),
+    ("hardware", "gyro_noise_density", "-1e-9", "0.0"),
+    ("hardware", "gyro_bias_instability", "-1e-9", "0.0"),
+    ("hardware", "motor_bandwidth", "-1e-9", "0.0"),
+    ("hardware", "gyro_bias_time", "0.0", "1e-9"),
+    ("hardware", "precision", '"half"', '"float"'),
+    ("hardware", "seed", "-1", "0"),
+    ("metrics", "skip", "-1e-9", "0.0"),
+    ("metrics", "hf_cutoff", "0.0", "1e-9"),
+    ("gimbal", "viscous", "[0.0, -1e-9, 0.0]", "[0.0, 0.0, 0.0]"),
+    ("gimbal", "coulomb", "[0.0, 0.0, -1e-9]", "[0.0, 0.0, 0.0]"),
+    # A flat plate (I_xx = I_yy + I_zz) is a rigid body; anything beyond is not.
+    ("gimbal", "inertia", "[5.07e-4, 2.53e-4, 2.53e-4, 4.98e-3, 2.02e-3, 3.46e-3, 6.55e-3, 1.46e-3, 5.46e-3]",
+     "[5.06e-4, 2.53e-4, 2.53e-4, 4.98e-3, 2.02e-3, 3.46e-3, 6.55e-3, 1.46e-3, 5.46e-3]"),
+    ("gimbal", "inertia", "[4e-4, 2.53e-4, 2.53e-4, 4.98e-3, 2.02e-3, 3.46e-3, 6.55e-3, 1.46e-3, 0.0]",
+     "[4e-4, 2.53e-4, 2.53e-4, 4.98e-3, 2.02e-3, 3.46e-3, 6.55e-3, 1.46e-3, 8.01e-3]"),
+]
+
+
+def _read_back(config, section: str, key: str):
+    node = config
+    for part in section.split("."):
+        node = getattr(node, part)
+    return getattr(node, key)
+
+
+@pytest.mark.parametrize("section, key, refused, accepted", BOUNDARIES,
+                         ids=[f"{s}.{k}={r}" for s, k, r, _ in BOUNDARIES])
+def test_each_check_at_its_boundary(tmp_path, section, key, refused, accepted):
+    bad = _write(tmp_path, f"[{section}]\n{key} = {refused}\n")
+    with pytest.raises(UserError) as info:
+        load_config(bad)
+    assert f"{section}.{key}" in str(info.value)
+    good = _write(tmp_path, f"[{section}]\n{key} = {accepted}\n")
+    value = _read_back(load_config(good), section, key)
+    expected = tomllib.loads(f"v = {accepted}")["v"]
+    if isinstance(expected, list):
+        np.testing.assert_array_equal(value, np.array(expected, dtype=float))
+    else:
+        assert value == expected
+
+
+def test_integers_beyond_64_bits_are_refused_as_such(tmp_path):
+    """Seeds and counts are 64-bit integers: the range is checked before their sign."""
+    for raw, word in ((-1, "must not be negative"), (-2 ** 63, "must not be negative"),
+                      (-2 ** 63 - 1, "too large"), (2 ** 63, "too large")):
+        with pytest.raises(UserError, match=word):
+            load_config(_write(tmp_path, f"[motion.boat]\nseed = {raw}\n"))
+    assert load_config(_write(tmp_path, f"[motion.boat]\nseed = {2 ** 63 - 1}\n")
+                       ).motion.boat.seed == 2 ** 63 - 1
+
+
+def test_hardware_preset_with_keys_that_override_it(tmp_path):
+    config = load_config(_write(tmp_path, '[hardware]\npreset = "small-gimbal"\n'
+                                          'encoder_counts = 4096\nseed = 3\n'))
+    hw = config.hardware
+    assert hw.preset == "small-gimbal" and hw.encoder_counts == 4096 and hw.seed == 3
+    for key in ("sample_rate", "computation_delay", "gyro_noise_density", "motor_bandwidth"):
+        assert getattr(hw, key) == getattr(SMALL_GIMBAL, key), key
+    assert SMALL_GIMBAL.encoder_counts != 4096
+    with pytest.raises(UserError, match="hardware.preset"):
+        load_config(_write(tmp_path, '[hardware]\npreset = "large-gimbal"\n'))
+
+
+def test_defaults_are_the_documented_values():
+    """What a key left out means (README, `isp config`): pinned, since every run of a
+    user who leaves it out depends on it."""
+    plain = Config().to_dict()
+    assert plain["gimbal"]["inertia"] == list(PAPER_INERTIA)                 # Table 2
+    assert plain["gimbal"]["viscous"] == plain["gimbal"]["coulomb"] == [0.01] * 3
+    assert plain["simulation"] == {"step": 1e-4, "duration": 60.0, "log_every": 10,
+                                   "plant": "full", "controller_rate": 0.0,
+                                   "torque_limit": [float("inf")] * 3,
+                                   "friction_smoothing": 0.0}
+    assert plain["metrics"] == {"skip": 0.0, "hf_cutoff": 20.0}
+    assert plain["motion"]["sine"] == {"amplitude_deg": [5.0, 3.0, 2.0],
+                                       "frequency": [0.2, 0.15, 0.1], "phase_deg": [0.0] * 3}
+    assert plain["motion"]["boat"] == {
+        "hs": 1.0, "tp": 5.0, "spectrum": "jonswap", "peak_enhancement": 3.3,
+        "heading_deg": 45.0, "spreading": True, "natural_period": [3.0, 2.5, 8.0],
+        "damping": [0.15, 0.4, 0.7], "effective_slope": 0.7, "yaw_gain": 2.0,
+        "trim_deg": [0.0, 0.0, 0.0], "harmonics": 100, "seed": 1}
+    assert plain["hardware"] == {            # every item off
+        "preset": "", "sample_rate": 0.0, "computation_delay": False, "encoder_counts": 0,
+        "joint_rate": "ideal", "gyro_noise_density": 0.0, "gyro_bias": [0.0, 0.0, 0.0],
+        "gyro_bias_instability": 0.0, "gyro_bias_time": 100.0, "motor_bandwidth": 0.0,
+        "precision": "double", "seed": 0}

@@ -183,3 +183,74 @@ def test_torque_figures_of_a_decimated_log_match_the_full_rate_torque():
     # The decimated log alone would alias the switching away:
     aliased = metrics.compute_metrics(dataclasses.replace(decimated, extras={}))
     assert aliased["chattering"]["roll"] < 0.5 * figures["chattering"]["roll"]
+
+
+def test_reduction_percent_per_axis_and_none_on_a_still_axis():
+    baseline = {"roll": 4.0, "pitch": 2.0, "yaw": 0.0}
+    ours = {"roll": 1.0, "pitch": 3.0, "yaw": 0.0}
+    assert metrics.reduction_percent(baseline, ours) == {"roll": 75.0, "pitch": -50.0,
+                                                         "yaw": None}
+
+
+def test_skip_keeps_the_sample_at_its_boundary_and_counts_samples():
+    t = np.arange(11) * 0.1
+    e = np.tile(np.arange(11.0)[:, None], (1, 3))
+    m = metrics.compute_metrics(_result(t, e=e), skip=0.3)
+    # t = 0.3 is kept although 0.3 is 0.30000000000000004 in binary: 8 samples, 3..10.
+    assert m["samples"] == 8 and m["skip_s"] == 0.3
+    assert m["mae"]["roll"] == pytest.approx(6.5, rel=EXACT_RTOL)
+    assert m["hf_cutoff_hz"] == metrics.DEFAULT_HF_CUTOFF
+
+
+def test_two_samples_are_enough_and_the_error_names_the_run():
+    t = np.array([1.0, 2.0])
+    m = metrics.compute_metrics(_result(t, e=np.array([[1.0, 2.0, 3.0], [3.0, 2.0, 1.0]])))
+    assert m["samples"] == 2 and m["mae"] == {"roll": 2.0, "pitch": 2.0, "yaw": 2.0}
+    t = np.linspace(1.0, 3.0, 5)
+    with pytest.raises(ValueError, match=r"skipping 2.5 s of a 2 s run"):
+        metrics.compute_metrics(_result(t), skip=2.5)
+
+
+def test_high_frequency_share_with_leakage_into_the_mean_bin():
+    """A cosine on the record's first bin leaks into bin 0 through the Hann window; the
+    share counts f > 0 only. Periodic Hann on whole periods, in closed form: a cosine of
+    amplitude L leaves (1/16 + 1/64) L^2 N^2 in bins 1 and 2 (and 1/16 in bin 0), a sine
+    of amplitude H at bin k >= 2 leaves (1/64 + 1/16 + 1/64) H^2 N^2."""
+    t = np.arange(4000) * 1e-3                 # N = 4000 over 4 s: bin 1 is 0.25 Hz
+    low, high = 0.1, 0.02
+    tau = low * np.cos(2 * np.pi * 0.25 * t) + high * np.sin(2 * np.pi * 50.0 * t)
+    m = metrics.compute_metrics(_result(t, tau=np.column_stack([tau, tau, tau])))
+    assert m["torque_hf_share"]["roll"] == pytest.approx(
+        6 * high ** 2 / (5 * low ** 2 + 6 * high ** 2), rel=EXACT_RTOL)
+
+
+def test_a_log_below_the_cutoff_gives_no_share():
+    """Nyquist at or below the cutoff: None even for a torque that moves."""
+    for rate, cutoff in ((25.0, 20.0), (40.0, 20.0), (41.0, 20.0)):
+        t = np.arange(200) / rate
+        tau = 0.1 * np.sin(2 * np.pi * 3.0 * t)[:, None] * np.ones(3)
+        share = metrics.compute_metrics(_result(t, tau=tau), hf_cutoff=cutoff)["torque_hf_share"]
+        if rate / 2 <= cutoff:
+            assert share == {"roll": None, "pitch": None, "yaw": None}, rate
+        else:
+            assert share["roll"] == pytest.approx(0.0, abs=1e-12), rate
+
+
+def test_per_step_figures_after_a_skip_span_the_kept_rows():
+    """Total variation per second over the rows kept after the skip: the span is the
+    kept rows' own, t_end - t_start (not from t = 0)."""
+    t = np.arange(11) * 0.1 + 1.0              # a log that starts at t = 1 s
+    mean = np.zeros((11, 3))
+    tv = np.tile([[0.5, 1.0, 2.0]], (11, 1))   # [N m] variation inside each interval
+    tv[-1] = np.nan                            # the last row has no interval after it
+    extras = {"tau_step_mean": mean, "tau_step_ms": np.full((11, 3), 1e-4),
+              "tau_step_peak": np.full((11, 3), 0.01), "tau_step_tv": tv}
+    for array in extras.values():
+        array[-1] = np.nan
+    result = _result(t, tau=mean)
+    result.extras = extras
+    m = metrics.compute_metrics(result, skip=0.3)   # rows at 1.3 .. 2.0: 7 intervals, 0.7 s
+    for k, axis in enumerate(("roll", "pitch", "yaw")):
+        assert m["chattering"][axis] == pytest.approx(7 * tv[0, k] / 0.7, rel=EXACT_RTOL)
+    assert m["torque_rms"]["roll"] == pytest.approx(1e-2, rel=EXACT_RTOL)
+    assert m["torque_peak"]["yaw"] == pytest.approx(1e-2, rel=EXACT_RTOL)

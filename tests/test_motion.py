@@ -138,6 +138,17 @@ def test_sine_phase_is_in_degrees_from_the_config(tmp_path):
     assert np.abs(phased.rates(t)[0] - plain.rates(t)[0]).max() > 1e-3   # the phase matters
 
 
+@pytest.mark.parametrize("motion", [mo.SineMotion(), mo.BoatMotion()], ids=["sine", "boat"])
+def test_a_scalar_time_is_one_row(motion):
+    """rates(0.5) and attitude(0.5) are the rows of rates([0.5]) (shape (1, 3))."""
+    for scalar, row in zip(motion.rates(0.5), motion.rates(np.array([0.5]))):
+        assert scalar.shape == (1, 3)
+        np.testing.assert_array_equal(scalar, row)
+    assert motion.attitude(0.5).shape == (1, 3)
+    grid = motion.rates(np.array([[0.5, 1.0]]))[0]      # any shape is flattened
+    np.testing.assert_array_equal(grid, motion.rates(np.array([0.5, 1.0]))[0])
+
+
 def test_pierson_moskowitz_holds_the_variance_of_hs():
     # Closed form: the two-parameter spectrum integrates to m0 = Hs^2 / 16.
     omega = np.linspace(0.05, 60.0, 400001)

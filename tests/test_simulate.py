@@ -97,6 +97,20 @@ def test_compiled_c_and_casadi_agree(controller):
         np.testing.assert_allclose(a, b, rtol=0, atol=BACKEND_RTOL * np.abs(b).max())
 
 
+def test_a_controller_name_built_at_run_time_flies_the_same_loop():
+    """A name from the command line is not the interned literal: the loop must compare
+    names by value (a PID loop built from "".join(...) takes PID gains)."""
+    from isp_codegen.closed_loop import ClosedLoop
+    from isp_codegen.run_spec import LoopOptions
+
+    name = "".join(["p", "i", "d"])
+    loop = ClosedLoop(name)
+    p = loop.parameter_vector(Gimbal(), PidGains(), LoopOptions())
+    np.testing.assert_array_equal(loop.params.split(p)["kd"], PidGains().kd)
+    state = loop.initial_state(np.array([0.1, 0.2, 0.3]), PidGains())
+    np.testing.assert_array_equal(loop.state.split(state)["integral"], np.zeros(3))
+
+
 def test_rk4_error_shrinks_at_fourth_order_without_coulomb_friction():
     """Halving h divides the error by 2^4 = 16 on a smooth loop (PID, no Coulomb)."""
     smooth = config(gimbal=Gimbal(coulomb=np.zeros(3)))

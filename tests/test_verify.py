@@ -99,6 +99,7 @@ def test_assumption_2_holds_for_the_paper_with_its_margin(paper_gimbal):
     check = v.check_assumption_2(paper_gimbal, v.Envelope())
     assert check.status == v.HOLDS
     assert check.margin == pytest.approx(5.46e-3 - 4.98e-3)
+    assert check.figures["relative_margin"] == pytest.approx((5.46e-3 - 4.98e-3) / 5.46e-3)
     assert check.figures["needed_by_derived_model"] is False
 
 
