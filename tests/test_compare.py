@@ -219,3 +219,39 @@ def test_boat_sixty_seconds_json(capsys):
     # The paper's finding, on our boat: AFSMC's error is below PID's on every axis.
     for a in AXES:
         assert payload["reduction_percent_afsmc_vs_pid"][a] > 0, a
+
+
+def test_payload_without_both_afsmc_and_pid_has_no_reduction():
+    """The reduction AFSMC vs PID is there only when both rows are."""
+    from types import SimpleNamespace
+
+    from isp_codegen.commands.compare import comparison_payload
+    from isp_codegen.motion import SineMotion
+
+    figures = {"pid": {"mae": {a: 1e-3 for a in AXES}}}
+    results = {"pid": SimpleNamespace(metadata={"step_s": 1e-4, "log_every": 10,
+                                                "plant": "full", "backend": "casadi"})}
+    payload = comparison_payload("sine", 1.0, figures, results, SineMotion(), Config())
+    assert "reduction_percent_afsmc_vs_pid" not in payload
+    assert payload["settings"]["plant"] == "full" and payload["settings"]["step_s"] == 1e-4
+
+
+def test_progress_names_each_row_in_order(capsys, monkeypatch):
+    """Each run's progress line says which row of how many it is."""
+    import isp_codegen.progress as progress
+
+    labels = []
+
+    class Recorder(progress.Progress):
+        def __init__(self, label, *args, **kwargs):
+            labels.append(label)
+            super().__init__(label, *args, **kwargs)
+
+    monkeypatch.setattr(progress, "Progress", Recorder)
+    status, _, _ = _compare(capsys, "--motion", "sine", "--duration", "0.05", "--hardware",
+                            "--json")
+    assert status == 0
+    assert labels == [f"compare {name} ({k}/3)" for k, name in enumerate(("afsmc", "pid", "smc"),
+                                                                          start=1)] + \
+        [f"compare {name}@hardware ({k}/3)" for k, name in enumerate(("afsmc", "pid", "smc"),
+                                                                      start=1)]

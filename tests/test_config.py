@@ -95,7 +95,8 @@ seed = 7
     ("[simulation]\nplant = \"rigid\"\n", ["simulation.plant", "full"]),
     ("[pid]\nkp = [[1, 2, 3]]\n", ["pid.kp", "list of 3"]),
     ("[afsmc]\nbreakpoints = [[0, 0, 0, 0, 0, 0, 0], [1, 2, 3, 4, 5, 6, 7], [1, 2, 3, 4, 5, 6, 7]]\n",
-     ["afsmc.breakpoints", "increasing"]),
+     ["afsmc.breakpoints", "row 1 must be strictly increasing"]),
+    ("[gimbal]\nviscous = 0.01\n", ["gimbal.viscous", "must be a list of 3 of numbers"]),
     ("[smc]\nc = [0, 1, 1]\n", ["smc.c", "positive"]),
     ("[motion.boat]\ntp = 0\n", ["motion.boat.tp", "(0, 40]"]),
     ("[motion.boat]\nhs = 1e300\n", ["motion.boat.hs", "[0, 30]"]),
@@ -144,6 +145,18 @@ BOUNDARIES = [
     ("simulation", "controller_rate", "-1e-9", "0.0"),
     ("simulation", "torque_limit", "[0.0, inf, inf]", _INF_TRIPLE),
     ("simulation", "friction_smoothing", "-1e-9", "0.0"),
+    # A check of "> 0" must refuse negatives too, not only 0.
+    ("simulation", "duration", "-1.0", "60.0"),
+    ("simulation", "torque_limit", "[0.5, -0.5, 0.5]", "[0.5, 0.5, 0.5]"),
+    ("smc", "c", "[-1.0, 1.0, 1.0]", "[1.0, 1.0, 1.0]"),
+    ("motion.boat", "tp", "-5.0", "5.0"),
+    ("motion.boat", "natural_period", "[-3.0, 2.5, 8.0]", "[3.0, 2.5, 8.0]"),
+    ("motion.boat", "damping", "[0.15, -0.4, 0.7]", "[0.15, 0.4, 0.7]"),
+    ("motion.boat", "effective_slope", "-0.5", "0.5"),
+    ("motion.boat", "harmonics", "-3", "3"),
+    ("hardware", "gyro_bias_time", "-1.0", "1.0"),
+    ("metrics", "hf_cutoff", "-20.0", "20.0"),
+    ("simulation", "log_every", "-1", "2"),
     ("pid", "kp", "[0.0, -1e-9, 0.0]", "[0.0, 0.0, 0.0]"),
     ("pid", "ki", "[0.0, 0.0, -1e-9]", "[0.0, 0.0, 0.0]"),
     ("pid", "kd", "[-1e-9, 0.0, 0.0]", "[0.0, 0.0, 0.0]"),
@@ -261,3 +274,24 @@ def test_defaults_are_the_documented_values():
         "joint_rate": "ideal", "gyro_noise_density": 0.0, "gyro_bias": [0.0, 0.0, 0.0],
         "gyro_bias_instability": 0.0, "gyro_bias_time": 100.0, "motor_bandwidth": 0.0,
         "precision": "double", "seed": 0}
+
+
+def test_controller_defaults_are_the_papers_table_3():
+    """Table 3 of the paper, typed in again here (the afsmc law; smc keeps the same
+    surface, gains and sets with the adaptation off)."""
+    plain = Config().to_dict()
+    assert plain["pid"] == {"kp": [6.0, 6.0, 8.0], "ki": [20.0, 6.0, 20.0], "kd": [2.0, 2.0, 2.0]}
+    table_3 = {"c": [10.0, 30.0, 10.0], "a": [1.0, 3.0, 1.0],
+               "breakpoints": [[-0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5],
+                               [-1.0, -0.6, -0.5, 0.0, 0.5, 0.6, 1.0],
+                               [-7.0, -3.0, -1.0, 0.0, 1.0, 3.0, 7.0]],
+               "outputs": [[-1.0, -0.5, 0.0, 0.5, 1.0], [-3.0, -1.5, 0.0, 1.5, 3.0],
+                           [-1.0, -0.5, 0.0, 0.5, 1.0]]}
+    for name in ("afsmc", "smc"):
+        for key, value in table_3.items():
+            assert plain[name][key] == value, (name, key)
+        assert plain[name]["f0"] == np.eye(3).tolist() and plain[name]["sigma0"] == [0.0] * 3
+        assert plain[name]["sigma_leak"] == [0.0] * 3
+    assert plain["afsmc"]["gamma"] == [[10.0, 0.0, 1.0], [0.0, 10.0, 0.0], [1.0, 0.0, 10.0]]
+    assert plain["afsmc"]["eta"] == [16.0] * 3
+    assert plain["smc"]["gamma"] == np.zeros((3, 3)).tolist() and plain["smc"]["eta"] == [0.0] * 3

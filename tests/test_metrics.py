@@ -226,7 +226,8 @@ def test_high_frequency_share_with_leakage_into_the_mean_bin():
 
 def test_a_log_below_the_cutoff_gives_no_share():
     """Nyquist at or below the cutoff: None even for a torque that moves."""
-    for rate, cutoff in ((25.0, 20.0), (40.0, 20.0), (41.0, 20.0)):
+    # (41 Hz, 20.45 Hz): Nyquist 20.5 Hz, just above the cutoff.
+    for rate, cutoff in ((25.0, 20.0), (40.0, 20.0), (41.0, 20.0), (41.0, 20.45)):
         t = np.arange(200) / rate
         tau = 0.1 * np.sin(2 * np.pi * 3.0 * t)[:, None] * np.ones(3)
         share = metrics.compute_metrics(_result(t, tau=tau), hf_cutoff=cutoff)["torque_hf_share"]
@@ -254,3 +255,37 @@ def test_per_step_figures_after_a_skip_span_the_kept_rows():
         assert m["chattering"][axis] == pytest.approx(7 * tv[0, k] / 0.7, rel=EXACT_RTOL)
     assert m["torque_rms"]["roll"] == pytest.approx(1e-2, rel=EXACT_RTOL)
     assert m["torque_peak"]["yaw"] == pytest.approx(1e-2, rel=EXACT_RTOL)
+
+
+def test_a_tone_on_the_cutoff_counts_only_the_bin_above():
+    """A 20 Hz tone on its bin (4 s at 1 kHz, bins of 0.25 Hz) with the cutoff at 20 Hz:
+    of its three Hann bins (1/64, 1/4, 1/64 of its power, times 16/6) only the one at
+    20.25 Hz lies above the cutoff (f > cutoff, not >=): a share of 1/6."""
+    t = np.arange(4000) * 1e-3
+    tau = 0.1 * np.sin(2 * np.pi * 20.0 * t)[:, None] * np.ones(3)
+    share = metrics.compute_metrics(_result(t, tau=tau), hf_cutoff=20.0)["torque_hf_share"]
+    assert share["roll"] == pytest.approx(1 / 6, rel=EXACT_RTOL)
+
+
+def test_one_sample_after_the_skip_is_refused():
+    t = np.arange(2001) * 1e-3
+    with pytest.raises(ValueError, match="fewer than two samples"):
+        metrics.compute_metrics(_result(t), skip=2.0)      # only t = 2 s is left
+    assert metrics.compute_metrics(_result(t), skip=1.999)["samples"] == 2
+
+
+def test_two_intervals_of_statistics_are_enough():
+    """Three logged rows, the last without an interval: the two intervals' statistics
+    are used (their peak, not the logged samples')."""
+    t = np.array([0.0, 0.1, 0.2])
+    nan = np.full(3, np.nan)
+    extras = {"tau_step_mean": np.array([np.zeros(3), np.zeros(3), nan]),
+              "tau_step_ms": np.array([np.full(3, 4.0), np.full(3, 4.0), nan]),
+              "tau_step_peak": np.array([np.full(3, 2.0), np.full(3, 2.0), nan]),
+              "tau_step_tv": np.array([np.full(3, 8.0), np.full(3, 8.0), nan])}
+    result = _result(t, tau=np.zeros((3, 3)))
+    result.extras = extras
+    m = metrics.compute_metrics(result)
+    assert m["torque_peak"] == {"roll": 2.0, "pitch": 2.0, "yaw": 2.0}
+    assert m["torque_rms"]["roll"] == pytest.approx(2.0, rel=EXACT_RTOL)
+    assert m["chattering"]["roll"] == pytest.approx(16.0 / 0.2, rel=EXACT_RTOL)

@@ -189,6 +189,8 @@ def test_boat_uniform_grid_shortcut_matches_the_direct_sum():
     for t in (grid, scattered):
         direct = (np.exp(np.outer(t, 1j * motion._omega)) @ motion._coef).real
         np.testing.assert_allclose(motion.attitude(t), direct, atol=1e-14)
+        if t is grid:   # the evenly spaced times took the shortcut, a table of exp(j w k h)
+            assert motion._table_key == pytest.approx(5e-5, rel=1e-9)
 
 
 # --- csv -------------------------------------------------------------------------------
@@ -319,3 +321,39 @@ def test_rates_memo_returns_the_same_rates_and_evaluates_once():
     tiny = RatesMemo(Counting(), limit_bytes=10)   # over the limit: nothing kept
     tiny.rates(t), tiny.rates(t)
     assert calls == [101, 101, 101]
+
+
+#: One wave, sampled from its own closed form: rounding only.
+ONE_WAVE_RTOL = 1e-9
+
+
+def test_one_wave_through_the_hull_responses():
+    """With one harmonic and no spreading, each axis is one sinusoid whose complex
+    amplitude is excitation x slope x the second-order response wn^2 / (wn^2 - w^2 +
+    2 j zeta wn w), excitation [sin b, cos b, yaw_gain sin 2b] for the heading b. The
+    ratios of the axes' amplitudes (in magnitude and phase) need no slope or phase."""
+    settings = BoatSettings(harmonics=1, spreading=False, heading_deg=30.0, yaw_gain=1.5,
+                            natural_period=np.array([3.0, 2.5, 8.0]),
+                            damping=np.array([0.15, 0.4, 0.7]))
+    motion = mo.BoatMotion(settings)
+    omega = float(motion._omega[0])            # the one wave frequency drawn [rad/s]
+    t = np.array([0.0, 0.7])
+    angle, rate = motion.attitude(t), motion.euler_rates(t)
+    # angle = Re(C e^{j w t}), rate = Re(j w C e^{j w t}): C e^{j w t} = angle - j rate / w.
+    c = (angle - 1j * rate / omega) * np.exp(-1j * omega * t)[:, None]
+    np.testing.assert_allclose(c[0], c[1], rtol=ONE_WAVE_RTOL)   # one sinusoid per axis
+    wn = 2 * np.pi / settings.natural_period
+    response = wn ** 2 / (wn ** 2 - omega ** 2 + 2j * settings.damping * wn * omega)
+    b = np.radians(30.0)
+    expected = np.array([np.sin(b), np.cos(b), 1.5 * np.sin(2 * b)]) * response
+    np.testing.assert_allclose(c[0] / c[0][1], expected / expected[1], rtol=ONE_WAVE_RTOL)
+
+
+def test_csv_time_in_milliseconds(tmp_path):
+    t = np.arange(0.0, 2.0 + 1e-9, 1e-2)
+    rows = [f"{1000 * ti:.6f},{np.sin(ti):.17g},0,0" for ti in t]
+    path = _write_log(tmp_path / "ms.csv", "time [ms],p,q,r", rows)
+    motion = mo.CsvMotion(path)
+    assert motion.end_time == pytest.approx(2.0)
+    np.testing.assert_allclose(motion.rates(np.array([0.5, 1.5]))[0][:, 0], np.sin([0.5, 1.5]),
+                               atol=1e-7)

@@ -111,6 +111,20 @@ def test_a_controller_name_built_at_run_time_flies_the_same_loop():
     np.testing.assert_array_equal(loop.state.split(state)["integral"], np.zeros(3))
 
 
+@pytest.mark.parametrize("controller, log_every", [("afsmc", 7), ("smc", 10)])
+def test_a_run_in_chunks_is_the_run_in_one(monkeypatch, controller, log_every):
+    """Runs longer than a chunk (CHUNK_STEPS) are flown chunk by chunk: chunks of a few
+    dozen steps give the same run, bit for bit (times, sampling and the torque
+    statistics carry over from chunk to chunk)."""
+    whole = simulate(controller, Sinusoid(), 0.05, Config(), log_every=log_every)
+    monkeypatch.setattr(sim_module, "CHUNK_STEPS", 60)
+    parts = simulate(controller, Sinusoid(), 0.05, Config(), log_every=log_every)
+    for name in ("t", "q", "dq", "q_ref", "tau", "w", "dw"):
+        np.testing.assert_array_equal(getattr(parts, name), getattr(whole, name), name)
+    for name, value in whole.extras.items():
+        np.testing.assert_array_equal(parts.extras[name], value, name)
+
+
 def test_rk4_error_shrinks_at_fourth_order_without_coulomb_friction():
     """Halving h divides the error by 2^4 = 16 on a smooth loop (PID, no Coulomb)."""
     smooth = config(gimbal=Gimbal(coulomb=np.zeros(3)))

@@ -100,6 +100,7 @@ def test_assumption_2_holds_for_the_paper_with_its_margin(paper_gimbal):
     assert check.status == v.HOLDS
     assert check.margin == pytest.approx(5.46e-3 - 4.98e-3)
     assert check.figures["relative_margin"] == pytest.approx((5.46e-3 - 4.98e-3) / 5.46e-3)
+    assert "I_Yz - I_Px = 0.00048 kg m^2 (8.8% of I_Yz)" in check.summary
     assert check.figures["needed_by_derived_model"] is False
 
 
@@ -116,17 +117,31 @@ def test_assumption_2_fails_but_the_derived_model_does_not_need_it():
     assert any("not needed by the correct model" in note for note in check.notes)
 
 
-def test_assumption_2_derived_coefficient_independently():
+#: A gimbal whose derived coefficient I_Yz + I_Px s^2 + c^2 (...) falls with s^2 (small
+#: I_Px): its minimum is at the wide end of the pitch range, where I_Rx sin^2 does not vanish.
+WIDE_END_MINIMUM = PAPER.with_inertia(I_Rx=3.0e-3, I_Ry=1.515e-3, I_Rz=1.515e-3, I_Px=1.0e-3,
+                                      I_Py=2.5e-3)
+
+
+@pytest.mark.parametrize("gimbal", [HEAVY_PITCH_X, WIDE_END_MINIMUM], ids=["heavy", "wide_end"])
+def test_assumption_2_derived_coefficient_independently(gimbal):
     """The smallest A_Ypsi - I_Rx sin^2(theta), from the NumPy model's mass matrix
-    (its [psi, psi] entry is A_Ypsi) at the reported angle."""
-    check = v.check_assumption_2(HEAVY_PITCH_X, v.Envelope())
-    for label in ("pitch_range", "any_pitch"):
+    (its [psi, psi] entry is A_Ypsi) at the reported angle, and in closed form on the
+    check's grid."""
+    check = v.check_assumption_2(gimbal, v.Envelope())
+    for label, pitch in (("pitch_range", None), ("any_pitch", (-89.0, 89.0))):
         figures = check.figures["derived"][label]
         at = figures["coefficient_min_at"]
         q = np.deg2rad([at["roll_deg"], at["pitch_deg"], 0.0])
-        expected = (ref.mass_matrix(q, HEAVY_PITCH_X.inertia)[2, 2]
-                    - HEAVY_PITCH_X.inertia[0] * np.sin(q[1]) ** 2)
+        expected = (ref.mass_matrix(q, gimbal.inertia)[2, 2]
+                    - gimbal.inertia[0] * np.sin(q[1]) ** 2)
         assert figures["coefficient_min"] == pytest.approx(expected, rel=EXACT_RTOL)
+        points, _ = grid.grid_terms(gimbal.inertia, v.Envelope(), pitch)
+        smallest = _derived_coefficient(points.phi, points.theta, gimbal.inertia).min()
+        assert figures["coefficient_min"] == pytest.approx(smallest, rel=EXACT_RTOL)
+    if gimbal is WIDE_END_MINIMUM:
+        assert abs(check.figures["derived"]["any_pitch"]["coefficient_min_at"]["pitch_deg"]) \
+            == pytest.approx(89.0)
 
 
 def test_assumption_2_quotes_the_crosscheck_entry(paper_gimbal):
@@ -298,6 +313,26 @@ def test_control_coefficient_and_det_f_hold_for_the_paper(paper_gimbal):
                                          rel=EXACT_RTOL)
     # At theta = 0 the derived coefficient is I_Yz + I_Pz + I_Rz cos^2 + I_Ry sin^2 = K.
     assert coefficient.margin == pytest.approx(k, rel=1e-6)
+
+
+def test_det_f_model_error_is_the_norm_of_f_m_minus_identity():
+    """det F's figure ||F M - I||_2, worst over the grid: reproduced at the reported point
+    from Eq. (22) typed in here and the NumPy model's M, and no smaller than at other
+    points of the grid."""
+    check = v.check_det_f(UNEQUAL_ROLL, v.Envelope())
+
+    def error(roll_deg, pitch_deg):
+        q = np.deg2rad([roll_deg, pitch_deg, 0.0])
+        f_m = eq22_by_hand(q[1], UNEQUAL_ROLL.inertia) @ ref.mass_matrix(q, UNEQUAL_ROLL.inertia)
+        return np.linalg.norm(f_m - np.eye(3), 2)
+
+    at = check.figures["ddq_worst_case_at"]
+    worst = check.figures["ddq_worst_case_relative_error"]
+    assert worst == pytest.approx(error(at["roll_deg"], at["pitch_deg"]), rel=EXACT_RTOL)
+    assert 0 < worst < 1
+    for roll in (-180.0, -135.0, -90.0, -45.0, -1.0):
+        for pitch in (-10.0, -5.0, 0.0):
+            assert error(roll, pitch) <= worst * (1 + EXACT_RTOL)
 
 
 def test_det_f_fails_when_the_roll_inertia_outweighs_the_yaw_axis(paper_gimbal):
