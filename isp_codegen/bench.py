@@ -28,15 +28,14 @@ from .compiled import CasadiBackend, CompiledBackend, build
 from .motion import motion_from_spec
 from .params import AfsmcParams, Gimbal
 from .run_spec import LoopOptions
-from .simulate import closed_loop
+from .simulate import closed_loop, motion_grid_at
 
 STEP = 1e-4  # [s]
 
 
 def _motion_grid(n_steps: int, h: float) -> np.ndarray:
-    """The default sine motion's [p, q, r, dp, dq, dr] at the half-step grid of n_steps."""
-    w, dw = motion_from_spec("sine").rates(0.5 * h * np.arange(2 * n_steps + 1))
-    return np.ascontiguousarray(np.hstack([w, dw]))
+    """The default sine motion's [w, dw, specific force] at the half-step grid of n_steps."""
+    return motion_grid_at(motion_from_spec("sine"), 0.5 * h * np.arange(2 * n_steps + 1))
 
 
 def _best_time(fn, repeats: int) -> float:

@@ -6,10 +6,39 @@ line of sight held inertially still: it is integrated from the generated
 ``los_rates`` along with the plant, from the angles that point the camera at
 its target at t = 0.
 
+Two routes give the plant and the reference:
+
+- the paper's functions (``gimbal=None``): ``dynamics_full`` or
+  ``dynamics_simplified`` and ``los_rates`` of the paper's three joints, with
+  ``inertia`` (9), ``viscous`` and ``coulomb`` (3) as parameters;
+- a gimbal's functions (``gimbal=GimbalModel``, any preset or file, 2 or 3
+  joints): its ``dynamics`` and ``los_rates``, with its body parameters
+  (``body_inertia``, ``mass``, ``com``, ``viscous``, ``coulomb``) in p and the
+  base's specific force in the motion. On the ``paper`` preset it flies the same
+  loop as the first route, to rounding (the tests fly both).
+
+  The body parameters that the gimbal's file sets to exactly zero (products of
+  inertia of principal bodies, the mass and centre of mass of balanced ones) are
+  structural zeros of the loop: they enter its expressions as 0, so CasADi drops
+  their terms (a balanced, principal gimbal's dynamics shrink from 522 to 229
+  operations, fewer than the paper's own 269). The others stay parameters in p:
+  the paper preset's nine moments and friction, set by [gimbal], change without
+  a new compile. :meth:`ClosedLoop.parameter_vector` refuses bodies that are not
+  zero where the loop's structure is.
+
+Every block of the state, the parameters and the outputs has one entry per
+joint, in state order (from the camera inward). The controller laws are
+generated for three axes (``afsmc_law``, ``smc_law``, ``pid_law``); on a
+two-joint gimbal the joints' errors, states and parameters are embedded in the
+first rows of the three-axis law, the third row idle (zero error, no gains, no
+cross gains, f and gamma zero in its row and column), so the two joints get
+exactly the law's two-axis form (:meth:`ClosedLoop._law`).
+
 One RK4 step is a CasADi function of (x, the base motion at t, t + h/2, t + h,
 h, p), where p packs every parameter (gimbal, friction options, controller) so
-that changing a parameter never needs a new compile. The C of this step and of
-the logged outputs is what ``compiled`` turns into a driver loop.
+that changing a parameter never needs a new compile. The base motion at one
+instant is [w, dw, specific_force] (:data:`MOTION_SIZE`). The C of this step
+and of the logged outputs is what ``compiled`` turns into a driver loop.
 
 A sampled controller (``sampled=True``) runs at its own period T_s, a whole
 number of steps: at each sample it computes the torque from the current errors,
@@ -20,7 +49,8 @@ samples the plant and the reference are integrated with the held torque.
 Why the default step is 1e-4 s: the paper's gains put fast closed-loop poles
 near -kd/I_Rx = -2/4e-4 = -5000 rad/s (roll PID) and -a/I_Rx = -2500 rad/s (the
 linear part of the sliding-mode law). RK4 is stable for h |lambda| < 2.78, so
-h = 1e-3 s diverges and 1e-4 s (h |lambda| = 0.5) is accurate.
+h = 1e-3 s diverges and 1e-4 s (h |lambda| = 0.5) is accurate. A gimbal's
+default gains keep those poles (see ``gimbal_model``).
 """
 from __future__ import annotations
 
@@ -30,11 +60,21 @@ import casadi as ca
 import numpy as np
 
 from . import model
+from .gimbal_model import GimbalModel, joint_names
 from .params import CONTROLLERS, PLANTS, AfsmcParams, Gimbal, PidGains
 from .run_spec import LoopOptions
 
-#: Base motion at one instant: [p, q, r, dp, dq, dr].
-MOTION_SIZE = 6
+#: Base motion at one instant: [p, q, r, dp, dq, dr, f_x, f_y, f_z]: the body rates w
+#: of B in B [rad/s], their derivatives dw [rad/s^2] and the specific force at O in B
+#: [m/s^2] (what an accelerometer at O reads, a_O - g).
+MOTION_SIZE = 9
+#: Where each part of a motion row starts and ends.
+W_SLICE, DW_SLICE, SPECIFIC_FORCE_SLICE = slice(0, 3), slice(3, 6), slice(6, 9)
+#: Axes of the generated controller laws: a gimbal of fewer joints idles the last rows.
+LAW_AXES = 3
+#: Breakpoints of an idle row of the sliding-mode laws: any strictly increasing seven
+#: (its s is 0 and its outputs 0, so they only keep the fuzzy weights defined).
+_IDLE_BREAKPOINTS = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)
 
 
 @dataclass(frozen=True)
@@ -83,48 +123,123 @@ class Layout:
                 for name, (offset, block) in self.offsets.items()}
 
 
-_SLIDING_PARAMS = [Block("c", 3), Block("a", 3), Block("gamma", 9), Block("eta", 3),
-                   Block("leak", 3), Block("breakpoints", 21), Block("outputs", 15)]
-_PID_PARAMS = [Block("kp", 3), Block("ki", 3), Block("kd", 3)]
-_COMMON_PARAMS = [Block("inertia", 9), Block("viscous", 3), Block("coulomb", 3),
-                  # > 0: Coulomb friction F tanh(dq / eps) instead of F sign(dq) [rad/s]
-                  Block("friction_smoothing", 1),
-                  Block("torque_limit", 3)]      # |tau_i| <= limit_i [N m]; inf: none
+def _sliding_params(n: int) -> list[Block]:
+    return [Block("c", n), Block("a", n), Block("gamma", n * n), Block("eta", n),
+            Block("leak", n), Block("breakpoints", 7 * n), Block("outputs", 5 * n)]
+
+
+def _pid_params(n: int) -> list[Block]:
+    return [Block("kp", n), Block("ki", n), Block("kd", n)]
+
+
+def _body_params(n: int, paper_functions: bool) -> list[Block]:
+    if paper_functions:
+        return [Block("inertia", 9), Block("viscous", 3), Block("coulomb", 3)]
+    return [Block("body_inertia", 6 * n), Block("mass", n), Block("com", 3 * n),
+            Block("viscous", n), Block("coulomb", n)]
+
+
+#: Body parameters whose zeros in a gimbal's file are structural zeros of its loop.
+_STRUCTURAL = ("body_inertia", "mass", "com")
+
+
+def _common_params(n: int) -> list[Block]:
+    # > 0: Coulomb friction F tanh(dq / eps) instead of F sign(dq) [rad/s]
+    return [Block("friction_smoothing", 1),
+            Block("torque_limit", n)]      # |tau_i| <= limit_i [N m]; inf: none
 
 
 class ClosedLoop:
-    """The closed loop of one controller on one plant, as CasADi functions."""
+    """The closed loop of one controller on one plant, as CasADi functions.
 
-    def __init__(self, controller: str, plant: str = "full", sampled: bool = False):
+    Parameters
+    ----------
+    controller : "afsmc", "pid" or "smc".
+    plant : "full", or "simplified" (the paper's Eq. 12: the paper's functions only).
+    sampled : the controller sampled with zero-order hold (see the module docstring).
+    gimbal : GimbalModel, optional
+        Fly this gimbal's functions; None: the paper's functions.
+    """
+
+    def __init__(self, controller: str, plant: str = "full", sampled: bool = False,
+                 gimbal: GimbalModel | None = None):
         if controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {controller!r}; choose from {CONTROLLERS}")
         if plant not in PLANTS:
             raise ValueError(f"unknown plant {plant!r}; choose from {PLANTS}")
+        if gimbal is not None and plant != "full":
+            raise ValueError(f"the {plant} plant is the paper's Eq. 12: it flies the paper's "
+                             f"functions only (gimbal=None)")
         self.controller, self.plant, self.sampled = controller, plant, sampled
+        self.gimbal = gimbal
+        self.n = n = LAW_AXES if gimbal is None else gimbal.n
         sliding = controller != "pid"
         self.law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
-        law_states = [Block("sigma", 3), Block("f", 9, (3, 3))] if sliding \
-            else [Block("integral", 3)]
-        held = [Block("tau_held", 3)] if sampled else []
-        self.state = Layout([Block("q", 3), Block("dq", 3), Block("q_ref", 3), *law_states,
+        law_states = [Block("sigma", n), Block("f", n * n, (n, n))] if sliding \
+            else [Block("integral", n)]
+        held = [Block("tau_held", n)] if sampled else []
+        self.state = Layout([Block("q", n), Block("dq", n), Block("q_ref", n), *law_states,
                              *held])
         self.law_state_names = [b.name for b in law_states]
         sample = [Block("sample_time", 1)] if sampled else []   # [s]
-        self.params = Layout(_COMMON_PARAMS + (_SLIDING_PARAMS if sliding else _PID_PARAMS)
-                             + sample)
-        extras = [Block("s", 3), Block("u_f", 3)] if sliding else []
-        self.outputs = Layout([Block("tau", 3), Block("dq_ref", 3), Block("ddq_ref", 3),
+        self.params = Layout(_body_params(n, gimbal is None) + _common_params(n)
+                             + (_sliding_params(n) if sliding else _pid_params(n)) + sample)
+        extras = [Block("s", n), Block("u_f", n)] if sliding else []
+        self.outputs = Layout([Block("tau", n), Block("dq_ref", n), Block("ddq_ref", n),
                                *extras])
+        if gimbal is None:
+            self.dynamics = model.load(f"dynamics_{plant}")
+            self.los_rates = model.load("los_rates")
+            self.structure: dict[str, np.ndarray] = {}
+        else:
+            self.dynamics = gimbal.function("dynamics")
+            self.los_rates = gimbal.function("los_rates")
+            #: Which body parameters are not structural zeros (see the module docstring).
+            self.structure = {name: value != 0 for name, value in gimbal.body_parameters().items()
+                              if name in _STRUCTURAL}
         self._build()
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """Joint names in state order: the paper's axes on the paper's functions."""
+        return joint_names(self.gimbal)
+
+    @property
+    def key(self) -> str:
+        """Identifies the loop's functions (the gimbal's, or "paper-functions")."""
+        return "paper-functions" if self.gimbal is None else self.gimbal.key
 
     # -- composition --------------------------------------------------------------
     def _law(self, e, de, x, p):
-        law_in = {"e": e, "de": de}
+        """The three-axis law on this loop's n joints, its outputs cut to n rows."""
+        n = self.n
+        given = {"e": e, "de": de}
         for name in self.law.name_in():
-            if name in law_in:
-                continue
-            law_in[name] = x[name] if name in x else p[name]
-        return self.law(**law_in)
+            if name not in given:
+                given[name] = x[name] if name in x else p[name]
+        if n == LAW_AXES:
+            return self.law(**given)
+        law_in = {name: self._idle_padded(name, value) for name, value in given.items()}
+        out = self.law(**law_in)
+        cut = {}
+        for name, value in out.items():
+            if name == "df":  # row-major 3 x 3 -> the joints' n x n block
+                cut[name] = ca.vertcat(*[value[LAW_AXES * i:LAW_AXES * i + n] for i in range(n)])
+            else:
+                cut[name] = value[:n]
+        return cut
+
+    def _idle_padded(self, name: str, value):
+        """A law input for n joints, padded to three axes with an idle last row."""
+        n, idle = self.n, LAW_AXES - self.n
+        if name in ("f", "gamma"):  # n x n row-major -> 3 x 3, zero rows and columns
+            rows = [ca.vertcat(value[n * i:n * (i + 1)], ca.DM.zeros(idle)) for i in range(n)]
+            return ca.vertcat(*rows, ca.DM.zeros(LAW_AXES * idle))
+        if name == "breakpoints":
+            return ca.vertcat(value, ca.DM(list(_IDLE_BREAKPOINTS) * idle))
+        if name == "outputs":
+            return ca.vertcat(value, ca.DM.zeros(5 * idle))
+        return ca.vertcat(value, ca.DM.zeros(idle))
 
     def _controller(self, x, p, los):
         """The law at state x: (limited torque, controller state rates, logged extras)."""
@@ -136,32 +251,45 @@ class ClosedLoop:
             return tau, [law["dintegral"]], []
         return tau, [law["dsigma"], law["df"]], [law["s"], law["u_f"]]
 
+    def _plant(self, x, p, motion, tau, coulomb):
+        """ddq of the plant at state x under torque tau, with this Coulomb friction."""
+        w, dw = motion[W_SLICE], motion[DW_SLICE]
+        if self.gimbal is None:
+            return self.dynamics(q=x["q"], dq=x["dq"], w=w, dw=dw, tau=tau,
+                                 inertia=p["inertia"], viscous=p["viscous"],
+                                 coulomb=coulomb)["ddq"]
+        bodies = {name: ca.vertcat(*[p[name][i] if keep else 0.0 for i, keep in enumerate(mask)])
+                  for name, mask in self.structure.items()}
+        return self.dynamics(q=x["q"], dq=x["dq"], w=w, dw=dw,
+                             specific_force=motion[SPECIFIC_FORCE_SLICE], tau=tau,
+                             viscous=p["viscous"], coulomb=coulomb, **bodies)["ddq"]
+
     def _rhs_and_outputs(self, xs, motion, ps):
         x, p = self.state.split(xs), self.params.split(ps)
-        w, dw = motion[:3], motion[3:]
-        los = model.load("los_rates")(q=x["q_ref"], w=w, dw=dw)
+        n = self.n
+        los = self.los_rates(q=x["q_ref"], w=motion[W_SLICE], dw=motion[DW_SLICE])
         tau, dz, extras = self._controller(x, p, los)
         if self.sampled:  # held between samples: the controller's states do not move
             tau = x["tau_held"]
-            dz = [ca.SX.zeros(v.shape) for v in dz] + [ca.SX.zeros(3)]
+            dz = [ca.SX.zeros(v.shape) for v in dz] + [ca.SX.zeros(n)]
         smooth = p["friction_smoothing"]
         # Smooth Coulomb friction is added as a torque with the plant's own Coulomb
         # term switched off: -F tanh(dq/eps) in place of -F sign(dq).
         smoothing_on = smooth > 0
         smooth_friction = -p["coulomb"] * ca.tanh(x["dq"] / ca.fmax(smooth, 1e-300))
-        plant_tau = tau + ca.if_else(smoothing_on, smooth_friction, ca.DM.zeros(3))
-        plant_coulomb = ca.if_else(smoothing_on, ca.DM.zeros(3), p["coulomb"])
-        ddq = model.load(f"dynamics_{self.plant}")(
-            q=x["q"], dq=x["dq"], w=w, dw=dw, tau=plant_tau, inertia=p["inertia"],
-            viscous=p["viscous"], coulomb=plant_coulomb)["ddq"]
+        plant_tau = tau + ca.if_else(smoothing_on, smooth_friction, ca.DM.zeros(n))
+        plant_coulomb = ca.if_else(smoothing_on, ca.DM.zeros(n), p["coulomb"])
+        ddq = self._plant(x, p, motion, plant_tau, plant_coulomb)
         rhs = ca.vertcat(x["dq"], ddq, los["dq"], *dz)
         outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras)
         return rhs, outputs
 
     def _build(self):
+        n = self.n
         xs = ca.SX.sym("x", self.state.size)
         ps = ca.SX.sym("p", self.params.size)
-        m0, m_half, m1 = (ca.SX.sym(n, MOTION_SIZE) for n in ("motion0", "motion_half", "motion1"))
+        m0, m_half, m1 = (ca.SX.sym(name, MOTION_SIZE)
+                          for name in ("motion0", "motion_half", "motion1"))
         h = ca.SX.sym("h")
         f = ca.Function("rhs", [xs, m0, ps], list(self._rhs_and_outputs(xs, m0, ps)))
         k1, y1 = f(xs, m0, ps)
@@ -171,8 +299,12 @@ class ClosedLoop:
         x_next = xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         # The torque this step integrates, weighted as RK4 weights the stages (the
         # held torque itself for a sampled controller): what the torque statistics use.
-        tau_step = (y1[:3] + 2 * y2[:3] + 2 * y3[:3] + y4[:3]) / 6
+        tau_step = (y1[:n] + 2 * y2[:n] + 2 * y3[:n] + y4[:n]) / 6
         self.rhs = f
+        #: Whether any term depends on the specific force (an imbalanced gimbal's do;
+        #: the paper's functions and a balanced gimbal's structural zeros do not).
+        self.uses_specific_force = bool(ca.depends_on(
+            x_next, ca.vertcat(*(m[SPECIFIC_FORCE_SLICE] for m in (m0, m_half, m1)))))
         self.step = ca.Function("isp_cl_step", [xs, m0, m_half, m1, h, ps], [x_next, tau_step],
                                 ["x", "motion0", "motion_half", "motion1", "h", "p"],
                                 ["x_next", "tau_step"])
@@ -183,7 +315,7 @@ class ClosedLoop:
     def _sample_function(self, xs, motion, ps) -> ca.Function:
         """x at a sample instant: new held torque, states advanced by forward Euler over T_s."""
         x, p = self.state.split(xs), self.params.split(ps)
-        los = model.load("los_rates")(q=x["q_ref"], w=motion[:3], dw=motion[3:])
+        los = self.los_rates(q=x["q_ref"], w=motion[W_SLICE], dw=motion[DW_SLICE])
         tau, dz, _ = self._controller(x, p, los)
         sample_time = p["sample_time"]
         new_states = [x[name] + sample_time * rate
@@ -193,12 +325,27 @@ class ClosedLoop:
                            ["x", "motion", "p"], ["x_sampled"])
 
     # -- numbers ------------------------------------------------------------------
-    def parameter_vector(self, gimbal: Gimbal, law_params, options: LoopOptions,
-                         sample_time: float | None = None) -> np.ndarray:
-        values = {"inertia": gimbal.inertia, "viscous": gimbal.viscous,
-                  "coulomb": gimbal.coulomb,
-                  "friction_smoothing": [options.friction_smoothing],
-                  "torque_limit": options.torque_limit}
+    def parameter_vector(self, gimbal: Gimbal | dict[str, np.ndarray], law_params,
+                         options: LoopOptions, sample_time: float | None = None) -> np.ndarray:
+        """p for these parameters.
+
+        ``gimbal``: the paper's ``Gimbal`` on the paper's functions; on a gimbal's
+        functions its body parameters (``GimbalModel.body_parameters``), or a
+        ``Gimbal`` for the ``paper`` preset. Vectors of the law and the options
+        have one entry per joint (matrices n x n, n x 7, n x 5).
+        """
+        if self.gimbal is None:
+            values = {"inertia": gimbal.inertia, "viscous": gimbal.viscous,
+                      "coulomb": gimbal.coulomb}
+        else:
+            values = dict(gimbal) if isinstance(gimbal, dict) else \
+                self.gimbal.body_parameters(gimbal)
+            for name, mask in self.structure.items():
+                if np.any(np.asarray(values[name], float).reshape(-1)[~mask] != 0):
+                    raise ValueError(f"{name}: this loop of the gimbal {self.gimbal.name} has "
+                                     f"structural zeros where these bodies are not zero")
+        values.update(friction_smoothing=[options.friction_smoothing],
+                      torque_limit=options.torque_limit)
         if self.sampled:
             values["sample_time"] = [sample_time]
         if self.controller == "pid":
@@ -215,11 +362,12 @@ class ClosedLoop:
 
     def initial_state(self, q0: np.ndarray, law_params) -> np.ndarray:
         """Plant at rest on the reference angles q0 (the paper's zero initial conditions)."""
-        values = {"q": q0, "dq": np.zeros(3), "q_ref": q0}
+        n = self.n
+        values = {"q": q0, "dq": np.zeros(n), "q_ref": q0}
         if self.controller == "pid":
-            values["integral"] = np.zeros(3)
+            values["integral"] = np.zeros(n)
         else:
             values.update(sigma=law_params.sigma0, f=law_params.f0)
         if self.sampled:
-            values["tau_held"] = np.zeros(3)  # the first sample, at t = 0, sets it
+            values["tau_held"] = np.zeros(n)  # the first sample, at t = 0, sets it
         return self.state.pack(values)

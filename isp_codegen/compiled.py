@@ -67,6 +67,7 @@ def c_source(loop: ClosedLoop) -> str:
         gen.generate(tmp + "/")
         source = (Path(tmp) / "isp_cl.c").read_text()
     defines = (f"#define NX {loop.state.size}\n#define NY {loop.outputs.size}\n"
+               f"#define NQ {loop.n}\n"
                f"#define MOTION_SIZE {MOTION_SIZE}\n#define SAMPLED {int(loop.sampled)}\n")
     return _CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + DRIVER_SOURCE.read_text()
 
@@ -100,12 +101,14 @@ def build(loop: ClosedLoop, cc: str | None = None,
     key = hashlib.sha256("\0".join([source, cc, version, *CFLAGS]).encode()).hexdigest()[:20]
     folder = usable_cache_dir()
     mode = "sampled" if loop.sampled else "continuous"
-    library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{key}.so"
+    gimbal = "".join(c if c.isalnum() or c in "-_" else "_" for c in loop.key)
+    library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{gimbal}_{key}.so"
     compiled = False
     handle = _load_verified(library)
     if handle is None:
         if notify is not None:
-            notify(f"compiling the {loop.controller} closed loop ({loop.plant} plant) to C; "
+            on = "" if loop.gimbal is None else f" on the gimbal {loop.gimbal.name}"
+            notify(f"compiling the {loop.controller} closed loop ({loop.plant} plant{on}) to C; "
                    f"cached in {folder}")
         _compile(cc, source, library)
         compiled = True
@@ -192,14 +195,15 @@ class CompiledBackend:
             log_every: int, step_offset: int, sample_every: int = 1,
             tau_prev: np.ndarray | None = None) -> Chunk:
         """Advance x by n_steps from global step ``step_offset`` (which sets the steps
-        that log and sample); ``tau_prev`` (3,) carries the last step's torque across
-        chunks for the total variation and is updated in place."""
+        that log and sample); ``tau_prev`` (one per joint) carries the last step's
+        torque across chunks for the total variation and is updated in place.
+        ``motion``: (2 n_steps + 1, MOTION_SIZE), the base motion at every half step."""
         x = np.array(x, dtype=np.float64)
-        tau_prev = _tau_prev(tau_prev)
+        tau_prev = _tau_prev(tau_prev, self.loop.n)
         n_log_max = n_steps // log_every + 2
         x_log = np.empty((n_log_max, self.loop.state.size))
         y_log = np.empty((n_log_max, self.loop.outputs.size))
-        stats = np.empty((n_log_max, N_STATS))
+        stats = np.empty((n_log_max, stats_size(self.loop.n)))
         n_logged = ctypes.c_longlong(0)
         bad = self.library.handle.isp_cl_run(
             x, np.ascontiguousarray(motion, dtype=np.float64), h,
@@ -221,7 +225,8 @@ class CasadiBackend:
             tau_prev=None) -> Chunk:
         step, output, sample = self.loop.step, self.loop.output, self.loop.sample
         x = np.array(x, dtype=np.float64)
-        tau_prev = _tau_prev(tau_prev)
+        n = self.loop.n
+        tau_prev = _tau_prev(tau_prev, n)
         xs, ys, rows = [], [], []
         interval = None
         bad = None
@@ -232,7 +237,7 @@ class CasadiBackend:
             if (k + step_offset) % log_every == 0:
                 if interval is not None:
                     rows.append(interval.row())
-                interval = IntervalStats()
+                interval = IntervalStats(n)
                 xs.append(x.copy())
                 ys.append(np.array(output(x, m[0], p)).ravel())
             x_next, tau_step = step(x, m[0], m[1], m[2], h, p)
@@ -245,11 +250,17 @@ class CasadiBackend:
         if interval is not None:
             rows.append(interval.row())
         return Chunk(x, _stack(xs, self.loop.state.size), _stack(ys, self.loop.outputs.size),
-                     _stack(rows, N_STATS), bad)
+                     _stack(rows, stats_size(n)), bad)
 
 
-#: Per log interval: torque mean (3), mean square (3), peak |tau| (3), total variation (3).
-N_STATS = 12
+def stats_size(n_joints: int) -> int:
+    """Per log interval: torque mean, mean square, peak |tau| and total variation, each
+    one per joint."""
+    return 4 * n_joints
+
+
+#: The statistics of a three-joint loop (the paper's gimbal).
+N_STATS = stats_size(3)
 
 
 @dataclass
@@ -259,15 +270,15 @@ class Chunk:
     x: np.ndarray            # state after the last step (non-finite if it diverged)
     states: np.ndarray       # logged states (n, nx)
     outputs: np.ndarray      # logged outputs (n, ny)
-    torque_stats: np.ndarray  # (n, N_STATS): the steps from each logged state to the next
+    torque_stats: np.ndarray  # (n, 4 joints): the steps from each logged state to the next
     diverged_at: int | None  # index in this chunk of the step that went non-finite
 
 
 class IntervalStats:
     """Python twin of the C driver's per-interval torque statistics."""
 
-    def __init__(self):
-        self.sum, self.sq, self.peak, self.tv = (np.zeros(3) for _ in range(4))
+    def __init__(self, n_joints: int = 3):
+        self.sum, self.sq, self.peak, self.tv = (np.zeros(n_joints) for _ in range(4))
         self.n = 0
 
     def add(self, tau: np.ndarray, tau_prev: np.ndarray) -> None:
@@ -281,16 +292,17 @@ class IntervalStats:
 
     def row(self) -> np.ndarray:
         if self.n == 0:
-            return np.full(N_STATS, np.nan)
+            return np.full(stats_size(self.sum.size), np.nan)
         return np.concatenate([self.sum / self.n, self.sq / self.n, self.peak, self.tv])
 
 
-def _tau_prev(tau_prev) -> np.ndarray:
+def _tau_prev(tau_prev, n_joints: int) -> np.ndarray:
     if tau_prev is None:
-        return np.full(3, np.nan)
+        return np.full(n_joints, np.nan)
     if not (isinstance(tau_prev, np.ndarray) and tau_prev.dtype == np.float64
-            and tau_prev.flags.c_contiguous and tau_prev.shape == (3,)):
-        raise TypeError("tau_prev must be a float64 array of shape (3,), updated in place")
+            and tau_prev.flags.c_contiguous and tau_prev.shape == (n_joints,)):
+        raise TypeError(f"tau_prev must be a float64 array of shape ({n_joints},), "
+                        f"updated in place")
     return tau_prev
 
 

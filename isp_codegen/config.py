@@ -4,7 +4,8 @@ Every key is optional; what is left out takes the paper's value (Tables 2 and 3,
 see :mod:`isp_codegen.params`) or the documented default of the section.
 ``isp config`` prints the whole file with every default, to start from.
 
-Sections and keys (vectors are per axis [roll, pitch, yaw] unless said)::
+Sections and keys (vectors are per axis [roll, pitch, yaw] unless said; for a
+gimbal of another chain, per joint in its state order, from the camera inward)::
 
     [gimbal]      inertia (9) [kg m^2], viscous (3) [N m s], coulomb (3) [N m]
     [simulation]  step [s], duration [s], log_every (log every k-th step), plant
@@ -21,6 +22,12 @@ Sections and keys (vectors are per axis [roll, pitch, yaw] unless said)::
                   gyro_bias [rad/s], gyro_bias_instability [rad/s], gyro_bias_time [s],
                   motor_bandwidth [Hz], precision, seed; preset = "small-gimbal"
 
+A gimbal other than the paper's (``load_config(path, gimbal=...)``) sizes the
+per-joint vectors and matrices of [pid], [afsmc], [smc] and
+``simulation.torque_limit`` by its joints and takes their defaults from
+:meth:`isp_codegen.gimbal_model.GimbalModel.law_defaults`; its bodies are in its
+file, so [gimbal] (the paper's Table 2) is then refused.
+
 Unknown sections or keys, values of the wrong shape or type, non-finite values
 and values that make no physical sense (a non-positive inertia or step, negative
 friction, ...) raise :class:`~isp_codegen.errors.UserError` naming the file, the
@@ -32,12 +39,15 @@ import math
 import sys
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import UserError
 from .params import PLANTS, AfsmcParams, Gimbal, PidGains, SmcParams
+
+if TYPE_CHECKING:
+    from .gimbal_model import GimbalModel
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -53,6 +63,9 @@ MAX_HARMONICS = 10000
 #: model stops meaning anything.
 MAX_HS = 30.0
 MAX_TP = 40.0
+#: Largest lever arm of O from the boat's centre of motion on any axis [m]: beyond
+#: the masts of any boat a gimbal is mounted on.
+MAX_LEVER_ARM = 100.0
 
 
 @dataclass(frozen=True)
@@ -173,6 +186,19 @@ class BoatSettings:
 
     With these, roll is about 4 deg rms, pitch about 2.5 deg and yaw about
     0.8 deg (seeds 1 and 2, 20 min records).
+
+    Heave, sway and surge of the hull's centre of motion (they reach an
+    imbalanced gimbal through the specific force at O):
+
+    - ``heave_period`` 2.5 s, ``heave_damping`` 0.3: small craft heave at 2-3 s,
+      well damped; ``heave_gain`` 1: in long waves the hull rides the surface.
+    - ``surge_sway_gain`` 1: the hull drifts with the surface's orbital motion
+      (no horizontal restoring force); 0 with ``heave_gain`` 0 keeps the centre
+      of motion still.
+    - ``lever_arm`` [1, 0, -2] m: O from the centre of motion, in B (x forward,
+      y starboard, z down): a gimbal on a small cabin roof, 1 m forward of and
+      2 m above the centre of motion (our assumption; the roll and pitch about
+      that centre swing O around it).
     """
 
     hs: float = 1.0                  #: significant wave height [m]
@@ -188,6 +214,11 @@ class BoatSettings:
     trim_deg: np.ndarray = _vec(0.0, 0.0, 0.0)         #: mean attitude [deg]
     harmonics: int = 100             #: number of wave components
     seed: int = 1                    #: seed of phases, frequencies and directions
+    heave_period: float = 2.5        #: natural heave period [s]
+    heave_damping: float = 0.3       #: heave damping ratio [-]
+    heave_gain: float = 1.0          #: static heave per unit elevation [-]
+    surge_sway_gain: float = 1.0     #: share of the surface's orbital motion followed [-]
+    lever_arm: np.ndarray = _vec(1.0, 0.0, -2.0)       #: O from the centre of motion, in B [m]
 
 
 @dataclass(frozen=True)
@@ -218,10 +249,20 @@ class Config:
     motion: MotionSettings = field(default_factory=MotionSettings)
     metrics: MetricsSettings = field(default_factory=MetricsSettings)
     hardware: HardwareSettings = field(default_factory=HardwareSettings)
+    #: The gimbal (``GimbalModel.key``) whose joints size and default the per-joint
+    #: settings: the paper's unless made by ``default_config`` / ``load_config`` for one.
+    defaults_for: str = "paper"
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain nested dict (lists, floats, str): JSON- and TOML-able."""
-        return _to_plain(self)
+        """Plain nested dict (lists, floats, str): JSON- and TOML-able (the sections only)."""
+        plain = _to_plain(self)
+        plain.pop("defaults_for")
+        return plain
+
+
+def default_config(gimbal: GimbalModel | None = None) -> Config:
+    """Every default, the per-joint ones for ``gimbal``'s joints (None: the paper's)."""
+    return config_from_dict({}, source="<defaults>", gimbal=gimbal)
 
 
 # --- Loading ---------------------------------------------------------------------------
@@ -234,13 +275,16 @@ _SECTIONS: dict[str, type] = {
 _MOTION_SECTIONS: dict[str, type] = {"sine": SineSettings, "boat": BoatSettings}
 
 
-def load_config(path: Path | None) -> Config:
+def load_config(path: Path | None, gimbal: GimbalModel | None = None) -> Config:
     """Read a TOML configuration file; ``None`` gives the defaults.
 
     Parameters
     ----------
     path : Path or None
         The TOML file. Every key is optional.
+    gimbal : GimbalModel, optional
+        The gimbal the runs fly: its joints size the per-joint settings and give
+        their defaults (see the module docstring). None: the paper's.
 
     Returns
     -------
@@ -255,7 +299,7 @@ def load_config(path: Path | None) -> Config:
         the message names the file and the key.
     """
     if path is None:
-        return Config()
+        return default_config(gimbal)
     path = Path(path)
     try:
         with path.open("rb") as handle:
@@ -268,19 +312,36 @@ def load_config(path: Path | None) -> Config:
         raise UserError(f"{path}: not valid TOML: {exc}") from None
     except UnicodeDecodeError as exc:
         raise UserError(f"{path}: not UTF-8 text (byte {exc.start}): TOML files are UTF-8") from None
-    return config_from_dict(data, source=str(path))
+    return config_from_dict(data, source=str(path), gimbal=gimbal)
 
 
-def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
+def _joint_defaults(gimbal: GimbalModel | None) -> dict[str, Any]:
+    """The defaults of the per-joint sections for ``gimbal`` (None: the paper's)."""
+    if gimbal is None or gimbal.is_paper:
+        return {}
+    out = dict(gimbal.law_defaults())
+    out["simulation"] = SimulationSettings(torque_limit=np.full(gimbal.n, np.inf))
+    return out
+
+
+def config_from_dict(data: dict[str, Any], source: str = "<config>",
+                     gimbal: GimbalModel | None = None) -> Config:
     """Build a :class:`Config` from the parsed TOML tables (see :func:`load_config`)."""
     known = sorted([*_SECTIONS, "motion"])
     for name in data:
         if name not in _SECTIONS and name != "motion":
             raise UserError(f"{source}: unknown section [{name}] (known: {', '.join(known)})")
-    parts: dict[str, Any] = {}
+    defaults = _joint_defaults(gimbal)
+    if defaults and "gimbal" in data:
+        raise UserError(f"{source}: [gimbal] holds the paper's inertias and friction (Table 2); "
+                        f"the gimbal {gimbal.name} takes its bodies from its file "
+                        f"({gimbal.spec}): change them there")
+    joints = f" (one row per joint of the gimbal {gimbal.name}: {', '.join(gimbal.joints)})" \
+        if defaults else ""
+    parts: dict[str, Any] = dict(defaults)
     for name, cls in _SECTIONS.items():
         if name in data:
-            parts[name] = _section(cls, data[name], name, source)
+            parts[name] = _section(cls, data[name], name, source, defaults.get(name), joints)
     if "hardware" in parts:
         parts["hardware"] = _with_preset(parts["hardware"], data["hardware"], source)
     if "motion" in data:
@@ -294,25 +355,27 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
                                 f"(known: {', '.join(_MOTION_SECTIONS)})")
             motion_parts[name] = _section(_MOTION_SECTIONS[name], value, f"motion.{name}", source)
         parts["motion"] = MotionSettings(**motion_parts)
-    config = Config(**parts)
+    config = Config(**parts, defaults_for="paper" if not defaults else gimbal.key)
     _check_physics(config, source)
     return config
 
 
-def _section(cls: type, table: Any, prefix: str, source: str):
-    """One dataclass from one TOML table, each value shaped and typed like its default."""
+def _section(cls: type, table: Any, prefix: str, source: str, defaults: Any = None,
+             joints: str = ""):
+    """One dataclass from one TOML table, each value shaped and typed like its default
+    (``defaults``, else the class's); ``joints`` is added to a wrong shape's message."""
     if not isinstance(table, dict):
         raise UserError(f"{source}: {prefix} must be a table [{prefix}], got a {_kind(table)}")
-    defaults = cls()
+    defaults = defaults if defaults is not None else cls()
     names = [f.name for f in fields(cls)]
     values = {}
     for key, raw in table.items():
         where = f"{prefix}.{key}"
         if key not in names:
             raise UserError(f"{source}: unknown key {where} (known: {', '.join(names)})")
-        values[key] = _coerce(raw, getattr(defaults, key), where, source)
+        values[key] = _coerce(raw, getattr(defaults, key), where, source, joints)
     try:
-        return cls(**values)
+        return replace(defaults, **values)
     except ValueError as exc:
         # Gimbal validates itself; its messages already name the key.
         raise UserError(f"{source}: {exc}") from None
@@ -338,7 +401,7 @@ def _kind(value: Any) -> str:
 _INFINITY_ALLOWED = frozenset({"simulation.torque_limit"})
 
 
-def _coerce(raw: Any, default: Any, where: str, source: str) -> Any:
+def _coerce(raw: Any, default: Any, where: str, source: str, joints: str = "") -> Any:
     """``raw`` converted to the type and shape of ``default``."""
     if isinstance(default, np.ndarray):
         try:
@@ -353,7 +416,7 @@ def _coerce(raw: Any, default: Any, where: str, source: str) -> Any:
                 from None
         if value.shape != default.shape:
             raise UserError(f"{source}: {where} must be {_shape_words(default.shape)}, "
-                            f"got shape {value.shape}")
+                            f"got shape {value.shape}{joints}")
         finite = np.isfinite(value) | ((value == np.inf) & (where in _INFINITY_ALLOWED))
         if not np.all(finite):
             raise UserError(f"{source}: {where} has a non-finite value")
@@ -465,6 +528,16 @@ def _check_physics(config: Config, source: str) -> None:
              f"got {boat.harmonics}")
     if boat.seed < 0:
         fail("motion.boat.seed", f"must not be negative, got {boat.seed}")
+    if not 0 < boat.heave_period <= MAX_TP:
+        fail("motion.boat.heave_period", f"must be in (0, {MAX_TP:g}] s, got {boat.heave_period:g}")
+    if boat.heave_damping <= 0:
+        fail("motion.boat.heave_damping", "must be positive")
+    for key in ("heave_gain", "surge_sway_gain"):
+        if getattr(boat, key) < 0:
+            fail(f"motion.boat.{key}", "must not be negative")
+    if np.any(np.abs(boat.lever_arm) > MAX_LEVER_ARM):
+        fail("motion.boat.lever_arm", f"must be within {MAX_LEVER_ARM:g} m of the centre of "
+             f"motion on each axis")
 
     hw = config.hardware
     if not hw.sample_rate >= 0:

@@ -53,7 +53,6 @@ import casadi as ca
 import numpy as np
 
 from . import __version__, embedded, model
-from .closed_loop import MOTION_SIZE
 from .params import CONTROLLERS, PLANTS
 from .compiled import CFLAGS, N_STATS, CompileError, cache_dir, compiler
 from .config import Config, HardwareSettings
@@ -62,6 +61,8 @@ from .reference import initial_reference
 from .files import json_safe
 from .simulate import CHUNK_STEPS, TORQUE_STAT_NAMES, Result
 
+#: Base motion at one instant: [w, dw] (the paper's balanced gimbal feels no specific force).
+MOTION_SIZE = 6
 #: Plant state: q, dq and the true line-of-sight reference q_ref [rad, rad/s, rad].
 NX = 9
 #: Plant parameters: inertia (9), viscous (3), coulomb (3), friction smoothing (1) [rad/s],

@@ -3,7 +3,8 @@
 Every figure is computed on the logged samples of a
 :class:`isp_codegen.simulate.Result` (every ``log_every``-th integration step,
 1 kHz at the defaults), from ``t0 + skip`` on; the paper leaves out no initial
-transient, so ``skip`` defaults to 0. Axes are [roll, pitch, yaw].
+transient, so ``skip`` defaults to 0. Per-axis figures are keyed by the joints'
+names (``Result.joints``): [roll, pitch, yaw] on the paper's gimbal.
 
 Definitions (e: tracking error q - q_ref [rad], tau: control torque [N m],
 n logged samples, T the time they span):
@@ -35,7 +36,9 @@ logged samples are used as they are.
   Rz(psi) Ry(theta) e_x, evaluated at q and at q_ref at the same instant (the
   base attitude, common to both, drops out of the angle). Roll about the line
   of sight rotates the image but does not move the line of sight, so it does
-  not enter this figure.
+  not enter this figure. On any other gimbal the line of sight is its file's
+  ``los_axis`` of the innermost body, through its chain
+  (``GimbalModel.line_of_sight``).
 """
 from __future__ import annotations
 
@@ -74,7 +77,11 @@ def pointing_error(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
     atan2(|a x b|, a . b) rather than arccos(a . b): it keeps full precision for
     the micro-radian angles a good stabilizer leaves.
     """
-    a, b = line_of_sight(q), line_of_sight(q_ref)
+    return angle_between(line_of_sight(q), line_of_sight(q_ref))
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle [rad] between unit vectors a and b, each (n, 3), shape (n,) (see above)."""
     return np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.sum(a * b, axis=1))
 
 
@@ -101,28 +108,32 @@ def high_frequency_share(t: np.ndarray, x: np.ndarray, cutoff: float) -> list[fl
     return [float(h / s) if s > 0 else None for h, s in zip(high, total)]
 
 
-def _per_axis(values) -> dict[str, Any]:
-    return {axis: (None if v is None else float(v)) for axis, v in zip(AXES, values)}
+def _per_axis(values, joints: tuple[str, ...] = AXES) -> dict[str, Any]:
+    return {axis: (None if v is None else float(v)) for axis, v in zip(joints, values)}
 
 
-def compute_metrics(result, skip: float = 0.0,
-                    hf_cutoff: float = DEFAULT_HF_CUTOFF) -> dict[str, Any]:
+def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUTOFF,
+                    gimbal=None) -> dict[str, Any]:
     """The figures of merit of one run (definitions in the module docstring).
 
     Parameters
     ----------
     result : Result
-        Needs ``t`` (n,) [s], ``e``, ``tau``, ``q``, ``q_ref`` (n, 3).
+        Needs ``t`` (n,) [s], ``e``, ``tau``, ``q``, ``q_ref`` (n, J) and
+        optionally ``joints`` (J names; the paper's axes when absent).
     skip : float
         Leave out the first ``skip`` seconds [s] (default 0, as the paper).
     hf_cutoff : float
         Cutoff of ``torque_hf_share`` [Hz].
+    gimbal : GimbalModel, optional
+        The gimbal flown, for its line of sight; None: the paper's.
 
     Returns
     -------
     dict
         ``mae``, ``rmse``, ``max_abs``, ``torque_rms``, ``torque_peak``,
-        ``chattering``, ``torque_hf_share``: each {"roll", "pitch", "yaw"};
+        ``chattering``, ``torque_hf_share``: each {joint: value} (the paper's
+        {"roll", "pitch", "yaw"});
         ``pointing_error_mean``, ``pointing_error_max`` [rad]; ``skip_s``,
         ``hf_cutoff_hz``, ``samples``.
 
@@ -137,7 +148,12 @@ def compute_metrics(result, skip: float = 0.0,
         raise ValueError(f"fewer than two samples after skipping {skip} s of a {t[-1] - t[0]:g} s run")
     t = t[keep]
     e = np.asarray(result.e)[keep]
-    los = pointing_error(np.asarray(result.q)[keep], np.asarray(result.q_ref)[keep])
+    joints = tuple(getattr(result, "joints", AXES))
+    if gimbal is None:
+        los = pointing_error(np.asarray(result.q)[keep], np.asarray(result.q_ref)[keep])
+    else:
+        los = angle_between(gimbal.line_of_sight(np.asarray(result.q)[keep]),
+                            gimbal.line_of_sight(np.asarray(result.q_ref)[keep]))
     torque = _step_torque_figures(result, keep, t, hf_cutoff)
     if torque is None:
         tau = np.asarray(result.tau)[keep]
@@ -145,13 +161,13 @@ def compute_metrics(result, skip: float = 0.0,
                   total_variation_rate(t, tau), high_frequency_share(t, tau, hf_cutoff))
     rms, peak, variation, hf_share = torque
     return {
-        "mae": _per_axis(np.mean(np.abs(e), axis=0)),
-        "rmse": _per_axis(np.sqrt(np.mean(e ** 2, axis=0))),
-        "max_abs": _per_axis(np.max(np.abs(e), axis=0)),
-        "torque_rms": _per_axis(rms),
-        "torque_peak": _per_axis(peak),
-        "chattering": _per_axis(variation),
-        "torque_hf_share": _per_axis(hf_share),
+        "mae": _per_axis(np.mean(np.abs(e), axis=0), joints),
+        "rmse": _per_axis(np.sqrt(np.mean(e ** 2, axis=0)), joints),
+        "max_abs": _per_axis(np.max(np.abs(e), axis=0), joints),
+        "torque_rms": _per_axis(rms, joints),
+        "torque_peak": _per_axis(peak, joints),
+        "chattering": _per_axis(variation, joints),
+        "torque_hf_share": _per_axis(hf_share, joints),
         "pointing_error_mean": float(np.mean(los)),
         "pointing_error_max": float(np.max(los)),
         "skip_s": float(skip),
@@ -182,7 +198,7 @@ def _step_torque_figures(result, keep: np.ndarray, t: np.ndarray, hf_cutoff: flo
     between = np.var(mean, axis=0)                                # variance of their means
     share_of_means = high_frequency_share(t_rows, mean, hf_cutoff)
     hf_share = []
-    for k in range(3):
+    for k in range(mean.shape[1]):
         total = within[k] + between[k]
         if share_of_means[k] is None or total == 0:
             hf_share.append(None)
@@ -194,9 +210,9 @@ def _step_torque_figures(result, keep: np.ndarray, t: np.ndarray, hf_cutoff: flo
 
 def reduction_percent(baseline: dict[str, float],
                       ours: dict[str, float]) -> dict[str, float | None]:
-    """Error reduction 100 (1 - ours / baseline) per axis [%], as the paper states it.
+    """Error reduction 100 (1 - ours / baseline) per axis (joint) [%], as the paper states it.
 
     ``None`` on an axis where the baseline's error is zero (a base that does not move).
     """
     return {axis: (100.0 * (1.0 - ours[axis] / baseline[axis]) if baseline[axis] > 0 else None)
-            for axis in AXES}
+            for axis in baseline}

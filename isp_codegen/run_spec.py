@@ -10,6 +10,13 @@ of those numbers lives here, and nothing that fails them reaches the C driver
 A problem is a :class:`SettingError` that names the setting by its config key
 (``simulation.step``); the command line maps keys to its flags
 (:func:`isp_codegen.commands.flags.explain`), so the library never speaks of flags.
+
+The gimbal: ``gimbal=None`` flies the paper's functions (``closed_loop``); a
+preset's name, a gimbal file or a ``GimbalModel`` flies that gimbal's functions,
+its per-joint settings sized by its joints (the config must be made for it:
+``config.default_config(gimbal)`` or ``load_config(path, gimbal=...)``). The
+simplified plant is the paper's Eq. 12: on the ``paper`` preset it flies the
+paper's functions, on any other gimbal it is refused.
 """
 from __future__ import annotations
 
@@ -19,8 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config
+from .config import Config, default_config
 from .errors import UserError
+from .gimbal_model import GimbalModel, gimbal_model
 from .motion import require_duration
 from .params import CONTROLLERS, PLANTS, Gimbal
 
@@ -69,6 +77,14 @@ class RunSpec:
     options: LoopOptions
     gimbal: Gimbal
     law_params: Any
+    #: The gimbal whose functions fly; None: the paper's functions.
+    gimbal_model: GimbalModel | None = None
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """Joint names in state order (the paper's axes on the paper's functions)."""
+        return self.gimbal_model.joints if self.gimbal_model is not None else \
+            ("roll", "pitch", "yaw")
 
     @property
     def sampled(self) -> bool:
@@ -84,16 +100,18 @@ class RunSpec:
               duration: float | None = None, step: float | None = None,
               log_every: int | None = None, plant: str | None = None,
               controller_rate: float | None = None, options: LoopOptions | None = None,
-              motion=None) -> RunSpec:
+              motion=None, gimbal: str | GimbalModel | None = None) -> RunSpec:
         """Resolve ``config`` plus overrides (None: the config's value) and check them.
 
         ``motion``: when given, it must cover the duration (a log must be long enough).
+        ``gimbal``: see the module docstring; None flies the paper's functions.
         Raises :class:`SettingError` naming the setting, or the motion's UserError.
         """
         if controller not in CONTROLLERS:
             raise SettingError("controller", f"must be one of {', '.join(CONTROLLERS)}, "
                                f"got {controller!r}")
-        config = config if config is not None else Config()
+        model = None if gimbal is None else gimbal_model(gimbal)
+        config = config if config is not None else default_config(model)
         sim = config.simulation
         step_s = _positive_seconds("simulation.step", sim.step if step is None else step)
         duration_s = _positive_seconds("simulation.duration",
@@ -102,6 +120,12 @@ class RunSpec:
         if plant not in PLANTS:
             raise SettingError("simulation.plant", f"must be one of {', '.join(PLANTS)}, "
                                f"got {plant!r}")
+        if model is not None and plant != "full":
+            if not model.is_paper:
+                raise SettingError("simulation.plant", f"{plant!r} is the paper's Eq. 12, for the "
+                                   f"paper's gimbal only, not {model.name} (use full)")
+            model = None  # the paper's Eq. 12 is one of the paper's functions
+        _check_joints(config, controller, model)
         if step_s > duration_s:
             if duration is not None and step is None:  # the duration is what was asked for
                 raise SettingError("simulation.duration", f"({duration_s:g} s) is shorter than "
@@ -122,11 +146,29 @@ class RunSpec:
                            else log_every, n_steps)
         rate = sim.controller_rate if controller_rate is None else controller_rate
         rate, sample_every = _sampling(controller, rate, step_s, n_steps)
+        options = options if options is not None else loop_options(config)
+        n = 3 if model is None else model.n
+        if len(options.torque_limit) != n:
+            raise SettingError("simulation.torque_limit", f"needs {n} values (one per joint), "
+                               f"got {len(options.torque_limit)}")
         return cls(controller=controller, plant=plant, step=step_s, duration=duration_s,
                    n_steps=n_steps, log_every=log_every, controller_rate=rate,
-                   sample_every=sample_every,
-                   options=options if options is not None else loop_options(config),
-                   gimbal=config.gimbal, law_params=getattr(config, controller))
+                   sample_every=sample_every, options=options,
+                   gimbal=config.gimbal, law_params=getattr(config, controller),
+                   gimbal_model=model)
+
+
+def _check_joints(config: Config, controller: str, model: GimbalModel | None) -> None:
+    """The config must be made for the gimbal that flies (its joints, its defaults)."""
+    wanted = "paper" if model is None or model.is_paper else model.key
+    if config.defaults_for == wanted:
+        return
+    if model is None or model.is_paper:
+        raise SettingError(controller, "settings were made for another gimbal's joints; the "
+                           "paper's gimbal flies with the paper's (config.default_config())")
+    raise SettingError(controller, f"settings must be made for the gimbal {model.name} (its "
+                       f"{model.n} joints {', '.join(model.joints)} and their default gains): "
+                       f"config.default_config(gimbal) or load_config(path, gimbal=gimbal)")
 
 
 def loop_options(config: Config) -> LoopOptions:

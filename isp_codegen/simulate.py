@@ -6,6 +6,12 @@
 compiler is there and in CasADi's virtual machine otherwise (with a warning).
 The run goes in chunks of about a second of simulated time, so that memory stays
 bounded and progress can be reported.
+
+``simulate(..., gimbal=G)`` flies any gimbal (a preset or a file) through its
+own functions; without it, the paper's functions. The base motion the driver
+receives is [w, dw, specific_force] at every half step (``closed_loop.MOTION_SIZE``),
+the specific force from the motion (with the gimbal's gravity) or, for a motion
+of rates only, gravity through the attitude integrated from the rates.
 """
 from __future__ import annotations
 
@@ -20,36 +26,43 @@ import casadi as ca
 import numpy as np
 
 from . import __version__
-from .closed_loop import ClosedLoop
-from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
+from .closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, ClosedLoop
+from .compiled import CasadiBackend, CompiledBackend, CompileError, build, stats_size
 from .errors import SimulationDiverged, UserError
 from .files import atomic_write, json_safe
+from .gimbal_model import GimbalModel
 from .params import AXES
 from .reference import initial_reference
 from .run_spec import LoopOptions, RunSpec
 
 #: Names of the per-interval torque statistics in Result.extras, in the driver's order.
 TORQUE_STAT_NAMES = ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv")
-_LOOPS: dict[tuple[str, str, bool], ClosedLoop] = {}
-_BACKENDS: dict[tuple[str, str, bool, str], object] = {}
+#: Per-joint arrays of a Result (CSV columns named by joint); the base's are x, y, z.
+_BASE_VECTORS = ("specific_force",)
+_LOOPS: dict[tuple, ClosedLoop] = {}
+_BACKENDS: dict[tuple, object] = {}
 
 
-def closed_loop(controller: str, plant: str, sampled: bool = False) -> ClosedLoop:
-    key = (controller, plant, sampled)
+def closed_loop(controller: str, plant: str, sampled: bool = False,
+                gimbal: GimbalModel | None = None) -> ClosedLoop:
+    """The loop of ``controller`` (built once per process): the paper's functions, or
+    ``gimbal``'s."""
+    key = (controller, plant, sampled, None if gimbal is None else gimbal.key)
     if key not in _LOOPS:
-        _LOOPS[key] = ClosedLoop(controller, plant, sampled)
+        _LOOPS[key] = ClosedLoop(controller, plant, sampled, gimbal)
     return _LOOPS[key]
 
 
 def backend_for(controller: str, plant: str, backend: str = "auto",
-                notify: Callable[[str], None] | None = None, sampled: bool = False):
+                notify: Callable[[str], None] | None = None, sampled: bool = False,
+                gimbal: GimbalModel | None = None):
     """The compiled backend (built or taken from the cache), else CasADi's."""
     if backend not in ("auto", "compiled", "casadi"):
         raise ValueError(f"unknown backend {backend!r}")
-    key = (controller, plant, sampled, backend)
+    key = (controller, plant, sampled, backend, None if gimbal is None else gimbal.key)
     if key in _BACKENDS:
         return _BACKENDS[key]
-    loop = closed_loop(controller, plant, sampled)
+    loop = closed_loop(controller, plant, sampled, gimbal)
     if backend == "casadi":
         chosen = CasadiBackend(loop)
     else:
@@ -67,16 +80,20 @@ def backend_for(controller: str, plant: str, backend: str = "auto",
 
 @dataclass
 class Result:
-    """A logged closed-loop run. Arrays have time along the first axis; axes [roll, pitch, yaw].
+    """A logged closed-loop run. Arrays have time along the first axis.
 
+    Per-joint arrays have one column per joint, in state order, named by
+    ``joints`` (the paper's [roll, pitch, yaw] on its gimbal); below, J joints.
     t [s]; q, q_ref [rad]; dq, dq_ref [rad/s]; e = q - q_ref [rad]; de [rad/s];
     tau: controller torque [N m]; w, dw: base rates in B [rad/s], [rad/s^2];
-    states: the controller's ("sigma" (n, 3), "f" (n, 3, 3); or "integral" (n, 3));
-    extras: "ddq_ref" (n, 3) and, for the sliding-mode laws, "s" and "u_f" (n, 3);
+    specific_force: a_O - g at O in B [m/s^2] (n, 3), None when the loop does not use
+    it (the paper's functions, a balanced gimbal: none of their terms depends on it);
+    states: the controller's ("sigma" (n, J), "f" (n, J, J); or "integral" (n, J));
+    extras: "ddq_ref" (n, J) and, for the sliding-mode laws, "s" and "u_f" (n, J);
     and the statistics of the torque that every integration step applied (not only
     the logged ones), over the steps from each logged row to the next (NaN on the
     last row): "tau_step_mean", "tau_step_ms" (mean square), "tau_step_peak" (max
-    |tau|) [N m, N^2 m^2], and "tau_step_tv" (total variation) [N m], each (n, 3).
+    |tau|) [N m, N^2 m^2], and "tau_step_tv" (total variation) [N m], each (n, J).
     Chattering at the step rate would alias in a decimated log; these do not.
     """
 
@@ -93,11 +110,14 @@ class Result:
     states: dict[str, np.ndarray]
     extras: dict[str, np.ndarray]
     metadata: dict = field(default_factory=dict)
+    specific_force: np.ndarray | None = None
+    joints: tuple[str, ...] = AXES
 
-    ARRAYS = ("t", "q", "dq", "q_ref", "dq_ref", "e", "de", "tau", "w", "dw")
+    ARRAYS = ("t", "q", "dq", "q_ref", "dq_ref", "e", "de", "tau", "w", "dw", "specific_force")
 
     def arrays(self) -> dict[str, np.ndarray]:
-        out = {name: getattr(self, name) for name in self.ARRAYS}
+        out = {name: getattr(self, name) for name in self.ARRAYS
+               if getattr(self, name) is not None}
         out.update(self.states)
         out.update(self.extras)
         return out
@@ -119,7 +139,7 @@ class Result:
                 with tmp.open("wb") as handle:  # a handle: savez would append .npz to a name
                     np.savez_compressed(handle, metadata=np.array(metadata), **self.arrays())
                 return
-            header, columns = _csv_columns(self.arrays())
+            header, columns = _csv_columns(self.arrays(), self.joints)
             with tmp.open("w", encoding="utf-8") as handle:
                 handle.write("# " + metadata + "\n")
                 np.savetxt(handle, np.column_stack(columns), delimiter=",", header=header,
@@ -129,15 +149,24 @@ class Result:
         return path
 
 
-def _csv_columns(arrays: dict[str, np.ndarray]) -> tuple[str, list[np.ndarray]]:
+def _csv_columns(arrays: dict[str, np.ndarray],
+                 joints: tuple[str, ...] = AXES) -> tuple[str, list[np.ndarray]]:
+    """Header and columns: per-joint arrays ``q_<joint>``; the base's rates keep the
+    paper's labels (``w_roll``: p, the base's roll rate), its specific force x, y, z."""
     names, columns = [], []
     for name, value in arrays.items():
         if value.ndim == 1:
             names.append(name)
             columns.append(value)
         elif value.ndim == 2:
-            for k in range(value.shape[1]):
-                names.append(f"{name}_{AXES[k]}" if value.shape[1] == 3 else f"{name}_{k}")
+            if name in _BASE_VECTORS:
+                labels = ("x", "y", "z")
+            elif name in ("w", "dw"):
+                labels = AXES
+            else:
+                labels = joints if value.shape[1] == len(joints) else range(value.shape[1])
+            for k, label in enumerate(labels):
+                names.append(f"{name}_{label}")
                 columns.append(value[:, k])
         else:
             for i in range(value.shape[1]):
@@ -151,50 +180,66 @@ def simulate(controller: str, motion, duration: float | None = None, config=None
              step: float | None = None, log_every: int | None = None, plant: str | None = None,
              progress: Callable[[float, float], None] | None = None, backend: str = "auto",
              options: LoopOptions | None = None, q0=None,
-             controller_rate: float | None = None) -> Result:
+             controller_rate: float | None = None,
+             gimbal: str | GimbalModel | None = None) -> Result:
     """Fly ``controller`` ("afsmc", "pid", "smc") against ``motion`` for ``duration`` [s].
 
     Parameters
     ----------
     motion : object with ``rates(t) -> (w, dw)``, arrays (n, 3) in B [rad/s], [rad/s^2],
-        optionally ``end_time`` [s] and ``describe() -> dict`` (see ``motion.Motion``).
+        optionally ``end_time`` [s], ``describe() -> dict`` and
+        ``specific_force(t, gravity)`` (see ``motion.Motion``).
     duration, step, log_every, plant, controller_rate : override the config's
         [simulation] settings (None: the config's). ``controller_rate`` [Hz] samples
         the controller with zero-order hold (its period a whole number of steps); 0
         is continuous, except for smc, whose discontinuous law is then sampled at 1/step.
     config : a ``config.Config`` (gimbal, controller parameters, simulation settings),
-        or None for the paper's values.
+        or None for the defaults (the paper's values, or ``gimbal``'s defaults).
+    gimbal : a preset's name, a gimbal file or a ``GimbalModel``: fly its functions
+        (the config made for it, see ``run_spec``); None: the paper's functions.
     progress : called as ``progress(simulated_s, total_s)`` after each chunk.
     backend : "auto" (compiled C, else CasADi with a warning), "compiled" or "casadi".
     options : torque limits and smooth friction (``LoopOptions``); None: the config's.
     q0 : relative angles [rad] that point the camera at its target at t = 0; the
         plant starts there at rest. Default: the camera level on the horizon along
-        the base's heading (``reference.initial_reference``), zeros for a motion
-        without attitude (a log of rates).
+        the base's heading (``reference.initial_reference``,
+        ``GimbalModel.initial_reference``), zeros for a motion without attitude
+        (a log of rates).
 
     Raises ``run_spec.SettingError`` (a ``UserError``) for settings that cannot be
     flown, ``SimulationDiverged`` when the state becomes non-finite.
     """
     spec = RunSpec.build(controller, config, duration=duration, step=step, log_every=log_every,
                          plant=plant, controller_rate=controller_rate, options=options,
-                         motion=motion)
+                         motion=motion, gimbal=gimbal)
     return fly(spec, motion, progress=progress, backend=backend, q0=q0)
 
 
 def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | None = None,
         backend: str = "auto", q0=None) -> Result:
     """Fly a validated run: chunks of steps through the backend, then the logged result."""
-    loop = closed_loop(spec.controller, spec.plant, spec.sampled)
+    from .motion import with_specific_force
+
+    model = spec.gimbal_model
+    loop = closed_loop(spec.controller, spec.plant, spec.sampled, model)
     runner = backend_for(spec.controller, spec.plant, backend, getattr(progress, "note", None),
-                         spec.sampled)
+                         spec.sampled, model)
     p = loop.parameter_vector(spec.gimbal, spec.law_params, spec.options, spec.sample_time)
-    q0 = initial_reference(motion) if q0 is None else np.asarray(q0, dtype=float)
+    if q0 is None:
+        q0 = initial_reference(motion) if model is None else model.initial_reference(motion)
+    q0 = np.asarray(q0, dtype=float)
+    if q0.shape != (loop.n,):
+        raise UserError(f"q0 needs {loop.n} angles (one per joint), got {q0.size}")
+    gravity = None
+    if loop.uses_specific_force:
+        motion = with_specific_force(motion)
+        gravity = model.gravity
     x = loop.initial_state(q0, spec.law_params)
     log = _RunLog()
-    tau_prev = np.full(3, np.nan)  # the last step's torque, for the total variation
+    tau_prev = np.full(loop.n, np.nan)  # the last step's torque, for the total variation
     for done, n in _chunks(spec):
         times = (done + 0.5 * np.arange(2 * n + 1)) * spec.step
-        motion_grid = _motion_grid(motion, times)
+        motion_grid = motion_grid_at(motion, times, gravity)
         chunk = runner.run(x, motion_grid, spec.step, p, n, spec.log_every, done,
                            spec.sample_every, tau_prev)
         log.add(chunk.states, chunk.outputs, chunk.torque_stats,
@@ -205,11 +250,12 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
         if progress is not None:
             progress((done + n) * spec.step, spec.n_steps * spec.step)
     if spec.n_steps % spec.log_every == 0:  # log the final state too
-        m_end = _motion_grid(motion, np.array([spec.n_steps * spec.step]))[0]
+        m_end = motion_grid_at(motion, np.array([spec.n_steps * spec.step]), gravity)[0]
         if spec.sampled and spec.n_steps % spec.sample_every == 0:  # a sample falls on it
             x = np.array(loop.sample(x, m_end, p)).ravel()
         log.add(x[None, :], np.array(loop.output(x, m_end, p)).reshape(1, -1),
-                np.full((1, N_STATS), np.nan), m_end[None, :])  # no step follows the last state
+                np.full((1, stats_size(loop.n)), np.nan),
+                m_end[None, :])  # no step follows the last state
     return _result(loop, log, spec, _metadata(loop, runner, motion, spec, q0))
 
 
@@ -224,12 +270,19 @@ def _chunks(spec: RunSpec):
         yield done, min(size, spec.n_steps - done)
 
 
-def _motion_grid(motion, times: np.ndarray) -> np.ndarray:
-    """The base motion [w, dw] at ``times``, shape (n, MOTION_SIZE), checked finite."""
-    w, dw = motion.rates(times)
-    grid = np.ascontiguousarray(np.hstack([w, dw]), dtype=np.float64)
-    if not np.all(np.isfinite(grid)):
+def motion_grid_at(motion, times: np.ndarray, gravity: float | None = None) -> np.ndarray:
+    """The base motion [w, dw, specific_force] at ``times``, shape (n, MOTION_SIZE), checked
+    finite. With ``gravity`` [m/s^2] the motion must give ``specific_force``
+    (``motion.with_specific_force``); without it (a loop that does not use the specific
+    force) those columns are 0."""
+    grid = np.zeros((len(times), MOTION_SIZE))
+    if gravity is not None:  # first: a boat evaluates both at once and keeps the rates
+        grid[:, SPECIFIC_FORCE_SLICE] = motion.specific_force(times, gravity)
+    grid[:, W_SLICE], grid[:, DW_SLICE] = motion.rates(times)
+    if not np.all(np.isfinite(grid[:, :DW_SLICE.stop])):
         raise UserError("the base motion has non-finite rates")
+    if not np.all(np.isfinite(grid)):
+        raise UserError("the base motion has a non-finite specific force (accelerometer)")
     return grid
 
 
@@ -253,7 +306,7 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int,
     for name, value in loop.state.split(x_bad).items():
         value = np.asarray(value)
         for k in np.flatnonzero(~np.isfinite(value)):
-            bad.append(f"{name}[{AXES[k]}]" if value.size == 3 else f"{name}[{k}]")
+            bad.append(f"{name}[{loop.joints[k]}]" if value.size == loop.n else f"{name}[{k}]")
     t = (step_index + 1) * h
     where = (f"the simulation diverged at t = {t:.6g} s (step {step_index + 1}): "
              f"{', '.join(bad[:6])} became non-finite; ")
@@ -275,12 +328,23 @@ def _result(loop: ClosedLoop, log: _RunLog, spec: RunSpec, metadata: dict) -> Re
     t = np.arange(n) * spec.step * spec.log_every
     states = {k: v for k, v in xs.items() if k not in ("q", "dq", "q_ref", "tau_held")}
     extras = {k: v for k, v in ys.items() if k not in ("tau", "dq_ref")}
+    n_joints = loop.n
     for k, name in enumerate(TORQUE_STAT_NAMES):
-        extras[name] = stat_log[:, 3 * k:3 * k + 3]
+        extras[name] = stat_log[:, n_joints * k:n_joints * (k + 1)]
     return Result(
         t=t, q=xs["q"], dq=xs["dq"], q_ref=xs["q_ref"], dq_ref=ys["dq_ref"],
         e=xs["q"] - xs["q_ref"], de=xs["dq"] - ys["dq_ref"], tau=ys["tau"],
-        w=m_log[:, :3], dw=m_log[:, 3:], states=states, extras=extras, metadata=metadata)
+        w=m_log[:, W_SLICE], dw=m_log[:, DW_SLICE], states=states, extras=extras,
+        metadata=metadata, joints=loop.joints,
+        specific_force=m_log[:, SPECIFIC_FORCE_SLICE] if loop.uses_specific_force else None)
+
+
+def _gimbal_metadata(loop: ClosedLoop, gimbal) -> dict:
+    """The paper's inertias and friction on its functions; a gimbal's identity and bodies."""
+    if loop.gimbal is None:
+        return {k: json_safe(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")}
+    bodies = loop.gimbal.body_parameters(gimbal)
+    return {**loop.gimbal.describe(), **{k: json_safe(v) for k, v in bodies.items()}}
 
 
 def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -> dict:
@@ -296,7 +360,8 @@ def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -
         "duration_s": spec.duration,
         "q0": q0.tolist(),
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
-        "gimbal": {k: json_safe(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")},
+        "gimbal": _gimbal_metadata(loop, gimbal),
+        "joints": list(loop.joints),
         "controller_params": {k: json_safe(v) for k, v in vars(law_params).items()},
         "options": {k: json_safe(v) for k, v in vars(options).items()},
         "versions": {"isp_codegen": __version__, "casadi": ca.__version__,

@@ -187,8 +187,10 @@ def test_csv_spline_resamples_and_differentiates(tmp_path):
 def test_csv_degrees_per_second_and_time_offset(tmp_path):
     path = _smooth_log(tmp_path, header="time [s], p [deg/s], q_deg_s, r (dps), ax",
                        scale=180 / np.pi, t0=100.0)
-    # The extra column "ax" holds nothing: rows have four cells, it is ignored.
-    motion = mo.CsvMotion(path)
+    # The extra column "ax" holds nothing: rows have four cells, it is ignored (an
+    # accelerometer needs ay and az too; a lone ax is not one, and a warning says so).
+    with pytest.warns(RuntimeWarning, match="not an accelerometer"):
+        motion = mo.CsvMotion(path)
     t = np.linspace(0.2, 1.8, 55)
     assert np.max(np.abs(motion.rates(t)[0] - _expected(t)[0])) < SPLINE_TOL
     assert motion.t0 == 100.0

@@ -1,7 +1,7 @@
 /*
  * isp_codegen: the closed loop's driver loop, compiled after CasADi's code for the
  * step, output and sample functions (one translation unit, see compiled.c_source).
- * NX, NY, MOTION_SIZE and SAMPLED are #defined before it.
+ * NX, NY, NQ (joints), MOTION_SIZE and SAMPLED are #defined before it.
  */
 /* Driver loop: n_steps RK4 steps from x (updated in place).
  * motion: (2 n_steps + 1) rows of MOTION_SIZE, the base motion at t0 + j h/2.
@@ -26,18 +26,18 @@ static void grow(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w,
 /* Torque statistics of one log interval (the steps from one logged state to the
  * next), from the torque each step integrates: mean, mean square, peak |tau|,
  * and total variation (including the jump from the previous interval's last step). */
-#define N_STATS 12
-typedef struct { double sum[3], sq[3], peak[3], tv[3]; long long n; } interval_stats;
+#define N_STATS (4 * NQ)
+typedef struct { double sum[NQ], sq[NQ], peak[NQ], tv[NQ]; long long n; } interval_stats;
 
 static void stats_reset(interval_stats* s) {
   int i;
-  for (i = 0; i < 3; ++i) s->sum[i] = s->sq[i] = s->peak[i] = s->tv[i] = 0.0;
+  for (i = 0; i < NQ; ++i) s->sum[i] = s->sq[i] = s->peak[i] = s->tv[i] = 0.0;
   s->n = 0;
 }
 
 static void stats_add(interval_stats* s, const double* tau, double* tau_prev) {
   int i;
-  for (i = 0; i < 3; ++i) {
+  for (i = 0; i < NQ; ++i) {
     s->sum[i] += tau[i];
     s->sq[i] += tau[i] * tau[i];
     if (fabs(tau[i]) > s->peak[i]) s->peak[i] = fabs(tau[i]);
@@ -49,11 +49,11 @@ static void stats_add(interval_stats* s, const double* tau, double* tau_prev) {
 
 static void stats_write(const interval_stats* s, double* row) {
   int i;
-  for (i = 0; i < 3; ++i) {
+  for (i = 0; i < NQ; ++i) {
     row[i] = s->sum[i] / (double)s->n;
-    row[3 + i] = s->sq[i] / (double)s->n;
-    row[6 + i] = s->peak[i];
-    row[9 + i] = s->tv[i];
+    row[NQ + i] = s->sq[i] / (double)s->n;
+    row[2 * NQ + i] = s->peak[i];
+    row[3 * NQ + i] = s->tv[i];
   }
 }
 
@@ -71,7 +71,7 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* motion, doubl
   casadi_real** res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
   casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
   casadi_real* w = malloc(sizeof(casadi_real) * (size_t)sz_w);
-  double x_next[NX], tau_step[3];
+  double x_next[NX], tau_step[NQ];
   interval_stats stats;
   long long bad = -1, logged = 0, k;
   int i;

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import load_config
 from ..errors import UserError
-from ..params import AXES, CONTROLLERS, PLANTS
+from ..params import CONTROLLERS, PLANTS
 from ..progress import Progress
 from ..run_spec import RunSpec
 from ..simulate import fly
+from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
 def add_parser(subparsers) -> None:
@@ -29,6 +29,7 @@ def add_parser(subparsers) -> None:
                    help="sample the controller at this rate [Hz] with zero-order hold "
                         "(default: the config's; 0 = continuous)")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
+    add_gimbal_argument(p)
     p.add_argument("--out", type=Path, default=None, help="write the run to FILE.npz or FILE.csv")
     p.set_defaults(run=run)
 
@@ -36,11 +37,11 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..motion import motion_from_spec  # numpy-heavy set-up only when a run is asked for
 
-    config = load_config(args.config)
+    gimbal, config = gimbal_and_config(args)
     motion = motion_from_spec(args.motion, config)
     spec = RunSpec.build(args.controller, config, duration=args.duration, step=args.step,
                          log_every=args.log_every, plant=args.plant,
-                         controller_rate=args.controller_rate, motion=motion)
+                         controller_rate=args.controller_rate, motion=motion, gimbal=gimbal)
     duration = spec.duration
     if args.out is not None:  # refuse an unwritable output before the run, not after it
         if args.out.suffix.lower() not in (".npz", ".csv"):
@@ -54,9 +55,11 @@ def run(args: argparse.Namespace) -> int:
         progress.close()
     mae = np.mean(np.abs(result.e), axis=0)
     print(f"{args.controller} on {args.motion}, {duration:g} s, step {result.metadata['step_s']:g} s "
-          f"({result.metadata['backend']}, {result.metadata['plant']} plant)")
-    for k, axis in enumerate(AXES):
-        print(f"  {axis:5s}  MAE {mae[k]:.3e} rad   max |e| {np.max(np.abs(result.e[:, k])):.3e} rad"
+          f"({result.metadata['backend']}, {result.metadata['plant']} plant, gimbal {gimbal.name})")
+    width = max(5, *(len(j) for j in result.joints))
+    for k, joint in enumerate(result.joints):
+        print(f"  {joint:{width}s}  MAE {mae[k]:.3e} rad   max |e| "
+              f"{np.max(np.abs(result.e[:, k])):.3e} rad"
               f"   torque rms {np.sqrt(np.mean(result.tau[:, k] ** 2)):.3e} N m")
     if args.out is not None:
         result.save(args.out)

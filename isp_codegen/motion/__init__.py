@@ -1,4 +1,5 @@
-"""Base motions: the boat's body rates w = [p, q, r] in B and their derivatives dw.
+"""Base motions: the boat's body rates w = [p, q, r] in B, their derivatives dw, and the
+specific force at O.
 
 A motion is any object with
 
@@ -12,6 +13,13 @@ A motion is any object with
 - ``end_time: float | None``: the last time the motion is defined at [s]
   (``None``: forever).
 - ``describe() -> dict``: JSON-able parameters, for the run's metadata.
+- optionally ``specific_force(t, gravity) -> ndarray (n, 3)``: what an
+  accelerometer at O reads, a_O - g, in B [m/s^2], for |g| = ``gravity``
+  [m/s^2] (at rest and level [0, 0, -g]): it loads an imbalanced gimbal. The
+  sine motion gives gravity through its attitude; the boat adds its heave, sway
+  and surge and the swing of O about the centre of motion; an IMU log its
+  accelerometer, or gravity through the attitude integrated from its rates.
+  A motion without it gets the latter (:func:`with_specific_force`).
 
 The motions live in ``sine``, ``boat`` and ``imu_log``;
 :func:`motion_from_spec` turns ``"sine"``, ``"boat"`` or ``"csv:PATH"`` into one.
@@ -31,15 +39,17 @@ import numpy as np
 from ..errors import UserError
 from .attitude import body_rates_from_euler
 from .boat import GRAVITY, BoatMotion, wave_spectrum
+from .gravity import GravityFromRates, specific_force_from_attitude
 from .imu_log import MIN_LOG_SAMPLES, CsvMotion, NaturalCubicSpline
 from .sine import SineMotion
 
 if TYPE_CHECKING:
     from ..config import Config
 
-__all__ = ["GRAVITY", "MIN_LOG_SAMPLES", "BoatMotion", "CsvMotion", "Motion", "NaturalCubicSpline",
-           "RatesMemo", "SineMotion", "body_rates_from_euler", "motion_from_spec",
-           "require_duration", "wave_spectrum"]
+__all__ = ["GRAVITY", "MIN_LOG_SAMPLES", "BoatMotion", "CsvMotion", "GravityFromRates", "Motion",
+           "NaturalCubicSpline", "RatesMemo", "SineMotion", "body_rates_from_euler",
+           "motion_from_spec", "require_duration", "specific_force_from_attitude",
+           "wave_spectrum", "with_specific_force"]
 
 
 @runtime_checkable
@@ -97,8 +107,31 @@ def require_duration(motion: Motion, duration: float) -> None:
                         f"before the requested duration {duration:g} s")
 
 
+class _WithGravity:
+    """A motion of rates only, given the specific force of gravity through the
+    attitude integrated from its rates (the base level at t = 0)."""
+
+    def __init__(self, motion: Motion):
+        self.motion = motion
+        self._gravity: dict[float, GravityFromRates] = {}
+
+    def __getattr__(self, name: str):
+        return getattr(self.motion, name)
+
+    def specific_force(self, t: np.ndarray, gravity: float) -> np.ndarray:
+        if gravity not in self._gravity:
+            self._gravity[gravity] = GravityFromRates(self.motion.rates, gravity)
+        return self._gravity[gravity](np.asarray(t, dtype=float).reshape(-1))
+
+
+def with_specific_force(motion: Motion) -> Motion:
+    """``motion`` itself when it gives ``specific_force``; else it, with gravity through the
+    attitude integrated from its rates (level at t = 0) as its specific force."""
+    return motion if callable(getattr(motion, "specific_force", None)) else _WithGravity(motion)
+
+
 class RatesMemo:
-    """A motion that remembers the rates it computed, up to ``limit_bytes``.
+    """A motion that remembers the rates and specific forces it computed, up to ``limit_bytes``.
 
     ``isp compare`` flies every controller over the same time grid: evaluating a
     boat's hundred harmonics once instead of once per controller. Everything
@@ -108,20 +141,37 @@ class RatesMemo:
     def __init__(self, motion: Motion, limit_bytes: int = 256 * 2 ** 20):
         self.motion = motion
         self.limit_bytes = limit_bytes
-        self._memo: dict[tuple[int, float, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._memo: dict[tuple, Any] = {}
         self._bytes = 0
+        if callable(getattr(motion, "specific_force", None)):
+            self.specific_force = self._specific_force
 
     def __getattr__(self, name: str):
         return getattr(self.motion, name)
 
+    @staticmethod
+    def _key(t: np.ndarray) -> tuple[int, float, float]:
+        return (t.size, float(t[0]), float(t[-1])) if t.size else (0, 0.0, 0.0)
+
+    def _remember(self, key: tuple, value: Any, size: int) -> None:
+        if self._bytes + size <= self.limit_bytes:
+            self._memo[key] = value
+            self._bytes += size
+
     def rates(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)
-        key = (t.size, float(t[0]), float(t[-1])) if t.size else (0, 0.0, 0.0)
+        key = ("rates", *self._key(t))
         if key in self._memo:
             return self._memo[key]
         w, dw = self.motion.rates(t)
-        size = w.nbytes + dw.nbytes
-        if self._bytes + size <= self.limit_bytes:
-            self._memo[key] = (w, dw)
-            self._bytes += size
+        self._remember(key, (w, dw), w.nbytes + dw.nbytes)
         return w, dw
+
+    def _specific_force(self, t: np.ndarray, gravity: float) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        key = ("specific_force", float(gravity), *self._key(t))
+        if key in self._memo:
+            return self._memo[key]
+        f = self.motion.specific_force(t, gravity)
+        self._remember(key, f, f.nbytes)
+        return f

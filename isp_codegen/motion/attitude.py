@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .gravity import specific_force_from_attitude
+
 
 def body_rates_from_euler(angles: np.ndarray, dangles: np.ndarray,
                           ddangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -70,3 +72,29 @@ class _AttitudeMotion:
     def euler_rates(self, t: np.ndarray) -> np.ndarray:
         """Time derivatives of the Euler angles [rad/s], shape (n, 3) (not body rates)."""
         return self._euler(_times(t))[1]
+
+    #: O from the base's centre of motion, in B [m]; None: O is that centre.
+    lever_arm: np.ndarray | None = None
+
+    def _linear_acceleration(self, t: np.ndarray) -> np.ndarray | None:
+        """Inertial acceleration of the centre of motion [m/s^2] (x forward, z down),
+        shape (n, 3); None: it does not translate."""
+        return None
+
+    def specific_force(self, t: np.ndarray, gravity: float) -> np.ndarray:
+        """What an accelerometer at O reads, a_O - g, in B [m/s^2], shape (n, 3).
+
+        Gravity through the attitude, plus the centre of motion's acceleration and,
+        with a lever arm r, the rotation's dw x r + w x (w x r)
+        (:func:`.gravity.specific_force_from_attitude`).
+        """
+        t = _times(t)
+        (angles, dangles, ddangles), acceleration = self._euler_and_acceleration(t)
+        w = dw = None
+        if self.lever_arm is not None:
+            w, dw = body_rates_from_euler(angles, dangles, ddangles)
+        return specific_force_from_attitude(angles, gravity, acceleration, w, dw, self.lever_arm)
+
+    def _euler_and_acceleration(self, t: np.ndarray):
+        """(the Euler angles and their two derivatives, the linear acceleration) at t."""
+        return self._euler(t), self._linear_acceleration(t)

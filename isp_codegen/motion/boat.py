@@ -70,6 +70,23 @@ class BoatMotion(_AttitudeMotion):
     smooth and reproducible from the seed. The boat keeps station (no forward
     speed, hence no encounter-frequency shift); yaw is about a mean heading.
 
+    The same waves move the hull's centre of motion (heave, sway and surge), in
+    the inertial frame of the attitude (x along the mean heading, z down):
+
+    - heave: the surface elevation eta through a second-order response of
+      natural period ``heave_period`` and damping ratio ``heave_damping``, static
+      gain ``heave_gain`` (1: in long waves the hull rides the surface);
+    - surge and sway: the surface's horizontal orbital displacement, a_k along
+      each component's direction of travel and a quarter period ahead of its
+      elevation (deep water), times ``surge_sway_gain`` (1: a small hull drifts
+      with the water in waves longer than itself; it has no horizontal restoring
+      force, hence no resonance).
+
+    With the lever arm r of O from the centre of motion (``lever_arm``, in B),
+    the specific force at O is f = R^T (a_c - g) + dw x r + w x (w x r)
+    (:meth:`specific_force`); its heave and the rotation about a centre below O
+    load an imbalanced gimbal beside gravity.
+
     Defaults (see :class:`isp_codegen.config.BoatSettings`) are typical
     small-craft values from seakeeping practice, not measurements of a boat.
     """
@@ -96,6 +113,7 @@ class BoatMotion(_AttitudeMotion):
                                               s.peak_enhancement) * width)
         if s.hs > 0:
             amplitude *= (s.hs / 4) / math.sqrt(0.5 * np.sum(amplitude ** 2))
+        elevation = amplitude * np.exp(1j * phase)   # eta = Re sum elevation e^{j w t} [m]
         slope = s.effective_slope * amplitude * omega ** 2 / GRAVITY   # [rad]
         beta = np.radians(s.heading_deg) + direction
         excitation = np.stack([np.sin(beta), np.cos(beta), s.yaw_gain * np.sin(2 * beta)])
@@ -105,24 +123,77 @@ class BoatMotion(_AttitudeMotion):
         #: Complex amplitude of each axis and component: angle = Re sum C e^{j w t}.
         self._coef = (excitation * slope * response * np.exp(1j * phase)).T  # (n, 3)
         self._omega = omega
+        #: Complex amplitude of the centre of motion's inertial acceleration [m/s^2],
+        #: (n, 3): x, y along the travel -(cos beta, sin beta) of waves from beta off
+        #: the bow, displaced -j eta (a quarter period ahead); z down, -H_z eta.
+        wz = 2 * np.pi / s.heave_period
+        heave = s.heave_gain * wz ** 2 / (wz ** 2 - omega ** 2 + 2j * s.heave_damping * wz * omega)
+        horizontal = s.surge_sway_gain * (-1j) * elevation
+        displacement = np.stack([-np.cos(beta) * horizontal, -np.sin(beta) * horizontal,
+                                 -heave * elevation]).T
+        self._accel_coef = (1j * omega)[:, None] ** 2 * displacement
+        self.lever_arm = np.asarray(s.lever_arm, dtype=float)
         self._trim = np.radians(s.trim_deg)
         self._table: np.ndarray | None = None
         self._table_key: float | None = None
+        self._last: tuple | None = None
 
     def _euler(self, t):
-        out = np.empty((t.size, 9))
+        cached = self._cached(t)
+        if cached is not None:
+            return cached[0]
         jw = 1j * self._omega
         # One product gives the angle and both derivatives: columns [C, jwC, -w^2 C].
-        coef = np.hstack([self._coef, jw[:, None] * self._coef, (jw ** 2)[:, None] * self._coef])
+        out = self._sums(t, np.hstack([self._coef, jw[:, None] * self._coef,
+                                       (jw ** 2)[:, None] * self._coef]))
+        euler = out[:, 0:3] + self._trim, out[:, 3:6], out[:, 6:9]
+        self._last = (self._key(t), euler, None)
+        return euler
+
+    def _linear_acceleration(self, t):
+        return self._euler_and_acceleration(t)[1]
+
+    def _euler_and_acceleration(self, t):
+        """The Euler angles with their derivatives, and the centre's acceleration, at t.
+
+        One product gives all of them, columns [C, jwC, -w^2 C, A] (reading the table
+        of rotors is what costs). The simulator asks for the specific force, then the
+        rates, at the same times: the last evaluation is kept for the second call.
+        """
+        cached = self._cached(t)
+        if cached is not None and cached[1] is not None:
+            return cached
+        jw = 1j * self._omega
+        out = self._sums(t, np.hstack([self._coef, jw[:, None] * self._coef,
+                                       (jw ** 2)[:, None] * self._coef, self._accel_coef]))
+        value = (out[:, 0:3] + self._trim, out[:, 3:6], out[:, 6:9]), out[:, 9:12]
+        self._last = (self._key(t), *value)
+        return value
+
+    @staticmethod
+    def _key(t: np.ndarray):
+        return (t.size, float(t[0]), float(t[-1])) if t.size else None
+
+    def _cached(self, t: np.ndarray):
+        """(euler, acceleration or None) of the last evaluation when it was at these times."""
+        key = self._key(t)
+        if key is None or self._last is None or self._last[0] != key:
+            return None
+        return self._last[1], self._last[2]
+
+    def _sums(self, t, coef: np.ndarray) -> np.ndarray:
+        """Re sum_k coef[k, :] e^{j w_k t} at the times t, shape (len(t), coef columns)."""
+        width = coef.shape[1]
+        out = np.empty((t.size, width))
         for start in range(0, t.size, _BLOCK):
             block = t[start:start + _BLOCK]
             rotor, shift = self._rotor(block)
             shifted = coef * shift[:, None]
             # Re(R @ C) as one real product: R viewed as [Re, Im] pairs, C as [Re, -Im].
-            real_coef = np.empty((2 * shifted.shape[0], 9))
+            real_coef = np.empty((2 * shifted.shape[0], width))
             real_coef[0::2], real_coef[1::2] = shifted.real, -shifted.imag
             out[start:start + block.size] = rotor.view(float) @ real_coef
-        return out[:, 0:3] + self._trim, out[:, 3:6], out[:, 6:9]
+        return out
 
     def _rotor(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(R, shift) with exp(j w_k t_i) = R[i, k] shift[k], R of shape (len(t), harmonics).

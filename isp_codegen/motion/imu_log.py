@@ -4,6 +4,7 @@ from __future__ import annotations
 import csv
 import math
 import re
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +12,7 @@ import numpy as np
 
 from ..errors import UserError
 from .attitude import _times
+from .gravity import GravityFromRates
 
 #: Fewest samples a log may have (a cubic spline needs four to be a cubic).
 MIN_LOG_SAMPLES = 4
@@ -85,7 +87,13 @@ _HEADER = re.compile(r"^\s*([A-Za-z]+)\s*(?:[\[(]\s*([^\])]*?)\s*[\])]|_(.+))?\s
 _RATE_UNITS = {"": 1.0, "rad/s": 1.0, "rad_s": 1.0, "rads": 1.0,
                "deg/s": math.pi / 180, "deg_s": math.pi / 180, "dps": math.pi / 180}
 _TIME_UNITS = {"": 1.0, "s": 1.0, "ms": 1e-3}
+#: Accelerometer units; "g" is standard gravity, 9.80665 m/s^2 (ISO 80000-3).
+STANDARD_GRAVITY = 9.80665
+_ACCEL_UNITS = {"": 1.0, "m/s^2": 1.0, "m/s2": 1.0, "m_s2": 1.0, "m_s^2": 1.0, "mps2": 1.0,
+                "g": STANDARD_GRAVITY}
 _TIME_NAMES = ("t", "time")
+_RATE_KEYS = ("p", "q", "r")
+_ACCEL_KEYS = ("ax", "ay", "az")
 
 
 def _parse_header(cell: str) -> tuple[str, str] | None:
@@ -108,6 +116,12 @@ class CsvMotion:
       ``p (deg/s)`` or ``p_deg_s``: rates in ``rad/s`` (the default, also
       ``rad_s``) or ``deg/s`` (also ``deg_s``, ``dps``); time in ``s`` (default)
       or ``ms``.
+    - Optionally the accelerometer: all three of ``ax``, ``ay``, ``az`` (one or
+      two of them are not an accelerometer: ignored, with a warning), the
+      specific force a - g along x, y, z of B (at rest and level: 0, 0, -g), in
+      ``m/s^2`` (the default, also ``m/s2``, ``m_s2``, ``mps2``) or ``g``
+      (9.80665 m/s^2), e.g. ``az [g]``. The IMU is taken to sit at O, the
+      gimbal's centre (move its readings there first if it does not).
     - Every other line holds finite numbers; time strictly increasing.
     - At least :data:`MIN_LOG_SAMPLES` samples.
 
@@ -117,6 +131,12 @@ class CsvMotion:
     spline interpolates each rate, and dw is that spline's derivative, so the
     two are consistent. The log's attitude is not known: :meth:`attitude`
     returns ``None``.
+
+    The specific force at O (:meth:`specific_force`) is the accelerometer's,
+    splined like the rates, when the log has it; without it, gravity alone,
+    through the attitude integrated from the rates with the base level at the
+    log's first sample (:class:`.gravity.GravityFromRates`): the heave, sway and
+    surge of the base are then unknown and left out.
 
     Parameters
     ----------
@@ -135,11 +155,13 @@ class CsvMotion:
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        t, rates, self._columns = _read_log(self.path)
+        t, rates, accel, self._columns = _read_log(self.path)
         self.t0 = float(t[0])
         self.samples = int(t.size)
         self.end_time = float(t[-1] - t[0])
         self._spline = NaturalCubicSpline(t - t[0], rates)
+        self._accel = None if accel is None else NaturalCubicSpline(t - t[0], accel)
+        self._gravity: dict[float, GravityFromRates] = {}
 
     def rates(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Body rates [p, q, r] of B in B [rad/s] and their derivatives, shape (n, 3).
@@ -153,6 +175,20 @@ class CsvMotion:
         """Not known from rates alone."""
         return None
 
+    @property
+    def has_accelerometer(self) -> bool:
+        return self._accel is not None
+
+    def specific_force(self, t: np.ndarray, gravity: float) -> np.ndarray:
+        """a - g at O in B [m/s^2], shape (n, 3): the accelerometer's, else gravity
+        through the attitude integrated from the rates (level at t = 0), |g| = ``gravity``."""
+        t = _times(t)
+        if self._accel is not None:
+            return self._accel(t)
+        if gravity not in self._gravity:
+            self._gravity[gravity] = GravityFromRates(self.rates, gravity)
+        return self._gravity[gravity](t)
+
     def require(self, duration: float) -> None:
         """UserError when the log is shorter than ``duration`` [s]."""
         if duration > self.end_time * (1 + 1e-12):
@@ -164,7 +200,7 @@ class CsvMotion:
                 "t0": self.t0, "end_time": self.end_time, "columns": self._columns}
 
 
-def _read_log(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, str]]:
+def _read_log(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, dict[str, str]]:
     try:
         with path.open(newline="", encoding="utf-8") as handle:
             rows = [(number, row) for number, row in enumerate(csv.reader(handle), start=1)]
@@ -186,9 +222,10 @@ def _read_log(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, str]]:
             continue
         name, unit = parsed
         key = "t" if name in _TIME_NAMES else name
-        if key not in ("t", "p", "q", "r"):
+        if key not in ("t", *_RATE_KEYS, *_ACCEL_KEYS):
             continue
-        units = _TIME_UNITS if key == "t" else _RATE_UNITS
+        units = _TIME_UNITS if key == "t" else (_ACCEL_UNITS if key in _ACCEL_KEYS
+                                                 else _RATE_UNITS)
         if unit not in units:
             raise UserError(f"{path}: line {header_line}, column {index + 1} ({cell.strip()!r}): "
                             f"unknown unit {unit!r} (use {', '.join(u for u in units if u)})")
@@ -199,9 +236,18 @@ def _read_log(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, str]]:
     if missing:
         raise UserError(f"{path}: line {header_line}: missing column{'s' if len(missing) > 1 else ''} "
                         f"{', '.join(missing)} (the header needs t, p, q, r)")
-    data = np.empty((len(rows) - 1, 4))
+    accel = [key for key in _ACCEL_KEYS if key in where]
+    if accel and len(accel) < 3:
+        absent = [key for key in _ACCEL_KEYS if key not in where]
+        warnings.warn(f"{path}: line {header_line}: column{'s' if len(accel) > 1 else ''} "
+                      f"{', '.join(accel)} without {', '.join(absent)}: not an accelerometer, "
+                      f"ignored (the specific force comes from gravity through the rates)",
+                      RuntimeWarning, stacklevel=3)
+        accel = []
+    keys = ("t", *_RATE_KEYS, *accel)
+    data = np.empty((len(rows) - 1, len(keys)))
     for k, (number, row) in enumerate(rows[1:]):
-        for j, key in enumerate(("t", "p", "q", "r")):
+        for j, key in enumerate(keys):
             index, scale, label = where[key]
             if index >= len(row):
                 raise UserError(f"{path}: line {number}: no value in column {label!r}")
@@ -224,5 +270,5 @@ def _read_log(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, str]]:
         verb = "repeats" if steps[k] == 0 else "goes backwards"
         raise UserError(f"{path}: line {number}: time {verb} ({data[k + 1, 0]:g} s after "
                         f"{data[k, 0]:g} s); it must strictly increase")
-    columns = {key: where[key][2] for key in ("t", "p", "q", "r")}
-    return data[:, 0], data[:, 1:], columns
+    columns = {key: where[key][2] for key in keys}
+    return data[:, 0], data[:, 1:4], (data[:, 4:7] if accel else None), columns
