@@ -173,6 +173,40 @@ class GimbalModel:
         """Diagonal of M at q = 0 [kg m^2], shape (n,): each joint's inertia about its axis."""
         return np.diag(self.mass_matrix(np.zeros(self.n), bodies)).copy()
 
+    def load_torque(self, q: np.ndarray, specific_force: np.ndarray | None,
+                    bodies: dict[str, np.ndarray] | None = None) -> np.ndarray:
+        """The joint torques that hold the gimbal still against the specific force [N m].
+
+        Minus the generalized force of the field -f on the off-centre masses,
+        sum_k m_k c_k x (-f) projected on the joints' axes, at joint angles q with
+        every rate zero and no friction: what the motors give in a static balance.
+
+        Parameters
+        ----------
+        q : ndarray, shape (m, n)
+            Joint angles [rad].
+        specific_force : ndarray, shape (m, 3), or None
+            f at O in B [m/s^2]; None: a run that did not need it (balanced), zeros.
+        bodies : dict, optional
+            Body parameters; the file's when not given.
+
+        Returns
+        -------
+        ndarray, shape (m, n)
+        """
+        q = np.atleast_2d(np.asarray(q, float))
+        if specific_force is None:
+            return np.zeros_like(q)
+        bodies = bodies or self.body_parameters()
+        m = q.shape[0]
+        zeros = np.zeros((self.n, m))
+        h = self.function("generalized_forces").map(m)(
+            q=q.T, dq=zeros, w=np.zeros((3, m)), dw=np.zeros((3, m)),
+            specific_force=np.asarray(specific_force, float).T, tau=zeros,
+            body_inertia=bodies["body_inertia"], mass=bodies["mass"], com=bodies["com"],
+            viscous=np.zeros(self.n), coulomb=np.zeros(self.n))["h"]
+        return -np.array(h).T
+
     def imbalanced(self) -> bool:
         """True when a body's centre of mass is off O (gravity and heave then load joints)."""
         bodies = self.body_parameters()
