@@ -273,6 +273,8 @@ _SECTIONS: dict[str, type] = {
     "simulation": SimulationSettings, "metrics": MetricsSettings, "hardware": HardwareSettings,
 }
 _MOTION_SECTIONS: dict[str, type] = {"sine": SineSettings, "boat": BoatSettings}
+#: Sections whose vectors are per joint (in [simulation], torque_limit).
+_PER_JOINT_SECTIONS = ("pid", "afsmc", "smc", "simulation")
 
 
 def load_config(path: Path | None, gimbal: GimbalModel | None = None) -> Config:
@@ -337,11 +339,13 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>",
                         f"the gimbal {gimbal.name} takes its bodies from its file "
                         f"({gimbal.spec}): change them there")
     joints = f" (one row per joint of the gimbal {gimbal.name}: {', '.join(gimbal.joints)})" \
-        if defaults else ""
+        if defaults else (" (one row per joint of the paper's gimbal: roll, pitch, yaw; a file "
+                          "for another gimbal is read with its --gimbal)")
     parts: dict[str, Any] = dict(defaults)
     for name, cls in _SECTIONS.items():
         if name in data:
-            parts[name] = _section(cls, data[name], name, source, defaults.get(name), joints)
+            parts[name] = _section(cls, data[name], name, source, defaults.get(name),
+                                   joints if name in _PER_JOINT_SECTIONS else "")
     if "hardware" in parts:
         parts["hardware"] = _with_preset(parts["hardware"], data["hardware"], source)
     if "motion" in data:

@@ -1,4 +1,11 @@
-"""`isp config`: print the default configuration as a TOML file to start from."""
+"""`isp config`: print the default configuration as a TOML file to start from.
+
+``--gimbal G`` prints it for a gimbal other than the paper's: the per-joint
+vectors sized by its joints and their defaults by the rule of
+``isp_codegen.gimbal_model`` (the paper's Table 3 row of the joint on the same
+axis letter, scaled by the ratio of effective inertias), the ratios in a comment;
+no [gimbal] section (its bodies are in its file).
+"""
 from __future__ import annotations
 
 import argparse
@@ -7,8 +14,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..config import Config, load_config
+from ..config import Config
 from ..files import ensure_folder, write_text_atomic
+from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 #: Comments printed above each section and beside each key: units first.
 _SECTION_NOTES = {
@@ -101,11 +109,13 @@ def add_parser(subparsers) -> None:
                    help="write the file here instead of printing it")
     p.add_argument("--config", type=Path, default=None,
                    help="print this file's settings, defaults filled in, instead of the defaults")
+    add_gimbal_argument(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    text = default_toml(load_config(args.config))
+    gimbal, config = gimbal_and_config(args)
+    text = default_toml(config, None if gimbal.is_paper else gimbal)
     if args.out is None:
         sys.stdout.write(text)
         return 0
@@ -115,22 +125,27 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def default_toml(config: Config | None = None) -> str:
-    """The configuration as a commented TOML document that loads back to ``config``."""
+def default_toml(config: Config | None = None, gimbal=None) -> str:
+    """The configuration as a commented TOML document that loads back to ``config``
+    (with ``gimbal``, a ``GimbalModel`` other than the paper's, for its joints)."""
     plain = (config or Config()).to_dict()
     lines = ["# isp_codegen configuration. Every key is optional: delete what you do not",
-             "# change. SI units and radians unless the key name says deg.",
-             "# Per-axis vectors are [roll, pitch, yaw].", ""]
-    sections: list[tuple[str, dict]] = [(name, plain[name]) for name in
-                                        ("gimbal", "simulation", "pid", "afsmc", "smc")]
+             "# change. SI units and radians unless the key name says deg."]
+    if gimbal is None:
+        lines += ["# Per-axis vectors are [roll, pitch, yaw].", ""]
+    else:
+        lines += _gimbal_header(gimbal)
+    names = ("gimbal", "simulation", "pid", "afsmc", "smc") if gimbal is None else \
+        ("simulation", "pid", "afsmc", "smc")
+    sections: list[tuple[str, dict]] = [(name, plain[name]) for name in names]
     sections += [(f"motion.{name}", table) for name, table in plain["motion"].items()]
     sections.append(("metrics", plain["metrics"]))
     sections.append(("hardware", plain["hardware"]))
     for name, table in sections:
-        lines += [f"# {line}" for line in _SECTION_NOTES[name].splitlines()]
+        lines += [f"# {line}" for line in _joint_words(_SECTION_NOTES[name], gimbal).splitlines()]
         lines.append(f"[{name}]")
         for key, value in table.items():
-            note = _KEY_NOTES.get(f"{name}.{key}") or _KEY_NOTES.get(key)
+            note = _joint_words(_KEY_NOTES.get(f"{name}.{key}") or _KEY_NOTES.get(key), gimbal)
             line = f"{key} = {_toml_value(value)}"
             if note and ("\n" in line or len(line) + len(note) > 96):
                 lines += [f"# {key}: {note}", line]  # too long to share a line
@@ -138,6 +153,34 @@ def default_toml(config: Config | None = None) -> str:
                 lines.append(line + (f"  # {note}" if note else ""))
         lines.append("")
     return "\n".join(lines)
+
+
+def _joint_words(note: str | None, gimbal) -> str | None:
+    """A note about the paper's three axes, said of ``gimbal``'s joints (None: as it is)."""
+    if note is None or gimbal is None:
+        return note
+    return (note.replace("per axis [roll, pitch, yaw]", f"per joint [{', '.join(gimbal.joints)}]")
+            .replace("Rows are [roll, pitch, yaw]", f"Rows are [{', '.join(gimbal.joints)}]")
+            .replace("3 x 3", f"{gimbal.n} x {gimbal.n}").replace("3 x ", f"{gimbal.n} x ")
+            .replace("per axis (", "per joint ("))
+
+
+def _gimbal_header(gimbal) -> list[str]:
+    """Which gimbal the file is for, its joints, and how their default gains were found."""
+    from ..params import AXES
+
+    rows, ratios = gimbal.paper_rows(), gimbal.inertia_ratios()
+    inertia = gimbal.effective_inertia()
+    lines = [f"# For the gimbal {gimbal.name} ({gimbal.description.chain_text()}): fly it with",
+             f"# --gimbal {gimbal.spec}. Per-joint vectors and matrix rows are its joints in",
+             f"# state order, [{', '.join(gimbal.joints)}]; its bodies are in its file.",
+             "# Default gains: the paper's Table 3 row of the joint turning about the same axis",
+             "# letter, scaled by r = M_kk(q = 0) / the paper joint's (kp, ki, kd, a, eta,",
+             "# sigma0, outputs times r; gamma_kl times r_k / r_l^2; f0_kl times r_k / r_l):"]
+    for joint, row, r, m in zip(gimbal.joints, rows, ratios, inertia):
+        lines.append(f"#   {joint}: the paper's {AXES[row]} row, M_kk = {m:.4g} kg m^2, "
+                     f"r = {r:.4g}")
+    return lines + [""]
 
 
 def _toml_value(value: Any) -> str:
