@@ -6,6 +6,14 @@ base motion: it is checked, and counted, only when ``--motion`` names one; the
 closed-loop comparison (full vs simplified plant) runs on that motion too unless
 ``--no-closed-loop``. A violated Assumption 2 exits 1 although the derived model
 does not need it: the report says both.
+
+``--gimbal G`` (default the paper's) also checks that gimbal, any preset or file:
+the coupling of its mass matrix over the envelope, the gravity and acceleration
+torques of its imbalance against its friction and torque limits, and which of
+the paper's simplifications stay safe, with margins (``verify.gimbal_checks``);
+these count in the exit status too. The paper's own checks run on the paper's
+chain only; the closed-loop comparison (the simplified plant is the paper's) on
+the ``paper`` preset only.
 """
 from __future__ import annotations
 
@@ -18,6 +26,8 @@ from pathlib import Path
 from .. import verify as checks
 from ..errors import UserError
 from ..params import CONTROLLERS
+from ..verify.gimbal_checks import DEFAULT_MAX_LINEAR_ACCEL, DEFAULT_MAX_TILT_DEG, GimbalEnvelope
+from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 #: Largest envelope sample accepted: ~1 GB of intermediate arrays beyond this.
 MAX_SAMPLES = 2_000_000
@@ -109,15 +119,41 @@ def add_parser(subparsers) -> None:
                      metavar="RAD_S2",
                      help=f"|dw| limit [rad/s^2] (default {_ENV.base_accel:g})")
     env.add_argument("--max-torque", type=_nonnegative, default=_ENV.torque, metavar="NM",
-                     help=f"|tau| limit [N m] (default {_ENV.torque:g})")
+                     help=f"|tau| limit [N m] (default {_ENV.torque:g}); the gimbal's checks "
+                          f"use the config's simulation.torque_limit where finite")
+    add_gimbal_argument(p)
+    env.add_argument("--joint-range", nargs=3, action="append", default=[],
+                     metavar=("JOINT", "LOW", "HIGH"),
+                     help="a joint's range [deg] for the gimbal's checks (repeatable; default: "
+                          "the ranges above for joints named roll, pitch, yaw, else a full turn)")
+    env.add_argument("--max-tilt", type=_nonnegative, default=DEFAULT_MAX_TILT_DEG,
+                     metavar="DEG", help=f"largest base tilt from level [deg] (default "
+                                         f"{DEFAULT_MAX_TILT_DEG:g})")
+    env.add_argument("--max-linear-accel", type=_nonnegative, default=DEFAULT_MAX_LINEAR_ACCEL,
+                     metavar="M_S2", help=f"largest linear acceleration of O [m/s^2] (default "
+                                          f"{DEFAULT_MAX_LINEAR_ACCEL:g})")
     p.set_defaults(run=run)
 
 
+def _joint_ranges(args: argparse.Namespace, joints: tuple[str, ...]) -> dict[str, tuple]:
+    ranges = {}
+    for name, low, high in args.joint_range:
+        if name not in joints:
+            raise UserError(f"--joint-range {name}: no such joint (the gimbal's joints: "
+                            f"{', '.join(joints)})")
+        try:
+            ranges[name] = (_finite(low), _finite(high))
+        except argparse.ArgumentTypeError as exc:
+            raise UserError(f"--joint-range {name}: {exc}") from None
+    return ranges
+
+
 def run(args: argparse.Namespace) -> int:
-    from ..config import load_config
     from ..motion import motion_from_spec, require_duration
 
-    config = load_config(args.config)
+    gimbal, config = gimbal_and_config(args)
+    limits = GimbalEnvelope(joint_deg=_joint_ranges(args, gimbal.joints),
+                            max_tilt_deg=args.max_tilt, max_linear_accel=args.max_linear_accel)
     envelope = checks.Envelope(
         pitch_deg=tuple(args.pitch_range), roll_deg=tuple(args.roll_range),
         yaw_deg=tuple(args.yaw_range), joint_rate=args.max_joint_rate,
@@ -126,14 +162,15 @@ def run(args: argparse.Namespace) -> int:
     if args.motion is not None:
         motion = motion_from_spec(args.motion, config)
         require_duration(motion, args.duration)
-        if not args.no_closed_loop:
+        if not args.no_closed_loop and gimbal.is_paper:
             runner = checks.simulation_runner(args.controller, motion, args.duration, config)
     elif args.no_closed_loop:
         raise UserError("--no-closed-loop needs --motion (without a motion nothing is flown)")
     report = checks.verify(
         gimbal=config.gimbal, envelope=envelope, samples=args.samples, seed=args.seed,
         motion=motion, motion_name=args.motion, duration=args.duration, closed_loop=runner,
-        controller=args.controller if runner else None)
+        controller=args.controller if runner else None, gimbal_model=gimbal,
+        gimbal_envelope=limits, torque_limit=config.simulation.torque_limit)
     if args.json:
         json.dump(report.to_dict(), sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")

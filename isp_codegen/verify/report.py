@@ -14,6 +14,7 @@ from .assumption_1 import ASSUMPTION_1_TOLERANCE
 from .assumption_3 import ASSUMPTION_3_TOLERANCE
 from .check import Check
 from .envelope import PAPER_PITCH_RANGE_DEG, Envelope
+from .gimbal_checks import COUPLING_LIMIT, TORQUE_SHARE
 from .sweep import ERROR_LABELS, ErrorStats
 
 
@@ -33,11 +34,15 @@ class VerifyReport:
     closed_loop: dict[str, Any] | None = None
     #: The paper cross-check's summary (generated/crosscheck.json), for people.
     crosscheck: list[str] = field(default_factory=list)
+    #: The gimbal checked (``GimbalModel.describe`` and the figures of its checks),
+    #: and its checks (:mod:`.gimbal_checks`); None and [] without a gimbal.
+    gimbal: dict[str, Any] | None = None
+    gimbal_checks: list[Check] = field(default_factory=list)
 
     @property
     def all_hold(self) -> bool:
         """True when no check failed (a check that was not run does not fail)."""
-        return not any(check.failed for check in self.checks)
+        return not any(check.failed for check in [*self.checks, *self.gimbal_checks])
 
     @property
     def exit_status(self) -> int:
@@ -67,6 +72,11 @@ class VerifyReport:
             "motion": self.motion,
             "closed_loop": self.closed_loop,
             "crosscheck": self.crosscheck,
+            **({} if self.gimbal is None else {"gimbal": {
+                **self.gimbal,
+                "tolerances": {"coupling": COUPLING_LIMIT, "torque_share": TORQUE_SHARE},
+                "checks": {c.key: {k: v for k, v in asdict(c).items() if k != "key"}
+                           for c in self.gimbal_checks}}}),
         })
 
 
@@ -104,6 +114,11 @@ def to_markdown(report: VerifyReport) -> str:
         "",
         f"**Verdict: {verdict}** (exit status {report.exit_status}).",
         "",
+    ]
+    if not report.checks:  # another chain: the paper's checks do not apply
+        return "\n".join([*lines, *_gimbal_section(report),
+                          f"The paper's checks: {report.gimbal['paper_checks']}.", ""])
+    lines += [
         "Gimbal inertia [kg m^2]: "
         + ", ".join(f"{k} = {v:.4g}" for k, v in report.inertia.items()),
         "",
@@ -130,7 +145,30 @@ def to_markdown(report: VerifyReport) -> str:
     lines.append("")
     if report.closed_loop is not None:
         lines += _closed_loop_section(report)
+    if report.gimbal is not None:
+        lines += _gimbal_section(report)
     return "\n".join(lines)
+
+
+def _gimbal_section(report: VerifyReport) -> list[str]:
+    """The checks of any gimbal: which of the paper's simplifications stay safe."""
+    g = report.gimbal
+    ranges = ", ".join(f"{j} {lo:g}..{hi:g}" for j, (lo, hi) in g["joint_range_deg"].items())
+    lines = [f"## Gimbal {g['name']} ({g['chain']}): which of the paper's simplifications "
+             f"stay safe", "",
+             f"Joint ranges [deg]: {ranges}; {g['samples']} samples (seed {g['seed']}); base "
+             f"tilt up to {g['max_tilt_deg']:g} deg, linear acceleration up to "
+             f"{g['max_linear_accel']:g} m/s^2.", "",
+             "| simplification | status | measured | needs | margin |", "|---|---|---:|---|---:|"]
+    lines += [f"| {c.title} | **{c.status}** | {_measured(c)} | {c.limit} | "
+              f"{c.margin:.3g} {c.margin_unit}".rstrip() + " |" for c in report.gimbal_checks]
+    safe = ", ".join(g["safe_simplifications"]) or "none"
+    lines += ["", f"Safe to keep: {safe}.", ""]
+    for c in report.gimbal_checks:
+        lines += [f"### {c.title}: {c.status}", "", c.summary + ".", ""]
+        lines += [f"- {note}" for note in c.notes]
+        lines.append("")
+    return lines
 
 
 def _closed_loop_section(report: VerifyReport) -> list[str]:

@@ -1,4 +1,10 @@
-"""Every step of ``isp verify`` for one gimbal, in order, into one :class:`.VerifyReport`."""
+"""Every step of ``isp verify`` for one gimbal, in order, into one :class:`.VerifyReport`.
+
+On the paper's chain (yaw -> pitch -> roll, principal bodies) the paper's
+assumption checks, sign checks, envelope sweep and closed-loop comparison run on
+its moments of inertia; on any other chain they do not apply and are left out.
+With a ``GimbalModel`` the checks of :mod:`.gimbal_checks` run too, on any gimbal.
+"""
 from __future__ import annotations
 
 from typing import Any, Callable
@@ -6,6 +12,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import UserError
+from ..gimbal_model import GimbalModel
 from ..motion import Motion
 from ..params import INERTIA_NAMES, Gimbal
 from ..reference import initial_reference, reference_trajectory
@@ -15,6 +22,7 @@ from .assumption_3 import check_assumption_3
 from .assumption_4 import check_assumption_4
 from .closed_loop import closed_loop_comparison
 from .envelope import Envelope
+from .gimbal_checks import GimbalEnvelope, check_gimbal
 from .report import VerifyReport, crosscheck_summary
 from .sign_checks import check_control_coefficient, check_det_f
 from .sweep import envelope_errors
@@ -28,7 +36,9 @@ def verify(gimbal: Gimbal | None = None, envelope: Envelope | None = None, sampl
            seed: int = 0, motion: Motion | None = None, motion_name: str | None = None,
            duration: float = DEFAULT_DURATION,
            closed_loop: Callable[[str, np.ndarray], Any] | None = None,
-           controller: str | None = None) -> VerifyReport:
+           controller: str | None = None, gimbal_model: GimbalModel | None = None,
+           gimbal_envelope: GimbalEnvelope | None = None,
+           torque_limit: np.ndarray | None = None) -> VerifyReport:
     """Run every check for one gimbal.
 
     Parameters
@@ -52,11 +62,38 @@ def verify(gimbal: Gimbal | None = None, envelope: Envelope | None = None, sampl
         without it.
     controller : str, optional
         The controller ``closed_loop`` flies, for the report.
+    gimbal_model : GimbalModel, optional
+        Check this gimbal (any preset or file) too: :mod:`.gimbal_checks`. On the
+        paper's chain with principal bodies the paper's checks use its moments
+        (the ``paper`` preset's from ``gimbal``); on any other chain they are left
+        out, and so is the closed loop (the simplified plant is the paper's).
+    gimbal_envelope : GimbalEnvelope, optional
+        Joint ranges, base tilt and linear acceleration of those checks.
+    torque_limit : ndarray, optional
+        Each joint's torque limit [N m] (inf: the envelope's torque).
     """
     gimbal = gimbal or Gimbal()
     envelope = envelope or Envelope()
     if closed_loop is not None and motion is None:
         raise UserError("the closed-loop comparison needs a motion (--motion)")
+    gimbal_checks, gimbal_figures = [], None
+    if gimbal_model is not None:
+        bodies = gimbal_model.body_parameters(gimbal)
+        limit = np.full(gimbal_model.n, np.inf) if torque_limit is None else \
+            np.asarray(torque_limit, float)
+        gimbal_checks, gimbal_figures = check_gimbal(
+            gimbal_model, bodies, envelope, gimbal_envelope or GimbalEnvelope(), limit,
+            samples, seed)
+        paper_gimbal = paper_moments(gimbal_model, bodies)
+        if paper_gimbal is None:
+            gimbal_figures["paper_checks"] = (
+                f"not applicable: the paper's assumptions are about its chain "
+                f"yaw(z) -> pitch(y) -> roll(x) with principal bodies; this one is "
+                f"{gimbal_model.description.chain_text()}")
+            return VerifyReport(inertia={}, envelope=envelope, samples=samples, seed=seed,
+                                checks=[], envelope_errors={}, crosscheck=crosscheck_summary(),
+                                gimbal=gimbal_figures, gimbal_checks=gimbal_checks)
+        gimbal = paper_gimbal
     motion_info = q_ref = q0 = None
     if motion is not None:
         q0 = initial_reference(motion)
@@ -86,4 +123,16 @@ def verify(gimbal: Gimbal | None = None, envelope: Envelope | None = None, sampl
         motion=motion_info,
         closed_loop=comparison,
         crosscheck=crosscheck_summary(),
+        gimbal=gimbal_figures,
+        gimbal_checks=gimbal_checks,
     )
+
+
+def paper_moments(model: GimbalModel, bodies: dict[str, np.ndarray]) -> Gimbal | None:
+    """The paper's ``Gimbal`` of a gimbal on the paper's chain with principal bodies (its
+    moments and friction), else None: the paper's assumption checks need one."""
+    inertia = np.asarray(bodies["body_inertia"], float).reshape(model.n, 6)
+    if not model.paper_chain or np.any(inertia[:, 3:] != 0):
+        return None
+    return Gimbal(inertia=inertia[:, :3].ravel(), viscous=bodies["viscous"],
+                  coulomb=bodies["coulomb"])
