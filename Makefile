@@ -71,10 +71,15 @@ embedded-arm: embedded
 	@cat $(ARM_OUT)/isp_*.su
 
 # The main job: boat motion, 60 s, every controller; the table on stdout, the JSON,
-# the table and the figures in out/.
+# the table and the figures in out/. GIMBAL=NAME|FILE flies another gimbal; on the
+# paper's, its imbalanced twin is flown beside it (BESIDE=, empty, leaves it out).
+GIMBAL ?= paper
+BESIDE ?= $(if $(filter paper,$(GIMBAL)),paper-imbalanced,)
+
 run: $(STAMP)
 	$(BIN)/isp derive --if-stale
-	$(BIN)/isp compare --motion boat --duration 60 --out out --plots
+	$(BIN)/isp compare --gimbal $(GIMBAL) --motion boat --duration 60 --out out --plots \
+	  $(if $(BESIDE),--beside $(BESIDE))
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -22,7 +22,7 @@ def sliding_mode_torque(e, de, sigma, f, params, fuzzy: bool) -> np.ndarray:
     s = de + params.c * e
     if fuzzy:
         u_f = np.array([fuzzy_output(s[i], params.breakpoints[i], params.outputs[i])
-                        for i in range(3)])
+                        for i in range(len(s))])
     else:
         u_f = params.outputs[:, -1] * np.sign(s)
     return -((params.a + sigma) * s + f @ u_f)

@@ -131,6 +131,7 @@ class BoatMotion(_AttitudeMotion):
         horizontal = s.surge_sway_gain * (-1j) * elevation
         displacement = np.stack([-np.cos(beta) * horizontal, -np.sin(beta) * horizontal,
                                  -heave * elevation]).T
+        self._displacement_coef = displacement
         self._accel_coef = (1j * omega)[:, None] ** 2 * displacement
         self.lever_arm = np.asarray(s.lever_arm, dtype=float)
         self._trim = np.radians(s.trim_deg)
@@ -169,6 +170,12 @@ class BoatMotion(_AttitudeMotion):
         value = (out[:, 0:3] + self._trim, out[:, 3:6], out[:, 6:9]), out[:, 9:12]
         self._last = (self._key(t), *value)
         return value
+
+    def centre_displacement(self, t: np.ndarray) -> np.ndarray:
+        """Surge, sway and heave of the centre of motion [m] in the inertial frame (x along
+        the mean heading, z down), shape (n, 3); its second derivative is what the
+        specific force adds."""
+        return self._sums(np.asarray(t, dtype=float).reshape(-1), self._displacement_coef)
 
     @staticmethod
     def _key(t: np.ndarray):
