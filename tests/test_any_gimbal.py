@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 import reference_controllers as ref
+
 from isp_codegen.config import Config, SineSettings, default_config
 from isp_codegen.errors import UserError
 from isp_codegen.gimbal_file import preset_names, read_preset

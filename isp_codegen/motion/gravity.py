@@ -16,7 +16,7 @@ there and a base at rest and level reads f = [0, 0, -g].
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

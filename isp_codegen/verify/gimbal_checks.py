@@ -173,7 +173,7 @@ def check_gimbal(model: GimbalModel, bodies: dict[str, np.ndarray], envelope: En
             limit=f"<= the joint's Coulomb friction ({joints[k]}: {friction[k]:.3g} N m)",
             summary=(f"largest torque of {what}: " + ", ".join(
                 f"{j} {t:.3g} N m" for j, t in zip(joints, torque))
-                + f" against friction " + ", ".join(f"{f:.3g}" for f in friction) + " N m"),
+                + " against friction " + ", ".join(f"{f:.3g}" for f in friction) + " N m"),
             figures={"torque": per_joint(torque), "coulomb": per_joint(friction),
                      "share_of_torque_limit": per_joint(torque / limit)},
             notes=[f"measured: the tightest joint's, {joints[k]}, {spare[k]:+.3g} N m to spare",
@@ -187,7 +187,7 @@ def check_gimbal(model: GimbalModel, bodies: dict[str, np.ndarray], envelope: En
         status=verdict(np.all(share <= TORQUE_SHARE)), margin=float(TORQUE_SHARE - share[k]),
         margin_unit="of the torque limit", value=float(share[k]),
         limit=f"<= {TORQUE_SHARE:g} of each joint's torque limit",
-        summary=(f"gravity and acceleration take " + ", ".join(
+        summary=("gravity and acceleration take " + ", ".join(
             f"{j} {s:.3g}" for j, s in zip(joints, share)) + " of the torque limits "
             + ", ".join(f"{v:g}" for v in limit) + " N m"),
         figures={"torque_limit": per_joint(limit), "share": per_joint(share)},
