@@ -36,6 +36,8 @@ ZOOM_AVOID_START = 1.0
 #: Averaging window of the torque difference in :func:`plot_beside` [s]: many switching
 #: periods of smc (a step each), a small fraction of the sea's periods (seconds).
 BESIDE_SMOOTHING = 0.02
+#: A torque difference this many times the load's range gets its axis clipped to the load.
+BESIDE_CLIP = 5.0
 DPI = 120
 
 
@@ -299,7 +301,14 @@ def plot_beside(gimbal, beside, results: dict, beside_results: dict, paper_bodie
                     label=f"torque difference ({1e3 * BESIDE_SMOOTHING:g} ms mean)")
             ax.plot(theirs.t, load[:, k], color="black", lw=0.8, ls="--",
                     label="load difference (imbalance)")
-            ax.set_title(f"{name}: {joint}", fontsize="small")
+            title = f"{name}: {joint}"
+            low, high = float(np.min(load[:, k])), float(np.max(load[:, k]))
+            span = max(high - low, 0.1 * max(abs(low), abs(high)), 1e-12)
+            if np.ptp(difference) > BESIDE_CLIP * span:
+                # A switching law's chattering would flatten the load into a line.
+                ax.set_ylim(low - span, high + span)
+                title += " (axis clipped to the load: chattering beyond)"
+            ax.set_title(title, fontsize="small")
         axes[0, j].legend(loc="upper right", fontsize="x-small")
     _finish_grid(fig, axes, "torque [N m]",
                  f"Torque on {beside.name} minus torque on {gimbal.name}, same controllers, "
