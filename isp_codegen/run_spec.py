@@ -163,12 +163,13 @@ def _check_joints(config: Config, controller: str, model: GimbalModel | None) ->
     wanted = "paper" if model is None or model.is_paper else model.key
     if config.defaults_for == wanted:
         return
+    # A library caller's mix-up (the command line always loads the config for its gimbal).
     if model is None or model.is_paper:
-        raise SettingError(controller, "settings were made for another gimbal's joints; the "
-                           "paper's gimbal flies with the paper's (config.default_config())")
-    raise SettingError(controller, f"settings must be made for the gimbal {model.name} (its "
-                       f"{model.n} joints {', '.join(model.joints)} and their default gains): "
-                       f"config.default_config(gimbal) or load_config(path, gimbal=gimbal)")
+        raise UserError(f"the {controller} settings were made for another gimbal's joints; the "
+                        "paper's gimbal flies with the paper's (config.default_config())")
+    raise UserError(f"the {controller} settings must be made for the gimbal {model.name} (its "
+                    f"{model.n} joints {', '.join(model.joints)} and their default gains): "
+                    f"config.default_config(gimbal) or load_config(path, gimbal=gimbal)")
 
 
 def loop_options(config: Config) -> LoopOptions:

@@ -223,9 +223,9 @@ def test_a_two_joint_run_is_written_with_the_joints_names(tmp_path):
 
 
 def test_settings_made_for_another_gimbal_are_refused():
-    with pytest.raises(SettingError, match="pan-tilt"):
+    with pytest.raises(UserError, match="pan-tilt"):
         simulate("pid", motion_from_spec("sine"), 0.01, Config(), gimbal="pan-tilt")
-    with pytest.raises(SettingError, match="another gimbal"):
+    with pytest.raises(UserError, match="another gimbal"):
         simulate("pid", motion_from_spec("sine"), 0.01, default_config(gimbal_model("pan-tilt")))
     with pytest.raises(SettingError, match="Eq. 12"):
         simulate("pid", motion_from_spec("sine"), 0.01, gimbal="pan-tilt", plant="simplified")
