@@ -231,3 +231,17 @@ def test_settings_made_for_another_gimbal_are_refused():
         simulate("pid", motion_from_spec("sine"), 0.01, gimbal="pan-tilt", plant="simplified")
     with pytest.raises(UserError, match="neither a gimbal preset"):
         simulate("pid", motion_from_spec("sine"), 0.01, gimbal="no-such-gimbal")
+
+
+def test_compiled_c_and_casadi_agree_on_two_joints():
+    """The driver's per-joint loops (NQ = 2) against CasADi's evaluation of the same steps."""
+    motion = motion_from_spec("boat")
+    fast = simulate("afsmc", motion, 0.05, gimbal="pan-tilt", backend="compiled", log_every=10)
+    slow = simulate("afsmc", motion, 0.05, gimbal="pan-tilt", backend="casadi", log_every=10)
+    assert fast.metadata["backend"] == "compiled" and slow.metadata["backend"] == "casadi"
+    # The same expression graph; only rounding may differ (test_simulate's BACKEND_RTOL).
+    for name in ("q", "dq", "q_ref", "tau"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max(), err_msg=name)
+    for key in ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv"):
+        np.testing.assert_allclose(fast.extras[key], slow.extras[key], rtol=1e-12, equal_nan=True)

@@ -72,6 +72,9 @@ def run(args: argparse.Namespace) -> int:
     # Every run is specified and checked before the first one flies.
     specs = {name: RunSpec.build(name, config, duration=args.duration, step=args.step,
                                  motion=motion, gimbal=gimbal) for name in CONTROLLERS}
+    if beside is not None and specs[CONTROLLERS[0]].plant != "full":
+        raise UserError("--beside flies the full plant; the simplified one (the paper's Eq. 12) "
+                        "has no second gimbal")
     beside_specs = {name: dataclasses.replace(spec, gimbal_model=beside)
                     for name, spec in specs.items()} if beside is not None else {}
     duration = specs[CONTROLLERS[0]].duration
