@@ -27,8 +27,9 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -m "not slow"
 
+# ruff, configured in pyproject.toml ([tool.ruff]); tests/test_lint.py keeps the suite under it.
 lint: $(STAMP)
-	$(BIN)/python -m compileall -q derive isp_codegen tests
+	$(BIN)/ruff check derive isp_codegen tests
 
 # Rewrite the golden closed-loop runs of tests/golden/ (only after a deliberate change).
 golden: $(STAMP)
@@ -71,8 +72,9 @@ embedded-arm: embedded
 	@cat $(ARM_OUT)/isp_*.su
 
 # The main job: boat motion, 60 s, every controller; the table on stdout, the JSON,
-# the table and the figures in out/. GIMBAL=NAME|FILE flies another gimbal; on the
-# paper's, its imbalanced twin is flown beside it (BESIDE=, empty, leaves it out).
+# the table and the figures in out/; then the disturbance-rejection sweep
+# (out/isolation.json, out/isolation.png). GIMBAL=NAME|FILE flies another gimbal; on
+# the paper's, its imbalanced twin is flown beside it (BESIDE=, empty, leaves it out).
 GIMBAL ?= paper
 BESIDE ?= $(if $(filter paper,$(GIMBAL)),paper-imbalanced,)
 
@@ -80,6 +82,7 @@ run: $(STAMP)
 	$(BIN)/isp derive --if-stale
 	$(BIN)/isp compare --gimbal $(GIMBAL) --motion boat --duration 60 --out out --plots \
 	  $(if $(BESIDE),--beside $(BESIDE))
+	$(BIN)/isp isolation --out out
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

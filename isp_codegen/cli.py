@@ -23,9 +23,14 @@ COMMAND_MODULES = (
     "isp_codegen.commands.simulate",
     "isp_codegen.commands.compare",
     "isp_codegen.commands.bench",
+    "isp_codegen.commands.sweep",
     "isp_codegen.commands.verify",
     "isp_codegen.commands.embed",
     "isp_codegen.commands.sample_rate",
+    "isp_codegen.commands.analyze",
+    "isp_codegen.commands.isolation",
+    "isp_codegen.commands.tune",
+    "isp_codegen.commands.sensitivity",
 )
 
 
@@ -55,6 +60,7 @@ SETTING_FLAGS = {
     "simulation.step": "step",
     "simulation.duration": "duration",
     "simulation.log_every": "log_every",
+    "simulation.log_rate": "log_rate",
     "simulation.plant": "plant",
     "simulation.controller_rate": "controller_rate",
     "metrics.skip": "skip",

@@ -37,8 +37,12 @@ exactly the law's two-axis form (:meth:`ClosedLoop._law`).
 One RK4 step is a CasADi function of (x, the base motion at t, t + h/2, t + h,
 h, p), where p packs every parameter (gimbal, friction options, controller) so
 that changing a parameter never needs a new compile. The base motion at one
-instant is [w, dw, specific_force] (:data:`MOTION_SIZE`). The C of this step
-and of the logged outputs is what ``compiled`` turns into a driver loop.
+instant is [w, dw, specific_force] (:data:`MOTION_SIZE`). What the driver runs is
+that step split by ``rewrite.split_step``: ``prepare(h, p) -> pp`` once per run
+and ``step_hoisted(x, motions, pp)`` once per step (``hoist=False`` keeps the step
+as composed, split trivially, pp = [h, p]: the baseline ``isp bench`` compares
+against). The C of these and of the logged outputs is what ``compiled`` turns
+into a driver loop.
 
 A sampled controller (``sampled=True``) runs at its own period T_s, a whole
 number of steps: at each sample it computes the torque from the current errors,
@@ -46,11 +50,15 @@ holds it (zero-order hold, state ``tau_held``) and advances its adaptive states
 by forward Euler over T_s, the way a digital implementation does; between
 samples the plant and the reference are integrated with the held torque.
 
-Why the default step is 1e-4 s: the paper's gains put fast closed-loop poles
-near -kd/I_Rx = -2/4e-4 = -5000 rad/s (roll PID) and -a/I_Rx = -2500 rad/s (the
-linear part of the sliding-mode law). RK4 is stable for h |lambda| < 2.78, so
-h = 1e-3 s diverges and 1e-4 s (h |lambda| = 0.5) is accurate. A gimbal's
-default gains keep those poles (see ``gimbal_model``).
+Why the default step is 1e-4 s: the paper's gains put the fastest closed-loop
+poles at -15015 rad/s for afsmc (roll: (a + f0 k)/I_Rx with the fuzzy term's
+slope k = 5 N m s/rad beside a = 1), -5022 rad/s for pid (kd/I_Rx) and -2515
+rad/s for smc (a/I_Rx, its sign term having no slope). RK4 is stable for
+h |lambda| < 2.785 on the negative real axis, so afsmc diverges above
+1.855e-4 s and pid above 5.55e-4 s; smc, sampled at 1/step, above 8.0e-4 s (the
+zero-order-hold limit). ``isp analyze`` computes these from the linearized
+loop and ``simulate`` warns before a step beyond them.
+A gimbal's default gains keep those poles (see ``gimbal_model``).
 """
 from __future__ import annotations
 
@@ -62,6 +70,7 @@ import numpy as np
 from . import model
 from .gimbal_model import GimbalModel, joint_names
 from .params import CONTROLLERS, PLANTS, AfsmcParams, Gimbal, PidGains
+from .rewrite import SplitStep, split_step
 from .run_spec import LoopOptions
 
 #: Base motion at one instant: [p, q, r, dp, dq, dr, f_x, f_y, f_z]: the body rates w
@@ -159,10 +168,12 @@ class ClosedLoop:
     sampled : the controller sampled with zero-order hold (see the module docstring).
     gimbal : GimbalModel, optional
         Fly this gimbal's functions; None: the paper's functions.
+    hoist : split the step with what depends on h and p alone hoisted out (False: the
+        step as composed, the baseline ``isp bench`` compares against).
     """
 
     def __init__(self, controller: str, plant: str = "full", sampled: bool = False,
-                 gimbal: GimbalModel | None = None):
+                 gimbal: GimbalModel | None = None, hoist: bool = True):
         if controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {controller!r}; choose from {CONTROLLERS}")
         if plant not in PLANTS:
@@ -173,6 +184,7 @@ class ClosedLoop:
         self.controller, self.plant, self.sampled = controller, plant, sampled
         self.gimbal = gimbal
         self.n = n = LAW_AXES if gimbal is None else gimbal.n
+        self.hoist = hoist
         sliding = controller != "pid"
         self.law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
         law_states = [Block("sigma", n), Block("f", n * n, (n, n))] if sliding \
@@ -311,6 +323,10 @@ class ClosedLoop:
         self.output = ca.Function("isp_cl_output", [xs, m0, ps], [f(xs, m0, ps)[1]],
                                   ["x", "motion", "p"], ["y"])
         self.sample = self._sample_function(xs, m0, ps) if self.sampled else None
+        # What the driver runs: the step split into once per run and once per step.
+        split = split_step(self.step, ("h", "p"), "isp_cl") if self.hoist \
+            else _unsplit(self.step, xs, (m0, m_half, m1), h, ps)
+        self.prepare, self.step_hoisted = split.prepare, split.step
 
     def _sample_function(self, xs, motion, ps) -> ca.Function:
         """x at a sample instant: new held torque, states advanced by forward Euler over T_s."""
@@ -360,10 +376,16 @@ class ClosedLoop:
                           breakpoints=law_params.breakpoints, outputs=law_params.outputs)
         return self.params.pack(values)
 
-    def initial_state(self, q0: np.ndarray, law_params) -> np.ndarray:
-        """Plant at rest on the reference angles q0 (the paper's zero initial conditions)."""
+    def initial_state(self, q0: np.ndarray, law_params, dq0=None) -> np.ndarray:
+        """Plant on the reference angles q0 [rad], moving at dq0 [rad/s] (default: at rest).
+
+        ``simulate`` passes the reference's own rates as dq0 by default, so that the
+        plant starts exactly on the reference; at rest is the paper's zero initial
+        conditions (``[simulation] start = "rest"``).
+        """
         n = self.n
-        values = {"q": q0, "dq": np.zeros(n), "q_ref": q0}
+        dq0 = np.zeros(n) if dq0 is None else dq0
+        values = {"q": q0, "dq": dq0, "q_ref": q0}
         if self.controller == "pid":
             values["integral"] = np.zeros(n)
         else:
@@ -371,3 +393,13 @@ class ClosedLoop:
         if self.sampled:
             values["tau_held"] = np.zeros(n)  # the first sample, at t = 0, sets it
         return self.state.pack(values)
+
+
+def _unsplit(step: ca.Function, xs, motions, h, ps) -> SplitStep:
+    """The step in the split form without hoisting anything: pp = [h, p]."""
+    pp = ca.SX.sym("pp", 1 + ps.numel())
+    prepare = ca.Function("isp_cl_prepare", [h, ps], [ca.vertcat(h, ps)], ["h", "p"], ["pp"])
+    out = step(xs, *motions, pp[0], pp[1:])
+    hoisted = ca.Function("isp_cl_hoisted", [xs, *motions, pp], out,
+                          ["x", "motion0", "motion_half", "motion1", "pp"], step.name_out())
+    return SplitStep(prepare, hoisted, 0)

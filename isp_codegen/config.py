@@ -9,7 +9,8 @@ gimbal of another chain, per joint in its state order, from the camera inward)::
 
     [gimbal]      inertia (9) [kg m^2], viscous (3) [N m s], coulomb (3) [N m]
     [simulation]  step [s], duration [s], log_every (log every k-th step), plant
-                  ("full" | "simplified")
+                  ("full" | "simplified"), controller_rate [Hz], torque_limit [N m],
+                  friction_smoothing [rad/s], start ("reference" | "rest")
     [pid]         kp [N m/rad], ki [N m/(rad s)], kd [N m s/rad]
     [afsmc], [smc] the fields of AfsmcParams: c, a, gamma (3x3), eta,
                   breakpoints (3x7), outputs (3x5), sigma_leak, f0 (3x3), sigma0
@@ -21,6 +22,9 @@ gimbal of another chain, per joint in its state order, from the camera inward)::
                   [counts/turn], joint_rate, gyro_noise_density [rad/s/sqrt(Hz)],
                   gyro_bias [rad/s], gyro_bias_instability [rad/s], gyro_bias_time [s],
                   motor_bandwidth [Hz], precision, seed; preset = "small-gimbal"
+    [health]      what a run's health check calls a problem (see HealthSettings and
+                  :mod:`isp_codegen.health`): joint_range_deg (3 x 2), startup [s], at_limit_share,
+                  hf_share, switching_rate [Hz], growth_window, growth_share
 
 A gimbal other than the paper's (``load_config(path, gimbal=...)``) sizes the
 per-joint vectors and matrices of [pid], [afsmc], [smc] and
@@ -54,6 +58,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
+#: How the plant starts (see SimulationSettings.start).
+STARTS = ("reference", "rest")
 SPECTRA = ("jonswap", "pierson-moskowitz")
 #: Most wave components of the boat motion: a few hundred already resolve the
 #: spectrum, and each costs memory and time at every evaluated instant.
@@ -82,6 +88,10 @@ class SimulationSettings:
     torque_limit: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
     #: > 0: Coulomb friction as F tanh(dq / eps) with eps this [rad/s]; 0: F sign(dq)
     friction_smoothing: float = 0.0
+    #: "reference": the plant starts on the reference, its rates too (dq = dq_ref at
+    #: t = 0), so no start-up kick enters the metrics; "rest": at rest on the
+    #: reference angles (dq = 0, the paper's zero initial conditions)
+    start: str = "reference"
 
 
 def _vec(*values: float):
@@ -237,6 +247,36 @@ class MetricsSettings:
     hf_cutoff: float = 20.0    #: torque power above this counts as chattering [Hz]
 
 
+def _joint_range():
+    return field(default_factory=lambda: np.array([[-45.0, 45.0], [-90.0, 45.0], [-180.0, 180.0]]))
+
+
+@dataclass(frozen=True)
+class HealthSettings:
+    """Thresholds of the run health check (:mod:`isp_codegen.health`).
+
+    ``joint_range_deg`` rows are [min, max] of each joint [roll, pitch, yaw] [deg].
+    The paper gives no range; the default is an assumption typical of small
+    camera gimbals, not a property of the paper's: roll +-45 deg, pitch (tilt)
+    from 90 deg down (-90) to 45 deg up, yaw (pan) +-180 deg. Set your gimbal's.
+    """
+
+    joint_range_deg: np.ndarray = _joint_range()
+    #: the start-up left out of the torque checks [s] (a start-up transient is not a limit
+    #: cycle); a run shorter than twice this is checked from metrics.skip on
+    startup: float = 0.5
+    #: a joint whose torque sits at its limit more than this share of the time [-]
+    at_limit_share: float = 0.01
+    #: ... and a torque with more than this share of its power above metrics.hf_cutoff [-]
+    hf_share: float = 0.5
+    #: ... that swings more often than this [1/s] (see health.switching_rate) chatters
+    switching_rate: float = 100.0
+    #: the last part of the run over which an adaptive gain's trend is measured [-]
+    growth_window: float = 0.25
+    #: a gain that grows by more than this share of itself over that window is still growing
+    growth_share: float = 0.05
+
+
 @dataclass(frozen=True)
 class Config:
     """Everything a run needs besides the controller name and the motion spec."""
@@ -252,6 +292,7 @@ class Config:
     #: The gimbal (``GimbalModel.key``) whose joints size and default the per-joint
     #: settings: the paper's unless made by ``default_config`` / ``load_config`` for one.
     defaults_for: str = "paper"
+    health: HealthSettings = field(default_factory=HealthSettings)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (lists, floats, str): JSON- and TOML-able (the sections only)."""
@@ -271,6 +312,7 @@ def default_config(gimbal: GimbalModel | None = None) -> Config:
 _SECTIONS: dict[str, type] = {
     "gimbal": Gimbal, "pid": PidGains, "afsmc": AfsmcParams, "smc": SmcParams,
     "simulation": SimulationSettings, "metrics": MetricsSettings, "hardware": HardwareSettings,
+    "health": HealthSettings,
 }
 _MOTION_SECTIONS: dict[str, type] = {"sine": SineSettings, "boat": BoatSettings}
 #: Sections whose vectors are per joint (in [simulation], torque_limit).
@@ -486,6 +528,8 @@ def _check_physics(config: Config, source: str) -> None:
         fail("simulation.controller_rate", f"must be >= 0 Hz, got {sim.controller_rate}")
     if not np.all(sim.torque_limit > 0):
         fail("simulation.torque_limit", "must be positive [N m] on every axis (inf: no limit)")
+    if sim.start not in STARTS:
+        fail("simulation.start", f"must be one of {', '.join(STARTS)}, got {sim.start!r}")
     if not sim.friction_smoothing >= 0:
         fail("simulation.friction_smoothing", f"must be >= 0, got {sim.friction_smoothing}")
 
@@ -566,6 +610,17 @@ def _check_physics(config: Config, source: str) -> None:
         fail("metrics.skip", f"must not be negative, got {metrics.skip}")
     if metrics.hf_cutoff <= 0:
         fail("metrics.hf_cutoff", f"must be positive, got {metrics.hf_cutoff}")
+
+    health = config.health
+    if np.any(health.joint_range_deg[:, 0] >= health.joint_range_deg[:, 1]):
+        fail("health.joint_range_deg", "rows must be [min, max] with min < max")
+    for key in ("at_limit_share", "hf_share", "growth_window", "growth_share"):
+        if not 0 < getattr(health, key) < 1:
+            fail(f"health.{key}", f"must be in (0, 1), got {getattr(health, key)}")
+    if health.switching_rate <= 0:
+        fail("health.switching_rate", f"must be positive, got {health.switching_rate}")
+    if health.startup < 0:
+        fail("health.startup", f"must not be negative, got {health.startup}")
 
 
 def _to_plain(value: Any) -> Any:

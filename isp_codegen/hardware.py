@@ -54,12 +54,13 @@ import numpy as np
 
 from . import __version__, embedded, model
 from .params import CONTROLLERS, PLANTS
-from .compiled import CFLAGS, N_STATS, CompileError, cache_dir, compiler
+from .folders import cache_dir
+from .compiled import CFLAGS, N_STATS, CompileError, compiler
 from .config import Config, HardwareSettings
 from .errors import SimulationDiverged, UserError
 from .reference import initial_reference
 from .files import json_safe
-from .simulate import CHUNK_STEPS, TORQUE_STAT_NAMES, Result
+from .simulate import CHUNK_STEPS, TORQUE_STAT_NAMES, Result, initial_rates
 
 #: Base motion at one instant: [w, dw] (the paper's balanced gimbal feels no specific force).
 MOTION_SIZE = 6
@@ -506,7 +507,9 @@ def simulate_hardware(controller: str, motion, duration: float, config: Config |
     library.handle.isp_hw_init(context, np.ascontiguousarray(ctrl_values), bias_walk0)
 
     q0 = initial_reference(motion) if q0 is None else np.asarray(q0, dtype=float)
-    x = np.concatenate([q0, np.zeros(3), q0])
+    # The plant starts as `simulate` starts it ([simulation] start): on the reference,
+    # its rates too, or at rest.
+    x = np.concatenate([q0, initial_rates(motion, q0, sim.start), q0])
     n_logged_state = sum(_field_size(f) for f in logged_state_fields(controller))
     width = NX + 6 + n_logged_state
     chunk = max(log_every, CHUNK_STEPS // log_every * log_every)

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config, default_config
+from .config import STARTS, Config, default_config
 from .errors import UserError
 from .gimbal_model import GimbalModel, gimbal_model
 from .motion import require_duration
@@ -77,6 +77,8 @@ class RunSpec:
     options: LoopOptions
     gimbal: Gimbal
     law_params: Any
+    #: "reference": the plant starts on the reference, rates too; "rest": dq = 0
+    start: str = "reference"
     #: The gimbal whose functions fly; None: the paper's functions.
     gimbal_model: GimbalModel | None = None
 
@@ -100,10 +102,15 @@ class RunSpec:
               duration: float | None = None, step: float | None = None,
               log_every: int | None = None, plant: str | None = None,
               controller_rate: float | None = None, options: LoopOptions | None = None,
-              motion=None, gimbal: str | GimbalModel | None = None) -> RunSpec:
+              motion=None, start: str | None = None,
+              log_rate: float | None = None,
+              gimbal: str | GimbalModel | None = None) -> RunSpec:
         """Resolve ``config`` plus overrides (None: the config's value) and check them.
 
         ``motion``: when given, it must cover the duration (a log must be long enough).
+        ``log_rate`` [Hz]: log this many rows a second instead of every ``log_every``-th
+        step (its period a whole number of steps; the key it is checked under is
+        ``simulation.log_rate``, which the command line's ``--log-rate`` sets).
         ``gimbal``: see the module docstring; None flies the paper's functions.
         Raises :class:`SettingError` naming the setting, or the motion's UserError.
         """
@@ -138,6 +145,8 @@ class RunSpec:
                                f"of {step_s:g} s, more than {MAX_STEPS:.0e}")
         if motion is not None:
             require_duration(motion, duration_s)
+        if log_rate is not None:
+            log_every = _rate_steps("simulation.log_rate", log_rate, step_s, n_steps)
         if log_every is None and sim.log_every > n_steps:  # the duration is the problem
             raise SettingError("simulation.duration", f"({duration_s:g} s) is too short to log "
                                f"twice: at least simulation.log_every x step = "
@@ -146,6 +155,10 @@ class RunSpec:
                            else log_every, n_steps)
         rate = sim.controller_rate if controller_rate is None else controller_rate
         rate, sample_every = _sampling(controller, rate, step_s, n_steps)
+        start = sim.start if start is None else start
+        if start not in STARTS:
+            raise SettingError("simulation.start", f"must be one of {', '.join(STARTS)}, "
+                               f"got {start!r}")
         options = options if options is not None else loop_options(config)
         n = 3 if model is None else model.n
         if len(options.torque_limit) != n:
@@ -154,7 +167,7 @@ class RunSpec:
         return cls(controller=controller, plant=plant, step=step_s, duration=duration_s,
                    n_steps=n_steps, log_every=log_every, controller_rate=rate,
                    sample_every=sample_every, options=options,
-                   gimbal=config.gimbal, law_params=getattr(config, controller),
+                   gimbal=config.gimbal, law_params=getattr(config, controller), start=start,
                    gimbal_model=model)
 
 
@@ -203,6 +216,22 @@ def _steps(key: str, value: Any, n_steps: int) -> int:
     if not 1 <= value <= max(n_steps, 1):
         raise SettingError(key, f"must be between 1 and the run's {n_steps} steps, got {value}")
     return value
+
+
+def _rate_steps(key: str, rate: Any, step: float, n_steps: int) -> int:
+    """Steps per period of a rate [Hz] that must be a whole number of steps, >= 1."""
+    rate = _number(key, rate)
+    if not (math.isfinite(rate) and rate > 0):
+        raise SettingError(key, f"must be a positive rate [Hz], got {rate:g}")
+    ratio = 1.0 / (rate * step)
+    periods = int(round(ratio))
+    if periods < 1 or abs(ratio - periods) > SAMPLE_PERIOD_RTOL * ratio:
+        raise SettingError(key, f"({rate:g} Hz): its period must be a whole number of steps "
+                           f"of {step:g} s")
+    if periods > n_steps:
+        raise SettingError(key, f"({rate:g} Hz) is less than once in the run "
+                           f"({n_steps} steps of {step:g} s)")
+    return periods
 
 
 def _sampling(controller: str, rate: Any, step: float, n_steps: int) -> tuple[float, int]:

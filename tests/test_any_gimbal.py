@@ -26,7 +26,7 @@ from isp_codegen.metrics import compute_metrics
 from isp_codegen.motion import SineMotion, motion_from_spec
 from isp_codegen.reference import leveling_angles
 from isp_codegen.run_spec import SettingError
-from isp_codegen.simulate import simulate
+from isp_codegen.simulate import sidecar_path, simulate
 
 #: The paper preset's functions and the paper's own are the same derivation printed
 #: two ways (a general chain with zero products and masses vs the three named
@@ -212,12 +212,13 @@ def test_every_preset_starts_with_its_camera_on_the_target(name):
 def test_a_two_joint_run_is_written_with_the_joints_names(tmp_path):
     result = simulate("afsmc", motion_from_spec("sine"), 0.05, gimbal="pan-tilt")
     path = result.save(tmp_path / "run.csv")
-    lines = path.read_text().splitlines()
-    header = lines[1].split(",")
-    for column in ("q_tilt", "q_pan", "tau_tilt", "tau_pan", "w_roll", "specific_force_z",
-                   "f_11", "sigma_pan"):
+    header = path.read_text().splitlines()[0].split(",")
+    for column in ("joint_angle_tilt_rad", "joint_angle_pan_rad", "torque_tilt_Nm",
+                   "torque_pan_Nm", "base_rate_p_rad_s", "specific_force_z_m_s2", "f_pan_pan",
+                   "sigma_pan_Nms_rad"):
         assert column in header, column
-    assert json.loads(lines[0][2:])["joints"] == ["tilt", "pan"]
+    side = json.loads(sidecar_path(path).read_text())
+    assert side["metadata"]["joints"] == ["tilt", "pan"]
     data = np.load(result.save(tmp_path / "run.npz"))
     assert data["q"].shape[1:] == (2,) and data["f"].shape[1:] == (2, 2)
 

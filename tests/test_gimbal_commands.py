@@ -148,8 +148,8 @@ def test_simulate_writes_a_two_joint_run(capsys, tmp_path):
                           "--motion", "boat", "--duration", "0.2", "--out", str(path))
     assert status == 0
     assert "tilt" in out and "pan" in out
-    header = path.read_text().splitlines()[1].split(",")
-    assert header[:3] == ["t", "q_tilt", "q_pan"]
+    header = path.read_text().splitlines()[0].split(",")
+    assert header[:3] == ["t_s", "joint_angle_tilt_rad", "joint_angle_pan_rad"]
 
 
 def test_config_for_a_gimbal_loads_back_for_it(capsys, tmp_path):

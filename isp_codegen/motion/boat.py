@@ -23,6 +23,18 @@ _BLOCK = 4096
 _UNIFORM_TOL = 1e-12
 
 
+def sea_steepness(hs: float, tp: float) -> dict[str, float]:
+    """The sea's significant steepness: Hs over the deep-water wavelength of the peak.
+
+    L_p = g Tp^2 / (2 pi) [m]; steepness S = Hs / L_p = 2 pi Hs / (g Tp^2) [-]. The
+    hull follows the wave slope (about pi S), so two seas of equal steepness move
+    it alike: Hs 1 m, Tp 5 s and Hs 2 m, Tp 7 s are both near S = 1/39.
+    """
+    wavelength = GRAVITY * tp ** 2 / (2 * math.pi)
+    return {"hs_m": float(hs), "tp_s": float(tp), "peak_wavelength_m": wavelength,
+            "steepness": float(hs) / wavelength}
+
+
 def wave_spectrum(omega: np.ndarray, hs: float, tp: float, kind: str = "jonswap",
                   peak_enhancement: float = 3.3) -> np.ndarray:
     """One-sided wave elevation spectrum S(omega) [m^2 s/rad].
@@ -134,21 +146,25 @@ class BoatMotion(_AttitudeMotion):
         self._displacement_coef = displacement
         self._accel_coef = (1j * omega)[:, None] ** 2 * displacement
         self.lever_arm = np.asarray(s.lever_arm, dtype=float)
+        #: The highest wave frequency [rad/s]: the angles hold no higher one.
+        self.bandwidth = float(np.max(omega))
         self._trim = np.radians(s.trim_deg)
         self._table: np.ndarray | None = None
         self._table_key: float | None = None
         self._last: tuple | None = None
 
-    def _euler(self, t):
-        cached = self._cached(t)
-        if cached is not None:
-            return cached[0]
+    def _euler(self, t, order=2):
+        if order == 2:
+            cached = self._cached(t)
+            if cached is not None:
+                return cached[0]
         jw = 1j * self._omega
-        # One product gives the angle and both derivatives: columns [C, jwC, -w^2 C].
-        out = self._sums(t, np.hstack([self._coef, jw[:, None] * self._coef,
-                                       (jw ** 2)[:, None] * self._coef]))
-        euler = out[:, 0:3] + self._trim, out[:, 3:6], out[:, 6:9]
-        self._last = (self._key(t), euler, None)
+        # One product gives the angle and its derivatives: columns [C, jwC, -w^2 C, ...].
+        powers = (np.ones_like(jw), jw, jw ** 2, jw ** 3)[:order + 1]
+        out = self._sums(t, np.hstack([power[:, None] * self._coef for power in powers]))
+        euler = (out[:, 0:3] + self._trim, *(out[:, 3 * k:3 * k + 3] for k in range(1, order + 1)))
+        if order == 2:
+            self._last = (self._key(t), euler, None)
         return euler
 
     def _linear_acceleration(self, t):

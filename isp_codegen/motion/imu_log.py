@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import math
 import re
 import warnings
@@ -54,7 +55,7 @@ class NaturalCubicSpline:
         return i, (t - self.x[i])[:, None], self.h[i][:, None]
 
     def __call__(self, t: np.ndarray, derivative: int = 0) -> np.ndarray:
-        """Values (derivative 0) or first derivatives (1) at ``t``, shape (len(t), m)."""
+        """Values (derivative 0), first (1) or second derivatives (2) at ``t``, shape (len(t), m)."""
         i, d, h = self._locate(np.asarray(t, dtype=float))
         y0, y1, m0, m1 = self.y[i], self.y[i + 1], self.m[i], self.m[i + 1]
         b = (y1 - y0) / h - h * (2 * m0 + m1) / 6     # first derivative at x_i
@@ -62,7 +63,9 @@ class NaturalCubicSpline:
             return y0 + d * (b + d * (m0 / 2 + d * (m1 - m0) / (6 * h)))
         if derivative == 1:
             return b + d * (m0 + d * (m1 - m0) / (2 * h))
-        raise ValueError("derivative must be 0 or 1")
+        if derivative == 2:
+            return m0 + d * (m1 - m0) / h
+        raise ValueError("derivative must be 0, 1 or 2")
 
 
 def _solve_tridiagonal(lower: np.ndarray, diag: np.ndarray, upper: np.ndarray,
@@ -137,6 +140,10 @@ class CsvMotion:
     through the attitude integrated from the rates with the base level at the
     log's first sample (:class:`.gravity.GravityFromRates`): the heave, sway and
     surge of the base are then unknown and left out.
+    A run may last up to one sample interval (the log's median) past the last
+    sample: a log of 120000 samples at 200 Hz lasts 599.995 s and still flies
+    ``--duration 600``. Over that last bit the spline continues its end
+    polynomial, and :meth:`describe` records how long (``extrapolated_s``).
 
     Parameters
     ----------
@@ -159,9 +166,13 @@ class CsvMotion:
         self.t0 = float(t[0])
         self.samples = int(t.size)
         self.end_time = float(t[-1] - t[0])
+        #: the median spacing of the samples [s]
+        self.sample_interval = float(np.median(np.diff(t)))
         self._spline = NaturalCubicSpline(t - t[0], rates)
         self._accel = None if accel is None else NaturalCubicSpline(t - t[0], accel)
         self._gravity: dict[float, GravityFromRates] = {}
+        self._sha256 = hashlib.sha256(self.path.read_bytes()).hexdigest()
+        self._duration: float | None = None
 
     def rates(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Body rates [p, q, r] of B in B [rad/s] and their derivatives, shape (n, 3).
@@ -170,6 +181,24 @@ class CsvMotion:
         """
         t = _times(t)
         return self._spline(t), self._spline(t, derivative=1)
+
+    def rates_with_jerk(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """w [rad/s], dw [rad/s^2] and ddw [rad/s^3] of the spline, each shape (n, 3)."""
+        t = _times(t)
+        return self._spline(t), self._spline(t, derivative=1), self._spline(t, derivative=2)
+
+    def knot_times(self, t_start: float, t_end: float) -> np.ndarray:
+        """The log's own sample times [s] from the last one at or before ``t_start`` to
+        the first one at or after ``t_end`` (within the log).
+
+        Between two samples the spline is one cubic, which a quintic Hermite
+        interpolant through its values and two derivatives at the samples
+        reproduces exactly (see :mod:`isp_codegen.motion.knots`).
+        """
+        x = self._spline.x
+        first = max(int(np.searchsorted(x, t_start, side="right")) - 1, 0)
+        last = min(int(np.searchsorted(x, t_end, side="left")), x.size - 1)
+        return x[first:max(last, first + 1) + 1]
 
     def attitude(self, t: np.ndarray) -> None:
         """Not known from rates alone."""
@@ -190,14 +219,20 @@ class CsvMotion:
         return self._gravity[gravity](t)
 
     def require(self, duration: float) -> None:
-        """UserError when the log is shorter than ``duration`` [s]."""
-        if duration > self.end_time * (1 + 1e-12):
-            raise UserError(f"{self.path}: the log lasts {self.end_time:g} s, shorter than the "
-                            f"requested duration {duration:g} s")
+        """UserError when the log ends more than one sample interval before ``duration`` [s]."""
+        if duration > (self.end_time + self.sample_interval) * (1 + 1e-12):
+            raise UserError(f"{self.path}: the log lasts {self.end_time:g} s (samples every "
+                            f"{self.sample_interval:g} s), shorter than the requested duration "
+                            f"{duration:g} s")
+        self._duration = float(duration)
 
     def describe(self) -> dict[str, Any]:
-        return {"name": self.name, "path": str(self.path), "samples": self.samples,
-                "t0": self.t0, "end_time": self.end_time, "columns": self._columns}
+        """The log: path, SHA-256 of its bytes (what a record checks), samples, times [s]."""
+        extrapolated = max(0.0, (self._duration or 0.0) - self.end_time)
+        return {"name": self.name, "path": str(self.path), "sha256": self._sha256,
+                "samples": self.samples, "t0": self.t0, "end_time": self.end_time,
+                "sample_interval": self.sample_interval,
+                "extrapolated_s": extrapolated, "columns": self._columns}
 
 
 def _read_log(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, dict[str, str]]:
