@@ -53,13 +53,13 @@ import casadi as ca
 import numpy as np
 
 from . import __version__, embedded, model
-from .params import CONTROLLERS, PLANTS
-from .folders import cache_dir
 from .compiled import CFLAGS, N_STATS, CompileError, compiler
 from .config import Config, HardwareSettings
 from .errors import SimulationDiverged, UserError
-from .reference import initial_reference
 from .files import json_safe
+from .folders import cache_dir
+from .params import CONTROLLERS, PLANTS
+from .reference import initial_reference
 from .simulate import CHUNK_STEPS, TORQUE_STAT_NAMES, Result, initial_rates
 
 #: Base motion at one instant: [w, dw] (the paper's balanced gimbal feels no specific force).

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from isp_codegen import metrics
-from isp_codegen.paper_values import (REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION,
-                                      TABLE1_MAE)
+from isp_codegen.paper_values import REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION, TABLE1_MAE
 
 #: Mean of |sin| by the rectangle rule at 1000 samples a period: error O(h^2) from the kinks.
 SAMPLED_MEAN_RTOL = 1e-5
@@ -127,6 +126,36 @@ def test_paper_reductions_follow_from_its_table():
         assert round(experiment[axis]) == REDUCTION_PERCENT_EXPERIMENT[axis]
 
 
+#: The high-frequency share of a torque switching every step, from 10-step interval
+#: statistics against the windowed FFT of every step: the window weighs the intervals
+#: unequally, which moves a share of 0.99999 by 1e-6 to 1.4e-5 (the larger with the plant
+#: starting on the reference); leaving out the intervals' variance drops it to ~1e-8.
+HF_SHARE_ATOL = 1e-4
+
+
+def test_high_frequency_share_counts_the_variance_inside_the_intervals():
+    """With per-interval statistics (``tau_step_*``), the power inside each log interval
+    lies above the log rate, hence above the cutoff: share = (within + share_of_means *
+    between) / (within + between), here with closed forms for every term."""
+    t = np.arange(4000) * 1e-3                 # 4 s of 1 kHz rows, whole periods of 2 Hz
+    slow = np.array([0.1, 0.04, 0.0])          # [N m] a 2 Hz tone in the interval means
+    within = np.array([0.02, 0.05, 0.03])      # [N m] RMS of +-within inside each interval
+    mean = slow * np.sin(2 * np.pi * 2.0 * t)[:, None]
+    ms = mean ** 2 + within ** 2
+    extras = {"tau_step_mean": mean, "tau_step_ms": ms,
+              "tau_step_peak": np.abs(mean) + within, "tau_step_tv": np.zeros_like(mean)}
+    result = _result(t, tau=mean)
+    result.extras = extras
+    m = metrics.compute_metrics(result)
+    # The means' 2 Hz tone has no power above 20 Hz; their variance is slow^2 / 2.
+    expected = within ** 2 / (within ** 2 + slow ** 2 / 2)
+    for k, axis in enumerate(("roll", "pitch", "yaw")):
+        assert m["torque_hf_share"][axis] == pytest.approx(expected[k], rel=EXACT_RTOL)
+    assert m["torque_hf_share"]["yaw"] == pytest.approx(1.0)   # variance only inside
+    np.testing.assert_allclose([m["torque_rms"][a] for a in ("roll", "pitch", "yaw")],
+                               np.sqrt(slow ** 2 / 2 + within ** 2), rtol=EXACT_RTOL)
+
+
 def test_torque_figures_of_a_decimated_log_match_the_full_rate_torque():
     """The per-step statistics let a log of every 10th step measure a torque that
     switches every step (smc, held over each step)."""
@@ -146,6 +175,82 @@ def test_torque_figures_of_a_decimated_log_match_the_full_rate_torque():
     for key, values in expected.items():
         for k, axis in enumerate(("roll", "pitch", "yaw")):
             assert figures[key][axis] == pytest.approx(values[k], rel=1e-9), (key, axis)
+    # The share above 20 Hz, from the full-rate torque by the windowed FFT of the
+    # definition: the intervals' own variance is all of it (a ~1e-8 share without it).
+    full_rate = metrics.high_frequency_share(np.arange(held.shape[0]) * 1e-4, held, 20.0)
+    for k, axis in enumerate(("roll", "pitch", "yaw")):
+        assert figures["torque_hf_share"][axis] == pytest.approx(full_rate[k], abs=HF_SHARE_ATOL)
     # The decimated log alone would alias the switching away:
     aliased = metrics.compute_metrics(dataclasses.replace(decimated, extras={}))
     assert aliased["chattering"]["roll"] < 0.5 * figures["chattering"]["roll"]
+
+
+def test_reduction_percent_per_axis_and_none_on_a_still_axis():
+    baseline = {"roll": 4.0, "pitch": 2.0, "yaw": 0.0}
+    ours = {"roll": 1.0, "pitch": 3.0, "yaw": 0.0}
+    assert metrics.reduction_percent(baseline, ours) == {"roll": 75.0, "pitch": -50.0,
+                                                         "yaw": None}
+
+
+def test_skip_keeps_the_sample_at_its_boundary_and_counts_samples():
+    t = np.arange(11) * 0.1
+    e = np.tile(np.arange(11.0)[:, None], (1, 3))
+    m = metrics.compute_metrics(_result(t, e=e), skip=0.3)
+    # t = 0.3 is kept although 0.3 is 0.30000000000000004 in binary: 8 samples, 3..10.
+    assert m["samples"] == 8 and m["skip_s"] == 0.3
+    assert m["mae"]["roll"] == pytest.approx(6.5, rel=EXACT_RTOL)
+    assert m["hf_cutoff_hz"] == metrics.DEFAULT_HF_CUTOFF
+
+
+def test_two_samples_are_enough_and_the_error_names_the_run():
+    t = np.array([1.0, 2.0])
+    m = metrics.compute_metrics(_result(t, e=np.array([[1.0, 2.0, 3.0], [3.0, 2.0, 1.0]])))
+    assert m["samples"] == 2 and m["mae"] == {"roll": 2.0, "pitch": 2.0, "yaw": 2.0}
+    t = np.linspace(1.0, 3.0, 5)
+    with pytest.raises(ValueError, match=r"skipping 2.5 s of a 2 s run"):
+        metrics.compute_metrics(_result(t), skip=2.5)
+
+
+def test_high_frequency_share_with_leakage_into_the_mean_bin():
+    """A cosine on the record's first bin leaks into bin 0 through the Hann window; the
+    share counts f > 0 only. Periodic Hann on whole periods, in closed form: a cosine of
+    amplitude L leaves (1/16 + 1/64) L^2 N^2 in bins 1 and 2 (and 1/16 in bin 0), a sine
+    of amplitude H at bin k >= 2 leaves (1/64 + 1/16 + 1/64) H^2 N^2."""
+    t = np.arange(4000) * 1e-3                 # N = 4000 over 4 s: bin 1 is 0.25 Hz
+    low, high = 0.1, 0.02
+    tau = low * np.cos(2 * np.pi * 0.25 * t) + high * np.sin(2 * np.pi * 50.0 * t)
+    m = metrics.compute_metrics(_result(t, tau=np.column_stack([tau, tau, tau])))
+    assert m["torque_hf_share"]["roll"] == pytest.approx(
+        6 * high ** 2 / (5 * low ** 2 + 6 * high ** 2), rel=EXACT_RTOL)
+
+
+def test_a_log_below_the_cutoff_gives_no_share():
+    """Nyquist at or below the cutoff: None even for a torque that moves."""
+    for rate, cutoff in ((25.0, 20.0), (40.0, 20.0), (41.0, 20.0)):
+        t = np.arange(200) / rate
+        tau = 0.1 * np.sin(2 * np.pi * 3.0 * t)[:, None] * np.ones(3)
+        share = metrics.compute_metrics(_result(t, tau=tau), hf_cutoff=cutoff)["torque_hf_share"]
+        if rate / 2 <= cutoff:
+            assert share == {"roll": None, "pitch": None, "yaw": None}, rate
+        else:
+            assert share["roll"] == pytest.approx(0.0, abs=1e-12), rate
+
+
+def test_per_step_figures_after_a_skip_span_the_kept_rows():
+    """Total variation per second over the rows kept after the skip: the span is the
+    kept rows' own, t_end - t_start (not from t = 0)."""
+    t = np.arange(11) * 0.1 + 1.0              # a log that starts at t = 1 s
+    mean = np.zeros((11, 3))
+    tv = np.tile([[0.5, 1.0, 2.0]], (11, 1))   # [N m] variation inside each interval
+    tv[-1] = np.nan                            # the last row has no interval after it
+    extras = {"tau_step_mean": mean, "tau_step_ms": np.full((11, 3), 1e-4),
+              "tau_step_peak": np.full((11, 3), 0.01), "tau_step_tv": tv}
+    for array in extras.values():
+        array[-1] = np.nan
+    result = _result(t, tau=mean)
+    result.extras = extras
+    m = metrics.compute_metrics(result, skip=0.3)   # rows at 1.3 .. 2.0: 7 intervals, 0.7 s
+    for k, axis in enumerate(("roll", "pitch", "yaw")):
+        assert m["chattering"][axis] == pytest.approx(7 * tv[0, k] / 0.7, rel=EXACT_RTOL)
+    assert m["torque_rms"]["roll"] == pytest.approx(1e-2, rel=EXACT_RTOL)
+    assert m["torque_peak"]["yaw"] == pytest.approx(1e-2, rel=EXACT_RTOL)

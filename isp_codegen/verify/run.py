@@ -7,7 +7,8 @@ With a ``GimbalModel`` the checks of :mod:`.gimbal_checks` run too, on any gimba
 """
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
