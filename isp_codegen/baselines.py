@@ -25,19 +25,20 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .closed_loop import ClosedLoop
+from .closed_loop import DW_SLICE, MOTION_SIZE, W_SLICE, ClosedLoop
 from .motion.knots import Knots, interpolate
 
 
 def half_step_motion(knots: Knots, first_step: int, n_steps: int, h: float) -> np.ndarray:
-    """The motion [w, dw] the driver sees at every half step, shape (2 n + 1, 6)."""
+    """The motion [w, dw, specific_force] the driver sees at every half step, shape
+    (2 n + 1, MOTION_SIZE)."""
     return interpolate(knots, (first_step + 0.5 * np.arange(2 * n_steps + 1)) * h)
 
 
 # --- CasADi without C ----------------------------------------------------------------------
 
 def casadi_horizon(loop: ClosedLoop, n_steps: int) -> ca.Function:
-    """``F(x0, motion (18, n), pp) -> x (nx, n)``: n steps as one ``mapaccum``.
+    """``F(x0, motion (3 MOTION_SIZE, n), pp) -> x (nx, n)``: n steps as one ``mapaccum``.
 
     Column k of ``motion`` stacks the motion at the start, middle and end of
     step k; ``pp`` is ``loop.prepare(h, p)``; column k of the result is the
@@ -45,15 +46,18 @@ def casadi_horizon(loop: ClosedLoop, n_steps: int) -> ca.Function:
     """
     step = loop.step_hoisted
     x = ca.SX.sym("x", loop.state.size)
-    m = ca.SX.sym("m", 18)
+    size = MOTION_SIZE
+    m = ca.SX.sym("m", 3 * size)
     pp = ca.SX.sym("pp", loop.prepare.numel_out(0))
-    one = ca.Function("one_step", [x, m, pp], [step(x, m[0:6], m[6:12], m[12:18], pp)[0]])
+    one = ca.Function("one_step", [x, m, pp], [step(x, m[0:size], m[size:2 * size],
+                                                     m[2 * size:3 * size], pp)[0]])
     horizon = one.mapaccum("horizon", n_steps)
     return horizon
 
 
 def casadi_motion_columns(grid: np.ndarray) -> np.ndarray:
-    """The half-step motion grid (2 n + 1, 6) as mapaccum's columns (18, n)."""
+    """The half-step motion grid (2 n + 1, MOTION_SIZE) as mapaccum's columns
+    (3 MOTION_SIZE, n)."""
     return np.vstack([grid[0:-1:2].T, grid[1::2].T, grid[2::2].T])
 
 
@@ -93,9 +97,10 @@ class PythonLoop:
         self.setup_s = time.perf_counter() - start
 
     def rhs(self, x: np.ndarray, motion: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """dx/dt at state x, motion [w, dw] (6,), parameters p: ClosedLoop's rhs."""
+        """dx/dt at state x, motion [w, dw, ...] (MOTION_SIZE,), parameters p: ClosedLoop's
+        rhs (the paper's functions, which the specific force does not enter)."""
         xs, ps = self.loop.state.split(x), self.loop.params.split(p)
-        w, dw = motion[:3], motion[3:]
+        w, dw = motion[W_SLICE], motion[DW_SLICE]
         dq_ref, ddq_ref = self._f["los_rates"](xs["q_ref"], w, dw)
         dq_ref = np.ravel(dq_ref)
         e, de = xs["q"] - xs["q_ref"], xs["dq"] - dq_ref
@@ -112,7 +117,7 @@ class PythonLoop:
 
     def rk4(self, x: np.ndarray, grid: np.ndarray, h: float, p: np.ndarray,
             n_steps: int) -> np.ndarray:
-        """n_steps of RK4 from x over the half-step motion grid (2 n + 1, 6)."""
+        """n_steps of RK4 from x over the half-step motion grid (2 n + 1, MOTION_SIZE)."""
         rhs = self.rhs
         for k in range(n_steps):
             m0, mh, m1 = grid[2 * k], grid[2 * k + 1], grid[2 * k + 2]

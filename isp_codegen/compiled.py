@@ -75,6 +75,7 @@ def c_source(loop: ClosedLoop) -> str:
         gen.generate(tmp + "/")
         source = (Path(tmp) / "isp_cl.c").read_text()
     defines = (f"#define NX {loop.state.size}\n#define NY {loop.outputs.size}\n"
+               f"#define NQ {loop.n}\n"
                f"#define NPP {loop.prepare.numel_out(0)}\n"
                f"#define MOTION_SIZE {MOTION_SIZE}\n#define SAMPLED {int(loop.sampled)}\n")
     return _CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + DRIVER_SOURCE.read_text()
@@ -110,12 +111,14 @@ def build(loop: ClosedLoop, cc: str | None = None,
     key = hashlib.sha256("\0".join([source, cc, version, *flags]).encode()).hexdigest()[:20]
     folder = usable_cache_dir()
     mode = "sampled" if loop.sampled else "continuous"
-    library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{key}.so"
+    gimbal = "".join(c if c.isalnum() or c in "-_" else "_" for c in loop.key)
+    library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{gimbal}_{key}.so"
     compiled = False
     handle = _load_verified(library)
     if handle is None:
         if notify is not None:
-            notify(f"compiling the {loop.controller} closed loop ({loop.plant} plant) to C; "
+            on = "" if loop.gimbal is None else f" on the gimbal {loop.gimbal.name}"
+            notify(f"compiling the {loop.controller} closed loop ({loop.plant} plant{on}) to C; "
                    f"cached in {folder}")
         _compile(cc, source, library, flags)
         compiled = True
@@ -169,8 +172,9 @@ _DOUBLE_P = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 
 
 def as_knots(motion, step_offset: int, h: float) -> Knots:
-    """``motion`` as knots: Knots as they are, or the motion [w, dw] already
-    evaluated at every half step from ``step_offset`` (an array (2n + 1, 6))."""
+    """``motion`` as knots: Knots as they are, or the motion [w, dw, specific_force]
+    already evaluated at every half step from ``step_offset`` (an array
+    (2n + 1, MOTION_SIZE), or (2n + 1, 6) without the specific force)."""
     if isinstance(motion, Knots):
         return motion
     return grid_knots(motion, step_offset, h)
@@ -191,17 +195,18 @@ class CompiledBackend:
         that log and sample and the time t = k h of step k).
 
         ``motion`` is ``Knots`` covering the chunk (``motion.knots.motion_knots``),
-        or the motion [w, dw] at every half step, shape (2 n_steps + 1, 6).
-        ``tau_prev`` (3,) carries the last step's torque across chunks for the
+        or the motion [w, dw, specific_force] at every half step, shape
+        (2 n_steps + 1, MOTION_SIZE).
+        ``tau_prev`` (one per joint) carries the last step's torque across chunks for the
         total variation and is updated in place."""
         x = np.array(x, dtype=np.float64)
         knots = as_knots(motion, step_offset, h)
-        tau_prev = _tau_prev(tau_prev)
+        tau_prev = _tau_prev(tau_prev, self.loop.n)
         n_log_max = n_steps // log_every + 2
         x_log = np.empty((n_log_max, self.loop.state.size))
         y_log = np.empty((n_log_max, self.loop.outputs.size))
         m_log = np.empty((n_log_max, MOTION_SIZE))
-        stats = np.empty((n_log_max, N_STATS))
+        stats = np.empty((n_log_max, stats_size(self.loop.n)))
         n_logged = ctypes.c_longlong(0)
         knot_v = np.ascontiguousarray(knots.values, dtype=np.float64)
         if knot_v.ndim != 2 or knot_v.shape[1] != KNOT_SIZE or knot_v.shape[0] < 2 \
@@ -229,10 +234,11 @@ class CasadiBackend:
         step, output, sample = self.loop.step_hoisted, self.loop.output, self.loop.sample
         pp = self.loop.prepare(h, p)
         x = np.array(x, dtype=np.float64)
+        n = self.loop.n
         knots = as_knots(motion, step_offset, h)
         # The driver's instants and its interpolant, evaluated here in NumPy.
         grid = interpolate(knots, (step_offset + 0.5 * np.arange(2 * n_steps + 1)) * h)
-        tau_prev = _tau_prev(tau_prev)
+        tau_prev = _tau_prev(tau_prev, n)
         xs, ys, ms, rows = [], [], [], []
         interval = None
         bad = None
@@ -243,7 +249,7 @@ class CasadiBackend:
             if (k + step_offset) % log_every == 0:
                 if interval is not None:
                     rows.append(interval.row())
-                interval = IntervalStats()
+                interval = IntervalStats(n)
                 xs.append(x.copy())
                 ms.append(m[0])
                 ys.append(np.array(output(x, m[0], p)).ravel())
@@ -257,11 +263,17 @@ class CasadiBackend:
         if interval is not None:
             rows.append(interval.row())
         return Chunk(x, _stack(xs, self.loop.state.size), _stack(ys, self.loop.outputs.size),
-                     _stack(rows, N_STATS), bad, _stack(ms, MOTION_SIZE))
+                     _stack(rows, stats_size(n)), bad, _stack(ms, MOTION_SIZE))
 
 
-#: Per log interval: torque mean (3), mean square (3), peak |tau| (3), total variation (3).
-N_STATS = 12
+def stats_size(n_joints: int) -> int:
+    """Per log interval: torque mean, mean square, peak |tau| and total variation, each
+    one per joint."""
+    return 4 * n_joints
+
+
+#: The statistics of a three-joint loop (the paper's gimbal).
+N_STATS = stats_size(3)
 
 
 @dataclass
@@ -271,16 +283,16 @@ class Chunk:
     x: np.ndarray            # state after the last step (non-finite if it diverged)
     states: np.ndarray       # logged states (n, nx)
     outputs: np.ndarray      # logged outputs (n, ny)
-    torque_stats: np.ndarray  # (n, N_STATS): the steps from each logged state to the next
+    torque_stats: np.ndarray  # (n, 4 joints): the steps from each logged state to the next
     diverged_at: int | None  # index in this chunk of the step that went non-finite
-    motion: np.ndarray | None = None  # logged base motion [w, dw] (n, MOTION_SIZE)
+    motion: np.ndarray | None = None  # logged base motion [w, dw, f] (n, MOTION_SIZE)
 
 
 class IntervalStats:
     """Python twin of the C driver's per-interval torque statistics."""
 
-    def __init__(self):
-        self.sum, self.sq, self.peak, self.tv = (np.zeros(3) for _ in range(4))
+    def __init__(self, n_joints: int = 3):
+        self.sum, self.sq, self.peak, self.tv = (np.zeros(n_joints) for _ in range(4))
         self.n = 0
 
     def add(self, tau: np.ndarray, tau_prev: np.ndarray) -> None:
@@ -294,16 +306,17 @@ class IntervalStats:
 
     def row(self) -> np.ndarray:
         if self.n == 0:
-            return np.full(N_STATS, np.nan)
+            return np.full(stats_size(self.sum.size), np.nan)
         return np.concatenate([self.sum / self.n, self.sq / self.n, self.peak, self.tv])
 
 
-def _tau_prev(tau_prev) -> np.ndarray:
+def _tau_prev(tau_prev, n_joints: int) -> np.ndarray:
     if tau_prev is None:
-        return np.full(3, np.nan)
+        return np.full(n_joints, np.nan)
     if not (isinstance(tau_prev, np.ndarray) and tau_prev.dtype == np.float64
-            and tau_prev.flags.c_contiguous and tau_prev.shape == (3,)):
-        raise TypeError("tau_prev must be a float64 array of shape (3,), updated in place")
+            and tau_prev.flags.c_contiguous and tau_prev.shape == (n_joints,)):
+        raise TypeError(f"tau_prev must be a float64 array of shape ({n_joints},), "
+                        f"updated in place")
     return tau_prev
 
 

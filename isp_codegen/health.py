@@ -122,7 +122,7 @@ def gain_trend(t: np.ndarray, g: np.ndarray, window: float, scale: float) -> dic
 
 def assess(result, settings=None, *, figures: dict | None = None, skip: float = 0.0,
            hf_cutoff: float | None = None, torque_limit=None, law_params=None,
-           name: str | None = None) -> dict[str, Any]:
+           name: str | None = None, gimbal=None) -> dict[str, Any]:
     """The health of one run: per-joint figures, adaptive gains, and the problems found.
 
     Parameters
@@ -134,11 +134,14 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     figures : dict or None
         The run's :func:`~isp_codegen.metrics.compute_metrics` output (computed here
         when None, with ``skip`` and ``hf_cutoff``).
-    torque_limit : (3,) [N m] or None
+    torque_limit : (J,) [N m] or None
         None: the run's own, from its metadata.
     law_params : the controller's parameters or None (from the metadata): ``a``
         sets the scale of sigma's growth.
     name : what the messages call the run (default: its controller), e.g. ``afsmc@hardware``.
+    gimbal : GimbalModel or None: the gimbal flown, for the figures' line of sight (None:
+        the paper's). The joints are the run's own (``result.joints``); the config's
+        ``health.joint_range_deg`` rows go to them in state order.
 
     Returns
     -------
@@ -154,7 +157,7 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     controller = name or meta.get("controller", "run")
     hf_cutoff = DEFAULT_HF_CUTOFF if hf_cutoff is None else hf_cutoff
     if figures is None:
-        figures = compute_metrics(result, skip=skip, hf_cutoff=hf_cutoff)
+        figures = compute_metrics(result, skip=skip, hf_cutoff=hf_cutoff, gimbal=gimbal)
     skip = figures.get("skip_s", skip)
     limits = _as_limits(torque_limit if torque_limit is not None
                         else meta.get("options", {}).get("torque_limit"))
@@ -163,7 +166,7 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     start = skip
     if t[-1] - t[0] >= 2 * settings.startup and settings.startup > skip:
         start = settings.startup
-        figures = compute_metrics(result, skip=start, hf_cutoff=hf_cutoff)
+        figures = compute_metrics(result, skip=start, hf_cutoff=hf_cutoff, gimbal=gimbal)
     keep = t >= t[0] + start - 1e-12 * max(1.0, abs(t[-1]))
     tau = np.asarray(result.tau)[keep]
     std = torque_std(result, keep)
@@ -171,7 +174,8 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     joints: dict[str, dict[str, Any]] = {}
     range_rad = np.radians(np.asarray(settings.joint_range_deg, dtype=float))
     q, q_ref = np.asarray(result.q), np.asarray(result.q_ref)
-    for k, axis in enumerate(AXES):
+    axes = tuple(getattr(result, "joints", None) or AXES)
+    for k, axis in enumerate(axes):
         limit = limits[k]
         at_limit = (float(np.mean(np.abs(tau[:, k]) >= limit * (1 - AT_LIMIT_RTOL)))
                     if math.isfinite(limit) else None)
@@ -194,7 +198,7 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
         }
 
     gains = _gains(result, gains_keep, settings, law_params if law_params is not None
-                   else meta.get("controller_params", {}))
+                   else meta.get("controller_params", {}), axes)
     problems = _problems(controller, joints, gains, figures, settings, hf_cutoff, meta)
     return {
         "joints": joints,
@@ -217,22 +221,23 @@ def _param(params, name: str):
     return None if value is None else np.asarray(value, dtype=float)
 
 
-def _gains(result, keep: np.ndarray, settings, params) -> dict[str, dict[str, Any]]:
+def _gains(result, keep: np.ndarray, settings, params,
+           axes: tuple[str, ...] = AXES) -> dict[str, dict[str, Any]]:
     """The trend of each adaptive gain (sigma_i, f_ij), over the kept samples."""
     states = getattr(result, "states", None) or {}
     if "sigma" not in states:
         return {}
     t = np.asarray(result.t, dtype=float)[keep]
     a = _param(params, "a")
-    a = np.zeros(3) if a is None else a
+    a = np.zeros(len(axes)) if a is None else a
     gains = {}
     sigma = np.asarray(states["sigma"])[keep]
-    for i, axis in enumerate(AXES):
+    for i, axis in enumerate(axes):
         trend = gain_trend(t, sigma[:, i], settings.growth_window, a[i] + abs(float(sigma[-1, i])))
         gains[f"sigma[{axis}]"] = {**trend, "growing": trend["growth_share"] > settings.growth_share}
     f = np.asarray(states["f"])[keep]
-    for i, row in enumerate(AXES):
-        for j, col in enumerate(AXES):
+    for i, row in enumerate(axes):
+        for j, col in enumerate(axes):
             trend = gain_trend(t, f[:, i, j], settings.growth_window, 1.0)
             gains[f"f[{row},{col}]"] = {**trend,
                                         "growing": trend["growth_share"] > settings.growth_share}
@@ -255,7 +260,8 @@ def _problems(controller: str, joints: dict, gains: dict, figures: dict, setting
     if meta.get("controller_rate_hz") not in (None, "continuous"):
         rate_note = f" (controller sampled at {float(meta['controller_rate_hz']):g} Hz)"
 
-    saturated = [a for a in AXES if (joints[a]["at_limit_share"] or 0) > settings.at_limit_share]
+    axes = tuple(joints)
+    saturated = [a for a in axes if (joints[a]["at_limit_share"] or 0) > settings.at_limit_share]
     if saturated:
         parts = [f"{a} {_pct(joints[a]['at_limit_share'])} of the time at its "
                  f"{joints[a]['torque_limit_Nm']:g} N m limit (torque RMS "
@@ -266,7 +272,7 @@ def _problems(controller: str, joints: dict, gains: dict, figures: dict, setting
 
     for kind, words in (("limit_cycle", "torque in a limit cycle, bang-bang between its limits"),
                         ("chattering", "torque chatters")):
-        hit = [a for a in AXES if joints[a]["oscillation"] == kind]
+        hit = [a for a in axes if joints[a]["oscillation"] == kind]
         if not hit:
             continue
         parts = [f"{a}: {_pct(joints[a]['torque_hf_share'])} of its power above {hf_cutoff:g} Hz, "
@@ -297,7 +303,7 @@ def _problems(controller: str, joints: dict, gains: dict, figures: dict, setting
     for kind, key, words in (("reference_range", "q_ref", "the reference"),
                              ("angle_range", "q", "the joint angle")):
         out = []
-        for a in AXES:
+        for a in axes:
             lo, hi = joints[a]["range_rad"]
             low, high = joints[a][f"{key}_min_rad"], joints[a][f"{key}_max_rad"]
             if low < lo or high > hi:

@@ -3,7 +3,9 @@
 matplotlib with the Agg backend (no display needed), PNG files, every axis
 labelled with its unit. The figures follow the paper's: Fig. 4 (base motion),
 Fig. 5 (tracking error), Fig. 6a (control torques); the MAE bars put the
-paper's Table 1 beside ours.
+paper's Table 1 beside ours (on the paper's chain). Rows of the per-joint
+figures are the gimbal's joints, named as in its file (``Result.joints``);
+:func:`plot_beside` sets a second gimbal's torques beside the first's.
 
 So that they stay readable on any run:
 
@@ -48,6 +50,11 @@ AXIS_LABELS = {"roll": "roll (phi)", "pitch": "pitch (theta)", "yaw": "yaw (psi)
 #: Length of the chattering zoom window [s], and the start-up it avoids [s].
 ZOOM_WINDOW = 0.2
 ZOOM_AVOID_START = 1.0
+#: Averaging window of the torque difference in :func:`plot_beside` [s]: many switching
+#: periods of smc (a step each), a small fraction of the sea's periods (seconds).
+BESIDE_SMOOTHING = 0.02
+#: A torque difference this many times the load's range gets its axis clipped to the load.
+BESIDE_CLIP = 5.0
 DPI = 120
 #: Bins of a long series' envelope: about the pixel width of a panel at DPI (a
 #: 4.2 in panel is 504 px), so each bin is a pixel column or two.
@@ -71,12 +78,15 @@ class FigureOptions:
     startup : the start-up left out of the vertical scale [s]; 0 to scale to everything.
     footer : one line of what produced the figure, printed at its bottom.
     record : the record stored in each PNG's text chunk ``isp-record`` (JSON).
+    paper_values : draw the paper's Table 1 beside ours in the MAE bars (the paper's
+        chain only).
     """
 
     window: tuple[float, float] | None = None
     startup: float = DEFAULT_STARTUP_S
     footer: str = ""
     record: dict[str, Any] | None = None
+    paper_values: bool = True
 
 
 def _pyplot():
@@ -236,17 +246,22 @@ def figure_base_motion(results: dict, motion: Motion, options: FigureOptions) ->
     return fig
 
 
-def _controller_grid(names: list[str], sharex: bool = True):
-    """A figure with one row per axis [roll, pitch, yaw] and one column per controller."""
+def _joints(results: dict) -> tuple[str, ...]:
+    return tuple(getattr(next(iter(results.values())), "joints", AXES))
+
+
+def _controller_grid(names: list[str], sharex: bool = True, rows: int = 3):
+    """A figure with one row per joint and one column per controller."""
     plt = _pyplot()
-    return plt.subplots(3, len(names), figsize=(4.2 * len(names) + 1, 7.5), sharex=sharex,
-                        squeeze=False)
+    return plt.subplots(rows, len(names), figsize=(4.2 * len(names) + 1, 2.5 * rows),
+                        sharex=sharex, squeeze=False)
 
 
 def _finish_grid(fig: Figure, axes, quantity: str, title: str,
-                 options: FigureOptions | None = None) -> None:
-    """Grid lines, "<axis> <quantity>" on the first column, time on the bottom row, title."""
-    for k, axis in enumerate(AXES):
+                 options: FigureOptions | None = None,
+                 joints: tuple[str, ...] = AXES) -> None:
+    """Grid lines, "<joint> <quantity>" on the first column, time on the bottom row, title."""
+    for k, axis in enumerate(joints):
         axes[k, 0].set_ylabel(f"{axis} {quantity}")
         for ax in axes[k]:
             ax.grid(True, alpha=0.3)
@@ -263,12 +278,13 @@ def figure_tracking_error(results: dict, options: FigureOptions) -> Figure:
     magnitude, and a shared scale would flatten the best one (the paper's Fig. 5
     shows one controller). The MAE in each title is the whole run's.
     """
-    fig, axes = _controller_grid(list(results))
+    joints = _joints(results)
+    fig, axes = _controller_grid(list(results), rows=len(joints))
     for j, (name, result) in enumerate(results.items()):
         keep = window_mask(result.t, options.window)
         t = result.t[keep]
         startup = _startup_end(result.t, options)
-        for k, axis in enumerate(AXES):
+        for k, axis in enumerate(joints):
             ax = axes[k, j]
             y = 1e3 * result.e[keep, k]
             _draw(ax, t, y, COLORS.get(name), lw=0.8)
@@ -276,7 +292,7 @@ def figure_tracking_error(results: dict, options: FigureOptions) -> Figure:
             mae = np.mean(np.abs(result.e[:, k]))
             ax.set_title(f"{name}: {axis}, MAE {mae:.2e} rad", fontsize="small")
     _finish_grid(fig, axes, "error [mrad]", "Tracking error e = q - q_ref (cf. the paper's Fig. 5)"
-                 + _window_title(options), options)
+                 + _window_title(options), options, joints)
     return fig
 
 
@@ -307,32 +323,36 @@ def figure_torques(results: dict, options: FigureOptions) -> Figure:
     line is the torque averaged over each log interval, the band its spread inside
     the interval (see :func:`torque_band`); the RMS in each title is the whole run's.
     """
-    fig, axes = _controller_grid(list(results))
+    joints = _joints(results)
+    fig, axes = _controller_grid(list(results), rows=len(joints))
     for j, (name, result) in enumerate(results.items()):
         t_all, mean_all, spread_all = torque_band(result)
         keep = window_mask(t_all, options.window)
         t, mean, spread = t_all[keep], mean_all[keep], spread_all[keep]
         startup = _startup_end(t_all, options)
-        for k, axis in enumerate(AXES):
+        for k, axis in enumerate(joints):
             lo, hi = mean[:, k] - spread[:, k], mean[:, k] + spread[:, k]
             _draw(axes[k, j], t, mean[:, k], COLORS.get(name), lo=lo, hi=hi, lw=0.7)
             scale_after_startup(axes[k, j], t, lo, hi, startup)
             rms = np.sqrt(np.mean(mean_all[:, k] ** 2 + spread_all[:, k] ** 2))
             axes[k, j].set_title(f"{name}: {axis}, RMS {rms:.2e} N m", fontsize="small")
     _finish_grid(fig, axes, "torque [N m]", "Control torques (cf. the paper's Fig. 6a): mean "
-                 "over each log interval, band ±1 std inside it" + _window_title(options), options)
+                 "over each log interval, band ±1 std inside it" + _window_title(options), options, joints)
     return fig
 
 
 def figure_mae_bars(results: dict, motion_name: str, options: FigureOptions) -> Figure:
-    """MAE per axis per controller, ours solid and the paper's Table 1 hatched, log scale."""
+    """MAE per joint per controller, ours solid and the paper's Table 1 hatched (on the
+    paper's chain, ``options.paper_values``), log scale."""
     plt = _pyplot()
+    joints = _joints(results)
     bars: list[tuple[str, dict[str, float], dict]] = []
     for name, result in results.items():
         mae = np.mean(np.abs(result.e), axis=0)
-        bars.append((f"{name} (ours)", dict(zip(AXES, mae)),
+        bars.append((f"{name} (ours)", dict(zip(joints, mae)),
                      {"color": COLORS.get(name)}))
-    for name in results:
+    paper_values = options.paper_values
+    for name in results if paper_values else ():
         row = paper_row(name, motion_name)
         if row is not None:
             bars.append((f"{name}: paper, {row}", TABLE1_MAE[row],
@@ -340,14 +360,15 @@ def figure_mae_bars(results: dict, motion_name: str, options: FigureOptions) -> 
                           "edgecolor": "black"}))
     fig, ax = plt.subplots(figsize=(10, 5.8))
     width = 0.8 / len(bars)
-    x = np.arange(len(AXES))
+    x = np.arange(len(joints))
     for i, (label, values, style) in enumerate(bars):
-        heights = [values[axis] for axis in AXES]
+        heights = [values[axis] for axis in joints]
         ax.bar(x + (i - (len(bars) - 1) / 2) * width, heights, width, label=label, **style)
     ax.set_yscale("log")
-    ax.set_xticks(x, [AXIS_LABELS[a] for a in AXES])
+    ax.set_xticks(x, [AXIS_LABELS.get(a, a) for a in joints])
     ax.set_ylabel("mean absolute error [rad] (log scale)")
-    ax.set_title(f"MAE per axis (Eq. 43), {motion_name} motion; hatched: the paper's Table 1")
+    ax.set_title(f"MAE per joint (Eq. 43), {motion_name} motion"
+                 + ("; hatched: the paper's Table 1" if paper_values else ""))
     ax.grid(True, axis="y", which="both", alpha=0.3)
     fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=3, fontsize="small")
     _tight(fig, options, bottom=0.12)   # room below the axes for the legend
@@ -379,7 +400,8 @@ def figure_chattering_zoom(results: dict, options: FigureOptions) -> Figure:
     The window is, for each controller, where its torque varies most (inside
     ``options.window`` when given): if it chatters anywhere, it shows there.
     """
-    fig, axes = _controller_grid(list(results), sharex=False)
+    joints = _joints(results)
+    fig, axes = _controller_grid(list(results), sharex=False, rows=len(joints))
     for j, (name, result) in enumerate(results.items()):
         t, mean, spread = torque_band(result)
         inside = window_mask(t, options.window)
@@ -387,7 +409,7 @@ def figure_chattering_zoom(results: dict, options: FigureOptions) -> Figure:
             t, mean, spread = t[inside], mean[inside], spread[inside]
         start, end = zoom_window(t, mean + spread)
         keep = (t >= start) & (t <= end)
-        for k, axis in enumerate(AXES):
+        for k, axis in enumerate(joints):
             _draw(axes[k, j], t[keep], mean[keep, k], COLORS.get(name),
                   lo=mean[keep, k] - spread[keep, k], hi=mean[keep, k] + spread[keep, k],
                   lw=0.8, marker=".", ms=2.5)
@@ -397,8 +419,68 @@ def figure_chattering_zoom(results: dict, options: FigureOptions) -> Figure:
     _finish_grid(fig, axes, "torque [N m]",
                  f"Torque zoom: {ZOOM_WINDOW:g} s where each controller's torque varies most "
                  f"(dots: means over each {dt_ms:.3g} ms log interval; band: ±1 std inside it)",
-                 options)
+                 options, joints)
     return fig
+
+
+def plot_beside(gimbal, beside, results: dict, beside_results: dict, paper_bodies,
+                path: Path) -> Path:
+    """Each controller's torque on ``beside`` minus its torque on ``gimbal`` (columns), per
+    joint (rows), against the load each gimbal's imbalance puts on the joint.
+
+    The load (``GimbalModel.load_torque``) is the torque that holds a gimbal still against
+    the specific force on its off-centre masses at the angles flown. When the two gimbals
+    differ only in their balance, the difference of the torques follows the difference
+    of the loads: the controller supplies the imbalance's torque. The torque difference
+    is averaged over :data:`BESIDE_SMOOTHING` so that a switching law's chattering, which
+    falls at other instants on each gimbal, does not hide it.
+
+    Parameters
+    ----------
+    gimbal, beside : GimbalModel
+        The two gimbals, of the same joints.
+    results, beside_results : dict[str, Result]
+        The runs of the same controllers on each, on the same motion and time grid.
+    paper_bodies : Gimbal
+        The config's [gimbal] (the bodies of the ``paper`` preset).
+    """
+    joints = gimbal.joints
+    names = [name for name in beside_results if name in results]
+    fig, axes = _controller_grid(names, rows=len(joints))
+    for j, name in enumerate(names):
+        ours, theirs = results[name], beside_results[name]
+        _, mean_ours, _ = torque_band(ours)
+        t, mean_theirs, _ = torque_band(theirs)
+        n = min(len(mean_ours), len(mean_theirs))
+        dt = (t[-1] - t[0]) / max(t.size - 1, 1)
+        window = np.ones(max(1, int(round(BESIDE_SMOOTHING / dt)))) if dt > 0 else np.ones(1)
+        # Each sample's count of neighbours: the mean stays a mean at both ends.
+        counts = np.convolve(np.ones(n), window, mode="same")
+        load = (beside.load_torque(theirs.q, theirs.specific_force,
+                                   beside.body_parameters(paper_bodies))
+                - gimbal.load_torque(ours.q, ours.specific_force,
+                                     gimbal.body_parameters(paper_bodies)))
+        for k, joint in enumerate(joints):
+            ax = axes[k, j]
+            difference = np.convolve(mean_theirs[:n, k] - mean_ours[:n, k], window,
+                                     mode="same") / counts
+            ax.plot(t[:n], difference, color=COLORS.get(name), lw=0.8,
+                    label=f"torque difference ({1e3 * BESIDE_SMOOTHING:g} ms mean)")
+            ax.plot(theirs.t, load[:, k], color="black", lw=0.8, ls="--",
+                    label="load difference (imbalance)")
+            title = f"{name}: {joint}"
+            low, high = float(np.min(load[:, k])), float(np.max(load[:, k]))
+            span = max(high - low, 0.1 * max(abs(low), abs(high)), 1e-12)
+            if np.ptp(difference) > BESIDE_CLIP * span:
+                # A switching law's chattering would flatten the load into a line.
+                ax.set_ylim(low - span, high + span)
+                title += " (axis clipped to the load: chattering beyond)"
+            ax.set_title(title, fontsize="small")
+        axes[0, j].legend(loc="upper right", fontsize="x-small")
+    _finish_grid(fig, axes, "torque [N m]",
+                 f"Torque on {beside.name} minus torque on {gimbal.name}, same controllers, "
+                 f"beside the difference of their imbalance loads", None, joints)
+    return _save(fig, path)
 
 
 # --- the figures of a comparison -------------------------------------------------------
@@ -414,7 +496,8 @@ def render_figures(results: dict, motion: Motion, options: FigureOptions | None 
     motion : Motion
         The base motion of the runs (its attitude, when known, is plotted).
     options : FigureOptions or None
-        Window, start-up, footer and record (None: the defaults).
+        Window, start-up, footer, record, and whether the MAE bars show the paper's
+        Table 1 (None: the defaults).
     motion_name : the name the MAE bars look the paper's rows up by (default motion.name).
     """
     options = options or FigureOptions()

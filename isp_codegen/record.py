@@ -82,9 +82,11 @@ def _word(value: Any) -> str:
 
 
 def build(command: str, arguments: dict[str, Any], config, motion,
-          config_file: Path | None = None, reproduced_from: str | None = None) -> dict[str, Any]:
+          config_file: Path | None = None, reproduced_from: str | None = None,
+          gimbal=None) -> dict[str, Any]:
     """The record of one command (see the module docstring); ``reproduced_from`` names the
-    file whose record it reran, if any."""
+    file whose record it reran, if any; ``gimbal`` (a ``GimbalModel``) the gimbal flown,
+    whose joints the config is made for (None or the paper's: the paper's)."""
     import casadi as ca
 
     from . import model
@@ -102,7 +104,9 @@ def build(command: str, arguments: dict[str, Any], config, motion,
         "config_file": None if config_file is None else str(config_file),
         "reproduced_from": reproduced_from,
         "config": json_safe(config.to_dict()),
-        "config_toml": default_toml(config),
+        "config_toml": default_toml(config, None if gimbal is None or gimbal.is_paper
+                                    else gimbal),
+        "gimbal": None if gimbal is None else json_safe(gimbal.describe()),
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
         "versions": {"python": platform.python_version(), "numpy": np.__version__,
                      "casadi": ca.__version__, "platform": platform.platform()},
@@ -150,8 +154,8 @@ def read(path: Path) -> dict[str, Any]:
     return record
 
 
-def config_of(record: dict[str, Any], source: str):
-    """The record's configuration, read back from its TOML."""
+def config_of(record: dict[str, Any], source: str, gimbal=None):
+    """The record's configuration, read back from its TOML (for ``gimbal``'s joints)."""
     from .config import config_from_dict
 
     if sys.version_info >= (3, 11):
@@ -162,7 +166,7 @@ def config_of(record: dict[str, Any], source: str):
         data = tomllib.loads(record["config_toml"])
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{source}: the record's config_toml is not valid TOML: {exc}") from None
-    return config_from_dict(data, source=f"{source} (its record)")
+    return config_from_dict(data, source=f"{source} (its record)", gimbal=gimbal)
 
 
 #: Output flags that may be given beside --from-record; every other flag is the record's.
@@ -194,7 +198,12 @@ def apply(args: argparse.Namespace, command: str, defaults: dict[str, Any]):
                     else value)
     _check_log(record, source)
     args.record_source = source
-    return config_of(record, source)
+    gimbal = None
+    if "gimbal" in defaults:
+        from .gimbal_model import gimbal_model
+
+        gimbal = gimbal_model(args.gimbal)
+    return config_of(record, source, gimbal)
 
 
 def _check_log(record: dict[str, Any], source: str) -> None:

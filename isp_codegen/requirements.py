@@ -5,8 +5,8 @@
 - ``pointing_max``, ``pointing_mean``: the line-of-sight pointing error [rad];
 - ``<figure>_<joint>`` with figure one of ``mae``, ``rmse``, ``max_abs`` [rad],
   ``torque_rms``, ``torque_peak`` [N m], ``chattering`` [N m/s] and joint one of
-  roll, pitch, yaw (``mae_roll``);
-- ``<figure>_max``: the same figure's largest value over the three joints.
+  the gimbal's joints (roll, pitch, yaw on the paper's: ``mae_roll``);
+- ``<figure>_max``: the same figure's largest value over the joints.
 
 It holds when the run's figure is <= VALUE (see :mod:`isp_codegen.metrics` for the
 definitions). ``CONTROLLER:NAME=VALUE`` (``afsmc:mae_roll=2e-4``) applies it to one
@@ -31,11 +31,11 @@ SCALAR = {"pointing_max": ("pointing_error_max", "rad"),
           "pointing_mean": ("pointing_error_mean", "rad")}
 
 
-def names() -> list[str]:
-    """Every requirement name."""
+def names(joints: tuple[str, ...] = AXES) -> list[str]:
+    """Every requirement name, for a gimbal of these joints (the paper's axes by default)."""
     out = list(SCALAR)
     for figure in PER_JOINT:
-        out += [f"{figure}_{joint}" for joint in (*AXES, "max")]
+        out += [f"{figure}_{joint}" for joint in (*joints, "max")]
     return out
 
 
@@ -65,11 +65,11 @@ class Requirement:
         figure, joint = self.name.rsplit("_", 1)
         per_joint = figures[figure]
         if joint == "max":
-            return float(max(per_joint[a] for a in AXES))
+            return float(max(per_joint.values()))
         return float(per_joint[joint])
 
 
-def parse(text: str) -> Requirement:
+def parse(text: str, joints: tuple[str, ...] = AXES) -> Requirement:
     """One ``[CONTROLLER:]NAME=VALUE``; UserError naming the flag when it cannot be read."""
     head, sep, raw = text.partition("=")
     if not sep:
@@ -79,10 +79,11 @@ def parse(text: str) -> Requirement:
     if controller is not None and controller.partition("@")[0] not in CONTROLLERS:
         raise UserError(f"--require {text!r}: unknown controller {controller!r} "
                         f"(one of {', '.join(CONTROLLERS)})")
-    if name not in names():
+    if name not in names(joints):
+        ends = ", ".join(f"_{j}" for j in joints)
         raise UserError(f"--require {text!r}: unknown name {name!r} (one of pointing_max, "
                         f"pointing_mean, or mae, rmse, max_abs, torque_rms, torque_peak, "
-                        f"chattering followed by _roll, _pitch, _yaw or _max)")
+                        f"chattering followed by {ends} or _max)")
     try:
         limit = float(raw)
     except ValueError:
@@ -92,9 +93,11 @@ def parse(text: str) -> Requirement:
     return Requirement(name, limit, controller)
 
 
-def parse_all(texts: list[str] | None, controllers=CONTROLLERS) -> list[Requirement]:
-    """Every ``--require``; a controller prefix must name one that is flown."""
-    requirements = [parse(text) for text in texts or []]
+def parse_all(texts: list[str] | None, controllers=CONTROLLERS,
+              joints: tuple[str, ...] = AXES) -> list[Requirement]:
+    """Every ``--require``; a controller prefix must name one that is flown, a joint one
+    of the gimbal's ``joints``."""
+    requirements = [parse(text, joints) for text in texts or []]
     for r in requirements:
         if r.controller is not None and r.controller not in controllers:
             raise UserError(f"--require {r.text}: {r.controller} is not among the controllers "

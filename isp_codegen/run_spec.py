@@ -10,6 +10,13 @@ of those numbers lives here, and nothing that fails them reaches the C driver
 A problem is a :class:`SettingError` that names the setting by its config key
 (``simulation.step``); the command line maps keys to its flags
 (:func:`isp_codegen.commands.flags.explain`), so the library never speaks of flags.
+
+The gimbal: ``gimbal=None`` flies the paper's functions (``closed_loop``); a
+preset's name, a gimbal file or a ``GimbalModel`` flies that gimbal's functions,
+its per-joint settings sized by its joints (the config must be made for it:
+``config.default_config(gimbal)`` or ``load_config(path, gimbal=...)``). The
+simplified plant is the paper's Eq. 12: on the ``paper`` preset it flies the
+paper's functions, on any other gimbal it is refused.
 """
 from __future__ import annotations
 
@@ -19,8 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from .config import STARTS, Config
+from .config import STARTS, Config, default_config
 from .errors import UserError
+from .gimbal_model import GimbalModel, gimbal_model
 from .motion import require_duration
 from .params import CONTROLLERS, PLANTS, Gimbal
 
@@ -71,6 +79,14 @@ class RunSpec:
     law_params: Any
     #: "reference": the plant starts on the reference, rates too; "rest": dq = 0
     start: str = "reference"
+    #: The gimbal whose functions fly; None: the paper's functions.
+    gimbal_model: GimbalModel | None = None
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """Joint names in state order (the paper's axes on the paper's functions)."""
+        return self.gimbal_model.joints if self.gimbal_model is not None else \
+            ("roll", "pitch", "yaw")
 
     @property
     def sampled(self) -> bool:
@@ -87,19 +103,22 @@ class RunSpec:
               log_every: int | None = None, plant: str | None = None,
               controller_rate: float | None = None, options: LoopOptions | None = None,
               motion=None, start: str | None = None,
-              log_rate: float | None = None) -> RunSpec:
+              log_rate: float | None = None,
+              gimbal: str | GimbalModel | None = None) -> RunSpec:
         """Resolve ``config`` plus overrides (None: the config's value) and check them.
 
         ``motion``: when given, it must cover the duration (a log must be long enough).
         ``log_rate`` [Hz]: log this many rows a second instead of every ``log_every``-th
         step (its period a whole number of steps; the key it is checked under is
         ``simulation.log_rate``, which the command line's ``--log-rate`` sets).
+        ``gimbal``: see the module docstring; None flies the paper's functions.
         Raises :class:`SettingError` naming the setting, or the motion's UserError.
         """
         if controller not in CONTROLLERS:
             raise SettingError("controller", f"must be one of {', '.join(CONTROLLERS)}, "
                                f"got {controller!r}")
-        config = config if config is not None else Config()
+        model = None if gimbal is None else gimbal_model(gimbal)
+        config = config if config is not None else default_config(model)
         sim = config.simulation
         step_s = _positive_seconds("simulation.step", sim.step if step is None else step)
         duration_s = _positive_seconds("simulation.duration",
@@ -108,6 +127,12 @@ class RunSpec:
         if plant not in PLANTS:
             raise SettingError("simulation.plant", f"must be one of {', '.join(PLANTS)}, "
                                f"got {plant!r}")
+        if model is not None and plant != "full":
+            if not model.is_paper:
+                raise SettingError("simulation.plant", f"{plant!r} is the paper's Eq. 12, for the "
+                                   f"paper's gimbal only, not {model.name} (use full)")
+            model = None  # the paper's Eq. 12 is one of the paper's functions
+        _check_joints(config, controller, model)
         if step_s > duration_s:
             if duration is not None and step is None:  # the duration is what was asked for
                 raise SettingError("simulation.duration", f"({duration_s:g} s) is shorter than "
@@ -134,11 +159,30 @@ class RunSpec:
         if start not in STARTS:
             raise SettingError("simulation.start", f"must be one of {', '.join(STARTS)}, "
                                f"got {start!r}")
+        options = options if options is not None else loop_options(config)
+        n = 3 if model is None else model.n
+        if len(options.torque_limit) != n:
+            raise SettingError("simulation.torque_limit", f"needs {n} values (one per joint), "
+                               f"got {len(options.torque_limit)}")
         return cls(controller=controller, plant=plant, step=step_s, duration=duration_s,
                    n_steps=n_steps, log_every=log_every, controller_rate=rate,
-                   sample_every=sample_every,
-                   options=options if options is not None else loop_options(config),
-                   gimbal=config.gimbal, law_params=getattr(config, controller), start=start)
+                   sample_every=sample_every, options=options,
+                   gimbal=config.gimbal, law_params=getattr(config, controller), start=start,
+                   gimbal_model=model)
+
+
+def _check_joints(config: Config, controller: str, model: GimbalModel | None) -> None:
+    """The config must be made for the gimbal that flies (its joints, its defaults)."""
+    wanted = "paper" if model is None or model.is_paper else model.key
+    if config.defaults_for == wanted:
+        return
+    # A library caller's mix-up (the command line always loads the config for its gimbal).
+    if model is None or model.is_paper:
+        raise UserError(f"the {controller} settings were made for another gimbal's joints; the "
+                        "paper's gimbal flies with the paper's (config.default_config())")
+    raise UserError(f"the {controller} settings must be made for the gimbal {model.name} (its "
+                    f"{model.n} joints {', '.join(model.joints)} and their default gains): "
+                    f"config.default_config(gimbal) or load_config(path, gimbal=gimbal)")
 
 
 def loop_options(config: Config) -> LoopOptions:

@@ -8,6 +8,13 @@ The run goes in chunks of about two seconds of simulated time, so that memory
 stays bounded and progress can be reported. The base motion is sampled once per
 chunk at its own bandwidth and interpolated where the loop runs
 (``motion.knots``): the motion costs a small part of a step, whatever it is.
+
+``simulate(..., gimbal=G)`` flies any gimbal (a preset or a file) through its
+own functions; without it, the paper's functions. The base motion at one instant
+is [w, dw, specific_force] (``closed_loop.MOTION_SIZE``); a loop that uses the
+specific force (an unbalanced gimbal's) gets it from the motion (with the
+gimbal's gravity) or, for a motion of rates only, as gravity through the
+attitude integrated from the rates, in knots at every half step.
 """
 from __future__ import annotations
 
@@ -23,10 +30,11 @@ import numpy as np
 
 from . import __version__, model
 from .analysis.stability import check_step, limit_note
-from .closed_loop import MOTION_SIZE, ClosedLoop
-from .compiled import N_STATS, CasadiBackend, CompiledBackend, CompileError, build
+from .closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, ClosedLoop
+from .compiled import CasadiBackend, CompiledBackend, CompileError, build, stats_size
 from .errors import SimulationDiverged, UserError
 from .files import atomic_write, json_safe, write_text_atomic
+from .gimbal_model import GimbalModel
 from .motion.knots import describe_knots, interpolate, motion_knots
 from .params import AXES
 from .record import generated_stamp
@@ -35,26 +43,30 @@ from .run_spec import LoopOptions, RunSpec
 
 #: Names of the per-interval torque statistics in Result.extras, in the driver's order.
 TORQUE_STAT_NAMES = ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv")
-_LOOPS: dict[tuple[str, str, bool], ClosedLoop] = {}
-_BACKENDS: dict[tuple[str, str, bool, str], object] = {}
+_LOOPS: dict[tuple, ClosedLoop] = {}
+_BACKENDS: dict[tuple, object] = {}
 
 
-def closed_loop(controller: str, plant: str, sampled: bool = False) -> ClosedLoop:
-    key = (controller, plant, sampled)
+def closed_loop(controller: str, plant: str, sampled: bool = False,
+                gimbal: GimbalModel | None = None) -> ClosedLoop:
+    """The loop of ``controller`` (built once per process): the paper's functions, or
+    ``gimbal``'s."""
+    key = (controller, plant, sampled, None if gimbal is None else gimbal.key)
     if key not in _LOOPS:
-        _LOOPS[key] = ClosedLoop(controller, plant, sampled)
+        _LOOPS[key] = ClosedLoop(controller, plant, sampled, gimbal)
     return _LOOPS[key]
 
 
 def backend_for(controller: str, plant: str, backend: str = "auto",
-                notify: Callable[[str], None] | None = None, sampled: bool = False):
+                notify: Callable[[str], None] | None = None, sampled: bool = False,
+                gimbal: GimbalModel | None = None):
     """The compiled backend (built or taken from the cache), else CasADi's."""
     if backend not in ("auto", "compiled", "casadi"):
         raise ValueError(f"unknown backend {backend!r}")
-    key = (controller, plant, sampled, backend)
+    key = (controller, plant, sampled, backend, None if gimbal is None else gimbal.key)
     if key in _BACKENDS:
         return _BACKENDS[key]
-    loop = closed_loop(controller, plant, sampled)
+    loop = closed_loop(controller, plant, sampled, gimbal)
     if backend == "casadi":
         chosen = CasadiBackend(loop)
     else:
@@ -72,16 +84,20 @@ def backend_for(controller: str, plant: str, backend: str = "auto",
 
 @dataclass
 class Result:
-    """A logged closed-loop run. Arrays have time along the first axis; axes [roll, pitch, yaw].
+    """A logged closed-loop run. Arrays have time along the first axis.
 
+    Per-joint arrays have one column per joint, in state order, named by
+    ``joints`` (the paper's [roll, pitch, yaw] on its gimbal); below, J joints.
     t [s]; q, q_ref [rad]; dq, dq_ref [rad/s]; e = q - q_ref [rad]; de [rad/s];
     tau: controller torque [N m]; w, dw: base rates in B [rad/s], [rad/s^2];
-    states: the controller's ("sigma" (n, 3), "f" (n, 3, 3); or "integral" (n, 3));
-    extras: "ddq_ref" (n, 3) and, for the sliding-mode laws, "s" and "u_f" (n, 3);
+    specific_force: a_O - g at O in B [m/s^2] (n, 3), None when the loop does not use
+    it (the paper's functions, a balanced gimbal: none of their terms depends on it);
+    states: the controller's ("sigma" (n, J), "f" (n, J, J); or "integral" (n, J));
+    extras: "ddq_ref" (n, J) and, for the sliding-mode laws, "s" and "u_f" (n, J);
     and the statistics of the torque that every integration step applied (not only
     the logged ones), over the steps from each logged row to the next (NaN on the
     last row): "tau_step_mean", "tau_step_ms" (mean square), "tau_step_peak" (max
-    |tau|) [N m, N^2 m^2], and "tau_step_tv" (total variation) [N m], each (n, 3).
+    |tau|) [N m, N^2 m^2], and "tau_step_tv" (total variation) [N m], each (n, J).
     Chattering at the step rate would alias in a decimated log; these do not.
     """
 
@@ -98,11 +114,14 @@ class Result:
     states: dict[str, np.ndarray]
     extras: dict[str, np.ndarray]
     metadata: dict = field(default_factory=dict)
+    specific_force: np.ndarray | None = None
+    joints: tuple[str, ...] = AXES
 
-    ARRAYS = ("t", "q", "dq", "q_ref", "dq_ref", "e", "de", "tau", "w", "dw")
+    ARRAYS = ("t", "q", "dq", "q_ref", "dq_ref", "e", "de", "tau", "w", "dw", "specific_force")
 
     def arrays(self) -> dict[str, np.ndarray]:
-        out = {name: getattr(self, name) for name in self.ARRAYS}
+        out = {name: getattr(self, name) for name in self.ARRAYS
+               if getattr(self, name) is not None}
         out.update(self.states)
         out.update(self.extras)
         return out
@@ -119,11 +138,12 @@ class Result:
         if every <= 1:
             return self
         rows = np.arange(0, len(self.t), every)
-        take = {name: getattr(self, name)[rows] for name in self.ARRAYS}
+        take = {name: (None if getattr(self, name) is None else getattr(self, name)[rows])
+                for name in self.ARRAYS}
         extras = {name: (_aggregate(value, every, name) if name in TORQUE_STAT_NAMES
                          else value[rows]) for name, value in self.extras.items()}
         return Result(**take, states={k: v[rows] for k, v in self.states.items()},
-                      extras=extras, metadata=dict(self.metadata))
+                      extras=extras, metadata=dict(self.metadata), joints=self.joints)
 
     def save(self, path: Path, log_rate: float | None = None) -> Path:
         """Write .npz (arrays + metadata as JSON) or .csv (one column per component).
@@ -160,7 +180,7 @@ class Result:
                     np.savez_compressed(handle, metadata=np.array(text), **result.arrays())
 
             return atomic_write(path, write_npz)
-        columns = csv_columns(result.arrays())
+        columns = csv_columns(result.arrays(), result.joints)
         side = {"file": path.name, "rows": len(result.t), "row_interval_s": interval * every,
                 "columns": [{"name": c.name, "unit": c.unit, "description": c.description}
                             for c in columns],
@@ -238,6 +258,8 @@ _CSV_MEANING = {
     "tau": ("torque", "Nm", "N m", "control torque on the joint (after its limit)"),
     "w": ("base_rate", "rad_s", "rad/s", "base (boat) body rate about x, y, z of B, in B"),
     "dw": ("base_accel", "rad_s2", "rad/s^2", "base body angular acceleration, in B"),
+    "specific_force": ("specific_force", "m_s2", "m/s^2",
+                       "specific force a_O - g at the centre O, in B (an accelerometer's reading)"),
     "sigma": ("sigma", "Nms_rad", "N m s/rad", "adaptive gain sigma of the sliding-mode law"),
     "f": ("f", "", "-", "adaptive fuzzy gain matrix f (row joint, column joint)"),
     "integral": ("error_integral", "rad_s", "rad s", "PID integral of the error"),
@@ -249,12 +271,16 @@ _CSV_MEANING = {
     "tau_step_peak": ("torque_step_peak", "Nm", "N m", "largest |torque| over those steps"),
     "tau_step_tv": ("torque_step_tv", "Nm", "N m", "total variation of the torque over those steps"),
 }
-#: Components that are not joints: the base rates p, q, r about x, y, z of B.
-_COMPONENTS = {"w": ("p", "q", "r"), "dw": ("p", "q", "r")}
+#: Components that are not joints: the base rates p, q, r about x, y, z of B,
+#: and the specific force's x, y, z of B.
+_COMPONENTS = {"w": ("p", "q", "r"), "dw": ("p", "q", "r"), "specific_force": ("x", "y", "z")}
 
 
-def csv_columns(arrays: dict[str, np.ndarray]) -> list[CsvColumn]:
-    """The CSV columns of a Result's arrays, named ``<stem>_<component>_<unit>``."""
+def csv_columns(arrays: dict[str, np.ndarray],
+                joints: tuple[str, ...] = AXES) -> list[CsvColumn]:
+    """The CSV columns of a Result's arrays, named ``<stem>_<component>_<unit>``:
+    per-joint arrays by joint (``joint_angle_roll_rad``), the base's rates p, q, r,
+    its specific force x, y, z."""
     columns = []
     for name, value in arrays.items():
         stem, unit, unit_text, meaning = _CSV_MEANING.get(name, (name, "", "-", name))
@@ -262,7 +288,7 @@ def csv_columns(arrays: dict[str, np.ndarray]) -> list[CsvColumn]:
         if value.ndim == 1:
             columns.append(CsvColumn(f"{stem}{tail}", unit_text, meaning, value))
         elif value.ndim == 2:
-            parts = _COMPONENTS.get(name, AXES if value.shape[1] == 3 else
+            parts = _COMPONENTS.get(name, joints if value.shape[1] == len(joints) else
                                     tuple(str(k) for k in range(value.shape[1])))
             for k, part in enumerate(parts):
                 columns.append(CsvColumn(f"{stem}_{part}{tail}", unit_text,
@@ -270,7 +296,8 @@ def csv_columns(arrays: dict[str, np.ndarray]) -> list[CsvColumn]:
         else:
             for i in range(value.shape[1]):
                 for j in range(value.shape[2]):
-                    a, b = (AXES[i], AXES[j]) if value.shape[1:] == (3, 3) else (i, j)
+                    a, b = (joints[i], joints[j]) \
+                        if value.shape[1:] == (len(joints), len(joints)) else (i, j)
                     columns.append(CsvColumn(f"{stem}_{a}_{b}{tail}", unit_text,
                                              f"{meaning} ({a}, {b})", value[:, i, j]))
     return columns
@@ -280,26 +307,31 @@ def simulate(controller: str, motion, duration: float | None = None, config=None
              step: float | None = None, log_every: int | None = None, plant: str | None = None,
              progress: Callable[[float, float], None] | None = None, backend: str = "auto",
              options: LoopOptions | None = None, q0=None,
-             controller_rate: float | None = None, start: str | None = None) -> Result:
+             controller_rate: float | None = None, start: str | None = None,
+             gimbal: str | GimbalModel | None = None) -> Result:
     """Fly ``controller`` ("afsmc", "pid", "smc") against ``motion`` for ``duration`` [s].
 
     Parameters
     ----------
     motion : object with ``rates(t) -> (w, dw)``, arrays (n, 3) in B [rad/s], [rad/s^2],
-        optionally ``end_time`` [s] and ``describe() -> dict`` (see ``motion.Motion``).
+        optionally ``end_time`` [s], ``describe() -> dict`` and
+        ``specific_force(t, gravity)`` (see ``motion.Motion``).
     duration, step, log_every, plant, controller_rate : override the config's
         [simulation] settings (None: the config's). ``controller_rate`` [Hz] samples
         the controller with zero-order hold (its period a whole number of steps); 0
         is continuous, except for smc, whose discontinuous law is then sampled at 1/step.
     config : a ``config.Config`` (gimbal, controller parameters, simulation settings),
-        or None for the paper's values.
+        or None for the defaults (the paper's values, or ``gimbal``'s defaults).
+    gimbal : a preset's name, a gimbal file or a ``GimbalModel``: fly its functions
+        (the config made for it, see ``run_spec``); None: the paper's functions.
     progress : called as ``progress(simulated_s, total_s)`` after each chunk.
     backend : "auto" (compiled C, else CasADi with a warning), "compiled" or "casadi".
     options : torque limits and smooth friction (``LoopOptions``); None: the config's.
     q0 : relative angles [rad] that point the camera at its target at t = 0; the
         plant starts there. Default: the camera level on the horizon along
-        the base's heading (``reference.initial_reference``), zeros for a motion
-        without attitude (a log of rates).
+        the base's heading (``reference.initial_reference``,
+        ``GimbalModel.initial_reference``), zeros for a motion without attitude
+        (a log of rates).
     start : "reference" (the plant's rates start on the reference's, dq = dq_ref,
         so no start-up kick) or "rest" (dq = 0); None: the config's
         ``[simulation] start``.
@@ -309,25 +341,37 @@ def simulate(controller: str, motion, duration: float | None = None, config=None
     """
     spec = RunSpec.build(controller, config, duration=duration, step=step, log_every=log_every,
                          plant=plant, controller_rate=controller_rate, options=options,
-                         motion=motion, start=start)
+                         motion=motion, start=start, gimbal=gimbal)
     return fly(spec, motion, progress=progress, backend=backend, q0=q0)
 
 
 def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | None = None,
         backend: str = "auto", q0=None) -> Result:
     """Fly a validated run: chunks of steps through the backend, then the logged result."""
-    loop = closed_loop(spec.controller, spec.plant, spec.sampled)
+    from .motion import with_specific_force
+
+    model = spec.gimbal_model
+    loop = closed_loop(spec.controller, spec.plant, spec.sampled, model)
     runner = backend_for(spec.controller, spec.plant, backend, getattr(progress, "note", None),
-                         spec.sampled)
+                         spec.sampled, model)
     p = loop.parameter_vector(spec.gimbal, spec.law_params, spec.options, spec.sample_time)
-    q0 = initial_reference(motion) if q0 is None else np.asarray(q0, dtype=float)
-    x = loop.initial_state(q0, spec.law_params, initial_rates(motion, q0, spec.start))
-    limits = check_step(spec, q0)
+    if q0 is None:
+        q0 = initial_reference(motion) if model is None else model.initial_reference(motion)
+    q0 = np.asarray(q0, dtype=float)
+    if q0.shape != (loop.n,):
+        raise UserError(f"q0 needs {loop.n} angles (one per joint), got {q0.size}")
+    gravity = None
+    if loop.uses_specific_force:
+        motion = with_specific_force(motion)
+        gravity = model.gravity
+    x = loop.initial_state(q0, spec.law_params, initial_rates(motion, q0, spec.start, loop))
+    # The linear analysis knows the paper's gimbal only (its functions or its preset).
+    limits = check_step(spec, q0) if model is None or model.is_paper else None
     log = _RunLog(spec, loop)
-    tau_prev = np.full(3, np.nan)  # the last step's torque, for the total variation
+    tau_prev = np.full(loop.n, np.nan)  # the last step's torque, for the total variation
     for done, n in _chunks(spec):
         # The motion sampled at its own bandwidth; the driver interpolates it.
-        knots = motion_knots(motion, done, n, spec.step)
+        knots = motion_knots(motion, done, n, spec.step, gravity)
         chunk = runner.run(x, knots, spec.step, p, n, spec.log_every, done,
                            spec.sample_every, tau_prev)
         log.add(chunk.states, chunk.outputs, chunk.torque_stats, chunk.motion)
@@ -341,20 +385,24 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
         if spec.sampled and spec.n_steps % spec.sample_every == 0:  # a sample falls on it
             x = np.array(loop.sample(x, m_end, p)).ravel()
         log.add(x[None, :], np.array(loop.output(x, m_end, p)).reshape(1, -1),
-                np.full((1, N_STATS), np.nan), m_end[None, :])  # no step follows the last state
+                np.full((1, stats_size(loop.n)), np.nan),
+                m_end[None, :])  # no step follows the last state
     return _result(loop, log, spec, _metadata(loop, runner, motion, spec, q0))
 
 
-def initial_rates(motion, q0: np.ndarray, start: str) -> np.ndarray:
+def initial_rates(motion, q0: np.ndarray, start: str,
+                  loop: ClosedLoop | None = None) -> np.ndarray:
     """The plant's joint rates at t = 0 [rad/s]: the reference's for "reference", else zero.
 
-    The reference's rates are the generated ``los_rates`` at q0 and the base
-    motion at t = 0: those that keep the camera inertially still.
+    The reference's rates are the generated ``los_rates`` (the paper's, or those of
+    ``loop``'s gimbal) at q0 and the base motion at t = 0: those that keep the
+    camera inertially still.
     """
     if start == "rest":
         return np.zeros_like(q0)
     w, dw = motion.rates(np.zeros(1))
-    return np.array(model.load("los_rates")(q=q0, w=w[0], dw=dw[0])["dq"], dtype=float).ravel()
+    los_rates = model.load("los_rates") if loop is None else loop.los_rates
+    return np.array(los_rates(q=q0, w=w[0], dw=dw[0])["dq"], dtype=float).ravel()
 
 
 #: Steps per chunk (rounded to a multiple of log_every): ~2 s of simulated time.
@@ -368,6 +416,22 @@ def _chunks(spec: RunSpec):
         yield done, min(size, spec.n_steps - done)
 
 
+def motion_grid_at(motion, times: np.ndarray, gravity: float | None = None) -> np.ndarray:
+    """The base motion [w, dw, specific_force] at ``times``, shape (n, MOTION_SIZE), checked
+    finite. With ``gravity`` [m/s^2] the motion must give ``specific_force``
+    (``motion.with_specific_force``); without it (a loop that does not use the specific
+    force) those columns are 0. A backend takes it as the motion at every half step."""
+    grid = np.zeros((len(times), MOTION_SIZE))
+    if gravity is not None:  # first: a boat evaluates both at once and keeps the rates
+        grid[:, SPECIFIC_FORCE_SLICE] = motion.specific_force(times, gravity)
+    grid[:, W_SLICE], grid[:, DW_SLICE] = motion.rates(times)
+    if not np.all(np.isfinite(grid[:, :DW_SLICE.stop])):
+        raise UserError("the base motion has non-finite rates")
+    if not np.all(np.isfinite(grid)):
+        raise UserError("the base motion has a non-finite specific force (accelerometer)")
+    return grid
+
+
 class _RunLog:
     """The logged rows of the whole run, allocated once: each chunk's rows are copied
     into place, so a run's memory is its log plus one chunk's, never two logs."""
@@ -376,7 +440,7 @@ class _RunLog:
         rows = -(-spec.n_steps // spec.log_every) + (spec.n_steps % spec.log_every == 0)
         self.states = np.empty((rows, loop.state.size))
         self.outputs = np.empty((rows, loop.outputs.size))
-        self.stats = np.empty((rows, N_STATS))
+        self.stats = np.empty((rows, stats_size(loop.n)))
         self.motion = np.empty((rows, MOTION_SIZE))
         self.n = 0
 
@@ -406,7 +470,12 @@ def _fastest_pole(loop: ClosedLoop, spec: RunSpec, x_last: np.ndarray):
     """(axis, derivative gain, its name, inertia, pole [rad/s], sigma grown or None) of the
     axis whose derivative feedback over its inertia is fastest, at the state ``x_last``."""
     state = loop.state.split(np.asarray(x_last, dtype=float))
-    mass = np.array(model.load("mass_matrix")(q=state["q"], inertia=spec.gimbal.inertia)["M"])
+    n = loop.n
+    if loop.gimbal is None:
+        mass = np.array(model.load("mass_matrix")(q=state["q"], inertia=spec.gimbal.inertia)["M"])
+    else:
+        mass = loop.gimbal.mass_matrix(np.asarray(state["q"], dtype=float).ravel(),
+                                       loop.gimbal.body_parameters(spec.gimbal))
     inertia = np.diag(mass)
     params = spec.law_params
     if loop.controller == "pid":
@@ -419,14 +488,14 @@ def _fastest_pole(loop: ClosedLoop, spec: RunSpec, x_last: np.ndarray):
             # through f's diagonal, adds to the gain on s. (smc's sign(s) has no slope.)
             bp, out = np.asarray(params.breakpoints), np.asarray(params.outputs)
             slope = (out[:, 3] - out[:, 2]) / (bp[:, 4] - bp[:, 3])
-            gain = gain + np.diag(np.asarray(state["f"]).reshape(3, 3)) * slope
+            gain = gain + np.diag(np.asarray(state["f"]).reshape(n, n)) * slope
             name = "a + sigma + f dPhi/ds"
     pole = gain / inertia
     k = int(np.argmax(pole))
     grown = None
     if sigma is not None and sigma[k] > np.asarray(params.sigma0, dtype=float)[k] + 0.1 * params.a[k]:
         grown = float(sigma[k])
-    return AXES[k], float(gain[k]), name, float(inertia[k]), float(pole[k]), grown
+    return loop.joints[k], float(gain[k]), name, float(inertia[k]), float(pole[k]), grown
 
 
 def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpec,
@@ -447,7 +516,7 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpe
     for name, value in loop.state.split(x_bad).items():
         value = np.asarray(value)
         for k in np.flatnonzero(~np.isfinite(value)):
-            bad.append(f"{name}[{AXES[k]}]" if value.size == 3 else f"{name}[{k}]")
+            bad.append(f"{name}[{loop.joints[k]}]" if value.size == loop.n else f"{name}[{k}]")
     t = (step_index + 1) * h
     where = (f"the simulation diverged at t = {t:.6g} s (step {step_index + 1}): "
              f"{', '.join(bad[:6])} became non-finite; ")
@@ -489,12 +558,23 @@ def _result(loop: ClosedLoop, log: _RunLog, spec: RunSpec, metadata: dict) -> Re
     t = np.arange(n) * spec.step * spec.log_every
     states = {k: v for k, v in xs.items() if k not in ("q", "dq", "q_ref", "tau_held")}
     extras = {k: v for k, v in ys.items() if k not in ("tau", "dq_ref")}
+    n_joints = loop.n
     for k, name in enumerate(TORQUE_STAT_NAMES):
-        extras[name] = stat_log[:, 3 * k:3 * k + 3]
+        extras[name] = stat_log[:, n_joints * k:n_joints * (k + 1)]
     return Result(
         t=t, q=xs["q"], dq=xs["dq"], q_ref=xs["q_ref"], dq_ref=ys["dq_ref"],
         e=xs["q"] - xs["q_ref"], de=xs["dq"] - ys["dq_ref"], tau=ys["tau"],
-        w=m_log[:, :3], dw=m_log[:, 3:], states=states, extras=extras, metadata=metadata)
+        w=m_log[:, W_SLICE], dw=m_log[:, DW_SLICE], states=states, extras=extras,
+        metadata=metadata, joints=loop.joints,
+        specific_force=m_log[:, SPECIFIC_FORCE_SLICE] if loop.uses_specific_force else None)
+
+
+def _gimbal_metadata(loop: ClosedLoop, gimbal) -> dict:
+    """The paper's inertias and friction on its functions; a gimbal's identity and bodies."""
+    if loop.gimbal is None:
+        return {k: json_safe(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")}
+    bodies = loop.gimbal.body_parameters(gimbal)
+    return {**loop.gimbal.describe(), **{k: json_safe(v) for k, v in bodies.items()}}
 
 
 def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -> dict:
@@ -511,8 +591,10 @@ def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -
         "q0": q0.tolist(),
         "start": spec.start,
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
-        "motion_in_the_loop": describe_knots(motion, spec.step),
-        "gimbal": {k: json_safe(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")},
+        "motion_in_the_loop": describe_knots(motion, spec.step,
+                                             loop.gimbal.gravity if loop.uses_specific_force else None),
+        "gimbal": _gimbal_metadata(loop, gimbal),
+        "joints": list(loop.joints),
         "controller_params": {k: json_safe(v) for k, v in vars(law_params).items()},
         "options": {k: json_safe(v) for k, v in vars(options).items()},
         "versions": {"isp_codegen": __version__, "casadi": ca.__version__,

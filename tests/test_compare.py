@@ -11,6 +11,7 @@ import pytest
 from isp_codegen import cli
 from isp_codegen.commands.compare import format_table
 from isp_codegen.config import Config, load_config
+from isp_codegen.gimbal_model import gimbal_model
 from isp_codegen.metrics import DEFAULT_HF_CUTOFF, compute_metrics
 from isp_codegen.motion import motion_from_spec
 from isp_codegen.paper_values import TABLE1_MAE
@@ -57,12 +58,14 @@ def _check_figures_of_the_same_runs(payload: dict, motion_spec: str, duration: f
                                     config=None, skip: float = 0.0,
                                     hf_cutoff: float = DEFAULT_HF_CUTOFF) -> None:
     """Every figure in the payload equals those of the same runs flown by simulate()
-    and measured by compute_metrics with the given skip and cutoff."""
+    and measured by compute_metrics with the given skip and cutoff (on the paper preset,
+    which compare flies by default: its functions, not the paper's own)."""
     config = config or Config()
     motion = motion_from_spec(motion_spec, config)
+    paper = gimbal_model("paper")
     for name, figures in payload["controllers"].items():
-        expected = compute_metrics(simulate(name, motion, duration, config), skip=skip,
-                                   hf_cutoff=hf_cutoff)
+        expected = compute_metrics(simulate(name, motion, duration, config, gimbal=paper),
+                                   skip=skip, hf_cutoff=hf_cutoff, gimbal=paper)
         assert figures["skip_s"] == skip and figures["hf_cutoff_hz"] == hf_cutoff
         assert figures["samples"] == expected["samples"]
         for key, value in expected.items():

@@ -268,7 +268,9 @@ def test_defaults_are_the_documented_values():
         "hs": 1.0, "tp": 5.0, "spectrum": "jonswap", "peak_enhancement": 3.3,
         "heading_deg": 45.0, "spreading": True, "natural_period": [3.0, 2.5, 8.0],
         "damping": [0.15, 0.4, 0.7], "effective_slope": 0.7, "yaw_gain": 2.0,
-        "trim_deg": [0.0, 0.0, 0.0], "harmonics": 100, "seed": 1}
+        "trim_deg": [0.0, 0.0, 0.0], "harmonics": 100, "seed": 1,
+        "heave_period": 2.5, "heave_damping": 0.3, "heave_gain": 1.0,
+        "surge_sway_gain": 1.0, "lever_arm": [1.0, 0.0, -2.0]}
     assert plain["hardware"] == {            # every item off
         "preset": "", "sample_rate": 0.0, "computation_delay": False, "encoder_counts": 0,
         "joint_rate": "ideal", "gyro_noise_density": 0.0, "gyro_bias": [0.0, 0.0, 0.0],

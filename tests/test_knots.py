@@ -84,10 +84,10 @@ def test_the_interpolant_is_consistent_w_dw_continuous(rng):
     t = rng.uniform(0.1, 1.9, 100)
     d = 1e-6
     w_plus, w_minus = interpolate(knots, t + d)[:, :3], interpolate(knots, t - d)[:, :3]
-    dw = interpolate(knots, t)[:, 3:]
+    dw = interpolate(knots, t)[:, 3:6]
     # dw is the derivative of the very polynomial w: only the difference's error is left.
     assert np.max(np.abs((w_plus - w_minus) / (2 * d) - dw)) < 1e-7 * np.max(np.abs(dw))
-    at_knots = interpolate(knots, knots.t[1:-1])
+    at_knots = interpolate(knots, knots.t[1:-1])[:, :6]
     np.testing.assert_allclose(at_knots, knots.values[1:-1, :6], rtol=0, atol=1e-15)
 
 
@@ -110,7 +110,7 @@ def test_an_imu_log_is_interpolated_exactly_between_its_own_samples(tmp_path, rn
     assert knots.t.size == motion.samples   # its samples, no others
     t = rng.uniform(0, n * STEP, 5000)
     exact = np.hstack(motion.rates(t))
-    got = interpolate(knots, t)
+    got = interpolate(knots, t)[:, :6]
     assert np.max(np.abs(got - exact)) < SPLINE_EXACT_RTOL * np.max(np.abs(exact))
 
 
@@ -153,7 +153,7 @@ def test_a_grid_of_half_steps_is_reproduced_at_the_half_steps():
     times = (3 + 0.5 * np.arange(11)) * STEP
     grid = np.hstack(motion.rates(times))
     knots = grid_knots(grid, 3, STEP)
-    np.testing.assert_array_equal(interpolate(knots, times), grid)
+    np.testing.assert_array_equal(interpolate(knots, times)[:, :6], grid)
 
 
 @pytest.mark.parametrize("name", ["sine", "boat"])
@@ -174,3 +174,54 @@ def test_how_a_run_is_cut_into_chunks_does_not_change_it(monkeypatch):
     # Knots lie on one grid; only the sea's phase rotor, restarted per chunk, rounds apart.
     np.testing.assert_allclose(cut.q, whole.q, rtol=0, atol=1e-13)
     np.testing.assert_allclose(cut.tau, whole.tau, rtol=1e-9, atol=1e-12)
+
+
+#: The gravity the specific-force tests ask of a motion [m/s^2].
+GRAVITY = 9.81
+
+
+def test_the_specific_force_travels_in_the_knots_exact_at_every_half_step():
+    """A loop that uses f gets knots at every half step carrying f: the driver's
+    interpolant gives the motion's own w, dw and f at each, to the bit."""
+    motion = MOTIONS["boat"]
+    assert knot_spacing(motion, STEP) is not None        # w, dw alone: an even grid
+    assert knot_spacing(motion, STEP, GRAVITY) is None   # with f: every half step
+    first, n = 30, 400
+    knots = motion_knots(motion, first, n, STEP, GRAVITY)
+    times = (first + 0.5 * np.arange(2 * n + 1)) * STEP
+    np.testing.assert_array_equal(knots.t, times)
+    w, dw = motion.rates(times)
+    np.testing.assert_array_equal(interpolate(knots, times),
+                                  np.hstack([w, dw, motion.specific_force(times, GRAVITY)]))
+
+
+def test_knots_without_gravity_carry_no_specific_force():
+    knots = motion_knots(MOTIONS["boat"], 0, 1000, STEP)
+    assert np.all(knots.values[:, 9:12] == 0)
+    assert np.all(interpolate(knots, np.linspace(0.0, 0.1, 50))[:, 6:9] == 0)
+
+
+def test_a_grid_with_the_specific_force_keeps_it():
+    motion = MOTIONS["sine"]
+    times = (3 + 0.5 * np.arange(11)) * STEP
+    grid = np.hstack([*motion.rates(times), motion.specific_force(times, GRAVITY)])
+    np.testing.assert_array_equal(interpolate(grid_knots(grid, 3, STEP), times), grid)
+
+
+@pytest.mark.parametrize("name", ["boat", "sine"])
+def test_an_imbalanced_gimbal_flies_the_motions_own_specific_force(name):
+    """The driver reads f from the knots: the logged f is the motion's at t = k h, and
+    the compiled loop (f interpolated in C) matches CasADi's (in NumPy)."""
+    from isp_codegen.gimbal_model import gimbal_model
+
+    model = gimbal_model("paper-imbalanced")
+    motion = MOTIONS[name]
+    fast = simulate("pid", motion, 0.05, gimbal=model, backend="compiled", log_every=10)
+    slow = simulate("pid", motion, 0.05, gimbal=model, backend="casadi", log_every=10)
+    assert fast.specific_force is not None
+    expected = motion.specific_force(np.arange(fast.t.size) * 10 * STEP, model.gravity)
+    np.testing.assert_allclose(fast.specific_force, expected, rtol=0,
+                               atol=1e-12 * np.max(np.abs(expected)))
+    np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.tau, slow.tau, rtol=0, atol=1e-9)
+    assert fast.metadata["motion_in_the_loop"]["knots"] == "every half step (exact)"

@@ -5,7 +5,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from isp_codegen.closed_loop import ClosedLoop
+from isp_codegen.closed_loop import MOTION_SIZE, ClosedLoop
 from isp_codegen.config import Config
 from isp_codegen.params import CONTROLLERS
 from isp_codegen.rewrite import split_step
@@ -30,7 +30,7 @@ def _inputs(loop: ClosedLoop, rng, controller: str):
     # Errors of a few milliradians keep s inside the fuzzy sets (not all clamped).
     x = x + np.concatenate([rng.normal(0, 3e-3, 3), rng.normal(0, 0.05, 3), rng.normal(0, 3e-3, 3),
                             rng.normal(0, 1e-3, x.size - 9)])
-    motions = [rng.normal(0, 0.3, 6) for _ in range(3)]
+    motions = [rng.normal(0, 0.3, MOTION_SIZE) for _ in range(3)]
     return x, motions, p
 
 

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from .. import model
-from ..closed_loop import MOTION_SIZE, ClosedLoop
+from ..closed_loop import DW_SLICE, MOTION_SIZE, W_SLICE, ClosedLoop
 from ..params import AXES, Gimbal
 from ..run_spec import LoopOptions
 
@@ -154,7 +154,7 @@ def _jacobians(loop: ClosedLoop) -> ca.Function:
     ms = ca.SX.sym("motion", MOTION_SIZE)
     ps = ca.SX.sym("p", loop.params.size)
     x, p = loop.state.split(xs), loop.params.split(ps)
-    w, dw = ms[:m], ms[m:]
+    w, dw = ms[W_SLICE], ms[DW_SLICE]
     rhs = loop.rhs(xs, ms, ps)[0]
     tau = loop.output(xs, ms, ps)[:m]
     # The plant's own response to a torque added at its input (the same plant the

@@ -1,25 +1,26 @@
 /*
  * isp_codegen: the closed loop's driver loop, compiled after CasADi's code for the
  * step, output and sample functions (one translation unit, see compiled.c_source).
- * NX, NY, NPP, MOTION_SIZE and SAMPLED are #defined before it.
+ * NX, NY, NQ (joints), NPP, MOTION_SIZE and SAMPLED are #defined before it.
  */
 /* Driver loop: n_steps RK4 steps from x (updated in place).
  * The base motion comes as knots (see isp_codegen/motion/knots.py): knot_t
- * (n_knots, increasing) and knot_v (n_knots rows of KNOT_SIZE: w, dw, ddw), and
- * is interpolated here at t_k, t_k + h/2 and t_k + h of each step t_k = k h.
+ * (n_knots, increasing) and knot_v (n_knots rows of KNOT_SIZE: w, dw, ddw and the
+ * specific force f), and is interpolated here at t_k, t_k + h/2 and t_k + h of each
+ * step t_k = k h.
  * step_offset is the global index of the first step. Before global step k: a
  * sampled controller samples when k % sample_every == 0, then x, the outputs and
- * the motion [w, dw] are logged when k % log_every == 0.
+ * the motion [w, dw, f] are logged when k % log_every == 0.
  * Returns -1 when all steps were finite, else the index (in this call) of the
  * step whose result was not finite; x then holds that non-finite result. */
 #include <math.h>
 #include <stdlib.h>
 
-#define KNOT_SIZE 9
+#define KNOT_SIZE 12
 
-/* [w, dw] at time t from the quintic Hermite interpolant of the knots: on
+/* [w, dw, f] at time t from the quintic Hermite interpolant of the knots: on
  * [t_i, t_i+1], each rate is the quintic that matches w, dw and ddw at both ends,
- * and dw is its derivative. *cursor is the interval of the last call: time moves
+ * and dw is its derivative; the specific force f is linear between the knots. *cursor is the interval of the last call: time moves
  * forward, so the search is a step or two. Mirrors motion/knots.interpolate. */
 static void motion_at(const double* knot_t, const double* knot_v, long long n_knots,
                       long long* cursor, double t, double* m) {
@@ -53,6 +54,7 @@ static void motion_at(const double* knot_t, const double* knot_v, long long n_kn
       const double a0 = v0[6 + c], a1 = v1[6 + c];
       m[c] = b0 * y0 + b3 * y1 + h * (b1 * e0 + b4 * e1 + h * (b2 * a0 + b5 * a1));
       m[3 + c] = d0 * (y0 - y1) * inv_h + d1 * e0 + d4 * e1 + h * (d2 * a0 + d5 * a1);
+      m[6 + c] = (1.0 - s) * v0[9 + c] + s * v1[9 + c];
     }
   }
 }
@@ -70,18 +72,18 @@ static void grow(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w,
 /* Torque statistics of one log interval (the steps from one logged state to the
  * next), from the torque each step integrates: mean, mean square, peak |tau|,
  * and total variation (including the jump from the previous interval's last step). */
-#define N_STATS 12
-typedef struct { double sum[3], sq[3], peak[3], tv[3]; long long n; } interval_stats;
+#define N_STATS (4 * NQ)
+typedef struct { double sum[NQ], sq[NQ], peak[NQ], tv[NQ]; long long n; } interval_stats;
 
 static void stats_reset(interval_stats* s) {
   int i;
-  for (i = 0; i < 3; ++i) s->sum[i] = s->sq[i] = s->peak[i] = s->tv[i] = 0.0;
+  for (i = 0; i < NQ; ++i) s->sum[i] = s->sq[i] = s->peak[i] = s->tv[i] = 0.0;
   s->n = 0;
 }
 
 static void stats_add(interval_stats* s, const double* tau, double* tau_prev) {
   int i;
-  for (i = 0; i < 3; ++i) {
+  for (i = 0; i < NQ; ++i) {
     s->sum[i] += tau[i];
     s->sq[i] += tau[i] * tau[i];
     if (fabs(tau[i]) > s->peak[i]) s->peak[i] = fabs(tau[i]);
@@ -93,11 +95,11 @@ static void stats_add(interval_stats* s, const double* tau, double* tau_prev) {
 
 static void stats_write(const interval_stats* s, double* row) {
   int i;
-  for (i = 0; i < 3; ++i) {
+  for (i = 0; i < NQ; ++i) {
     row[i] = s->sum[i] / (double)s->n;
-    row[3 + i] = s->sq[i] / (double)s->n;
-    row[6 + i] = s->peak[i];
-    row[9 + i] = s->tv[i];
+    row[NQ + i] = s->sq[i] / (double)s->n;
+    row[2 * NQ + i] = s->peak[i];
+    row[3 * NQ + i] = s->tv[i];
   }
 }
 
@@ -116,7 +118,7 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
   casadi_real** res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
   casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
   casadi_real* w = malloc(sizeof(casadi_real) * (size_t)sz_w);
-  double x_next[NX], tau_step[3], pp[NPP + 1];
+  double x_next[NX], tau_step[NQ], pp[NPP + 1];
   /* The motion at the step's start, middle and end; the end is the next start. */
   double m0[MOTION_SIZE], m_half[MOTION_SIZE], m1[MOTION_SIZE];
   interval_stats stats;

@@ -79,8 +79,7 @@ def health_lines(health_by_controller: dict[str, dict | None]) -> list[str]:
     for name, health in health_by_controller.items():
         if health is None:
             continue
-        for axis in AXES:
-            j = health["joints"][axis]
+        for axis, j in health["joints"].items():
             share = "-" if j["at_limit_share"] is None else f"{100 * j['at_limit_share']:.3g}"
             hf = "-" if j["torque_hf_share"] is None else f"{100 * j['torque_hf_share']:.3g}"
             span = f"{math.degrees(j['q_ref_min_rad']):.3g}..{math.degrees(j['q_ref_max_rad']):.3g}"
@@ -98,11 +97,14 @@ def health_lines(health_by_controller: dict[str, dict | None]) -> list[str]:
         if growing:
             lines.append(f"{name}: adaptive gains still growing: " + "; ".join(growing))
         elif gains:
-            sigma = "/".join(f"{gains[f'sigma[{a}]']['end']:.3g}" for a in AXES)
+            joints = tuple(health["joints"])
+            sigma = "/".join(f"{gains[f'sigma[{a}]']['end']:.3g}" for a in joints)
+            initials = "/".join(a[0] for a in joints) \
+                if len({a[0] for a in joints}) == len(joints) else "/".join(joints)
             window = next(iter(gains.values()))["window_s"]
             share = health["thresholds"]["growth_share"]
             lines.append(f"{name}: no adaptive gain grows by more than {100 * share:.3g}% of "
-                         f"itself over the last {window:.3g} s (sigma r/p/y ends at {sigma})")
+                         f"itself over the last {window:.3g} s (sigma {initials} ends at {sigma})")
         lines.append(f"{name}: " + ("healthy" if health["healthy"] else
                                     f"{len(health['problems'])} problem(s), listed as warnings"))
     return lines

@@ -6,16 +6,28 @@ when and how, and the exit status is 1. So is it when a ``--require`` is not met
 health (:mod:`isp_codegen.health`) and the base motion's statistics are printed
 and stored in the JSON, with the record of what produced it
 (:mod:`isp_codegen.record`), from which ``--from-record`` reruns it.
+
+``--gimbal G`` flies any gimbal (default the paper's): every per-joint figure is
+keyed by its joints' names; the paper's Table 1 is printed beside ours for the
+paper's chain (yaw -> pitch -> roll) only. ``--beside G2`` flies the same
+controllers, with the same parameters, on a second gimbal of the same joints (the
+main job puts the paper's imbalanced gimbal beside the balanced one): the JSON's
+``beside`` holds its figures, the table and ``gimbal_beside.png`` compare the two,
+with the torque the specific force on each gimbal's off-centre masses asks of each
+joint along the run (``GimbalModel.load_torque``).
 """
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import io
 import json
 import sys
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ..config import Config, load_config
 from ..errors import SimulationDiverged, UserError
@@ -24,13 +36,14 @@ from ..paper_values import REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMUL
 from ..params import AXES, CONTROLLERS
 from ..run_spec import RunSpec, SettingError
 from .common import grid as _grid
+from .gimbal_option import DEFAULT_GIMBAL, add_gimbal_argument, gimbal_and_config
 
 #: Table 1 prints its columns in this order; we keep it for the paper-shaped table.
 PAPER_COLUMNS = ("yaw", "pitch", "roll")
 #: The flags that define the run (the record's), and their defaults.
 RUN_FLAGS = {"motion": None, "duration": None, "step": None, "config": None, "skip": None,
              "controllers": None, "log_rate": None, "window": None, "require": None,
-             "hardware": False}
+             "hardware": False, "gimbal": DEFAULT_GIMBAL, "beside": None}
 
 
 def add_parser(subparsers) -> None:
@@ -65,6 +78,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--hardware", action="store_true",
                    help="also fly each controller's embedded C, sampled, through the config's "
                         "[hardware] sensors and motor: rows C@hardware")
+    add_gimbal_argument(p)
+    p.add_argument("--beside", default=None, metavar="NAME|FILE",
+                   help="also fly every controller, with the same parameters, on this gimbal "
+                        "(same joints): its figures beside, and what its imbalance costs")
     p.add_argument("--tuned", type=Path, nargs="?", const=Path("out"), default=None,
                    metavar="DIR",
                    help="add rows tuned_pid and tuned_afsmc, flown with the gains of "
@@ -99,23 +116,32 @@ def run(args: argparse.Namespace) -> int:
 
     if args.from_record is not None:
         config = records.apply(args, "compare", RUN_FLAGS)
-    else:
-        config = load_config(args.config)
     if args.motion is None:
         raise UserError("--motion is required (sine, boat or csv:PATH), or --from-record FILE")
+    gimbal, loaded = gimbal_and_config(args)
+    if args.from_record is None:
+        config = loaded
+    if args.hardware and not gimbal.is_paper:
+        raise UserError(f"--hardware flies the paper's gimbal only, not {gimbal.name}")
+    beside = _beside_gimbal(args.beside, gimbal)
     controllers = parse_controllers(args.controllers)
     runs = [(name, name, config) for name in controllers]
     if args.tuned is not None:
-        runs += tuned_runs(args.tuned, config)
+        runs += tuned_runs(args.tuned, config, gimbal)
     rows = tuple(name for name, _, _ in runs) + tuple(f"{name}@hardware" for name in controllers
                                                       if args.hardware)
-    requirements = parse_all(args.require, rows)
+    requirements = parse_all(args.require, rows, gimbal.joints)
     motion = motion_from_spec(args.motion, config)
     # Every run is specified and checked before the first one flies.
     specs = {name: RunSpec.build(controller, run_config, duration=args.duration, step=args.step,
-                                 motion=motion, log_rate=args.log_rate)
+                                 motion=motion, log_rate=args.log_rate, gimbal=gimbal)
              for name, controller, run_config in runs}
     first = specs[controllers[0]]
+    if beside is not None and first.plant != "full":
+        raise UserError("--beside flies the full plant; the simplified one (the paper's Eq. 12) "
+                        "has no second gimbal")
+    beside_specs = {name: dataclasses.replace(specs[name], gimbal_model=beside)
+                    for name in controllers} if beside is not None else {}
     duration = first.duration
     skip = args.skip if args.skip is not None else config.metrics.skip
     if not 0 <= skip < duration:
@@ -128,9 +154,10 @@ def run(args: argparse.Namespace) -> int:
     arguments = {"motion": motion_argument(args.motion), "duration": duration, "step": first.step,
                  "skip": float(skip), "controllers": ",".join(controllers),
                  "log_rate": args.log_rate, "window": None if window is None else list(window),
-                 "require": [r.text for r in requirements] or None, "hardware": args.hardware}
+                 "require": [r.text for r in requirements] or None, "hardware": args.hardware,
+                 "gimbal": args.gimbal, "beside": args.beside}
     record = records.build("compare", arguments, config, motion, args.config,
-                           getattr(args, "record_source", None))
+                           getattr(args, "record_source", None), gimbal)
     motion = RatesMemo(motion)  # the same grid for every controller: evaluate it once
 
     results, diverged = {}, {}
@@ -142,6 +169,17 @@ def run(args: argparse.Namespace) -> int:
             diverged[name] = exc
         finally:
             progress.close()
+    # The second gimbal flies the controllers that completed on the first.
+    beside_results, beside_diverged = {}, {}
+    flown = [name for name in beside_specs if name in results]
+    for index, name in enumerate(flown, start=1):
+        progress = Progress(f"compare {name} on {beside.name} ({index}/{len(flown)})")
+        try:
+            beside_results[name] = fly(beside_specs[name], motion, progress=progress)
+        except SimulationDiverged as exc:
+            beside_diverged[name] = exc
+        finally:
+            progress.close()
     if args.hardware:
         diverged.update(_hardware_rows(results, motion, duration, config,
                                        {n: specs[n] for n in controllers}))
@@ -149,11 +187,13 @@ def run(args: argparse.Namespace) -> int:
     for name in rows:
         spec = specs[name.partition("@")[0]]
         if name in results:
-            f = compute_metrics(results[name], skip=skip, hf_cutoff=config.metrics.hf_cutoff)
+            on = None if name.endswith("@hardware") else gimbal
+            f = compute_metrics(results[name], skip=skip, hf_cutoff=config.metrics.hf_cutoff,
+                                gimbal=on)
             f["health"] = assess(results[name], config.health, figures=f, skip=skip,
                                  hf_cutoff=config.metrics.hf_cutoff,
                                  torque_limit=spec.options.torque_limit,
-                                 law_params=spec.law_params, name=name)
+                                 law_params=spec.law_params, name=name, gimbal=on)
             figures[name] = {"status": "ok", **f}
         else:
             exc = diverged[name]
@@ -165,15 +205,19 @@ def run(args: argparse.Namespace) -> int:
     for name, usage in usages.items():
         figures[name]["fuzzy_usage"] = usage
     problems = problem_lines({n: f.get("health") for n, f in figures.items()})
+    problems += [f"{name} on {beside.name}: {exc}" for name, exc in beside_diverged.items()]
     checked = check(requirements, {n: (f if f["status"] == "ok" else None)
                                    for n, f in figures.items()},
                     {n: str(e) for n, e in diverged.items()})
-    status = 1 if diverged or any(not r["met"] for r in checked) else 0
+    status = 1 if diverged or beside_diverged or any(not r["met"] for r in checked) else 0
     payload = comparison_payload(
         args.motion, duration, figures, results, motion, config,
         settings=_settings(first, results), diverged={n: str(e) for n, e in diverged.items()},
         base=(base_motion(next(iter(results.values())), motion, config) if results else None),
-        requirements=checked, problems=problems, record=record, status=status)
+        requirements=checked, problems=problems, record=record, status=status, gimbal=gimbal)
+    if beside is not None:
+        payload["beside"] = beside_payload(gimbal, beside, results, beside_results, skip, config,
+                                           beside_diverged)
     if args.hardware:
         payload["hardware"] = config.to_dict()["hardware"]
     try:
@@ -197,11 +241,14 @@ def run(args: argparse.Namespace) -> int:
                     write_text_atomic(out_dir / "compare.txt", table),
                     *write_metrics_csv(out_dir / "metrics.csv", payload)]
         if args.plots:
-            from ..plots import write_figures
+            from ..plots import plot_beside, write_figures
             written += write_figures(pictures, out_dir)
             if usages:
                 from ..analysis.figures import plot_fuzzy_usage
                 written.append(plot_fuzzy_usage(results, usages, out_dir / "fuzzy_usage.png"))
+            if beside_results:
+                written.append(plot_beside(gimbal, beside, results, beside_results,
+                                           config.gimbal, out_dir / "gimbal_beside.png"))
     if args.report is not None:
         from ..report import html_report
         written.append(write_text_atomic(args.report, html_report(payload, table, pictures,
@@ -234,12 +281,56 @@ def _hardware_rows(results: dict, motion, duration: float, config: Config,
     return diverged
 
 
+def _beside_gimbal(spec: str | None, gimbal):
+    """The ``--beside`` gimbal, checked: the same joints as ``gimbal``, so that the same
+    controllers fly it."""
+    if spec is None:
+        return None
+    from ..gimbal_model import gimbal_model
+
+    beside = gimbal_model(spec)
+    if beside.joints != gimbal.joints:
+        raise UserError(f"--beside {spec}: its joints ({', '.join(beside.joints)}) are not those "
+                        f"of the gimbal {gimbal.name} ({', '.join(gimbal.joints)}); the same "
+                        f"controllers fly both only on the same joints")
+    if beside.key == gimbal.key:
+        raise UserError(f"--beside {spec}: that is the gimbal --gimbal flies already")
+    return beside
+
+
+def beside_payload(gimbal, beside, results: dict, beside_results: dict, skip: float,
+                   config: Config, diverged: dict | None = None) -> dict[str, Any]:
+    """The ``beside`` object: the second gimbal, its figures, and per controller and joint
+    the RMS of the load torque the specific force puts on each gimbal along its run;
+    ``diverged``: controller -> why, for those that diverged on the second gimbal."""
+    from ..metrics import compute_metrics
+
+    def load_rms(model, result) -> dict[str, float]:
+        load = model.load_torque(result.q, result.specific_force,
+                                 model.body_parameters(config.gimbal))
+        return {j: float(v) for j, v in zip(model.joints, np.sqrt(np.mean(load ** 2, axis=0)))}
+
+    load = {name: {gimbal.name: load_rms(gimbal, results[name]),
+                   beside.name: load_rms(beside, beside_results[name])}
+            for name in beside_results}
+    return {
+        "gimbal": beside.describe(),
+        "controller_params": "the same as the main gimbal's (its defaults or the config's)",
+        "controllers": {name: compute_metrics(result, skip=skip,
+                                              hf_cutoff=config.metrics.hf_cutoff, gimbal=beside)
+                        for name, result in beside_results.items()},
+        "load_torque_rms": load,
+        "diverged": {name: str(exc) for name, exc in (diverged or {}).items()},
+    }
+
+
 #: Controllers `--tuned` adds, each flown with the gains of DIR/tuned_<controller>.toml.
 TUNED = ("pid", "afsmc")
 
 
-def tuned_runs(folder: Path, config: Config) -> list[tuple[str, str, Config]]:
-    """(row name, controller, config) of each tuned row: the tuned file's gains, else ``config``."""
+def tuned_runs(folder: Path, config: Config, gimbal=None) -> list[tuple[str, str, Config]]:
+    """(row name, controller, config) of each tuned row: the tuned file's gains, else ``config``
+    (both for ``gimbal``'s joints, a ``GimbalModel``; None: the paper's)."""
     from dataclasses import replace
 
     runs = []
@@ -248,7 +339,7 @@ def tuned_runs(folder: Path, config: Config) -> list[tuple[str, str, Config]]:
         if not path.is_file():
             raise UserError(f"{path}: no tuned gains; run `isp tune --controller {controller} "
                             f"--motion M --duration S --out {path}` first")
-        tuned = getattr(load_config(path), controller)
+        tuned = getattr(load_config(path, gimbal=gimbal), controller)
         runs.append((f"tuned_{controller}", controller, replace(config, **{controller: tuned})))
     return runs
 
@@ -270,9 +361,11 @@ def comparison_payload(motion_spec: str, duration: float, figures: dict[str, dic
                        settings: dict[str, Any] | None = None,
                        diverged: dict[str, str] | None = None, base: dict | None = None,
                        requirements: list | None = None, problems: list | None = None,
-                       record: dict | None = None, status: int = 0) -> dict[str, Any]:
-    """The contract's object, with the paper's values, the settings, the health, the base
-    motion's statistics, the requirements and the record beside it."""
+                       record: dict | None = None, status: int = 0,
+                       gimbal=None) -> dict[str, Any]:
+    """The contract's object, with the paper's values (on the paper's chain), the settings,
+    the health, the base motion's statistics, the requirements and the record beside it;
+    ``gimbal`` (a ``GimbalModel``, None: the paper's) is described."""
     from ..files import json_safe
     from ..metrics import reduction_percent
 
@@ -281,6 +374,8 @@ def comparison_payload(motion_spec: str, duration: float, figures: dict[str, dic
         "duration_s": float(duration),
         "controllers": figures,
     }
+    if gimbal is not None:
+        payload["gimbal"] = gimbal.describe()
     ok = {n: f for n, f in figures.items() if f.get("status", "ok") == "ok"}
     if "afsmc" in ok and "pid" in ok:
         payload["reduction_percent_afsmc_vs_pid"] = reduction_percent(
@@ -288,11 +383,12 @@ def comparison_payload(motion_spec: str, duration: float, figures: dict[str, dic
     if "tuned_afsmc" in ok and "tuned_pid" in ok:
         payload["reduction_percent_tuned_afsmc_vs_tuned_pid"] = reduction_percent(
             ok["tuned_pid"]["mae"], ok["tuned_afsmc"]["mae"])
-    payload["paper"] = {
-        "table1_mae": {row: dict(values) for row, values in TABLE1_MAE.items()},
-        "reduction_percent_simulation": dict(REDUCTION_PERCENT_SIMULATION),
-        "reduction_percent_experiment": dict(REDUCTION_PERCENT_EXPERIMENT),
-    }
+    if gimbal is None or gimbal.paper_chain:
+        payload["paper"] = {
+            "table1_mae": {row: dict(values) for row, values in TABLE1_MAE.items()},
+            "reduction_percent_simulation": dict(REDUCTION_PERCENT_SIMULATION),
+            "reduction_percent_experiment": dict(REDUCTION_PERCENT_EXPERIMENT),
+        }
     if settings is None:
         first = next(iter(results.values()))
         settings = {key: first.metadata.get(key) for key in ("step_s", "log_every", "plant",
@@ -313,8 +409,10 @@ def _e(value: float | None) -> str:
 
 
 def format_table(payload: dict[str, Any]) -> str:
-    """The paper's Table 1 (columns Yaw, Pitch, Roll) with our rows beside its rows, then
-    the per-axis figures, the diverged runs, the requirements, the health and the motion."""
+    """The paper's Table 1 (columns Yaw, Pitch, Roll) with our rows beside its rows (on the
+    paper's chain; on any other gimbal our rows alone, a column per joint in state order),
+    then the per-joint figures, the diverged runs, the requirements, the health and the
+    motion."""
     from ..requirements import summary_lines
     from .common import base_motion_lines, health_lines
 
@@ -322,23 +420,29 @@ def format_table(payload: dict[str, Any]) -> str:
     figures = {n: f for n, f in every.items() if f.get("status", "ok") == "ok"}
     motion = payload["motion"]
     motion_name = _motion_name(motion)
-    head = ["Algorithm", *(c.capitalize() + " [rad]" for c in PAPER_COLUMNS)]
+    paper = "paper" in payload
+    joints = tuple(payload.get("gimbal", {}).get("joints", AXES))
+    columns = PAPER_COLUMNS if paper else joints
+    head = ["Algorithm", *(c.capitalize() + " [rad]" for c in columns)]
     rows: list[list[str]] = []
     for name, f in every.items():
         base, _, variant = name.partition("@")
         label = base.upper() + (f"@{variant}" if variant else "") + f" (ours, {motion_name})"
         if name in figures:
-            rows.append([label, *(_e(f["mae"][c]) for c in PAPER_COLUMNS)])
+            rows.append([label, *(_e(f["mae"][c]) for c in columns)])
         else:
             when = "" if f["diverged_at_s"] is None else f" at t = {f['diverged_at_s']:.4g} s"
-            rows.append([label, f"diverged{when}", "", ""])
-        row = paper_row(name, motion_name)
+            rows.append([label, f"diverged{when}", *([""] * (len(columns) - 1))])
+        row = paper_row(name, motion_name) if paper else None
         if row is not None:
             rows.append([f"  paper: {row}", *(_e(TABLE1_MAE[row][c]) for c in PAPER_COLUMNS)])
-    lines = [f"Mean absolute error, Eq. (43): {motion}, {payload['duration_s']:g} s "
-             f"(shaped as the paper's Table 1)", *_grid(head, rows), ""]
+    gimbal = payload.get("gimbal")
+    on = f", gimbal {gimbal['name']} ({gimbal['chain']})" if gimbal else ""
+    shape = " (shaped as the paper's Table 1)" if paper else ""
+    lines = [f"Mean absolute error, Eq. (43): {motion}, {payload['duration_s']:g} s{on}{shape}",
+             *_grid(head, rows), ""]
 
-    if "reduction_percent_afsmc_vs_pid" in payload:
+    if "reduction_percent_afsmc_vs_pid" in payload and paper:
         ours = payload["reduction_percent_afsmc_vs_pid"]
         head = ["Error reduction, AFSMC vs PID", *(c.capitalize() + " [%]" for c in PAPER_COLUMNS)]
         rows = [[f"ours ({motion_name})", *("-" if ours[c] is None else f"{ours[c]:.0f}"
@@ -354,27 +458,32 @@ def format_table(payload: dict[str, Any]) -> str:
         lines += [*_grid(head, rows), ""]
 
     if figures:
-        head = ["Ours, per axis [roll, pitch, yaw]", "RMSE [rad]", "max |e| [rad]",
+        head = [f"Ours, per joint [{', '.join(joints)}]", "RMSE [rad]", "max |e| [rad]",
                 "torque RMS [N m]", "peak [N m]", "TV [N m/s]"]
         rows = []
         for name, f in figures.items():
-            for axis in AXES:
+            for axis in joints:
                 rows.append([f"{name} {axis}", _e(f["rmse"][axis]),
                              _e(f["max_abs"][axis]), _e(f["torque_rms"][axis]),
                              _e(f["torque_peak"][axis]), _e(f["chattering"][axis])])
         lines += [*_grid(head, rows), ""]
+        initials = "/".join(j[0] for j in joints) if len({j[0] for j in joints}) == len(joints) \
+            else "/".join(joints)
         head = ["Ours", "pointing mean [rad]", "pointing max [rad]",
-                f"torque power > {next(iter(figures.values()))['hf_cutoff_hz']:g} Hz [%] (r/p/y)"]
+                f"torque power > {next(iter(figures.values()))['hf_cutoff_hz']:g} Hz [%] "
+                f"({initials})"]
         rows = []
         for name, f in figures.items():
             share = "/".join("-" if f["torque_hf_share"][a] is None
-                             else f"{100 * f['torque_hf_share'][a]:.2g}" for a in AXES)
+                             else f"{100 * f['torque_hf_share'][a]:.2g}" for a in joints)
             rows.append([name, _e(f["pointing_error_mean"]), _e(f["pointing_error_max"]), share])
         lines += [*_grid(head, rows), ""]
         for name, f in figures.items():
             if "fuzzy_usage" in f:
                 from ..analysis.fuzzy_usage import format_usage
                 lines += [*format_usage(name, f["fuzzy_usage"]), ""]
+    if "beside" in payload:
+        lines += _beside_table(payload, joints)
     for name, why in payload.get("diverged", {}).items():
         lines.append(f"{name}: diverged: {why}")
     if payload.get("diverged"):
@@ -390,8 +499,10 @@ def format_table(payload: dict[str, Any]) -> str:
         lines += [*health_lines(health), ""]
     if payload.get("base_motion"):
         lines += [*base_motion_lines(payload["base_motion"]), ""]
-    lines.append("Paper values: Table 1 and Section 4 of the paper, whose simulation is driven by a "
-                 "measured boat motion that is not published; ours are synthetic or your log.")
+    if paper:
+        lines.append("Paper values: Table 1 and Section 4 of the paper, whose simulation is driven "
+                     "by a measured boat motion that is not published; ours are synthetic or your "
+                     "log.")
     record = payload.get("record")
     if record is not None:
         lines.append(f"Produced by {record['tool']['name']} {record['tool']['version']} (generated "
@@ -400,13 +511,31 @@ def format_table(payload: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _beside_table(payload: dict[str, Any], joints: tuple[str, ...]) -> list[str]:
+    """MAE and torque RMS of both gimbals per controller and joint, and the load torque."""
+    main, beside = payload["gimbal"]["name"], payload["beside"]["gimbal"]["name"]
+    head = [f"{beside} beside {main}", "MAE [rad]", f"MAE {beside} [rad]",
+            "torque RMS [N m]", f"torque RMS {beside} [N m]", f"load RMS {beside} [N m]"]
+    rows = []
+    for name, theirs in payload["beside"]["controllers"].items():
+        ours = payload["controllers"][name]
+        load = payload["beside"]["load_torque_rms"][name][beside]
+        for j in joints:
+            rows.append([f"{name} {j}", _e(ours["mae"][j]), _e(theirs["mae"][j]),
+                         _e(ours["torque_rms"][j]), _e(theirs["torque_rms"][j]), _e(load[j])])
+    return [*_grid(head, rows),
+            f"Load: the joint torque that holds {beside} against the specific force on its "
+            f"off-centre masses at the angles flown (gravity, the base's heave, sway and surge, "
+            f"the swing of O); the same controllers fly both gimbals.", ""]
+
+
 #: Stands for the row's joint in a METRICS_COLUMNS path.
 _JOINT = object()
 #: metrics.csv: (column, unit or "", what it is, the keys that lead to it in a
 #: controller's figures, _JOINT standing for the row's joint).
 METRICS_COLUMNS = (
     ("controller", "", "controller flown", None),
-    ("joint", "", "joint (roll, pitch, yaw)", None),
+    ("joint", "", "joint, by the gimbal's names (roll, pitch, yaw on the paper's)", None),
     ("status", "", "ok, or diverged (the other columns then empty)", None),
     ("mae_rad", "rad", "mean absolute tracking error, Eq. (43)", ("mae", _JOINT)),
     ("rmse_rad", "rad", "root mean square tracking error", ("rmse", _JOINT)),
@@ -433,8 +562,9 @@ METRICS_COLUMNS = (
 def metrics_rows(payload: dict[str, Any]) -> list[list[Any]]:
     """One row per controller and joint (see :data:`METRICS_COLUMNS`)."""
     rows = []
+    joints = tuple(payload.get("gimbal", {}).get("joints", AXES))
     for name, f in payload["controllers"].items():
-        for axis in AXES:
+        for axis in joints:
             row: list[Any] = []
             for column, _, _, path in METRICS_COLUMNS:
                 if column == "controller":

@@ -13,17 +13,17 @@ import json
 import sys
 from pathlib import Path
 
-from ..config import load_config
 from ..errors import UserError
-from ..params import AXES, CONTROLLERS, PLANTS
+from ..params import CONTROLLERS, PLANTS
 from ..progress import Progress
 from ..run_spec import RunSpec
 from ..simulate import fly
+from .gimbal_option import DEFAULT_GIMBAL, add_gimbal_argument, gimbal_and_config
 
 #: The flags that define the run (the record's), and their defaults.
 RUN_FLAGS = {"controller": None, "motion": None, "duration": None, "step": None,
              "log_every": None, "log_rate": None, "plant": None, "controller_rate": None,
-             "config": None, "skip": None, "require": None}
+             "config": None, "skip": None, "require": None, "gimbal": DEFAULT_GIMBAL}
 
 
 def add_parser(subparsers) -> None:
@@ -45,6 +45,7 @@ def add_parser(subparsers) -> None:
                    help="sample the controller at this rate [Hz] with zero-order hold "
                         "(default: the config's; 0 = continuous)")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
+    add_gimbal_argument(p)
     p.add_argument("--skip", type=float, default=None,
                    help="leave the first SKIP seconds out of the figures (default: the config's)")
     p.add_argument("--require", action="append", default=None, metavar="NAME=VALUE",
@@ -72,18 +73,19 @@ def run(args: argparse.Namespace) -> int:
 
     if args.from_record is not None:
         config = records.apply(args, "simulate", RUN_FLAGS)
-    else:
-        config = load_config(args.config)
     if args.controller is None or args.motion is None:
         raise UserError("--controller and --motion are required, or --from-record FILE")
     if args.log_every is not None and args.log_rate is not None:
         raise UserError("give --log-every or --log-rate, not both")
-    requirements = parse_all(args.require, (args.controller,))
+    gimbal, loaded = gimbal_and_config(args)
+    if args.from_record is None:
+        config = loaded
+    requirements = parse_all(args.require, (args.controller,), gimbal.joints)
     motion = motion_from_spec(args.motion, config)
     spec = RunSpec.build(args.controller, config, duration=args.duration, step=args.step,
                          log_every=args.log_every, plant=args.plant,
                          controller_rate=args.controller_rate, motion=motion,
-                         log_rate=args.log_rate)
+                         log_rate=args.log_rate, gimbal=gimbal)
     skip = args.skip if args.skip is not None else config.metrics.skip
     if not 0 <= skip < spec.duration:
         raise SettingError("metrics.skip", f"must be in [0, duration), got {skip:g}")
@@ -97,22 +99,25 @@ def run(args: argparse.Namespace) -> int:
                  "log_every": spec.log_every if args.log_rate is None else None,
                  "log_rate": args.log_rate, "plant": spec.plant,
                  "controller_rate": spec.controller_rate if args.controller_rate is not None
-                 else None, "skip": float(skip), "require": [r.text for r in requirements] or None}
+                 else None, "skip": float(skip), "require": [r.text for r in requirements] or None,
+                 "gimbal": args.gimbal}
     record = records.build("simulate", arguments, config, motion, args.config,
-                           getattr(args, "record_source", None))
+                           getattr(args, "record_source", None), gimbal)
     progress = Progress(f"simulate {args.controller}")
     try:
         result = fly(spec, motion, progress=progress)
     finally:
         progress.close()
-    figures = compute_metrics(result, skip=skip, hf_cutoff=config.metrics.hf_cutoff)
+    figures = compute_metrics(result, skip=skip, hf_cutoff=config.metrics.hf_cutoff,
+                              gimbal=gimbal)
     health = assess(result, config.health, figures=figures, skip=skip,
                     hf_cutoff=config.metrics.hf_cutoff, torque_limit=spec.options.torque_limit,
-                    law_params=spec.law_params)
+                    law_params=spec.law_params, gimbal=gimbal)
     checked = check(requirements, {spec.controller: figures})
     stats = base_motion(result, motion, config)
     status = 1 if any(not r["met"] for r in checked) else 0
-    summary = {"controller": spec.controller, "motion": args.motion, "duration_s": spec.duration,
+    summary = {"controller": spec.controller, "motion": args.motion, "gimbal": gimbal.name,
+               "joints": list(result.joints), "duration_s": spec.duration,
                "exit_status": status, "metrics": figures, "health": health,
                "requirements": checked, "problems": [p["message"] for p in health["problems"]],
                "base_motion": stats, "record": record}
@@ -123,9 +128,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         meta = result.metadata
         print(f"{args.controller} on {args.motion}, {spec.duration:g} s, step {meta['step_s']:g} s "
-              f"({meta['backend']}, {meta['plant']} plant)")
-        for axis in AXES:
-            print(f"  {axis:5s}  MAE {figures['mae'][axis]:.3e} rad   max |e| "
+              f"({meta['backend']}, {meta['plant']} plant, gimbal {gimbal.name})")
+        width = max(5, *(len(j) for j in result.joints))
+        for axis in result.joints:
+            print(f"  {axis:{width}s}  MAE {figures['mae'][axis]:.3e} rad   max |e| "
                   f"{figures['max_abs'][axis]:.3e} rad   torque rms "
                   f"{figures['torque_rms'][axis]:.3e} N m")
         print(f"  pointing error mean {figures['pointing_error_mean']:.3e} rad, max "
