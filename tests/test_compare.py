@@ -167,6 +167,8 @@ def test_an_imu_log_runs(tmp_path, capsys):
     payload = json.loads(out)
     _check_contract(payload, f"csv:{log}", 0.5)
     _check_figures_of_the_same_runs(payload, f"csv:{log}", 0.5)
+    table = format_table(payload)
+    assert "AFSMC (ours, csv)" in table and "ours, boat" not in table
 
 
 def _bad_log(tmp_path: Path, text: str, name: str) -> str:

@@ -295,3 +295,15 @@ def test_controller_defaults_are_the_papers_table_3():
     assert plain["afsmc"]["gamma"] == [[10.0, 0.0, 1.0], [0.0, 10.0, 0.0], [1.0, 0.0, 10.0]]
     assert plain["afsmc"]["eta"] == [16.0] * 3
     assert plain["smc"]["gamma"] == np.zeros((3, 3)).tolist() and plain["smc"]["eta"] == [0.0] * 3
+
+
+def test_small_gimbal_preset_is_the_documented_one():
+    """README, "Does it hold with my sensors?": the preset's values."""
+    from dataclasses import asdict
+
+    assert asdict(SMALL_GIMBAL) | {"gyro_bias": None} == {
+        "preset": "small-gimbal", "sample_rate": 10000.0, "computation_delay": True,
+        "encoder_counts": 16384, "joint_rate": "ideal", "gyro_noise_density": 4.9e-5,
+        "gyro_bias": None, "gyro_bias_instability": 2.4e-5, "gyro_bias_time": 100.0,
+        "motor_bandwidth": 1000.0, "precision": "double", "seed": 0}
+    np.testing.assert_array_equal(SMALL_GIMBAL.gyro_bias, np.zeros(3))

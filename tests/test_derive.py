@@ -60,6 +60,10 @@ def test_simplified_model_is_the_full_one_under_assumption_1(derivation):
     assert diff == sp.zeros(3, 3)
     # ... and the coupling terms A_Ppsi = A_Ytheta are exactly what it drops.
     assert sp.simplify(derivation.simplified.mass_matrix[1, 2]) == 0
+    # Eq. (12)'s coefficients do not depend on the roll angle: the assumption leaves phi
+    # only in sin^2 + cos^2, which the derivation removes (no sin^2 + cos^2 left over).
+    assert s.q[0] not in derivation.simplified.mass_matrix.free_symbols
+    assert s.q[0] not in derivation.simplified.inverse_mass_matrix.free_symbols
 
 
 def _sympy_function(spec):

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SEED
 
 from isp_codegen import motion as mo
 from isp_codegen.config import BoatSettings, Config, SineSettings
@@ -347,6 +348,10 @@ def test_one_wave_through_the_hull_responses():
     b = np.radians(30.0)
     expected = np.array([np.sin(b), np.cos(b), 1.5 * np.sin(2 * b)]) * response
     np.testing.assert_allclose(c[0] / c[0][1], expected / expected[1], rtol=ONE_WAVE_RTOL)
+    # One wave of height Hs: amplitude Hs / (2 sqrt 2) (variance Hs^2 / 16), slope
+    # effective_slope * k a with the deep-water k = w^2 / g.
+    slope = settings.effective_slope * settings.hs / (2 * np.sqrt(2)) * omega ** 2 / mo.GRAVITY
+    np.testing.assert_allclose(np.abs(c[0]), slope * np.abs(expected), rtol=ONE_WAVE_RTOL)
 
 
 def test_csv_time_in_milliseconds(tmp_path):
@@ -357,3 +362,22 @@ def test_csv_time_in_milliseconds(tmp_path):
     assert motion.end_time == pytest.approx(2.0)
     np.testing.assert_allclose(motion.rates(np.array([0.5, 1.5]))[0][:, 0], np.sin([0.5, 1.5]),
                                atol=1e-7)
+
+
+#: Slopes of the spline just left and right of a knot, 1e-9 s apart: the difference is
+#: the second derivative times 2e-9 (~1e-8 here), and a kink would be of order 1.
+KNOT_SLOPE_ATOL = 1e-6
+
+
+def test_spline_slope_is_continuous_at_the_knots_of_an_uneven_log(tmp_path):
+    """A cubic spline is C2: on knots spaced unevenly its slope (the logged rates' time
+    derivative dw) has no jump at any knot."""
+    rng = np.random.default_rng(SEED)
+    t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.005, 0.02, 150))])
+    rows = [f"{ti:.17g},{np.sin(3 * ti):.17g},{ti ** 2:.17g},{np.cos(ti):.17g}" for ti in t]
+    motion = mo.CsvMotion(_write_log(tmp_path / "uneven.csv", "t,p,q,r", rows))
+    knots = t[1:-1]
+    left = motion.rates(knots - 1e-9)[1]
+    right = motion.rates(knots + 1e-9)[1]
+    np.testing.assert_allclose(left, right, atol=KNOT_SLOPE_ATOL)
+    np.testing.assert_allclose(motion.rates(t)[0][:, 0], np.sin(3 * t), atol=1e-12)

@@ -83,6 +83,8 @@ def test_boundaries_of_step_and_duration():
 def test_boundaries_of_logging():
     assert RunSpec.build("pid", duration=10 * H).log_every == 10     # the default, = n_steps
     _refused("simulation.duration", "pid", duration=9 * H)             # too short to log twice
+    with pytest.raises(SettingError, match=r"at least simulation.log_every x step = 0.001 s"):
+        RunSpec.build("pid", duration=9 * H)
     assert RunSpec.build("pid", duration=10 * H, log_every=10).log_every == 10
     for bad in (0, 11, 2.5, True):
         _refused("simulation.log_every", "pid", duration=10 * H, log_every=bad)
@@ -98,6 +100,9 @@ def test_boundaries_of_the_controller_rate():
     _refused("simulation.controller_rate", "pid", duration=0.01, controller_rate=3000.0)
     for bad in (-1.0, float("inf"), float("nan"), "fast"):
         _refused("simulation.controller_rate", "pid", duration=0.01, controller_rate=bad)
+    for bad in (-1.0, -0.5, -1e-9):
+        with pytest.raises(SettingError, match=r"must be >= 0 Hz \(0: continuous\)"):
+            RunSpec.build("pid", duration=0.01, controller_rate=bad)
 
 
 def test_most_steps_of_one_run():

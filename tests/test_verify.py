@@ -315,6 +315,33 @@ def test_control_coefficient_and_det_f_hold_for_the_paper(paper_gimbal):
     assert coefficient.margin == pytest.approx(k, rel=1e-6)
 
 
+def test_det_f_holds_for_a_large_gimbal_whose_det_f_is_small():
+    """det F scales as inertia^-3: a gimbal 1000 times the paper's has det F ~ 0.1
+    (kg m^2)^-3, still positive, and the check says so with the closed-form margin."""
+    big = Gimbal(inertia=1000 * PAPER.inertia)
+    check = v.check_det_f(big, v.Envelope())
+    i_rx, i_ry, i_rz, _, i_py, i_pz, _, _, i_yz = big.inertia
+    k = i_yz + i_pz + i_rz
+    s2 = np.sin(np.deg2rad(-10.0)) ** 2
+    expected = (k - i_rx * s2) / (i_rx * (i_py + i_ry) * k ** 2)
+    assert 0 < expected < 1
+    assert check.margin == pytest.approx(expected, rel=EXACT_RTOL)
+    assert check.status == v.HOLDS
+
+
+def test_check_grid_samples_every_whole_degree():
+    """The deterministic grid has samples on every whole degree of the pitch range (its
+    ends included) and of the roll range, so that a figure's angle reads as it is."""
+    points, _ = grid.grid_terms(PAPER.inertia, v.Envelope())
+    pitch = np.unique(np.rad2deg(points.theta))
+    roll = np.unique(np.rad2deg(points.phi))
+    for degree in range(-10, 1):
+        assert np.isclose(pitch, degree, rtol=0, atol=1e-9).any(), degree
+    for degree in range(-180, 1, 15):
+        assert np.isclose(roll, degree, rtol=0, atol=1e-9).any(), degree
+    assert pitch.min() == pytest.approx(-10.0) and pitch.max() == pytest.approx(0.0)
+
+
 def test_det_f_model_error_is_the_norm_of_f_m_minus_identity():
     """det F's figure ||F M - I||_2, worst over the grid: reproduced at the reported point
     from Eq. (22) typed in here and the NumPy model's M, and no smaller than at other
