@@ -47,6 +47,8 @@ from .params import AXES
 
 #: Default cutoff of the high-frequency torque share [Hz].
 DEFAULT_HF_CUTOFF = 20.0
+#: Relative size of the rounding left by ms - mean^2 (a few units in the last place of ms).
+_CANCELLATION = 16 * np.finfo(float).eps
 
 
 def line_of_sight(q: np.ndarray) -> np.ndarray:
@@ -103,7 +105,9 @@ def high_frequency_share(t: np.ndarray, x: np.ndarray, cutoff: float) -> list[fl
     power = np.abs(np.fft.rfft((x - x.mean(axis=0)) * window, axis=0)) ** 2
     total = power[1:].sum(axis=0)
     high = power[freq > cutoff].sum(axis=0)
-    return [float(h / s) if s > 0 else None for h, s in zip(high, total)]
+    # A constant column leaves only the rounding of its mean: no power to share.
+    flat = np.var(x, axis=0) <= _CANCELLATION * np.mean(x ** 2, axis=0)
+    return [float(h / s) if s > 0 and not f else None for h, s, f in zip(high, total, flat)]
 
 
 def _per_axis(values) -> dict[str, Any]:
@@ -184,7 +188,12 @@ def _step_torque_figures(result, keep: np.ndarray, t: np.ndarray, hf_cutoff: flo
     # that does not end on a logged step) covers about one more log interval.
     span = t[-1] - t[0] + (np.median(np.diff(t)) if rows[-1] else 0.0)
     within = np.mean(np.maximum(ms - mean ** 2, 0.0), axis=0)  # variance inside the intervals
+    # ms - mean^2 cancels, and so does the variance of means that are all one value: a
+    # torque constant over the run (one held at its limit) leaves a few ulps of ms, not
+    # a variance; below that it is taken as none.
     between = np.var(mean, axis=0)                                # variance of their means
+    for variance in (within, between):
+        variance[variance <= _CANCELLATION * np.mean(ms, axis=0)] = 0.0
     share_of_means = high_frequency_share(t_rows, mean, hf_cutoff)
     hf_share = []
     for k in range(3):

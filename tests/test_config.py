@@ -97,6 +97,7 @@ seed = 7
     ("[afsmc]\nbreakpoints = [[0, 0, 0, 0, 0, 0, 0], [1, 2, 3, 4, 5, 6, 7], [1, 2, 3, 4, 5, 6, 7]]\n",
      ["afsmc.breakpoints", "row 1 must be strictly increasing"]),
     ("[gimbal]\nviscous = 0.01\n", ["gimbal.viscous", "must be a list of 3 of numbers"]),
+    ("[afsmc]\ngamma = [1, 2, 3]\n", ["afsmc.gamma", "must be a 3 x 3 nested list, got shape (3,)"]),
     ("[smc]\nc = [0, 1, 1]\n", ["smc.c", "positive"]),
     ("[motion.boat]\ntp = 0\n", ["motion.boat.tp", "(0, 40]"]),
     ("[motion.boat]\nhs = 1e300\n", ["motion.boat.hs", "[0, 30]"]),

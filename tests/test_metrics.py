@@ -289,3 +289,20 @@ def test_two_intervals_of_statistics_are_enough():
     assert m["torque_peak"] == {"roll": 2.0, "pitch": 2.0, "yaw": 2.0}
     assert m["torque_rms"]["roll"] == pytest.approx(2.0, rel=EXACT_RTOL)
     assert m["chattering"]["roll"] == pytest.approx(16.0 / 0.2, rel=EXACT_RTOL)
+
+
+def test_a_constant_torque_has_no_share():
+    """No variance at all, inside the intervals or between them (a torque held at its
+    limit): the share is None, not a ratio of rounding errors."""
+    t = np.arange(100) * 1e-3
+    const = np.full((100, 3), 0.2)
+    extras = {"tau_step_mean": const, "tau_step_ms": const ** 2, "tau_step_peak": const,
+              "tau_step_tv": np.zeros((100, 3))}
+    result = _result(t, tau=const)
+    result.extras = extras
+    m = metrics.compute_metrics(result)
+    assert m["torque_hf_share"] == {"roll": None, "pitch": None, "yaw": None}
+    assert m["torque_rms"]["pitch"] == pytest.approx(0.2, rel=EXACT_RTOL)
+    # The same from the logged samples alone (0.2 has no exact binary mean).
+    logged = metrics.compute_metrics(_result(t, tau=const))
+    assert logged["torque_hf_share"] == {"roll": None, "pitch": None, "yaw": None}

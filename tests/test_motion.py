@@ -381,3 +381,33 @@ def test_spline_slope_is_continuous_at_the_knots_of_an_uneven_log(tmp_path):
     right = motion.rates(knots + 1e-9)[1]
     np.testing.assert_allclose(left, right, atol=KNOT_SLOPE_ATOL)
     np.testing.assert_allclose(motion.rates(t)[0][:, 0], np.sin(3 * t), atol=1e-12)
+
+
+#: Directions come from a linear interpolation of the inverse CDF on a 2001-point grid
+#: over [-pi/2, pi/2]: its error is ~2.5e-6 rad for probabilities in [0.001, 0.999].
+DIRECTION_ATOL = 1e-5   # [rad]
+
+
+def test_wave_directions_are_the_inverse_of_the_cos_squared_cdf():
+    """Spreading draws directions from D(theta) = 2/pi cos^2(theta) on [-pi/2, pi/2],
+    whose CDF is (theta + pi/2) / pi + sin(2 theta) / (2 pi): each uniform draw u maps to
+    the theta where the CDF is u (found here by bisection)."""
+    from isp_codegen.motion.boat import _cos2_directions
+
+    u = np.linspace(0.001, 0.999, 999)
+
+    class Draws:   # a generator whose uniform draws are u
+        def uniform(self, low, high, n):
+            assert (low, high, n) == (0.0, 1.0, u.size)
+            return u
+
+    def cdf(theta):
+        return (theta + np.pi / 2) / np.pi + np.sin(2 * theta) / (2 * np.pi)
+
+    low, high = np.full(u.size, -np.pi / 2), np.full(u.size, np.pi / 2)
+    for _ in range(60):
+        mid = (low + high) / 2
+        below = cdf(mid) < u
+        low, high = np.where(below, mid, low), np.where(below, high, mid)
+    np.testing.assert_allclose(_cos2_directions(Draws(), u.size), (low + high) / 2, rtol=0,
+                               atol=DIRECTION_ATOL)

@@ -108,3 +108,10 @@ def test_boundaries_of_the_controller_rate():
 def test_most_steps_of_one_run():
     assert RunSpec.build("pid", duration=MAX_STEPS * H).n_steps == MAX_STEPS
     _refused("simulation.duration", "pid", duration=1.001 * MAX_STEPS * H)
+
+
+def test_settings_after_the_config_are_keyword_only():
+    """build("pid", config, 0.1, 1e-4) could swap a duration and a step unnoticed."""
+    with pytest.raises(TypeError):
+        RunSpec.build("pid", Config(), 0.1)
+    assert RunSpec.build(controller="pid", config=None, duration=0.1).n_steps == 1000

@@ -125,6 +125,33 @@ def test_a_run_in_chunks_is_the_run_in_one(monkeypatch, controller, log_every):
         np.testing.assert_array_equal(parts.extras[name], value, name)
 
 
+def test_progress_reports_simulated_seconds_after_each_chunk(monkeypatch):
+    monkeypatch.setattr(sim_module, "CHUNK_STEPS", 100)
+    calls = []
+    simulate("pid", Sinusoid(), 0.035, Config(), log_every=10,
+             progress=lambda done, total: calls.append((done, total)))
+    np.testing.assert_allclose(calls, [(0.01, 0.035), (0.02, 0.035), (0.03, 0.035),
+                                       (0.035, 0.035)], rtol=1e-12)
+
+
+def test_a_divergence_names_at_most_six_states():
+    """PID at 2 ms blows up every state at once: the message names six of them."""
+    with pytest.raises(SimulationDiverged) as info:
+        simulate("pid", Sinusoid(), 1.0, Config(), step=2e-3)
+    named = str(info.value).split(": ", 1)[1].split(" became non-finite")[0]
+    assert len(named.split(", ")) == 6 and named.startswith("q[roll]"), named
+
+
+def test_layout_pack_refuses_a_block_of_the_wrong_size():
+    from isp_codegen.closed_loop import Block, Layout
+
+    layout = Layout([Block("a", 3), Block("b", 1)])
+    np.testing.assert_array_equal(layout.pack({"a": [1, 2, 3], "b": 4}), [1, 2, 3, 4])
+    for wrong in ([1, 2], [1, 2, 3, 4]):
+        with pytest.raises(ValueError, match=f"a needs 3 values, got {len(wrong)}"):
+            layout.pack({"a": wrong, "b": 4})
+
+
 def test_rk4_error_shrinks_at_fourth_order_without_coulomb_friction():
     """Halving h divides the error by 2^4 = 16 on a smooth loop (PID, no Coulomb)."""
     smooth = config(gimbal=Gimbal(coulomb=np.zeros(3)))

@@ -368,6 +368,10 @@ def test_det_f_fails_when_the_roll_inertia_outweighs_the_yaw_axis(paper_gimbal):
     gimbal = paper_gimbal.with_inertia(I_Rx=0.02, I_Ry=0.0101, I_Rz=0.0101)
     check = v.check_det_f(gimbal, v.Envelope(pitch_deg=(-80.0, 0.0)))
     assert check.status == v.FAILS and check.margin < 0
+    # The same gimbal 1000 times larger: det F 1e9 times smaller, |det F| < 1, still < 0.
+    big = v.check_det_f(Gimbal(inertia=1000 * gimbal.inertia), v.Envelope(pitch_deg=(-80.0, 0.0)))
+    assert -1 < big.margin < 0 and big.status == v.FAILS
+    assert big.margin == pytest.approx(check.margin / 1e9, rel=EXACT_RTOL)
 
 
 def _derived_coefficient(phi, theta, inertia):
