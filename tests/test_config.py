@@ -97,6 +97,7 @@ seed = 7
     ("[afsmc]\nbreakpoints = [[0, 0, 0, 0, 0, 0, 0], [1, 2, 3, 4, 5, 6, 7], [1, 2, 3, 4, 5, 6, 7]]\n",
      ["afsmc.breakpoints", "row 1 must be strictly increasing"]),
     ("[gimbal]\nviscous = 0.01\n", ["gimbal.viscous", "must be a list of 3 of numbers"]),
+    ("[afsmc]\ngamma = [1, 2, 3]\n", ["afsmc.gamma", "must be a 3 x 3 nested list, got shape (3,)"]),
     ("[smc]\nc = [0, 1, 1]\n", ["smc.c", "positive"]),
     ("[motion.boat]\ntp = 0\n", ["motion.boat.tp", "(0, 40]"]),
     ("[motion.boat]\nhs = 1e300\n", ["motion.boat.hs", "[0, 30]"]),
@@ -297,3 +298,15 @@ def test_controller_defaults_are_the_papers_table_3():
     assert plain["afsmc"]["gamma"] == [[10.0, 0.0, 1.0], [0.0, 10.0, 0.0], [1.0, 0.0, 10.0]]
     assert plain["afsmc"]["eta"] == [16.0] * 3
     assert plain["smc"]["gamma"] == np.zeros((3, 3)).tolist() and plain["smc"]["eta"] == [0.0] * 3
+
+
+def test_small_gimbal_preset_is_the_documented_one():
+    """README, "Does it hold with my sensors?": the preset's values."""
+    from dataclasses import asdict
+
+    assert asdict(SMALL_GIMBAL) | {"gyro_bias": None} == {
+        "preset": "small-gimbal", "sample_rate": 10000.0, "computation_delay": True,
+        "encoder_counts": 16384, "joint_rate": "ideal", "gyro_noise_density": 4.9e-5,
+        "gyro_bias": None, "gyro_bias_instability": 2.4e-5, "gyro_bias_time": 100.0,
+        "motor_bandwidth": 1000.0, "precision": "double", "seed": 0}
+    np.testing.assert_array_equal(SMALL_GIMBAL.gyro_bias, np.zeros(3))
