@@ -67,18 +67,31 @@ def test_json_safe_says_what_json_cannot():
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_during_a_long_write_leaves_nothing(signum, tmp_path):
-    """A CSV of a quarter of a million rows takes a while to write: interrupt it there."""
+    """A CSV of a quarter of a million rows takes a while to write: interrupt it there.
+
+    The run is stopped (SIGSTOP) as soon as its hidden temporary appears, so that the
+    signal lands while the write is surely unfinished, however loaded the machine: a
+    run that finished in the meantime is tried again, not taken for an interrupted one.
+    """
     out = tmp_path / "run.csv"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "isp_codegen.cli", "simulate", "--controller", "pid",
-         "--motion", "sine", "--duration", "25", "--log-every", "1", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
-    deadline = time.monotonic() + 300
-    while not _hidden(tmp_path) and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.005)
-    if proc.poll() is not None:
-        pytest.skip("the run finished writing before it could be interrupted")
+    for _attempt in range(3):
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "isp_codegen.cli", "simulate", "--controller", "pid",
+             "--motion", "sine", "--duration", "25", "--log-every", "1", "--out", str(out)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+        deadline = time.monotonic() + 300
+        while not _hidden(tmp_path) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        proc.send_signal(signal.SIGSTOP)
+        if proc.poll() is None and _hidden(tmp_path):
+            break   # stopped in the middle of the write
+        proc.send_signal(signal.SIGCONT)
+        proc.communicate(timeout=120)
+        out.unlink(missing_ok=True)
+    else:
+        pytest.skip("every run finished writing before it could be stopped")
     proc.send_signal(signum)
+    proc.send_signal(signal.SIGCONT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == (143 if signum == signal.SIGTERM else 130), err
     assert not out.exists() and _hidden(tmp_path) == [], _hidden(tmp_path)
