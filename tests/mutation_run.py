@@ -261,8 +261,18 @@ def report(summaries: list[dict]) -> str:
 
 
 def baseline(modules: list[Module]) -> None:
-    """Each module's tests must pass unmutated, or every mutant would count as killed."""
-    for command in dict.fromkeys(test_command(m) for m in modules):
+    """Each module's tests must pass unmutated, or every mutant would count as killed.
+
+    One pytest run over every listed test (and one fresh derivation), rather than one run
+    per module: the modules share most of their tests.
+    """
+    tests = list(dict.fromkeys(t for m in modules for t in m.tests))
+    commands = [test_command(Module("", tuple(tests), 0, False))]
+    derived = [m for m in modules if m.derive]
+    if derived:
+        derive_tests = tuple(dict.fromkeys(t for m in derived for t in m.tests))
+        commands.insert(0, test_command(Module("", derive_tests, 0, True)))
+    for command in commands:
         print(f"baseline: {command}", flush=True)
         if subprocess.run(command, shell=True, cwd=ROOT).returncode != 0:
             sys.exit(f"mutation: the unmutated tests fail ({command}); fix them first")
