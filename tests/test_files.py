@@ -78,7 +78,9 @@ def test_a_signal_during_a_long_write_leaves_nothing(signum, tmp_path):
         proc = subprocess.Popen(
             [sys.executable, "-m", "isp_codegen.cli", "simulate", "--controller", "pid",
              "--motion", "sine", "--duration", "25", "--log-every", "1", "--out", str(out)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
+            # A background job inherits SIGINT ignored, and Python then keeps it ignored.
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         deadline = time.monotonic() + 300
         while not _hidden(tmp_path) and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.005)
