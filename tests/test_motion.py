@@ -413,3 +413,77 @@ def test_wave_directions_are_the_inverse_of_the_cos_squared_cdf():
         low, high = np.where(below, mid, low), np.where(below, high, mid)
     np.testing.assert_allclose(_cos2_directions(Draws(), u.size), (low + high) / 2, rtol=0,
                                atol=DIRECTION_ATOL)
+
+
+# --- the third derivatives the knots carry, and the boat's translation -----------------
+
+#: Central differences of dw with h = 1e-5 s: truncation ~h^2 |d4w| / 6, rounding
+#: ~eps |dw| / h, both far below this share of |ddw|.
+JERK_RTOL = 1e-6
+#: Second central differences of the displacement with h = 1e-3 s: truncation
+#: ~h^2 w_max^2 / 12 ~ 1e-5 relative for waves up to 10 rad/s; rounding ~eps |x| / h^2.
+ACCELERATION_RTOL = 1e-4
+
+_LARGE_SINE = mo.SineMotion(SineSettings(amplitude_deg=np.array([40.0, 30.0, 60.0]),
+                                         frequency=np.array([0.3, 0.2, 0.25]),
+                                         phase_deg=np.array([10.0, 70.0, -30.0])))
+
+
+@pytest.mark.parametrize("motion", [
+    _LARGE_SINE,   # large angles, every axis moving: every term of the jerk matters
+    mo.BoatMotion(BoatSettings(trim_deg=np.array([2.0, -3.0, 20.0]))),
+], ids=["sine-large", "boat"])
+def test_ddw_is_the_time_derivative_of_dw(motion):
+    """The knots carry ddw for the quintic interpolant: a wrong term of the jerk (or of the
+    angles' third derivative) bends the motion between knots, which nothing else sees."""
+    t = np.linspace(0.5, 30.0, 257)
+    h = 1e-5
+    w, dw, ddw = motion.rates_with_jerk(t)
+    # The same w and dw as rates() gives, to rounding (the boat sums them in another order).
+    np.testing.assert_allclose(np.hstack([w, dw]), np.hstack(motion.rates(t)), rtol=0, atol=1e-13)
+    numeric = (motion.rates(t + h)[1] - motion.rates(t - h)[1]) / (2 * h)
+    assert np.max(np.abs(numeric - ddw)) < JERK_RTOL * np.max(np.abs(ddw))
+
+
+def test_the_boats_acceleration_is_the_second_derivative_of_its_displacement():
+    """Heave, sway and surge load an imbalanced gimbal through their acceleration: it must be
+    d^2/dt^2 of the displacement the boat reports, on all three axes."""
+    motion = mo.BoatMotion(BoatSettings(trim_deg=np.array([2.0, -3.0, 20.0])))
+    t = np.linspace(1.0, 40.0, 301)
+    h = 1e-3
+    x = [motion.centre_displacement(t + k * h) for k in (-1, 0, 1)]
+    numeric = (x[0] - 2 * x[1] + x[2]) / h ** 2
+    acceleration = motion._linear_acceleration(t)
+    assert acceleration.shape == (t.size, 3)
+    scale = np.max(np.abs(acceleration), axis=0)
+    assert np.all(scale > 0)   # every axis translates in the default sea
+    assert np.all(np.max(np.abs(numeric - acceleration), axis=0) < ACCELERATION_RTOL * scale)
+
+
+@pytest.mark.parametrize("n_knots", [3, 4, 9])
+def test_the_natural_spline_is_scipys_on_uneven_knots(n_knots):
+    """An independent natural cubic spline (SciPy's) through the same uneven samples; three
+    knots leave one interior second derivative, the smallest system the solver sees."""
+    from scipy.interpolate import CubicSpline
+    rng = np.random.default_rng(SEED)
+    x = np.cumsum(rng.uniform(0.5, 2.0, n_knots))
+    y = rng.normal(size=(n_knots, 2))
+    ours = mo.NaturalCubicSpline(x, y)
+    theirs = CubicSpline(x, y, bc_type="natural")
+    t = np.linspace(x[0], x[-1], 97)
+    for derivative in (0, 1, 2):
+        np.testing.assert_allclose(ours(t, derivative=derivative), theirs(t, derivative),
+                                   rtol=1e-12, atol=1e-12)
+
+
+def test_a_log_chunks_knots_bracket_the_chunk(tmp_path):
+    """The knots of a chunk must start at the log's last sample at or before its start and end
+    at the first at or after its end, or the chunk's first steps extrapolate."""
+    motion = mo.motion_from_spec(f"csv:{_smooth_log(tmp_path)}", Config())   # 1 kHz samples
+    knots = motion.knot_times(0.5004, 0.7996)
+    assert knots[0] == pytest.approx(0.500, abs=1e-12)
+    assert knots[-1] == pytest.approx(0.800, abs=1e-12)
+    np.testing.assert_allclose(np.diff(knots), 1e-3, rtol=1e-9)
+    on_sample = motion.knot_times(0.5, 0.8)
+    assert on_sample[0] == pytest.approx(0.5, abs=1e-12)
+    assert on_sample[-1] == pytest.approx(0.8, abs=1e-12)
