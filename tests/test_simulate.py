@@ -446,3 +446,63 @@ def test_torque_statistics_agree_between_backends():
     for name in ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv"):
         a, b = fast.extras[name][:-1], slow.extras[name][:-1]
         np.testing.assert_allclose(a, b, rtol=0, atol=BACKEND_RTOL * np.abs(b).max())
+
+
+# --- what a divergence and the re-logged statistics say ----------------------------------
+
+def test_the_suggested_step_is_the_largest_1_2_5_at_or_below():
+    """The advice rounds a stable step down to 1, 2 or 5 times a power of ten."""
+    cases = {3.1e-4: 2e-4, 5e-4: 5e-4, 9.99e-5: 5e-5, 1e-3: 1e-3, 2.9e-2: 2e-2, 7.0: 5.0}
+    for x, nice in cases.items():
+        assert sim_module._nice_below(x) == pytest.approx(nice, rel=1e-12), x
+
+
+def test_afsmcs_divergence_advice_counts_the_fuzzy_slope():
+    """afsmc at 1 ms blows up in its first chunk, so the advice reads the initial state: the
+    gain on s is a + sigma0 + f0_ii dPhi/ds, the fuzzy output's slope between its middle
+    breakpoints (Table 3), and the time is the failing step's."""
+    import re
+    params = AfsmcParams()
+    with pytest.warns(StepWarning), pytest.raises(SimulationDiverged) as info:
+        simulate("afsmc", Sinusoid(), 1.0, Config(), step=1e-3)
+    message = str(info.value)
+    t, step = re.search(r"at t = (\S+) s \(step (\d+)\)", message).groups()
+    assert float(t) == pytest.approx(int(step) * 1e-3, rel=1e-9)
+    bp, out = np.asarray(params.breakpoints), np.asarray(params.outputs)
+    gain = params.a + params.sigma0 + np.diag(params.f0) * (out[:, 3] - out[:, 2]) / (bp[:, 4] - bp[:, 3])
+    inertia = np.array(load("mass_matrix")(q=np.zeros(3), inertia=Config().gimbal.inertia)["M"]).diagonal()
+    k = int(np.argmax(gain / inertia))
+    said = float(re.search(r"f dPhi/ds = (\S+) N m s/rad on (\w+)", message).group(1))
+    assert said == pytest.approx(gain[k], rel=5e-3)   # printed to three digits
+    assert f"on {('roll', 'pitch', 'yaw')[k]} over" in message
+    assert gain[k] > params.a[k] + params.sigma0[k] + 1.0   # the slope is most of it
+
+
+def test_relogged_torque_statistics_over_a_group_with_a_missing_row():
+    """Re-aggregating every 3 rows: the last row of a run has no interval after it (NaN),
+    and the last group is short; means average only the rows that have one."""
+    stat = np.array([[1.0, -2.0], [3.0, 4.0], [5.0, 0.5], [7.0, 1.0], [np.nan, np.nan]])
+    mean = sim_module._aggregate(stat, 3, "tau_step_mean")
+    np.testing.assert_allclose(mean, [[3.0, 2.5 / 3], [7.0, 1.0]], rtol=1e-15)
+    total_variation = sim_module._aggregate(stat, 3, "tau_step_tv")
+    np.testing.assert_allclose(total_variation, [[9.0, 2.5], [7.0, 1.0]], rtol=1e-15)
+    peak = sim_module._aggregate(stat, 3, "tau_step_peak")
+    np.testing.assert_allclose(peak, [[5.0, 4.0], [7.0, 1.0]], rtol=1e-15)
+    alone = sim_module._aggregate(stat[3:], 2, "tau_step_mean")
+    np.testing.assert_allclose(alone, [[7.0, 1.0]])
+
+
+def test_a_gimbal_starts_on_its_own_line_of_sight_rates():
+    """Started on the reference, a gimbal other than the paper's takes its own los_rates at
+    q0 and the base motion at t = 0 (its joint order is not the paper's)."""
+    from isp_codegen.gimbal_model import gimbal_model
+    from isp_codegen.motion import SineMotion
+    motion = SineMotion(dataclasses.replace(Config().motion.sine,
+                                            phase_deg=np.array([30.0, 60.0, 90.0])))
+    result = simulate("pid", motion, 0.01, gimbal="yaw-roll-pitch", log_every=1)
+    w, dw = motion.rates(np.zeros(1))
+    own = gimbal_model("yaw-roll-pitch").function("los_rates")
+    expected = np.array(own(q=result.q[0], w=w[0], dw=dw[0])["dq"]).ravel()
+    np.testing.assert_allclose(result.dq[0], expected, rtol=1e-12, atol=1e-15)
+    papers = np.array(load("los_rates")(q=result.q[0], w=w[0], dw=dw[0])["dq"]).ravel()
+    assert np.max(np.abs(papers - expected)) > 1e-3 * np.max(np.abs(expected))
