@@ -306,3 +306,25 @@ def test_a_constant_torque_has_no_share():
     # The same from the logged samples alone (0.2 has no exact binary mean).
     logged = metrics.compute_metrics(_result(t, tau=const))
     assert logged["torque_hf_share"] == {"roll": None, "pitch": None, "yaw": None}
+
+
+def test_a_constant_negative_torque_has_no_share_either():
+    """A torque held at its negative limit: the flatness test compares the variance with
+    the mean square, which is positive whatever the sign (a mean of the values is not)."""
+    t = np.arange(100) * 1e-3
+    held = np.tile([-0.2, -0.35, -0.5], (100, 1))
+    m = metrics.compute_metrics(_result(t, tau=held))
+    assert m["torque_hf_share"] == {"roll": None, "pitch": None, "yaw": None}
+    assert m["torque_rms"]["yaw"] == pytest.approx(0.5, rel=EXACT_RTOL)
+
+
+def test_the_skip_boundary_tolerates_times_that_accumulated_rounding():
+    """A log whose times were summed interval by interval carries rounding that grows with
+    t (here 3e-11 s at 50 s, well within 1e-12 of the run's 100 s): the sample at the
+    boundary is still kept, as it is for exact times."""
+    t = np.arange(2001) * 0.05
+    t[1000] = 50.0 - 3e-11
+    e = np.tile(np.arange(2001.0)[:, None], (1, 3))
+    m = metrics.compute_metrics(_result(t, e=e), skip=50.0)
+    assert m["samples"] == 1001
+    assert m["mae"]["roll"] == pytest.approx(1500.0, rel=EXACT_RTOL)
