@@ -5,6 +5,8 @@ the first non-finite state. It is compiled once with gcc into a shared library,
 cached on disk under a hash of the C source, the compiler and its flags, and
 loaded with ctypes. The cache folder is ``$ISP_CODEGEN_CACHE``, else
 ``$XDG_CACHE_HOME/isp_codegen``, else ``~/.cache/isp_codegen``.
+``build_library`` is that compile-and-cache step for any translation unit; the
+hardware-in-the-loop driver (``hardware.build``) is compiled through it too.
 ``$ISP_CODEGEN_CFLAGS`` adds flags of your own after CFLAGS (part of the cache
 key): ``-march=native`` lets gcc use the machine's FMA and AVX (the results then
 differ from the default build's by rounding; measure with ``isp bench``).
@@ -18,8 +20,8 @@ import shutil
 import subprocess
 import tempfile
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import casadi as ca
@@ -41,6 +43,9 @@ CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fno-semantic-interposition", "
 
 #: The driver loop, a C file of the package compiled after CasADi's functions.
 DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "driver.c"
+#: The per-interval torque statistics (``IntervalStats`` in C), put before the driver
+#: loop of this module's and of the hardware-in-the-loop translation unit alike.
+STATS_SOURCE = Path(__file__).resolve().parent / "c" / "interval_stats.c"
 
 #: CasADi gives every function it writes the same signature, and many never touch
 #: some of their parameters (the work arrays, ``mem``): under -Wextra that is a
@@ -78,7 +83,8 @@ def c_source(loop: ClosedLoop) -> str:
                f"#define NQ {loop.n}\n"
                f"#define NPP {loop.prepare.numel_out(0)}\n"
                f"#define MOTION_SIZE {MOTION_SIZE}\n#define SAMPLED {int(loop.sampled)}\n")
-    return _CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + DRIVER_SOURCE.read_text()
+    return (_CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + STATS_SOURCE.read_text()
+            + DRIVER_SOURCE.read_text())
 
 
 @dataclass
@@ -93,54 +99,106 @@ class CompileError(UserError):
     """No C compiler, or it failed: ``simulate`` falls back to CasADi, other commands stop."""
 
 
-def build(loop: ClosedLoop, cc: str | None = None,
-          notify: Callable[[str], None] | None = None) -> CompiledLibrary:
-    """Compile the loop's C (or take it from the cache) and load it.
+def build_library(source: str, name: str, *, includes: Sequence[Path] = (),
+                  flags: Sequence[str] = (), cc: str | None = None,
+                  notify: Callable[[str], None] | None = None,
+                  message: str = "compiling C") -> CompiledLibrary:
+    """Compile one C translation unit into a shared library (or take it from the cache), load it.
 
-    ``notify`` hears one message before a compile that is not in the cache. A cached
-    library is loaded only when its SHA-256 matches the one recorded when it was
-    built; a damaged one (truncated, emptied, overwritten) is rebuilt.
+    The library is ``<name>_<key>.so`` in the cache folder (``folders.usable_cache_dir``:
+    a temporary folder, with a warning, when the configured one cannot be written). The
+    key is a hash of everything that changes the library: the source, the text of the
+    files it includes, the compiler and its version, and the flags (so the precision,
+    ``-DISP_REAL_FLOAT``). A cached library is loaded only when its SHA-256 matches the
+    one recorded when it was built; a damaged one (truncated, emptied, overwritten) is
+    rebuilt.
+
+    Parameters
+    ----------
+    source : the translation unit, C99.
+    name : the library's name before its key; characters other than letters, digits,
+        ``-`` and ``_`` become ``_``.
+    includes : every file the source includes by name (``#include "isp_pid.c"``),
+        directly or not: their text is part of the key and their folders are on the
+        include path.
+    flags : compiler flags after ``cflags()`` (part of the key).
+    cc : the C compiler; None: ``compiler()``.
+    notify : hears ``"<message>; cached in <folder>"`` once, before a compile that
+        is not in the cache.
+
+    Returns
+    -------
+    CompiledLibrary
+        ``compiled`` is False when the library came from the cache.
+
+    Raises
+    ------
+    CompileError
+        No compiler, the compiler failed (with its message), or the library just built
+        does not load.
     """
     start = time.perf_counter()
     cc = cc or compiler()
     if cc is None:
         raise CompileError("no C compiler found (set CC or install gcc)")
-    source = c_source(loop)
     version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
-    flags = cflags()
-    key = hashlib.sha256("\0".join([source, cc, version, *flags]).encode()).hexdigest()[:20]
+    includes = [Path(path) for path in includes]
+    flags = (*cflags(), *flags)
+    key = hashlib.sha256("\0".join([source, *(path.read_text() for path in includes), cc, version,
+                                    *flags]).encode()).hexdigest()[:20]
+    # The folders are not in the key: the same files elsewhere build the same library.
+    search = [arg for folder in dict.fromkeys(str(path.parent) for path in includes)
+              for arg in ("-I", folder)]
     folder = usable_cache_dir()
-    mode = "sampled" if loop.sampled else "continuous"
-    gimbal = "".join(c if c.isalnum() or c in "-_" else "_" for c in loop.key)
-    library = folder / f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{gimbal}_{key}.so"
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
+    library = folder / f"{safe}_{key}.so"
     compiled = False
     handle = _load_verified(library)
     if handle is None:
         if notify is not None:
-            on = "" if loop.gimbal is None else f" on the gimbal {loop.gimbal.name}"
-            notify(f"compiling the {loop.controller} closed loop ({loop.plant} plant{on}) to C; "
-                   f"cached in {folder}")
-        _compile(cc, source, library, flags)
+            notify(f"{message}; cached in {folder}")
+        _compile(cc, source, library, (*flags, *search), f"{safe}.c")
         compiled = True
         handle = _load_verified(library)
         if handle is None:
             raise CompileError(f"{library}: the library just built does not load")
+    return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
+
+
+def build(loop: ClosedLoop, cc: str | None = None,
+          notify: Callable[[str], None] | None = None) -> CompiledLibrary:
+    """Compile the loop's C (or take it from the cache) and load it: ``build_library``.
+
+    ``notify`` hears one message before a compile that is not in the cache. A cached
+    library is loaded only when its SHA-256 matches the one recorded when it was
+    built; a damaged one (truncated, emptied, overwritten) is rebuilt.
+    """
+    start = time.perf_counter()   # `isp bench` counts writing the C as part of the build
+    mode = "sampled" if loop.sampled else "continuous"
+    on = "" if loop.gimbal is None else f" on the gimbal {loop.gimbal.name}"
+    built = build_library(
+        c_source(loop), f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{loop.key}", cc=cc,
+        notify=notify,
+        message=f"compiling the {loop.controller} closed loop ({loop.plant} plant{on}) to C")
+    handle = built.handle
     handle.isp_cl_run.restype = ctypes.c_longlong
     handle.isp_cl_run.argtypes = [
         _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_longlong, ctypes.c_double, _DOUBLE_P,
         ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
         _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
-    return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
+    return replace(built, seconds=time.perf_counter() - start)
 
 
 def _digest_path(library: Path) -> Path:
     return library.with_name(library.name + ".sha256")
 
 
-def _compile(cc: str, source: str, library: Path, flags: tuple[str, ...] = CFLAGS) -> None:
-    """Build ``library``; its digest is in place before the library appears."""
+def _compile(cc: str, source: str, library: Path, flags: tuple[str, ...] = CFLAGS,
+             source_name: str = "isp_cl.c") -> None:
+    """Build ``library`` from ``source``, written as ``source_name`` (the name the
+    compiler's messages give); its digest is in place before the library appears."""
     with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
-        src = Path(tmp) / "isp_cl.c"
+        src = Path(tmp) / source_name
         src.write_text(source)
         out = Path(tmp) / library.name
         proc = subprocess.run([cc, *flags, str(src), "-o", str(out), "-lm"],

@@ -40,10 +40,7 @@ count as pointing error; the controller's reference is logged beside it
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import math
-import os
-import subprocess
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -53,13 +50,13 @@ import casadi as ca
 import numpy as np
 
 from . import __version__, embedded, model
-from .compiled import CFLAGS, N_STATS, CompileError, compiler
+from .compiled import N_STATS, STATS_SOURCE, CompileError, build_library, compiler
 from .config import Config, HardwareSettings
 from .errors import SimulationDiverged, UserError
 from .files import json_safe
-from .folders import cache_dir
 from .params import CONTROLLERS, PLANTS
 from .reference import initial_reference
+from .run_spec import sample_steps
 from .simulate import CHUNK_STEPS, TORQUE_STAT_NAMES, Result, initial_rates
 
 #: Base motion at one instant: [w, dw] (the paper's balanced gimbal feels no specific force).
@@ -178,7 +175,8 @@ _DRIVER = r"""
 /* Hardware-in-the-loop driver: the embedded controller, sampled, through the sensor and
  * motor models of isp_codegen/hardware.py, against n_steps RK4 steps of the plant.
  * motion: (2 n_steps + 1) rows of MOTION_SIZE, the base motion at t0 + j h/2.
- * draws: N_DRAWS normals for each sample this call takes, in order.
+ * draws: N_DRAWS normals for each sample this call takes, in order. The torque
+ * statistics (interval_stats, N_STATS) are the closed loop's: isp_codegen/c/interval_stats.c.
  * Before global step k: a sample when k % sample_every == 0, then the log when
  * k % log_every == 0. Returns -1, or the index of the step whose state went non-finite. */
 #include <math.h>
@@ -242,37 +240,6 @@ static void hw_sample(hw_context* c, const double* x, const double* m0, const do
   c->samples += 1;
 }
 
-/* Torque statistics of one log interval, as the simulator's driver keeps them. */
-typedef struct { double sum[3], sq[3], peak[3], tv[3]; long long n; } interval_stats;
-
-static void stats_reset(interval_stats* s) {
-  int i;
-  for (i = 0; i < 3; ++i) s->sum[i] = s->sq[i] = s->peak[i] = s->tv[i] = 0.0;
-  s->n = 0;
-}
-
-static void stats_add(interval_stats* s, const double* tau, double* tau_prev) {
-  int i;
-  for (i = 0; i < 3; ++i) {
-    s->sum[i] += tau[i];
-    s->sq[i] += tau[i] * tau[i];
-    if (fabs(tau[i]) > s->peak[i]) s->peak[i] = fabs(tau[i]);
-    if (isfinite(tau_prev[i])) s->tv[i] += fabs(tau[i] - tau_prev[i]);
-    tau_prev[i] = tau[i];
-  }
-  s->n += 1;
-}
-
-static void stats_write(const interval_stats* s, double* row) {
-  int i;
-  for (i = 0; i < 3; ++i) {
-    row[i] = s->sum[i] / (double)s->n;
-    row[3 + i] = s->sq[i] / (double)s->n;
-    row[6 + i] = s->peak[i];
-    row[9 + i] = s->tv[i];
-  }
-}
-
 #define NXL (NX + 6 + N_CTRL_LOG)
 
 CASADI_SYMBOL_EXPORT long long isp_hw_run(hw_context* c, double* x, const double* motion,
@@ -311,13 +278,11 @@ CASADI_SYMBOL_EXPORT long long isp_hw_run(hw_context* c, double* x, const double
     }
     if ((k + step_offset) % log_every == 0) {
       double* row = x_log + logged * NXL;
-      if (logged > 0 && stats.n > 0) stats_write(&stats, stats_log + (logged - 1) * N_STATS);
-      stats_reset(&stats);
+      stats_open_row(&stats, stats_log, logged);
       for (i = 0; i < NX; ++i) row[i] = x[i];
       for (i = 0; i < 3; ++i) row[NX + i] = lag ? c->tau_motor[i] : c->tau_command[i];
       ctrl_read(&c->cs, row + NX + 3);
       for (i = 0; i < 3; ++i) row[NX + 3 + N_CTRL_LOG + i] = c->tau_command[i];
-      for (i = 0; i < N_STATS; ++i) stats_log[logged * N_STATS + i] = NAN;
       arg[0] = x; arg[1] = m0;
       res[0] = y_log + logged * NY;
       isp_hw_output(arg, res, iw, w, 0);
@@ -335,7 +300,7 @@ CASADI_SYMBOL_EXPORT long long isp_hw_run(hw_context* c, double* x, const double
     }
     if (bad >= 0) break;
   }
-  if (logged > 0 && stats.n > 0) stats_write(&stats, stats_log + (logged - 1) * N_STATS);
+  stats_close_row(&stats, stats_log, logged);
   free((void*)arg); free(res); free(iw); free(w);
   *n_logged = logged;
   return bad;
@@ -344,7 +309,8 @@ CASADI_SYMBOL_EXPORT long long isp_hw_run(hw_context* c, double* x, const double
 
 
 def c_source(controller: str, plant: str) -> str:
-    """The driver's translation unit: CasADi's plant, the embedded controller, the loop."""
+    """The driver's translation unit: CasADi's plant, the embedded controller, the torque
+    statistics of the closed loop's driver, the loop."""
     step, output = plant_functions(plant)
     gen = ca.CodeGenerator("isp_hw.c", {"with_header": False, "verbose": False})
     gen.add(step)
@@ -352,11 +318,12 @@ def c_source(controller: str, plant: str) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         gen.generate(tmp + "/")
         source = (Path(tmp) / "isp_hw.c").read_text()
+    # NQ: the joints of the torque statistics (N_STATS = 4 NQ, as compiled.N_STATS).
     defines = (f"#define NX {NX}\n#define NY {NY}\n#define MOTION_SIZE {MOTION_SIZE}\n"
-               f"#define N_STATS {N_STATS}\n#define N_DRAWS {N_DRAWS}\n")
+               f"#define NQ 3\n#define N_DRAWS {N_DRAWS}\n")
     # The controller as generated, included whole: the board's code, not a copy of it.
     return (source + defines + f'#include "isp_{controller}.c"\n' + _struct_glue(controller)
-            + _DRIVER)
+            + STATS_SOURCE.read_text() + _DRIVER)
 
 
 @dataclass
@@ -366,6 +333,7 @@ class HardwareLibrary:
     controller: str
     plant: str
     precision: str
+    compiled: bool = False   # False when it came from the compile cache
 
 
 _LIBRARIES: dict[tuple[str, str, str], HardwareLibrary] = {}
@@ -374,37 +342,25 @@ _DOUBLE_P = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 
 def build(controller: str, plant: str = "full", precision: str = "double",
           notify: Callable[[str], None] | None = None) -> HardwareLibrary:
-    """Compile the driver with the embedded controller (or take it from the cache), load it."""
+    """Compile the driver with the embedded controller (or take it from the cache), load it.
+
+    Once per process for each (controller, plant, precision). The compile and its cache
+    are the closed loop's (``compiled.build_library``): the key covers the embedded
+    controller's files and the precision, a damaged cached library is rebuilt, an
+    unusable cache folder falls back to a temporary one.
+    """
     key = (controller, plant, precision)
     if key in _LIBRARIES:
         return _LIBRARIES[key]
     cc = compiler()
     if cc is None:
-        raise UserError("the hardware-in-the-loop run needs a C compiler (set CC or install gcc)")
-    folder = embedded.embedded_dir()
-    source = c_source(controller, plant)
-    flags = [*CFLAGS, "-I", str(folder)] + (["-DISP_REAL_FLOAT"] if precision == "float" else [])
-    controller_files = [p.read_text() for p in embedded.source_files(controller)]
-    version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
-    digest = hashlib.sha256("\0".join([source, *controller_files, cc, version,
-                                       *CFLAGS, precision]).encode()).hexdigest()[:20]
-    cache = cache_dir()
-    cache.mkdir(parents=True, exist_ok=True)
-    library = cache / f"isp_hw_{controller}_{plant}_{precision}_{digest}.so"
-    if not library.exists():
-        if notify is not None:
-            notify(f"compiling the embedded {controller} controller in the loop ({precision}); "
-                   f"cached in {cache}")
-        with tempfile.TemporaryDirectory(dir=cache) as tmp:
-            src = Path(tmp) / "isp_hw.c"
-            src.write_text(source)
-            out = Path(tmp) / library.name
-            proc = subprocess.run([cc, *flags, str(src), "-o", str(out), "-lm"],
-                                  capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise CompileError(f"{cc} failed: {proc.stderr.strip()[:2000]}")
-            os.replace(out, library)
-    handle = ctypes.CDLL(str(library))
+        raise CompileError("the hardware-in-the-loop run needs a C compiler (set CC or install gcc)")
+    built = build_library(
+        c_source(controller, plant), f"isp_hw_{controller}_{plant}_{precision}",
+        includes=embedded.source_files(controller),
+        flags=["-DISP_REAL_FLOAT"] if precision == "float" else [], cc=cc, notify=notify,
+        message=f"compiling the embedded {controller} controller in the loop ({precision})")
+    handle = built.handle
     handle.isp_hw_context_size.restype = ctypes.c_longlong
     handle.isp_hw_context_size.argtypes = []
     handle.isp_hw_init.restype = None
@@ -414,22 +370,9 @@ def build(controller: str, plant: str = "full", precision: str = "double",
         ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, ctypes.c_double, _DOUBLE_P, _DOUBLE_P,
         ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P,
         _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
-    built = HardwareLibrary(library, handle, controller, plant, precision)
-    _LIBRARIES[key] = built
-    return built
-
-
-def _sample_every(rate: float, step: float) -> int:
-    if rate == 0:
-        return 1
-    if not (np.isfinite(rate) and rate > 0):
-        raise UserError(f"hardware.sample_rate must be >= 0 Hz (0: every step), got {rate}")
-    ratio = 1.0 / (rate * step)
-    every = int(round(ratio))
-    if every < 1 or abs(ratio - every) > 1e-6 * ratio:
-        raise UserError(f"hardware.sample_rate {rate:g} Hz: its period must be a whole number "
-                        f"of steps of {step:g} s")
-    return every
+    library = HardwareLibrary(built.path, handle, controller, plant, precision, built.compiled)
+    _LIBRARIES[key] = library
+    return library
 
 
 def driver_settings(hw: HardwareSettings, sample_time: float) -> np.ndarray:
@@ -489,7 +432,9 @@ def simulate_hardware(controller: str, motion, duration: float, config: Config |
     n_steps = int(round(duration / step))
     if n_steps < 1:
         raise UserError(f"duration {duration} s is shorter than one step ({step} s)")
-    sample_every = _sample_every(hw.sample_rate, step)
+    # The closed loop's arithmetic, but 0 is a sample every step (the embedded laws are
+    # sampled), and a period longer than the run is flown (its one sample at t = 0).
+    sample_every = sample_steps("hardware.sample_rate", hw.sample_rate, step, zero="every step")
     sample_time = sample_every * step
 
     library = build(controller, plant, hw.precision, getattr(progress, "note", None))

@@ -234,12 +234,59 @@ def _rate_steps(key: str, rate: Any, step: float, n_steps: int) -> int:
     return periods
 
 
-def _sampling(controller: str, rate: Any, step: float, n_steps: int) -> tuple[float, int]:
-    """(rate flown [Hz], steps per sample) from the requested controller rate."""
-    key = "simulation.controller_rate"
+def sample_steps(key: str, rate: Any, step: float, n_steps: int | None = None, *,
+                 zero: str = "continuous") -> int:
+    """Integrator steps per controller sample, for a controller sampled at ``rate``.
+
+    The one place that turns a sample rate into a whole number of steps: the closed
+    loop's ``simulation.controller_rate`` and the hardware loop's ``hardware.sample_rate``.
+
+    Parameters
+    ----------
+    key : the setting's config key, which every error names.
+    rate : the sample rate [Hz]; 0: every step (what that means to the caller, for
+        the message: ``zero``).
+    step : the integrator step [s], positive.
+    n_steps : the run's steps: a rate that samples less than once in them is refused;
+        None: any period up to ``MAX_STEPS`` steps.
+    zero : what a rate of 0 means, for the message ("continuous", "every step").
+
+    Returns
+    -------
+    int
+        The period in steps, >= 1: 1 / (rate step) rounded, which must be whole to
+        ``SAMPLE_PERIOD_RTOL``.
+
+    Raises
+    ------
+    SettingError
+        Naming ``key``: not a number, negative, or a period that is not whole steps or
+        is longer than the run.
+    """
     rate = _number(key, rate)
     if not (math.isfinite(rate) and rate >= 0):
-        raise SettingError(key, f"must be >= 0 Hz (0: continuous), got {rate:g}")
+        raise SettingError(key, f"must be >= 0 Hz (0: {zero}), got {rate:g}")
+    if rate == 0:
+        return 1
+    ratio = 1.0 / (rate * step)
+    if n_steps is None:
+        if not ratio <= MAX_STEPS:
+            raise SettingError(key, f"({rate:g} Hz) samples less than once in {MAX_STEPS:.0e} "
+                               f"steps of {step:g} s")
+    elif not ratio <= n_steps:
+        raise SettingError(key, f"({rate:g} Hz) samples less than once in the run "
+                           f"({n_steps} steps of {step:g} s)")
+    sample_every = int(round(ratio))
+    if sample_every < 1 or abs(ratio - sample_every) > SAMPLE_PERIOD_RTOL * ratio:
+        raise SettingError(key, f"({rate:g} Hz): its period must be a whole number of "
+                           f"steps of {step:g} s")
+    return sample_every
+
+
+def _sampling(controller: str, rate: Any, step: float, n_steps: int) -> tuple[float, int]:
+    """(rate flown [Hz], steps per sample) from the requested controller rate."""
+    sample_every = sample_steps("simulation.controller_rate", rate, step, n_steps)
+    rate = float(rate)
     if rate == 0:
         if controller != "smc":
             return 0.0, 1
@@ -247,12 +294,4 @@ def _sampling(controller: str, rate: Any, step: float, n_steps: int) -> tuple[fl
         # of opposite signs, and the torque the plant integrates is none of them. A
         # digital switching law holds its torque over a sample: hold it over a step.
         return 1.0 / step, 1
-    ratio = 1.0 / (rate * step)
-    if not ratio <= n_steps:
-        raise SettingError(key, f"({rate:g} Hz) samples less than once in the run "
-                           f"({n_steps} steps of {step:g} s)")
-    sample_every = int(round(ratio))
-    if sample_every < 1 or abs(ratio - sample_every) > SAMPLE_PERIOD_RTOL * ratio:
-        raise SettingError(key, f"({rate:g} Hz): its period must be a whole number of "
-                           f"steps of {step:g} s")
     return rate, sample_every

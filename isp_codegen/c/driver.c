@@ -1,6 +1,7 @@
 /*
  * isp_codegen: the closed loop's driver loop, compiled after CasADi's code for the
- * step, output and sample functions (one translation unit, see compiled.c_source).
+ * step, output and sample functions and after interval_stats.c (the torque statistics,
+ * N_STATS), in one translation unit: see compiled.c_source.
  * NX, NY, NQ (joints), NPP, MOTION_SIZE and SAMPLED are #defined before it.
  */
 /* Driver loop: n_steps RK4 steps from x (updated in place).
@@ -69,40 +70,6 @@ static void grow(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w,
   if (w2 > *w) *w = w2;
 }
 
-/* Torque statistics of one log interval (the steps from one logged state to the
- * next), from the torque each step integrates: mean, mean square, peak |tau|,
- * and total variation (including the jump from the previous interval's last step). */
-#define N_STATS (4 * NQ)
-typedef struct { double sum[NQ], sq[NQ], peak[NQ], tv[NQ]; long long n; } interval_stats;
-
-static void stats_reset(interval_stats* s) {
-  int i;
-  for (i = 0; i < NQ; ++i) s->sum[i] = s->sq[i] = s->peak[i] = s->tv[i] = 0.0;
-  s->n = 0;
-}
-
-static void stats_add(interval_stats* s, const double* tau, double* tau_prev) {
-  int i;
-  for (i = 0; i < NQ; ++i) {
-    s->sum[i] += tau[i];
-    s->sq[i] += tau[i] * tau[i];
-    if (fabs(tau[i]) > s->peak[i]) s->peak[i] = fabs(tau[i]);
-    if (isfinite(tau_prev[i])) s->tv[i] += fabs(tau[i] - tau_prev[i]);
-    tau_prev[i] = tau[i];
-  }
-  s->n += 1;
-}
-
-static void stats_write(const interval_stats* s, double* row) {
-  int i;
-  for (i = 0; i < NQ; ++i) {
-    row[i] = s->sum[i] / (double)s->n;
-    row[NQ + i] = s->sq[i] / (double)s->n;
-    row[2 * NQ + i] = s->peak[i];
-    row[3 * NQ + i] = s->tv[i];
-  }
-}
-
 CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
     const double* knot_v, long long n_knots, double h, const double* p, long long n_steps,
     long long log_every, long long step_offset, long long sample_every, double* x_log,
@@ -142,11 +109,9 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
     }
 #endif
     if ((k + step_offset) % log_every == 0) {
-      if (logged > 0 && stats.n > 0) stats_write(&stats, stats_log + (logged - 1) * N_STATS);
-      stats_reset(&stats);
+      stats_open_row(&stats, stats_log, logged);
       for (i = 0; i < NX; ++i) x_log[logged * NX + i] = x[i];
       for (i = 0; i < MOTION_SIZE; ++i) m_log[logged * MOTION_SIZE + i] = m0[i];
-      for (i = 0; i < N_STATS; ++i) stats_log[logged * N_STATS + i] = NAN;
       arg[0] = x; arg[1] = m0; arg[2] = p;
       res[0] = y_log + logged * NY;
       isp_cl_output(arg, res, iw, w, 0);
@@ -165,7 +130,7 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
     }
     if (bad >= 0) break;
   }
-  if (logged > 0 && stats.n > 0) stats_write(&stats, stats_log + (logged - 1) * N_STATS);
+  stats_close_row(&stats, stats_log, logged);
   free((void*)arg); free(res); free(iw); free(w);
   *n_logged = logged;
   return bad;
