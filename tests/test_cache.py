@@ -4,9 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isp_codegen import folders
+from isp_codegen import folders, hardware
 from isp_codegen.closed_loop import ClosedLoop
 from isp_codegen.compiled import build, compiler
+from isp_codegen.motion import BoatMotion
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler")
 
@@ -58,3 +59,26 @@ def test_an_unusable_cache_falls_back_to_a_temporary_folder(setting, loop, tmp_p
     x = np.zeros(loop.state.size)
     assert np.isfinite(x).all()  # the library loaded: isp_cl_run is callable
     assert library.handle.isp_cl_run is not None
+
+
+@pytest.mark.parametrize("damage", ["truncated", "overwritten"])
+def test_a_damaged_hardware_library_is_rebuilt(damage, tmp_path, monkeypatch):
+    """The hardware-in-the-loop driver goes through the same cache as the closed loop."""
+    monkeypatch.setenv("ISP_CODEGEN_CACHE", str(tmp_path))
+
+    def build():  # a new process's build: the per-process memo is left out
+        monkeypatch.setattr(hardware, "_LIBRARIES", {})
+        return hardware.build("pid")
+
+    first = build()
+    assert first.compiled and first.path.parent == tmp_path
+    data = first.path.read_bytes()
+    damaged = tmp_path / "damaged"   # moved in, as for the closed loop above
+    damaged.write_bytes({"truncated": data[: len(data) // 3], "overwritten": data[::-1]}[damage])
+    damaged.replace(first.path)
+    again = build()
+    assert again.compiled, "the damaged library was loaded instead of rebuilt"
+    assert again.path == first.path and again.path.read_bytes() == data
+    assert not build().compiled
+    run = hardware.simulate_hardware("pid", BoatMotion(), 0.01, log_every=1)   # it flies
+    assert np.all(np.isfinite(run.q)) and len(run.t) == 100

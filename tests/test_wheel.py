@@ -56,7 +56,8 @@ def test_wheel_holds_the_package_data_and_no_top_level_derive(wheel):
     tops = {name.split("/")[0] for name in names}
     assert "derive" not in tops
     assert {"isp_codegen/generated/functions.json", "isp_codegen/generated/crosscheck.json",
-            "isp_codegen/derive/functions.py", "isp_codegen/c/driver.c"} <= set(names)
+            "isp_codegen/derive/functions.py", "isp_codegen/c/driver.c",
+            "isp_codegen/c/interval_stats.c"} <= set(names)
 
 
 def _run(env: Path, cwd: Path, *args: str) -> subprocess.CompletedProcess:
