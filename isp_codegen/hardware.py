@@ -4,8 +4,10 @@ modelled sensors and motors.
 ``simulate_hardware(controller, motion, duration, config)`` compiles, in one
 translation unit, the controller's generated C (``generated/embedded/isp_<ctrl>.c``,
 in double or in float), CasADi's C of one RK4 step of the plant with a held torque
-command, and a driver loop with the sensor and motor models below; it loads the
-library with ctypes and runs it in chunks, as ``simulate`` does. The plant,
+command, and a driver loop with the sensor and motor models below (its torque
+statistics are the closed loop's, ``c/interval_stats.c``); it compiles and caches
+the library as the closed loop's (``compiled.build_library``), loads it with ctypes
+and runs it in chunks, as ``simulate`` does. The plant,
 friction and torque limit are the simulator's; what is new is what lies between
 the plant and the controller, each item of ``[hardware]`` (``config.HardwareSettings``)
 off by default:

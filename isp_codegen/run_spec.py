@@ -244,8 +244,8 @@ def sample_steps(key: str, rate: Any, step: float, n_steps: int | None = None, *
     Parameters
     ----------
     key : the setting's config key, which every error names.
-    rate : the sample rate [Hz]; 0: every step (what that means to the caller, for
-        the message: ``zero``).
+    rate : the sample rate [Hz]; 0 gives a period of one step (``zero`` says what that
+        means to the caller).
     step : the integrator step [s], positive.
     n_steps : the run's steps: a rate that samples less than once in them is refused;
         None: any period up to ``MAX_STEPS`` steps.
