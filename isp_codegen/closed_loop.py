@@ -24,7 +24,9 @@ Two routes give the plant and the reference:
   operations, fewer than the paper's own 269). The others stay parameters in p:
   the paper preset's nine moments and friction, set by [gimbal], change without
   a new compile. :meth:`ClosedLoop.parameter_vector` refuses bodies that are not
-  zero where the loop's structure is.
+  zero where the loop's structure is. A model with free bodies
+  (``GimbalModel.with_free_bodies``, what a sweep that varies them flies) keeps
+  those components in p even where its file has zeros.
 
 Every block of the state, the parameters and the outputs has one entry per
 joint, in state order (from the camera inward). The controller laws are
@@ -206,8 +208,11 @@ class ClosedLoop:
         else:
             self.dynamics = gimbal.function("dynamics")
             self.los_rates = gimbal.function("los_rates")
-            #: Which body parameters are not structural zeros (see the module docstring).
-            self.structure = {name: value != 0 for name, value in gimbal.body_parameters().items()
+            #: Which body parameters are not structural zeros (see the module docstring):
+            #: the file's non-zeros and what the model frees (``with_free_bodies``).
+            free = gimbal.free_bodies
+            self.structure = {name: (value != 0) | free.get(name, np.zeros(value.size, bool))
+                              for name, value in gimbal.body_parameters().items()
                               if name in _STRUCTURAL}
         self._build()
 
@@ -219,7 +224,7 @@ class ClosedLoop:
     @property
     def key(self) -> str:
         """Identifies the loop's functions (the gimbal's, or "paper-functions")."""
-        return "paper-functions" if self.gimbal is None else self.gimbal.key
+        return "paper-functions" if self.gimbal is None else self.gimbal.loop_key
 
     # -- composition --------------------------------------------------------------
     def _law(self, e, de, x, p):

@@ -220,6 +220,37 @@ def parse_gimbal(raw: bytes, source: str = "<gimbal>") -> GimbalDescription:
     return _description(data, source, hashlib.sha256(raw).hexdigest(), default_name=_stem(source))
 
 
+def gimbal_from_tables(data: dict[str, Any], source: str = "<gimbal>") -> GimbalDescription:
+    """Validate a gimbal given as the parsed tables of a file (``joint`` a list of tables).
+
+    What :func:`parse_gimbal` checks, for a gimbal made in code (a sweep's drawn
+    bodies); its ``content_hash`` is that of :func:`gimbal_toml`'s text of it, the
+    file that describes it.
+    """
+    checked = _description(data, source, "", default_name=_stem(source))
+    text = gimbal_toml(checked)
+    return _description(data, source, hashlib.sha256(text.encode()).hexdigest(),
+                        default_name=_stem(source))
+
+
+def gimbal_toml(gimbal: GimbalDescription) -> str:
+    """The gimbal as a gimbal file that reads back to the same description (every float
+    written as the shortest text of the same double)."""
+    def text(value: Any) -> str:
+        if isinstance(value, str):
+            return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(value, (tuple, list)):
+            return "[" + ", ".join(text(v) for v in value) + "]"
+        return repr(float(value))
+
+    lines = [f"{key} = {text(getattr(gimbal, key))}"
+             for key in ("name", "description", "stabilize", "los_axis", "gravity")]
+    for joint in gimbal.joints:
+        lines += ["", "[[joint]]"]
+        lines += [f"{key} = {text(value)}" for key, value in joint.to_dict().items()]
+    return "\n".join(lines) + "\n"
+
+
 def _stem(source: str) -> str:
     return Path(source).stem if source and not source.startswith("<") else "gimbal"
 

@@ -34,6 +34,8 @@ The ``paper`` preset's ratios are exactly 1, so it keeps Table 3. ``isp config
 """
 from __future__ import annotations
 
+import copy
+import hashlib
 import math
 import os
 from dataclasses import replace
@@ -94,6 +96,54 @@ class GimbalModel:
         #: Identifies the functions (a preset's name, else the file's name and hash).
         self.key = desc.name if self.is_preset else f"{desc.name}-{desc.content_hash[:16]}"
         self._functions: dict[str, ca.Function] = {}
+        #: Body parameters (``body_inertia``, ``mass``, ``com``: bool masks in the layout
+        #: of :meth:`body_parameters`) that the loop keeps as parameters even where the
+        #: file sets them to zero (see :meth:`with_free_bodies`).
+        self.free_bodies: dict[str, np.ndarray] = {}
+
+    def with_free_bodies(self, free: dict[str, Any]) -> GimbalModel:
+        """This gimbal, its closed loop keeping the components ``free`` marks in p.
+
+        A zero in the file is a structural zero of the loop (``closed_loop``): a run
+        cannot set it. A sweep that varies a component the file sets to zero frees
+        it here, so that one compiled loop flies every draw.
+
+        Parameters
+        ----------
+        free : dict
+            ``body_inertia`` (6 n), ``mass`` (n), ``com`` (3 n): bools in the layout
+            of :meth:`body_parameters` (state order); a name left out frees nothing.
+
+        Returns
+        -------
+        GimbalModel
+            A copy with the same functions and ``key`` (so the same configs) and
+            its own :attr:`loop_key`; this model itself when nothing is freed.
+        """
+        sizes = {name: value.size for name, value in self.description.parameters().items()}
+        masks = {}
+        for name, mask in free.items():
+            mask = np.asarray(mask, dtype=bool).reshape(-1)
+            if name not in ("body_inertia", "mass", "com") or mask.size != sizes[name]:
+                raise ValueError(f"free bodies: {name} ({mask.size} values) is not body_inertia, "
+                                 f"mass or com of {self.name}'s {self.n} joints")
+            if mask.any():
+                masks[name] = mask
+        if not masks:
+            return self
+        other = copy.copy(self)
+        other.free_bodies = masks
+        return other
+
+    @property
+    def loop_key(self) -> str:
+        """Identifies the closed loop of these functions: :attr:`key`, and the freed
+        components (:meth:`with_free_bodies`) when there are any."""
+        if not self.free_bodies:
+            return self.key
+        marks = "".join("".join("1" if v else "0" for v in self.free_bodies.get(name, ()))
+                        + "/" for name in ("body_inertia", "mass", "com"))
+        return f"{self.key}-free-{hashlib.sha256(marks.encode()).hexdigest()[:8]}"
 
     # -- what it is ---------------------------------------------------------------
     @property

@@ -81,6 +81,15 @@ class RunSpec:
     start: str = "reference"
     #: The gimbal whose functions fly; None: the paper's functions.
     gimbal_model: GimbalModel | None = None
+    #: The bodies this run flies (``GimbalModel.body_parameters``'s keys and sizes) in
+    #: place of the gimbal's file's; None: the file's (on the paper preset, [gimbal]'s).
+    bodies: dict[str, np.ndarray] | None = None
+
+    @property
+    def plant_bodies(self) -> Gimbal | dict[str, np.ndarray]:
+        """What ``ClosedLoop.parameter_vector`` takes for the bodies: the run's own
+        (:attr:`bodies`), else the config's [gimbal]."""
+        return self.bodies if self.bodies is not None else self.gimbal
 
     @property
     def joints(self) -> tuple[str, ...]:
@@ -104,7 +113,8 @@ class RunSpec:
               controller_rate: float | None = None, options: LoopOptions | None = None,
               motion=None, start: str | None = None,
               log_rate: float | None = None,
-              gimbal: str | GimbalModel | None = None) -> RunSpec:
+              gimbal: str | GimbalModel | None = None,
+              bodies: dict[str, np.ndarray] | None = None) -> RunSpec:
         """Resolve ``config`` plus overrides (None: the config's value) and check them.
 
         ``motion``: when given, it must cover the duration (a log must be long enough).
@@ -112,6 +122,9 @@ class RunSpec:
         step (its period a whole number of steps; the key it is checked under is
         ``simulation.log_rate``, which the command line's ``--log-rate`` sets).
         ``gimbal``: see the module docstring; None flies the paper's functions.
+        ``bodies``: the gimbal's body parameters for this run, in place of its file's
+        (a sweep's drawn bodies, checked as a gimbal file's; a gimbal other than the
+        paper's functions only). Each array is sized as ``body_parameters()``'s.
         Raises :class:`SettingError` naming the setting, or the motion's UserError.
         """
         if controller not in CONTROLLERS:
@@ -133,6 +146,8 @@ class RunSpec:
                                    f"paper's gimbal only, not {model.name} (use full)")
             model = None  # the paper's Eq. 12 is one of the paper's functions
         _check_joints(config, controller, model)
+        if bodies is not None:
+            bodies = _checked_bodies(bodies, model)
         if step_s > duration_s:
             if duration is not None and step is None:  # the duration is what was asked for
                 raise SettingError("simulation.duration", f"({duration_s:g} s) is shorter than "
@@ -168,7 +183,23 @@ class RunSpec:
                    n_steps=n_steps, log_every=log_every, controller_rate=rate,
                    sample_every=sample_every, options=options,
                    gimbal=config.gimbal, law_params=getattr(config, controller), start=start,
-                   gimbal_model=model)
+                   gimbal_model=model, bodies=bodies)
+
+
+def _checked_bodies(bodies: dict[str, Any], model: GimbalModel | None) -> dict[str, np.ndarray]:
+    """A run's own bodies, as float arrays shaped like the gimbal's (a caller's mistake
+    otherwise: ValueError)."""
+    if model is None:
+        raise ValueError("bodies are a gimbal's (gimbal=...): the paper's functions take "
+                         "the config's [gimbal]")
+    wanted = model.description.parameters()
+    if set(bodies) != set(wanted):
+        raise ValueError(f"bodies needs {', '.join(wanted)}, got {', '.join(bodies)}")
+    out = {name: np.asarray(bodies[name], dtype=float).reshape(-1) for name in wanted}
+    for name, value in out.items():
+        if value.size != wanted[name].size:
+            raise ValueError(f"bodies[{name!r}] needs {wanted[name].size} values, got {value.size}")
+    return out
 
 
 def _check_joints(config: Config, controller: str, model: GimbalModel | None) -> None:

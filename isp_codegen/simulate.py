@@ -51,7 +51,7 @@ def closed_loop(controller: str, plant: str, sampled: bool = False,
                 gimbal: GimbalModel | None = None) -> ClosedLoop:
     """The loop of ``controller`` (built once per process): the paper's functions, or
     ``gimbal``'s."""
-    key = (controller, plant, sampled, None if gimbal is None else gimbal.key)
+    key = (controller, plant, sampled, None if gimbal is None else gimbal.loop_key)
     if key not in _LOOPS:
         _LOOPS[key] = ClosedLoop(controller, plant, sampled, gimbal)
     return _LOOPS[key]
@@ -63,7 +63,7 @@ def backend_for(controller: str, plant: str, backend: str = "auto",
     """The compiled backend (built or taken from the cache), else CasADi's."""
     if backend not in ("auto", "compiled", "casadi"):
         raise ValueError(f"unknown backend {backend!r}")
-    key = (controller, plant, sampled, backend, None if gimbal is None else gimbal.key)
+    key = (controller, plant, sampled, backend, None if gimbal is None else gimbal.loop_key)
     if key in _BACKENDS:
         return _BACKENDS[key]
     loop = closed_loop(controller, plant, sampled, gimbal)
@@ -354,7 +354,7 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
     loop = closed_loop(spec.controller, spec.plant, spec.sampled, model)
     runner = backend_for(spec.controller, spec.plant, backend, getattr(progress, "note", None),
                          spec.sampled, model)
-    p = loop.parameter_vector(spec.gimbal, spec.law_params, spec.options, spec.sample_time)
+    p = loop.parameter_vector(spec.plant_bodies, spec.law_params, spec.options, spec.sample_time)
     if q0 is None:
         q0 = initial_reference(motion) if model is None else model.initial_reference(motion)
     q0 = np.asarray(q0, dtype=float)
@@ -475,7 +475,7 @@ def _fastest_pole(loop: ClosedLoop, spec: RunSpec, x_last: np.ndarray):
         mass = np.array(model.load("mass_matrix")(q=state["q"], inertia=spec.gimbal.inertia)["M"])
     else:
         mass = loop.gimbal.mass_matrix(np.asarray(state["q"], dtype=float).ravel(),
-                                       loop.gimbal.body_parameters(spec.gimbal))
+                                       _bodies(loop, spec))
     inertia = np.diag(mass)
     params = spec.law_params
     if loop.controller == "pid":
@@ -569,17 +569,22 @@ def _result(loop: ClosedLoop, log: _RunLog, spec: RunSpec, metadata: dict) -> Re
         specific_force=m_log[:, SPECIFIC_FORCE_SLICE] if loop.uses_specific_force else None)
 
 
-def _gimbal_metadata(loop: ClosedLoop, gimbal) -> dict:
+def _bodies(loop: ClosedLoop, spec: RunSpec) -> dict[str, np.ndarray]:
+    """The body parameters a gimbal's loop flies: the run's own, else its gimbal's."""
+    return spec.bodies if spec.bodies is not None else loop.gimbal.body_parameters(spec.gimbal)
+
+
+def _gimbal_metadata(loop: ClosedLoop, spec: RunSpec) -> dict:
     """The paper's inertias and friction on its functions; a gimbal's identity and bodies."""
     if loop.gimbal is None:
-        return {k: json_safe(getattr(gimbal, k)) for k in ("inertia", "viscous", "coulomb")}
-    bodies = loop.gimbal.body_parameters(gimbal)
+        return {k: json_safe(getattr(spec.gimbal, k)) for k in ("inertia", "viscous", "coulomb")}
+    bodies = _bodies(loop, spec)
     return {**loop.gimbal.describe(), **{k: json_safe(v) for k, v in bodies.items()}}
 
 
 def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -> dict:
     describe = getattr(motion, "describe", None)
-    gimbal, law_params, options = spec.gimbal, spec.law_params, spec.options
+    law_params, options = spec.law_params, spec.options
     return {
         "controller": loop.controller,
         "plant": loop.plant,
@@ -593,7 +598,7 @@ def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
         "motion_in_the_loop": describe_knots(motion, spec.step,
                                              loop.gimbal.gravity if loop.uses_specific_force else None),
-        "gimbal": _gimbal_metadata(loop, gimbal),
+        "gimbal": _gimbal_metadata(loop, spec),
         "joints": list(loop.joints),
         "controller_params": {k: json_safe(v) for k, v in vars(law_params).items()},
         "options": {k: json_safe(v) for k, v in vars(options).items()},

@@ -11,6 +11,9 @@ The sweep file (TOML)::
     config = "base.toml"             # optional: the config the runs start from
                                      # (relative to this file; default: the paper's)
     skip = 0.0                       # optional: [s] left out of the metrics
+    gimbal = "pan-tilt"              # optional: a preset or a gimbal file (relative to
+                                     # this file) that every run flies; default: the
+                                     # paper's functions
 
     [sweep.vary]                     # config key = a distribution, drawn per run
     "gimbal.inertia" = { relative_uniform = 0.2 }   # each component x (1 + U(-0.2, 0.2))
@@ -23,6 +26,13 @@ The sweep file (TOML)::
 
 A key is varied once: a grid key and a drawn key may not overlap (``afsmc.c`` and
 ``afsmc.c.2`` set the same value).
+
+With ``gimbal``, the runs fly that gimbal with its default gains unless the
+config sets them, and keys ``joint.<joint>.<field>[.i]`` vary its bodies
+(``joint.tilt.mass``, ``joint.tilt.com.0``, ``joint.pan.inertia.2``; see
+:mod:`isp_codegen.sweep_bodies`, which also says why a drawn body needs no new
+compile). The ``gimbal.*`` keys are the paper's bodies: the paper's functions' and
+the ``paper`` preset's.
 
 Keys are the configuration file's keys (``isp config`` prints them all), a
 vector or matrix key optionally followed by the index of one component
@@ -48,12 +58,15 @@ sweep keeps the rows that finished; ``--resume`` runs only the others and ends
 with the same table as an uninterrupted sweep.
 
 Columns of runs.csv: ``run``, ``controller``, ``grid_point``, ``draw``, every
-varied key's components (``gimbal.inertia.0`` ...), then ``mae_<joint>``,
+varied key's components (``gimbal.inertia.0`` ...), then, for each joint of the
+flown gimbal (``roll``, ``pitch``, ``yaw`` on the paper's), ``mae_<joint>``,
 ``rmse_<joint>``, ``max_abs_<joint>``, ``torque_rms_<joint>``,
 ``pointing_mean``, ``pointing_max``, and ``status`` ("ok", "diverged" or
-"invalid": a draw the configuration refuses, such as a negative inertia) with
-``message``. :func:`run_config` gives the config that reproduces a row with
-``isp simulate`` (``isp sweep FILE --config-of RUN`` prints it).
+"invalid": a draw the configuration or the gimbal file's checks refuse, such as
+a negative inertia) with ``message``. The figure has one panel per joint.
+:func:`run_config` gives the config that reproduces a row with ``isp simulate``
+(``isp sweep FILE --config-of RUN`` prints it and the command), and
+:func:`run_gimbal_toml` the gimbal file of its drawn bodies (``--gimbal-of RUN``).
 """
 from __future__ import annotations
 
@@ -71,17 +84,26 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config, config_from_dict, load_config, tomllib
+from . import sweep_bodies as bodies
+from .config import Config, config_from_dict, default_config, load_config, tomllib
 from .errors import SimulationDiverged, UserError
 from .files import atomic_write, ensure_folder, json_safe, write_text_atomic
 from .params import AXES, CONTROLLERS
 
 DISTRIBUTIONS = ("uniform", "normal", "log_uniform", "integers", "choice", "relative_uniform",
                  "relative_normal")
-_SWEEP_KEYS = ("controllers", "motion", "duration", "runs", "seed", "config", "skip")
-METRIC_COLUMNS = tuple(
-    [f"{m}_{axis}" for m in ("mae", "rmse", "max_abs", "torque_rms") for axis in AXES]
-    + ["pointing_mean", "pointing_max"])
+_SWEEP_KEYS = ("controllers", "motion", "duration", "runs", "seed", "config", "skip", "gimbal")
+_PER_JOINT_METRICS = ("mae", "rmse", "max_abs", "torque_rms")
+
+
+def metric_columns(joints: tuple[str, ...]) -> tuple[str, ...]:
+    """The metrics' columns of runs.csv for these joints (state order)."""
+    return tuple([f"{m}_{joint}" for m in _PER_JOINT_METRICS for joint in joints]
+                 + ["pointing_mean", "pointing_max"])
+
+
+#: The metrics' columns on the paper's gimbal.
+METRIC_COLUMNS = metric_columns(AXES)
 STATUS_COLUMNS = ("status", "message")
 #: How long to wait for the scheduler of --scheduler to answer [s].
 SCHEDULER_TIMEOUT_S = 20.0
@@ -102,6 +124,31 @@ class Sweep:
     grid: dict[str, list[Any]]               # key -> values
     source: str = ""
     shapes: dict[str, tuple[int, ...]] = field(default_factory=dict)  # key -> value shape
+    #: The gimbal flown: a preset's name or a file's absolute path; None: the paper's
+    #: functions. Its file's sha256, and its bodies as the joint keys reach them.
+    gimbal: str | None = None
+    gimbal_hash: str = ""
+    joint_tables: dict[str, Any] = field(default_factory=dict)
+    #: The body components the joint keys vary (sweep_bodies.free_components).
+    free: dict[str, list[bool]] = field(default_factory=dict)
+
+    @property
+    def model(self):
+        """The flown ``GimbalModel`` (its varied body components freed); None: the paper's
+        functions."""
+        if self.gimbal is None:
+            return None
+        return bodies.flown_model(self.gimbal, self.free, self.gimbal_hash)
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """Joint names in state order: what the metrics' columns and panels are named by."""
+        return AXES if self.gimbal is None else self.model.joints
+
+    @property
+    def tree(self) -> dict[str, Any]:
+        """What the keys reach: the starting config's tables and the gimbal's joints."""
+        return {**self.base, **self.joint_tables}
 
     @property
     def grid_points(self) -> list[dict[str, Any]]:
@@ -115,15 +162,18 @@ class Sweep:
     def columns(self) -> list[str]:
         params = [column for key in [*self.grid, *self.vary]
                   for column in _component_columns(key, self.shapes[key])]
-        return ["run", "controller", "grid_point", "draw", *params, *METRIC_COLUMNS,
-                *STATUS_COLUMNS]
+        return ["run", "controller", "grid_point", "draw", *params,
+                *metric_columns(self.joints), *STATUS_COLUMNS]
 
     def describe(self) -> dict[str, Any]:
         """The sweep as JSON (what ``--resume`` compares)."""
-        return json_safe({"controllers": list(self.controllers), "motion": self.motion,
-                          "duration": self.duration, "runs": self.runs, "seed": self.seed,
-                          "skip": self.skip, "vary": {k: list(v) for k, v in self.vary.items()},
-                          "grid": self.grid, "base": self.base})
+        described = {"controllers": list(self.controllers), "motion": self.motion,
+                     "duration": self.duration, "runs": self.runs, "seed": self.seed,
+                     "skip": self.skip, "vary": {k: list(v) for k, v in self.vary.items()},
+                     "grid": self.grid, "base": self.base}
+        if self.gimbal is not None:  # the paper's functions' sweeps describe as they did
+            described.update(gimbal=self.gimbal, gimbal_sha256=self.gimbal_hash)
+        return json_safe(described)
 
 
 # --- reading ---------------------------------------------------------------------------
@@ -176,16 +226,31 @@ def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str 
     skip = table.get("skip", 0.0)
     if isinstance(skip, bool) or not isinstance(skip, (int, float)) or not 0 <= skip < duration:
         fail(f"sweep.skip must be in [0, duration), got {skip!r}")
-    base_config = load_config(folder / table["config"]) if "config" in table else Config()
+    gimbal = model = None
+    if "gimbal" in table:
+        from .gimbal_model import gimbal_model
+
+        gimbal = bodies.resolve_gimbal(table["gimbal"], folder, fail)
+        model = gimbal_model(gimbal)
+    if "config" in table:
+        base_config = load_config(folder / table["config"], gimbal=model)
+    else:
+        base_config = Config() if model is None else default_config(model)
     base = base_config.to_dict()
+    if model is not None and not model.is_paper:
+        base.pop("gimbal")   # its bodies are its file's (config_from_dict refuses [gimbal])
+    joint_tables = {} if model is None or model.is_paper else \
+        bodies.joint_tables(model.description)
+    tree = {**base, **joint_tables}
     if not isinstance(vary_table, dict) or not isinstance(grid_table, dict):
         fail("sweep.vary and sweep.grid must be tables")
+    bodies.check_keys_for(model, [*grid_table, *vary_table], fail)
 
     shapes: dict[str, tuple[int, ...]] = {}
     for key in [*grid_table, *vary_table]:
-        shapes[key] = np.shape(_get(base, key, source))
+        shapes[key] = np.shape(_get(tree, key, source))
     for key, spec in vary_table.items():
-        leaf = np.ravel(np.asarray(_get(base, key, source), dtype=object))[0]
+        leaf = np.ravel(np.asarray(_get(tree, key, source), dtype=object))[0]
         kind = next(iter(spec)) if isinstance(spec, dict) and len(spec) == 1 else None
         if isinstance(leaf, (bool, str)) and kind != "choice":
             fail(f"sweep.vary.{key} holds {type(leaf).__name__} values: use choice = [...]")
@@ -206,16 +271,22 @@ def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str 
                 fail(f"sweep.grid.{key}: {value!r} is not shaped like the key's value "
                      f"{_shape_words(shapes[key])}")
         grid[key] = values
+    free = {} if model is None or model.is_paper else \
+        bodies.free_components(model.description, keys)
     sweep = Sweep(tuple(controllers), motion, float(duration), runs, seed, float(skip), base,
-                  vary, grid, source, shapes)
-    # Every grid point must make a config that loads (a grid value of the wrong type
-    # or without physical sense stops here); a draw that makes no sense is a run of
-    # status "invalid" instead, so one unlucky draw does not stop a sweep.
+                  vary, grid, source, shapes, gimbal=gimbal,
+                  gimbal_hash="" if model is None else model.description.content_hash,
+                  joint_tables=joint_tables, free=free)
+    # Every grid point must make a config that loads and a gimbal that is one (a grid
+    # value of the wrong type or without physical sense stops here); a draw that makes
+    # no sense is a run of status "invalid" instead, so one unlucky draw does not stop
+    # a sweep.
     for g, point in enumerate(sweep.grid_points):
-        config = json.loads(json.dumps(base))
-        for key, value in point.items():
-            _set(config, key, value)
-        config_from_dict(config, source=f"{source} (grid point {g}: {point})")
+        config, joints = _with_values(sweep, point)
+        where = f"{source} (grid point {g}: {point})"
+        config_from_dict(config, source=where, gimbal=sweep.model)
+        if joints:
+            bodies.drawn_gimbal(model.description, joints, source=where)
     return sweep
 
 
@@ -332,7 +403,7 @@ def draw_values(sweep: Sweep, draw: int) -> dict[str, Any]:
     out = {}
     for key, (name, arg) in sweep.vary.items():
         shape = sweep.shapes[key]
-        base = np.asarray(_get(sweep.base, key, sweep.source))
+        base = np.asarray(_get(sweep.tree, key, sweep.source))
         if name == "uniform":
             value = rng.uniform(arg[0], arg[1], shape)
         elif name == "normal":
@@ -367,19 +438,44 @@ def run_values(sweep: Sweep, grid_point: int, draw: int) -> dict[str, Any]:
     return {**sweep.grid_points[grid_point], **draw_values(sweep, draw)}
 
 
+def _with_values(sweep: Sweep, values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(config tables, joint tables) of the sweep's start with ``values`` set; the joint
+    tables are {} when no joint key is among them (the gimbal's file as it is)."""
+    config = json.loads(json.dumps(sweep.base))   # deep copies of plain data
+    joints = json.loads(json.dumps(sweep.joint_tables))
+    for key, value in values.items():
+        _set(joints if bodies.is_joint_key(key) else config, key, value)
+    return config, joints if any(map(bodies.is_joint_key, values)) else {}
+
+
 def run_overrides_config(sweep: Sweep, grid_point: int, draw: int) -> dict[str, Any]:
     """The plain config tables of one run: the starting config with its values set."""
-    config = json.loads(json.dumps(sweep.base))   # a deep copy of plain data
-    for key, value in run_values(sweep, grid_point, draw).items():
-        _set(config, key, value)
-    return config
+    return _with_values(sweep, run_values(sweep, grid_point, draw))[0]
+
+
+def run_joint_tables(sweep: Sweep, grid_point: int, draw: int) -> dict[str, Any]:
+    """The gimbal's bodies in one run (``sweep_bodies.joint_tables``' form); {} when the
+    sweep varies none (the gimbal's file as it is)."""
+    return _with_values(sweep, run_values(sweep, grid_point, draw))[1]
 
 
 def run_config(sweep: Sweep, run: int) -> Config:
-    """The configuration that reproduces run ``run`` with ``isp simulate``."""
+    """The configuration that reproduces run ``run`` with ``isp simulate`` (with
+    ``--gimbal`` the sweep's gimbal, or the file of :func:`run_gimbal_toml`)."""
     r = plan(sweep)[run]
     return config_from_dict(run_overrides_config(sweep, r.grid_point, r.draw),
-                            source=f"{sweep.source} (run {run})")
+                            source=f"{sweep.source} (run {run})", gimbal=sweep.model)
+
+
+def run_gimbal_toml(sweep: Sweep, run: int) -> str | None:
+    """The gimbal file of run ``run``'s drawn bodies (``isp simulate --gimbal`` flies it);
+    None when the sweep varies no body. UserError for a body no body can be."""
+    r = plan(sweep)[run]
+    joints = run_joint_tables(sweep, r.grid_point, r.draw)
+    if not joints:
+        return None
+    return bodies.drawn_gimbal_toml(sweep.model.description, joints,
+                                    source=f"{sweep.source} (run {run})")
 
 
 @dataclass(frozen=True)
@@ -392,6 +488,11 @@ class Task:
     motion: str
     duration: float
     skip: float
+    #: The gimbal (Sweep.gimbal, .free, .gimbal_hash) and the run's bodies ({}: its file's).
+    gimbal: str | None = None
+    free: dict[str, list[bool]] = field(default_factory=dict)
+    gimbal_hash: str = ""
+    joints: dict[str, Any] = field(default_factory=dict)
 
 
 def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
@@ -412,19 +513,27 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
     for key, value in task.values.items():
         row.update(_components(key, value))
     try:
-        config = config_from_dict(task.config, source=f"run {task.run.run}")
+        model = None if task.gimbal is None else \
+            bodies.flown_model(task.gimbal, task.free, task.gimbal_hash)
+        config = config_from_dict(task.config, source=f"run {task.run.run}", gimbal=model)
+        drawn = None
+        if task.joints:
+            drawn = bodies.drawn_gimbal(model.description, task.joints,
+                                        source=f"run {task.run.run}").parameters()
         motion = motion_from_spec(task.motion, config)
-        spec = RunSpec.build(task.run.controller, config, duration=task.duration, motion=motion)
+        spec = RunSpec.build(task.run.controller, config, duration=task.duration, motion=motion,
+                             gimbal=model, bodies=drawn)
         result = fly(spec, motion)
-        metrics = compute_metrics(result, skip=task.skip, hf_cutoff=config.metrics.hf_cutoff)
+        metrics = compute_metrics(result, skip=task.skip, hf_cutoff=config.metrics.hf_cutoff,
+                                  gimbal=model)
     except SimulationDiverged as exc:
         row.update(status="diverged", message=str(exc))
     except UserError as exc:
         row.update(status="invalid", message=str(exc))
     else:
-        for name in ("mae", "rmse", "max_abs", "torque_rms"):
-            for axis in AXES:
-                row[f"{name}_{axis}"] = metrics[name][axis]
+        for name in _PER_JOINT_METRICS:
+            for joint in result.joints:
+                row[f"{name}_{joint}"] = metrics[name][joint]
         row.update(pointing_mean=metrics["pointing_error_mean"],
                    pointing_max=metrics["pointing_error_max"], status="ok", message="")
     return row, time.perf_counter() - start, time.thread_time() - cpu_start
@@ -449,8 +558,9 @@ def tasks(sweep: Sweep, runs: list[Run] | None = None) -> list[Task]:
     out = []
     for r in plan(sweep) if runs is None else runs:
         values = run_values(sweep, r.grid_point, r.draw)
-        out.append(Task(r, run_overrides_config(sweep, r.grid_point, r.draw), values,
-                        sweep.motion, sweep.duration, sweep.skip))
+        config, joints = _with_values(sweep, values)
+        out.append(Task(r, config, values, sweep.motion, sweep.duration, sweep.skip,
+                        sweep.gimbal, sweep.free, sweep.gimbal_hash, joints))
     return out
 
 
@@ -558,10 +668,12 @@ def summarize(sweep: Sweep, records: list[dict[str, Any]]) -> dict[str, Any]:
             ok = [r for r in mine if r["status"] == "ok"]
             out[controller] = {"runs": len(mine), **counts,
                                "metrics": {m: distribution([r[m] for r in ok])
-                                           for m in METRIC_COLUMNS}}
+                                           for m in metric_columns(sweep.joints)}}
         return out
 
     summary: dict[str, Any] = {"runs": len(records), "controllers": group(records)}
+    if sweep.gimbal is not None:
+        summary["gimbal"] = sweep.model.describe()
     if sweep.grid:
         summary["grid"] = [{"grid_point": g, "values": point,
                             "controllers": group([r for r in records if r["grid_point"] == g])}
@@ -575,8 +687,9 @@ def plot_mae(sweep: Sweep, records: list[dict[str, Any]], path: Path) -> Path:
     from .plots import _pyplot, _save
 
     plt = _pyplot()
-    fig, axes = plt.subplots(1, len(AXES), figsize=(4 * len(AXES), 3.6), squeeze=False)
-    for ax, axis in zip(axes[0], AXES):
+    joints = sweep.joints
+    fig, axes = plt.subplots(1, len(joints), figsize=(4 * len(joints), 3.6), squeeze=False)
+    for ax, axis in zip(axes[0], joints):
         data = [[r[f"mae_{axis}"] for r in records
                  if r["controller"] == c and r["status"] == "ok" and r[f"mae_{axis}"]]
                 for c in sweep.controllers]
@@ -587,7 +700,8 @@ def plot_mae(sweep: Sweep, records: list[dict[str, Any]], path: Path) -> Path:
         ax.set_title(f"{axis}: MAE over {max(len(d) for d in data)} runs")
         ax.set_ylabel("MAE [rad]")
         ax.grid(True, which="both", alpha=0.3)
-    fig.suptitle(f"{sweep.motion}, {sweep.duration:g} s runs: distribution of the mean "
+    flown = "" if sweep.gimbal is None else f"gimbal {sweep.model.name}, "
+    fig.suptitle(f"{flown}{sweep.motion}, {sweep.duration:g} s runs: distribution of the mean "
                  f"absolute error")
     fig.tight_layout()
     return _save(fig, path)
@@ -747,7 +861,7 @@ def _warm_cache(sweep: Sweep) -> None:
     from .run_spec import RunSpec
     from .simulate import backend_for
 
-    config = config_from_dict(json.loads(json.dumps(sweep.base)))
+    config = config_from_dict(json.loads(json.dumps(sweep.base)), gimbal=sweep.model)
     for controller in sweep.controllers:
-        spec = RunSpec.build(controller, config, duration=sweep.duration)
-        backend_for(controller, spec.plant, sampled=spec.sampled)
+        spec = RunSpec.build(controller, config, duration=sweep.duration, gimbal=sweep.model)
+        backend_for(controller, spec.plant, sampled=spec.sampled, gimbal=spec.gimbal_model)

@@ -25,6 +25,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--config-of", type=int, default=None, metavar="RUN",
                    help="print the config that reproduces run RUN with `isp simulate`, "
                         "and the command; run nothing")
+    p.add_argument("--gimbal-of", type=int, default=None, metavar="RUN",
+                   help="print the gimbal file of run RUN's drawn bodies (a sweep that "
+                        "varies joint.* keys), for `isp simulate --gimbal`; run nothing")
     p.set_defaults(run=run)
 
 
@@ -33,8 +36,12 @@ def run(args: argparse.Namespace) -> int:
     from ..sweep import load_sweep, run_config, run_sweep
 
     sweep = load_sweep(args.sweep)
+    if args.config_of is not None and args.gimbal_of is not None:
+        raise UserError("give --config-of or --gimbal-of, not both")
     if args.config_of is not None:
-        return _print_config_of(sweep, args.config_of, run_config)
+        return _print_config_of(sweep, args.config_of, run_config, args.sweep)
+    if args.gimbal_of is not None:
+        return _print_gimbal_of(sweep, args.gimbal_of)
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
@@ -59,17 +66,46 @@ def run(args: argparse.Namespace) -> int:
     return 1 if outcome.failed else 0
 
 
-def _print_config_of(sweep, run: int, run_config) -> int:
+def _check_run(sweep, run: int, flag: str) -> None:
+    if not 0 <= run < sweep.n_runs:
+        raise UserError(f"{flag} {run}: the sweep has runs 0 to {sweep.n_runs - 1}")
+
+
+def _print_config_of(sweep, run: int, run_config, path: Path) -> int:
+    from ..sweep import plan, run_gimbal_toml
     from .config import default_toml
 
-    if not 0 <= run < sweep.n_runs:
-        raise UserError(f"--config-of {run}: the sweep has runs 0 to {sweep.n_runs - 1}")
-    from ..sweep import plan
-
+    _check_run(sweep, run, "--config-of")
     r = plan(sweep)[run]
-    print(f"# run {run} of {sweep.source}: {r.controller}, grid point {r.grid_point}, "
-          f"draw {r.draw}. Reproduce it with\n"
-          f"#   isp simulate --controller {r.controller} --motion {sweep.motion} "
-          f"--duration {sweep.duration!r} --config THIS_FILE.toml")
-    sys.stdout.write(default_toml(run_config(sweep, run)))
+    config = run_config(sweep, run)   # first: an impossible draw prints nothing
+    header = [f"# run {run} of {sweep.source}: {r.controller}, grid point {r.grid_point}, "
+              f"draw {r.draw}. Reproduce it with"]
+    gimbal = ""
+    if sweep.gimbal is not None:
+        gimbal = f" --gimbal {sweep.gimbal}"
+        if run_gimbal_toml(sweep, run) is not None:   # its drawn bodies
+            header.append(f"#   isp sweep {path} --gimbal-of {run} > run{run}_gimbal.toml")
+            gimbal = f" --gimbal run{run}_gimbal.toml"
+    header.append(f"#   isp simulate{gimbal} --controller {r.controller} --motion {sweep.motion} "
+                  f"--duration {sweep.duration!r} --config THIS_FILE.toml")
+    print("\n".join(header))
+    model = sweep.model
+    sys.stdout.write(default_toml(config, None if model is None or model.is_paper else model))
+    return 0
+
+
+def _print_gimbal_of(sweep, run: int) -> int:
+    from ..sweep import run_gimbal_toml
+
+    _check_run(sweep, run, "--gimbal-of")
+    if sweep.gimbal is None:
+        raise UserError("--gimbal-of: the sweep flies the paper's gimbal, whose bodies are in "
+                        "the config (--config-of)")
+    text = run_gimbal_toml(sweep, run)
+    if text is None:
+        raise UserError(f"--gimbal-of: the sweep varies no body: its runs fly {sweep.gimbal} "
+                        f"as it is")
+    print(f"# the gimbal of run {run} of {sweep.source}: {sweep.gimbal} with the run's drawn "
+          f"bodies")
+    sys.stdout.write(text)
     return 0
