@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +11,7 @@ import pytest
 
 from isp_codegen.cli import main
 from isp_codegen.commands.config import default_toml
-from isp_codegen.config import config_from_dict, default_config
+from isp_codegen.config import config_from_dict, default_config, tomllib
 from isp_codegen.errors import UserError
 from isp_codegen.gimbal_file import PRESET_DIR
 from isp_codegen.gimbal_model import gimbal_model
@@ -23,10 +22,9 @@ distributed = pytest.importorskip("distributed")
 
 #: A row and `isp simulate` of a gimbal file holding its drawn bodies fly one loop:
 #: the file is derived anew, but into the same expressions (the derivation keeps the
-#: bodies symbolic) with the same structural zeros; what lies between the two is the
-#: text round trip of the floats (repr, exact) and, at most, the order in which a
-#: re-derived function sums its terms: rounding, far below this.
-REPRODUCE_RTOL = 1e-9
+#: bodies symbolic) with the same structural zeros, so the same steps in the same
+#: order; only the text round trip of the floats (repr, exact) lies between them.
+REPRODUCE_RTOL = 1e-12
 
 PAN_TILT = """
 [sweep]
@@ -383,3 +381,34 @@ def test_a_gimbal_file_is_found_from_the_sweep_files_folder(tmp_path):
     assert sweep.gimbal == str((tmp_path / "gimbals" / "mine.toml").resolve())
     assert sweep.joints == JOINTS
     assert [r.controller for r in plan(sweep)[:2]] == ["afsmc", "pid"]
+
+
+#: The paper preset's functions and the paper's own are one model printed two ways, in
+#: different orders of operations: their runs agree to rounding (observed 3e-14 on
+#: these MAEs; test_any_gimbal holds whole runs to the same bound).
+PAPER_ROUTE_RTOL = 1e-12
+
+
+def test_the_paper_preset_takes_its_bodies_from_the_config_as_the_default_sweep_does():
+    text = """
+[sweep]
+controllers = ["pid"]
+motion = "boat"
+duration = 0.1
+runs = 2
+seed = 5
+gimbal = "paper"
+[sweep.vary]
+"gimbal.inertia" = { relative_uniform = 0.02 }
+"""
+    preset = _sweep(text)
+    default = _sweep(text.replace('gimbal = "paper"\n', ""))
+    assert preset.columns() == default.columns()      # roll, pitch, yaw as before
+    assert "gimbal" not in default.describe()         # the default sweep describes as it did
+    rows = [(fly_task(a)[0], fly_task(b)[0]) for a, b in zip(tasks(preset), tasks(default))]
+    for a, b in rows:
+        assert a["status"] == b["status"] == "ok"
+        for joint in ("roll", "pitch", "yaw"):
+            np.testing.assert_allclose(a[f"mae_{joint}"], b[f"mae_{joint}"],
+                                       rtol=PAPER_ROUTE_RTOL)
+    assert rows[0][0]["mae_roll"] != rows[1][0]["mae_roll"]   # the drawn inertia flies
