@@ -115,13 +115,18 @@ def test_the_figure_has_one_panel_per_joint(flown, monkeypatch):
 
     path, out, _ = flown
     saved = {}
-    monkeypatch.setattr(plots, "_save", lambda fig, p: saved.setdefault("fig", fig) and p)
+
+    def keep(fig, where):   # the figure itself, instead of its file
+        saved["fig"] = fig
+        return where
+
+    monkeypatch.setattr(plots, "_save", keep)
     records = [{k: (float(v) if k.startswith("mae_") else v) for k, v in r.items()}
                for r in _table(out)]
     plot_mae(load_sweep(path), records, out / "again.png")
     titles = [ax.get_title() for ax in saved["fig"].axes]
     assert [t.split(":")[0] for t in titles] == list(JOINTS)
-    assert "pan-tilt" in saved["fig"].texts[0].get_text()
+    assert "pan-tilt" in saved["fig"].get_suptitle()
 
 
 def test_the_draws_are_the_gimbals_bodies_and_within_their_bounds():
@@ -165,8 +170,36 @@ def test_varied_components_are_freed_and_one_loop_flies_every_draw():
     assert len(added) <= 1 and all(key[-1] == model.loop_key for key in added)
     loop = simulate.closed_loop("pid", "full", False, model)
     assert loop.structure["com"].tolist() == [True, True, True, False, False, True]
+    # The file's own loop cannot fly a tilt body off its y axis; the sweep's can.
+    from isp_codegen.run_spec import loop_options
+
+    config = default_config(model)
+    drawn = {**model.body_parameters(), "com": [5e-4, 1e-3, 2e-4, 0.0, 0.0, -0.015]}
+    own = simulate.closed_loop("pid", "full", False, gimbal_model("pan-tilt"))
+    with pytest.raises(ValueError, match="structural zeros"):
+        own.parameter_vector(drawn, config.pid, loop_options(config))
+    p = loop.parameter_vector(drawn, config.pid, loop_options(config))
+    assert loop.params.split(p)["com"].tolist() == drawn["com"]
     assert all(r["status"] == "ok" for r in rows)
     assert rows[0]["mae_tilt"] != rows[1]["mae_tilt"]
+
+
+def test_a_runs_own_bodies_must_be_a_gimbals_and_sized_like_its_file():
+    from isp_codegen.run_spec import RunSpec
+
+    model = gimbal_model("pan-tilt")
+    config = default_config(model)
+    bodies = model.body_parameters()
+    spec = RunSpec.build("pid", config, duration=0.01, gimbal=model,
+                         bodies={**bodies, "mass": [0.4, 0.3]})
+    assert spec.plant_bodies["mass"].tolist() == [0.4, 0.3]
+    assert RunSpec.build("pid", config, duration=0.01, gimbal=model).plant_bodies is config.gimbal
+    with pytest.raises(ValueError, match="mass.. needs 2 values"):
+        RunSpec.build("pid", config, duration=0.01, gimbal=model, bodies={**bodies, "mass": [1.0]})
+    with pytest.raises(ValueError, match="bodies needs"):
+        RunSpec.build("pid", config, duration=0.01, gimbal=model, bodies={"mass": [1.0, 1.0]})
+    with pytest.raises(ValueError, match="paper's functions"):
+        RunSpec.build("pid", duration=0.01, bodies=bodies)
 
 
 def _hand_gimbal_file(row: dict[str, str], path: Path) -> Path:
