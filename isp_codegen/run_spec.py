@@ -254,15 +254,7 @@ def _rate_steps(key: str, rate: Any, step: float, n_steps: int) -> int:
     rate = _number(key, rate)
     if not (math.isfinite(rate) and rate > 0):
         raise SettingError(key, f"must be a positive rate [Hz], got {rate:g}")
-    ratio = 1.0 / (rate * step)
-    periods = int(round(ratio))
-    if periods < 1 or abs(ratio - periods) > SAMPLE_PERIOD_RTOL * ratio:
-        raise SettingError(key, f"({rate:g} Hz): its period must be a whole number of steps "
-                           f"of {step:g} s")
-    if periods > n_steps:
-        raise SettingError(key, f"({rate:g} Hz) is less than once in the run "
-                           f"({n_steps} steps of {step:g} s)")
-    return periods
+    return sample_steps(key, rate, step, n_steps)
 
 
 def sample_steps(key: str, rate: Any, step: float, n_steps: int | None = None, *,

@@ -115,3 +115,10 @@ def test_settings_after_the_config_are_keyword_only():
     with pytest.raises(TypeError):
         RunSpec.build("pid", Config(), 0.1)
     assert RunSpec.build(controller="pid", config=None, duration=0.1).n_steps == 1000
+
+
+def test_a_torque_limit_needs_one_value_per_joint():
+    """Too few or too many limits: either would leave a joint limited by another's value."""
+    for limit in ((0.5, 0.5), (0.5, 0.5, 0.5, 0.5)):
+        with pytest.raises(SettingError, match=r"simulation.torque_limit.*needs 3 values"):
+            RunSpec.build("pid", Config(), options=LoopOptions(torque_limit=limit))
