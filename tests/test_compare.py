@@ -32,6 +32,8 @@ def _compare(capsys, *args: str) -> tuple[int, str, str]:
 #: compare flies each controller through the same RunSpec and fly() as simulate(), on
 #: the same motion: the figures agree to rounding (summation order only).
 SAME_RUN_RTOL = 1e-12
+#: metrics.csv holds eight significant digits (half a unit in the eighth: 5e-8 relative).
+CSV_RTOL = 1e-7
 
 
 def _check_contract(payload: dict, motion: str, duration: float) -> None:
@@ -291,6 +293,25 @@ def test_a_diverged_controller_gets_a_row_and_the_others_complete(tmp_path, caps
     assert "pid: diverged: the simulation diverged at t =" in text
     assert (out_dir / "torques.png").exists()   # the figures of those that completed
     assert "Traceback" not in err
+    # The health problems of the runs that completed are in the JSON, message by message.
+    expected_problems = [p["message"] for name in ("afsmc", "smc")
+                         for p in payload["controllers"][name]["health"]["problems"]]
+    assert expected_problems and payload["problems"] == expected_problems
+    # metrics.csv: the completed rows carry the JSON's figures, the diverged one only its status.
+    import csv
+    with open(out_dir / "metrics.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 9
+    for row in rows:
+        figures = payload["controllers"][row["controller"]]
+        if row["controller"] == "pid":
+            assert row["status"] == "diverged" and row["mae_rad"] == "" and row["rmse_rad"] == ""
+        else:
+            assert row["status"] == "ok"
+            assert float(row["mae_rad"]) == pytest.approx(figures["mae"][row["joint"]], rel=CSV_RTOL)
+            assert float(row["torque_rms_Nm"]) == pytest.approx(figures["torque_rms"][row["joint"]],
+                                                                rel=CSV_RTOL)
+            assert row["at_limit_share"] == ""   # no torque limit: no share, an empty cell
 
 
 def test_divergence_advice_fits_the_controller(tmp_path, capsys):
