@@ -446,3 +446,67 @@ def test_torque_statistics_agree_between_backends():
     for name in ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv"):
         a, b = fast.extras[name][:-1], slow.extras[name][:-1]
         np.testing.assert_allclose(a, b, rtol=0, atol=BACKEND_RTOL * np.abs(b).max())
+
+
+#: The command line and the library fly the same loop with the same settings: the
+#: figures printed as JSON (shortest round-trip repr) are the library's to rounding.
+CLI_RTOL = 1e-12
+#: Each flag below moves some joint's MAE by more than this share of the default run's
+#: (the plant by the least, 7e-4 over 0.2 s): a flag read but left out of the run would
+#: leave them equal to the last bit.
+FLAG_EFFECT_SHARE = 1e-4
+#: A gimbal file's worth of [gimbal] in which I_Ry != I_Rz, where Eq. (12) and the full
+#: plant differ (on the paper's gimbal they are one function).
+_UNEQUAL_TOML = ("[gimbal]\ninertia = [" + ", ".join(repr(float(v)) for v in UNEQUAL_ROLL.inertia)
+                 + "]\n")
+
+
+def _cli_figures(capsys, args: list[str]) -> dict:
+    status = cli.main(["simulate", "--controller", "afsmc", "--motion", "sine", "--json", *args])
+    assert status == 0
+    return json.loads(capsys.readouterr().out)["metrics"]
+
+
+def _library_figures(cfg: Config, skip: float = 0.0, **overrides) -> dict:
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.motion import motion_from_spec
+
+    result = simulate("afsmc", motion_from_spec("sine", cfg), 0.2, cfg, **overrides)
+    return compute_metrics(result, skip=skip, hf_cutoff=cfg.metrics.hf_cutoff)
+
+
+@pytest.mark.parametrize("flag, value, setting, toml", [
+    ("--plant", "simplified", {"plant": "simplified"}, 'plant = "simplified"'),
+    ("--controller-rate", "10000", {"controller_rate": 10000.0}, "controller_rate = 10000.0"),
+    ("--step", "1.25e-4", {"step": 1.25e-4}, "step = 1.25e-4"),
+    ("--log-every", "3", {"log_every": 3}, "log_every = 3"),
+    ("--skip", "0.05", {"skip": 0.05}, None),
+])
+def test_each_simulate_flag_and_its_config_key_reach_the_run(flag, value, setting, toml,
+                                                             tmp_path, capsys):
+    """`isp simulate FLAG VALUE` and the config key it overrides give the figures of the
+    library run with that setting, which differ from the default run's. Catches a flag
+    parsed but not passed on (or passed to the wrong setting), and a key the command
+    reads but the run ignores (the plant on a gimbal where the two plants differ)."""
+    from isp_codegen.config import load_config
+
+    base = tmp_path / "base.toml"
+    base.write_text(_UNEQUAL_TOML)
+    cfg = load_config(base)
+    skip = setting.get("skip", 0.0)
+    overrides = {k: v for k, v in setting.items() if k != "skip"}
+    expected = _library_figures(cfg, skip=skip, **overrides)
+    default = _library_figures(cfg)
+    runs = [_cli_figures(capsys, ["--config", str(base), "--duration", "0.2", flag, value])]
+    if toml is not None:
+        keyed = tmp_path / "keyed.toml"
+        keyed.write_text(_UNEQUAL_TOML + f"[simulation]\n{toml}\n")
+        runs.append(_cli_figures(capsys, ["--config", str(keyed), "--duration", "0.2"]))
+    for figures in runs:
+        for name in ("mae", "max_abs", "torque_rms"):
+            got = [figures[name][a] for a in ("roll", "pitch", "yaw")]
+            want = [expected[name][a] for a in ("roll", "pitch", "yaw")]
+            np.testing.assert_allclose(got, want, rtol=CLI_RTOL)
+    moved = max(abs(expected["mae"][a] - default["mae"][a]) / default["mae"][a]
+                for a in ("roll", "pitch", "yaw"))
+    assert moved > FLAG_EFFECT_SHARE, f"{flag} does not change the run"
