@@ -413,3 +413,105 @@ def test_wave_directions_are_the_inverse_of_the_cos_squared_cdf():
         low, high = np.where(below, mid, low), np.where(below, high, mid)
     np.testing.assert_allclose(_cos2_directions(Draws(), u.size), (low + high) / 2, rtol=0,
                                atol=DIRECTION_ATOL)
+
+
+#: The boat's angles and heave re-summed here from their definitions: the same sums of
+#: sinusoids in another order, rounding only (angles ~0.1 rad, 40 terms).
+BOAT_RESUM_ATOL = 1e-12
+
+#: Every [motion.boat] key away from its default and the axes unlike each other, so that
+#: a key ignored, a constant changed or two axes' values exchanged moves the motion.
+_BOAT_TOML = """[motion.boat]
+hs = 1.5
+tp = 6.0
+spectrum = "{spectrum}"
+peak_enhancement = 2.0
+heading_deg = 60.0
+spreading = {spreading}
+natural_period = [2.7, 3.3, 6.0]
+damping = [0.2, 0.35, 0.5]
+effective_slope = 0.6
+yaw_gain = 1.7
+trim_deg = [1.0, -2.0, 3.0]
+harmonics = 40
+seed = 7
+heave_period = 2.0
+heave_damping = 0.25
+heave_gain = 0.8
+surge_sway_gain = 0.9
+"""
+
+
+def _jonswap(omega, hs, tp, gamma):
+    """Bretschneider times gamma^exp(-(w - wp)^2 / (2 s^2 wp^2)), s = 0.07 | 0.09 [m^2 s]."""
+    wp = 2 * np.pi / tp
+    pm = 5 / 16 * hs ** 2 * wp ** 4 * omega ** -5.0 * np.exp(-5 / 4 * (wp / omega) ** 4)
+    s = np.where(omega > wp, 0.09, 0.07)
+    return pm * gamma ** np.exp(-((omega - wp) / (s * wp)) ** 2 / 2)
+
+
+@pytest.mark.parametrize("spectrum, spreading", [("jonswap", "true"),
+                                                 ("pierson-moskowitz", "false")])
+def test_boat_motion_is_its_sea_re_summed_from_every_config_key(spectrum, spreading, tmp_path):
+    """The boat motion of a config with every [motion.boat] key changed is the sum its
+    docstring defines, re-summed here component by component: draws (frequency in each
+    band, phase, cos^2 direction) from the seed, amplitudes from the spectrum scaled to the
+    variance (Hs/4)^2, slope effective_slope k a, excitation [sin b, cos b, yaw_gain sin 2b],
+    each axis's second-order response, the trim; heave through its own response, surge and
+    sway a quarter period ahead. Catches a key the motion ignores (peak_enhancement,
+    heave_period, heave_damping had no effect test), a wrong spectrum constant, and
+    per-axis periods or damping ratios taken in another axis order."""
+    from isp_codegen.config import load_config
+    from isp_codegen.motion.boat import _cos2_directions
+
+    path = tmp_path / "boat.toml"
+    path.write_text(_BOAT_TOML.format(spectrum=spectrum, spreading=spreading))
+    motion = mo.motion_from_spec("boat", load_config(path))
+    n, hs, tp = 40, 1.5, 6.0
+    rng = np.random.default_rng(7)
+    wp = 2 * np.pi / tp
+    edges = np.linspace(0.4 * wp, 4.0 * wp, n + 1)
+    omega = edges[:-1] + np.diff(edges) * rng.uniform(0.0, 1.0, n)
+    phase = rng.uniform(0.0, 2 * np.pi, n)
+    direction = _cos2_directions(rng, n) if spreading == "true" else np.zeros(n)
+    density = _jonswap(omega, hs, tp, 2.0 if spectrum == "jonswap" else 1.0)
+    a = np.sqrt(2 * density * np.diff(edges))
+    a *= (hs / 4) / np.sqrt(np.sum(a ** 2) / 2)
+    beta = np.radians(60.0) + direction
+    t = np.linspace(0.0, 20.0, 57)
+    arg = np.outer(t, omega) + phase                       # (times, components)
+    expected = np.empty((t.size, 3))
+    for i, (period, zeta, gain) in enumerate(zip([2.7, 3.3, 6.0], [0.2, 0.35, 0.5],
+                                                  [np.sin(beta), np.cos(beta),
+                                                   1.7 * np.sin(2 * beta)])):
+        wn = 2 * np.pi / period
+        h = wn ** 2 / (wn ** 2 - omega ** 2 + 2j * zeta * wn * omega)
+        slope = 0.6 * a * omega ** 2 / 9.80665
+        expected[:, i] = np.radians([1.0, -2.0, 3.0][i]) + np.sum(
+            gain * slope * np.abs(h) * np.cos(arg + np.angle(h)), axis=1)
+    np.testing.assert_allclose(motion.attitude(t), expected, rtol=0, atol=BOAT_RESUM_ATOL)
+    wz = 2 * np.pi / 2.0
+    hz = 0.8 * wz ** 2 / (wz ** 2 - omega ** 2 + 2j * 0.25 * wz * omega)
+    heave = -np.sum(a * np.abs(hz) * np.cos(arg + np.angle(hz)), axis=1)   # z down
+    orbital = 0.9 * a * np.sin(arg)                          # Re(-j a e^{j arg})
+    displacement = motion.centre_displacement(t)
+    np.testing.assert_allclose(displacement[:, 2], heave, rtol=0, atol=BOAT_RESUM_ATOL)
+    np.testing.assert_allclose(displacement[:, 0], -np.sum(np.cos(beta) * orbital, axis=1),
+                               rtol=0, atol=BOAT_RESUM_ATOL)
+    np.testing.assert_allclose(displacement[:, 1], -np.sum(np.sin(beta) * orbital, axis=1),
+                               rtol=0, atol=BOAT_RESUM_ATOL)
+
+
+def test_jonswap_with_unit_peak_enhancement_is_pierson_moskowitz():
+    """JONSWAP is Pierson-Moskowitz times gamma^r: at gamma = 1 the two seas are one, and
+    at the standard 3.3 the peak stands higher. Catches peak_enhancement read but not
+    passed to the spectrum, and the spectrum key ignored."""
+    t = np.linspace(0.0, 30.0, 61)
+    pm = mo.BoatMotion(BoatSettings(spectrum="pierson-moskowitz")).attitude(t)
+    unit = mo.BoatMotion(BoatSettings(spectrum="jonswap", peak_enhancement=1.0)).attitude(t)
+    np.testing.assert_allclose(unit, pm, rtol=0, atol=BOAT_RESUM_ATOL)
+    peaked = mo.BoatMotion(BoatSettings(spectrum="jonswap", peak_enhancement=3.3)).attitude(t)
+    assert np.abs(peaked - pm).max() > 1e3 * BOAT_RESUM_ATOL
+    omega = np.linspace(0.5, 3.0, 7)
+    np.testing.assert_allclose(mo.wave_spectrum(omega, 1.0, 5.0, "jonswap", 2.5),
+                               _jonswap(omega, 1.0, 5.0, 2.5), rtol=1e-12)
