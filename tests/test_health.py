@@ -204,3 +204,124 @@ def test_a_leak_bounds_sigma_and_the_warning_goes():
     result = simulate("afsmc", motion_from_spec("boat", config), 3.0, config)
     health = assess(result, config.health, torque_limit=config.simulation.torque_limit)
     assert not health["gains"]["sigma[roll]"]["growing"]
+
+
+# --- each [health] threshold and window, at both sides of a hand-worked value -------------
+
+#: The grid's 1e-4 s step against the closed forms: a window starts on the first sample
+#: after its nominal start, and a sampled square wave loses a switch at the record's ends.
+HAND_RTOL = 2e-3
+
+
+def _two_tone_run():
+    """2 s at 10 kHz. roll: held at its 0.5 N m limit for the first 0.3 s, then a small
+    2 Hz sine; pitch: still; yaw: 0.1 sin(2 pi 4 t) plus a 0.1 N m square wave switching
+    300 times a second (inside an unlimited yaw). Its yaw figures in closed form: the
+    square's power (0.01 N^2 m^2) is all above 20 Hz, the sine's (0.005) below it, so the
+    HF share is 2/3; TV per second 300 x 0.2 + 4 x 4 x 0.1 = 61.6 N m/s over 2 std =
+    2 sqrt(0.015): 251.5 swings a second."""
+    n = 20000
+    t = np.arange(n) * 1e-4
+    roll = np.where(np.arange(n) < 3000, 0.5, 0.01 * np.sin(2 * np.pi * 2.0 * t))
+    square = 0.1 * np.where(np.floor(t * 300.0 + 0.5) % 2 == 0, 1.0, -1.0)
+    yaw = 0.1 * np.sin(2 * np.pi * 4.0 * t) + square
+    return _fake_run(np.column_stack([roll, 0 * t, yaw]), t), t
+
+
+YAW_HF_SHARE = 2.0 / 3.0
+YAW_SWINGS = 61.6 / (2 * np.sqrt(0.015))
+
+
+def test_startup_and_at_limit_share_decide_the_saturation_warning():
+    """health.startup leaves its seconds out of the torque checks: roll, held at its limit
+    for the first 0.3 s, is at it for 0.1 / 1.8 of the samples from 0.2 s and never from
+    0.5 s; health.at_limit_share = 5 % reports that share, 6 % does not. Catches startup
+    read but not applied (or the skip applied in its place) and the share's comparison
+    turned around."""
+    run, _ = _two_tone_run()
+    limits = [0.5, np.inf, np.inf]
+    late = assess(run, HealthSettings(startup=0.5), torque_limit=limits)
+    assert late["checked_from_s"] == 0.5 and late["joints"]["roll"]["at_limit_share"] == 0.0
+    assert "torque_limit" not in {p["kind"] for p in late["problems"]}
+    share = 1000 / 18000
+    for threshold, reported in ((0.05, True), (0.06, False)):
+        early = assess(run, HealthSettings(startup=0.2, at_limit_share=threshold),
+                       torque_limit=limits)
+        assert early["checked_from_s"] == 0.2
+        assert early["joints"]["roll"]["at_limit_share"] == pytest.approx(share, rel=HAND_RTOL)
+        kinds = {p["kind"]: p["where"] for p in early["problems"]}
+        assert (kinds.get("torque_limit") == ["roll"]) is reported, kinds
+
+
+@pytest.mark.parametrize("settings, chatters", [
+    (HealthSettings(hf_share=0.6, switching_rate=240.0), True),
+    (HealthSettings(hf_share=0.7, switching_rate=240.0), False),    # the share is 2/3
+    (HealthSettings(hf_share=0.6, switching_rate=260.0), False),    # the rate is 251.5/s
+])
+def test_hf_share_and_switching_rate_both_decide_chattering(settings, chatters):
+    """Yaw's torque has an HF share of 2/3 and 251.5 swings a second (closed forms in
+    _two_tone_run): it chatters only when both thresholds lie below its figures. Catches
+    either threshold ignored, 'and' taken for 'or', and a figure computed wrongly."""
+    run, _ = _two_tone_run()
+    health = assess(run, settings)
+    yaw = health["joints"]["yaw"]
+    assert yaw["torque_hf_share"] == pytest.approx(YAW_HF_SHARE, rel=HAND_RTOL)
+    assert yaw["switching_rate_hz"] == pytest.approx(YAW_SWINGS, rel=HAND_RTOL)
+    assert health["joints"]["pitch"]["switching_rate_hz"] == 0.0
+    assert (yaw["oscillation"] == "chattering") is chatters
+    assert ({p["kind"] for p in health["problems"]} == {"chattering"}) is chatters
+
+
+def test_growth_window_and_share_judge_each_gain_against_its_own_axis():
+    """sigma_i = c_i t^2 over 10 s: on an even grid the least-squares slope over the
+    window is 2 x its mid time, so the growth share is 2 t_mid x span / (a_i + sigma_i(T)),
+    with a = [1, 3, 2] and c = [0.01, 0.02, 0.03] unequal per axis; f[roll,pitch] =
+    -0.02 t^2 grows below zero, judged against max(1, |f|). health.growth_window sets the
+    window (a third here, not the default quarter) and growth_share = 0.25 splits the axes.
+    Catches the window ignored, a's axes in another order, and the threshold's comparison
+    turned around."""
+    t = np.linspace(0.0, 10.0, 1001)
+    c, a = np.array([0.01, 0.02, 0.03]), np.array([1.0, 3.0, 2.0])
+    sigma = np.outer(t ** 2, c)
+    f = np.tile(np.eye(3), (t.size, 1, 1))
+    f[:, 0, 1] = -0.02 * t ** 2
+    run = _fake_run(np.zeros((t.size, 3)), t, controller_params={"a": a.tolist(),
+                                                                   "sigma_leak": [0.0] * 3})
+    run.states = {"sigma": sigma, "f": f}
+    window = 1.0 / 3.0
+    gains = assess(run, HealthSettings(growth_window=window, growth_share=0.25))["gains"]
+    tw = t[t >= 10.0 - window * 10.0]
+    mid, span = (tw[0] + tw[-1]) / 2, tw[-1] - tw[0]
+    expected = 2 * mid * span * c / (a + 100 * c)          # [0.277, 0.222, 0.333]
+    for i, axis in enumerate(("roll", "pitch", "yaw")):
+        gain = gains[f"sigma[{axis}]"]
+        assert gain["growth_share"] == pytest.approx(expected[i], rel=1e-9)
+        assert gain["window_s"] == pytest.approx(span, rel=1e-12)
+        assert bool(gain["growing"]) is bool(expected[i] > 0.25)
+    assert gains["f[roll,pitch]"]["growth_share"] == pytest.approx(
+        2 * 0.02 * mid * span / 2.0, rel=1e-9)
+    assert gains["f[roll,pitch]"]["growing"] and not gains["f[pitch,roll]"]["growing"]
+
+
+@pytest.mark.parametrize("command", [["simulate", "--controller", "pid"],
+                                     ["compare", "--controllers", "pid"]])
+def test_both_commands_judge_the_run_by_the_configs_health_section(command, tmp_path, capsys):
+    """A [health] section given to `isp simulate` or `isp compare` is the one the run is
+    judged by: pitch's range narrowed to [-0.5, 45] deg, which the sine's pitch reference
+    leaves (it reaches -0.85 deg in 0.3 s), is reported for pitch alone, with the range in
+    the message. Catches a command that reads the config but judges with the defaults."""
+    toml = _write_toml(tmp_path / "range.toml", "[health]\njoint_range_deg = "
+                       "[[-45.0, 45.0], [-0.5, 45.0], [-180.0, 180.0]]\n")
+    status = cli.main([*command, "--motion", "sine", "--duration", "0.3", "--config", str(toml),
+                       "--json"])
+    captured = capsys.readouterr()
+    assert status == 0
+    payload = json.loads(captured.out)
+    health = payload["health"] if command[0] == "simulate" else \
+        payload["controllers"]["pid"]["health"]
+    reference = [p for p in health["problems"] if p["kind"] == "reference_range"]
+    assert len(reference) == 1 and reference[0]["where"] == ["pitch"]
+    assert "outside -0.5..45 deg" in reference[0]["message"]
+    assert health["joints"]["pitch"]["range_rad"] == pytest.approx(np.radians([-0.5, 45.0]))
+    assert any("the reference leaves the joint range: pitch" in line
+               for line in captured.err.splitlines())
