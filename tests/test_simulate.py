@@ -510,3 +510,100 @@ def test_each_simulate_flag_and_its_config_key_reach_the_run(flag, value, settin
     moved = max(abs(expected["mae"][a] - default["mae"][a]) / default["mae"][a]
                 for a in ("roll", "pitch", "yaw"))
     assert moved > FLAG_EFFECT_SHARE, f"{flag} does not change the run"
+
+
+#: Every key of [pid], [afsmc] and [smc] away from its default, unequal per axis, gamma and
+#: f0 not symmetric, breakpoints and outputs unlike the paper's: a key the loop ignores, a
+#: per-axis vector flown in another axis order or a matrix transposed changes the run.
+_LAW_TOML = """[pid]
+kp = [5.0, 7.0, 9.0]
+ki = [15.0, 4.0, 25.0]
+kd = [1.5, 2.5, 2.2]
+
+[afsmc]
+c = [12.0, 25.0, 8.0]
+a = [0.8, 2.5, 1.2]
+gamma = [[8.0, 3.0, 1.0], [0.5, 12.0, 2.0], [4.0, 0.2, 9.0]]
+eta = [14.0, 20.0, 11.0]
+breakpoints = [[-0.4, -0.25, -0.1, 0.0, 0.12, 0.2, 0.6],
+               [-1.2, -0.7, -0.4, 0.05, 0.5, 0.8, 1.1],
+               [-6.0, -2.5, -1.2, 0.0, 0.9, 3.5, 8.0]]
+outputs = [[-1.2, -0.4, 0.05, 0.6, 0.9], [-2.5, -1.0, 0.0, 1.2, 3.5],
+           [-0.8, -0.6, -0.1, 0.4, 1.3]]
+sigma_leak = [3.0, 1.0, 6.0]
+f0 = [[1.1, 0.2, -0.1], [0.05, 0.9, 0.3], [-0.2, 0.1, 1.2]]
+sigma0 = [0.02, 0.05, 0.01]
+
+[smc]
+c = [9.0, 28.0, 11.0]
+a = [1.1, 2.8, 0.9]
+gamma = [[2.0, 1.0, 0.0], [0.0, 3.0, 0.5], [1.5, 0.0, 2.5]]
+eta = [5.0, 2.0, 8.0]
+outputs = [[-1.0, -0.5, 0.0, 0.5, 0.7], [-3.0, -1.5, 0.0, 1.5, 2.2],
+           [-1.0, -0.5, 0.0, 0.5, 1.4]]
+sigma_leak = [0.5, 2.0, 1.0]
+f0 = [[0.9, -0.1, 0.2], [0.1, 1.1, 0.0], [0.3, -0.2, 1.05]]
+sigma0 = [0.03, 0.01, 0.04]
+"""
+#: The adaptive states' increments over the run against the trapezoid rule on the
+#: logged s and u_f at every step (RK4 takes them at its stages): O(h^2) relative once
+#: the start-up transient is over, as for SIGMA_RTOL.
+ADAPTATION_RTOL = 1e-3
+
+
+@pytest.mark.parametrize("controller", ["pid", "afsmc", "smc"])
+def test_every_controller_key_of_the_config_file_reaches_the_loop(controller, tmp_path):
+    """With every key of the controller's section changed (asymmetric gamma and f0,
+    unequal per-axis values), read from a TOML file: the adaptive states start at f0 and
+    sigma0, every logged torque is the law of the logged errors with those parameters,
+    and f and sigma grow as df_ij/dt = gamma_ij s_i u_f,j and dsigma_i/dt = eta_i s_i^2 -
+    sigma_leak_i sigma_i (afsmc: integrated over the run; smc, sampled at 1/step: one
+    forward Euler step per row, undone to give the states its torque used). The paper's
+    values, with symmetric gamma and f0 and smc's adaptation off, could not show a
+    transposed gamma, a per-axis vector in another order or a key left at its default."""
+    from isp_codegen.config import load_config
+
+    path = tmp_path / "laws.toml"
+    path.write_text(_LAW_TOML)
+    cfg = load_config(path)
+    params = getattr(cfg, controller)
+    result = simulate(controller, Sinusoid(), 0.2, cfg, log_every=1)
+    states = {name: value.copy() for name, value in result.states.items()}
+    if controller == "smc":
+        # smc is sampled at 1/step: its logged states are already advanced by forward
+        # Euler over the step from those its torque used, with u_f = Phi_PB sign(s).
+        h, s = result.metadata["step_s"], result.extras["s"]
+        u = params.outputs[:, -1] * np.sign(s)
+        np.testing.assert_array_equal(result.extras["u_f"], u)
+        states["f"] -= h * params.gamma * s[:, :, None] * u[:, None, :]
+        states["sigma"] = (states["sigma"] - h * params.eta * s ** 2) / (1 - h * params.sigma_leak)
+    for k in range(0, len(result.t), 97):
+        e, de = result.e[k], result.de[k]
+        if controller == "pid":
+            expected = ref.pid_torque(e, de, states["integral"][k], params)
+        else:
+            expected = ref.sliding_mode_torque(e, de, states["sigma"][k], states["f"][k],
+                                               params, fuzzy=controller == "afsmc")
+        np.testing.assert_allclose(result.tau[k], expected, rtol=0,
+                                   atol=LAW_RTOL * max(np.linalg.norm(expected), 1e-12))
+    if controller == "pid":
+        return
+    np.testing.assert_allclose(states["f"][0], params.f0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(states["sigma"][0], params.sigma0, rtol=0, atol=1e-15)
+    if controller == "smc":
+        return
+    after = result.t >= TRANSIENT_S
+    t, s, u = result.t[after], result.extras["s"][after], result.extras["u_f"][after]
+    sigma, f = result.states["sigma"][after], result.states["f"][after]
+    dt = np.diff(t)
+
+    def trapezoid(rate):
+        return np.sum(0.5 * (rate[1:] + rate[:-1]) * dt.reshape(-1, *([1] * (rate.ndim - 1))),
+                      axis=0)
+
+    df = trapezoid(params.gamma * s[:, :, None] * u[:, None, :])
+    np.testing.assert_allclose(f[-1] - f[0], df, rtol=ADAPTATION_RTOL,
+                               atol=ADAPTATION_RTOL * np.abs(df).max())
+    dsigma = trapezoid(params.eta * s ** 2 - params.sigma_leak * sigma)
+    np.testing.assert_allclose(sigma[-1] - sigma[0], dsigma, rtol=ADAPTATION_RTOL,
+                               atol=ADAPTATION_RTOL * np.abs(dsigma).max())
