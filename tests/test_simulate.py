@@ -607,3 +607,24 @@ def test_every_controller_key_of_the_config_file_reaches_the_loop(controller, tm
     dsigma = trapezoid(params.eta * s ** 2 - params.sigma_leak * sigma)
     np.testing.assert_allclose(sigma[-1] - sigma[0], dsigma, rtol=ADAPTATION_RTOL,
                                atol=ADAPTATION_RTOL * np.abs(dsigma).max())
+
+
+@pytest.mark.parametrize("start", ["reference", "rest"])
+def test_start_puts_the_joint_rates_on_the_reference_or_at_rest(start, tmp_path):
+    """[simulation] start (read from a file): "reference" starts the joints at the rates
+    that hold the camera still, at q = 0 on this rates-only motion dq = -w(0) = -A 2 pi f
+    per axis (unequal); "rest" at dq = 0, which leaves a start-up error rate de = w(0).
+    Catches the key read but ignored (no test showed its effect) and the two cases
+    exchanged."""
+    from isp_codegen.config import load_config
+
+    path = tmp_path / "start.toml"
+    path.write_text(f'[simulation]\nstart = "{start}"\n')
+    motion = Sinusoid()
+    result = simulate("pid", motion, 0.01, load_config(path), log_every=1)
+    w0 = motion.a * motion.omega                      # p, q, r at t = 0 [rad/s]
+    np.testing.assert_array_equal(result.q[0], 0.0)
+    np.testing.assert_allclose(result.dq_ref[0], -w0, rtol=1e-12)
+    expected = -w0 if start == "reference" else np.zeros(3)
+    np.testing.assert_allclose(result.dq[0], expected, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(result.de[0], expected + w0, rtol=1e-12, atol=1e-15)
