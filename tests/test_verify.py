@@ -681,3 +681,48 @@ def test_cli_exit_2_on_a_nonphysical_config(tmp_path, capsys):
                     "6.55e-3, 1.46e-3, 5.46e-3]\n")
     assert main(["verify", "--config", str(path)]) == 2
     assert capsys.readouterr().err.startswith("isp: error:")
+
+
+#: The CLI's envelope figures and the NumPy model's on the same samples: cancellation in
+#: nearly equal accelerations, as in test_envelope_figures_reproduced_by_the_numpy_model.
+CLI_ENVELOPE_RTOL = 1e-6
+
+
+def test_every_envelope_flag_and_the_seed_reach_the_sampled_figures(tmp_path, capsys):
+    """`isp verify` with every envelope flag away from its default (asymmetric joint
+    ranges, unequal limits) and --seed, --samples, on a gimbal where Eq. (12) differs from
+    the full model: its envelope figures are those of the NumPy model on samples drawn
+    here by hand, uniform in [low, high] for the angles and in [-limit, limit] for dq, w,
+    dw and tau, in that order from the seed. Catches a flag parsed but not passed on
+    (--roll-range, --yaw-range, --max-joint-rate, --max-base-rate, --max-base-accel and
+    --seed had no test), two ranges exchanged, and a limit applied to another input."""
+    config = tmp_path / "gimbal.toml"
+    config.write_text("[gimbal]\ninertia = [" + ", ".join(repr(float(x))
+                                                      for x in UNEQUAL_ROLL.inertia) + "]\n")
+    samples, seed = 200, 11
+    flags = {"--roll-range": (-30.0, 20.0), "--pitch-range": (-8.0, -2.0),
+             "--yaw-range": (10.0, 60.0), "--max-joint-rate": (1.5,), "--max-base-rate": (0.7,),
+             "--max-base-accel": (3.0,), "--max-torque": (0.3,)}
+    argv = ["verify", "--json", "--config", str(config), "--samples", str(samples),
+            "--seed", str(seed)]
+    for flag, values in flags.items():
+        argv += [flag, *map(str, values)]
+    main(argv)
+    figures = json.loads(capsys.readouterr().out)["envelope_errors"]
+    rng = np.random.default_rng(seed)
+    low = np.radians([flags["--roll-range"][0], flags["--pitch-range"][0], flags["--yaw-range"][0]])
+    high = np.radians([flags["--roll-range"][1], flags["--pitch-range"][1],
+                       flags["--yaw-range"][1]])
+    states = {"q": rng.uniform(low, high, (samples, 3))}
+    for name, flag in (("dq", "--max-joint-rate"), ("w", "--max-base-rate"),
+                       ("dw", "--max-base-accel"), ("tau", "--max-torque")):
+        limit = flags[flag][0]
+        states[name] = rng.uniform(-limit, limit, (samples, 3))
+    expected = independent_errors(UNEQUAL_ROLL, states)
+    for key, values in expected.items():
+        p50, p95, p99 = np.percentile(values, v.PERCENTILES)
+        got = figures[key]
+        assert got["samples"] == samples
+        for a, b in ((got["max"], values.max()), (got["p50"], p50), (got["p95"], p95),
+                     (got["p99"], p99)):
+            assert a == pytest.approx(b, rel=CLI_ENVELOPE_RTOL), key
