@@ -726,3 +726,45 @@ def test_every_envelope_flag_and_the_seed_reach_the_sampled_figures(tmp_path, ca
         for a, b in ((got["max"], values.max()), (got["p50"], p50), (got["p95"], p95),
                      (got["p99"], p99)):
             assert a == pytest.approx(b, rel=CLI_ENVELOPE_RTOL), key
+
+
+#: Figures of two verify runs on the same seeded angles: the torques are one product of
+#: the same gains with a scalar, rounding only.
+SAME_SAMPLES_RTOL = 1e-12
+
+
+def test_max_tilt_and_max_linear_accel_set_the_imbalance_torques(tmp_path, capsys):
+    """On the same seeded joint angles of an imbalanced gimbal, the largest torque of a
+    linear acceleration up to A is A |G_k| (so 5 m/s^2 is 2.5 times 2 m/s^2), and gravity
+    with the base tilted up to 90 deg reaches every direction, g |G_k| (g / A times the
+    acceleration's); level (0 deg) it is at most that. The headroom is their sum over
+    each joint's limit: the config's finite torque_limit, else --max-torque. Catches
+    --max-tilt and --max-linear-accel ignored (no test changed them) and the limits
+    taken in another joint order."""
+    from isp_codegen.gimbal_model import gimbal_model
+
+    config = tmp_path / "limits.toml"
+    config.write_text("[simulation]\ntorque_limit = [0.2, inf, 0.1]\n")
+    common = ["verify", "--json", "--gimbal", "yaw-roll-pitch", "--samples", "300",
+              "--seed", "4", "--config", str(config), "--max-torque", "0.4"]
+
+    def torques(tilt, accel):
+        main([*common, "--max-tilt", str(tilt), "--max-linear-accel", str(accel)])
+        checks = json.loads(capsys.readouterr().out)["gimbal"]["checks"]
+        return ({key: np.array(list(checks[key]["figures"]["torque"].values()))
+                 for key in ("gravity_torque", "acceleration_torque")},
+                np.array(list(checks["torque_headroom"]["figures"]["share"].values())))
+
+    g = gimbal_model("yaw-roll-pitch").gravity
+    tilted, tilted_share = torques(90.0, 2.0)
+    level, level_share = torques(0.0, 5.0)
+    np.testing.assert_allclose(level["acceleration_torque"], 2.5 * tilted["acceleration_torque"],
+                               rtol=SAME_SAMPLES_RTOL)
+    np.testing.assert_allclose(tilted["gravity_torque"], g / 2.0 * tilted["acceleration_torque"],
+                               rtol=SAME_SAMPLES_RTOL)
+    assert np.all(level["gravity_torque"] <= tilted["gravity_torque"] * (1 + SAME_SAMPLES_RTOL))
+    assert np.any(level["gravity_torque"] < 0.99 * tilted["gravity_torque"])
+    limit = np.array([0.2, 0.4, 0.1])   # joints in state order: pitch, roll, yaw
+    for run, share in ((tilted, tilted_share), (level, level_share)):
+        np.testing.assert_allclose(share, (run["gravity_torque"] + run["acceleration_torque"])
+                                   / limit, rtol=SAME_SAMPLES_RTOL)
