@@ -364,3 +364,49 @@ def test_controllers_and_window_choose_what_is_drawn(tmp_path, capsys):
     status, _, err = _compare(capsys, "--motion", "sine", "--duration", "1", "--window", "0.5",
                               "2", "--plots", "--out", str(tmp_path / "other"))
     assert status == 2 and "--window 0.5 2" in err and not (tmp_path / "other").exists()
+
+
+#: A [simulation] and [motion.sine] section with every run setting away from its default
+#: and unequal per axis, on a gimbal where I_Ry != I_Rz (the two plants differ there).
+_RUN_SETTINGS_TOML = """[gimbal]
+inertia = [0.0004, 0.000253, 0.0005, 0.00498, 0.00202, 0.00346, 0.00655, 0.00146, 0.00546]
+
+[simulation]
+step = 1.25e-4
+log_every = 4
+plant = "simplified"
+controller_rate = 8000.0
+torque_limit = [0.02, inf, 0.015]
+friction_smoothing = 0.05
+start = "rest"
+
+[motion.sine]
+amplitude_deg = [4.0, 2.5, 3.0]
+frequency = [0.3, 0.2, 0.25]
+phase_deg = [20.0, 70.0, -40.0]
+"""
+
+
+def test_compare_flies_every_simulation_setting_of_the_config(tmp_path, capsys):
+    """Each controller's figures in `isp compare` are those of simulate() with the
+    config's [simulation] (step, log_every, plant, controller rate, per-axis torque
+    limits, smooth friction, start) and [motion.sine], and not the default run's.
+    Catches compare building its runs from the defaults for any one of them, as a
+    setting read but ignored by one command."""
+    path = tmp_path / "run.toml"
+    path.write_text(_RUN_SETTINGS_TOML)
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
+                              "--config", str(path))
+    assert status == 0
+    payload = json.loads(out)
+    config = load_config(path)
+    _check_figures_of_the_same_runs(payload, "sine", float(SHORT), config)
+    for name in ("afsmc", "pid", "smc"):
+        plain = compute_metrics(simulate(name, motion_from_spec("sine"), float(SHORT), Config()))
+        assert payload["controllers"][name]["samples"] != plain["samples"]   # log_every, step
+        assert payload["controllers"][name]["mae"]["roll"] != pytest.approx(
+            plain["mae"]["roll"], rel=1e-2)
+    # Roll and yaw saturate at their own limits; pitch is unlimited.
+    peak = {a: payload["controllers"]["pid"]["torque_peak"][a] for a in AXES}
+    assert peak["roll"] == pytest.approx(0.02) and peak["yaw"] == pytest.approx(0.015)
+    assert peak["pitch"] > 0.02
