@@ -236,3 +236,69 @@ def test_afsmc_flies_as_its_equivalent_pd():
     as_pd = compute_metrics(simulate("pid", motion, 5.0, replace(config, pid=pd)))["mae"]
     for joint in AXES:
         assert as_pd[joint] == pytest.approx(afsmc[joint], rel=EQUIVALENT_PD_RTOL)
+
+
+#: Roots of the hand-written cubics against the eigenvalues of the linearized loop:
+#: both are double-precision root finding of well-separated poles.
+POLE_RTOL = 1e-7
+
+_PID_TOML = """[gimbal]
+inertia = [0.0004, 0.000253, 0.0005, 0.00498, 0.00202, 0.00346, 0.00655, 0.00146, 0.00546]
+viscous = [0.01, 0.03, 0.02]
+coulomb = [0.02, 0.01, 0.04]
+
+[pid]
+kp = [5.0, 7.0, 9.0]
+ki = [15.0, 4.0, 25.0]
+kd = [1.5, 2.5, 2.2]
+
+[simulation]
+friction_smoothing = 0.5
+"""
+
+
+@pytest.mark.parametrize("plant", ["full", "simplified"])
+def test_pid_poles_are_the_roots_of_each_axis_cubic(plant, tmp_path, capsys):
+    """At the operating point (q = 0, a still base) the paper's chain decouples: each
+    joint is J_i s^3 + (kd_i + D_i + F_i / eps) s^2 + kp_i s + ki_i = 0 under PID, with
+    J = I_Rx, I_Py + I_Ry, I_Yz + I_Pz + I_Rz, and the simplified plant's yaw takes I_Ry
+    for I_Rz (Eq. 12). Every moving pole `isp analyze` reports is one of these roots
+    (gains, friction, smoothing unequal per axis). Catches a gain, the viscous friction
+    or the smoothing's slope F / eps left out or taken from another axis, and --plant
+    ignored."""
+    path = tmp_path / "pid.toml"
+    path.write_text(_PID_TOML)
+    result = _analyze_json(capsys, "--controller", "pid", "--plant", plant, "--config",
+                           str(path))["controllers"]["pid"]
+    assert result["plant"] == plant
+    inertia = np.array([0.0004, 0.000253, 0.0005, 0.00498, 0.00202, 0.00346, 0.00655, 0.00146,
+                        0.00546])
+    i_rx, i_ry, i_rz, _, i_py, i_pz, _, _, i_yz = inertia
+    yaw = i_yz + i_pz + (i_ry if plant == "simplified" else i_rz)
+    j = np.array([i_rx, i_py + i_ry, yaw])
+    damping = np.array([1.5, 2.5, 2.2]) + np.array([0.01, 0.03, 0.02]) + \
+        np.array([0.02, 0.01, 0.04]) / 0.5
+    expected = np.concatenate([np.roots([j[i], damping[i], [5.0, 7.0, 9.0][i],
+                                         [15.0, 4.0, 25.0][i]]) for i in range(3)])
+    poles = np.array([complex(*p) for p in result["poles"]])
+    moving = poles[np.abs(poles) > 1e-6]
+    assert moving.size == expected.size
+    for z in expected:
+        assert np.min(np.abs(moving - z)) <= POLE_RTOL * abs(z), z
+    assert result["fastest_pole_rad_s"] == pytest.approx(np.max(np.abs(expected)), rel=POLE_RTOL)
+
+
+def test_controller_rate_makes_the_flown_limit_the_sampled_one(tmp_path, capsys):
+    """With [simulation] controller_rate > 0 the controller flies sampled, so the limit
+    that applies is the zero-order hold's sample period, not the RK4 step; without it,
+    the RK4 step (smc is sampled either way). Catches the key ignored by `isp analyze`."""
+    path = tmp_path / "rate.toml"
+    path.write_text("[simulation]\ncontroller_rate = 20000.0\n")
+    sampled = _analyze_json(capsys, "--config", str(path))["controllers"]
+    continuous = _analyze_json(capsys)["controllers"]
+    for name in ("afsmc", "pid", "smc"):
+        for run, key in ((sampled, "max_stable_sample_period_s"),
+                         (continuous, "max_stable_sample_period_s" if name == "smc"
+                          else "max_stable_rk4_step_s")):
+            assert run[name]["flown_limit_s"] == run[name][key]
+        assert sampled[name]["max_stable_rk4_step_s"] != sampled[name]["max_stable_sample_period_s"]
