@@ -100,3 +100,34 @@ def test_out_must_be_a_folder(tmp_path, capsys):
     target.write_text("x")
     assert cli.main(["isolation", "--out", str(target)]) == 2
     assert capsys.readouterr().err.startswith("isp: error:")
+
+
+#: The linear model's frequency response against the hand-written transfer function:
+#: both double precision on well-conditioned polynomials.
+TRANSFER_RTOL = 1e-8
+
+
+def test_linear_isolation_is_each_axis_transfer_function_by_hand():
+    """Base rotation about joint j's axis reaches the camera only through that joint's
+    viscous friction D_j: with the camera's inertial angle c and PID on e = c (the
+    reference holds the camera still), J_j s^2 c = -(kp + ki / s + kd s) c - D_j s (c - b),
+    so the camera rate over the base rate is D_j s^2 / (J_j s^3 + (kd_j + D_j) s^2 +
+    kp_j s + ki_j), J = I_Rx, I_Py + I_Ry, I_Yz + I_Pz + I_Rz at the operating point.
+    Gains and friction unequal per axis. Catches the ratio computed from another joint's
+    column, the viscous friction of another axis, and a gain left out of the model."""
+    from isp_codegen.analysis.isolation import linear_isolation
+    from isp_codegen.analysis.linearize import linearize
+    from isp_codegen.params import Gimbal, PidGains
+
+    gimbal = replace(Gimbal(), viscous=np.array([0.01, 0.03, 0.02]))
+    gains = PidGains(kp=np.array([5.0, 7.0, 9.0]), ki=np.array([15.0, 4.0, 25.0]),
+                     kd=np.array([1.5, 2.5, 2.2]))
+    frequencies = np.array([0.1, 1.0, 7.0, 40.0])
+    got = linear_isolation(linearize("pid", gimbal, gains), frequencies)
+    i_rx, i_ry, i_rz, _, i_py, i_pz, _, _, i_yz = gimbal.inertia
+    inertia = np.array([i_rx, i_py + i_ry, i_yz + i_pz + i_rz])
+    s = 2j * np.pi * frequencies[:, None]
+    d = gimbal.viscous
+    expected = np.abs(d * s ** 2 / (inertia * s ** 3 + (gains.kd + d) * s ** 2 + gains.kp * s
+                                    + gains.ki))
+    np.testing.assert_allclose(got, expected, rtol=TRANSFER_RTOL)
