@@ -340,3 +340,53 @@ def test_an_unreachable_scheduler_is_one_error_line(tmp_path, capsys, monkeypatc
     assert main(["sweep", str(path), "--scheduler", "tcp://127.0.0.1:9",
                  "--out", str(tmp_path / "out")]) == 2
     assert "--scheduler" in capsys.readouterr().err
+
+
+def test_summary_distributions_are_those_of_the_ok_rows_of_each_group():
+    """summary.json's figures on hand-made rows: per controller and per grid point, n,
+    mean, std (population), min, the quantiles (linear interpolation) and max of the rows
+    that finished, the diverged and invalid ones counted but left out of the figures, a
+    missing value skipped. Catches rows of another controller or grid point mixed in,
+    failed rows averaged in, and a quantile taken at the wrong percent."""
+    from isp_codegen.sweep import METRIC_COLUMNS, summarize
+
+    sweep = _sweep()
+    values = {("afsmc", 0): [1.0, 2.0, 4.0], ("afsmc", 1): [8.0, 16.0, 32.0],
+              ("pid", 0): [3.0, 5.0, 7.0], ("pid", 1): [10.0, 20.0, 40.0]}
+    records = []
+    for (controller, point), maes in values.items():
+        for k, mae in enumerate(maes):
+            row = {m: 100.0 + k for m in METRIC_COLUMNS}
+            row.update(controller=controller, grid_point=point, status="ok", mae_roll=mae)
+            if (controller, point, k) == ("pid", 1, 2):
+                row["pointing_max"] = None          # a missing figure is skipped
+            records.append(row)
+        records.append({**{m: 1e6 for m in METRIC_COLUMNS}, "controller": controller,
+                        "grid_point": point, "status": "diverged" if point else "invalid"})
+    summary = summarize(sweep, records)
+    assert summary["runs"] == len(records) == 16
+
+    def expect(x):
+        x = np.array(x)
+        return {"n": x.size, "mean": x.mean(), "std": x.std(), "min": x.min(),
+                "p05": np.interp(0.05 * (x.size - 1), range(x.size), np.sort(x)),
+                "p25": np.interp(0.25 * (x.size - 1), range(x.size), np.sort(x)),
+                "median": np.median(x),
+                "p75": np.interp(0.75 * (x.size - 1), range(x.size), np.sort(x)),
+                "p95": np.interp(0.95 * (x.size - 1), range(x.size), np.sort(x)), "max": x.max()}
+
+    for controller in ("afsmc", "pid"):
+        group = summary["controllers"][controller]
+        assert (group["runs"], group["ok"], group["diverged"], group["invalid"]) == (8, 6, 1, 1)
+        both = values[(controller, 0)] + values[(controller, 1)]
+        assert group["metrics"]["mae_roll"] == pytest.approx(expect(both), rel=1e-12)
+        for point in (0, 1):
+            per_point = summary["grid"][point]["controllers"][controller]
+            assert per_point["ok"] == 3 and per_point["runs"] == 4
+            assert per_point["metrics"]["mae_roll"] == pytest.approx(
+                expect(values[(controller, point)]), rel=1e-12)
+    assert summary["controllers"]["pid"]["metrics"]["pointing_max"]["n"] == 5
+    assert summary["controllers"]["afsmc"]["metrics"]["pointing_max"] == pytest.approx(
+        expect([100.0, 101.0, 102.0] * 2), rel=1e-12)
+    assert [g["values"] for g in summary["grid"]] == [{"afsmc.a": [0.5, 0.5, 0.5]},
+                                                       {"afsmc.a": [1.0, 1.0, 1.0]}]
