@@ -122,3 +122,37 @@ def test_fuzzy_usage_of_a_known_run():
     assert usage["f_max_change"] == 0.25
     for joint in AXES:
         assert sum(usage["joints"][joint]["set_share"].values()) == pytest.approx(1.0)
+
+
+#: The tuner's starting run and simulate() with the same settings: the same loop, the
+#: figures through JSON's shortest round-trip repr.
+START_RTOL = 1e-12
+
+
+def test_torque_limit_and_skip_reach_every_tuning_run(tmp_path, capsys):
+    """`isp tune --torque-limit 0.005 --skip 0.2` measures its starting gains on the run
+    that simulate() flies with every axis saturated at 0.005 N m, with the first 0.2 s left
+    out: the same MAE, torque RMS and chattering per joint, which differ from the unlimited
+    full run's. Catches either flag parsed but not passed to the runs (neither had an
+    effect test)."""
+    import dataclasses
+
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.simulate import simulate
+
+    out = tmp_path / "tuned_pid.toml"
+    status = cli.main(["tune", "--controller", "pid", "--motion", "sine", "--duration", "0.5",
+                       "--budget", "2", "--torque-limit", "0.005", "--skip", "0.2",
+                       "--out", str(out), "--json"])
+    assert status == 0
+    start = json.loads(capsys.readouterr().out)["start"]["figures"]
+    config = Config()
+    limited = dataclasses.replace(config, simulation=dataclasses.replace(
+        config.simulation, torque_limit=np.full(3, 0.005)))
+    expected = compute_metrics(simulate("pid", motion_from_spec("sine"), 0.5, limited), skip=0.2)
+    plain = compute_metrics(simulate("pid", motion_from_spec("sine"), 0.5, config))
+    for key in ("mae", "torque_rms", "chattering"):
+        for joint in AXES:
+            assert start[key][joint] == pytest.approx(expected[key][joint], rel=START_RTOL)
+            assert start[key][joint] != pytest.approx(plain[key][joint], rel=1e-3), (key, joint)
+    assert max(start["torque_rms"].values()) <= 0.005
