@@ -45,3 +45,46 @@ def test_bad_input_is_exit_2(args, capsys):
     base.update(dict(zip(args[::2], args[1::2])))
     assert cli.main(["sensitivity", *[x for kv in base.items() for x in kv]]) == 2
     assert capsys.readouterr().err.strip().startswith("isp: error:")
+
+
+#: The command's runs and simulate() with the same settings: the same loop, the figures
+#: through JSON's shortest round-trip repr.
+SAME_RUN_RTOL = 1e-12
+
+
+def test_each_variant_is_afsmc_flown_with_its_f0_and_sigma0_and_the_configs_skip(tmp_path,
+                                                                                 capsys):
+    """Every row of `isp sensitivity` is afsmc flown with f0 = scale x I and sigma0 on each
+    axis, measured with the config's [metrics] skip (0.1 s here), against PID measured
+    alike; its reduction is 100 (1 - MAE_afsmc / MAE_pid) per joint. Catches a variant
+    flown with the default f0 or sigma0, the skip ignored, and the reduction's ratio
+    inverted."""
+    import dataclasses
+
+    from isp_codegen.config import load_config
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.simulate import simulate
+
+    path = tmp_path / "skip.toml"
+    path.write_text("[metrics]\nskip = 0.1\n")
+    assert cli.main(["sensitivity", "--motion", "sine", "--duration", "0.3", "--config",
+                     str(path), "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    config = load_config(path)
+    motion = motion_from_spec("sine", config)
+    pid = compute_metrics(simulate("pid", motion, 0.3, config), skip=0.1)["mae"]
+    assert payload["pid_mae"] == pytest.approx(pid, rel=SAME_RUN_RTOL)
+    unskipped = compute_metrics(simulate("pid", motion, 0.3, config))["mae"]
+    assert payload["pid_mae"]["roll"] != pytest.approx(unskipped["roll"], rel=1e-3)
+    maes = set()
+    for row in payload["variants"]:
+        params = dataclasses.replace(config.afsmc, f0=row["f0_scale"] * np.eye(3),
+                                     sigma0=np.full(3, row["sigma0"]))
+        run = simulate("afsmc", motion, 0.3, dataclasses.replace(config, afsmc=params))
+        mae = compute_metrics(run, skip=0.1)["mae"]
+        assert row["mae"] == pytest.approx(mae, rel=SAME_RUN_RTOL), row["label"]
+        for joint in ("roll", "pitch", "yaw"):
+            assert row["reduction_percent"][joint] == pytest.approx(
+                100 * (1 - mae[joint] / pid[joint]), rel=SAME_RUN_RTOL)
+        maes.add(round(mae["roll"], 12))
+    assert len(maes) == len(payload["variants"])    # each variant flies its own gains
