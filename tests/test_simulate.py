@@ -628,3 +628,34 @@ def test_start_puts_the_joint_rates_on_the_reference_or_at_rest(start, tmp_path)
     expected = -w0 if start == "reference" else np.zeros(3)
     np.testing.assert_allclose(result.dq[0], expected, rtol=1e-12, atol=0)
     np.testing.assert_allclose(result.de[0], expected + w0, rtol=1e-12, atol=1e-15)
+
+
+def test_simulate_measures_with_the_configs_metrics_section(tmp_path, capsys):
+    """`isp simulate` with [metrics] skip = 0.05 and hf_cutoff = 50 Hz in its config gives
+    the figures compute_metrics gives with them (the HF share moves with the cutoff), and
+    its health takes the same cutoff. Catches the section read by compare but ignored
+    by simulate."""
+    from isp_codegen.config import load_config
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.motion import motion_from_spec
+
+    path = tmp_path / "metrics.toml"
+    path.write_text("[metrics]\nskip = 0.05\nhf_cutoff = 50.0\n")
+    status = cli.main(["simulate", "--controller", "pid", "--motion", "sine", "--duration",
+                       "0.3", "--config", str(path), "--json"])
+    assert status == 0
+    summary = json.loads(capsys.readouterr().out)
+    from isp_codegen.gimbal_model import gimbal_model
+
+    cfg = load_config(path)
+    paper = gimbal_model("paper")   # the preset simulate flies by default
+    result = simulate("pid", motion_from_spec("sine", cfg), 0.3, cfg, gimbal=paper)
+    expected = compute_metrics(result, skip=0.05, hf_cutoff=50.0, gimbal=paper)
+    default = compute_metrics(result)
+    for key in ("mae", "torque_hf_share"):
+        for axis in ("roll", "pitch", "yaw"):
+            assert summary["metrics"][key][axis] == pytest.approx(expected[key][axis],
+                                                                  rel=CLI_RTOL)
+    assert summary["metrics"]["torque_hf_share"]["roll"] != pytest.approx(
+        default["torque_hf_share"]["roll"], rel=1e-3)
+    assert summary["health"]["thresholds"]["hf_cutoff_hz"] == 50.0
