@@ -131,3 +131,36 @@ def test_linear_isolation_is_each_axis_transfer_function_by_hand():
     expected = np.abs(d * s ** 2 / (inertia * s ** 3 + (gains.kd + d) * s ** 2 + gains.kp * s
                                     + gains.ki))
     np.testing.assert_allclose(got, expected, rtol=TRANSFER_RTOL)
+
+
+#: The command's sweep and the library's with the same settings: the same runs, the
+#: ratios through JSON's shortest round-trip repr.
+SAME_SWEEP_RTOL = 1e-12
+
+
+def test_cli_flags_reach_the_sweep(monkeypatch, capsys):
+    """`isp isolation --per-decade 2 --periods 3 --amplitude 0.2` asks for 2 frequencies a
+    decade and flies the sweep with 3 periods and 0.2 rad/s: its ratios are the library
+    sweep's with them, and not those at the default amplitude (Coulomb friction's share
+    falls as the amplitude grows). The frequencies are cut to one, 20 Hz, to keep it fast.
+    Catches any of the three flags parsed but not passed on (only a slow test ran them)."""
+    from isp_codegen.analysis import isolation
+
+    asked = []
+
+    def one_frequency(per_decade=isolation.PER_DECADE):
+        asked.append(per_decade)
+        return np.array([20.0])
+
+    monkeypatch.setattr(isolation, "default_frequencies", one_frequency)
+    assert cli.main(["isolation", "--controller", "pid", "--per-decade", "2", "--periods", "3",
+                     "--amplitude", "0.2", "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert asked == [2]
+    assert payload["periods"] == 3 and payload["base_rate_amplitude_rad_s"] == 0.2
+    expected = sweep("pid", Config(), np.array([20.0]), amplitude=0.2, periods=3)
+    default = sweep("pid", Config(), np.array([20.0]))
+    for k, joint in enumerate(AXES):
+        got = payload["controllers"]["pid"][joint]["nonlinear"][0]
+        assert got == pytest.approx(expected.nonlinear[0, k], rel=SAME_SWEEP_RTOL)
+        assert got < 0.9 * default.nonlinear[0, k]
