@@ -659,3 +659,17 @@ def test_simulate_measures_with_the_configs_metrics_section(tmp_path, capsys):
     assert summary["metrics"]["torque_hf_share"]["roll"] != pytest.approx(
         default["torque_hf_share"]["roll"], rel=1e-3)
     assert summary["health"]["thresholds"]["hf_cutoff_hz"] == 50.0
+
+
+@pytest.mark.parametrize("command", [["simulate", "--controller", "pid"], ["compare"]])
+def test_without_duration_the_run_lasts_the_configs_duration(command, tmp_path, capsys):
+    """[simulation] duration = 0.15 s is the run's length when --duration is not given:
+    0.15 s of 1 kHz log from t = 0 is 151 samples. Catches the key ignored (60 s would
+    run for minutes) or read by one command only."""
+    path = tmp_path / "short.toml"
+    path.write_text("[simulation]\nduration = 0.15\n")
+    assert cli.main([*command, "--motion", "sine", "--config", str(path), "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["duration_s"] == 0.15
+    figures = payload["metrics"] if command[0] == "simulate" else payload["controllers"]["pid"]
+    assert figures["samples"] == 151
