@@ -65,7 +65,7 @@ def test_flags_and_the_hardware_section_reach_the_search(hardware_section, monke
     assert [(c[0], c[1]) for c in calls] == [(c, s) for c in ("smc", "pid") for s in sets]
     sensors = {"ideal": HardwareSettings(), "small-gimbal": SMALL_GIMBAL,
                "config": config.hardware}
-    for controller, name, hardware, motion, duration, used in calls:
+    for _, name, hardware, motion, duration, used in calls:
         assert _same(hardware, sensors[name]) and motion == "sine" and duration == 0.05
         assert list(used.pid.kp) == [4.0, 7.0, 9.0]
     if hardware_section:
