@@ -768,3 +768,34 @@ def test_max_tilt_and_max_linear_accel_set_the_imbalance_torques(tmp_path, capsy
     for run, share in ((tilted, tilted_share), (level, level_share)):
         np.testing.assert_allclose(share, (run["gravity_torque"] + run["acceleration_torque"])
                                    / limit, rtol=SAME_SAMPLES_RTOL)
+
+
+def test_closed_loop_flies_the_given_controller_and_duration_on_both_plants(tmp_path, capsys):
+    """`isp verify --motion sine --duration 0.4 --controller pid`, on a config where Eq. (12)
+    differs from the full plant: its closed-loop figures are the MAEs of PID flown 0.4 s on
+    each plant by simulate() (from the motion's initial reference, the same q0), and their
+    difference. Catches --controller or --duration ignored by the closed loop (no test
+    gave either) and the two plants' runs exchanged."""
+    from isp_codegen.config import load_config
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.motion import motion_from_spec
+    from isp_codegen.simulate import simulate
+
+    config = tmp_path / "gimbal.toml"
+    config.write_text("[gimbal]\ninertia = [" + ", ".join(repr(float(x))
+                                                      for x in UNEQUAL_ROLL.inertia) + "]\n")
+    main(["verify", "--json", "--samples", "50", "--config", str(config), "--motion", "sine",
+          "--duration", "0.4", "--controller", "pid"])
+    closed = json.loads(capsys.readouterr().out)["closed_loop"]
+    assert closed["controller"] == "pid" and closed["states"] == 401   # 1 kHz over 0.4 s
+    cfg = load_config(config)
+    motion = motion_from_spec("sine", cfg)
+    q0 = initial_reference(motion)
+    mae = {plant: compute_metrics(simulate("pid", motion, 0.4, cfg, plant=plant, q0=q0))["mae"]
+           for plant in ("full", "simplified")}
+    for plant in ("full", "simplified"):
+        assert closed["mae"][plant] == pytest.approx(mae[plant], rel=1e-12)
+    for axis in ("roll", "pitch", "yaw"):
+        difference = mae["simplified"][axis] - mae["full"][axis]
+        assert closed["mae_difference"][axis] == pytest.approx(difference, rel=1e-9, abs=1e-18)
+    assert max(abs(d) for d in closed["mae_difference"].values()) > 0
