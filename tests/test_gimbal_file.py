@@ -266,3 +266,19 @@ def test_model_load_refuses_a_bad_file(tmp_path):
     path.write_text(BAD_FILES["negative mass"][0])
     with pytest.raises(UserError, match="mass"):
         model.load("dynamics", gimbal=path)
+
+
+def test_isp_gimbals_path_prints_each_presets_own_file(capsys):
+    """`isp gimbals --path` adds each preset's TOML file in brackets: a file that exists
+    and reads back as that preset (the same chain and content), not another preset's.
+    Catches the flag ignored and the paths listed in another order."""
+    assert cli.main(["gimbals", "--path"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(PRESETS)
+    for line, name in zip(lines, preset_names()):
+        assert line.endswith("]") and " [" in line
+        path = line[line.rindex(" [") + 2:-1]
+        assert path == str(PRESET_DIR / f"{name}.toml")
+        described = read_gimbal_file(path)
+        assert described.chain_text() == read_preset(name).chain_text()
+        assert described.to_dict() == read_preset(name).to_dict()
