@@ -156,3 +156,25 @@ def test_torque_limit_and_skip_reach_every_tuning_run(tmp_path, capsys):
             assert start[key][joint] == pytest.approx(expected[key][joint], rel=START_RTOL)
             assert start[key][joint] != pytest.approx(plain[key][joint], rel=1e-3), (key, joint)
     assert max(start["torque_rms"].values()) <= 0.005
+
+
+def test_method_and_seed_choose_the_search(tmp_path, capsys):
+    """`--method de --seed S` searches by seeded differential evolution: the same seed
+    gives the same history of J, another seed another one, and Nelder-Mead (the default)
+    yet another, each within --budget runs. Catches --seed or --method parsed but not
+    passed to the search (only a slow library test ran differential evolution)."""
+    def history(*flags):
+        out = tmp_path / "tuned_pid.toml"
+        status = cli.main(["tune", "--controller", "pid", "--motion", "sine", "--duration",
+                           "0.1", "--budget", "3", "--out", str(out), "--json", *flags])
+        assert status == 0
+        payload = json.loads(capsys.readouterr().out)
+        assert payload["evaluations"] == 3
+        return payload["method"], payload["history"]
+
+    first = history("--method", "de", "--seed", "3")
+    assert first[0] == "de"
+    assert history("--method", "de", "--seed", "3") == first
+    assert history("--method", "de", "--seed", "4")[1] != first[1]
+    default = history()
+    assert default[0] == "nelder-mead" and default[1] != first[1]
