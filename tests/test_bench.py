@@ -45,3 +45,48 @@ def test_bench_reports_every_figure_of_the_contract():
     scipy = figures["scipy"]
     # A bound far too short for the horizon: reported as not finished, with how far it got.
     assert scipy["finished"] is False and 0 <= scipy["simulated_s"] < scipy["horizon_s"]
+
+
+def test_each_time_is_the_median_of_repeats_calls_on_the_threads_cpu_clock(monkeypatch):
+    """_median_time calls fn ``repeats`` times and takes the median of the thread-CPU
+    durations: with a clock that advances 5, 1 and 3 s over the three calls, 3 s. Catches
+    the mean for the median, a call dropped, and the wall clock for the CPU one."""
+    from isp_codegen import bench
+
+    durations = iter([5.0, 1.0, 3.0])
+    now = [0.0]
+    calls = []
+
+    def fn():
+        calls.append(1)
+        now[0] += next(durations)
+
+    monkeypatch.setattr(bench.time, "thread_time", lambda: now[0])
+    monkeypatch.setattr(bench.time, "perf_counter", lambda: 1e9)   # must not be used
+    assert bench._median_time(fn, 3) == 3.0
+    assert len(calls) == 3
+
+
+def test_the_flags_set_the_benchs_repeats_memory_and_scipy_budget(monkeypatch, capsys):
+    """`isp bench --repeats 3 --no-memory --scipy-budget 2.5` asks run_bench for medians of
+    3, no memory runs and a 2.5 s budget for SciPy; repeats below 1 and budgets below
+    0.1 s are raised to those. Catches a flag parsed but not passed on."""
+    import json
+
+    from isp_codegen import cli
+    from isp_codegen.commands import bench as command
+
+    asked = []
+
+    def fake_bench(**kwargs):
+        asked.append(kwargs)
+        return {"repeats": kwargs["repeats"]}
+
+    monkeypatch.setattr(command, "run_bench", fake_bench)
+    assert cli.main(["bench", "--json", "--repeats", "3", "--no-memory", "--scipy-budget",
+                     "2.5"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"repeats": 3}
+    assert cli.main(["bench", "--json", "--repeats", "0", "--scipy-budget", "0"]) == 0
+    capsys.readouterr()
+    assert asked == [{"repeats": 3, "with_memory": False, "scipy_budget_s": 2.5},
+                     {"repeats": 1, "with_memory": True, "scipy_budget_s": 0.1}]
