@@ -49,11 +49,11 @@ def test_bench_reports_every_figure_of_the_contract():
 
 def test_each_time_is_the_median_of_repeats_calls_on_the_threads_cpu_clock(monkeypatch):
     """_median_time calls fn ``repeats`` times and takes the median of the thread-CPU
-    durations: with a clock that advances 5, 1 and 3 s over the three calls, 3 s. Catches
+    durations: with a clock that advances 5, 1 and 6 s over the three calls, 5 s. Catches
     the mean for the median, a call dropped, and the wall clock for the CPU one."""
     from isp_codegen import bench
 
-    durations = iter([5.0, 1.0, 3.0])
+    durations = iter([5.0, 1.0, 6.0])
     now = [0.0]
     calls = []
 
@@ -63,7 +63,7 @@ def test_each_time_is_the_median_of_repeats_calls_on_the_threads_cpu_clock(monke
 
     monkeypatch.setattr(bench.time, "thread_time", lambda: now[0])
     monkeypatch.setattr(bench.time, "perf_counter", lambda: 1e9)   # must not be used
-    assert bench._median_time(fn, 3) == 3.0
+    assert bench._median_time(fn, 3) == 5.0   # the mean would be 4
     assert len(calls) == 3
 
 
