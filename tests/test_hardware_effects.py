@@ -208,3 +208,22 @@ def test_compare_hardware_flies_the_configs_hardware_section(tmp_path, capsys):
                                    [expected[name][a] for a in ("roll", "pitch", "yaw")],
                                    rtol=CLI_RTOL)
     assert max(abs(expected["mae"][a] / off["mae"][a] - 1) for a in ("roll", "pitch", "yaw")) > 0.01
+
+
+def test_the_preset_flies_its_sensors_with_the_keys_beside_it_overriding():
+    """[hardware] preset = "small-gimbal" with seed = 5 beside it flies exactly the
+    preset's sensors with that seed, and not the all-off loop. Catches the preset read
+    but not applied to the run, and a key beside it ignored."""
+    import dataclasses
+
+    from isp_codegen.config import SMALL_GIMBAL
+
+    config = config_from_dict({"hardware": {"preset": "small-gimbal", "seed": 5}})
+    run = simulate_hardware("pid", BoatMotion(), 0.1, config)
+    expected = simulate_hardware("pid", BoatMotion(), 0.1,
+                                 hardware=dataclasses.replace(SMALL_GIMBAL, seed=5))
+    other_seed = simulate_hardware("pid", BoatMotion(), 0.1, hardware=SMALL_GIMBAL)
+    off = simulate_hardware("pid", BoatMotion(), 0.1)
+    np.testing.assert_array_equal(run.tau, expected.tau)
+    assert not np.array_equal(run.tau, other_seed.tau)
+    assert not np.array_equal(run.tau, off.tau)
