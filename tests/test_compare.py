@@ -410,3 +410,56 @@ def test_compare_flies_every_simulation_setting_of_the_config(tmp_path, capsys):
     peak = {a: payload["controllers"]["pid"]["torque_peak"][a] for a in AXES}
     assert peak["roll"] == pytest.approx(0.02) and peak["yaw"] == pytest.approx(0.015)
     assert peak["pitch"] > 0.02
+
+
+#: metrics.csv prints 8 significant digits.
+CSV_DIGITS_RTOL = 1e-7
+
+
+def test_every_metrics_csv_column_is_its_figure_for_its_row(tmp_path, capsys):
+    """Each column of metrics.csv, row by row, is the JSON figure it names for that row's
+    controller and joint, written here by hand: the tracking and torque figures, the
+    health's share at the limit, swings and oscillation, the run's pointing figures and
+    the problem kinds on that joint. Limits per axis (roll 5 mN m, yaw 3 mN m, pitch free)
+    make the health columns differ by joint. Catches a column filled from another figure,
+    joint or controller (only three columns had a value test)."""
+    import csv
+
+    path = tmp_path / "limits.toml"
+    path.write_text("[simulation]\ntorque_limit = [0.005, inf, 0.003]\n")
+    out = tmp_path / "out"
+    status, text, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
+                               "--config", str(path), "--out", str(out))
+    assert status == 0
+    payload = json.loads(text)
+    with (out / "metrics.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [(r["controller"], r["joint"]) for r in rows] == [
+        (c, a) for c in ("afsmc", "pid", "smc") for a in AXES]
+    by_hand = {"mae_rad": ("mae",), "rmse_rad": ("rmse",), "max_abs_error_rad": ("max_abs",),
+               "torque_rms_Nm": ("torque_rms",), "torque_peak_Nm": ("torque_peak",),
+               "torque_tv_Nm_s": ("chattering",), "torque_hf_share": ("torque_hf_share",),
+               "at_limit_share": ("health", "joints", "at_limit_share"),
+               "switching_rate_hz": ("health", "joints", "switching_rate_hz")}
+    shares = set()
+    for row in rows:
+        f, joint = payload["controllers"][row["controller"]], row["joint"]
+        for column, keys in by_hand.items():
+            value = f[keys[0]][keys[1]][joint][keys[2]] if keys[0] == "health" else \
+                f[keys[0]][joint]
+            if value is None:
+                assert row[column] == "", column
+            else:
+                assert float(row[column]) == pytest.approx(value, rel=CSV_DIGITS_RTOL), column
+        oscillation = f["health"]["joints"][joint]["oscillation"]
+        assert row["oscillation"] == (oscillation or "")
+        assert float(row["pointing_mean_rad"]) == pytest.approx(f["pointing_error_mean"],
+                                                                rel=CSV_DIGITS_RTOL)
+        assert float(row["pointing_max_rad"]) == pytest.approx(f["pointing_error_max"],
+                                                               rel=CSV_DIGITS_RTOL)
+        kinds = [p["kind"] for p in f["health"]["problems"] if joint in p["where"]]
+        assert row["problems"] == ";".join(kinds)
+        shares.add(row["at_limit_share"])
+        assert (row["at_limit_share"] == "") is (joint == "pitch")
+    assert any(r["problems"] for r in rows)     # the limits make problems to report
+    assert len(shares) > 3                       # the shares differ by controller and joint
