@@ -302,3 +302,63 @@ def test_controller_rate_makes_the_flown_limit_the_sampled_one(tmp_path, capsys)
                           else "max_stable_rk4_step_s")):
             assert run[name]["flown_limit_s"] == run[name][key]
         assert sampled[name]["max_stable_rk4_step_s"] != sampled[name]["max_stable_sample_period_s"]
+
+
+_SLIDING_TOML = """[afsmc]
+c = [12.0, 25.0, 8.0]
+a = [0.8, 2.5, 1.2]
+sigma0 = [0.02, 0.05, 0.01]
+f0 = [[1.1, 0.2, -0.1], [0.05, 0.9, 0.3], [-0.2, 0.1, 1.2]]
+breakpoints = [[-0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5],
+               [-1.0, -0.6, -0.5, 0.0, 0.5, 0.6, 1.0],
+               [-7.0, -3.0, -1.0, 0.0, 1.0, 3.0, 7.0]]
+outputs = [[-1.0, -0.5, 0.0, 0.5, 1.0], [-2.0, -1.0, 0.0, 1.0, 4.0],
+           [-1.0, -0.5, 0.0, 0.5, 1.0]]
+
+[smc]
+c = [9.0, 28.0, 11.0]
+a = [1.1, 2.8, 0.9]
+sigma0 = [0.03, 0.01, 0.04]
+f0 = [[0.9, -0.1, 0.2], [0.1, 1.1, 0.0], [0.3, -0.2, 1.05]]
+outputs = [[-1.0, -0.5, 0.0, 0.5, 0.7], [-3.0, -1.5, 0.0, 1.5, 2.2],
+           [-1.0, -0.5, 0.0, 0.5, 1.4]]
+"""
+
+
+def test_equivalent_gains_of_a_config_by_hand(tmp_path, capsys):
+    """`isp analyze` with every sliding-mode key that enters the equivalent PD changed
+    (unequal per axis, f0 not symmetric): afsmc's kd_i = a_i + sigma0_i + f0_ii k_i with
+    the fuzzy slope k at s = 0 over the peaks a2..a6 (roll 5 on all of [-0.2, 0.2], pitch
+    2 on [-0.5, 0.5] between steeper outer segments, yaw 0.5 on [-1, 1] between flatter
+    ones), kp_i = c_i kd_i, cross terms f0_ij k_j, the linear
+    region over c as an error at rest; smc's kd = a + sigma0 and its switch Phi_PB f0_ii.
+    Catches f0 transposed or read off its diagonal, sigma0 or a of another axis, and the
+    region's ends taken at the wrong peaks."""
+    path = tmp_path / "sliding.toml"
+    path.write_text(_SLIDING_TOML)
+    gains = {name: _analyze_json(capsys, "--controller", name, "--config", str(path))[
+        "controllers"][name]["equivalent_gains"] for name in ("afsmc", "smc")}
+    c, a = np.array([12.0, 25.0, 8.0]), np.array([0.8, 2.5, 1.2])
+    sigma0 = np.array([0.02, 0.05, 0.01])
+    f0 = np.array([[1.1, 0.2, -0.1], [0.05, 0.9, 0.3], [-0.2, 0.1, 1.2]])
+    k = np.array([0.5 / 0.1, 1.0 / 0.5, 0.5 / 1.0])
+    regions = [[-0.2, 0.2], [-0.5, 0.5], [-1.0, 1.0]]
+    for i, joint in enumerate(AXES):
+        g = gains["afsmc"][joint]
+        kd = a[i] + sigma0[i] + f0[i, i] * k[i]
+        assert g["fuzzy_slope"] == pytest.approx(k[i], rel=1e-12)
+        assert g["kd"] == pytest.approx(kd, rel=1e-12)
+        assert g["kp"] == pytest.approx(c[i] * kd, rel=1e-12)
+        assert g["linear_region_s"] == pytest.approx(regions[i], rel=1e-12)
+        assert g["linear_region_e_rad"] == pytest.approx(np.array(regions[i]) / c[i], rel=1e-12)
+        for j, other in enumerate(AXES):
+            if j != i:
+                assert g["cross_kd"][other] == pytest.approx(f0[i, j] * k[j], rel=1e-12)
+    c, a = np.array([9.0, 28.0, 11.0]), np.array([1.1, 2.8, 0.9])
+    sigma0 = np.array([0.03, 0.01, 0.04])
+    f0 = np.array([[0.9, -0.1, 0.2], [0.1, 1.1, 0.0], [0.3, -0.2, 1.05]])
+    for i, joint in enumerate(AXES):
+        g = gains["smc"][joint]
+        assert g["kd"] == pytest.approx(a[i] + sigma0[i], rel=1e-12)
+        assert g["kp"] == pytest.approx(c[i] * (a[i] + sigma0[i]), rel=1e-12)
+        assert g["switching_nm"] == pytest.approx([0.7, 2.2, 1.4][i] * f0[i, i], rel=1e-12)
