@@ -227,3 +227,34 @@ def test_the_preset_flies_its_sensors_with_the_keys_beside_it_overriding():
     np.testing.assert_array_equal(run.tau, expected.tau)
     assert not np.array_equal(run.tau, other_seed.tau)
     assert not np.array_equal(run.tau, off.tau)
+
+
+#: All sensors off, the embedded C at 1/step flies the simulator's sampled loop: only
+#: the controller's reference differs (Heun over the sample against RK4 over the step),
+#: ~1e-9 rad over a second (as ALL_OFF_ANGLE_ATOL in test_hardware).
+SAMPLED_LOOP_ATOL = 1e-8   # [rad]
+
+
+@pytest.mark.parametrize("plant", ["full", "simplified"])
+def test_the_simulation_section_reaches_the_hardware_loops_plant(plant):
+    """With a gimbal where the plants differ (I_Rz != I_Ry), smooth Coulomb friction,
+    per-axis torque limits and start = "rest", the all-off hardware loop flies the
+    simulator's loop sampled at 1/step with the same [simulation], on either plant, and not
+    the default one. Catches a [simulation] key that the hardware loop ignores (only the
+    defaults were compared)."""
+    from isp_codegen.simulate import simulate
+
+    config = config_from_dict({
+        "gimbal": {"inertia": [4e-4, 2.53e-4, 5e-4, 4.98e-3, 2.02e-3, 3.46e-3, 6.55e-3,
+                               1.46e-3, 5.46e-3], "coulomb": [0.02, 0.01, 0.03]},
+        "simulation": {"plant": plant, "friction_smoothing": 0.05, "start": "rest",
+                       "torque_limit": [0.02, float("inf"), 0.015]}})
+    motion = BoatMotion()
+    hardware = simulate_hardware("pid", motion, 0.5, config)
+    sampled = simulate("pid", motion, 0.5, config, controller_rate=1e4)
+    n = len(hardware.t)
+    np.testing.assert_allclose(hardware.q, sampled.q[:n], rtol=0, atol=SAMPLED_LOOP_ATOL)
+    np.testing.assert_array_equal(hardware.dq[0], 0.0)                  # start = "rest"
+    default = simulate_hardware("pid", motion, 0.5)
+    assert np.abs(hardware.q - default.q[:n]).max() > 1e3 * SAMPLED_LOOP_ATOL
+    assert np.abs(hardware.extras["tau_command"][:, 0]).max() == pytest.approx(0.02)
