@@ -120,3 +120,36 @@ def test_sympy_casadi_and_c_agree(name, derivation, compiled_library, rng):
             tol = BACKEND_RTOL * max(np.linalg.norm(ref), 1e-300)
             np.testing.assert_allclose(np.array(via_casadi[k]), ref, rtol=0, atol=tol)
             np.testing.assert_allclose(np.array(via_c[k]), ref, rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize("stale", [None, "functions.json", "gimbals/pan-tilt/functions.json"])
+def test_if_stale_regenerates_only_a_stale_folder(stale, tmp_path, monkeypatch, capsys):
+    """`isp derive --if-stale --out DIR` on a fresh copy of generated/ writes nothing and
+    says it is up to date; when the paper's functions or one preset's are stale (another
+    stamp), it regenerates the folder and every preset. The writers are replaced by
+    recorders, so that no derivation runs. Catches --if-stale ignored (a full derivation
+    every time) and a stale preset taken for a fresh one."""
+    import json
+
+    from isp_codegen import cli
+    from isp_codegen.derive import export
+    from isp_codegen.derive.gimbal import export as gimbal_export
+
+    folder = tmp_path / "generated"
+    shutil.copytree(model.generated_dir(), folder)
+    if stale is not None:
+        doc = json.loads((folder / stale).read_text())
+        doc["stamp"] = "0" * 16
+        (folder / stale).write_text(json.dumps(doc))
+    written = []
+    monkeypatch.setattr(export, "write_generated", lambda f: written.append(f) or [])
+    monkeypatch.setattr(gimbal_export, "write_gimbal",
+                        lambda d, target, *rest: written.append(target) or [])
+    assert cli.main(["derive", "--if-stale", "--out", str(folder)]) == 0
+    out = capsys.readouterr().out
+    if stale is None:
+        assert written == [] and "is up to date" in out
+    else:
+        from isp_codegen.gimbal_file import preset_names
+
+        assert written == [folder, *(folder / "gimbals" / n for n in preset_names())]
