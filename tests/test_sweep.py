@@ -390,3 +390,18 @@ def test_summary_distributions_are_those_of_the_ok_rows_of_each_group():
         expect([100.0, 101.0, 102.0] * 2), rel=1e-12)
     assert [g["values"] for g in summary["grid"]] == [{"afsmc.a": [0.5, 0.5, 0.5]},
                                                        {"afsmc.a": [1.0, 1.0, 1.0]}]
+
+
+@pytest.mark.slow   # a local cluster takes ~5 s to start
+def test_workers_sizes_the_local_cluster(tmp_path, capsys):
+    """`isp sweep --workers 1` starts a local cluster of one worker process: timing.json
+    says so, and the runs complete there. Catches --workers parsed but not passed to the
+    cluster (which would start one a core)."""
+    path = _write(tmp_path, '[sweep]\ncontrollers = ["pid"]\nmotion = "sine"\n'
+                            'duration = 0.05\nruns = 2\nseed = 1\n'
+                            '[sweep.vary]\n"pid.kp.0" = { uniform = [5.0, 7.0] }\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--workers", "1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["workers"] == 1 and timing["runs"] == 2
