@@ -11,6 +11,7 @@ The sweep file (TOML)::
     config = "base.toml"             # optional: the config the runs start from
                                      # (relative to this file; default: the paper's)
     skip = 0.0                       # optional: [s] left out of the metrics
+                                     # (default: the config's [metrics] skip)
 
     [sweep.vary]                     # config key = a distribution, drawn per run
     "gimbal.inertia" = { relative_uniform = 0.2 }   # each component x (1 + U(-0.2, 0.2))
@@ -173,10 +174,11 @@ def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str 
     seed = table.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         fail(f"sweep.seed must be a non-negative integer, got {seed!r}")
-    skip = table.get("skip", 0.0)
+    base_config = load_config(folder / table["config"]) if "config" in table else Config()
+    # The starting config's [metrics] skip unless the sweep sets its own.
+    skip = table.get("skip", base_config.metrics.skip)
     if isinstance(skip, bool) or not isinstance(skip, (int, float)) or not 0 <= skip < duration:
         fail(f"sweep.skip must be in [0, duration), got {skip!r}")
-    base_config = load_config(folder / table["config"]) if "config" in table else Config()
     base = base_config.to_dict()
     if not isinstance(vary_table, dict) or not isinstance(grid_table, dict):
         fail("sweep.vary and sweep.grid must be tables")
@@ -372,6 +374,8 @@ def run_overrides_config(sweep: Sweep, grid_point: int, draw: int) -> dict[str, 
     config = json.loads(json.dumps(sweep.base))   # a deep copy of plain data
     for key, value in run_values(sweep, grid_point, draw).items():
         _set(config, key, value)
+    # The run's figures leave out the sweep's skip: so does `isp simulate` with this config.
+    config.setdefault("metrics", {})["skip"] = sweep.skip
     return config
 
 

@@ -405,3 +405,39 @@ def test_workers_sizes_the_local_cluster(tmp_path, capsys):
     capsys.readouterr()
     timing = json.loads((out / "timing.json").read_text())
     assert timing["workers"] == 1 and timing["runs"] == 2
+
+
+@pytest.mark.parametrize("sweep_skip, base_skip", [(0.1, None), (None, 0.15)])
+def test_a_rows_skip_is_the_one_its_printed_config_measures_with(sweep_skip, base_skip,
+                                                                 tmp_path, capsys):
+    """A run's figures are measured with the sweep's skip, which defaults to the starting
+    config's [metrics] skip; `--config-of` prints a config whose `isp simulate` gives the
+    same figures, so it carries that skip. Flown here without a cluster (one task).
+    Caught a bug: the sweep ignored the starting config's [metrics] skip, and the printed
+    config left out the sweep's, so `isp simulate` with it measured another span than
+    the row."""
+    from isp_codegen.sweep import fly_task, tasks
+
+    text = '[sweep]\ncontrollers = ["pid"]\nmotion = "sine"\nduration = 0.3\nruns = 1\n'
+    if sweep_skip is not None:
+        text += f"skip = {sweep_skip!r}\n"
+    if base_skip is not None:
+        (tmp_path / "base.toml").write_text(f"[metrics]\nskip = {base_skip!r}\n")
+        text += 'config = "base.toml"\n'
+    text += '[sweep.vary]\n"pid.kp.0" = { uniform = [5.0, 7.0] }\n'
+    path = _write(tmp_path, text)
+    sweep = load_sweep(path)
+    skip = sweep_skip if sweep_skip is not None else base_skip
+    assert sweep.skip == skip
+    row, _, _ = fly_task(tasks(sweep)[0])
+    assert row["status"] == "ok"
+    assert main(["sweep", str(path), "--config-of", "0"]) == 0
+    printed = tmp_path / "run0.toml"
+    printed.write_text(capsys.readouterr().out)
+    assert load_config(printed).metrics.skip == skip
+    assert main(["simulate", "--controller", "pid", "--motion", "sine", "--duration", "0.3",
+                 "--config", str(printed), "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)["metrics"]
+    assert figures["skip_s"] == skip
+    for axis in ("roll", "pitch", "yaw"):
+        assert figures["mae"][axis] == pytest.approx(row[f"mae_{axis}"], rel=REPRODUCE_RTOL)
