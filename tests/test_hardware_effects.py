@@ -258,3 +258,33 @@ def test_the_simulation_section_reaches_the_hardware_loops_plant(plant):
     default = simulate_hardware("pid", motion, 0.5)
     assert np.abs(hardware.q - default.q[:n]).max() > 1e3 * SAMPLED_LOOP_ATOL
     assert np.abs(hardware.extras["tau_command"][:, 0]).max() == pytest.approx(0.02)
+
+
+#: Controller states of the embedded C and of the simulator's sampled law over 0.3 s:
+#: the same sums in another order, and the reference's Heun-against-RK4 difference.
+STATE_ATOL = 1e-9
+
+
+@pytest.mark.parametrize("controller", ["afsmc", "pid", "smc"])
+def test_every_controller_key_reaches_the_embedded_c(controller):
+    """With every gain changed (unequal per axis, gamma and f0 not symmetric, smc's
+    adaptation on), the all-off hardware loop keeps the controller states and angles of
+    the simulator's law sampled at 1/step with the same config. Catches a key packed into
+    the C's parameter vector in another order, transposed or left at its default."""
+    from isp_codegen.simulate import simulate
+
+    sliding = {"c": [12.0, 25.0, 8.0], "a": [0.8, 2.5, 1.2], "eta": [14.0, 20.0, 11.0],
+               "gamma": [[8.0, 3.0, 1.0], [0.5, 12.0, 2.0], [4.0, 0.2, 9.0]],
+               "sigma_leak": [3.0, 1.0, 6.0], "sigma0": [0.02, 0.05, 0.01],
+               "f0": [[1.1, 0.2, -0.1], [0.05, 0.9, 0.3], [-0.2, 0.1, 1.2]]}
+    config = config_from_dict({"afsmc": sliding, "smc": sliding,
+                               "pid": {"kp": [5.0, 7.0, 9.0], "ki": [15.0, 4.0, 25.0],
+                                       "kd": [1.5, 2.5, 2.2]}})
+    hardware = simulate_hardware(controller, BoatMotion(), 0.3, config)
+    sampled = simulate(controller, BoatMotion(), 0.3, config, controller_rate=1e4)
+    default = simulate(controller, BoatMotion(), 0.3, controller_rate=1e4)
+    n = len(hardware.t)
+    np.testing.assert_allclose(hardware.q, sampled.q[:n], rtol=0, atol=SAMPLED_LOOP_ATOL)
+    for name, value in sampled.states.items():
+        np.testing.assert_allclose(hardware.states[name], value[:n], rtol=0, atol=STATE_ATOL)
+        assert np.abs(value[:n] - default.states[name][:n]).max() > 1e3 * STATE_ATOL, name
