@@ -310,3 +310,20 @@ def test_small_gimbal_preset_is_the_documented_one():
         "gyro_bias": None, "gyro_bias_instability": 2.4e-5, "gyro_bias_time": 100.0,
         "motor_bandwidth": 1000.0, "precision": "double", "seed": 0}
     np.testing.assert_array_equal(SMALL_GIMBAL.gyro_bias, np.zeros(3))
+
+
+def test_config_config_prints_the_files_settings_with_the_defaults_filled_in(tmp_path, capsys):
+    """`isp config --config FILE` prints FILE's settings, the keys it leaves out at their
+    defaults: the printed text loads back to FILE's configuration, which is not the
+    default one (keys of three sections changed, per axis unequal). Catches the flag
+    ignored (the defaults printed) and keys of the file dropped on the way."""
+    path = _write(tmp_path, "[pid]\nkp = [5.0, 7.0, 9.0]\n[simulation]\nstep = 5e-5\n"
+                            'start = "rest"\n[health]\ngrowth_window = 0.4\n')
+    assert cli.main(["config", "--config", str(path)]) == 0
+    printed = capsys.readouterr().out
+    (tmp_path / "again.toml").write_text(printed)
+    again = load_config(tmp_path / "again.toml").to_dict()
+    assert again == load_config(path).to_dict()
+    assert again != Config().to_dict()
+    assert again["pid"]["kp"] == [5.0, 7.0, 9.0] and again["pid"]["ki"] == [20.0, 6.0, 20.0]
+    assert again["simulation"]["start"] == "rest" and again["health"]["growth_window"] == 0.4
