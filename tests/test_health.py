@@ -235,14 +235,19 @@ YAW_SWINGS = 61.6 / (2 * np.sqrt(0.015))
 def test_startup_and_at_limit_share_decide_the_saturation_warning():
     """health.startup leaves its seconds out of the torque checks: roll, held at its limit
     for the first 0.3 s, is at it for 0.1 / 1.8 of the samples from 0.2 s and never from
-    0.5 s; health.at_limit_share = 5 % reports that share, 6 % does not. Catches startup
-    read but not applied (or the skip applied in its place) and the share's comparison
-    turned around."""
+    0.5 s, and from 0 s when the run (2 s) is shorter than twice the start-up (1.5 s);
+    health.at_limit_share = 5 % reports that share, 6 % does not. Catches startup read
+    but not applied (or the skip applied in its place), the "twice" rule changed, and
+    the share's comparison turned around."""
     run, _ = _two_tone_run()
     limits = [0.5, np.inf, np.inf]
     late = assess(run, HealthSettings(startup=0.5), torque_limit=limits)
     assert late["checked_from_s"] == 0.5 and late["joints"]["roll"]["at_limit_share"] == 0.0
     assert "torque_limit" not in {p["kind"] for p in late["problems"]}
+    # A run shorter than twice the start-up is checked from its skip on: all of it here.
+    short = assess(run, HealthSettings(startup=1.5), torque_limit=limits)
+    assert short["checked_from_s"] == 0.0
+    assert short["joints"]["roll"]["at_limit_share"] == pytest.approx(3000 / 20000, rel=HAND_RTOL)
     share = 1000 / 18000
     for threshold, reported in ((0.05, True), (0.06, False)):
         early = assess(run, HealthSettings(startup=0.2, at_limit_share=threshold),
