@@ -11,6 +11,7 @@ The sweep file (TOML)::
     config = "base.toml"             # optional: the config the runs start from
                                      # (relative to this file; default: the paper's)
     skip = 0.0                       # optional: [s] left out of the metrics
+                                     # (default: the config's [metrics] skip)
     gimbal = "pan-tilt"              # optional: a preset or a gimbal file (relative to
                                      # this file) that every run flies; default: the
                                      # paper's functions
@@ -223,9 +224,6 @@ def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str 
     seed = table.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         fail(f"sweep.seed must be a non-negative integer, got {seed!r}")
-    skip = table.get("skip", 0.0)
-    if isinstance(skip, bool) or not isinstance(skip, (int, float)) or not 0 <= skip < duration:
-        fail(f"sweep.skip must be in [0, duration), got {skip!r}")
     gimbal = model = None
     if "gimbal" in table:
         from .gimbal_model import gimbal_model
@@ -236,6 +234,10 @@ def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str 
         base_config = load_config(folder / table["config"], gimbal=model)
     else:
         base_config = Config() if model is None else default_config(model)
+    # The starting config's [metrics] skip unless the sweep sets its own.
+    skip = table.get("skip", base_config.metrics.skip)
+    if isinstance(skip, bool) or not isinstance(skip, (int, float)) or not 0 <= skip < duration:
+        fail(f"sweep.skip must be in [0, duration), got {skip!r}")
     base = base_config.to_dict()
     if model is not None and not model.is_paper:
         base.pop("gimbal")   # its bodies are its file's (config_from_dict refuses [gimbal])
@@ -450,7 +452,10 @@ def _with_values(sweep: Sweep, values: dict[str, Any]) -> tuple[dict[str, Any], 
 
 def run_overrides_config(sweep: Sweep, grid_point: int, draw: int) -> dict[str, Any]:
     """The plain config tables of one run: the starting config with its values set."""
-    return _with_values(sweep, run_values(sweep, grid_point, draw))[0]
+    config = _with_values(sweep, run_values(sweep, grid_point, draw))[0]
+    # The run's figures leave out the sweep's skip: so does `isp simulate` with this config.
+    config.setdefault("metrics", {})["skip"] = sweep.skip
+    return config
 
 
 def run_joint_tables(sweep: Sweep, grid_point: int, draw: int) -> dict[str, Any]:

@@ -236,3 +236,129 @@ def test_afsmc_flies_as_its_equivalent_pd():
     as_pd = compute_metrics(simulate("pid", motion, 5.0, replace(config, pid=pd)))["mae"]
     for joint in AXES:
         assert as_pd[joint] == pytest.approx(afsmc[joint], rel=EQUIVALENT_PD_RTOL)
+
+
+#: Roots of the hand-written cubics against the eigenvalues of the linearized loop:
+#: both are double-precision root finding of well-separated poles.
+POLE_RTOL = 1e-7
+
+_PID_TOML = """[gimbal]
+inertia = [0.0004, 0.000253, 0.0005, 0.00498, 0.00202, 0.00346, 0.00655, 0.00146, 0.00546]
+viscous = [0.01, 0.03, 0.02]
+coulomb = [0.02, 0.01, 0.04]
+
+[pid]
+kp = [5.0, 7.0, 9.0]
+ki = [15.0, 4.0, 25.0]
+kd = [1.5, 2.5, 2.2]
+
+[simulation]
+friction_smoothing = 0.5
+"""
+
+
+@pytest.mark.parametrize("plant", ["full", "simplified"])
+def test_pid_poles_are_the_roots_of_each_axis_cubic(plant, tmp_path, capsys):
+    """At the operating point (q = 0, a still base) the paper's chain decouples: each
+    joint is J_i s^3 + (kd_i + D_i + F_i / eps) s^2 + kp_i s + ki_i = 0 under PID, with
+    J = I_Rx, I_Py + I_Ry, I_Yz + I_Pz + I_Rz, and the simplified plant's yaw takes I_Ry
+    for I_Rz (Eq. 12). Every moving pole `isp analyze` reports is one of these roots
+    (gains, friction, smoothing unequal per axis). Catches a gain, the viscous friction
+    or the smoothing's slope F / eps left out or taken from another axis, and --plant
+    ignored."""
+    path = tmp_path / "pid.toml"
+    path.write_text(_PID_TOML)
+    result = _analyze_json(capsys, "--controller", "pid", "--plant", plant, "--config",
+                           str(path))["controllers"]["pid"]
+    assert result["plant"] == plant
+    inertia = np.array([0.0004, 0.000253, 0.0005, 0.00498, 0.00202, 0.00346, 0.00655, 0.00146,
+                        0.00546])
+    i_rx, i_ry, i_rz, _, i_py, i_pz, _, _, i_yz = inertia
+    yaw = i_yz + i_pz + (i_ry if plant == "simplified" else i_rz)
+    j = np.array([i_rx, i_py + i_ry, yaw])
+    damping = np.array([1.5, 2.5, 2.2]) + np.array([0.01, 0.03, 0.02]) + \
+        np.array([0.02, 0.01, 0.04]) / 0.5
+    expected = np.concatenate([np.roots([j[i], damping[i], [5.0, 7.0, 9.0][i],
+                                         [15.0, 4.0, 25.0][i]]) for i in range(3)])
+    poles = np.array([complex(*p) for p in result["poles"]])
+    moving = poles[np.abs(poles) > 1e-6]
+    assert moving.size == expected.size
+    for z in expected:
+        assert np.min(np.abs(moving - z)) <= POLE_RTOL * abs(z), z
+    assert result["fastest_pole_rad_s"] == pytest.approx(np.max(np.abs(expected)), rel=POLE_RTOL)
+
+
+def test_controller_rate_makes_the_flown_limit_the_sampled_one(tmp_path, capsys):
+    """With [simulation] controller_rate > 0 the controller flies sampled, so the limit
+    that applies is the zero-order hold's sample period, not the RK4 step; without it,
+    the RK4 step (smc is sampled either way). Catches the key ignored by `isp analyze`."""
+    path = tmp_path / "rate.toml"
+    path.write_text("[simulation]\ncontroller_rate = 20000.0\n")
+    sampled = _analyze_json(capsys, "--config", str(path))["controllers"]
+    continuous = _analyze_json(capsys)["controllers"]
+    for name in ("afsmc", "pid", "smc"):
+        for run, key in ((sampled, "max_stable_sample_period_s"),
+                         (continuous, "max_stable_sample_period_s" if name == "smc"
+                          else "max_stable_rk4_step_s")):
+            assert run[name]["flown_limit_s"] == run[name][key]
+        assert sampled[name]["max_stable_rk4_step_s"] != sampled[name]["max_stable_sample_period_s"]
+
+
+_SLIDING_TOML = """[afsmc]
+c = [12.0, 25.0, 8.0]
+a = [0.8, 2.5, 1.2]
+sigma0 = [0.02, 0.05, 0.01]
+f0 = [[1.1, 0.2, -0.1], [0.05, 0.9, 0.3], [-0.2, 0.1, 1.2]]
+breakpoints = [[-0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5],
+               [-1.0, -0.6, -0.5, 0.0, 0.5, 0.6, 1.0],
+               [-7.0, -3.0, -1.0, 0.0, 1.0, 3.0, 7.0]]
+outputs = [[-1.0, -0.5, 0.0, 0.5, 1.0], [-2.0, -1.0, 0.0, 1.0, 4.0],
+           [-1.0, -0.5, 0.0, 0.5, 1.0]]
+
+[smc]
+c = [9.0, 28.0, 11.0]
+a = [1.1, 2.8, 0.9]
+sigma0 = [0.03, 0.01, 0.04]
+f0 = [[0.9, -0.1, 0.2], [0.1, 1.1, 0.0], [0.3, -0.2, 1.05]]
+outputs = [[-1.0, -0.5, 0.0, 0.5, 0.7], [-3.0, -1.5, 0.0, 1.5, 2.2],
+           [-1.0, -0.5, 0.0, 0.5, 1.4]]
+"""
+
+
+def test_equivalent_gains_of_a_config_by_hand(tmp_path, capsys):
+    """`isp analyze` with every sliding-mode key that enters the equivalent PD changed
+    (unequal per axis, f0 not symmetric): afsmc's kd_i = a_i + sigma0_i + f0_ii k_i with
+    the fuzzy slope k at s = 0 over the peaks a2..a6 (roll 5 on all of [-0.2, 0.2], pitch
+    2 on [-0.5, 0.5] between steeper outer segments, yaw 0.5 on [-1, 1] between flatter
+    ones), kp_i = c_i kd_i, cross terms f0_ij k_j, the linear
+    region over c as an error at rest; smc's kd = a + sigma0 and its switch Phi_PB f0_ii.
+    Catches f0 transposed or read off its diagonal, sigma0 or a of another axis, and the
+    region's ends taken at the wrong peaks."""
+    path = tmp_path / "sliding.toml"
+    path.write_text(_SLIDING_TOML)
+    gains = {name: _analyze_json(capsys, "--controller", name, "--config", str(path))[
+        "controllers"][name]["equivalent_gains"] for name in ("afsmc", "smc")}
+    c, a = np.array([12.0, 25.0, 8.0]), np.array([0.8, 2.5, 1.2])
+    sigma0 = np.array([0.02, 0.05, 0.01])
+    f0 = np.array([[1.1, 0.2, -0.1], [0.05, 0.9, 0.3], [-0.2, 0.1, 1.2]])
+    k = np.array([0.5 / 0.1, 1.0 / 0.5, 0.5 / 1.0])
+    regions = [[-0.2, 0.2], [-0.5, 0.5], [-1.0, 1.0]]
+    for i, joint in enumerate(AXES):
+        g = gains["afsmc"][joint]
+        kd = a[i] + sigma0[i] + f0[i, i] * k[i]
+        assert g["fuzzy_slope"] == pytest.approx(k[i], rel=1e-12)
+        assert g["kd"] == pytest.approx(kd, rel=1e-12)
+        assert g["kp"] == pytest.approx(c[i] * kd, rel=1e-12)
+        assert g["linear_region_s"] == pytest.approx(regions[i], rel=1e-12)
+        assert g["linear_region_e_rad"] == pytest.approx(np.array(regions[i]) / c[i], rel=1e-12)
+        for j, other in enumerate(AXES):
+            if j != i:
+                assert g["cross_kd"][other] == pytest.approx(f0[i, j] * k[j], rel=1e-12)
+    c, a = np.array([9.0, 28.0, 11.0]), np.array([1.1, 2.8, 0.9])
+    sigma0 = np.array([0.03, 0.01, 0.04])
+    f0 = np.array([[0.9, -0.1, 0.2], [0.1, 1.1, 0.0], [0.3, -0.2, 1.05]])
+    for i, joint in enumerate(AXES):
+        g = gains["smc"][joint]
+        assert g["kd"] == pytest.approx(a[i] + sigma0[i], rel=1e-12)
+        assert g["kp"] == pytest.approx(c[i] * (a[i] + sigma0[i]), rel=1e-12)
+        assert g["switching_nm"] == pytest.approx([0.7, 2.2, 1.4][i] * f0[i, i], rel=1e-12)

@@ -385,3 +385,102 @@ def test_controllers_and_window_choose_what_is_drawn(tmp_path, capsys):
     status, _, err = _compare(capsys, "--motion", "sine", "--duration", "1", "--window", "0.5",
                               "2", "--plots", "--out", str(tmp_path / "other"))
     assert status == 2 and "--window 0.5 2" in err and not (tmp_path / "other").exists()
+
+
+#: A [simulation] and [motion.sine] section with every run setting away from its default
+#: and unequal per axis, on a gimbal where I_Ry != I_Rz (the two plants differ there).
+_RUN_SETTINGS_TOML = """[gimbal]
+inertia = [0.0004, 0.000253, 0.0005, 0.00498, 0.00202, 0.00346, 0.00655, 0.00146, 0.00546]
+
+[simulation]
+step = 1.25e-4
+log_every = 4
+plant = "simplified"
+controller_rate = 8000.0
+torque_limit = [0.02, inf, 0.015]
+friction_smoothing = 0.05
+start = "rest"
+
+[motion.sine]
+amplitude_deg = [4.0, 2.5, 3.0]
+frequency = [0.3, 0.2, 0.25]
+phase_deg = [20.0, 70.0, -40.0]
+"""
+
+
+def test_compare_flies_every_simulation_setting_of_the_config(tmp_path, capsys):
+    """Each controller's figures in `isp compare` are those of simulate() with the
+    config's [simulation] (step, log_every, plant, controller rate, per-axis torque
+    limits, smooth friction, start) and [motion.sine], and not the default run's.
+    Catches compare building its runs from the defaults for any one of them, as a
+    setting read but ignored by one command."""
+    path = tmp_path / "run.toml"
+    path.write_text(_RUN_SETTINGS_TOML)
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
+                              "--config", str(path))
+    assert status == 0
+    payload = json.loads(out)
+    config = load_config(path)
+    _check_figures_of_the_same_runs(payload, "sine", float(SHORT), config)
+    for name in ("afsmc", "pid", "smc"):
+        plain = compute_metrics(simulate(name, motion_from_spec("sine"), float(SHORT), Config()))
+        assert payload["controllers"][name]["samples"] != plain["samples"]   # log_every, step
+        assert payload["controllers"][name]["mae"]["roll"] != pytest.approx(
+            plain["mae"]["roll"], rel=1e-2)
+    # Roll and yaw saturate at their own limits; pitch is unlimited.
+    peak = {a: payload["controllers"]["pid"]["torque_peak"][a] for a in AXES}
+    assert peak["roll"] == pytest.approx(0.02) and peak["yaw"] == pytest.approx(0.015)
+    assert peak["pitch"] > 0.02
+
+
+#: metrics.csv prints 8 significant digits.
+CSV_DIGITS_RTOL = 1e-7
+
+
+def test_every_metrics_csv_column_is_its_figure_for_its_row(tmp_path, capsys):
+    """Each column of metrics.csv, row by row, is the JSON figure it names for that row's
+    controller and joint, written here by hand: the tracking and torque figures, the
+    health's share at the limit, swings and oscillation, the run's pointing figures and
+    the problem kinds on that joint. Limits per axis (roll 5 mN m, yaw 3 mN m, pitch free)
+    make the health columns differ by joint. Catches a column filled from another figure,
+    joint or controller (only three columns had a value test)."""
+    import csv
+
+    path = tmp_path / "limits.toml"
+    path.write_text("[simulation]\ntorque_limit = [0.005, inf, 0.003]\n")
+    out = tmp_path / "out"
+    status, text, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
+                               "--config", str(path), "--out", str(out))
+    assert status == 0
+    payload = json.loads(text)
+    with (out / "metrics.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [(r["controller"], r["joint"]) for r in rows] == [
+        (c, a) for c in ("afsmc", "pid", "smc") for a in AXES]
+    by_hand = {"mae_rad": ("mae",), "rmse_rad": ("rmse",), "max_abs_error_rad": ("max_abs",),
+               "torque_rms_Nm": ("torque_rms",), "torque_peak_Nm": ("torque_peak",),
+               "torque_tv_Nm_s": ("chattering",), "torque_hf_share": ("torque_hf_share",),
+               "at_limit_share": ("health", "joints", "at_limit_share"),
+               "switching_rate_hz": ("health", "joints", "switching_rate_hz")}
+    shares = set()
+    for row in rows:
+        f, joint = payload["controllers"][row["controller"]], row["joint"]
+        for column, keys in by_hand.items():
+            value = f[keys[0]][keys[1]][joint][keys[2]] if keys[0] == "health" else \
+                f[keys[0]][joint]
+            if value is None:
+                assert row[column] == "", column
+            else:
+                assert float(row[column]) == pytest.approx(value, rel=CSV_DIGITS_RTOL), column
+        oscillation = f["health"]["joints"][joint]["oscillation"]
+        assert row["oscillation"] == (oscillation or "")
+        assert float(row["pointing_mean_rad"]) == pytest.approx(f["pointing_error_mean"],
+                                                                rel=CSV_DIGITS_RTOL)
+        assert float(row["pointing_max_rad"]) == pytest.approx(f["pointing_error_max"],
+                                                               rel=CSV_DIGITS_RTOL)
+        kinds = [p["kind"] for p in f["health"]["problems"] if joint in p["where"]]
+        assert row["problems"] == ";".join(kinds)
+        shares.add(row["at_limit_share"])
+        assert (row["at_limit_share"] == "") is (joint == "pitch")
+    assert any(r["problems"] for r in rows)     # the limits make problems to report
+    assert len(shares) > 3                       # the shares differ by controller and joint

@@ -506,3 +506,229 @@ def test_a_gimbal_starts_on_its_own_line_of_sight_rates():
     np.testing.assert_allclose(result.dq[0], expected, rtol=1e-12, atol=1e-15)
     papers = np.array(load("los_rates")(q=result.q[0], w=w[0], dw=dw[0])["dq"]).ravel()
     assert np.max(np.abs(papers - expected)) > 1e-3 * np.max(np.abs(expected))
+
+#: The command line and the library fly the same loop with the same settings: the
+#: figures printed as JSON (shortest round-trip repr) are the library's to rounding.
+CLI_RTOL = 1e-12
+#: Each flag below moves some joint's MAE by more than this share of the default run's
+#: (the plant by the least, 7e-4 over 0.2 s): a flag read but left out of the run would
+#: leave them equal to the last bit.
+FLAG_EFFECT_SHARE = 1e-4
+#: A gimbal file's worth of [gimbal] in which I_Ry != I_Rz, where Eq. (12) and the full
+#: plant differ (on the paper's gimbal they are one function).
+_UNEQUAL_TOML = ("[gimbal]\ninertia = [" + ", ".join(repr(float(v)) for v in UNEQUAL_ROLL.inertia)
+                 + "]\n")
+
+
+def _cli_figures(capsys, args: list[str]) -> dict:
+    status = cli.main(["simulate", "--controller", "afsmc", "--motion", "sine", "--json", *args])
+    assert status == 0
+    return json.loads(capsys.readouterr().out)["metrics"]
+
+
+def _library_figures(cfg: Config, skip: float = 0.0, **overrides) -> dict:
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.motion import motion_from_spec
+
+    result = simulate("afsmc", motion_from_spec("sine", cfg), 0.2, cfg, **overrides)
+    return compute_metrics(result, skip=skip, hf_cutoff=cfg.metrics.hf_cutoff)
+
+
+@pytest.mark.parametrize("flag, value, setting, toml", [
+    ("--plant", "simplified", {"plant": "simplified"}, 'plant = "simplified"'),
+    ("--controller-rate", "10000", {"controller_rate": 10000.0}, "controller_rate = 10000.0"),
+    ("--step", "1.25e-4", {"step": 1.25e-4}, "step = 1.25e-4"),
+    ("--log-every", "3", {"log_every": 3}, "log_every = 3"),
+    ("--skip", "0.05", {"skip": 0.05}, None),
+])
+def test_each_simulate_flag_and_its_config_key_reach_the_run(flag, value, setting, toml,
+                                                             tmp_path, capsys):
+    """`isp simulate FLAG VALUE` and the config key it overrides give the figures of the
+    library run with that setting, which differ from the default run's. Catches a flag
+    parsed but not passed on (or passed to the wrong setting), and a key the command
+    reads but the run ignores (the plant on a gimbal where the two plants differ)."""
+    from isp_codegen.config import load_config
+
+    base = tmp_path / "base.toml"
+    base.write_text(_UNEQUAL_TOML)
+    cfg = load_config(base)
+    skip = setting.get("skip", 0.0)
+    overrides = {k: v for k, v in setting.items() if k != "skip"}
+    expected = _library_figures(cfg, skip=skip, **overrides)
+    default = _library_figures(cfg)
+    runs = [_cli_figures(capsys, ["--config", str(base), "--duration", "0.2", flag, value])]
+    if toml is not None:
+        keyed = tmp_path / "keyed.toml"
+        keyed.write_text(_UNEQUAL_TOML + f"[simulation]\n{toml}\n")
+        runs.append(_cli_figures(capsys, ["--config", str(keyed), "--duration", "0.2"]))
+    for figures in runs:
+        for name in ("mae", "max_abs", "torque_rms"):
+            got = [figures[name][a] for a in ("roll", "pitch", "yaw")]
+            want = [expected[name][a] for a in ("roll", "pitch", "yaw")]
+            np.testing.assert_allclose(got, want, rtol=CLI_RTOL)
+    moved = max(abs(expected["mae"][a] - default["mae"][a]) / default["mae"][a]
+                for a in ("roll", "pitch", "yaw"))
+    assert moved > FLAG_EFFECT_SHARE, f"{flag} does not change the run"
+
+
+#: Every key of [pid], [afsmc] and [smc] away from its default, unequal per axis, gamma and
+#: f0 not symmetric, breakpoints and outputs unlike the paper's: a key the loop ignores, a
+#: per-axis vector flown in another axis order or a matrix transposed changes the run.
+_LAW_TOML = """[pid]
+kp = [5.0, 7.0, 9.0]
+ki = [15.0, 4.0, 25.0]
+kd = [1.5, 2.5, 2.2]
+
+[afsmc]
+c = [12.0, 25.0, 8.0]
+a = [0.8, 2.5, 1.2]
+gamma = [[8.0, 3.0, 1.0], [0.5, 12.0, 2.0], [4.0, 0.2, 9.0]]
+eta = [14.0, 20.0, 11.0]
+breakpoints = [[-0.4, -0.25, -0.1, 0.0, 0.12, 0.2, 0.6],
+               [-1.2, -0.7, -0.4, 0.05, 0.5, 0.8, 1.1],
+               [-6.0, -2.5, -1.2, 0.0, 0.9, 3.5, 8.0]]
+outputs = [[-1.2, -0.4, 0.05, 0.6, 0.9], [-2.5, -1.0, 0.0, 1.2, 3.5],
+           [-0.8, -0.6, -0.1, 0.4, 1.3]]
+sigma_leak = [3.0, 1.0, 6.0]
+f0 = [[1.1, 0.2, -0.1], [0.05, 0.9, 0.3], [-0.2, 0.1, 1.2]]
+sigma0 = [0.02, 0.05, 0.01]
+
+[smc]
+c = [9.0, 28.0, 11.0]
+a = [1.1, 2.8, 0.9]
+gamma = [[2.0, 1.0, 0.0], [0.0, 3.0, 0.5], [1.5, 0.0, 2.5]]
+eta = [5.0, 2.0, 8.0]
+outputs = [[-1.0, -0.5, 0.0, 0.5, 0.7], [-3.0, -1.5, 0.0, 1.5, 2.2],
+           [-1.0, -0.5, 0.0, 0.5, 1.4]]
+sigma_leak = [0.5, 2.0, 1.0]
+f0 = [[0.9, -0.1, 0.2], [0.1, 1.1, 0.0], [0.3, -0.2, 1.05]]
+sigma0 = [0.03, 0.01, 0.04]
+"""
+#: The adaptive states' increments over the run against the trapezoid rule on the
+#: logged s and u_f at every step (RK4 takes them at its stages): O(h^2) relative once
+#: the start-up transient is over, as for SIGMA_RTOL.
+ADAPTATION_RTOL = 1e-3
+
+
+@pytest.mark.parametrize("controller", ["pid", "afsmc", "smc"])
+def test_every_controller_key_of_the_config_file_reaches_the_loop(controller, tmp_path):
+    """With every key of the controller's section changed (asymmetric gamma and f0,
+    unequal per-axis values), read from a TOML file: the adaptive states start at f0 and
+    sigma0, every logged torque is the law of the logged errors with those parameters,
+    and f and sigma grow as df_ij/dt = gamma_ij s_i u_f,j and dsigma_i/dt = eta_i s_i^2 -
+    sigma_leak_i sigma_i (afsmc: integrated over the run; smc, sampled at 1/step: one
+    forward Euler step per row, undone to give the states its torque used). The paper's
+    values, with symmetric gamma and f0 and smc's adaptation off, could not show a
+    transposed gamma, a per-axis vector in another order or a key left at its default."""
+    from isp_codegen.config import load_config
+
+    path = tmp_path / "laws.toml"
+    path.write_text(_LAW_TOML)
+    cfg = load_config(path)
+    params = getattr(cfg, controller)
+    result = simulate(controller, Sinusoid(), 0.2, cfg, log_every=1)
+    states = {name: value.copy() for name, value in result.states.items()}
+    if controller == "smc":
+        # smc is sampled at 1/step: its logged states are already advanced by forward
+        # Euler over the step from those its torque used, with u_f = Phi_PB sign(s).
+        h, s = result.metadata["step_s"], result.extras["s"]
+        u = params.outputs[:, -1] * np.sign(s)
+        np.testing.assert_array_equal(result.extras["u_f"], u)
+        states["f"] -= h * params.gamma * s[:, :, None] * u[:, None, :]
+        states["sigma"] = (states["sigma"] - h * params.eta * s ** 2) / (1 - h * params.sigma_leak)
+    for k in range(0, len(result.t), 97):
+        e, de = result.e[k], result.de[k]
+        if controller == "pid":
+            expected = ref.pid_torque(e, de, states["integral"][k], params)
+        else:
+            expected = ref.sliding_mode_torque(e, de, states["sigma"][k], states["f"][k],
+                                               params, fuzzy=controller == "afsmc")
+        np.testing.assert_allclose(result.tau[k], expected, rtol=0,
+                                   atol=LAW_RTOL * max(np.linalg.norm(expected), 1e-12))
+    if controller == "pid":
+        return
+    np.testing.assert_allclose(states["f"][0], params.f0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(states["sigma"][0], params.sigma0, rtol=0, atol=1e-15)
+    if controller == "smc":
+        return
+    after = result.t >= TRANSIENT_S
+    t, s, u = result.t[after], result.extras["s"][after], result.extras["u_f"][after]
+    sigma, f = result.states["sigma"][after], result.states["f"][after]
+    dt = np.diff(t)
+
+    def trapezoid(rate):
+        return np.sum(0.5 * (rate[1:] + rate[:-1]) * dt.reshape(-1, *([1] * (rate.ndim - 1))),
+                      axis=0)
+
+    df = trapezoid(params.gamma * s[:, :, None] * u[:, None, :])
+    np.testing.assert_allclose(f[-1] - f[0], df, rtol=ADAPTATION_RTOL,
+                               atol=ADAPTATION_RTOL * np.abs(df).max())
+    dsigma = trapezoid(params.eta * s ** 2 - params.sigma_leak * sigma)
+    np.testing.assert_allclose(sigma[-1] - sigma[0], dsigma, rtol=ADAPTATION_RTOL,
+                               atol=ADAPTATION_RTOL * np.abs(dsigma).max())
+
+
+@pytest.mark.parametrize("start", ["reference", "rest"])
+def test_start_puts_the_joint_rates_on_the_reference_or_at_rest(start, tmp_path):
+    """[simulation] start (read from a file): "reference" starts the joints at the rates
+    that hold the camera still, at q = 0 on this rates-only motion dq = -w(0) = -A 2 pi f
+    per axis (unequal); "rest" at dq = 0, which leaves a start-up error rate de = w(0).
+    Catches the key read but ignored (no test showed its effect) and the two cases
+    exchanged."""
+    from isp_codegen.config import load_config
+
+    path = tmp_path / "start.toml"
+    path.write_text(f'[simulation]\nstart = "{start}"\n')
+    motion = Sinusoid()
+    result = simulate("pid", motion, 0.01, load_config(path), log_every=1)
+    w0 = motion.a * motion.omega                      # p, q, r at t = 0 [rad/s]
+    np.testing.assert_array_equal(result.q[0], 0.0)
+    np.testing.assert_allclose(result.dq_ref[0], -w0, rtol=1e-12)
+    expected = -w0 if start == "reference" else np.zeros(3)
+    np.testing.assert_allclose(result.dq[0], expected, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(result.de[0], expected + w0, rtol=1e-12, atol=1e-15)
+
+
+def test_simulate_measures_with_the_configs_metrics_section(tmp_path, capsys):
+    """`isp simulate` with [metrics] skip = 0.05 and hf_cutoff = 50 Hz in its config gives
+    the figures compute_metrics gives with them (the HF share moves with the cutoff), and
+    its health takes the same cutoff. Catches the section read by compare but ignored
+    by simulate."""
+    from isp_codegen.config import load_config
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.motion import motion_from_spec
+
+    path = tmp_path / "metrics.toml"
+    path.write_text("[metrics]\nskip = 0.05\nhf_cutoff = 50.0\n")
+    status = cli.main(["simulate", "--controller", "pid", "--motion", "sine", "--duration",
+                       "0.3", "--config", str(path), "--json"])
+    assert status == 0
+    summary = json.loads(capsys.readouterr().out)
+    from isp_codegen.gimbal_model import gimbal_model
+
+    cfg = load_config(path)
+    paper = gimbal_model("paper")   # the preset simulate flies by default
+    result = simulate("pid", motion_from_spec("sine", cfg), 0.3, cfg, gimbal=paper)
+    expected = compute_metrics(result, skip=0.05, hf_cutoff=50.0, gimbal=paper)
+    default = compute_metrics(result)
+    for key in ("mae", "torque_hf_share"):
+        for axis in ("roll", "pitch", "yaw"):
+            assert summary["metrics"][key][axis] == pytest.approx(expected[key][axis],
+                                                                  rel=CLI_RTOL)
+    assert summary["metrics"]["torque_hf_share"]["roll"] != pytest.approx(
+        default["torque_hf_share"]["roll"], rel=1e-3)
+    assert summary["health"]["thresholds"]["hf_cutoff_hz"] == 50.0
+
+
+@pytest.mark.parametrize("command", [["simulate", "--controller", "pid"], ["compare"]])
+def test_without_duration_the_run_lasts_the_configs_duration(command, tmp_path, capsys):
+    """[simulation] duration = 0.15 s is the run's length when --duration is not given:
+    0.15 s of 1 kHz log from t = 0 is 151 samples. Catches the key ignored (60 s would
+    run for minutes) or read by one command only."""
+    path = tmp_path / "short.toml"
+    path.write_text("[simulation]\nduration = 0.15\n")
+    assert cli.main([*command, "--motion", "sine", "--config", str(path), "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["duration_s"] == 0.15
+    figures = payload["metrics"] if command[0] == "simulate" else payload["controllers"]["pid"]
+    assert figures["samples"] == 151

@@ -340,3 +340,104 @@ def test_an_unreachable_scheduler_is_one_error_line(tmp_path, capsys, monkeypatc
     assert main(["sweep", str(path), "--scheduler", "tcp://127.0.0.1:9",
                  "--out", str(tmp_path / "out")]) == 2
     assert "--scheduler" in capsys.readouterr().err
+
+
+def test_summary_distributions_are_those_of_the_ok_rows_of_each_group():
+    """summary.json's figures on hand-made rows: per controller and per grid point, n,
+    mean, std (population), min, the quantiles (linear interpolation) and max of the rows
+    that finished, the diverged and invalid ones counted but left out of the figures, a
+    missing value skipped. Catches rows of another controller or grid point mixed in,
+    failed rows averaged in, and a quantile taken at the wrong percent."""
+    from isp_codegen.sweep import METRIC_COLUMNS, summarize
+
+    sweep = _sweep()
+    values = {("afsmc", 0): [1.0, 2.0, 4.0], ("afsmc", 1): [8.0, 16.0, 32.0],
+              ("pid", 0): [3.0, 5.0, 7.0], ("pid", 1): [10.0, 20.0, 40.0]}
+    records = []
+    for (controller, point), maes in values.items():
+        for k, mae in enumerate(maes):
+            row = {m: 100.0 + k for m in METRIC_COLUMNS}
+            row.update(controller=controller, grid_point=point, status="ok", mae_roll=mae)
+            if (controller, point, k) == ("pid", 1, 2):
+                row["pointing_max"] = None          # a missing figure is skipped
+            records.append(row)
+        records.append({**{m: 1e6 for m in METRIC_COLUMNS}, "controller": controller,
+                        "grid_point": point, "status": "diverged" if point else "invalid"})
+    summary = summarize(sweep, records)
+    assert summary["runs"] == len(records) == 16
+
+    def expect(x):
+        x = np.array(x)
+        return {"n": x.size, "mean": x.mean(), "std": x.std(), "min": x.min(),
+                "p05": np.interp(0.05 * (x.size - 1), range(x.size), np.sort(x)),
+                "p25": np.interp(0.25 * (x.size - 1), range(x.size), np.sort(x)),
+                "median": np.median(x),
+                "p75": np.interp(0.75 * (x.size - 1), range(x.size), np.sort(x)),
+                "p95": np.interp(0.95 * (x.size - 1), range(x.size), np.sort(x)), "max": x.max()}
+
+    for controller in ("afsmc", "pid"):
+        group = summary["controllers"][controller]
+        assert (group["runs"], group["ok"], group["diverged"], group["invalid"]) == (8, 6, 1, 1)
+        both = values[(controller, 0)] + values[(controller, 1)]
+        assert group["metrics"]["mae_roll"] == pytest.approx(expect(both), rel=1e-12)
+        for point in (0, 1):
+            per_point = summary["grid"][point]["controllers"][controller]
+            assert per_point["ok"] == 3 and per_point["runs"] == 4
+            assert per_point["metrics"]["mae_roll"] == pytest.approx(
+                expect(values[(controller, point)]), rel=1e-12)
+    assert summary["controllers"]["pid"]["metrics"]["pointing_max"]["n"] == 5
+    assert summary["controllers"]["afsmc"]["metrics"]["pointing_max"] == pytest.approx(
+        expect([100.0, 101.0, 102.0] * 2), rel=1e-12)
+    assert [g["values"] for g in summary["grid"]] == [{"afsmc.a": [0.5, 0.5, 0.5]},
+                                                       {"afsmc.a": [1.0, 1.0, 1.0]}]
+
+
+@pytest.mark.slow   # a local cluster takes ~5 s to start
+def test_workers_sizes_the_local_cluster(tmp_path, capsys):
+    """`isp sweep --workers 1` starts a local cluster of one worker process: timing.json
+    says so, and the runs complete there. Catches --workers parsed but not passed to the
+    cluster (which would start one a core)."""
+    path = _write(tmp_path, '[sweep]\ncontrollers = ["pid"]\nmotion = "sine"\n'
+                            'duration = 0.05\nruns = 2\nseed = 1\n'
+                            '[sweep.vary]\n"pid.kp.0" = { uniform = [5.0, 7.0] }\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--workers", "1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["workers"] == 1 and timing["runs"] == 2
+
+
+@pytest.mark.parametrize("sweep_skip, base_skip", [(0.1, None), (None, 0.15)])
+def test_a_rows_skip_is_the_one_its_printed_config_measures_with(sweep_skip, base_skip,
+                                                                 tmp_path, capsys):
+    """A run's figures are measured with the sweep's skip, which defaults to the starting
+    config's [metrics] skip; `--config-of` prints a config whose `isp simulate` gives the
+    same figures, so it carries that skip. Flown here without a cluster (one task).
+    Caught a bug: the sweep ignored the starting config's [metrics] skip, and the printed
+    config left out the sweep's, so `isp simulate` with it measured another span than
+    the row."""
+    from isp_codegen.sweep import fly_task, tasks
+
+    text = '[sweep]\ncontrollers = ["pid"]\nmotion = "sine"\nduration = 0.3\nruns = 1\n'
+    if sweep_skip is not None:
+        text += f"skip = {sweep_skip!r}\n"
+    if base_skip is not None:
+        (tmp_path / "base.toml").write_text(f"[metrics]\nskip = {base_skip!r}\n")
+        text += 'config = "base.toml"\n'
+    text += '[sweep.vary]\n"pid.kp.0" = { uniform = [5.0, 7.0] }\n'
+    path = _write(tmp_path, text)
+    sweep = load_sweep(path)
+    skip = sweep_skip if sweep_skip is not None else base_skip
+    assert sweep.skip == skip
+    row, _, _ = fly_task(tasks(sweep)[0])
+    assert row["status"] == "ok"
+    assert main(["sweep", str(path), "--config-of", "0"]) == 0
+    printed = tmp_path / "run0.toml"
+    printed.write_text(capsys.readouterr().out)
+    assert load_config(printed).metrics.skip == skip
+    assert main(["simulate", "--controller", "pid", "--motion", "sine", "--duration", "0.3",
+                 "--config", str(printed), "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)["metrics"]
+    assert figures["skip_s"] == skip
+    for axis in ("roll", "pitch", "yaw"):
+        assert figures["mae"][axis] == pytest.approx(row[f"mae_{axis}"], rel=REPRODUCE_RTOL)

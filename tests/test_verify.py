@@ -681,3 +681,121 @@ def test_cli_exit_2_on_a_nonphysical_config(tmp_path, capsys):
                     "6.55e-3, 1.46e-3, 5.46e-3]\n")
     assert main(["verify", "--config", str(path)]) == 2
     assert capsys.readouterr().err.startswith("isp: error:")
+
+
+#: The CLI's envelope figures and the NumPy model's on the same samples: cancellation in
+#: nearly equal accelerations, as in test_envelope_figures_reproduced_by_the_numpy_model.
+CLI_ENVELOPE_RTOL = 1e-6
+
+
+def test_every_envelope_flag_and_the_seed_reach_the_sampled_figures(tmp_path, capsys):
+    """`isp verify` with every envelope flag away from its default (asymmetric joint
+    ranges, unequal limits) and --seed, --samples, on a gimbal where Eq. (12) differs from
+    the full model: its envelope figures are those of the NumPy model on samples drawn
+    here by hand, uniform in [low, high] for the angles and in [-limit, limit] for dq, w,
+    dw and tau, in that order from the seed. Catches a flag parsed but not passed on
+    (--roll-range, --yaw-range, --max-joint-rate, --max-base-rate, --max-base-accel and
+    --seed had no test), two ranges exchanged, and a limit applied to another input."""
+    config = tmp_path / "gimbal.toml"
+    config.write_text("[gimbal]\ninertia = [" + ", ".join(repr(float(x))
+                                                      for x in UNEQUAL_ROLL.inertia) + "]\n")
+    samples, seed = 200, 11
+    flags = {"--roll-range": (-30.0, 20.0), "--pitch-range": (-8.0, -2.0),
+             "--yaw-range": (10.0, 60.0), "--max-joint-rate": (1.5,), "--max-base-rate": (0.7,),
+             "--max-base-accel": (3.0,), "--max-torque": (0.3,)}
+    argv = ["verify", "--json", "--config", str(config), "--samples", str(samples),
+            "--seed", str(seed)]
+    for flag, values in flags.items():
+        argv += [flag, *map(str, values)]
+    main(argv)
+    figures = json.loads(capsys.readouterr().out)["envelope_errors"]
+    rng = np.random.default_rng(seed)
+    low = np.radians([flags["--roll-range"][0], flags["--pitch-range"][0], flags["--yaw-range"][0]])
+    high = np.radians([flags["--roll-range"][1], flags["--pitch-range"][1],
+                       flags["--yaw-range"][1]])
+    states = {"q": rng.uniform(low, high, (samples, 3))}
+    for name, flag in (("dq", "--max-joint-rate"), ("w", "--max-base-rate"),
+                       ("dw", "--max-base-accel"), ("tau", "--max-torque")):
+        limit = flags[flag][0]
+        states[name] = rng.uniform(-limit, limit, (samples, 3))
+    expected = independent_errors(UNEQUAL_ROLL, states)
+    for key, values in expected.items():
+        p50, p95, p99 = np.percentile(values, v.PERCENTILES)
+        got = figures[key]
+        assert got["samples"] == samples
+        for a, b in ((got["max"], values.max()), (got["p50"], p50), (got["p95"], p95),
+                     (got["p99"], p99)):
+            assert a == pytest.approx(b, rel=CLI_ENVELOPE_RTOL), key
+
+
+#: Figures of two verify runs on the same seeded angles: the torques are one product of
+#: the same gains with a scalar, rounding only.
+SAME_SAMPLES_RTOL = 1e-12
+
+
+def test_max_tilt_and_max_linear_accel_set_the_imbalance_torques(tmp_path, capsys):
+    """On the same seeded joint angles of an imbalanced gimbal, the largest torque of a
+    linear acceleration up to A is A |G_k| (so 5 m/s^2 is 2.5 times 2 m/s^2), and gravity
+    with the base tilted up to 90 deg reaches every direction, g |G_k| (g / A times the
+    acceleration's); level (0 deg) it is at most that. The headroom is their sum over
+    each joint's limit: the config's finite torque_limit, else --max-torque. Catches
+    --max-tilt and --max-linear-accel ignored (no test changed them) and the limits
+    taken in another joint order."""
+    from isp_codegen.gimbal_model import gimbal_model
+
+    config = tmp_path / "limits.toml"
+    config.write_text("[simulation]\ntorque_limit = [0.2, inf, 0.1]\n")
+    common = ["verify", "--json", "--gimbal", "yaw-roll-pitch", "--samples", "300",
+              "--seed", "4", "--config", str(config), "--max-torque", "0.4"]
+
+    def torques(tilt, accel):
+        main([*common, "--max-tilt", str(tilt), "--max-linear-accel", str(accel)])
+        checks = json.loads(capsys.readouterr().out)["gimbal"]["checks"]
+        return ({key: np.array(list(checks[key]["figures"]["torque"].values()))
+                 for key in ("gravity_torque", "acceleration_torque")},
+                np.array(list(checks["torque_headroom"]["figures"]["share"].values())))
+
+    g = gimbal_model("yaw-roll-pitch").gravity
+    tilted, tilted_share = torques(90.0, 2.0)
+    level, level_share = torques(0.0, 5.0)
+    np.testing.assert_allclose(level["acceleration_torque"], 2.5 * tilted["acceleration_torque"],
+                               rtol=SAME_SAMPLES_RTOL)
+    np.testing.assert_allclose(tilted["gravity_torque"], g / 2.0 * tilted["acceleration_torque"],
+                               rtol=SAME_SAMPLES_RTOL)
+    assert np.all(level["gravity_torque"] <= tilted["gravity_torque"] * (1 + SAME_SAMPLES_RTOL))
+    assert np.any(level["gravity_torque"] < 0.99 * tilted["gravity_torque"])
+    limit = np.array([0.2, 0.4, 0.1])   # joints in state order: pitch, roll, yaw
+    for run, share in ((tilted, tilted_share), (level, level_share)):
+        np.testing.assert_allclose(share, (run["gravity_torque"] + run["acceleration_torque"])
+                                   / limit, rtol=SAME_SAMPLES_RTOL)
+
+
+def test_closed_loop_flies_the_given_controller_and_duration_on_both_plants(tmp_path, capsys):
+    """`isp verify --motion sine --duration 0.4 --controller pid`, on a config where Eq. (12)
+    differs from the full plant: its closed-loop figures are the MAEs of PID flown 0.4 s on
+    each plant by simulate() (from the motion's initial reference, the same q0), and their
+    difference. Catches --controller or --duration ignored by the closed loop (no test
+    gave either) and the two plants' runs exchanged."""
+    from isp_codegen.config import load_config
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.motion import motion_from_spec
+    from isp_codegen.simulate import simulate
+
+    config = tmp_path / "gimbal.toml"
+    config.write_text("[gimbal]\ninertia = [" + ", ".join(repr(float(x))
+                                                      for x in UNEQUAL_ROLL.inertia) + "]\n")
+    main(["verify", "--json", "--samples", "50", "--config", str(config), "--motion", "sine",
+          "--duration", "0.4", "--controller", "pid"])
+    closed = json.loads(capsys.readouterr().out)["closed_loop"]
+    assert closed["controller"] == "pid" and closed["states"] == 401   # 1 kHz over 0.4 s
+    cfg = load_config(config)
+    motion = motion_from_spec("sine", cfg)
+    q0 = initial_reference(motion)
+    mae = {plant: compute_metrics(simulate("pid", motion, 0.4, cfg, plant=plant, q0=q0))["mae"]
+           for plant in ("full", "simplified")}
+    for plant in ("full", "simplified"):
+        assert closed["mae"][plant] == pytest.approx(mae[plant], rel=1e-12)
+    for axis in ("roll", "pitch", "yaw"):
+        difference = mae["simplified"][axis] - mae["full"][axis]
+        assert closed["mae_difference"][axis] == pytest.approx(difference, rel=1e-9, abs=1e-18)
+    assert max(abs(d) for d in closed["mae_difference"].values()) > 0
