@@ -153,3 +153,17 @@ def test_if_stale_regenerates_only_a_stale_folder(stale, tmp_path, monkeypatch, 
         from isp_codegen.gimbal_file import preset_names
 
         assert written == [folder, *(folder / "gimbals" / n for n in preset_names())]
+
+
+def test_the_shared_derivation_cannot_be_rebound_by_a_caller():
+    """derive_all() runs once per process and every caller gets the same object: each of
+    its stages is a frozen dataclass, so that no caller can rebind another's results."""
+    import dataclasses
+    derivation = derive_all()
+    stages = [derivation, *(getattr(derivation, f.name) for f in dataclasses.fields(derivation)
+                            if dataclasses.is_dataclass(getattr(derivation, f.name)))]
+    assert {type(stage).__name__ for stage in stages} >= {"Derivation", "LineOfSightRates"}
+    for stage in stages:
+        field = dataclasses.fields(stage)[0].name
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(stage, field, None)
