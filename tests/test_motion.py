@@ -415,7 +415,6 @@ def test_wave_directions_are_the_inverse_of_the_cos_squared_cdf():
                                atol=DIRECTION_ATOL)
 
 
-<<<<<<< HEAD
 # --- the third derivatives the knots carry, and the boat's translation -----------------
 
 #: Central differences of dw with h = 1e-5 s: truncation ~h^2 |d4w| / 6, rounding
@@ -488,7 +487,7 @@ def test_a_log_chunks_knots_bracket_the_chunk(tmp_path):
     on_sample = motion.knot_times(0.5, 0.8)
     assert on_sample[0] == pytest.approx(0.5, abs=1e-12)
     assert on_sample[-1] == pytest.approx(0.8, abs=1e-12)
-=======
+
 #: The boat's angles and heave re-summed here from their definitions: the same sums of
 #: sinusoids in another order, rounding only (angles ~0.1 rad, 40 terms).
 BOAT_RESUM_ATOL = 1e-12
@@ -589,4 +588,3 @@ def test_jonswap_with_unit_peak_enhancement_is_pierson_moskowitz():
     omega = np.linspace(0.5, 3.0, 7)
     np.testing.assert_allclose(mo.wave_spectrum(omega, 1.0, 5.0, "jonswap", 2.5),
                                _jonswap(omega, 1.0, 5.0, 2.5), rtol=1e-12)
->>>>>>> options
