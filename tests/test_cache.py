@@ -82,3 +82,21 @@ def test_a_damaged_hardware_library_is_rebuilt(damage, tmp_path, monkeypatch):
     assert not build().compiled
     run = hardware.simulate_hardware("pid", BoatMotion(), 0.01, log_every=1)   # it flies
     assert np.all(np.isfinite(run.q)) and len(run.t) == 100
+
+
+def test_a_build_reports_the_seconds_it_took(loop, tmp_path, monkeypatch):
+    """`isp bench` reports the compile and the cache hit from these seconds: each lies
+    within the wall time around its own call (a measurement, not a speed, is checked)."""
+    import time
+    monkeypatch.setenv("ISP_CODEGEN_CACHE", str(tmp_path))
+    for expect_compiled in (True, False):
+        before = time.perf_counter()
+        built = build(loop)
+        elapsed = time.perf_counter() - before
+        assert built.compiled is expect_compiled
+        assert 0 < built.seconds <= elapsed
+    # The same for any translation unit (the hardware loop's goes this way).
+    from isp_codegen.compiled import build_library
+    before = time.perf_counter()
+    unit = build_library("double isp_twice(double x) { return 2 * x; }\n", "isp_test_twice")
+    assert 0 < unit.seconds <= time.perf_counter() - before

@@ -89,3 +89,19 @@ def test_an_unknown_fixed_input_is_refused():
     x = ca.SX.sym("x")
     with pytest.raises(ValueError, match="no input"):
         split_step(ca.Function("f", [x], [2 * x], ["x"], ["y"]), ("p",), "t")
+
+
+def test_only_divisions_by_hoisted_values_become_multiplications():
+    """x / p (p fixed) becomes x * (1 / p) with 1 / p hoisted; x / 3 keeps its division, bit
+    for bit the original's (a literal is not hoisted, and 1/3 would round); a tan whose
+    cos is not computed anyway stays a tan (the original's: the rewrite gains nothing)."""
+    x, p = ca.SX.sym("x"), ca.SX.sym("p")
+    f = ca.Function("f", [x, p], [x / 3.0, x / p, ca.tan(x)], ["x", "p"], ["third", "ratio", "tan"])
+    split = split_step(f, ("p",), "t")
+    assert _count(f, ca.OP_DIV) == 2 and _count(split.step, ca.OP_DIV) == 1
+    assert _count(split.step, ca.OP_TAN) == 1 and _count(split.step, ca.OP_COS) == 0
+    assert split.n_hoisted == 1
+    for xv in (0.1, 1.7, -2.9e5):
+        third, ratio, tan = (float(v) for v in split.step(xv, split.prepare(0.7)))
+        assert third == xv / 3.0 and tan == float(np.tan(xv))
+        assert ratio == pytest.approx(xv / 0.7, rel=2 * np.finfo(float).eps)

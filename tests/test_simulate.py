@@ -732,3 +732,17 @@ def test_without_duration_the_run_lasts_the_configs_duration(command, tmp_path, 
     assert payload["duration_s"] == 0.15
     figures = payload["metrics"] if command[0] == "simulate" else payload["controllers"]["pid"]
     assert figures["samples"] == 151
+
+
+def test_the_carried_torque_must_be_a_float64_vector_the_driver_can_update():
+    """tau_prev is written by the C driver in place: a copy would lose the last torque
+    between chunks, and any other dtype, shape or stride would be read as garbage."""
+    n = 3
+    good = np.zeros(n)
+    assert compiled._tau_prev(good, n) is good
+    assert np.all(np.isnan(compiled._tau_prev(None, n))) and compiled._tau_prev(None, n).shape == (n,)
+    bad = [np.zeros(n, dtype=np.float32), np.zeros(2 * n)[::2], np.zeros((1, n)), np.zeros(n + 1),
+           [0.0, 0.0, 0.0]]
+    for value in bad:
+        with pytest.raises(TypeError, match="float64 array of shape"):
+            compiled._tau_prev(value, n)
