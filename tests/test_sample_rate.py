@@ -77,3 +77,17 @@ def test_flags_and_the_hardware_section_reach_the_search(hardware_section, monke
     assert continuous["mae"] == pytest.approx(expected["mae"], rel=SAME_RUN_RTOL)
     assert continuous["pointing_max"] == pytest.approx(expected["pointing_error_max"],
                                                        rel=SAME_RUN_RTOL)
+
+
+def test_a_probe_holds_when_its_pointing_error_is_within_the_threshold():
+    """One probe at 10 kHz: it holds with no threshold (the fastest rate's own probe), and
+    against a threshold just above its pointing error, not just below it."""
+    config = load_config(None)
+    motion = motion_from_spec("sine", config)
+    hardware = config.hardware
+    free = search._probe("pid", 10, hardware, motion, 0.05, config, None)
+    assert free.holds and free.pointing_max > 0 and free.rate_hz == pytest.approx(1e4)
+    above = search._probe("pid", 10, hardware, motion, 0.05, config, 1.001 * free.pointing_max)
+    below = search._probe("pid", 10, hardware, motion, 0.05, config, 0.999 * free.pointing_max)
+    assert above.holds and not below.holds
+    assert above.pointing_max == free.pointing_max == below.pointing_max   # seeded: the same run

@@ -143,6 +143,11 @@ def test_grid_values_are_whole_values_of_their_key():
     (('"afsmc.c.2"', '"afsmc.c.5"'), "out of range"),
     (('"afsmc.a" = [[0.5, 0.5, 0.5]', '"afsmc.a" = [[0.5, 0.5]'), "not shaped like"),
     (('"afsmc.a"', '"gimbal.inertia"'), "set the same value"),
+    # A whole key and one of its components, either way round, set one value twice.
+    (('"afsmc.a" = [[0.5, 0.5, 0.5], [1.0, 1.0, 1.0]]', '"afsmc.c" = [[1.0, 1.0, 30.0]]'),
+     "set the same value"),
+    (('"afsmc.a" = [[0.5, 0.5, 0.5], [1.0, 1.0, 1.0]]', '"gimbal.coulomb.1" = [0.01]'),
+     "set the same value"),
     (("runs = 3", "runs = 0"), "sweep.runs"),
     (("seed = 4", "seed = 4\nworkers = 3"), "unknown key sweep.workers"),
     (('"afsmc.a" = [[0.5, 0.5, 0.5]', '"afsmc.a" = [[-0.5, 0.5, 0.5]'), "must not be negative"),
