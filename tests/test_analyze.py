@@ -362,3 +362,63 @@ def test_equivalent_gains_of_a_config_by_hand(tmp_path, capsys):
         assert g["kd"] == pytest.approx(a[i] + sigma0[i], rel=1e-12)
         assert g["kp"] == pytest.approx(c[i] * (a[i] + sigma0[i]), rel=1e-12)
         assert g["switching_nm"] == pytest.approx([0.7, 2.2, 1.4][i] * f0[i, i], rel=1e-12)
+
+
+def test_a_sampled_warning_quotes_the_sample_period_and_names_no_pole():
+    """smc flies sampled at T = h: past the zero-order hold's limit its warning quotes
+    that limit and names no pole (the pole that sets the RK4 step does not set the
+    sampled loop's limit), while a continuous law's warning names the pole that sets
+    its step, the fastest of the linearized loop (NumPy's eigenvalues). Catches the
+    pole's clause added to the sampled warning."""
+    from isp_codegen.analysis.stability import check_step, stability_limits
+    from isp_codegen.run_spec import RunSpec
+
+    config = Config()
+    q0 = np.zeros(3)
+    period = 1.05 * stability_limits(linearize("smc", config.gimbal, config.smc)) \
+        .max_stable_sample_period_s
+    with pytest.warns(StepWarning) as sampled:
+        limits = check_step(RunSpec.build("smc", config, step=period), q0)
+    assert [str(w.message) for w in sampled] == [
+        f"smc: the controller's sample period {period:g} s is above the stable limit "
+        f"{limits.max_stable_sample_period_s:.4g} s of the linearized loop; the run will "
+        "diverge: sample faster (controller_rate) or use a smaller --step (see `isp analyze`)"]
+
+    linear = linearize("pid", config.gimbal, config.pid)
+    keep = linear.moving()
+    poles = np.linalg.eigvals(linear.A[np.ix_(keep, keep)])
+    fastest = poles[np.argmax(np.abs(poles))]
+    assert fastest.imag == 0.0      # a real pole: its limit is RK4's on the real axis
+    step = 1.05 * RK4_REAL_LIMIT / abs(fastest)
+    with pytest.warns(StepWarning) as continuous:
+        check_step(RunSpec.build("pid", config, step=step), q0)
+    assert [str(w.message) for w in continuous] == [
+        f"pid: the RK4 step h = {step:g} s is above the stable limit "
+        f"{RK4_REAL_LIMIT / abs(fastest):.4g} s of the linearized loop "
+        f"(pole {fastest.real:.4g}+0j rad/s); the run will diverge: use a smaller --step "
+        "(see `isp analyze`)"]
+
+
+def test_a_loop_whose_poles_are_all_zero_is_stable_at_every_sample_period():
+    """A first-order plant dx/dt = -x + tau under tau = x: the closed loop's only pole
+    is 0, and sampled with zero-order hold its factor per period T is
+    e^-T + (1 - e^-T) = 1 exactly, so no period makes it unstable: inf. Its search
+    starts from the 1 s default guess; catches that guess taken as 1 / |fastest pole|
+    when that pole is 0 (a division by zero, then a search from an infinite period)."""
+    from isp_codegen.analysis.rk4 import max_stable_sample_period, sampled_spectral_radius
+
+    a_open, b_tau, k = np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]])
+    for period in (1e-3, 1.0, 1e3):
+        assert sampled_spectral_radius(a_open, b_tau, k, period) == pytest.approx(1.0, abs=1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        assert max_stable_sample_period(a_open, b_tau, k) == math.inf
+
+
+def test_s_zero_above_every_peak_is_saturated():
+    """Peaks a2..a6 all below zero: s = 0 lies beyond a6, where u_f holds Phi_PB, so
+    its slope there is 0 and it has no linear region (the mirror of peaks all above
+    zero). Catches the check that a6 > 0 weakened to a6 != 0."""
+    breakpoints = np.array([-7, -6, -5, -4, -3, -2, -1.0])
+    region = fuzzy_linear_region(breakpoints, np.arange(5.0))
+    assert region == {"slope": 0.0, "region": None, "saturation": [-6.0, -2.0]}
