@@ -178,3 +178,100 @@ def test_method_and_seed_choose_the_search(tmp_path, capsys):
     assert history("--method", "de", "--seed", "4")[1] != first[1]
     default = history()
     assert default[0] == "nelder-mead" and default[1] != first[1]
+
+
+def test_score_of_figures_worked_by_hand():
+    """J = sum_i mae_i / mae0_i + 0.1 sum_i torque_i / torque0_i + 0.1 sum_i chatter_i /
+    chatter0_i, a still axis (reference 0) adding nothing: ratios 2, 3, 4 on the error,
+    5, 6, 7 on the torque and 8, 9 (the third axis still) on the chattering give
+    9 + 0.1 * 18 + 0.1 * 17 = 12.5. Catches the weights applied other than as factors
+    (at the start every ratio is 1, where w * 1 = w ** 1)."""
+    reference = np.array([[1.0, 2.0, 0.5], [1.0, 1.0, 2.0], [0.5, 1.0, 0.0]])
+    ratios = np.array([[2.0, 3.0, 4.0], [5.0, 6.0, 7.0], [8.0, 9.0, 0.0]])
+    figures = ratios * reference
+    figures[2, 2] = 3.0         # a still axis's figure is not a ratio to anything
+    assert score(figures, reference) == pytest.approx(12.5, rel=1e-15)
+
+
+def test_progress_reports_each_run_and_the_best_so_far():
+    """``tune(progress=...)`` is called after every run with the number of runs so far
+    and the lowest J up to then: the running minimum of the history (NumPy's). Catches
+    the callback not called when given."""
+    calls = []
+    result = tune("pid", motion_from_spec("sine"), 0.1, Config(), budget=3,
+                  progress=lambda runs, best: calls.append((runs, best)))
+    best_so_far = np.minimum.accumulate(result.history)
+    assert calls == [(k + 1, float(j)) for k, j in enumerate(best_so_far)]
+    assert len(calls) == 3
+
+
+#: Either side of the step at which the RK4 limit meets STEP_SAFETY times the step,
+#: this far (relative) from it: clear of the bisection's and the eigenvalues' rounding.
+GATE_SIDE = 0.05
+
+
+def test_a_continuous_law_is_gated_by_its_rk4_step_not_a_sample_period():
+    """With controller_rate = 0, pid flies continuous: a candidate is flown when RK4's
+    largest stable step for its fastest pole, 2.785 / |lambda| (lambda from NumPy's
+    eigenvalues of the linearized loop; it is real), is at least STEP_SAFETY times the
+    step, and not flown past that. The zero-order hold's limit (0.72 of RK4's here)
+    does not apply: just below the gate a run is flown and gives simulate()'s figures.
+    Catches a continuous law gated as a sampled one."""
+    from dataclasses import replace
+
+    from isp_codegen.analysis.linearize import linearize
+    from isp_codegen.analysis.rk4 import RK4_REAL_LIMIT
+    from isp_codegen.analysis.tune import STEP_SAFETY
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.simulate import simulate
+
+    config = Config()
+    assert config.simulation.controller_rate == 0
+    linear = linearize("pid", config.gimbal, config.pid)
+    keep = linear.moving()
+    poles = np.linalg.eigvals(linear.A[np.ix_(keep, keep)])
+    fastest = poles[np.argmax(np.abs(poles))]
+    assert fastest.imag == 0.0
+    limit = RK4_REAL_LIMIT / abs(fastest)
+    motion, duration = motion_from_spec("sine"), 0.05
+    for side, flown in ((1 - GATE_SIDE, True), (1 + GATE_SIDE, False)):
+        step = side * limit / STEP_SAFETY
+        run_config = replace(config, simulation=replace(config.simulation, step=step))
+        figures = Objective("pid", motion, duration, run_config).figures(config.pid)
+        if not flown:
+            assert figures is None, step
+            continue
+        metrics = compute_metrics(simulate("pid", motion, duration, run_config))
+        expected = [[metrics[key][j] for j in AXES] for key in ("mae", "torque_rms",
+                                                                "chattering")]
+        assert figures == pytest.approx(np.array(expected), rel=1e-12), step
+
+
+class _FlatObjective:
+    """Stands in for the closed-loop objective: every candidate of pid's 9 gains scores 1."""
+
+    def __init__(self, controller, motion, duration, config, skip=0.0):
+        self.start = np.ones(9)
+        self.reference = np.ones((3, 3))
+        self.history: list[float] = []
+        self.best = (np.inf, self.start, None, None)
+
+    def __call__(self, log_ratio):
+        self.history.append(1.0)
+        if self.best[0] > 1.0:
+            self.best = (1.0, self.start * np.exp(log_ratio), None, self.reference)
+        return 1.0
+
+
+def test_differential_evolution_sizes_its_population_to_the_budget(monkeypatch):
+    """Differential evolution's population is the largest that lets the start, the first
+    population and one generation fit in the budget. On a flat objective (every score
+    equal) the search has converged after its first generation and stops there, so its
+    runs show that size: with 9 gains and a budget of 37, two members per gain, 18,
+    and 1 + 18 + 18 = 37 runs. Catches a population one member per gain short (1 + 9 +
+    9 = 19 runs, 18 of the budget never used)."""
+    import isp_codegen.analysis.tune as tune_module
+
+    monkeypatch.setattr(tune_module, "Objective", _FlatObjective)
+    result = tune("pid", None, 1.0, Config(), method="de", budget=37, seed=1)
+    assert result.evaluations == 37
