@@ -88,3 +88,40 @@ def test_each_variant_is_afsmc_flown_with_its_f0_and_sigma0_and_the_configs_skip
                 100 * (1 - mae[joint] / pid[joint]), rel=SAME_RUN_RTOL)
         maes.add(round(mae["roll"], 12))
     assert len(maes) == len(payload["variants"])    # each variant flies its own gains
+
+
+#: What each label of the default table says it flies: (f0 as a multiple of I, sigma0);
+#: a gain the label leaves out is the config's default (f0 = I, sigma0 = 0).
+LABELLED_GAINS = {
+    "f0 = I, sigma0 = 0 (default)": (1.0, 0.0),
+    "f0 = 0": (0.0, 0.0),
+    "f0 = 0.5 I": (0.5, 0.0),
+    "f0 = 2 I": (2.0, 0.0),
+    "sigma0 = 1": (1.0, 1.0),
+    "f0 = 0, sigma0 = 1": (0.0, 1.0),
+}
+
+
+def test_each_default_variant_flies_the_gains_its_label_names():
+    """Each row of the default table has the MAE of afsmc flown with the f0 and sigma0
+    its label names (written out above; the config's default sigma0 is 0), and reports
+    those gains. Catches a row whose numbers disagree with its label, which a re-run
+    from the row's own reported gains cannot see."""
+    import dataclasses
+
+    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.simulate import simulate
+
+    config, duration = Config(), 0.3
+    assert np.all(config.afsmc.sigma0 == 0.0) and np.all(config.afsmc.f0 == np.eye(3))
+    motion = motion_from_spec("sine", config)
+    payload = sensitivity(motion, duration, config)
+    assert [row["label"] for row in payload["variants"]] == list(LABELLED_GAINS)
+    for row in payload["variants"]:
+        f0_scale, sigma0 = LABELLED_GAINS[row["label"]]
+        assert (row["f0_scale"], row["sigma0"]) == (f0_scale, sigma0), row["label"]
+        params = dataclasses.replace(config.afsmc, f0=f0_scale * np.eye(3),
+                                     sigma0=np.full(3, sigma0))
+        run = simulate("afsmc", motion, duration, dataclasses.replace(config, afsmc=params))
+        mae = compute_metrics(run, skip=config.metrics.skip)["mae"]
+        assert row["mae"] == pytest.approx(mae, rel=SAME_RUN_RTOL), row["label"]
