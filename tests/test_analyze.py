@@ -375,7 +375,7 @@ def test_a_sampled_warning_quotes_the_sample_period_and_names_no_pole():
 
     config = Config()
     q0 = np.zeros(3)
-    period = 1.05 * stability_limits(linearize("smc", config.gimbal, config.smc)) \
+    period = (1 + SIDE) * stability_limits(linearize("smc", config.gimbal, config.smc)) \
         .max_stable_sample_period_s
     with pytest.warns(StepWarning) as sampled:
         limits = check_step(RunSpec.build("smc", config, step=period), q0)
@@ -389,7 +389,7 @@ def test_a_sampled_warning_quotes_the_sample_period_and_names_no_pole():
     poles = np.linalg.eigvals(linear.A[np.ix_(keep, keep)])
     fastest = poles[np.argmax(np.abs(poles))]
     assert fastest.imag == 0.0      # a real pole: its limit is RK4's on the real axis
-    step = 1.05 * RK4_REAL_LIMIT / abs(fastest)
+    step = (1 + SIDE) * RK4_REAL_LIMIT / abs(fastest)
     with pytest.warns(StepWarning) as continuous:
         check_step(RunSpec.build("pid", config, step=step), q0)
     assert [str(w.message) for w in continuous] == [
@@ -397,6 +397,10 @@ def test_a_sampled_warning_quotes_the_sample_period_and_names_no_pole():
         f"{RK4_REAL_LIMIT / abs(fastest):.4g} s of the linearized loop "
         f"(pole {fastest.real:.4g}+0j rad/s); the run will diverge: use a smaller --step "
         "(see `isp analyze`)"]
+
+
+#: The zero-order hold's factor e^-T + (1 - e^-T) from expm of a 2x2 block: rounding only.
+ZOH_FACTOR_ATOL = 1e-12
 
 
 def test_a_loop_whose_poles_are_all_zero_is_stable_at_every_sample_period():
@@ -409,7 +413,8 @@ def test_a_loop_whose_poles_are_all_zero_is_stable_at_every_sample_period():
 
     a_open, b_tau, k = np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]])
     for period in (1e-3, 1.0, 1e3):
-        assert sampled_spectral_radius(a_open, b_tau, k, period) == pytest.approx(1.0, abs=1e-12)
+        assert sampled_spectral_radius(a_open, b_tau, k, period) == pytest.approx(
+            1.0, abs=ZOH_FACTOR_ATOL)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         assert max_stable_sample_period(a_open, b_tau, k) == math.inf

@@ -180,6 +180,10 @@ def test_method_and_seed_choose_the_search(tmp_path, capsys):
     assert default[0] == "nelder-mead" and default[1] != first[1]
 
 
+#: J worked by hand against score(): a sum of nine ratios, rounding only.
+SCORE_RTOL = 1e-14
+
+
 def test_score_of_figures_worked_by_hand():
     """J = sum_i mae_i / mae0_i + 0.1 sum_i torque_i / torque0_i + 0.1 sum_i chatter_i /
     chatter0_i, a still axis (reference 0) adding nothing: ratios 2, 3, 4 on the error,
@@ -190,7 +194,7 @@ def test_score_of_figures_worked_by_hand():
     ratios = np.array([[2.0, 3.0, 4.0], [5.0, 6.0, 7.0], [8.0, 9.0, 0.0]])
     figures = ratios * reference
     figures[2, 2] = 3.0         # a still axis's figure is not a ratio to anything
-    assert score(figures, reference) == pytest.approx(12.5, rel=1e-15)
+    assert score(figures, reference) == pytest.approx(12.5, rel=SCORE_RTOL)
 
 
 def test_progress_reports_each_run_and_the_best_so_far():
@@ -206,8 +210,11 @@ def test_progress_reports_each_run_and_the_best_so_far():
 
 
 #: Either side of the step at which the RK4 limit meets STEP_SAFETY times the step,
-#: this far (relative) from it: clear of the bisection's and the eigenvalues' rounding.
+#: this far (relative) from it: clear of the boundary's and the eigenvalues' rounding.
 GATE_SIDE = 0.05
+#: The gate's run and simulate() with the same settings: the same compiled loop on the
+#: same inputs, rounding only.
+SAME_LOOP_RTOL = 1e-12
 
 
 def test_a_continuous_law_is_gated_by_its_rk4_step_not_a_sample_period():
@@ -244,7 +251,7 @@ def test_a_continuous_law_is_gated_by_its_rk4_step_not_a_sample_period():
         metrics = compute_metrics(simulate("pid", motion, duration, run_config))
         expected = [[metrics[key][j] for j in AXES] for key in ("mae", "torque_rms",
                                                                 "chattering")]
-        assert figures == pytest.approx(np.array(expected), rel=1e-12), step
+        assert figures == pytest.approx(np.array(expected), rel=SAME_LOOP_RTOL), step
 
 
 class _FlatObjective:
