@@ -799,3 +799,73 @@ def test_closed_loop_flies_the_given_controller_and_duration_on_both_plants(tmp_
         difference = mae["simplified"][axis] - mae["full"][axis]
         assert closed["mae_difference"][axis] == pytest.approx(difference, rel=1e-9, abs=1e-18)
     assert max(abs(d) for d in closed["mae_difference"].values()) > 0
+
+
+# --- the gimbal checks' figures ----------------------------------------------------------
+
+def _gimbal_figures(bodies_change: dict) -> dict:
+    """check_gimbal's figures for the paper preset with some body parameters replaced."""
+    from isp_codegen.gimbal_model import gimbal_model
+    from isp_codegen.verify.gimbal_checks import GimbalEnvelope, check_gimbal
+
+    paper = gimbal_model("paper")
+    bodies = {**paper.body_parameters(), **bodies_change}
+    _, figures = check_gimbal(paper, bodies, v.Envelope(), GimbalEnvelope(),
+                              np.full(paper.n, np.inf), samples=20, seed=SEED)
+    return figures
+
+
+def test_imbalanced_counts_a_centre_of_mass_off_o_only_on_a_body_with_mass():
+    """The preset paper gimbal has massless bodies with their centres on O: the drawn
+    bodies are imbalanced exactly when some body's mass times a component of its centre
+    of mass, m_b c_b,i, is nonzero. Worked by hand: a 1 kg roll body centred on O is
+    balanced, a massless body 1 cm off O is too, a 1 kg body 1 cm off O is not. Catches
+    the product m c taken as another operation (m ** c is 1 for c = 0)."""
+    zero_com = np.zeros(9)
+    off_o = np.array([0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])   # roll body, z
+    heavy_roll = np.array([1.0, 0.0, 0.0])
+    assert _gimbal_figures({})["imbalanced"] is False
+    assert _gimbal_figures({"mass": heavy_roll, "com": zero_com})["imbalanced"] is False
+    assert _gimbal_figures({"mass": np.zeros(3), "com": off_o})["imbalanced"] is False
+    assert _gimbal_figures({"mass": heavy_roll, "com": off_o})["imbalanced"] is True
+
+
+#: The coupling by hand and the generated mass matrix on the same angle: rounding only.
+COUPLING_RTOL = 1e-12
+
+
+def test_coupling_margin_is_the_limit_minus_the_coupling_worked_by_hand(capsys):
+    """With the pitch joint held at -10 deg, every sample of the paper's gimbal has the
+    roll-yaw coupling I_Rx |sin(theta)| / sqrt(I_Rx M_33), M_33 = I_Yz + (I_Px + I_Rx)
+    sin^2 + cos^2 (I_Pz + I_Rz) (it depends on theta only), and the reported margin is
+    COUPLING_LIMIT minus it, about 0.064. Catches the margin computed as another
+    combination of the two (their product is 0.0036)."""
+    from isp_codegen.verify.gimbal_checks import COUPLING_LIMIT
+
+    main(["verify", "--json", "--samples", "10", "--joint-range", "pitch", "-10", "-10"])
+    coupling = json.loads(capsys.readouterr().out)["gimbal"]["checks"]["coupling"]
+    i_rx, i_rz, i_px, i_pz, i_yz = 4e-4, 2.53e-4, 4.98e-3, 3.46e-3, 5.46e-3
+    s, c = np.sin(np.radians(-10)), np.cos(np.radians(-10))
+    m33 = i_yz + (i_px + i_rx) * s ** 2 + c ** 2 * (i_pz + i_rz)
+    by_hand = i_rx * abs(s) / np.sqrt(i_rx * m33)
+    assert coupling["value"] == pytest.approx(by_hand, rel=COUPLING_RTOL)
+    assert coupling["margin"] == pytest.approx(COUPLING_LIMIT - by_hand, rel=COUPLING_RTOL)
+
+
+def test_seed_0_is_a_seed(capsys):
+    """--seed 0, the lowest seed NumPy takes, is accepted and draws the same samples as
+    the default (seed 0): the same report, which another seed changes. Catches the
+    lower bound of [0, 2^63) made exclusive."""
+    from isp_codegen.commands.verify import DEFAULT_SEED
+
+    assert DEFAULT_SEED == 0
+    common = ["verify", "--json", "--samples", "50"]
+    assert main([*common, "--seed", "0"]) == 0
+    given = json.loads(capsys.readouterr().out)
+    main(common)
+    default = json.loads(capsys.readouterr().out)
+    main([*common, "--seed", "1"])
+    other = json.loads(capsys.readouterr().out)
+    assert given["seed"] == 0 and given["gimbal"]["seed"] == 0
+    assert given == default
+    assert given["envelope_errors"] != other["envelope_errors"]
