@@ -746,3 +746,23 @@ def test_the_carried_torque_must_be_a_float64_vector_the_driver_can_update():
     for value in bad:
         with pytest.raises(TypeError, match="float64 array of shape"):
             compiled._tau_prev(value, n)
+
+
+def test_the_text_table_pads_short_joint_names_to_five_columns(capsys):
+    """`isp simulate` on the pan-tilt preset, whose joints tilt and pan are shorter than
+    five letters: each joint's line is its name padded to five columns, two spaces, then
+    the JSON's figures, as exactly these lines. Catches the five-column minimum width
+    lowered to the names' length (the line would read ``tilt  MAE``)."""
+    args = ["simulate", "--gimbal", "pan-tilt", "--controller", "pid", "--motion", "sine",
+            "--duration", "0.05"]
+    assert cli.main([*args, "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)["metrics"]
+    assert cli.main(args) == 0
+    lines = capsys.readouterr().out.splitlines()
+
+    def row(padded: str, joint: str) -> str:
+        return (f"  {padded}  MAE {figures['mae'][joint]:.3e} rad   max |e| "
+                f"{figures['max_abs'][joint]:.3e} rad   torque rms "
+                f"{figures['torque_rms'][joint]:.3e} N m")
+
+    assert lines[1:3] == [row("tilt ", "tilt"), row("pan  ", "pan")]
