@@ -343,3 +343,78 @@ def test_config_config_prints_the_files_settings_with_the_defaults_filled_in(tmp
     assert again != Config().to_dict()
     assert again["pid"]["kp"] == [5.0, 7.0, 9.0] and again["pid"]["ki"] == [20.0, 6.0, 20.0]
     assert again["simulation"]["start"] == "rest" and again["health"]["growth_window"] == 0.4
+
+
+def test_each_key_carries_its_unit_as_a_trailing_comment(capsys):
+    """`isp config` prints each key with its unit or meaning after it, ``key = value  #
+    note``, or on the line above when the two would pass 96 columns: the [simulation]
+    and [pid] sections are exactly these lines. Catches the trailing note dropped (or
+    printed only for keys without one)."""
+    assert cli.main(["config"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    simulation = [
+        "[simulation]",
+        "step = 0.0001  # [s] fixed integration step",
+        "duration = 60.0  # [s] simulated time",
+        "log_every = 10  # keep every k-th step in the results",
+        'plant = "full"  # "full" (derived model) or "simplified" (paper Eq. 12)',
+        "# controller_rate: [Hz] zero-order-hold sampling of the controller; 0: continuous "
+        "(smc: sampled at 1/step)",
+        "controller_rate = 0.0",
+        "torque_limit = [inf, inf, inf]  # [N m] per-axis |tau| limit; inf: none",
+        "friction_smoothing = 0.0  # [rad/s] > 0: Coulomb friction F tanh(dq/eps); "
+        "0: F sign(dq)",
+        '# start: "reference": on the reference, rates too (dq = dq_ref); "rest": dq = 0 '
+        "(the paper's zero initial conditions)",
+        'start = "reference"',
+        ""]
+    pid = ["[pid]",
+           "kp = [6.0, 6.0, 8.0]  # [N m/rad]",
+           "ki = [20.0, 6.0, 20.0]  # [N m/(rad s)]",
+           "kd = [2.0, 2.0, 2.0]  # [N m s/rad]",
+           ""]
+    for block in (simulation, pid):
+        first = lines.index(block[0])
+        assert lines[first:first + len(block)] == block
+
+
+def test_a_bad_setting_names_the_file_it_came_from_or_the_default(tmp_path, capsys):
+    """A setting no flag gave is refused in the words of where it came from: the config
+    file's path before the key when --config gave one (a log every 1000 steps of 1e-4 s
+    needs more than its 0.05 s run), "(the default)" after it otherwise. Catches the two
+    sources exchanged."""
+    import argparse
+
+    from isp_codegen.run_spec import SettingError
+
+    path = _write(tmp_path, "[simulation]\nduration = 0.05\nlog_every = 1000\n")
+    status = cli.main(["simulate", "--controller", "pid", "--motion", "sine",
+                       "--config", str(path)])
+    assert status == 2
+    assert capsys.readouterr().err == (
+        f"isp: error: {path}: simulation.duration (0.05 s) is too short to log twice: "
+        "at least simulation.log_every x step = 0.1 s\n")
+    error = SettingError("simulation.step", "must be a positive number of seconds, got 0.0")
+    assert cli.setting_message(error, argparse.Namespace(config=None)) == (
+        "simulation.step must be a positive number of seconds, got 0.0 (the default)")
+    assert cli.setting_message(error, argparse.Namespace(config=path)) == (
+        f"{path}: simulation.step must be a positive number of seconds, got 0.0")
+
+
+def test_a_warning_of_several_lines_is_printed_as_its_first_line(capsys, monkeypatch):
+    """A warning raised during a command (a compiler's failure, say, whose output runs
+    over several lines) is printed once as ``isp: warning:`` and its first line, the one
+    that says what happened. Catches another line of the message printed instead."""
+    import warnings
+
+    from isp_codegen.commands import config as config_command
+
+    def warns(args):
+        for _ in range(2):
+            warnings.warn("the build failed; falling back\ncc: error: line 2\n1 error",
+                          RuntimeWarning, stacklevel=1)
+        return 0
+
+    monkeypatch.setattr(config_command, "run", warns)
+    assert cli.main(["config"]) == 0
+    assert capsys.readouterr().err == "isp: warning: the build failed; falling back\n"
