@@ -133,3 +133,47 @@ def test_a_figure_carries_its_record_and_footer(tmp_path, results):
     fig = plots.figure_mae_bars(runs, "sine", options)
     plots._png(fig, options)
     assert "made by a test" in [text.get_text() for text in fig.texts]
+
+
+def test_zoom_window_passes_over_the_start_up_of_a_run_over_twice_its_length():
+    """A 2.5 s run (over twice ZOOM_AVOID_START = 1 s, under three times) whose torque
+    steps by 1 N m at 0.5 s (the start-up) and by 0.1 N m at 1.8 s: the start-up is
+    passed over, and the first 0.2 s window holding the later step, samples 1600 to 1800
+    at 1 kHz, is the one shown. Catches the run length from which the start-up is
+    passed over raised (the window would show the step at 0.5 s)."""
+    assert plots.ZOOM_AVOID_START == 1.0
+    t = np.arange(2501) * 1e-3
+    tau = np.zeros((t.size, 3))
+    tau[500:, 0] += 1.0
+    tau[1800:, 2] += 0.1
+    assert plots.zoom_window(t, tau, window=0.2) == (t[1600], t[1800])
+
+
+#: The band's half-width comes back from sqrt(mean square - mean^2): rounding on
+#: torques of 1e-2 N m leaves ~1e-17 N m, far below this.
+BAND_ATOL = 1e-12   # [N m]
+
+
+def test_the_torque_band_drawn_is_the_mean_plus_and_minus_its_spread():
+    """figure_torques shades, for each joint, the band from mean - std to mean + std of
+    the torque inside each log interval: read back from the drawn polygon, at every
+    logged time its lowest and highest points are those two, computed here from the
+    per-step statistics the simulator logs. Catches either edge computed otherwise."""
+    t = np.arange(301) * 1e-3          # under 2 x ENVELOPE_COLUMNS: drawn point by point
+    phase = 2 * np.pi * np.outer(t, [1.0, 2.0, 3.0])
+    mean = 0.01 * np.sin(phase)
+    spread = 0.002 + 0.001 * np.cos(phase)
+    run = SimpleNamespace(t=t, tau=mean, e=np.zeros_like(mean),
+                          extras={"tau_step_mean": mean, "tau_step_ms": mean ** 2 + spread ** 2})
+    fig = plots.figure_torques({"pid": run}, plots.FigureOptions())
+    for k, ax in enumerate(fig.axes[:3]):
+        (band,) = ax.collections
+        x, y = np.concatenate([path.vertices for path in band.get_paths()]).T
+        sample = np.searchsorted(t, x)
+        assert np.all(t[sample] == x)      # every vertex at a logged time
+        low, high = np.full(t.size, np.inf), np.full(t.size, -np.inf)
+        np.minimum.at(low, sample, y)
+        np.maximum.at(high, sample, y)
+        np.testing.assert_allclose(low, mean[:, k] - spread[:, k], rtol=0, atol=BAND_ATOL)
+        np.testing.assert_allclose(high, mean[:, k] + spread[:, k], rtol=0, atol=BAND_ATOL)
+    plots._pyplot().close(fig)
