@@ -54,7 +54,7 @@ def _write(tmp_path: Path, text: str = SWEEP, name: str = "sweep.toml") -> Path:
 
 
 def _sweep(text: str = SWEEP, **kwargs):
-    from isp_codegen.config import tomllib   # tomli on Python 3.10
+    from isp_codegen.config import tomllib  # tomli on Python 3.10
     return sweep_from_dict(tomllib.loads(text), **kwargs)
 
 
