@@ -251,6 +251,12 @@ def test_missing_and_non_utf8_files(tmp_path, capsys):
     rc, _, err = _run_cli(capsys, ["derive", "--gimbal", "no-such-preset"])
     assert rc == 2
     _assert_one_error_line(err, ["no-such-preset", "neither a gimbal preset"])
+    # A missing name that is not a .toml file is taken for a mistyped preset, whatever its
+    # suffix (a .yaml sorts after .toml, a .json before it).
+    for name in ("my-gimbal.yaml", "my-gimbal.json"):
+        rc, _, err = _run_cli(capsys, ["derive", "--gimbal", name])
+        assert rc == 2
+        _assert_one_error_line(err, [name, "neither a gimbal preset"])
 
 
 def test_bad_file_through_the_installed_command_has_no_traceback(tmp_path):
