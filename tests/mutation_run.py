@@ -163,6 +163,11 @@ def _excluded(operator: str, patterns: list[str]) -> bool:
     return any(p in name for p in patterns)
 
 
+def session_path(module: Module, session_dir: Path) -> Path:
+    """Where a module's cosmic-ray work database goes."""
+    return session_dir / (module.path.replace("/", "_").removesuffix(".py") + ".sqlite")
+
+
 def run_module(module: Module, settings: dict, equivalents: list[Equivalent],
                session_dir: Path) -> dict:
     """Sample, run and summarize the mutants of one module."""
@@ -171,8 +176,7 @@ def run_module(module: Module, settings: dict, equivalents: list[Equivalent],
     from cosmic_ray.work_db import WorkDB, use_db
     from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
-    source = ROOT / module.path
-    session = session_dir / (module.path.replace("/", "_").removesuffix(".py") + ".sqlite")
+    session = session_path(module, session_dir)
     session.unlink(missing_ok=True)
     config = ConfigDict({
         "module-path": module.path,
@@ -197,30 +201,59 @@ def run_module(module: Module, settings: dict, equivalents: list[Equivalent],
         start = time.monotonic()
         execute(db, config)
         elapsed = time.monotonic() - start
+    return summarize(module, settings, equivalents, session, elapsed)
+
+
+def summarize(module: Module, settings: dict, equivalents: list[Equivalent], session: Path,
+              seconds: float | None = None) -> dict | None:
+    """Kill counts, survivors and equivalents of one module's session, from its work
+    database: every mutant that ran (a campaign stopped inside a module counts those
+    it finished); None when the session holds none."""
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import WorkerOutcome
+
+    if not session.exists():
+        return None
+    source = ROOT / module.path
+    with use_db(str(session), WorkDB.Mode.open) as db:
+        items = list(db.work_items)
         results = {job_id: result for job_id, result in db.results}
-        summary = {"path": module.path, "total": len(items), "eligible": len(eligible),
-                   "run": len(chosen), "killed": 0, "survived": [], "equivalent": [],
-                   "incompetent": 0, "seconds": elapsed}
-        for item in chosen:
-            result, spec = results[item.job_id], item.mutations[0]
-            line = _line_of(source, spec.start_pos[0])
-            operator = spec.operator_name.split("/")[-1]
-            if result.worker_outcome != WorkerOutcome.NORMAL or result.test_outcome is None:
-                summary["incompetent"] += 1
-                continue
-            if result.is_killed:
-                summary["killed"] += 1
-                continue
-            mutant = _mutated_line(result.diff)
-            match = next((e for e in equivalents if e.path == module.path and e.operator == operator
-                          and e.line == line and e.mutant == mutant), None)
-            reason = match.reason if match else None
-            if reason is None and UNCHANGED in (result.output or ""):
-                reason = UNCHANGED_REASON
-            entry = {"line": spec.start_pos[0], "operator": operator, "diff": _short_diff(result.diff),
-                     "reason": reason}
-            summary["equivalent" if reason else "survived"].append(entry)
+    ran = [w for w in items if w.job_id in results
+           and results[w.job_id].worker_outcome != WorkerOutcome.SKIPPED]
+    if not ran:
+        return None
+    eligible = [w for w in items
+                if not _excluded(w.mutations[0].operator_name, settings["exclude-operators"])]
+    summary = {"path": module.path, "total": len(items), "eligible": len(eligible),
+               "run": len(ran), "killed": 0, "survived": [], "equivalent": [],
+               "incompetent": 0, "seconds": seconds}
+    for item in ran:
+        result, spec = results[item.job_id], item.mutations[0]
+        # The line as the mutant found it (its diff's), not as the source reads now.
+        line = _removed_line(result.diff) or _line_of(source, spec.start_pos[0])
+        operator = spec.operator_name.split("/")[-1]
+        if result.worker_outcome != WorkerOutcome.NORMAL or result.test_outcome is None:
+            summary["incompetent"] += 1
+            continue
+        if result.is_killed:
+            summary["killed"] += 1
+            continue
+        mutant = _mutated_line(result.diff)
+        match = next((e for e in equivalents if e.path == module.path and e.operator == operator
+                      and e.line == line and e.mutant == mutant), None)
+        reason = match.reason if match else None
+        if reason is None and UNCHANGED in (result.output or ""):
+            reason = UNCHANGED_REASON
+        entry = {"line": spec.start_pos[0], "operator": operator, "diff": _short_diff(result.diff),
+                 "reason": reason}
+        summary["equivalent" if reason else "survived"].append(entry)
     return summary
+
+
+def _removed_line(diff: str | None) -> str:
+    removed = [ln[1:] for ln in (diff or "").splitlines()
+               if ln.startswith("-") and not ln.startswith("---")]
+    return removed[0].strip() if removed else ""
 
 
 def _mutated_line(diff: str | None) -> str:
@@ -246,7 +279,8 @@ def report(summaries: list[dict]) -> str:
         rate = f"{100 * s['killed'] / n:5.1f} %" if n else "    - "
         out.append(f"  {s['path']:<36} {s['killed']:3d} / {n:3d}  {rate}   "
                    f"(sampled {s['run']} of {s['eligible']}; {len(s['equivalent'])} equivalent, "
-                   f"{s['incompetent']} incompetent; {s['seconds']:.0f} s)")
+                   f"{s['incompetent']} incompetent; "
+                   + ("-" if s["seconds"] is None else f"{s['seconds']:.0f} s") + ")")
     total = f"{100 * killed / counted:.1f} %" if counted else "-"
     out += ["", f"Kill rate: {killed} / {counted} = {total} of the non-equivalent mutants", ""]
     survivors = [(s["path"], e) for s in summaries for e in s["survived"]]
@@ -286,6 +320,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="only these modules (paths as in pyproject.toml)")
     parser.add_argument("--sample", type=int, default=None,
                         help="mutants per module (default: each module's own)")
+    parser.add_argument("--report", action="store_true",
+                        help="run nothing: report the sessions build/mutation holds (the last "
+                             "campaign's, also one that was stopped)")
     args = parser.parse_args(argv)
     if args.fresh_derivation:
         return fresh_derivation(args.fresh_derivation)
@@ -301,20 +338,36 @@ def main(argv: list[str] | None = None) -> int:
         modules = [Module(m.path, m.tests, args.sample, m.derive) for m in modules]
 
     os.chdir(ROOT)   # cosmic-ray mutates the modules by their paths relative to here
+    equivalents = equivalents_of(settings)
+    if args.report:
+        summaries = [summarize(m, settings, equivalents, session_path(m, OUT_DIR)) for m in modules]
+        return _write_report([s for s in summaries if s is not None], complete=False)
     OUT_DIR.mkdir(parents=True, exist_ok=True)
     # A compile cache of the campaign's own: mutants of the closed loop change its C.
     os.environ.setdefault("ISP_CODEGEN_CACHE", str(OUT_DIR / "cache"))
     originals = {m.path: (ROOT / m.path).read_bytes() for m in modules}
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))   # run the finally below
+    summaries: list[dict] = []
+    finished = False
     try:
         baseline(modules)
-        summaries = [run_module(m, settings, equivalents_of(settings), OUT_DIR) for m in modules]
+        for m in modules:
+            summaries.append(run_module(m, settings, equivalents, OUT_DIR))
+        finished = True
     finally:
         for path, text in originals.items():
             if (ROOT / path).read_bytes() != text:
                 (ROOT / path).write_bytes(text)
                 print(f"mutation: restored {path}", file=sys.stderr)
+        if not finished and summaries:   # stopped: what the finished modules found
+            _write_report([s for s in summaries if s is not None], complete=False)
+    return _write_report([s for s in summaries if s is not None], complete=True)
+
+
+def _write_report(summaries: list[dict], complete: bool) -> int:
     text = report(summaries)
+    if not complete:
+        text = ("(a partial campaign: only the modules below ran)\n" + text)
     (OUT_DIR / "report.txt").write_text(text)
     sys.stdout.write(text)
     return 0
