@@ -169,6 +169,8 @@ BAD_FILES = {
     "triangle inequality": (_edit(ROLL_INERTIA, "inertia = [6e-4, 2.53e-4, 2.53e-4, 0.0, 0.0, 0.0]"),
                             ["joint[2] (roll).inertia", "triangle inequality"]),
     "negative mass": (_edit("mass = 0.5", "mass = -0.5"), ["joint[0] (yaw).mass", "negative"]),
+    "joints not tables": (GOOD.split("[[joint]]")[0] + "joint = [1, 2]\n",
+                          ["joint", "must be [[joint]] tables"]),
     "parallel axes": (_edit('axis = "y"', 'axis = "-z"'),
                       ["joint[1] (pitch).axis", "parallel to joint[0] (yaw)'s axis"]),
     "one joint": ('[[joint]]\nname = "yaw"\naxis = "z"\ninertia = [1e-3, 1e-3, 1e-3, 0, 0, 0]\n',

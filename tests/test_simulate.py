@@ -766,3 +766,19 @@ def test_the_text_table_pads_short_joint_names_to_five_columns(capsys):
                 f"{figures['torque_rms'][joint]:.3e} N m")
 
     assert lines[1:3] == [row("tilt ", "tilt"), row("pan  ", "pan")]
+
+
+def test_the_compiled_driver_refuses_knots_whose_times_do_not_match_their_rows():
+    """The C driver indexes the knots' times and rows together: a time vector one short of
+    the rows, or rows of the wrong width, would be read past their end."""
+    from isp_codegen.motion.knots import KNOT_SIZE, Knots
+    runner = sim_module.backend_for("pid", "full", backend="compiled")
+    x0 = np.zeros(runner.loop.state.size)
+    p = np.zeros(runner.loop.params.size)
+    good = np.zeros((4, KNOT_SIZE))
+    cases = [Knots(np.arange(3) * 1e-3, good),                         # one time short
+             Knots(np.arange(4) * 1e-3, np.zeros((4, KNOT_SIZE - 1))),  # a column short
+             Knots(np.arange(1) * 1e-3, np.zeros((1, KNOT_SIZE)))]      # one knot only
+    for knots in cases:
+        with pytest.raises(ValueError, match="knots must be"):
+            runner.run(x0, knots, 1e-4, p, 10, 1, 0)

@@ -139,6 +139,7 @@ def test_grid_values_are_whole_values_of_their_key():
     (("[sweep.vary]", '[sweep.vary]\n"gimbal.mass" = { uniform = [0.0, 1.0] }'), "no key 'mass'"),
     (("relative_uniform = 0.02", "triangular = 0.02"), "unknown distribution"),
     (("uniform = [0.005, 0.02]", "uniform = [0.02, 0.005]"), "lo <= hi"),
+    (("uniform = [0.005, 0.02]", "log_uniform = [-0.005, 0.02]"), "log_uniform needs lo > 0"),
     (("integers = [0, 1000]", "uniform = [0, 1000]"), "integer key"),
     (('"afsmc.c.2"', '"afsmc.c.5"'), "out of range"),
     (('"afsmc.a" = [[0.5, 0.5, 0.5]', '"afsmc.a" = [[0.5, 0.5]'), "not shaped like"),
@@ -446,3 +447,12 @@ def test_a_rows_skip_is_the_one_its_printed_config_measures_with(sweep_skip, bas
     assert figures["skip_s"] == skip
     for axis in ("roll", "pitch", "yaw"):
         assert figures["mae"][axis] == pytest.approx(row[f"mae_{axis}"], rel=REPRODUCE_RTOL)
+
+
+def test_a_choice_draws_only_its_own_values():
+    """choice picks among its values (here the spectrum's names), never an integer index."""
+    text = SWEEP.replace('"motion.boat.seed" = { integers = [0, 1000] }',
+                         '"motion.boat.spectrum" = { choice = ["jonswap", "pierson-moskowitz"] }')
+    sweep = _sweep(text)
+    drawn = {run_config(sweep, r.run).motion.boat.spectrum for r in plan(sweep)}
+    assert drawn <= {"jonswap", "pierson-moskowitz"} and drawn
