@@ -387,7 +387,9 @@ gimbal = "pan-tilt"
     (('"joint.tilt.mass"', '"joint.tilt"'), "is a section"),
     (('"afsmc.c.0"', '"gimbal.inertia.0"'), "takes its bodies from its file"),
     (('gimbal = "pan-tilt"', ""), "name the gimbal in sweep.gimbal"),
-    (('gimbal = "pan-tilt"', 'gimbal = "paper"'), "the config's [gimbal]"),
+    (('gimbal = "pan-tilt"', 'gimbal = "paper"'),
+     "joint.tilt.mass: the paper's gimbal takes its bodies from the config's [gimbal]"),
+    (('gimbal = "pan-tilt"', ""), "joint.tilt.mass: joint keys vary a gimbal file's bodies"),
     (('"afsmc.c.0"', '"afsmc.c.2"'), "index 2 is out of range"),   # two joints: c has 2
     (("[sweep.vary]", '[sweep.grid]\n"joint.pan.mass" = [0.3, -0.1]\n[sweep.vary]'),
      "grid point 1"),
