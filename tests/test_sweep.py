@@ -186,6 +186,11 @@ def test_a_sweep_writes_its_table_summary_and_figure(finished):
     assert (out / "mae_distributions.png").stat().st_size > 10_000
     timing = json.loads((out / "timing.json").read_text())
     assert timing["runs"] == 12 and timing["workers"] == 2
+    # Its figures hang together: runs over the flying time, and Dask's cost per run is
+    # the workers' time per run beyond the run itself (the JSON's shortest repr: rounding).
+    assert timing["runs_per_s"] == pytest.approx(12 / timing["flying_s"], rel=1e-12)
+    assert timing["overhead_s_per_run"] == pytest.approx(
+        timing["flying_s"] * 2 / 12 - timing["run_s_mean"], rel=1e-9, abs=1e-12)
 
 
 def test_the_parquet_table_is_the_csv_table(finished):
