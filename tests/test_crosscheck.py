@@ -428,3 +428,22 @@ def test_eq23_does_not_claim_a_positive_det_f_it_did_not_find():
     text = eq23._explanation(Finding("eq23_detF", False, None, 1.0, 1.0, facts))
     assert "is not positive" in text and "as the paper says" not in text
     assert "it is not either." in text
+
+
+def test_eq14_residual_is_the_one_a_grid_of_the_generated_mass_matrix_gives(check):
+    """Eq. (14): (I_Yz + I_Pz + I_Rz) / (A_Ypsi - I_Rx sin^2 theta) - 1 over the operating
+    range, A_Ypsi the yaw entry of the generated mass matrix on a grid of pitch and roll:
+    the reported figures lie within the grid's range (0 at a level gimbal, where
+    I_Ry = I_Rz makes A_Ypsi - I_Rx sin^2 theta the constant sum exactly)."""
+    from isp_codegen.derive.crosscheck.sampling import PAPER_INERTIA
+    inertia = np.array(PAPER_INERTIA)
+    i_rx, i_rz, i_pz, i_yz = inertia[0], inertia[2], inertia[5], inertia[8]
+    mass = model.load("mass_matrix")
+    residuals = []
+    for theta in np.radians(np.linspace(-10.0, 0.0, 21)):
+        for phi in np.linspace(-np.pi, np.pi, 37):
+            a_ypsi = float(np.array(mass(q=[phi, theta, 0.3], inertia=inertia)["M"])[2, 2])
+            residuals.append(abs((i_yz + i_pz + i_rz) / (a_ypsi - i_rx * np.sin(theta) ** 2) - 1))
+    figures = check.approximation["eq14"]
+    assert 0 <= figures["p50"] <= figures["max"] <= max(residuals) * (1 + 1e-9)
+    assert min(residuals) < 1e-12 and figures["max"] > 0.5 * max(residuals)
