@@ -28,7 +28,6 @@ import json
 import platform
 import re
 import shlex
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -156,12 +155,8 @@ def read(path: Path) -> dict[str, Any]:
 
 def config_of(record: dict[str, Any], source: str, gimbal=None):
     """The record's configuration, read back from its TOML (for ``gimbal``'s joints)."""
-    from .config import config_from_dict
+    from .config import config_from_dict, tomllib
 
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover - Python 3.10 only
-        import tomli as tomllib
     try:
         data = tomllib.loads(record["config_toml"])
     except tomllib.TOMLDecodeError as exc:
