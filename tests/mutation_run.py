@@ -341,6 +341,8 @@ def main(argv: list[str] | None = None) -> int:
     equivalents = equivalents_of(settings)
     if args.report:
         summaries = [summarize(m, settings, equivalents, session_path(m, OUT_DIR)) for m in modules]
+        if all(s is None for s in summaries):
+            sys.exit(f"mutation: no mutant has run yet: {OUT_DIR} holds no session to report")
         return _write_report([s for s in summaries if s is not None], complete=False)
     OUT_DIR.mkdir(parents=True, exist_ok=True)
     # A compile cache of the campaign's own: mutants of the closed loop change its C.
