@@ -47,6 +47,16 @@ def config(**changes) -> Config:
     return dataclasses.replace(Config(), **changes)
 
 
+def _rk4_step(accel, q, dq, t, tau, h):
+    """One RK4 step of q'' = accel(q, dq, t, tau), the torque held over the step."""
+    k1q, k1v = dq, accel(q, dq, t, tau)
+    k2q, k2v = dq + h / 2 * k1v, accel(q + h / 2 * k1q, dq + h / 2 * k1v, t + h / 2, tau)
+    k3q, k3v = dq + h / 2 * k2v, accel(q + h / 2 * k2q, dq + h / 2 * k2v, t + h / 2, tau)
+    k4q, k4v = dq + h * k3v, accel(q + h * k3q, dq + h * k3v, t + h, tau)
+    return (q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q),
+            dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
+
+
 @pytest.mark.parametrize("controller", ["afsmc", "smc", "pid"])
 def test_logged_torque_is_the_law_of_the_logged_errors_and_states(controller):
     cfg = Config()
@@ -257,12 +267,7 @@ def _rk4_replay_error(result, motion, accel, h, every=9):
     err_dq = err_q = scale = 0.0
     for k in range(0, len(result.t) - 1, every):
         t, q, dq, tau = result.t[k], result.q[k], result.dq[k], result.tau[k]
-        k1q, k1v = dq, f(q, dq, t, tau)
-        k2q, k2v = dq + h / 2 * k1v, f(q + h / 2 * k1q, dq + h / 2 * k1v, t + h / 2, tau)
-        k3q, k3v = dq + h / 2 * k2v, f(q + h / 2 * k2q, dq + h / 2 * k2v, t + h / 2, tau)
-        k4q, k4v = dq + h * k3v, f(q + h * k3q, dq + h * k3v, t + h, tau)
-        dq_next = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        q_next = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        q_next, dq_next = _rk4_step(f, q, dq, t, tau, h)
         err_dq = max(err_dq, np.abs(result.dq[k + 1] - dq_next).max())
         err_q = max(err_q, np.abs(result.q[k + 1] - q_next).max())
         scale = max(scale, np.abs(dq_next).max())
@@ -412,12 +417,7 @@ def test_smc_logged_torque_is_the_torque_the_plant_integrates():
 
     for k in range(0, len(result.t) - 1, 9):
         t, q, dq, tau = result.t[k], result.q[k], result.dq[k], result.tau[k]
-        k1q, k1v = dq, accel(q, dq, t, tau)
-        k2q, k2v = dq + h / 2 * k1v, accel(q + h / 2 * k1q, dq + h / 2 * k1v, t + h / 2, tau)
-        k3q, k3v = dq + h / 2 * k2v, accel(q + h / 2 * k2q, dq + h / 2 * k2v, t + h / 2, tau)
-        k4q, k4v = dq + h * k3v, accel(q + h * k3q, dq + h * k3v, t + h, tau)
-        dq_next = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        q_next = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        q_next, dq_next = _rk4_step(accel, q, dq, t, tau, h)
         np.testing.assert_allclose(result.dq[k + 1], dq_next, rtol=0,
                                    atol=BACKEND_RTOL * max(np.abs(dq_next).max(), 1.0))
         np.testing.assert_allclose(result.q[k + 1], q_next, rtol=0, atol=1e-15)
