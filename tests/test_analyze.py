@@ -189,7 +189,9 @@ def test_no_warning_at_the_default_step():
 def test_cli_names_the_predicted_limit_when_a_run_diverges(capsys):
     status = cli.main(["simulate", "--controller", "afsmc", "--motion", "sine", "--duration",
                        "1", "--step", "2e-4"])
-    err = capsys.readouterr().err.strip().splitlines()
+    lines = capsys.readouterr().err.strip().splitlines()
+    # A first compile (an empty cache) says so on a line of its own before the error.
+    err = [line for line in lines if not line.startswith("compiling ")]
     assert status == 2
     assert len(err) == 1 and err[0].startswith("isp: error: the simulation diverged")
     assert "stable up to a step of 0.0001855 s" in err[0]
