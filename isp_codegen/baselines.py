@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from .closed_loop import DW_SLICE, MOTION_SIZE, W_SLICE, ClosedLoop
+from .integrate import rk4_step
 from .motion.knots import Knots, interpolate
 
 
@@ -76,12 +77,16 @@ class PythonLoop:
     """The afsmc closed loop on the full plant, in NumPy from lambdify'd SymPy.
 
     Built from the derivation's ``dynamics_full``, ``los_rates`` and ``afsmc_law``
-    expressions; ``setup_s`` is how long the derivation and lambdify took [s].
+    expressions (the paper's gimbal, whose preset the loop must fly: its bodies'
+    principal moments are the paper's ``inertia``); ``setup_s`` is how long the
+    derivation and lambdify took [s].
     """
 
     def __init__(self, loop: ClosedLoop):
         if loop.controller != "afsmc" or loop.plant != "full" or loop.sampled:
             raise ValueError("PythonLoop flies the continuous afsmc loop on the full plant")
+        if not loop.gimbal.is_paper:
+            raise ValueError("PythonLoop flies the paper's gimbal (its derivation's functions)")
         import sympy as sp
 
         from .derive.functions import derive_all
@@ -98,7 +103,7 @@ class PythonLoop:
 
     def rhs(self, x: np.ndarray, motion: np.ndarray, p: np.ndarray) -> np.ndarray:
         """dx/dt at state x, motion [w, dw, ...] (MOTION_SIZE,), parameters p: ClosedLoop's
-        rhs (the paper's functions, which the specific force does not enter)."""
+        rhs (the paper's balanced gimbal, which the specific force does not enter)."""
         xs, ps = self.loop.state.split(x), self.loop.params.split(p)
         w, dw = motion[W_SLICE], motion[DW_SLICE]
         dq_ref, ddq_ref = self._f["los_rates"](xs["q_ref"], w, dw)
@@ -111,21 +116,19 @@ class PythonLoop:
         tau = np.clip(np.ravel(tau), -limit, limit)
         if ps["friction_smoothing"][0] > 0:
             raise ValueError("PythonLoop flies the plant's own Coulomb friction only")
-        (ddq,) = self._f["dynamics_full"](xs["q"], xs["dq"], w, dw, tau, ps["inertia"],
+        moments = np.asarray(ps["body_inertia"]).reshape(3, 6)[:, :3].ravel()  # I_Rx .. I_Yz
+        (ddq,) = self._f["dynamics_full"](xs["q"], xs["dq"], w, dw, tau, moments,
                                            ps["viscous"], ps["coulomb"])
         return np.concatenate([xs["dq"], np.ravel(ddq), dq_ref, np.ravel(dsigma), np.ravel(df)])
 
     def rk4(self, x: np.ndarray, grid: np.ndarray, h: float, p: np.ndarray,
             n_steps: int) -> np.ndarray:
         """n_steps of RK4 from x over the half-step motion grid (2 n + 1, MOTION_SIZE)."""
-        rhs = self.rhs
+        def rhs(state, motion):
+            return self.rhs(state, motion, p)
+
         for k in range(n_steps):
-            m0, mh, m1 = grid[2 * k], grid[2 * k + 1], grid[2 * k + 2]
-            k1 = rhs(x, m0, p)
-            k2 = rhs(x + h / 2 * k1, mh, p)
-            k3 = rhs(x + h / 2 * k2, mh, p)
-            k4 = rhs(x + h * k3, m1, p)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            x = rk4_step(rhs, x, grid[2 * k], grid[2 * k + 1], grid[2 * k + 2], h)[0]
         return x
 
 

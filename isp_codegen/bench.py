@@ -43,7 +43,6 @@ from .compiled import CompiledBackend, build
 from .motion import CsvMotion, motion_from_spec
 from .motion.knots import motion_knots
 from .params import AfsmcParams, Gimbal
-from .reference import initial_reference
 from .run_spec import LoopOptions
 from .simulate import closed_loop, simulate
 
@@ -78,7 +77,7 @@ class _Setup:
         self.params = AfsmcParams()
         self.p = self.loop.parameter_vector(Gimbal(), self.params, LoopOptions())
         self.motion = motion_from_spec("boat")
-        self.x0 = self.loop.initial_state(initial_reference(self.motion), self.params)
+        self.x0 = self.loop.initial_state(self.loop.gimbal.initial_reference(self.motion), self.params)
         self.knots = motion_knots(self.motion, 0, n_steps, STEP)
 
 
@@ -132,7 +131,7 @@ def _end_to_end(s: _Setup, backend: CompiledBackend, repeats: int) -> dict:
                    "csv": _imu_log(Path(tmp), s.motion, END_TO_END_S)}
         for name, motion in motions.items():
             knots = motion_knots(motion, 0, n, STEP)
-            x0 = s.loop.initial_state(initial_reference(motion), s.params)
+            x0 = s.loop.initial_state(s.loop.gimbal.initial_reference(motion), s.params)
             bare = _median_time(lambda x0=x0, knots=knots: backend.run(
                 x0, knots, STEP, s.p, n, LOG_EVERY, 0), repeats)
             whole = _median_time(lambda motion=motion: simulate(

@@ -6,16 +6,22 @@ line of sight held inertially still: it is integrated from the generated
 ``los_rates`` along with the plant, from the angles that point the camera at
 its target at t = 0.
 
-Two routes give the plant and the reference:
+Every loop flies one gimbal (``gimbal=GimbalModel``, any preset or file, 2 or 3
+joints; None is the ``paper`` preset): its generated ``dynamics`` and
+``los_rates``, with its body parameters (``body_inertia``, ``mass``, ``com``,
+``viscous``, ``coulomb``) in p and the base's specific force in the motion. On
+the ``paper`` preset it flies the paper's own functions' loop to rounding (the
+tests hold the two together at about 1e-14).
 
-- the paper's functions (``gimbal=None``): ``dynamics_full`` or
-  ``dynamics_simplified`` and ``los_rates`` of the paper's three joints, with
-  ``inertia`` (9), ``viscous`` and ``coulomb`` (3) as parameters;
-- a gimbal's functions (``gimbal=GimbalModel``, any preset or file, 2 or 3
-  joints): its ``dynamics`` and ``los_rates``, with its body parameters
-  (``body_inertia``, ``mass``, ``com``, ``viscous``, ``coulomb``) in p and the
-  base's specific force in the motion. On the ``paper`` preset it flies the same
-  loop as the first route, to rounding (the tests fly both).
+The ``simplified`` plant is the paper's Eq. 12 (``dynamics_simplified``, the
+paper's generated function), flown on the same layout. Eq. 12 and the
+assumptions behind it are statements about the paper's chain (yaw(z) -> pitch(y)
+-> roll(x)) of balanced bodies with principal inertias: its terms are that
+chain's A-terms with some dropped. Another chain has no such terms to drop, so
+the simplified plant is not generated for other gimbals: it flies only on a
+gimbal of the paper's chain whose bodies are balanced and principal (the
+``paper`` preset, or a file like it), and ``isp verify`` measures what the
+simplification costs on any gimbal.
 
   The body parameters that the gimbal's file sets to exactly zero (products of
   inertia of principal bodies, the mass and centre of mass of balanced ones) are
@@ -70,8 +76,10 @@ import casadi as ca
 import numpy as np
 
 from . import model
-from .gimbal_model import GimbalModel, joint_names
-from .params import CONTROLLERS, PLANTS, AfsmcParams, Gimbal, PidGains
+from .controllers import controller_info
+from .gimbal_model import GimbalModel, gimbal_model
+from .integrate import rk4_average, rk4_step
+from .params import PLANTS, AfsmcParams, PidGains
 from .rewrite import SplitStep, split_step
 from .run_spec import LoopOptions
 
@@ -143,11 +151,14 @@ def _pid_params(n: int) -> list[Block]:
     return [Block("kp", n), Block("ki", n), Block("kd", n)]
 
 
-def _body_params(n: int, paper_functions: bool) -> list[Block]:
-    if paper_functions:
-        return [Block("inertia", 9), Block("viscous", 3), Block("coulomb", 3)]
+def _body_params(n: int) -> list[Block]:
     return [Block("body_inertia", 6 * n), Block("mass", n), Block("com", 3 * n),
             Block("viscous", n), Block("coulomb", n)]
+
+
+#: Of each joint's six ``body_inertia`` components [Ixx, Iyy, Izz, Ixy, Ixz, Iyz], the
+#: principal moments: what the paper's ``inertia`` (9) lists per body, roll to yaw.
+_MOMENTS = (0, 1, 2)
 
 
 #: Body parameters whose zeros in a gimbal's file are structural zeros of its loop.
@@ -166,65 +177,62 @@ class ClosedLoop:
     Parameters
     ----------
     controller : "afsmc", "pid" or "smc".
-    plant : "full", or "simplified" (the paper's Eq. 12: the paper's functions only).
+    plant : "full", or "simplified" (the paper's Eq. 12: on the paper's chain of balanced,
+        principal bodies only; see the module docstring).
     sampled : the controller sampled with zero-order hold (see the module docstring).
     gimbal : GimbalModel, optional
-        Fly this gimbal's functions; None: the paper's functions.
+        The gimbal flown; None: the ``paper`` preset.
     hoist : split the step with what depends on h and p alone hoisted out (False: the
         step as composed, the baseline ``isp bench`` compares against).
     """
 
     def __init__(self, controller: str, plant: str = "full", sampled: bool = False,
                  gimbal: GimbalModel | None = None, hoist: bool = True):
-        if controller not in CONTROLLERS:
-            raise ValueError(f"unknown controller {controller!r}; choose from {CONTROLLERS}")
+        info = controller_info(controller)
         if plant not in PLANTS:
             raise ValueError(f"unknown plant {plant!r}; choose from {PLANTS}")
-        if gimbal is not None and plant != "full":
-            raise ValueError(f"the {plant} plant is the paper's Eq. 12: it flies the paper's "
-                             f"functions only (gimbal=None)")
+        gimbal = gimbal_model(gimbal)
         self.controller, self.plant, self.sampled = controller, plant, sampled
         self.gimbal = gimbal
-        self.n = n = LAW_AXES if gimbal is None else gimbal.n
+        self.n = n = gimbal.n
         self.hoist = hoist
-        sliding = controller != "pid"
-        self.law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
-        law_states = [Block("sigma", n), Block("f", n * n, (n, n))] if sliding \
-            else [Block("integral", n)]
+        self.info = info
+        self.law = model.load(info.law)
+        law_states = [Block(name, n, ()) if shape == "n" else Block(name, n * n, (n, n))
+                      for name, shape in info.states]
         held = [Block("tau_held", n)] if sampled else []
         self.state = Layout([Block("q", n), Block("dq", n), Block("q_ref", n), *law_states,
                              *held])
         self.law_state_names = [b.name for b in law_states]
         sample = [Block("sample_time", 1)] if sampled else []   # [s]
-        self.params = Layout(_body_params(n, gimbal is None) + _common_params(n)
-                             + (_sliding_params(n) if sliding else _pid_params(n)) + sample)
-        extras = [Block("s", n), Block("u_f", n)] if sliding else []
+        self.params = Layout(_body_params(n) + _common_params(n)
+                             + (_sliding_params(n) if info.sliding else _pid_params(n)) + sample)
+        extras = [Block("s", n), Block("u_f", n)] if info.sliding else []
         self.outputs = Layout([Block("tau", n), Block("dq_ref", n), Block("ddq_ref", n),
                                *extras])
-        if gimbal is None:
-            self.dynamics = model.load(f"dynamics_{plant}")
-            self.los_rates = model.load("los_rates")
-            self.structure: dict[str, np.ndarray] = {}
+        self.los_rates = gimbal.function("los_rates")
+        #: Which body parameters are not structural zeros (see the module docstring):
+        #: the file's non-zeros and what the model frees (``with_free_bodies``).
+        free = gimbal.free_bodies
+        self.structure = {name: (value != 0) | free.get(name, np.zeros(value.size, bool))
+                          for name, value in gimbal.body_parameters().items()
+                          if name in _STRUCTURAL}
+        if plant == "simplified":
+            _check_simplified(gimbal, self.structure)
+            self.dynamics = model.load("dynamics_simplified")
         else:
             self.dynamics = gimbal.function("dynamics")
-            self.los_rates = gimbal.function("los_rates")
-            #: Which body parameters are not structural zeros (see the module docstring):
-            #: the file's non-zeros and what the model frees (``with_free_bodies``).
-            free = gimbal.free_bodies
-            self.structure = {name: (value != 0) | free.get(name, np.zeros(value.size, bool))
-                              for name, value in gimbal.body_parameters().items()
-                              if name in _STRUCTURAL}
         self._build()
 
     @property
     def joints(self) -> tuple[str, ...]:
-        """Joint names in state order: the paper's axes on the paper's functions."""
-        return joint_names(self.gimbal)
+        """Joint names in state order."""
+        return self.gimbal.joints
 
     @property
     def key(self) -> str:
-        """Identifies the loop's functions (the gimbal's, or "paper-functions")."""
-        return "paper-functions" if self.gimbal is None else self.gimbal.loop_key
+        """Identifies the loop's functions: the gimbal's (and the plant's, when simplified)."""
+        return self.gimbal.loop_key + ("-simplified" if self.plant == "simplified" else "")
 
     # -- composition --------------------------------------------------------------
     def _law(self, e, de, x, p):
@@ -264,17 +272,17 @@ class ClosedLoop:
         law = self._law(e, de, x, p)
         limit = p["torque_limit"]
         tau = ca.fmin(ca.fmax(law["tau"], -limit), limit)
-        if self.controller == "pid":
-            return tau, [law["dintegral"]], []
-        return tau, [law["dsigma"], law["df"]], [law["s"], law["u_f"]]
+        rates = [law[f"d{name}"] for name in self.law_state_names]
+        return tau, rates, ([law["s"], law["u_f"]] if self.info.sliding else [])
 
     def _plant(self, x, p, motion, tau, coulomb):
         """ddq of the plant at state x under torque tau, with this Coulomb friction."""
         w, dw = motion[W_SLICE], motion[DW_SLICE]
-        if self.gimbal is None:
-            return self.dynamics(q=x["q"], dq=x["dq"], w=w, dw=dw, tau=tau,
-                                 inertia=p["inertia"], viscous=p["viscous"],
-                                 coulomb=coulomb)["ddq"]
+        if self.plant == "simplified":  # the paper's Eq. 12 takes each body's three moments
+            moments = ca.vertcat(*[p["body_inertia"][6 * k + c] for k in range(self.n)
+                                   for c in _MOMENTS])
+            return self.dynamics(q=x["q"], dq=x["dq"], w=w, dw=dw, tau=tau, inertia=moments,
+                                 viscous=p["viscous"], coulomb=coulomb)["ddq"]
         bodies = {name: ca.vertcat(*[p[name][i] if keep else 0.0 for i, keep in enumerate(mask)])
                   for name, mask in self.structure.items()}
         return self.dynamics(q=x["q"], dq=x["dq"], w=w, dw=dw,
@@ -309,14 +317,10 @@ class ClosedLoop:
                           for name in ("motion0", "motion_half", "motion1"))
         h = ca.SX.sym("h")
         f = ca.Function("rhs", [xs, m0, ps], list(self._rhs_and_outputs(xs, m0, ps)))
-        k1, y1 = f(xs, m0, ps)
-        k2, y2 = f(xs + h / 2 * k1, m_half, ps)
-        k3, y3 = f(xs + h / 2 * k2, m_half, ps)
-        k4, y4 = f(xs + h * k3, m1, ps)
-        x_next = xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x_next, stages = rk4_step(lambda x, m: f(x, m, ps), xs, m0, m_half, m1, h)
         # The torque this step integrates, weighted as RK4 weights the stages (the
         # held torque itself for a sampled controller): what the torque statistics use.
-        tau_step = (y1[:n] + 2 * y2[:n] + 2 * y3[:n] + y4[:n]) / 6
+        tau_step = rk4_average([y[0][:n] for y in stages])
         self.rhs = f
         #: Whether any term depends on the specific force (an imbalanced gimbal's do;
         #: the paper's functions and a balanced gimbal's structural zeros do not).
@@ -346,32 +350,28 @@ class ClosedLoop:
                            ["x", "motion", "p"], ["x_sampled"])
 
     # -- numbers ------------------------------------------------------------------
-    def parameter_vector(self, gimbal: Gimbal | dict[str, np.ndarray], law_params,
-                         options: LoopOptions, sample_time: float | None = None) -> np.ndarray:
+    def parameter_vector(self, bodies, law_params, options: LoopOptions,
+                         sample_time: float | None = None) -> np.ndarray:
         """p for these parameters.
 
-        ``gimbal``: the paper's ``Gimbal`` on the paper's functions; on a gimbal's
-        functions its body parameters (``GimbalModel.body_parameters``), or a
-        ``Gimbal`` for the ``paper`` preset. Vectors of the law and the options
-        have one entry per joint (matrices n x n, n x 7, n x 5).
+        ``bodies``: the gimbal's body parameters (``GimbalModel.body_parameters``), or
+        the paper preset's ``[gimbal]`` section (a ``params.Gimbal``), which that turns
+        into them. Vectors of the law and the options have one entry per joint
+        (matrices n x n, n x 7, n x 5).
         """
-        if self.gimbal is None:
-            values = {"inertia": gimbal.inertia, "viscous": gimbal.viscous,
-                      "coulomb": gimbal.coulomb}
-        else:
-            values = dict(gimbal) if isinstance(gimbal, dict) else \
-                self.gimbal.body_parameters(gimbal)
-            for name, mask in self.structure.items():
-                if np.any(np.asarray(values[name], float).reshape(-1)[~mask] != 0):
-                    raise ValueError(f"{name}: this loop of the gimbal {self.gimbal.name} has "
-                                     f"structural zeros where these bodies are not zero")
+        values = dict(bodies) if isinstance(bodies, dict) else \
+            self.gimbal.body_parameters(bodies)
+        for name, mask in self.structure.items():
+            if np.any(np.asarray(values[name], float).reshape(-1)[~mask] != 0):
+                raise ValueError(f"{name}: this loop of the gimbal {self.gimbal.name} has "
+                                 f"structural zeros where these bodies are not zero")
         values.update(friction_smoothing=[options.friction_smoothing],
                       torque_limit=options.torque_limit)
         if self.sampled:
             values["sample_time"] = [sample_time]
-        if self.controller == "pid":
+        if not self.info.sliding:
             if not isinstance(law_params, PidGains):
-                raise TypeError("pid needs PidGains")
+                raise TypeError(f"{self.controller} needs PidGains")
             values.update(kp=law_params.kp, ki=law_params.ki, kd=law_params.kd)
         else:
             if not isinstance(law_params, AfsmcParams):
@@ -391,13 +391,24 @@ class ClosedLoop:
         n = self.n
         dq0 = np.zeros(n) if dq0 is None else dq0
         values = {"q": q0, "dq": dq0, "q_ref": q0}
-        if self.controller == "pid":
-            values["integral"] = np.zeros(n)
-        else:
+        if self.info.sliding:
             values.update(sigma=law_params.sigma0, f=law_params.f0)
+        else:
+            values["integral"] = np.zeros(n)
         if self.sampled:
             values["tau_held"] = np.zeros(n)  # the first sample, at t = 0, sets it
         return self.state.pack(values)
+
+
+def _check_simplified(gimbal: GimbalModel, structure: dict[str, np.ndarray]) -> None:
+    """The simplified plant (Eq. 12) flies the paper's chain of balanced, principal bodies."""
+    principal = not any(structure["body_inertia"][6 * k + 3:6 * k + 6].any()
+                        for k in range(gimbal.n))
+    if not (gimbal.paper_chain and principal and not structure["mass"].any()
+            and not structure["com"].any()):
+        raise ValueError(f"the simplified plant is the paper's Eq. 12, for the paper's chain "
+                         f"yaw(z) -> pitch(y) -> roll(x) of balanced bodies with principal "
+                         f"inertias; {gimbal.name} is not one (use the full plant)")
 
 
 def _unsplit(step: ca.Function, xs, motions, h, ps) -> SplitStep:

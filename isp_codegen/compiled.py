@@ -175,7 +175,7 @@ def build(loop: ClosedLoop, cc: str | None = None,
     """
     start = time.perf_counter()   # `isp bench` counts writing the C as part of the build
     mode = "sampled" if loop.sampled else "continuous"
-    on = "" if loop.gimbal is None else f" on the gimbal {loop.gimbal.name}"
+    on = f" on the gimbal {loop.gimbal.name}"
     built = build_library(
         c_source(loop), f"isp_cl_{loop.controller}_{loop.plant}_{mode}_{loop.key}", cc=cc,
         notify=notify,

@@ -49,7 +49,7 @@ from . import model
 from .errors import UserError
 from .gimbal_file import AXES as AXIS_VECTORS
 from .gimbal_file import GimbalDescription, is_preset, load_gimbal
-from .params import AXES, AfsmcParams, Gimbal, PidGains, SmcParams
+from .params import AfsmcParams, Gimbal, PidGains, SmcParams
 
 if TYPE_CHECKING:
     from .motion import Motion
@@ -168,6 +168,14 @@ class GimbalModel:
     def paper_chain(self) -> bool:
         """The paper's chain yaw(z) -> pitch(y) -> roll(x), whatever its bodies."""
         return tuple((j.name, j.axis) for j in self.description.joints) == PAPER_CHAIN
+
+    @property
+    def simplified_applies(self) -> bool:
+        """The paper's Eq. 12 (the simplified plant) describes this gimbal's form: the
+        paper's chain, every body balanced (m c = 0) and principal (no products)."""
+        bodies = self.description.parameters()
+        products = bodies["body_inertia"].reshape(self.n, 6)[:, 3:]
+        return self.paper_chain and not np.any(products) and not self.imbalanced()
 
     @property
     def gravity(self) -> float:
@@ -410,6 +418,6 @@ def gimbal_model(spec: str | os.PathLike[str] | GimbalModel | None) -> GimbalMod
     return GimbalModel(spec)
 
 
-def joint_names(gimbal: GimbalModel | None) -> tuple[str, ...]:
-    """The joints' names in state order; the paper's axes without a gimbal."""
-    return AXES if gimbal is None else gimbal.joints
+def joint_names(gimbal: str | os.PathLike[str] | GimbalModel | None) -> tuple[str, ...]:
+    """The joints' names in state order (the paper preset's for None)."""
+    return gimbal_model(gimbal).joints

@@ -135,7 +135,7 @@ def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUT
     hf_cutoff : float
         Cutoff of ``torque_hf_share`` [Hz].
     gimbal : GimbalModel, optional
-        The gimbal flown, for its line of sight; None: the paper's.
+        The gimbal flown, for its line of sight; None: the paper preset.
 
     Returns
     -------
@@ -158,11 +158,11 @@ def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUT
     t = t[keep]
     e = np.asarray(result.e)[keep]
     joints = tuple(getattr(result, "joints", AXES))
-    if gimbal is None:
-        los = pointing_error(np.asarray(result.q)[keep], np.asarray(result.q_ref)[keep])
-    else:
-        los = angle_between(gimbal.line_of_sight(np.asarray(result.q)[keep]),
-                            gimbal.line_of_sight(np.asarray(result.q_ref)[keep]))
+    from .gimbal_model import gimbal_model
+
+    gimbal = gimbal_model(gimbal)
+    los = angle_between(gimbal.line_of_sight(np.asarray(result.q)[keep]),
+                        gimbal.line_of_sight(np.asarray(result.q_ref)[keep]))
     torque = _step_torque_figures(result, keep, t, hf_cutoff)
     if torque is None:
         tau = np.asarray(result.tau)[keep]

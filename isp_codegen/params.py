@@ -13,8 +13,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-#: The controllers, in the order of every table and JSON object.
-CONTROLLERS = ("afsmc", "pid", "smc")
+from .controllers import CONTROLLERS, SMC_DEFAULTS, TABLE3_PID, TABLE3_SLIDING
+
+__all__ = ["CONTROLLERS", "PLANTS", "AXES", "Gimbal", "PidGains", "AfsmcParams", "SmcParams"]
 #: The plant models a run can fly: the derived coupled dynamics, or the paper's Eq. 12.
 PLANTS = ("full", "simplified")
 
@@ -82,19 +83,21 @@ class Gimbal:
         return replace(self, viscous=np.zeros(3), coulomb=np.zeros(3))
 
 
-# --- Controllers (paper Table 3); every vector is per axis [roll, pitch, yaw]. ---------
+# --- Controllers (paper Table 3, ``controllers.TABLE3_*``); every vector is per axis
+# [roll, pitch, yaw]. -------------------------------------------------------------------
 
-def _matrix(rows) -> np.ndarray:
-    return np.array(rows, dtype=float)
+def _table3(table: dict, name: str):
+    """A field's default from a Table 3 dict, as a fresh array."""
+    return field(default_factory=lambda: np.array(table[name], dtype=float))
 
 
 @dataclass(frozen=True)
 class PidGains:
     """tau = -(kp e + ki integral(e) dt + kd de), e = q - q_ref (Table 3)."""
 
-    kp: np.ndarray = field(default_factory=lambda: _array((6.0, 6.0, 8.0)))    # [N m/rad]
-    ki: np.ndarray = field(default_factory=lambda: _array((20.0, 6.0, 20.0)))  # [N m/(rad s)]
-    kd: np.ndarray = field(default_factory=lambda: _array((2.0, 2.0, 2.0)))    # [N m s/rad]
+    kp: np.ndarray = _table3(TABLE3_PID, "kp")    # [N m/rad]
+    ki: np.ndarray = _table3(TABLE3_PID, "ki")    # [N m/(rad s)]
+    kd: np.ndarray = _table3(TABLE3_PID, "kd")    # [N m s/rad]
 
 
 @dataclass(frozen=True)
@@ -110,25 +113,18 @@ class AfsmcParams:
     ``outputs`` are the five output values Phi per axis [N m].
     """
 
-    c: np.ndarray = field(default_factory=lambda: _array((10.0, 30.0, 10.0)))   # [1/s]
-    a: np.ndarray = field(default_factory=lambda: _array((1.0, 3.0, 1.0)))      # [N m s/rad]
-    gamma: np.ndarray = field(default_factory=lambda: _matrix(
-        [[10.0, 0.0, 1.0], [0.0, 10.0, 0.0], [1.0, 0.0, 10.0]]))
-    eta: np.ndarray = field(default_factory=lambda: _array((16.0, 16.0, 16.0)))
-    breakpoints: np.ndarray = field(default_factory=lambda: _matrix(
-        [[-0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5],
-         [-1.0, -0.6, -0.5, 0.0, 0.5, 0.6, 1.0],
-         [-7.0, -3.0, -1.0, 0.0, 1.0, 3.0, 7.0]]))
-    outputs: np.ndarray = field(default_factory=lambda: _matrix(
-        [[-1.0, -0.5, 0.0, 0.5, 1.0],
-         [-3.0, -1.5, 0.0, 1.5, 3.0],
-         [-1.0, -0.5, 0.0, 0.5, 1.0]]))
+    c: np.ndarray = _table3(TABLE3_SLIDING, "c")            # [1/s]
+    a: np.ndarray = _table3(TABLE3_SLIDING, "a")            # [N m s/rad]
+    gamma: np.ndarray = _table3(TABLE3_SLIDING, "gamma")
+    eta: np.ndarray = _table3(TABLE3_SLIDING, "eta")
+    breakpoints: np.ndarray = _table3(TABLE3_SLIDING, "breakpoints")  # on s [rad/s]
+    outputs: np.ndarray = _table3(TABLE3_SLIDING, "outputs")          # [N m]
     #: Leakage on sigma [1/s]; 0 as in the paper (sigma then only ever grows).
-    sigma_leak: np.ndarray = field(default_factory=lambda: _array((0.0, 0.0, 0.0)))
+    sigma_leak: np.ndarray = _table3(TABLE3_SLIDING, "leak")
     #: Initial adaptive gains: the paper does not give them; identity lets each
     #: axis's fuzzy output act on its own axis from the start.
-    f0: np.ndarray = field(default_factory=lambda: np.eye(3))
-    sigma0: np.ndarray = field(default_factory=lambda: _array((0.0, 0.0, 0.0)))
+    f0: np.ndarray = _table3(TABLE3_SLIDING, "f0")
+    sigma0: np.ndarray = _table3(TABLE3_SLIDING, "sigma0")
 
 
 @dataclass(frozen=True)
@@ -148,5 +144,5 @@ class SmcParams(AfsmcParams):
     ``simulate``.
     """
 
-    gamma: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
-    eta: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    gamma: np.ndarray = _table3(SMC_DEFAULTS, "gamma")
+    eta: np.ndarray = _table3(SMC_DEFAULTS, "eta")

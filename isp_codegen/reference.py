@@ -23,6 +23,7 @@ import numpy as np
 
 from . import model
 from .errors import UserError
+from .integrate import rk4_step
 
 if TYPE_CHECKING:
     from .motion import Motion
@@ -118,11 +119,7 @@ def reference_trajectory(motion: Motion, duration: float,
     def rate(qq, ww):
         return los(q=qq, w=ww, dw=zero)["dq"]
 
-    k1 = rate(q, w0)
-    k2 = rate(q + h / 2 * k1, wm)
-    k3 = rate(q + h / 2 * k2, wm)
-    k4 = rate(q + h * k3, w1)
-    rk4 = ca.Function("los_rk4", [q, w0, wm, w1], [q + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    rk4 = ca.Function("los_rk4", [q, w0, wm, w1], [rk4_step(rate, q, w0, wm, w1, h)[0]])
     # mapaccum runs all n steps in one call, carrying q from each step to the next.
     steps = rk4.mapaccum(n)
     start = np.zeros(3) if q0 is None else np.asarray(q0, float)

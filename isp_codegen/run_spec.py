@@ -11,12 +11,11 @@ A problem is a :class:`SettingError` that names the setting by its config key
 (``simulation.step``); the command line maps keys to its flags
 (:func:`isp_codegen.commands.flags.explain`), so the library never speaks of flags.
 
-The gimbal: ``gimbal=None`` flies the paper's functions (``closed_loop``); a
-preset's name, a gimbal file or a ``GimbalModel`` flies that gimbal's functions,
-its per-joint settings sized by its joints (the config must be made for it:
-``config.default_config(gimbal)`` or ``load_config(path, gimbal=...)``). The
-simplified plant is the paper's Eq. 12: on the ``paper`` preset it flies the
-paper's functions, on any other gimbal it is refused.
+The gimbal: a preset's name, a gimbal file or a ``GimbalModel`` (None: the
+``paper`` preset), its per-joint settings sized by its joints (the config must be
+made for it: ``config.default_config(gimbal)`` or ``load_config(path, gimbal=...)``).
+The simplified plant is the paper's Eq. 12: it flies on the paper's chain of
+balanced, principal bodies and is refused on any other gimbal (``closed_loop``).
 """
 from __future__ import annotations
 
@@ -27,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from .config import STARTS, Config, default_config
+from .controllers import controller_info
 from .errors import UserError
 from .gimbal_model import GimbalModel, gimbal_model
 from .motion import require_duration
@@ -75,27 +75,27 @@ class RunSpec:
     controller_rate: float
     sample_every: int
     options: LoopOptions
+    #: The config's [gimbal] section (the paper preset's bodies; see :attr:`bodies`).
     gimbal: Gimbal
     law_params: Any
+    #: The gimbal flown.
+    gimbal_model: GimbalModel
+    #: The bodies this run flies (``GimbalModel.body_parameters``'s keys and sizes):
+    #: a caller's own (a sweep's draws), else the gimbal file's (on the paper preset,
+    #: the config's [gimbal]).
+    bodies: dict[str, np.ndarray]
     #: "reference": the plant starts on the reference, rates too; "rest": dq = 0
     start: str = "reference"
-    #: The gimbal whose functions fly; None: the paper's functions.
-    gimbal_model: GimbalModel | None = None
-    #: The bodies this run flies (``GimbalModel.body_parameters``'s keys and sizes) in
-    #: place of the gimbal's file's; None: the file's (on the paper preset, [gimbal]'s).
-    bodies: dict[str, np.ndarray] | None = None
 
     @property
-    def plant_bodies(self) -> Gimbal | dict[str, np.ndarray]:
-        """What ``ClosedLoop.parameter_vector`` takes for the bodies: the run's own
-        (:attr:`bodies`), else the config's [gimbal]."""
-        return self.bodies if self.bodies is not None else self.gimbal
+    def plant_bodies(self) -> dict[str, np.ndarray]:
+        """What ``ClosedLoop.parameter_vector`` takes for the bodies (:attr:`bodies`)."""
+        return self.bodies
 
     @property
     def joints(self) -> tuple[str, ...]:
-        """Joint names in state order (the paper's axes on the paper's functions)."""
-        return self.gimbal_model.joints if self.gimbal_model is not None else \
-            ("roll", "pitch", "yaw")
+        """Joint names in state order."""
+        return self.gimbal_model.joints
 
     @property
     def sampled(self) -> bool:
@@ -121,16 +121,16 @@ class RunSpec:
         ``log_rate`` [Hz]: log this many rows a second instead of every ``log_every``-th
         step (its period a whole number of steps; the key it is checked under is
         ``simulation.log_rate``, which the command line's ``--log-rate`` sets).
-        ``gimbal``: see the module docstring; None flies the paper's functions.
+        ``gimbal``: see the module docstring; None flies the ``paper`` preset.
         ``bodies``: the gimbal's body parameters for this run, in place of its file's
-        (a sweep's drawn bodies, checked as a gimbal file's; a gimbal other than the
-        paper's functions only). Each array is sized as ``body_parameters()``'s.
+        (a sweep's drawn bodies, checked as a gimbal file's). Each array is sized as
+        ``body_parameters()``'s.
         Raises :class:`SettingError` naming the setting, or the motion's UserError.
         """
         if controller not in CONTROLLERS:
             raise SettingError("controller", f"must be one of {', '.join(CONTROLLERS)}, "
                                f"got {controller!r}")
-        model = None if gimbal is None else gimbal_model(gimbal)
+        model = gimbal_model(gimbal)
         config = config if config is not None else default_config(model)
         sim = config.simulation
         step_s = _positive_seconds("simulation.step", sim.step if step is None else step)
@@ -140,14 +140,13 @@ class RunSpec:
         if plant not in PLANTS:
             raise SettingError("simulation.plant", f"must be one of {', '.join(PLANTS)}, "
                                f"got {plant!r}")
-        if model is not None and plant != "full":
-            if not model.is_paper:
-                raise SettingError("simulation.plant", f"{plant!r} is the paper's Eq. 12, for the "
-                                   f"paper's gimbal only, not {model.name} (use full)")
-            model = None  # the paper's Eq. 12 is one of the paper's functions
+        if plant != "full" and not (model.is_paper or model.simplified_applies):
+            raise SettingError("simulation.plant", f"{plant!r} is the paper's Eq. 12, for the "
+                               f"paper's chain of balanced, principal bodies, not {model.name} "
+                               f"(use full)")
         _check_joints(config, controller, model)
-        if bodies is not None:
-            bodies = _checked_bodies(bodies, model)
+        bodies = model.body_parameters(config.gimbal) if bodies is None else \
+            _checked_bodies(bodies, model)
         if step_s > duration_s:
             if duration is not None and step is None:  # the duration is what was asked for
                 raise SettingError("simulation.duration", f"({duration_s:g} s) is shorter than "
@@ -175,7 +174,7 @@ class RunSpec:
             raise SettingError("simulation.start", f"must be one of {', '.join(STARTS)}, "
                                f"got {start!r}")
         options = options if options is not None else loop_options(config)
-        n = 3 if model is None else model.n
+        n = model.n
         if len(options.torque_limit) != n:
             raise SettingError("simulation.torque_limit", f"needs {n} values (one per joint), "
                                f"got {len(options.torque_limit)}")
@@ -186,12 +185,9 @@ class RunSpec:
                    gimbal_model=model, bodies=bodies)
 
 
-def _checked_bodies(bodies: dict[str, Any], model: GimbalModel | None) -> dict[str, np.ndarray]:
+def _checked_bodies(bodies: dict[str, Any], model: GimbalModel) -> dict[str, np.ndarray]:
     """A run's own bodies, as float arrays shaped like the gimbal's (a caller's mistake
     otherwise: ValueError)."""
-    if model is None:
-        raise ValueError("bodies are a gimbal's (gimbal=...): the paper's functions take "
-                         "the config's [gimbal]")
     wanted = model.description.parameters()
     if set(bodies) != set(wanted):
         raise ValueError(f"bodies needs {', '.join(wanted)}, got {', '.join(bodies)}")
@@ -202,13 +198,13 @@ def _checked_bodies(bodies: dict[str, Any], model: GimbalModel | None) -> dict[s
     return out
 
 
-def _check_joints(config: Config, controller: str, model: GimbalModel | None) -> None:
+def _check_joints(config: Config, controller: str, model: GimbalModel) -> None:
     """The config must be made for the gimbal that flies (its joints, its defaults)."""
-    wanted = "paper" if model is None or model.is_paper else model.key
+    wanted = "paper" if model.is_paper else model.key
     if config.defaults_for == wanted:
         return
     # A library caller's mix-up (the command line always loads the config for its gimbal).
-    if model is None or model.is_paper:
+    if model.is_paper:
         raise UserError(f"the {controller} settings were made for another gimbal's joints; the "
                         "paper's gimbal flies with the paper's (config.default_config())")
     raise UserError(f"the {controller} settings must be made for the gimbal {model.name} (its "
@@ -311,7 +307,7 @@ def _sampling(controller: str, rate: Any, step: float, n_steps: int) -> tuple[fl
     sample_every = sample_steps("simulation.controller_rate", rate, step, n_steps)
     rate = float(rate)
     if rate == 0:
-        if controller != "smc":
+        if not controller_info(controller).sampled_by_default:
             return 0.0, 1
         # sign(s) is discontinuous: inside one RK4 step the four stages see torques
         # of opposite signs, and the torque the plant integrates is none of them. A

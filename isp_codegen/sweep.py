@@ -125,8 +125,9 @@ class Sweep:
     grid: dict[str, list[Any]]               # key -> values
     source: str = ""
     shapes: dict[str, tuple[int, ...]] = field(default_factory=dict)  # key -> value shape
-    #: The gimbal flown: a preset's name or a file's absolute path; None: the paper's
-    #: functions. Its file's sha256, and its bodies as the joint keys reach them.
+    #: The gimbal flown: a preset's name or a file's absolute path; None: the paper preset
+    #: (its bodies the config's [gimbal]). Its file's sha256, and its bodies as the joint
+    #: keys reach them.
     gimbal: str | None = None
     gimbal_hash: str = ""
     joint_tables: dict[str, Any] = field(default_factory=dict)
@@ -135,16 +136,17 @@ class Sweep:
 
     @property
     def model(self):
-        """The flown ``GimbalModel`` (its varied body components freed); None: the paper's
-        functions."""
+        """The flown ``GimbalModel`` (its varied body components freed); the paper preset
+        when the sweep names no gimbal."""
         if self.gimbal is None:
-            return None
+            from .gimbal_model import paper_model
+            return paper_model()
         return bodies.flown_model(self.gimbal, self.free, self.gimbal_hash)
 
     @property
     def joints(self) -> tuple[str, ...]:
         """Joint names in state order: what the metrics' columns and panels are named by."""
-        return AXES if self.gimbal is None else self.model.joints
+        return self.model.joints
 
     @property
     def tree(self) -> dict[str, Any]:
@@ -507,6 +509,7 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
     The compiled loop comes from this process's backends (compiled or loaded from
     the disk cache once per worker and controller, then reused).
     """
+    from .gimbal_model import gimbal_model
     from .metrics import compute_metrics
     from .motion import motion_from_spec
     from .run_spec import RunSpec
@@ -518,7 +521,7 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
     for key, value in task.values.items():
         row.update(_components(key, value))
     try:
-        model = None if task.gimbal is None else \
+        model = gimbal_model(None) if task.gimbal is None else \
             bodies.flown_model(task.gimbal, task.free, task.gimbal_hash)
         config = config_from_dict(task.config, source=f"run {task.run.run}", gimbal=model)
         drawn = None

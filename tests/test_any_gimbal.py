@@ -1,7 +1,6 @@
 """The closed loop on any gimbal: the paper's route kept, imbalance by hand, default gains.
 
-- The ``paper`` preset flown through its own generated functions gives every figure
-  of the paper's functions' route.
+- The ``paper`` preset's loop is the loop of the paper's own functions, state by state.
 - A nose-heavy camera on a tilted, still base: the logged joint torques hold the
   imbalance torque m c x (-f), worked by hand, on the right joints with the right sign.
 - The default-gain rule is a similarity: a gimbal whose bodies and friction are the
@@ -22,7 +21,6 @@ from isp_codegen.config import Config, SineSettings, default_config
 from isp_codegen.errors import UserError
 from isp_codegen.gimbal_file import preset_names, read_preset
 from isp_codegen.gimbal_model import gimbal_model
-from isp_codegen.metrics import compute_metrics
 from isp_codegen.motion import SineMotion, motion_from_spec
 from isp_codegen.reference import leveling_angles
 from isp_codegen.run_spec import SettingError
@@ -30,9 +28,9 @@ from isp_codegen.simulate import sidecar_path, simulate
 
 #: The paper preset's functions and the paper's own are the same derivation printed
 #: two ways (a general chain with zero products and masses vs the three named
-#: frames): their expressions differ in the order of operations, so the runs agree
-#: to rounding, carried along a stable closed loop (observed 4e-14 of each array's
-#: largest value over 1 s; the contract asks 1e-12).
+#: frames): their expressions differ in the order of operations, so they agree to
+#: rounding (a few 1e-16 of the largest term; over a 1 s closed-loop run the two
+#: routes stayed within 4e-14 of each array's largest value).
 PAPER_ROUTE_RTOL = 1e-12
 #: The hand-worked static torque against the run's final torque: the integral action
 #: is still settling after 6 s (errors ~1e-6 rad, rates ~1e-6 rad/s, so M ddq and D dq
@@ -55,19 +53,42 @@ def _figures_close(a: dict, b: dict, rtol: float) -> None:
 
 
 @pytest.mark.parametrize("controller", ["afsmc", "pid", "smc"])
-def test_the_paper_preset_flies_every_figure_of_the_paper_functions(controller):
-    motion = motion_from_spec("boat")
-    paper = simulate(controller, motion, 1.0)                 # the paper's functions
-    preset = simulate(controller, motion, 1.0, gimbal="paper")  # the paper preset's
-    assert paper.metadata["gimbal"].keys() == {"inertia", "viscous", "coulomb"}
-    assert preset.metadata["gimbal"]["name"] == "paper"
-    for name in ("q", "dq", "q_ref", "dq_ref", "e", "de", "tau", "w", "dw"):
-        a, b = getattr(paper, name), getattr(preset, name)
-        np.testing.assert_allclose(b, a, rtol=0, atol=PAPER_ROUTE_RTOL * np.abs(a).max(),
-                                   err_msg=name)
-    _figures_close(compute_metrics(paper), compute_metrics(preset, gimbal=gimbal_model("paper")),
-                   PAPER_ROUTE_RTOL)
-    assert preset.specific_force is None    # a balanced gimbal does not need it
+def test_the_paper_preset_loop_is_the_paper_functions_loop(controller):
+    """The one loop on the ``paper`` preset against the loop composed by hand from the
+    paper's own generated functions (``dynamics_full``, ``los_rates``, the law), at
+    seeded random states: the safety net that replaced flying the paper's route.
+    (The golden runs hold the preset's closed-loop figures to today's.)"""
+    from isp_codegen import model
+    from isp_codegen.closed_loop import ClosedLoop
+    from isp_codegen.run_spec import LoopOptions
+
+    rng = np.random.default_rng(7)
+    config = Config()
+    loop = ClosedLoop(controller, gimbal="paper")
+    params = getattr(config, controller)
+    p = loop.parameter_vector(config.gimbal, params, LoopOptions())
+    dynamics, los_rates = model.load("dynamics_full"), model.load("los_rates")
+    for _ in range(5):
+        x = loop.initial_state(rng.uniform(-0.3, 0.3, 3), params, rng.normal(0, 0.5, 3))
+        x[3:9] = x[3:9] + rng.normal(0, 0.1, 6)    # dq and q_ref off the start
+        motion = np.concatenate([rng.normal(0, 0.3, 3), rng.normal(0, 1.0, 3), np.zeros(3)])
+        rhs, outputs = (np.array(v).ravel() for v in loop.rhs(x, motion, p))
+        xs, ps = loop.state.split(x), loop.params.split(p)
+        los = los_rates(q=xs["q_ref"], w=motion[:3], dw=motion[3:6])
+        dq_ref = np.array(los["dq"]).ravel()
+        given = {"e": xs["q"] - xs["q_ref"], "de": xs["dq"] - dq_ref}
+        law = loop.law(**{name: given[name] if name in given else
+                          (xs[name] if name in xs else ps[name]) for name in loop.law.name_in()})
+        tau = np.array(law["tau"]).ravel()
+        ddq = np.array(dynamics(q=xs["q"], dq=xs["dq"], w=motion[:3], dw=motion[3:6], tau=tau,
+                                inertia=config.gimbal.inertia, viscous=config.gimbal.viscous,
+                                coulomb=config.gimbal.coulomb)["ddq"]).ravel()
+        rates = [law["dintegral"]] if controller == "pid" else [law["dsigma"], law["df"]]
+        by_hand = np.concatenate([xs["dq"], ddq, dq_ref, *(np.array(r).ravel() for r in rates)])
+        np.testing.assert_allclose(rhs, by_hand, rtol=0,
+                                   atol=PAPER_ROUTE_RTOL * np.abs(by_hand).max())
+        np.testing.assert_allclose(outputs[:3], tau, rtol=0,
+                                   atol=PAPER_ROUTE_RTOL * np.abs(tau).max())
 
 
 def _paper_file(tmp_path: Path, name: str, roll_mass: float = 0.0,

@@ -193,12 +193,15 @@ def test_a_runs_own_bodies_must_be_a_gimbals_and_sized_like_its_file():
     spec = RunSpec.build("pid", config, duration=0.01, gimbal=model,
                          bodies={**bodies, "mass": [0.4, 0.3]})
     assert spec.plant_bodies["mass"].tolist() == [0.4, 0.3]
-    assert RunSpec.build("pid", config, duration=0.01, gimbal=model).plant_bodies is config.gimbal
+    own = RunSpec.build("pid", config, duration=0.01, gimbal=model).plant_bodies
+    assert own.keys() == bodies.keys()      # without bodies of its own: the file's
+    for name, value in bodies.items():
+        np.testing.assert_array_equal(own[name], value)
     with pytest.raises(ValueError, match="mass.. needs 2 values"):
         RunSpec.build("pid", config, duration=0.01, gimbal=model, bodies={**bodies, "mass": [1.0]})
     with pytest.raises(ValueError, match="bodies needs"):
         RunSpec.build("pid", config, duration=0.01, gimbal=model, bodies={"mass": [1.0, 1.0]})
-    with pytest.raises(ValueError, match="paper's functions"):
+    with pytest.raises(ValueError, match="needs 3 values"):   # the paper preset's joints
         RunSpec.build("pid", duration=0.01, bodies=bodies)
 
 

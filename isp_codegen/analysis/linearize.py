@@ -31,7 +31,6 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from .. import model
 from ..closed_loop import DW_SLICE, MOTION_SIZE, W_SLICE, ClosedLoop
 from ..params import AXES, Gimbal
 from ..run_spec import LoopOptions
@@ -146,7 +145,7 @@ def _state_names(loop: ClosedLoop) -> list[str]:
 
 def _jacobians(loop: ClosedLoop) -> ca.Function:
     """One CasADi function of (x, motion, p) giving every Jacobian the model needs."""
-    key = (loop.controller, loop.plant)
+    key = (loop.controller, loop.plant, loop.key)
     if key in _JACOBIANS:
         return _JACOBIANS[key]
     m = loop.state.offsets["q"][1].size
@@ -160,10 +159,10 @@ def _jacobians(loop: ClosedLoop) -> ca.Function:
     # The plant's own response to a torque added at its input (the same plant the
     # loop flies); friction smoothing adds a torque and does not change it.
     v = ca.SX.sym("tau_in", m)
-    ddq = model.load(f"dynamics_{loop.plant}")(
-        q=x["q"], dq=x["dq"], w=w, dw=dw, tau=v, inertia=p["inertia"], viscous=p["viscous"],
-        coulomb=ca.DM.zeros(m))["ddq"]
-    w_cam = model.load("kinematics")(q=x["q"], dq=x["dq"], w=w)["w_roll"]
+    ddq = loop._plant(x, p, ms, v, ca.DM.zeros(m))
+    camera = loop.gimbal.function("kinematics")
+    w_cam = camera(q=x["q"], dq=x["dq"], ddq=ca.DM.zeros(m), w=w,
+                   dw=ca.DM.zeros(3))[f"w_{loop.joints[0]}"]
     fn = ca.Function(
         "isp_cl_jacobians", [xs, ms, ps, v],
         [ca.jacobian(rhs, xs), ca.jacobian(rhs, w), ca.jacobian(rhs, dw),

@@ -140,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
     if beside is not None and first.plant != "full":
         raise UserError("--beside flies the full plant; the simplified one (the paper's Eq. 12) "
                         "has no second gimbal")
-    beside_specs = {name: dataclasses.replace(specs[name], gimbal_model=beside)
+    beside_specs = {name: dataclasses.replace(specs[name], gimbal_model=beside,
+                                              bodies=beside.body_parameters(config.gimbal))
                     for name in controllers} if beside is not None else {}
     duration = first.duration
     skip = args.skip if args.skip is not None else config.metrics.skip

@@ -1,0 +1,105 @@
+"""The controllers, each listed once: what every part of the toolchain needs to know of them.
+
+A dependency-free leaf, like ``crosscheck_contract``: the derivation (``derive/``,
+build time) and the run time both import it, so the paper's Table 3 and the
+facts about each law live here and nowhere else.
+
+Each :class:`ControllerInfo` says
+
+- its name (what ``--controller`` and every table call it) and a title;
+- the generated law it flies (``derive.controllers``: ``<name>_law``);
+- its state blocks, in the closed loop's order, and their shapes per joint count
+  (``"n"``: one per joint; ``"n x n"``: a joint-by-joint matrix);
+- its parameter class (in ``isp_codegen.params``) and the parameter blocks its
+  law takes from the loop's p;
+- whether it is sampled by default (a discontinuous law is: see ``run_spec``);
+- whether it has a sliding variable, a fuzzy part, adaptive gains;
+- its Table 3 defaults (the paper's three joints, [roll, pitch, yaw]).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: The paper's Table 3, per joint [roll, pitch, yaw], with the project's own defaults
+#: where the paper gives none (said beside each). Units: c [1/s], a [N m s/rad],
+#: gamma [-], eta [-], breakpoints on s [rad/s], outputs [N m]; PID kp [N m/rad],
+#: ki [N m/(rad s)], kd [N m s/rad].
+TABLE3_SLIDING = {
+    "c": (10.0, 30.0, 10.0),
+    "a": (1.0, 3.0, 1.0),
+    "gamma": ((10.0, 0.0, 1.0), (0.0, 10.0, 0.0), (1.0, 0.0, 10.0)),
+    "eta": (16.0, 16.0, 16.0),
+    #: Not in the paper: no leakage (sigma only grows, as the paper's law).
+    "leak": (0.0, 0.0, 0.0),
+    "breakpoints": ((-0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5),
+                    (-1.0, -0.6, -0.5, 0.0, 0.5, 0.6, 1.0),
+                    (-7.0, -3.0, -1.0, 0.0, 1.0, 3.0, 7.0)),
+    "outputs": ((-1.0, -0.5, 0.0, 0.5, 1.0),
+                (-3.0, -1.5, 0.0, 1.5, 3.0),
+                (-1.0, -0.5, 0.0, 0.5, 1.0)),
+    #: Not in the paper: identity lets each joint's fuzzy output act on its own joint.
+    "f0": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+    #: Not in the paper: sigma starts at zero.
+    "sigma0": (0.0, 0.0, 0.0),
+}
+#: The smc baseline: the sliding-mode law with its adaptation off (``params.SmcParams``).
+SMC_DEFAULTS = dict(TABLE3_SLIDING, gamma=((0.0,) * 3,) * 3, eta=(0.0, 0.0, 0.0))
+TABLE3_PID = {"kp": (6.0, 6.0, 8.0), "ki": (20.0, 6.0, 20.0), "kd": (2.0, 2.0, 2.0)}
+
+
+@dataclass(frozen=True)
+class ControllerInfo:
+    """One controller: see the module docstring."""
+
+    name: str
+    title: str
+    #: The generated law's name (``model.load(law)``).
+    law: str
+    #: (block, shape) of its states in the closed loop, shape "n" or "n x n".
+    states: tuple[tuple[str, str], ...]
+    #: The class of its parameters in ``isp_codegen.params``.
+    params_class: str
+    #: The parameter blocks its law takes from the loop's p.
+    law_parameters: tuple[str, ...]
+    sampled_by_default: bool
+    sliding: bool
+    fuzzy: bool
+    adaptive: bool
+    #: Its Table 3 defaults (see :data:`TABLE3_SLIDING`, :data:`TABLE3_PID`).
+    defaults: dict
+
+
+_SLIDING_PARAMETERS = ("c", "a", "gamma", "eta", "leak", "breakpoints", "outputs")
+
+#: Every controller, in the order of every table and JSON object.
+REGISTRY: dict[str, ControllerInfo] = {
+    info.name: info for info in (
+        ControllerInfo(
+            "afsmc", "adaptive fuzzy sliding mode (Eq. 16-29, 42)", "afsmc_law",
+            (("sigma", "n"), ("f", "n x n")), "AfsmcParams", _SLIDING_PARAMETERS,
+            sampled_by_default=False, sliding=True, fuzzy=True, adaptive=True,
+            defaults=TABLE3_SLIDING),
+        ControllerInfo(
+            "pid", "PID baseline", "pid_law", (("integral", "n"),), "PidGains",
+            ("kp", "ki", "kd"), sampled_by_default=False, sliding=False, fuzzy=False,
+            adaptive=False, defaults=TABLE3_PID),
+        # sign(s) is discontinuous: a digital switching law holds its torque over a
+        # sample, so smc is flown sampled (at 1/step unless a rate is given).
+        ControllerInfo(
+            "smc", "sliding mode with a sign term", "smc_law",
+            (("sigma", "n"), ("f", "n x n")), "SmcParams", _SLIDING_PARAMETERS,
+            sampled_by_default=True, sliding=True, fuzzy=False, adaptive=False,
+            defaults=SMC_DEFAULTS),
+    )
+}
+#: The controllers' names, in the registry's order.
+CONTROLLERS = tuple(REGISTRY)
+
+
+def controller_info(name: str) -> ControllerInfo:
+    """The registry's entry for ``name``; ValueError naming the known ones otherwise."""
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r}; choose from "
+                         f"{', '.join(CONTROLLERS)}") from None
