@@ -181,8 +181,12 @@ class Sweep:
 
 # --- reading ---------------------------------------------------------------------------
 
-def load_sweep(path: Path) -> Sweep:
-    """Read and check a sweep file; UserError naming the file and the key otherwise."""
+def load_sweep(path: Path, gimbal: str | None = None) -> Sweep:
+    """Read and check a sweep file; UserError naming the file and the key otherwise.
+
+    ``gimbal``: a preset's name or a gimbal file (a path from the current folder, as
+    every command's ``--gimbal``) flown in place of the file's ``sweep.gimbal``.
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -193,6 +197,10 @@ def load_sweep(path: Path) -> Sweep:
         raise UserError(f"{path}: cannot read: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: not valid TOML: {exc}") from None
+    if gimbal is not None and isinstance(data.get("sweep"), dict):
+        from .gimbal_file import is_preset
+
+        data["sweep"]["gimbal"] = gimbal if is_preset(gimbal) else str(Path(gimbal).resolve())
     return sweep_from_dict(data, path.parent, source=str(path))
 
 

@@ -201,7 +201,7 @@ def test_a_runs_own_bodies_must_be_a_gimbals_and_sized_like_its_file():
         RunSpec.build("pid", config, duration=0.01, gimbal=model, bodies={**bodies, "mass": [1.0]})
     with pytest.raises(ValueError, match="bodies needs"):
         RunSpec.build("pid", config, duration=0.01, gimbal=model, bodies={"mass": [1.0, 1.0]})
-    with pytest.raises(ValueError, match="needs 3 values"):   # the paper preset's joints
+    with pytest.raises(ValueError, match="needs 18 values"):   # the paper preset's 3 joints
         RunSpec.build("pid", duration=0.01, bodies=bodies)
 
 
@@ -419,6 +419,21 @@ def test_a_gimbal_file_is_found_from_the_sweep_files_folder(tmp_path):
     assert sweep.gimbal == str((tmp_path / "gimbals" / "mine.toml").resolve())
     assert sweep.joints == JOINTS
     assert [r.controller for r in plan(sweep)[:2]] == ["afsmc", "pid"]
+
+
+def test_the_gimbal_flag_flies_another_gimbal_than_the_sweep_files(tmp_path, monkeypatch):
+    """``isp sweep --gimbal`` replaces sweep.gimbal: a file from the current folder."""
+    from isp_codegen.sweep import load_sweep
+
+    path = _write(tmp_path, PAN_TILT)
+    assert load_sweep(path).gimbal == "pan-tilt"
+    mine = tmp_path / "here" / "mine.toml"
+    mine.parent.mkdir()
+    mine.write_text((PRESET_DIR / "pan-tilt.toml").read_text())
+    monkeypatch.chdir(mine.parent)
+    sweep = load_sweep(path, gimbal="mine.toml")
+    assert sweep.gimbal == str(mine.resolve()) and sweep.joints == JOINTS
+    assert load_sweep(path, gimbal="pan-tilt").gimbal == "pan-tilt"
 
 
 #: The paper preset's functions and the paper's own are one model printed two ways, in

@@ -25,6 +25,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--config-of", type=int, default=None, metavar="RUN",
                    help="print the config that reproduces run RUN with `isp simulate`, "
                         "and the command; run nothing")
+    p.add_argument("--gimbal", default=None, metavar="NAME|FILE",
+                   help="fly this gimbal (a preset or a gimbal file) in place of the sweep "
+                        "file's sweep.gimbal (default: the file's, else the paper's)")
     p.add_argument("--gimbal-of", type=int, default=None, metavar="RUN",
                    help="print the gimbal file of run RUN's drawn bodies (a sweep that "
                         "varies joint.* keys), for `isp simulate --gimbal`; run nothing")
@@ -35,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     from ..progress import Progress
     from ..sweep import load_sweep, run_config, run_sweep
 
-    sweep = load_sweep(args.sweep)
+    sweep = load_sweep(args.sweep, gimbal=args.gimbal)
     if args.config_of is not None and args.gimbal_of is not None:
         raise UserError("give --config-of or --gimbal-of, not both")
     if args.config_of is not None:
