@@ -66,12 +66,15 @@ def initial_reference(motion: Motion) -> np.ndarray:
     as sine and boat do): Assumption 4 is about the pitch relative to the
     horizon. Zero otherwise (a log of rates only: the paper's zero initial
     conditions, the base taken as level at t = 0).
+
+    The paper preset's ``GimbalModel.initial_reference``, which every run starts from
+    (:func:`leveling_angles` is its closed form on the paper's chain; the two agree
+    to rounding, and a run's start must be the same to the last bit wherever it is
+    computed: a switching law's sign(s) at s = 0 sees the difference).
     """
-    attitude = getattr(motion, "attitude", None)
-    base = attitude(np.zeros(1)) if callable(attitude) else None
-    if base is None:
-        return np.zeros(3)
-    return leveling_angles(np.asarray(base, float).reshape(-1, 3)[0])
+    from .gimbal_model import paper_model
+
+    return paper_model().initial_reference(motion)
 
 
 def reference_trajectory(motion: Motion, duration: float,

@@ -53,8 +53,11 @@ def test_the_rewrite_takes_the_fixed_work_out_of_the_step():
     original, split = loop.step, loop.step_hoisted
     assert loop.prepare.numel_out(0) > 50      # h/2, h/6, the fuzzy sets' reciprocals, ...
     assert _count(split, ca.OP_DIV) < _count(original, ca.OP_DIV) / 2
-    for op in (ca.OP_FMIN, ca.OP_FMAX, ca.OP_TAN):
+    for op in (ca.OP_FMIN, ca.OP_FMAX):     # the torque limit's clamp: a select
         assert _count(original, op) > 0 and _count(split, op) == 0
+    # The gimbal's own functions print no tan (the paper's own did; a tan left in the
+    # step is rewritten as sin / cos: see the test below).
+    assert _count(split, ca.OP_TAN) == 0
     unsplit = ClosedLoop("afsmc", "full", hoist=False)
     assert unsplit.prepare.numel_out(0) == 1 + loop.params.size   # pp = [h, p]
 
