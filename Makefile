@@ -80,8 +80,9 @@ embedded-arm: embedded
 
 # The main job: boat motion, 60 s, every controller; the table on stdout, the JSON,
 # the table and the figures in out/; then the disturbance-rejection sweep
-# (out/isolation.json, out/isolation.png). GIMBAL=NAME|FILE flies another gimbal; on
-# the paper's, its imbalanced twin is flown beside it (BESIDE=, empty, leaves it out).
+# (out/isolation.json, out/isolation.png). GIMBAL=NAME|FILE flies another gimbal (both
+# steps); on the paper's, its imbalanced twin is flown beside it (BESIDE=, empty, leaves
+# it out). The paper's is isolation's default: --gimbal is passed for any other.
 GIMBAL ?= paper
 BESIDE ?= $(if $(filter paper,$(GIMBAL)),paper-imbalanced,)
 
@@ -89,7 +90,7 @@ run: $(STAMP)
 	$(BIN)/isp derive --if-stale
 	$(BIN)/isp compare --gimbal $(GIMBAL) --motion boat --duration 60 --out out --plots \
 	  $(if $(BESIDE),--beside $(BESIDE))
-	$(BIN)/isp isolation --out out
+	$(BIN)/isp isolation --out out $(if $(filter-out paper,$(GIMBAL)),--gimbal $(GIMBAL))
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

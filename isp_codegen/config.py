@@ -23,8 +23,9 @@ gimbal of another chain, per joint in its state order, from the camera inward)::
                   gyro_bias [rad/s], gyro_bias_instability [rad/s], gyro_bias_time [s],
                   motor_bandwidth [Hz], precision, seed; preset = "small-gimbal"
     [health]      what a run's health check calls a problem (see HealthSettings and
-                  :mod:`isp_codegen.health`): joint_range_deg (3 x 2), startup [s], at_limit_share,
-                  hf_share, switching_rate [Hz], growth_window, growth_share
+                  :mod:`isp_codegen.health`): joint_range_deg (a table keyed by joint
+                  name, each [min, max] [deg]), startup [s], at_limit_share, hf_share,
+                  switching_rate [Hz], growth_window, growth_share
 
 A gimbal other than the paper's (``load_config(path, gimbal=...)``) sizes the
 per-joint vectors and matrices of [pid], [afsmc], [smc] and
@@ -247,21 +248,50 @@ class MetricsSettings:
     hf_cutoff: float = 20.0    #: torque power above this counts as chattering [Hz]
 
 
-def _joint_range():
-    return field(default_factory=lambda: np.array([[-45.0, 45.0], [-90.0, 45.0], [-180.0, 180.0]]))
+#: The assumed range of a joint [deg] by the axis letter it turns about (the paper's
+#: roll x, pitch y, yaw z): roll +-45 deg, pitch from 90 deg down (-90) to 45 deg up,
+#: yaw (pan) a full turn. A joint about a negative axis turns the other way: its range
+#: is the mirror image.
+ASSUMED_RANGE_BY_AXIS_DEG = {"x": (-45.0, 45.0), "y": (-90.0, 45.0), "z": (-180.0, 180.0)}
+#: The paper preset's joints and their assumed ranges [deg] (state order).
+PAPER_JOINT_RANGE_DEG = {"roll": (-45.0, 45.0), "pitch": (-90.0, 45.0), "yaw": (-180.0, 180.0)}
+
+
+def assumed_joint_ranges(gimbal: GimbalModel | None = None) -> dict[str, tuple[float, float]]:
+    """The default ``health.joint_range_deg`` of ``gimbal`` (None: the paper's), by joint
+    name in state order [deg]: each joint's :data:`ASSUMED_RANGE_BY_AXIS_DEG` entry,
+    mirrored for a negative axis (an assumption, not a property of the gimbal)."""
+    if gimbal is None:
+        return dict(PAPER_JOINT_RANGE_DEG)
+    ranges = {}
+    for joint in gimbal.description.state_joints:
+        low, high = ASSUMED_RANGE_BY_AXIS_DEG[joint.axis.lstrip("-")]
+        ranges[joint.name] = (-high, -low) if joint.axis.startswith("-") else (low, high)
+    return ranges
 
 
 @dataclass(frozen=True)
 class HealthSettings:
     """Thresholds of the run health check (:mod:`isp_codegen.health`).
 
-    ``joint_range_deg`` rows are [min, max] of each joint [roll, pitch, yaw] [deg].
-    The paper gives no range; the default is an assumption typical of small
-    camera gimbals, not a property of the paper's: roll +-45 deg, pitch (tilt)
-    from 90 deg down (-90) to 45 deg up, yaw (pan) +-180 deg. Set your gimbal's.
+    ``joint_range_deg`` maps each joint's name to its [min, max] [deg]. In the file it is
+    a table keyed by joint name, ``[health.joint_range_deg]`` with ``tilt = [-90.0, 30.0]``
+    (or ``joint_range_deg = {tilt = [-90.0, 30.0]}``); a joint left out keeps its
+    assumed range, a name that is not one of the gimbal's joints is refused. A list of
+    [min, max] rows, one per joint in state order, is read too. ``joint_range_set`` names
+    the joints the file set (``isp verify`` takes those, and only those, as the ranges of
+    its gimbal checks).
+
+    The paper gives no range; the default (:func:`assumed_joint_ranges`) is an assumption
+    typical of small camera gimbals: a joint about x (roll) +-45 deg, about y (pitch,
+    tilt) from 90 deg down (-90) to 45 deg up, about z (yaw, pan) +-180 deg. Set your
+    gimbal's.
     """
 
-    joint_range_deg: np.ndarray = _joint_range()
+    joint_range_deg: dict[str, tuple[float, float]] = field(
+        default_factory=lambda: dict(PAPER_JOINT_RANGE_DEG))
+    #: the joints whose range the configuration file sets (in state order)
+    joint_range_set: tuple[str, ...] = ()
     #: the start-up left out of the torque checks [s] (a start-up transient is not a limit
     #: cycle); a run shorter than twice this is checked from metrics.skip on
     startup: float = 0.5
@@ -298,6 +328,7 @@ class Config:
         """Plain nested dict (lists, floats, str): JSON- and TOML-able (the sections only)."""
         plain = _to_plain(self)
         plain.pop("defaults_for")
+        plain["health"].pop("joint_range_set")   # the file's own choice, not a setting
         return plain
 
 
@@ -384,8 +415,9 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>",
         if defaults else (" (one row per joint of the paper's gimbal: roll, pitch, yaw; a file "
                           "for another gimbal is read with its --gimbal)")
     parts: dict[str, Any] = dict(defaults)
+    parts["health"] = _health_section(data.get("health"), gimbal, source)
     for name, cls in _SECTIONS.items():
-        if name in data:
+        if name in data and name != "health":
             parts[name] = _section(cls, data[name], name, source, defaults.get(name),
                                    joints if name in _PER_JOINT_SECTIONS else "")
     if "hardware" in parts:
@@ -404,6 +436,53 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>",
     config = Config(**parts, defaults_for="paper" if not defaults else gimbal.key)
     _check_physics(config, source)
     return config
+
+
+def _health_section(table: Any, gimbal: GimbalModel | None, source: str) -> HealthSettings:
+    """[health], its ``joint_range_deg`` by the joint names of ``gimbal`` (None: the paper's),
+    the assumed range for each joint the file leaves out (see :class:`HealthSettings`)."""
+    paper = gimbal is None or gimbal.is_paper
+    assumed = assumed_joint_ranges(None if paper else gimbal)
+    settings = HealthSettings(joint_range_deg=assumed)
+    if table is None:
+        return settings
+    if not isinstance(table, dict):
+        raise UserError(f"{source}: health must be a table [health], got a {_kind(table)}")
+    known = [f.name for f in fields(HealthSettings) if f.name != "joint_range_set"]
+    for key in table:
+        if key not in known:
+            raise UserError(f"{source}: unknown key health.{key} (known: {', '.join(known)})")
+    rest = {key: value for key, value in table.items() if key != "joint_range_deg"}
+    settings = _section(HealthSettings, rest, "health", source, settings)
+    if "joint_range_deg" not in table:
+        return settings
+    given = _joint_ranges(table["joint_range_deg"], tuple(assumed),
+                          "paper" if paper else gimbal.name, source)
+    return replace(settings, joint_range_deg={**assumed, **given},
+                   joint_range_set=tuple(j for j in assumed if j in given))
+
+
+def _joint_ranges(raw: Any, joints: tuple[str, ...], gimbal_name: str,
+                  source: str) -> dict[str, tuple[float, float]]:
+    """``health.joint_range_deg`` as given: a table {joint: [min, max]} [deg] naming only
+    ``joints``, or a list of [min, max] rows, one per joint in state order."""
+    key = "health.joint_range_deg"
+    words = f"the gimbal {gimbal_name}'s joints: {', '.join(joints)}"
+    if isinstance(raw, list):
+        rows = _coerce(raw, np.zeros((len(joints), 2)), key, source,
+                       f" (one [min, max] row per joint, {words})")
+        return {joint: (float(lo), float(hi)) for joint, (lo, hi) in zip(joints, rows)}
+    if not isinstance(raw, dict):
+        raise UserError(f"{source}: {key} must be a table of [min, max] [deg] by joint name "
+                        f"({words}), got a {_kind(raw)}")
+    ranges = {}
+    for joint, value in raw.items():
+        if joint not in joints:
+            raise UserError(f"{source}: {key}.{joint}: no joint {joint!r} on the gimbal "
+                            f"{gimbal_name} ({words})")
+        low, high = _coerce(value, np.zeros(2), f"{key}.{joint}", source)
+        ranges[joint] = (float(low), float(high))
+    return ranges
 
 
 def _section(cls: type, table: Any, prefix: str, source: str, defaults: Any = None,
@@ -612,8 +691,10 @@ def _check_physics(config: Config, source: str) -> None:
         fail("metrics.hf_cutoff", f"must be positive, got {metrics.hf_cutoff}")
 
     health = config.health
-    if np.any(health.joint_range_deg[:, 0] >= health.joint_range_deg[:, 1]):
-        fail("health.joint_range_deg", "rows must be [min, max] with min < max")
+    for joint, (low, high) in health.joint_range_deg.items():
+        if not low < high:
+            fail(f"health.joint_range_deg.{joint}", f"must be [min, max] with min < max, "
+                 f"got [{low:g}, {high:g}]")
     for key in ("at_limit_share", "hf_share", "growth_window", "growth_share"):
         if not 0 < getattr(health, key) < 1:
             fail(f"health.{key}", f"must be in (0, 1), got {getattr(health, key)}")
@@ -628,4 +709,8 @@ def _to_plain(value: Any) -> Any:
         return {f.name: _to_plain(getattr(value, f.name)) for f in fields(value)}
     if isinstance(value, np.ndarray):
         return value.tolist()
+    if isinstance(value, dict):
+        return {key: _to_plain(item) for key, item in value.items()}
+    if isinstance(value, tuple):
+        return [_to_plain(item) for item in value]
     return value

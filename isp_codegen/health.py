@@ -5,7 +5,8 @@ motor held at its torque limit, a torque that switches back and forth hundreds
 of times a second (a limit cycle at the limit, or chattering below it), an
 adaptive gain that is still growing when the run ends, or a reference that asks
 a joint to turn past its stops. :func:`assess` measures each of these on a
-:class:`~isp_codegen.simulate.Result`, per joint [roll, pitch, yaw], and lists
+:class:`~isp_codegen.simulate.Result`, per joint (the gimbal's, by name, in state
+order: roll, pitch, yaw on the paper's), and lists
 every one that crosses its threshold (``[health]`` of the configuration,
 :class:`~isp_codegen.config.HealthSettings`) as a problem: a one-line message
 the command line prints as ``isp: warning: ...`` and an entry in the JSON.
@@ -38,7 +39,9 @@ the whole run):
   the cube root of time (eta s^2 against a steady disturbance) 9 % over the
   last quarter; one that grows linearly 25 %.
 - Angles: the smallest and largest joint angle q_i and reference q_ref,i over
-  the run [rad], against ``joint_range_deg``.
+  the run [rad], against the joint's entry of ``joint_range_deg`` (by joint name; a
+  joint it does not name takes its assumed range,
+  :func:`isp_codegen.config.assumed_joint_ranges`).
 """
 from __future__ import annotations
 
@@ -53,6 +56,9 @@ from .params import AXES
 #: clamps with fmin/fmax, so a clamped torque equals the limit to the last bit;
 #: the margin only absorbs the limit's round trip through the parameter vector.
 AT_LIMIT_RTOL = 1e-9
+
+#: The range of a joint neither the settings nor its gimbal's assumptions name [deg].
+FULL_TURN_DEG = (-180.0, 180.0)
 
 #: Problem kinds, in the order they are listed.
 KINDS = ("torque_limit", "limit_cycle", "chattering", "gain_growth", "reference_range",
@@ -139,14 +145,16 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     law_params : the controller's parameters or None (from the metadata): ``a``
         sets the scale of sigma's growth.
     name : what the messages call the run (default: its controller), e.g. ``afsmc@hardware``.
-    gimbal : GimbalModel or None: the gimbal flown, for the figures' line of sight (None:
-        the paper's). The joints are the run's own (``result.joints``); the config's
-        ``health.joint_range_deg`` rows go to them in state order.
+    gimbal : GimbalModel or None: the gimbal flown, for the figures' line of sight and
+        the assumed range of a joint ``health.joint_range_deg`` does not name (None: the
+        paper's). The joints are the run's own (``result.joints``), each judged against
+        its entry of ``health.joint_range_deg`` by name.
 
     Returns
     -------
     dict
-        ``joints`` {axis: {...}}, ``gains`` {"sigma[roll]": {...}, "f[roll,pitch]": ...},
+        ``joints`` {joint: {...}}, ``gains`` {"sigma[roll]": {...}, "f[roll,pitch]": ...}
+        (the run's joint names),
         ``thresholds``, ``problems`` (list of {"kind", "controller", "message", ...})
         and ``healthy`` (no problem).
     """
@@ -172,9 +180,9 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     std = torque_std(result, keep)
 
     joints: dict[str, dict[str, Any]] = {}
-    range_rad = np.radians(np.asarray(settings.joint_range_deg, dtype=float))
     q, q_ref = np.asarray(result.q), np.asarray(result.q_ref)
-    axes = tuple(getattr(result, "joints", None) or AXES)
+    axes = tuple(getattr(result, "joints", None) or (AXES if gimbal is None else gimbal.joints))
+    ranges_deg = joint_ranges(settings, axes, gimbal)
     for k, axis in enumerate(axes):
         limit = limits[k]
         at_limit = (float(np.mean(np.abs(tau[:, k]) >= limit * (1 - AT_LIMIT_RTOL)))
@@ -194,7 +202,8 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
             "oscillation": oscillation,
             "q_min_rad": float(q[:, k].min()), "q_max_rad": float(q[:, k].max()),
             "q_ref_min_rad": float(q_ref[:, k].min()), "q_ref_max_rad": float(q_ref[:, k].max()),
-            "range_rad": [float(range_rad[k, 0]), float(range_rad[k, 1])],
+            "range_rad": [math.radians(ranges_deg[axis][0]), math.radians(ranges_deg[axis][1])],
+            "range_assumed": axis not in settings.joint_range_set,
         }
 
     gains = _gains(result, gains_keep, settings, law_params if law_params is not None
@@ -209,11 +218,29 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
             "hf_share": settings.hf_share,
             "hf_cutoff_hz": float(hf_cutoff), "switching_rate_hz": settings.switching_rate,
             "growth_window": settings.growth_window, "growth_share": settings.growth_share,
-            "joint_range_deg": np.asarray(settings.joint_range_deg, dtype=float).tolist(),
+            "joint_range_deg": {joint: list(ranges_deg[joint]) for joint in axes},
         },
         "problems": problems,
         "healthy": not problems,
     }
+
+
+def joint_ranges(settings, joints: tuple[str, ...], gimbal=None) -> dict[str, tuple[float, float]]:
+    """Each joint's [min, max] [deg], by name: ``settings.joint_range_deg``'s entry, else the
+    joint's assumed range on ``gimbal`` (None: the paper's), else a full turn.
+
+    Parameters
+    ----------
+    settings : HealthSettings
+    joints : the run's joint names, state order.
+    gimbal : GimbalModel or None
+    """
+    from .config import assumed_joint_ranges
+
+    assumed = assumed_joint_ranges(gimbal)
+    given = settings.joint_range_deg
+    return {joint: tuple(float(v) for v in given.get(joint, assumed.get(joint, FULL_TURN_DEG)))
+            for joint in joints}
 
 
 def _param(params, name: str):
@@ -222,7 +249,7 @@ def _param(params, name: str):
 
 
 def _gains(result, keep: np.ndarray, settings, params,
-           axes: tuple[str, ...] = AXES) -> dict[str, dict[str, Any]]:
+           axes: tuple[str, ...]) -> dict[str, dict[str, Any]]:
     """The trend of each adaptive gain (sigma_i, f_ij), over the kept samples."""
     states = getattr(result, "states", None) or {}
     if "sigma" not in states:
@@ -312,8 +339,11 @@ def _problems(controller: str, joints: dict, gains: dict, figures: dict, setting
             parts = [f"{a} spans {math.degrees(low):.3g}..{math.degrees(high):.3g} deg, outside "
                      f"{math.degrees(lo):.3g}..{math.degrees(hi):.3g} deg"
                      for a, low, high, lo, hi in out]
+            assumed = [o[0] for o in out if joints[o[0]].get("range_assumed", True)]
+            note = (f", an assumed range for {', '.join(assumed)}: set your gimbal's"
+                    if assumed else "")
             add(kind, [o[0] for o in out], f"{words} leaves the joint range: " + "; ".join(parts)
-                + " [health.joint_range_deg, an assumed range: set your gimbal's]")
+                + f" [health.joint_range_deg{note}]")
     return problems
 
 

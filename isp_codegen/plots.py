@@ -3,9 +3,11 @@
 matplotlib with the Agg backend (no display needed), PNG files, every axis
 labelled with its unit. The figures follow the paper's: Fig. 4 (base motion),
 Fig. 5 (tracking error), Fig. 6a (control torques); the MAE bars put the
-paper's Table 1 beside ours (on the paper's chain). Rows of the per-joint
-figures are the gimbal's joints, named as in its file (``Result.joints``);
-:func:`plot_beside` sets a second gimbal's torques beside the first's.
+paper's Table 1 beside ours (on the paper's chain only,
+:attr:`FigureOptions.paper_values`). Rows of the per-joint figures, and the bars
+of the MAE, are the gimbal's joints (2 or 3, any names), in state order and named
+as in its file (``Result.joints``); :func:`plot_beside` sets a second gimbal's
+torques beside the first's.
 
 So that they stay readable on any run:
 
@@ -78,8 +80,9 @@ class FigureOptions:
     startup : the start-up left out of the vertical scale [s]; 0 to scale to everything.
     footer : one line of what produced the figure, printed at its bottom.
     record : the record stored in each PNG's text chunk ``isp-record`` (JSON).
-    paper_values : draw the paper's Table 1 beside ours in the MAE bars (the paper's
-        chain only).
+    paper_values : the gimbal is the paper's chain (yaw -> pitch -> roll,
+        ``GimbalModel.paper_chain``): the MAE bars draw the paper's Table 1 beside ours
+        and call the joints by the paper's symbols too. False on any other gimbal.
     """
 
     window: tuple[float, float] | None = None
@@ -135,11 +138,15 @@ def _footer_text(fig: Figure, footer: str) -> str:
     return "\n".join(textwrap.wrap(footer, int(fig.get_figwidth() * FOOTER_CHARS_PER_INCH)))
 
 
+def _footer_room(fig: Figure, options: FigureOptions) -> float:
+    """The share of the figure's height the footer takes, from the bottom edge."""
+    lines = _footer_text(fig, options.footer).count("\n") + 1 if options.footer else 0
+    return (lines * FOOTER_LINE_IN + 0.04 * bool(lines)) / fig.get_figheight()
+
+
 def _tight(fig: Figure, options: FigureOptions, bottom: float = 0.0) -> None:
     """tight_layout leaving room for the footer (and ``bottom`` more, a share of the height)."""
-    lines = _footer_text(fig, options.footer).count("\n") + 1 if options.footer else 0
-    room = (lines * FOOTER_LINE_IN + 0.04 * bool(lines)) / fig.get_figheight()
-    fig.tight_layout(rect=(0, bottom + room, 1, 1))
+    fig.tight_layout(rect=(0, bottom + _footer_room(fig, options), 1, 1))
 
 
 # --- drawing long series readably ------------------------------------------------------
@@ -258,8 +265,7 @@ def _controller_grid(names: list[str], sharex: bool = True, rows: int = 3):
 
 
 def _finish_grid(fig: Figure, axes, quantity: str, title: str,
-                 options: FigureOptions | None = None,
-                 joints: tuple[str, ...] = AXES) -> None:
+                 options: FigureOptions | None, joints: tuple[str, ...]) -> None:
     """Grid lines, "<joint> <quantity>" on the first column, time on the bottom row, title."""
     for k, axis in enumerate(joints):
         axes[k, 0].set_ylabel(f"{axis} {quantity}")
@@ -297,7 +303,7 @@ def figure_tracking_error(results: dict, options: FigureOptions) -> Figure:
 
 
 def torque_band(result) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Torque to draw: (t, mean, spread) per log interval [s, N m, N m], shapes (n,), (n, 3).
+    """Torque to draw: (t, mean, spread) per log interval [s, N m, N m], shapes (n,), (n, J).
 
     With the simulator's per-step statistics, the mean is what the plant
     integrated over each interval and the spread the standard deviation of the
@@ -343,7 +349,8 @@ def figure_torques(results: dict, options: FigureOptions) -> Figure:
 
 def figure_mae_bars(results: dict, motion_name: str, options: FigureOptions) -> Figure:
     """MAE per joint per controller, ours solid and the paper's Table 1 hatched (on the
-    paper's chain, ``options.paper_values``), log scale."""
+    paper's chain, ``options.paper_values``), log scale; a bar per joint of the runs
+    (``Result.joints``), labelled by its name."""
     plt = _pyplot()
     joints = _joints(results)
     bars: list[tuple[str, dict[str, float], dict]] = []
@@ -351,7 +358,8 @@ def figure_mae_bars(results: dict, motion_name: str, options: FigureOptions) -> 
         mae = np.mean(np.abs(result.e), axis=0)
         bars.append((f"{name} (ours)", dict(zip(joints, mae)),
                      {"color": COLORS.get(name)}))
-    paper_values = options.paper_values
+    # The paper's rows are keyed roll, pitch, yaw: only a gimbal of those joints has them.
+    paper_values = options.paper_values and set(joints) == set(AXES)
     for name in results if paper_values else ():
         row = paper_row(name, motion_name)
         if row is not None:
@@ -365,12 +373,14 @@ def figure_mae_bars(results: dict, motion_name: str, options: FigureOptions) -> 
         heights = [values[axis] for axis in joints]
         ax.bar(x + (i - (len(bars) - 1) / 2) * width, heights, width, label=label, **style)
     ax.set_yscale("log")
-    ax.set_xticks(x, [AXIS_LABELS.get(a, a) for a in joints])
+    ax.set_xticks(x, [AXIS_LABELS[a] if paper_values else a for a in joints])
     ax.set_ylabel("mean absolute error [rad] (log scale)")
     ax.set_title(f"MAE per joint (Eq. 43), {motion_name} motion"
                  + ("; hatched: the paper's Table 1" if paper_values else ""))
     ax.grid(True, axis="y", which="both", alpha=0.3)
-    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=3, fontsize="small")
+    # Below the axes, above the footer.
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=3, fontsize="small",
+               bbox_to_anchor=(0.5, _footer_room(fig, options)))
     _tight(fig, options, bottom=0.12)   # room below the axes for the legend
     return fig
 
@@ -486,7 +496,8 @@ def plot_beside(gimbal, beside, results: dict, beside_results: dict, paper_bodie
 # --- the figures of a comparison -------------------------------------------------------
 
 def render_figures(results: dict, motion: Motion, options: FigureOptions | None = None,
-                   motion_name: str | None = None) -> dict[str, bytes]:
+                   motion_name: str | None = None,
+                   failures: dict[str, str] | None = None) -> dict[str, bytes]:
     """Every figure of a comparison as PNG bytes, by file name (:data:`FIGURE_NAMES`).
 
     Parameters
@@ -499,6 +510,9 @@ def render_figures(results: dict, motion: Motion, options: FigureOptions | None 
         Window, start-up, footer, record, and whether the MAE bars show the paper's
         Table 1 (None: the defaults).
     motion_name : the name the MAE bars look the paper's rows up by (default motion.name).
+    failures : dict or None
+        None: a figure that fails to draw raises. A dict: the figure is left out and
+        ``failures[file]`` says why (``"KeyError: 'tilt'"``), the others drawn all the same.
     """
     options = options or FigureOptions()
     name = motion_name or motion.name
@@ -509,7 +523,29 @@ def render_figures(results: dict, motion: Motion, options: FigureOptions | None 
         "mae_bars.png": lambda: figure_mae_bars(results, name, options),
         "chattering_zoom.png": lambda: figure_chattering_zoom(results, options),
     }
-    return {file: _png(make(), options) for file, make in draw.items()}
+    if failures is None:
+        return {file: _png(make(), options) for file, make in draw.items()}
+    figures = {}
+    for file, make in draw.items():
+        data, why = guarded(lambda make=make: _png(make(), options))
+        if why is None:
+            figures[file] = data
+        else:
+            failures[file] = why
+    return figures
+
+
+def guarded(draw):
+    """(``draw()``, None), or (None, one line that says what went wrong) when it raises.
+
+    What drawing a figure raises is a fault of that figure, not of the run: the caller
+    keeps the run's other outputs and says which figure is missing and why.
+    """
+    try:
+        return draw(), None
+    except Exception as exc:   # any fault of one figure, reported by the caller
+        _pyplot().close("all")
+        return None, f"{type(exc).__name__}: {exc}"
 
 
 def write_figures(figures: dict[str, bytes], out_dir: Path) -> list[Path]:

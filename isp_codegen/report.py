@@ -58,8 +58,7 @@ def _health_section(payload: dict[str, Any]) -> str:
         health = entry.get("health")
         if not health:
             continue
-        for axis in AXES:
-            j = health["joints"][axis]
+        for axis, j in health["joints"].items():   # the gimbal's joints, state order
             share = "-" if j["at_limit_share"] is None else f"{100 * j['at_limit_share']:.3g}"
             hf = "-" if j["torque_hf_share"] is None else f"{100 * j['torque_hf_share']:.3g}"
             lo, hi = j["range_rad"]
@@ -97,7 +96,8 @@ def _base_motion_section(stats: dict[str, Any] | None) -> str:
             rows.append([f"attitude {what} [deg]", *(_deg(attitude[what][a]) for a in AXES)])
     for what in ("rms", "peak"):
         rows.append([f"rate {what} [deg/s]", *(_deg(stats["rate_rad_s"][what][c]) for c in "pqr")])
-    out = _table(["", "roll / p", "pitch / q", "yaw / r"], rows)
+    # The base's own attitude (ZYX Euler angles of B) and rates, whatever the gimbal's joints.
+    out = _table(["base", "roll / p", "pitch / q", "yaw / r"], rows)
     sea = stats.get("sea")
     if sea is not None and sea["steepness"] > 0:
         out += (f"<p>Sea: Hs {sea['hs_m']:g} m, Tp {sea['tp_s']:g} s; steepness Hs/L_p = "
@@ -120,7 +120,7 @@ def _requirements_section(entries: list[dict[str, Any]]) -> str:
 
 
 def html_report(payload: dict[str, Any], table: str, figures: dict[str, bytes],
-                record: dict[str, Any]) -> str:
+                record: dict[str, Any], not_drawn: dict[str, str] | None = None) -> str:
     """The report as one HTML document (see the module docstring).
 
     Parameters
@@ -129,6 +129,7 @@ def html_report(payload: dict[str, Any], table: str, figures: dict[str, bytes],
     table : the comparison as text (what ``isp compare`` prints).
     figures : PNG bytes by file name.
     record : what produced it (:mod:`isp_codegen.record`).
+    not_drawn : figure file -> why it could not be drawn (said in the report in its place).
     """
     status = payload.get("exit_status", 0)
     verdict = ("every controller ran and every requirement holds" if status == 0 else
@@ -140,7 +141,9 @@ def html_report(payload: dict[str, Any], table: str, figures: dict[str, bytes],
         encoded = base64.b64encode(data).decode("ascii")
         figure_html.append(f'<figure><img alt="{_e(name)}" src="data:image/png;base64,{encoded}">'
                            f"<figcaption>{_e(name)}</figcaption></figure>")
-    if not figures:
+    for name, why in (not_drawn or {}).items():
+        figure_html.append(f'<p class="bad">{_e(name)} could not be drawn: {_e(why)}.</p>')
+    if not figures and not not_drawn:
         figure_html.append("<p>No controller completed: no figures.</p>")
     body = [
         f"<h1>isp compare: {_e(payload['motion'])}, {payload['duration_s']:g} s</h1>",

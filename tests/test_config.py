@@ -207,10 +207,7 @@ BOUNDARIES = [
     ("health", "hf_share", "1.0", "0.999999"),
     ("health", "growth_window", "0.0", "1e-9"),
     ("health", "growth_share", "1.5", "0.05"),
-    ("health", "joint_range_deg", "[[-45.0, 45.0], [10.0, 10.0], [-180.0, 180.0]]",
-     "[[-45.0, 45.0], [10.0, 10.000001], [-180.0, 180.0]]"),
-    ("health", "joint_range_deg", "[[-45.0, 45.0], [-90.0, 45.0], [180.0, -180.0]]",
-     "[[-45.0, 45.0], [-90.0, 45.0], [-180.0, 180.0]]"),
+    # health.joint_range_deg (a table by joint name): tests/test_health_ranges.py
     ("simulation", "start", '"moving"', '"rest"'),
     ("simulation", "plant", '"eq12"', '"simplified"'),
     ("gimbal", "viscous", "[0.0, -1e-9, 0.0]", "[0.0, 0.0, 0.0]"),

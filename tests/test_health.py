@@ -110,7 +110,8 @@ def test_chattering_inside_the_limits_and_angles_out_of_range():
     assert problems["reference_range"]["where"] == ["roll"]
     assert "outside -45..45 deg" in problems["reference_range"]["message"]
     assert health["joints"]["roll"]["q_ref_max_rad"] == pytest.approx(np.radians(60) * np.sin(1.0))
-    wider = HealthSettings(joint_range_deg=np.array([[-60.0, 60], [-90, 45], [-180, 180]]))
+    wider = HealthSettings(joint_range_deg={"roll": (-60.0, 60.0), "pitch": (-90.0, 45.0),
+                                            "yaw": (-180.0, 180.0)})
     assert "reference_range" not in {p["kind"] for p in assess(_fake_run(tau, t, q_ref),
                                                                wider)["problems"]}
 

@@ -2,10 +2,11 @@
 
 From a logged run (``simulate.Result``) with its parameters:
 
-- per joint, the share of the logged time that s spent in each fuzzy set
-  (the set of largest membership at s, s clamped to [a2, a6] as the law does:
-  NB, NM, ZO, PM, PB), in the linear region around s = 0 (``equivalent``) and
-  saturated (beyond a2 or a6), and the largest |s|;
+- per joint (the run's, by name in state order: ``Result.joints``), the share of
+  the logged time that s spent in each fuzzy set (the set of largest membership at
+  s, s clamped to [a2, a6] as the law does: NB, NM, ZO, PM, PB), in the linear
+  region around s = 0 (``equivalent``) and saturated (beyond a2 or a6), and the
+  largest |s|;
 - the growth of sigma (start, end) per joint and of f (start, end, the largest
   change of an entry).
 
@@ -19,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from ..params import AXES
 from .equivalent import fuzzy_linear_region
-from .linearize import axis_names
 
 SETS = ("NB", "NM", "ZO", "PM", "PB")
 
@@ -41,13 +42,14 @@ def fuzzy_usage(result, params) -> dict[str, Any]:
 
     Parameters
     ----------
-    result : simulate.Result of an afsmc run (extras "s"; states "sigma", "f")
-    params : the run's AfsmcParams (breakpoints, outputs)
+    result : simulate.Result of an afsmc run (extras "s"; states "sigma", "f"; ``joints``,
+        the gimbal's joint names in state order)
+    params : the run's AfsmcParams (breakpoints, outputs), a row per joint
 
     Returns
     -------
     dict
-        ``sets``; ``joints``: per joint ``set_share`` {set: share}, ``linear_share``,
+        ``sets``; ``joints``: per joint, by its name, ``set_share`` {set: share}, ``linear_share``,
         ``saturated_share``, ``max_abs_s`` [rad/s], ``linear_region_s`` [rad/s],
         ``sigma_start``, ``sigma_end``; ``f_start``, ``f_end`` (m x m) and
         ``f_max_change``.
@@ -55,9 +57,12 @@ def fuzzy_usage(result, params) -> dict[str, Any]:
     s = np.asarray(result.extras["s"], dtype=float)
     sigma = np.asarray(result.states["sigma"], dtype=float)
     f = np.asarray(result.states["f"], dtype=float)
-    m = s.shape[1]
+    names = tuple(getattr(result, "joints", AXES))   # a bare log: the paper's joints
+    if len(names) != s.shape[1]:
+        raise ValueError(f"fuzzy usage: {s.shape[1]} sliding variables for the joints "
+                         f"{', '.join(names)}")
     joints: dict[str, Any] = {}
-    for i, name in enumerate(axis_names(m)):
+    for i, name in enumerate(names):
         breakpoints = np.asarray(params.breakpoints)[i]
         region = fuzzy_linear_region(breakpoints, np.asarray(params.outputs)[i])
         dominant = dominant_set(s[:, i], breakpoints)
@@ -89,6 +94,7 @@ def format_usage(name: str, usage: dict[str, Any]) -> list[str]:
                      + f"   {u['max_abs_s']:14.3g}  {u['sigma_start']:.3g} -> {u['sigma_end']:.3g}")
     lines.append(f"  f: largest change of an entry {usage['f_max_change']:.3g} "
                  f"(diagonal at the end: "
-                 + ", ".join(f"{usage['f_end'][i][i]:.4g}" for i in range(len(usage['f_end'])))
+                 + ", ".join(f"{joint} {usage['f_end'][i][i]:.4g}"
+                             for i, joint in enumerate(usage["joints"]))
                  + ")")
     return lines

@@ -227,34 +227,51 @@ def run(args: argparse.Namespace) -> int:
                         "try a smaller --step") from None
     table = format_table(payload)
 
-    pictures: dict[str, bytes] = {}
-    if (args.plots or args.report is not None) and results:
-        from ..plots import DEFAULT_STARTUP_S, FigureOptions, render_figures
-        from .common import footer
-        options = FigureOptions(window=window, startup=max(skip, DEFAULT_STARTUP_S),
-                                footer=footer(record), record=record)
-        pictures = render_figures(results, motion, options, motion_name=_motion_name(args.motion))
     written = []
     if out_dir is not None:
+        # The tables and the JSON first: a figure that fails to draw cannot lose them.
         ensure_folder(out_dir)
         written += [write_text_atomic(out_dir / "compare.json", text_json),
                     write_text_atomic(out_dir / "compare.txt", table),
                     *write_metrics_csv(out_dir / "metrics.csv", payload)]
-        if args.plots:
-            from ..plots import plot_beside, write_figures
-            written += write_figures(pictures, out_dir)
-            if usages:
-                from ..analysis.figures import plot_fuzzy_usage
-                written.append(plot_fuzzy_usage(results, usages, out_dir / "fuzzy_usage.png"))
-            if beside_results:
-                written.append(plot_beside(gimbal, beside, results, beside_results,
-                                           config.gimbal, out_dir / "gimbal_beside.png"))
+    pictures: dict[str, bytes] = {}
+    not_drawn: dict[str, str] = {}   # figure -> why it could not be drawn
+    if (args.plots or args.report is not None) and results:
+        from ..plots import DEFAULT_STARTUP_S, FigureOptions, render_figures
+        from .common import footer
+        options = FigureOptions(window=window, startup=max(skip, DEFAULT_STARTUP_S),
+                                footer=footer(record), record=record,
+                                paper_values=gimbal.paper_chain)
+        pictures = render_figures(results, motion, options, motion_name=_motion_name(args.motion),
+                                  failures=not_drawn)
+    if args.plots and out_dir is not None:
+        from ..plots import guarded, plot_beside, write_figures
+        written += write_figures(pictures, out_dir)
+        extra = {}
+        if usages:
+            from ..analysis.figures import plot_fuzzy_usage
+            extra["fuzzy_usage.png"] = lambda: plot_fuzzy_usage(results, usages,
+                                                                out_dir / "fuzzy_usage.png")
+        if beside_results:
+            extra["gimbal_beside.png"] = lambda: plot_beside(
+                gimbal, beside, results, beside_results, config.gimbal,
+                out_dir / "gimbal_beside.png")
+        for file, draw in extra.items():
+            path, why = guarded(draw)
+            if why is None:
+                written.append(path)
+            else:
+                not_drawn[file] = why
     if args.report is not None:
         from ..report import html_report
         written.append(write_text_atomic(args.report, html_report(payload, table, pictures,
-                                                                  record)))
+                                                                  record, not_drawn)))
     for path in written:
         print(f"wrote {path}", file=sys.stderr)
+    if not_drawn:
+        status = max(status, 1)
+        problems = [*problems, *(f"{file} not drawn ({why}); the tables and the JSON are "
+                                 f"complete" for file, why in not_drawn.items())]
     warn_problems(problems)
     sys.stdout.write(text_json if args.json else table)
     return status

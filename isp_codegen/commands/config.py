@@ -104,8 +104,7 @@ _KEY_NOTES = {
     "hardware.seed": "seed of the gyro noise and bias instability",
     "metrics.skip": "[s] initial transient left out of the metrics (paper: none)",
     "metrics.hf_cutoff": "[Hz] torque power above this counts as chattering",
-    "health.joint_range_deg": "[deg] [min, max] per joint [roll, pitch, yaw]; assumed, "
-                              "set your gimbal's",
+    "health.joint_range_deg": "[deg] [min, max] by joint name; assumed, set your gimbal's",
     "health.startup": "[s] start-up left out of the torque checks",
     "health.at_limit_share": "[-] torque at its limit longer than this share of the run",
     "health.hf_share": "[-] torque power above metrics.hf_cutoff beyond this share ...",
@@ -209,8 +208,17 @@ def _toml_value(value: Any) -> str:
         return repr(value)  # shortest text that reads back to the same double
     if isinstance(value, int):
         return str(value)
+    if isinstance(value, dict):  # an inline table, keys quoted unless bare
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) + "}"
     if isinstance(value, list):
         if value and isinstance(value[0], list):  # a matrix: one row a line
             return "[\n" + "".join(f"    {_toml_value(row)},\n" for row in value) + "]"
         return "[" + ", ".join(_toml_value(float(v)) for v in value) + "]"
     raise TypeError(f"no TOML text for {value!r}")
+
+
+def _toml_key(key: str) -> str:
+    """A TOML key: bare when it may be (letters, digits, - and _), else quoted."""
+    if key and all(c.isascii() and (c.isalnum() or c in "-_") for c in key):
+        return key
+    return _toml_value(key)

@@ -125,6 +125,7 @@ def add_parser(subparsers) -> None:
     env.add_argument("--joint-range", nargs=3, action="append", default=[],
                      metavar=("JOINT", "LOW", "HIGH"),
                      help="a joint's range [deg] for the gimbal's checks (repeatable; default: "
+                          "the config's [health] joint_range_deg entry where it sets one, else "
                           "the ranges above for joints named roll, pitch, yaw, else a full turn)")
     env.add_argument("--max-tilt", type=_nonnegative, default=DEFAULT_MAX_TILT_DEG,
                      metavar="DEG", help=f"largest base tilt from level [deg] (default "
@@ -135,8 +136,15 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
-def _joint_ranges(args: argparse.Namespace, joints: tuple[str, ...]) -> dict[str, tuple]:
-    ranges = {}
+def _joint_ranges(args: argparse.Namespace, joints: tuple[str, ...],
+                  health=None) -> tuple[dict[str, tuple], dict[str, str]]:
+    """The gimbal checks' joint ranges [deg] by joint name, and where each comes from:
+    ``--joint-range``, else the config's ``[health] joint_range_deg`` entries that its file
+    sets (``health``, a HealthSettings; None: none)."""
+    ranges, sources = {}, {}
+    for name in (health.joint_range_set if health is not None else ()):
+        ranges[name] = tuple(health.joint_range_deg[name])
+        sources[name] = "the config's health.joint_range_deg"
     for name, low, high in args.joint_range:
         if name not in joints:
             raise UserError(f"--joint-range {name}: no such joint (the gimbal's joints: "
@@ -145,14 +153,16 @@ def _joint_ranges(args: argparse.Namespace, joints: tuple[str, ...]) -> dict[str
             ranges[name] = (_finite(low), _finite(high))
         except argparse.ArgumentTypeError as exc:
             raise UserError(f"--joint-range {name}: {exc}") from None
-    return ranges
+        sources[name] = "--joint-range"
+    return ranges, sources
 
 
 def run(args: argparse.Namespace) -> int:
     from ..motion import motion_from_spec, require_duration
 
     gimbal, config = gimbal_and_config(args)
-    limits = GimbalEnvelope(joint_deg=_joint_ranges(args, gimbal.joints),
+    ranges, sources = _joint_ranges(args, gimbal.joints, config.health)
+    limits = GimbalEnvelope(joint_deg=ranges, joint_source=sources,
                             max_tilt_deg=args.max_tilt, max_linear_accel=args.max_linear_accel)
     envelope = checks.Envelope(
         pitch_deg=tuple(args.pitch_range), roll_deg=tuple(args.roll_range),

@@ -2,8 +2,9 @@
 
 The paper designs one controller per axis for a balanced gimbal on a base whose
 linear motion it leaves out. For any gimbal, over seeded samples of its joint
-angles (each joint within its range: the envelope's for joints named roll, pitch
-and yaw, a full turn for the others, ``--joint-range`` for any), these checks say
+angles (each joint within its range, by its name: ``--joint-range``, else the
+config's ``[health] joint_range_deg`` entry where the file sets one, else the
+envelope's for joints named roll, pitch and yaw, else a full turn), these checks say
 whether that design still fits, each with its margin:
 
 - ``coupling``: the joints are nearly independent rotors. The coupling of joints
@@ -62,6 +63,8 @@ class GimbalEnvelope:
 
     #: Joint ranges by joint name [deg]; a joint not named takes :meth:`range_of`'s default.
     joint_deg: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: Where each of ``joint_deg`` comes from (e.g. "--joint-range"), by joint name.
+    joint_source: dict[str, str] = field(default_factory=dict)
     max_tilt_deg: float = DEFAULT_MAX_TILT_DEG
     max_linear_accel: float = DEFAULT_MAX_LINEAR_ACCEL
 
@@ -73,6 +76,12 @@ class GimbalEnvelope:
             raise UserError(f"--max-tilt must be in [0, 180] deg, got {self.max_tilt_deg}")
         if not (math.isfinite(self.max_linear_accel) and self.max_linear_accel >= 0):
             raise UserError(f"--max-linear-accel must be >= 0 m/s^2, got {self.max_linear_accel}")
+
+    def source_of(self, joint: str) -> str:
+        """Where :meth:`range_of`'s range of ``joint`` comes from, in words."""
+        if joint in self.joint_deg:
+            return self.joint_source.get(joint, "given")
+        return f"--{joint}-range" if joint in ("roll", "pitch", "yaw") else "a full turn"
 
     def range_of(self, joint: str, envelope: Envelope) -> tuple[float, float]:
         """[deg]: given, else the paper's envelope for roll, pitch, yaw, else a full turn."""
@@ -197,6 +206,7 @@ def check_gimbal(model: GimbalModel, bodies: dict[str, np.ndarray], envelope: En
                f"rest for stabilizing (our assumption)"]))
     figures = {**model.describe(), "samples": int(samples), "seed": int(seed),
                "joint_range_deg": {j: list(limits.range_of(j, envelope)) for j in joints},
+               "joint_range_from": {j: limits.source_of(j) for j in joints},
                "max_tilt_deg": limits.max_tilt_deg, "max_linear_accel": limits.max_linear_accel,
                "imbalanced": model.imbalanced() or bool(np.any(
                    np.repeat(bodies["mass"], 3) * bodies["com"] != 0)),

@@ -153,7 +153,9 @@ def to_markdown(report: VerifyReport) -> str:
 def _gimbal_section(report: VerifyReport) -> list[str]:
     """The checks of any gimbal: which of the paper's simplifications stay safe."""
     g = report.gimbal
-    ranges = ", ".join(f"{j} {lo:g}..{hi:g}" for j, (lo, hi) in g["joint_range_deg"].items())
+    sources = g.get("joint_range_from", {})
+    ranges = ", ".join(f"{j} {lo:g}..{hi:g}" + (f" ({sources[j]})" if j in sources else "")
+                       for j, (lo, hi) in g["joint_range_deg"].items())
     lines = [f"## Gimbal {g['name']} ({g['chain']}): which of the paper's simplifications "
              f"stay safe", "",
              f"Joint ranges [deg]: {ranges}; {g['samples']} samples (seed {g['seed']}); base "
