@@ -467,19 +467,19 @@ def _joint_ranges(raw: Any, joints: tuple[str, ...], gimbal_name: str,
     """``health.joint_range_deg`` as given: a table {joint: [min, max]} [deg] naming only
     ``joints``, or a list of [min, max] rows, one per joint in state order."""
     key = "health.joint_range_deg"
-    words = f"the gimbal {gimbal_name}'s joints: {', '.join(joints)}"
+    names = ", ".join(joints)
     if isinstance(raw, list):
         rows = _coerce(raw, np.zeros((len(joints), 2)), key, source,
-                       f" (one [min, max] row per joint, {words})")
+                       f" (one [min, max] row per joint of the gimbal {gimbal_name}: {names})")
         return {joint: (float(lo), float(hi)) for joint, (lo, hi) in zip(joints, rows)}
     if not isinstance(raw, dict):
         raise UserError(f"{source}: {key} must be a table of [min, max] [deg] by joint name "
-                        f"({words}), got a {_kind(raw)}")
+                        f"(the gimbal {gimbal_name}'s joints: {names}), got a {_kind(raw)}")
     ranges = {}
     for joint, value in raw.items():
         if joint not in joints:
             raise UserError(f"{source}: {key}.{joint}: no joint {joint!r} on the gimbal "
-                            f"{gimbal_name} ({words})")
+                            f"{gimbal_name} (its joints: {names})")
         low, high = _coerce(value, np.zeros(2), f"{key}.{joint}", source)
         ranges[joint] = (float(low), float(high))
     return ranges
