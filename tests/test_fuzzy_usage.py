@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from isp_codegen.analysis.fuzzy_usage import fuzzy_usage, format_usage
+from isp_codegen.analysis.fuzzy_usage import format_usage, fuzzy_usage
 from isp_codegen.gimbal_model import gimbal_model
 
 

@@ -2,7 +2,9 @@
 
 Every controller that can complete does: one that diverges gets a row that says
 when and how, and the exit status is 1. So is it when a ``--require`` is not met
-(0: every controller ran and every requirement holds; 2: bad input). Each run's
+(0: every controller ran and every requirement holds; 2: bad input), and when a figure
+could not be drawn: the tables and the JSON are written before any figure, and a figure
+that fails is left out with a warning that says why, the others drawn. Each run's
 health (:mod:`isp_codegen.health`) and the base motion's statistics are printed
 and stored in the JSON, with the record of what produced it
 (:mod:`isp_codegen.record`), from which ``--from-record`` reruns it.
