@@ -6,7 +6,8 @@ of times a second (a limit cycle at the limit, or chattering below it), an
 adaptive gain that is still growing when the run ends, or a reference that asks
 a joint to turn past its stops. :func:`assess` measures each of these on a
 :class:`~isp_codegen.simulate.Result`, per joint (the gimbal's, by name, in state
-order: roll, pitch, yaw on the paper's), and lists
+order: roll, pitch, yaw on the paper's; each judged against its own entry of
+``joint_range_deg``, :func:`joint_ranges`), and lists
 every one that crosses its threshold (``[health]`` of the configuration,
 :class:`~isp_codegen.config.HealthSettings`) as a problem: a one-line message
 the command line prints as ``isp: warning: ...`` and an entry in the JSON.
@@ -39,9 +40,7 @@ the whole run):
   the cube root of time (eta s^2 against a steady disturbance) 9 % over the
   last quarter; one that grows linearly 25 %.
 - Angles: the smallest and largest joint angle q_i and reference q_ref,i over
-  the run [rad], against the joint's entry of ``joint_range_deg`` (by joint name; a
-  joint it does not name takes its assumed range,
-  :func:`isp_codegen.config.assumed_joint_ranges`).
+  the run [rad], against ``joint_range_deg``.
 """
 from __future__ import annotations
 
