@@ -441,8 +441,7 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>",
 def _health_section(table: Any, gimbal: GimbalModel | None, source: str) -> HealthSettings:
     """[health], its ``joint_range_deg`` by the joint names of ``gimbal`` (None: the paper's),
     the assumed range for each joint the file leaves out (see :class:`HealthSettings`)."""
-    paper = gimbal is None or gimbal.is_paper
-    assumed = assumed_joint_ranges(None if paper else gimbal)
+    assumed = assumed_joint_ranges(gimbal)
     settings = HealthSettings(joint_range_deg=assumed)
     if table is None:
         return settings
@@ -457,7 +456,7 @@ def _health_section(table: Any, gimbal: GimbalModel | None, source: str) -> Heal
     if "joint_range_deg" not in table:
         return settings
     given = _joint_ranges(table["joint_range_deg"], tuple(assumed),
-                          "paper" if paper else gimbal.name, source)
+                          "paper" if gimbal is None else gimbal.name, source)
     return replace(settings, joint_range_deg={**assumed, **given},
                    joint_range_set=tuple(j for j in assumed if j in given))
 
