@@ -365,8 +365,8 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
         motion = with_specific_force(motion)
         gravity = model.gravity
     x = loop.initial_state(q0, spec.law_params, initial_rates(motion, q0, spec.start, loop))
-    # The linear analysis knows the paper's gimbal only (its functions or its preset).
-    limits = check_step(spec, q0) if model is None or model.is_paper else None
+    # Warn before a step or sample period the linearized loop says will diverge.
+    limits = check_step(spec, q0)
     log = _RunLog(spec, loop)
     tau_prev = np.full(loop.n, np.nan)  # the last step's torque, for the total variation
     for done, n in _chunks(spec):

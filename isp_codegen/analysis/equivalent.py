@@ -62,13 +62,14 @@ def fuzzy_linear_region(breakpoints: np.ndarray, outputs: np.ndarray) -> dict[st
             "saturation": saturation}
 
 
-def equivalent_gains(controller: str, params) -> dict[str, dict[str, Any]]:
+def equivalent_gains(controller: str, params, joints=None) -> dict[str, dict[str, Any]]:
     """Per joint: the PD gains the sliding-mode law equals at s = 0, and where that stops.
 
     Parameters
     ----------
     controller : "afsmc" or "smc"
     params : AfsmcParams (its sigma0 and f0 are the adaptive gains used)
+    joints : the gimbal's joint names in state order (default: the paper's axes)
 
     Returns
     -------
@@ -82,7 +83,7 @@ def equivalent_gains(controller: str, params) -> dict[str, dict[str, Any]]:
     c, a = np.asarray(params.c, float), np.asarray(params.a, float)
     sigma0, f0 = np.asarray(params.sigma0, float), np.asarray(params.f0, float)
     n = c.size
-    joints = axis_names(n)
+    joints = axis_names(n) if joints is None else list(joints)
     out: dict[str, dict[str, Any]] = {}
     if controller == "smc":
         for i, name in enumerate(joints):

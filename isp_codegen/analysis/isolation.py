@@ -1,14 +1,17 @@
 """Disturbance rejection: the camera's inertial rate over the base rate, against frequency.
 
-For each joint j and frequency f, the base turns about its own axis j alone, its
-Euler angle a sinusoid whose rate has amplitude ``amplitude`` [rad/s] (the other
-axes still), and the compiled closed loop flies it from the reference
-(``simulate``, the plant starting on the reference). The camera's inertial
-rate is w_roll in R (the generated ``kinematics``); its component about the
-same axis, and the base rate's, are fitted with a sine and cosine at f (and a
-constant) over the last ``periods`` periods, after the loop's slowest mode has
-settled. The ratio of the two amplitudes is the isolation at f: 1 means the
-camera turns with the boat, 0 that it stays inertially still.
+For each joint j of the gimbal (a preset or a file, two or three joints) and
+frequency f, the base turns about joint j's axis alone (the axis of B, x, y or
+z, that the joint turns about at q = 0, its sign dropped), its Euler angle a
+sinusoid whose rate has amplitude ``amplitude`` [rad/s] (the other axes still),
+and the compiled closed loop flies it from q = 0 (``simulate``'s ``fly``, the
+plant starting on the reference). The camera's inertial rate is the gimbal's
+``kinematics`` output for its first joint, in the camera's frame (w_roll in R on
+the paper's gimbal); its component about the same axis, and the base rate's,
+are fitted with a sine and cosine at f (and a constant) over the last
+``periods`` periods, after the loop's slowest mode has settled. The ratio of
+the two amplitudes is the isolation at f: 1 means the camera turns with the
+boat, 0 that it stays inertially still.
 
 Beside it, the linear prediction |G_jj(i 2 pi f)| of ``LinearModel.isolation_ss``
 at the same operating point. The nonlinear loop is flown twice: with the
@@ -28,10 +31,18 @@ from typing import Any
 
 import numpy as np
 
-from .. import model
 from ..config import Config, SineSettings
+from ..gimbal_model import GimbalModel, gimbal_model
 from ..motion import SineMotion
-from .linearize import OPERATING_POINT, LinearModel, linearize
+from .linearize import (
+    BASE_AXES,
+    OPERATING_POINT,
+    LinearModel,
+    joint_axes,
+    linearize,
+    run_spec,
+    without_coulomb,
+)
 
 #: Default sweep: 0.05 to 50 Hz.
 LOW_HZ, HIGH_HZ = 0.05, 50.0
@@ -81,45 +92,61 @@ def settle_time(linear: LinearModel) -> float:
     return SETTLE_TIME_CONSTANTS / min(rates) if rates else 0.0
 
 
-def without_coulomb(config: Config) -> Config:
-    """``config`` with the Coulomb friction taken out (viscous friction kept)."""
-    return replace(config, gimbal=replace(config.gimbal,
-                                          coulomb=np.zeros_like(config.gimbal.coulomb)))
+def with_bodies(spec, bodies):
+    """The run ``spec`` flying ``bodies`` (a gimbal's body parameters, or the paper
+    preset's [gimbal] section, as ``RunSpec.plant_bodies`` gives them)."""
+    from ..params import Gimbal
+
+    if isinstance(bodies, Gimbal):
+        return replace(spec, gimbal=bodies, bodies=None)
+    return replace(spec, bodies=bodies)
 
 
 def linear_isolation(linear: LinearModel, frequencies: np.ndarray) -> np.ndarray:
-    """|G_jj(i 2 pi f)| per frequency and joint, shape (len(frequencies), m)."""
+    """|G_aa(i 2 pi f)| per frequency and joint, shape (len(frequencies), m): the camera's
+    rate about a joint's axis a over the base rate about it."""
     system = linear.isolation_ss()
     out = np.empty((len(frequencies), len(linear.joints)))
+    axes = np.asarray(linear.joint_axes)
     for k, f in enumerate(frequencies):
-        response = np.asarray(system(2j * np.pi * f)).reshape(len(linear.joints), -1)
-        out[k] = np.abs(np.diag(response))
+        response = np.asarray(system(2j * np.pi * f)).reshape(len(BASE_AXES), len(BASE_AXES))
+        out[k] = np.abs(response[axes, axes])
     return out
 
 
-def nonlinear_point(controller: str, config: Config, joint: int, frequency: float,
-                    amplitude: float, periods: int, settle: float) -> float:
-    """The isolation ratio of the compiled loop at one frequency, base turning about ``joint``."""
-    from ..simulate import simulate
+def nonlinear_point(spec, model: GimbalModel, axis: int, frequency: float,
+                    amplitude: float, periods: int, settle: float, config: Config) -> float:
+    """The isolation ratio of the compiled loop at one frequency, base turning about
+    B's axis ``axis`` (0 x, 1 y, 2 z).
 
-    m = len(config.gimbal.viscous)
+    ``spec`` is the run (``run_spec.RunSpec``: controller, gimbal, bodies, gains), its
+    duration and logging set here; ``config`` gives the step and logging period.
+    """
+    from ..run_spec import RunSpec
+    from ..simulate import fly
+
     omega = 2 * np.pi * frequency
-    angle = np.zeros(m)
-    angle[joint] = math.degrees(amplitude / omega)
-    motion = SineMotion(SineSettings(amplitude_deg=angle, frequency=np.full(m, frequency),
-                                     phase_deg=np.zeros(m)))
+    angle = np.zeros(len(BASE_AXES))
+    angle[axis] = math.degrees(amplitude / omega)
+    motion = SineMotion(SineSettings(amplitude_deg=angle, frequency=np.full(3, frequency),
+                                     phase_deg=np.zeros(3)))
     step = config.simulation.step
     log_every = max(1, min(config.simulation.log_every,
                            int(1.0 / (frequency * SAMPLES_PER_PERIOD * step))))
     duration = settle + periods / frequency
-    result = simulate(controller, motion, duration, config, log_every=log_every,
-                      q0=np.zeros(m))
+    timed = RunSpec.build(spec.controller, config, duration=duration, log_every=log_every,
+                          plant=spec.plant, motion=motion, gimbal=model)
+    timed = replace(with_bodies(timed, spec.plant_bodies), law_params=spec.law_params)
+    result = fly(timed, motion, q0=np.zeros(model.n))
     keep = result.t >= result.t[-1] - periods / frequency - 1e-12
-    kin = model.load("kinematics").map(int(np.count_nonzero(keep)))
-    w_cam = np.array(kin(result.q[keep].T, result.dq[keep].T, result.w[keep].T)[2]).T
+    count = int(np.count_nonzero(keep))
+    kinematics = model.function("kinematics").map(count)
+    w_cam = np.array(kinematics(q=result.q[keep].T, dq=result.dq[keep].T,
+                                ddq=np.zeros((model.n, count)), w=result.w[keep].T,
+                                dw=result.dw[keep].T)[f"w_{model.joints[0]}"]).T
     t = result.t[keep]
-    camera = fundamental(t, w_cam[:, [joint]], frequency)[0]
-    base = fundamental(t, result.w[keep][:, [joint]], frequency)[0]
+    camera = fundamental(t, w_cam[:, [axis]], frequency)[0]
+    base = fundamental(t, result.w[keep][:, [axis]], frequency)[0]
     return float(camera / base)
 
 
@@ -133,25 +160,32 @@ class Sweep:
 
 def sweep(controller: str, config: Config, frequencies: np.ndarray,
           amplitude: float = AMPLITUDE, periods: int = PERIODS,
-          progress: Callable[[str], None] | None = None) -> Sweep:
-    """Nonlinear and linear isolation of ``controller`` with ``config``'s gimbal.
+          progress: Callable[[str], None] | None = None,
+          gimbal: GimbalModel | str | None = None, coulomb: bool = True) -> Sweep:
+    """Nonlinear and linear isolation of ``controller`` with ``config`` on ``gimbal``.
+
+    Parameters
+    ----------
+    config : Config made for ``gimbal`` (None: the paper preset)
+    coulomb : False flies the gimbal with its Coulomb friction set to zero
 
     Returns
     -------
     Sweep
-        ``nonlinear`` and ``linear``, each (len(frequencies), m) [-].
+        ``nonlinear`` and ``linear``, each (len(frequencies), m) [-], joints in state order.
     """
-    from ..run_spec import loop_options
-
-    linear = linearize(controller, config.gimbal, getattr(config, controller),
-                       plant=config.simulation.plant, options=loop_options(config))
+    model = gimbal_model(gimbal)
+    spec = run_spec(controller, config, model)
+    if not coulomb:
+        spec = with_bodies(spec, without_coulomb(spec.plant_bodies))
+    linear = linearize(spec)
     settle = settle_time(linear)
     m = len(linear.joints)
     nonlinear = np.empty((len(frequencies), m))
     for j in range(m):
         for k, f in enumerate(frequencies):
-            nonlinear[k, j] = nonlinear_point(controller, config, j, float(f), amplitude,
-                                              periods, settle)
+            nonlinear[k, j] = nonlinear_point(spec, model, linear.joint_axes[j], float(f),
+                                              amplitude, periods, settle, config)
         if progress is not None:
             progress(f"{controller} {linear.joints[j]}")
     return Sweep(nonlinear=nonlinear, linear=linear_isolation(linear, frequencies))
@@ -160,39 +194,44 @@ def sweep(controller: str, config: Config, frequencies: np.ndarray,
 def isolation_payload(controllers, config: Config, frequencies: np.ndarray,
                       amplitude: float = AMPLITUDE, periods: int = PERIODS,
                       viscous_only: bool = True,
-                      progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                      progress: Callable[[str], None] | None = None,
+                      gimbal: GimbalModel | str | None = None) -> dict[str, Any]:
     """The JSON of `isp isolation` (the contract's shape, with the viscous-only curve beside).
 
-    ``controllers.C.JOINT`` has ``nonlinear`` (the config's friction, Coulomb
-    included), ``linear`` (the linear model, which has the viscous part only)
-    and, with ``viscous_only``, ``nonlinear_viscous_only`` (the compiled loop
-    without Coulomb friction: what the linear model describes); each a list
-    over ``frequencies_hz``.
+    ``controllers.C.JOINT`` (the gimbal's joints) has ``nonlinear`` (the gimbal's
+    friction, Coulomb included), ``linear`` (the linear model, which has the
+    viscous part only) and, with ``viscous_only``, ``nonlinear_viscous_only`` (the
+    compiled loop without Coulomb friction: what the linear model describes); each a
+    list over ``frequencies_hz``. ``excited_axes``: the axis of B the base turns
+    about for each joint.
     """
-    from ..analysis.linearize import axis_names
-
-    joints = axis_names(len(config.gimbal.viscous))
+    model = gimbal_model(gimbal)
+    joints = list(model.joints)
+    bodies = model.body_parameters(config.gimbal)
     out: dict[str, Any] = {
+        "gimbal": model.describe(),
+        "joints": joints,
         "frequencies_hz": [float(f) for f in frequencies],
         "base_rate_amplitude_rad_s": amplitude,
         "periods": periods,
-        "quantity": "amplitude of the camera's inertial rate (w_roll in R, about the "
-                    "excited axis) over the base rate's, at the excitation frequency",
+        "quantity": f"amplitude of the camera's inertial rate (w_{joints[0]} in its frame, "
+                    "about the excited axis) over the base rate's, at the excitation frequency",
+        "excited_axes": {j: BASE_AXES[a] for j, a in zip(joints, joint_axes(model))},
         "operating_point": OPERATING_POINT,
-        "friction": {"viscous": config.gimbal.viscous.tolist(),
-                     "coulomb": config.gimbal.coulomb.tolist(),
+        "friction": {**{name: dict(zip(joints, np.asarray(bodies[name], float).tolist()))
+                        for name in ("viscous", "coulomb")},
                      "viscous_only": "the same gimbal with coulomb = 0"},
         "controllers": {},
     }
     for controller in controllers:
         per_joint: dict[str, dict[str, list[float]]] = {j: {} for j in joints}
-        result = sweep(controller, config, frequencies, amplitude, periods, progress)
+        result = sweep(controller, config, frequencies, amplitude, periods, progress, model)
         for k, joint in enumerate(joints):
             per_joint[joint]["nonlinear"] = result.nonlinear[:, k].tolist()
             per_joint[joint]["linear"] = result.linear[:, k].tolist()
         if viscous_only:
-            result = sweep(controller, without_coulomb(config), frequencies, amplitude,
-                           periods, progress)
+            result = sweep(controller, config, frequencies, amplitude, periods, progress, model,
+                           coulomb=False)
             for k, joint in enumerate(joints):
                 per_joint[joint]["nonlinear_viscous_only"] = result.nonlinear[:, k].tolist()
         out["controllers"][controller] = per_joint

@@ -1,7 +1,12 @@
 """The closed loop linearized with CasADi's Jacobians at a stated operating point.
 
-The operating point (``OPERATING_POINT``): the reference at rest and the plant
-on it, q = q_ref = q0 (zeros unless given), dq = 0, a still base (w = dw = 0),
+The loop is the one ``simulate`` flies for a run (``run_spec.RunSpec``): its
+gimbal (``GimbalModel``: a preset or a file, two or three joints), its bodies,
+friction options and the controller's parameters. The operating point
+(``OPERATING_POINT``): the reference at rest and the plant on it, q = q_ref = q0
+(zeros unless given), dq = 0, a still and level base (w = dw = 0; the specific
+force at O is gravity's, f = [0, 0, -g] in B, which loads an imbalanced gimbal's
+joints and adds the stiffness of its pendulum to A),
 the controller's states at their initial values (sigma0, f0 for the
 sliding-mode laws, a zero integral for PID). There s = 0, which lies in the
 fuzzy sets' linear region (see ``equivalent``), so the afsmc law acts as
@@ -20,36 +25,49 @@ The model, for deviations dx from the operating point::
 
 with dw_base the base rates [p, q, r] in B [rad/s] (their derivative folded in,
 see ``LinearModel.base_rate_input``), d_tau a torque disturbance added at the
-plant's input [N m], w_cam the camera's inertial rate w_roll in R [rad/s] and
-tau the controller's torque. A is the Jacobian of ``ClosedLoop.rhs``; B_tau is
-the plant's d(ddq)/d(tau), K the Jacobian of the controller's torque output.
+plant's input [N m] (one per joint), w_cam the camera's inertial rate in the
+camera's frame (the gimbal's ``kinematics``, ``w_<first joint>``: w_roll in R on
+the paper's gimbal) [rad/s], three components, and tau the controller's torque.
+A is the Jacobian of ``ClosedLoop.rhs``; B_tau is the plant's d(ddq)/d(tau), the
+Jacobian of the sampled loop's rate in its held torque (the same plant with the
+torque as a state: no second model of the plant); K the Jacobian of the
+controller's torque output. Every per-joint row and column is in state order
+(the joints from the camera inward) and named by the gimbal's joints.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
-from .. import model
-from ..closed_loop import DW_SLICE, MOTION_SIZE, W_SLICE, ClosedLoop
+from ..closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, ClosedLoop
+from ..gimbal_file import AXES as AXIS_VECTORS
+from ..gimbal_model import GimbalModel, gimbal_model
 from ..params import AXES, Gimbal
-from ..run_spec import LoopOptions
+
+if TYPE_CHECKING:
+    from ..config import Config
+    from ..run_spec import RunSpec
 
 #: What ``linearize`` linearizes about, said in every report.
-OPERATING_POINT = ("reference at rest, plant on it (q = q_ref = q0, dq = 0), still base "
-                   "(w = dw = 0), controller states at their initial values (s = 0, in the "
-                   "fuzzy sets' linear region), Coulomb friction F sign(dq) left out (smoothed "
-                   "F tanh(dq/eps) kept), viscous friction kept")
+OPERATING_POINT = ("reference at rest, plant on it (q = q_ref = q0, dq = 0), still level base "
+                   "(w = dw = 0, specific force [0, 0, -g] in B), controller states at their "
+                   "initial values (s = 0, in the fuzzy sets' linear region), Coulomb friction "
+                   "F sign(dq) left out (smoothed F tanh(dq/eps) kept), viscous friction kept")
 #: Entries below this are structural zeros of a Jacobian (exact zeros in practice;
 #: the bound only guards against a -0.0 or a 1e-300 from a product of zeros).
 ZERO_ENTRY = 1e-300
+#: The base's axes x, y, z of B: the components of the base rate and the camera's rate.
+BASE_AXES = ("x", "y", "z")
 
-_JACOBIANS: dict[tuple[str, str], ca.Function] = {}
+_JACOBIANS: dict[tuple[str, str, str], ca.Function] = {}
 
 
 def axis_names(n: int) -> list[str]:
-    """Names of the n joints, in state order (the contract's axis names)."""
+    """The paper's axis names for n joints (``joint<k>`` beyond three): a fallback for
+    arrays that carry no gimbal; a gimbal's figures take its own ``joints``."""
     return list(AXES[:n]) if n <= len(AXES) else [f"joint{k}" for k in range(n)]
 
 
@@ -61,11 +79,13 @@ class LinearModel:
     ----------
     controller, plant : str
     state_names : list of str, length n, e.g. "q[roll]", "f[0,1]"
-    joints : list of str, length m (the axes, in state order)
-    A : ndarray (n, n) [1/s]; B_w : (n, m) base rates in; B_dw : (n, m) their derivative in
+    joints : list of str, length m (the gimbal's joints, in state order)
+    joint_axes : list of int, length m: the axis of B (0 x, 1 y, 2 z) each joint turns
+        about at q = 0, its sign dropped (the base rate about it is what the joint isolates)
+    A : ndarray (n, n) [1/s]; B_w : (n, 3) base rates in; B_dw : (n, 3) their derivative in
     B_tau : ndarray (n, m), torque disturbance at the plant input [N m]
     K : ndarray (m, n), d(controller torque)/dx
-    C_cam : ndarray (m, n); D_cam : (m, m): the camera's inertial rate w_roll in R
+    C_cam : ndarray (3, n); D_cam : (3, 3): the camera's inertial rate in its own frame
     frozen : bool ndarray (n,): states that do not move at this point (zero rows
         of A, B_w, B_dw and B_tau): the reference on a still base, the adaptive gains
     """
@@ -74,6 +94,7 @@ class LinearModel:
     plant: str
     state_names: list[str]
     joints: list[str]
+    joint_axes: list[int]
     A: np.ndarray
     B_w: np.ndarray
     B_dw: np.ndarray
@@ -103,14 +124,15 @@ class LinearModel:
         return np.flatnonzero(~self.frozen)
 
     def isolation_ss(self):
-        """``control.StateSpace``: base rates [p, q, r] in -> w_roll in R out (moving states)."""
+        """``control.StateSpace``: base rates [p, q, r] in B in -> the camera's inertial rate
+        [x, y, z] in its frame out (moving states)."""
         import control
 
         keep = self.moving()
         b, d = self.base_rate_input()
         return control.ss(self.A[np.ix_(keep, keep)], b[keep], self.C_cam[:, keep], d,
-                          inputs=[f"w[{j}]" for j in range(len(self.joints))],
-                          outputs=[f"w_cam[{j}]" for j in self.joints])
+                          inputs=[f"w[{a}]" for a in BASE_AXES],
+                          outputs=[f"w_cam[{a}]" for a in BASE_AXES])
 
     def loop_gain(self, joint: int):
         """``control.StateSpace`` L_j(s): the loop broken at the torque input of ``joint``.
@@ -133,10 +155,11 @@ class LinearModel:
 
 def _state_names(loop: ClosedLoop) -> list[str]:
     names = []
+    joints = list(loop.joints)
     for name, (_, block) in loop.state.offsets.items():
         shape = block.array_shape
-        if len(shape) == 1 and block.size == loop.state.offsets["q"][1].size:
-            names += [f"{name}[{j}]" for j in axis_names(block.size)]
+        if len(shape) == 1 and block.size == loop.n:
+            names += [f"{name}[{j}]" for j in joints]
         elif len(shape) == 2:
             names += [f"{name}[{i},{j}]" for i in range(shape[0]) for j in range(shape[1])]
         else:
@@ -144,61 +167,95 @@ def _state_names(loop: ClosedLoop) -> list[str]:
     return names
 
 
-def _jacobians(loop: ClosedLoop) -> ca.Function:
-    """One CasADi function of (x, motion, p) giving every Jacobian the model needs."""
-    key = (loop.controller, loop.plant)
+def joint_axes(model: GimbalModel) -> list[int]:
+    """The axis of B (0 x, 1 y, 2 z) each joint turns about at q = 0, state order, its
+    sign dropped."""
+    return [int(np.argmax(np.abs(AXIS_VECTORS[j.axis]))) for j in model.description.state_joints]
+
+
+def _model_of(loop: ClosedLoop) -> GimbalModel:
+    """The gimbal whose kinematics give the camera's rate (the paper preset for a loop
+    of the paper's own functions: the same chain, its joints the same)."""
+    return gimbal_model(loop.gimbal)
+
+
+def _jacobians(loop: ClosedLoop, held: ClosedLoop) -> ca.Function:
+    """One CasADi function of (x, motion, p, p_held) giving every Jacobian the model needs.
+
+    ``held`` is the same loop sampled: its plant integrates the held torque
+    ``tau_held``, so its rate's Jacobian in ``tau_held`` is the plant's d(ddq)/d(tau).
+    """
+    key = (loop.controller, loop.plant, loop.key)
     if key in _JACOBIANS:
         return _JACOBIANS[key]
-    m = loop.state.offsets["q"][1].size
+    m = loop.n
     xs = ca.SX.sym("x", loop.state.size)
     ms = ca.SX.sym("motion", MOTION_SIZE)
     ps = ca.SX.sym("p", loop.params.size)
-    x, p = loop.state.split(xs), loop.params.split(ps)
+    x = loop.state.split(xs)
     w, dw = ms[W_SLICE], ms[DW_SLICE]
     rhs = loop.rhs(xs, ms, ps)[0]
     tau = loop.output(xs, ms, ps)[:m]
-    # The plant's own response to a torque added at its input (the same plant the
-    # loop flies); friction smoothing adds a torque and does not change it.
-    v = ca.SX.sym("tau_in", m)
-    ddq = model.load(f"dynamics_{loop.plant}")(
-        q=x["q"], dq=x["dq"], w=w, dw=dw, tau=v, inertia=p["inertia"], viscous=p["viscous"],
-        coulomb=ca.DM.zeros(m))["ddq"]
-    w_cam = model.load("kinematics")(q=x["q"], dq=x["dq"], w=w)["w_roll"]
+    # The held loop's state is this one's plus tau_held (last); its parameters this
+    # one's plus the sample time (last), which its rate does not use.
+    tau_in = ca.SX.sym("tau_in", m)
+    held_rhs = held.rhs(ca.vertcat(xs, tau_in), ms, ca.vertcat(ps, 0.0))[0][:loop.state.size]
+    model = _model_of(loop)
+    kinematics = model.function("kinematics")
+    w_cam = kinematics(q=x["q"], dq=x["dq"], ddq=ca.DM.zeros(m), w=w, dw=dw)[
+        f"w_{model.joints[0]}"]
     fn = ca.Function(
-        "isp_cl_jacobians", [xs, ms, ps, v],
+        "isp_cl_jacobians", [xs, ms, ps, tau_in],
         [ca.jacobian(rhs, xs), ca.jacobian(rhs, w), ca.jacobian(rhs, dw),
-         ca.jacobian(ddq, v), ca.jacobian(tau, xs), ca.jacobian(w_cam, xs),
+         ca.jacobian(held_rhs, tau_in), ca.jacobian(tau, xs), ca.jacobian(w_cam, xs),
          ca.jacobian(w_cam, w)],
-        ["x", "motion", "p", "tau_in"], ["A", "B_w", "B_dw", "ddq_tau", "K", "C_cam", "D_cam"])
+        ["x", "motion", "p", "tau_in"], ["A", "B_w", "B_dw", "B_tau", "K", "C_cam", "D_cam"])
     _JACOBIANS[key] = fn
     return fn
 
 
-def linear_point(gimbal: Gimbal, options: LoopOptions | None = None) -> tuple[Gimbal, LoopOptions]:
-    """The gimbal and loop options the linearization uses.
+def without_coulomb(bodies: Gimbal | dict[str, np.ndarray]) -> Gimbal | dict[str, np.ndarray]:
+    """The bodies with their Coulomb friction set to zero (viscous friction kept).
 
-    Coulomb friction F sign(dq) is taken out (it has no derivative at dq = 0);
-    smoothed, F tanh(dq / eps), it stays: its slope F / eps is a damping the
-    flown loop really has.
+    ``bodies``: a gimbal's body parameters (``GimbalModel.body_parameters``), or the
+    paper preset's [gimbal] section (``params.Gimbal``), as ``RunSpec.plant_bodies``.
     """
-    options = options or LoopOptions()
-    if options.friction_smoothing > 0:
-        return gimbal, options
-    return replace(gimbal, coulomb=np.zeros_like(gimbal.coulomb)), options
+    if isinstance(bodies, Gimbal):
+        return replace(bodies, coulomb=np.zeros_like(bodies.coulomb))
+    return {**bodies, "coulomb": np.zeros_like(np.asarray(bodies["coulomb"], float))}
 
 
-def linearize(controller: str, gimbal: Gimbal, law_params, *, plant: str = "full",
-              options: LoopOptions | None = None, q0=None) -> LinearModel:
-    """The closed loop of ``controller`` linearized at ``OPERATING_POINT``.
+def linear_bodies(spec: RunSpec) -> Gimbal | dict[str, np.ndarray]:
+    """The bodies the linearization uses: the run's, Coulomb friction taken out.
+
+    Coulomb friction F sign(dq) has no derivative at dq = 0; smoothed,
+    F tanh(dq / eps), it stays: its slope F / eps is a damping the flown loop
+    really has.
+    """
+    bodies = spec.plant_bodies
+    return bodies if spec.options.friction_smoothing > 0 else without_coulomb(bodies)
+
+
+def operating_motion(loop: ClosedLoop) -> np.ndarray:
+    """The base motion at the operating point: still, level, f = [0, 0, -g] in B [m/s^2]."""
+    motion = np.zeros(MOTION_SIZE)
+    motion[SPECIFIC_FORCE_SLICE] = [0.0, 0.0, -_model_of(loop).gravity]
+    return motion
+
+
+def linearize(spec: RunSpec, q0=None, law_params=None) -> LinearModel:
+    """The closed loop of a run linearized at ``OPERATING_POINT``.
 
     Parameters
     ----------
-    controller : "afsmc", "pid" or "smc"
-    gimbal : Gimbal (its Coulomb friction is left out, see the module docstring)
-    law_params : the controller's parameters (PidGains or AfsmcParams)
-    plant : "full" or "simplified"
-    options : torque limits (they do not act at tau = 0 unless a limit is 0)
-    q0 : joint angles of the operating point [rad], shape (m,); default zeros
+    spec : run_spec.RunSpec
+        The run: controller, plant, gimbal (``gimbal_model``), bodies, loop options
+        (torque limits do not act at tau = 0 unless a limit is 0; smoothing keeps
+        the Coulomb friction's slope) and law parameters. The continuous law is
+        linearized whatever the run's sample rate (``stability`` samples it).
+    q0 : joint angles of the operating point [rad], shape (m,), state order; default zeros
+    law_params : the controller's parameters in place of the run's (PidGains or
+        AfsmcParams), e.g. a tuning's candidate
 
     Returns
     -------
@@ -206,21 +263,42 @@ def linearize(controller: str, gimbal: Gimbal, law_params, *, plant: str = "full
     """
     from ..simulate import closed_loop
 
-    loop = closed_loop(controller, plant, False)
-    m = loop.state.offsets["q"][1].size
+    loop = closed_loop(spec.controller, spec.plant, False, spec.gimbal_model)
+    held = closed_loop(spec.controller, spec.plant, True, spec.gimbal_model)
+    m = loop.n
+    law_params = spec.law_params if law_params is None else law_params
     q0 = np.zeros(m) if q0 is None else np.asarray(q0, dtype=float)
-    gimbal, options = linear_point(gimbal, options)
-    p = loop.parameter_vector(gimbal, law_params, options)
+    p = loop.parameter_vector(linear_bodies(spec), law_params, spec.options)
     x0 = loop.initial_state(q0, law_params)
-    values = _jacobians(loop)(x=x0, motion=np.zeros(MOTION_SIZE), p=p, tau_in=np.zeros(m))
-    a, b_w, b_dw, ddq_tau, k, c_cam, d_cam = (
+    values = _jacobians(loop, held)(x=x0, motion=operating_motion(loop), p=p,
+                                    tau_in=np.zeros(m))
+    a, b_w, b_dw, b_tau, k, c_cam, d_cam = (
         np.array(values[name], dtype=float)
-        for name in ("A", "B_w", "B_dw", "ddq_tau", "K", "C_cam", "D_cam"))
-    b_tau = np.zeros((loop.state.size, m))
-    offset = loop.state.offsets["dq"][0]
-    b_tau[offset:offset + m] = ddq_tau
+        for name in ("A", "B_w", "B_dw", "B_tau", "K", "C_cam", "D_cam"))
     rows = np.hstack([a, b_w, b_dw, b_tau])
     frozen = np.all(np.abs(rows) <= ZERO_ENTRY, axis=1)
-    return LinearModel(controller=controller, plant=plant, state_names=_state_names(loop),
-                       joints=axis_names(m), A=a, B_w=b_w, B_dw=b_dw, B_tau=b_tau, K=k,
+    axes = joint_axes(_model_of(loop))
+    return LinearModel(controller=spec.controller, plant=spec.plant,
+                       state_names=_state_names(loop), joints=list(loop.joints),
+                       joint_axes=axes, A=a, B_w=b_w, B_dw=b_dw, B_tau=b_tau, K=k,
                        C_cam=c_cam, D_cam=d_cam, frozen=frozen)
+
+
+def run_spec(controller: str, config: Config, gimbal: GimbalModel | str | None = None,
+             plant: str | None = None) -> RunSpec:
+    """The run ``simulate`` would fly for ``controller`` with ``config`` on ``gimbal``
+    (None: the paper preset), checked (``RunSpec.build``'s errors name the setting)."""
+    from ..run_spec import RunSpec
+
+    return RunSpec.build(controller, config, plant=plant, gimbal=gimbal_model(gimbal))
+
+
+def linearize_config(controller: str, config: Config, gimbal: GimbalModel | str | None = None,
+                     *, plant: str | None = None, law_params=None, q0=None) -> LinearModel:
+    """``linearize`` of the run of ``controller`` with ``config`` on ``gimbal``.
+
+    ``config`` must be made for ``gimbal`` (``load_config(path, gimbal=...)``,
+    ``default_config(gimbal)``); ``plant`` None is the config's; ``law_params`` in
+    place of the config's.
+    """
+    return linearize(run_spec(controller, config, gimbal, plant), q0=q0, law_params=law_params)

@@ -5,7 +5,7 @@ import math
 from typing import Any
 
 from .equivalent import equivalent_gains
-from .linearize import OPERATING_POINT, linearize
+from .linearize import OPERATING_POINT, linearize, run_spec
 from .margins import all_margins
 from .stability import stability_limits
 
@@ -18,8 +18,16 @@ def _pair(z: complex) -> list[float]:
     return [float(z.real), float(z.imag)]
 
 
-def analyze_controller(controller: str, config, plant: str | None = None) -> dict[str, Any]:
-    """The linear analysis of ``controller`` with ``config``'s gimbal and gains.
+def analyze_controller(controller: str, config, plant: str | None = None,
+                       gimbal=None) -> dict[str, Any]:
+    """The linear analysis of ``controller`` with ``config``'s gains on ``gimbal``.
+
+    Parameters
+    ----------
+    controller : "afsmc", "pid" or "smc"
+    config : Config made for ``gimbal`` (its bodies on the paper preset, gains, options)
+    plant : "full" or "simplified" (the paper preset only); None: the config's
+    gimbal : GimbalModel, a preset's name or a gimbal file; None: the paper preset
 
     Returns
     -------
@@ -32,18 +40,14 @@ def analyze_controller(controller: str, config, plant: str | None = None) -> dic
         applies to how ``isp simulate`` flies it by default: the sample period
         for smc, which is sampled at 1/step, the RK4 step otherwise),
         ``margins`` per joint, and for afsmc and smc ``equivalent_gains`` per
-        joint.
+        joint; every per-joint figure keyed by the gimbal's joint names.
     """
-    from ..run_spec import loop_options
-
-    plant = plant or config.simulation.plant
-    params = getattr(config, controller)
-    linear = linearize(controller, config.gimbal, params, plant=plant,
-                       options=loop_options(config))
+    spec = run_spec(controller, config, gimbal, plant)
+    linear = linearize(spec)
     limits = stability_limits(linear)
     sampled_by_default = controller == "smc" or config.simulation.controller_rate > 0
     out: dict[str, Any] = {
-        "plant": plant,
+        "plant": spec.plant,
         "poles": [_pair(z) for z in limits.poles],
         "frozen_states": [name for name, f in zip(linear.state_names, linear.frozen) if f],
         "fastest_pole_rad_s": limits.fastest_pole_rad_s,
@@ -56,14 +60,19 @@ def analyze_controller(controller: str, config, plant: str | None = None) -> dic
         "margins": all_margins(linear),
     }
     if controller in ("afsmc", "smc"):
-        out["equivalent_gains"] = equivalent_gains(controller, params)
+        out["equivalent_gains"] = equivalent_gains(controller, spec.law_params, linear.joints)
     return out
 
 
-def analyze(controllers, config, plant: str | None = None) -> dict[str, Any]:
-    """The JSON of `isp analyze`: the operating point and each controller's analysis."""
-    return {"operating_point": OPERATING_POINT,
-            "controllers": {c: analyze_controller(c, config, plant) for c in controllers}}
+def analyze(controllers, config, plant: str | None = None, gimbal=None) -> dict[str, Any]:
+    """The JSON of `isp analyze`: the gimbal, the operating point and each controller's
+    analysis (``analyze_controller``)."""
+    from ..gimbal_model import gimbal_model
+
+    model = gimbal_model(gimbal)
+    return {"gimbal": model.describe(), "joints": list(model.joints),
+            "operating_point": OPERATING_POINT,
+            "controllers": {c: analyze_controller(c, config, plant, model) for c in controllers}}
 
 
 def _fmt(value, spec: str = ".4g") -> str:
@@ -72,8 +81,12 @@ def _fmt(value, spec: str = ".4g") -> str:
 
 def format_analysis(payload: dict[str, Any]) -> str:
     """The analysis as text for people."""
-    lines = [f"Linearized at: {payload['operating_point']}.", ""]
+    lines = []
+    if "gimbal" in payload:
+        lines.append(f"Gimbal {payload['gimbal']['name']}: {payload['gimbal']['chain']}.")
+    lines += [f"Linearized at: {payload['operating_point']}.", ""]
     for name, c in payload["controllers"].items():
+        width = max(5, *(len(j) for j in c["margins"]))
         moving = [complex(*p) for p in c["poles"] if abs(complex(*p)) > 1e-9]
         lines.append(f"{name} ({c['plant']} plant)")
         lines.append("  poles [rad/s]: " + ", ".join(
@@ -88,12 +101,13 @@ def format_analysis(payload: dict[str, Any]) -> str:
         lines.append("  margins (loop broken at each torque input):")
         for joint, m in c["margins"].items():
             gain = "inf" if m["gain_db"] is None else f"{m['gain_db']:.3g} dB"
-            lines.append(f"    {joint:5s} gain {gain:>10s}   phase {_fmt(m['phase_deg'], '.3g'):>5s} deg"
+            lines.append(f"    {joint:{width}s} gain {gain:>10s}   phase "
+                         f"{_fmt(m['phase_deg'], '.3g'):>5s} deg"
                          f"   crossover {_fmt(m['crossover_hz'], '.4g')} Hz")
         if "equivalent_gains" in c:
             lines.append("  equivalent linear gains at s = 0:")
             for joint, g in c["equivalent_gains"].items():
-                text = f"    {joint:5s} kd {g['kd']:.4g} N m s/rad, kp {g['kp']:.4g} N m/rad"
+                text = f"    {joint:{width}s} kd {g['kd']:.4g} N m s/rad, kp {g['kp']:.4g} N m/rad"
                 if g.get("linear_region_s") is not None:
                     lo, hi = g["linear_region_s"]
                     elo, ehi = g["linear_region_e_rad"]

@@ -28,42 +28,44 @@ VARIANTS = (
 
 
 def sensitivity(motion, duration: float, config, variants=VARIANTS,
-                progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """The comparison for each (label, f0 scale, sigma0) in ``variants``.
+                progress: Callable[[str], None] | None = None, gimbal=None) -> dict[str, Any]:
+    """The comparison for each (label, f0 scale, sigma0) in ``variants``, on ``gimbal``.
+
+    ``config`` is made for ``gimbal`` (a GimbalModel, a preset's name or a gimbal file;
+    None: the paper preset); f0 is the scale times the identity over its joints.
 
     Returns
     -------
     dict
-        ``pid_mae`` per joint [rad]; ``variants``: a list of {``label``, ``f0_scale``,
-        ``sigma0``, ``mae`` per joint [rad], ``reduction_percent`` per joint,
-        ``max_stable_rk4_step_s``}.
+        ``gimbal``, ``joints`` (state order); ``pid_mae`` per joint [rad]; ``variants``:
+        a list of {``label``, ``f0_scale``, ``sigma0``, ``mae`` per joint [rad],
+        ``reduction_percent`` per joint, ``max_stable_rk4_step_s``}.
     """
     from ..errors import SimulationDiverged
+    from ..gimbal_model import gimbal_model
     from ..metrics import compute_metrics, reduction_percent
-    from ..run_spec import loop_options
     from ..simulate import simulate
-    from .linearize import linearize
+    from .linearize import linearize, run_spec
     from .stability import StepWarning, stability_limits
 
+    model = gimbal_model(gimbal)
     skip, cutoff = config.metrics.skip, config.metrics.hf_cutoff
-    pid = compute_metrics(simulate("pid", motion, duration, config), skip=skip,
-                          hf_cutoff=cutoff)["mae"]
-    m = len(config.gimbal.viscous)
+    pid = compute_metrics(simulate("pid", motion, duration, config, gimbal=model), skip=skip,
+                          hf_cutoff=cutoff, gimbal=model)["mae"]
+    m = model.n
+    spec = run_spec("afsmc", config, model)
     rows = []
     for label, f0_scale, sigma0 in variants:
         params = replace(config.afsmc, f0=f0_scale * np.eye(m), sigma0=np.full(m, sigma0))
         run_config = replace(config, afsmc=params)
-        limits = stability_limits(linearize("afsmc", config.gimbal, params,
-                                            plant=config.simulation.plant,
-                                            options=loop_options(config)),
-                                  sampled=False)
+        limits = stability_limits(linearize(spec, law_params=params), sampled=False)
         row = {"label": label, "f0_scale": f0_scale, "sigma0": sigma0,
                "max_stable_rk4_step_s": limits.max_stable_rk4_step_s, "diverged": None}
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", StepWarning)  # the row reports the limit
-                run = simulate("afsmc", motion, duration, run_config)
-            mae = compute_metrics(run, skip=skip, hf_cutoff=cutoff)["mae"]
+                run = simulate("afsmc", motion, duration, run_config, gimbal=model)
+            mae = compute_metrics(run, skip=skip, hf_cutoff=cutoff, gimbal=model)["mae"]
             row.update(mae=mae, reduction_percent=reduction_percent(pid, mae))
         except SimulationDiverged as exc:
             row.update(mae={j: None for j in pid}, reduction_percent={j: None for j in pid},
@@ -71,7 +73,8 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
         rows.append(row)
         if progress is not None:
             progress(label)
-    return {"pid_mae": pid, "variants": rows}
+    return {"gimbal": model.describe(), "joints": list(model.joints), "pid_mae": pid,
+            "variants": rows}
 
 
 def format_sensitivity(payload: dict[str, Any], motion: str, duration: float) -> str:

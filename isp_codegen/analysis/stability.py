@@ -79,9 +79,10 @@ def stability_limits(linear: LinearModel, sampled: bool = True) -> StabilityLimi
 
 
 def _exact(params) -> tuple:
-    """A dataclass's values to the last bit, as a hashable key."""
-    return tuple((f.name, np.asarray(getattr(params, f.name), dtype=float).tobytes())
-                 for f in fields(params))
+    """A dataclass's (or a dict of arrays') values to the last bit, as a hashable key."""
+    items = params.items() if isinstance(params, dict) else \
+        ((f.name, getattr(params, f.name)) for f in fields(params))
+    return tuple((name, np.asarray(value, dtype=float).tobytes()) for name, value in items)
 
 
 def check_step(spec, q0) -> StabilityLimits:
@@ -89,8 +90,8 @@ def check_step(spec, q0) -> StabilityLimits:
 
     Parameters
     ----------
-    spec : run_spec.RunSpec: controller, plant, gimbal, law parameters, loop
-        options, step [s] and, for a sampled controller, its period [s]
+    spec : run_spec.RunSpec: controller, plant, gimbal and its bodies, law
+        parameters, loop options, step [s] and, for a sampled controller, its period [s]
     q0 : joint angles the run starts at [rad]; the loop is linearized there
 
     Returns
@@ -99,15 +100,15 @@ def check_step(spec, q0) -> StabilityLimits:
         Its ``max_stable_sample_period_s`` is inf when the sample period is stable
         (the limit is not searched for then) and NaN for a continuous law.
     """
-    controller, plant, gimbal, law_params, options = (
-        spec.controller, spec.plant, spec.gimbal, spec.law_params, spec.options)
-    step = spec.step
+    controller, step = spec.controller, spec.step
     sample_period = spec.sample_time if spec.sampled else None
-    key = (controller, plant, _exact(gimbal), _exact(law_params), _exact(options),
-           np.asarray(q0, dtype=float).tobytes(), sample_period)
+    loop_key = None if spec.gimbal_model is None else spec.gimbal_model.loop_key
+    key = (controller, spec.plant, loop_key, _exact(spec.plant_bodies),
+           _exact(spec.law_params), _exact(spec.options), np.asarray(q0, dtype=float).tobytes(),
+           sample_period)
     limits = _CHECKED.get(key)
     if limits is None:
-        linear = linearize(controller, gimbal, law_params, plant=plant, options=options, q0=q0)
+        linear = linearize(spec, q0=q0)
         limits = stability_limits(linear, sampled=False)
         if sample_period is not None:
             # One matrix exponential says whether this period is stable; the bisection

@@ -5,8 +5,9 @@ The objective, for a run of the controller on the tuning motion::
     J = sum_i mae_i / mae_i^0  +  W_TORQUE sum_i torque_rms_i / torque_rms_i^0
                                +  W_CHATTER sum_i chattering_i / chattering_i^0
 
-over the joints i, where the superscript 0 marks the same figures with the
-starting gains (the paper's, or the config's) on the same motion: J = m (1 +
+over the joints i of the gimbal flown (a preset or a gimbal file), where the
+superscript 0 marks the same figures with the starting gains (the gimbal's
+defaults, or the config's) on the same motion: J = m (1 +
 W_TORQUE + W_CHATTER) at the start, and each term says how many times better
 or worse than the start an axis's error, torque or chattering is. The torque
 limit of ``[simulation] torque_limit`` (or ``isp tune --torque-limit``)
@@ -120,15 +121,18 @@ class Objective:
     """J of a candidate, flown through the compiled loop; keeps the history."""
 
     def __init__(self, controller: str, motion, duration: float, config: Config,
-                 skip: float = 0.0):
-        from ..run_spec import loop_options
+                 skip: float = 0.0, gimbal=None):
+        from ..gimbal_model import gimbal_model
+        from .linearize import run_spec
 
         self.controller, self.motion, self.duration, self.config = \
             controller, motion, duration, config
         self.skip = skip
+        self.gimbal = gimbal_model(gimbal)
+        #: The run every candidate flies, its gains replaced (checked once, here).
+        self.spec = run_spec(controller, config, self.gimbal)
         self.params0 = getattr(config, controller)
         self.start = _vector(controller, self.params0)
-        self.options = loop_options(config)
         self.joints = None
         self.reference = None
         self.history: list[float] = []
@@ -138,16 +142,14 @@ class Objective:
         """(3, m) figures of a run with ``params``; None when predicted unstable or diverged."""
         import warnings
 
-        from ..analysis.linearize import linearize
-        from ..analysis.stability import StepWarning, stability_limits
         from ..metrics import compute_metrics
         from ..simulate import simulate
+        from .linearize import linearize
+        from .stability import StepWarning, stability_limits
 
         sim = self.config.simulation
         sampled = self.controller == "smc" or sim.controller_rate > 0
-        limits = stability_limits(linearize(self.controller, self.config.gimbal, params,
-                                            plant=sim.plant, options=self.options),
-                                  sampled=sampled)
+        limits = stability_limits(linearize(self.spec, law_params=params), sampled=sampled)
         limit = limits.max_stable_sample_period_s if sampled else limits.max_stable_rk4_step_s
         period = sim.step if not sampled or sim.controller_rate == 0 else 1 / sim.controller_rate
         if not limit >= STEP_SAFETY * period:
@@ -156,10 +158,12 @@ class Objective:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", StepWarning)  # checked above, more strictly
-                result = simulate(self.controller, self.motion, self.duration, config)
+                result = simulate(self.controller, self.motion, self.duration, config,
+                                  gimbal=self.gimbal)
         except SimulationDiverged:
             return None
-        metrics = compute_metrics(result, skip=self.skip, hf_cutoff=self.config.metrics.hf_cutoff)
+        metrics = compute_metrics(result, skip=self.skip, hf_cutoff=self.config.metrics.hf_cutoff,
+                                  gimbal=self.gimbal)
         if self.joints is None:
             self.joints = list(metrics["mae"])
         return _figures(metrics, self.joints)
@@ -183,19 +187,22 @@ class Objective:
 
 def tune(controller: str, motion, duration: float, config: Config, *,
          method: str = "nelder-mead", budget: int = BUDGET, seed: int = 1,
-         skip: float = 0.0, progress: Callable[[int, float], None] | None = None) -> TuneResult:
+         skip: float = 0.0, progress: Callable[[int, float], None] | None = None,
+         gimbal=None) -> TuneResult:
     """Minimize J (``objective_text``) over ``controller``'s gains.
 
     Parameters
     ----------
     controller : "pid", "afsmc" or "smc"
     motion, duration : the tuning run's base motion and length [s]
-    config : gimbal, starting gains and simulation settings
+    config : starting gains and simulation settings (and the paper preset's bodies),
+        made for ``gimbal``
     method : "nelder-mead" (from the starting gains) or "de" (differential evolution)
     budget : closed-loop runs at most (at least 2)
     seed : the seed of differential evolution
     skip : leave this initial part out of the metrics [s]
     progress : called as progress(evaluations, best J) after each run
+    gimbal : GimbalModel, a preset's name or a gimbal file; None: the paper preset
 
     Returns
     -------
@@ -207,7 +214,7 @@ def tune(controller: str, motion, duration: float, config: Config, *,
         raise UserError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
     if budget < 2:
         raise UserError(f"budget must be at least 2 runs, got {budget}")
-    objective = Objective(controller, motion, duration, config, skip)
+    objective = Objective(controller, motion, duration, config, skip, gimbal)
     if np.any(objective.start <= 0):
         raise UserError(f"{controller}: every tuned gain must start positive to be tuned in "
                         "log space (a zero gain stays zero)")

@@ -6,8 +6,8 @@ import json
 import sys
 from pathlib import Path
 
-from ..config import load_config
 from ..params import CONTROLLERS, PLANTS
+from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
 def add_parser(subparsers) -> None:
@@ -19,15 +19,16 @@ def add_parser(subparsers) -> None:
                    help="full (default) or simplified plant")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_gimbal_argument(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..analysis.report import analyze, format_analysis
 
-    config = load_config(args.config)
+    gimbal, config = gimbal_and_config(args)
     controllers = [args.controller] if args.controller else list(CONTROLLERS)
-    payload = analyze(controllers, config, args.plant)
+    payload = analyze(controllers, config, args.plant, gimbal)
     if args.json:
         sys.stdout.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")
     else:

@@ -6,10 +6,10 @@ import json
 import sys
 from pathlib import Path
 
-from ..config import load_config
 from ..errors import UserError
 from ..params import CONTROLLERS
 from .config import write_text_atomic
+from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
 def add_parser(subparsers) -> None:
@@ -27,6 +27,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", type=Path, default=None,
                    help="folder for isolation.json and isolation.png")
+    add_gimbal_argument(p)
     p.set_defaults(run=run)
 
 
@@ -34,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     from ..analysis import isolation
     from ..progress import Progress
 
-    config = load_config(args.config)
+    gimbal, config = gimbal_and_config(args)
     per_decade = args.per_decade if args.per_decade is not None else isolation.PER_DECADE
     periods = args.periods if args.periods is not None else isolation.PERIODS
     amplitude = args.amplitude if args.amplitude is not None else isolation.AMPLITUDE
@@ -52,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         payload = isolation.isolation_payload(
             controllers, config, frequencies, amplitude, periods,
-            progress=lambda what: progress.note(f"isolation: {what} swept"))
+            progress=lambda what: progress.note(f"isolation: {what} swept"), gimbal=gimbal)
     finally:
         progress.close()
     text = json.dumps(payload, indent=2, allow_nan=False) + "\n"
@@ -70,7 +71,12 @@ def run(args: argparse.Namespace) -> int:
 def format_isolation(payload: dict) -> str:
     """A table per controller: frequency, then nonlinear / linear per joint."""
     lines = [f"Isolation |camera rate| / |base rate| (base rate {payload['base_rate_amplitude_rad_s']:g}"
-             " rad/s; nonlinear with friction / without Coulomb / linear model)", ""]
+             " rad/s; nonlinear with friction / without Coulomb / linear model)"]
+    if "excited_axes" in payload:
+        lines.append(f"gimbal {payload['gimbal']['name']}: the base turns about "
+                     + ", ".join(f"{axis} for {joint}"
+                                 for joint, axis in payload["excited_axes"].items()))
+    lines.append("")
     for name, joints in payload["controllers"].items():
         head = ["f [Hz]"] + [f"{j} nl / no-C / lin" for j in joints]
         rows = []

@@ -6,8 +6,8 @@ import json
 import sys
 from pathlib import Path
 
-from ..config import load_config
 from ..errors import UserError
+from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
 def add_parser(subparsers) -> None:
@@ -18,6 +18,7 @@ def add_parser(subparsers) -> None:
                    help="simulated time [s] (default: the config's, 60 s)")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_gimbal_argument(p)
     p.set_defaults(run=run)
 
 
@@ -25,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
     from ..analysis.sensitivity import format_sensitivity, sensitivity
     from ..motion import RatesMemo, motion_from_spec, require_duration
 
-    config = load_config(args.config)
+    gimbal, config = gimbal_and_config(args)
     duration = args.duration if args.duration is not None else config.simulation.duration
     if not duration > 0:
         raise UserError(f"--duration must be positive, got {duration:g}")
@@ -33,7 +34,8 @@ def run(args: argparse.Namespace) -> int:
     require_duration(motion, duration)
     payload = sensitivity(RatesMemo(motion), duration, config,
                           progress=lambda label: print(f"sensitivity: {label} flown",
-                                                       file=sys.stderr))
+                                                       file=sys.stderr),
+                          gimbal=gimbal)
     payload.update(motion=args.motion, duration_s=duration)
     if args.json:
         sys.stdout.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")

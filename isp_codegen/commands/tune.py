@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import load_config
 from ..errors import UserError
 from ..params import CONTROLLERS
 from .config import default_toml, write_text_atomic
+from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
 def add_parser(subparsers) -> None:
@@ -40,16 +40,16 @@ def add_parser(subparsers) -> None:
     p.add_argument("--skip", type=float, default=None,
                    help="leave the first SKIP seconds out of the metrics (default: the config's)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_gimbal_argument(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..analysis.linearize import axis_names
     from ..analysis.tune import BUDGET, tune, tune_payload
     from ..motion import RatesMemo, motion_from_spec, require_duration
     from ..progress import Progress
 
-    config = load_config(args.config)
+    gimbal, config = gimbal_and_config(args)
     if not args.duration > 0:
         raise UserError(f"--duration must be positive, got {args.duration:g}")
     budget = args.budget if args.budget is not None else BUDGET
@@ -72,20 +72,22 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = tune(args.controller, motion, args.duration, config, method=args.method,
                       budget=budget, seed=args.seed, skip=skip,
-                      progress=lambda done, best: progress(done, budget))
+                      progress=lambda done, best: progress(done, budget), gimbal=gimbal)
     finally:
         progress.close()
-    joints = axis_names(len(config.gimbal.viscous))
-    payload = tune_payload(result, joints, args.motion, args.duration)
+    payload = tune_payload(result, list(gimbal.joints), args.motion, args.duration)
+    payload["gimbal"] = gimbal.describe()
     tuned = replace(config, **{args.controller: result.best_params})
+    on = "" if gimbal.is_paper else f" --gimbal {args.gimbal}"
     header = [f"# Tuned by `isp tune --controller {args.controller} --motion {args.motion} "
-              f"--duration {args.duration:g} --method {args.method} --budget {budget}`.",
+              f"--duration {args.duration:g} --method {args.method} --budget {budget}{on}`.",
               f"# Objective: {payload['objective']}.",
               f"# J: {result.start_score:.6g} with the starting gains, {result.best_score:.6g} "
               f"tuned ({result.evaluations} runs).", ""]
     from ..analysis.figures import plot_tune_history
 
-    written = [write_text_atomic(out, "\n".join(header) + default_toml(tuned)),
+    toml = default_toml(tuned, None if gimbal.is_paper else gimbal)
+    written = [write_text_atomic(out, "\n".join(header) + toml),
                write_text_atomic(out.with_suffix(".json"),
                                  json.dumps(payload, indent=2, allow_nan=False) + "\n"),
                plot_tune_history(payload, out.with_name(out.stem + "_history.png"))]
