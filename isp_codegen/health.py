@@ -39,6 +39,9 @@ the whole run):
   last quarter; one that grows linearly 25 %.
 - Angles: the smallest and largest joint angle q_i and reference q_ref,i over
   the run [rad], against ``joint_range_deg``.
+- Sampled loop (a controller sampled at a rate, with or without a computation
+  delay): the largest |z| of the linearized loop sampled so
+  (:func:`sampled_loop_check`), "sampled_loop" when it is unstable or near it.
 """
 from __future__ import annotations
 
@@ -200,6 +203,8 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     gains = _gains(result, gains_keep, settings, law_params if law_params is not None
                    else meta.get("controller_params", {}), axes)
     problems = _problems(controller, joints, gains, figures, settings, hf_cutoff, meta)
+    sampled_loop = sampled_loop_check(result, law_params, gimbal)
+    problems += sampled_loop_problems(controller, sampled_loop)
     return {
         "joints": joints,
         "gains": gains,
@@ -213,6 +218,7 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
         },
         "problems": problems,
         "healthy": not problems,
+        "sampled_loop": sampled_loop,
     }
 
 
@@ -324,3 +330,125 @@ def problem_lines(health_by_controller: dict[str, dict | None]) -> list[str]:
         if health:
             lines += [p["message"] for p in health["problems"]]
     return lines
+
+
+# -- The sampled loop: a controller's rate and delay against the gimbal's loop ---------
+
+KINDS = (*KINDS, "sampled_loop")
+#: The sampled loop is "near" instability when it would be unstable with every gain of
+#: its feedback twice as large: less than the 6 dB gain margin a digital loop is
+#: usually given. That much covers a joint whose inertia is half the modelled one (a
+#: lighter payload, a balance weight off) or a motor's torque constant twice the
+#: assumed; and a loop within it rings, lightly damped, at a good share of the sample
+#: rate. The largest |z| alone cannot say "near": the loop's slow modes (the integral,
+#: the sliding surface's c) sit at |z| = e^(-|lambda| T), within 1e-3 of 1 at fast rates,
+#: however healthy.
+SAMPLED_GAIN_MARGIN = 2.0
+#: |z| above this is unstable: 1 plus the rounding of the matrix exponential and the
+#: eigenvalues (a loop's own pole at 0 stays at |z| = 1 to rounding, and is not).
+UNSTABLE_RADIUS = 1.0 + 1e-9
+
+
+def _sampled_spec(meta: dict, law_params, gimbal):
+    """The run's loop as ``analysis.linearize`` takes it, from the Result's metadata."""
+    from dataclasses import replace
+
+    from .config import default_config
+    from .gimbal_model import gimbal_model
+    from .params import Gimbal
+    from .run_spec import LoopOptions, RunSpec
+
+    model = gimbal_model(gimbal if gimbal is not None
+                         else (meta.get("gimbal") or {}).get("source"))
+    controller, plant = meta["controller"], meta.get("plant", "full")
+    spec = RunSpec.build(controller, default_config(model), plant=plant, gimbal=model)
+    options = meta.get("options") or {}
+    limit = options.get("torque_limit", meta.get("torque_limit"))
+    spec = replace(spec, options=LoopOptions(
+        torque_limit=tuple(float(v) for v in limit) if limit is not None
+        else spec.options.torque_limit,
+        friction_smoothing=float(options.get("friction_smoothing", 0.0))))
+    if law_params is None and meta.get("controller_params"):
+        law_params = type(spec.law_params)(**{k: np.asarray(v, float)
+                                               for k, v in meta["controller_params"].items()})
+    if law_params is not None:
+        spec = replace(spec, law_params=law_params)
+    bodies = meta.get("gimbal") or {}
+    if "inertia" in bodies:        # the paper's [gimbal] section, as its functions fly it
+        spec = replace(spec, gimbal=Gimbal(**{k: np.asarray(bodies[k], float)
+                                              for k in ("inertia", "viscous", "coulomb")}))
+    elif "body_inertia" in bodies:
+        spec = replace(spec, bodies={k: np.asarray(bodies[k], float)
+                                     for k in model.description.parameters()})
+    return spec
+
+
+def sampled_loop_check(result, law_params=None, gimbal=None) -> dict[str, Any] | None:
+    """The largest |z| of a sampled run's loop, linearized, at its rate and delay.
+
+    The controller sampled with zero-order hold at period T and its torque applied
+    d samples after it is computed (``analysis.stability.sampled_loop_radius``): d = 0
+    for ``simulate``'s ``controller_rate`` (and smc's sampling at 1/step), d = 1 for
+    ``[hardware] computation_delay``. The loop is the run's: its controller, plant,
+    gimbal and bodies, friction options and the gains (``law_params``, else the
+    Result's), linearized at the run's q0 (``analysis.linearize``); the hardware run's
+    sensors and motor lag are not in it (a motor lag only adds to the delay).
+
+    Returns
+    -------
+    dict or None
+        None for a continuous controller (or a Result without the metadata);
+        else ``period_s``, ``delay_samples``, ``largest_abs_z`` (the loop as flown),
+        ``largest_abs_z_gain_x2`` (its gains doubled), ``gain_margin_factor``
+        (:data:`SAMPLED_GAIN_MARGIN`), ``unstable`` (largest |z| >= 1) and ``near``
+        (stable, but unstable with the gains doubled).
+    """
+    from .analysis.linearize import linearize
+    from .analysis.stability import sampled_loop_radius
+
+    meta = getattr(result, "metadata", None) or {}
+    if "controller" not in meta:
+        return None
+    if meta.get("embedded"):     # the hardware loop: its own sample rate and delay
+        rate = meta.get("sample_rate_hz")
+        delay = 1 if (meta.get("hardware") or {}).get("computation_delay") else 0
+    else:
+        rate = meta.get("controller_rate_hz")
+        delay = 0
+    if not isinstance(rate, (int, float)) or not rate > 0:
+        return None
+    spec = _sampled_spec(meta, law_params, gimbal)
+    q0 = meta.get("q0")
+    joints = tuple(getattr(result, "joints", None) or ())
+    if q0 is None or (joints and len(q0) != len(joints)):
+        q0 = None
+    linear = linearize(spec, q0=q0)
+    period = 1.0 / float(rate)
+    radius = sampled_loop_radius(linear, period, delay)
+    doubled = sampled_loop_radius(linear, period, delay, gain=SAMPLED_GAIN_MARGIN)
+    return {"period_s": period, "delay_samples": delay, "largest_abs_z": radius,
+            "largest_abs_z_gain_x2": doubled, "gain_margin_factor": SAMPLED_GAIN_MARGIN,
+            "unstable": radius > UNSTABLE_RADIUS,
+            "near": radius <= UNSTABLE_RADIUS < doubled}
+
+
+def sampled_loop_problems(controller: str, check: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The "sampled_loop" problem of :func:`sampled_loop_check`'s figures, if any."""
+    if check is None or not (check["unstable"] or check["near"]):
+        return []
+    how = (f"sampled at {1.0 / check['period_s']:g} Hz"
+           + (f" with {check['delay_samples']} sample(s) of delay" if check["delay_samples"]
+              else ""))
+    if check["unstable"]:
+        words = (f"the loop {how} is unstable near its operating point: the linearized "
+                 f"sampled loop's largest |z| is {check['largest_abs_z']:.4g} >= 1 (the run "
+                 f"may diverge, or be held only by a saturation: a limit cycle)")
+    else:
+        words = (f"the loop {how} is near instability: stable (largest |z| "
+                 f"{check['largest_abs_z']:.4g}), but with its gains x{SAMPLED_GAIN_MARGIN:g} "
+                 f"its largest |z| is {check['largest_abs_z_gain_x2']:.4g} >= 1: less than a "
+                 f"6 dB gain margin (a joint of half the modelled inertia would be unstable)")
+    return [{"kind": "sampled_loop", "controller": controller, "where": [],
+             "message": f"{controller}: {words}; raise the rate, shorten the delay or lower "
+                        f"the gains (see `isp analyze`, `isp sample-rate`)",
+             "largest_abs_z": check["largest_abs_z"]}]

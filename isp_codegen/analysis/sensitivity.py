@@ -16,7 +16,10 @@ from typing import Any
 
 import numpy as np
 
-#: (label, f0 as a multiple of the identity, sigma0 on every joint [N m s/rad]).
+#: (label, f0 as a multiple of the identity, sigma0 on every joint [N m s/rad]). On a
+#: gimbal other than the paper's, sigma0 is scaled as its default gains are: times each
+#: joint's inertia ratio r_k (``GimbalModel.inertia_ratios``; 1 on the paper's), so that
+#: it adds the same pole shift, sigma0 / I, to every gimbal's loop.
 VARIANTS = (
     ("f0 = I, sigma0 = 0 (default)", 1.0, 0.0),
     ("f0 = 0", 0.0, 0.0),
@@ -38,7 +41,8 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
     -------
     dict
         ``gimbal``, ``joints`` (state order); ``pid_mae`` per joint [rad]; ``variants``:
-        a list of {``label``, ``f0_scale``, ``sigma0``, ``mae`` per joint [rad],
+        a list of {``label``, ``f0_scale``, ``sigma0`` (on the paper's scale),
+        ``sigma0_per_joint`` [N m s/rad] (as flown), ``mae`` per joint [rad],
         ``reduction_percent`` per joint, ``max_stable_rk4_step_s``}.
     """
     from ..errors import SimulationDiverged
@@ -53,13 +57,15 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
     pid = compute_metrics(simulate("pid", motion, duration, config, gimbal=model), skip=skip,
                           hf_cutoff=cutoff, gimbal=model)["mae"]
     m = model.n
+    ratios = model.inertia_ratios()
     spec = run_spec("afsmc", config, model)
     rows = []
     for label, f0_scale, sigma0 in variants:
-        params = replace(config.afsmc, f0=f0_scale * np.eye(m), sigma0=np.full(m, sigma0))
+        params = replace(config.afsmc, f0=f0_scale * np.eye(m), sigma0=sigma0 * ratios)
         run_config = replace(config, afsmc=params)
         limits = stability_limits(linearize(spec, law_params=params), sampled=False)
         row = {"label": label, "f0_scale": f0_scale, "sigma0": sigma0,
+               "sigma0_per_joint": dict(zip(model.joints, params.sigma0.tolist())),
                "max_stable_rk4_step_s": limits.max_stable_rk4_step_s, "diverged": None}
         try:
             with warnings.catch_warnings():

@@ -24,6 +24,7 @@ import numpy as np
 
 from .linearize import LinearModel, linearize
 from .rk4 import (
+    _zoh,
     UNIT_RADIUS,
     max_stable_rk4_step,
     max_stable_sample_period,
@@ -149,3 +150,61 @@ def limit_note(limits: StabilityLimits | None, sampled: bool) -> str:
         return ""
     what = "a sample period" if sampled else "a step"
     return f"; the linearized loop is stable up to {what} of {limit:.4g} s (see `isp analyze`)"
+
+
+def delayed_loop_matrix(a_open: np.ndarray, b_tau: np.ndarray, k: np.ndarray, period: float,
+                        delay: int = 0) -> np.ndarray:
+    """The sampled loop's matrix per sample, the torque applied ``delay`` samples late.
+
+    With zero-order hold over T = ``period``: x_(k+1) = Phi x_k + Gamma u_(k-d),
+    u_k = K x_k (computed at sample k from the state then, applied from sample
+    k + d). The state is augmented with the d torques computed but not yet applied,
+    [x_k, u_(k-1), ..., u_(k-d)]; d = 0 gives Phi + Gamma K.
+    """
+    phi, gamma = _zoh(a_open, b_tau, period)
+    if delay == 0:
+        return phi + gamma @ k
+    n, m = b_tau.shape
+    size = n + delay * m
+    loop = np.zeros((size, size))
+    loop[:n, :n] = phi
+    loop[:n, n + (delay - 1) * m:] = gamma          # u_(k-d) enters the plant
+    loop[n:n + m, :n] = k                            # u_k, to be applied d samples later
+    for i in range(1, delay):                        # each waiting torque moves up one place
+        loop[n + i * m:n + (i + 1) * m, n + (i - 1) * m:n + i * m] = np.eye(m)
+    return loop
+
+
+def sampled_loop_radius(linear: LinearModel, period: float, delay: int = 0,
+                        gain: float = 1.0) -> float:
+    """Largest |z| of the linearized loop with its controller sampled at ``period`` [s]
+    (zero-order hold) and its torque applied ``delay`` whole samples after it is computed.
+
+    Below 1 the sampled loop is stable near the operating point; at or above 1 it
+    is not. States that nothing in the loop moves are left out: the frozen ones
+    (``LinearModel.frozen``: the adaptive gains) and those whose rows of A_open and
+    B_tau are zero (the reference, which only the base rate drives). Their rows of
+    the sampled matrix are rows of the identity, so each adds an eigenvalue of
+    exactly 1 whatever the period, and the others are those of the rest.
+
+    Parameters
+    ----------
+    linear : LinearModel
+    period : the controller's sample period T [s], > 0
+    delay : samples between computing a torque and applying it (0: at once; a board
+        that writes its torque at the next interrupt: 1)
+    gain : the controller's feedback K scaled by this (1: as it is; 2: the loop's
+        gain doubled, what a 6 dB gain margin must survive)
+
+    Returns
+    -------
+    float
+    """
+    if not period > 0 or int(delay) != delay or delay < 0:
+        raise ValueError(f"the sample period must be positive and the delay a whole number "
+                         f"of samples >= 0, got {period!r} s and {delay!r}")
+    a_open, b_tau, k = open_loop(linear)
+    driven = np.flatnonzero(np.any(a_open != 0, axis=1) | np.any(b_tau != 0, axis=1))
+    matrix = delayed_loop_matrix(a_open[np.ix_(driven, driven)], b_tau[driven],
+                                 gain * k[:, driven], period, int(delay))
+    return float(np.max(np.abs(np.linalg.eigvals(matrix)), initial=0.0))
