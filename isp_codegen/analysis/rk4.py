@@ -98,7 +98,10 @@ def max_stable_rk4_step(poles: np.ndarray) -> tuple[float, complex | None]:
     return best, limiting
 
 
-def _zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
+def zero_order_hold(a: np.ndarray, b: np.ndarray,
+                    period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi, Gamma) of dx/dt = a x + b u with u held over ``period`` [s]: Phi = e^(a T),
+    Gamma = integral_0^T e^(a t) dt b, from one matrix exponential of the block [[a, b], [0, 0]]."""
     n, m = b.shape
     block = np.zeros((n + m, n + m))
     block[:n, :n], block[:n, n:] = a * period, b * period
@@ -109,7 +112,7 @@ def _zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.nd
 def sampled_spectral_radius(a_open: np.ndarray, b_tau: np.ndarray, k: np.ndarray,
                             period: float) -> float:
     """Spectral radius of the loop sampled with zero-order hold at ``period`` [s]."""
-    phi, gamma = _zoh(a_open, b_tau, period)
+    phi, gamma = zero_order_hold(a_open, b_tau, period)
     return float(np.max(np.abs(np.linalg.eigvals(phi + gamma @ k))))
 
 

@@ -24,11 +24,11 @@ import numpy as np
 
 from .linearize import LinearModel, linearize
 from .rk4 import (
-    _zoh,
     UNIT_RADIUS,
     max_stable_rk4_step,
     max_stable_sample_period,
     sampled_spectral_radius,
+    zero_order_hold,
 )
 
 #: check_step's results by parameters: a sweep or a tuning flies the same loop many times.
@@ -161,7 +161,7 @@ def delayed_loop_matrix(a_open: np.ndarray, b_tau: np.ndarray, k: np.ndarray, pe
     k + d). The state is augmented with the d torques computed but not yet applied,
     [x_k, u_(k-1), ..., u_(k-d)]; d = 0 gives Phi + Gamma K.
     """
-    phi, gamma = _zoh(a_open, b_tau, period)
+    phi, gamma = zero_order_hold(a_open, b_tau, period)
     if delay == 0:
         return phi + gamma @ k
     n, m = b_tau.shape
