@@ -11,7 +11,7 @@ import pytest
 
 from isp_codegen import cli
 from isp_codegen.analysis.equivalent import equivalent_gains, fuzzy_linear_region
-from isp_codegen.analysis.linearize import linearize
+from isp_codegen.analysis.linearize import linearize_config
 from isp_codegen.analysis.margins import joint_margins
 from isp_codegen.analysis.rk4 import (
     RK4_REAL_LIMIT,
@@ -111,7 +111,7 @@ def test_the_predicted_limit_separates_stable_from_diverging_runs(controller, fr
 def test_afsmc_limit_is_the_fuzzy_pd_on_the_roll_inertia():
     """The fastest pole is -(a + f k)/I_Rx (plus viscous): what explains 2e-4 s diverging."""
     config = Config()
-    linear = linearize("afsmc", config.gimbal, config.afsmc)
+    linear = linearize_config("afsmc", config)
     fastest = linear.poles[0]
     kd = 1.0 + 5.0 + 0.01            # a + slope of u_f (0.5 N m per 0.1 rad/s) + D_R
     assert fastest.real == pytest.approx(-kd / config.gimbal.inertia[0], rel=1e-2)
@@ -125,7 +125,7 @@ def test_margins_are_python_controls_on_the_same_model(controller, capsys):
 
     config = Config()
     payload = _analyze_json(capsys, "--controller", controller)["controllers"][controller]
-    linear = linearize(controller, config.gimbal, getattr(config, controller))
+    linear = linearize_config(controller, config)
     omega = np.logspace(-2, 5, 20_000) * 2 * np.pi
     for k, joint in enumerate(linear.joints):
         loop = linear.loop_gain(k)
@@ -158,7 +158,7 @@ def test_equivalent_gains_are_the_jacobian_of_the_law(capsys):
     config = Config()
     gains = _analyze_json(capsys, "--controller", "afsmc")["controllers"]["afsmc"][
         "equivalent_gains"]
-    linear = linearize("afsmc", config.gimbal, config.afsmc)
+    linear = linearize_config("afsmc", config)
     names = linear.state_names
     for i, joint in enumerate(AXES):
         dtau_dq = linear.K[i, names.index(f"q[{joint}]")]
@@ -377,7 +377,7 @@ def test_a_sampled_warning_quotes_the_sample_period_and_names_no_pole():
 
     config = Config()
     q0 = np.zeros(3)
-    period = (1 + SIDE) * stability_limits(linearize("smc", config.gimbal, config.smc)) \
+    period = (1 + SIDE) * stability_limits(linearize_config("smc", config)) \
         .max_stable_sample_period_s
     with pytest.warns(StepWarning) as sampled:
         limits = check_step(RunSpec.build("smc", config, step=period), q0)
@@ -386,7 +386,7 @@ def test_a_sampled_warning_quotes_the_sample_period_and_names_no_pole():
         f"{limits.max_stable_sample_period_s:.4g} s of the linearized loop; the run will "
         "diverge: sample faster (controller_rate) or use a smaller --step (see `isp analyze`)"]
 
-    linear = linearize("pid", config.gimbal, config.pid)
+    linear = linearize_config("pid", config)
     keep = linear.moving()
     poles = np.linalg.eigvals(linear.A[np.ix_(keep, keep)])
     fastest = poles[np.argmax(np.abs(poles))]

@@ -14,7 +14,6 @@ from isp_codegen.analysis.isolation import (
     fundamental,
     isolation_payload,
     sweep,
-    without_coulomb,
 )
 from isp_codegen.config import Config
 from isp_codegen.params import AXES
@@ -44,8 +43,8 @@ def test_default_sweep_spans_0_05_to_50_hz():
 
 @pytest.mark.parametrize("controller", ["afsmc", "pid"])
 def test_nonlinear_agrees_with_linear_without_coulomb_at_small_amplitude(controller):
-    config = without_coulomb(Config())
-    result = sweep(controller, config, np.array([0.5, 5.0, 20.0]), amplitude=SMALL_AMPLITUDE)
+    result = sweep(controller, Config(), np.array([0.5, 5.0, 20.0]), amplitude=SMALL_AMPLITUDE,
+                   coulomb=False)
     assert np.all(result.linear > 0)
     np.testing.assert_allclose(result.nonlinear, result.linear, rtol=ISOLATION_RTOL)
 
@@ -116,14 +115,15 @@ def test_linear_isolation_is_each_axis_transfer_function_by_hand():
     Gains and friction unequal per axis. Catches the ratio computed from another joint's
     column, the viscous friction of another axis, and a gain left out of the model."""
     from isp_codegen.analysis.isolation import linear_isolation
-    from isp_codegen.analysis.linearize import linearize
+    from isp_codegen.analysis.linearize import linearize_config
     from isp_codegen.params import Gimbal, PidGains
 
     gimbal = replace(Gimbal(), viscous=np.array([0.01, 0.03, 0.02]))
     gains = PidGains(kp=np.array([5.0, 7.0, 9.0]), ki=np.array([15.0, 4.0, 25.0]),
                      kd=np.array([1.5, 2.5, 2.2]))
     frequencies = np.array([0.1, 1.0, 7.0, 40.0])
-    got = linear_isolation(linearize("pid", gimbal, gains), frequencies)
+    config = replace(Config(), gimbal=gimbal, pid=gains)
+    got = linear_isolation(linearize_config("pid", config), frequencies)
     i_rx, i_ry, i_rz, _, i_py, i_pz, _, _, i_yz = gimbal.inertia
     inertia = np.array([i_rx, i_py + i_ry, i_yz + i_pz + i_rz])
     s = 2j * np.pi * frequencies[:, None]

@@ -226,7 +226,7 @@ def test_a_continuous_law_is_gated_by_its_rk4_step_not_a_sample_period():
     Catches a continuous law gated as a sampled one."""
     from dataclasses import replace
 
-    from isp_codegen.analysis.linearize import linearize
+    from isp_codegen.analysis.linearize import linearize_config
     from isp_codegen.analysis.rk4 import RK4_REAL_LIMIT
     from isp_codegen.analysis.tune import STEP_SAFETY
     from isp_codegen.metrics import compute_metrics
@@ -234,7 +234,7 @@ def test_a_continuous_law_is_gated_by_its_rk4_step_not_a_sample_period():
 
     config = Config()
     assert config.simulation.controller_rate == 0
-    linear = linearize("pid", config.gimbal, config.pid)
+    linear = linearize_config("pid", config)
     keep = linear.moving()
     poles = np.linalg.eigvals(linear.A[np.ix_(keep, keep)])
     fastest = poles[np.argmax(np.abs(poles))]
@@ -257,7 +257,7 @@ def test_a_continuous_law_is_gated_by_its_rk4_step_not_a_sample_period():
 class _FlatObjective:
     """Stands in for the closed-loop objective: every candidate of pid's 9 gains scores 1."""
 
-    def __init__(self, controller, motion, duration, config, skip=0.0):
+    def __init__(self, controller, motion, duration, config, skip=0.0, gimbal=None):
         self.start = np.ones(9)
         self.reference = np.ones((3, 3))
         self.history: list[float] = []

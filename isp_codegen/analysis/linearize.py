@@ -287,10 +287,16 @@ def linearize(spec: RunSpec, q0=None, law_params=None) -> LinearModel:
 def run_spec(controller: str, config: Config, gimbal: GimbalModel | str | None = None,
              plant: str | None = None) -> RunSpec:
     """The run ``simulate`` would fly for ``controller`` with ``config`` on ``gimbal``
-    (None: the paper preset), checked (``RunSpec.build``'s errors name the setting)."""
+    (None: the paper preset), checked (``RunSpec.build``'s errors name the setting).
+
+    Its controller is taken as continuous (smc at 1/step): the linearization is of
+    the continuous law whatever the sample rate, and ``stability`` samples it at any
+    period, a whole number of steps or not.
+    """
     from ..run_spec import RunSpec
 
-    return RunSpec.build(controller, config, plant=plant, gimbal=gimbal_model(gimbal))
+    return RunSpec.build(controller, config, plant=plant, gimbal=gimbal_model(gimbal),
+                         controller_rate=0.0)
 
 
 def linearize_config(controller: str, config: Config, gimbal: GimbalModel | str | None = None,
