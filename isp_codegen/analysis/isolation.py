@@ -40,6 +40,7 @@ from .linearize import (
     LinearModel,
     joint_axes,
     linearize,
+    run_bodies,
     run_spec,
     without_coulomb,
 )
@@ -94,7 +95,7 @@ def settle_time(linear: LinearModel) -> float:
 
 def with_bodies(spec, bodies):
     """The run ``spec`` flying ``bodies`` (a gimbal's body parameters, or the paper
-    preset's [gimbal] section, as ``RunSpec.plant_bodies`` gives them)."""
+    preset's [gimbal] section, as ``linearize.run_bodies`` gives them)."""
     from ..params import Gimbal
 
     if isinstance(bodies, Gimbal):
@@ -114,36 +115,51 @@ def linear_isolation(linear: LinearModel, frequencies: np.ndarray) -> np.ndarray
     return out
 
 
+def _camera_rate(model: GimbalModel, result, keep: np.ndarray) -> np.ndarray:
+    """The camera's inertial rate in its frame over the kept rows, shape (k, 3) [rad/s]."""
+    count = int(np.count_nonzero(keep))
+    kinematics = model.function("kinematics").map(count)
+    return np.array(kinematics(q=result.q[keep].T, dq=result.dq[keep].T,
+                               ddq=np.zeros((model.n, count)), w=result.w[keep].T,
+                               dw=result.dw[keep].T)[f"w_{model.joints[0]}"]).T
+
+
 def nonlinear_point(spec, model: GimbalModel, axis: int, frequency: float,
                     amplitude: float, periods: int, settle: float, config: Config) -> float:
     """The isolation ratio of the compiled loop at one frequency, base turning about
     B's axis ``axis`` (0 x, 1 y, 2 z).
 
     ``spec`` is the run (``run_spec.RunSpec``: controller, gimbal, bodies, gains), its
-    duration and logging set here; ``config`` gives the step and logging period.
+    duration and logging set here; ``config`` gives the step and logging period. On
+    an imbalanced gimbal, q = 0 at rest is not an equilibrium: gravity's torque sets
+    off a transient of the loop's slow modes that the fit would take for response.
+    The same run on a still base is flown beside it and its camera rate taken out
+    (to first order the response to the base's motion is what is left).
     """
     from ..run_spec import RunSpec
     from ..simulate import fly
 
     omega = 2 * np.pi * frequency
-    angle = np.zeros(len(BASE_AXES))
-    angle[axis] = math.degrees(amplitude / omega)
-    motion = SineMotion(SineSettings(amplitude_deg=angle, frequency=np.full(3, frequency),
-                                     phase_deg=np.zeros(3)))
     step = config.simulation.step
     log_every = max(1, min(config.simulation.log_every,
                            int(1.0 / (frequency * SAMPLES_PER_PERIOD * step))))
     duration = settle + periods / frequency
-    timed = RunSpec.build(spec.controller, config, duration=duration, log_every=log_every,
-                          plant=spec.plant, motion=motion, gimbal=model)
-    timed = replace(with_bodies(timed, spec.plant_bodies), law_params=spec.law_params)
-    result = fly(timed, motion, q0=np.zeros(model.n))
+
+    def run(scale: float):
+        angle = np.zeros(len(BASE_AXES))
+        angle[axis] = scale * math.degrees(amplitude / omega)
+        motion = SineMotion(SineSettings(amplitude_deg=angle, frequency=np.full(3, frequency),
+                                         phase_deg=np.zeros(3)))
+        timed = RunSpec.build(spec.controller, config, duration=duration, log_every=log_every,
+                              plant=spec.plant, motion=motion, gimbal=model)
+        timed = replace(with_bodies(timed, run_bodies(spec)), law_params=spec.law_params)
+        return fly(timed, motion, q0=np.zeros(model.n))
+
+    result = run(1.0)
     keep = result.t >= result.t[-1] - periods / frequency - 1e-12
-    count = int(np.count_nonzero(keep))
-    kinematics = model.function("kinematics").map(count)
-    w_cam = np.array(kinematics(q=result.q[keep].T, dq=result.dq[keep].T,
-                                ddq=np.zeros((model.n, count)), w=result.w[keep].T,
-                                dw=result.dw[keep].T)[f"w_{model.joints[0]}"]).T
+    w_cam = _camera_rate(model, result, keep)
+    if model.imbalanced():
+        w_cam = w_cam - _camera_rate(model, run(0.0), keep)
     t = result.t[keep]
     camera = fundamental(t, w_cam[:, [axis]], frequency)[0]
     base = fundamental(t, result.w[keep][:, [axis]], frequency)[0]
@@ -177,7 +193,7 @@ def sweep(controller: str, config: Config, frequencies: np.ndarray,
     model = gimbal_model(gimbal)
     spec = run_spec(controller, config, model)
     if not coulomb:
-        spec = with_bodies(spec, without_coulomb(spec.plant_bodies))
+        spec = with_bodies(spec, without_coulomb(run_bodies(spec)))
     linear = linearize(spec)
     settle = settle_time(linear)
     m = len(linear.joints)

@@ -83,6 +83,8 @@ class LinearModel:
     joint_axes : list of int, length m: the axis of B (0 x, 1 y, 2 z) each joint turns
         about at q = 0, its sign dropped (the base rate about it is what the joint isolates)
     A : ndarray (n, n) [1/s]; B_w : (n, 3) base rates in; B_dw : (n, 3) their derivative in
+    B_f : ndarray (n, 3), the specific force at O in B in (zero for a balanced gimbal)
+    specific_force : ndarray (3,), the operating point's, [0, 0, -g] in B [m/s^2]
     B_tau : ndarray (n, m), torque disturbance at the plant input [N m]
     K : ndarray (m, n), d(controller torque)/dx
     C_cam : ndarray (3, n); D_cam : (3, 3): the camera's inertial rate in its own frame
@@ -98,6 +100,8 @@ class LinearModel:
     A: np.ndarray
     B_w: np.ndarray
     B_dw: np.ndarray
+    B_f: np.ndarray
+    specific_force: np.ndarray
     B_tau: np.ndarray
     K: np.ndarray
     C_cam: np.ndarray
@@ -125,14 +129,27 @@ class LinearModel:
 
     def isolation_ss(self):
         """``control.StateSpace``: base rates [p, q, r] in B in -> the camera's inertial rate
-        [x, y, z] in its frame out (moving states)."""
+        [x, y, z] in its frame out (moving states).
+
+        On an imbalanced gimbal (``B_f`` not zero) the base's turning also tilts gravity
+        in B: to first order the base's small rotation phi (phi' = w) turns the specific
+        force f0 = [0, 0, -g] into f0 + f0 x phi, a torque on the off-centre bodies. The
+        model then carries phi as three more states, entering through B_f [f0]x.
+        """
         import control
 
         keep = self.moving()
         b, d = self.base_rate_input()
-        return control.ss(self.A[np.ix_(keep, keep)], b[keep], self.C_cam[:, keep], d,
-                          inputs=[f"w[{a}]" for a in BASE_AXES],
-                          outputs=[f"w_cam[{a}]" for a in BASE_AXES])
+        a, b, c = self.A[np.ix_(keep, keep)], b[keep], self.C_cam[:, keep]
+        if np.any(self.B_f != 0):
+            f0 = self.specific_force
+            tilt = np.array([[0.0, -f0[2], f0[1]], [f0[2], 0.0, -f0[0]], [-f0[1], f0[0], 0.0]])
+            n = len(keep)
+            a = np.block([[a, self.B_f[keep] @ tilt], [np.zeros((3, n + 3))]])
+            b = np.vstack([b, np.eye(3)])
+            c = np.hstack([c, np.zeros((3, 3))])
+        return control.ss(a, b, c, d, inputs=[f"w[{axis}]" for axis in BASE_AXES],
+                          outputs=[f"w_cam[{axis}]" for axis in BASE_AXES])
 
     def loop_gain(self, joint: int):
         """``control.StateSpace`` L_j(s): the loop broken at the torque input of ``joint``.
@@ -207,9 +224,10 @@ def _jacobians(loop: ClosedLoop, held: ClosedLoop) -> ca.Function:
     fn = ca.Function(
         "isp_cl_jacobians", [xs, ms, ps, tau_in],
         [ca.jacobian(rhs, xs), ca.jacobian(rhs, w), ca.jacobian(rhs, dw),
-         ca.jacobian(held_rhs, tau_in), ca.jacobian(tau, xs), ca.jacobian(w_cam, xs),
-         ca.jacobian(w_cam, w)],
-        ["x", "motion", "p", "tau_in"], ["A", "B_w", "B_dw", "B_tau", "K", "C_cam", "D_cam"])
+         ca.jacobian(rhs, ms[SPECIFIC_FORCE_SLICE]), ca.jacobian(held_rhs, tau_in),
+         ca.jacobian(tau, xs), ca.jacobian(w_cam, xs), ca.jacobian(w_cam, w)],
+        ["x", "motion", "p", "tau_in"],
+        ["A", "B_w", "B_dw", "B_f", "B_tau", "K", "C_cam", "D_cam"])
     _JACOBIANS[key] = fn
     return fn
 
@@ -218,11 +236,26 @@ def without_coulomb(bodies: Gimbal | dict[str, np.ndarray]) -> Gimbal | dict[str
     """The bodies with their Coulomb friction set to zero (viscous friction kept).
 
     ``bodies``: a gimbal's body parameters (``GimbalModel.body_parameters``), or the
-    paper preset's [gimbal] section (``params.Gimbal``), as ``RunSpec.plant_bodies``.
+    paper preset's [gimbal] section (``params.Gimbal``), as ``run_bodies`` gives them.
     """
     if isinstance(bodies, Gimbal):
         return replace(bodies, coulomb=np.zeros_like(bodies.coulomb))
     return {**bodies, "coulomb": np.zeros_like(np.asarray(bodies["coulomb"], float))}
+
+
+def run_bodies(spec: RunSpec) -> Gimbal | dict[str, np.ndarray]:
+    """The bodies a run flies, as ``ClosedLoop.parameter_vector`` takes them.
+
+    The run's own (``RunSpec.bodies``), else its gimbal file's; the paper preset's
+    are the config's [gimbal] section (``params.Gimbal``: nine moments, 3 + 3
+    friction), which a gimbal other than the paper's ignores.
+    """
+    model = spec.gimbal_model
+    if spec.bodies is not None:
+        return spec.bodies
+    if model is not None and not model.is_paper:
+        return model.body_parameters()
+    return spec.gimbal
 
 
 def linear_bodies(spec: RunSpec) -> Gimbal | dict[str, np.ndarray]:
@@ -232,7 +265,7 @@ def linear_bodies(spec: RunSpec) -> Gimbal | dict[str, np.ndarray]:
     F tanh(dq / eps), it stays: its slope F / eps is a damping the flown loop
     really has.
     """
-    bodies = spec.plant_bodies
+    bodies = run_bodies(spec)
     return bodies if spec.options.friction_smoothing > 0 else without_coulomb(bodies)
 
 
@@ -270,17 +303,18 @@ def linearize(spec: RunSpec, q0=None, law_params=None) -> LinearModel:
     q0 = np.zeros(m) if q0 is None else np.asarray(q0, dtype=float)
     p = loop.parameter_vector(linear_bodies(spec), law_params, spec.options)
     x0 = loop.initial_state(q0, law_params)
-    values = _jacobians(loop, held)(x=x0, motion=operating_motion(loop), p=p,
-                                    tau_in=np.zeros(m))
-    a, b_w, b_dw, b_tau, k, c_cam, d_cam = (
+    motion = operating_motion(loop)
+    values = _jacobians(loop, held)(x=x0, motion=motion, p=p, tau_in=np.zeros(m))
+    a, b_w, b_dw, b_f, b_tau, k, c_cam, d_cam = (
         np.array(values[name], dtype=float)
-        for name in ("A", "B_w", "B_dw", "B_tau", "K", "C_cam", "D_cam"))
-    rows = np.hstack([a, b_w, b_dw, b_tau])
+        for name in ("A", "B_w", "B_dw", "B_f", "B_tau", "K", "C_cam", "D_cam"))
+    rows = np.hstack([a, b_w, b_dw, b_f, b_tau])
     frozen = np.all(np.abs(rows) <= ZERO_ENTRY, axis=1)
     axes = joint_axes(_model_of(loop))
     return LinearModel(controller=spec.controller, plant=spec.plant,
                        state_names=_state_names(loop), joints=list(loop.joints),
-                       joint_axes=axes, A=a, B_w=b_w, B_dw=b_dw, B_tau=b_tau, K=k,
+                       joint_axes=axes, A=a, B_w=b_w, B_dw=b_dw, B_f=b_f,
+                       specific_force=motion[SPECIFIC_FORCE_SLICE].copy(), B_tau=b_tau, K=k,
                        C_cam=c_cam, D_cam=d_cam, frozen=frozen)
 
 

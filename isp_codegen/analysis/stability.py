@@ -22,7 +22,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from .linearize import LinearModel, linearize
+from .linearize import LinearModel, linearize, run_bodies
 from .rk4 import (
     UNIT_RADIUS,
     max_stable_rk4_step,
@@ -104,7 +104,7 @@ def check_step(spec, q0) -> StabilityLimits:
     controller, step = spec.controller, spec.step
     sample_period = spec.sample_time if spec.sampled else None
     loop_key = None if spec.gimbal_model is None else spec.gimbal_model.loop_key
-    key = (controller, spec.plant, loop_key, _exact(spec.plant_bodies),
+    key = (controller, spec.plant, loop_key, _exact(run_bodies(spec)),
            _exact(spec.law_params), _exact(spec.options), np.asarray(q0, dtype=float).tobytes(),
            sample_period)
     limits = _CHECKED.get(key)
