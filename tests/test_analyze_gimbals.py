@@ -324,6 +324,12 @@ def test_a_tuned_config_of_a_gimbal_file_flies_back_in_simulate(gimbal_files, tm
     tuned = _json(capsys, "tune", *common, "--budget", "4", "--out", str(out))
     assert tuned["best"]["score"] <= tuned["start"]["score"]
     assert list(tuned["best"]["figures"]["mae"]) == ["azimuth", "elevation"]
+    from isp_codegen.config import load_config
+
+    read = load_config(out, gimbal=gimbal_model(path)).pid
+    for name in ("kp", "ki", "kd"):
+        assert list(tuned["best"]["gains"][name]) == ["azimuth", "elevation"]
+        assert list(tuned["best"]["gains"][name].values()) == getattr(read, name).tolist()
     flown = _json(capsys, "simulate", *common, "--config", str(out))
     for joint, mae in tuned["best"]["figures"]["mae"].items():
         assert flown["metrics"]["mae"][joint] == pytest.approx(mae, rel=SAME_RUN_RTOL)

@@ -258,12 +258,16 @@ def tune(controller: str, motion, duration: float, config: Config, *,
 
 
 def tune_payload(result: TuneResult, joints, motion_spec: str, duration: float) -> dict[str, Any]:
-    """JSON-able summary: objective, start and best gains and figures, the history."""
+    """JSON-able summary: objective, start and best gains and figures, the history.
+
+    Every per-joint value (gains, figures) is keyed by ``joints`` (the gimbal's, state order).
+    """
     names = tuned_names(result.controller)
     m = len(joints)
 
     def gains(values):
-        return {name: values[k * m:(k + 1) * m].tolist() for k, name in enumerate(names)}
+        return {name: dict(zip(joints, values[k * m:(k + 1) * m].tolist()))
+                for k, name in enumerate(names)}
 
     def figures(f):
         return {key: dict(zip(joints, f[k].tolist()))

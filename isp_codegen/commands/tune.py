@@ -110,8 +110,8 @@ def format_tune(payload: dict) -> str:
     for which in ("start", "best"):
         part = payload[which]
         lines.append(f"{'tuned' if which == 'best' else 'start'}:")
-        for name, values in part["gains"].items():
-            lines.append(f"  {name:12s} " + "  ".join(f"{v:.4g}" for v in values))
+        for name, per_joint in part["gains"].items():
+            lines.append(f"  {name:12s} " + "  ".join(f"{j} {v:.4g}" for j, v in per_joint.items()))
         for key, per_joint in part["figures"].items():
             lines.append(f"  {key:12s} " + "  ".join(f"{j} {v:.3e}" for j, v in per_joint.items()))
     return "\n".join(lines) + "\n"
