@@ -63,6 +63,8 @@ ZERO_ENTRY = 1e-300
 BASE_AXES = ("x", "y", "z")
 
 _JACOBIANS: dict[tuple[str, str, str], ca.Function] = {}
+#: The sampled twins of the loops linearized (only their rate is used: never compiled).
+_HELD: dict[tuple[str, str, str], ClosedLoop] = {}
 
 
 def axis_names(n: int) -> list[str]:
@@ -232,6 +234,14 @@ def _jacobians(loop: ClosedLoop, held: ClosedLoop) -> ca.Function:
     return fn
 
 
+def _held_loop(loop: ClosedLoop) -> ClosedLoop:
+    """``loop`` sampled (its plant flying a held torque), built once per loop."""
+    key = (loop.controller, loop.plant, loop.key)
+    if key not in _HELD:
+        _HELD[key] = ClosedLoop(loop.controller, loop.plant, True, loop.gimbal)
+    return _HELD[key]
+
+
 def without_coulomb(bodies: Gimbal | dict[str, np.ndarray]) -> Gimbal | dict[str, np.ndarray]:
     """The bodies with their Coulomb friction set to zero (viscous friction kept).
 
@@ -297,7 +307,7 @@ def linearize(spec: RunSpec, q0=None, law_params=None) -> LinearModel:
     from ..simulate import closed_loop
 
     loop = closed_loop(spec.controller, spec.plant, False, spec.gimbal_model)
-    held = closed_loop(spec.controller, spec.plant, True, spec.gimbal_model)
+    held = _held_loop(loop)
     m = loop.n
     law_params = spec.law_params if law_params is None else law_params
     q0 = np.zeros(m) if q0 is None else np.asarray(q0, dtype=float)
