@@ -221,16 +221,21 @@ def test_analyze_keys_every_figure_by_the_files_joints(name, gimbal_files, capsy
 
 
 @pytest.mark.parametrize("name, controller", [("elev-azim", "afsmc"), ("elev-azim", "pid"),
-                                              ("rpy-ring", "afsmc")])
+                                              ("rpy-ring", "afsmc"), ("rpy-ring", "smc")])
 def test_the_predicted_rk4_step_separates_runs_from_divergence(name, controller, gimbal_files,
                                                                 capsys):
     """`isp analyze --gimbal FILE`'s largest stable RK4 step, flown at 0.8 times it (the
     run is finite, no StepWarning) and at 1.3 times it (a StepWarning before, a
-    divergence during). Catches a limit from the paper's gimbal, from the file's bodies
-    without gravity, or from another joint's inertia."""
+    divergence during); for smc, which flies sampled at 1/step, its largest stable
+    sample period (``flown_limit_s``). Catches a limit from the paper's gimbal, from the
+    file's bodies without gravity, or from another joint's inertia."""
     path = gimbal_files[name]
-    limit = _json(capsys, "analyze", "--gimbal", str(path), "--controller", controller)[
-        "controllers"][controller]["max_stable_rk4_step_s"]
+    analysis = _json(capsys, "analyze", "--gimbal", str(path), "--controller", controller)[
+        "controllers"][controller]
+    limit = analysis["max_stable_rk4_step_s"]
+    if controller == "smc":
+        assert analysis["flown_limit_s"] == analysis["max_stable_sample_period_s"] < limit
+        limit = analysis["flown_limit_s"]
     model = gimbal_model(path)
     config = default_config(model)
     motion = motion_from_spec("sine", config)
