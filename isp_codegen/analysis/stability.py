@@ -2,10 +2,13 @@
 
 ``stability_limits`` gives, from ``linearize``'s model, the poles, the fastest
 one, the largest stable RK4 step of the continuous loop and the largest
-zero-order-hold period of the sampled one. ``check_step`` is the hook that
-``simulate`` calls before flying: a step (or sample period) beyond the limit
-makes the loop diverge near its operating point, and it says so with a
-``StepWarning`` before the run rather than a non-finite state after it.
+zero-order-hold period of the sampled one; ``sampled_loop_radius`` the largest
+|z| of the loop sampled at a given period with its torque applied a whole number
+of samples late (a board's computation delay), which the run health reports.
+``check_step`` is the hook that ``simulate`` calls before flying any gimbal: a
+step (or sample period) beyond the limit makes the loop diverge near its
+operating point, and it says so with a ``StepWarning`` before the run rather
+than a non-finite state after it.
 
 The limits are those of the linearization (see ``linearize``'s operating
 point). Coulomb friction, which has no linearization at dq = 0, is a relay in
