@@ -2,10 +2,13 @@
 
 ``stability_limits`` gives, from ``linearize``'s model, the poles, the fastest
 one, the largest stable RK4 step of the continuous loop and the largest
-zero-order-hold period of the sampled one. ``check_step`` is the hook that
-``simulate`` calls before flying: a step (or sample period) beyond the limit
-makes the loop diverge near its operating point, and it says so with a
-``StepWarning`` before the run rather than a non-finite state after it.
+zero-order-hold period of the sampled one; ``sampled_loop_radius`` the largest
+|z| of the loop sampled at a given period with its torque applied a whole number
+of samples late (a board's computation delay), which the run health reports.
+``check_step`` is the hook that ``simulate`` calls before flying any gimbal: a
+step (or sample period) beyond the limit makes the loop diverge near its
+operating point, and it says so with a ``StepWarning`` before the run rather
+than a non-finite state after it.
 
 The limits are those of the linearization (see ``linearize``'s operating
 point). Coulomb friction, which has no linearization at dq = 0, is a relay in
@@ -22,12 +25,13 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from .linearize import LinearModel, linearize
+from .linearize import LinearModel, linearize, run_bodies
 from .rk4 import (
     UNIT_RADIUS,
     max_stable_rk4_step,
     max_stable_sample_period,
     sampled_spectral_radius,
+    zero_order_hold,
 )
 
 #: check_step's results by parameters: a sweep or a tuning flies the same loop many times.
@@ -79,9 +83,10 @@ def stability_limits(linear: LinearModel, sampled: bool = True) -> StabilityLimi
 
 
 def _exact(params) -> tuple:
-    """A dataclass's values to the last bit, as a hashable key."""
-    return tuple((f.name, np.asarray(getattr(params, f.name), dtype=float).tobytes())
-                 for f in fields(params))
+    """A dataclass's (or a dict of arrays') values to the last bit, as a hashable key."""
+    items = params.items() if isinstance(params, dict) else \
+        ((f.name, getattr(params, f.name)) for f in fields(params))
+    return tuple((name, np.asarray(value, dtype=float).tobytes()) for name, value in items)
 
 
 def check_step(spec, q0) -> StabilityLimits:
@@ -89,8 +94,8 @@ def check_step(spec, q0) -> StabilityLimits:
 
     Parameters
     ----------
-    spec : run_spec.RunSpec: controller, plant, gimbal, law parameters, loop
-        options, step [s] and, for a sampled controller, its period [s]
+    spec : run_spec.RunSpec: controller, plant, gimbal and its bodies, law
+        parameters, loop options, step [s] and, for a sampled controller, its period [s]
     q0 : joint angles the run starts at [rad]; the loop is linearized there
 
     Returns
@@ -99,15 +104,15 @@ def check_step(spec, q0) -> StabilityLimits:
         Its ``max_stable_sample_period_s`` is inf when the sample period is stable
         (the limit is not searched for then) and NaN for a continuous law.
     """
-    controller, plant, gimbal, law_params, options = (
-        spec.controller, spec.plant, spec.gimbal, spec.law_params, spec.options)
-    step = spec.step
+    controller, step = spec.controller, spec.step
     sample_period = spec.sample_time if spec.sampled else None
-    key = (controller, plant, _exact(gimbal), _exact(law_params), _exact(options),
-           np.asarray(q0, dtype=float).tobytes(), sample_period)
+    loop_key = None if spec.gimbal_model is None else spec.gimbal_model.loop_key
+    key = (controller, spec.plant, loop_key, _exact(run_bodies(spec)),
+           _exact(spec.law_params), _exact(spec.options), np.asarray(q0, dtype=float).tobytes(),
+           sample_period)
     limits = _CHECKED.get(key)
     if limits is None:
-        linear = linearize(controller, gimbal, law_params, plant=plant, options=options, q0=q0)
+        linear = linearize(spec, q0=q0)
         limits = stability_limits(linear, sampled=False)
         if sample_period is not None:
             # One matrix exponential says whether this period is stable; the bisection
@@ -148,3 +153,61 @@ def limit_note(limits: StabilityLimits | None, sampled: bool) -> str:
         return ""
     what = "a sample period" if sampled else "a step"
     return f"; the linearized loop is stable up to {what} of {limit:.4g} s (see `isp analyze`)"
+
+
+def delayed_loop_matrix(a_open: np.ndarray, b_tau: np.ndarray, k: np.ndarray, period: float,
+                        delay: int = 0) -> np.ndarray:
+    """The sampled loop's matrix per sample, the torque applied ``delay`` samples late.
+
+    With zero-order hold over T = ``period``: x_(k+1) = Phi x_k + Gamma u_(k-d),
+    u_k = K x_k (computed at sample k from the state then, applied from sample
+    k + d). The state is augmented with the d torques computed but not yet applied,
+    [x_k, u_(k-1), ..., u_(k-d)]; d = 0 gives Phi + Gamma K.
+    """
+    phi, gamma = zero_order_hold(a_open, b_tau, period)
+    if delay == 0:
+        return phi + gamma @ k
+    n, m = b_tau.shape
+    size = n + delay * m
+    loop = np.zeros((size, size))
+    loop[:n, :n] = phi
+    loop[:n, n + (delay - 1) * m:] = gamma          # u_(k-d) enters the plant
+    loop[n:n + m, :n] = k                            # u_k, to be applied d samples later
+    for i in range(1, delay):                        # each waiting torque moves up one place
+        loop[n + i * m:n + (i + 1) * m, n + (i - 1) * m:n + i * m] = np.eye(m)
+    return loop
+
+
+def sampled_loop_radius(linear: LinearModel, period: float, delay: int = 0,
+                        gain: float = 1.0) -> float:
+    """Largest |z| of the linearized loop with its controller sampled at ``period`` [s]
+    (zero-order hold) and its torque applied ``delay`` whole samples after it is computed.
+
+    Below 1 the sampled loop is stable near the operating point; at or above 1 it
+    is not. States that nothing in the loop moves are left out: the frozen ones
+    (``LinearModel.frozen``: the adaptive gains) and those whose rows of A_open and
+    B_tau are zero (the reference, which only the base rate drives). Their rows of
+    the sampled matrix are rows of the identity, so each adds an eigenvalue of
+    exactly 1 whatever the period, and the others are those of the rest.
+
+    Parameters
+    ----------
+    linear : LinearModel
+    period : the controller's sample period T [s], > 0
+    delay : samples between computing a torque and applying it (0: at once; a board
+        that writes its torque at the next interrupt: 1)
+    gain : the controller's feedback K scaled by this (1: as it is; 2: the loop's
+        gain doubled, what a 6 dB gain margin must survive)
+
+    Returns
+    -------
+    float
+    """
+    if not period > 0 or int(delay) != delay or delay < 0:
+        raise ValueError(f"the sample period must be positive and the delay a whole number "
+                         f"of samples >= 0, got {period!r} s and {delay!r}")
+    a_open, b_tau, k = open_loop(linear)
+    driven = np.flatnonzero(np.any(a_open != 0, axis=1) | np.any(b_tau != 0, axis=1))
+    matrix = delayed_loop_matrix(a_open[np.ix_(driven, driven)], b_tau[driven],
+                                 gain * k[:, driven], period, int(delay))
+    return float(np.max(np.abs(np.linalg.eigvals(matrix)), initial=0.0))
