@@ -10,7 +10,7 @@ chunk at its own bandwidth and interpolated where the loop runs
 (``motion.knots``): the motion costs a small part of a step, whatever it is.
 
 ``simulate(..., gimbal=G)`` flies any gimbal (a preset or a file) through its
-own functions; without it, the paper's functions. The base motion at one instant
+own functions; without it, the ``paper`` preset. The base motion at one instant
 is [w, dw, specific_force] (``closed_loop.MOTION_SIZE``); a loop that uses the
 specific force (an unbalanced gimbal's) gets it from the motion (with the
 gimbal's gravity) or, for a motion of rates only, as gravity through the
@@ -28,17 +28,16 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import __version__, model
+from . import __version__
 from .analysis.stability import check_step, limit_note
 from .closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, ClosedLoop
 from .compiled import CasadiBackend, CompiledBackend, CompileError, build, stats_size
 from .errors import SimulationDiverged, UserError
 from .files import atomic_write, json_safe, write_text_atomic
-from .gimbal_model import GimbalModel
+from .gimbal_model import GimbalModel, gimbal_model
 from .motion.knots import describe_knots, interpolate, motion_knots
 from .params import AXES
 from .record import generated_stamp
-from .reference import initial_reference
 from .run_spec import LoopOptions, RunSpec
 
 #: Names of the per-interval torque statistics in Result.extras, in the driver's order.
@@ -49,9 +48,10 @@ _BACKENDS: dict[tuple, object] = {}
 
 def closed_loop(controller: str, plant: str, sampled: bool = False,
                 gimbal: GimbalModel | None = None) -> ClosedLoop:
-    """The loop of ``controller`` (built once per process): the paper's functions, or
-    ``gimbal``'s."""
-    key = (controller, plant, sampled, None if gimbal is None else gimbal.loop_key)
+    """The loop of ``controller`` on ``gimbal`` (None: the paper preset), built once per
+    process."""
+    gimbal = gimbal_model(gimbal)
+    key = (controller, plant, sampled, gimbal.loop_key)
     if key not in _LOOPS:
         _LOOPS[key] = ClosedLoop(controller, plant, sampled, gimbal)
     return _LOOPS[key]
@@ -63,7 +63,8 @@ def backend_for(controller: str, plant: str, backend: str = "auto",
     """The compiled backend (built or taken from the cache), else CasADi's."""
     if backend not in ("auto", "compiled", "casadi"):
         raise ValueError(f"unknown backend {backend!r}")
-    key = (controller, plant, sampled, backend, None if gimbal is None else gimbal.loop_key)
+    gimbal = gimbal_model(gimbal)
+    key = (controller, plant, sampled, backend, gimbal.loop_key)
     if key in _BACKENDS:
         return _BACKENDS[key]
     loop = closed_loop(controller, plant, sampled, gimbal)
@@ -323,7 +324,7 @@ def simulate(controller: str, motion, duration: float | None = None, config=None
     config : a ``config.Config`` (gimbal, controller parameters, simulation settings),
         or None for the defaults (the paper's values, or ``gimbal``'s defaults).
     gimbal : a preset's name, a gimbal file or a ``GimbalModel``: fly its functions
-        (the config made for it, see ``run_spec``); None: the paper's functions.
+        (the config made for it, see ``run_spec``); None: the ``paper`` preset.
     progress : called as ``progress(simulated_s, total_s)`` after each chunk.
     backend : "auto" (compiled C, else CasADi with a warning), "compiled" or "casadi".
     options : torque limits and smooth friction (``LoopOptions``); None: the config's.
@@ -356,7 +357,7 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
                          spec.sampled, model)
     p = loop.parameter_vector(spec.plant_bodies, spec.law_params, spec.options, spec.sample_time)
     if q0 is None:
-        q0 = initial_reference(motion) if model is None else model.initial_reference(motion)
+        q0 = model.initial_reference(motion)
     q0 = np.asarray(q0, dtype=float)
     if q0.shape != (loop.n,):
         raise UserError(f"q0 needs {loop.n} angles (one per joint), got {q0.size}")
@@ -394,14 +395,14 @@ def initial_rates(motion, q0: np.ndarray, start: str,
                   loop: ClosedLoop | None = None) -> np.ndarray:
     """The plant's joint rates at t = 0 [rad/s]: the reference's for "reference", else zero.
 
-    The reference's rates are the generated ``los_rates`` (the paper's, or those of
-    ``loop``'s gimbal) at q0 and the base motion at t = 0: those that keep the
+    The reference's rates are the generated ``los_rates`` of ``loop``'s gimbal (the
+    paper preset's without a loop) at q0 and the base motion at t = 0: those that keep the
     camera inertially still.
     """
     if start == "rest":
         return np.zeros_like(q0)
     w, dw = motion.rates(np.zeros(1))
-    los_rates = model.load("los_rates") if loop is None else loop.los_rates
+    los_rates = (gimbal_model(None) if loop is None else loop.gimbal).function("los_rates")
     return np.array(los_rates(q=q0, w=w[0], dw=dw[0])["dq"], dtype=float).ravel()
 
 
@@ -471,11 +472,7 @@ def _fastest_pole(loop: ClosedLoop, spec: RunSpec, x_last: np.ndarray):
     axis whose derivative feedback over its inertia is fastest, at the state ``x_last``."""
     state = loop.state.split(np.asarray(x_last, dtype=float))
     n = loop.n
-    if loop.gimbal is None:
-        mass = np.array(model.load("mass_matrix")(q=state["q"], inertia=spec.gimbal.inertia)["M"])
-    else:
-        mass = loop.gimbal.mass_matrix(np.asarray(state["q"], dtype=float).ravel(),
-                                       _bodies(loop, spec))
+    mass = loop.gimbal.mass_matrix(np.asarray(state["q"], dtype=float).ravel(), spec.bodies)
     inertia = np.diag(mass)
     params = spec.law_params
     if loop.controller == "pid":
@@ -569,17 +566,14 @@ def _result(loop: ClosedLoop, log: _RunLog, spec: RunSpec, metadata: dict) -> Re
         specific_force=m_log[:, SPECIFIC_FORCE_SLICE] if loop.uses_specific_force else None)
 
 
-def _bodies(loop: ClosedLoop, spec: RunSpec) -> dict[str, np.ndarray]:
-    """The body parameters a gimbal's loop flies: the run's own, else its gimbal's."""
-    return spec.bodies if spec.bodies is not None else loop.gimbal.body_parameters(spec.gimbal)
-
-
 def _gimbal_metadata(loop: ClosedLoop, spec: RunSpec) -> dict:
-    """The paper's inertias and friction on its functions; a gimbal's identity and bodies."""
-    if loop.gimbal is None:
-        return {k: json_safe(getattr(spec.gimbal, k)) for k in ("inertia", "viscous", "coulomb")}
-    bodies = _bodies(loop, spec)
-    return {**loop.gimbal.describe(), **{k: json_safe(v) for k, v in bodies.items()}}
+    """The gimbal's identity and the bodies flown (on the paper preset, also the
+    [gimbal] section's inertias and friction, as the paper lists them)."""
+    meta = {**loop.gimbal.describe(), **{k: json_safe(v) for k, v in spec.bodies.items()}}
+    if loop.gimbal.is_paper:
+        meta.update({k: json_safe(getattr(spec.gimbal, k))
+                     for k in ("inertia", "viscous", "coulomb")})
+    return meta
 
 
 def _metadata(loop: ClosedLoop, runner, motion, spec: RunSpec, q0: np.ndarray) -> dict:
