@@ -93,13 +93,9 @@ def settle_time(linear: LinearModel) -> float:
     return SETTLE_TIME_CONSTANTS / min(rates) if rates else 0.0
 
 
-def with_bodies(spec, bodies):
-    """The run ``spec`` flying ``bodies`` (a gimbal's body parameters, or the paper
-    preset's [gimbal] section, as ``linearize.run_bodies`` gives them)."""
-    from ..params import Gimbal
-
-    if isinstance(bodies, Gimbal):
-        return replace(spec, gimbal=bodies, bodies=None)
+def with_bodies(spec, bodies: dict[str, np.ndarray]):
+    """The run ``spec`` flying ``bodies`` (a gimbal's body parameters, as
+    ``linearize.run_bodies`` gives them)."""
     return replace(spec, bodies=bodies)
 
 

@@ -36,7 +36,7 @@ controller's torque output. Every per-joint row and column is in state order
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -45,7 +45,7 @@ import numpy as np
 from ..closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, ClosedLoop
 from ..gimbal_file import AXES as AXIS_VECTORS
 from ..gimbal_model import GimbalModel, gimbal_model
-from ..params import AXES, Gimbal
+from ..params import AXES
 
 if TYPE_CHECKING:
     from ..config import Config
@@ -242,33 +242,20 @@ def _held_loop(loop: ClosedLoop) -> ClosedLoop:
     return _HELD[key]
 
 
-def without_coulomb(bodies: Gimbal | dict[str, np.ndarray]) -> Gimbal | dict[str, np.ndarray]:
-    """The bodies with their Coulomb friction set to zero (viscous friction kept).
-
-    ``bodies``: a gimbal's body parameters (``GimbalModel.body_parameters``), or the
-    paper preset's [gimbal] section (``params.Gimbal``), as ``run_bodies`` gives them.
-    """
-    if isinstance(bodies, Gimbal):
-        return replace(bodies, coulomb=np.zeros_like(bodies.coulomb))
+def without_coulomb(bodies: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The bodies (``GimbalModel.body_parameters``) with their Coulomb friction set to
+    zero (viscous friction kept)."""
     return {**bodies, "coulomb": np.zeros_like(np.asarray(bodies["coulomb"], float))}
 
 
-def run_bodies(spec: RunSpec) -> Gimbal | dict[str, np.ndarray]:
-    """The bodies a run flies, as ``ClosedLoop.parameter_vector`` takes them.
-
-    The run's own (``RunSpec.bodies``), else its gimbal file's; the paper preset's
-    are the config's [gimbal] section (``params.Gimbal``: nine moments, 3 + 3
-    friction), which a gimbal other than the paper's ignores.
-    """
-    model = spec.gimbal_model
-    if spec.bodies is not None:
-        return spec.bodies
-    if model is not None and not model.is_paper:
-        return model.body_parameters()
-    return spec.gimbal
+def run_bodies(spec: RunSpec) -> dict[str, np.ndarray]:
+    """The bodies a run flies, as ``ClosedLoop.parameter_vector`` takes them
+    (``RunSpec.bodies``: the run's own, else its gimbal file's; on the paper preset,
+    the config's [gimbal] section's)."""
+    return spec.bodies
 
 
-def linear_bodies(spec: RunSpec) -> Gimbal | dict[str, np.ndarray]:
+def linear_bodies(spec: RunSpec) -> dict[str, np.ndarray]:
     """The bodies the linearization uses: the run's, Coulomb friction taken out.
 
     Coulomb friction F sign(dq) has no derivative at dq = 0; smoothed,
