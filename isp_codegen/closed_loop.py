@@ -52,6 +52,17 @@ holds it (zero-order hold, state ``tau_held``) and advances its adaptive states
 by forward Euler over T_s, the way a digital implementation does; between
 samples the plant and the reference are integrated with the held torque.
 
+The hardware loop (``hardware=True``, :mod:`isp_codegen.hardware`) is this loop with
+the law taken out: the embedded C controller, sampled by the hardware driver through
+its sensor models, writes the held command ``tau_held``; the step integrates the
+plant and the reference under it, through the motor's first-order lag of rate
+``motor_rate`` [rad/s] (state ``tau_motor``, the motor's torque at the step's start;
+0: no lag, the motor applies the command). The lag is integrated exactly over each
+step, the command being constant within it: tau(t0 + s) = u + (tau(t0) - u)
+exp(-motor_rate s), so each RK4 stage gets the torque at its own instant, and
+``tau_motor`` after the step is tau(t0 + h). It has no law states, no law
+parameters and no ``sample`` function (the driver samples the C).
+
 Why the default step is 1e-4 s: the paper's gains put the fastest closed-loop
 poles at -15015 rad/s for afsmc (roll: (a + f0 k)/I_Rx with the fuzzy term's
 slope k = 5 N m s/rad beside a = 1), -5022 rad/s for pid (kd/I_Rx) and -2515
@@ -172,10 +183,12 @@ class ClosedLoop:
         Fly this gimbal's functions; None: the paper's functions.
     hoist : split the step with what depends on h and p alone hoisted out (False: the
         step as composed, the baseline ``isp bench`` compares against).
+    hardware : the hardware loop's mode (see the module docstring): the law is the
+        embedded C's, outside the loop; implies ``sampled``.
     """
 
     def __init__(self, controller: str, plant: str = "full", sampled: bool = False,
-                 gimbal: GimbalModel | None = None, hoist: bool = True):
+                 gimbal: GimbalModel | None = None, hoist: bool = True, hardware: bool = False):
         if controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {controller!r}; choose from {CONTROLLERS}")
         if plant not in PLANTS:
@@ -183,7 +196,9 @@ class ClosedLoop:
         if gimbal is not None and plant != "full":
             raise ValueError(f"the {plant} plant is the paper's Eq. 12: it flies the paper's "
                              f"functions only (gimbal=None)")
+        sampled = sampled or hardware
         self.controller, self.plant, self.sampled = controller, plant, sampled
+        self.hardware = hardware
         self.gimbal = gimbal
         self.n = n = LAW_AXES if gimbal is None else gimbal.n
         self.hoist = hoist
@@ -191,14 +206,21 @@ class ClosedLoop:
         self.law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
         law_states = [Block("sigma", n), Block("f", n * n, (n, n))] if sliding \
             else [Block("integral", n)]
-        held = [Block("tau_held", n)] if sampled else []
+        if hardware:  # the embedded C holds the law's states; the motor's torque [N m]
+            law_states = []
+        held = ([Block("tau_held", n)] + ([Block("tau_motor", n)] if hardware else [])) \
+            if sampled else []
         self.state = Layout([Block("q", n), Block("dq", n), Block("q_ref", n), *law_states,
                              *held])
         self.law_state_names = [b.name for b in law_states]
         sample = [Block("sample_time", 1)] if sampled else []   # [s]
-        self.params = Layout(_body_params(n, gimbal is None) + _common_params(n)
-                             + (_sliding_params(n) if sliding else _pid_params(n)) + sample)
-        extras = [Block("s", n), Block("u_f", n)] if sliding else []
+        law_params = _sliding_params(n) if sliding else _pid_params(n)
+        common = _common_params(n)
+        if hardware:  # the law's parameters and torque limit are the C's; the motor
+            # lag's rate [rad/s]
+            law_params, sample, common = [], [Block("motor_rate", 1)], common[:1]
+        self.params = Layout(_body_params(n, gimbal is None) + common + law_params + sample)
+        extras = [Block("s", n), Block("u_f", n)] if sliding and not hardware else []
         self.outputs = Layout([Block("tau", n), Block("dq_ref", n), Block("ddq_ref", n),
                                *extras])
         if gimbal is None:
@@ -281,12 +303,21 @@ class ClosedLoop:
                              specific_force=motion[SPECIFIC_FORCE_SLICE], tau=tau,
                              viscous=p["viscous"], coulomb=coulomb, **bodies)["ddq"]
 
-    def _rhs_and_outputs(self, xs, motion, ps):
+    def _motor_torque(self, x, p, offset):
+        """The hardware loop's motor torque ``offset`` [s] into a step (module docstring)."""
+        rate, command = p["motor_rate"], x["tau_held"]
+        lagged = command + (x["tau_motor"] - command) * ca.exp(-rate * offset)
+        return ca.if_else(rate > 0, lagged, command)
+
+    def _rhs_and_outputs(self, xs, motion, ps, offset=None):
         x, p = self.state.split(xs), self.params.split(ps)
         n = self.n
         los = self.los_rates(q=x["q_ref"], w=motion[W_SLICE], dw=motion[DW_SLICE])
-        tau, dz, extras = self._controller(x, p, los)
-        if self.sampled:  # held between samples: the controller's states do not move
+        if self.hardware:  # the held command through the motor; tau_held, tau_motor stay
+            tau, dz, extras = self._motor_torque(x, p, offset), [ca.SX.zeros(2 * n)], []
+        else:
+            tau, dz, extras = self._controller(x, p, los)
+        if self.sampled and not self.hardware:  # held between samples: the states stay
             tau = x["tau_held"]
             dz = [ca.SX.zeros(v.shape) for v in dz] + [ca.SX.zeros(n)]
         smooth = p["friction_smoothing"]
@@ -308,12 +339,25 @@ class ClosedLoop:
         m0, m_half, m1 = (ca.SX.sym(name, MOTION_SIZE)
                           for name in ("motion0", "motion_half", "motion1"))
         h = ca.SX.sym("h")
-        f = ca.Function("rhs", [xs, m0, ps], list(self._rhs_and_outputs(xs, m0, ps)))
-        k1, y1 = f(xs, m0, ps)
-        k2, y2 = f(xs + h / 2 * k1, m_half, ps)
-        k3, y3 = f(xs + h / 2 * k2, m_half, ps)
-        k4, y4 = f(xs + h * k3, m1, ps)
+        if self.hardware:  # a stage's motor torque depends on its instant in the step
+            offset = ca.SX.sym("offset")
+            f = ca.Function("rhs", [xs, m0, ps, offset],
+                            list(self._rhs_and_outputs(xs, m0, ps, offset)))
+        else:
+            f = ca.Function("rhs", [xs, m0, ps], list(self._rhs_and_outputs(xs, m0, ps)))
+
+        def stage(x_stage, motion, fraction):
+            """The rhs and outputs at the stage ``fraction`` of h into the step."""
+            return f(x_stage, motion, ps, fraction * h) if self.hardware else f(x_stage, motion, ps)
+
+        k1, y1 = stage(xs, m0, 0.0)
+        k2, y2 = stage(xs + h / 2 * k1, m_half, 0.5)
+        k3, y3 = stage(xs + h / 2 * k2, m_half, 0.5)
+        k4, y4 = stage(xs + h * k3, m1, 1.0)
         x_next = xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if self.hardware:  # the motor's torque at the step's end, exact (not RK4's)
+            start, _ = self.state.offsets["tau_motor"]
+            x_next = ca.vertcat(x_next[:start], y4[:n], x_next[start + n:])
         # The torque this step integrates, weighted as RK4 weights the stages (the
         # held torque itself for a sampled controller): what the torque statistics use.
         tau_step = (y1[:n] + 2 * y2[:n] + 2 * y3[:n] + y4[:n]) / 6
@@ -325,9 +369,10 @@ class ClosedLoop:
         self.step = ca.Function("isp_cl_step", [xs, m0, m_half, m1, h, ps], [x_next, tau_step],
                                 ["x", "motion0", "motion_half", "motion1", "h", "p"],
                                 ["x_next", "tau_step"])
-        self.output = ca.Function("isp_cl_output", [xs, m0, ps], [f(xs, m0, ps)[1]],
+        self.output = ca.Function("isp_cl_output", [xs, m0, ps], [stage(xs, m0, 0.0)[1]],
                                   ["x", "motion", "p"], ["y"])
-        self.sample = self._sample_function(xs, m0, ps) if self.sampled else None
+        self.sample = self._sample_function(xs, m0, ps) \
+            if self.sampled and not self.hardware else None
         # What the driver runs: the step split into once per run and once per step.
         split = split_step(self.step, ("h", "p"), "isp_cl") if self.hoist \
             else _unsplit(self.step, xs, (m0, m_half, m1), h, ps)
@@ -347,13 +392,16 @@ class ClosedLoop:
 
     # -- numbers ------------------------------------------------------------------
     def parameter_vector(self, gimbal: Gimbal | dict[str, np.ndarray], law_params,
-                         options: LoopOptions, sample_time: float | None = None) -> np.ndarray:
+                         options: LoopOptions, sample_time: float | None = None, *,
+                         motor_rate: float = 0.0) -> np.ndarray:
         """p for these parameters.
 
         ``gimbal``: the paper's ``Gimbal`` on the paper's functions; on a gimbal's
         functions its body parameters (``GimbalModel.body_parameters``), or a
         ``Gimbal`` for the ``paper`` preset. Vectors of the law and the options
-        have one entry per joint (matrices n x n, n x 7, n x 5).
+        have one entry per joint (matrices n x n, n x 7, n x 5). The hardware loop
+        takes no law parameters (``law_params`` is not read) and ``motor_rate``
+        [rad/s], its motor lag's 2 pi f (0: none).
         """
         if self.gimbal is None:
             values = {"inertia": gimbal.inertia, "viscous": gimbal.viscous,
@@ -367,6 +415,9 @@ class ClosedLoop:
                                      f"structural zeros where these bodies are not zero")
         values.update(friction_smoothing=[options.friction_smoothing],
                       torque_limit=options.torque_limit)
+        if self.hardware:
+            values["motor_rate"] = [motor_rate]
+            return self.params.pack(values)
         if self.sampled:
             values["sample_time"] = [sample_time]
         if self.controller == "pid":
@@ -391,6 +442,8 @@ class ClosedLoop:
         n = self.n
         dq0 = np.zeros(n) if dq0 is None else dq0
         values = {"q": q0, "dq": dq0, "q_ref": q0}
+        if self.hardware:  # the motor at rest; the first sample, at t = 0, sets the command
+            return self.state.pack({**values, "tau_held": np.zeros(n), "tau_motor": np.zeros(n)})
         if self.controller == "pid":
             values["integral"] = np.zeros(n)
         else:

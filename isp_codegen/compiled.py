@@ -74,7 +74,7 @@ def c_source(loop: ClosedLoop) -> str:
     gen.add(loop.prepare)
     gen.add(loop.step_hoisted)
     gen.add(loop.output)
-    if loop.sampled:
+    if loop.sample is not None:  # the hardware loop's driver samples the embedded C
         gen.add(loop.sample)
     with tempfile.TemporaryDirectory() as tmp:
         gen.generate(tmp + "/")
@@ -82,7 +82,7 @@ def c_source(loop: ClosedLoop) -> str:
     defines = (f"#define NX {loop.state.size}\n#define NY {loop.outputs.size}\n"
                f"#define NQ {loop.n}\n"
                f"#define NPP {loop.prepare.numel_out(0)}\n"
-               f"#define MOTION_SIZE {MOTION_SIZE}\n#define SAMPLED {int(loop.sampled)}\n")
+               f"#define MOTION_SIZE {MOTION_SIZE}\n#define SAMPLED {int(loop.sample is not None)}\n")
     return (_CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + STATS_SOURCE.read_text()
             + DRIVER_SOURCE.read_text())
 

@@ -8,7 +8,9 @@ same controller's with the same sensors sampled at ``1 / BASE_STEP``, the fastes
 rate tried. The rate is searched over whole multiples of the plant step
 ``BASE_STEP`` (the sample period k BASE_STEP, k = 1, 2, 4, ... until the criterion
 fails, then bisection on k), assuming that a controller that holds at a rate holds
-at every faster one. Each probe is one run of the compiled hardware loop.
+at every faster one. Each probe is one run of the compiled hardware loop, on any
+gimbal (``gimbal``, its config made for its joints); the per-joint figures are keyed
+by its joints' names.
 """
 from __future__ import annotations
 
@@ -17,8 +19,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .config import Config, HardwareSettings
+from .config import Config, HardwareSettings, default_config
 from .errors import SimulationDiverged
+from .gimbal_model import GimbalModel, gimbal_model
 from .hardware import simulate_hardware
 from .metrics import compute_metrics
 
@@ -39,7 +42,7 @@ class Probe:
     rate_hz: float
     holds: bool
     pointing_max: float | None   # [rad]; None when the run diverged
-    mae: dict | None             # [rad] per axis
+    mae: dict | None             # [rad] per joint, keyed by the gimbal's joint names
     note: str = ""
 
 
@@ -53,14 +56,15 @@ class SlowestRate:
 
 
 def _probe(controller: str, every: int, hardware: HardwareSettings, motion, duration: float,
-           config: Config, threshold: float | None) -> Probe:
+           config: Config, threshold: float | None, gimbal: GimbalModel | None = None) -> Probe:
     rate = 1.0 / (every * BASE_STEP)
     try:
         run = simulate_hardware(controller, motion, duration, config, step=BASE_STEP,
-                                log_every=LOG_EVERY, hardware=replace(hardware, sample_rate=rate))
+                                log_every=LOG_EVERY, hardware=replace(hardware, sample_rate=rate),
+                                gimbal=gimbal)
     except SimulationDiverged:
         return Probe(rate, False, None, None, "diverged")
-    figures = compute_metrics(run, hf_cutoff=config.metrics.hf_cutoff)
+    figures = compute_metrics(run, hf_cutoff=config.metrics.hf_cutoff, gimbal=gimbal)
     pointing = figures["pointing_error_max"]
     holds = bool(np.isfinite(pointing)) and (threshold is None or pointing <= threshold)
     return Probe(rate, holds, pointing, figures["mae"])
@@ -68,7 +72,8 @@ def _probe(controller: str, every: int, hardware: HardwareSettings, motion, dura
 
 def slowest_sample_rate(controller: str, hardware: HardwareSettings, motion, duration: float,
                         config: Config | None = None, sensors: str = "",
-                        report: Callable[[Probe], None] | None = None) -> SlowestRate:
+                        report: Callable[[Probe], None] | None = None,
+                        gimbal: str | GimbalModel | None = None) -> SlowestRate:
     """Search the slowest rate that satisfies the module's criterion (see there).
 
     Parameters
@@ -79,17 +84,20 @@ def slowest_sample_rate(controller: str, hardware: HardwareSettings, motion, dur
     duration : length of each run [s].
     sensors : a name for the report.
     report : called with each probe as it completes.
+    gimbal : a preset's name, a gimbal file or a ``GimbalModel``; None: the paper's.
+        ``config`` must be made for its joints (None: ``default_config(gimbal)``).
 
     Returns
     -------
     SlowestRate
         The slowest rate that holds [Hz] and every probe, fastest first.
     """
-    config = config or Config()
+    model = gimbal_model(gimbal)
+    config = config if config is not None else default_config(model)
     probes = []
 
     def probe(every: int, threshold: float | None) -> Probe:
-        result = _probe(controller, every, hardware, motion, duration, config, threshold)
+        result = _probe(controller, every, hardware, motion, duration, config, threshold, model)
         probes.append(result)
         if report is not None:
             report(result)

@@ -50,8 +50,11 @@ def _mae(result) -> np.ndarray:
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_all_off_equals_the_ideal_sampled_loop(controller):
-    ideal = simulate(controller, _boat(), DURATION, controller_rate=1e4)   # 1/step
-    hw = simulate_hardware(controller, _boat(), DURATION)
+    # From rest, the first sample sees a real error: started on the reference, its error
+    # is the last bit of two computations of the reference rate (zero in the hardware
+    # loop, see isp_codegen.hardware), whose sign smc's sign(s) would turn into a kick.
+    ideal = simulate(controller, _boat(), DURATION, controller_rate=1e4, start="rest")
+    hw = simulate_hardware(controller, _boat(), DURATION, start="rest")
     n = len(hw.t)
     assert len(ideal.t) >= n > 100
     np.testing.assert_allclose(hw.q_ref, ideal.q_ref[:n], rtol=0, atol=TRUE_REFERENCE_ATOL)
@@ -150,11 +153,12 @@ def test_one_sample_of_delay_applies_each_torque_one_sample_later():
     every = int(round(1 / (rate * step)))
     runs = {delay: simulate_hardware("pid", _boat(), 0.002, step=step, log_every=1,
                                      hardware=HardwareSettings(sample_rate=rate,
-                                                               computation_delay=delay))
+                                                               computation_delay=delay),
+                                     start="rest")
             for delay in (False, True)}
     now, later = runs[False].extras["tau_command"], runs[True].extras["tau_command"]
     first = now[0]
-    assert np.max(np.abs(first)) > 0  # the reference moves from the start: de != 0
+    assert np.max(np.abs(first)) > 0  # from rest on a moving base: de != 0
     np.testing.assert_array_equal(now[:every], np.tile(first, (every, 1)))
     np.testing.assert_array_equal(later[:every], 0.0)
     np.testing.assert_array_equal(later[every:2 * every], np.tile(first, (every, 1)))
@@ -239,7 +243,7 @@ def test_the_search_finds_the_slowest_period_that_holds(monkeypatch):
     """The bisection over whole plant steps, on a synthetic criterion: holds at 3 kHz and up."""
     from isp_codegen import sample_rate
 
-    def fake(controller, every, hardware, motion, duration, config, threshold):
+    def fake(controller, every, hardware, motion, duration, config, threshold, gimbal=None):
         rate = 1.0 / (every * sample_rate.BASE_STEP)
         holds = rate >= 3000.0
         return sample_rate.Probe(rate, holds, 1e-4 if holds else None, None)

@@ -280,9 +280,11 @@ def test_every_controller_key_reaches_the_embedded_c(controller):
     config = config_from_dict({"afsmc": sliding, "smc": sliding,
                                "pid": {"kp": [5.0, 7.0, 9.0], "ki": [15.0, 4.0, 25.0],
                                        "kd": [1.5, 2.5, 2.2]}})
-    hardware = simulate_hardware(controller, BoatMotion(), 0.3, config)
-    sampled = simulate(controller, BoatMotion(), 0.3, config, controller_rate=1e4)
-    default = simulate(controller, BoatMotion(), 0.3, controller_rate=1e4)
+    # From rest: a first error that is not the last bit of the reference rate (which
+    # smc's sign(s) would turn into a kick; see test_hardware's all-off test).
+    hardware = simulate_hardware(controller, BoatMotion(), 0.3, config, start="rest")
+    sampled = simulate(controller, BoatMotion(), 0.3, config, controller_rate=1e4, start="rest")
+    default = simulate(controller, BoatMotion(), 0.3, controller_rate=1e4, start="rest")
     n = len(hardware.t)
     np.testing.assert_allclose(hardware.q, sampled.q[:n], rtol=0, atol=SAMPLED_LOOP_ATOL)
     for name, value in sampled.states.items():

@@ -27,7 +27,9 @@ SAME_RUN_RTOL = 1e-12
 def _record(monkeypatch) -> list[tuple]:
     calls = []
 
-    def slowest(controller, hardware, motion, duration, config=None, sensors="", report=None):
+    def slowest(controller, hardware, motion, duration, config=None, sensors="", report=None,
+                gimbal=None):
+        assert gimbal is not None and gimbal.is_paper   # --gimbal's default, passed on
         calls.append((controller, sensors, hardware, motion.name, duration, config))
         return search.SlowestRate(controller, sensors, 1000.0, 1e-3, ())
 

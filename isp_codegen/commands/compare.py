@@ -121,8 +121,6 @@ def run(args: argparse.Namespace) -> int:
     gimbal, loaded = gimbal_and_config(args)
     if args.from_record is None:
         config = loaded
-    if args.hardware and not gimbal.is_paper:
-        raise UserError(f"--hardware flies the paper's gimbal only, not {gimbal.name}")
     beside = _beside_gimbal(args.beside, gimbal)
     controllers = parse_controllers(args.controllers)
     runs = [(name, name, config) for name in controllers]
@@ -137,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
                                  motion=motion, log_rate=args.log_rate, gimbal=gimbal)
              for name, controller, run_config in runs}
     first = specs[controllers[0]]
+    hardware_specs = _hardware_specs(controllers, config, specs, motion, gimbal) \
+        if args.hardware else {}
     if beside is not None and first.plant != "full":
         raise UserError("--beside flies the full plant; the simplified one (the paper's Eq. 12) "
                         "has no second gimbal")
@@ -181,19 +181,17 @@ def run(args: argparse.Namespace) -> int:
         finally:
             progress.close()
     if args.hardware:
-        diverged.update(_hardware_rows(results, motion, duration, config,
-                                       {n: specs[n] for n in controllers}))
+        diverged.update(_hardware_rows(results, motion, config, hardware_specs, gimbal))
     figures: dict[str, dict] = {}
     for name in rows:
         spec = specs[name.partition("@")[0]]
         if name in results:
-            on = None if name.endswith("@hardware") else gimbal
             f = compute_metrics(results[name], skip=skip, hf_cutoff=config.metrics.hf_cutoff,
-                                gimbal=on)
+                                gimbal=gimbal)
             f["health"] = assess(results[name], config.health, figures=f, skip=skip,
                                  hf_cutoff=config.metrics.hf_cutoff,
                                  torque_limit=spec.options.torque_limit,
-                                 law_params=spec.law_params, name=name, gimbal=on)
+                                 law_params=spec.law_params, name=name, gimbal=gimbal)
             figures[name] = {"status": "ok", **f}
         else:
             exc = diverged[name]
@@ -260,11 +258,23 @@ def run(args: argparse.Namespace) -> int:
     return status
 
 
-def _hardware_rows(results: dict, motion, duration: float, config: Config,
-                   specs: dict[str, RunSpec]) -> dict[str, SimulationDiverged]:
-    """Add ``C@hardware`` to ``results`` for each controller: the embedded C through the
-    [hardware] sensors and motor. A row that diverges is left out and returned, with why."""
-    from ..hardware import simulate_hardware
+def _hardware_specs(controllers, config: Config, specs: dict[str, RunSpec], motion,
+                    gimbal) -> dict[str, RunSpec]:
+    """Each controller's hardware run, checked (``hardware.hardware_spec``) before any
+    run flies: the step and log period of its simulated row, [hardware]'s sample rate."""
+    from ..hardware import hardware_spec
+
+    return {name: hardware_spec(name, config, specs[name].duration, step=specs[name].step,
+                                log_every=specs[name].log_every, plant=specs[name].plant,
+                                motion=motion, gimbal=gimbal) for name in controllers}
+
+
+def _hardware_rows(results: dict, motion, config: Config, specs: dict[str, RunSpec],
+                   gimbal) -> dict[str, SimulationDiverged]:
+    """Add ``C@hardware`` to ``results`` for each controller: the embedded C of ``gimbal``
+    through the [hardware] sensors and motor. A row that diverges is left out and
+    returned, with why."""
+    from ..hardware import fly_hardware
     from ..progress import Progress
 
     diverged = {}
@@ -272,8 +282,8 @@ def _hardware_rows(results: dict, motion, duration: float, config: Config,
         row = f"{name}@hardware"
         progress = Progress(f"compare {row} ({index}/{len(specs)})")
         try:
-            results[row] = simulate_hardware(name, motion, duration, config, step=spec.step,
-                                              log_every=spec.log_every, progress=progress)
+            results[row] = fly_hardware(spec, config.hardware, motion, progress=progress,
+                                        gimbal=gimbal)
         except SimulationDiverged as exc:
             diverged[row] = exc
         finally:

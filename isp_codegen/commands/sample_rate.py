@@ -1,6 +1,9 @@
 """`isp sample-rate`: the slowest sample rate at which each embedded controller holds the
 line of sight, for ideal sensors, the small-gimbal preset and the config's [hardware].
 
+``--gimbal G`` flies any gimbal (default the paper's), its config loaded for its joints:
+every per-joint figure is keyed by its joints' names.
+
 The criterion and the search are in isp_codegen/sample_rate.py. Each probe is a run of
 the compiled hardware loop at a plant step of 10 us: the whole search takes minutes.
 """
@@ -12,9 +15,10 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
-from ..config import SMALL_GIMBAL, HardwareSettings, load_config
+from ..config import SMALL_GIMBAL, HardwareSettings
 from ..embedded import CONTROLLERS
 from ..errors import UserError
+from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
 def add_parser(subparsers) -> None:
@@ -27,6 +31,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--duration", type=float, default=10.0, help="length of each run [s] (10)")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
+    add_gimbal_argument(p)
     p.set_defaults(run=run)
 
 
@@ -38,7 +43,10 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.duration > 0:
         raise UserError(f"--duration must be positive, got {args.duration:g}")
-    config = load_config(args.config)
+    if args.duration < 2 * LOG_EVERY * BASE_STEP:
+        raise UserError(f"--duration {args.duration:g} s is too short to measure: at least "
+                        f"{2 * LOG_EVERY * BASE_STEP:g} s (two logged samples)")
+    gimbal, config = gimbal_and_config(args)
     motion = motion_from_spec(args.motion, config)
     require_duration(motion, args.duration)
     motion = RatesMemo(motion)
@@ -50,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
         # The continuous controller at the same plant step, for how close each rate comes
         # (smc's law is sampled at 1/step, simulate's default for it).
         figures = compute_metrics(simulate(controller, motion, args.duration, config,
-                                           step=BASE_STEP, log_every=LOG_EVERY))
+                                           step=BASE_STEP, log_every=LOG_EVERY, gimbal=gimbal),
+                                  gimbal=gimbal)
         continuous[controller] = {"mae": figures["mae"],
                                   "pointing_max": figures["pointing_error_max"]}
         for name, hardware in sensor_sets.items():
@@ -60,8 +69,9 @@ def run(args: argparse.Namespace) -> int:
                 print(f"  {controller} / {name}: {probe.rate_hz:9.1f} Hz  pointing max "
                       f"{pointing} rad  {state}", file=sys.stderr, flush=True)
             results.append(slowest_sample_rate(controller, hardware, motion, args.duration,
-                                               config, name, report))
+                                               config, name, report, gimbal=gimbal))
     payload = {"motion": args.motion, "duration_s": args.duration, "plant_step_s": BASE_STEP,
+               "gimbal": gimbal.describe(), "joints": list(gimbal.joints),
                "criterion": f"finite, and max pointing error <= {FACTOR:g} x the same "
                             f"controller's and sensors' at {1 / BASE_STEP:g} Hz",
                "continuous": continuous, "results": [asdict(r) for r in results]}
