@@ -45,13 +45,17 @@ mutation: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/isp bench
 
-# The standalone C of every controller, for a board (README, "On your board").
+# The standalone C of every controller, for a board (README, "On your board"), for the
+# gimbal GIMBAL=NAME|FILE (default paper; defined with `run` below); EMBEDDED_CONFIG=FILE
+# makes its gains, sample period and torque limit the defaults.
 EMBEDDED_OUT ?= build/embedded
 EMBEDDED_CONTROLLERS := afsmc pid smc
+EMBEDDED_CONFIG ?=
 
 embedded: $(STAMP)
 	mkdir -p $(EMBEDDED_OUT)
-	for c in $(EMBEDDED_CONTROLLERS); do $(BIN)/isp embed --controller $$c --out $(EMBEDDED_OUT) || exit 1; done
+	for c in $(EMBEDDED_CONTROLLERS); do $(BIN)/isp embed --controller $$c --gimbal $(GIMBAL) \
+	  $(if $(EMBEDDED_CONFIG),--config $(EMBEDDED_CONFIG)) --out $(EMBEDDED_OUT) || exit 1; done
 
 # Each controller for a Cortex-M4F in single precision (needs arm-none-eabi-gcc, Debian's
 # gcc-arm-none-eabi; nothing else does): the object's code (text) and data sizes, its stack
@@ -68,7 +72,8 @@ embedded-arm: embedded
 	$(ARM_CC) $(ARM_FLAGS) tests/c/board_image.c --specs=nosys.specs -Wl,--gc-sections -o $(ARM_OUT)/no_controller.elf
 	for c in $(EMBEDDED_CONTROLLERS); do \
 	  $(ARM_CC) $(ARM_FLAGS) -fstack-usage -c $(EMBEDDED_OUT)/isp_$$c.c -o $(ARM_OUT)/isp_$$c.o || exit 1; \
-	  $(ARM_CC) $(ARM_FLAGS) -I$(EMBEDDED_OUT) -DISP_CTRL=$$c '-DISP_HEADER="isp_'$$c'.h"' tests/c/board_image.c \
+	  $(ARM_CC) $(ARM_FLAGS) -I$(EMBEDDED_OUT) -DISP_CTRL=$$c '-DISP_HEADER="isp_'$$c'.h"' \
+	    -DISP_N_JOINTS=ISP_$$(echo $$c | tr a-z A-Z)_N_JOINTS tests/c/board_image.c \
 	    $(ARM_OUT)/isp_$$c.o --specs=nosys.specs -Wl,--gc-sections -lm -o $(ARM_OUT)/isp_$$c.elf || exit 1; \
 	done
 	@echo "Cortex-M4F, single precision, -Os: the controller objects (text = code, data + bss = RAM)"

@@ -3,12 +3,30 @@
 For each controller (``afsmc``, ``pid``, ``smc``) this writes ``isp_<ctrl>.h`` and
 ``isp_<ctrl>.c`` (the contract's "Embedded controllers") and one manifest,
 ``embedded.json``, that lists every field of the structs for the tools that fill
-them (the simulator's hardware-in-the-loop runner).
+them (the simulator's hardware-in-the-loop runner), for one gimbal of n = 2 or 3
+joints: every per-joint array has n entries in the gimbal's state order (from the
+camera inward), and the header names the joints (``ISP_<CTRL>_JOINT_<NAME>``, the
+index of each, and ``ISP_<CTRL>_N_JOINTS``).
+
+Two routes write the same files:
+
+- :func:`write_gimbal_embedded`, for any gimbal description (a preset, into
+  ``generated/gimbals/<preset>/embedded/`` at ``make derive``; a user's gimbal
+  file, into the cache on first use): the line-of-sight rates of that gimbal's
+  own chain and stabilize mode (``gimbal.los``: dq = -(S J)^-1 S b by Cramer's
+  rule, the formula of its generated ``los_rates``), and the default gains the
+  run time passes in (``GimbalModel.law_defaults()``: derive/ does not import the
+  run time, so they come as plain numbers, with a stamp of their own);
+- :func:`write_embedded` with the paper's derivation (``los.derive_los_rates``)
+  and Table 3: ``generated/embedded/``, the paper's files as they have always
+  been written; the tests hold the paper preset's files of the first route to
+  them numerically.
 
 The C is printed from the same SymPy expressions as the simulated controllers:
-the laws of ``controllers.controller_laws()`` and the line-of-sight rates of
-``los.derive_los_rates`` (the ``dq`` output of the generated ``los_rates``),
-through SymPy's C99 printer after common-subexpression elimination. Only
+the laws of ``controllers.controller_laws()`` (on two joints, with the third axis
+idle, exactly as the closed loop embeds two joints in the three-axis law: see
+:func:`joint_law`) and the line-of-sight rates, through SymPy's C99 printer after
+common-subexpression elimination. Only
 ``<math.h>``; no heap, no globals (nothing but ``static`` functions and
 macros); ``isp_real`` is double, or float with ``-DISP_REAL_FLOAT`` (every
 literal is cast to it and the math functions take their ``f`` variants, so a
@@ -45,20 +63,32 @@ law, so the board needs no derivative of its gyro.
 """
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import tempfile
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+import casadi as ca
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from .controllers import N_BREAKPOINTS, N_SETS, LawSpec, controller_laws
-from .stamp import banner_lines, source_stamp
+from .stamp import DERIVE_DIR, banner_lines, source_name, source_stamp
 
 CONTROLLERS = ("afsmc", "pid", "smc")
-#: Subfolder of generated/ that holds the files, and the manifest's name.
+#: Subfolder of generated/ (and of each gimbal's folder) that holds the files, and the
+#: manifest's name.
 EMBEDDED_DIR = "embedded"
 MANIFEST = "embedded.json"
+#: Axes of the generated laws (controllers.py); a gimbal of fewer joints idles the last.
+LAW_AXES = 3
+#: Breakpoints of an idle axis, the closed loop's: any strictly increasing seven (its s
+#: is 0 and its outputs 0, so they only keep the fuzzy weights defined).
+IDLE_BREAKPOINTS = (-3, -2, -1, 0, 1, 2, 3)
 
 # The paper's Table 3 and the project's other defaults, repeated because derive/
 # does not import the run-time package (isp_codegen.params holds the same values;
@@ -85,6 +115,50 @@ TABLE3_PID = {"kp": (6.0, 6.0, 8.0), "ki": (20.0, 6.0, 20.0), "kd": (2.0, 2.0, 2
 #: closed-loop poles near 5000 rad/s, which need a period well below 1/5000 s
 #: (see the README for the slowest rate at which each controller still holds).
 DEFAULT_SAMPLE_TIME = 1e-4
+#: What default_params says of the paper's defaults.
+PAPER_DEFAULTS_NOTE = (f"the paper's Table 3, T_s = {DEFAULT_SAMPLE_TIME:g} s, no torque limit, "
+                       "hold_initial = 1")
+
+
+def paper_defaults() -> dict[str, dict[str, Any]]:
+    """The law fields' defaults of each controller on the paper's gimbal (Table 3)."""
+    return {"afsmc": TABLE3_SLIDING, "smc": SMC_DEFAULTS, "pid": TABLE3_PID}
+
+
+@dataclass(frozen=True)
+class EmbeddedGimbal:
+    """What the files say of their gimbal: its joints, in state order, and what it holds."""
+
+    name: str
+    joints: tuple[str, ...]     # joint names, state order: from the camera inward
+    axes: tuple[str, ...]       # each joint's signed axis ("x", "-y", ...), fixed in its parent
+    parents: tuple[str, ...]    # the body each joint's axis is fixed in ("base": the base B)
+    stabilize: str              # "attitude" (3 joints) or "direction" (2 joints)
+    los_axis: str               # the camera's line of sight, an axis of the innermost body
+
+    @property
+    def n(self) -> int:
+        return len(self.joints)
+
+    @classmethod
+    def from_description(cls, description: dict[str, Any]) -> EmbeddedGimbal:
+        """From a gimbal description (``GimbalDescription.to_dict()``: joints base outward)."""
+        names = [j["name"] for j in description["joints"]]
+        parents = ["base", *names[:-1]]
+        return cls(description["name"], tuple(reversed(names)),
+                   tuple(reversed([j["axis"] for j in description["joints"]])),
+                   tuple(reversed(parents)), description["stabilize"], description["los_axis"])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "joints": list(self.joints), "axes": list(self.axes),
+                "parents": list(self.parents), "stabilize": self.stabilize,
+                "los_axis": self.los_axis}
+
+
+#: The paper's chain yaw (z of B) -> pitch (y) -> roll (x), the camera on the roll gimbal
+#: looking along its x (the ``paper`` preset; a test compares them).
+PAPER_GIMBAL = EmbeddedGimbal("paper", ("roll", "pitch", "yaw"), ("x", "y", "z"),
+                              ("pitch", "yaw", "base"), "attitude", "x")
 
 
 @dataclass(frozen=True)
@@ -92,7 +166,7 @@ class Field:
     """One member of a parameter or state struct."""
 
     name: str
-    shape: tuple[int, ...]     # () scalar, (3,), (3, 3), ...
+    shape: tuple[int, ...]     # () scalar, (n,), (n, n), ...
     unit: str
     doc: str
     ctype: str = "isp_real"    # or "int"
@@ -111,7 +185,7 @@ class Field:
 
 @dataclass(frozen=True)
 class Controller:
-    """What one embedded controller is made of."""
+    """What one embedded controller is made of, for n joints."""
 
     name: str
     title: str
@@ -120,10 +194,7 @@ class Controller:
     state: tuple[Field, ...]
     #: (law output, state field) pairs advanced by forward Euler over T_s
     integrated: tuple[tuple[str, str], ...]
-
-
-_V3 = (3,)
-_M33 = (3, 3)
+    n: int = LAW_AXES
 
 
 def _common_params_head() -> tuple[Field, ...]:
@@ -131,82 +202,131 @@ def _common_params_head() -> tuple[Field, ...]:
                   default=DEFAULT_SAMPLE_TIME),)
 
 
-def _common_params_tail() -> tuple[Field, ...]:
+def _common_params_tail(n: int) -> tuple[Field, ...]:
     return (
-        Field("torque_limit", _V3, "N m", "|tau_i| <= torque_limit_i; 0: no limit on that axis",
-              default=(0.0, 0.0, 0.0)),
-        Field("q_ref0", _V3, "rad", "the reference at the first call when hold_initial is 0",
-              default=(0.0, 0.0, 0.0)),
+        Field("torque_limit", (n,), "N m", "|tau_i| <= torque_limit_i; 0: no limit on that axis",
+              default=(0.0,) * n),
+        Field("q_ref0", (n,), "rad", "the reference at the first call when hold_initial is 0",
+              default=(0.0,) * n),
         Field("hold_initial", (), "-", "1: the first call takes the measured angles as the "
               "reference (hold the line of sight the camera has when the loop starts); "
               "0: start from q_ref0", ctype="int", default=1),
     )
 
 
-def _reference_state() -> tuple[Field, ...]:
+def _reference_state(n: int) -> tuple[Field, ...]:
     return (
-        Field("q_ref", _V3, "rad", "line-of-sight reference at the last sample, in [-pi, pi]"),
-        Field("q_ref_carry", _V3, "rad", "compensation of the reference's sum (Kahan)"),
-        Field("dq_ref", _V3, "rad/s", "reference rate at the last sample"),
+        Field("q_ref", (n,), "rad", "line-of-sight reference at the last sample, in [-pi, pi]"),
+        Field("q_ref_carry", (n,), "rad", "compensation of the reference's sum (Kahan)"),
+        Field("dq_ref", (n,), "rad/s", "reference rate at the last sample"),
         Field("started", (), "-", "0 until the first call of step()", ctype="int"),
     )
 
 
-def _sliding_fields(defaults: dict, fuzzy: bool) -> tuple[Field, ...]:
+def _sliding_fields(n: int, defaults: dict, fuzzy: bool) -> tuple[Field, ...]:
     d = defaults
+    v, m = (n,), (n, n)
     fields = [
-        Field("c", _V3, "1/s", "sliding surface s = de + c e (Eq. 17)", default=d["c"]),
-        Field("a", _V3, "N m s/rad", "linear gain of tau = -((a + sigma) s + f u_f) (Eq. 26)",
+        Field("c", v, "1/s", "sliding surface s = de + c e (Eq. 17)", default=d["c"]),
+        Field("a", v, "N m s/rad", "linear gain of tau = -((a + sigma) s + f u_f) (Eq. 26)",
               default=d["a"]),
-        Field("gamma", _M33, "1/(rad N m)", "adaptation df_ij/dt = gamma_ij s_i u_f,j "
+        Field("gamma", m, "1/(rad N m)", "adaptation df_ij/dt = gamma_ij s_i u_f,j "
               "(Eq. 28); 0: f stays at f0", default=d["gamma"]),
-        Field("eta", _V3, "N m s^2/rad^3", "adaptation dsigma_i/dt = eta_i s_i^2 - leak_i "
+        Field("eta", v, "N m s^2/rad^3", "adaptation dsigma_i/dt = eta_i s_i^2 - leak_i "
               "sigma_i (Eq. 29); 0: sigma stays at sigma0", default=d["eta"]),
-        Field("leak", _V3, "1/s", "leakage of sigma (0 in the paper)", default=d["leak"]),
+        Field("leak", v, "1/s", "leakage of sigma (0 in the paper)", default=d["leak"]),
     ]
     if fuzzy:
         fields.append(Field(
-            "breakpoints", (3, N_BREAKPOINTS), "rad/s", "fuzzy sets on s, [a1..a7] per axis "
+            "breakpoints", (n, N_BREAKPOINTS), "rad/s", "fuzzy sets on s, [a1..a7] per axis "
             "(Table 3): set k has feet a_k, a_(k+2) and peak a_(k+1); s is clamped to [a2, a6]",
             default=d["breakpoints"]))
-        fields.append(Field("outputs", (3, N_SETS), "N m", "Phi of the five sets NB, NM, ZO, "
+        fields.append(Field("outputs", (n, N_SETS), "N m", "Phi of the five sets NB, NM, ZO, "
                             "PM, PB per axis (Table 3)", default=d["outputs"]))
     else:
-        fields.append(Field("outputs", (3, N_SETS), "N m", "Phi per axis as in afsmc; only "
+        fields.append(Field("outputs", (n, N_SETS), "N m", "Phi per axis as in afsmc; only "
                             "the PB column is used: u_f = Phi_PB sign(s)", default=d["outputs"]))
     fields += [
-        Field("f0", _M33, "-", "f at init (the paper gives none: identity)", default=d["f0"]),
-        Field("sigma0", _V3, "N m s/rad", "sigma at init", default=d["sigma0"]),
+        Field("f0", m, "-", "f at init (the paper gives none: identity)", default=d["f0"]),
+        Field("sigma0", v, "N m s/rad", "sigma at init", default=d["sigma0"]),
     ]
     return tuple(fields)
 
 
-def embedded_controllers() -> list[Controller]:
-    """The three controllers, their structs and their laws."""
-    laws = {law.name: law for law in controller_laws()}
-    sliding_state = (Field("sigma", _V3, "N m s/rad", "adaptive gain sigma (Eq. 29)"),
-                     Field("f", _M33, "-", "adaptive gains f_ij (Eq. 28)"))
+def joint_law(law: LawSpec, n: int) -> LawSpec:
+    """The three-axis ``law`` on n joints: the closed loop's embedding, in SymPy.
+
+    For n < 3 the last axes are idle, as ``isp_codegen.closed_loop`` flies them (zero
+    error, states and gains; f and gamma zero in their rows and columns; the idle
+    breakpoints): their symbols are replaced by those values, which removes every
+    term of the idle axes from the joints' rows exactly, and the inputs and outputs
+    keep the joints' entries only (f, gamma and df as n x n row-major).
+    """
+    if n == LAW_AXES:
+        return law
+    if not 1 <= n < LAW_AXES:
+        raise ValueError(f"a law on {n} joints: the laws have {LAW_AXES} axes")
+
+    def kept(name: str, size: int) -> list[int]:
+        if name in ("f", "gamma", "df"):       # 3 x 3 row-major
+            return [LAW_AXES * i + j for i in range(n) for j in range(n)]
+        width = size // LAW_AXES               # 1, or the rows of breakpoints and outputs
+        return [width * i + k for i in range(n) for k in range(width)]
+
+    idle: dict[sp.Symbol, sp.Expr] = {}
+    inputs = []
+    for name, symbols in law.inputs:
+        keep = kept(name, len(symbols))
+        for k, sym in enumerate(symbols):
+            if k not in keep:
+                idle[sym] = (sp.Integer(IDLE_BREAKPOINTS[k % N_BREAKPOINTS])
+                             if name == "breakpoints" else sp.Integer(0))
+        inputs.append((name, sp.Matrix([symbols[k] for k in keep])))
+    outputs = [(name, sp.Matrix([expr[k].xreplace(idle) for k in kept(name, len(expr))]))
+               for name, expr in law.outputs]
+    return LawSpec(law.name, law.doc, tuple(inputs), tuple(outputs))
+
+
+def embedded_controllers(n: int = LAW_AXES,
+                         defaults: dict[str, dict[str, Any]] | None = None) -> list[Controller]:
+    """The three controllers, their structs and their laws, for n joints.
+
+    Parameters
+    ----------
+    n : the number of joints (2 or 3).
+    defaults : per controller, the default of each law field (nested lists of
+        numbers of the field's shape, joints in state order); None: the paper's
+        (:func:`paper_defaults`, three joints).
+    """
+    defaults = paper_defaults() if defaults is None else defaults
+    laws = {law.name: joint_law(law, n) for law in controller_laws()}
+    v = (n,)
+    sliding_state = (Field("sigma", v, "N m s/rad", "adaptive gain sigma (Eq. 29)"),
+                     Field("f", (n, n), "-", "adaptive gains f_ij (Eq. 28)"))
+    pid = defaults["pid"]
     return [
         Controller(
             "afsmc", "adaptive fuzzy sliding-mode controller (paper Eq. 16-29, 42; Table 3)",
             laws["afsmc_law"],
-            _common_params_head() + _sliding_fields(TABLE3_SLIDING, True) + _common_params_tail(),
-            _reference_state() + sliding_state, (("dsigma", "sigma"), ("df", "f"))),
+            _common_params_head() + _sliding_fields(n, defaults["afsmc"], True)
+            + _common_params_tail(n),
+            _reference_state(n) + sliding_state, (("dsigma", "sigma"), ("df", "f")), n),
         Controller(
             "pid", "PID controller tau = -(kp e + ki integral(e) dt + kd de) (paper Table 3)",
             laws["pid_law"],
             _common_params_head() + (
-                Field("kp", _V3, "N m/rad", "proportional gain", default=TABLE3_PID["kp"]),
-                Field("ki", _V3, "N m/(rad s)", "integral gain", default=TABLE3_PID["ki"]),
-                Field("kd", _V3, "N m s/rad", "derivative gain", default=TABLE3_PID["kd"]),
-            ) + _common_params_tail(),
-            _reference_state() + (Field("integral", _V3, "rad s", "integral of e"),),
-            (("dintegral", "integral"),)),
+                Field("kp", v, "N m/rad", "proportional gain", default=pid["kp"]),
+                Field("ki", v, "N m/(rad s)", "integral gain", default=pid["ki"]),
+                Field("kd", v, "N m s/rad", "derivative gain", default=pid["kd"]),
+            ) + _common_params_tail(n),
+            _reference_state(n) + (Field("integral", v, "rad s", "integral of e"),),
+            (("dintegral", "integral"),), n),
         Controller(
             "smc", "switching sliding-mode baseline, u_f = Phi_PB sign(s), adaptation off "
             "by default", laws["smc_law"],
-            _common_params_head() + _sliding_fields(SMC_DEFAULTS, False) + _common_params_tail(),
-            _reference_state() + sliding_state, (("dsigma", "sigma"), ("df", "f"))),
+            _common_params_head() + _sliding_fields(n, defaults["smc"], False)
+            + _common_params_tail(n),
+            _reference_state(n) + sliding_state, (("dsigma", "sigma"), ("df", "f")), n),
     ]
 
 
@@ -292,7 +412,7 @@ def _law_names(ctrl: Controller) -> dict[sp.Symbol, str]:
     names = {}
     for input_name, symbols in ctrl.law.inputs:
         if input_name in ("e", "de"):
-            prefix, shape = "", (3,)
+            prefix, shape = "", (ctrl.n,)
         elif input_name in state:
             prefix, shape = "s->", state[input_name].shape
         elif input_name in params:
@@ -305,49 +425,61 @@ def _law_names(ctrl: Controller) -> dict[sp.Symbol, str]:
 
 
 def _law_function(ctrl: Controller, printer: _Printer) -> list[str]:
+    n = ctrl.n
     outputs = dict(ctrl.law.outputs)
     state = {f.name: f for f in ctrl.state}
     used_inputs = set()
     for name, _ in ctrl.integrated:
         used_inputs |= outputs[name].free_symbols
     used_inputs |= outputs["tau"].free_symbols
-    missing = [n for n, syms in ctrl.law.inputs
-               if n not in ("e", "de") and n not in {f.name for f in ctrl.params + ctrl.state}
+    missing = [name for name, syms in ctrl.law.inputs
+               if name not in ("e", "de") and name not in {f.name for f in ctrl.params + ctrl.state}
                and any(s in used_inputs for s in syms)]
     if missing:
         raise KeyError(f"{ctrl.name}: law inputs without a field: {missing}")
-    targets = [(f"tau[{i}]", outputs["tau"][i]) for i in range(3)]
+    targets = [(f"tau[{i}]", outputs["tau"][i]) for i in range(n)]
     rate_args = []
     for rate, field_name in ctrl.integrated:
         shape = state[field_name].shape
-        dims = "".join(f"[{n}]" for n in shape)
+        dims = "".join(f"[{d}]" for d in shape)
         rate_args.append(f"isp_real {rate}{dims}")
         targets += [(_element("", rate, shape, k), outputs[rate][k])
                     for k in range(state[field_name].size())]
     signature = (f"static void isp_{ctrl.name}_law(const isp_{ctrl.name}_params *p, "
-                 f"const isp_{ctrl.name}_state *s,\n    const isp_real e[3], const isp_real de[3], "
-                 f"isp_real tau[3], {', '.join(rate_args)})")
+                 f"const isp_{ctrl.name}_state *s,\n    const isp_real e[{n}], "
+                 f"const isp_real de[{n}], isp_real tau[{n}], {', '.join(rate_args)})")
     body = _cse_block(printer, targets)
     uses_p = any("p->" in line for line in body)
     uses_s = any("s->" in line for line in body)
-    unused = [f"(void){n};" for n, used in (("p", uses_p), ("s", uses_s)) if not used]
+    unused = [f"(void){name};" for name, used in (("p", uses_p), ("s", uses_s)) if not used]
     doc = (f"/* {ctrl.law.name} of the derivation: the torque tau [N m] and the rates of the "
            f"adaptive states,\n * at the errors e [rad] and de [rad/s]. */")
     return [doc, signature + " {", *(["  " + " ".join(unused)] if unused else []), *body, "}"]
 
 
-def _reference_rate_function(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms,
-                             printer: _Printer) -> list[str]:
+def _held(gimbal: EmbeddedGimbal) -> str:
+    """What the line-of-sight rates keep inertially still, in words."""
+    camera = gimbal.joints[0]
+    if gimbal.stabilize == "attitude":
+        return f"the camera's attitude (the {camera} body)"
+    return f"the line of sight, {gimbal.los_axis} of the {camera} body (the camera may turn about it)"
+
+
+def _reference_rate_function(ctrl: Controller, gimbal: EmbeddedGimbal, los_dq: sp.Matrix,
+                             q_syms, w_syms, printer: _Printer) -> list[str]:
+    n = ctrl.n
     names = {sym: f"q_ref[{k}]" for k, sym in enumerate(q_syms)}
     names.update({sym: f"w[{k}]" for k, sym in enumerate(w_syms)})
     printer.names = names
-    body = _cse_block(printer, [(f"dq_ref[{i}]", los_dq[i]) for i in range(3)])
+    body = _cse_block(printer, [(f"dq_ref[{i}]", los_dq[i]) for i in range(n)])
     return [
-        "/* Joint rates [rad/s] that keep the camera (the roll gimbal) inertially still at the",
-        " * reference q_ref [rad] on a base turning at w = [p, q, r] in B [rad/s]: the dq output",
-        " * of the generated los_rates. Defined away from gimbal lock (cos(theta) = 0). */",
-        f"static void isp_{ctrl.name}_reference_rate(const isp_real q_ref[3], const isp_real w[3], "
-        "isp_real dq_ref[3]) {",
+        "/* Joint rates [rad/s] that keep, inertially still,",
+        f" * {_held(gimbal)},",
+        " * at the reference q_ref [rad] on a base turning at w = [p, q, r] in B [rad/s]: the dq",
+        " * output of the gimbal's generated los_rates. Defined away from gimbal lock (where the",
+        " * joints cannot turn the camera about some held axis). */",
+        f"static void isp_{ctrl.name}_reference_rate(const isp_real q_ref[{n}], "
+        f"const isp_real w[3], isp_real dq_ref[{n}]) {{",
         *body, "}"]
 
 
@@ -365,25 +497,33 @@ def _struct(ctrl: Controller, kind: str, fields: tuple[Field, ...]) -> list[str]
 _SIGNATURES = {
     "default_params": "void isp_{c}_default_params(isp_{c}_params *p)",
     "init": "void isp_{c}_init(isp_{c}_state *s, const isp_{c}_params *p)",
-    "set_reference": "void isp_{c}_set_reference(isp_{c}_state *s, const isp_real q_ref[3])",
-    "step": ("void isp_{c}_step(isp_{c}_state *s, const isp_{c}_params *p, const isp_real q[3],\n"
-             "    const isp_real dq[3], const isp_real w[3], isp_real tau[3])"),
+    "set_reference": "void isp_{c}_set_reference(isp_{c}_state *s, const isp_real q_ref[{n}])",
+    "step": ("void isp_{c}_step(isp_{c}_state *s, const isp_{c}_params *p, const isp_real q[{n}],\n"
+             "    const isp_real dq[{n}], const isp_real w[3], isp_real tau[{n}])"),
 }
+
+
+def default_params_line(controller: str) -> str:
+    """The line that opens ``isp_<ctrl>_default_params`` in the .c (the run time rewrites
+    the function's body, up to the next line ``}``, to write a config's values)."""
+    return _SIGNATURES["default_params"].format(c=controller) + " {"
+
 
 _USAGE = """\
  * Usage, once per sample period T_s = p.sample_time (a timer interrupt, say):
  *
  *   isp_{c}_params p;
  *   isp_{c}_state s;
- *   isp_{c}_default_params(&p);          (the paper's Table 3; change fields after it)
+ *   isp_{c}_default_params(&p);          (the defaults of isp_{c}.c; change fields after it)
  *   p.sample_time = 1e-4;                 [s]
  *   isp_{c}_init(&s, &p);
  *   every T_s:  isp_{c}_step(&s, &p, q, dq, w, tau);
  *
- * Inputs, every vector in the order [roll, pitch, yaw] = [phi, theta, psi]:
+ * Inputs, every per-joint vector of {n} in the gimbal's state order [{order}]
+ * (from the camera inward; index ISP_{C}_JOINT_<NAME> below):
  *   q   joint angles from the encoders [rad]: 0 where every gimbal frame coincides with the
- *       base's, positive as right-handed turns about the joint axes (roll about x of the
- *       pitch gimbal, pitch about y of the yaw gimbal, yaw about z of the base);
+ *       base's, positive as right-handed turns about the joint axes:
+{axes}
  *   dq  joint rates [rad/s], same order and signs (a motor speed estimate, or the
  *       difference of the encoder angles over T_s);
  *   w   base rates [p, q, r] [rad/s] from a rate gyro fixed to the base, in the base frame B
@@ -393,43 +533,69 @@ _USAGE = """\
  *       direction of positive q[i]; limited to +-p.torque_limit[i] when that is > 0.
  * The controller holds the line-of-sight reference itself (integrating the base rates), so
  * nothing else is needed; isp_{c}_set_reference re-points it.
+ * Held inertially still: {held}.
  * No heap, no globals, only <math.h>; isp_real is double, or float with -DISP_REAL_FLOAT.
  * Do not compile with -ffast-math (it removes the compensated sum of the reference)."""
 
 
-def _banner() -> str:
-    # export imports this module: keep the import out of the module's top
-    return "/*\n" + "".join(f" * {line}\n" for line in banner_lines()) + " */\n"
+def _banner(lines: list[str]) -> str:
+    return "/*\n" + "".join(f" * {line}\n" for line in lines) + " */\n"
 
 
-def header_text(ctrl: Controller) -> str:
+def _joint_lines(gimbal: EmbeddedGimbal) -> list[str]:
+    width = max(len(name) for name in gimbal.joints)
+    out = []
+    for k, (name, axis, parent) in enumerate(zip(gimbal.joints, gimbal.axes, gimbal.parents)):
+        where = "the base B" if parent == "base" else f"the {parent} body"
+        out.append(f" *         q[{k}] {name:<{width}}  about {axis} of {where}")
+    return out
+
+
+def header_text(ctrl: Controller, gimbal: EmbeddedGimbal = PAPER_GIMBAL,
+                banner: list[str] | None = None) -> str:
+    """``isp_<ctrl>.h`` for this gimbal."""
     c, guard = ctrl.name, f"ISP_{ctrl.name.upper()}_H"
+    if gimbal.n != ctrl.n:
+        raise ValueError(f"{gimbal.name} has {gimbal.n} joints, the controller {ctrl.n}")
+    chain = " -> ".join(reversed(gimbal.joints))
+    kind = {2: "two", 3: "three"}.get(gimbal.n, str(gimbal.n))
+    macro = f"ISP_{c.upper()}"
+    joint_macros = [f"#define {macro}_N_JOINTS {gimbal.n}"]
+    width = max(len(name) for name in gimbal.joints)
+    for k, (name, axis) in enumerate(zip(gimbal.joints, gimbal.axes)):
+        joint_macros.append(f"#define {macro}_JOINT_{name.upper():<{width}} {k}  "
+                            f"/* q[{k}], tau[{k}]: {name}, about {axis} */")
     lines = [
         f"/* isp_{c}: the {ctrl.title},",
-        " * for a three-axis gimbal (yaw -> pitch -> roll, the camera on the roll gimbal).",
+        f" * for the {kind}-axis gimbal {gimbal.name!r}: {chain} from the base outward,",
+        f" * the camera on the {gimbal.joints[0]} body.",
         " *",
-        _USAGE.format(c=c),
+        _USAGE.format(c=c, C=c.upper(), n=gimbal.n, order=", ".join(gimbal.joints),
+                      axes="\n".join(_joint_lines(gimbal)), held=_held(gimbal)),
         " */",
         f"#ifndef {guard}", f"#define {guard}", "",
         "/* One definition for every controller's header. */",
         "#ifndef ISP_REAL_DEFINED", "#define ISP_REAL_DEFINED", "#ifdef ISP_REAL_FLOAT",
         "typedef float isp_real;", "#else", "typedef double isp_real;", "#endif", "#endif", "",
+        "/* The joints: their number, and each one's index in q, dq, tau and every per-joint",
+        " * field of the structs (state order, from the camera inward). */",
+        *joint_macros, "",
         "#ifdef __cplusplus", 'extern "C" {', "#endif", "",
         "/* Parameters: set once, read by step(). */",
         *_struct(ctrl, "params", ctrl.params), "",
         "/* State: written by init() and step() only. */",
         *_struct(ctrl, "state", ctrl.state), "",
-        "/* Fill p with the defaults (the paper's Table 3, T_s = "
-        f"{DEFAULT_SAMPLE_TIME:g} s, no torque limit, hold_initial = 1). */",
+        f"/* Fill p with the defaults written in isp_{c}.c (the gains, T_s, no torque limit,",
+        " * hold_initial = 1; the comment there says where they come from). */",
         _SIGNATURES["default_params"].format(c=c) + ";",
         "/* Reset s: adaptive states to their initial values; the next step() starts the reference. */",
         _SIGNATURES["init"].format(c=c) + ";",
         "/* Re-point: hold the line of sight of these angles q_ref [rad] from now on. */",
-        _SIGNATURES["set_reference"].format(c=c) + ";",
+        _SIGNATURES["set_reference"].format(c=c, n=gimbal.n) + ";",
         "/* One sample: measurements in, torques tau [N m] out (see above). */",
-        _SIGNATURES["step"].format(c=c) + ";", "",
+        _SIGNATURES["step"].format(c=c, n=gimbal.n) + ";", "",
         "#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
-    return _banner() + "\n".join(lines)
+    return _banner(banner if banner is not None else banner_lines()) + "\n".join(lines)
 
 
 _MACROS = r"""#include <math.h>
@@ -463,17 +629,40 @@ _HELPERS = {
 }
 
 
-def _default_lines(ctrl: Controller) -> list[str]:
-    lines = []
-    for f in ctrl.params:
-        if not f.shape:
-            value = f.default
-            lines.append(f"  p->{f.name} = {value!r};" if f.ctype == "int"
-                         else f"  p->{f.name} = ISP_R({float(value)!r});")
+def default_lines(params: list[tuple[str, tuple[int, ...], str, Any]], note: str) -> list[str]:
+    """The body of ``isp_<ctrl>_default_params``: a comment, then one line per value.
+
+    Parameters
+    ----------
+    params : (name, shape, ctype, value) of each parameter field, in declaration order;
+        value nested lists of numbers of that shape.
+    note : where the values come from (one line).
+
+    The run time writes the same lines for a config's values (``isp embed --config``):
+    it formats them as this function does.
+    """
+    lines = note_lines(note)
+    for name, shape, ctype, value in params:
+        if not shape:
+            lines.append(f"  p->{name} = {int(value)!r};" if ctype == "int"
+                         else f"  p->{name} = ISP_R({float(value)!r});")
             continue
-        flat = _flatten(f.default)
-        for k, value in enumerate(flat):
-            lines.append(f"  {_element('p->', f.name, f.shape, k)} = ISP_R({float(value)!r});")
+        flat = _flatten(value)
+        size = 1
+        for d in shape:
+            size *= d
+        if len(flat) != size:
+            raise ValueError(f"default of {name}: {len(flat)} values for the shape {shape}")
+        for k, v in enumerate(flat):
+            lines.append(f"  {_element('p->', name, shape, k)} = ISP_R({float(v)!r});")
+    return lines
+
+
+def note_lines(note: str) -> list[str]:
+    """The comment that opens ``default_params``: where its values come from, wrapped."""
+    text = textwrap.wrap(f"Defaults: {note.replace('*/', '* /')}.", 88)
+    lines = [f"  /* {text[0]}", *(f"   * {line}" for line in text[1:])]
+    lines[-1] += " */"
     return lines
 
 
@@ -483,11 +672,15 @@ def _flatten(value) -> list:
     return [value]
 
 
-def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms) -> str:
-    c = ctrl.name
+def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms,
+                gimbal: EmbeddedGimbal = PAPER_GIMBAL, banner: list[str] | None = None,
+                defaults_note: str = PAPER_DEFAULTS_NOTE) -> str:
+    """``isp_<ctrl>.c``: the law, the reference rates ``los_dq`` (in ``q_syms``, state order,
+    and ``w_syms``, the base rates), the defaults and the discrete rules."""
+    c, n = ctrl.name, ctrl.n
     printer = _Printer(_law_names(ctrl))
     law = _law_function(ctrl, printer)
-    reference = _reference_rate_function(ctrl, los_dq, q_syms, w_syms, printer)
+    reference = _reference_rate_function(ctrl, gimbal, los_dq, q_syms, w_syms, printer)
     helpers = [_HELPERS[name] for name in ("isp_min", "isp_max", "isp_sign") if name in printer.used]
     state = {f.name: f for f in ctrl.state}
     init_states = []
@@ -503,9 +696,11 @@ def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms) -> str:
         for k in range(f.size()):
             updates.append(f"  {_element('s->', field_name, f.shape, k)} += "
                            f"p->sample_time * {_element('', rate, f.shape, k)};")
-    rate_decls = " ".join(f"isp_real {rate}{''.join(f'[{n}]' for n in state[fn].shape)};"
+    rate_decls = " ".join(f"isp_real {rate}{''.join(f'[{d}]' for d in state[fn].shape)};"
                           for rate, fn in ctrl.integrated)
     rate_args = ", ".join(rate for rate, _ in ctrl.integrated)
+    defaults = default_lines([(f.name, f.shape, f.ctype, f.default) for f in ctrl.params],
+                             defaults_note)
     lines = [
         f'#include "isp_{c}.h"', "", _MACROS,
         *helpers, "",
@@ -514,31 +709,31 @@ def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms) -> str:
         "  if (x > ISP_PI || x < -ISP_PI) x -= ISP_TWO_PI * ISP_FLOOR(x / ISP_TWO_PI + ISP_R(0.5));",
         "  return x;", "}", "",
         *reference, "", *law, "",
-        _SIGNATURES["default_params"].format(c=c) + " {", *_default_lines(ctrl), "}", "",
+        default_params_line(c), *defaults, "}", "",
         _SIGNATURES["init"].format(c=c) + " {", "  int i;",
-        "  for (i = 0; i < 3; ++i) {",
+        f"  for (i = 0; i < {n}; ++i) {{",
         "    s->q_ref[i] = p->q_ref0[i];", "    s->q_ref_carry[i] = ISP_R(0);",
         "    s->dq_ref[i] = ISP_R(0);", "  }",
         "  s->started = 0;", *init_states, "}", "",
-        _SIGNATURES["set_reference"].format(c=c) + " {", "  int i;",
-        "  for (i = 0; i < 3; ++i) {",
+        _SIGNATURES["set_reference"].format(c=c, n=n) + " {", "  int i;",
+        f"  for (i = 0; i < {n}; ++i) {{",
         f"    s->q_ref[i] = isp_{c}_wrap(q_ref[i]);", "    s->q_ref_carry[i] = ISP_R(0);", "  }",
         "}", "",
         "/* The reference at this sample: the measured angles or q_ref0 at the first call, then",
         " * Heun's rule over T_s on the line-of-sight rates (see the module's documentation). */",
         f"static void isp_{c}_advance_reference(isp_{c}_state *s, const isp_{c}_params *p,",
-        "    const isp_real q[3], const isp_real w[3]) {",
-        "  isp_real q_pred[3], dq_pred[3];",
+        f"    const isp_real q[{n}], const isp_real w[3]) {{",
+        f"  isp_real q_pred[{n}], dq_pred[{n}];",
         "  int i;",
         "  if (!s->started) {",
-        "    for (i = 0; i < 3; ++i) {",
+        f"    for (i = 0; i < {n}; ++i) {{",
         f"      if (p->hold_initial) s->q_ref[i] = isp_{c}_wrap(q[i]);",
         "    }",
         "    s->started = 1;",
         "  } else {",
-        "    for (i = 0; i < 3; ++i) q_pred[i] = s->q_ref[i] + p->sample_time * s->dq_ref[i];",
+        f"    for (i = 0; i < {n}; ++i) q_pred[i] = s->q_ref[i] + p->sample_time * s->dq_ref[i];",
         f"    isp_{c}_reference_rate(q_pred, w, dq_pred);",
-        "    for (i = 0; i < 3; ++i) {",
+        f"    for (i = 0; i < {n}; ++i) {{",
         "      /* Kahan: carry what q_ref + increment loses to rounding into the next sample. */",
         "      const isp_real increment = ISP_R(0.5) * p->sample_time * (s->dq_ref[i] + dq_pred[i]);",
         "      const isp_real y = increment - s->q_ref_carry[i];",
@@ -549,23 +744,23 @@ def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms) -> str:
         "  }",
         f"  isp_{c}_reference_rate(s->q_ref, w, s->dq_ref);",
         "}", "",
-        _SIGNATURES["step"].format(c=c) + " {",
-        f"  isp_real e[3], de[3]; {rate_decls}",
+        _SIGNATURES["step"].format(c=c, n=n) + " {",
+        f"  isp_real e[{n}], de[{n}]; {rate_decls}",
         "  int i;",
         f"  isp_{c}_advance_reference(s, p, q, w);",
-        "  for (i = 0; i < 3; ++i) {",
+        f"  for (i = 0; i < {n}; ++i) {{",
         f"    e[i] = isp_{c}_wrap(q[i] - s->q_ref[i]);",
         "    de[i] = dq[i] - s->dq_ref[i];",
         "  }",
         f"  isp_{c}_law(p, s, e, de, tau, {rate_args});",
-        "  for (i = 0; i < 3; ++i) {",
+        f"  for (i = 0; i < {n}; ++i) {{",
         "    const isp_real limit = p->torque_limit[i];",
         "    if (limit > 0) tau[i] = tau[i] > limit ? limit : (tau[i] < -limit ? -limit : tau[i]);",
         "  }",
         "  /* Forward Euler over T_s, as the simulator's sampled controller. */",
         *updates,
         "}", ""]
-    return _banner() + "\n".join(lines)
+    return _banner(banner if banner is not None else banner_lines()) + "\n".join(lines)
 
 
 def manifest(controllers: list[Controller]) -> dict:
@@ -586,19 +781,181 @@ def _nested(value):
     return [_nested(v) for v in value] if isinstance(value, (tuple, list)) else value
 
 
-def write_embedded(folder: Path, los_dq: sp.Matrix, q_syms, w_syms) -> list[Path]:
-    """Write isp_<ctrl>.h/.c for every controller and the manifest into ``folder``."""
+def write_embedded(folder: Path, los_dq: sp.Matrix, q_syms, w_syms,
+                   gimbal: EmbeddedGimbal = PAPER_GIMBAL,
+                   defaults: dict[str, dict[str, Any]] | None = None,
+                   banner: list[str] | None = None, stamp: str | None = None,
+                   defaults_note: str = PAPER_DEFAULTS_NOTE) -> list[Path]:
+    """Write isp_<ctrl>.h/.c for every controller and the manifest into ``folder``.
 
+    Parameters
+    ----------
+    folder : created if needed.
+    los_dq : the line-of-sight joint rates [rad/s], n rows, state order.
+    q_syms, w_syms : their joint-angle symbols (state order) and base-rate symbols [p, q, r].
+    gimbal : the joints the header names (default: the paper's).
+    defaults : per controller, its law fields' defaults (default: the paper's Table 3).
+    banner, stamp : the files' banner lines and the manifest's stamp (default: derive/'s).
+    defaults_note : where the defaults come from, for the comment of default_params.
+    """
     folder.mkdir(parents=True, exist_ok=True)
-    controllers = embedded_controllers()
+    controllers = embedded_controllers(gimbal.n, defaults)
+    banner = banner if banner is not None else banner_lines()
     written = []
     for ctrl in controllers:
-        for suffix, text in ((".h", header_text(ctrl)),
-                             (".c", source_text(ctrl, los_dq, q_syms, w_syms))):
+        for suffix, text in ((".h", header_text(ctrl, gimbal, banner)),
+                             (".c", source_text(ctrl, los_dq, q_syms, w_syms, gimbal, banner,
+                                                defaults_note))):
             path = folder / f"isp_{ctrl.name}{suffix}"
             path.write_text(text)
             written.append(path)
-    doc = {"banner": banner_lines(), "stamp": source_stamp(), "controllers": manifest(controllers)}
+    doc = {"banner": banner, "stamp": stamp if stamp is not None else source_stamp(),
+           "gimbal": gimbal.to_dict(), "controllers": manifest(controllers)}
     path = folder / MANIFEST
     path.write_text(json.dumps(doc, indent=1) + "\n")
     return written + [path]
+
+
+# --- Any gimbal ---------------------------------------------------------------------
+
+def _cramer(a: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
+    """a^-1 b for a 2 x 2 or 3 x 3 matrix by Cramer's rule, the formula of
+    ``gimbal.functions.solve_small`` (what the gimbal's generated los_rates evaluates)."""
+    n = a.rows
+    if n == 2:
+        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+        return sp.Matrix([b[0] * a[1, 1] - a[0, 1] * b[1], a[0, 0] * b[1] - b[0] * a[1, 0]]) / det
+    if n == 3:
+        def det3(c0, c1, c2):
+            return c0.dot(c1.cross(c2))
+        cols = [a[:, k] for k in range(3)]
+        det = det3(*cols)
+        return sp.Matrix([det3(*[b if j == k else cols[j] for j in range(3)])
+                          for k in range(3)]) / det
+    raise ValueError(f"Cramer's rule here takes 2 x 2 or 3 x 3, got {n} x {n}")
+
+
+def gimbal_reference_rates(description: dict[str, Any]) -> tuple[sp.Matrix, list, list]:
+    """The line-of-sight joint rates of a gimbal: dq = -(S J)^-1 S b (``gimbal.los``).
+
+    Returns
+    -------
+    (dq, q, w)
+        dq [rad/s], n rows in state order; the joint-angle symbols (state order) and the
+        base rates [p, q, r] in B it is written in.
+    """
+    from .gimbal.chain import make_chain
+    from .gimbal.kinematics import derive_kinematics
+    from .gimbal.los import derive_line_of_sight
+
+    chain = make_chain(description)
+    los = derive_line_of_sight(chain, derive_kinematics(chain))
+    return -_cramer(los.jacobian, los.rate_offset), list(chain.vector("q")), list(chain.w)
+
+
+def gimbal_embedded_sources() -> list[Path]:
+    """The modules a gimbal's embedded files are written from."""
+    gimbal_dir = DERIVE_DIR / "gimbal"
+    names = {"embedded.py", "controllers.py", "stamp.py"}
+    return sorted([*gimbal_dir.glob("*.py"), *(DERIVE_DIR / name for name in names)],
+                  key=source_name)
+
+
+def gimbal_embedded_stamp(description: dict[str, Any], defaults: dict[str, Any]) -> str:
+    """SHA-256 of the description, the defaults, the sources and the SymPy/CasADi versions."""
+    digest = hashlib.sha256(f"sympy {sp.__version__} casadi {ca.__version__}\n".encode())
+    digest.update(json.dumps(description, sort_keys=True).encode() + b"\0")
+    digest.update(json.dumps(defaults, sort_keys=True).encode() + b"\0")
+    for path in gimbal_embedded_sources():
+        digest.update(source_name(path).encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def gimbal_banner_lines(description: dict[str, Any], defaults: dict[str, Any], source: str,
+                        regenerate: str) -> list[str]:
+    """What wrote a gimbal's embedded files, from what, and how to regenerate them."""
+    sources = ", ".join(f"derive/{source_name(p)}" for p in gimbal_embedded_sources())
+    return [
+        f"Generated by `isp derive` (isp_codegen derive/embedded.py) for the gimbal "
+        f"{description['name']!r} from {source}. Do not edit: run `{regenerate}`.",
+        f"Sources: {source}, {sources}; the default gains of the run time's "
+        f"GimbalModel.law_defaults()",
+        f"SymPy {sp.__version__}, CasADi {ca.__version__}; "
+        f"stamp {gimbal_embedded_stamp(description, defaults)[:16]}",
+    ]
+
+
+def gimbal_defaults_note(description: dict[str, Any]) -> str:
+    return (f"the gimbal's default gains (GimbalModel.law_defaults(): `isp config --gimbal "
+            f"{description['name']}` prints them), T_s = {DEFAULT_SAMPLE_TIME:g} s, no torque "
+            "limit, hold_initial = 1")
+
+
+def write_gimbal_embedded_files(description: dict[str, Any], defaults: dict[str, Any],
+                                folder: Path, source: str,
+                                regenerate: str = "make derive") -> list[Path]:
+    """Derive a gimbal's embedded controllers and write them into ``folder``.
+
+    Parameters
+    ----------
+    description : ``GimbalDescription.to_dict()``.
+    defaults : per controller (``afsmc``, ``pid``, ``smc``), the default of each law
+        field of the C (``c``, ``a``, ``gamma``, ``eta``, ``leak``, ``breakpoints``,
+        ``outputs``, ``f0``, ``sigma0``; ``kp``, ``ki``, ``kd``) as nested lists for
+        the gimbal's joints in state order (the run time's law_defaults()).
+    source : the gimbal file, as the banner names it.
+    regenerate : the command the banner tells a reader to run instead of editing.
+    """
+    dq, q, w = gimbal_reference_rates(description)
+    return write_embedded(
+        folder, dq, q, w, EmbeddedGimbal.from_description(description), defaults,
+        gimbal_banner_lines(description, defaults, source, regenerate),
+        gimbal_embedded_stamp(description, defaults), gimbal_defaults_note(description))
+
+
+def write_gimbal_embedded(description: dict[str, Any], defaults: dict[str, Any], folder: Path,
+                          source: str, regenerate: str = "make derive") -> list[Path]:
+    """As :func:`write_gimbal_embedded_files`, all at once into ``folder`` (created).
+
+    Written into a temporary sibling folder first and moved into place only when all
+    of it succeeded, so a failure leaves ``folder`` as it was.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=folder.parent, prefix=f".{folder.name}-") as tmp:
+        written = []
+        for path in write_gimbal_embedded_files(description, defaults, Path(tmp), source,
+                                                regenerate):
+            os.replace(path, folder / path.name)
+            written.append(folder / path.name)
+    return written
+
+
+def is_fresh_gimbal_embedded(description: dict[str, Any], defaults: dict[str, Any],
+                             folder: Path) -> bool:
+    """True when ``folder`` holds these files for the current sources and defaults."""
+    try:
+        doc = json.loads((folder / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return False
+    return doc.get("stamp") == gimbal_embedded_stamp(description, defaults)
+
+
+def diff_gimbal_embedded(description: dict[str, Any], defaults: dict[str, Any],
+                         committed: Path, source: str, regenerate: str = "make derive") -> str:
+    """Regenerate into a temporary folder; a unified diff against ``committed`` ('' if equal)."""
+    import difflib
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fresh = Path(tmp)
+        write_gimbal_embedded_files(description, defaults, fresh, source, regenerate)
+        names = sorted({p.name for p in fresh.iterdir()} |
+                       ({p.name for p in committed.iterdir() if p.is_file()}
+                        if committed.is_dir() else set()))
+        chunks = []
+        for name in names:
+            old = (committed / name).read_text().splitlines(True) if (committed / name).exists() else []
+            new = (fresh / name).read_text().splitlines(True) if (fresh / name).exists() else []
+            if old != new:
+                diff = difflib.unified_diff(old, new, str(committed / name), f"fresh/{name}", n=1)
+                chunks.append("".join(list(diff)[:200]))
+        return "".join(chunks)

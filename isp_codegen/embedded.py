@@ -1,46 +1,97 @@
 """The embedded controllers at run time: their files, their structs, and a Python twin.
 
-``isp derive`` writes standalone C99 for each controller into
-``generated/embedded/`` (``isp_<ctrl>.h``, ``isp_<ctrl>.c``; see the module
-documentation of ``derive/embedded.py`` for the discrete rules) and a manifest
-of every struct field, ``embedded.json``. This module
+Every gimbal has its own standalone C99 of each controller (``isp_<ctrl>.h``,
+``isp_<ctrl>.c``; see ``derive/embedded.py`` for the discrete rules) and a
+manifest of every struct field, ``embedded.json``: its n joints (every per-joint
+field has n entries, in state order; the header names them,
+``ISP_<CTRL>_JOINT_<NAME>``), its own line-of-sight rates and its default gains
+(``GimbalModel.law_defaults()``). Where they are:
 
-- finds and copies those files (``isp embed``, ``make embedded``);
-- packs the parameter struct from a project config (:func:`parameter_values`);
-- and mirrors ``isp_<ctrl>_step`` in Python with the generated CasADi laws
-  (:class:`DiscreteController`): the same law, the same reference rule, the same
-  forward-Euler adaptation, evaluated in double. The tests compare the C's
-  torques with it.
+- a preset (``isp gimbals``, the paper's too): ``generated/gimbals/<preset>/embedded/``,
+  written by ``make derive`` and checked for freshness with the rest;
+- a gimbal file: the cache, beside its derived functions
+  (``<cache>/gimbals/<key>/embedded-<defaults>/``), derived with SymPy the first
+  time it is asked for (as ``model.load(NAME, gimbal=PATH)`` derives the functions);
+- ``generated/embedded/``: the paper's files from the paper's own derivation,
+  kept as they always were; the tests hold the ``paper`` preset's files to them.
+
+The API (``gimbal``: a GimbalModel, a preset's name or a gimbal file; None: the
+``paper`` preset; ``controller``: "afsmc", "pid" or "smc")
+
+- :func:`source_files` ``(controller, gimbal=None) -> [.h, .c]``: the files to compile;
+- :func:`manifest` ``(controller, gimbal=None) -> {"params": [...], "state": [...], ...}``:
+  every field ``{"name", "shape", "ctype", "unit", "doc", ["default"]}`` in declaration
+  order, shapes (n,), (n, n), (n, 7), (n, 5) or () for that gimbal;
+- :func:`parameter_values` ``(controller, law_params, sample_time, torque_limit=None,
+  q_ref0=None, hold_initial=True, gimbal=None) -> {field: array}``: the parameter
+  struct packed from the project's parameters (sized for the gimbal's joints);
+- :func:`copy_sources` ``(controller, out_dir, gimbal=None, config=None)``: what
+  ``isp embed`` writes, the defaults of ``default_params`` the config's when given;
+- :class:`DiscreteController` ``(controller, law_params, sample_time, ..., gimbal=None)``:
+  ``isp_<ctrl>_step`` mirrored in Python with the closed loop's CasADi law and the
+  gimbal's generated ``los_rates`` (the same reference rule and forward-Euler
+  adaptation, in double). The tests compare the C's torques with it.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
+import sys
 import tempfile
+import textwrap
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import model
 from .errors import UserError
+from .gimbal_model import GimbalModel, gimbal_model
 from .params import AfsmcParams, PidGains
+
+if TYPE_CHECKING:
+    from .config import Config
 
 CONTROLLERS = ("afsmc", "pid", "smc")
 EMBEDDED_DIR = "embedded"
 MANIFEST = "embedded.json"
+#: Axes of the generated laws: a gimbal of fewer joints idles the last (as closed_loop).
+LAW_AXES = 3
+#: Breakpoints of an idle axis (closed_loop's): only keep the idle fuzzy weights defined.
+_IDLE_BREAKPOINTS = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)
+#: The law fields of each controller's parameter struct (the others: sample_time,
+#: torque_limit, q_ref0, hold_initial).
+LAW_FIELDS = {
+    "afsmc": ("c", "a", "gamma", "eta", "leak", "breakpoints", "outputs", "f0", "sigma0"),
+    "smc": ("c", "a", "gamma", "eta", "leak", "outputs", "f0", "sigma0"),
+    "pid": ("kp", "ki", "kd"),
+}
+#: C field -> attribute of the project's parameter dataclass, where the names differ.
+_PARAM_SOURCES = {"leak": "sigma_leak"}
 
 
 def embedded_dir() -> Path:
-    """The folder of the generated embedded C (inside the generated folder)."""
+    """``generated/embedded/``: the paper's files from the paper's own derivation."""
     return model.generated_dir() / EMBEDDED_DIR
 
 
-def source_files(controller: str) -> list[Path]:
-    """``isp_<ctrl>.h`` and ``isp_<ctrl>.c`` of one controller."""
+def embedded_folder(gimbal: GimbalModel | str | os.PathLike[str] | None = None) -> Path:
+    """The folder of a gimbal's embedded files (a gimbal file's: derived on first use)."""
+    m = gimbal_model(gimbal)
+    if m.is_preset:
+        from .gimbal_functions import preset_folder
+        return preset_folder(str(m.spec)) / EMBEDDED_DIR
+    return _derived_into_cache(m)
+
+
+def source_files(controller: str,
+                 gimbal: GimbalModel | str | os.PathLike[str] | None = None) -> list[Path]:
+    """``isp_<ctrl>.h`` and ``isp_<ctrl>.c`` of one controller for ``gimbal`` (None: paper)."""
     _check_controller(controller)
-    folder = embedded_dir()
+    folder = embedded_folder(gimbal)
     files = [folder / f"isp_{controller}.h", folder / f"isp_{controller}.c"]
     for path in files:
         if not path.exists():
@@ -48,7 +99,7 @@ def source_files(controller: str) -> list[Path]:
     return files
 
 
-@lru_cache(maxsize=4)
+@lru_cache(maxsize=16)
 def _manifest(folder: Path) -> dict:
     path = folder / MANIFEST
     if not path.exists():
@@ -56,15 +107,189 @@ def _manifest(folder: Path) -> dict:
     return json.loads(path.read_text())
 
 
-def manifest(controller: str) -> dict:
-    """The manifest entry of one controller: ``params`` and ``state``, lists of fields
-    ``{"name", "shape", "ctype", "unit", "doc", ["default"]}`` in declaration order."""
+def manifest(controller: str, gimbal: GimbalModel | str | os.PathLike[str] | None = None) -> dict:
+    """The manifest entry of one controller for ``gimbal`` (None: the paper preset):
+    ``params`` and ``state``, lists of fields ``{"name", "shape", "ctype", "unit", "doc",
+    ["default"]}`` in declaration order, per-joint shapes for the gimbal's n joints."""
     _check_controller(controller)
-    return _manifest(embedded_dir())["controllers"][controller]
+    return _manifest(embedded_folder(gimbal))["controllers"][controller]
 
 
-def copy_sources(controller: str, out_dir: Path) -> list[Path]:
-    """Copy one controller's .h and .c into ``out_dir`` (created if its parent exists).
+def _check_controller(controller: str) -> None:
+    if controller not in CONTROLLERS:
+        raise UserError(f"unknown controller {controller!r}; choose from {', '.join(CONTROLLERS)}")
+
+
+# --- A gimbal file's files, derived on first use ----------------------------------------
+
+def law_values(controller: str, law_params) -> dict[str, np.ndarray]:
+    """The law fields of ``isp_<ctrl>_params`` (:data:`LAW_FIELDS`) from the project's
+    parameters (AfsmcParams, SmcParams or PidGains), as float arrays."""
+    expected = PidGains if controller == "pid" else AfsmcParams
+    if not isinstance(law_params, expected):
+        raise TypeError(f"{controller} needs {expected.__name__}")
+    return {name: np.asarray(getattr(law_params, _PARAM_SOURCES.get(name, name)), dtype=float)
+            for name in LAW_FIELDS[controller]}
+
+
+def law_defaults_fields(gimbal: GimbalModel) -> dict[str, dict[str, Any]]:
+    """The gimbal's default law fields of each controller, as nested lists (what the
+    derivation of its embedded files takes: ``GimbalModel.law_defaults()``)."""
+    defaults = gimbal.law_defaults()
+    return {c: {name: value.tolist() for name, value in law_values(c, defaults[c]).items()}
+            for c in CONTROLLERS}
+
+
+def _cache_folder(gimbal: GimbalModel) -> Path:
+    from .gimbal_functions import cache_folder
+
+    defaults = json.dumps(law_defaults_fields(gimbal), sort_keys=True).encode()
+    # The defaults follow the run time's gain rule, which the functions' key does not
+    # cover: a new rule writes a new folder.
+    return cache_folder(gimbal.description) / f"{EMBEDDED_DIR}-{hashlib.sha256(defaults).hexdigest()[:12]}"
+
+
+def _derived_into_cache(gimbal: GimbalModel) -> Path:
+    """The cached folder of a gimbal file's embedded files, derived now if it is not there.
+
+    As ``gimbal_functions.derive_into_cache``: told once on stderr, written into a
+    temporary folder renamed into place (a concurrent first use keeps whichever
+    copy is renamed first).
+    """
+    gimbal.function("los_rates")  # its functions first: the default gains need them
+    folder = _cache_folder(gimbal)
+    if (folder / MANIFEST).is_file():
+        return folder
+    desc = gimbal.description
+    sys.stderr.write(f"isp: deriving the embedded controllers of the gimbal {desc.name!r} of "
+                     f"{desc.source} (first use, a few seconds); cached in {folder}\n")
+    sys.stderr.flush()
+    try:
+        from .derive.embedded import write_gimbal_embedded_files
+    except ImportError as exc:  # pragma: no cover - SymPy is a dependency
+        raise UserError(f"deriving a gimbal file's embedded controllers needs SymPy ({exc}): "
+                        "pip install sympy==1.14.0") from None
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}-"))
+    try:
+        write_gimbal_embedded_files(
+            desc.to_dict(), law_defaults_fields(gimbal), staging,
+            source=f"{Path(desc.source).name} (sha256 {desc.content_hash[:16]})",
+            regenerate=f"isp embed --gimbal {desc.source}")
+        try:
+            os.rename(staging, folder)
+        except OSError:
+            if not (folder / MANIFEST).is_file():
+                raise
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return folder
+
+
+# --- Parameters -------------------------------------------------------------------------
+
+def config_sample_time(config: Config) -> tuple[float, str]:
+    """The sample period a config gives the board [s], and the key it comes from.
+
+    ``[hardware] sample_rate`` when set, else ``[simulation] controller_rate`` when
+    set, else ``[simulation] step`` (every step: 1e-4 s by default).
+    """
+    if config.hardware.sample_rate > 0:
+        return 1.0 / config.hardware.sample_rate, "1 / [hardware] sample_rate"
+    if config.simulation.controller_rate > 0:
+        return 1.0 / config.simulation.controller_rate, "1 / [simulation] controller_rate"
+    return float(config.simulation.step), "[simulation] step"
+
+
+def parameter_values(controller: str, law_params, sample_time: float,
+                     torque_limit=None, q_ref0=None, hold_initial: bool = True,
+                     gimbal: GimbalModel | str | os.PathLike[str] | None = None
+                     ) -> dict[str, np.ndarray]:
+    """Every field of ``isp_<ctrl>_params`` for ``gimbal`` from the project's parameters.
+
+    Parameters
+    ----------
+    controller : "afsmc", "pid" or "smc".
+    law_params : AfsmcParams (afsmc, smc) or PidGains (pid), sized for the gimbal's
+        n joints (``load_config(path, gimbal=model)`` gives them).
+    sample_time : T_s [s].
+    torque_limit : per joint [N m], shape (n,); inf (or 0, the board convention): none;
+        None: no limit.
+    q_ref0 : reference at the first call when ``hold_initial`` is False [rad], shape (n,);
+        None: zeros.
+    hold_initial : take the first measured angles as the reference.
+    gimbal : GimbalModel, a preset's name or a gimbal file; None: the paper preset.
+
+    Returns
+    -------
+    dict
+        Field name -> float array of the field's shape, in the manifest's order.
+
+    Raises
+    ------
+    TypeError
+        Parameters of the wrong controller.
+    ValueError
+        A value whose size is not the field's (parameters of another gimbal).
+    """
+    law = law_values(controller, law_params)
+    fields = manifest(controller, gimbal)["params"]
+    n = next(f["shape"][0] for f in fields if f["name"] == "torque_limit")
+    extra = {"sample_time": sample_time,
+             "torque_limit": np.zeros(n) if torque_limit is None else torque_limit,
+             "q_ref0": np.zeros(n) if q_ref0 is None else q_ref0,
+             "hold_initial": 1.0 if hold_initial else 0.0}
+    values = {}
+    for field in fields:
+        name = field["name"]
+        raw = np.asarray(extra[name] if name in extra else law[name], dtype=float)
+        if raw.size != int(np.prod(field["shape"])):
+            raise ValueError(f"{controller} parameter {name}: {raw.size} values for the "
+                             f"{n} joints' shape {tuple(field['shape'])}")
+        values[name] = raw.reshape(field["shape"])
+    return values
+
+
+def _default_lines(fields: list[dict], values: dict[str, np.ndarray], note: str) -> list[str]:
+    """The body of ``isp_<ctrl>_default_params`` for these values, formatted as
+    ``derive/embedded.default_lines`` formats it (a test holds the two to the byte)."""
+    text = textwrap.wrap(f"Defaults: {note.replace('*/', '* /')}.", 88)
+    lines = [f"  /* {text[0]}", *(f"   * {line}" for line in text[1:])]
+    lines[-1] += " */"
+    for field in fields:
+        name, shape = field["name"], tuple(field["shape"])
+        flat = np.asarray(values[name], dtype=float).ravel()
+        if name == "torque_limit":  # the board's "no limit" is 0
+            flat = np.where(np.isfinite(flat), flat, 0.0)
+        if not shape:
+            lines.append(f"  p->{name} = {int(flat[0])!r};" if field["ctype"] == "int"
+                         else f"  p->{name} = ISP_R({float(flat[0])!r});")
+            continue
+        for k, value in enumerate(flat):
+            index = f"[{k}]" if len(shape) == 1 else f"[{k // shape[1]}][{k % shape[1]}]"
+            lines.append(f"  p->{name}{index} = ISP_R({float(value)!r});")
+    return lines
+
+
+def with_defaults(text: str, controller: str, fields: list[dict],
+                  values: dict[str, np.ndarray], note: str) -> str:
+    """``isp_<ctrl>.c``'s text with the body of ``default_params`` written for ``values``."""
+    opening = f"void isp_{controller}_default_params(isp_{controller}_params *p) {{\n"
+    start = text.index(opening) + len(opening)
+    end = text.index("\n}\n", start)
+    return text[:start] + "\n".join(_default_lines(fields, values, note)) + text[end:]
+
+
+def copy_sources(controller: str, out_dir: Path,
+                 gimbal: GimbalModel | str | os.PathLike[str] | None = None,
+                 config: Config | None = None, config_source: str = "the config") -> list[Path]:
+    """Write one controller's .h and .c for ``gimbal`` into ``out_dir`` (created if its
+    parent exists).
+
+    Without ``config`` the files are the gimbal's generated ones, byte for byte. With
+    it, ``default_params`` fills the config's values instead (its ``[<controller>]``
+    gains for the gimbal's joints, the sample period of :func:`config_sample_time`, its
+    ``[simulation] torque_limit``); ``config_source`` names it in the file's comment.
 
     Each file is written under a temporary name and moved into place, so a failure
     never leaves a half-written file.
@@ -74,64 +299,32 @@ def copy_sources(controller: str, out_dir: Path) -> list[Path]:
         raise UserError(f"{out_dir}: --out must be a folder, and this is a file")
     if not out_dir.parent.exists():
         raise UserError(f"{out_dir}: folder {out_dir.parent} does not exist")
-    sources = source_files(controller)
+    m = gimbal_model(gimbal)
+    sources = source_files(controller, m)
+    texts = {path.name: path.read_text() for path in sources}
+    if config is not None:
+        sample_time, origin = config_sample_time(config)
+        fields = manifest(controller, m)["params"]
+        values = parameter_values(controller, getattr(config, controller), sample_time,
+                                  config.simulation.torque_limit, gimbal=m)
+        c_name = f"isp_{controller}.c"
+        texts[c_name] = with_defaults(
+            texts[c_name], controller, fields, values,
+            f"{config_source}: [{controller}] for the gimbal {m.name!r}, T_s = {sample_time:g} s "
+            f"({origin}), [simulation] torque_limit (0: none), hold_initial = 1")
     out_dir.mkdir(exist_ok=True)
     written = []
-    for source in sources:
-        fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{source.name}.")
+    for name, text in texts.items():
+        fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.")
         os.close(fd)
         try:
-            shutil.copyfile(source, tmp)
-            os.replace(tmp, out_dir / source.name)
+            Path(tmp).write_text(text)
+            os.replace(tmp, out_dir / name)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
-        written.append(out_dir / source.name)
+        written.append(out_dir / name)
     return written
-
-
-def _check_controller(controller: str) -> None:
-    if controller not in CONTROLLERS:
-        raise UserError(f"unknown controller {controller!r}; choose from {', '.join(CONTROLLERS)}")
-
-
-# --- Parameters -------------------------------------------------------------------------
-
-#: C field -> attribute of the project's parameter dataclass, where the names differ.
-_PARAM_SOURCES = {"leak": "sigma_leak"}
-
-
-def parameter_values(controller: str, law_params, sample_time: float,
-                     torque_limit=(0.0, 0.0, 0.0), q_ref0=(0.0, 0.0, 0.0),
-                     hold_initial: bool = True) -> dict[str, np.ndarray]:
-    """Every field of ``isp_<ctrl>_params`` from the project's parameters.
-
-    Parameters
-    ----------
-    controller : "afsmc", "pid" or "smc".
-    law_params : AfsmcParams (afsmc, smc) or PidGains (pid).
-    sample_time : T_s [s].
-    torque_limit : per axis [N m], shape (3,); inf (or 0, the board convention): none.
-    q_ref0 : reference at the first call when ``hold_initial`` is False [rad], shape (3,).
-    hold_initial : take the first measured angles as the reference.
-
-    Returns
-    -------
-    dict
-        Field name -> float array of the field's shape, in the manifest's order.
-    """
-    expected = PidGains if controller == "pid" else AfsmcParams
-    if not isinstance(law_params, expected):
-        raise TypeError(f"{controller} needs {expected.__name__}")
-    extra = {"sample_time": sample_time, "torque_limit": torque_limit, "q_ref0": q_ref0,
-             "hold_initial": 1.0 if hold_initial else 0.0}
-    values = {}
-    for field in manifest(controller)["params"]:
-        name = field["name"]
-        raw = extra[name] if name in extra else getattr(law_params, _PARAM_SOURCES.get(name, name))
-        value = np.asarray(raw, dtype=float).reshape(field["shape"])
-        values[name] = value
-    return values
 
 
 # --- The Python twin ---------------------------------------------------------------------
@@ -144,64 +337,68 @@ def wrap_angle(x: np.ndarray) -> np.ndarray:
 
 
 class DiscreteController:
-    """``isp_<ctrl>_step`` in Python: the generated CasADi law and the C's discrete rules.
+    """``isp_<ctrl>_step`` in Python: the closed loop's CasADi law and the C's discrete rules.
 
     The reference and the adaptive states are advanced in NumPy in the C's order
-    of operations (CasADi would simplify the compensated sum away); the law and
-    the line-of-sight rates are the generated CasADi functions, each called with
-    one packed vector per sample (the parameters folded in as constants), which
-    is what keeps a Python loop over samples affordable.
+    of operations (CasADi would simplify the compensated sum away); the law (the
+    generated three-axis law, a two-joint gimbal's on its first rows, the last idle,
+    as the closed loop flies it) and the line-of-sight rates (the gimbal's generated
+    ``los_rates``) are CasADi functions, each called with one packed vector per
+    sample (the parameters folded in as constants), which is what keeps a Python
+    loop over samples affordable.
 
     Parameters
     ----------
     controller : "afsmc", "pid" or "smc".
-    law_params : AfsmcParams or PidGains.
+    law_params : AfsmcParams or PidGains, sized for the gimbal's joints.
     sample_time : T_s [s].
-    torque_limit, q_ref0, hold_initial : as in :func:`parameter_values`.
+    torque_limit, q_ref0, hold_initial, gimbal : as in :func:`parameter_values`.
     """
 
     def __init__(self, controller: str, law_params, sample_time: float,
-                 torque_limit=(0.0, 0.0, 0.0), q_ref0=(0.0, 0.0, 0.0), hold_initial: bool = True):
+                 torque_limit=None, q_ref0=None, hold_initial: bool = True,
+                 gimbal: GimbalModel | str | os.PathLike[str] | None = None):
         _check_controller(controller)
+        self.gimbal = gimbal_model(gimbal)
+        self.n = n = self.gimbal.n
         self.controller = controller
         self.values = parameter_values(controller, law_params, sample_time, torque_limit,
-                                       q_ref0, hold_initial)
+                                       q_ref0, hold_initial, self.gimbal)
         self.sample_time = float(sample_time)
+        # The law's inputs have the C's field names; f0 and sigma0 only start the states.
+        constants = {k: v for k, v in law_values(controller, law_params).items()
+                     if k not in ("f0", "sigma0")}
         if controller == "pid":
-            constants = {k: getattr(law_params, k) for k in ("kp", "ki", "kd")}
             self.rates = {"dintegral": "integral"}
-            sizes = {"integral": 3}
+            sizes = {"integral": n}
         else:
-            constants = {"c": law_params.c, "a": law_params.a, "gamma": law_params.gamma.ravel(),
-                         "eta": law_params.eta, "leak": law_params.sigma_leak,
-                         "breakpoints": law_params.breakpoints.ravel(),
-                         "outputs": law_params.outputs.ravel()}
+            constants.setdefault("breakpoints", np.asarray(law_params.breakpoints, float))
             self.rates = {"dsigma": "sigma", "df": "f"}
-            sizes = {"sigma": 3, "f": 9}
+            sizes = {"sigma": n, "f": n * n}
         self._state_sizes = sizes
-        self._ref, self._law = _twin_functions(controller, constants, sizes)
+        self._ref, self._law = _twin_functions(controller, constants, sizes, self.gimbal)
         self.reset()
 
     def reset(self) -> None:
         """``isp_<ctrl>_init``."""
         v = self.values
         self.q_ref = v["q_ref0"].copy()
-        self.q_ref_carry = np.zeros(3)
-        self.dq_ref = np.zeros(3)
+        self.q_ref_carry = np.zeros(self.n)
+        self.dq_ref = np.zeros(self.n)
         self.started = False
-        self.s = np.full(3, np.nan)  # the sliding variable at the last sample (sliding laws)
+        self.s = np.full(self.n, np.nan)  # the sliding variable at the last sample (sliding laws)
         if self.controller == "pid":
-            self.states = {"integral": np.zeros(3)}
+            self.states = {"integral": np.zeros(self.n)}
         else:
             self.states = {"sigma": v["sigma0"].copy(), "f": v["f0"].ravel().copy()}
 
     def reference_rate(self, q_ref: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """The generated los_rates' dq [rad/s] at q_ref [rad], base rates w in B [rad/s]."""
+        """The gimbal's los_rates dq [rad/s] at q_ref (n,) [rad], base rates w in B [rad/s]."""
         return np.array(self._ref(np.concatenate([q_ref, w]))).ravel()
 
     def step(self, q, dq, w) -> np.ndarray:
-        """One sample: joint angles q [rad], joint rates dq [rad/s], base rates w [p, q, r]
-        in B [rad/s], each shape (3,), [roll, pitch, yaw]; returns tau [N m], shape (3,)."""
+        """One sample: joint angles q [rad], joint rates dq [rad/s], each shape (n,) in state
+        order, base rates w [p, q, r] in B [rad/s], shape (3,); returns tau [N m], shape (n,)."""
         q, dq, w = (np.asarray(v, dtype=float) for v in (q, dq, w))
         T = self.sample_time
         if not self.started:
@@ -221,34 +418,59 @@ class DiscreteController:
         de = dq - self.dq_ref
         packed = np.concatenate([e, de, *(self.states[k] for k in self._state_sizes)])
         out = np.array(self._law(packed)).ravel()
-        tau = out[:3]
-        offset = 3
+        n = self.n
+        tau = out[:n]
+        offset = n
         for state in self.rates.values():
-            n = self._state_sizes[state]
-            self.states[state] = self.states[state] + T * out[offset:offset + n]
-            offset += n
+            size = self._state_sizes[state]
+            self.states[state] = self.states[state] + T * out[offset:offset + size]
+            offset += size
         if self.controller != "pid":
-            self.s = out[offset:offset + 3]
+            self.s = out[offset:offset + n]
         limit = self.values["torque_limit"]
         return np.where(limit > 0, np.clip(tau, -limit, limit), tau)
 
 
-def _twin_functions(controller: str, constants: dict, sizes: dict):
+def _idle_padded(name: str, value, n: int):
+    """A law input for n joints padded to the law's three axes with an idle last row,
+    as ``ClosedLoop._idle_padded`` pads it."""
+    import casadi as ca
+
+    idle = LAW_AXES - n
+    if idle == 0:
+        return value
+    if name in ("f", "gamma"):  # n x n row-major -> 3 x 3, zero rows and columns
+        rows = [ca.vertcat(value[n * i:n * (i + 1)], ca.DM.zeros(idle)) for i in range(n)]
+        return ca.vertcat(*rows, ca.DM.zeros(LAW_AXES * idle))
+    if name == "breakpoints":
+        return ca.vertcat(value, ca.DM(list(_IDLE_BREAKPOINTS) * idle))
+    if name == "outputs":
+        return ca.vertcat(value, ca.DM.zeros(5 * idle))
+    return ca.vertcat(value, ca.DM.zeros(idle))
+
+
+def _twin_functions(controller: str, constants: dict, sizes: dict, gimbal: GimbalModel):
     """(reference rate of [q_ref, w], law of [e, de, states] -> [tau, rates, s]) in CasADi."""
     import casadi as ca
 
-    v = ca.SX.sym("q_ref_w", 6)
-    los = model.load("los_rates")
-    ref = ca.Function("reference_rate", [v], [los(q=v[:3], w=v[3:], dw=ca.DM.zeros(3))["dq"]])
+    n = gimbal.n
+    v = ca.SX.sym("q_ref_w", n + 3)
+    los = gimbal.function("los_rates")
+    ref = ca.Function("reference_rate", [v], [los(q=v[:n], w=v[n:], dw=ca.DM.zeros(3))["dq"]])
     law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
-    n_states = sum(sizes.values())
-    x = ca.SX.sym("e_de_states", 6 + n_states)
-    inputs = {"e": x[:3], "de": x[3:6]}
-    offset = 6
-    for name, n in sizes.items():
-        inputs[name] = x[offset:offset + n]
-        offset += n
-    inputs.update({k: ca.DM(np.asarray(val, dtype=float)) for k, val in constants.items()})
-    out = law(**inputs)
-    rates = [out["dintegral"]] if controller == "pid" else [out["dsigma"], out["df"], out["s"]]
-    return ref, ca.Function("law", [x], [ca.vertcat(out["tau"], *rates)])
+    x = ca.SX.sym("e_de_states", 2 * n + sum(sizes.values()))
+    inputs = {"e": x[:n], "de": x[n:2 * n]}
+    offset = 2 * n
+    for name, size in sizes.items():
+        inputs[name] = x[offset:offset + size]
+        offset += size
+    inputs.update({k: ca.DM(np.asarray(val, dtype=float).ravel()) for k, val in constants.items()})
+    out = law(**{name: _idle_padded(name, value, n) for name, value in inputs.items()})
+
+    def cut(name):
+        if name == "df":  # row-major 3 x 3 -> the joints' n x n block
+            return ca.vertcat(*[out[name][LAW_AXES * i:LAW_AXES * i + n] for i in range(n)])
+        return out[name][:n]
+
+    rates = ["dintegral"] if controller == "pid" else ["dsigma", "df", "s"]
+    return ref, ca.Function("law", [x], [ca.vertcat(cut("tau"), *(cut(r) for r in rates))])

@@ -49,12 +49,17 @@ def run(args: argparse.Namespace) -> int:
     except ImportError as exc:
         raise UserError(f"`isp derive` needs SymPy ({exc}); install with "
                         f"`pip install sympy==1.14.0`") from None
+    from ..derive import embedded as embedded_export
+
     folder = ensure_folder(args.out) if args.out is not None else generated_dir()
     presets = [(read_preset(name), folder / "gimbals" / name) for name in preset_names()]
     if args.check:
         diff = export.diff_generated(folder)
         for gimbal, target in presets:
             diff += gimbal_export.diff_gimbal(gimbal.to_dict(), target, _preset_source(gimbal))
+        for desc, defaults, target in _embedded_presets(presets):
+            diff += embedded_export.diff_gimbal_embedded(desc, defaults, target,
+                                                         _preset_source_of(desc))
         if diff:
             sys.stdout.write(diff)
             sys.stderr.write(f"isp: {folder} is stale; run `make derive`\n")
@@ -62,7 +67,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{folder} is fresh")
         return 0
     if args.if_stale and export.is_fresh(folder) and all(
-            gimbal_export.is_fresh(g.to_dict(), target) for g, target in presets):
+            gimbal_export.is_fresh(g.to_dict(), target) for g, target in presets) and all(
+            embedded_export.is_fresh_gimbal_embedded(desc, defaults, target)
+            for desc, defaults, target in _embedded_presets(presets)):
         print(f"{folder} is up to date (stamp {export.source_stamp()[:12]})")
         return 0
     for path in export.write_generated(folder):
@@ -70,7 +77,29 @@ def run(args: argparse.Namespace) -> int:
     for gimbal, target in presets:
         for path in gimbal_export.write_gimbal(gimbal.to_dict(), target, _preset_source(gimbal)):
             print(path)
+    # After the presets' functions: their default gains come from them.
+    for desc, defaults, target in _embedded_presets(presets):
+        for path in embedded_export.write_gimbal_embedded(desc, defaults, target,
+                                                          _preset_source_of(desc)):
+            print(path)
     return 0
+
+
+def _preset_source_of(description: dict) -> str:
+    return f"isp_codegen/gimbals/{description['name']}.toml"
+
+
+def _embedded_presets(presets: list[tuple[GimbalDescription, Path]]) -> list[tuple[dict, dict, Path]]:
+    """(description, default gains, folder) of each preset's embedded controllers.
+
+    The default gains are the run time's (``GimbalModel.law_defaults()``), from the
+    presets' functions in the package's generated folder.
+    """
+    from ..embedded import EMBEDDED_DIR, law_defaults_fields
+    from ..gimbal_model import gimbal_model
+
+    return [(gimbal.to_dict(), law_defaults_fields(gimbal_model(gimbal.name)), target / EMBEDDED_DIR)
+            for gimbal, target in presets]
 
 
 def _run_gimbal(args: argparse.Namespace) -> int:
@@ -108,4 +137,10 @@ def _run_gimbal(args: argparse.Namespace) -> int:
         return 0
     for path in gimbal_export.write_gimbal(gimbal.to_dict(), folder, source, regenerate):
         print(path)
+    if preset and args.out is None:
+        from ..derive import embedded as embedded_export
+
+        for desc, defaults, target in _embedded_presets([(gimbal, folder)]):
+            for path in embedded_export.write_gimbal_embedded(desc, defaults, target, source):
+                print(path)
     return 0

@@ -1,7 +1,11 @@
-"""`isp embed`: copy one controller's standalone C (isp_<ctrl>.h, isp_<ctrl>.c) into a folder.
+"""`isp embed`: write one controller's standalone C (isp_<ctrl>.h, isp_<ctrl>.c) for a gimbal.
 
-The files are the ones `isp derive` wrote into generated/embedded/; copying needs
-neither SymPy nor CasADi. How to drop them into firmware: the README, "On your board".
+The files are the gimbal's (``--gimbal``, default the paper's): its joints, named in
+the header, its line-of-sight rates and its default gains. A preset's were written by
+`isp derive` into generated/gimbals/<preset>/embedded/ (copying needs neither SymPy
+nor CasADi); a gimbal file's are derived on first use into the cache. With
+``--config``, ``default_params`` fills the config's gains, sample period and torque
+limit instead. How to drop them into firmware: the README, "On your board".
 """
 from __future__ import annotations
 
@@ -9,17 +13,27 @@ import argparse
 from pathlib import Path
 
 from ..embedded import CONTROLLERS, copy_sources
+from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
-        "embed", help="write a controller's standalone C99 (isp_<ctrl>.h/.c) into a folder")
+        "embed", help="write a controller's standalone C99 (isp_<ctrl>.h/.c) for a gimbal into "
+                      "a folder")
     p.add_argument("--controller", required=True, choices=CONTROLLERS)
+    add_gimbal_argument(p)
+    p.add_argument("--config", type=Path, default=None,
+                   help="TOML config whose gains ([<controller>]), sample period ([hardware] "
+                        "sample_rate, else [simulation] controller_rate, else step) and "
+                        "[simulation] torque_limit become the defaults of default_params")
     p.add_argument("--out", required=True, type=Path, help="folder to write into")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    for path in copy_sources(args.controller, args.out):
+    gimbal, config = gimbal_and_config(args)
+    written = copy_sources(args.controller, args.out, gimbal,
+                           config if args.config is not None else None, str(args.config))
+    for path in written:
         print(path)
     return 0
