@@ -98,24 +98,6 @@ SENSORS = Layout([
 _UNLOGGED_STATE = ("q_ref_carry", "dq_ref", "started")
 
 
-def _embedded(function: Callable, *args, gimbal: GimbalModel, **kwargs):
-    """``function(*args, gimbal=gimbal, **kwargs)`` of ``embedded``; while it serves only
-    the paper's gimbal (no ``gimbal`` keyword), the paper preset only."""
-    import inspect
-
-    if "gimbal" in inspect.signature(function).parameters:
-        return function(*args, gimbal=gimbal, **kwargs)
-    if not gimbal.is_paper:
-        raise UserError(f"the embedded C controllers are generated for the paper's gimbal only, "
-                        f"not {gimbal.name}")
-    return function(*args, **kwargs)
-
-
-def manifest(controller: str, gimbal: GimbalModel) -> dict:
-    """The embedded controller's struct fields on ``gimbal`` (``embedded.manifest``)."""
-    return _embedded(embedded.manifest, controller, gimbal=gimbal)
-
-
 def struct_dtype(fields: list[dict], precision: str) -> np.dtype:
     """The NumPy layout of a C struct of the manifest's ``fields``: C's alignment
     (``align=True``); ``isp_real`` is float64, or float32 in the float build."""
@@ -123,12 +105,6 @@ def struct_dtype(fields: list[dict], precision: str) -> np.dtype:
     types = {"isp_real": real, "int": np.intc}
     return np.dtype([(f["name"], types[f["ctype"]], tuple(f["shape"])) for f in fields],
                     align=True)
-
-
-def logged_state_fields(controller: str, gimbal: GimbalModel | None = None) -> list[dict]:
-    """The controller state fields the run logs: q_ref, then the adaptive states."""
-    gimbal = gimbal if gimbal is not None else gimbal_model(None)
-    return [f for f in manifest(controller, gimbal)["state"] if f["name"] not in _UNLOGGED_STATE]
 
 
 def hardware_loop(controller: str, plant: str, gimbal: GimbalModel | None) -> ClosedLoop:
@@ -160,7 +136,7 @@ def c_source(controller: str, plant: str = "full", gimbal: GimbalModel | None = 
     ``c/hardware.c``."""
     model = gimbal if gimbal is not None else gimbal_model(None)
     loop = hardware_loop(controller, plant, _loop_gimbal(model, plant))
-    files = _embedded(embedded.source_files, controller, gimbal=model)
+    files = embedded.source_files(controller, model)
     source = next(path for path in files if path.suffix == ".c")
     return loop_source(loop) + _defines(loop, source, controller) + DRIVER_SOURCE.read_text()
 
@@ -212,7 +188,7 @@ def build(controller: str, plant: str = "full", precision: str = "double",
     on = "" if model.is_paper else f" on the gimbal {model.name}"
     built = build_library(
         c_source(controller, plant, model), f"isp_hw_{controller}_{plant}_{precision}_{loop.key}",
-        includes=_embedded(embedded.source_files, controller, gimbal=model),
+        includes=embedded.source_files(controller, model),
         flags=["-DISP_REAL_FLOAT"] if precision == "float" else [], cc=cc, notify=notify,
         message=f"compiling the embedded {controller} controller in the loop ({precision}{on})")
     handle = built.handle
@@ -230,7 +206,7 @@ def build(controller: str, plant: str = "full", precision: str = "double",
         _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
     sizes = np.zeros(3, dtype=np.int64)
     handle.isp_hw_sizes(sizes)
-    info = manifest(controller, model)
+    info = embedded.manifest(controller, model)
     params_dtype = struct_dtype(info["params"], precision)
     state_dtype = struct_dtype(info["state"], precision)
     if (params_dtype.itemsize, state_dtype.itemsize) != (int(sizes[1]), int(sizes[2])):
@@ -342,8 +318,8 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
     p = loop.parameter_vector(spec.plant_bodies, None, spec.options,
                               motor_rate=2 * math.pi * hw.motor_bandwidth)
     limit = np.asarray(spec.options.torque_limit, dtype=float)
-    values = _embedded(embedded.parameter_values, spec.controller, spec.law_params, sample_time,
-                       limit, gimbal=model)
+    values = embedded.parameter_values(spec.controller, spec.law_params, sample_time, limit,
+                                       gimbal=model)
     params = np.zeros(1, dtype=library.params_dtype)
     for name, value in values.items():
         params[name] = value
