@@ -94,6 +94,7 @@ def test_wheel_holds_the_gimbal_presets_and_their_derivation(wheel):
     for preset in ("paper", "paper-imbalanced", "pan-tilt", "yaw-roll-pitch"):
         assert f"isp_codegen/gimbals/{preset}.toml" in names
         assert f"isp_codegen/generated/gimbals/{preset}/functions.json" in names
+        assert f"isp_codegen/generated/gimbals/{preset}/embedded/isp_afsmc.c" in names
     assert "isp_codegen/derive/gimbal/dynamics.py" in names
 
 
