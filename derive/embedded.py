@@ -26,11 +26,13 @@ The C is printed from the same SymPy expressions as the simulated controllers:
 the laws of ``controllers.controller_laws()`` (on two joints, with the third axis
 idle, exactly as the closed loop embeds two joints in the three-axis law: see
 :func:`joint_law`) and the line-of-sight rates, through SymPy's C99 printer after
-common-subexpression elimination. Only
-``<math.h>``; no heap, no globals (nothing but ``static`` functions and
-macros); ``isp_real`` is double, or float with ``-DISP_REAL_FLOAT`` (every
-literal is cast to it and the math functions take their ``f`` variants, so a
-float build does no double arithmetic).
+common-subexpression elimination. Only ``<math.h>``; no heap, no globals
+(nothing but ``static`` functions and macros); ``isp_real`` is double, or float
+with ``-DISP_REAL_FLOAT`` (every literal is cast to it and the math functions take
+their ``f`` variants, so a float build does no double arithmetic). The body of
+``isp_<ctrl>_default_params`` is one comment and one line per value
+(:func:`default_lines`), so that the run time can write a config's values in
+its place (``isp embed --config``) without SymPy.
 
 One call of ``isp_<ctrl>_step`` per sample period T_s (``p.sample_time``), at
 sample k (time t_k = k T_s):
@@ -148,6 +150,12 @@ class EmbeddedGimbal:
         return cls(description["name"], tuple(reversed(names)),
                    tuple(reversed([j["axis"] for j in description["joints"]])),
                    tuple(reversed(parents)), description["stabilize"], description["los_axis"])
+
+    def __post_init__(self):
+        upper = [name.upper() for name in self.joints]
+        if len(set(upper)) != len(upper):
+            raise ValueError(f"gimbal {self.name!r}: joints {', '.join(self.joints)} name the "
+                             f"same macro ISP_<CTRL>_JOINT_<NAME>: rename one")
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "joints": list(self.joints), "axes": list(self.axes),

@@ -156,11 +156,15 @@ def _derived_into_cache(gimbal: GimbalModel) -> Path:
     temporary folder renamed into place (a concurrent first use keeps whichever
     copy is renamed first).
     """
+    desc = gimbal.description
+    if len({name.upper() for name in gimbal.joints}) != gimbal.n:
+        raise UserError(f"{desc.source}: the joints {', '.join(gimbal.joints)} differ only in "
+                        f"case, and the C's macros ISP_<CTRL>_JOINT_<NAME> are upper case: "
+                        f"rename one")
     gimbal.function("los_rates")  # its functions first: the default gains need them
     folder = _cache_folder(gimbal)
     if (folder / MANIFEST).is_file():
         return folder
-    desc = gimbal.description
     sys.stderr.write(f"isp: deriving the embedded controllers of the gimbal {desc.name!r} of "
                      f"{desc.source} (first use, a few seconds); cached in {folder}\n")
     sys.stderr.flush()

@@ -178,6 +178,17 @@ def test_bad_input_is_one_line_and_exit_2(argv, problem, tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_joints_that_differ_only_in_case_are_refused(unseen_file, tmp_path, capsys):
+    """Their macros ISP_<CTRL>_JOINT_<NAME> would be one: refused in one line."""
+    path = tmp_path / "cases.toml"
+    path.write_text(unseen_file.read_text().replace('name = "pan"', 'name = "Tilt"'))
+    assert main(["embed", "--controller", "pid", "--gimbal", str(path), "--out",
+                 str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[-1].startswith("isp: error:") and "differ only in case" in err[-1]
+    assert "Traceback" not in "".join(err) and not (tmp_path / "out").exists()
+
+
 def test_embed_rejects_bad_output(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
