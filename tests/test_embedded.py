@@ -2,8 +2,9 @@
 named, and the torques of a recorded closed-loop run against the Python controller (the
 closed loop's CasADi law and the gimbal's los_rates), in double and in float.
 
-Every test runs on each preset and on an unseen two-joint gimbal file (tilt about -y of
-the base, then pan about z of the tilt body), derived on first use into the cache.
+Every test runs on each preset and on two unseen gimbal files, derived on first use into
+the cache: two joints (tilt about -y of the base, then pan about z of the tilt body) and
+three in roll -> pitch -> yaw order (products of inertia, imbalance).
 """
 from __future__ import annotations
 
@@ -53,8 +54,43 @@ com = [1e-3, 0.0, 0.0]
 viscous = 1e-3
 coulomb = 2e-3
 """
+#: A three-joint gimbal in the order no preset has, roll -> pitch (about -y) -> yaw from
+#: the base outward, every body with products of inertia and off its centre of mass.
+UNSEEN_THREE = """\
+name = "roll-pitch-yaw"
+stabilize = "attitude"
+los_axis = "x"
+
+[[joint]]
+name = "outer_roll"
+axis = "x"
+inertia = [9e-4, 8e-4, 7e-4, 2e-5, 0.0, 1e-5]
+mass = 0.4
+com = [0.0, 0.01, 0.0]
+viscous = 1e-3
+coulomb = 2e-3
+
+[[joint]]
+name = "mid_pitch"
+axis = "-y"
+inertia = [5e-4, 6e-4, 4e-4, 0.0, 3e-5, 0.0]
+mass = 0.3
+com = [0.002, 0.0, -0.003]
+viscous = 1e-3
+coulomb = 2e-3
+
+[[joint]]
+name = "cam_yaw"
+axis = "z"
+inertia = [3e-4, 4e-4, 3.5e-4, 1e-5, 0.0, -2e-5]
+mass = 0.5
+com = [0.001, 0.0, 0.0005]
+viscous = 1e-3
+coulomb = 2e-3
+"""
 UNSEEN = "unseen tilt-pan file"
-GIMBALS = (*preset_names(), UNSEEN)
+UNSEEN_3 = "unseen roll-pitch-yaw file"
+GIMBALS = (*preset_names(), UNSEEN, UNSEEN_3)
 
 #: The recorded run: each gimbal's default gains, synthetic boat motion, the controller
 #: sampled at 10 kHz (the paper's gains diverge at 5 kHz) over RK4 steps of half that
@@ -119,11 +155,13 @@ def _gcc() -> str:
 
 @pytest.fixture(scope="module")
 def models(tmp_path_factory) -> dict[str, GimbalModel]:
-    """Every preset's model and the unseen file's (its functions and C derived on first use)."""
-    path = tmp_path_factory.mktemp("gimbal") / "tilt-pan.toml"
-    path.write_text(UNSEEN_GIMBAL)
+    """Every preset's model and the unseen files' (their functions and C derived on first use)."""
+    folder = tmp_path_factory.mktemp("gimbal")
     out = {name: gimbal_model(name) for name in preset_names()}
-    out[UNSEEN] = gimbal_model(path)
+    for name, text, file in ((UNSEEN, UNSEEN_GIMBAL, "tilt-pan.toml"),
+                             (UNSEEN_3, UNSEEN_THREE, "roll-pitch-yaw.toml")):
+        (folder / file).write_text(text)
+        out[name] = gimbal_model(folder / file)
     return out
 
 
