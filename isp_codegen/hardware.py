@@ -43,14 +43,18 @@ controller's own, so gyro noise and bias that walk the controller's reference aw
 count as pointing error; the controller's reference is logged beside it
 (``states["q_ref_controller"]``).
 
-The plant starts as ``simulate`` starts it (``[simulation] start``): at rest, or on
-the reference, its rates the line-of-sight rates at t = 0, here the embedded
-controller's own (its ``isp_<ctrl>_reference_rate``, in its precision), so that
-with ideal sensors its first sample sees no error at all, as the simulated
-controller's does. Two computations of those rates (the C's, CasADi's) differ in
-the last bit, and a switching law (smc's sign(s)) turns the sign of that bit into
-a full switching torque and a different run. The log holds the state before each step (no
-row for the state after the last one: the controller would have to sample it).
+The plant starts as ``simulate`` starts it (``[simulation] start``, the same
+``initial_rates``): at rest, or on the reference, its joint rates the gimbal's
+generated line-of-sight rates at t = 0. Started on the reference, the controller's
+first error is then the last bit of two computations of those rates (the C's and
+CasADi's), as the simulated controller's is of its own two; a switching law (smc's
+sign(s)) turns the sign of that bit into a kick of its switching gain, so smc's
+runs from the reference agree with the simulated ones as closely as those bits do
+(measured over 1 s of the boat: 1e-9 rad on pan-tilt, yaw-roll-pitch and the tests'
+gimbal files, 2e-6 rad on the paper preset), and from rest to 1e-9 rad always.
+
+The log holds the state before each step (no row for the state after the last one:
+the controller would have to sample it).
 """
 from __future__ import annotations
 
@@ -72,10 +76,10 @@ from .config import Config, HardwareSettings, default_config
 from .errors import SimulationDiverged, UserError
 from .files import json_safe
 from .gimbal_model import GimbalModel, gimbal_model
-from .motion.knots import describe_knots, interpolate, motion_knots
+from .motion.knots import describe_knots, motion_knots
 from .params import CONTROLLERS
 from .run_spec import RunSpec, sample_steps
-from .simulate import TORQUE_STAT_NAMES, Result, _chunks, _RunLog
+from .simulate import TORQUE_STAT_NAMES, Result, _chunks, _RunLog, initial_rates
 
 #: The driver (``c/hardware.c``): compiled after the closed loop's translation unit.
 DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "hardware.c"
@@ -196,8 +200,6 @@ def build(controller: str, plant: str = "full", precision: str = "double",
     handle.isp_hw_sizes.argtypes = [np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS")]
     handle.isp_hw_init.restype = None
     handle.isp_hw_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P]
-    handle.isp_hw_reference_rate.restype = None
-    handle.isp_hw_reference_rate.argtypes = [_DOUBLE_P, _DOUBLE_P, _DOUBLE_P]
     handle.isp_hw_run.restype = ctypes.c_longlong
     handle.isp_hw_run.argtypes = [
         ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_longlong, ctypes.c_double,
@@ -336,21 +338,13 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
     if loop.uses_specific_force:
         motion = with_specific_force(motion)
         gravity = model.gravity
-    chunks = list(_chunks(spec))
-    knots = motion_knots(motion, *chunks[0], spec.step, gravity)
-    # The plant starts at rest or on the controller's reference (module docstring), at
-    # the base rates the driver sees at t = 0 (a knot's own, to the bit); the motor at rest.
-    dq0 = np.zeros(loop.n)
-    if spec.start == "reference":
-        w0 = np.ascontiguousarray(interpolate(knots, np.zeros(1))[0, W_SLICE])
-        library.handle.isp_hw_reference_rate(np.ascontiguousarray(q0), w0, dq0)
-    x = loop.initial_state(q0, None, dq0)
+    # The plant starts as `simulate` starts it (module docstring); the motor at rest.
+    x = loop.initial_state(q0, None, initial_rates(motion, q0, spec.start, loop))
     log = _RunLog(spec, loop)
     states = np.empty(log.states.shape[0], dtype=library.state_dtype)
     tau_prev = np.full(loop.n, np.nan)
-    for done, n in chunks:
-        if done > 0:
-            knots = motion_knots(motion, done, n, spec.step, gravity)
+    for done, n in _chunks(spec):
+        knots = motion_knots(motion, done, n, spec.step, gravity)
         first = -(-done // spec.sample_every)        # first sample index at or after done
         last = -(-(done + n) // spec.sample_every)    # first sample index at or after done + n
         draws = np.ascontiguousarray(rng.standard_normal((max(last - first, 1), N_DRAWS)))

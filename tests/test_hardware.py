@@ -51,8 +51,8 @@ def _mae(result) -> np.ndarray:
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_all_off_equals_the_ideal_sampled_loop(controller):
     # From rest, the first sample sees a real error: started on the reference, its error
-    # is the last bit of two computations of the reference rate (zero in the hardware
-    # loop, see isp_codegen.hardware), whose sign smc's sign(s) would turn into a kick.
+    # is the last bit of two computations of the reference rate (the C's, CasADi's; see
+    # isp_codegen.hardware), whose sign smc's sign(s) turns into a kick.
     ideal = simulate(controller, _boat(), DURATION, controller_rate=1e4, start="rest")
     hw = simulate_hardware(controller, _boat(), DURATION, start="rest")
     n = len(hw.t)

@@ -33,11 +33,12 @@ FIGURE_RTOL = 1e-9
 #: of the plant's terms (the gimbal model's against the paper's functions, 1e-14)
 #: reaches it amplified. Measured 3.6e-9 (afsmc's yaw).
 HEALTH_RTOL = 1e-7
-#: smc from the reference with ideal sensors: its first sample's error was the last bit
-#: of two computations of the reference rate, which sign(s) turned into a kick of the
-#: switching gain; the embedded controller's first error is now exactly zero (see
-#: isp_codegen.hardware). Measured 2.5e-3 of the MAE over 0.5 s.
-SMC_FROM_THE_REFERENCE_RTOL = 0.01
+#: smc from the reference with ideal sensors: its first sample's error is the last bit of
+#: two computations of the reference rate (the C's, CasADi's), which sign(s) turns into
+#: a kick of the switching gain, and both are now other code (the paper preset's C is
+#: printed from the gimbal's chain; the plant's rates are the preset's). Measured 7.9e-5
+#: of the MAE over 0.5 s.
+SMC_FROM_THE_REFERENCE_RTOL = 1e-3
 #: The float build: the paper preset's embedded C is printed from the gimbal's own chain,
 #: its float arithmetic in another order than the paper's derivation's files were.
 #: Measured 1.5e-5 (float smc's yaw MAE).

@@ -93,10 +93,11 @@ CONTROLLERS = ("afsmc", "pid", "smc")
 #: loop of the same gimbal: only the controller's reference differs (Heun over the sample
 #: against RK4 over the step, O(T_s^2)), measured 2.7e-10 rad over 0.3 s on both gimbals.
 SAMPLED_LOOP_ATOL = 1e-8   # [rad]
-#: compare's figures of the two loops, both sampled at 10 kHz from rest: the same
-#: runs as above, the sampled one logging one row more (its final state), which moves a
-#: figure over 300 rows by up to ~1/300 of that row's distance from it. Measured 9e-3
-#: (smc's chattering torque rms on three joints), 3e-3 for the others.
+#: compare's figures of C and C@hardware over 0.3 s. Both sampled at 10 kHz from rest:
+#: the runs above, the sampled one logging one row more (its final state), which moves a
+#: figure over 300 rows by up to ~1/300 of that row's distance from it; measured 9e-3
+#: (smc's chattering torque rms on three joints), 3e-3 for the others. With the defaults
+#: (afsmc and pid continuous, from the reference): measured 5e-3 (smc on three joints).
 COMPARE_FIGURE_RTOL = 0.02
 #: Rounding of the exact first-order-lag update exp(-w h) in double.
 LAG_ATOL = 1e-15  # [N m]
@@ -117,7 +118,8 @@ def gimbal_files(tmp_path_factory) -> dict[int, str]:
 
 def _from_rest(model) -> Config:
     """The gimbal's defaults, flown from rest: the first sample's error is then a real one
-    (from the reference it is the last bit of the reference rate: see isp_codegen.hardware)."""
+    (from the reference it is the last bit of the reference rate, which smc's sign(s)
+    turns into a kick: see isp_codegen.hardware)."""
     config = default_config(model)
     return replace(config, simulation=replace(config.simulation, start="rest"))
 
@@ -143,11 +145,13 @@ def test_ideal_sensors_at_the_step_rate_fly_the_sampled_simulation(gimbal_files,
     assert set(compute_metrics(hw, gimbal=model)["mae"]) == set(model.joints)
 
 
+@pytest.mark.parametrize("sampled", [True, False], ids=["sampled-from-rest", "defaults"])
 @pytest.mark.parametrize("n", [2, 3])
-def test_compare_hardware_agrees_with_the_sampled_rows_keyed_by_the_joints(gimbal_files, n,
-                                                                          tmp_path, capsys):
+def test_compare_hardware_agrees_with_the_simulated_rows_keyed_by_the_joints(
+        gimbal_files, n, sampled, tmp_path, capsys):
     config = tmp_path / "sampled.toml"
-    config.write_text("[simulation]\ncontroller_rate = 10000.0\nstart = \"rest\"\n")
+    config.write_text("[simulation]\ncontroller_rate = 10000.0\nstart = \"rest\"\n"
+                      if sampled else "")
     status = cli.main(["compare", "--hardware", "--gimbal", gimbal_files[n], "--motion", "boat",
                        "--duration", "0.3", "--config", str(config), "--json"])
     payload = json.loads(capsys.readouterr().out)

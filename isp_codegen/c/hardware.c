@@ -55,18 +55,6 @@ CASADI_SYMBOL_EXPORT void isp_hw_init(hw_context* c, const void* params,
   c->samples = 0;
 }
 
-/* The controller's own line-of-sight rates dq [rad/s] at the joint angles q [rad] and
- * the base rates w in B [rad/s] (its isp_<ctrl>_reference_rate, in its precision):
- * the rates at which the plant starts "on the reference" (hardware.py says why). */
-CASADI_SYMBOL_EXPORT void isp_hw_reference_rate(const double* q, const double* w, double* dq) {
-  isp_real q_r[NQ], w_r[N_GYRO], dq_r[NQ];
-  int i;
-  for (i = 0; i < NQ; ++i) q_r[i] = (isp_real)q[i];
-  for (i = 0; i < N_GYRO; ++i) w_r[i] = (isp_real)w[i];
-  CTRL(_reference_rate)(q_r, w_r, dq_r);
-  for (i = 0; i < NQ; ++i) dq[i] = (double)dq_r[i];
-}
-
 /* One sample at the loop's state x and the base motion m0 [w, dw, f]: the sensors read,
  * the controller steps, and the held command x[X_TAU_HELD..] becomes its torque (or,
  * with the computation delay, the torque of the sample before). xi: N_DRAWS normals,
