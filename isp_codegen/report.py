@@ -58,8 +58,7 @@ def _health_section(payload: dict[str, Any]) -> str:
         health = entry.get("health")
         if not health:
             continue
-        for axis in AXES:
-            j = health["joints"][axis]
+        for axis, j in health["joints"].items():   # the gimbal's joints, state order
             share = "-" if j["at_limit_share"] is None else f"{100 * j['at_limit_share']:.3g}"
             hf = "-" if j["torque_hf_share"] is None else f"{100 * j['torque_hf_share']:.3g}"
             lo, hi = j["range_rad"]

@@ -230,7 +230,8 @@ def run(args: argparse.Namespace) -> int:
         from ..plots import DEFAULT_STARTUP_S, FigureOptions, render_figures
         from .common import footer
         options = FigureOptions(window=window, startup=max(skip, DEFAULT_STARTUP_S),
-                                footer=footer(record), record=record)
+                                footer=footer(record), record=record,
+                                paper_values=gimbal.paper_chain)  # Table 1's joints only
         pictures = render_figures(results, motion, options, motion_name=_motion_name(args.motion))
     written = []
     if out_dir is not None:
