@@ -246,3 +246,16 @@ def test_bad_input_is_one_line_and_exit_2(gimbal_files, tmp_path, capsys):
     assert status == 2
     assert _one_error_line(capsys) == (f"isp: error: {config}: hardware.sample_rate (3000 Hz): "
                                        f"its period must be a whole number of steps of 0.0001 s")
+
+
+def test_compare_hardware_draws_and_reports_a_two_joint_gimbal(gimbal_files, tmp_path, capsys):
+    out, report = tmp_path / "out", tmp_path / "report.html"
+    status = cli.main(["compare", "--hardware", "--gimbal", gimbal_files[2], "--motion", "boat",
+                       "--duration", "0.2", "--controllers", "afsmc,pid", "--plots",
+                       "--out", str(out), "--report", str(report)])
+    assert status == 0
+    assert "Traceback" not in capsys.readouterr().err
+    assert (out / "mae_bars.png").stat().st_size > 0 and (out / "tracking_error.png").exists()
+    html = report.read_text()
+    for row in ("afsmc@hardware elevation", "pid@hardware azimuth"):   # the health table
+        assert row in html, row
