@@ -112,9 +112,10 @@ def struct_dtype(fields: list[dict], precision: str) -> np.dtype:
 
 
 def hardware_loop(controller: str, plant: str, gimbal: GimbalModel | None) -> ClosedLoop:
-    """The closed loop in its hardware mode (once per process), on ``gimbal``'s functions
-    (None: the paper's functions, which only the simplified plant flies: ``RunSpec``)."""
-    key = (controller, plant, None if gimbal is None else gimbal.loop_key)
+    """The closed loop in its hardware mode (once per process), on ``gimbal`` (None: the
+    paper preset)."""
+    gimbal = gimbal_model(gimbal)
+    key = (controller, plant, gimbal.loop_key)
     if key not in _LOOPS:
         _LOOPS[key] = ClosedLoop(controller, plant, gimbal=gimbal, hardware=True)
     return _LOOPS[key]
@@ -138,17 +139,11 @@ def c_source(controller: str, plant: str = "full", gimbal: GimbalModel | None = 
     step and output, the torque statistics, the motion's interpolation), then the
     embedded controller, included whole (the board's code, not a copy of it), and
     ``c/hardware.c``."""
-    model = gimbal if gimbal is not None else gimbal_model(None)
-    loop = hardware_loop(controller, plant, _loop_gimbal(model, plant))
+    model = gimbal_model(gimbal)
+    loop = hardware_loop(controller, plant, model)
     files = embedded.source_files(controller, model)
     source = next(path for path in files if path.suffix == ".c")
     return loop_source(loop) + _defines(loop, source, controller) + DRIVER_SOURCE.read_text()
-
-
-def _loop_gimbal(model: GimbalModel, plant: str) -> GimbalModel | None:
-    """The gimbal whose functions the loop flies: the simplified plant is the paper's
-    functions (``RunSpec.build`` refuses it on any other gimbal)."""
-    return None if plant != "full" and model.is_paper else model
 
 
 @dataclass
@@ -181,15 +176,15 @@ def build(controller: str, plant: str = "full", precision: str = "double",
     rebuilt, an unusable cache folder falls back to a temporary one. The NumPy layouts
     of the controller's structs are checked against the compiler's sizes.
     """
-    model = gimbal if gimbal is not None else gimbal_model(None)
-    loop = hardware_loop(controller, plant, _loop_gimbal(model, plant))
+    model = gimbal_model(gimbal)
+    loop = hardware_loop(controller, plant, model)
     key = (controller, plant, precision, model.loop_key)
     if key in _LIBRARIES:
         return _LIBRARIES[key]
     cc = compiler()
     if cc is None:
         raise CompileError("the hardware-in-the-loop run needs a C compiler (set CC or install gcc)")
-    on = "" if model.is_paper else f" on the gimbal {model.name}"
+    on = f" on the gimbal {model.name}"
     built = build_library(
         c_source(controller, plant, model), f"isp_hw_{controller}_{plant}_{precision}_{loop.key}",
         includes=embedded.source_files(controller, model),
@@ -309,10 +304,10 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
                  gimbal: GimbalModel | None = None) -> Result:
     """Fly a validated hardware run (``hardware_spec``), as ``simulate.fly`` flies: chunks
     of steps through the compiled driver, on the motion's knots, then the logged result.
-    ``gimbal``: the embedded controller's gimbal (None: the spec's, else the paper's)."""
+    ``gimbal``: the embedded controller's gimbal (None: the spec's)."""
     from .motion import with_specific_force
 
-    model = gimbal if gimbal is not None else (spec.gimbal_model or gimbal_model(None))
+    model = gimbal if gimbal is not None else spec.gimbal_model
     library = build(spec.controller, spec.plant, hw.precision, getattr(progress, "note", None),
                     model)
     loop = library.loop

@@ -403,12 +403,12 @@ def _sampled_spec(meta: dict, law_params, gimbal):
     if law_params is not None:
         spec = replace(spec, law_params=law_params)
     bodies = meta.get("gimbal") or {}
-    if "inertia" in bodies:        # the paper's [gimbal] section, as its functions fly it
-        spec = replace(spec, gimbal=Gimbal(**{k: np.asarray(bodies[k], float)
-                                              for k in ("inertia", "viscous", "coulomb")}))
-    elif "body_inertia" in bodies:
+    if "body_inertia" in bodies:   # the bodies the run flew
         spec = replace(spec, bodies={k: np.asarray(bodies[k], float)
                                      for k in model.description.parameters()})
+    elif "inertia" in bodies:      # an older run's record: the paper's [gimbal] section
+        spec = replace(spec, bodies=model.body_parameters(Gimbal(**{
+            k: np.asarray(bodies[k], float) for k in ("inertia", "viscous", "coulomb")})))
     return spec
 
 

@@ -106,7 +106,7 @@ def check_step(spec, q0) -> StabilityLimits:
     """
     controller, step = spec.controller, spec.step
     sample_period = spec.sample_time if spec.sampled else None
-    loop_key = None if spec.gimbal_model is None else spec.gimbal_model.loop_key
+    loop_key = spec.gimbal_model.loop_key
     key = (controller, spec.plant, loop_key, _exact(run_bodies(spec)),
            _exact(spec.law_params), _exact(spec.options), np.asarray(q0, dtype=float).tobytes(),
            sample_period)
