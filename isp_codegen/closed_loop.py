@@ -375,7 +375,7 @@ class ClosedLoop:
         self.step = ca.Function("isp_cl_step", [xs, m0, m_half, m1, h, ps], [x_next, tau_step],
                                 ["x", "motion0", "motion_half", "motion1", "h", "p"],
                                 ["x_next", "tau_step"])
-        self.output = ca.Function("isp_cl_output", [xs, m0, ps], [stage(xs, m0, 0.0)[1]],
+        self.output = ca.Function("isp_cl_output", [xs, m0, ps], [stage(xs, (m0, 0.0))[1]],
                                   ["x", "motion", "p"], ["y"])
         self.sample = self._sample_function(xs, m0, ps) \
             if self.sampled and not self.hardware else None
