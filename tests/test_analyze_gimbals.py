@@ -371,7 +371,7 @@ def test_bad_gimbal_input_is_one_line_and_exit_2(args, words, capsys):
 
 def test_the_text_table_of_isolation_names_the_excited_axes():
     """The isolation table for people says which axis the base turns about per joint."""
-    from isp_codegen.commands.isolation import format_isolation
+    from isp_codegen.analysis.isolation import format_isolation
 
     payload = {"base_rate_amplitude_rad_s": 0.05, "frequencies_hz": [1.0],
                "gimbal": {"name": "elev-azim"},

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from isp_codegen import cli
-from isp_codegen.commands.compare import format_table
+from isp_codegen.comparison import format_table
 from isp_codegen.config import Config, load_config
 from isp_codegen.gimbal_model import gimbal_model
 from isp_codegen.metrics import DEFAULT_HF_CUTOFF, compute_metrics
@@ -233,7 +233,7 @@ def test_payload_without_both_afsmc_and_pid_has_no_reduction():
     """The reduction AFSMC vs PID is there only when both rows are."""
     from types import SimpleNamespace
 
-    from isp_codegen.commands.compare import comparison_payload
+    from isp_codegen.comparison import comparison_payload
     from isp_codegen.motion import SineMotion
 
     figures = {"pid": {"mae": {a: 1e-3 for a in AXES}}}

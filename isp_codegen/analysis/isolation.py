@@ -248,3 +248,66 @@ def isolation_payload(controllers, config: Config, frequencies: np.ndarray,
                 per_joint[joint]["nonlinear_viscous_only"] = result.nonlinear[:, k].tolist()
         out["controllers"][controller] = per_joint
     return out
+
+
+def format_isolation(payload: dict) -> str:
+    """A table per controller: frequency, then nonlinear / linear per joint."""
+    lines = [f"Isolation |camera rate| / |base rate| (base rate {payload['base_rate_amplitude_rad_s']:g}"
+             " rad/s; nonlinear with friction / without Coulomb / linear model)"]
+    if "excited_axes" in payload:
+        lines.append(f"gimbal {payload['gimbal']['name']}: the base turns about "
+                     + ", ".join(f"{axis} for {joint}"
+                                 for joint, axis in payload["excited_axes"].items()))
+    lines.append("")
+    for name, joints in payload["controllers"].items():
+        head = ["f [Hz]"] + [f"{j} nl / no-C / lin" for j in joints]
+        rows = []
+        for k, f in enumerate(payload["frequencies_hz"]):
+            cells = [f"{f:.3g}"]
+            for curves in joints.values():
+                nv = curves.get("nonlinear_viscous_only")
+                cells.append(f"{curves['nonlinear'][k]:.2e} / "
+                             f"{'-' if nv is None else format(nv[k], '.2e')} / "
+                             f"{curves['linear'][k]:.2e}")
+            rows.append(cells)
+        widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+        lines.append(name)
+        lines += ["  " + "  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in [head, *rows]]
+        lines.append("")
+    return "\n".join(lines)
+
+
+class Isolation(dict):
+    """The JSON object of `isp isolation` (a dict: the contract's keys), with
+    :meth:`to_json` (the object) and :meth:`to_table` (the text `isp isolation` prints)."""
+
+    def to_json(self) -> dict[str, Any]:
+        return dict(self)
+
+    def to_table(self) -> str:
+        return format_isolation(self)
+
+
+def isolation(controllers=None, config: Config | None = None, *,
+              gimbal: GimbalModel | str | None = None, per_decade: int = PER_DECADE,
+              amplitude: float = AMPLITUDE, periods: int = PERIODS,
+              progress: Callable[[str], None] | None = None) -> Isolation:
+    """Disturbance rejection against frequency on ``gimbal`` (``isolation_payload`` at
+    :func:`default_frequencies`), as an :class:`Isolation`.
+
+    Parameters
+    ----------
+    controllers : names (default: every controller).
+    config : a Config made for ``gimbal`` (None: its defaults).
+    per_decade : frequencies per decade from 0.05 to 50 Hz.
+    amplitude : the base rate's amplitude [rad/s].
+    periods : periods fitted at each frequency.
+    """
+    from ..config import default_config
+    from ..params import CONTROLLERS
+
+    model = gimbal_model(gimbal)
+    config = config if config is not None else default_config(model)
+    controllers = list(CONTROLLERS) if controllers is None else list(controllers)
+    return Isolation(isolation_payload(controllers, config, default_frequencies(per_decade),
+                                       amplitude, periods, progress=progress, gimbal=model))

@@ -64,15 +64,40 @@ def analyze_controller(controller: str, config, plant: str | None = None,
     return out
 
 
-def analyze(controllers, config, plant: str | None = None, gimbal=None) -> dict[str, Any]:
-    """The JSON of `isp analyze`: the gimbal, the operating point and each controller's
-    analysis (``analyze_controller``)."""
+class Analysis(dict):
+    """The JSON object of `isp analyze` (a dict: the contract's keys), with
+    :meth:`to_json` (the object) and :meth:`to_table` (the text `isp analyze` prints)."""
+
+    def to_json(self) -> dict[str, Any]:
+        return dict(self)
+
+    def to_table(self) -> str:
+        return format_analysis(self)
+
+
+def analyze(controllers=None, config=None, plant: str | None = None,
+            gimbal=None) -> Analysis:
+    """The linear analysis of `isp analyze`: the gimbal, the operating point and each
+    controller's analysis (``analyze_controller``).
+
+    Parameters
+    ----------
+    controllers : names (default: every controller).
+    config : a Config made for ``gimbal`` (None: its defaults).
+    plant : "full" or "simplified"; None: the config's.
+    gimbal : a preset's name, a gimbal file or a ``GimbalModel``; None: the paper's.
+    """
+    from ..config import default_config
     from ..gimbal_model import gimbal_model
+    from ..params import CONTROLLERS
 
     model = gimbal_model(gimbal)
-    return {"gimbal": model.describe(), "joints": list(model.joints),
-            "operating_point": OPERATING_POINT,
-            "controllers": {c: analyze_controller(c, config, plant, model) for c in controllers}}
+    config = config if config is not None else default_config(model)
+    controllers = list(CONTROLLERS) if controllers is None else list(controllers)
+    return Analysis({"gimbal": model.describe(), "joints": list(model.joints),
+                     "operating_point": OPERATING_POINT,
+                     "controllers": {c: analyze_controller(c, config, plant, model)
+                                     for c in controllers}})
 
 
 def _fmt(value, spec: str = ".4g") -> str:

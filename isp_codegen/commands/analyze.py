@@ -24,13 +24,13 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..analysis.report import analyze, format_analysis
+    from ..analysis.report import analyze
 
     gimbal, config = gimbal_and_config(args)
     controllers = [args.controller] if args.controller else list(CONTROLLERS)
-    payload = analyze(controllers, config, args.plant, gimbal)
+    analysis = analyze(controllers, config, args.plant, gimbal)
     if args.json:
-        sys.stdout.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+        sys.stdout.write(json.dumps(analysis.to_json(), indent=2, allow_nan=False) + "\n")
     else:
-        sys.stdout.write(format_analysis(payload))
+        sys.stdout.write(analysis.to_table())
     return 0

@@ -64,32 +64,5 @@ def run(args: argparse.Namespace) -> int:
         for path in (write_text_atomic(args.out / "isolation.json", text),
                      plot_isolation(payload, args.out / "isolation.png")):
             print(f"wrote {path}", file=sys.stderr)
-    sys.stdout.write(text if args.json else format_isolation(payload))
+    sys.stdout.write(text if args.json else isolation.format_isolation(payload))
     return 0
-
-
-def format_isolation(payload: dict) -> str:
-    """A table per controller: frequency, then nonlinear / linear per joint."""
-    lines = [f"Isolation |camera rate| / |base rate| (base rate {payload['base_rate_amplitude_rad_s']:g}"
-             " rad/s; nonlinear with friction / without Coulomb / linear model)"]
-    if "excited_axes" in payload:
-        lines.append(f"gimbal {payload['gimbal']['name']}: the base turns about "
-                     + ", ".join(f"{axis} for {joint}"
-                                 for joint, axis in payload["excited_axes"].items()))
-    lines.append("")
-    for name, joints in payload["controllers"].items():
-        head = ["f [Hz]"] + [f"{j} nl / no-C / lin" for j in joints]
-        rows = []
-        for k, f in enumerate(payload["frequencies_hz"]):
-            cells = [f"{f:.3g}"]
-            for curves in joints.values():
-                nv = curves.get("nonlinear_viscous_only")
-                cells.append(f"{curves['nonlinear'][k]:.2e} / "
-                             f"{'-' if nv is None else format(nv[k], '.2e')} / "
-                             f"{curves['linear'][k]:.2e}")
-            rows.append(cells)
-        widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-        lines.append(name)
-        lines += ["  " + "  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in [head, *rows]]
-        lines.append("")
-    return "\n".join(lines)
