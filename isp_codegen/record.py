@@ -89,7 +89,7 @@ def build(command: str, arguments: dict[str, Any], config, motion,
     import casadi as ca
 
     from . import model
-    from .commands.config import default_toml
+    from .config_toml import default_toml
 
     describe = getattr(motion, "describe", None)
     return {

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from isp_codegen import cli
-from isp_codegen.commands.config import default_toml
 from isp_codegen.config import SMALL_GIMBAL, Config, load_config
+from isp_codegen.config_toml import default_toml
 from isp_codegen.errors import UserError
 from isp_codegen.params import PAPER_INERTIA
 

@@ -204,8 +204,6 @@ def test_verify_coupling_of_the_papers_gimbal_by_hand(capsys):
      "neither a gimbal preset"),
     (["compare", "--gimbal", "pan-tilt", "--beside", "paper", "--motion", "sine",
       "--duration", "0.1"], "joints"),
-    (["compare", "--gimbal", "pan-tilt", "--hardware", "--motion", "sine", "--duration", "0.1"],
-     "paper's gimbal only"),
     (["simulate", "--gimbal", "pan-tilt", "--plant", "simplified", "--controller", "pid",
       "--motion", "sine", "--duration", "0.1"], "Eq. 12"),
     (["verify", "--gimbal", "pan-tilt", "--joint-range", "roll", "0", "1"], "no such joint"),

@@ -136,10 +136,14 @@ def test_generated_gimbals_are_fresh():
 def test_every_generated_gimbal_file_has_a_banner():
     for name in PRESETS:
         folder = model.generated_dir() / "gimbals" / name
-        assert sorted(p.name for p in folder.iterdir()) == ["functions.json", "isp_gimbal.c",
-                                                           "isp_gimbal.h"]
+        assert sorted(p.name for p in folder.iterdir()) == ["embedded", "functions.json",
+                                                           "isp_gimbal.c", "isp_gimbal.h"]
         banner = " ".join(json.loads((folder / "functions.json").read_text())["banner"])
+        embedded = sorted((folder / "embedded").glob("isp_*.[ch]"))
+        assert [p.name for p in embedded] == [f"isp_{c}.{x}" for c in ("afsmc", "pid", "smc")
+                                              for x in ("c", "h")]
         for text in (banner, (folder / "isp_gimbal.c").read_text()[:1200],
-                     (folder / "isp_gimbal.h").read_text()[:1200]):
+                     (folder / "isp_gimbal.h").read_text()[:1200],
+                     *(p.read_text()[:2000] for p in embedded)):
             assert "Do not edit: run `make derive`" in text
             assert "SymPy" in text and "CasADi" in text and f"{name}.toml" in text

@@ -137,15 +137,25 @@ def test_a_bad_range_is_one_error_line_naming_file_and_key(tmp_path, capsys, tex
 
 
 def test_isp_config_prints_the_table_and_reads_it_back(tmp_path, capsys):
-    """``isp config --gimbal pan-tilt`` prints the ranges of tilt and pan by name, and the
-    file it prints loads back to the same settings."""
+    """``isp config --gimbal pan-tilt`` prints the ranges of tilt and pan by name (the
+    assumed ones as a comment to uncomment), and the file it prints loads back to the
+    same settings, the same of them assumed; a range the file sets is printed as a key."""
     assert cli.main(["config", "--gimbal", "pan-tilt"]) == 0
     text = capsys.readouterr().out
-    line = next(x for x in text.splitlines() if x.startswith("joint_range_deg"))
-    assert line == "joint_range_deg = {tilt = [-90.0, 45.0], pan = [-180.0, 180.0]}"
+    assert not any(x.startswith("joint_range_deg") for x in text.splitlines())
+    line = next(x for x in text.splitlines() if "joint_range_deg = " in x)
+    assert line == ("# assumed (not set; uncomment to set): joint_range_deg = "
+                    "{tilt = [-90.0, 45.0], pan = [-180.0, 180.0]}")
     pan_tilt = gimbal_model("pan-tilt")
     again = load_config(_write(tmp_path, text), gimbal=pan_tilt)
     assert again.health.joint_range_deg == default_config(pan_tilt).health.joint_range_deg
+    assert again.health.joint_range_set == ()
+    mine = _write(tmp_path, "[health.joint_range_deg]\ntilt = [-60.0, 20.0]\n", "mine.toml")
+    assert cli.main(["config", "--gimbal", "pan-tilt", "--config", str(mine)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert "joint_range_deg = {tilt = [-60.0, 20.0]}" in lines
+    assert "# assumed (not set; uncomment to set): joint_range_deg = {pan = [-180.0, 180.0]}" \
+        in lines
 
 
 def test_a_joint_about_a_negative_axis_has_the_mirrored_range(nod_swivel):

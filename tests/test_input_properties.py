@@ -17,8 +17,8 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from isp_codegen import cli  # noqa: E402
-from isp_codegen.commands.config import default_toml  # noqa: E402
 from isp_codegen.config import load_config  # noqa: E402
+from isp_codegen.config_toml import default_toml  # noqa: E402
 from isp_codegen.errors import UserError  # noqa: E402
 from isp_codegen.motion import CsvMotion  # noqa: E402
 

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from isp_codegen.cli import main
-from isp_codegen.commands.config import default_toml
 from isp_codegen.config import Config, config_from_dict, load_config
+from isp_codegen.config_toml import default_toml
 from isp_codegen.errors import UserError
 from isp_codegen.sweep import (
     load_sweep,

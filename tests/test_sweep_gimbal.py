@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from isp_codegen.cli import main
-from isp_codegen.commands.config import default_toml
 from isp_codegen.config import config_from_dict, default_config, tomllib
+from isp_codegen.config_toml import default_toml
 from isp_codegen.errors import UserError
 from isp_codegen.gimbal_file import PRESET_DIR
 from isp_codegen.gimbal_model import gimbal_model

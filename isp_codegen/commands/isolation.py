@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
+from ..files import write_text_atomic
 from ..params import CONTROLLERS
-from .config import write_text_atomic
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 

@@ -75,8 +75,8 @@ def _check_run(sweep, run: int, flag: str) -> None:
 
 
 def _print_config_of(sweep, run: int, run_config, path: Path) -> int:
+    from ..config_toml import default_toml
     from ..sweep import plan, run_gimbal_toml
-    from .config import default_toml
 
     _check_run(sweep, run, "--config-of")
     r = plan(sweep)[run]

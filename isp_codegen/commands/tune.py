@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config_toml import default_toml
 from ..errors import UserError
+from ..files import write_text_atomic
 from ..params import CONTROLLERS
-from .config import default_toml, write_text_atomic
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
