@@ -78,10 +78,11 @@ import casadi as ca
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
+from isp_codegen.controllers import SMC_DEFAULTS, TABLE3_PID, TABLE3_SLIDING
+
 from .controllers import N_BREAKPOINTS, N_SETS, LawSpec, controller_laws
 from .stamp import DERIVE_DIR, banner_lines, source_name, source_stamp
 
-CONTROLLERS = ("afsmc", "pid", "smc")
 #: Subfolder of generated/ (and of each gimbal's folder) that holds the files, and the
 #: manifest's name.
 EMBEDDED_DIR = "embedded"
@@ -92,27 +93,9 @@ LAW_AXES = 3
 #: is 0 and its outputs 0, so they only keep the fuzzy weights defined).
 IDLE_BREAKPOINTS = (-3, -2, -1, 0, 1, 2, 3)
 
-# The paper's Table 3 and the project's other defaults, repeated because derive/
-# does not import the run-time package (isp_codegen.params holds the same values;
-# a test compares them).
-TABLE3_SLIDING = {
-    "c": (10.0, 30.0, 10.0),
-    "a": (1.0, 3.0, 1.0),
-    "gamma": ((10.0, 0.0, 1.0), (0.0, 10.0, 0.0), (1.0, 0.0, 10.0)),
-    "eta": (16.0, 16.0, 16.0),
-    "leak": (0.0, 0.0, 0.0),
-    "breakpoints": ((-0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5),
-                    (-1.0, -0.6, -0.5, 0.0, 0.5, 0.6, 1.0),
-                    (-7.0, -3.0, -1.0, 0.0, 1.0, 3.0, 7.0)),
-    "outputs": ((-1.0, -0.5, 0.0, 0.5, 1.0),
-                (-3.0, -1.5, 0.0, 1.5, 3.0),
-                (-1.0, -0.5, 0.0, 0.5, 1.0)),
-    "f0": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
-    "sigma0": (0.0, 0.0, 0.0),
-}
-#: The smc baseline: the same law with adaptation off (see isp_codegen.params).
-SMC_DEFAULTS = dict(TABLE3_SLIDING, gamma=((0.0,) * 3,) * 3, eta=(0.0, 0.0, 0.0))
-TABLE3_PID = {"kp": (6.0, 6.0, 8.0), "ki": (20.0, 6.0, 20.0), "kd": (2.0, 2.0, 2.0)}
+# The paper's Table 3 and the project's other defaults: the controller registry's, a
+# dependency-free leaf of the run-time package that the derivation shares (as it
+# shares crosscheck_contract), so that they live in one place.
 #: 10 kHz: the simulator's step. The paper gives no sample rate; its gains put
 #: closed-loop poles near 5000 rad/s, which need a period well below 1/5000 s
 #: (see the README for the slowest rate at which each controller still holds).
