@@ -4,28 +4,13 @@ Every key is optional; what is left out takes the paper's value (Tables 2 and 3,
 see :mod:`isp_codegen.params`) or the documented default of the section.
 ``isp config`` prints the whole file with every default, to start from.
 
-Sections and keys (vectors are per axis [roll, pitch, yaw] unless said; for a
-gimbal of another chain, per joint in its state order, from the camera inward)::
-
-    [gimbal]      inertia (9) [kg m^2], viscous (3) [N m s], coulomb (3) [N m]
-    [simulation]  step [s], duration [s], log_every (log every k-th step), plant
-                  ("full" | "simplified"), controller_rate [Hz], torque_limit [N m],
-                  friction_smoothing [rad/s], start ("reference" | "rest")
-    [pid]         kp [N m/rad], ki [N m/(rad s)], kd [N m s/rad]
-    [afsmc], [smc] the fields of AfsmcParams: c, a, gamma (3x3), eta,
-                  breakpoints (3x7), outputs (3x5), sigma_leak, f0 (3x3), sigma0
-    [motion.sine] amplitude_deg, frequency [Hz], phase_deg
-    [motion.boat] the synthetic sea and hull (see BoatSettings)
-    [metrics]     skip [s], hf_cutoff [Hz]
-    [hardware]    sensors, sample rate and motor of `isp compare --hardware` (see
-                  HardwareSettings): sample_rate [Hz], computation_delay, encoder_counts
-                  [counts/turn], joint_rate, gyro_noise_density [rad/s/sqrt(Hz)],
-                  gyro_bias [rad/s], gyro_bias_instability [rad/s], gyro_bias_time [s],
-                  motor_bandwidth [Hz], precision, seed; preset = "small-gimbal"
-    [health]      what a run's health check calls a problem (see HealthSettings and
-                  :mod:`isp_codegen.health`): joint_range_deg (a table keyed by joint
-                  name, each [min, max] [deg]), startup [s], at_limit_share, hf_share,
-                  switching_rate [Hz], growth_window, growth_share
+Sections: [gimbal] (the paper preset's bodies, ``params.Gimbal``), [simulation],
+[pid], [afsmc], [smc] (``params``), [motion.sine], [motion.boat], [metrics],
+[hardware], [health]. Each field is declared with ``settings.setting``: its unit,
+description and limit beside it, from which the checks below, the notes of ``isp
+config`` and the reference (``isp config --reference``, docs/configuration.md) are
+made. Vectors are per axis [roll, pitch, yaw] on the paper's gimbal; on another, per
+joint in its state order, from the camera inward.
 
 A gimbal other than the paper's (``load_config(path, gimbal=...)``) sizes the
 per-joint vectors and matrices of [pid], [afsmc], [smc] and
@@ -44,12 +29,13 @@ import math
 import sys
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from .errors import UserError
 from .params import PLANTS, AfsmcParams, Gimbal, PidGains, SmcParams
+from .settings import NON_NEGATIVE, POSITIVE, SHARE, Limit, limit_problem, setting, vector
 
 if TYPE_CHECKING:
     from .gimbal_model import GimbalModel
@@ -79,24 +65,28 @@ MAX_LEVER_ARM = 100.0
 class SimulationSettings:
     """Integration settings of the closed loop."""
 
-    step: float = 1e-4        #: fixed integration step [s]
-    duration: float = 60.0    #: simulated time [s]
-    log_every: int = 10       #: keep every k-th step in the Result
-    plant: str = "full"       #: "full" (derived model) or "simplified" (paper Eq. 12)
-    #: sample the controller at this rate with zero-order hold [Hz]; 0: continuous
-    controller_rate: float = 0.0
-    #: per-axis torque limit |tau_i| <= limit_i [N m]; inf (TOML's `inf`): no limit
-    torque_limit: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
-    #: > 0: Coulomb friction as F tanh(dq / eps) with eps this [rad/s]; 0: F sign(dq)
-    friction_smoothing: float = 0.0
-    #: "reference": the plant starts on the reference, its rates too (dq = dq_ref at
-    #: t = 0), so no start-up kick enters the metrics; "rest": at rest on the
-    #: reference angles (dq = 0, the paper's zero initial conditions)
-    start: str = "reference"
+    NOTE: ClassVar[str] = "Closed-loop integration."
 
-
-def _vec(*values: float):
-    return field(default_factory=lambda: np.array(values, dtype=float))
+    step: float = setting(1e-4, unit="s", doc="fixed integration step", limit=POSITIVE)
+    duration: float = setting(60.0, unit="s", doc="simulated time", limit=POSITIVE)
+    log_every: int = setting(10, doc="keep every k-th step in the results", limit=Limit(low=1))
+    plant: str = setting("full", doc='"full" (derived model) or "simplified" (paper Eq. 12)',
+                         limit=Limit(choices=PLANTS))
+    controller_rate: float = setting(
+        0.0, unit="Hz", doc="zero-order-hold sampling of the controller; 0: continuous "
+                            "(smc: sampled at 1/step)", limit=Limit(low=0.0, note="0: continuous"))
+    #: |tau_i| <= limit_i, per joint; TOML's ``inf``: no limit
+    torque_limit: np.ndarray = setting(
+        default_factory=lambda: np.full(3, np.inf), unit="N m", doc="per-axis |tau| limit; "
+        "inf: none", limit=Limit(low=0.0, low_open=True, note="on every axis; inf: no limit"))
+    friction_smoothing: float = setting(
+        0.0, unit="rad/s", doc="> 0: Coulomb friction F tanh(dq/eps); 0: F sign(dq)",
+        limit=NON_NEGATIVE)
+    #: "reference": no start-up kick enters the metrics; "rest": the paper's zero
+    #: initial conditions
+    start: str = setting("reference", doc='"reference": on the reference, rates too (dq = '
+                         'dq_ref); "rest": dq = 0 (the paper\'s zero initial conditions)',
+                         limit=Limit(choices=STARTS))
 
 
 #: Rates of the joints the embedded controller is fed: "ideal" the true ones,
@@ -118,23 +108,37 @@ class HardwareSettings:
     measurements.
     """
 
-    preset: str = ""                  #: "" or "small-gimbal"
-    #: controller sample rate [Hz]; its period must be a whole number of steps; 0: 1/step
-    sample_rate: float = 0.0
-    #: the torque computed at a sample is applied at the next one (one sample of delay)
-    computation_delay: bool = False
-    encoder_counts: int = 0           #: encoder resolution [counts per turn]; 0: exact angles
-    joint_rate: str = "ideal"         #: "ideal" | "encoder" (difference of encoder angles / T_s)
-    #: rate-gyro white noise [rad/s/sqrt(Hz)], the angle random walk in [rad/sqrt(s)]
-    gyro_noise_density: float = 0.0
-    gyro_bias: np.ndarray = _vec(0.0, 0.0, 0.0)  #: constant gyro bias [rad/s], in B
-    #: bias instability [rad/s]: the standard deviation of a first-order Gauss-Markov bias
-    gyro_bias_instability: float = 0.0
-    gyro_bias_time: float = 100.0     #: correlation time of that bias [s]
-    #: motor current loop bandwidth [Hz]: torque = first-order lag of the command; 0: none
-    motor_bandwidth: float = 0.0
-    precision: str = "double"         #: "double" | "float": which build of the C flies
-    seed: int = 0                     #: seed of the gyro's noise and bias instability
+    NOTE: ClassVar[str] = (
+        "`isp compare --hardware`: the embedded C controller, sampled, through these\n"
+        "sensors and motor; each item off by default. preset = \"small-gimbal\" starts\n"
+        "from typical values (README, \"On your board\"); keys beside it override them.")
+
+    preset: str = setting("", doc='"" or "small-gimbal"',
+                          limit=Limit(choices=("",) + HARDWARE_PRESETS))
+    #: its period must be a whole number of steps
+    sample_rate: float = setting(0.0, unit="Hz", doc="controller sample rate, whole steps; "
+                                 "0: every step", limit=Limit(low=0.0, note="0: every step"))
+    computation_delay: bool = setting(False, doc="apply each torque one sample after it is "
+                                      "computed")
+    encoder_counts: int = setting(0, unit="counts/turn", doc="encoder resolution; 0: exact "
+                                  "angles", limit=Limit(low=0.0, note="0: exact"))
+    joint_rate: str = setting("ideal", doc='"ideal" or "encoder" (encoder difference over the '
+                              'sample)', limit=Limit(choices=JOINT_RATE_SOURCES))
+    #: the integrated angle's random walk is N sqrt(t) [rad/sqrt(s)]
+    gyro_noise_density: float = setting(0.0, unit="rad/s/sqrt(Hz)", doc="white noise (angle "
+                                        "random walk)", limit=Limit(low=0.0, note="0: off"))
+    gyro_bias: np.ndarray = vector(0.0, 0.0, 0.0, unit="rad/s",
+                                   doc="constant bias of the base gyro, in B")
+    gyro_bias_instability: float = setting(
+        0.0, unit="rad/s", doc="std of a Gauss-Markov bias; 0: none",
+        limit=Limit(low=0.0, note="0: off"))
+    gyro_bias_time: float = setting(100.0, unit="s", doc="correlation time of that bias",
+                                    limit=POSITIVE)
+    motor_bandwidth: float = setting(0.0, unit="Hz", doc="current loop as a first-order lag; "
+                                     "0: none", limit=Limit(low=0.0, note="0: off"))
+    precision: str = setting("double", doc='"double" or "float": the build of the C that flies',
+                             limit=Limit(choices=PRECISIONS))
+    seed: int = setting(0, doc="seed of the gyro noise and bias instability", limit=NON_NEGATIVE)
 
 
 #: ``[hardware] preset = "small-gimbal"``: a camera gimbal of a few hundred grams on a
@@ -164,9 +168,12 @@ class SineSettings:
     follow from them through the kinematic relation (see :mod:`isp_codegen.motion`).
     """
 
-    amplitude_deg: np.ndarray = _vec(5.0, 3.0, 2.0)   #: [deg]
-    frequency: np.ndarray = _vec(0.2, 0.15, 0.1)      #: [Hz]
-    phase_deg: np.ndarray = _vec(0.0, 0.0, 0.0)       #: [deg]
+    NOTE: ClassVar[str] = ("`--motion sine`: angle_i = amplitude_i sin(2 pi frequency_i t + "
+                           "phase_i),\nbase ZYX Euler angles [roll, pitch, yaw].")
+
+    amplitude_deg: np.ndarray = vector(5.0, 3.0, 2.0, unit="deg")
+    frequency: np.ndarray = vector(0.2, 0.15, 0.1, unit="Hz", limit=NON_NEGATIVE)
+    phase_deg: np.ndarray = vector(0.0, 0.0, 0.0, unit="deg")
 
 
 @dataclass(frozen=True)
@@ -212,24 +219,44 @@ class BoatSettings:
       that centre swing O around it).
     """
 
-    hs: float = 1.0                  #: significant wave height [m]
-    tp: float = 5.0                  #: peak period [s]
-    spectrum: str = "jonswap"        #: "jonswap" | "pierson-moskowitz"
-    peak_enhancement: float = 3.3    #: JONSWAP gamma [-]
-    heading_deg: float = 45.0        #: mean wave direction off the bow [deg]
-    spreading: bool = True           #: cos^2 directional spreading (short-crested sea)
-    natural_period: np.ndarray = _vec(3.0, 2.5, 8.0)   #: [s], [roll, pitch, yaw]
-    damping: np.ndarray = _vec(0.15, 0.4, 0.7)         #: damping ratios [-]
-    effective_slope: float = 0.7     #: fraction of the wave slope the hull feels [-]
-    yaw_gain: float = 2.0            #: yaw excitation relative to roll and pitch [-]
-    trim_deg: np.ndarray = _vec(0.0, 0.0, 0.0)         #: mean attitude [deg]
-    harmonics: int = 100             #: number of wave components
-    seed: int = 1                    #: seed of phases, frequencies and directions
-    heave_period: float = 2.5        #: natural heave period [s]
-    heave_damping: float = 0.3       #: heave damping ratio [-]
-    heave_gain: float = 1.0          #: static heave per unit elevation [-]
-    surge_sway_gain: float = 1.0     #: share of the surface's orbital motion followed [-]
-    lever_arm: np.ndarray = _vec(1.0, 0.0, -2.0)       #: O from the centre of motion, in B [m]
+    NOTE: ClassVar[str] = ("`--motion boat`: synthetic sea (wave spectrum, seeded random "
+                           "phases)\nthrough second-order roll, pitch and yaw responses of a "
+                           "small hull.\nDefaults are typical small-craft values, not "
+                           "measurements.")
+
+    hs: float = setting(1.0, unit="m", doc="significant wave height", limit=Limit(0.0, MAX_HS))
+    tp: float = setting(5.0, unit="s", doc="peak period", limit=Limit(0.0, MAX_TP, low_open=True))
+    spectrum: str = setting("jonswap", doc='"jonswap" or "pierson-moskowitz"',
+                            limit=Limit(choices=SPECTRA))
+    peak_enhancement: float = setting(3.3, unit="-", doc="JONSWAP gamma (3.3 standard)",
+                                      limit=Limit(low=1.0))
+    heading_deg: float = setting(45.0, unit="deg", doc="mean wave direction off the bow (0 head "
+                                 "seas, 90 beam)")
+    spreading: bool = setting(True, doc="cos^2 directional spreading (short-crested sea)")
+    natural_period: np.ndarray = vector(3.0, 2.5, 8.0, unit="s", doc="hull natural periods "
+                                        "[roll, pitch, yaw]", limit=POSITIVE)
+    damping: np.ndarray = vector(0.15, 0.4, 0.7, unit="-", doc="damping ratios [roll, pitch, "
+                                 "yaw]", limit=POSITIVE)
+    effective_slope: float = setting(0.7, unit="-", doc="fraction of the wave slope the hull "
+                                     "feels", limit=Limit(0.0, 1.0, low_open=True))
+    yaw_gain: float = setting(2.0, unit="-", doc="yaw excitation per wave slope, relative to "
+                              "roll and pitch", limit=NON_NEGATIVE)
+    trim_deg: np.ndarray = vector(0.0, 0.0, 0.0, unit="deg", doc="mean attitude [roll, pitch, "
+                                  "yaw]")
+    harmonics: int = setting(100, doc="number of wave components",
+                             limit=Limit(1.0, float(MAX_HARMONICS)))
+    seed: int = setting(1, doc="seed of the random phases, frequencies and directions",
+                        limit=NON_NEGATIVE)
+    heave_period: float = setting(2.5, unit="s", doc="natural heave period",
+                                  limit=Limit(0.0, MAX_TP, low_open=True))
+    heave_damping: float = setting(0.3, unit="-", doc="heave damping ratio", limit=POSITIVE)
+    heave_gain: float = setting(1.0, unit="-", doc="static heave per unit wave elevation",
+                                limit=NON_NEGATIVE)
+    surge_sway_gain: float = setting(1.0, unit="-", doc="share of the surface's orbital motion "
+                                     "the hull follows", limit=NON_NEGATIVE)
+    lever_arm: np.ndarray = vector(1.0, 0.0, -2.0, unit="m", doc="O from the centre of motion, "
+                                   "in B (x fwd, y stbd, z down)",
+                                   limit=Limit(-MAX_LEVER_ARM, MAX_LEVER_ARM))
 
 
 @dataclass(frozen=True)
@@ -244,8 +271,12 @@ class MotionSettings:
 class MetricsSettings:
     """What the metrics leave out and where "high frequency" starts."""
 
-    skip: float = 0.0          #: initial transient left out of every metric [s] (paper: none)
-    hf_cutoff: float = 20.0    #: torque power above this counts as chattering [Hz]
+    NOTE: ClassVar[str] = "What `isp compare` measures."
+
+    skip: float = setting(0.0, unit="s", doc="initial transient left out of the metrics "
+                          "(paper: none)", limit=NON_NEGATIVE)
+    hf_cutoff: float = setting(20.0, unit="Hz", doc="torque power above this counts as "
+                               "chattering", limit=POSITIVE)
 
 
 #: The assumed range of a joint [deg] by the axis letter it turns about (the paper's
@@ -288,23 +319,29 @@ class HealthSettings:
     gimbal's.
     """
 
-    joint_range_deg: dict[str, tuple[float, float]] = field(
-        default_factory=lambda: dict(PAPER_JOINT_RANGE_DEG))
+    NOTE: ClassVar[str] = (
+        "What the run health check of `isp simulate` and `isp compare` calls a problem:\n"
+        "each one is a warning line and an entry in the JSON (see the README).")
+
+    joint_range_deg: dict[str, tuple[float, float]] = setting(
+        default_factory=lambda: dict(PAPER_JOINT_RANGE_DEG), unit="deg",
+        doc="[min, max] by joint name; assumed, set your gimbal's")
     #: the joints whose range the configuration file sets (in state order)
     joint_range_set: tuple[str, ...] = ()
-    #: the start-up left out of the torque checks [s] (a start-up transient is not a limit
-    #: cycle); a run shorter than twice this is checked from metrics.skip on
-    startup: float = 0.5
-    #: a joint whose torque sits at its limit more than this share of the time [-]
-    at_limit_share: float = 0.01
-    #: ... and a torque with more than this share of its power above metrics.hf_cutoff [-]
-    hf_share: float = 0.5
-    #: ... that swings more often than this [1/s] (see health.switching_rate) chatters
-    switching_rate: float = 100.0
-    #: the last part of the run over which an adaptive gain's trend is measured [-]
-    growth_window: float = 0.25
-    #: a gain that grows by more than this share of itself over that window is still growing
-    growth_share: float = 0.05
+    #: a start-up transient is not a limit cycle; a run shorter than twice this is
+    #: checked from metrics.skip on
+    startup: float = setting(0.5, unit="s", doc="start-up left out of the torque checks",
+                             limit=NON_NEGATIVE)
+    at_limit_share: float = setting(0.01, unit="-", doc="torque at its limit longer than this "
+                                    "share of the run", limit=SHARE)
+    hf_share: float = setting(0.5, unit="-", doc="torque power above metrics.hf_cutoff beyond "
+                              "this share ...", limit=SHARE)
+    switching_rate: float = setting(100.0, unit="1/s", doc="... with more swings a second than "
+                                    "this: chattering", limit=POSITIVE)
+    growth_window: float = setting(0.25, unit="-", doc="last part of the run an adaptive gain's "
+                                   "trend is taken over", limit=SHARE)
+    growth_share: float = setting(0.05, unit="-", doc="a gain growing more than this share over "
+                                  "it is still growing", limit=SHARE)
 
 
 @dataclass(frozen=True)
@@ -586,121 +623,38 @@ def _shape_words(shape: tuple[int, ...]) -> str:
     return f"a {' x '.join(map(str, shape))} nested list"
 
 
+def _sections(config: Config) -> dict[str, Any]:
+    """The sections whose fields carry their limits (``settings.setting``), by config key."""
+    return {"simulation": config.simulation, "pid": config.pid, "afsmc": config.afsmc,
+            "smc": config.smc, "motion.sine": config.motion.sine,
+            "motion.boat": config.motion.boat, "hardware": config.hardware,
+            "metrics": config.metrics, "health": config.health}
+
+
 def _check_physics(config: Config, source: str) -> None:
-    """Values of the right shape that still make no physical sense."""
+    """Values of the right shape that still make no physical sense: each field against
+    the limit declared beside it, then what ties fields together."""
     def fail(key: str, problem: str):
         raise UserError(f"{source}: {key} {problem}")
 
+    for prefix, section in _sections(config).items():
+        for f in fields(section):
+            problem = limit_problem(section, f.name)
+            if problem is not None:
+                fail(f"{prefix}.{f.name}", problem)
+
     sim = config.simulation
-    if sim.step <= 0:
-        fail("simulation.step", f"must be positive, got {sim.step}")
-    if sim.duration <= 0:
-        fail("simulation.duration", f"must be positive, got {sim.duration}")
     if sim.step > sim.duration:
         fail("simulation.step", f"({sim.step} s) is longer than simulation.duration")
-    if sim.log_every < 1:
-        fail("simulation.log_every", f"must be at least 1, got {sim.log_every}")
-    if sim.plant not in PLANTS:
-        fail("simulation.plant", f"must be one of {', '.join(PLANTS)}, got {sim.plant!r}")
-    if not sim.controller_rate >= 0:
-        fail("simulation.controller_rate", f"must be >= 0 Hz, got {sim.controller_rate}")
-    if not np.all(sim.torque_limit > 0):
-        fail("simulation.torque_limit", "must be positive [N m] on every axis (inf: no limit)")
-    if sim.start not in STARTS:
-        fail("simulation.start", f"must be one of {', '.join(STARTS)}, got {sim.start!r}")
-    if not sim.friction_smoothing >= 0:
-        fail("simulation.friction_smoothing", f"must be >= 0, got {sim.friction_smoothing}")
-
-    for key in ("kp", "ki", "kd"):
-        if np.any(getattr(config.pid, key) < 0):
-            fail(f"pid.{key}", "must not be negative")
-
     for name in ("afsmc", "smc"):
         smc = getattr(config, name)
-        if np.any(smc.c <= 0):
-            fail(f"{name}.c", "must be positive (the sliding surface s = de + c e)")
-        for key in ("a", "eta", "sigma_leak", "sigma0"):
-            if np.any(getattr(smc, key) < 0):
-                fail(f"{name}.{key}", "must not be negative")
-        if np.any(smc.gamma < 0):
-            fail(f"{name}.gamma", "must not be negative (adaptation rates)")
         if np.any(np.diff(smc.breakpoints, axis=1) <= 0):
             row = int(np.flatnonzero(np.any(np.diff(smc.breakpoints, axis=1) <= 0, axis=1))[0])
             fail(f"{name}.breakpoints", f"row {row + 1} must be strictly increasing")
-
-    sine = config.motion.sine
-    if np.any(sine.frequency < 0):
-        fail("motion.sine.frequency", "must not be negative")
-
-    boat = config.motion.boat
-    if not 0 <= boat.hs <= MAX_HS:
-        fail("motion.boat.hs", f"must be in [0, {MAX_HS:g}] m, got {boat.hs:g}")
-    if not 0 < boat.tp <= MAX_TP:
-        fail("motion.boat.tp", f"must be in (0, {MAX_TP:g}] s, got {boat.tp:g}")
-    if boat.spectrum not in SPECTRA:
-        fail("motion.boat.spectrum", f"must be one of {', '.join(SPECTRA)}, got {boat.spectrum!r}")
-    if boat.peak_enhancement < 1:
-        fail("motion.boat.peak_enhancement", f"must be at least 1, got {boat.peak_enhancement}")
-    if np.any(boat.natural_period <= 0):
-        fail("motion.boat.natural_period", "must be positive")
-    if np.any(boat.damping <= 0):
-        fail("motion.boat.damping", "must be positive")
-    if not 0 < boat.effective_slope <= 1:
-        fail("motion.boat.effective_slope", f"must be in (0, 1], got {boat.effective_slope}")
-    if boat.yaw_gain < 0:
-        fail("motion.boat.yaw_gain", "must not be negative")
-    if not 1 <= boat.harmonics <= MAX_HARMONICS:
-        fail("motion.boat.harmonics", f"must be between 1 and {MAX_HARMONICS}, "
-             f"got {boat.harmonics}")
-    if boat.seed < 0:
-        fail("motion.boat.seed", f"must not be negative, got {boat.seed}")
-    if not 0 < boat.heave_period <= MAX_TP:
-        fail("motion.boat.heave_period", f"must be in (0, {MAX_TP:g}] s, got {boat.heave_period:g}")
-    if boat.heave_damping <= 0:
-        fail("motion.boat.heave_damping", "must be positive")
-    for key in ("heave_gain", "surge_sway_gain"):
-        if getattr(boat, key) < 0:
-            fail(f"motion.boat.{key}", "must not be negative")
-    if np.any(np.abs(boat.lever_arm) > MAX_LEVER_ARM):
-        fail("motion.boat.lever_arm", f"must be within {MAX_LEVER_ARM:g} m of the centre of "
-             f"motion on each axis")
-
-    hw = config.hardware
-    if not hw.sample_rate >= 0:
-        fail("hardware.sample_rate", f"must be >= 0 Hz (0: every step), got {hw.sample_rate}")
-    if hw.encoder_counts < 0:
-        fail("hardware.encoder_counts", f"must not be negative (0: exact), got {hw.encoder_counts}")
-    if hw.joint_rate not in JOINT_RATE_SOURCES:
-        fail("hardware.joint_rate", f"must be one of {', '.join(JOINT_RATE_SOURCES)}, "
-             f"got {hw.joint_rate!r}")
-    for key in ("gyro_noise_density", "gyro_bias_instability", "motor_bandwidth"):
-        if getattr(hw, key) < 0:
-            fail(f"hardware.{key}", f"must not be negative (0: off), got {getattr(hw, key)}")
-    if hw.gyro_bias_time <= 0:
-        fail("hardware.gyro_bias_time", f"must be positive, got {hw.gyro_bias_time}")
-    if hw.precision not in PRECISIONS:
-        fail("hardware.precision", f"must be one of {', '.join(PRECISIONS)}, got {hw.precision!r}")
-    if hw.seed < 0:
-        fail("hardware.seed", f"must not be negative, got {hw.seed}")
-
-    metrics = config.metrics
-    if metrics.skip < 0:
-        fail("metrics.skip", f"must not be negative, got {metrics.skip}")
-    if metrics.hf_cutoff <= 0:
-        fail("metrics.hf_cutoff", f"must be positive, got {metrics.hf_cutoff}")
-
-    health = config.health
-    for joint, (low, high) in health.joint_range_deg.items():
+    for joint, (low, high) in config.health.joint_range_deg.items():
         if not low < high:
             fail(f"health.joint_range_deg.{joint}", f"must be [min, max] with min < max, "
                  f"got [{low:g}, {high:g}]")
-    for key in ("at_limit_share", "hf_share", "growth_window", "growth_share"):
-        if not 0 < getattr(health, key) < 1:
-            fail(f"health.{key}", f"must be in (0, 1), got {getattr(health, key)}")
-    if health.switching_rate <= 0:
-        fail("health.switching_rate", f"must be positive, got {health.switching_rate}")
-    if health.startup < 0:
-        fail("health.startup", f"must not be negative, got {health.startup}")
 
 
 def _to_plain(value: Any) -> Any:

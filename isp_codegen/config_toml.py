@@ -11,101 +11,36 @@ import math
 from typing import Any
 
 from .config import Config
+from .settings import facts, note
 
-#: Comments printed above each section and beside each key: units first.
-_SECTION_NOTES = {
-    "gimbal": "Gimbal inertias and joint friction (paper Table 2). Friction on axis i:\n"
-              "-viscous_i*dq_i - coulomb_i*sign(dq_i). The paper prints the roll joint's\n"
-              "friction only; the same values are assumed for pitch and yaw.",
-    "simulation": "Closed-loop integration.",
-    "pid": "PID: tau = -(kp e + ki integral(e) dt + kd de), e = q - q_ref (paper Table 3).\n"
-           "Vectors are per axis [roll, pitch, yaw].",
-    "afsmc": "Adaptive fuzzy sliding-mode controller (paper Eq. 16-29, 42, Table 3).\n"
-             "s = de + c e; tau = -((a + sigma) s + f u_f); df_ij/dt = gamma_ij s_i u_f,j;\n"
-             "dsigma_i/dt = eta_i s_i^2 - sigma_leak_i sigma_i. Rows are [roll, pitch, yaw].",
-    "smc": "Sliding-mode baseline, u_f = Phi_PB sign(s): the fields of [afsmc], with the\n"
-           "adaptation off by default (gamma = 0, eta = 0; set them to turn it on).",
-    "motion.sine": "`--motion sine`: angle_i = amplitude_i sin(2 pi frequency_i t + phase_i),\n"
-                   "base ZYX Euler angles [roll, pitch, yaw].",
-    "motion.boat": "`--motion boat`: synthetic sea (wave spectrum, seeded random phases)\n"
-                   "through second-order roll, pitch and yaw responses of a small hull.\n"
-                   "Defaults are typical small-craft values, not measurements.",
-    "metrics": "What `isp compare` measures.",
-    "hardware": "`isp compare --hardware`: the embedded C controller, sampled, through these\n"
-                "sensors and motor; each item off by default. preset = \"small-gimbal\" starts\n"
-                "from typical values (README, \"On your board\"); keys beside it override them.",
-    "health": "What the run health check of `isp simulate` and `isp compare` calls a problem:\n"
-              "each one is a warning line and an entry in the JSON (see the README).",
-}
-_KEY_NOTES = {
-    "gimbal.inertia": "[kg m^2] I_Rx, I_Ry, I_Rz, I_Px, I_Py, I_Pz, I_Yx, I_Yy, I_Yz",
-    "gimbal.viscous": "[N m s] D_R, D_P, D_Y",
-    "gimbal.coulomb": "[N m] F_R, F_P, F_Y",
-    "simulation.step": "[s] fixed integration step",
-    "simulation.duration": "[s] simulated time",
-    "simulation.log_every": "keep every k-th step in the results",
-    "simulation.plant": '"full" (derived model) or "simplified" (paper Eq. 12)',
-    "simulation.controller_rate": "[Hz] zero-order-hold sampling of the controller; "
-                                  "0: continuous (smc: sampled at 1/step)",
-    "simulation.torque_limit": "[N m] per-axis |tau| limit; inf: none",
-    "simulation.friction_smoothing": "[rad/s] > 0: Coulomb friction F tanh(dq/eps); 0: F sign(dq)",
-    "simulation.start": '"reference": on the reference, rates too (dq = dq_ref); '
-                        '"rest": dq = 0 (the paper\'s zero initial conditions)',
-    "pid.kp": "[N m/rad]",
-    "pid.ki": "[N m/(rad s)]",
-    "pid.kd": "[N m s/rad]",
-    "c": "[1/s] sliding-surface slope",
-    "a": "[N m s/rad] fixed gain on s",
-    "gamma": "[-] adaptation rates of f, 3 x 3",
-    "eta": "adaptation rate of sigma",
-    "breakpoints": "a1..a7 of the five fuzzy sets of s, per axis (3 x 7)",
-    "outputs": "[N m] outputs of NB, NM, ZO, PM, PB per axis (3 x 5)",
-    "sigma_leak": "[1/s] leakage on sigma (0 in the paper)",
-    "f0": "[-] initial adaptive matrix f (the paper does not give it)",
-    "sigma0": "[N m s/rad] initial sigma",
-    "motion.sine.amplitude_deg": "[deg]",
-    "motion.sine.frequency": "[Hz]",
-    "motion.sine.phase_deg": "[deg]",
-    "motion.boat.hs": "[m] significant wave height",
-    "motion.boat.tp": "[s] peak period",
-    "motion.boat.spectrum": '"jonswap" or "pierson-moskowitz"',
-    "motion.boat.peak_enhancement": "[-] JONSWAP gamma (3.3 standard)",
-    "motion.boat.heading_deg": "[deg] mean wave direction off the bow (0 head seas, 90 beam)",
-    "motion.boat.spreading": "cos^2 directional spreading (short-crested sea)",
-    "motion.boat.natural_period": "[s] hull natural periods [roll, pitch, yaw]",
-    "motion.boat.damping": "[-] damping ratios [roll, pitch, yaw]",
-    "motion.boat.effective_slope": "[-] fraction of the wave slope the hull feels",
-    "motion.boat.yaw_gain": "[-] yaw excitation per wave slope, relative to roll and pitch",
-    "motion.boat.trim_deg": "[deg] mean attitude [roll, pitch, yaw]",
-    "motion.boat.harmonics": "number of wave components",
-    "motion.boat.seed": "seed of the random phases, frequencies and directions",
-    "motion.boat.heave_period": "[s] natural heave period",
-    "motion.boat.heave_damping": "[-] heave damping ratio",
-    "motion.boat.heave_gain": "[-] static heave per unit wave elevation",
-    "motion.boat.surge_sway_gain": "[-] share of the surface's orbital motion the hull follows",
-    "motion.boat.lever_arm": "[m] O from the centre of motion, in B (x fwd, y stbd, z down)",
-    "hardware.preset": '"" or "small-gimbal"',
-    "hardware.sample_rate": "[Hz] controller sample rate, whole steps; 0: every step",
-    "hardware.computation_delay": "apply each torque one sample after it is computed",
-    "hardware.encoder_counts": "[counts/turn] encoder resolution; 0: exact angles",
-    "hardware.joint_rate": '"ideal" or "encoder" (encoder difference over the sample)',
-    "hardware.gyro_noise_density": "[rad/s/sqrt(Hz)] white noise (angle random walk)",
-    "hardware.gyro_bias": "[rad/s] constant bias of the base gyro, in B",
-    "hardware.gyro_bias_instability": "[rad/s] std of a Gauss-Markov bias; 0: none",
-    "hardware.gyro_bias_time": "[s] correlation time of that bias",
-    "hardware.motor_bandwidth": "[Hz] current loop as a first-order lag; 0: none",
-    "hardware.precision": '"double" or "float": the build of the C that flies',
-    "hardware.seed": "seed of the gyro noise and bias instability",
-    "metrics.skip": "[s] initial transient left out of the metrics (paper: none)",
-    "metrics.hf_cutoff": "[Hz] torque power above this counts as chattering",
-    "health.joint_range_deg": "[deg] [min, max] by joint name; assumed, set your gimbal's",
-    "health.startup": "[s] start-up left out of the torque checks",
-    "health.at_limit_share": "[-] torque at its limit longer than this share of the run",
-    "health.hf_share": "[-] torque power above metrics.hf_cutoff beyond this share ...",
-    "health.switching_rate": "[1/s] ... with more swings a second than this: chattering",
-    "health.growth_window": "[-] last part of the run an adaptive gain's trend is taken over",
-    "health.growth_share": "[-] a gain growing more than this share over it is still growing",
-}
+
+def _section_classes() -> dict[str, type]:
+    """Each TOML section's dataclass, whose fields carry their notes (``settings``)."""
+    from .config import (
+        BoatSettings,
+        HardwareSettings,
+        HealthSettings,
+        MetricsSettings,
+        SimulationSettings,
+        SineSettings,
+    )
+    from .params import AfsmcParams, Gimbal, PidGains, SmcParams
+
+    return {"gimbal": Gimbal, "simulation": SimulationSettings, "pid": PidGains,
+            "afsmc": AfsmcParams, "smc": SmcParams, "motion.sine": SineSettings,
+            "motion.boat": BoatSettings, "metrics": MetricsSettings,
+            "hardware": HardwareSettings, "health": HealthSettings}
+
+
+def section_note(name: str) -> str:
+    """The comment printed above section ``name``: its class's ``NOTE``."""
+    return getattr(_section_classes().get(name), "NOTE", "")
+
+
+def key_note(name: str, key: str) -> str:
+    """The comment printed beside ``key`` of section ``name``: "[unit] description"."""
+    section = _section_classes().get(name)
+    return note(section, key) if section is not None else ""
 
 
 def default_toml(config: Config | None = None, gimbal=None) -> str:
@@ -127,11 +62,10 @@ def default_toml(config: Config | None = None, gimbal=None) -> str:
     sections += [(name, table) for name, table in plain.items()
                  if name not in ("gimbal", "simulation", "pid", "afsmc", "smc", "motion")]
     for name, table in sections:
-        lines += [f"# {line}" for line in
-                  _joint_words(_SECTION_NOTES.get(name, ""), gimbal).splitlines()]
+        lines += [f"# {line}" for line in _joint_words(section_note(name), gimbal).splitlines()]
         lines.append(f"[{name}]")
         for key, value in table.items():
-            note = _joint_words(_KEY_NOTES.get(f"{name}.{key}") or _KEY_NOTES.get(key), gimbal)
+            note = _joint_words(key_note(name, key), gimbal)
             if (name, key) == ("health", "joint_range_deg"):
                 lines += _joint_ranges_lines(value, set((config or Config()).health.joint_range_set),
                                              note)
@@ -213,3 +147,40 @@ def _joint_ranges_lines(ranges: dict[str, Any], given: set[str], note: str | Non
         lines.append(f"joint_range_deg = "
                      f"{_toml_value({j: v for j, v in ranges.items() if j in given})}")
     return lines
+
+
+#: Where the configuration reference is kept (``isp config --reference``), from the top.
+REFERENCE_PATH = "docs/configuration.md"
+
+
+def reference_markdown() -> str:
+    """The configuration reference: every section and key with its default (the paper
+    gimbal's), unit, limit and description, from the fields' own facts (``settings``)."""
+    from .config import Config
+
+    plain = Config().to_dict()
+    lines = ["# Configuration reference", "",
+             "Written by `isp config --reference` from the settings' own declarations (their",
+             "unit, limit and description beside each field, which `isp config` and the",
+             "checks of every configuration file read too). Do not edit: rerun it.", "",
+             "Every key is optional; a key left out takes its default. Defaults are the",
+             "paper gimbal's: on another gimbal (`--gimbal G`) the per-joint vectors have one",
+             "entry per joint and the gains follow the gain rule (`isp config --gimbal G`",
+             "prints them), and [gimbal] is the paper's Table 2, refused for other gimbals.",
+             "A value outside its limit is refused with one line that names the file and the",
+             "key.", ""]
+    for name, section in _section_classes().items():
+        table = plain["motion"][name.split(".")[1]] if name.startswith("motion.") else plain[name]
+        lines += [f"## [{name}]", "", *section.NOTE.replace("\n", " ").split("\n"), "",
+                  "| key | default | unit | limit | description |", "|---|---|---|---|---|"]
+        known = facts(section)
+        for key, value in table.items():
+            fact = known[key]
+            limit = fact["limit"]
+            rule = limit.rule(fact["unit"]) if limit is not None else ""
+            shown = _toml_value(value).replace("\n", " ").replace("|", "\\|")
+            shown = " ".join(shown.split())
+            doc = fact["doc"].replace("|", "\\|")
+            lines.append(f"| `{key}` | `{shown}` | {fact['unit'] or ''} | {rule} | {doc} |")
+        lines.append("")
+    return "\n".join(lines)

@@ -9,11 +9,13 @@ F_PR = 0.01 N m); the same values are assumed for pitch and yaw.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
 from .controllers import CONTROLLERS, SMC_DEFAULTS, TABLE3_PID, TABLE3_SLIDING
+from .settings import NON_NEGATIVE, Limit, setting
 
 __all__ = ["CONTROLLERS", "PLANTS", "AXES", "Gimbal", "PidGains", "AfsmcParams", "SmcParams"]
 #: The plant models a run can fly: the derived coupled dynamics, or the paper's Eq. 12.
@@ -40,9 +42,20 @@ def _array(values) -> np.ndarray:
 class Gimbal:
     """Inertia and joint friction of the three gimbals."""
 
-    inertia: np.ndarray = field(default_factory=lambda: _array(PAPER_INERTIA))
-    viscous: np.ndarray = field(default_factory=lambda: _array(PAPER_VISCOUS))
-    coulomb: np.ndarray = field(default_factory=lambda: _array(PAPER_COULOMB))
+    NOTE: ClassVar[str] = (
+        "Gimbal inertias and joint friction (paper Table 2). Friction on axis i:\n"
+        "-viscous_i*dq_i - coulomb_i*sign(dq_i). The paper prints the roll joint's\n"
+        "friction only; the same values are assumed for pitch and yaw.")
+
+    # Checked in __post_init__ (positive, rigid-body moments, non-negative friction).
+    inertia: np.ndarray = setting(
+        default_factory=lambda: _array(PAPER_INERTIA), unit="kg m^2",
+        doc="I_Rx, I_Ry, I_Rz, I_Px, I_Py, I_Pz, I_Yx, I_Yy, I_Yz",
+        limit=Limit(low=0.0, low_open=True, note="each body's I_xx <= I_yy + I_zz"))
+    viscous: np.ndarray = setting(default_factory=lambda: _array(PAPER_VISCOUS), unit="N m s",
+                                  doc="D_R, D_P, D_Y", limit=NON_NEGATIVE)
+    coulomb: np.ndarray = setting(default_factory=lambda: _array(PAPER_COULOMB), unit="N m",
+                                  doc="F_R, F_P, F_Y", limit=NON_NEGATIVE)
 
     def __post_init__(self):
         for name, size in (("inertia", 9), ("viscous", 3), ("coulomb", 3)):
@@ -86,18 +99,23 @@ class Gimbal:
 # --- Controllers (paper Table 3, ``controllers.TABLE3_*``); every vector is per axis
 # [roll, pitch, yaw]. -------------------------------------------------------------------
 
-def _table3(table: dict, name: str):
-    """A field's default from a Table 3 dict, as a fresh array."""
-    return field(default_factory=lambda: np.array(table[name], dtype=float))
+def _table3(table: dict, name: str, *, unit: str = "", doc: str = "",
+            limit: Limit | None = None):
+    """A field whose default is a Table 3 entry (a fresh array), with its facts."""
+    return setting(default_factory=lambda: np.array(table[name], dtype=float), unit=unit,
+                   doc=doc, limit=limit)
 
 
 @dataclass(frozen=True)
 class PidGains:
     """tau = -(kp e + ki integral(e) dt + kd de), e = q - q_ref (Table 3)."""
 
-    kp: np.ndarray = _table3(TABLE3_PID, "kp")    # [N m/rad]
-    ki: np.ndarray = _table3(TABLE3_PID, "ki")    # [N m/(rad s)]
-    kd: np.ndarray = _table3(TABLE3_PID, "kd")    # [N m s/rad]
+    NOTE: ClassVar[str] = ("PID: tau = -(kp e + ki integral(e) dt + kd de), e = q - q_ref "
+                           "(paper Table 3).\nVectors are per axis [roll, pitch, yaw].")
+
+    kp: np.ndarray = _table3(TABLE3_PID, "kp", unit="N m/rad", limit=NON_NEGATIVE)
+    ki: np.ndarray = _table3(TABLE3_PID, "ki", unit="N m/(rad s)", limit=NON_NEGATIVE)
+    kd: np.ndarray = _table3(TABLE3_PID, "kd", unit="N m s/rad", limit=NON_NEGATIVE)
 
 
 @dataclass(frozen=True)
@@ -113,18 +131,34 @@ class AfsmcParams:
     ``outputs`` are the five output values Phi per axis [N m].
     """
 
-    c: np.ndarray = _table3(TABLE3_SLIDING, "c")            # [1/s]
-    a: np.ndarray = _table3(TABLE3_SLIDING, "a")            # [N m s/rad]
-    gamma: np.ndarray = _table3(TABLE3_SLIDING, "gamma")
-    eta: np.ndarray = _table3(TABLE3_SLIDING, "eta")
-    breakpoints: np.ndarray = _table3(TABLE3_SLIDING, "breakpoints")  # on s [rad/s]
-    outputs: np.ndarray = _table3(TABLE3_SLIDING, "outputs")          # [N m]
-    #: Leakage on sigma [1/s]; 0 as in the paper (sigma then only ever grows).
-    sigma_leak: np.ndarray = _table3(TABLE3_SLIDING, "leak")
-    #: Initial adaptive gains: the paper does not give them; identity lets each
-    #: axis's fuzzy output act on its own axis from the start.
-    f0: np.ndarray = _table3(TABLE3_SLIDING, "f0")
-    sigma0: np.ndarray = _table3(TABLE3_SLIDING, "sigma0")
+    NOTE: ClassVar[str] = (
+        "Adaptive fuzzy sliding-mode controller (paper Eq. 16-29, 42, Table 3).\n"
+        "s = de + c e; tau = -((a + sigma) s + f u_f); df_ij/dt = gamma_ij s_i u_f,j;\n"
+        "dsigma_i/dt = eta_i s_i^2 - sigma_leak_i sigma_i. Rows are [roll, pitch, yaw].")
+
+    c: np.ndarray = _table3(TABLE3_SLIDING, "c", unit="1/s", doc="sliding-surface slope",
+                            limit=Limit(low=0.0, low_open=True,
+                                        note="the sliding surface s = de + c e"))
+    a: np.ndarray = _table3(TABLE3_SLIDING, "a", unit="N m s/rad", doc="fixed gain on s",
+                            limit=NON_NEGATIVE)
+    gamma: np.ndarray = _table3(TABLE3_SLIDING, "gamma", unit="-",
+                                doc="adaptation rates of f, 3 x 3",
+                                limit=Limit(low=0.0, note="adaptation rates"))
+    eta: np.ndarray = _table3(TABLE3_SLIDING, "eta", doc="adaptation rate of sigma",
+                              limit=NON_NEGATIVE)
+    #: strictly increasing per row (checked in ``config``)
+    breakpoints: np.ndarray = _table3(TABLE3_SLIDING, "breakpoints", unit="rad/s",
+                                      doc="a1..a7 of the five fuzzy sets of s, per axis (3 x 7)")
+    outputs: np.ndarray = _table3(TABLE3_SLIDING, "outputs", unit="N m",
+                                  doc="outputs of NB, NM, ZO, PM, PB per axis (3 x 5)")
+    #: 0 as in the paper: sigma then only ever grows
+    sigma_leak: np.ndarray = _table3(TABLE3_SLIDING, "leak", unit="1/s",
+                                     doc="leakage on sigma (0 in the paper)", limit=NON_NEGATIVE)
+    #: identity lets each axis's fuzzy output act on its own axis from the start
+    f0: np.ndarray = _table3(TABLE3_SLIDING, "f0", unit="-",
+                             doc="initial adaptive matrix f (the paper does not give it)")
+    sigma0: np.ndarray = _table3(TABLE3_SLIDING, "sigma0", unit="N m s/rad",
+                                 doc="initial sigma", limit=NON_NEGATIVE)
 
 
 @dataclass(frozen=True)
@@ -144,5 +178,12 @@ class SmcParams(AfsmcParams):
     ``simulate``.
     """
 
-    gamma: np.ndarray = _table3(SMC_DEFAULTS, "gamma")
-    eta: np.ndarray = _table3(SMC_DEFAULTS, "eta")
+    NOTE: ClassVar[str] = ("Sliding-mode baseline, u_f = Phi_PB sign(s): the fields of [afsmc], "
+                           "with the\nadaptation off by default (gamma = 0, eta = 0; set them to "
+                           "turn it on).")
+
+    gamma: np.ndarray = _table3(SMC_DEFAULTS, "gamma", unit="-",
+                                doc="adaptation rates of f, 3 x 3",
+                                limit=Limit(low=0.0, note="adaptation rates"))
+    eta: np.ndarray = _table3(SMC_DEFAULTS, "eta", doc="adaptation rate of sigma",
+                              limit=NON_NEGATIVE)

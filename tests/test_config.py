@@ -104,7 +104,7 @@ seed = 7
     ("[simulation]\nstep = 1" + "0" * 400 + "\n", ["simulation.step", "too large"]),
     ("[gimbal]\ninertia = [1.0, 2.53e-4, 2.53e-4, 4.98e-3, 2.02e-3, 3.46e-3, 6.55e-3, 1.46e-3, 5.46e-3]\n",
      ["gimbal.inertia", "I_Rx", "larger than the sum"]),
-    ("[motion.boat]\nharmonics = 100000000\n", ["motion.boat.harmonics", "between 1 and"]),
+    ("[motion.boat]\nharmonics = 100000000\n", ["motion.boat.harmonics", "[1, 10000]"]),
     ("[simulation]\ntorque_limit = [0.5, 0.0, 0.5]\n", ["simulation.torque_limit", "inf: no limit"]),
     ("[motion.boat]\nseed = true\n", ["motion.boat.seed", "integer"]),
     ("simulation = 3\n", ["simulation", "table"]),

@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..config_toml import default_toml
+from ..config_toml import default_toml, reference_markdown
 from ..files import ensure_folder, write_text_atomic
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
@@ -23,13 +23,19 @@ def add_parser(subparsers) -> None:
                    help="write the file here instead of printing it")
     p.add_argument("--config", type=Path, default=None,
                    help="print this file's settings, defaults filled in, instead of the defaults")
+    p.add_argument("--reference", action="store_true",
+                   help="print the configuration reference (Markdown: every key's default, "
+                        "unit, limit and description), as docs/configuration.md holds it")
     add_gimbal_argument(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    gimbal, config = gimbal_and_config(args)
-    text = default_toml(config, None if gimbal.is_paper else gimbal)
+    if args.reference:
+        text = reference_markdown()
+    else:
+        gimbal, config = gimbal_and_config(args)
+        text = default_toml(config, None if gimbal.is_paper else gimbal)
     if args.out is None:
         sys.stdout.write(text)
         return 0
