@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from .config import Config, default_config, load_config
+from .controllers import controller_info
 from .errors import SimulationDiverged, UserError
 from .gimbal_model import GimbalModel, gimbal_model
 from .paper_values import REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION, TABLE1_MAE, paper_row
@@ -205,7 +206,7 @@ class ComparisonPlan:
                                  "message": str(exc), "non_finite": list(exc.states)}
         usages = {name: fuzzy_usage(results[name], self.specs[name].law_params)
                   for name, controller, _ in self.runs
-                  if controller == "afsmc" and name in results}
+                  if controller_info(controller).fuzzy and name in results}
         for name, usage in usages.items():
             figures[name]["fuzzy_usage"] = usage
         problems = problem_lines({n: f.get("health") for n, f in figures.items()})

@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import model
+from .controllers import controller_info
 from .errors import UserError
 from .gimbal_model import GimbalModel, gimbal_model
 from .params import AfsmcParams, PidGains
@@ -125,7 +126,7 @@ def _check_controller(controller: str) -> None:
 def law_values(controller: str, law_params) -> dict[str, np.ndarray]:
     """The law fields of ``isp_<ctrl>_params`` (:data:`LAW_FIELDS`) from the project's
     parameters (AfsmcParams, SmcParams or PidGains), as float arrays."""
-    expected = PidGains if controller == "pid" else AfsmcParams
+    expected = AfsmcParams if controller_info(controller).sliding else PidGains
     if not isinstance(law_params, expected):
         raise TypeError(f"{controller} needs {expected.__name__}")
     return {name: np.asarray(getattr(law_params, _PARAM_SOURCES.get(name, name)), dtype=float)
@@ -372,13 +373,11 @@ class DiscreteController:
         # The law's inputs have the C's field names; f0 and sigma0 only start the states.
         constants = {k: v for k, v in law_values(controller, law_params).items()
                      if k not in ("f0", "sigma0")}
-        if controller == "pid":
-            self.rates = {"dintegral": "integral"}
-            sizes = {"integral": n}
-        else:
+        info = controller_info(controller)
+        if info.sliding:
             constants.setdefault("breakpoints", np.asarray(law_params.breakpoints, float))
-            self.rates = {"dsigma": "sigma", "df": "f"}
-            sizes = {"sigma": n, "f": n * n}
+        self.rates = {f"d{name}": name for name, _ in info.states}
+        sizes = {name: n if shape == "n" else n * n for name, shape in info.states}
         self._state_sizes = sizes
         self._ref, self._law = _twin_functions(controller, constants, sizes, self.gimbal)
         self.reset()
@@ -391,10 +390,10 @@ class DiscreteController:
         self.dq_ref = np.zeros(self.n)
         self.started = False
         self.s = np.full(self.n, np.nan)  # the sliding variable at the last sample (sliding laws)
-        if self.controller == "pid":
-            self.states = {"integral": np.zeros(self.n)}
-        else:
+        if controller_info(self.controller).sliding:
             self.states = {"sigma": v["sigma0"].copy(), "f": v["f0"].ravel().copy()}
+        else:
+            self.states = {"integral": np.zeros(self.n)}
 
     def reference_rate(self, q_ref: np.ndarray, w: np.ndarray) -> np.ndarray:
         """The gimbal's los_rates dq [rad/s] at q_ref (n,) [rad], base rates w in B [rad/s]."""
@@ -461,7 +460,7 @@ def _twin_functions(controller: str, constants: dict, sizes: dict, gimbal: Gimba
     v = ca.SX.sym("q_ref_w", n + 3)
     los = gimbal.function("los_rates")
     ref = ca.Function("reference_rate", [v], [los(q=v[:n], w=v[n:], dw=ca.DM.zeros(3))["dq"]])
-    law = model.load("pid_law" if controller == "pid" else f"{controller}_law")
+    law = model.load(controller_info(controller).law)
     x = ca.SX.sym("e_de_states", 2 * n + sum(sizes.values()))
     inputs = {"e": x[:n], "de": x[n:2 * n]}
     offset = 2 * n
@@ -476,5 +475,5 @@ def _twin_functions(controller: str, constants: dict, sizes: dict, gimbal: Gimba
             return ca.vertcat(*[out[name][LAW_AXES * i:LAW_AXES * i + n] for i in range(n)])
         return out[name][:n]
 
-    rates = ["dintegral"] if controller == "pid" else ["dsigma", "df", "s"]
+    rates = ["dsigma", "df", "s"] if controller_info(controller).sliding else ["dintegral"]
     return ref, ca.Function("law", [x], [ca.vertcat(cut("tau"), *(cut(r) for r in rates))])

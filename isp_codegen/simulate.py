@@ -475,12 +475,12 @@ def _fastest_pole(loop: ClosedLoop, spec: RunSpec, x_last: np.ndarray):
     mass = loop.gimbal.mass_matrix(np.asarray(state["q"], dtype=float).ravel(), spec.bodies)
     inertia = np.diag(mass)
     params = spec.law_params
-    if loop.controller == "pid":
+    if not loop.info.sliding:
         gain, name, sigma = np.asarray(params.kd, dtype=float), "kd", None
     else:
         sigma = np.asarray(state["sigma"], dtype=float)
         gain, name = np.asarray(params.a, dtype=float) + sigma, "a + sigma"
-        if loop.controller == "afsmc":
+        if loop.info.fuzzy:
             # The fuzzy output is linear in s near s = 0 (between a4 and a5): its slope,
             # through f's diagonal, adds to the gain on s. (smc's sign(s) has no slope.)
             bp, out = np.asarray(params.breakpoints), np.asarray(params.outputs)

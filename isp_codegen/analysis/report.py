@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from ..controllers import controller_info
 from .equivalent import equivalent_gains
 from .linearize import OPERATING_POINT, linearize, run_spec
 from .margins import all_margins
@@ -45,7 +46,8 @@ def analyze_controller(controller: str, config, plant: str | None = None,
     spec = run_spec(controller, config, gimbal, plant)
     linear = linearize(spec)
     limits = stability_limits(linear)
-    sampled_by_default = controller == "smc" or config.simulation.controller_rate > 0
+    sampled_by_default = (controller_info(controller).sampled_by_default
+                          or config.simulation.controller_rate > 0)
     out: dict[str, Any] = {
         "plant": spec.plant,
         "poles": [_pair(z) for z in limits.poles],
@@ -59,7 +61,7 @@ def analyze_controller(controller: str, config, plant: str | None = None,
                                  else limits.max_stable_rk4_step_s),
         "margins": all_margins(linear),
     }
-    if controller in ("afsmc", "smc"):
+    if controller_info(controller).sliding:
         out["equivalent_gains"] = equivalent_gains(controller, spec.law_params, linear.joints)
     return out
 

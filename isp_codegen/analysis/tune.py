@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from ..config import Config
+from ..controllers import controller_info
 from ..errors import SimulationDiverged, UserError
 
 #: Weights of torque RMS and chattering against the tracking error in J.
@@ -148,7 +149,7 @@ class Objective:
         from .stability import StepWarning, stability_limits
 
         sim = self.config.simulation
-        sampled = self.controller == "smc" or sim.controller_rate > 0
+        sampled = controller_info(self.controller).sampled_by_default or sim.controller_rate > 0
         limits = stability_limits(linearize(self.spec, law_params=params), sampled=sampled)
         limit = limits.max_stable_sample_period_s if sampled else limits.max_stable_rk4_step_s
         period = sim.step if not sampled or sim.controller_rate == 0 else 1 / sim.controller_rate
