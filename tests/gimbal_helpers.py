@@ -71,3 +71,31 @@ def relative_error(actual, expected) -> float:
     """|actual - expected| / |expected| in the 2-norm (entries of any shape)."""
     actual, expected = np.ravel(actual), np.ravel(expected)
     return float(np.linalg.norm(actual - expected) / max(np.linalg.norm(expected), 1e-300))
+
+
+#: A gimbal the tests do not otherwise know: two joints, the base one about -y.
+NOD_SWIVEL = """
+name = "nod-swivel"
+description = "two axes, nod (-y) then swivel (z)"
+stabilize = "direction"
+los_axis = "x"
+gravity = 9.81
+
+[[joint]]
+name = "nod"
+axis = "-y"
+inertia = [5e-4, 6e-4, 4e-4, 0.0, 0.0, 0.0]
+mass = 0.3
+com = [0.0, 0.0, -0.01]
+viscous = 2e-3
+coulomb = 4e-3
+
+[[joint]]
+name = "swivel"
+axis = "z"
+inertia = [2.1e-4, 3.9e-4, 4.0e-4, 1e-6, -4e-6, 0.0]
+mass = 0.35
+com = [5e-4, 1e-4, 2e-4]
+viscous = 2e-3
+coulomb = 4e-3
+"""

@@ -12,35 +12,10 @@ import json
 from html.parser import HTMLParser
 
 import pytest
+from gimbal_helpers import NOD_SWIVEL
 
 from isp_codegen import cli
 from isp_codegen.plots import FIGURE_NAMES
-
-NOD_SWIVEL = """
-name = "nod-swivel"
-description = "two axes, nod (-y) then swivel (z)"
-stabilize = "direction"
-los_axis = "x"
-gravity = 9.81
-
-[[joint]]
-name = "nod"
-axis = "-y"
-inertia = [5e-4, 6e-4, 4e-4, 0.0, 0.0, 0.0]
-mass = 0.3
-com = [0.0, 0.0, -0.01]
-viscous = 2e-3
-coulomb = 4e-3
-
-[[joint]]
-name = "swivel"
-axis = "z"
-inertia = [2.1e-4, 3.9e-4, 4.0e-4, 1e-6, -4e-6, 0.0]
-mass = 0.35
-com = [5e-4, 1e-4, 2e-4]
-viscous = 2e-3
-coulomb = 4e-3
-"""
 
 RING_FORK_HEAD = """
 name = "ring-fork-head"
