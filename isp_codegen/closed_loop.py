@@ -182,6 +182,26 @@ def _common_params(n: int) -> list[Block]:
             Block("torque_limit", n)]      # |tau_i| <= limit_i [N m]; inf: none
 
 
+def idle_padded(name: str, value, n: int):
+    """A law input for n joints, padded to the law's three axes with an idle last row
+    (no error, no gain, no cross gain): the three-axis law is then the n-axis law.
+
+    ``value``: the input for n joints (n, n x n row-major for ``f`` and ``gamma``,
+    7 n for ``breakpoints``, 5 n for ``outputs``), CasADi or NumPy.
+    """
+    idle = LAW_AXES - n
+    if idle == 0:
+        return value
+    if name in ("f", "gamma"):  # n x n row-major -> 3 x 3, zero rows and columns
+        rows = [ca.vertcat(value[n * i:n * (i + 1)], ca.DM.zeros(idle)) for i in range(n)]
+        return ca.vertcat(*rows, ca.DM.zeros(LAW_AXES * idle))
+    if name == "breakpoints":
+        return ca.vertcat(value, ca.DM(list(_IDLE_BREAKPOINTS) * idle))
+    if name == "outputs":
+        return ca.vertcat(value, ca.DM.zeros(5 * idle))
+    return ca.vertcat(value, ca.DM.zeros(idle))
+
+
 class ClosedLoop:
     """The closed loop of one controller on one plant, as CasADi functions.
 
@@ -266,7 +286,7 @@ class ClosedLoop:
                 given[name] = x[name] if name in x else p[name]
         if n == LAW_AXES:
             return self.law(**given)
-        law_in = {name: self._idle_padded(name, value) for name, value in given.items()}
+        law_in = {name: idle_padded(name, value, n) for name, value in given.items()}
         out = self.law(**law_in)
         cut = {}
         for name, value in out.items():
@@ -275,18 +295,6 @@ class ClosedLoop:
             else:
                 cut[name] = value[:n]
         return cut
-
-    def _idle_padded(self, name: str, value):
-        """A law input for n joints, padded to three axes with an idle last row."""
-        n, idle = self.n, LAW_AXES - self.n
-        if name in ("f", "gamma"):  # n x n row-major -> 3 x 3, zero rows and columns
-            rows = [ca.vertcat(value[n * i:n * (i + 1)], ca.DM.zeros(idle)) for i in range(n)]
-            return ca.vertcat(*rows, ca.DM.zeros(LAW_AXES * idle))
-        if name == "breakpoints":
-            return ca.vertcat(value, ca.DM(list(_IDLE_BREAKPOINTS) * idle))
-        if name == "outputs":
-            return ca.vertcat(value, ca.DM.zeros(5 * idle))
-        return ca.vertcat(value, ca.DM.zeros(idle))
 
     def _controller(self, x, p, los):
         """The law at state x: (limited torque, controller state rates, logged extras)."""

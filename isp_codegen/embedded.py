@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import model
-from .controllers import controller_info
+from .controllers import CONTROLLERS, controller_info
 from .errors import UserError
 from .gimbal_model import GimbalModel, gimbal_model
 from .params import AfsmcParams, PidGains
@@ -56,13 +56,8 @@ from .params import AfsmcParams, PidGains
 if TYPE_CHECKING:
     from .config import Config
 
-CONTROLLERS = ("afsmc", "pid", "smc")
 EMBEDDED_DIR = "embedded"
 MANIFEST = "embedded.json"
-#: Axes of the generated laws: a gimbal of fewer joints idles the last (as closed_loop).
-LAW_AXES = 3
-#: Breakpoints of an idle axis (closed_loop's): only keep the idle fuzzy weights defined.
-_IDLE_BREAKPOINTS = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)
 #: The law fields of each controller's parameter struct (the others: sample_time,
 #: torque_limit, q_ref0, hold_initial).
 LAW_FIELDS = {
@@ -434,27 +429,11 @@ class DiscreteController:
         return np.where(limit > 0, np.clip(tau, -limit, limit), tau)
 
 
-def _idle_padded(name: str, value, n: int):
-    """A law input for n joints padded to the law's three axes with an idle last row,
-    as ``ClosedLoop._idle_padded`` pads it."""
-    import casadi as ca
-
-    idle = LAW_AXES - n
-    if idle == 0:
-        return value
-    if name in ("f", "gamma"):  # n x n row-major -> 3 x 3, zero rows and columns
-        rows = [ca.vertcat(value[n * i:n * (i + 1)], ca.DM.zeros(idle)) for i in range(n)]
-        return ca.vertcat(*rows, ca.DM.zeros(LAW_AXES * idle))
-    if name == "breakpoints":
-        return ca.vertcat(value, ca.DM(list(_IDLE_BREAKPOINTS) * idle))
-    if name == "outputs":
-        return ca.vertcat(value, ca.DM.zeros(5 * idle))
-    return ca.vertcat(value, ca.DM.zeros(idle))
-
-
 def _twin_functions(controller: str, constants: dict, sizes: dict, gimbal: GimbalModel):
     """(reference rate of [q_ref, w], law of [e, de, states] -> [tau, rates, s]) in CasADi."""
     import casadi as ca
+
+    from .closed_loop import LAW_AXES, idle_padded
 
     n = gimbal.n
     v = ca.SX.sym("q_ref_w", n + 3)
@@ -468,7 +447,7 @@ def _twin_functions(controller: str, constants: dict, sizes: dict, gimbal: Gimba
         inputs[name] = x[offset:offset + size]
         offset += size
     inputs.update({k: ca.DM(np.asarray(val, dtype=float).ravel()) for k, val in constants.items()})
-    out = law(**{name: _idle_padded(name, value, n) for name, value in inputs.items()})
+    out = law(**{name: idle_padded(name, value, n) for name, value in inputs.items()})
 
     def cut(name):
         if name == "df":  # row-major 3 x 3 -> the joints' n x n block

@@ -43,8 +43,8 @@ controller's own, so gyro noise and bias that walk the controller's reference aw
 count as pointing error; the controller's reference is logged beside it
 (``states["q_ref_controller"]``).
 
-The plant starts as ``simulate`` starts it (``[simulation] start``, the same
-``initial_rates``): at rest, or on the reference, its joint rates the gimbal's
+The plant starts as ``simulate`` starts it (``[simulation] start``, through the same
+``simulate.start_of_run``): at rest, or on the reference, its joint rates the gimbal's
 generated line-of-sight rates at t = 0. Started on the reference, the controller's
 first error is then the last bit of two computations of those rates (the C's and
 CasADi's), as the simulated controller's is of its own two; a switching law (smc's
@@ -79,7 +79,7 @@ from .gimbal_model import GimbalModel, gimbal_model
 from .motion.knots import describe_knots, motion_knots
 from .params import CONTROLLERS
 from .run_spec import RunSpec, sample_steps
-from .simulate import TORQUE_STAT_NAMES, Result, _chunks, _RunLog, initial_rates
+from .simulate import TORQUE_STAT_NAMES, Result, _chunks, _RunLog, start_of_run
 
 #: The driver (``c/hardware.c``): compiled after the closed loop's translation unit.
 DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "hardware.c"
@@ -305,8 +305,6 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
     """Fly a validated hardware run (``hardware_spec``), as ``simulate.fly`` flies: chunks
     of steps through the compiled driver, on the motion's knots, then the logged result.
     ``gimbal``: the embedded controller's gimbal (None: the spec's)."""
-    from .motion import with_specific_force
-
     model = gimbal if gimbal is not None else spec.gimbal_model
     library = build(spec.controller, spec.plant, hw.precision, getattr(progress, "note", None),
                     model)
@@ -326,15 +324,8 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
     context = ctypes.create_string_buffer(library.context_size)
     library.handle.isp_hw_init(context, params.ctypes.data, bias_walk0)
 
-    q0 = model.initial_reference(motion) if q0 is None else np.asarray(q0, dtype=float)
-    if q0.shape != (loop.n,):
-        raise UserError(f"q0 needs {loop.n} angles (one per joint), got {q0.size}")
-    gravity = None
-    if loop.uses_specific_force:
-        motion = with_specific_force(motion)
-        gravity = model.gravity
     # The plant starts as `simulate` starts it (module docstring); the motor at rest.
-    x = loop.initial_state(q0, None, initial_rates(motion, q0, spec.start, loop))
+    motion, gravity, q0, x = start_of_run(loop, motion, spec.start, q0)
     log = _RunLog(spec, loop)
     states = np.empty(log.states.shape[0], dtype=library.state_dtype)
     tau_prev = np.full(loop.n, np.nan)

@@ -349,23 +349,12 @@ def simulate(controller: str, motion, duration: float | None = None, config=None
 def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | None = None,
         backend: str = "auto", q0=None) -> Result:
     """Fly a validated run: chunks of steps through the backend, then the logged result."""
-    from .motion import with_specific_force
-
     model = spec.gimbal_model
     loop = closed_loop(spec.controller, spec.plant, spec.sampled, model)
     runner = backend_for(spec.controller, spec.plant, backend, getattr(progress, "note", None),
                          spec.sampled, model)
     p = loop.parameter_vector(spec.plant_bodies, spec.law_params, spec.options, spec.sample_time)
-    if q0 is None:
-        q0 = model.initial_reference(motion)
-    q0 = np.asarray(q0, dtype=float)
-    if q0.shape != (loop.n,):
-        raise UserError(f"q0 needs {loop.n} angles (one per joint), got {q0.size}")
-    gravity = None
-    if loop.uses_specific_force:
-        motion = with_specific_force(motion)
-        gravity = model.gravity
-    x = loop.initial_state(q0, spec.law_params, initial_rates(motion, q0, spec.start, loop))
+    motion, gravity, q0, x = start_of_run(loop, motion, spec.start, q0, spec.law_params)
     # Warn before a step or sample period the linearized loop says will diverge.
     limits = check_step(spec, q0)
     log = _RunLog(spec, loop)
@@ -389,6 +378,31 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
                 np.full((1, stats_size(loop.n)), np.nan),
                 m_end[None, :])  # no step follows the last state
     return _result(loop, log, spec, _metadata(loop, runner, motion, spec, q0))
+
+
+def start_of_run(loop: ClosedLoop, motion, start: str, q0=None, law_params=None):
+    """Where a run of ``loop`` starts: (motion, gravity, q0, x0).
+
+    ``motion`` comes back with its specific force when the loop uses it (and
+    ``gravity`` [m/s^2] is the gimbal's; else None); ``q0`` [rad] is the given angles
+    or the gimbal's initial reference (``GimbalModel.initial_reference``), checked;
+    x0 the loop's state there, its rates the reference's or zero (``start``,
+    :func:`initial_rates`). The hardware loop starts the same way (``law_params``
+    None: its law's states are the embedded C's).
+    """
+    from .motion import with_specific_force
+
+    model = loop.gimbal
+    q0 = model.initial_reference(motion) if q0 is None else q0
+    q0 = np.asarray(q0, dtype=float)
+    if q0.shape != (loop.n,):
+        raise UserError(f"q0 needs {loop.n} angles (one per joint), got {q0.size}")
+    gravity = None
+    if loop.uses_specific_force:
+        motion = with_specific_force(motion)
+        gravity = model.gravity
+    x = loop.initial_state(q0, law_params, initial_rates(motion, q0, start, loop))
+    return motion, gravity, q0, x
 
 
 def initial_rates(motion, q0: np.ndarray, start: str,
