@@ -95,7 +95,7 @@ run: $(STAMP)
 	$(BIN)/isp derive --if-stale
 	$(BIN)/isp compare --gimbal $(GIMBAL) --motion boat --duration 60 --out out --plots \
 	  $(if $(BESIDE),--beside $(BESIDE))
-	$(BIN)/isp isolation --out out $(if $(filter-out paper,$(GIMBAL)),--gimbal $(GIMBAL))
+	$(BIN)/isp isolation --gimbal $(GIMBAL) --out out
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
