@@ -7,13 +7,13 @@ The library's faces, imported on first use (so that ``import isp_codegen`` and
 ``isp --help`` stay quick):
 
 - ``isp_codegen.compare(motion, duration, gimbal=..., ...)``: every controller on
-  one motion, a ``comparison.Comparison`` with ``to_json()`` and ``to_table()``;
+  one motion, a ``studies.comparison.Comparison`` with ``to_json()`` and ``to_table()``;
 - ``isp_codegen.analyze(controllers, gimbal=..., ...)``: the loop linearized, an
   ``analysis.report.Analysis`` with ``to_json()`` and ``to_table()``;
 - ``isp_codegen.isolation(controllers, gimbal=..., ...)``: disturbance rejection
   against frequency, an ``analysis.isolation.Isolation`` (``to_json()``, ``to_table()``);
-- ``isp_codegen.simulate.simulate(controller, motion, duration, gimbal=...)``: one
-  run's log (``simulate.Result``), and ``isp_codegen.gimbal_model.gimbal_model`` for
+- ``isp_codegen.loop.simulate.simulate(controller, motion, duration, gimbal=...)``: one
+  run's log (``simulate.Result``), and ``isp_codegen.gimbal.gimbal_model.gimbal_model`` for
   a gimbal's functions, bodies and kinematics.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 #: Library functions exported at the top, by the module that defines them.
-_EXPORTS = {"compare": "comparison", "analyze": "analysis.report",
+_EXPORTS = {"compare": "studies.comparison", "analyze": "analysis.report",
             "isolation": "analysis.isolation"}
 
 

@@ -52,7 +52,7 @@ from .errors import UserError
 from .params import PLANTS, AfsmcParams, Gimbal, PidGains, SmcParams
 
 if TYPE_CHECKING:
-    from .gimbal_model import GimbalModel
+    from .gimbal.gimbal_model import GimbalModel
 
 if sys.version_info >= (3, 11):
     import tomllib

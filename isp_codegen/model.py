@@ -13,7 +13,7 @@ else ``isp_codegen/generated`` inside an installed wheel (package data), else
 (``mass_matrix``, ``generalized_forces``, ``dynamics``, ``los_rates``,
 ``kinetic_energy``, ``potential_energy``, ``kinematics``): a preset's from
 ``generated/gimbals/<preset>/``, a gimbal file's from the cache, where it is
-derived on first use (see :mod:`isp_codegen.gimbal_functions`).
+derived on first use (see :mod:`isp_codegen.gimbal.gimbal_functions`).
 """
 from __future__ import annotations
 
@@ -71,7 +71,7 @@ def load(name: str, gimbal: str | os.PathLike[str] | None = None) -> ca.Function
     """
     if gimbal is None:
         return _load(generated_dir(), name)
-    from .gimbal_functions import gimbal_folder
+    from .gimbal.gimbal_functions import gimbal_folder
     return _load(gimbal_folder(gimbal), name)
 
 

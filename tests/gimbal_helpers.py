@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from isp_codegen.gimbal_file import GimbalDescription
+from isp_codegen.gimbal.gimbal_file import GimbalDescription
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from isp_codegen.config import Config
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import motion_from_spec
 from isp_codegen.params import AXES
-from isp_codegen.simulate import simulate
 
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 #: (controller, motion, duration [s], log every k steps)

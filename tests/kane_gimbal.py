@@ -14,7 +14,7 @@ import numpy as np
 import sympy as sp
 from sympy.physics import mechanics as me
 
-from isp_codegen.gimbal_file import AXES, GimbalDescription
+from isp_codegen.gimbal.gimbal_file import AXES, GimbalDescription
 
 
 @dataclass

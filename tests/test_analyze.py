@@ -22,9 +22,9 @@ from isp_codegen.analysis.rk4 import (
 from isp_codegen.analysis.stability import StepWarning
 from isp_codegen.config import Config, config_from_dict
 from isp_codegen.errors import SimulationDiverged
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import motion_from_spec
 from isp_codegen.params import AXES
-from isp_codegen.simulate import simulate
 
 #: Each side of the predicted limit is flown this far from it (relative). Without
 #: Coulomb friction the loop diverges within 1% above the limit and runs within
@@ -226,8 +226,8 @@ def test_afsmc_flies_as_its_equivalent_pd():
     """
     from dataclasses import replace
 
-    from isp_codegen.metrics import compute_metrics
     from isp_codegen.params import PidGains
+    from isp_codegen.results.metrics import compute_metrics
 
     config = Config()
     gains = equivalent_gains("afsmc", config.afsmc)
@@ -373,7 +373,7 @@ def test_a_sampled_warning_quotes_the_sample_period_and_names_no_pole():
     its step, the fastest of the linearized loop (NumPy's eigenvalues). Catches the
     pole's clause added to the sampled warning."""
     from isp_codegen.analysis.stability import check_step, stability_limits
-    from isp_codegen.run_spec import RunSpec
+    from isp_codegen.loop.run_spec import RunSpec
 
     config = Config()
     q0 = np.zeros(3)

@@ -20,9 +20,9 @@ from isp_codegen.analysis.linearize import linearize_config
 from isp_codegen.analysis.stability import StepWarning
 from isp_codegen.config import default_config
 from isp_codegen.errors import SimulationDiverged
-from isp_codegen.gimbal_model import gimbal_model
+from isp_codegen.gimbal.gimbal_model import gimbal_model
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import motion_from_spec
-from isp_codegen.simulate import simulate
 
 TILT_PAN = """name = "elev-azim"
 description = "two axes, elevation about -y at the base, azimuth about z outside it"

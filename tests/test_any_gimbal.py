@@ -19,12 +19,12 @@ import reference_controllers as ref
 
 from isp_codegen.config import Config, SineSettings, default_config
 from isp_codegen.errors import UserError
-from isp_codegen.gimbal_file import preset_names, read_preset
-from isp_codegen.gimbal_model import gimbal_model
+from isp_codegen.gimbal.gimbal_file import preset_names, read_preset
+from isp_codegen.gimbal.gimbal_model import gimbal_model
+from isp_codegen.gimbal.reference import leveling_angles
+from isp_codegen.loop.run_spec import SettingError
+from isp_codegen.loop.simulate import sidecar_path, simulate
 from isp_codegen.motion import SineMotion, motion_from_spec
-from isp_codegen.reference import leveling_angles
-from isp_codegen.run_spec import SettingError
-from isp_codegen.simulate import sidecar_path, simulate
 
 #: The paper preset's functions and the paper's own are the same derivation printed
 #: two ways (a general chain with zero products and masses vs the three named
@@ -59,8 +59,8 @@ def test_the_paper_preset_loop_is_the_paper_functions_loop(controller):
     seeded random states: the safety net that replaced flying the paper's route.
     (The golden runs hold the preset's closed-loop figures to today's.)"""
     from isp_codegen import model
-    from isp_codegen.closed_loop import ClosedLoop
-    from isp_codegen.run_spec import LoopOptions
+    from isp_codegen.loop.closed_loop import ClosedLoop
+    from isp_codegen.loop.run_spec import LoopOptions
 
     rng = np.random.default_rng(7)
     config = Config()

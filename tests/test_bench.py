@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from isp_codegen.bench import agreement, run_bench
+from isp_codegen.studies.bench import agreement, run_bench
 
 CONTRACT_KEYS = ("compiled_steps_per_s", "casadi_steps_per_s", "python_steps_per_s",
                  "compiled_vs_python", "compiled_vs_casadi", "compile_s_cold",
@@ -51,7 +51,7 @@ def test_each_time_is_the_median_of_repeats_calls_on_the_threads_cpu_clock(monke
     """_median_time calls fn ``repeats`` times and takes the median of the thread-CPU
     durations: with a clock that advances 5, 1 and 6 s over the three calls, 5 s. Catches
     the mean for the median, a call dropped, and the wall clock for the CPU one."""
-    from isp_codegen import bench
+    from isp_codegen.studies import bench
 
     durations = iter([5.0, 1.0, 6.0])
     now = [0.0]

@@ -4,9 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isp_codegen import folders, hardware
-from isp_codegen.closed_loop import ClosedLoop
-from isp_codegen.compiled import build, compiler
+from isp_codegen import folders
+from isp_codegen.board import hardware
+from isp_codegen.loop.closed_loop import ClosedLoop
+from isp_codegen.loop.compiled import build, compiler
 from isp_codegen.motion import BoatMotion
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler")
@@ -96,7 +97,7 @@ def test_a_build_reports_the_seconds_it_took(loop, tmp_path, monkeypatch):
         assert built.compiled is expect_compiled
         assert 0 < built.seconds <= elapsed
     # The same for any translation unit (the hardware loop's goes this way).
-    from isp_codegen.compiled import build_library
+    from isp_codegen.loop.compiled import build_library
     before = time.perf_counter()
     unit = build_library("double isp_twice(double x) { return 2 * x; }\n", "isp_test_twice")
     assert 0 < unit.seconds <= time.perf_counter() - before

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from isp_codegen import cli
-from isp_codegen.comparison import format_table
 from isp_codegen.config import Config, load_config
-from isp_codegen.gimbal_model import gimbal_model
-from isp_codegen.metrics import DEFAULT_HF_CUTOFF, compute_metrics
+from isp_codegen.gimbal.gimbal_model import gimbal_model
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import motion_from_spec
 from isp_codegen.paper_values import TABLE1_MAE
-from isp_codegen.simulate import simulate
+from isp_codegen.results.metrics import DEFAULT_HF_CUTOFF, compute_metrics
+from isp_codegen.studies.comparison import format_table
 
 CONTRACT_KEYS = ("mae", "rmse", "max_abs", "torque_rms", "chattering")
 AXES = ("roll", "pitch", "yaw")
@@ -233,8 +233,8 @@ def test_payload_without_both_afsmc_and_pid_has_no_reduction():
     """The reduction AFSMC vs PID is there only when both rows are."""
     from types import SimpleNamespace
 
-    from isp_codegen.comparison import comparison_payload
     from isp_codegen.motion import SineMotion
+    from isp_codegen.studies.comparison import comparison_payload
 
     figures = {"pid": {"mae": {a: 1e-3 for a in AXES}}}
     results = {"pid": SimpleNamespace(metadata={"step_s": 1e-4, "log_every": 10,

@@ -1,7 +1,7 @@
 """The C that runs is held to the standard of the C that is generated.
 
 The closed loop's translation unit (CasADi's step, output and sample functions,
-then the driver loop of isp_codegen/c/driver.c) compiles under the strict flags,
+then the driver loop of isp_codegen/loop/c/driver.c) compiles under the strict flags,
 for every controller and both the continuous and the sampled loop.
 """
 from __future__ import annotations
@@ -10,8 +10,8 @@ import subprocess
 
 import pytest
 
-from isp_codegen.closed_loop import ClosedLoop
-from isp_codegen.compiled import c_source, compiler
+from isp_codegen.loop.closed_loop import ClosedLoop
+from isp_codegen.loop.compiled import c_source, compiler
 from isp_codegen.params import CONTROLLERS
 
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")

@@ -382,7 +382,7 @@ def test_a_bad_setting_names_the_file_it_came_from_or_the_default(tmp_path, caps
     sources exchanged."""
     import argparse
 
-    from isp_codegen.run_spec import SettingError
+    from isp_codegen.loop.run_spec import SettingError
 
     path = _write(tmp_path, "[simulation]\nduration = 0.05\nlog_every = 1000\n")
     status = cli.main(["simulate", "--controller", "pid", "--motion", "sine",

@@ -150,7 +150,7 @@ def test_if_stale_regenerates_only_a_stale_folder(stale, tmp_path, monkeypatch, 
     if stale is None:
         assert written == [] and "is up to date" in out
     else:
-        from isp_codegen.gimbal_file import preset_names
+        from isp_codegen.gimbal.gimbal_file import preset_names
 
         assert written == [folder, *(folder / "gimbals" / n for n in preset_names())]
 

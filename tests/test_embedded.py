@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from isp_codegen import embedded
+from isp_codegen.board import embedded
 from isp_codegen.config import default_config
-from isp_codegen.gimbal_file import preset_names
-from isp_codegen.gimbal_model import GimbalModel, gimbal_model
+from isp_codegen.gimbal.gimbal_file import preset_names
+from isp_codegen.gimbal.gimbal_model import GimbalModel, gimbal_model
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import BoatMotion
 from isp_codegen.params import PidGains
-from isp_codegen.simulate import simulate
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 PRECISIONS = {"double": [], "float": ["-DISP_REAL_FLOAT"]}

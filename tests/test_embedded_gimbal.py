@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from test_embedded import PRECISIONS, STRICT, UNSEEN_GIMBAL, _replay
 
-from isp_codegen import embedded
+from isp_codegen.board import embedded
 from isp_codegen.cli import main
 from isp_codegen.config import load_config
 from isp_codegen.derive.embedded import (
@@ -21,8 +21,8 @@ from isp_codegen.derive.embedded import (
     diff_gimbal_embedded,
     gimbal_defaults_note,
 )
-from isp_codegen.gimbal_file import preset_names
-from isp_codegen.gimbal_model import gimbal_model
+from isp_codegen.gimbal.gimbal_file import preset_names
+from isp_codegen.gimbal.gimbal_model import gimbal_model
 
 #: The replay of a config's C against the twin on the same config: as test_embedded's
 #: DOUBLE_TORQUE_RTOL, a few ulps of the peak torque, with margin.

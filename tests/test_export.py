@@ -12,11 +12,11 @@ import pytest
 from isp_codegen import cli
 from isp_codegen.config import Config, config_from_dict
 from isp_codegen.errors import UserError
-from isp_codegen.metrics import base_motion_statistics
+from isp_codegen.loop.simulate import DEFAULT_CSV_LOG_RATE, simulate
 from isp_codegen.motion import BoatMotion, CsvMotion, SineMotion, require_duration
 from isp_codegen.motion.boat import sea_steepness
 from isp_codegen.params import AXES
-from isp_codegen.simulate import DEFAULT_CSV_LOG_RATE, simulate
+from isp_codegen.results.metrics import base_motion_statistics
 
 #: Statistics re-aggregated from a 1 kHz log against the same run logged at 100 Hz:
 #: sums of a few hundred terms in another order.

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from isp_codegen.analysis.fuzzy_usage import format_usage, fuzzy_usage
-from isp_codegen.gimbal_model import gimbal_model
+from isp_codegen.gimbal.gimbal_model import gimbal_model
 
 
 def _run(joints, s):

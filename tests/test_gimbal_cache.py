@@ -11,8 +11,8 @@ import pytest
 
 pytest.importorskip("sympy")
 from isp_codegen import cli, model
-from isp_codegen.gimbal_file import read_gimbal_file
-from isp_codegen.gimbal_functions import cache_folder, publish
+from isp_codegen.gimbal.gimbal_file import read_gimbal_file
+from isp_codegen.gimbal.gimbal_functions import cache_folder, publish
 
 GIMBAL = """\
 # A two-axis head for the cache tests.

@@ -14,7 +14,7 @@ import pytest
 
 from isp_codegen import cli
 from isp_codegen.config import load_config
-from isp_codegen.gimbal_model import gimbal_model
+from isp_codegen.gimbal.gimbal_model import gimbal_model
 
 CONTRACT_KEYS = ("mae", "rmse", "max_abs", "torque_rms", "chattering")
 #: The PID's torque on the imbalanced twin minus the balanced one, against the twin's
@@ -124,9 +124,9 @@ def test_beside_flies_the_imbalanced_twin_with_its_load(capsys, tmp_path):
 def test_the_torque_difference_follows_the_imbalance_load(tmp_path):
     """What gimbal_beside.png draws: the same controller on the imbalanced twin needs, on
     top of its balanced torque, the load of its imbalance (once the start-up is over)."""
+    from isp_codegen.loop.simulate import simulate
     from isp_codegen.motion import RatesMemo, motion_from_spec
-    from isp_codegen.plots import plot_beside
-    from isp_codegen.simulate import simulate
+    from isp_codegen.results.plots import plot_beside
 
     paper, twin = gimbal_model("paper"), gimbal_model("paper-imbalanced")
     motion = RatesMemo(motion_from_spec("boat"))

@@ -12,7 +12,7 @@ import pytest
 from gimbal_helpers import call, random_parameters, random_state, relative_error
 
 from isp_codegen import model
-from isp_codegen.gimbal_file import read_preset
+from isp_codegen.gimbal.gimbal_file import read_preset
 from isp_codegen.params import PAPER_INERTIA
 
 PRESETS = ("paper", "paper-imbalanced", "pan-tilt", "yaw-roll-pitch")

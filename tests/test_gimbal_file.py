@@ -10,7 +10,7 @@ import pytest
 
 from isp_codegen import cli, model
 from isp_codegen.errors import UserError
-from isp_codegen.gimbal_file import (
+from isp_codegen.gimbal.gimbal_file import (
     PRESET_DIR,
     load_gimbal,
     parse_gimbal,

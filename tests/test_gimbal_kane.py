@@ -14,7 +14,7 @@ from gimbal_helpers import call, random_state, relative_error
 from kane_gimbal import kane_model
 
 from isp_codegen import model
-from isp_codegen.gimbal_file import read_gimbal_file
+from isp_codegen.gimbal.gimbal_file import read_gimbal_file
 
 #: Two exact models in double precision agree to ~1e-15; the contract asks 1e-9.
 KANE_RTOL = 1e-9
@@ -171,7 +171,7 @@ def test_gimbal_file_agrees_with_kanes_method(name, cache, tmp_path, rng):
 @pytest.mark.slow
 def test_the_paper_preset_agrees_with_kanes_method(rng):
     """The same independent model on the paper's gimbal, through its preset."""
-    from isp_codegen.gimbal_file import read_preset
+    from isp_codegen.gimbal.gimbal_file import read_preset
 
     gimbal = read_preset("paper-imbalanced")
     kane = kane_model(gimbal)

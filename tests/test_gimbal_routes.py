@@ -19,7 +19,7 @@ from isp_codegen.derive.gimbal.export import diff_gimbal  # noqa: E402
 from isp_codegen.derive.gimbal.functions import derive_gimbal  # noqa: E402
 from isp_codegen.derive.gimbal.lagrange import derive_dynamics_lagrange  # noqa: E402
 from isp_codegen.derive.to_casadi import SympyToCasadi  # noqa: E402
-from isp_codegen.gimbal_file import read_preset  # noqa: E402
+from isp_codegen.gimbal.gimbal_file import read_preset  # noqa: E402
 
 PRESETS = ("paper", "paper-imbalanced", "pan-tilt", "yaw-roll-pitch")
 #: Same model along two routes (or backends) in double precision: rounding only.

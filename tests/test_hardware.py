@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from isp_codegen import cli
+from isp_codegen.board.hardware import simulate_hardware
 from isp_codegen.config import SMALL_GIMBAL, HardwareSettings, config_from_dict
 from isp_codegen.errors import UserError
-from isp_codegen.hardware import simulate_hardware
-from isp_codegen.metrics import compute_metrics
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import BoatMotion
-from isp_codegen.simulate import simulate
+from isp_codegen.results.metrics import compute_metrics
 
 CONTROLLERS = ("afsmc", "pid", "smc")
 #: Long enough for the boat's motion to load every axis, short enough for the suite.
@@ -52,7 +52,7 @@ def _mae(result) -> np.ndarray:
 def test_all_off_equals_the_ideal_sampled_loop(controller):
     # From rest, the first sample sees a real error: started on the reference, its error
     # is the last bit of two computations of the reference rate (the C's, CasADi's; see
-    # isp_codegen.hardware), whose sign smc's sign(s) turns into a kick.
+    # isp_codegen.board.hardware), whose sign smc's sign(s) turns into a kick.
     ideal = simulate(controller, _boat(), DURATION, controller_rate=1e4, start="rest")
     hw = simulate_hardware(controller, _boat(), DURATION, start="rest")
     n = len(hw.t)
@@ -241,7 +241,7 @@ def test_compare_hardware_reports_a_row_that_diverges(capsys, tmp_path):
 
 def test_the_search_finds_the_slowest_period_that_holds(monkeypatch):
     """The bisection over whole plant steps, on a synthetic criterion: holds at 3 kHz and up."""
-    from isp_codegen import sample_rate
+    from isp_codegen.board import sample_rate
 
     def fake(controller, every, hardware, motion, duration, config, threshold, gimbal=None):
         rate = 1.0 / (every * sample_rate.BASE_STEP)
@@ -259,7 +259,7 @@ def test_the_search_finds_the_slowest_period_that_holds(monkeypatch):
 @pytest.mark.slow
 def test_pid_holds_down_to_its_sampled_stability_bound():
     """PID's derivative pole -kd/I_Rx needs T < 2 I_Rx/kd = 0.4 ms: 2.5 kHz."""
-    from isp_codegen.sample_rate import slowest_sample_rate
+    from isp_codegen.board.sample_rate import slowest_sample_rate
 
     found = slowest_sample_rate("pid", HardwareSettings(), _boat(), 2.0)
     assert 2200.0 < found.slowest_hz <= 2500.0

@@ -16,12 +16,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from isp_codegen import cli, compiled
+from isp_codegen import cli
+from isp_codegen.board.hardware import simulate_hardware
 from isp_codegen.config import SMALL_GIMBAL, HardwareSettings
 from isp_codegen.errors import SimulationDiverged
-from isp_codegen.hardware import simulate_hardware
-from isp_codegen.metrics import compute_metrics
+from isp_codegen.loop import compiled
 from isp_codegen.motion import BoatMotion
+from isp_codegen.results.metrics import compute_metrics
 
 pytestmark = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler")
 

@@ -1,4 +1,4 @@
-"""The hardware loop's sensor models, each against its definition (isp_codegen.hardware).
+"""The hardware loop's sensor models, each against its definition (isp_codegen.board.hardware).
 
 Every figure here is recomputed independently from what the run logs: the controller's
 own reference (``states["q_ref_controller"]``), which integrates the measured base
@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from isp_codegen import cli
+from isp_codegen.board.hardware import simulate_hardware
 from isp_codegen.config import HardwareSettings, SineSettings, config_from_dict
-from isp_codegen.hardware import simulate_hardware
-from isp_codegen.metrics import compute_metrics
 from isp_codegen.motion import BoatMotion, SineMotion
 from isp_codegen.params import PidGains
+from isp_codegen.results.metrics import compute_metrics
 
 #: The plant's step [s] and a controller sampled every second step (5 kHz, fast enough
 #: for the paper's PID on its 4e-4 kg m^2 roll: pole x T_s = 1 < 2), so that a model
@@ -242,7 +242,7 @@ def test_the_simulation_section_reaches_the_hardware_loops_plant(plant):
     simulator's loop sampled at 1/step with the same [simulation], on either plant, and not
     the default one. Catches a [simulation] key that the hardware loop ignores (only the
     defaults were compared)."""
-    from isp_codegen.simulate import simulate
+    from isp_codegen.loop.simulate import simulate
 
     config = config_from_dict({
         "gimbal": {"inertia": [4e-4, 2.53e-4, 5e-4, 4.98e-3, 2.02e-3, 3.46e-3, 6.55e-3,
@@ -271,7 +271,7 @@ def test_every_controller_key_reaches_the_embedded_c(controller):
     adaptation on), the all-off hardware loop keeps the controller states and angles of
     the simulator's law sampled at 1/step with the same config. Catches a key packed into
     the C's parameter vector in another order, transposed or left at its default."""
-    from isp_codegen.simulate import simulate
+    from isp_codegen.loop.simulate import simulate
 
     sliding = {"c": [12.0, 25.0, 8.0], "a": [0.8, 2.5, 1.2], "eta": [14.0, 20.0, 11.0],
                "gamma": [[8.0, 3.0, 1.0], [0.5, 12.0, 2.0], [4.0, 0.2, 9.0]],

@@ -16,14 +16,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from isp_codegen import cli, compiled
+from isp_codegen import cli
+from isp_codegen.board.hardware import simulate_hardware
 from isp_codegen.config import Config, HardwareSettings, default_config, load_config
 from isp_codegen.errors import UserError
-from isp_codegen.gimbal_model import gimbal_model
-from isp_codegen.hardware import simulate_hardware
-from isp_codegen.metrics import compute_metrics
+from isp_codegen.gimbal.gimbal_model import gimbal_model
+from isp_codegen.loop import compiled
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import BoatMotion
-from isp_codegen.simulate import simulate
+from isp_codegen.results.metrics import compute_metrics
 
 pytestmark = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler")
 
@@ -119,7 +120,7 @@ def gimbal_files(tmp_path_factory) -> dict[int, str]:
 def _from_rest(model) -> Config:
     """The gimbal's defaults, flown from rest: the first sample's error is then a real one
     (from the reference it is the last bit of the reference rate, which smc's sign(s)
-    turns into a kick: see isp_codegen.hardware)."""
+    turns into a kick: see isp_codegen.board.hardware)."""
     config = default_config(model)
     return replace(config, simulation=replace(config.simulation, start="rest"))
 

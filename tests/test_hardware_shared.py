@@ -1,7 +1,7 @@
 """The hardware loop and the closed loop share their torque statistics and their sampling.
 
 Both drivers' translation units carry one C file for the per-interval torque statistics
-(isp_codegen/c/interval_stats.c), and both turn a sample rate into steps per sample with
+(isp_codegen/loop/c/interval_stats.c), and both turn a sample rate into steps per sample with
 ``run_spec.sample_steps``: a fix to either reaches both loops.
 """
 from __future__ import annotations
@@ -9,13 +9,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isp_codegen import cli, compiled, hardware
-from isp_codegen.closed_loop import ClosedLoop
+from isp_codegen import cli
+from isp_codegen.board import hardware
+from isp_codegen.board.hardware import simulate_hardware
 from isp_codegen.config import HardwareSettings
-from isp_codegen.hardware import simulate_hardware
+from isp_codegen.loop import compiled
+from isp_codegen.loop.closed_loop import ClosedLoop
+from isp_codegen.loop.run_spec import RunSpec, SettingError, sample_steps
+from isp_codegen.loop.simulate import TORQUE_STAT_NAMES, simulate
 from isp_codegen.motion import BoatMotion
-from isp_codegen.run_spec import RunSpec, SettingError, sample_steps
-from isp_codegen.simulate import TORQUE_STAT_NAMES, simulate
 
 pytestmark = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler")
 

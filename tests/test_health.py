@@ -15,10 +15,10 @@ import pytest
 
 from isp_codegen import cli
 from isp_codegen.config import HealthSettings, config_from_dict
-from isp_codegen.health import AT_LIMIT_RTOL, assess, gain_trend, switching_rate
-from isp_codegen.metrics import compute_metrics
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import BoatMotion, motion_from_spec
-from isp_codegen.simulate import simulate
+from isp_codegen.results.health import AT_LIMIT_RTOL, assess, gain_trend, switching_rate
+from isp_codegen.results.metrics import compute_metrics
 
 #: The issue's set-up: motor limits and a 2 kHz controller.
 LIMIT_CYCLE = {"simulation": {"controller_rate": 2000.0, "torque_limit": [0.5, 0.5, 0.5]}}

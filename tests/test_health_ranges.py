@@ -24,8 +24,8 @@ from isp_codegen.config import (
     load_config,
 )
 from isp_codegen.errors import UserError
-from isp_codegen.gimbal_model import gimbal_model
-from isp_codegen.health import assess
+from isp_codegen.gimbal.gimbal_model import gimbal_model
+from isp_codegen.results.health import assess
 
 #: A gimbal the tests do not otherwise know: two joints, the base one about -y.
 NOD_SWIVEL = """

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from isp_codegen.config import BoatSettings, SineSettings
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import BoatMotion, CsvMotion, SineMotion
 from isp_codegen.motion.knots import (
     MOTION_RTOL,
@@ -15,7 +16,6 @@ from isp_codegen.motion.knots import (
     knot_spacing,
     motion_knots,
 )
-from isp_codegen.simulate import simulate
 
 STEP = 1e-4  # [s]
 #: The quintic through a cubic spline piece's values and two derivatives is that
@@ -166,7 +166,7 @@ def test_the_logged_motion_is_the_motion(name):
 
 
 def test_how_a_run_is_cut_into_chunks_does_not_change_it(monkeypatch):
-    import isp_codegen.simulate as sim
+    import isp_codegen.loop.simulate as sim
 
     whole = simulate("afsmc", MOTIONS["boat"], 0.4)
     monkeypatch.setattr(sim, "CHUNK_STEPS", 700)   # 0.07 s chunks, not a multiple of knots
@@ -212,7 +212,7 @@ def test_a_grid_with_the_specific_force_keeps_it():
 def test_an_imbalanced_gimbal_flies_the_motions_own_specific_force(name):
     """The driver reads f from the knots: the logged f is the motion's at t = k h, and
     the compiled loop (f interpolated in C) matches CasADi's (in NumPy)."""
-    from isp_codegen.gimbal_model import gimbal_model
+    from isp_codegen.gimbal.gimbal_model import gimbal_model
 
     model = gimbal_model("paper-imbalanced")
     motion = MOTIONS[name]

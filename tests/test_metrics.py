@@ -6,8 +6,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from isp_codegen import metrics
 from isp_codegen.paper_values import REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION, TABLE1_MAE
+from isp_codegen.results import metrics
 
 #: Mean of |sin| by the rectangle rule at 1000 samples a period: error O(h^2) from the kinks.
 SAMPLED_MEAN_RTOL = 1e-5
@@ -162,8 +162,8 @@ def test_torque_figures_of_a_decimated_log_match_the_full_rate_torque():
     import dataclasses
 
     from isp_codegen.config import Config
+    from isp_codegen.loop.simulate import simulate
     from isp_codegen.motion import motion_from_spec
-    from isp_codegen.simulate import simulate
 
     motion, duration = motion_from_spec("sine"), 0.2
     held = simulate("smc", motion, duration, Config(), log_every=1).tau[:-1]  # one per step

@@ -7,8 +7,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from isp_codegen import plots
 from isp_codegen.motion import CsvMotion, SineMotion
+from isp_codegen.results import plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 EXPECTED = ["base_motion.png", "tracking_error.png", "torques.png", "mae_bars.png",

@@ -10,8 +10,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from isp_codegen import plots
 from isp_codegen.motion import SineMotion
+from isp_codegen.results import plots
 
 #: Joint sets of the figures: the paper's, two joints in pan-tilt's state order, two of
 #: a gimbal the suite does not otherwise know, three in another order and names.

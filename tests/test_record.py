@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from isp_codegen import __version__, cli, record
+from isp_codegen import __version__, cli
 from isp_codegen.config import Config
-from isp_codegen.plots import FIGURE_NAMES
+from isp_codegen.results import record
+from isp_codegen.results.plots import FIGURE_NAMES
 
 #: A non-default gimbal, friction, torque limit, controller rate and sea: everything
 #: the issue found missing from compare.json.

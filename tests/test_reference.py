@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from isp_codegen.metrics import line_of_sight
+from isp_codegen.gimbal.reference import initial_reference, leveling_angles, reference_trajectory
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import BoatMotion
-from isp_codegen.reference import initial_reference, leveling_angles, reference_trajectory
-from isp_codegen.simulate import simulate
+from isp_codegen.results.metrics import line_of_sight
 
 
 def _rot(axis: int, angle: float) -> np.ndarray:

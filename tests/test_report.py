@@ -10,7 +10,7 @@ from html.parser import HTMLParser
 import pytest
 
 from isp_codegen import cli
-from isp_codegen.plots import FIGURE_NAMES
+from isp_codegen.results.plots import FIGURE_NAMES
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -14,7 +14,7 @@ from html.parser import HTMLParser
 import pytest
 
 from isp_codegen import cli
-from isp_codegen.plots import FIGURE_NAMES
+from isp_codegen.results.plots import FIGURE_NAMES
 
 NOD_SWIVEL = """
 name = "nod-swivel"
@@ -182,7 +182,7 @@ def test_a_failing_figure_keeps_the_tables_the_json_and_the_other_figures(tmp_pa
     """A figure that raises while drawing: compare.json, compare.txt, metrics.csv and the
     other figures are written, the report says which figure is missing and why, one
     warning names it, and the exit status is 1 (not a traceback)."""
-    from isp_codegen import plots
+    from isp_codegen.results import plots
 
     def broken(*args, **kwargs):
         raise KeyError("tilt")

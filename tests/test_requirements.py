@@ -6,7 +6,7 @@ import itertools
 
 import pytest
 
-from isp_codegen.requirements import PER_JOINT, check, names, parse, parse_all
+from isp_codegen.results.requirements import PER_JOINT, check, names, parse, parse_all
 
 JOINTS = ("roll", "pitch", "yaw")
 

@@ -5,11 +5,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from isp_codegen.closed_loop import MOTION_SIZE, ClosedLoop
 from isp_codegen.config import Config
+from isp_codegen.loop.closed_loop import MOTION_SIZE, ClosedLoop
+from isp_codegen.loop.rewrite import split_step
+from isp_codegen.loop.run_spec import LoopOptions
 from isp_codegen.params import CONTROLLERS
-from isp_codegen.rewrite import split_step
-from isp_codegen.run_spec import LoopOptions
 
 #: The rewrite keeps every operation but turns x / d into x * (1 / d) and tan into
 #: sin / cos: an ulp or two per rewritten node, a few hundred of them per step.

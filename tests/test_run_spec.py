@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from isp_codegen.config import Config
+from isp_codegen.loop.run_spec import MAX_STEPS, LoopOptions, RunSpec, SettingError
 from isp_codegen.params import PidGains
-from isp_codegen.run_spec import MAX_STEPS, LoopOptions, RunSpec, SettingError
 
 H = 1e-4   # [s] the default step
 

@@ -1,6 +1,6 @@
 """`isp sample-rate`: what each flag and the config's [hardware] hand to the search.
 
-The search itself (isp_codegen.sample_rate.slowest_sample_rate) takes minutes; here it
+The search itself (isp_codegen.board.sample_rate.slowest_sample_rate) takes minutes; here it
 is replaced by a recorder, so that these tests check what the command asks of it and
 the continuous reference it measures, in well under a second.
 """
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from isp_codegen import cli
-from isp_codegen import sample_rate as search
+from isp_codegen.board import sample_rate as search
 from isp_codegen.config import SMALL_GIMBAL, HardwareSettings, load_config
-from isp_codegen.metrics import compute_metrics
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import motion_from_spec
-from isp_codegen.simulate import simulate
+from isp_codegen.results.metrics import compute_metrics
 
 #: The command's continuous run and simulate() with the same settings: the same loop,
 #: the figures through JSON's shortest round-trip repr.

@@ -12,8 +12,8 @@ from isp_codegen.analysis.linearize import linearize_config
 from isp_codegen.analysis.rk4 import max_stable_sample_period
 from isp_codegen.analysis.stability import open_loop, sampled_loop_radius
 from isp_codegen.config import default_config
-from isp_codegen.gimbal_model import gimbal_model
-from isp_codegen.health import SAMPLED_GAIN_MARGIN, sampled_loop_check, sampled_loop_problems
+from isp_codegen.gimbal.gimbal_model import gimbal_model
+from isp_codegen.results.health import SAMPLED_GAIN_MARGIN, sampled_loop_check, sampled_loop_problems
 
 #: Eigenvalues of a small matrix against np.roots of the polynomial worked by hand.
 ROOT_RTOL = 1e-10

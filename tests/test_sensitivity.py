@@ -62,8 +62,8 @@ def test_each_variant_is_afsmc_flown_with_its_f0_and_sigma0_and_the_configs_skip
     import dataclasses
 
     from isp_codegen.config import load_config
-    from isp_codegen.metrics import compute_metrics
-    from isp_codegen.simulate import simulate
+    from isp_codegen.loop.simulate import simulate
+    from isp_codegen.results.metrics import compute_metrics
 
     path = tmp_path / "skip.toml"
     path.write_text("[metrics]\nskip = 0.1\n")
@@ -109,8 +109,8 @@ def test_each_default_variant_flies_the_gains_its_label_names():
     from the row's own reported gains cannot see."""
     import dataclasses
 
-    from isp_codegen.metrics import compute_metrics
-    from isp_codegen.simulate import simulate
+    from isp_codegen.loop.simulate import simulate
+    from isp_codegen.results.metrics import compute_metrics
 
     config, duration = Config(), 0.3
     assert np.all(config.afsmc.sigma0 == 0.0) and np.all(config.afsmc.f0 == np.eye(3))

@@ -9,14 +9,15 @@ import pytest
 import reference_controllers as ref
 import reference_gimbal as ref_gimbal
 
-from isp_codegen import cli, compiled
-from isp_codegen import simulate as sim_module
+from isp_codegen import cli
 from isp_codegen.analysis.stability import StepWarning
 from isp_codegen.config import Config
 from isp_codegen.errors import SimulationDiverged, UserError
+from isp_codegen.loop import compiled, loops
+from isp_codegen.loop import simulate as sim_module
+from isp_codegen.loop.simulate import simulate
 from isp_codegen.model import load
 from isp_codegen.params import AfsmcParams, Gimbal, PidGains
-from isp_codegen.simulate import simulate
 
 #: The logged torque and the law recomputed from the logged e, de and states are
 #: the same double-precision arithmetic in another order.
@@ -112,8 +113,8 @@ def test_compiled_c_and_casadi_agree(controller):
 def test_a_controller_name_built_at_run_time_flies_the_same_loop():
     """A name from the command line is not the interned literal: the loop must compare
     names by value (a PID loop built from "".join(...) takes PID gains)."""
-    from isp_codegen.closed_loop import ClosedLoop
-    from isp_codegen.run_spec import LoopOptions
+    from isp_codegen.loop.closed_loop import ClosedLoop
+    from isp_codegen.loop.run_spec import LoopOptions
 
     name = "".join(["p", "i", "d"])
     loop = ClosedLoop(name)
@@ -155,7 +156,7 @@ def test_a_divergence_names_at_most_six_states():
 
 
 def test_layout_pack_refuses_a_block_of_the_wrong_size():
-    from isp_codegen.closed_loop import Block, Layout
+    from isp_codegen.loop.closed_loop import Block, Layout
 
     layout = Layout([Block("a", 3), Block("b", 1)])
     np.testing.assert_array_equal(layout.pack({"a": [1, 2, 3], "b": 4}), [1, 2, 3, 4])
@@ -241,7 +242,7 @@ def test_results_are_written_with_every_array(tmp_path, suffix):
 
 def test_second_build_comes_from_the_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("ISP_CODEGEN_CACHE", str(tmp_path))
-    loop = sim_module.closed_loop("pid", "simplified")
+    loop = loops.closed_loop("pid", "simplified")
     first = compiled.build(loop)
     second = compiled.build(loop)
     assert first.compiled and not second.compiled
@@ -250,7 +251,7 @@ def test_second_build_comes_from_the_cache(tmp_path, monkeypatch):
 
 def test_without_a_compiler_it_falls_back_to_casadi(monkeypatch):
     monkeypatch.setenv("CC", "no-such-compiler-here")
-    monkeypatch.setattr(sim_module, "_BACKENDS", {})
+    monkeypatch.setattr(loops, "_BACKENDS", {})
     with pytest.warns(RuntimeWarning, match="falling back to CasADi"):
         result = simulate("pid", Sinusoid(), 0.01, Config())
     assert result.metadata["backend"] == "casadi"
@@ -495,7 +496,7 @@ def test_relogged_torque_statistics_over_a_group_with_a_missing_row():
 def test_a_gimbal_starts_on_its_own_line_of_sight_rates():
     """Started on the reference, a gimbal other than the paper's takes its own los_rates at
     q0 and the base motion at t = 0 (its joint order is not the paper's)."""
-    from isp_codegen.gimbal_model import gimbal_model
+    from isp_codegen.gimbal.gimbal_model import gimbal_model
     from isp_codegen.motion import SineMotion
     motion = SineMotion(dataclasses.replace(Config().motion.sine,
                                             phase_deg=np.array([30.0, 60.0, 90.0])))
@@ -527,8 +528,8 @@ def _cli_figures(capsys, args: list[str]) -> dict:
 
 
 def _library_figures(cfg: Config, skip: float = 0.0, **overrides) -> dict:
-    from isp_codegen.metrics import compute_metrics
     from isp_codegen.motion import motion_from_spec
+    from isp_codegen.results.metrics import compute_metrics
 
     result = simulate("afsmc", motion_from_spec("sine", cfg), 0.2, cfg, **overrides)
     return compute_metrics(result, skip=skip, hf_cutoff=cfg.metrics.hf_cutoff)
@@ -695,8 +696,8 @@ def test_simulate_measures_with_the_configs_metrics_section(tmp_path, capsys):
     its health takes the same cutoff. Catches the section read by compare but ignored
     by simulate."""
     from isp_codegen.config import load_config
-    from isp_codegen.metrics import compute_metrics
     from isp_codegen.motion import motion_from_spec
+    from isp_codegen.results.metrics import compute_metrics
 
     path = tmp_path / "metrics.toml"
     path.write_text("[metrics]\nskip = 0.05\nhf_cutoff = 50.0\n")
@@ -704,7 +705,7 @@ def test_simulate_measures_with_the_configs_metrics_section(tmp_path, capsys):
                        "0.3", "--config", str(path), "--json"])
     assert status == 0
     summary = json.loads(capsys.readouterr().out)
-    from isp_codegen.gimbal_model import gimbal_model
+    from isp_codegen.gimbal.gimbal_model import gimbal_model
 
     cfg = load_config(path)
     paper = gimbal_model("paper")   # the preset simulate flies by default
@@ -772,7 +773,7 @@ def test_the_compiled_driver_refuses_knots_whose_times_do_not_match_their_rows()
     """The C driver indexes the knots' times and rows together: a time vector one short of
     the rows, or rows of the wrong width, would be read past their end."""
     from isp_codegen.motion.knots import KNOT_SIZE, Knots
-    runner = sim_module.backend_for("pid", "full", backend="compiled")
+    runner = loops.backend_for("pid", "full", backend="compiled")
     x0 = np.zeros(runner.loop.state.size)
     p = np.zeros(runner.loop.params.size)
     good = np.zeros((4, KNOT_SIZE))

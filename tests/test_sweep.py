@@ -16,7 +16,7 @@ from isp_codegen.cli import main
 from isp_codegen.config import Config, config_from_dict, load_config
 from isp_codegen.config_toml import default_toml
 from isp_codegen.errors import UserError
-from isp_codegen.sweep import (
+from isp_codegen.studies.sweep import (
     load_sweep,
     plan,
     run_config,
@@ -344,7 +344,7 @@ def test_a_sweep_on_a_scheduler_and_worker_started_by_hand_gives_the_same_table(
 
 
 def test_an_unreachable_scheduler_is_one_error_line(tmp_path, capsys, monkeypatch):
-    import isp_codegen.sweep as sweep_module
+    import isp_codegen.studies.sweep as sweep_module
 
     monkeypatch.setattr(sweep_module, "SCHEDULER_TIMEOUT_S", 2.0)
     path = _write(tmp_path)
@@ -359,7 +359,7 @@ def test_summary_distributions_are_those_of_the_ok_rows_of_each_group():
     that finished, the diverged and invalid ones counted but left out of the figures, a
     missing value skipped. Catches rows of another controller or grid point mixed in,
     failed rows averaged in, and a quantile taken at the wrong percent."""
-    from isp_codegen.sweep import METRIC_COLUMNS, summarize
+    from isp_codegen.studies.sweep import METRIC_COLUMNS, summarize
 
     sweep = _sweep()
     values = {("afsmc", 0): [1.0, 2.0, 4.0], ("afsmc", 1): [8.0, 16.0, 32.0],
@@ -427,7 +427,7 @@ def test_a_rows_skip_is_the_one_its_printed_config_measures_with(sweep_skip, bas
     Caught a bug: the sweep ignored the starting config's [metrics] skip, and the printed
     config left out the sweep's, so `isp simulate` with it measured another span than
     the row."""
-    from isp_codegen.sweep import fly_task, tasks
+    from isp_codegen.studies.sweep import fly_task, tasks
 
     text = '[sweep]\ncontrollers = ["pid"]\nmotion = "sine"\nduration = 0.3\nruns = 1\n'
     if sweep_skip is not None:

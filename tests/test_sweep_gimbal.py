@@ -13,10 +13,10 @@ from isp_codegen.cli import main
 from isp_codegen.config import config_from_dict, default_config, tomllib
 from isp_codegen.config_toml import default_toml
 from isp_codegen.errors import UserError
-from isp_codegen.gimbal_file import PRESET_DIR
-from isp_codegen.gimbal_model import gimbal_model
-from isp_codegen.sweep import fly_task, load_sweep, plan, run_sweep, sweep_from_dict, tasks
-from isp_codegen.sweep_bodies import free_components
+from isp_codegen.gimbal.gimbal_file import PRESET_DIR
+from isp_codegen.gimbal.gimbal_model import gimbal_model
+from isp_codegen.studies.sweep import fly_task, load_sweep, plan, run_sweep, sweep_from_dict, tasks
+from isp_codegen.studies.sweep_bodies import free_components
 
 distributed = pytest.importorskip("distributed")
 
@@ -110,8 +110,8 @@ def test_the_columns_summary_and_figure_follow_the_gimbals_joints(flown):
 
 
 def test_the_figure_has_one_panel_per_joint(flown, monkeypatch):
-    import isp_codegen.plots as plots
-    from isp_codegen.sweep import plot_mae
+    import isp_codegen.results.plots as plots
+    from isp_codegen.studies.sweep import plot_mae
 
     path, out, _ = flown
     saved = {}
@@ -152,7 +152,7 @@ def test_the_draws_are_the_gimbals_bodies_and_within_their_bounds():
 # --- the bodies reach the loop's p ----------------------------------------------------------
 
 def test_varied_components_are_freed_and_one_loop_flies_every_draw():
-    from isp_codegen import simulate
+    from isp_codegen.loop import loops
 
     sweep = _sweep(PAN_TILT.replace("duration = 0.3", "duration = 0.02"))
     free = free_components(gimbal_model("pan-tilt").description,
@@ -164,18 +164,18 @@ def test_varied_components_are_freed_and_one_loop_flies_every_draw():
     model = sweep.model
     assert model.key == gimbal_model("pan-tilt").key          # the configs of pan-tilt
     assert model.loop_key != model.key                        # a loop of its own
-    before = set(simulate._LOOPS)
+    before = set(loops._LOOPS)
     rows = [fly_task(t)[0] for t in tasks(sweep) if t.run.controller == "pid"]
-    added = set(simulate._LOOPS) - before
+    added = set(loops._LOOPS) - before
     assert len(added) <= 1 and all(key[-1] == model.loop_key for key in added)
-    loop = simulate.closed_loop("pid", "full", False, model)
+    loop = loops.closed_loop("pid", "full", False, model)
     assert loop.structure["com"].tolist() == [True, True, True, False, False, True]
     # The file's own loop cannot fly a tilt body off its y axis; the sweep's can.
-    from isp_codegen.run_spec import loop_options
+    from isp_codegen.loop.run_spec import loop_options
 
     config = default_config(model)
     drawn = {**model.body_parameters(), "com": [5e-4, 1e-3, 2e-4, 0.0, 0.0, -0.015]}
-    own = simulate.closed_loop("pid", "full", False, gimbal_model("pan-tilt"))
+    own = loops.closed_loop("pid", "full", False, gimbal_model("pan-tilt"))
     with pytest.raises(ValueError, match="structural zeros"):
         own.parameter_vector(drawn, config.pid, loop_options(config))
     p = loop.parameter_vector(drawn, config.pid, loop_options(config))
@@ -185,7 +185,7 @@ def test_varied_components_are_freed_and_one_loop_flies_every_draw():
 
 
 def test_a_runs_own_bodies_must_be_a_gimbals_and_sized_like_its_file():
-    from isp_codegen.run_spec import RunSpec
+    from isp_codegen.loop.run_spec import RunSpec
 
     model = gimbal_model("pan-tilt")
     config = default_config(model)
@@ -423,7 +423,7 @@ def test_a_gimbal_file_is_found_from_the_sweep_files_folder(tmp_path):
 
 def test_the_gimbal_flag_flies_another_gimbal_than_the_sweep_files(tmp_path, monkeypatch):
     """``isp sweep --gimbal`` replaces sweep.gimbal: a file from the current folder."""
-    from isp_codegen.sweep import load_sweep
+    from isp_codegen.studies.sweep import load_sweep
 
     path = _write(tmp_path, PAN_TILT)
     assert load_sweep(path).gimbal == "pan-tilt"

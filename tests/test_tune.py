@@ -137,8 +137,8 @@ def test_torque_limit_and_skip_reach_every_tuning_run(tmp_path, capsys):
     effect test)."""
     import dataclasses
 
-    from isp_codegen.metrics import compute_metrics
-    from isp_codegen.simulate import simulate
+    from isp_codegen.loop.simulate import simulate
+    from isp_codegen.results.metrics import compute_metrics
 
     out = tmp_path / "tuned_pid.toml"
     status = cli.main(["tune", "--controller", "pid", "--motion", "sine", "--duration", "0.5",
@@ -229,8 +229,8 @@ def test_a_continuous_law_is_gated_by_its_rk4_step_not_a_sample_period():
     from isp_codegen.analysis.linearize import linearize_config
     from isp_codegen.analysis.rk4 import RK4_REAL_LIMIT
     from isp_codegen.analysis.tune import STEP_SAFETY
-    from isp_codegen.metrics import compute_metrics
-    from isp_codegen.simulate import simulate
+    from isp_codegen.loop.simulate import simulate
+    from isp_codegen.results.metrics import compute_metrics
 
     config = Config()
     assert config.simulation.controller_rate == 0

@@ -13,8 +13,8 @@ from conftest import SEED, random_rigid_inertia
 from isp_codegen import crosscheck_report, model
 from isp_codegen import verify as v
 from isp_codegen.cli import main
+from isp_codegen.gimbal.reference import initial_reference, reference_trajectory
 from isp_codegen.params import Gimbal
-from isp_codegen.reference import initial_reference, reference_trajectory
 from isp_codegen.verify import grid
 from isp_codegen.verify.report import crosscheck_summary
 
@@ -741,7 +741,7 @@ def test_max_tilt_and_max_linear_accel_set_the_imbalance_torques(tmp_path, capsy
     each joint's limit: the config's finite torque_limit, else --max-torque. Catches
     --max-tilt and --max-linear-accel ignored (no test changed them) and the limits
     taken in another joint order."""
-    from isp_codegen.gimbal_model import gimbal_model
+    from isp_codegen.gimbal.gimbal_model import gimbal_model
 
     config = tmp_path / "limits.toml"
     config.write_text("[simulation]\ntorque_limit = [0.2, inf, 0.1]\n")
@@ -777,9 +777,9 @@ def test_closed_loop_flies_the_given_controller_and_duration_on_both_plants(tmp_
     difference. Catches --controller or --duration ignored by the closed loop (no test
     gave either) and the two plants' runs exchanged."""
     from isp_codegen.config import load_config
-    from isp_codegen.metrics import compute_metrics
+    from isp_codegen.loop.simulate import simulate
     from isp_codegen.motion import motion_from_spec
-    from isp_codegen.simulate import simulate
+    from isp_codegen.results.metrics import compute_metrics
 
     config = tmp_path / "gimbal.toml"
     config.write_text("[gimbal]\ninertia = [" + ", ".join(repr(float(x))
@@ -805,7 +805,7 @@ def test_closed_loop_flies_the_given_controller_and_duration_on_both_plants(tmp_
 
 def _gimbal_figures(bodies_change: dict) -> dict:
     """check_gimbal's figures for the paper preset with some body parameters replaced."""
-    from isp_codegen.gimbal_model import gimbal_model
+    from isp_codegen.gimbal.gimbal_model import gimbal_model
     from isp_codegen.verify.gimbal_checks import GimbalEnvelope, check_gimbal
 
     paper = gimbal_model("paper")

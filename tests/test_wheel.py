@@ -56,8 +56,9 @@ def test_wheel_holds_the_package_data_and_no_top_level_derive(wheel):
     tops = {name.split("/")[0] for name in names}
     assert "derive" not in tops
     assert {"isp_codegen/generated/functions.json", "isp_codegen/generated/crosscheck.json",
-            "isp_codegen/derive/functions.py", "isp_codegen/c/driver.c",
-            "isp_codegen/c/interval_stats.c"} <= set(names)
+            "isp_codegen/derive/functions.py", "isp_codegen/loop/c/driver.c",
+            "isp_codegen/loop/c/interval_stats.c", "isp_codegen/board/c/hardware.c",
+            "isp_codegen/gimbals/paper.toml"} <= set(names)
 
 
 def _run(env: Path, cwd: Path, *args: str) -> subprocess.CompletedProcess:

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..plots import COLORS, _pyplot, _save
+from ..results.plots import COLORS, _pyplot, _save
 
 #: Ratios below this are drawn at it on the log axis (an exactly isolated axis is 0).
 FLOOR = 1e-7

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..config import Config, SineSettings
-from ..gimbal_model import GimbalModel, gimbal_model
+from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..motion import SineMotion
 from .linearize import (
     BASE_AXES,
@@ -132,8 +132,8 @@ def nonlinear_point(spec, model: GimbalModel, axis: int, frequency: float,
     The same run on a still base is flown beside it and its camera rate taken out
     (to first order the response to the base's motion is what is left).
     """
-    from ..run_spec import RunSpec
-    from ..simulate import fly
+    from ..loop.run_spec import RunSpec
+    from ..loop.simulate import fly
 
     omega = 2 * np.pi * frequency
     step = config.simulation.step

@@ -42,14 +42,15 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from ..closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, ClosedLoop
-from ..gimbal_file import AXES as AXIS_VECTORS
-from ..gimbal_model import GimbalModel, gimbal_model
+from ..gimbal.gimbal_file import AXES as AXIS_VECTORS
+from ..gimbal.gimbal_model import GimbalModel, gimbal_model
+from ..loop.closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, ClosedLoop
+from ..loop.loops import closed_loop
 from ..params import AXES
 
 if TYPE_CHECKING:
     from ..config import Config
-    from ..run_spec import RunSpec
+    from ..loop.run_spec import RunSpec
 
 #: What ``linearize`` linearizes about, said in every report.
 OPERATING_POINT = ("reference at rest, plant on it (q = q_ref = q0, dq = 0), still level base "
@@ -291,8 +292,6 @@ def linearize(spec: RunSpec, q0=None, law_params=None) -> LinearModel:
     -------
     LinearModel
     """
-    from ..simulate import closed_loop
-
     loop = closed_loop(spec.controller, spec.plant, False, spec.gimbal_model)
     held = _held_loop(loop)
     m = loop.n
@@ -324,7 +323,7 @@ def run_spec(controller: str, config: Config, gimbal: GimbalModel | str | None =
     the continuous law whatever the sample rate, and ``stability`` samples it at any
     period, a whole number of steps or not.
     """
-    from ..run_spec import RunSpec
+    from ..loop.run_spec import RunSpec
 
     return RunSpec.build(controller, config, plant=plant, gimbal=gimbal_model(gimbal),
                          controller_rate=0.0)

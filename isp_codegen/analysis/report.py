@@ -88,7 +88,7 @@ def analyze(controllers=None, config=None, plant: str | None = None,
     gimbal : a preset's name, a gimbal file or a ``GimbalModel``; None: the paper's.
     """
     from ..config import default_config
-    from ..gimbal_model import gimbal_model
+    from ..gimbal.gimbal_model import gimbal_model
     from ..params import CONTROLLERS
 
     model = gimbal_model(gimbal)

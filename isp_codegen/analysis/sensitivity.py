@@ -46,9 +46,9 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
         ``reduction_percent`` per joint, ``max_stable_rk4_step_s``}.
     """
     from ..errors import SimulationDiverged
-    from ..gimbal_model import gimbal_model
-    from ..metrics import compute_metrics, reduction_percent
-    from ..simulate import simulate
+    from ..gimbal.gimbal_model import gimbal_model
+    from ..loop.simulate import simulate
+    from ..results.metrics import compute_metrics, reduction_percent
     from .linearize import linearize, run_spec
     from .stability import StepWarning, stability_limits
 

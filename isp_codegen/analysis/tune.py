@@ -122,7 +122,7 @@ class Objective:
 
     def __init__(self, controller: str, motion, duration: float, config: Config,
                  skip: float = 0.0, gimbal=None):
-        from ..gimbal_model import gimbal_model
+        from ..gimbal.gimbal_model import gimbal_model
         from .linearize import run_spec
 
         self.controller, self.motion, self.duration, self.config = \
@@ -142,8 +142,8 @@ class Objective:
         """(3, m) figures of a run with ``params``; None when predicted unstable or diverged."""
         import warnings
 
-        from ..metrics import compute_metrics
-        from ..simulate import simulate
+        from ..loop.simulate import simulate
+        from ..results.metrics import compute_metrics
         from .linearize import linearize
         from .stability import StepWarning, stability_limits
 

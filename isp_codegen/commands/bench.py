@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..bench import run_bench
+from ..studies.bench import run_bench
 
 
 def add_parser(subparsers) -> None:

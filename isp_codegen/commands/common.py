@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import UserError
-from ..tables import base_motion, base_motion_lines, grid, health_lines
+from ..results.tables import base_motion, base_motion_lines, grid, health_lines
 
 __all__ = ["RunHealthWarning", "warn_problems", "motion_argument", "base_motion",
            "base_motion_lines", "health_lines", "grid", "check_report_path", "check_window",

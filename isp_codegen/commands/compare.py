@@ -5,9 +5,9 @@ when and how, and the exit status is 1. So is it when a ``--require`` is not met
 (0: every controller ran and every requirement holds; 2: bad input), and when a figure
 could not be drawn: the tables and the JSON are written before any figure, and a figure
 that fails is left out with a warning that says why, the others drawn. Each run's
-health (:mod:`isp_codegen.health`) and the base motion's statistics are printed
+health (:mod:`isp_codegen.results.health`) and the base motion's statistics are printed
 and stored in the JSON, with the record of what produced it
-(:mod:`isp_codegen.record`), from which ``--from-record`` reruns it.
+(:mod:`isp_codegen.results.record`), from which ``--from-record`` reruns it.
 
 ``--gimbal G`` flies any gimbal (default the paper's): every per-joint figure is
 keyed by its joints' names; the paper's Table 1 is printed beside ours for the
@@ -87,9 +87,9 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # Heavy imports only when a comparison is asked for (`isp --help` stays quick).
-    from .. import record as records
-    from ..comparison import ComparisonPlan, motion_name
     from ..progress import Progress
+    from ..results import record as records
+    from ..studies.comparison import ComparisonPlan, motion_name
     from .common import check_report_path, check_window, motion_argument, warn_problems
 
     if args.from_record is not None:
@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     pictures: dict[str, bytes] = {}
     not_drawn: dict[str, str] = {}   # figure -> why it could not be drawn
     if (args.plots or args.report is not None) and results:
-        from ..plots import DEFAULT_STARTUP_S, FigureOptions, render_figures
+        from ..results.plots import DEFAULT_STARTUP_S, FigureOptions, render_figures
         from .common import footer
         options = FigureOptions(window=window, startup=max(skip, DEFAULT_STARTUP_S),
                                 footer=footer(record), record=record,
@@ -148,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
         pictures = render_figures(results, motion, options, motion_name=motion_name(args.motion),
                                   failures=not_drawn)
     if args.plots and out_dir is not None:
-        from ..plots import guarded, plot_beside, write_figures
+        from ..results.plots import guarded, plot_beside, write_figures
         written += write_figures(pictures, out_dir)
         extra = {}
         if usages:
@@ -166,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
             else:
                 not_drawn[file] = why
     if args.report is not None:
-        from ..report import html_report
+        from ..results.report import html_report
         written.append(write_text_atomic(args.report, html_report(payload, table, pictures,
                                                                   record, not_drawn)))
     for path in written:
@@ -183,8 +183,8 @@ def run(args: argparse.Namespace) -> int:
 def write_metrics_csv(path: Path, payload: dict[str, Any]) -> list[Path]:
     """metrics.csv (one row per controller and joint) and its sidecar metrics.csv.json
     (the columns' meanings and the record)."""
-    from ..comparison import METRICS_COLUMNS, metrics_rows
-    from ..simulate import sidecar_path
+    from ..loop.simulate import sidecar_path
+    from ..studies.comparison import METRICS_COLUMNS, metrics_rows
 
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")

@@ -2,7 +2,7 @@
 
 ``--gimbal G`` prints it for a gimbal other than the paper's: the per-joint
 vectors sized by its joints and their defaults by the rule of
-``isp_codegen.gimbal_model`` (the paper's Table 3 row of the joint on the same
+``isp_codegen.gimbal.gimbal_model`` (the paper's Table 3 row of the joint on the same
 axis letter, scaled by the ratio of effective inertias), the ratios in a comment;
 no [gimbal] section (its bodies are in its file).
 """

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from ..errors import UserError
 from ..files import ensure_folder
-from ..gimbal_file import GimbalDescription, is_preset, load_gimbal, preset_names, read_preset
+from ..gimbal.gimbal_file import GimbalDescription, is_preset, load_gimbal, preset_names, read_preset
 from ..model import generated_dir
 
 
@@ -95,8 +95,8 @@ def _embedded_presets(presets: list[tuple[GimbalDescription, Path]]) -> list[tup
     The default gains are the run time's (``GimbalModel.law_defaults()``), from the
     presets' functions in the package's generated folder.
     """
-    from ..embedded import EMBEDDED_DIR, law_defaults_fields
-    from ..gimbal_model import gimbal_model
+    from ..board.embedded import EMBEDDED_DIR, law_defaults_fields
+    from ..gimbal.gimbal_model import gimbal_model
 
     return [(gimbal.to_dict(), law_defaults_fields(gimbal_model(gimbal.name)), target / EMBEDDED_DIR)
             for gimbal, target in presets]
@@ -105,7 +105,7 @@ def _embedded_presets(presets: list[tuple[GimbalDescription, Path]]) -> list[tup
 def _run_gimbal(args: argparse.Namespace) -> int:
     gimbal = load_gimbal(args.gimbal)  # bad files stop here, before anything is written
     from ..derive.gimbal import export as gimbal_export
-    from ..gimbal_functions import cache_folder, derive_into_cache, preset_folder
+    from ..gimbal.gimbal_functions import cache_folder, derive_into_cache, preset_folder
 
     preset = is_preset(args.gimbal)
     if preset:

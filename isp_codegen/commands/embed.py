@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..embedded import CONTROLLERS, copy_sources
+from ..board.embedded import CONTROLLERS, copy_sources
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from ..config import Config
-    from ..gimbal_model import GimbalModel
+    from ..gimbal.gimbal_model import GimbalModel
 
 #: What ``--gimbal`` flies when not given: the paper's gimbal, through the general route.
 DEFAULT_GIMBAL = "paper"
@@ -24,7 +24,7 @@ def add_gimbal_argument(parser: argparse.ArgumentParser) -> None:
 def gimbal_and_config(args: argparse.Namespace) -> tuple[GimbalModel, Config]:
     """The gimbal ``--gimbal`` names and ``--config`` loaded for its joints."""
     from ..config import load_config
-    from ..gimbal_model import gimbal_model
+    from ..gimbal.gimbal_model import gimbal_model
 
     model = gimbal_model(args.gimbal)
     config_path: Path | None = getattr(args, "config", None)

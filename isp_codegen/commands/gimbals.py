@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..gimbal_file import PRESET_DIR, preset_names, read_preset
+from ..gimbal.gimbal_file import PRESET_DIR, preset_names, read_preset
 
 
 def add_parser(subparsers) -> None:

@@ -4,7 +4,7 @@ line of sight, for ideal sensors, the small-gimbal preset and the config's [hard
 ``--gimbal G`` flies any gimbal (default the paper's), its config loaded for its joints:
 every per-joint figure is keyed by its joints' names.
 
-The criterion and the search are in isp_codegen/sample_rate.py. Each probe is a run of
+The criterion and the search are in isp_codegen/board/sample_rate.py. Each probe is a run of
 the compiled hardware loop at a plant step of 10 us: the whole search takes minutes.
 """
 from __future__ import annotations
@@ -15,8 +15,8 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+from ..board.embedded import CONTROLLERS
 from ..config import SMALL_GIMBAL, HardwareSettings
-from ..embedded import CONTROLLERS
 from ..errors import UserError
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
@@ -36,10 +36,10 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..metrics import compute_metrics
+    from ..board.sample_rate import BASE_STEP, FACTOR, LOG_EVERY, slowest_sample_rate
+    from ..loop.simulate import simulate
     from ..motion import RatesMemo, motion_from_spec, require_duration
-    from ..sample_rate import BASE_STEP, FACTOR, LOG_EVERY, slowest_sample_rate
-    from ..simulate import simulate
+    from ..results.metrics import compute_metrics
 
     if not args.duration > 0:
         raise UserError(f"--duration must be positive, got {args.duration:g}")

@@ -14,10 +14,10 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
+from ..loop.run_spec import RunSpec
+from ..loop.simulate import fly
 from ..params import CONTROLLERS, PLANTS
 from ..progress import Progress
-from ..run_spec import RunSpec
-from ..simulate import fly
 from .gimbal_option import DEFAULT_GIMBAL, add_gimbal_argument, gimbal_and_config
 
 #: The flags that define the run (the record's), and their defaults.
@@ -62,13 +62,13 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # numpy-heavy set-up only when a run is asked for
-    from .. import record as records
     from ..files import json_safe
-    from ..health import assess
-    from ..metrics import compute_metrics
+    from ..loop.run_spec import SettingError
     from ..motion import motion_from_spec
-    from ..requirements import check, parse_all, summary_lines
-    from ..run_spec import SettingError
+    from ..results import record as records
+    from ..results.health import assess
+    from ..results.metrics import compute_metrics
+    from ..results.requirements import check, parse_all, summary_lines
     from .common import base_motion, base_motion_lines, health_lines, motion_argument, warn_problems
 
     if args.from_record is not None:

@@ -36,7 +36,7 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..progress import Progress
-    from ..sweep import load_sweep, run_config, run_sweep
+    from ..studies.sweep import load_sweep, run_config, run_sweep
 
     sweep = load_sweep(args.sweep, gimbal=args.gimbal)
     if args.config_of is not None and args.gimbal_of is not None:
@@ -76,7 +76,7 @@ def _check_run(sweep, run: int, flag: str) -> None:
 
 def _print_config_of(sweep, run: int, run_config, path: Path) -> int:
     from ..config_toml import default_toml
-    from ..sweep import plan, run_gimbal_toml
+    from ..studies.sweep import plan, run_gimbal_toml
 
     _check_run(sweep, run, "--config-of")
     r = plan(sweep)[run]
@@ -98,7 +98,7 @@ def _print_config_of(sweep, run: int, run_config, path: Path) -> int:
 
 
 def _print_gimbal_of(sweep, run: int) -> int:
-    from ..sweep import run_gimbal_toml
+    from ..studies.sweep import run_gimbal_toml
 
     _check_run(sweep, run, "--gimbal-of")
     if sweep.gimbal is None:

@@ -175,7 +175,7 @@ def hermite_basis(s):
     Order: value, slope, curvature at s = 0, then the same at s = 1 (the slope
     terms scaled by H, the curvature terms by H^2). The value terms' derivatives
     are opposite (their sum is 1), so slopes[3] = -slopes[0] and is not used.
-    Written as the driver writes it (isp_codegen/c/driver.c).
+    Written as the driver writes it (isp_codegen/loop/c/driver.c).
     """
     s2 = s * s
     s3 = s2 * s

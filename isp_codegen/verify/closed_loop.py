@@ -58,7 +58,7 @@ def simulation_runner(controller: str, motion: Motion, duration: float,
     ``config`` is a ``config.Config`` (gimbal, controller, step) or None for the
     paper's values.
     """
-    from ..simulate import simulate  # the compiled closed loop; only needed here
+    from ..loop.simulate import simulate  # the compiled closed loop; only needed here
 
     def run(plant: str, q0: np.ndarray):
         return simulate(controller, motion, duration, config=config, plant=plant, q0=q0)

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import UserError
-from ..gimbal_model import GimbalModel
+from ..gimbal.gimbal_model import GimbalModel
 from .check import HOLDS, MODEL_ERROR_TOLERANCE, Check, verdict
 from .envelope import Envelope
 

@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import UserError
-from ..gimbal_model import GimbalModel
+from ..gimbal.gimbal_model import GimbalModel
+from ..gimbal.reference import initial_reference, reference_trajectory
 from ..motion import Motion
 from ..params import INERTIA_NAMES, Gimbal
-from ..reference import initial_reference, reference_trajectory
 from .assumption_1 import check_assumption_1
 from .assumption_2 import check_assumption_2
 from .assumption_3 import check_assumption_3

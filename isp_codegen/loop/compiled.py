@@ -27,10 +27,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..errors import UserError
+from ..folders import usable_cache_dir
+from ..motion.knots import KNOT_SIZE, Knots, grid_knots, interpolate
 from .closed_loop import MOTION_SIZE, ClosedLoop
-from .errors import UserError
-from .folders import usable_cache_dir
-from .motion.knots import KNOT_SIZE, Knots, grid_knots, interpolate
 
 #: No -ffast-math (the driver's isfinite() checks must survive it) and no
 #: -march=native (a cache folder may be shared by machines of different CPUs);

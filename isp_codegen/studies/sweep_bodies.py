@@ -40,9 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from .errors import UserError
-from .gimbal_file import GimbalDescription, gimbal_from_tables, gimbal_toml, is_preset
-from .gimbal_model import GimbalModel, gimbal_model
+from ..errors import UserError
+from ..gimbal.gimbal_file import GimbalDescription, gimbal_from_tables, gimbal_toml, is_preset
+from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 
 #: The first part of a key that varies a joint's body.
 JOINT_KEY = "joint"

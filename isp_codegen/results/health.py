@@ -5,7 +5,7 @@ motor held at its torque limit, a torque that switches back and forth hundreds
 of times a second (a limit cycle at the limit, or chattering below it), an
 adaptive gain that is still growing when the run ends, or a reference that asks
 a joint to turn past its stops. :func:`assess` measures each of these on a
-:class:`~isp_codegen.simulate.Result`, per joint (the gimbal's, by name, in state
+:class:`~isp_codegen.loop.simulate.Result`, per joint (the gimbal's, by name, in state
 order: roll, pitch, yaw on the paper's; each judged against its own entry of
 ``joint_range_deg``, :func:`joint_ranges`), and lists
 every one that crosses its threshold (``[health]`` of the configuration,
@@ -20,7 +20,7 @@ the whole run):
 - ``at_limit_share``: share of the logged samples whose torque is at its limit,
   |tau_i| >= limit_i (1 - :data:`AT_LIMIT_RTOL`) [-]. None without a limit.
 - ``torque_hf_share``: the metrics' share of the torque's power above
-  ``metrics.hf_cutoff`` (:func:`isp_codegen.metrics.compute_metrics`) [-].
+  ``metrics.hf_cutoff`` (:func:`isp_codegen.results.metrics.compute_metrics`) [-].
 - ``switching_rate_hz``: full swings of the torque per second, its total
   variation per second over its standard deviation, TV / (2 std) [1/s],
   both over every integration step when the Result carries the per-step torque
@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from .params import AXES
+from ..params import AXES
 
 #: A torque within this relative distance of its limit is at the limit. The loop
 #: clamps with fmin/fmax, so a clamped torque equals the limit to the last bit;
@@ -69,7 +69,7 @@ KINDS = ("torque_limit", "limit_cycle", "chattering", "gain_growth", "reference_
 
 def _settings(settings):
     if settings is None:
-        from .config import HealthSettings
+        from ..config import HealthSettings
         settings = HealthSettings()
     return settings
 
@@ -140,7 +140,7 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     settings : HealthSettings or None
         The thresholds (None: the defaults).
     figures : dict or None
-        The run's :func:`~isp_codegen.metrics.compute_metrics` output (computed here
+        The run's :func:`~isp_codegen.results.metrics.compute_metrics` output (computed here
         when None, with ``skip`` and ``hf_cutoff``).
     torque_limit : (J,) [N m] or None
         None: the run's own, from its metadata.
@@ -240,7 +240,7 @@ def joint_ranges(settings, joints: tuple[str, ...], gimbal=None) -> dict[str, tu
     joints : the run's joint names, state order.
     gimbal : GimbalModel or None
     """
-    from .config import assumed_joint_ranges
+    from ..config import assumed_joint_ranges
 
     assumed = assumed_joint_ranges(gimbal)
     given = settings.joint_range_deg
@@ -382,10 +382,10 @@ def _sampled_spec(meta: dict, law_params, gimbal):
     """The run's loop as ``analysis.linearize`` takes it, from the Result's metadata."""
     from dataclasses import replace
 
-    from .config import default_config
-    from .gimbal_model import gimbal_model
-    from .params import Gimbal
-    from .run_spec import LoopOptions, RunSpec
+    from ..config import default_config
+    from ..gimbal.gimbal_model import gimbal_model
+    from ..loop.run_spec import LoopOptions, RunSpec
+    from ..params import Gimbal
 
     model = gimbal_model(gimbal if gimbal is not None
                          else (meta.get("gimbal") or {}).get("source"))
@@ -432,8 +432,8 @@ def sampled_loop_check(result, law_params=None, gimbal=None) -> dict[str, Any] |
         (:data:`SAMPLED_GAIN_MARGIN`), ``unstable`` (largest |z| >= 1) and ``near``
         (stable, but unstable with the gains doubled).
     """
-    from .analysis.linearize import linearize
-    from .analysis.stability import sampled_loop_radius
+    from ..analysis.linearize import linearize
+    from ..analysis.stability import sampled_loop_radius
 
     meta = getattr(result, "metadata", None) or {}
     if "controller" not in meta:

@@ -8,7 +8,7 @@
   the gimbal's joints (roll, pitch, yaw on the paper's: ``mae_roll``);
 - ``<figure>_max``: the same figure's largest value over the joints.
 
-It holds when the run's figure is <= VALUE (see :mod:`isp_codegen.metrics` for the
+It holds when the run's figure is <= VALUE (see :mod:`isp_codegen.results.metrics` for the
 definitions). ``CONTROLLER:NAME=VALUE`` (``afsmc:mae_roll=2e-4``) applies it to one
 controller of a comparison (or one row, ``afsmc@hardware:``); without a prefix it applies
 to every controller. A
@@ -20,8 +20,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from .errors import UserError
-from .params import AXES, CONTROLLERS
+from ..errors import UserError
+from ..params import AXES, CONTROLLERS
 
 #: Per-joint figures of compute_metrics that a requirement may bound, and their units.
 PER_JOINT = {"mae": "rad", "rmse": "rad", "max_abs": "rad", "torque_rms": "N m",

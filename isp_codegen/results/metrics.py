@@ -1,7 +1,7 @@
 """Figures of merit of a closed-loop run: tracking error, torque, chattering, pointing.
 
 Every figure is computed on the logged samples of a
-:class:`isp_codegen.simulate.Result` (every ``log_every``-th integration step,
+:class:`isp_codegen.loop.simulate.Result` (every ``log_every``-th integration step,
 1 kHz at the defaults), from ``t0 + skip`` on; the paper leaves out no initial
 transient, so ``skip`` defaults to 0. Per-axis figures are keyed by the joints'
 names (``Result.joints``): [roll, pitch, yaw] on the paper's gimbal.
@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from .params import AXES
+from ..params import AXES
 
 #: Default cutoff of the high-frequency torque share [Hz].
 DEFAULT_HF_CUTOFF = 20.0
@@ -158,7 +158,7 @@ def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUT
     t = t[keep]
     e = np.asarray(result.e)[keep]
     joints = tuple(getattr(result, "joints", AXES))
-    from .gimbal_model import gimbal_model
+    from ..gimbal.gimbal_model import gimbal_model
 
     gimbal = gimbal_model(gimbal)
     los = angle_between(gimbal.line_of_sight(np.asarray(result.q)[keep]),

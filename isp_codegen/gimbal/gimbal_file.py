@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import UserError
+from ..errors import UserError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -67,7 +67,7 @@ TRIANGLE_RTOL = 1e-9
 _TOP_KEYS = ("name", "description", "stabilize", "los_axis", "gravity", "joint")
 _JOINT_KEYS = ("name", "axis", "inertia", "mass", "com", "viscous", "coulomb")
 _IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-PRESET_DIR = Path(__file__).resolve().parent / "gimbals"
+PRESET_DIR = Path(__file__).resolve().parent.parent / "gimbals"
 
 
 @dataclass(frozen=True)

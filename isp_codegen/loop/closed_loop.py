@@ -58,7 +58,7 @@ holds it (zero-order hold, state ``tau_held``) and advances its adaptive states
 by forward Euler over T_s, the way a digital implementation does; between
 samples the plant and the reference are integrated with the held torque.
 
-The hardware loop (``hardware=True``, :mod:`isp_codegen.hardware`) is this loop with
+The hardware loop (``hardware=True``, :mod:`isp_codegen.board.hardware`) is this loop with
 the law taken out: the embedded C controller, sampled by the hardware driver through
 its sensor models, writes the held command ``tau_held``; the step integrates the
 plant and the reference under it, through the motor's first-order lag of rate
@@ -86,11 +86,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from . import model
-from .controllers import controller_info
-from .gimbal_model import GimbalModel, gimbal_model
+from .. import model
+from ..controllers import controller_info
+from ..gimbal.gimbal_model import GimbalModel, gimbal_model
+from ..params import PLANTS, AfsmcParams, PidGains
 from .integrate import rk4_average, rk4_step
-from .params import PLANTS, AfsmcParams, PidGains
 from .rewrite import SplitStep, split_step
 from .run_spec import LoopOptions
 

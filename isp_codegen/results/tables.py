@@ -9,13 +9,13 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from .params import AXES
+from ..params import AXES
 
 
 def base_motion(result, motion, config) -> dict[str, Any]:
     """The base motion's statistics over the run's logged samples (and the sea's steepness)."""
+    from ..motion.boat import sea_steepness
     from .metrics import base_motion_statistics
-    from .motion.boat import sea_steepness
 
     stats = base_motion_statistics(result.t, result.w, result.dw, motion.attitude(result.t))
     stats["motion"] = motion.name

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import platform
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,61 +27,21 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import __version__
-from .analysis.stability import check_step, limit_note
+from .. import __version__
+from ..analysis.stability import check_step, limit_note
+from ..errors import SimulationDiverged, UserError
+from ..files import atomic_write, json_safe, write_text_atomic
+from ..gimbal.gimbal_model import GimbalModel, gimbal_model
+from ..motion.knots import describe_knots, interpolate, motion_knots
+from ..params import AXES
+from ..results.record import generated_stamp
 from .closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, ClosedLoop
-from .compiled import CasadiBackend, CompiledBackend, CompileError, build, stats_size
-from .errors import SimulationDiverged, UserError
-from .files import atomic_write, json_safe, write_text_atomic
-from .gimbal_model import GimbalModel, gimbal_model
-from .motion.knots import describe_knots, interpolate, motion_knots
-from .params import AXES
-from .record import generated_stamp
+from .compiled import stats_size
+from .loops import backend_for, closed_loop
 from .run_spec import LoopOptions, RunSpec
 
 #: Names of the per-interval torque statistics in Result.extras, in the driver's order.
 TORQUE_STAT_NAMES = ("tau_step_mean", "tau_step_ms", "tau_step_peak", "tau_step_tv")
-_LOOPS: dict[tuple, ClosedLoop] = {}
-_BACKENDS: dict[tuple, object] = {}
-
-
-def closed_loop(controller: str, plant: str, sampled: bool = False,
-                gimbal: GimbalModel | None = None) -> ClosedLoop:
-    """The loop of ``controller`` on ``gimbal`` (None: the paper preset), built once per
-    process."""
-    gimbal = gimbal_model(gimbal)
-    key = (controller, plant, sampled, gimbal.loop_key)
-    if key not in _LOOPS:
-        _LOOPS[key] = ClosedLoop(controller, plant, sampled, gimbal)
-    return _LOOPS[key]
-
-
-def backend_for(controller: str, plant: str, backend: str = "auto",
-                notify: Callable[[str], None] | None = None, sampled: bool = False,
-                gimbal: GimbalModel | None = None):
-    """The compiled backend (built or taken from the cache), else CasADi's."""
-    if backend not in ("auto", "compiled", "casadi"):
-        raise ValueError(f"unknown backend {backend!r}")
-    gimbal = gimbal_model(gimbal)
-    key = (controller, plant, sampled, backend, gimbal.loop_key)
-    if key in _BACKENDS:
-        return _BACKENDS[key]
-    loop = closed_loop(controller, plant, sampled, gimbal)
-    if backend == "casadi":
-        chosen = CasadiBackend(loop)
-    else:
-        try:
-            chosen = CompiledBackend(loop, build(loop, notify=notify))
-        except CompileError as exc:
-            if backend == "compiled":
-                raise
-            warnings.warn(f"{exc}; falling back to CasADi's evaluation, which is much slower",
-                          RuntimeWarning, stacklevel=2)
-            chosen = CasadiBackend(loop)
-    _BACKENDS[key] = chosen
-    return chosen
-
-
 @dataclass
 class Result:
     """A logged closed-loop run. Arrays have time along the first axis.
@@ -349,7 +308,7 @@ def simulate(controller: str, motion, duration: float | None = None, config=None
 def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | None = None,
         backend: str = "auto", q0=None) -> Result:
     """Fly a validated run: chunks of steps through the backend, then the logged result."""
-    from .motion import with_specific_force
+    from ..motion import with_specific_force
 
     model = spec.gimbal_model
     loop = closed_loop(spec.controller, spec.plant, spec.sampled, model)

@@ -45,14 +45,14 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
-from . import model
-from .errors import UserError
+from .. import model
+from ..errors import UserError
+from ..params import AfsmcParams, Gimbal, PidGains, SmcParams
 from .gimbal_file import AXES as AXIS_VECTORS
 from .gimbal_file import GimbalDescription, is_preset, load_gimbal
-from .params import AfsmcParams, Gimbal, PidGains, SmcParams
 
 if TYPE_CHECKING:
-    from .motion import Motion
+    from ..motion import Motion
 
 #: The preset flown by default: the paper's gimbal (Table 2).
 PAPER = "paper"

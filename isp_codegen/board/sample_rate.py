@@ -19,11 +19,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .config import Config, HardwareSettings, default_config
-from .errors import SimulationDiverged
-from .gimbal_model import GimbalModel, gimbal_model
+from ..config import Config, HardwareSettings, default_config
+from ..errors import SimulationDiverged
+from ..gimbal.gimbal_model import GimbalModel, gimbal_model
+from ..results.metrics import compute_metrics
 from .hardware import simulate_hardware
-from .metrics import compute_metrics
 
 #: Plant step of the search [s]: 100 kHz is the fastest rate tried.
 BASE_STEP = 1e-5

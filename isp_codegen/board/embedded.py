@@ -47,13 +47,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import model
-from .errors import UserError
-from .gimbal_model import GimbalModel, gimbal_model
-from .params import AfsmcParams, PidGains
+from .. import model
+from ..errors import UserError
+from ..gimbal.gimbal_model import GimbalModel, gimbal_model
+from ..params import AfsmcParams, PidGains
 
 if TYPE_CHECKING:
-    from .config import Config
+    from ..config import Config
 
 CONTROLLERS = ("afsmc", "pid", "smc")
 EMBEDDED_DIR = "embedded"
@@ -82,7 +82,7 @@ def embedded_folder(gimbal: GimbalModel | str | os.PathLike[str] | None = None) 
     """The folder of a gimbal's embedded files (a gimbal file's: derived on first use)."""
     m = gimbal_model(gimbal)
     if m.is_preset:
-        from .gimbal_functions import preset_folder
+        from ..gimbal.gimbal_functions import preset_folder
         return preset_folder(str(m.spec)) / EMBEDDED_DIR
     return _derived_into_cache(m)
 
@@ -141,7 +141,7 @@ def law_defaults_fields(gimbal: GimbalModel) -> dict[str, dict[str, Any]]:
 
 
 def _cache_folder(gimbal: GimbalModel) -> Path:
-    from .gimbal_functions import cache_folder
+    from ..gimbal.gimbal_functions import cache_folder
 
     defaults = json.dumps(law_defaults_fields(gimbal), sort_keys=True).encode()
     # The defaults follow the run time's gain rule, which the functions' key does not
@@ -169,7 +169,7 @@ def _derived_into_cache(gimbal: GimbalModel) -> Path:
                      f"{desc.source} (first use, a few seconds); cached in {folder}\n")
     sys.stderr.flush()
     try:
-        from .derive.embedded import write_gimbal_embedded_files
+        from ..derive.embedded import write_gimbal_embedded_files
     except ImportError as exc:  # pragma: no cover - SymPy is a dependency
         raise UserError(f"deriving a gimbal file's embedded controllers needs SymPy ({exc}): "
                         "pip install sympy==1.14.0") from None

@@ -27,9 +27,9 @@ from pathlib import Path
 
 import casadi as ca
 
-from . import __version__
-from .errors import UserError
-from .folders import generated_dir, usable_cache_dir
+from .. import __version__
+from ..errors import UserError
+from ..folders import generated_dir, usable_cache_dir
 from .gimbal_file import GimbalDescription, is_preset, load_gimbal
 
 
@@ -89,7 +89,7 @@ def derive_into_cache(gimbal: GimbalDescription,
         notify(f"deriving the gimbal {gimbal.name!r} of {gimbal.source} (first use, a few "
                f"seconds); cached in {folder}")
     try:
-        from .derive.gimbal.export import write_files
+        from ..derive.gimbal.export import write_files
     except ImportError as exc:  # pragma: no cover - SymPy is a dependency
         raise UserError(f"deriving a gimbal file needs SymPy ({exc}): "
                         "pip install sympy==1.14.0") from None

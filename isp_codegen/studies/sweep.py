@@ -31,7 +31,7 @@ A key is varied once: a grid key and a drawn key may not overlap (``afsmc.c`` an
 With ``gimbal``, the runs fly that gimbal with its default gains unless the
 config sets them, and keys ``joint.<joint>.<field>[.i]`` vary its bodies
 (``joint.tilt.mass``, ``joint.tilt.com.0``, ``joint.pan.inertia.2``; see
-:mod:`isp_codegen.sweep_bodies`, which also says why a drawn body needs no new
+:mod:`isp_codegen.studies.sweep_bodies`, which also says why a drawn body needs no new
 compile). The ``gimbal.*`` keys are the paper's bodies: the paper's functions' and
 the ``paper`` preset's.
 
@@ -85,11 +85,11 @@ from typing import Any
 
 import numpy as np
 
+from ..config import Config, config_from_dict, default_config, load_config, tomllib
+from ..errors import SimulationDiverged, UserError
+from ..files import atomic_write, ensure_folder, json_safe, write_text_atomic
+from ..params import AXES, CONTROLLERS
 from . import sweep_bodies as bodies
-from .config import Config, config_from_dict, default_config, load_config, tomllib
-from .errors import SimulationDiverged, UserError
-from .files import atomic_write, ensure_folder, json_safe, write_text_atomic
-from .params import AXES, CONTROLLERS
 
 DISTRIBUTIONS = ("uniform", "normal", "log_uniform", "integers", "choice", "relative_uniform",
                  "relative_normal")
@@ -139,7 +139,7 @@ class Sweep:
         """The flown ``GimbalModel`` (its varied body components freed); the paper preset
         when the sweep names no gimbal."""
         if self.gimbal is None:
-            from .gimbal_model import paper_model
+            from ..gimbal.gimbal_model import paper_model
             return paper_model()
         return bodies.flown_model(self.gimbal, self.free, self.gimbal_hash)
 
@@ -198,7 +198,7 @@ def load_sweep(path: Path, gimbal: str | None = None) -> Sweep:
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: not valid TOML: {exc}") from None
     if gimbal is not None and isinstance(data.get("sweep"), dict):
-        from .gimbal_file import is_preset
+        from ..gimbal.gimbal_file import is_preset
 
         data["sweep"]["gimbal"] = gimbal if is_preset(gimbal) else str(Path(gimbal).resolve())
     return sweep_from_dict(data, path.parent, source=str(path))
@@ -236,7 +236,7 @@ def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str 
         fail(f"sweep.seed must be a non-negative integer, got {seed!r}")
     gimbal = model = None
     if "gimbal" in table:
-        from .gimbal_model import gimbal_model
+        from ..gimbal.gimbal_model import gimbal_model
 
         gimbal = bodies.resolve_gimbal(table["gimbal"], folder, fail)
         model = gimbal_model(gimbal)
@@ -517,11 +517,11 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
     The compiled loop comes from this process's backends (compiled or loaded from
     the disk cache once per worker and controller, then reused).
     """
-    from .gimbal_model import gimbal_model
-    from .metrics import compute_metrics
-    from .motion import motion_from_spec
-    from .run_spec import RunSpec
-    from .simulate import fly
+    from ..gimbal.gimbal_model import gimbal_model
+    from ..loop.run_spec import RunSpec
+    from ..loop.simulate import fly
+    from ..motion import motion_from_spec
+    from ..results.metrics import compute_metrics
 
     start, cpu_start = time.perf_counter(), time.thread_time()
     row: dict[str, Any] = {"run": task.run.run, "controller": task.run.controller,
@@ -700,7 +700,7 @@ def summarize(sweep: Sweep, records: list[dict[str, Any]]) -> dict[str, Any]:
 
 def plot_mae(sweep: Sweep, records: list[dict[str, Any]], path: Path) -> Path:
     """Box plots of each joint's MAE per controller, runs that finished (log scale)."""
-    from .plots import _pyplot, _save
+    from ..results.plots import _pyplot, _save
 
     plt = _pyplot()
     joints = sweep.joints
@@ -874,8 +874,8 @@ def _fly_on_dask(sweep, todo, table, run_seconds, run_cpu_seconds, clock, total,
 def _warm_cache(sweep: Sweep) -> None:
     """Compile each controller's loop here once, into the disk cache the workers share
     (a worker whose run needs another loop, a varied plant, compiles that one)."""
-    from .run_spec import RunSpec
-    from .simulate import backend_for
+    from ..loop.loops import backend_for
+    from ..loop.run_spec import RunSpec
 
     config = config_from_dict(json.loads(json.dumps(sweep.base)), gimbal=sweep.model)
     for controller in sweep.controllers:

@@ -1,6 +1,6 @@
 /*
  * isp_codegen: the hardware loop's driver. The embedded C controller, sampled, through
- * the sensor models of isp_codegen/hardware.py (encoders, rate gyro, computation delay),
+ * the sensor models of isp_codegen/board/hardware.py (encoders, rate gyro, computation delay),
  * against the closed loop's RK4 step in its hardware mode (closed_loop.ClosedLoop,
  * hardware=True: the plant and the reference under the held command, through the
  * motor's lag).

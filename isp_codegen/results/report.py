@@ -16,7 +16,7 @@ import json
 import math
 from typing import Any
 
-from .params import AXES
+from ..params import AXES
 from .record import HTML_ID
 
 _STYLE = """
@@ -128,7 +128,7 @@ def html_report(payload: dict[str, Any], table: str, figures: dict[str, bytes],
     payload : the comparison's JSON object (``isp compare --json``).
     table : the comparison as text (what ``isp compare`` prints).
     figures : PNG bytes by file name.
-    record : what produced it (:mod:`isp_codegen.record`).
+    record : what produced it (:mod:`isp_codegen.results.record`).
     not_drawn : figure file -> why it could not be drawn (said in the report in its place).
     """
     status = payload.get("exit_status", 0)

@@ -37,14 +37,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import baselines
-from .closed_loop import ClosedLoop
-from .compiled import CompiledBackend, build
-from .motion import CsvMotion, motion_from_spec
-from .motion.knots import motion_knots
-from .params import AfsmcParams, Gimbal
-from .run_spec import LoopOptions
-from .simulate import closed_loop, simulate
+from ..loop import baselines
+from ..loop.closed_loop import ClosedLoop
+from ..loop.compiled import CompiledBackend, build
+from ..loop.loops import closed_loop
+from ..loop.run_spec import LoopOptions
+from ..loop.simulate import simulate
+from ..motion import CsvMotion, motion_from_spec
+from ..motion.knots import motion_knots
+from ..params import AfsmcParams, Gimbal
 
 STEP = 1e-4          # [s]
 LOG_EVERY = 10       # 1 kHz logging at STEP
@@ -154,7 +155,7 @@ def memory_run(duration: float, log_every: int = LOG_EVERY) -> dict:
 
 
 def _memory_in_a_fresh_process(duration: float) -> dict:
-    code = ("import json, sys\nfrom isp_codegen.bench import memory_run\n"
+    code = ("import json, sys\nfrom isp_codegen.studies.bench import memory_run\n"
             f"print(json.dumps(memory_run({duration!r})))\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)

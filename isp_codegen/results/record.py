@@ -33,9 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .errors import UserError
-from .files import json_safe
+from .. import __version__
+from ..errors import UserError
+from ..files import json_safe
 
 #: The layout of the record; a reader refuses records of a later version.
 RECORD_VERSION = 1
@@ -47,7 +47,7 @@ HTML_ID = "isp-record"
 
 def generated_stamp() -> str | None:
     """The source stamp of the generated code (its banner's ``source stamp ...``)."""
-    from . import model
+    from .. import model
 
     for line in model.banner():
         match = re.search(r"source stamp ([0-9a-f]+)", line)
@@ -88,8 +88,8 @@ def build(command: str, arguments: dict[str, Any], config, motion,
     whose joints the config is made for (None or the paper's: the paper's)."""
     import casadi as ca
 
-    from . import model
-    from .config_toml import default_toml
+    from .. import model
+    from ..config_toml import default_toml
 
     describe = getattr(motion, "describe", None)
     return {
@@ -155,7 +155,7 @@ def read(path: Path) -> dict[str, Any]:
 
 def config_of(record: dict[str, Any], source: str, gimbal=None):
     """The record's configuration, read back from its TOML (for ``gimbal``'s joints)."""
-    from .config import config_from_dict, tomllib
+    from ..config import config_from_dict, tomllib
 
     try:
         data = tomllib.loads(record["config_toml"])
@@ -195,7 +195,7 @@ def apply(args: argparse.Namespace, command: str, defaults: dict[str, Any]):
     args.record_source = source
     gimbal = None
     if "gimbal" in defaults:
-        from .gimbal_model import gimbal_model
+        from ..gimbal.gimbal_model import gimbal_model
 
         gimbal = gimbal_model(args.gimbal)
     return config_of(record, source, gimbal)

@@ -21,7 +21,7 @@ So that they stay readable on any run:
 - :attr:`FigureOptions.window` draws only [T0, T1] of the run.
 
 Every figure carries what produced it: a footer line (tool, version, generated
-code stamp, command line) and the whole record (:mod:`isp_codegen.record`) in the
+code stamp, command line) and the whole record (:mod:`isp_codegen.results.record`) in the
 PNG's text chunk ``isp-record``. Each file is drawn in memory and written through
 ``files.atomic_write``, so an interrupted run leaves no half-written PNG.
 """
@@ -35,15 +35,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import __version__
-from .files import atomic_write
-from .paper_values import TABLE1_MAE, paper_row
-from .params import AXES
+from .. import __version__
+from ..files import atomic_write
+from ..paper_values import TABLE1_MAE, paper_row
+from ..params import AXES
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .motion import Motion
+    from ..motion import Motion
 
 #: Colours per controller, the same in every figure.
 COLORS = {"afsmc": "tab:blue", "pid": "tab:red", "smc": "tab:green"}

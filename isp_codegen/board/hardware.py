@@ -68,18 +68,19 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import __version__, embedded
-from .closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, Block, ClosedLoop, Layout
-from .compiled import CompileError, build_library, compiler, stats_size
-from .compiled import c_source as loop_source
-from .config import Config, HardwareSettings, default_config
-from .errors import SimulationDiverged, UserError
-from .files import json_safe
-from .gimbal_model import GimbalModel, gimbal_model
-from .motion.knots import describe_knots, motion_knots
-from .params import CONTROLLERS
-from .run_spec import RunSpec, sample_steps
-from .simulate import TORQUE_STAT_NAMES, Result, _chunks, _RunLog, initial_rates
+from .. import __version__
+from ..config import Config, HardwareSettings, default_config
+from ..errors import SimulationDiverged, UserError
+from ..files import json_safe
+from ..gimbal.gimbal_model import GimbalModel, gimbal_model
+from ..loop.closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, Block, ClosedLoop, Layout
+from ..loop.compiled import CompileError, build_library, compiler, stats_size
+from ..loop.compiled import c_source as loop_source
+from ..loop.run_spec import RunSpec, sample_steps
+from ..loop.simulate import TORQUE_STAT_NAMES, Result, _chunks, _RunLog, initial_rates
+from ..motion.knots import describe_knots, motion_knots
+from ..params import CONTROLLERS
+from . import embedded
 
 #: The driver (``c/hardware.c``): compiled after the closed loop's translation unit.
 DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "hardware.c"
@@ -305,7 +306,7 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
     """Fly a validated hardware run (``hardware_spec``), as ``simulate.fly`` flies: chunks
     of steps through the compiled driver, on the motion's knots, then the logged result.
     ``gimbal``: the embedded controller's gimbal (None: the spec's)."""
-    from .motion import with_specific_force
+    from ..motion import with_specific_force
 
     model = gimbal if gimbal is not None else spec.gimbal_model
     library = build(spec.controller, spec.plant, hw.precision, getattr(progress, "note", None),

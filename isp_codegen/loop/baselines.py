@@ -6,7 +6,7 @@
 - :class:`PythonLoop`: the way a designer would write it without this tool: the
   model's SymPy expressions (the very ones the generated functions come from,
   ``isp_codegen.derive``) turned into NumPy by ``sympy.lambdify``, the closed
-  loop composed in Python as :class:`~isp_codegen.closed_loop.ClosedLoop`
+  loop composed in Python as :class:`~isp_codegen.loop.closed_loop.ClosedLoop`
   composes it, and RK4 written out in Python; or that right-hand side handed to
   SciPy's ``solve_ivp`` (:func:`solve_ivp_run`, bounded in wall time).
 
@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..motion.knots import Knots, interpolate
 from .closed_loop import DW_SLICE, MOTION_SIZE, W_SLICE, ClosedLoop
 from .integrate import rk4_step
-from .motion.knots import Knots, interpolate
 
 
 def half_step_motion(knots: Knots, first_step: int, n_steps: int, h: float) -> np.ndarray:
@@ -89,7 +89,7 @@ class PythonLoop:
             raise ValueError("PythonLoop flies the paper's gimbal (its derivation's functions)")
         import sympy as sp
 
-        from .derive.functions import derive_all
+        from ..derive.functions import derive_all
 
         start = time.perf_counter()
         specs = derive_all().functions

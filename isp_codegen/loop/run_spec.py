@@ -25,12 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from .config import STARTS, Config, default_config
-from .controllers import controller_info
-from .errors import UserError
-from .gimbal_model import GimbalModel, gimbal_model
-from .motion import require_duration
-from .params import CONTROLLERS, PLANTS, Gimbal
+from ..config import STARTS, Config, default_config
+from ..controllers import controller_info
+from ..errors import UserError
+from ..gimbal.gimbal_model import GimbalModel, gimbal_model
+from ..motion import require_duration
+from ..params import CONTROLLERS, PLANTS, Gimbal
 
 #: Largest number of steps (or of steps per log or sample) one run may have: the
 #: driver counts steps in 64-bit integers, and 1e12 steps would take days anyway.

@@ -21,12 +21,12 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from . import model
-from .errors import UserError
-from .integrate import rk4_step
+from .. import model
+from ..errors import UserError
+from ..loop.integrate import rk4_step
 
 if TYPE_CHECKING:
-    from .motion import Motion
+    from ..motion import Motion
 
 #: Default step of :func:`reference_trajectory` [s]: RK4 with an error ~(h f)^4 for base
 #: motions of a few tenths of a hertz, negligible at 1 ms.

@@ -11,7 +11,7 @@ run specified and checked before the first flies), builds the record, calls
 Every controller that can complete does: one that diverges gets a row that says
 when and how, and the status is 1. So is it when a requirement is not met (0:
 every controller ran and every requirement holds). Each run's health
-(:mod:`isp_codegen.health`) and the base motion's statistics are in the object.
+(:mod:`isp_codegen.results.health`) and the base motion's statistics are in the object.
 
 Any gimbal (default the paper's): every per-joint figure is keyed by its joints'
 names; the paper's Table 1 is set beside ours for the paper's chain (yaw -> pitch ->
@@ -29,13 +29,13 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config, default_config, load_config
-from .errors import SimulationDiverged, UserError
-from .gimbal_model import GimbalModel, gimbal_model
-from .paper_values import REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION, TABLE1_MAE, paper_row
-from .params import AXES, CONTROLLERS
-from .run_spec import RunSpec, SettingError
-from .tables import grid
+from ..config import Config, default_config, load_config
+from ..errors import SimulationDiverged, UserError
+from ..gimbal.gimbal_model import GimbalModel, gimbal_model
+from ..loop.run_spec import RunSpec, SettingError
+from ..paper_values import REDUCTION_PERCENT_EXPERIMENT, REDUCTION_PERCENT_SIMULATION, TABLE1_MAE, paper_row
+from ..params import AXES, CONTROLLERS
+from ..results.tables import grid
 
 
 @dataclass
@@ -102,8 +102,8 @@ class ComparisonPlan:
         UserError
             A setting, a motion, a requirement or a gimbal that cannot be flown.
         """
-        from .motion import motion_from_spec
-        from .requirements import parse_all
+        from ..motion import motion_from_spec
+        from ..results.requirements import parse_all
 
         model = gimbal_model(gimbal)
         config = config if config is not None else default_config(model)
@@ -148,13 +148,13 @@ class ComparisonPlan:
         progress : ``progress(label)`` -> a callable ``(simulated_s, total_s)`` with a
             ``close()`` (``progress.Progress``), one per run; None: no progress.
         """
-        from .analysis.fuzzy_usage import fuzzy_usage
-        from .health import assess, problem_lines
-        from .metrics import compute_metrics
-        from .motion import RatesMemo
-        from .requirements import check
-        from .simulate import fly
-        from .tables import base_motion
+        from ..analysis.fuzzy_usage import fuzzy_usage
+        from ..loop.simulate import fly
+        from ..motion import RatesMemo
+        from ..results.health import assess, problem_lines
+        from ..results.metrics import compute_metrics
+        from ..results.requirements import check
+        from ..results.tables import base_motion
 
         config, gimbal, beside, skip = self.config, self.gimbal, self.beside, self.skip
         motion = RatesMemo(self.motion)  # the same grid for every controller: evaluate it once
@@ -318,7 +318,7 @@ def _hardware_specs(controllers, config: Config, specs: dict[str, RunSpec], moti
                     gimbal) -> dict[str, RunSpec]:
     """Each controller's hardware run, checked (``hardware.hardware_spec``) before any
     run flies: the step and log period of its simulated row, [hardware]'s sample rate."""
-    from .hardware import hardware_spec
+    from ..board.hardware import hardware_spec
 
     return {name: hardware_spec(name, config, specs[name].duration, step=specs[name].step,
                                 log_every=specs[name].log_every, plant=specs[name].plant,
@@ -330,7 +330,7 @@ def _hardware_rows(results: dict, motion, config: Config, specs: dict[str, RunSp
     """Add ``C@hardware`` to ``results`` for each controller: the embedded C of ``gimbal``
     through the [hardware] sensors and motor. A row that diverges is left out and
     returned, with why. ``progress``: as ``ComparisonPlan.fly``'s."""
-    from .hardware import fly_hardware
+    from ..board.hardware import fly_hardware
 
     diverged = {}
     for index, (name, spec) in enumerate(specs.items(), start=1):
@@ -351,7 +351,7 @@ def _beside_gimbal(spec: str | None, gimbal):
     controllers fly it."""
     if spec is None:
         return None
-    from .gimbal_model import gimbal_model
+    from ..gimbal.gimbal_model import gimbal_model
 
     beside = gimbal_model(spec)
     if beside.joints != gimbal.joints:
@@ -368,7 +368,7 @@ def beside_payload(gimbal, beside, results: dict, beside_results: dict, skip: fl
     """The ``beside`` object: the second gimbal, its figures, and per controller and joint
     the RMS of the load torque the specific force puts on each gimbal along its run;
     ``diverged``: controller -> why, for those that diverged on the second gimbal."""
-    from .metrics import compute_metrics
+    from ..results.metrics import compute_metrics
 
     def load_rms(model, result) -> dict[str, float]:
         load = model.load_torque(result.q, result.specific_force,
@@ -428,8 +428,8 @@ def comparison_payload(motion_spec: str, duration: float, figures: dict[str, dic
     """The contract's object, with the paper's values (on the paper's chain), the settings,
     the health, the base motion's statistics, the requirements and the record beside it;
     ``gimbal`` (a ``GimbalModel``, None: the paper's) is described."""
-    from .files import json_safe
-    from .metrics import reduction_percent
+    from ..files import json_safe
+    from ..results.metrics import reduction_percent
 
     payload: dict[str, Any] = {
         "motion": motion_spec,
@@ -475,8 +475,8 @@ def format_table(payload: dict[str, Any]) -> str:
     paper's chain; on any other gimbal our rows alone, a column per joint in state order),
     then the per-joint figures, the diverged runs, the requirements, the health and the
     motion."""
-    from .requirements import summary_lines
-    from .tables import base_motion_lines, health_lines
+    from ..results.requirements import summary_lines
+    from ..results.tables import base_motion_lines, health_lines
 
     every = payload["controllers"]
     figures = {n: f for n, f in every.items() if f.get("status", "ok") == "ok"}
@@ -542,7 +542,7 @@ def format_table(payload: dict[str, Any]) -> str:
         lines += [*grid(head, rows), ""]
         for name, f in figures.items():
             if "fuzzy_usage" in f:
-                from .analysis.fuzzy_usage import format_usage
+                from ..analysis.fuzzy_usage import format_usage
                 lines += [*format_usage(name, f["fuzzy_usage"]), ""]
     if "beside" in payload:
         lines += _beside_table(payload, joints)
