@@ -247,7 +247,7 @@ def _sliding_fields(n: int, defaults: dict, fuzzy: bool) -> tuple[Field, ...]:
 def joint_law(law: LawSpec, n: int) -> LawSpec:
     """The three-axis ``law`` on n joints: the closed loop's embedding, in SymPy.
 
-    For n < 3 the last axes are idle, as ``isp_codegen.loop.closed_loop`` flies them (zero
+    For n < 3 the last axes are idle, as ``isp_codegen.closed_loop`` flies them (zero
     error, states and gains; f and gamma zero in their rows and columns; the idle
     breakpoints): their symbols are replaced by those values, which removes every
     term of the idle axes from the joints' rows exactly, and the inputs and outputs
