@@ -15,7 +15,7 @@ joint in its state order, from the camera inward.
 A gimbal other than the paper's (``load_config(path, gimbal=...)``) sizes the
 per-joint vectors and matrices of [pid], [afsmc], [smc] and
 ``simulation.torque_limit`` by its joints and takes their defaults from
-:meth:`isp_codegen.gimbal_model.GimbalModel.law_defaults`; its bodies are in its
+:meth:`isp_codegen.gimbal.gimbal_model.GimbalModel.law_defaults`; its bodies are in its
 file, so [gimbal] (the paper's Table 2) is then refused.
 
 Unknown sections or keys, values of the wrong shape or type, non-finite values
@@ -38,7 +38,7 @@ from .params import PLANTS, AfsmcParams, Gimbal, PidGains, SmcParams
 from .settings import NON_NEGATIVE, POSITIVE, SHARE, Limit, limit_problem, setting, vector
 
 if TYPE_CHECKING:
-    from .gimbal_model import GimbalModel
+    from .gimbal.gimbal_model import GimbalModel
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -303,7 +303,7 @@ def assumed_joint_ranges(gimbal: GimbalModel | None = None) -> dict[str, tuple[f
 
 @dataclass(frozen=True)
 class HealthSettings:
-    """Thresholds of the run health check (:mod:`isp_codegen.health`).
+    """Thresholds of the run health check (:mod:`isp_codegen.results.health`).
 
     ``joint_range_deg`` maps each joint's name to its [min, max] [deg]. In the file it is
     a table keyed by joint name, ``[health.joint_range_deg]`` with ``tilt = [-90.0, 30.0]``
