@@ -32,7 +32,15 @@ def wheel(tmp_path_factory) -> Path:
         pytest.skip(f"cannot build a wheel here (no network for the build backend?): "
                     f"{proc.stderr.strip()[-500:]}")
     (path,) = out.glob("isp_codegen-*.whl")
+    path.with_suffix(".log").write_text(proc.stdout + proc.stderr)
     return path
+
+
+def test_the_build_prints_no_packaging_warnings(wheel):
+    """Every data folder is declared (pyproject.toml): setuptools has nothing to warn of
+    (it warned of seven data folders, each several times, before they were declared)."""
+    log = wheel.with_suffix(".log").read_text()
+    assert "Warning" not in log and "absent from the `packages`" not in log, log[-2000:]
 
 
 @pytest.fixture(scope="module")
