@@ -64,6 +64,10 @@ def run(args: argparse.Namespace) -> int:
               f"({t['runs_per_s']:.2f} runs/s after {t['startup_s']:.1f} s of start-up; "
               f"{t['run_s_mean']:.3f} s a run, {t['overhead_s_per_run']:.3f} s of overhead)",
               file=sys.stderr)
+    if outcome.sensitivity is not None and sweep.parameter_columns():
+        from ..studies.sweep_sensitivity import sensitivity_table
+
+        print(sensitivity_table(outcome.sensitivity))
     print(f"{outcome.done} of {outcome.total} runs in {args.out / 'runs.csv'}"
           + (f"; {outcome.failed} did not finish (see status)" if outcome.failed else ""))
     return 1 if outcome.failed else 0

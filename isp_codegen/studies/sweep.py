@@ -17,7 +17,7 @@ The sweep file (TOML)::
                                      # paper's functions
 
     [sweep.vary]                     # config key = a distribution, drawn per run
-    "gimbal.inertia" = { relative_uniform = 0.2 }   # each component x (1 + U(-0.2, 0.2))
+    "gimbal.inertia" = { scale_uniform = 0.2 }      # each body's moments x (1 + U(-0.2, 0.2))
     "gimbal.coulomb" = { uniform = [0.005, 0.02] }  # each component U(0.005, 0.02)
     "motion.boat.seed" = { integers = [0, 1000] }   # an integer in [0, 1000], both ends
     "afsmc.c.2" = { normal = [30.0, 2.0] }          # one component: mean, standard deviation
@@ -42,7 +42,15 @@ vector or matrix key optionally followed by the index of one component
 [lo, hi]`` (inclusive), ``choice = [v, ...]``, and relative to the starting
 config's value x, ``relative_uniform = r`` (x (1 + U(-r, r))) and
 ``relative_normal = r`` (x (1 + N(0, r))). On a vector key each component is
-drawn on its own. A grid's values are whole values of the key.
+drawn on its own. The whole-body distributions ``scale_uniform = r`` (0 <= r < 1)
+and ``scale_normal = r`` draw one factor 1 + U(-r, r) (1 + N(0, r), kept above
+zero) per body and scale all its components by it (:func:`scale_groups`: the
+paper's ``gimbal.inertia`` holds three bodies, ``joint.<joint>.inertia`` one),
+so a drawn body keeps the triangle inequality and a positive definite tensor:
+the way to say "inertia +-20 %". ``relative_uniform`` on an inertia scales each
+moment on its own, and on bodies near a flat plate (the paper's yaw body is
+within 6 % of one) breaks the triangle inequality in a large share of the
+draws, each an ``invalid`` row. A grid's values are whole values of the key.
 
 Runs are numbered grid point by grid point, draw by draw, controller by
 controller: run = (g * runs + d) * len(controllers) + c. Draw d is the same for
@@ -52,7 +60,11 @@ compared on the same gimbals and seas.
 Output folder: ``runs.csv`` (one row per run, written as each run arrives; at the
 end rewritten in run order), ``runs.parquet`` (the same table, where pyarrow is
 installed), ``summary.json`` (each metric's distribution per controller, and
-per grid point), ``mae_distributions.png``, ``timing.json`` (wall time, runs per
+per grid point, and under ``sensitivity`` each metric's varied parameters ranked by
+Spearman's rank correlation: :mod:`isp_codegen.studies.sweep_sensitivity`),
+``mae_distributions.png``, ``pointing.png`` (the pointing error's mean and maximum
+per controller), ``sensitivity.png`` (a tornado of rho per metric, when the sweep
+varies something), ``timing.json`` (wall time, runs per
 second, the cost of a run inside its worker and Dask's overhead per run) and
 ``sweep.json`` (the sweep as read, which ``--resume`` checks). An interrupted
 sweep keeps the rows that finished; ``--resume`` runs only the others and ends
@@ -90,9 +102,14 @@ from ..errors import SimulationDiverged, UserError
 from ..files import atomic_write, ensure_folder, json_safe, write_text_atomic
 from ..params import AXES, CONTROLLERS
 from . import sweep_bodies as bodies
+from . import sweep_sensitivity as sensitivity
 
 DISTRIBUTIONS = ("uniform", "normal", "log_uniform", "integers", "choice", "relative_uniform",
-                 "relative_normal")
+                 "relative_normal", "scale_uniform", "scale_normal")
+#: The whole-body distributions: one factor per body (see :func:`scale_groups`).
+SCALE_DISTRIBUTIONS = ("scale_uniform", "scale_normal")
+#: Moments of each body in the paper's ``gimbal.inertia`` (I_Rx, I_Ry, I_Rz, I_Px, ...).
+_PAPER_MOMENTS_PER_BODY = 3
 _SWEEP_KEYS = ("controllers", "motion", "duration", "runs", "seed", "config", "skip", "gimbal")
 _PER_JOINT_METRICS = ("mae", "rmse", "max_abs", "torque_rms")
 
@@ -162,10 +179,13 @@ class Sweep:
     def n_runs(self) -> int:
         return len(self.grid_points) * self.runs * len(self.controllers)
 
+    def parameter_columns(self) -> list[str]:
+        """The varied keys' columns of runs.csv: every component, grid keys first."""
+        return [column for key in [*self.grid, *self.vary]
+                for column in _component_columns(key, self.shapes[key])]
+
     def columns(self) -> list[str]:
-        params = [column for key in [*self.grid, *self.vary]
-                  for column in _component_columns(key, self.shapes[key])]
-        return ["run", "controller", "grid_point", "draw", *params,
+        return ["run", "controller", "grid_point", "draw", *self.parameter_columns(),
                 *metric_columns(self.joints), *STATUS_COLUMNS]
 
     def describe(self) -> dict[str, Any]:
@@ -369,6 +389,10 @@ def _distribution(key: str, spec: Any, shape: tuple[int, ...], fail) -> tuple[st
     if name in ("relative_uniform", "relative_normal"):
         if not is_number(arg) or arg < 0:
             fail(f"sweep.vary.{key}: {name} takes one non-negative number, got {arg!r}")
+    elif name in SCALE_DISTRIBUTIONS:
+        # A factor 1 + r U(-1, 1) must stay positive: a body scaled by zero or less is none.
+        if not is_number(arg) or not 0 <= arg < 1:
+            fail(f"sweep.vary.{key}: {name} takes one number in [0, 1), got {arg!r}")
     elif name == "choice":
         if not isinstance(arg, list) or not arg:
             fail(f"sweep.vary.{key}: choice takes a non-empty list of values")
@@ -428,10 +452,46 @@ def draw_values(sweep: Sweep, draw: int) -> dict[str, Any]:
             value = np.asarray(arg, dtype=object)[rng.integers(0, len(arg), shape)]
         elif name == "relative_uniform":
             value = base * (1 + rng.uniform(-arg, arg, shape))
-        else:  # relative_normal
+        elif name == "relative_normal":
             value = base * (1 + rng.normal(0, arg, shape))
+        else:  # scale_uniform, scale_normal: one factor per body
+            groups = scale_groups(key, shape)
+            factor = 1 + (rng.uniform(-arg, arg, groups) if name == "scale_uniform"
+                          else _positive_normal(rng, arg, groups))
+            value = (base.reshape(groups, -1) * factor[:, None]).reshape(shape)
         out[key] = _plain(value)
     return out
+
+
+#: A scale_normal factor 1 + N(0, r) is drawn again while it is below this: a body
+#: scaled by zero or less is none (at r = 0.2 that is a 5-sigma draw, about 3e-7).
+_SMALLEST_SCALE = 1e-3
+
+
+def _positive_normal(rng: np.random.Generator, r: float, n: int) -> np.ndarray:
+    """n draws of N(0, r), each drawn again while 1 + it < _SMALLEST_SCALE."""
+    out = rng.normal(0.0, r, n)
+    while np.any(low := 1 + out < _SMALLEST_SCALE):
+        out[low] = rng.normal(0.0, r, int(np.sum(low)))
+    return out
+
+
+def scale_groups(key: str, shape: tuple[int, ...]) -> int:
+    """How many bodies a whole-body distribution (``scale_uniform``, ``scale_normal``) on
+    ``key`` scales, each by its own factor: the paper's ``gimbal.inertia`` holds three
+    bodies' moments (one factor per body: I_R*, I_P*, I_Y*), a matrix key one body a
+    row, any other key one body (``joint.tilt.inertia``: its six components, products
+    of inertia too, by one factor).
+
+    A positive factor times an inertia tensor is positive definite and keeps the
+    triangle inequality when the tensor does, which scaling each moment on its own
+    (``relative_uniform``) does not.
+    """
+    if key == "gimbal.inertia" and shape == (3 * _PAPER_MOMENTS_PER_BODY,):
+        return 3
+    if len(shape) == 2:
+        return shape[0]
+    return 1
 
 
 def _plain(value: Any) -> Any:
@@ -688,6 +748,9 @@ def summarize(sweep: Sweep, records: list[dict[str, Any]]) -> dict[str, Any]:
         return out
 
     summary: dict[str, Any] = {"runs": len(records), "controllers": group(records)}
+    # Which varied parameter drives each metric (sweep_sensitivity's module docstring).
+    summary["sensitivity"] = sensitivity.sensitivity(
+        records, sweep.controllers, sweep.parameter_columns(), metric_columns(sweep.joints))
     if sweep.gimbal is not None:
         summary["gimbal"] = sweep.model.describe()
     if sweep.grid:
@@ -698,27 +761,76 @@ def summarize(sweep: Sweep, records: list[dict[str, Any]]) -> dict[str, Any]:
     return summary
 
 
+#: Below this ratio of the largest to the smallest value an axis is linear: a log axis
+#: over less than a decade has one labelled tick or none.
+LOG_AXIS_MIN_RATIO = 10.0
+
+
+def readable_value_axis(ax, values: list[float]) -> None:
+    """A y axis every panel can read: logarithmic with ticks at 1, 2 and 5 of each decade
+    (all labelled) when the positive values span a decade or more, linear otherwise."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    x = np.array([v for v in values if v is not None and math.isfinite(v) and v > 0])
+    if x.size == 0 or np.max(x) / np.min(x) < LOG_AXIS_MIN_RATIO:
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4))
+        return
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
+def _ok_values(sweep: Sweep, records: list[dict[str, Any]], column: str) -> list[list[float]]:
+    """One list per controller: the column over its finished runs."""
+    return [[r[column] for r in records if r["controller"] == c and r["status"] == "ok"
+             and r[column] is not None and math.isfinite(r[column])]
+            for c in sweep.controllers]
+
+
+def _boxes(ax, sweep: Sweep, data: list[list[float]], title: str, ylabel: str) -> None:
+    ax.boxplot([d if d else [np.nan] for d in data], showfliers=True)
+    ax.set_xticks(range(1, len(sweep.controllers) + 1), sweep.controllers)
+    readable_value_axis(ax, [v for d in data for v in d])
+    ax.set_title(title)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, which="major", alpha=0.3)
+
+
+def _flown(sweep: Sweep) -> str:
+    return ("" if sweep.gimbal is None else f"gimbal {sweep.model.name}, ") + \
+        f"{sweep.motion}, {sweep.duration:g} s runs"
+
+
 def plot_mae(sweep: Sweep, records: list[dict[str, Any]], path: Path) -> Path:
-    """Box plots of each joint's MAE per controller, runs that finished (log scale)."""
+    """Box plots of each joint's MAE per controller, runs that finished (a log axis when
+    they span a decade, see :func:`readable_value_axis`)."""
     from ..results.plots import _pyplot, _save
 
     plt = _pyplot()
     joints = sweep.joints
     fig, axes = plt.subplots(1, len(joints), figsize=(4 * len(joints), 3.6), squeeze=False)
     for ax, axis in zip(axes[0], joints):
-        data = [[r[f"mae_{axis}"] for r in records
-                 if r["controller"] == c and r["status"] == "ok" and r[f"mae_{axis}"]]
-                for c in sweep.controllers]
-        ax.boxplot([d if d else [np.nan] for d in data], showfliers=True)
-        ax.set_xticks(range(1, len(sweep.controllers) + 1), sweep.controllers)
-        if any(d for d in data):
-            ax.set_yscale("log")
-        ax.set_title(f"{axis}: MAE over {max(len(d) for d in data)} runs")
-        ax.set_ylabel("MAE [rad]")
-        ax.grid(True, which="both", alpha=0.3)
-    flown = "" if sweep.gimbal is None else f"gimbal {sweep.model.name}, "
-    fig.suptitle(f"{flown}{sweep.motion}, {sweep.duration:g} s runs: distribution of the mean "
-                 f"absolute error")
+        data = _ok_values(sweep, records, f"mae_{axis}")
+        _boxes(ax, sweep, data, f"{axis}: MAE over {max(len(d) for d in data)} runs",
+               "MAE [rad]")
+    fig.suptitle(f"{_flown(sweep)}: distribution of the mean absolute error")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_pointing(sweep: Sweep, records: list[dict[str, Any]], path: Path) -> Path:
+    """pointing.png: box plots of the line of sight's pointing error per controller, its
+    mean and its maximum over each finished run [mrad]."""
+    from ..results.plots import _pyplot, _save
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.6), squeeze=False)
+    for ax, column, what in zip(axes[0], ("pointing_mean", "pointing_max"), ("mean", "max")):
+        data = [[1e3 * v for v in d] for d in _ok_values(sweep, records, column)]
+        _boxes(ax, sweep, data, f"pointing error, {what} of a run "
+               f"({max(len(d) for d in data)} runs)", f"{what} pointing error [mrad]")
+    fig.suptitle(f"{_flown(sweep)}: line-of-sight pointing error")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -746,6 +858,8 @@ class Outcome:
     failed: int              # rows whose status is not ok
     written: list[Path]
     timing: dict[str, Any]
+    #: summary.json's "sensitivity" (None until every run is in).
+    sensitivity: dict[str, Any] | None = None
 
 
 def default_workers() -> int:
@@ -799,11 +913,19 @@ def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
     wall = time.perf_counter() - start
     written = [table.path, sweep_json]
     records = table.records()
+    ranked = None
     if len(table.rows) == total:
         table.rewrite_in_order()
+        summary = summarize(sweep, records)
+        ranked = summary["sensitivity"]
         written.append(write_text_atomic(out_dir / "summary.json", json.dumps(
-            json_safe(summarize(sweep, records)), indent=2) + "\n"))
+            json_safe(summary), indent=2) + "\n"))
         written.append(plot_mae(sweep, records, out_dir / "mae_distributions.png"))
+        written.append(plot_pointing(sweep, records, out_dir / "pointing.png"))
+        if sweep.parameter_columns():
+            written.append(sensitivity.plot_sensitivity(
+                ranked, sweep.joints, f"{_flown(sweep)}: which varied parameter drives "
+                f"each metric", out_dir / "sensitivity.png"))
         parquet = write_parquet(records, table.columns, out_dir / "runs.parquet")
         if parquet is not None:
             written.append(parquet)
@@ -823,7 +945,7 @@ def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
         written.append(write_text_atomic(out_dir / "timing.json",
                                          json.dumps(json_safe(timing), indent=2) + "\n"))
     failed = sum(r["status"] != "ok" for r in records)
-    return Outcome(len(todo), len(table.rows), total, failed, written, timing)
+    return Outcome(len(todo), len(table.rows), total, failed, written, timing, ranked)
 
 
 def _fly_on_dask(sweep, todo, table, run_seconds, run_cpu_seconds, clock, total, scheduler,
