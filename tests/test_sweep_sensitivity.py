@@ -18,6 +18,7 @@ from isp_codegen.studies import sweep_bodies
 from isp_codegen.studies.sweep import (
     draw_values,
     readable_value_axis,
+    run_joint_tables,
     run_overrides_config,
     sweep_from_dict,
 )
@@ -106,15 +107,8 @@ gimbal = "pan-tilt"
         factor = drawn[0] / tilt[0]
         assert 0.8 <= factor <= 1.2
         np.testing.assert_allclose(drawn, factor * tilt, rtol=FACTOR_RTOL, atol=0.0)
-        config, joints = run_overrides_config(sweep, 0, d), None
-        joints = _joint_tables(sweep, d)
-        sweep_bodies.drawn_gimbal(nominal, joints, source=f"draw {d}")   # a body: no raise
-        del config
-
-
-def _joint_tables(sweep, draw):
-    from isp_codegen.studies.sweep import run_joint_tables
-    return run_joint_tables(sweep, 0, draw)
+        # The gimbal file's own checks (triangle inequality, positive definite) pass.
+        sweep_bodies.drawn_gimbal(nominal, run_joint_tables(sweep, 0, d), source=f"draw {d}")
 
 
 @pytest.mark.parametrize("arg", [1.0, -0.1, "0.2", [0.1]])
@@ -191,6 +185,7 @@ def _labels(ax) -> list[str]:
 @pytest.mark.parametrize("values, scale", [
     ([2.1e-4, 2.6e-4, 3.4e-4, 4.4e-4], "linear"),   # less than a decade: linear
     ([1.3e-4, 6e-4, 4e-3, 2.2e-2], "log"),          # two decades: log, 1-2-5 ticks
+    ([1e-7, 1e-5, 3e-3, 2e-1], "log"),              # six decades: log, a tick a decade
 ])
 def test_every_value_axis_has_several_labelled_ticks(values, scale):
     import matplotlib
@@ -284,3 +279,14 @@ def test_the_sweep_says_which_parameter_drives_the_tilt_error(tilt_sweep, capsys
         assert (out / name).stat().st_size > 10_000, name
     with (out / "runs.csv").open() as handle:
         assert all(r["status"] == "ok" for r in csv.DictReader(handle))
+
+
+def test_the_readmes_example_sweep_draws_only_bodies():
+    # The README's first sweep ("Many runs: isp sweep"), its grid's first point and 200
+    # of its draws: inertia +-20 % written as the README says, none of them invalid.
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("### Many runs: `isp sweep`"):]
+    example = section[section.index("```toml") + len("```toml"):section.index("```\n", 8)]
+    assert '"gimbal.inertia" = { scale_uniform = 0.2 }' in example
+    sweep = _sweep(example.replace("runs = 100", f"runs = {N_DRAWS}"))
+    assert sweep.runs == N_DRAWS and _invalid_draws(sweep) == 0

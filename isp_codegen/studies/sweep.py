@@ -764,11 +764,14 @@ def summarize(sweep: Sweep, records: list[dict[str, Any]]) -> dict[str, Any]:
 #: Below this ratio of the largest to the smallest value an axis is linear: a log axis
 #: over less than a decade has one labelled tick or none.
 LOG_AXIS_MIN_RATIO = 10.0
+#: Up to this many decades a log axis is labelled at 1, 2 and 5 of each (about ten labels).
+LOG_AXIS_125_DECADES = 3.0
 
 
 def readable_value_axis(ax, values: list[float]) -> None:
-    """A y axis every panel can read: logarithmic with ticks at 1, 2 and 5 of each decade
-    (all labelled) when the positive values span a decade or more, linear otherwise."""
+    """A y axis every panel can read: logarithmic with labelled ticks at 1, 2 and 5 of each
+    decade (each decade only, beyond LOG_AXIS_125_DECADES) when the positive values span a
+    decade or more, linear otherwise."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     x = np.array([v for v in values if v is not None and math.isfinite(v) and v > 0])
@@ -776,7 +779,10 @@ def readable_value_axis(ax, values: list[float]) -> None:
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4))
         return
     ax.set_yscale("log")
-    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    # 1, 2 and 5 of each decade up to LOG_AXIS_125_DECADES decades; beyond, each decade.
+    decades = math.log10(np.max(x) / np.min(x))
+    subs = (1.0, 2.0, 5.0) if decades <= LOG_AXIS_125_DECADES else (1.0,)
+    ax.yaxis.set_major_locator(LogLocator(base=10, subs=subs))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
     ax.yaxis.set_minor_formatter(NullFormatter())
 
