@@ -117,8 +117,15 @@ def sensitivity(records: list[dict[str, Any]], controllers: tuple[str, ...],
 
 
 def _label(entry: dict[str, Any]) -> str:
-    alike = len(entry["same_as"])
-    return entry["parameter"] + (f" (+{alike} alike)" if alike else "")
+    """The entry's columns: ``gimbal.inertia.{6,7,8}`` for components of one key that rank
+    alike (one body's factor), else the first with a count of the others."""
+    names = [entry["parameter"], *entry["same_as"]]
+    if len(names) == 1:
+        return names[0]
+    prefixes = {n.rpartition(".")[0] for n in names}
+    if len(prefixes) == 1 and all(n.rpartition(".")[2].isdigit() for n in names):
+        return f"{prefixes.pop()}.{{{','.join(n.rpartition('.')[2] for n in names)}}}"
+    return f"{names[0]} (+{len(names) - 1} alike)"
 
 
 def sensitivity_table(result: dict[str, Any], top: int = TABLE_TOP) -> str:
