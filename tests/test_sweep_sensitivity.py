@@ -141,6 +141,12 @@ def test_the_parameter_that_drives_a_metric_ranks_first_and_the_rest_follow():
     noise_entry = next(e for e in ranked["ranking"] if e["parameter"] == "noise")
     assert noise_entry["p_value"] > 0.01     # seeded: no relation, and the test says so
     assert ranked["constant"] == ["fixed"] and ranked["n"] == drives.size
+    # The bootstrap interval holds its rho, and tells the driver from the noise.
+    for entry in ranked["ranking"]:
+        lo, hi = entry["ci95"]
+        assert lo <= entry["spearman"] <= hi, entry
+    assert ranked["ranking"][0]["ci95"][0] > 0.8
+    assert noise_entry["ci95"][0] < 0 < noise_entry["ci95"][1]
 
 
 def test_ties_take_average_ranks():

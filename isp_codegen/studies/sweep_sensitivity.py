@@ -7,7 +7,8 @@ with numbers in it) ranked by the magnitude of Spearman's rank correlation with
 the metric over the runs that finished (status "ok"). Spearman's rho measures a
 monotone relation, not a linear one, so a parameter whose effect saturates or
 grows like its square still ranks; ties take average ranks (``scipy.stats.spearmanr``),
-and its two-sided p-value is that of the t approximation (fine from about ten runs).
+and its two-sided p-value is that of the t approximation (fine from about ten runs);
+``ci95`` is a percentile bootstrap interval of rho over resamples of the runs.
 
 A parameter column that holds one value over the runs is reported under
 ``constant`` (nothing to correlate); so is a metric that holds one value (its
@@ -34,6 +35,13 @@ SIGNIFICANCE = 0.05
 MIN_RUNS = 5
 #: Parameters printed per metric by :func:`sensitivity_table`.
 TABLE_TOP = 3
+#: Bootstrap resamples of the runs for rho's interval, and the seed they are drawn with
+#: (the same resamples for every parameter of a metric: a ranking that holds in most
+#: resamples is one to trust).
+BOOTSTRAP_RESAMPLES = 500
+BOOTSTRAP_SEED = 0
+#: The interval's coverage: the 2.5th and 97.5th percentiles of the resampled rho.
+BOOTSTRAP_PERCENTILES = (2.5, 97.5)
 
 
 def _ranks(x: np.ndarray) -> np.ndarray:
@@ -51,6 +59,25 @@ def _numeric(values: list[Any]) -> np.ndarray | None:
     return x if np.all(np.isfinite(x)) else None
 
 
+def _bootstrap_interval(x: np.ndarray, y: np.ndarray, resamples: np.ndarray
+                        ) -> tuple[float | None, float | None]:
+    """The BOOTSTRAP_PERCENTILES of Spearman's rho over the resamples of the runs (rows of
+    indices); a resample in which x or y holds one value has no rho and is left out."""
+    from scipy.stats import rankdata
+
+    rx, ry = rankdata(x[resamples], axis=1), rankdata(y[resamples], axis=1)
+    rx -= rx.mean(axis=1, keepdims=True)
+    ry -= ry.mean(axis=1, keepdims=True)
+    norm = np.sqrt(np.sum(rx * rx, axis=1) * np.sum(ry * ry, axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho = np.sum(rx * ry, axis=1) / norm
+    rho = rho[np.isfinite(rho)]
+    if rho.size == 0:
+        return None, None
+    lo, hi = np.percentile(rho, BOOTSTRAP_PERCENTILES)
+    return float(lo), float(hi)
+
+
 def rank_parameters(params: dict[str, list[Any]], metric: list[Any]) -> dict[str, Any]:
     """The parameters ranked by |Spearman rho| with one metric.
 
@@ -62,7 +89,8 @@ def rank_parameters(params: dict[str, list[Any]], metric: list[Any]) -> dict[str
 
     Returns
     -------
-    ``{"n": runs, "ranking": [{"parameter", "spearman", "p_value", "same_as"}, ...],
+    ``{"n": runs, "ranking": [{"parameter", "spearman", "p_value", "ci95", "same_as"},
+    ...],
     "constant": [parameter, ...], "not_numeric": [...]}``, the ranking by |rho|
     descending; ``{"n": runs, "constant": true}`` for a metric of one value, and
     ``{"n": runs, "too_few_runs": true}`` below :data:`MIN_RUNS`.
@@ -75,6 +103,7 @@ def rank_parameters(params: dict[str, list[Any]], metric: list[Any]) -> dict[str
         return {"n": n, "too_few_runs": True}
     if np.ptp(y) == 0:
         return {"n": n, "constant": True}
+    resamples = np.random.default_rng(BOOTSTRAP_SEED).integers(0, n, (BOOTSTRAP_RESAMPLES, n))
     constant, not_numeric, groups = [], [], []
     seen: dict[bytes, dict[str, Any]] = {}
     for name, values in params.items():
@@ -91,7 +120,9 @@ def rank_parameters(params: dict[str, list[Any]], metric: list[Any]) -> dict[str
             seen[key]["same_as"].append(name)
             continue
         rho, p = spearmanr(x, y)
-        entry = {"parameter": name, "spearman": float(rho), "p_value": float(p), "same_as": []}
+        lo, hi = _bootstrap_interval(x, y, resamples)
+        entry = {"parameter": name, "spearman": float(rho), "p_value": float(p),
+                 "ci95": [lo, hi], "same_as": []}
         seen[key] = entry
         groups.append(entry)
     groups.sort(key=lambda e: -abs(e["spearman"]))
