@@ -49,7 +49,9 @@ def _check_contract(payload: dict, motion: str, duration: float) -> None:
             # mean |e| <= RMS e <= max |e|, and the torque's RMS <= its peak.
             assert 0 < figures["mae"][a] <= figures["rmse"][a] <= figures["max_abs"][a]
             assert 0 < figures["torque_rms"][a] <= figures["torque_peak"][a]
-        assert 0 <= figures["pointing_error_mean"] <= figures["pointing_error_max"]
+        # mean <= RMS <= max of the same angles.
+        assert 0 <= figures["pointing_error_mean"] <= figures["pointing_error_rms"] \
+            <= figures["pointing_error_max"]
     mae = {name: payload["controllers"][name]["mae"] for name in ("afsmc", "pid")}
     for a in AXES:
         assert payload["reduction_percent_afsmc_vs_pid"][a] == pytest.approx(
@@ -142,9 +144,10 @@ def test_table_rows_are_the_json_figures(capsys):
             assert row.split()[2:] == [f"{f[k][a]:.2e}" for k in ("rmse", "max_abs", "torque_rms",
                                                                   "torque_peak", "chattering")]
         row = next(line for line in table.splitlines() if line.startswith(f"{name} ")
-                   and "/" in line)   # pointing mean and max, the HF share in percent r/p/y
+                   and "/" in line)   # pointing mean, RMS, max, the HF share in % r/p/y
         share = "/".join(f"{100 * f['torque_hf_share'][a]:.2g}" for a in AXES)
         assert row.split()[1:] == [f"{f['pointing_error_mean']:.2e}",
+                                   f"{f['pointing_error_rms']:.2e}",
                                    f"{f['pointing_error_max']:.2e}", share]
 
 
@@ -478,9 +481,149 @@ def test_every_metrics_csv_column_is_its_figure_for_its_row(tmp_path, capsys):
                                                                 rel=CSV_DIGITS_RTOL)
         assert float(row["pointing_max_rad"]) == pytest.approx(f["pointing_error_max"],
                                                                rel=CSV_DIGITS_RTOL)
+        assert float(row["pointing_rms_rad"]) == pytest.approx(f["pointing_error_rms"],
+                                                               rel=CSV_DIGITS_RTOL)
         kinds = [p["kind"] for p in f["health"]["problems"] if joint in p["where"]]
         assert row["problems"] == ";".join(kinds)
         shares.add(row["at_limit_share"])
         assert (row["at_limit_share"] == "") is (joint == "pitch")
     assert any(r["problems"] for r in rows)     # the limits make problems to report
     assert len(shares) > 3                       # the shares differ by controller and joint
+
+
+def test_pointing_rms_can_be_required_and_simulate_prints_it(capsys):
+    """``--require pointing_rms=B`` reads the JSON's ``pointing_error_rms``, in compare and
+    in simulate, and simulate's text prints mean, RMS and max. Catches the requirement
+    reading another pointing figure and a text line without the RMS."""
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--json",
+                              "--controllers", "pid", "--require", "pointing_rms=1")
+    payload = json.loads(out)
+    (entry,) = payload["requirements"]
+    assert status == 0 and entry["name"] == "pointing_rms" and entry["unit"] == "rad"
+    assert entry["value"] == payload["controllers"]["pid"]["pointing_error_rms"]
+    run = ["simulate", "--controller", "pid", "--motion", "sine", "--duration", SHORT,
+           "--require", "pointing_rms=1e-12"]
+    assert cli.main([*run, "--json"]) == 1
+    summary = json.loads(capsys.readouterr().out)
+    (entry,) = summary["requirements"]
+    f = summary["metrics"]
+    assert not entry["met"] and entry["value"] == f["pointing_error_rms"]
+    assert cli.main(run) == 1
+    text = capsys.readouterr().out
+    assert (f"pointing error mean {f['pointing_error_mean']:.3e} rad, RMS "
+            f"{f['pointing_error_rms']:.3e} rad, max {f['pointing_error_max']:.3e} rad") in text
+
+
+#: A difference is one subtraction of the two figures beside it, a percent one division
+#: more: rounding only.
+DIFFERENCE_RTOL = 1e-12
+
+
+def test_beside_differences_are_the_two_gimbals_own_figures(capsys, tmp_path):
+    """``--beside G2``: ``beside.difference.C.F.J`` is G2's figure minus the main gimbal's,
+    absolute and in percent of the main one's, and G2's figures are those of G2 flown as
+    the main gimbal with the same gains (the second run that the difference saves).
+    The table prints the same numbers. Catches the difference's sign or base reversed, a
+    joint or controller mixed up, and beside figures that are not G2's own run."""
+    twin = "paper-imbalanced"
+    status, out, err = _compare(capsys, "--motion", "boat", "--duration", SHORT, "--json",
+                                "--beside", twin, "--out", str(tmp_path))
+    assert status == 0, err
+    payload = json.loads(out)
+    # The twin flown as the main gimbal, with the main gimbal's gains as --beside flies it
+    # (the twin's own defaults are scaled to its slightly larger inertia).
+    from dataclasses import replace
+
+    from isp_codegen.config import default_config
+    from isp_codegen.studies.comparison import compare
+
+    paper = default_config(gimbal_model("paper"))
+    gains = replace(default_config(gimbal_model(twin)), afsmc=paper.afsmc, pid=paper.pid,
+                    smc=paper.smc)
+    alone = compare("boat", float(SHORT), gimbal=twin, config=gains).to_json()["controllers"]
+    beside, main = payload["beside"], payload["controllers"]
+    per_joint = ("mae", "rmse", "max_abs", "torque_rms", "torque_peak", "chattering")
+    pointing = ("pointing_error_mean", "pointing_error_rms", "pointing_error_max")
+    assert set(beside["difference"]) == {"afsmc", "pid", "smc"}
+    for name, change in beside["difference"].items():
+        theirs, ours = beside["controllers"][name], main[name]
+        for figure in (*per_joint, *pointing):
+            assert theirs[figure] == pytest.approx(alone[name][figure], rel=SAME_RUN_RTOL)
+        pairs = [(change[k][j], ours[k][j], theirs[k][j]) for k in per_joint for j in AXES]
+        pairs += [(change[k], ours[k], theirs[k]) for k in pointing]
+        load = beside["load_torque_rms"][name]
+        pairs += [(change["load_torque_rms"][j], load["paper"][j], load[twin][j]) for j in AXES]
+        for d, m, b in pairs:
+            assert d["absolute"] == pytest.approx(b - m, rel=DIFFERENCE_RTOL, abs=0)
+            if m == 0:       # the balanced gimbal's load: no percent of nothing
+                assert d["percent"] is None
+            else:
+                assert d["percent"] == pytest.approx(100 * (b - m) / m, rel=DIFFERENCE_RTOL)
+    # The imbalance adds a load on the twin and none on the balanced gimbal.
+    assert all(change["load_torque_rms"][j]["absolute"] > 0
+               for change in beside["difference"].values() for j in AXES)
+    table = (tmp_path / "compare.txt").read_text()
+    lines = table.splitlines()
+    mae_at = next(i for i, line in enumerate(lines) if line.startswith(f"{twin} beside paper")
+                  and "MAE" in line)
+    row = next(line for line in lines[mae_at:] if line.startswith("pid roll "))
+    d = beside["difference"]["pid"]["mae"]["roll"]
+    assert row.split()[2:] == [f"{main['pid']['mae']['roll']:.2e}",
+                               f"{beside['controllers']['pid']['mae']['roll']:.2e}",
+                               f"{d['absolute']:+.2e}", f"{d['percent']:+.3g}"]
+    torque_at = next(i for i, line in enumerate(lines) if line.startswith(f"{twin} beside")
+                     and "torque RMS" in line)
+    row = next(line for line in lines[torque_at:] if line.startswith("smc yaw "))
+    d = beside["difference"]["smc"]["torque_rms"]["yaw"]
+    assert row.split()[2:] == [f"{main['smc']['torque_rms']['yaw']:.2e}",
+                               f"{beside['controllers']['smc']['torque_rms']['yaw']:.2e}",
+                               f"{d['absolute']:+.2e}", f"{d['percent']:+.3g}",
+                               f"{beside['load_torque_rms']['smc']['paper']['yaw']:.2e}",
+                               f"{beside['load_torque_rms']['smc'][twin]['yaw']:.2e}"]
+    row = next(line for line in lines if line.startswith("afsmc RMS "))
+    d = beside["difference"]["afsmc"]["pointing_error_rms"]
+    assert row.split()[2:] == [f"{main['afsmc']['pointing_error_rms']:.2e}",
+                               f"{beside['controllers']['afsmc']['pointing_error_rms']:.2e}",
+                               f"{d['absolute']:+.2e}", f"{d['percent']:+.3g}"]
+
+
+def test_beside_difference_by_hand():
+    """Hand numbers: 3 beside 2 is +1, +50 %; 1 beside 4 is -3, -75 %; beside a zero the
+    percent is None. Catches main minus beside and a percent of the second gimbal's."""
+    from isp_codegen.studies.comparison import beside_difference, difference
+
+    assert difference(2.0, 3.0) == {"absolute": 1.0, "percent": 50.0}
+    assert difference(4.0, 1.0) == {"absolute": -3.0, "percent": -75.0}
+    assert difference(0.0, 1e-4) == {"absolute": 1e-4, "percent": None}
+    assert difference(None, 1.0) == {"absolute": None, "percent": None}
+    per_joint = ("mae", "rmse", "max_abs", "torque_rms", "torque_peak", "chattering")
+    main = {**{k: {"roll": 2.0, "pitch": 4.0} for k in per_joint},
+            "pointing_error_mean": 1.0, "pointing_error_rms": 2.0, "pointing_error_max": 4.0}
+    other = {**{k: {"roll": 3.0, "pitch": 1.0} for k in per_joint},
+             "pointing_error_mean": 1.5, "pointing_error_rms": 1.0, "pointing_error_max": 4.0}
+    out = beside_difference(main, other, {"main": {"roll": 0.0, "pitch": 1.0},
+                                          "beside": {"roll": 2.0, "pitch": 1.5}})
+    assert out["torque_rms"] == {"roll": {"absolute": 1.0, "percent": 50.0},
+                                 "pitch": {"absolute": -3.0, "percent": -75.0}}
+    assert out["pointing_error_mean"] == {"absolute": 0.5, "percent": 50.0}
+    assert out["pointing_error_rms"] == {"absolute": -1.0, "percent": -50.0}
+    assert out["pointing_error_max"] == {"absolute": 0.0, "percent": 0.0}
+    assert out["load_torque_rms"] == {"roll": {"absolute": 2.0, "percent": None},
+                                      "pitch": {"absolute": 0.5, "percent": 50.0}}
+
+
+def test_the_text_explains_its_units_and_abbreviations_once(capsys):
+    """A legend under the tables says what Eq. (43), TV [N m/s], swings [1/s] and the
+    pointing figures are, once, and the beside columns' diff when there are any."""
+    status, out, _ = _compare(capsys, "--motion", "sine", "--duration", SHORT)
+    assert status == 0
+    assert out.count("Legend:") == 1
+    legend = out[out.index("Legend:"):]
+    for words in ("MAE, Eq. (43): mean absolute error", "TV [N m/s]: the torque's total "
+                  "variation per second", "swings [1/s]: full swings of the torque per second",
+                  "RMS = sqrt(mean angle^2)", "torque power > 20 Hz:", "q_ref span:"):
+        assert words in legend, words
+    assert "diff:" not in legend                 # no beside gimbal, no diff columns
+    # Every unit and abbreviation of a table header is explained in the legend.
+    for head in ("Eq. (43)", "TV [N m/s]", "swings [1/s]", "at limit [%]", "pointing RMS"):
+        assert head in out[:out.index("Legend:")], head

@@ -99,6 +99,37 @@ def test_pointing_error_closed_forms():
     summary = metrics.compute_metrics(_result(t, q=q_ref + offsets, q_ref=q_ref))
     assert summary["pointing_error_max"] == pytest.approx(m.max())
     assert summary["pointing_error_mean"] == pytest.approx(m.mean())
+    assert summary["pointing_error_rms"] == pytest.approx(np.sqrt(np.mean(m ** 2)))
+
+
+#: A pitch offset a moves the line of sight by a; atan2(|a x b|, a . b) keeps it to a few
+#: ulps of 1 in the cross product's components, ~1e-13 relative at a = 1e-3 rad.
+POINTING_RTOL = 1e-10
+
+
+def test_pointing_rms_of_a_constant_offset_is_its_mean_and_max():
+    """A line of sight held a constant angle off: RMS = mean = max = that angle. Catches
+    an RMS about the mean (0 here) and an RMS of the per-joint errors instead."""
+    a = 1e-3
+    t = np.arange(50) * 1e-3
+    q_ref = np.column_stack([0.2 * np.sin(t), np.zeros_like(t), 0.3 * np.cos(t)])
+    q = q_ref + [0.4, a, 0.0]           # roll does not move the line of sight; pitch does
+    m = metrics.compute_metrics(_result(t, q=q, q_ref=q_ref))
+    for key in ("pointing_error_rms", "pointing_error_mean", "pointing_error_max"):
+        assert m[key] == pytest.approx(a, rel=POINTING_RTOL), key
+
+
+def test_pointing_rms_by_hand():
+    """Pitch offsets a, 3a, a, 3a at yaw 0: angles a, 3a; mean 2a, RMS sqrt(5) a, max 3a.
+    Catches the RMS computed as the mean (2a) or as sqrt(mean) of the angles."""
+    a = 2e-4
+    t = np.arange(4.0)
+    q_ref = np.tile([0.1, 0.25, 0.0], (4, 1))
+    q = q_ref + np.array([[0, a, 0], [0, -3 * a, 0], [0, a, 0], [0, 3 * a, 0]])
+    m = metrics.compute_metrics(_result(t, q=q, q_ref=q_ref))
+    assert m["pointing_error_mean"] == pytest.approx(2 * a, rel=POINTING_RTOL)
+    assert m["pointing_error_rms"] == pytest.approx(np.sqrt(5) * a, rel=POINTING_RTOL)
+    assert m["pointing_error_max"] == pytest.approx(3 * a, rel=POINTING_RTOL)
 
 
 def test_line_of_sight_is_x_of_the_roll_frame():

@@ -14,7 +14,8 @@ JOINTS = ("roll", "pitch", "yaw")
 def _figures(offset: float = 0.0) -> dict:
     """Figures with a distinct value for every (figure, joint): value = 10^-k (joint + 2)
     plus ``offset``, so that a name reading another figure or joint gets another value."""
-    out = {"pointing_error_max": 7e-3 + offset, "pointing_error_mean": 3e-3 + offset}
+    out = {"pointing_error_max": 7e-3 + offset, "pointing_error_mean": 3e-3 + offset,
+           "pointing_error_rms": 5e-3 + offset}
     for k, figure in enumerate(PER_JOINT):
         out[figure] = {joint: 10.0 ** -k * (j + 2) + offset for j, joint in enumerate(JOINTS)}
     return out
@@ -24,12 +25,13 @@ def test_every_name_reads_its_own_figure_and_joint():
     """Each per-joint name is that joint's figure, ``_max`` the largest over the joints
     (pitch's or yaw's here, never roll's), the pointing names their own scalar. Catches
     a figure or joint mixed up, ``_max`` taken as the minimum or the first joint, and the
-    two pointing figures exchanged."""
+    three pointing figures exchanged."""
     figures = _figures()
     results = check([parse(f"{name}=1e9") for name in names(JOINTS)], {"afsmc": figures})
     value = {r["name"]: r["value"] for r in results}
     assert value["pointing_max"] == figures["pointing_error_max"]
     assert value["pointing_mean"] == figures["pointing_error_mean"]
+    assert value["pointing_rms"] == figures["pointing_error_rms"]
     for figure, joint in itertools.product(PER_JOINT, JOINTS):
         assert value[f"{figure}_{joint}"] == figures[figure][joint]
     for figure in PER_JOINT:
@@ -39,7 +41,8 @@ def test_every_name_reads_its_own_figure_and_joint():
 
 @pytest.mark.parametrize("name, figure, joint", [("mae_pitch", "mae", "pitch"),
                                                  ("torque_peak_max", "torque_peak", "yaw"),
-                                                 ("pointing_mean", "pointing_error_mean", None)])
+                                                 ("pointing_mean", "pointing_error_mean", None),
+                                                 ("pointing_rms", "pointing_error_rms", None)])
 def test_a_bound_holds_at_equality_and_fails_just_above(name, figure, joint):
     """An upper bound: value <= limit is met, the next float above the limit is not, with
     the value and the bound in the reason. Catches < for <= and the comparison reversed."""
@@ -74,3 +77,16 @@ def test_a_prefix_applies_to_its_row_alone_and_a_diverged_row_fails():
         ("pointing_max=1.5", "afsmc@hardware", False), ("pointing_max=1.5", "smc", False)]
     diverged = results[-1]
     assert diverged["value"] is None and "at t = 0.1 s" in diverged["why"]
+
+
+def test_pointing_rms_is_a_name_in_rad_and_parses_with_a_prefix():
+    """``pointing_rms`` is read, in rad, alone or for one controller; a near miss
+    (``pointing_rmse``) is refused with every scalar name in the message."""
+    from isp_codegen.errors import UserError
+
+    r = parse("afsmc:pointing_rms=2.5e-4")
+    assert (r.name, r.limit, r.controller, r.unit) == ("pointing_rms", 2.5e-4, "afsmc", "rad")
+    assert "pointing_rms" in names(("tilt", "pan"))
+    with pytest.raises(UserError) as error:
+        parse("pointing_rmse=1e-3")
+    assert all(n in str(error.value) for n in ("pointing_max", "pointing_mean", "pointing_rms"))

@@ -14,9 +14,11 @@ keyed by its joints' names; the paper's Table 1 is printed beside ours for the
 paper's chain (yaw -> pitch -> roll) only. ``--beside G2`` flies the same
 controllers, with the same parameters, on a second gimbal of the same joints (the
 main job puts the paper's imbalanced gimbal beside the balanced one): the JSON's
-``beside`` holds its figures, the table and ``gimbal_beside.png`` compare the two,
-with the torque the specific force on each gimbal's off-centre masses asks of each
-joint along the run (``GimbalModel.load_torque``).
+``beside`` holds its figures and their ``difference`` (G2's minus the main gimbal's,
+absolute and in percent of the main one's), the table prints both gimbals' MAE,
+torque RMS and pointing figures with that difference, and ``gimbal_beside.png``
+compares the two, with the torque the specific force on each gimbal's off-centre
+masses asks of each joint along the run (``GimbalModel.load_torque``).
 """
 from __future__ import annotations
 
@@ -56,8 +58,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--log-rate", type=float, default=None, metavar="HZ",
                    help="log this many samples a second (default: every 10th step, 1 kHz)")
     p.add_argument("--require", action="append", default=None, metavar="NAME=VALUE",
-                   help="an upper bound on a figure (pointing_max=1e-3, mae_roll=2e-4, "
-                        "afsmc:torque_rms_max=0.5; repeatable): exit 1 when one is not met")
+                   help="an upper bound on a figure (pointing_max=1e-3, pointing_rms=2e-4, "
+                        "mae_roll=2e-4, afsmc:torque_rms_max=0.5; repeatable): exit 1 when one "
+                        "is not met")
     p.add_argument("--window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
                    help="draw only this part of the run in the figures [s]")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")

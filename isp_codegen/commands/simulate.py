@@ -134,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {axis:{width}s}  MAE {figures['mae'][axis]:.3e} rad   max |e| "
                   f"{figures['max_abs'][axis]:.3e} rad   torque rms "
                   f"{figures['torque_rms'][axis]:.3e} N m")
-        print(f"  pointing error mean {figures['pointing_error_mean']:.3e} rad, max "
+        print(f"  pointing error mean {figures['pointing_error_mean']:.3e} rad, RMS "
+              f"{figures['pointing_error_rms']:.3e} rad, max "
               f"{figures['pointing_error_max']:.3e} rad")
         for line in summary_lines(checked):
             print(f"  requirement: {line}")

@@ -30,8 +30,10 @@ step-to-step jump, and the power above the cutoff is the windowed share of the
 interval means plus all the variance inside the intervals (which lies above the
 log rate, hence above the cutoff). Without them (a Result built by hand), the
 logged samples are used as they are.
-- ``pointing_error_mean``, ``pointing_error_max``: the angle [rad] between the
-  camera's actual and desired lines of sight. The line of sight is x of R,
+- ``pointing_error_mean``, ``pointing_error_rms``, ``pointing_error_max``: the
+  mean, the root mean square sqrt(sum a_i^2 / n) (the figure a pointing
+  requirement is usually written in) and the largest of the angle a [rad] between
+  the camera's actual and desired lines of sight. The line of sight is x of R,
   in B: base_R_yaw(psi) yaw_R_pitch(theta) pitch_R_roll(phi) e_x =
   Rz(psi) Ry(theta) e_x, evaluated at q and at q_ref at the same instant (the
   base attitude, common to both, drops out of the angle). Roll about the line
@@ -143,7 +145,8 @@ def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUT
         ``mae``, ``rmse``, ``max_abs``, ``torque_rms``, ``torque_peak``,
         ``chattering``, ``torque_hf_share``: each {joint: value} (the paper's
         {"roll", "pitch", "yaw"});
-        ``pointing_error_mean``, ``pointing_error_max`` [rad]; ``skip_s``,
+        ``pointing_error_mean``, ``pointing_error_rms``, ``pointing_error_max``
+        [rad]; ``skip_s``,
         ``hf_cutoff_hz``, ``samples``.
 
     Raises
@@ -178,6 +181,7 @@ def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUT
         "chattering": _per_axis(variation, joints),
         "torque_hf_share": _per_axis(hf_share, joints),
         "pointing_error_mean": float(np.mean(los)),
+        "pointing_error_rms": float(np.sqrt(np.mean(los ** 2))),
         "pointing_error_max": float(np.max(los)),
         "skip_s": float(skip),
         "hf_cutoff_hz": float(hf_cutoff),

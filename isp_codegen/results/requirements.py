@@ -2,7 +2,8 @@
 
 ``NAME`` is one of
 
-- ``pointing_max``, ``pointing_mean``: the line-of-sight pointing error [rad];
+- ``pointing_max``, ``pointing_mean``, ``pointing_rms``: the largest, the mean and
+  the root mean square of the line-of-sight pointing error [rad];
 - ``<figure>_<joint>`` with figure one of ``mae``, ``rmse``, ``max_abs`` [rad],
   ``torque_rms``, ``torque_peak`` [N m], ``chattering`` [N m/s] and joint one of
   the gimbal's joints (roll, pitch, yaw on the paper's: ``mae_roll``);
@@ -28,7 +29,8 @@ PER_JOINT = {"mae": "rad", "rmse": "rad", "max_abs": "rad", "torque_rms": "N m",
              "torque_peak": "N m", "chattering": "N m/s"}
 #: Scalar figures, by their requirement name.
 SCALAR = {"pointing_max": ("pointing_error_max", "rad"),
-          "pointing_mean": ("pointing_error_mean", "rad")}
+          "pointing_mean": ("pointing_error_mean", "rad"),
+          "pointing_rms": ("pointing_error_rms", "rad")}
 
 
 def names(joints: tuple[str, ...] = AXES) -> list[str]:
@@ -81,9 +83,9 @@ def parse(text: str, joints: tuple[str, ...] = AXES) -> Requirement:
                         f"(one of {', '.join(CONTROLLERS)})")
     if name not in names(joints):
         ends = ", ".join(f"_{j}" for j in joints)
-        raise UserError(f"--require {text!r}: unknown name {name!r} (one of pointing_max, "
-                        f"pointing_mean, or mae, rmse, max_abs, torque_rms, torque_peak, "
-                        f"chattering followed by {ends} or _max)")
+        raise UserError(f"--require {text!r}: unknown name {name!r} (one of "
+                        f"{', '.join(SCALAR)}, or {', '.join(PER_JOINT)} followed by "
+                        f"{ends} or _max)")
     try:
         limit = float(raw)
     except ValueError:

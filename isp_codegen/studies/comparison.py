@@ -18,7 +18,9 @@ names; the paper's Table 1 is set beside ours for the paper's chain (yaw -> pitc
 roll) only. A gimbal ``beside`` flies the same controllers, with the same
 parameters, on a second gimbal of the same joints: the object's ``beside`` holds its
 figures, with the torque the specific force on each gimbal's off-centre masses asks
-of each joint along the run (``GimbalModel.load_torque``).
+of each joint along the run (``GimbalModel.load_torque``), and the difference of
+every figure, the second gimbal's minus the main one's, absolute and in percent of
+the main one's (:func:`beside_difference`).
 """
 from __future__ import annotations
 
@@ -224,7 +226,7 @@ class ComparisonPlan:
             gimbal=gimbal)
         if beside is not None:
             payload["beside"] = beside_payload(gimbal, beside, results, beside_results, skip,
-                                               config, beside_diverged)
+                                               config, beside_diverged, figures=figures)
         if self.hardware:
             payload["hardware"] = config.to_dict()["hardware"]
         return Comparison(self, payload, results, beside_results, usages, problems, status)
@@ -298,6 +300,8 @@ METRICS_COLUMNS = (
      ("health", "joints", _JOINT, "oscillation")),
     ("pointing_mean_rad", "rad", "mean line-of-sight pointing error (per controller)",
      ("pointing_error_mean",)),
+    ("pointing_rms_rad", "rad", "root mean square line-of-sight pointing error (per controller)",
+     ("pointing_error_rms",)),
     ("pointing_max_rad", "rad", "largest line-of-sight pointing error (per controller)",
      ("pointing_error_max",)),
     ("problems", "", "kinds of health problem on this joint, ';'-separated", None),
@@ -364,11 +368,61 @@ def _beside_gimbal(spec: str | None, gimbal):
     return beside
 
 
+#: Per-joint figures whose beside-minus-main difference ``beside.difference`` holds.
+DIFFERENCE_PER_JOINT = ("mae", "rmse", "max_abs", "torque_rms", "torque_peak", "chattering")
+#: Per-controller figures whose difference it holds.
+DIFFERENCE_SCALAR = ("pointing_error_mean", "pointing_error_rms", "pointing_error_max")
+
+
+def difference(main: float | None, beside: float | None) -> dict[str, float | None]:
+    """``{"absolute": beside - main, "percent": 100 (beside - main) / main}``, in the
+    figure's unit and [%]; ``percent`` None when ``main`` is zero (a balanced gimbal's
+    load), both None when either figure is missing."""
+    if main is None or beside is None:
+        return {"absolute": None, "percent": None}
+    change = float(beside) - float(main)
+    return {"absolute": change, "percent": 100.0 * change / main if main != 0 else None}
+
+
+def beside_difference(main: dict[str, Any], beside: dict[str, Any],
+                      load: dict[str, dict[str, float]] | None = None) -> dict[str, Any]:
+    """One controller's figures on the second gimbal minus those on the main one.
+
+    Parameters
+    ----------
+    main, beside : dict
+        ``compute_metrics`` of the same controller on the main and on the second gimbal.
+    load : dict, optional
+        {"main": {joint: RMS}, "beside": {joint: RMS}} of the load torque [N m].
+
+    Returns
+    -------
+    dict
+        Each figure of :data:`DIFFERENCE_PER_JOINT` (and ``load_torque_rms`` with
+        ``load``) as {joint: {"absolute", "percent"}}, each of
+        :data:`DIFFERENCE_SCALAR` as {"absolute", "percent"} (see :func:`difference`).
+    """
+    out: dict[str, Any] = {figure: {j: difference(main[figure][j], beside[figure][j])
+                                    for j in main[figure]}
+                           for figure in DIFFERENCE_PER_JOINT}
+    if load is not None:
+        out["load_torque_rms"] = {j: difference(load["main"][j], load["beside"][j])
+                                  for j in load["main"]}
+    out.update({figure: difference(main[figure], beside[figure])
+                for figure in DIFFERENCE_SCALAR})
+    return out
+
+
 def beside_payload(gimbal, beside, results: dict, beside_results: dict, skip: float,
-                   config: Config, diverged: dict | None = None) -> dict[str, Any]:
-    """The ``beside`` object: the second gimbal, its figures, and per controller and joint
-    the RMS of the load torque the specific force puts on each gimbal along its run;
-    ``diverged``: controller -> why, for those that diverged on the second gimbal."""
+                   config: Config, diverged: dict | None = None,
+                   figures: dict[str, dict] | None = None) -> dict[str, Any]:
+    """The ``beside`` object: the second gimbal, its figures, per controller and joint
+    the RMS of the load torque the specific force puts on each gimbal along its run, and
+    ``difference``: per controller, each figure on the second gimbal minus the main
+    one's (:func:`beside_difference`); ``diverged``: controller -> why, for those that
+    diverged on the second gimbal; ``figures``: the main gimbal's ``compute_metrics``
+    per controller (None: computed here from ``results``)."""
+    from ..files import json_safe
     from ..results.metrics import compute_metrics
 
     def load_rms(model, result) -> dict[str, float]:
@@ -376,18 +430,31 @@ def beside_payload(gimbal, beside, results: dict, beside_results: dict, skip: fl
                                  model.body_parameters(config.gimbal))
         return {j: float(v) for j, v in zip(model.joints, np.sqrt(np.mean(load ** 2, axis=0)))}
 
-    load = {name: {gimbal.name: load_rms(gimbal, results[name]),
-                   beside.name: load_rms(beside, beside_results[name])}
+    def metrics(model, result) -> dict[str, Any]:
+        return compute_metrics(result, skip=skip, hf_cutoff=config.metrics.hf_cutoff,
+                               gimbal=model)
+
+    # The two gimbals may share a name (two files): the load's keys are then main/beside.
+    names = (gimbal.name, beside.name) if gimbal.name != beside.name else ("main", "beside")
+    load = {name: dict(zip(names, (load_rms(gimbal, results[name]),
+                                   load_rms(beside, beside_results[name]))))
             for name in beside_results}
-    return {
+    theirs = {name: metrics(beside, result) for name, result in beside_results.items()}
+    ours = {name: (figures[name] if figures is not None and name in figures
+                   else metrics(gimbal, results[name])) for name in beside_results}
+    return json_safe({
         "gimbal": beside.describe(),
         "controller_params": "the same as the main gimbal's (its defaults or the config's)",
-        "controllers": {name: compute_metrics(result, skip=skip,
-                                              hf_cutoff=config.metrics.hf_cutoff, gimbal=beside)
-                        for name, result in beside_results.items()},
+        "controllers": theirs,
         "load_torque_rms": load,
+        "difference": {name: beside_difference(
+            ours[name], theirs[name],
+            {"main": load[name][names[0]], "beside": load[name][names[1]]})
+            for name in beside_results},
+        "difference_definition": f"{beside.name} minus {gimbal.name}, absolute (the "
+                                 f"figure's unit) and in percent of {gimbal.name}'s figure",
         "diverged": {name: str(exc) for name, exc in (diverged or {}).items()},
-    }
+    })
 
 
 def tuned_runs(folder: Path, config: Config, gimbal=None) -> list[tuple[str, str, Config]]:
@@ -532,14 +599,14 @@ def format_table(payload: dict[str, Any]) -> str:
         lines += [*grid(head, rows), ""]
         initials = "/".join(j[0] for j in joints) if len({j[0] for j in joints}) == len(joints) \
             else "/".join(joints)
-        head = ["Ours", "pointing mean [rad]", "pointing max [rad]",
+        head = ["Ours", *(f"pointing {label} [rad]" for _, label in POINTING),
                 f"torque power > {next(iter(figures.values()))['hf_cutoff_hz']:g} Hz [%] "
                 f"({initials})"]
         rows = []
         for name, f in figures.items():
             share = "/".join("-" if f["torque_hf_share"][a] is None
                              else f"{100 * f['torque_hf_share'][a]:.2g}" for a in joints)
-            rows.append([name, _e(f["pointing_error_mean"]), _e(f["pointing_error_max"]), share])
+            rows.append([name, *(_e(f[key]) for key, _ in POINTING), share])
         lines += [*grid(head, rows), ""]
         for name, f in figures.items():
             if "fuzzy_usage" in f:
@@ -562,6 +629,7 @@ def format_table(payload: dict[str, Any]) -> str:
         lines += [*health_lines(health), ""]
     if payload.get("base_motion"):
         lines += [*base_motion_lines(payload["base_motion"]), ""]
+    lines += [*legend_lines(payload), ""]
     if paper:
         lines.append("Paper values: Table 1 and Section 4 of the paper, whose simulation is driven "
                      "by a measured boat motion that is not published; ours are synthetic or your "
@@ -574,22 +642,108 @@ def format_table(payload: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _beside_table(payload: dict[str, Any], joints: tuple[str, ...]) -> list[str]:
-    """MAE and torque RMS of both gimbals per controller and joint, and the load torque."""
+def _signed(value: float | None, percent: bool = False) -> str:
+    if value is None:
+        return "-"
+    return f"{value:+.3g}" if percent else f"{value:+.2e}"
+
+
+def _load_keys(payload: dict[str, Any]) -> tuple[str, str]:
+    """The keys of ``beside.load_torque_rms[C]``: the gimbals' names, or main/beside when
+    both gimbals bear one name."""
     main, beside = payload["gimbal"]["name"], payload["beside"]["gimbal"]["name"]
-    head = [f"{beside} beside {main}", "MAE [rad]", f"MAE {beside} [rad]",
-            "torque RMS [N m]", f"torque RMS {beside} [N m]", f"load RMS {beside} [N m]"]
+    return (main, beside) if main != beside else ("main", "beside")
+
+
+def _beside_table(payload: dict[str, Any], joints: tuple[str, ...]) -> list[str]:
+    """Both gimbals' MAE, torque RMS and pointing per controller (and joint), the second
+    minus the main one, absolute and in percent of the main one's, and the load torque."""
+    main, beside = payload["gimbal"]["name"], payload["beside"]["gimbal"]["name"]
+    main_key, beside_key = _load_keys(payload)
+    title = f"{beside} beside {main}"
+    differences = payload["beside"].get("difference", {})
+    lines: list[str] = []
+    for figure, label, unit in (("mae", "MAE", "rad"), ("torque_rms", "torque RMS", "N m")):
+        head = [title, f"{label} {main} [{unit}]", f"{label} {beside} [{unit}]",
+                f"diff [{unit}]", "diff [%]"]
+        if figure == "torque_rms":
+            head += [f"load RMS {main} [N m]", f"load RMS {beside} [N m]"]
+        rows = []
+        for name, theirs in payload["beside"]["controllers"].items():
+            ours, change = payload["controllers"][name], differences[name][figure]
+            load = payload["beside"]["load_torque_rms"][name]
+            for j in joints:
+                row = [f"{name} {j}", _e(ours[figure][j]), _e(theirs[figure][j]),
+                       _signed(change[j]["absolute"]), _signed(change[j]["percent"], True)]
+                if figure == "torque_rms":
+                    row += [_e(load[main_key][j]), _e(load[beside_key][j])]
+                rows.append(row)
+        lines += [*grid(head, rows), ""]
+    head = [title, f"pointing {main} [rad]", f"pointing {beside} [rad]", "diff [rad]",
+            "diff [%]"]
     rows = []
     for name, theirs in payload["beside"]["controllers"].items():
         ours = payload["controllers"][name]
-        load = payload["beside"]["load_torque_rms"][name][beside]
-        for j in joints:
-            rows.append([f"{name} {j}", _e(ours["mae"][j]), _e(theirs["mae"][j]),
-                         _e(ours["torque_rms"][j]), _e(theirs["torque_rms"][j]), _e(load[j])])
-    return [*grid(head, rows),
-            f"Load: the joint torque that holds {beside} against the specific force on its "
-            f"off-centre masses at the angles flown (gravity, the base's heave, sway and surge, "
-            f"the swing of O); the same controllers fly both gimbals.", ""]
+        for figure, label in POINTING:
+            change = differences[name][figure]
+            rows.append([f"{name} {label}", _e(ours[figure]), _e(theirs[figure]),
+                         _signed(change["absolute"]), _signed(change["percent"], True)])
+    lines += [*grid(head, rows), ""]
+    return [*lines[:-1],
+            "Load: the joint torque that holds each gimbal against the specific force on its "
+            "off-centre masses at the angles flown (gravity, the base's heave, sway and surge, "
+            "the swing of O); the same controllers fly both gimbals.", ""]
+
+
+#: The pointing figures of the tables: (key in a controller's figures, label).
+POINTING = (("pointing_error_mean", "mean"), ("pointing_error_rms", "RMS"),
+            ("pointing_error_max", "max"))
+
+
+def legend_lines(payload: dict[str, Any]) -> list[str]:
+    """What the tables' abbreviations and units mean, once, for the tables ``payload``
+    prints (the definitions: :mod:`isp_codegen.results.metrics`, ``results.health``)."""
+    every = payload["controllers"]
+    figures = [f for f in every.values() if f.get("status", "ok") == "ok"]
+    lines = ["Legend: e = q - q_ref, a joint's tracking error [rad]; tau, its torque [N m]; "
+             "n logged samples over T seconds.",
+             "  MAE, Eq. (43): mean absolute error, sum |e| / n (the paper's Eq. (43)) [rad]."]
+    if "reduction_percent_afsmc_vs_pid" in payload and "paper" in payload:
+        lines.append("  Error reduction: 100 (1 - MAE of AFSMC / MAE of PID) per joint [%].")
+    if figures:
+        cutoff = figures[0]["hf_cutoff_hz"]
+        lines += [
+            "  RMSE: sqrt(sum e^2 / n) [rad]; max |e|: the largest |e| [rad].",
+            "  torque RMS: sqrt(mean tau^2); peak: max |tau|; both over every integration "
+            "step [N m].",
+            "  TV [N m/s]: the torque's total variation per second, sum |tau_(i+1) - tau_i| / T "
+            "(a smooth torque of amplitude A at f Hz scores 4 A f; chattering adds to it).",
+            f"  torque power > {cutoff:g} Hz: share of the torque's power above "
+            f"metrics.hf_cutoff [%], per joint in the order given.",
+            "  pointing: the angle between the camera's actual and desired lines of sight "
+            "[rad] (roll about the line of sight does not move it): mean, RMS = sqrt(mean "
+            "angle^2), max."]
+    if any("fuzzy_usage" in f for f in figures):
+        lines.append("  fuzzy sets NB, NM, ZO, PM, PB: negative big .. positive big, of the "
+                     "sliding variable s [rad/s]; linear: near s = 0, where the law is a PD; "
+                     "saturated: beyond the outer sets; sigma, f: the adaptive gains.")
+    if "beside" in payload:
+        main, beside = payload["gimbal"]["name"], payload["beside"]["gimbal"]["name"]
+        lines.append(f"  diff: the figure on {beside} minus that on {main}; diff [%]: in "
+                     f"percent of {main}'s ('-' where that is zero); load RMS: the RMS of the "
+                     f"load torque [N m].")
+    if any(f.get("health") for f in figures):
+        lines += [
+            "  Run health: at limit: share of the time the torque is at its limit [%] "
+            "('-': no limit); power > cutoff: as torque power above.",
+            "  swings [1/s]: full swings of the torque per second, TV / (2 std of tau); "
+            "oscillation: chattering (swinging inside the limits) or limit_cycle (at them).",
+            "  q_ref span: the reference's smallest..largest angle [deg]; range: the joint's "
+            "stops, health.joint_range_deg [deg]."]
+    if payload.get("base_motion"):
+        lines.append("  Base motion: roll/p, pitch/q, yaw/r: the base's attitude angles and "
+                     "body rates p, q, r about x, y, z of B; RMS about zero.")
+    return lines
 
 
 def metrics_rows(payload: dict[str, Any]) -> list[list[Any]]:
