@@ -627,3 +627,27 @@ def test_the_text_explains_its_units_and_abbreviations_once(capsys):
     # Every unit and abbreviation of a table header is explained in the legend.
     for head in ("Eq. (43)", "TV [N m/s]", "swings [1/s]", "at limit [%]", "pointing RMS"):
         assert head in out[:out.index("Legend:")], head
+
+
+def test_beside_a_gimbal_of_the_same_name_keeps_both_loads(capsys, tmp_path):
+    """A gimbal file named like the main gimbal (a copy of the imbalanced preset named
+    "paper"): the load's keys are then main and beside, not one name for both, and the
+    difference is that of the two, and the table tells the two apart. Catches the two
+    loads collapsed into one key."""
+    from importlib.resources import files
+
+    text = (files("isp_codegen") / "gimbals" / "paper-imbalanced.toml").read_text()
+    path = tmp_path / "twin.toml"
+    path.write_text(text.replace('name = "paper-imbalanced"', 'name = "paper"', 1))
+    status, out, err = _compare(capsys, "--motion", "boat", "--duration", SHORT, "--json",
+                                "--controllers", "pid", "--beside", str(path),
+                                "--out", str(tmp_path / "out"))
+    assert status == 0, err
+    text = (tmp_path / "out" / "compare.txt").read_text()
+    assert "load RMS paper (main) [N m]" in text and "load RMS paper (beside) [N m]" in text
+    beside = json.loads(out)["beside"]
+    load = beside["load_torque_rms"]["pid"]
+    assert set(load) == {"main", "beside"}
+    assert all(v == 0 for v in load["main"].values()) and all(v > 0 for v in load["beside"].values())
+    assert beside["difference"]["pid"]["load_torque_rms"]["roll"]["absolute"] == \
+        pytest.approx(load["beside"]["roll"], rel=DIFFERENCE_RTOL)

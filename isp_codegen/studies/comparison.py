@@ -655,10 +655,16 @@ def _load_keys(payload: dict[str, Any]) -> tuple[str, str]:
     return (main, beside) if main != beside else ("main", "beside")
 
 
+def _gimbal_labels(payload: dict[str, Any]) -> tuple[str, str]:
+    """The two gimbals' names in the text, told apart when they are one name."""
+    main, beside = payload["gimbal"]["name"], payload["beside"]["gimbal"]["name"]
+    return (main, beside) if main != beside else (f"{main} (main)", f"{beside} (beside)")
+
+
 def _beside_table(payload: dict[str, Any], joints: tuple[str, ...]) -> list[str]:
     """Both gimbals' MAE, torque RMS and pointing per controller (and joint), the second
     minus the main one, absolute and in percent of the main one's, and the load torque."""
-    main, beside = payload["gimbal"]["name"], payload["beside"]["gimbal"]["name"]
+    main, beside = _gimbal_labels(payload)
     main_key, beside_key = _load_keys(payload)
     title = f"{beside} beside {main}"
     differences = payload["beside"].get("difference", {})
@@ -728,7 +734,7 @@ def legend_lines(payload: dict[str, Any]) -> list[str]:
                      "sliding variable s [rad/s]; linear: near s = 0, where the law is a PD; "
                      "saturated: beyond the outer sets; sigma, f: the adaptive gains.")
     if "beside" in payload:
-        main, beside = payload["gimbal"]["name"], payload["beside"]["gimbal"]["name"]
+        main, beside = _gimbal_labels(payload)
         lines.append(f"  diff: the figure on {beside} minus that on {main}; diff [%]: in "
                      f"percent of {main}'s ('-' where that is zero); load RMS: the RMS of the "
                      f"load torque [N m].")
