@@ -102,7 +102,7 @@ def test_the_columns_summary_and_figure_follow_the_gimbals_joints(flown):
     assert summary["gimbal"]["joints"] == list(JOINTS)
     metrics = summary["controllers"]["pid"]["metrics"]
     assert set(metrics) == {f"{m}_{j}" for m in ("mae", "rmse", "max_abs", "torque_rms")
-                            for j in JOINTS} | {"pointing_mean", "pointing_max"}
+                            for j in JOINTS} | {"pointing_mean", "pointing_rms", "pointing_max"}
     maes = [float(r["mae_tilt"]) for r in rows if r["controller"] == "pid"]
     assert metrics["mae_tilt"]["max"] == max(maes) and metrics["mae_tilt"]["n"] == 2
     sweep_json = json.loads((out / "sweep.json").read_text())

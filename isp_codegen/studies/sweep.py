@@ -74,7 +74,7 @@ Columns of runs.csv: ``run``, ``controller``, ``grid_point``, ``draw``, every
 varied key's components (``gimbal.inertia.0`` ...), then, for each joint of the
 flown gimbal (``roll``, ``pitch``, ``yaw`` on the paper's), ``mae_<joint>``,
 ``rmse_<joint>``, ``max_abs_<joint>``, ``torque_rms_<joint>``,
-``pointing_mean``, ``pointing_max``, and ``status`` ("ok", "diverged" or
+``pointing_mean``, ``pointing_rms``, ``pointing_max``, and ``status`` ("ok", "diverged" or
 "invalid": a draw the configuration or the gimbal file's checks refuse, such as
 a negative inertia) with ``message``. The figure has one panel per joint.
 :func:`run_config` gives the config that reproduces a row with ``isp simulate``
@@ -117,7 +117,7 @@ _PER_JOINT_METRICS = ("mae", "rmse", "max_abs", "torque_rms")
 def metric_columns(joints: tuple[str, ...]) -> tuple[str, ...]:
     """The metrics' columns of runs.csv for these joints (state order)."""
     return tuple([f"{m}_{joint}" for m in _PER_JOINT_METRICS for joint in joints]
-                 + ["pointing_mean", "pointing_max"])
+                 + ["pointing_mean", "pointing_rms", "pointing_max"])
 
 
 #: The metrics' columns on the paper's gimbal.
@@ -611,6 +611,7 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
             for joint in result.joints:
                 row[f"{name}_{joint}"] = metrics[name][joint]
         row.update(pointing_mean=metrics["pointing_error_mean"],
+                   pointing_rms=metrics["pointing_error_rms"],
                    pointing_max=metrics["pointing_error_max"], status="ok", message="")
     return row, time.perf_counter() - start, time.thread_time() - cpu_start
 
