@@ -131,7 +131,7 @@ def test_a_figure_carries_its_record_and_footer(tmp_path, results):
         assert json.loads(image.text["isp-record"]) == record
         assert image.text["Software"].startswith("isp_codegen")
     fig = plots.figure_mae_bars(runs, "sine", options)
-    plots._png(fig, options)
+    plots.png(fig, options)
     assert "made by a test" in [text.get_text() for text in fig.texts]
 
 

@@ -198,8 +198,9 @@ def sweep(controller: str, config: Config, frequencies: np.ndarray,
         for k, f in enumerate(frequencies):
             nonlinear[k, j] = nonlinear_point(spec, model, linear.joint_axes[j], float(f),
                                               amplitude, periods, settle, config)
-        if progress is not None:
-            progress(f"{controller} {linear.joints[j]}")
+        if progress is not None:   # the two sweeps of isolation_payload told apart
+            progress(f"{controller} {linear.joints[j]} "
+                     f"({'with friction' if coulomb else 'without Coulomb friction'})")
     return Sweep(nonlinear=nonlinear, linear=linear_isolation(linear, frequencies))
 
 
@@ -253,7 +254,8 @@ def isolation_payload(controllers, config: Config, frequencies: np.ndarray,
 def format_isolation(payload: dict) -> str:
     """A table per controller: frequency, then nonlinear / linear per joint."""
     lines = [f"Isolation |camera rate| / |base rate| (base rate {payload['base_rate_amplitude_rad_s']:g}"
-             " rad/s; nonlinear with friction / without Coulomb / linear model)"]
+             " rad/s). Each cell is nl / no-C / lin: the nonlinear loop with the gimbal's "
+             "friction / the nonlinear loop without Coulomb friction / the linear model"]
     if "excited_axes" in payload:
         lines.append(f"gimbal {payload['gimbal']['name']}: the base turns about "
                      + ", ".join(f"{axis} for {joint}"

@@ -140,31 +140,40 @@ def run(args: argparse.Namespace) -> int:
     pictures: dict[str, bytes] = {}
     not_drawn: dict[str, str] = {}   # figure -> why it could not be drawn
     if (args.plots or args.report is not None) and results:
-        from ..results.plots import DEFAULT_STARTUP_S, FigureOptions, render_figures
+        from ..results.plots import (
+            DEFAULT_STARTUP_S,
+            FigureOptions,
+            figure_beside,
+            guarded,
+            png,
+            render_figures,
+        )
         from .common import footer
         options = FigureOptions(window=window, startup=max(skip, DEFAULT_STARTUP_S),
                                 footer=footer(record), record=record,
                                 paper_values=gimbal.paper_chain)
         pictures = render_figures(results, motion, options, motion_name=motion_name(args.motion),
                                   failures=not_drawn)
-    if args.plots and out_dir is not None:
-        from ..results.plots import guarded, plot_beside, write_figures
-        written += write_figures(pictures, out_dir)
+        # The figures beside the comparison's: with the record, in the report and --plots.
         extra = {}
         if usages:
-            from ..analysis.figures import plot_fuzzy_usage
-            extra["fuzzy_usage.png"] = lambda: plot_fuzzy_usage(results, usages,
-                                                                out_dir / "fuzzy_usage.png")
+            from ..analysis.figures import figure_fuzzy_usage
+            health = {name: payload["controllers"].get(name, {}).get("health")
+                      for name in usages}
+            extra["fuzzy_usage.png"] = lambda: figure_fuzzy_usage(results, usages, health,
+                                                                  options)
         if beside_results:
-            extra["gimbal_beside.png"] = lambda: plot_beside(
-                gimbal, beside, results, beside_results, config.gimbal,
-                out_dir / "gimbal_beside.png")
+            extra["gimbal_beside.png"] = lambda: figure_beside(
+                gimbal, beside, results, beside_results, config.gimbal, options)
         for file, draw in extra.items():
-            path, why = guarded(draw)
+            data, why = guarded(lambda draw=draw: png(draw(), options))
             if why is None:
-                written.append(path)
+                pictures[file] = data
             else:
                 not_drawn[file] = why
+    if args.plots and out_dir is not None:
+        from ..results.plots import write_figures
+        written += write_figures(pictures, out_dir)
     if args.report is not None:
         from ..results.report import html_report
         written.append(write_text_atomic(args.report, html_report(payload, table, pictures,

@@ -1,4 +1,7 @@
-"""`isp isolation`: disturbance rejection against frequency, nonlinear beside linear."""
+"""`isp isolation`: disturbance rejection against frequency, nonlinear beside linear.
+
+``--out DIR`` writes isolation.json and isolation.png, both carrying the record of what
+produced them (``isp isolation --from-record DIR/isolation.png`` reruns it)."""
 from __future__ import annotations
 
 import argparse
@@ -9,14 +12,18 @@ from pathlib import Path
 from ..errors import UserError
 from ..files import write_text_atomic
 from ..params import CONTROLLERS
-from .gimbal_option import add_gimbal_argument, gimbal_and_config
+from .gimbal_option import DEFAULT_GIMBAL, add_gimbal_argument, gimbal_and_config
+
+#: The flags that define the sweep (the record's), and their defaults.
+RUN_FLAGS = {"controller": None, "config": None, "per_decade": None, "periods": None,
+             "amplitude": None, "gimbal": DEFAULT_GIMBAL}
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "isolation", help="camera rate over base rate against frequency (sine sweeps, linear model)")
-    p.add_argument("--controller", choices=CONTROLLERS, action="append", default=None,
-                   help="a controller to sweep (repeatable; default: all)")
+    p.add_argument("--controller", choices=CONTROLLERS, action="extend", nargs="+",
+                   default=None, help="controllers to sweep (repeatable; default: all)")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
     p.add_argument("--per-decade", type=int, default=None,
                    help="frequencies per decade from 0.05 to 50 Hz (default 3)")
@@ -27,15 +34,24 @@ def add_parser(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", type=Path, default=None,
                    help="folder for isolation.json and isolation.png")
+    p.add_argument("--from-record", type=Path, default=None, metavar="FILE",
+                   help="rerun what FILE records (an isolation.json or isolation.png)")
     add_gimbal_argument(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from types import SimpleNamespace
+
     from ..analysis import isolation
     from ..progress import Progress
+    from ..results import record as records
 
+    if args.from_record is not None:
+        recorded = records.apply(args, "isolation", RUN_FLAGS)
     gimbal, config = gimbal_and_config(args)
+    if args.from_record is not None:
+        config = recorded
     per_decade = args.per_decade if args.per_decade is not None else isolation.PER_DECADE
     periods = args.periods if args.periods is not None else isolation.PERIODS
     amplitude = args.amplitude if args.amplitude is not None else isolation.AMPLITUDE
@@ -49,6 +65,13 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{args.out}: --out must be a folder, and this is a file")
     controllers = args.controller or list(CONTROLLERS)
     frequencies = isolation.default_frequencies(per_decade)
+    arguments = {"controller": controllers, "per_decade": per_decade, "periods": periods,
+                 "amplitude": amplitude, "gimbal": args.gimbal}
+    sweep = SimpleNamespace(describe=lambda: {
+        "name": "sine sweep", "frequencies_hz": [float(f) for f in frequencies],
+        "base_rate_amplitude_rad_s": amplitude, "periods": periods})
+    record = records.build("isolation", arguments, config, sweep, args.config,
+                           getattr(args, "record_source", None), gimbal)
     progress = Progress("isolation")
     try:
         payload = isolation.isolation_payload(
@@ -59,10 +82,14 @@ def run(args: argparse.Namespace) -> int:
     text = json.dumps(payload, indent=2, allow_nan=False) + "\n"
     if args.out is not None:
         from ..analysis.figures import plot_isolation
+        from ..results.plots import FigureOptions
+        from .common import footer
 
         args.out.mkdir(parents=True, exist_ok=True)
-        for path in (write_text_atomic(args.out / "isolation.json", text),
-                     plot_isolation(payload, args.out / "isolation.png")):
+        saved = json.dumps({**payload, "record": record}, indent=2, allow_nan=False) + "\n"
+        options = FigureOptions(footer=footer(record), record=record)
+        for path in (write_text_atomic(args.out / "isolation.json", saved),
+                     plot_isolation(payload, args.out / "isolation.png", options)):
             print(f"wrote {path}", file=sys.stderr)
     sys.stdout.write(text if args.json else isolation.format_isolation(payload))
     return 0

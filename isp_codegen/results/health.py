@@ -41,6 +41,10 @@ the whole run):
   last quarter; one that grows linearly 25 %.
 - Angles: the smallest and largest joint angle q_i and reference q_ref,i over
   the run [rad], against ``joint_range_deg``.
+- By design: smc's sign(s) law switches every sample, so its torque always scores as
+  chattering. That is the law, not a fault of the run: it is listed once under
+  ``notes`` (:data:`BY_DESIGN`), not among the problems; smc at its torque limit
+  (a limit cycle) and any other controller's chattering stay problems.
 - Sampled loop (a controller sampled at a rate, with or without a computation
   delay): the largest |z| of the linearized loop sampled so
   (:func:`sampled_loop_check`), "sampled_loop" when it is unstable or near it.
@@ -65,6 +69,10 @@ FULL_TURN_DEG = (-180.0, 180.0)
 #: Problem kinds, in the order they are listed.
 KINDS = ("torque_limit", "limit_cycle", "chattering", "gain_growth", "reference_range",
          "angle_range")
+
+
+#: Controllers whose torque chatters by design, and why (said once, as a note).
+BY_DESIGN = {"smc": "sign(s) switches every sample"}
 
 
 def _settings(settings):
@@ -211,6 +219,7 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     gains = _gains(result, gains_keep, settings, law_params if law_params is not None
                    else meta.get("controller_params", {}), axes)
     problems = _problems(controller, joints, gains, figures, settings, hf_cutoff, meta)
+    problems, notes = _by_design(problems, meta.get("controller"), joints)
     sampled_loop = sampled_loop_check(result, law_params, gimbal)
     problems += sampled_loop_problems(controller, sampled_loop)
     return {
@@ -225,6 +234,7 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
             "joint_range_deg": {joint: list(ranges_deg[joint]) for joint in axes},
         },
         "problems": problems,
+        "notes": notes,
         "healthy": not problems,
         "sampled_loop": sampled_loop,
     }
@@ -350,6 +360,31 @@ def _problems(controller: str, joints: dict, gains: dict, figures: dict, setting
             add(kind, [o[0] for o in out], f"{words} leaves the joint range: " + "; ".join(parts)
                 + f" [health.joint_range_deg{note}]")
     return problems
+
+
+def _by_design(problems: list[dict[str, Any]], law: str | None,
+               joints: dict[str, dict[str, Any]]) -> tuple[list[dict], list[dict]]:
+    """(the problems left, the notes): a problem that is the law's design
+    (:data:`BY_DESIGN`: smc's chattering) becomes a note of one line,
+    "smc chatters by design (sign(s) switches every sample): roll 1e+04 swings/s, ..."."""
+    if law not in BY_DESIGN:
+        return problems, []
+    kept, notes = [], []
+    for problem in problems:
+        if problem["kind"] != "chattering":
+            kept.append(problem)
+            continue
+        swings = ", ".join(f"{a} {joints[a]['switching_rate_hz']:.3g}" for a in problem["where"])
+        notes.append({**problem, "by_design": True,
+                      "message": f"{problem['controller']} chatters by design "
+                                 f"({BY_DESIGN[law]}): {swings} swings/s"})
+    return kept, notes
+
+
+def note_lines(health_by_controller: dict[str, dict | None]) -> list[str]:
+    """Every note's message (what a law does by design), controller by controller."""
+    return [n["message"] for health in health_by_controller.values() if health
+            for n in health.get("notes", [])]
 
 
 def problem_lines(health_by_controller: dict[str, dict | None]) -> list[str]:

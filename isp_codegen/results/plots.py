@@ -99,8 +99,9 @@ def _pyplot():
     return plt
 
 
-def _png(fig: Figure, options: FigureOptions) -> bytes:
-    """The figure as PNG bytes, its footer drawn and its record in the text chunk."""
+def png(fig: Figure, options: FigureOptions) -> bytes:
+    """The figure as PNG bytes, its footer drawn and its record in the text chunk
+    ``isp-record`` (``options.record``); the figure is closed."""
     from .record import PNG_KEY
 
     try:
@@ -118,7 +119,7 @@ def _png(fig: Figure, options: FigureOptions) -> bytes:
 
 
 def _save(fig: Figure, path: Path, options: FigureOptions | None = None) -> Path:
-    data = _png(fig, options or FigureOptions())
+    data = png(fig, options or FigureOptions())
     return atomic_write(path, lambda tmp: tmp.write_bytes(data))
 
 
@@ -295,8 +296,8 @@ def figure_tracking_error(results: dict, options: FigureOptions) -> Figure:
             y = 1e3 * result.e[keep, k]
             _draw(ax, t, y, COLORS.get(name), lw=0.8)
             scale_after_startup(ax, t, y, y, startup)
-            mae = np.mean(np.abs(result.e[:, k]))
-            ax.set_title(f"{name}: {axis}, MAE {mae:.2e} rad", fontsize="small")
+            mae = 1e3 * np.mean(np.abs(result.e[:, k]))   # the axis's unit, mrad
+            ax.set_title(f"{name}: {axis}, MAE {mae:.3g} mrad", fontsize="small")
     _finish_grid(fig, axes, "error [mrad]", "Tracking error e = q - q_ref (cf. the paper's Fig. 5)"
                  + _window_title(options), options, joints)
     return fig
@@ -433,8 +434,8 @@ def figure_chattering_zoom(results: dict, options: FigureOptions) -> Figure:
     return fig
 
 
-def plot_beside(gimbal, beside, results: dict, beside_results: dict, paper_bodies,
-                path: Path) -> Path:
+def figure_beside(gimbal, beside, results: dict, beside_results: dict, paper_bodies,
+                  options: FigureOptions | None = None) -> Figure:
     """Each controller's torque on ``beside`` minus its torque on ``gimbal`` (columns), per
     joint (rows), against the load each gimbal's imbalance puts on the joint.
 
@@ -453,6 +454,8 @@ def plot_beside(gimbal, beside, results: dict, beside_results: dict, paper_bodie
         The runs of the same controllers on each, on the same motion and time grid.
     paper_bodies : Gimbal
         The config's [gimbal] (the bodies of the ``paper`` preset).
+    options : FigureOptions or None
+        Its footer (room is left for it); the record goes in with :func:`png`.
     """
     joints = gimbal.joints
     names = [name for name in beside_results if name in results]
@@ -489,8 +492,16 @@ def plot_beside(gimbal, beside, results: dict, beside_results: dict, paper_bodie
         axes[0, j].legend(loc="upper right", fontsize="x-small")
     _finish_grid(fig, axes, "torque [N m]",
                  f"Torque on {beside.name} minus torque on {gimbal.name}, same controllers, "
-                 f"beside the difference of their imbalance loads", None, joints)
-    return _save(fig, path)
+                 f"beside the difference of their imbalance loads", options, joints)
+    return fig
+
+
+def plot_beside(gimbal, beside, results: dict, beside_results: dict, paper_bodies,
+                path: Path, options: FigureOptions | None = None) -> Path:
+    """:func:`figure_beside` into ``path``, with ``options``' footer and record."""
+    options = options or FigureOptions()
+    return _save(figure_beside(gimbal, beside, results, beside_results, paper_bodies, options),
+                 path, options)
 
 
 # --- the figures of a comparison -------------------------------------------------------
@@ -524,10 +535,10 @@ def render_figures(results: dict, motion: Motion, options: FigureOptions | None 
         "chattering_zoom.png": lambda: figure_chattering_zoom(results, options),
     }
     if failures is None:
-        return {file: _png(make(), options) for file, make in draw.items()}
+        return {file: png(make(), options) for file, make in draw.items()}
     figures = {}
     for file, make in draw.items():
-        data, why = guarded(lambda make=make: _png(make(), options))
+        data, why = guarded(lambda make=make: png(make(), options))
         if why is None:
             figures[file] = data
         else:

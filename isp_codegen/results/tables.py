@@ -88,6 +88,7 @@ def health_lines(health_by_controller: dict[str, dict | None]) -> list[str]:
                          f"itself over the last {window:.3g} s (sigma {initials} ends at {sigma})")
         lines.append(f"{name}: " + ("healthy" if health["healthy"] else
                                     f"{len(health['problems'])} problem(s), listed as warnings"))
+        lines += [n["message"] for n in health.get("notes", [])]   # by design, said once
     return lines
 
 
