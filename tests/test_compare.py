@@ -296,7 +296,9 @@ def test_a_diverged_controller_gets_a_row_and_the_others_complete(tmp_path, caps
     # The health problems of the runs that completed are in the JSON, message by message.
     expected_problems = [p["message"] for name in ("afsmc", "smc")
                          for p in payload["controllers"][name]["health"]["problems"]]
-    assert expected_problems and payload["problems"] == expected_problems
+    assert payload["problems"] == expected_problems
+    # smc's chattering is its sign(s) law's design: a note in its health, not a problem.
+    assert [n["kind"] for n in payload["controllers"]["smc"]["health"]["notes"]] == ["chattering"]
     # metrics.csv: the completed rows carry the JSON's figures, the diverged one only its status.
     import csv
     with open(out_dir / "metrics.csv", newline="") as handle:

@@ -331,3 +331,21 @@ def test_both_commands_judge_the_run_by_the_configs_health_section(command, tmp_
     assert health["joints"]["pitch"]["range_rad"] == pytest.approx(np.radians([-0.5, 45.0]))
     assert any("the reference leaves the joint range: pitch" in line
                for line in captured.err.splitlines())
+
+
+def test_smc_chattering_is_a_note_by_design_and_others_stay_problems():
+    """smc's sign(s) law switches every sample: its chattering is one note saying so, not a
+    problem; the same torque from another law is a problem, and smc bang-bang at its
+    limit (a limit cycle) stays one."""
+    t = np.arange(10001) * 1e-4
+    tau = np.column_stack([0.2 * np.sign(np.sin(2 * np.pi * 300 * t)), 0 * t, 0 * t])
+    smc = assess(_fake_run(tau, t, controller="smc"), HealthSettings())
+    assert smc["healthy"] and smc["problems"] == []
+    assert [n["message"].split(":")[0] for n in smc["notes"]] == [
+        "smc chatters by design (sign(s) switches every sample)"]
+    assert smc["notes"][0]["where"] == ["roll"] and "swings/s" in smc["notes"][0]["message"]
+    other = assess(_fake_run(tau, t, controller="pid"), HealthSettings())
+    assert [p["kind"] for p in other["problems"]] == ["chattering"] and other["notes"] == []
+    at_limit = assess(_fake_run(tau, t, controller="smc"), HealthSettings(),
+                      torque_limit=[0.2, np.inf, np.inf])
+    assert {p["kind"] for p in at_limit["problems"]} == {"torque_limit", "limit_cycle"}

@@ -164,3 +164,47 @@ def test_cli_flags_reach_the_sweep(monkeypatch, capsys):
         got = payload["controllers"]["pid"][joint]["nonlinear"][0]
         assert got == pytest.approx(expected.nonlinear[0, k], rel=SAME_SWEEP_RTOL)
         assert got < 0.9 * default.nonlinear[0, k]
+
+
+def test_the_figure_records_the_sweep_and_reruns_it(monkeypatch, tmp_path, capsys):
+    """isolation.png and isolation.json carry the record; `isp isolation --from-record
+    isolation.png` flies the same sweep (the same ratios) and says which sweep each
+    progress line is in. One frequency, pid only, to keep it fast."""
+    from PIL import Image
+
+    from isp_codegen.analysis import isolation
+
+    monkeypatch.setattr(isolation, "default_frequencies",
+                        lambda per_decade=isolation.PER_DECADE: np.array([20.0]))
+    assert cli.main(["isolation", "--controller", "pid", "--periods", "1", "--amplitude", "0.1",
+                     "--out", str(tmp_path), "--json"]) == 0
+    first = capsys.readouterr()
+    with Image.open(tmp_path / "isolation.png") as image:
+        record = json.loads(image.text["isp-record"])
+    assert record["command"] == "isolation"
+    assert record["arguments"]["controller"] == ["pid"] and record["arguments"]["periods"] == 1
+    assert json.loads((tmp_path / "isolation.json").read_text())["record"] == record
+    # The progress lines tell the two sweeps apart.
+    for words in ("pid roll (with friction) swept", "pid roll (without Coulomb friction) swept"):
+        assert words in first.err
+    assert cli.main(["isolation", "--from-record", str(tmp_path / "isolation.png"),
+                     "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["controllers"] == json.loads(first.out)["controllers"]
+    assert again["base_rate_amplitude_rad_s"] == 0.1
+    # A run-defining flag beside the record is refused.
+    assert cli.main(["isolation", "--from-record", str(tmp_path / "isolation.png"),
+                     "--periods", "3"]) == 2
+
+
+def test_the_table_explains_its_shorthand_once():
+    from isp_codegen.analysis.isolation import format_isolation
+
+    payload = {"base_rate_amplitude_rad_s": 0.05, "frequencies_hz": [1.0],
+               "controllers": {name: {"roll": {"nonlinear": [0.1], "linear": [0.2],
+                                               "nonlinear_viscous_only": [0.15]}}
+                               for name in ("pid", "afsmc")}}
+    text = format_isolation(payload)
+    assert text.count("nl / no-C / lin: the nonlinear loop with the gimbal's friction / the "
+                      "nonlinear loop without Coulomb friction / the linear model") == 1
+    assert text.count("roll nl / no-C / lin") == 2

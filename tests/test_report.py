@@ -65,7 +65,8 @@ def test_every_figure_is_embedded_and_nothing_is_fetched(report):
     assert status == 1   # the requirement is not met
     parser = _Collector()
     parser.feed(path.read_text(encoding="utf-8"))
-    assert [img["alt"] for img in parser.images] == list(FIGURE_NAMES)
+    # Every figure the run drew: the comparison's and the fuzzy layer's usage.
+    assert [img["alt"] for img in parser.images] == [*FIGURE_NAMES, "fuzzy_usage.png"]
     for img in parser.images:
         prefix = "data:image/png;base64,"
         assert img["src"].startswith(prefix)

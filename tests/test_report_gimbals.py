@@ -68,20 +68,25 @@ def gimbal_files(tmp_path_factory) -> dict[str, str]:
 
 
 class _Cells(HTMLParser):
-    """The text of every table cell, and every <img>'s alt."""
+    """The text of every table cell of the run health section, and every <img>'s alt."""
 
     def __init__(self):
         super().__init__()
         self.cells: list[str] = []
         self.images: list[str] = []
         self._in_cell = False
+        self._in_heading = False
+        self._section = ""
 
     def handle_starttag(self, tag, attrs):
-        self._in_cell = tag == "td"
+        self._in_cell = tag == "td" and self._section == "Run health"
+        self._in_heading = tag == "h2"
         if tag == "img":
             self.images.append(dict(attrs)["alt"])
 
     def handle_data(self, data):
+        if self._in_heading:
+            self._section, self._in_heading = data.strip(), False
         if self._in_cell:
             self.cells.append(data)
             self._in_cell = False
@@ -127,7 +132,7 @@ def test_compare_plots_and_report_on_any_gimbal(gimbal, gimbal_files, tmp_path, 
     # The report: a health row per controller and joint, by name, and every figure.
     cells = _Cells()
     cells.feed(report.read_text())
-    assert set(cells.images) == set(FIGURE_NAMES)
+    assert set(cells.images) == {*FIGURE_NAMES, "fuzzy_usage.png"}   # every figure drawn
     rows = [c for c in cells.cells if c.startswith(("afsmc ", "pid "))]
     assert [r for r in rows if "[" not in r] == [f"{n} {j}" for n in ("afsmc", "pid") for j in joints]
     assert [r for r in rows if "sigma[" in r] == [f"afsmc sigma[{j}]" for j in joints]
