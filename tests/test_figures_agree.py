@@ -204,3 +204,17 @@ def test_smc_chattering_is_said_once_as_by_design_not_warned(compared, capsys):
     assert "smc: healthy" in table
     payload = json.loads((folder / "compare.json").read_text())
     assert not any("smc" in p and "chatter" in p for p in payload["problems"])
+
+
+def test_torque_titles_and_axes_use_one_unit(rng):
+    """The torque panels: RMS in the title in N m, the axis in N m."""
+    motion = SineMotion()
+    t = np.arange(3001) * 1e-3
+    w, dw = motion.rates(t)
+    tau = 0.01 * np.sin(2 * np.pi * np.outer(t, [1.0, 2.0, 3.0]))
+    run = SimpleNamespace(t=t, e=tau, tau=tau, q=tau, q_ref=np.zeros_like(tau), w=w, dw=dw)
+    fig = plots.figure_torques({"pid": run}, plots.FigureOptions())
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert "[N m]" in panels[0].get_ylabel()
+    assert all(re.search(r"RMS [-+0-9.e]+ N m$", ax.get_title()) for ax in panels)
+    plots._pyplot().close(fig)
