@@ -102,3 +102,23 @@ def test_a_headless_browser_renders_it(report, tmp_path):
                     f"--screenshot={shot}", "--window-size=1400,4000", path.as_uri()],
                    check=True, capture_output=True, timeout=120)
     assert shot.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_text_tables_turns_each_grid_into_a_table_and_the_rest_into_paragraphs():
+    """A grid (header, rule of dashes, rows) becomes a <table> cell by cell, its last
+    column whole; the line after it that is no row a paragraph; no <pre>."""
+    from isp_codegen.results.report import text_tables
+    from isp_codegen.results.tables import grid
+
+    lines = ["Title of it", *grid(["name", "MAE [rad]", "note"],
+                                  [["afsmc roll", "1.0e-04", "ok"], ["  paper: PID", "2.2e-02",
+                                                                     "a long note"]]),
+             "afsmc: healthy, and a line longer than the grid is wide", "", "after a gap"]
+    html = text_tables("\n".join(lines))
+    assert "<pre>" not in html and html.count("<table>") == 1
+    assert "<tr><th>name</th><th>MAE [rad]</th><th>note</th></tr>" in html
+    assert "<tr><td>afsmc roll</td><td>1.0e-04</td><td>ok</td></tr>" in html
+    assert "<td>&emsp;paper: PID</td><td>2.2e-02</td><td>a long note</td>" in html
+    assert html.startswith("<p>Title of it</p>")
+    assert "<p>afsmc: healthy, and a line longer than the grid is wide</p>" in html
+    assert html.endswith("<p>after a gap</p>")

@@ -86,7 +86,10 @@ def text_tables(text: str) -> str:
             rows = []
             i += 2
             while i < len(lines) and _is_row(lines[i], spans):
-                rows.append([_e(lines[i][a:b].strip()) for a, b in cut])
+                cells = [_e(lines[i][a:b].strip()) for a, b in cut]
+                if lines[i][:1] == " ":   # an indented row (the paper's under ours) stays so
+                    cells[0] = "&emsp;" + cells[0]
+                rows.append(cells)
                 i += 1
             out.append(_table(head, rows))
             continue
