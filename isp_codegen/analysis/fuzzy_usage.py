@@ -92,7 +92,8 @@ def format_usage(name: str, usage: dict[str, Any]) -> list[str]:
                      + " ".join(f"{100 * u['set_share'][k]:5.1f}" for k in usage["sets"])
                      + f"  {100 * u['linear_share']:6.1f}  {100 * u['saturated_share']:9.1f}"
                      + f"   {u['max_abs_s']:14.3g}  {u['sigma_start']:.3g} -> {u['sigma_end']:.3g}")
-    lines.append(f"  f: largest change of an entry {usage['f_max_change']:.3g} "
+    lines.append(f"  f (the adaptive matrix that weights each joint's fuzzy output, "
+                 f"[-]): its largest entry moved by {usage['f_max_change']:.3g} over the run "
                  f"(diagonal at the end: "
                  + ", ".join(f"{joint} {usage['f_end'][i][i]:.4g}"
                              for i, joint in enumerate(usage["joints"]))
