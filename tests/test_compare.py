@@ -653,3 +653,49 @@ def test_beside_a_gimbal_of_the_same_name_keeps_both_loads(capsys, tmp_path):
     assert all(v == 0 for v in load["main"].values()) and all(v > 0 for v in load["beside"].values())
     assert beside["difference"]["pid"]["load_torque_rms"]["roll"]["absolute"] == \
         pytest.approx(load["beside"]["roll"], rel=DIFFERENCE_RTOL)
+
+
+#: Percent differences are worked from the same two floats the command read.
+AGAINST_RTOL = 1e-12
+
+
+def test_against_an_earlier_comparison_gives_each_figures_difference(tmp_path, capsys):
+    """``--against compare.json``: this run minus the earlier one, per controller and joint;
+    a run set against itself differs by exactly zero."""
+    args = ["compare", "--gimbal", "pan-tilt", "--motion", "sine", "--duration", "0.1",
+            "--controllers", "pid"]
+    assert cli.main([*args, "--out", str(tmp_path / "a")]) == 0
+    earlier = json.loads((tmp_path / "a" / "compare.json").read_text())
+    capsys.readouterr()
+    assert cli.main([*args, "--json", "--against", str(tmp_path / "a" / "compare.json")]) == 0
+    same = json.loads(capsys.readouterr().out)["against"]
+    assert same["difference"]["pid"]["mae"]["tilt"] == {"absolute": 0.0, "percent": 0.0}
+    config = tmp_path / "gains.toml"
+    config.write_text("[pid]\nkp = [3.0, 3.0]\n")
+    assert cli.main([*args, "--json", "--config", str(config), "--against",
+                     str(tmp_path / "a" / "compare.json")]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    change = payload["against"]["difference"]["pid"]
+    for joint in ("tilt", "pan"):
+        now, then = payload["controllers"]["pid"]["mae"][joint], earlier["controllers"]["pid"]["mae"][joint]
+        assert change["mae"][joint]["absolute"] == pytest.approx(now - then, rel=AGAINST_RTOL)
+        assert change["mae"][joint]["percent"] == pytest.approx(100 * (now - then) / then,
+                                                                rel=AGAINST_RTOL)
+    assert change["mae"]["tilt"]["absolute"] != 0.0     # the gains changed the run
+    assert payload["against"]["command_line"] == earlier["record"]["command_line"]
+
+
+@pytest.mark.parametrize("text, words", [
+    ('{"controllers": {}, "gimbal": {"joints": ["roll", "pitch", "yaw"]}}', "joints"),
+    ("[1, 2]", "not a comparison"),
+    ("{", "not a comparison"),
+])
+def test_against_a_file_that_is_not_a_comparison_of_these_joints_is_one_line(tmp_path, capsys,
+                                                                                text, words):
+    other = tmp_path / "other.json"
+    other.write_text(text)
+    status = cli.main(["compare", "--gimbal", "pan-tilt", "--motion", "sine", "--duration",
+                       "0.1", "--against", str(other)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and err[0].startswith("isp: error:")
+    assert str(other) in err[0] and words in err[0]

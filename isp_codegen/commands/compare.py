@@ -78,6 +78,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--beside", default=None, metavar="NAME|FILE",
                    help="also fly every controller, with the same parameters, on this gimbal "
                         "(same joints): its figures beside, and what its imbalance costs")
+    p.add_argument("--against", type=Path, default=None, metavar="COMPARE.json",
+                   help="set this comparison against an earlier one (its compare.json or "
+                        "--json output): every figure's difference, absolute and in percent")
     p.add_argument("--tuned", type=Path, nargs="?", const=Path("out"), default=None,
                    metavar="DIR",
                    help="add rows tuned_pid and tuned_afsmc, flown with the gains of "
@@ -92,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     # Heavy imports only when a comparison is asked for (`isp --help` stays quick).
     from ..progress import Progress
     from ..results import record as records
-    from ..studies.comparison import ComparisonPlan, motion_name
+    from ..studies.comparison import ComparisonPlan, against_payload, motion_name, read_against
     from .common import check_report_path, check_window, motion_argument, warn_problems
 
     if args.from_record is not None:
@@ -108,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
                                 log_rate=args.log_rate, require=args.require,
                                 hardware=args.hardware, beside=args.beside, tuned=args.tuned)
     duration, skip, beside = plan.duration, plan.skip, plan.beside
+    earlier = read_against(args.against, gimbal.joints) if args.against is not None else None
     window = check_window(args.window, duration)
     out_dir = args.out if args.out is not None else (Path("out") if args.plots else None)
     if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
@@ -126,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
     beside_results, problems, status = (comparison.beside_results, comparison.problems,
                                         comparison.status)
     motion = plan.motion
+    if earlier is not None:
+        payload["against"] = against_payload(payload, earlier, str(args.against))
     try:
         text_json = json.dumps(payload, indent=2, allow_nan=False) + "\n"
     except ValueError:

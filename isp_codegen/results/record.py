@@ -165,7 +165,7 @@ def config_of(record: dict[str, Any], source: str, gimbal=None):
 
 
 #: Output flags that may be given beside --from-record; every other flag is the record's.
-OUTPUT_FLAGS = ("out", "json", "plots", "report", "from_record")
+OUTPUT_FLAGS = ("out", "json", "plots", "report", "from_record", "against")
 
 
 def apply(args: argparse.Namespace, command: str, defaults: dict[str, Any]):

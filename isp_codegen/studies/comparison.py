@@ -413,6 +413,57 @@ def beside_difference(main: dict[str, Any], beside: dict[str, Any],
     return out
 
 
+def read_against(path: Path, joints: tuple[str, ...]) -> dict[str, Any]:
+    """An earlier comparison's JSON (``compare.json``, ``isp compare --json``) to set this
+    one against: its controllers' figures, checked to be of the same joints.
+
+    Raises
+    ------
+    UserError
+        A file that cannot be read, is not such a JSON, or is of other joints.
+    """
+    import json
+
+    path = Path(path)
+    try:
+        other = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such comparison (a compare.json)") from None
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise UserError(f"{path}: not a comparison's JSON: {exc}") from None
+    if not isinstance(other, dict) or not isinstance(other.get("controllers"), dict):
+        raise UserError(f"{path}: not a comparison's JSON (no controllers table)")
+    theirs = tuple((other.get("gimbal") or {}).get("joints", AXES))
+    if theirs != tuple(joints):
+        raise UserError(f"{path}: its joints ({', '.join(map(str, theirs))}) are not this "
+                        f"comparison's ({', '.join(joints)})")
+    return other
+
+
+def against_payload(payload: dict[str, Any], other: dict[str, Any], source: str) -> dict[str, Any]:
+    """The ``against`` object: per controller flown in both and finished in both, each
+    figure of this comparison minus the earlier one's (:func:`beside_difference`), and
+    what the earlier one was (its command line, from its record)."""
+    ours, theirs = payload["controllers"], other["controllers"]
+    common = [name for name in ours if name in theirs
+              and ours[name].get("status", "ok") == "ok"
+              and isinstance(theirs[name], dict) and theirs[name].get("status", "ok") == "ok"]
+    try:
+        difference_of = {name: beside_difference(theirs[name], ours[name]) for name in common}
+    except (KeyError, TypeError):
+        raise UserError(f"{source}: its controllers' figures are not a comparison's "
+                        f"(mae, rmse, ... per joint)") from None
+    record = other.get("record") if isinstance(other.get("record"), dict) else {}
+    return {"source": source, "command_line": record.get("command_line"),
+            "controllers": {name: {figure: theirs[name][figure]
+                                   for figure in (*DIFFERENCE_PER_JOINT, *DIFFERENCE_SCALAR)}
+                            for name in common},
+            "difference": difference_of,
+            "difference_definition": "this comparison minus the earlier one, absolute (the "
+                                     "figure's unit) and in percent of the earlier one's",
+            "not_in_both": sorted(set(ours) ^ set(theirs))}
+
+
 def beside_payload(gimbal, beside, results: dict, beside_results: dict, skip: float,
                    config: Config, diverged: dict | None = None,
                    figures: dict[str, dict] | None = None) -> dict[str, Any]:
@@ -614,6 +665,8 @@ def format_table(payload: dict[str, Any]) -> str:
                 lines += [*format_usage(name, f["fuzzy_usage"]), ""]
     if "beside" in payload:
         lines += _beside_table(payload, joints)
+    if "against" in payload:
+        lines += _against_table(payload, joints)
     for name, why in payload.get("diverged", {}).items():
         lines.append(f"{name}: diverged: {why}")
     if payload.get("diverged"):
@@ -701,6 +754,38 @@ def _beside_table(payload: dict[str, Any], joints: tuple[str, ...]) -> list[str]
             "the swing of O); the same controllers fly both gimbals.", ""]
 
 
+def _against_table(payload: dict[str, Any], joints: tuple[str, ...]) -> list[str]:
+    """This comparison's MAE, torque RMS and pointing beside an earlier one's, and the
+    differences (this minus the earlier), absolute and in percent of the earlier one's."""
+    against = payload["against"]
+    title = f"against {against['source']}"
+    lines: list[str] = []
+    for figure, label, unit in (("mae", "MAE", "rad"), ("torque_rms", "torque RMS", "N m")):
+        head = [title, f"{label} earlier [{unit}]", f"{label} now [{unit}]", f"diff [{unit}]",
+                "diff [%]"]
+        rows = []
+        for name, earlier in against["controllers"].items():
+            now, change = payload["controllers"][name], against["difference"][name][figure]
+            rows += [[f"{name} {j}", _e(earlier[figure][j]), _e(now[figure][j]),
+                      _signed(change[j]["absolute"]), _signed(change[j]["percent"], True)]
+                     for j in joints]
+        lines += [*grid(head, rows), ""]
+    head = [title, "pointing earlier [rad]", "pointing now [rad]", "diff [rad]", "diff [%]"]
+    rows = []
+    for name, earlier in against["controllers"].items():
+        for figure, label in POINTING:
+            change = against["difference"][name][figure]
+            rows.append([f"{name} {label}", _e(earlier[figure]),
+                         _e(payload["controllers"][name][figure]),
+                         _signed(change["absolute"]), _signed(change["percent"], True)])
+    lines += [*grid(head, rows)]
+    if against.get("command_line"):
+        lines.append(f"Earlier: {against['command_line']}")
+    if against["not_in_both"]:
+        lines.append(f"In one of the two only: {', '.join(against['not_in_both'])}")
+    return [*lines, ""]
+
+
 #: The pointing figures of the tables: (key in a controller's figures, label).
 POINTING = (("pointing_error_mean", "mean"), ("pointing_error_rms", "RMS"),
             ("pointing_error_max", "max"))
@@ -733,6 +818,9 @@ def legend_lines(payload: dict[str, Any]) -> list[str]:
         lines.append("  fuzzy sets NB, NM, ZO, PM, PB: negative big .. positive big, of the "
                      "sliding variable s [rad/s]; linear: near s = 0, where the law is a PD; "
                      "saturated: beyond the outer sets; sigma, f: the adaptive gains.")
+    if "against" in payload:
+        lines.append("  against: diff is this comparison's figure minus the earlier one's; "
+                     "diff [%]: in percent of the earlier one's ('-' where that is zero).")
     if "beside" in payload:
         main, beside = _gimbal_labels(payload)
         lines.append(f"  diff: the figure on {beside} minus that on {main}; diff [%]: in "
