@@ -423,7 +423,7 @@ class DiscreteController:
             size = self._state_sizes[state]
             self.states[state] = self.states[state] + T * out[offset:offset + size]
             offset += size
-        if self.controller != "pid":
+        if controller_info(self.controller).sliding:
             self.s = out[offset:offset + n]
         limit = self.values["torque_limit"]
         return np.where(limit > 0, np.clip(tau, -limit, limit), tau)
@@ -433,7 +433,7 @@ def _twin_functions(controller: str, constants: dict, sizes: dict, gimbal: Gimba
     """(reference rate of [q_ref, w], law of [e, de, states] -> [tau, rates, s]) in CasADi."""
     import casadi as ca
 
-    from ..loop.closed_loop import LAW_AXES, idle_padded
+    from ..loop.closed_loop import law_on_joints
 
     n = gimbal.n
     v = ca.SX.sym("q_ref_w", n + 3)
@@ -447,12 +447,6 @@ def _twin_functions(controller: str, constants: dict, sizes: dict, gimbal: Gimba
         inputs[name] = x[offset:offset + size]
         offset += size
     inputs.update({k: ca.DM(np.asarray(val, dtype=float).ravel()) for k, val in constants.items()})
-    out = law(**{name: idle_padded(name, value, n) for name, value in inputs.items()})
-
-    def cut(name):
-        if name == "df":  # row-major 3 x 3 -> the joints' n x n block
-            return ca.vertcat(*[out[name][LAW_AXES * i:LAW_AXES * i + n] for i in range(n)])
-        return out[name][:n]
-
+    out = law_on_joints(law, inputs, n)
     rates = ["dsigma", "df", "s"] if controller_info(controller).sliding else ["dintegral"]
-    return ref, ca.Function("law", [x], [ca.vertcat(cut("tau"), *(cut(r) for r in rates))])
+    return ref, ca.Function("law", [x], [ca.vertcat(out["tau"], *(out[r] for r in rates))])

@@ -23,16 +23,16 @@ gimbal of the paper's chain whose bodies are balanced and principal (the
 ``paper`` preset, or a file like it), and ``isp verify`` measures what the
 simplification costs on any gimbal.
 
-  The body parameters that the gimbal's file sets to exactly zero (products of
-  inertia of principal bodies, the mass and centre of mass of balanced ones) are
-  structural zeros of the loop: they enter its expressions as 0, so CasADi drops
-  their terms (a balanced, principal gimbal's dynamics shrink from 522 to 229
-  operations, fewer than the paper's own 269). The others stay parameters in p:
-  the paper preset's nine moments and friction, set by [gimbal], change without
-  a new compile. :meth:`ClosedLoop.parameter_vector` refuses bodies that are not
-  zero where the loop's structure is. A model with free bodies
-  (``GimbalModel.with_free_bodies``, what a sweep that varies them flies) keeps
-  those components in p even where its file has zeros.
+The body parameters that the gimbal's file sets to exactly zero (products of
+inertia of principal bodies, the mass and centre of mass of balanced ones) are
+structural zeros of the loop: they enter its expressions as 0, so CasADi drops
+their terms (a balanced, principal gimbal's dynamics shrink from 522 to 229
+operations, fewer than the paper's own 269). The others stay parameters in p:
+the paper preset's nine moments and friction, set by [gimbal], change without
+a new compile. :meth:`ClosedLoop.parameter_vector` refuses bodies that are not
+zero where the loop's structure is. A model with free bodies
+(``GimbalModel.with_free_bodies``, what a sweep that varies them flies) keeps
+those components in p even where its file has zeros.
 
 Every block of the state, the parameters and the outputs has one entry per
 joint, in state order (from the camera inward). The controller laws are
@@ -40,7 +40,7 @@ generated for three axes (``afsmc_law``, ``smc_law``, ``pid_law``); on a
 two-joint gimbal the joints' errors, states and parameters are embedded in the
 first rows of the three-axis law, the third row idle (zero error, no gains, no
 cross gains, f and gamma zero in its row and column), so the two joints get
-exactly the law's two-axis form (:meth:`ClosedLoop._law`).
+exactly the law's two-axis form (:func:`law_on_joints`).
 
 One RK4 step is a CasADi function of (x, the base motion at t, t + h/2, t + h,
 h, p), where p packs every parameter (gimbal, friction options, controller) so
@@ -202,6 +202,17 @@ def idle_padded(name: str, value, n: int):
     return ca.vertcat(value, ca.DM.zeros(idle))
 
 
+def law_on_joints(law: ca.Function, inputs: dict, n: int) -> dict:
+    """A generated three-axis law evaluated on n joints: its inputs padded with idle rows
+    (:func:`idle_padded`), its outputs cut to the joints' rows (``df``: the n x n block
+    of the row-major 3 x 3)."""
+    if n == LAW_AXES:
+        return law(**inputs)
+    out = law(**{name: idle_padded(name, value, n) for name, value in inputs.items()})
+    return {name: ca.vertcat(*[value[LAW_AXES * i:LAW_AXES * i + n] for i in range(n)])
+            if name == "df" else value[:n] for name, value in out.items()}
+
+
 class ClosedLoop:
     """The closed loop of one controller on one plant, as CasADi functions.
 
@@ -279,22 +290,11 @@ class ClosedLoop:
     # -- composition --------------------------------------------------------------
     def _law(self, e, de, x, p):
         """The three-axis law on this loop's n joints, its outputs cut to n rows."""
-        n = self.n
         given = {"e": e, "de": de}
         for name in self.law.name_in():
             if name not in given:
                 given[name] = x[name] if name in x else p[name]
-        if n == LAW_AXES:
-            return self.law(**given)
-        law_in = {name: idle_padded(name, value, n) for name, value in given.items()}
-        out = self.law(**law_in)
-        cut = {}
-        for name, value in out.items():
-            if name == "df":  # row-major 3 x 3 -> the joints' n x n block
-                cut[name] = ca.vertcat(*[value[LAW_AXES * i:LAW_AXES * i + n] for i in range(n)])
-            else:
-                cut[name] = value[:n]
-        return cut
+        return law_on_joints(self.law, given, self.n)
 
     def _controller(self, x, p, los):
         """The law at state x: (limited torque, controller state rates, logged extras)."""
