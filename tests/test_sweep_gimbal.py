@@ -192,8 +192,8 @@ def test_a_runs_own_bodies_must_be_a_gimbals_and_sized_like_its_file():
     bodies = model.body_parameters()
     spec = RunSpec.build("pid", config, duration=0.01, gimbal=model,
                          bodies={**bodies, "mass": [0.4, 0.3]})
-    assert spec.plant_bodies["mass"].tolist() == [0.4, 0.3]
-    own = RunSpec.build("pid", config, duration=0.01, gimbal=model).plant_bodies
+    assert spec.bodies["mass"].tolist() == [0.4, 0.3]
+    own = RunSpec.build("pid", config, duration=0.01, gimbal=model).bodies
     assert own.keys() == bodies.keys()      # without bodies of its own: the file's
     for name, value in bodies.items():
         np.testing.assert_array_equal(own[name], value)

@@ -40,7 +40,6 @@ from .linearize import (
     LinearModel,
     joint_axes,
     linearize,
-    run_bodies,
     run_spec,
     without_coulomb,
 )
@@ -93,12 +92,6 @@ def settle_time(linear: LinearModel) -> float:
     return SETTLE_TIME_CONSTANTS / min(rates) if rates else 0.0
 
 
-def with_bodies(spec, bodies: dict[str, np.ndarray]):
-    """The run ``spec`` flying ``bodies`` (a gimbal's body parameters, as
-    ``linearize.run_bodies`` gives them)."""
-    return replace(spec, bodies=bodies)
-
-
 def linear_isolation(linear: LinearModel, frequencies: np.ndarray) -> np.ndarray:
     """|G_aa(i 2 pi f)| per frequency and joint, shape (len(frequencies), m): the camera's
     rate about a joint's axis a over the base rate about it."""
@@ -148,7 +141,7 @@ def nonlinear_point(spec, model: GimbalModel, axis: int, frequency: float,
                                          phase_deg=np.zeros(3)))
         timed = RunSpec.build(spec.controller, config, duration=duration, log_every=log_every,
                               plant=spec.plant, motion=motion, gimbal=model)
-        timed = replace(with_bodies(timed, run_bodies(spec)), law_params=spec.law_params)
+        timed = replace(timed, bodies=spec.bodies, law_params=spec.law_params)
         return fly(timed, motion, q0=np.zeros(model.n))
 
     result = run(1.0)
@@ -189,7 +182,7 @@ def sweep(controller: str, config: Config, frequencies: np.ndarray,
     model = gimbal_model(gimbal)
     spec = run_spec(controller, config, model)
     if not coulomb:
-        spec = with_bodies(spec, without_coulomb(run_bodies(spec)))
+        spec = replace(spec, bodies=without_coulomb(spec.bodies))
     linear = linearize(spec)
     settle = settle_time(linear)
     m = len(linear.joints)

@@ -249,13 +249,6 @@ def without_coulomb(bodies: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {**bodies, "coulomb": np.zeros_like(np.asarray(bodies["coulomb"], float))}
 
 
-def run_bodies(spec: RunSpec) -> dict[str, np.ndarray]:
-    """The bodies a run flies, as ``ClosedLoop.parameter_vector`` takes them
-    (``RunSpec.bodies``: the run's own, else its gimbal file's; on the paper preset,
-    the config's [gimbal] section's)."""
-    return spec.bodies
-
-
 def linear_bodies(spec: RunSpec) -> dict[str, np.ndarray]:
     """The bodies the linearization uses: the run's, Coulomb friction taken out.
 
@@ -263,7 +256,7 @@ def linear_bodies(spec: RunSpec) -> dict[str, np.ndarray]:
     F tanh(dq / eps), it stays: its slope F / eps is a damping the flown loop
     really has.
     """
-    bodies = run_bodies(spec)
+    bodies = spec.bodies
     return bodies if spec.options.friction_smoothing > 0 else without_coulomb(bodies)
 
 

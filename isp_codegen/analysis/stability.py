@@ -25,7 +25,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from .linearize import LinearModel, linearize, run_bodies
+from .linearize import LinearModel, linearize
 from .rk4 import (
     UNIT_RADIUS,
     max_stable_rk4_step,
@@ -107,7 +107,7 @@ def check_step(spec, q0) -> StabilityLimits:
     controller, step = spec.controller, spec.step
     sample_period = spec.sample_time if spec.sampled else None
     loop_key = spec.gimbal_model.loop_key
-    key = (controller, spec.plant, loop_key, _exact(run_bodies(spec)),
+    key = (controller, spec.plant, loop_key, _exact(spec.bodies),
            _exact(spec.law_params), _exact(spec.options), np.asarray(q0, dtype=float).tobytes(),
            sample_period)
     limits = _CHECKED.get(key)

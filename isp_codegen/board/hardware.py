@@ -311,7 +311,7 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
                     model)
     loop = library.loop
     sample_time = spec.sample_time
-    p = loop.parameter_vector(spec.plant_bodies, None, spec.options,
+    p = loop.parameter_vector(spec.bodies, None, spec.options,
                               motor_rate=2 * math.pi * hw.motor_bandwidth)
     limit = np.asarray(spec.options.torque_limit, dtype=float)
     values = embedded.parameter_values(spec.controller, spec.law_params, sample_time, limit,

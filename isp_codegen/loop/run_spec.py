@@ -88,11 +88,6 @@ class RunSpec:
     start: str = "reference"
 
     @property
-    def plant_bodies(self) -> dict[str, np.ndarray]:
-        """What ``ClosedLoop.parameter_vector`` takes for the bodies (:attr:`bodies`)."""
-        return self.bodies
-
-    @property
     def joints(self) -> tuple[str, ...]:
         """Joint names in state order."""
         return self.gimbal_model.joints

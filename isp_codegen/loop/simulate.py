@@ -312,7 +312,7 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
     loop = closed_loop(spec.controller, spec.plant, spec.sampled, model)
     runner = backend_for(spec.controller, spec.plant, backend, getattr(progress, "note", None),
                          spec.sampled, model)
-    p = loop.parameter_vector(spec.plant_bodies, spec.law_params, spec.options, spec.sample_time)
+    p = loop.parameter_vector(spec.bodies, spec.law_params, spec.options, spec.sample_time)
     motion, gravity, q0, x = start_of_run(loop, motion, spec.start, q0, spec.law_params)
     # Warn before a step or sample period the linearized loop says will diverge.
     limits = check_step(spec, q0)
