@@ -135,7 +135,7 @@ class RunSpec:
         if plant not in PLANTS:
             raise SettingError("simulation.plant", f"must be one of {', '.join(PLANTS)}, "
                                f"got {plant!r}")
-        if plant != "full" and not (model.is_paper or model.simplified_applies):
+        if plant != "full" and not model.simplified_applies:
             raise SettingError("simulation.plant", f"{plant!r} is the paper's Eq. 12, for the "
                                f"paper's chain of balanced, principal bodies, not {model.name} "
                                f"(use full)")

@@ -56,32 +56,36 @@ DEFAULT_HF_CUTOFF = 20.0
 _CANCELLATION = 16 * np.finfo(float).eps
 
 
-def line_of_sight(q: np.ndarray) -> np.ndarray:
-    """The camera's line of sight (x of R) in B for relative angles q.
+def line_of_sight(q: np.ndarray, gimbal=None) -> np.ndarray:
+    """The camera's line of sight in B for joint angles q, the gimbal's own
+    (``GimbalModel.line_of_sight``).
 
     Parameters
     ----------
-    q : ndarray, shape (n, 3)
-        Gimbal angles [phi, theta, psi] [rad] (roll, pitch, yaw).
+    q : ndarray, shape (n, joints)
+        Joint angles [rad], state order.
+    gimbal : GimbalModel, a preset's name or a file; None: the paper preset, whose
+        line of sight is x of R: Rz(psi) Ry(theta) Rx(phi) e_x = [c_psi c_theta,
+        s_psi c_theta, -s_theta] for q = [phi, theta, psi].
 
     Returns
     -------
     ndarray, shape (n, 3)
-        Unit vectors Rz(psi) Ry(theta) Rx(phi) e_x = [c_psi c_theta, s_psi c_theta, -s_theta].
+        Unit vectors in B.
     """
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    theta, psi = q[:, 1], q[:, 2]
-    return np.column_stack([np.cos(psi) * np.cos(theta), np.sin(psi) * np.cos(theta),
-                            -np.sin(theta)])
+    from ..gimbal.gimbal_model import gimbal_model
+
+    return gimbal_model(gimbal).line_of_sight(np.atleast_2d(np.asarray(q, dtype=float)))
 
 
-def pointing_error(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-    """Angle [rad] between the lines of sight of q and q_ref, shape (n,).
+def pointing_error(q: np.ndarray, q_ref: np.ndarray, gimbal=None) -> np.ndarray:
+    """Angle [rad] between the lines of sight of q and q_ref on ``gimbal`` (None: the
+    paper preset), shape (n,).
 
     atan2(|a x b|, a . b) rather than arccos(a . b): it keeps full precision for
     the micro-radian angles a good stabilizer leaves.
     """
-    return angle_between(line_of_sight(q), line_of_sight(q_ref))
+    return angle_between(line_of_sight(q, gimbal), line_of_sight(q_ref, gimbal))
 
 
 def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -161,11 +165,7 @@ def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUT
     t = t[keep]
     e = np.asarray(result.e)[keep]
     joints = tuple(getattr(result, "joints", AXES))
-    from ..gimbal.gimbal_model import gimbal_model
-
-    gimbal = gimbal_model(gimbal)
-    los = angle_between(gimbal.line_of_sight(np.asarray(result.q)[keep]),
-                        gimbal.line_of_sight(np.asarray(result.q_ref)[keep]))
+    los = pointing_error(np.asarray(result.q)[keep], np.asarray(result.q_ref)[keep], gimbal)
     torque = _step_torque_figures(result, keep, t, hf_cutoff)
     if torque is None:
         tau = np.asarray(result.tau)[keep]
