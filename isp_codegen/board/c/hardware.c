@@ -7,7 +7,8 @@
  *
  * Compiled after the closed loop's translation unit (compiled.c_source: CasADi's
  * isp_cl_prepare, isp_cl_hoisted and isp_cl_output, interval_stats.c, and driver.c,
- * whose motion_at and grow this file uses): see hardware.c_source. #defined before it:
+ * whose motion_at, loop_work and loop_open/log/advance/close this file uses): see
+ * hardware.c_source. #defined before it:
  *   NX, NY, NQ (joints), NPP, MOTION_SIZE      the closed loop's (compiled.c_source);
  *   X_Q, X_DQ, X_TAU_HELD                      offsets of q, dq and the held command
  *                                              in the loop's state;
@@ -106,55 +107,25 @@ CASADI_SYMBOL_EXPORT long long isp_hw_run(hw_context* c, double* x, const double
     long long n_steps, long long log_every, long long step_offset, long long sample_every,
     const double* draws, double* x_log, double* y_log, double* m_log,
     unsigned char* state_log, double* stats_log, double* tau_prev, long long* n_logged) {
-  casadi_int sz_arg = 0, sz_res = 0, sz_iw = 1, sz_w = 1;
-  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_prepare_work);
-  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_hoisted_work);
-  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_output_work);
-  const casadi_real** arg = malloc(sizeof(casadi_real*) * (size_t)sz_arg);
-  casadi_real** res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
-  casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
-  casadi_real* w = malloc(sizeof(casadi_real) * (size_t)sz_w);
-  double x_next[NX], tau_step[NQ], pp[NPP + 1];
-  double m0[MOTION_SIZE], m_half[MOTION_SIZE], m1[MOTION_SIZE];
-  interval_stats stats;
-  long long bad = -1, logged = 0, taken = 0, k, cursor = 0;
-  int i;
-  stats_reset(&stats);
-  arg[0] = &h; arg[1] = p;
-  res[0] = pp;
-  isp_cl_prepare(arg, res, iw, w, 0);
-  motion_at(knot_t, knot_v, n_knots, &cursor, (double)step_offset * h, m0);
+  loop_work lw;
+  long long bad = -1, logged = 0, taken = 0, k;
+  loop_open(&lw, h, p, knot_t, knot_v, n_knots, step_offset);
   for (k = 0; k < n_steps; ++k) {
-    const double step_index = (double)(step_offset + k);
     if ((k + step_offset) % sample_every == 0) {
-      hw_sample(c, x, m0, hw, draws + taken * N_DRAWS);
+      hw_sample(c, x, lw.m0, hw, draws + taken * N_DRAWS);
       ++taken;
     }
     if ((k + step_offset) % log_every == 0) {
-      stats_open_row(&stats, stats_log, logged);
-      for (i = 0; i < NX; ++i) x_log[logged * NX + i] = x[i];
-      for (i = 0; i < MOTION_SIZE; ++i) m_log[logged * MOTION_SIZE + i] = m0[i];
+      loop_log(&lw, x, p, x_log, y_log, m_log, stats_log, logged);
       memcpy(state_log + logged * (long long)sizeof(c->cs), &c->cs, sizeof(c->cs));
-      arg[0] = x; arg[1] = m0; arg[2] = p;
-      res[0] = y_log + logged * NY;
-      isp_cl_output(arg, res, iw, w, 0);
       ++logged;
     }
-    motion_at(knot_t, knot_v, n_knots, &cursor, (step_index + 0.5) * h, m_half);
-    motion_at(knot_t, knot_v, n_knots, &cursor, (step_index + 1.0) * h, m1);
-    arg[0] = x; arg[1] = m0; arg[2] = m_half; arg[3] = m1; arg[4] = pp;
-    res[0] = x_next; res[1] = tau_step;
-    isp_cl_hoisted(arg, res, iw, w, 0);
-    for (i = 0; i < NX; ++i) x[i] = x_next[i];
-    for (i = 0; i < MOTION_SIZE; ++i) m0[i] = m1[i];
-    stats_add(&stats, tau_step, tau_prev);
-    for (i = 0; i < NX; ++i) {
-      if (!isfinite(x[i])) { bad = k; break; }
+    if (loop_advance(&lw, x, knot_t, knot_v, n_knots, h, (double)(step_offset + k), tau_prev)) {
+      bad = k;
+      break;
     }
-    if (bad >= 0) break;
   }
-  stats_close_row(&stats, stats_log, logged);
-  free((void*)arg); free(res); free(iw); free(w);
+  loop_close(&lw, stats_log, logged);
   *n_logged = logged;
   return bad;
 }

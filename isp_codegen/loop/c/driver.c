@@ -70,10 +70,24 @@ static void grow(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w,
   if (w2 > *w) *w = w2;
 }
 
-CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
-    const double* knot_v, long long n_knots, double h, const double* p, long long n_steps,
-    long long log_every, long long step_offset, long long sample_every, double* x_log,
-    double* y_log, double* m_log, double* stats_log, double* tau_prev, long long* n_logged) {
+/* What one call of a driver loop works with: CasADi's work vectors, the parameters
+ * hoisted out of the step (pp, once per call: see rewrite.py), the base motion at the
+ * step's start, middle and end (the end is the next start), the torque statistics.
+ * Shared by isp_cl_run below and the hardware loop's driver (board/c/hardware.c). */
+typedef struct {
+  const casadi_real** arg;
+  casadi_real** res;
+  casadi_int* iw;
+  casadi_real* w;
+  double x_next[NX], tau_step[NQ], pp[NPP + 1];
+  double m0[MOTION_SIZE], m_half[MOTION_SIZE], m1[MOTION_SIZE];
+  interval_stats stats;
+  long long cursor;
+} loop_work;
+
+/* Allocate the work vectors, hoist h and p, and take the motion at the first step. */
+static void loop_open(loop_work* lw, double h, const double* p, const double* knot_t,
+                      const double* knot_v, long long n_knots, long long step_offset) {
   casadi_int sz_arg = 0, sz_res = 0, sz_iw = 1, sz_w = 1;
   grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_prepare_work);
   grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_hoisted_work);
@@ -81,57 +95,85 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
 #if SAMPLED
   grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_sample_work);
 #endif
-  const casadi_real** arg = malloc(sizeof(casadi_real*) * (size_t)sz_arg);
-  casadi_real** res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
-  casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
-  casadi_real* w = malloc(sizeof(casadi_real) * (size_t)sz_w);
-  double x_next[NX], tau_step[NQ], pp[NPP + 1];
-  /* The motion at the step's start, middle and end; the end is the next start. */
-  double m0[MOTION_SIZE], m_half[MOTION_SIZE], m1[MOTION_SIZE];
-  interval_stats stats;
-  long long bad = -1, logged = 0, k, cursor = 0;
+  lw->arg = malloc(sizeof(casadi_real*) * (size_t)sz_arg);
+  lw->res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
+  lw->iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
+  lw->w = malloc(sizeof(casadi_real) * (size_t)sz_w);
+  lw->cursor = 0;
+  stats_reset(&lw->stats);
+  lw->arg[0] = &h; lw->arg[1] = p;
+  lw->res[0] = lw->pp;
+  isp_cl_prepare(lw->arg, lw->res, lw->iw, lw->w, 0);
+  motion_at(knot_t, knot_v, n_knots, &lw->cursor, (double)step_offset * h, lw->m0);
+}
+
+/* Log row `logged`: x, the motion at its instant and the loop's outputs there; the
+ * torque statistics of the steps that follow go to the same row. */
+static void loop_log(loop_work* lw, const double* x, const double* p, double* x_log,
+                     double* y_log, double* m_log, double* stats_log, long long logged) {
   int i;
+  stats_open_row(&lw->stats, stats_log, logged);
+  for (i = 0; i < NX; ++i) x_log[logged * NX + i] = x[i];
+  for (i = 0; i < MOTION_SIZE; ++i) m_log[logged * MOTION_SIZE + i] = lw->m0[i];
+  lw->arg[0] = x; lw->arg[1] = lw->m0; lw->arg[2] = p;
+  lw->res[0] = y_log + logged * NY;
+  isp_cl_output(lw->arg, lw->res, lw->iw, lw->w, 0);
+}
+
+/* One RK4 step of global index step_index from x (in place), over the motion's knots;
+ * its torque into the statistics. Returns 1 when the new state is not finite. */
+static int loop_advance(loop_work* lw, double* x, const double* knot_t, const double* knot_v,
+                        long long n_knots, double h, double step_index, double* tau_prev) {
+  int i;
+  motion_at(knot_t, knot_v, n_knots, &lw->cursor, (step_index + 0.5) * h, lw->m_half);
+  motion_at(knot_t, knot_v, n_knots, &lw->cursor, (step_index + 1.0) * h, lw->m1);
+  lw->arg[0] = x; lw->arg[1] = lw->m0; lw->arg[2] = lw->m_half; lw->arg[3] = lw->m1;
+  lw->arg[4] = lw->pp;
+  lw->res[0] = lw->x_next; lw->res[1] = lw->tau_step;
+  isp_cl_hoisted(lw->arg, lw->res, lw->iw, lw->w, 0);
+  for (i = 0; i < NX; ++i) x[i] = lw->x_next[i];
+  for (i = 0; i < MOTION_SIZE; ++i) lw->m0[i] = lw->m1[i];
+  stats_add(&lw->stats, lw->tau_step, tau_prev);
+  for (i = 0; i < NX; ++i) {
+    if (!isfinite(x[i])) return 1;
+  }
+  return 0;
+}
+
+/* Close the last log row's statistics and free the work vectors. */
+static void loop_close(loop_work* lw, double* stats_log, long long logged) {
+  stats_close_row(&lw->stats, stats_log, logged);
+  free((void*)lw->arg); free(lw->res); free(lw->iw); free(lw->w);
+}
+
+CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
+    const double* knot_v, long long n_knots, double h, const double* p, long long n_steps,
+    long long log_every, long long step_offset, long long sample_every, double* x_log,
+    double* y_log, double* m_log, double* stats_log, double* tau_prev, long long* n_logged) {
+  loop_work lw;
+  long long bad = -1, logged = 0, k;
   (void)sample_every;
-  stats_reset(&stats);
-  /* What depends on h and p alone, once for the whole call (see hoist.py). */
-  arg[0] = &h; arg[1] = p;
-  res[0] = pp;
-  isp_cl_prepare(arg, res, iw, w, 0);
-  motion_at(knot_t, knot_v, n_knots, &cursor, (double)step_offset * h, m0);
+  loop_open(&lw, h, p, knot_t, knot_v, n_knots, step_offset);
   for (k = 0; k < n_steps; ++k) {
-    const double step_index = (double)(step_offset + k);
 #if SAMPLED
     if ((k + step_offset) % sample_every == 0) {
-      arg[0] = x; arg[1] = m0; arg[2] = p;
-      res[0] = x_next;
-      isp_cl_sample(arg, res, iw, w, 0);
-      for (i = 0; i < NX; ++i) x[i] = x_next[i];
+      int i;
+      lw.arg[0] = x; lw.arg[1] = lw.m0; lw.arg[2] = p;
+      lw.res[0] = lw.x_next;
+      isp_cl_sample(lw.arg, lw.res, lw.iw, lw.w, 0);
+      for (i = 0; i < NX; ++i) x[i] = lw.x_next[i];
     }
 #endif
     if ((k + step_offset) % log_every == 0) {
-      stats_open_row(&stats, stats_log, logged);
-      for (i = 0; i < NX; ++i) x_log[logged * NX + i] = x[i];
-      for (i = 0; i < MOTION_SIZE; ++i) m_log[logged * MOTION_SIZE + i] = m0[i];
-      arg[0] = x; arg[1] = m0; arg[2] = p;
-      res[0] = y_log + logged * NY;
-      isp_cl_output(arg, res, iw, w, 0);
+      loop_log(&lw, x, p, x_log, y_log, m_log, stats_log, logged);
       ++logged;
     }
-    motion_at(knot_t, knot_v, n_knots, &cursor, (step_index + 0.5) * h, m_half);
-    motion_at(knot_t, knot_v, n_knots, &cursor, (step_index + 1.0) * h, m1);
-    arg[0] = x; arg[1] = m0; arg[2] = m_half; arg[3] = m1; arg[4] = pp;
-    res[0] = x_next; res[1] = tau_step;
-    isp_cl_hoisted(arg, res, iw, w, 0);
-    for (i = 0; i < NX; ++i) x[i] = x_next[i];
-    for (i = 0; i < MOTION_SIZE; ++i) m0[i] = m1[i];
-    stats_add(&stats, tau_step, tau_prev);
-    for (i = 0; i < NX; ++i) {
-      if (!isfinite(x[i])) { bad = k; break; }
+    if (loop_advance(&lw, x, knot_t, knot_v, n_knots, h, (double)(step_offset + k), tau_prev)) {
+      bad = k;
+      break;
     }
-    if (bad >= 0) break;
   }
-  stats_close_row(&stats, stats_log, logged);
-  free((void*)arg); free(res); free(iw); free(w);
+  loop_close(&lw, stats_log, logged);
   *n_logged = logged;
   return bad;
 }
