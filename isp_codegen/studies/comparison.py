@@ -714,41 +714,53 @@ def _gimbal_labels(payload: dict[str, Any]) -> tuple[str, str]:
     return (main, beside) if main != beside else (f"{main} (main)", f"{beside} (beside)")
 
 
+def _difference_grids(title: str, labels: tuple[str, str], pairs: dict[str, tuple[dict, dict]],
+                      differences: dict[str, dict], joints: tuple[str, ...],
+                      load: tuple[list[str], Any] | None = None) -> list[str]:
+    """MAE and torque RMS per controller and joint, then the pointing figures per
+    controller, of two sets of figures side by side with their difference (second
+    minus first) absolute and in percent of the first; ``pairs``: controller ->
+    (first, second) figures; ``load``: (its head cells, (controller, joint) -> cells)
+    added to the torque table."""
+    first, second = labels
+    lines: list[str] = []
+    for figure, label, unit in (("mae", "MAE", "rad"), ("torque_rms", "torque RMS", "N m")):
+        head = [title, f"{label} {first} [{unit}]", f"{label} {second} [{unit}]",
+                f"diff [{unit}]", "diff [%]"]
+        extra = load is not None and figure == "torque_rms"
+        if extra:
+            head += load[0]
+        rows = []
+        for name, (a, b) in pairs.items():
+            change = differences[name][figure]
+            for j in joints:
+                row = [f"{name} {j}", _e(a[figure][j]), _e(b[figure][j]),
+                       _signed(change[j]["absolute"]), _signed(change[j]["percent"], True)]
+                rows.append(row + (load[1](name, j) if extra else []))
+        lines += [*grid(head, rows), ""]
+    head = [title, f"pointing {first} [rad]", f"pointing {second} [rad]", "diff [rad]",
+            "diff [%]"]
+    rows = []
+    for name, (a, b) in pairs.items():
+        for figure, label in POINTING:
+            change = differences[name][figure]
+            rows.append([f"{name} {label}", _e(a[figure]), _e(b[figure]),
+                         _signed(change["absolute"]), _signed(change["percent"], True)])
+    return [*lines, *grid(head, rows)]
+
+
 def _beside_table(payload: dict[str, Any], joints: tuple[str, ...]) -> list[str]:
     """Both gimbals' MAE, torque RMS and pointing per controller (and joint), the second
     minus the main one, absolute and in percent of the main one's, and the load torque."""
     main, beside = _gimbal_labels(payload)
     main_key, beside_key = _load_keys(payload)
-    title = f"{beside} beside {main}"
-    differences = payload["beside"].get("difference", {})
-    lines: list[str] = []
-    for figure, label, unit in (("mae", "MAE", "rad"), ("torque_rms", "torque RMS", "N m")):
-        head = [title, f"{label} {main} [{unit}]", f"{label} {beside} [{unit}]",
-                f"diff [{unit}]", "diff [%]"]
-        if figure == "torque_rms":
-            head += [f"load RMS {main} [N m]", f"load RMS {beside} [N m]"]
-        rows = []
-        for name, theirs in payload["beside"]["controllers"].items():
-            ours, change = payload["controllers"][name], differences[name][figure]
-            load = payload["beside"]["load_torque_rms"][name]
-            for j in joints:
-                row = [f"{name} {j}", _e(ours[figure][j]), _e(theirs[figure][j]),
-                       _signed(change[j]["absolute"]), _signed(change[j]["percent"], True)]
-                if figure == "torque_rms":
-                    row += [_e(load[main_key][j]), _e(load[beside_key][j])]
-                rows.append(row)
-        lines += [*grid(head, rows), ""]
-    head = [title, f"pointing {main} [rad]", f"pointing {beside} [rad]", "diff [rad]",
-            "diff [%]"]
-    rows = []
-    for name, theirs in payload["beside"]["controllers"].items():
-        ours = payload["controllers"][name]
-        for figure, label in POINTING:
-            change = differences[name][figure]
-            rows.append([f"{name} {label}", _e(ours[figure]), _e(theirs[figure]),
-                         _signed(change["absolute"]), _signed(change["percent"], True)])
-    lines += [*grid(head, rows), ""]
-    return [*lines[:-1],
+    loads = payload["beside"]["load_torque_rms"]
+    pairs = {name: (payload["controllers"][name], theirs)
+             for name, theirs in payload["beside"]["controllers"].items()}
+    load = ([f"load RMS {main} [N m]", f"load RMS {beside} [N m]"],
+            lambda name, j: [_e(loads[name][main_key][j]), _e(loads[name][beside_key][j])])
+    return [*_difference_grids(f"{beside} beside {main}", (main, beside), pairs,
+                               payload["beside"].get("difference", {}), joints, load),
             "Load: the joint torque that holds each gimbal against the specific force on its "
             "off-centre masses at the angles flown (gravity, the base's heave, sway and surge, "
             "the swing of O); the same controllers fly both gimbals.", ""]
@@ -758,27 +770,10 @@ def _against_table(payload: dict[str, Any], joints: tuple[str, ...]) -> list[str
     """This comparison's MAE, torque RMS and pointing beside an earlier one's, and the
     differences (this minus the earlier), absolute and in percent of the earlier one's."""
     against = payload["against"]
-    title = f"against {against['source']}"
-    lines: list[str] = []
-    for figure, label, unit in (("mae", "MAE", "rad"), ("torque_rms", "torque RMS", "N m")):
-        head = [title, f"{label} earlier [{unit}]", f"{label} now [{unit}]", f"diff [{unit}]",
-                "diff [%]"]
-        rows = []
-        for name, earlier in against["controllers"].items():
-            now, change = payload["controllers"][name], against["difference"][name][figure]
-            rows += [[f"{name} {j}", _e(earlier[figure][j]), _e(now[figure][j]),
-                      _signed(change[j]["absolute"]), _signed(change[j]["percent"], True)]
-                     for j in joints]
-        lines += [*grid(head, rows), ""]
-    head = [title, "pointing earlier [rad]", "pointing now [rad]", "diff [rad]", "diff [%]"]
-    rows = []
-    for name, earlier in against["controllers"].items():
-        for figure, label in POINTING:
-            change = against["difference"][name][figure]
-            rows.append([f"{name} {label}", _e(earlier[figure]),
-                         _e(payload["controllers"][name][figure]),
-                         _signed(change["absolute"]), _signed(change["percent"], True)])
-    lines += [*grid(head, rows)]
+    pairs = {name: (earlier, payload["controllers"][name])
+             for name, earlier in against["controllers"].items()}
+    lines = _difference_grids(f"against {against['source']}", ("earlier", "now"), pairs,
+                              against["difference"], joints)
     if against.get("command_line"):
         lines.append(f"Earlier: {against['command_line']}")
     if against["not_in_both"]:
