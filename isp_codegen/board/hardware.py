@@ -73,11 +73,11 @@ from ..config import Config, HardwareSettings, default_config
 from ..errors import SimulationDiverged, UserError
 from ..files import json_safe
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
-from ..loop.closed_loop import DW_SLICE, MOTION_SIZE, SPECIFIC_FORCE_SLICE, W_SLICE, Block, ClosedLoop, Layout
+from ..loop.closed_loop import MOTION_SIZE, Block, ClosedLoop, Layout
 from ..loop.compiled import CompileError, build_library, compiler, stats_size
 from ..loop.compiled import c_source as loop_source
 from ..loop.run_spec import RunSpec, sample_steps
-from ..loop.simulate import TORQUE_STAT_NAMES, Result, _chunks, _RunLog, start_of_run
+from ..loop.simulate import Result, RunLog, chunks, start_of_run
 from ..motion.knots import describe_knots, motion_knots
 from ..params import CONTROLLERS
 from . import embedded
@@ -327,10 +327,10 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
 
     # The plant starts as `simulate` starts it (module docstring); the motor at rest.
     motion, gravity, q0, x = start_of_run(loop, motion, spec.start, q0)
-    log = _RunLog(spec, loop)
+    log = RunLog(spec, loop)
     states = np.empty(log.states.shape[0], dtype=library.state_dtype)
     tau_prev = np.full(loop.n, np.nan)
-    for done, n in _chunks(spec):
+    for done, n in chunks(spec):
         knots = motion_knots(motion, done, n, spec.step, gravity)
         first = -(-done // spec.sample_every)        # first sample index at or after done
         last = -(-(done + n) // spec.sample_every)    # first sample index at or after done + n
@@ -401,24 +401,12 @@ def _metadata(spec: RunSpec, hw: HardwareSettings, loop: ClosedLoop, model: Gimb
                          "numpy": np.__version__}}
 
 
-def _result(loop: ClosedLoop, log: _RunLog, states: np.ndarray, spec: RunSpec,
+def _result(loop: ClosedLoop, log: RunLog, states: np.ndarray, spec: RunSpec,
             metadata: dict) -> Result:
-    xs = loop.state.unpack_log(log.states[:log.n])
-    ys = loop.outputs.unpack_log(log.outputs[:log.n])
-    m_log, stat_log = log.motion[:log.n], log.stats[:log.n]
-    count = len(m_log)
+    xs, ys = log.unpacked(loop)
     logged = {}
     for name in (f for f in states.dtype.names if f not in _UNLOGGED_STATE):
         key = "q_ref_controller" if name == "q_ref" else name
-        logged[key] = np.asarray(states[name], dtype=float).reshape(count, *states.dtype[name].shape)
-    extras = {"ddq_ref": ys["ddq_ref"], "tau_command": xs["tau_held"]}
-    n = loop.n
-    for k, name in enumerate(TORQUE_STAT_NAMES):
-        extras[name] = stat_log[:, n * k:n * (k + 1)]
-    return Result(
-        t=np.arange(count) * spec.step * spec.log_every, q=xs["q"], dq=xs["dq"], q_ref=xs["q_ref"],
-        dq_ref=ys["dq_ref"], e=xs["q"] - xs["q_ref"], de=xs["dq"] - ys["dq_ref"], tau=ys["tau"],
-        w=m_log[:, W_SLICE], dw=m_log[:, DW_SLICE], states=logged, extras=extras,
-        metadata=metadata, joints=loop.joints,
-        specific_force=m_log[:, SPECIFIC_FORCE_SLICE] if loop.uses_specific_force else None)
-
+        logged[key] = np.asarray(states[name], dtype=float).reshape(log.n, *states.dtype[name].shape)
+    return log.result(loop, spec, metadata, xs, ys, logged,
+                      {"ddq_ref": ys["ddq_ref"], "tau_command": xs["tau_held"]})

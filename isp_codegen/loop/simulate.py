@@ -316,9 +316,9 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
     motion, gravity, q0, x = start_of_run(loop, motion, spec.start, q0, spec.law_params)
     # Warn before a step or sample period the linearized loop says will diverge.
     limits = check_step(spec, q0)
-    log = _RunLog(spec, loop)
+    log = RunLog(spec, loop)
     tau_prev = np.full(loop.n, np.nan)  # the last step's torque, for the total variation
-    for done, n in _chunks(spec):
+    for done, n in chunks(spec):
         # The motion sampled at its own bandwidth; the driver interpolates it.
         knots = motion_knots(motion, done, n, spec.step, gravity)
         chunk = runner.run(x, knots, spec.step, p, n, spec.log_every, done,
@@ -383,7 +383,7 @@ def initial_rates(motion, q0: np.ndarray, start: str,
 CHUNK_STEPS = 20000
 
 
-def _chunks(spec: RunSpec):
+def chunks(spec: RunSpec):
     """(first step, number of steps) of each chunk; a chunk is a whole number of logs."""
     size = max(spec.log_every, CHUNK_STEPS // spec.log_every * spec.log_every)
     for done in range(0, spec.n_steps, size):
@@ -406,7 +406,7 @@ def motion_grid_at(motion, times: np.ndarray, gravity: float | None = None) -> n
     return grid
 
 
-class _RunLog:
+class RunLog:
     """The logged rows of the whole run, allocated once: each chunk's rows are copied
     into place, so a run's memory is its log plus one chunk's, never two logs."""
 
@@ -425,6 +425,29 @@ class _RunLog:
         self.stats[self.n:end] = stats
         self.motion[self.n:end] = motion
         self.n = end
+
+    def unpacked(self, loop: ClosedLoop) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """The logged states and outputs, by block, each (rows, *block shape)."""
+        return (loop.state.unpack_log(self.states[:self.n]),
+                loop.outputs.unpack_log(self.outputs[:self.n]))
+
+    def result(self, loop: ClosedLoop, spec: RunSpec, metadata: dict,
+               xs: dict[str, np.ndarray], ys: dict[str, np.ndarray],
+               states: dict[str, np.ndarray], extras: dict[str, np.ndarray]) -> Result:
+        """The logged run as a Result: ``xs``, ``ys`` (:meth:`unpacked`), the controller's
+        ``states`` and the ``extras`` the caller keeps, the per-step torque statistics
+        added to them."""
+        m_log, stat_log = self.motion[:self.n], self.stats[:self.n]
+        n = loop.n
+        extras = {**extras, **{name: stat_log[:, n * k:n * (k + 1)]
+                               for k, name in enumerate(TORQUE_STAT_NAMES)}}
+        return Result(
+            t=np.arange(self.n) * spec.step * spec.log_every, q=xs["q"], dq=xs["dq"],
+            q_ref=xs["q_ref"], dq_ref=ys["dq_ref"], e=xs["q"] - xs["q_ref"],
+            de=xs["dq"] - ys["dq_ref"], tau=ys["tau"], w=m_log[:, W_SLICE],
+            dw=m_log[:, DW_SLICE], states=states, extras=extras, metadata=metadata,
+            joints=loop.joints,
+            specific_force=m_log[:, SPECIFIC_FORCE_SLICE] if loop.uses_specific_force else None)
 
 
 #: RK4 is stable on a real pole lambda for h |lambda| below this (its stability interval).
@@ -519,24 +542,11 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpe
                               controller=controller)
 
 
-def _result(loop: ClosedLoop, log: _RunLog, spec: RunSpec, metadata: dict) -> Result:
-    x_log, y_log = log.states[:log.n], log.outputs[:log.n]
-    m_log, stat_log = log.motion[:log.n], log.stats[:log.n]
-    xs = loop.state.unpack_log(x_log)
-    ys = loop.outputs.unpack_log(y_log)
-    n = len(x_log)
-    t = np.arange(n) * spec.step * spec.log_every
+def _result(loop: ClosedLoop, log: RunLog, spec: RunSpec, metadata: dict) -> Result:
+    xs, ys = log.unpacked(loop)
     states = {k: v for k, v in xs.items() if k not in ("q", "dq", "q_ref", "tau_held")}
     extras = {k: v for k, v in ys.items() if k not in ("tau", "dq_ref")}
-    n_joints = loop.n
-    for k, name in enumerate(TORQUE_STAT_NAMES):
-        extras[name] = stat_log[:, n_joints * k:n_joints * (k + 1)]
-    return Result(
-        t=t, q=xs["q"], dq=xs["dq"], q_ref=xs["q_ref"], dq_ref=ys["dq_ref"],
-        e=xs["q"] - xs["q_ref"], de=xs["dq"] - ys["dq_ref"], tau=ys["tau"],
-        w=m_log[:, W_SLICE], dw=m_log[:, DW_SLICE], states=states, extras=extras,
-        metadata=metadata, joints=loop.joints,
-        specific_force=m_log[:, SPECIFIC_FORCE_SLICE] if loop.uses_specific_force else None)
+    return log.result(loop, spec, metadata, xs, ys, states, extras)
 
 
 def _gimbal_metadata(loop: ClosedLoop, spec: RunSpec) -> dict:
