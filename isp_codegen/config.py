@@ -623,10 +623,11 @@ def _shape_words(shape: tuple[int, ...]) -> str:
     return f"a {' x '.join(map(str, shape))} nested list"
 
 
-def _sections(config: Config) -> dict[str, Any]:
-    """The sections whose fields carry their limits (``settings.setting``), by config key."""
-    return {"simulation": config.simulation, "pid": config.pid, "afsmc": config.afsmc,
-            "smc": config.smc, "motion.sine": config.motion.sine,
+def sections(config: Config) -> dict[str, Any]:
+    """Every section of ``config`` by its TOML key, each a dataclass whose fields carry
+    their unit, description and limit (``settings.setting``)."""
+    return {"gimbal": config.gimbal, "simulation": config.simulation, "pid": config.pid,
+            "afsmc": config.afsmc, "smc": config.smc, "motion.sine": config.motion.sine,
             "motion.boat": config.motion.boat, "hardware": config.hardware,
             "metrics": config.metrics, "health": config.health}
 
@@ -637,7 +638,7 @@ def _check_physics(config: Config, source: str) -> None:
     def fail(key: str, problem: str):
         raise UserError(f"{source}: {key} {problem}")
 
-    for prefix, section in _sections(config).items():
+    for prefix, section in sections(config).items():
         for f in fields(section):
             problem = limit_problem(section, f.name)
             if problem is not None:

@@ -16,20 +16,9 @@ from .settings import facts, note
 
 def _section_classes() -> dict[str, type]:
     """Each TOML section's dataclass, whose fields carry their notes (``settings``)."""
-    from .config import (
-        BoatSettings,
-        HardwareSettings,
-        HealthSettings,
-        MetricsSettings,
-        SimulationSettings,
-        SineSettings,
-    )
-    from .params import AfsmcParams, Gimbal, PidGains, SmcParams
+    from .config import Config, sections
 
-    return {"gimbal": Gimbal, "simulation": SimulationSettings, "pid": PidGains,
-            "afsmc": AfsmcParams, "smc": SmcParams, "motion.sine": SineSettings,
-            "motion.boat": BoatSettings, "metrics": MetricsSettings,
-            "hardware": HardwareSettings, "health": HealthSettings}
+    return {name: type(section) for name, section in sections(Config()).items()}
 
 
 def section_note(name: str) -> str:
