@@ -37,8 +37,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
-import sys
 import tempfile
 import textwrap
 from functools import lru_cache
@@ -50,6 +48,7 @@ import numpy as np
 from .. import model
 from ..controllers import CONTROLLERS, controller_info
 from ..errors import UserError
+from ..gimbal.gimbal_functions import derived_folder, tell
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..params import AfsmcParams, PidGains
 
@@ -159,31 +158,21 @@ def _derived_into_cache(gimbal: GimbalModel) -> Path:
                         f"rename one")
     gimbal.function("los_rates")  # its functions first: the default gains need them
     folder = _cache_folder(gimbal)
-    if (folder / MANIFEST).is_file():
-        return folder
-    sys.stderr.write(f"isp: deriving the embedded controllers of the gimbal {desc.name!r} of "
-                     f"{desc.source} (first use, a few seconds); cached in {folder}\n")
-    sys.stderr.flush()
-    try:
-        from ..derive.embedded import write_gimbal_embedded_files
-    except ImportError as exc:  # pragma: no cover - SymPy is a dependency
-        raise UserError(f"deriving a gimbal file's embedded controllers needs SymPy ({exc}): "
-                        "pip install sympy==1.14.0") from None
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}-"))
-    try:
+
+    def write(staging: Path) -> None:
+        try:
+            from ..derive.embedded import write_gimbal_embedded_files
+        except ImportError as exc:  # pragma: no cover - SymPy is a dependency
+            raise UserError(f"deriving a gimbal file's embedded controllers needs SymPy "
+                            f"({exc}): pip install sympy==1.14.0") from None
         write_gimbal_embedded_files(
             desc.to_dict(), law_defaults_fields(gimbal), staging,
             source=f"{Path(desc.source).name} (sha256 {desc.content_hash[:16]})",
             regenerate=f"isp embed --gimbal {desc.source}")
-        try:
-            os.rename(staging, folder)
-        except OSError:
-            if not (folder / MANIFEST).is_file():
-                raise
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return folder
+
+    return derived_folder(folder, MANIFEST, write, tell,
+                          f"deriving the embedded controllers of the gimbal {desc.name!r} of "
+                          f"{desc.source} (first use, a few seconds); cached in {folder}")
 
 
 # --- Parameters -------------------------------------------------------------------------

@@ -71,50 +71,67 @@ def cache_folder(gimbal: GimbalDescription) -> Path:
     return usable_cache_dir() / "gimbals" / cache_key(gimbal)
 
 
-def _tell(message: str) -> None:
+def tell(message: str) -> None:
+    """One ``isp: ...`` line on stderr, at once (a first use's derivation says so)."""
     sys.stderr.write(f"isp: {message}\n")
     sys.stderr.flush()
 
 
 def derive_into_cache(gimbal: GimbalDescription,
-                      notify: Callable[[str], None] | None = _tell) -> Path:
+                      notify: Callable[[str], None] | None = tell) -> Path:
     """The cached folder of ``gimbal``, derived now if it is not there yet.
 
     ``notify`` hears one message before a derivation (not when the folder is cached).
     """
-    folder = cache_folder(gimbal)
-    if (folder / "functions.json").is_file():
-        return folder
-    if notify is not None:
-        notify(f"deriving the gimbal {gimbal.name!r} of {gimbal.source} (first use, a few "
-               f"seconds); cached in {folder}")
-    try:
-        from ..derive.gimbal.export import write_files
-    except ImportError as exc:  # pragma: no cover - SymPy is a dependency
-        raise UserError(f"deriving a gimbal file needs SymPy ({exc}): "
-                        "pip install sympy==1.14.0") from None
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}-"))
-    try:
+    def write(staging: Path) -> None:
+        try:
+            from ..derive.gimbal.export import write_files
+        except ImportError as exc:  # pragma: no cover - SymPy is a dependency
+            raise UserError(f"deriving a gimbal file needs SymPy ({exc}): "
+                            "pip install sympy==1.14.0") from None
         write_files(gimbal.to_dict(), staging,
                     source=f"{Path(gimbal.source).name} (sha256 {gimbal.content_hash[:16]})",
                     regenerate=f"isp derive --gimbal {gimbal.source}")
-        publish(staging, folder)
+
+    folder = cache_folder(gimbal)
+    return derived_folder(folder, "functions.json", write, notify,
+                          f"deriving the gimbal {gimbal.name!r} of {gimbal.source} (first use, "
+                          f"a few seconds); cached in {folder}")
+
+
+def derived_folder(folder: Path, marker: str, write: Callable[[Path], None],
+                   notify: Callable[[str], None] | None, message: str) -> Path:
+    """``folder``, derived by ``write(staging)`` unless its ``marker`` file is there.
+
+    ``notify`` hears ``message`` before a derivation. The files are written into a
+    temporary folder beside ``folder`` and renamed into place (:func:`publish`), so a
+    failed or concurrent derivation never leaves half a folder.
+    """
+    if (folder / marker).is_file():
+        return folder
+    if notify is not None:
+        notify(message)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}-"))
+    try:
+        write(staging)
+        publish(staging, folder, marker)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return folder
 
 
-def publish(staging: Path, folder: Path) -> None:
+def publish(staging: Path, folder: Path, marker: str = "functions.json") -> None:
     """Rename a complete ``staging`` folder to ``folder``, unless another process did first.
 
-    Two first uses of one file derive the same functions; the rename is atomic,
-    so the loser's copy is simply dropped (the caller removes ``staging``).
+    Two first uses of one file derive the same files; the rename is atomic, so the
+    loser's copy is simply dropped (the caller removes ``staging``), once ``folder``
+    holds its ``marker`` file.
     """
     try:
         os.rename(staging, folder)
     except OSError:
-        if not (folder / "functions.json").is_file():
+        if not (folder / marker).is_file():
             raise
 
 
