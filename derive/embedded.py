@@ -934,19 +934,9 @@ def is_fresh_gimbal_embedded(description: dict[str, Any], defaults: dict[str, An
 def diff_gimbal_embedded(description: dict[str, Any], defaults: dict[str, Any],
                          committed: Path, source: str, regenerate: str = "make derive") -> str:
     """Regenerate into a temporary folder; a unified diff against ``committed`` ('' if equal)."""
-    import difflib
+    from .gimbal.export import folder_diff
 
     with tempfile.TemporaryDirectory() as tmp:
         fresh = Path(tmp)
         write_gimbal_embedded_files(description, defaults, fresh, source, regenerate)
-        names = sorted({p.name for p in fresh.iterdir()} |
-                       ({p.name for p in committed.iterdir() if p.is_file()}
-                        if committed.is_dir() else set()))
-        chunks = []
-        for name in names:
-            old = (committed / name).read_text().splitlines(True) if (committed / name).exists() else []
-            new = (fresh / name).read_text().splitlines(True) if (fresh / name).exists() else []
-            if old != new:
-                diff = difflib.unified_diff(old, new, str(committed / name), f"fresh/{name}", n=1)
-                chunks.append("".join(list(diff)[:200]))
-        return "".join(chunks)
+        return folder_diff(committed, fresh)

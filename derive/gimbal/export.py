@@ -133,14 +133,20 @@ def diff_gimbal(description: dict[str, Any], committed: Path, source: str,
     with tempfile.TemporaryDirectory() as tmp:
         fresh = Path(tmp)
         write_files(description, fresh, source, regenerate)
-        names = sorted({p.name for p in fresh.iterdir()} |
-                       ({p.name for p in committed.iterdir() if p.is_file()}
-                        if committed.is_dir() else set()))
-        chunks = []
-        for name in names:
-            old = (committed / name).read_text().splitlines(True) if (committed / name).exists() else []
-            new = (fresh / name).read_text().splitlines(True) if (fresh / name).exists() else []
-            if old != new:
-                diff = difflib.unified_diff(old, new, str(committed / name), f"fresh/{name}", n=1)
-                chunks.append("".join(list(diff)[:200]))
-        return "".join(chunks)
+        return folder_diff(committed, fresh)
+
+
+def folder_diff(committed: Path, fresh: Path) -> str:
+    """A unified diff of every file of ``committed`` against ``fresh`` ('' if equal): a
+    file missing on one side counts as empty; at most 200 lines a file."""
+    names = sorted({p.name for p in fresh.iterdir()} |
+                   ({p.name for p in committed.iterdir() if p.is_file()}
+                    if committed.is_dir() else set()))
+    chunks = []
+    for name in names:
+        old = (committed / name).read_text().splitlines(True) if (committed / name).exists() else []
+        new = (fresh / name).read_text().splitlines(True) if (fresh / name).exists() else []
+        if old != new:
+            diff = difflib.unified_diff(old, new, str(committed / name), f"fresh/{name}", n=1)
+            chunks.append("".join(list(diff)[:200]))
+    return "".join(chunks)
