@@ -21,7 +21,7 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 #: Library functions exported at the top, by the module that defines them.
-_EXPORTS = {"compare": "studies.comparison", "analyze": "analysis.report",
+_EXPORTS = {"compare": "studies.comparison", "analyze": "analysis.report", "law": "laws",
             "isolation": "analysis.isolation"}
 
 

@@ -33,7 +33,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from .controllers import controller_info
 from .errors import UserError
+from .laws import LawParams, per_joint_values
 from .params import PLANTS, AfsmcParams, Gimbal, PidGains, SmcParams
 from .settings import NON_NEGATIVE, POSITIVE, SHARE, Limit, limit_problem, setting, vector
 
@@ -360,12 +362,41 @@ class Config:
     #: settings: the paper's unless made by ``default_config`` / ``load_config`` for one.
     defaults_for: str = "paper"
     health: HealthSettings = field(default_factory=HealthSettings)
+    #: The parameters of laws written in Python that the file sets (``[<law>]``), by the
+    #: law's name; a law left out flies its declared defaults (:meth:`params_of`).
+    laws: dict[str, LawParams] = field(default_factory=dict)
+
+    @property
+    def n_joints(self) -> int:
+        """The joints the per-joint settings are sized for."""
+        return len(self.simulation.torque_limit)
+
+    def params_of(self, controller: str):
+        """The parameters ``controller`` flies with: a built-in's section ([pid], [afsmc],
+        [smc]) or a written law's (``[<law>]``, else the defaults it declares, sized for
+        :attr:`n_joints`). ValueError for a controller that is not known."""
+        if controller in BUILTIN_SECTIONS:
+            return getattr(self, controller)
+        info = controller_info(controller)
+        if controller in self.laws:
+            return self.laws[controller]
+        return LawParams(**info.user_law.per_joint("params", self.n_joints))
+
+    def with_params(self, controller: str, params) -> Config:
+        """This config with ``controller``'s parameters replaced."""
+        if controller in BUILTIN_SECTIONS:
+            return replace(self, **{controller: params})
+        return replace(self, laws={**self.laws, controller: params})
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain nested dict (lists, floats, str): JSON- and TOML-able (the sections only)."""
+        """Plain nested dict (lists, floats, str): JSON- and TOML-able (the sections only;
+        a written law's parameters under its name, as its ``[<law>]`` section)."""
         plain = _to_plain(self)
         plain.pop("defaults_for")
         plain["health"].pop("joint_range_set")   # the file's own choice, not a setting
+        plain.pop("laws")
+        plain.update({name: {k: v.tolist() for k, v in vars(params).items()}
+                      for name, params in self.laws.items()})
         return plain
 
 
@@ -376,6 +407,8 @@ def default_config(gimbal: GimbalModel | None = None) -> Config:
 
 # --- Loading ---------------------------------------------------------------------------
 
+#: The built-in controllers' sections (a written law's is its name: ``Config.laws``).
+BUILTIN_SECTIONS = ("pid", "afsmc", "smc")
 #: Top-level sections and the dataclass each is read into; "motion" nests.
 _SECTIONS: dict[str, type] = {
     "gimbal": Gimbal, "pid": PidGains, "afsmc": AfsmcParams, "smc": SmcParams,
@@ -440,9 +473,15 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>",
                      gimbal: GimbalModel | None = None) -> Config:
     """Build a :class:`Config` from the parsed TOML tables (see :func:`load_config`)."""
     known = sorted([*_SECTIONS, "motion"])
+    laws = {}
     for name in data:
         if name not in _SECTIONS and name != "motion":
-            raise UserError(f"{source}: unknown section [{name}] (known: {', '.join(known)})")
+            law = _written_law(name)
+            if law is None:
+                raise UserError(f"{source}: unknown section [{name}] (known: {', '.join(known)}; "
+                                f"a law file's [<law>] is read with its --controller)")
+            laws[name] = _law_section(law, data[name], source,
+                                      gimbal.n if gimbal is not None else 3)
     defaults = _joint_defaults(gimbal)
     if defaults and "gimbal" in data:
         raise UserError(f"{source}: [gimbal] holds the paper's inertias and friction (Table 2); "
@@ -470,9 +509,44 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>",
                                 f"(known: {', '.join(_MOTION_SECTIONS)})")
             motion_parts[name] = _section(_MOTION_SECTIONS[name], value, f"motion.{name}", source)
         parts["motion"] = MotionSettings(**motion_parts)
-    config = Config(**parts, defaults_for="paper" if not defaults else gimbal.key)
+    config = Config(**parts, defaults_for="paper" if not defaults else gimbal.key, laws=laws)
     _check_physics(config, source)
     return config
+
+
+def _written_law(name: str):
+    """The law written in Python named ``name`` and loaded in this process, or None."""
+    if name in BUILTIN_SECTIONS:
+        return None
+    try:
+        info = controller_info(name)
+    except ValueError:
+        return None
+    return info.user_law
+
+
+def _law_section(law, table: Any, source: str, n: int) -> LawParams:
+    """``[<law>]``: the law's declared parameters, each a number for every joint or a list
+    of one per joint; those left out keep the law's defaults."""
+    if not isinstance(table, dict):
+        raise UserError(f"{source}: {law.name} must be a table [{law.name}], got a {_kind(table)}")
+    values = law.per_joint("params", n)
+    for key, raw in table.items():
+        where = f"{law.name}.{key}"
+        if key not in values:
+            raise UserError(f"{source}: unknown key {where} (the law's parameters: "
+                            f"{', '.join(values) or 'none'})")
+        leaves = raw if isinstance(raw, list) else [raw]
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in leaves):
+            raise UserError(f"{source}: {where} must be a number or a list of {n} numbers "
+                            f"(one per joint)")
+        try:
+            values[key] = per_joint_values(raw, n, where)
+        except OverflowError:
+            raise UserError(f"{source}: {where} holds a number too large for a double") from None
+        except UserError as exc:
+            raise UserError(f"{source}: {exc}") from None
+    return LawParams(**values)
 
 
 def _health_section(table: Any, gimbal: GimbalModel | None, source: str) -> HealthSettings:

@@ -15,10 +15,17 @@ Each :class:`ControllerInfo` says
 - whether it is sampled by default (a discontinuous law is: see ``run_spec``);
 - whether it has a sliding variable, a fuzzy part, adaptive gains;
 - its Table 3 defaults (the paper's three joints, [roll, pitch, yaw]).
+
+Beside the generated laws (:data:`REGISTRY`, whose C and SymPy the derivation
+writes), laws written in Python with ``isp_codegen.law`` (``laws.py``) are
+controllers too: the built-in ``none`` (no torque: the passive gimbal) and a
+user's, registered when their file is loaded (:func:`register_law`). Their entry
+holds the law itself (``user_law``) and their parameter class is ``LawParams``.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 #: The paper's Table 3, per joint [roll, pitch, yaw], with the project's own defaults
 #: where the paper gives none (said beside each). Units: c [1/s], a [N m s/rad],
@@ -67,6 +74,19 @@ class ControllerInfo:
     adaptive: bool
     #: Its Table 3 defaults (see :data:`TABLE3_SLIDING`, :data:`TABLE3_PID`).
     defaults: dict
+    #: A law written in Python (``laws.Law``): the built-in ``none`` and a user's.
+    user_law: Any = None
+
+    @property
+    def written(self) -> bool:
+        """Whether it is a law written in Python (``laws.py``), not a generated one."""
+        return self.user_law is not None
+
+    @property
+    def identity(self) -> str:
+        """What tells two laws of one name apart: the name, and a law file's SHA-256."""
+        sha = getattr(self.user_law, "sha256", None)
+        return f"{self.name}@{sha[:16]}" if sha else self.name
 
 
 _SLIDING_PARAMETERS = ("c", "a", "gamma", "eta", "leak", "breakpoints", "outputs")
@@ -96,10 +116,55 @@ REGISTRY: dict[str, ControllerInfo] = {
 CONTROLLERS = tuple(REGISTRY)
 
 
+#: Laws written in Python, by name: ``none`` and the user's laws loaded in this process.
+WRITTEN: dict[str, ControllerInfo] = {}
+#: Names that are not a law file's to take.
+BUILTIN_NAMES = (*CONTROLLERS, "none")
+
+
+def _written_info(law) -> ControllerInfo:
+    return ControllerInfo(
+        law.name, law.title, "", tuple((name, "n") for name in law.states), "LawParams",
+        tuple(law.params), sampled_by_default=law.sampled, sliding=False, fuzzy=False,
+        adaptive=False, defaults=dict(law.params), user_law=law)
+
+
+def register_law(law) -> ControllerInfo:
+    """Make a law written in Python (``laws.Law``) a controller under its name.
+
+    A law loaded again from the same file (edited since) replaces its entry; ValueError
+    for a built-in's name, or a name that a law of another file already has.
+    """
+    if law.name in BUILTIN_NAMES and not law.builtin:
+        raise ValueError(f"{law.where}: the law's name {law.name!r} is a built-in "
+                         f"controller's; rename the function")
+    known = WRITTEN.get(law.name)
+    if known is not None and known.user_law.source != law.source:
+        raise ValueError(f"{law.where}: a law named {law.name!r} is already loaded from "
+                         f"{known.user_law.source or known.user_law.where}; rename one")
+    WRITTEN[law.name] = _written_info(law)
+    return WRITTEN[law.name]
+
+
 def controller_info(name: str) -> ControllerInfo:
-    """The registry's entry for ``name``; ValueError naming the known ones otherwise."""
-    try:
+    """The entry for ``name`` (a generated law's or a written one's); ValueError naming
+    the known ones otherwise."""
+    if name in REGISTRY:
         return REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown controller {name!r}; choose from "
-                         f"{', '.join(CONTROLLERS)}") from None
+    if name == "none" and name not in WRITTEN:
+        from .laws import BUILTIN_LAWS  # a leaf's only import: the written built-ins
+
+        register_law(BUILTIN_LAWS["none"])
+    if name in WRITTEN:
+        return WRITTEN[name]
+    raise ValueError(f"unknown controller {name!r}; choose from "
+                     f"{', '.join(BUILTIN_NAMES)} or a law file PATH.py:FUNCTION")
+
+
+def is_controller(name: str) -> bool:
+    """Whether ``name`` is a controller (built-in, or a law loaded in this process)."""
+    try:
+        controller_info(name)
+    except ValueError:
+        return False
+    return True

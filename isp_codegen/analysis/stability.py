@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields, is_dataclass, replace
 
 import numpy as np
 
@@ -83,9 +83,10 @@ def stability_limits(linear: LinearModel, sampled: bool = True) -> StabilityLimi
 
 
 def _exact(params) -> tuple:
-    """A dataclass's (or a dict of arrays') values to the last bit, as a hashable key."""
-    items = params.items() if isinstance(params, dict) else \
-        ((f.name, getattr(params, f.name)) for f in fields(params))
+    """A dataclass's (or a dict of arrays', or a written law's ``LawParams``) values to the
+    last bit, as a hashable key."""
+    items = params.items() if isinstance(params, dict) else vars(params).items() \
+        if not is_dataclass(params) else ((f.name, getattr(params, f.name)) for f in fields(params))
     return tuple((name, np.asarray(value, dtype=float).tobytes()) for name, value in items)
 
 

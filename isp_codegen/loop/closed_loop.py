@@ -90,7 +90,9 @@ from .. import model
 from ..controllers import controller_info
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..params import PLANTS, AfsmcParams, PidGains
+from ..laws import Law, LawParams
 from .integrate import rk4_average, rk4_step
+from .law_inputs import LawInputs, evaluate
 from .rewrite import SplitStep, split_step
 from .run_spec import LoopOptions
 
@@ -243,18 +245,27 @@ class ClosedLoop:
         self.n = n = gimbal.n
         self.hoist = hoist
         self.info = info
-        self.law = model.load(info.law)
+        #: A law written in Python (``laws.Law``: ``none`` or a user's), else None.
+        self.written = info.user_law
+        self.law = None if self.written else model.load(info.law)
         law_states = [Block(name, n, ()) if shape == "n" else Block(name, n * n, (n, n))
                       for name, shape in info.states]
         if hardware:  # the embedded C holds the law's states; the motor's torque [N m]
             law_states = []
         held = ([Block("tau_held", n)] + ([Block("tau_motor", n)] if hardware else [])) \
             if sampled else []
+        #: Time [s] as a state (dt/dt = 1, exact under RK4), for a written law that reads t.
+        self.uses_time = bool(self.written) and not hardware and \
+            law_reads_time(self.written, gimbal)
+        clock = [Block("t", 1)] if self.uses_time else []
         self.state = Layout([Block("q", n), Block("dq", n), Block("q_ref", n), *law_states,
-                             *held])
+                             *held, *clock])
         self.law_state_names = [b.name for b in law_states]
         sample = [Block("sample_time", 1)] if sampled else []   # [s]
-        law_params = _sliding_params(n) if info.sliding else _pid_params(n)
+        if self.written:
+            law_params = [Block(WRITTEN_PARAM + name, n) for name in self.written.params]
+        else:
+            law_params = _sliding_params(n) if info.sliding else _pid_params(n)
         common = _common_params(n)
         if hardware:  # the law's parameters and torque limit are the C's; the motor
             # lag's rate [rad/s]
@@ -296,14 +307,34 @@ class ClosedLoop:
                 given[name] = x[name] if name in x else p[name]
         return law_on_joints(self.law, given, self.n)
 
-    def _controller(self, x, p, los):
+    def _controller(self, x, p, los, motion):
         """The law at state x: (limited torque, controller state rates, logged extras)."""
+        limit = p["torque_limit"]
+        if self.written:
+            raw, rates = evaluate(self.written, self._law_inputs(x, p, los, motion))
+            tau = ca.fmin(ca.fmax(raw, -limit), limit)
+            return tau, [rates[name] for name in self.law_state_names], []
         e, de = x["q"] - x["q_ref"], x["dq"] - los["dq"]
         law = self._law(e, de, x, p)
-        limit = p["torque_limit"]
         tau = ca.fmin(ca.fmax(law["tau"], -limit), limit)
         rates = [law[f"d{name}"] for name in self.law_state_names]
         return tau, rates, ([law["s"], law["u_f"]] if self.info.sliding else [])
+
+    def _law_inputs(self, x, p, los, motion) -> LawInputs:
+        """What a written law sees at state x (``law_inputs.LawInputs``)."""
+        return LawInputs(
+            q=x["q"], dq=x["dq"], q_ref=x["q_ref"], dq_ref=los["dq"], ddq_ref=los["ddq"],
+            w=motion[W_SLICE], dw=motion[DW_SLICE], specific_force=motion[SPECIFIC_FORCE_SLICE],
+            t=x["t"] if self.uses_time else ca.SX(0.0),
+            params={name: p[WRITTEN_PARAM + name] for name in self.written.params},
+            states={name: x[name] for name in self.law_state_names},
+            gimbal=self.gimbal, bodies=self._bodies(p), law=self.written.name)
+
+    def _bodies(self, p) -> dict:
+        """The body parameters in p, with the loop's structural zeros as zeros."""
+        bodies = {name: ca.vertcat(*[p[name][i] if keep else 0.0 for i, keep in enumerate(mask)])
+                  for name, mask in self.structure.items()}
+        return {**bodies, "viscous": p["viscous"], "coulomb": p["coulomb"]}
 
     def _plant(self, x, p, motion, tau, coulomb):
         """ddq of the plant at state x under torque tau, with this Coulomb friction."""
@@ -313,11 +344,9 @@ class ClosedLoop:
                                    for c in _MOMENTS])
             return self.dynamics(q=x["q"], dq=x["dq"], w=w, dw=dw, tau=tau, inertia=moments,
                                  viscous=p["viscous"], coulomb=coulomb)["ddq"]
-        bodies = {name: ca.vertcat(*[p[name][i] if keep else 0.0 for i, keep in enumerate(mask)])
-                  for name, mask in self.structure.items()}
+        bodies = {**self._bodies(p), "coulomb": coulomb}
         return self.dynamics(q=x["q"], dq=x["dq"], w=w, dw=dw,
-                             specific_force=motion[SPECIFIC_FORCE_SLICE], tau=tau,
-                             viscous=p["viscous"], coulomb=coulomb, **bodies)["ddq"]
+                             specific_force=motion[SPECIFIC_FORCE_SLICE], tau=tau, **bodies)["ddq"]
 
     def _motor_torque(self, x, p, offset):
         """The hardware loop's motor torque ``offset`` [s] into a step (module docstring)."""
@@ -332,10 +361,12 @@ class ClosedLoop:
         if self.hardware:  # the held command through the motor; tau_held, tau_motor stay
             tau, dz, extras = self._motor_torque(x, p, offset), [ca.SX.zeros(2 * n)], []
         else:
-            tau, dz, extras = self._controller(x, p, los)
+            tau, dz, extras = self._controller(x, p, los, motion)
         if self.sampled and not self.hardware:  # held between samples: the states stay
             tau = x["tau_held"]
             dz = [ca.SX.zeros(v.shape) for v in dz] + [ca.SX.zeros(n)]
+        if self.uses_time:
+            dz = [*dz, ca.SX(1.0)]
         smooth = p["friction_smoothing"]
         # Smooth Coulomb friction is added as a torque with the plant's own Coulomb
         # term switched off: -F tanh(dq/eps) in place of -F sign(dq).
@@ -396,11 +427,11 @@ class ClosedLoop:
         """x at a sample instant: new held torque, states advanced by forward Euler over T_s."""
         x, p = self.state.split(xs), self.params.split(ps)
         los = self.los_rates(q=x["q_ref"], w=motion[W_SLICE], dw=motion[DW_SLICE])
-        tau, dz, _ = self._controller(x, p, los)
+        tau, dz, _ = self._controller(x, p, los, motion)
         sample_time = p["sample_time"]
-        new_states = [x[name] + sample_time * rate
-                      for name, rate in zip(self.law_state_names, dz)]
-        x_new = ca.vertcat(x["q"], x["dq"], x["q_ref"], *new_states, tau)
+        new = {name: x[name] + sample_time * rate for name, rate in zip(self.law_state_names, dz)}
+        new["tau_held"] = tau
+        x_new = ca.vertcat(*[new.get(name, x[name]) for name in self.state.offsets])
         return ca.Function("isp_cl_sample", [xs, motion, ps], [x_new],
                            ["x", "motion", "p"], ["x_sampled"])
 
@@ -430,7 +461,12 @@ class ClosedLoop:
             return self.params.pack(values)
         if self.sampled:
             values["sample_time"] = [sample_time]
-        if not self.info.sliding:
+        if self.written:
+            if not isinstance(law_params, LawParams):
+                raise TypeError(f"{self.controller} needs LawParams")
+            values.update({WRITTEN_PARAM + name: getattr(law_params, name)
+                           for name in self.written.params})
+        elif not self.info.sliding:
             if not isinstance(law_params, PidGains):
                 raise TypeError(f"{self.controller} needs PidGains")
             values.update(kp=law_params.kp, ki=law_params.ki, kd=law_params.kd)
@@ -454,13 +490,41 @@ class ClosedLoop:
         values = {"q": q0, "dq": dq0, "q_ref": q0}
         if self.hardware:  # the motor at rest; the first sample, at t = 0, sets the command
             return self.state.pack({**values, "tau_held": np.zeros(n), "tau_motor": np.zeros(n)})
-        if self.info.sliding:
+        if self.written:
+            values.update(self.written.per_joint("states", n))
+        elif self.info.sliding:
             values.update(sigma=law_params.sigma0, f=law_params.f0)
         else:
             values["integral"] = np.zeros(n)
+        if self.uses_time:
+            values["t"] = [0.0]
         if self.sampled:
             values["tau_held"] = np.zeros(n)  # the first sample, at t = 0, sets it
         return self.state.pack(values)
+
+
+#: The prefix of a written law's parameter blocks in p (so that no name of the user's
+#: can clash with the loop's own blocks).
+WRITTEN_PARAM = "law."
+
+
+def law_reads_time(law: Law, gimbal: GimbalModel) -> bool:
+    """Whether a written law's torque or rates depend on t (then the loop carries t as a
+    state); evaluating it here also refuses a law that cannot be flown, before any
+    composition (``law_inputs.evaluate``)."""
+    n = gimbal.n
+    column = lambda name, size=n: ca.SX.sym(name, size)  # noqa: E731
+    t = ca.SX.sym("t")
+    bodies = {name: ca.SX.sym(name, value.size)
+              for name, value in gimbal.body_parameters().items()}
+    inputs = LawInputs(q=column("q"), dq=column("dq"), q_ref=column("q_ref"),
+                       dq_ref=column("dq_ref"), ddq_ref=column("ddq_ref"), w=column("w", 3),
+                       dw=column("dw", 3), specific_force=column("specific_force", 3), t=t,
+                       params={name: column(name) for name in law.params},
+                       states={name: column(name) for name in law.states},
+                       gimbal=gimbal, bodies=bodies, law=law.name)
+    tau, rates = evaluate(law, inputs)
+    return bool(ca.depends_on(ca.vertcat(tau, *rates.values()), t))
 
 
 def _check_simplified(gimbal: GimbalModel, structure: dict[str, np.ndarray]) -> None:

@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 
 from ..config import STARTS, Config, default_config
-from ..controllers import controller_info
+from ..controllers import BUILTIN_NAMES, controller_info, is_controller
 from ..errors import UserError
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..motion import require_duration
-from ..params import CONTROLLERS, PLANTS, Gimbal
+from ..params import PLANTS, Gimbal
 
 #: Largest number of steps (or of steps per log or sample) one run may have: the
 #: driver counts steps in 64-bit integers, and 1e12 steps would take days anyway.
@@ -122,9 +122,9 @@ class RunSpec:
         ``body_parameters()``'s.
         Raises :class:`SettingError` naming the setting, or the motion's UserError.
         """
-        if controller not in CONTROLLERS:
-            raise SettingError("controller", f"must be one of {', '.join(CONTROLLERS)}, "
-                               f"got {controller!r}")
+        if not is_controller(controller):
+            raise SettingError("controller", f"must be one of {', '.join(BUILTIN_NAMES)} or a "
+                               f"law loaded from its file, got {controller!r}")
         model = gimbal_model(gimbal)
         config = config if config is not None else default_config(model)
         sim = config.simulation
@@ -176,7 +176,7 @@ class RunSpec:
         return cls(controller=controller, plant=plant, step=step_s, duration=duration_s,
                    n_steps=n_steps, log_every=log_every, controller_rate=rate,
                    sample_every=sample_every, options=options,
-                   gimbal=config.gimbal, law_params=getattr(config, controller), start=start,
+                   gimbal=config.gimbal, law_params=config.params_of(controller), start=start,
                    gimbal_model=model, bodies=bodies)
 
 
