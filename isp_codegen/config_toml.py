@@ -22,8 +22,17 @@ def _section_classes() -> dict[str, type]:
 
 
 def section_note(name: str) -> str:
-    """The comment printed above section ``name``: its class's ``NOTE``."""
-    return getattr(_section_classes().get(name), "NOTE", "")
+    """The comment printed above section ``name``: its class's ``NOTE`` (a written law's
+    section: what the law is and the flag that reads it)."""
+    section = _section_classes().get(name)
+    if section is None:
+        from .controllers import WRITTEN
+
+        law = WRITTEN[name].user_law if name in WRITTEN else None
+        if law is not None:
+            return (f"The parameters of the law {name} ({law.title}), per axis [roll, pitch, "
+                    f"yaw];\nread with --controller {law.reference}.")
+    return getattr(section, "NOTE", "")
 
 
 def key_note(name: str, key: str) -> str:

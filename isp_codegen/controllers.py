@@ -18,8 +18,9 @@ Each :class:`ControllerInfo` says
 
 Beside the generated laws (:data:`REGISTRY`, whose C and SymPy the derivation
 writes), laws written in Python with ``isp_codegen.law`` (``laws.py``) are
-controllers too: the built-in ``none`` (no torque: the passive gimbal) and a
-user's, registered when their file is loaded (:func:`register_law`). Their entry
+controllers too: the built-in ``none`` (no torque: the passive gimbal), registered
+when ``laws`` is imported (the run time's configuration imports it), and a user's,
+registered when its file is loaded (:func:`register_law`). Their entry
 holds the law itself (``user_law``) and their parameter class is ``LawParams``.
 """
 from __future__ import annotations
@@ -151,10 +152,6 @@ def controller_info(name: str) -> ControllerInfo:
     the known ones otherwise."""
     if name in REGISTRY:
         return REGISTRY[name]
-    if name == "none" and name not in WRITTEN:
-        from .laws import BUILTIN_LAWS  # a leaf's only import: the written built-ins
-
-        register_law(BUILTIN_LAWS["none"])
     if name in WRITTEN:
         return WRITTEN[name]
     raise ValueError(f"unknown controller {name!r}; choose from "

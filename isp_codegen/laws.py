@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from .controllers import register_law
 from .errors import UserError
 
 #: Names a law's parameters and states may not take: the namespaces' own attributes.
@@ -219,9 +220,10 @@ def load_law(text: str) -> Law:
     loaded = Law(name=found.name, function=found.function, params=found.params,
                  states=found.states, sampled=found.sampled, title=found.title,
                  source=path, sha256=sha, where=found.where)
-    from .controllers import register_law
-
-    register_law(loaded)
+    try:
+        register_law(loaded)
+    except ValueError as exc:
+        raise LawError(str(exc)) from None
     _LOADED[key] = loaded
     return loaded
 
@@ -297,3 +299,5 @@ BUILTIN_LAWS: dict[str, Law] = {
                 title="no control torque (the passive gimbal)",
                 where=f"{__file__}:{passive.__code__.co_firstlineno}", builtin=True),
 }
+for _builtin in BUILTIN_LAWS.values():
+    register_law(_builtin)

@@ -64,14 +64,21 @@ def objective_text() -> str:
 
 
 def tuned_names(controller: str) -> list[str]:
-    """The tuned parameter vectors of ``controller``, each one value per joint."""
+    """The tuned parameter vectors of ``controller``, each one value per joint: a law
+    written in Python tunes every parameter it declares."""
+    info = controller_info(controller)
+    if info.written:
+        return list(info.user_law.params)
     return ["kp", "ki", "kd"] if controller == "pid" else ["c", "a", "output_scale"]
 
 
 def _vector(controller: str, params) -> np.ndarray:
     """The starting values as one flat vector (output_scale starts at 1)."""
+    names = tuned_names(controller)
+    if not names:
+        raise UserError(f"{controller} declares no parameters: nothing to tune")
     parts = []
-    for name in tuned_names(controller):
+    for name in names:
         parts.append(np.ones(len(params.c)) if name == "output_scale"
                      else np.asarray(getattr(params, name), dtype=float))
     return np.concatenate(parts)
@@ -79,8 +86,11 @@ def _vector(controller: str, params) -> np.ndarray:
 
 def with_gains(controller: str, params, values: np.ndarray):
     """``params`` with the tuned vector ``values`` put in (see ``tuned_names``)."""
-    m = len(np.asarray(params.c if controller != "pid" else params.kp))
-    chunks = {name: values[k * m:(k + 1) * m] for k, name in enumerate(tuned_names(controller))}
+    names = tuned_names(controller)
+    m = len(values) // len(names)
+    chunks = {name: values[k * m:(k + 1) * m] for k, name in enumerate(names)}
+    if controller_info(controller).written:
+        return params.replaced(**chunks)
     if controller == "pid":
         return replace(params, **chunks)
     scale = chunks.pop("output_scale")
@@ -132,7 +142,7 @@ class Objective:
         self.gimbal = gimbal_model(gimbal)
         #: The run every candidate flies, its gains replaced (checked once, here).
         self.spec = run_spec(controller, config, self.gimbal)
-        self.params0 = getattr(config, controller)
+        self.params0 = config.params_of(controller)
         self.start = _vector(controller, self.params0)
         self.joints = None
         self.reference = None
@@ -155,7 +165,7 @@ class Objective:
         period = sim.step if not sampled or sim.controller_rate == 0 else 1 / sim.controller_rate
         if not limit >= STEP_SAFETY * period:
             return None
-        config = replace(self.config, **{self.controller: params})
+        config = self.config.with_params(self.controller, params)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", StepWarning)  # checked above, more strictly

@@ -7,14 +7,14 @@ import sys
 from pathlib import Path
 
 from ..params import CONTROLLERS, PLANTS
+from .controller_option import add_controller_argument
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "analyze", help="poles, stable step, margins and equivalent gains of the linearized loop")
-    p.add_argument("--controller", choices=CONTROLLERS, default=None,
-                   help="one controller (default: all)")
+    add_controller_argument(p, "one controller (default: afsmc, pid and smc)", default=None)
     p.add_argument("--plant", choices=tuple(PLANTS), default=None,
                    help="full (default) or simplified plant")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")

@@ -33,6 +33,7 @@ from typing import Any
 from ..errors import UserError
 from ..files import ensure_folder, write_text_atomic
 from ..params import CONTROLLERS
+from .controller_option import controller_list
 from .gimbal_option import DEFAULT_GIMBAL, add_gimbal_argument, gimbal_and_config
 
 #: The flags that define the run (the record's), and their defaults.
@@ -52,9 +53,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
     p.add_argument("--skip", type=float, default=None,
                    help="leave the first SKIP seconds out of the metrics (default 0, as the paper)")
-    p.add_argument("--controllers", default=None,
+    p.add_argument("--controllers", default=None, type=controller_list,
                    help="comma-separated controllers to fly and show (default: "
-                        f"{','.join(CONTROLLERS)})")
+                        f"{','.join(CONTROLLERS)}; also none and law files PATH.py:FUNCTION)")
     p.add_argument("--log-rate", type=float, default=None, metavar="HZ",
                    help="log this many samples a second (default: every 10th step, 1 kHz)")
     p.add_argument("--require", action="append", default=None, metavar="NAME=VALUE",

@@ -12,7 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..board.embedded import CONTROLLERS, copy_sources
+from ..board.embedded import copy_sources
+from .controller_option import add_controller_argument
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
@@ -20,7 +21,7 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "embed", help="write a controller's standalone C99 (isp_<ctrl>.h/.c) for a gimbal into "
                       "a folder")
-    p.add_argument("--controller", required=True, choices=CONTROLLERS)
+    add_controller_argument(p, "the controller to write", required=True)
     add_gimbal_argument(p)
     p.add_argument("--config", type=Path, default=None,
                    help="TOML config whose gains ([<controller>]), sample period ([hardware] "

@@ -12,6 +12,7 @@ from pathlib import Path
 from ..errors import UserError
 from ..files import write_text_atomic
 from ..params import CONTROLLERS
+from .controller_option import add_controller_argument
 from .gimbal_option import DEFAULT_GIMBAL, add_gimbal_argument, gimbal_and_config
 
 #: The flags that define the sweep (the record's), and their defaults.
@@ -22,8 +23,8 @@ RUN_FLAGS = {"controller": None, "config": None, "per_decade": None, "periods": 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "isolation", help="camera rate over base rate against frequency (sine sweeps, linear model)")
-    p.add_argument("--controller", choices=CONTROLLERS, action="extend", nargs="+",
-                   default=None, help="controllers to sweep (repeatable; default: all)")
+    add_controller_argument(p, "controllers to sweep (repeatable; default: afsmc, pid, smc)",
+                            action="extend", nargs="+", default=None)
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
     p.add_argument("--per-decade", type=int, default=None,
                    help="frequencies per decade from 0.05 to 50 Hz (default 3)")

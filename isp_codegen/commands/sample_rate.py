@@ -18,6 +18,7 @@ from pathlib import Path
 from ..board.embedded import CONTROLLERS
 from ..config import SMALL_GIMBAL, HardwareSettings
 from ..errors import UserError
+from .controller_option import add_controller_argument
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
@@ -25,8 +26,8 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "sample-rate", help="slowest sample rate at which each embedded controller holds the "
                             "line of sight (bisection)")
-    p.add_argument("--controller", action="append", choices=CONTROLLERS, default=None,
-                   help="repeatable; default: all")
+    add_controller_argument(p, "an embedded controller (repeatable; default: afsmc, pid, smc)",
+                            action="append", default=None)
     p.add_argument("--motion", default="boat", help="sine, boat or csv:PATH (default boat)")
     p.add_argument("--duration", type=float, default=10.0, help="length of each run [s] (10)")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")

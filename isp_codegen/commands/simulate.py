@@ -16,8 +16,9 @@ from pathlib import Path
 from ..errors import UserError
 from ..loop.run_spec import RunSpec
 from ..loop.simulate import fly
-from ..params import CONTROLLERS, PLANTS
+from ..params import PLANTS
 from ..progress import Progress
+from .controller_option import add_controller_argument
 from .gimbal_option import DEFAULT_GIMBAL, add_gimbal_argument, gimbal_and_config
 
 #: The flags that define the run (the record's), and their defaults.
@@ -28,8 +29,7 @@ RUN_FLAGS = {"controller": None, "motion": None, "duration": None, "step": None,
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("simulate", help="one closed-loop run of a controller")
-    p.add_argument("--controller", choices=CONTROLLERS, default=None,
-                   help="the controller (required unless --from-record)")
+    add_controller_argument(p, "the controller (required unless --from-record)", default=None)
     p.add_argument("--motion", default=None, help="sine, boat or csv:PATH (required unless "
                                                   "--from-record)")
     p.add_argument("--duration", type=float, default=None,

@@ -17,13 +17,13 @@ import numpy as np
 from ..config_toml import default_toml
 from ..errors import UserError
 from ..files import write_text_atomic
-from ..params import CONTROLLERS
+from .controller_option import add_controller_argument
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("tune", help="tune a controller's gains on a motion (scipy.optimize)")
-    p.add_argument("--controller", required=True, choices=CONTROLLERS)
+    add_controller_argument(p, "the controller whose gains to tune", required=True)
     p.add_argument("--motion", required=True, help="sine, boat or csv:PATH")
     p.add_argument("--duration", type=float, required=True, help="simulated time of each run [s]")
     p.add_argument("--config", type=Path, default=None,
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         progress.close()
     payload = tune_payload(result, list(gimbal.joints), args.motion, args.duration)
     payload["gimbal"] = gimbal.describe()
-    tuned = replace(config, **{args.controller: result.best_params})
+    tuned = config.with_params(args.controller, result.best_params)
     on = "" if gimbal.is_paper else f" --gimbal {args.gimbal}"
     header = [f"# Tuned by `isp tune --controller {args.controller} --motion {args.motion} "
               f"--duration {args.duration:g} --method {args.method} --budget {budget}{on}`.",

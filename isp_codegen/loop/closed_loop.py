@@ -89,8 +89,8 @@ import numpy as np
 from .. import model
 from ..controllers import controller_info
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
-from ..params import PLANTS, AfsmcParams, PidGains
 from ..laws import Law, LawParams
+from ..params import PLANTS, AfsmcParams, PidGains
 from .integrate import rk4_average, rk4_step
 from .law_inputs import LawInputs, evaluate
 from .rewrite import SplitStep, split_step
@@ -513,7 +513,7 @@ def law_reads_time(law: Law, gimbal: GimbalModel) -> bool:
     state); evaluating it here also refuses a law that cannot be flown, before any
     composition (``law_inputs.evaluate``)."""
     n = gimbal.n
-    column = lambda name, size=n: ca.SX.sym(name, size)  # noqa: E731
+    column = lambda name, size=n: ca.SX.sym(name, size)
     t = ca.SX.sym("t")
     bodies = {name: ca.SX.sym(name, value.size)
               for name, value in gimbal.body_parameters().items()}

@@ -107,9 +107,59 @@ def build(command: str, arguments: dict[str, Any], config, motion,
                                     else gimbal),
         "gimbal": None if gimbal is None else json_safe(gimbal.describe()),
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
+        "laws": law_files(arguments),
         "versions": {"python": platform.python_version(), "numpy": np.__version__,
                      "casadi": ca.__version__, "platform": platform.platform()},
     }
+
+
+def _named_controllers(arguments: dict[str, Any]) -> list[str]:
+    """The controllers a command's arguments name (``controller``: one or a list;
+    ``controllers``: comma-separated)."""
+    named = arguments.get("controller") or []
+    named = [named] if isinstance(named, str) else list(named)
+    text = arguments.get("controllers")
+    return named + ([n for n in text.split(",") if n] if isinstance(text, str) else [])
+
+
+def law_files(arguments: dict[str, Any]) -> dict[str, dict[str, str]]:
+    """The laws loaded from files that the arguments name: law -> {"file" (absolute),
+    "function", "sha256"}, what ``--from-record`` loads again (and refuses once changed)."""
+    from ..controllers import WRITTEN
+
+    out = {}
+    for name in _named_controllers(arguments):
+        law = WRITTEN[name].user_law if name in WRITTEN else None
+        if law is not None and law.source is not None:
+            out[name] = {"file": str(Path(law.source).resolve()),
+                         "function": law.function.__name__, "sha256": law.sha256}
+    return out
+
+
+def load_recorded_laws(record: dict[str, Any], source: str) -> None:
+    """Load the law files a record names, each refused when its bytes have changed."""
+    from ..laws import LawError, file_sha256, load_law
+
+    laws = record.get("laws") or {}
+    if not isinstance(laws, dict):
+        raise UserError(f"{source}: the record's laws must be an object")
+    for name, entry in laws.items():
+        if not (isinstance(entry, dict) and all(isinstance(entry.get(k), str)
+                                                for k in ("file", "function", "sha256"))):
+            raise UserError(f"{source}: the record's law {name!r} needs file, function and sha256")
+        path = Path(entry["file"])
+        try:
+            digest = file_sha256(path)
+        except OSError as exc:
+            raise UserError(f"{source}: the recorded law file {path} cannot be read: "
+                            f"{exc.strerror or exc}") from None
+        if digest != entry["sha256"]:
+            raise UserError(f"{source}: the law file {path} has changed since the record "
+                            f"(SHA-256 {digest[:12]}..., recorded {entry['sha256'][:12]}...)")
+        try:
+            load_law(f"{path}:{entry['function']}")
+        except LawError as exc:
+            raise UserError(f"{source}: {exc}") from None
 
 
 def read(path: Path) -> dict[str, Any]:
@@ -192,6 +242,7 @@ def apply(args: argparse.Namespace, command: str, defaults: dict[str, Any]):
             setattr(args, key, tuple(value) if isinstance(value, list) and key == "window"
                     else value)
     _check_log(record, source)
+    load_recorded_laws(record, source)
     args.record_source = source
     gimbal = None
     if "gimbal" in defaults:

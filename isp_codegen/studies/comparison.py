@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..config import Config, default_config, load_config
-from ..controllers import controller_info
+from ..controllers import BUILTIN_NAMES, controller_info, is_controller
 from ..errors import SimulationDiverged, UserError
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..loop.run_spec import RunSpec, SettingError
@@ -309,14 +309,21 @@ METRICS_COLUMNS = (
 
 
 def parse_controllers(text: str | None) -> tuple[str, ...]:
-    """--controllers a,b: known names, in the order of every table."""
+    """--controllers a,b: known names (afsmc, pid, smc, none, a law loaded in this process)
+    or law files PATH.py:FUNCTION (loaded now); the built-ins in the order of every table,
+    then the others in the order given."""
+    from ..laws import load_law, looks_like_law_file
+
     if text is None:
         return CONTROLLERS
     names = [n.strip() for n in text.split(",") if n.strip()]
-    unknown = [n for n in names if n not in CONTROLLERS]
+    names = [load_law(n).name if looks_like_law_file(n) else n for n in names]
+    unknown = [n for n in names if not is_controller(n)]
     if unknown or not names:
-        raise UserError(f"--controllers {text!r}: use names among {', '.join(CONTROLLERS)}")
-    return tuple(n for n in CONTROLLERS if n in names)
+        raise UserError(f"--controllers {text!r}: use names among {', '.join(BUILTIN_NAMES)} "
+                        f"or law files PATH.py:FUNCTION")
+    return tuple(n for n in CONTROLLERS if n in names) + \
+        tuple(dict.fromkeys(n for n in names if n not in CONTROLLERS))
 
 
 def _hardware_specs(controllers, config: Config, specs: dict[str, RunSpec], motion,
