@@ -283,11 +283,7 @@ def copy_sources(controller: str, out_dir: Path,
     Each file is written under a temporary name and moved into place, so a failure
     never leaves a half-written file.
     """
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise UserError(f"{out_dir}: --out must be a folder, and this is a file")
-    if not out_dir.parent.exists():
-        raise UserError(f"{out_dir}: folder {out_dir.parent} does not exist")
+    check_out_dir(out_dir)
     m = gimbal_model(gimbal)
     sources = source_files(controller, m)
     texts = {path.name: path.read_text() for path in sources}
@@ -301,6 +297,22 @@ def copy_sources(controller: str, out_dir: Path,
             texts[c_name], controller, fields, values,
             f"{config_source}: [{controller}] for the gimbal {m.name!r}, T_s = {sample_time:g} s "
             f"({origin}), [simulation] torque_limit (0: none), hold_initial = 1")
+    return write_sources(texts, out_dir)
+
+
+def check_out_dir(out_dir: Path) -> None:
+    """``isp embed --out``: a folder, or one to create in an existing folder."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"{out_dir}: --out must be a folder, and this is a file")
+    if not out_dir.parent.exists():
+        raise UserError(f"{out_dir}: folder {out_dir.parent} does not exist")
+
+
+def write_sources(texts: dict[str, str], out_dir: Path) -> list[Path]:
+    """Write each file name -> text into ``out_dir`` (created), each under a temporary
+    name moved into place, so that a failure never leaves a half-written file."""
+    out_dir = Path(out_dir)
     out_dir.mkdir(exist_ok=True)
     written = []
     for name, text in texts.items():

@@ -32,9 +32,17 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..controllers import controller_info
+
     gimbal, config = gimbal_and_config(args)
-    written = copy_sources(args.controller, args.out, gimbal,
-                           config if args.config is not None else None, str(args.config))
+    if controller_info(args.controller).written:  # a law written in Python: its C printed now
+        from ..board.law_c import copy_law_sources
+
+        copy = copy_law_sources
+    else:
+        copy = copy_sources
+    written = copy(args.controller, args.out, gimbal,
+                   config if args.config is not None else None, str(args.config))
     for path in written:
         print(path)
     return 0
