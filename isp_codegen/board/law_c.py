@@ -225,7 +225,8 @@ def _header(law: Law, gimbal: GimbalModel, prefix: str, reads: dict[str, bool]) 
     states = "\n".join(f"  isp_real {name}[{n}];  /* the law's state {name} */"
                        for name in law.states)
     source = f" of {law.source.name}" if law.source else ""
-    read = [k for k, v in reads.items() if v]
+    reads_text = ", ".join(k for k, v in reads.items() if v) or \
+        "none of dw, specific_force, t, ddq_ref"
     return f"""/*
  * Written by `isp embed` (isp_codegen board/law_c.py) for the law {_comment(law.name)}{_comment(source)}
  * ({_comment(law.title)}) on the gimbal {_comment(gimbal.name)!r}. Do not edit: run `isp embed` again.
@@ -236,7 +237,7 @@ def _header(law: Law, gimbal: GimbalModel, prefix: str, reads: dict[str, bool]) 
  *   every T_s:  {prefix}_step(&s, &p, q, dq, w, dw, specific_force, tau);
  * q, dq, tau: per joint in the gimbal's state order [{', '.join(gimbal.joints)}] [rad, rad/s, N m];
  * w: base rates in B [rad/s]; dw: their derivative [rad/s^2]; specific_force: an
- * accelerometer's reading at O in B [m/s^2]. This law reads: {', '.join(read) or 'none of dw, specific_force, t, ddq_ref'}
+ * accelerometer's reading at O in B [m/s^2]. This law reads: {reads_text}
  * (an input it does not read may be zeros).
  * No heap, no globals, only <math.h>; isp_real is double, or float with -DISP_REAL_FLOAT.
  * Do not compile with -ffast-math (it removes the compensated sum of the reference).
@@ -298,7 +299,7 @@ def _source(law: Law, gimbal: GimbalModel, prefix: str, functions: LawFunctions,
     n = gimbal.n
     macros = "\n".join(f"#define ISP_{name.upper()} {name}f" for name in _MATH)
     macros_double = "\n".join(f"#define ISP_{name.upper()} {name}" for name in _MATH)
-    vector = lambda name, size=n: [f"{name}[{k}]" for k in range(size)]  # noqa: E731
+    vector = lambda name, size=n: [f"{name}[{k}]" for k in range(size)]
     reference = c_function(
         functions.reference, f"{prefix}_reference",
         [f"const isp_real q_ref[{n}]", "const isp_real w[3]", "const isp_real dw[3]",
@@ -327,8 +328,8 @@ def _source(law: Law, gimbal: GimbalModel, prefix: str, functions: LawFunctions,
                             for k, v in enumerate(value))
     euler = "\n".join(f"  s->{name}[{k}] += p->sample_time * rates[{j * n + k}];"
                       for j, name in enumerate(law.states) for k in range(n))
-    return f"""/* Written by `isp embed` (isp_codegen board/law_c.py): the law {_comment(law.name)} on the gimbal
- * {_comment(gimbal.name)!r}. Do not edit: run `isp embed` again. */
+    return f"""/* Written by `isp embed` (isp_codegen board/law_c.py): the law {_comment(law.name)}
+ * on the gimbal {_comment(gimbal.name)!r}. Do not edit: run `isp embed` again. */
 #include "{prefix}.h"
 
 #include <math.h>
