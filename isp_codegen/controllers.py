@@ -133,16 +133,14 @@ def _written_info(law) -> ControllerInfo:
 def register_law(law) -> ControllerInfo:
     """Make a law written in Python (``laws.Law``) a controller under its name.
 
-    A law loaded again from the same file (edited since) replaces its entry; ValueError
-    for a built-in's name, or a name that a law of another file already has.
+    The last law loaded under a name is the one that name flies (a law file edited and
+    loaded again, or another file's law of the same name: the caches of the loops are
+    keyed by :attr:`ControllerInfo.identity`, so nothing of the earlier one is flown).
+    ValueError for a built-in controller's name.
     """
     if law.name in BUILTIN_NAMES and not law.builtin:
         raise ValueError(f"{law.where}: the law's name {law.name!r} is a built-in "
                          f"controller's; rename the function")
-    known = WRITTEN.get(law.name)
-    if known is not None and known.user_law.source != law.source:
-        raise ValueError(f"{law.where}: a law named {law.name!r} is already loaded from "
-                         f"{known.user_law.source or known.user_law.where}; rename one")
     WRITTEN[law.name] = _written_info(law)
     return WRITTEN[law.name]
 

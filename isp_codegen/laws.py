@@ -209,6 +209,7 @@ def load_law(text: str) -> Law:
     key = (str(path.resolve()), name)
     cached = _LOADED.get(key)
     if cached is not None and cached.sha256 == sha:
+        register_law(cached)   # the name flies this file's law again
         return cached
     module = _import_file(path, sha)
     found = getattr(module, name, None)

@@ -205,7 +205,7 @@ def _jacobians(loop: ClosedLoop, held: ClosedLoop) -> ca.Function:
     ``held`` is the same loop sampled: its plant integrates the held torque
     ``tau_held``, so its rate's Jacobian in ``tau_held`` is the plant's d(ddq)/d(tau).
     """
-    key = (loop.controller, loop.plant, loop.key)
+    key = (loop.info.identity, loop.plant, loop.key)
     if key in _JACOBIANS:
         return _JACOBIANS[key]
     m = loop.n
@@ -237,7 +237,7 @@ def _jacobians(loop: ClosedLoop, held: ClosedLoop) -> ca.Function:
 
 def _held_loop(loop: ClosedLoop) -> ClosedLoop:
     """``loop`` sampled (its plant flying a held torque), built once per loop."""
-    key = (loop.controller, loop.plant, loop.key)
+    key = (loop.info.identity, loop.plant, loop.key)
     if key not in _HELD:
         _HELD[key] = ClosedLoop(loop.controller, loop.plant, True, loop.gimbal)
     return _HELD[key]

@@ -108,7 +108,9 @@ def check_step(spec, q0) -> StabilityLimits:
     controller, step = spec.controller, spec.step
     sample_period = spec.sample_time if spec.sampled else None
     loop_key = spec.gimbal_model.loop_key
-    key = (controller, spec.plant, loop_key, _exact(spec.bodies),
+    from ..controllers import controller_info
+
+    key = (controller_info(controller).identity, spec.plant, loop_key, _exact(spec.bodies),
            _exact(spec.law_params), _exact(spec.options), np.asarray(q0, dtype=float).tobytes(),
            sample_period)
     limits = _CHECKED.get(key)

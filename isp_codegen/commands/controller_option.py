@@ -32,10 +32,16 @@ def controller_list(text: str) -> str:
     """``--controllers a,b`` (argparse's ``type``): each a built-in name or a law file
     (loaded now, so that the config read after it knows its section), returned as the
     controllers' names joined by commas."""
-    names = [part.strip() for part in text.split(",") if part.strip()]
-    if not names:
+    parts = [part.strip() for part in text.split(",") if part.strip()]
+    if not parts:
         raise argparse.ArgumentTypeError(f"{text!r} names no controller")
-    return ",".join(controller_name(name) for name in names)
+    names = {}
+    for part in parts:
+        name = controller_name(part)
+        if names.setdefault(name, part) != part:  # two files' laws of one name
+            raise argparse.ArgumentTypeError(f"{names[name]} and {part} are both named "
+                                             f"{name!r}: rename one of the functions")
+    return ",".join(names)
 
 
 def add_controller_argument(parser: argparse.ArgumentParser, help: str, **kwargs) -> None:

@@ -3,8 +3,8 @@
 Building a :class:`~isp_codegen.loop.closed_loop.ClosedLoop` composes CasADi graphs
 (tenths of a second to seconds) and building its compiled backend runs the C compiler
 (or takes the library from the cache): :func:`closed_loop` and :func:`backend_for`
-build each once per process, keyed by controller, plant, sampling and the gimbal's
-``loop_key``. ``simulate`` flies them and ``analysis.linearize`` linearizes them, so
+build each once per process, keyed by controller (a law file's with its content's
+hash: ``ControllerInfo.identity``), plant, sampling and the gimbal's ``loop_key``. ``simulate`` flies them and ``analysis.linearize`` linearizes them, so
 that this module, not ``simulate``, is what both import (no import circle through
 ``analysis.stability``, which ``simulate`` uses).
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable
 
+from ..controllers import controller_info
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from .closed_loop import ClosedLoop
 from .compiled import CasadiBackend, CompiledBackend, CompileError, build
@@ -26,7 +27,7 @@ def closed_loop(controller: str, plant: str, sampled: bool = False,
     """The loop of ``controller`` on ``gimbal`` (None: the paper preset), built once per
     process."""
     gimbal = gimbal_model(gimbal)
-    key = (controller, plant, sampled, gimbal.loop_key)
+    key = (controller_info(controller).identity, plant, sampled, gimbal.loop_key)
     if key not in _LOOPS:
         _LOOPS[key] = ClosedLoop(controller, plant, sampled, gimbal)
     return _LOOPS[key]
@@ -39,7 +40,7 @@ def backend_for(controller: str, plant: str, backend: str = "auto",
     if backend not in ("auto", "compiled", "casadi"):
         raise ValueError(f"unknown backend {backend!r}")
     gimbal = gimbal_model(gimbal)
-    key = (controller, plant, sampled, backend, gimbal.loop_key)
+    key = (controller_info(controller).identity, plant, sampled, backend, gimbal.loop_key)
     if key in _BACKENDS:
         return _BACKENDS[key]
     loop = closed_loop(controller, plant, sampled, gimbal)

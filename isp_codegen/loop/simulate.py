@@ -471,6 +471,10 @@ def _fastest_pole(loop: ClosedLoop, spec: RunSpec, x_last: np.ndarray):
     mass = loop.gimbal.mass_matrix(np.asarray(state["q"], dtype=float).ravel(), spec.bodies)
     inertia = np.diag(mass)
     params = spec.law_params
+    if loop.written:  # no gain to read: the fastest pole of the loop linearized at x_last
+        pole, k = _linearized_pole(loop, spec, x_last)
+        return loop.joints[k], pole * inertia[k], "effective rate gain", float(inertia[k]), \
+            pole, None
     if not loop.info.sliding:
         gain, name, sigma = np.asarray(params.kd, dtype=float), "kd", None
     else:
@@ -489,6 +493,21 @@ def _fastest_pole(loop: ClosedLoop, spec: RunSpec, x_last: np.ndarray):
     if sigma is not None and sigma[k] > np.asarray(params.sigma0, dtype=float)[k] + 0.1 * params.a[k]:
         grown = float(sigma[k])
     return loop.joints[k], float(gain[k]), name, float(inertia[k]), float(pole[k]), grown
+
+
+def _linearized_pole(loop: ClosedLoop, spec: RunSpec, x: np.ndarray) -> tuple[float, int]:
+    """(|lambda| [rad/s], the joint it moves most) of the fastest eigenvalue of the loop's
+    rate linearized at the state x, on a still, level base."""
+    xs = ca.SX.sym("x", loop.state.size)
+    motion = ca.DM([0.0] * 6 + [0.0, 0.0, -loop.gimbal.gravity])
+    p = loop.parameter_vector(spec.bodies, spec.law_params, spec.options, spec.sample_time)
+    rate = loop.rhs(xs, motion, p, *([0.0] if loop.hardware else []))[0]
+    jacobian = np.array(ca.Function("a", [xs], [ca.jacobian(rate, xs)])(x))
+    values, vectors = np.linalg.eig(jacobian)
+    k = int(np.argmax(np.abs(values)))
+    start, _ = loop.state.offsets["dq"]
+    joint = int(np.argmax(np.abs(vectors[start:start + loop.n, k])))
+    return float(np.abs(values[k])), joint
 
 
 def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpec,
@@ -527,7 +546,7 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpe
         if pole * period >= ZOH_STABLE_POLE_T:
             lower = {"pid": "pid.kd", "afsmc": "afsmc.a or the slope of afsmc.outputs at s = 0"}
             fix += (f" above {pole / ZOH_STABLE_POLE_T:.3g} Hz or lower "
-                    f"{lower.get(controller, f'{controller}.a')}")
+                    f"{lower.get(controller, f'{controller}.a' if loop.info.sliding else f'the gains of {controller}')}")
         message = (where + f"the controller sampled at {spec.controller_rate:g} Hz is too slow "
                    f"for this loop: {why}, and a zero-order hold is stable only for pole x "
                    f"T_s < {ZOH_STABLE_POLE_T:g} (here {pole * period:.3g}); {fix}{adapted}"

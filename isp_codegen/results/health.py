@@ -267,7 +267,7 @@ def _gains(result, keep: np.ndarray, settings, params,
            axes: tuple[str, ...]) -> dict[str, dict[str, Any]]:
     """The trend of each adaptive gain (sigma_i, f_ij), over the kept samples."""
     states = getattr(result, "states", None) or {}
-    if "sigma" not in states:
+    if "sigma" not in states or "f" not in states:   # the sliding-mode laws' own states
         return {}
     t = np.asarray(result.t, dtype=float)[keep]
     a = _param(params, "a")
