@@ -545,8 +545,9 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpe
         fix = "raise the controller rate"
         if pole * period >= ZOH_STABLE_POLE_T:
             lower = {"pid": "pid.kd", "afsmc": "afsmc.a or the slope of afsmc.outputs at s = 0"}
+            fallback = f"{controller}.a" if loop.info.sliding else f"the gains of {controller}"
             fix += (f" above {pole / ZOH_STABLE_POLE_T:.3g} Hz or lower "
-                    f"{lower.get(controller, f'{controller}.a' if loop.info.sliding else f'the gains of {controller}')}")
+                    f"{lower.get(controller, fallback)}")
         message = (where + f"the controller sampled at {spec.controller_rate:g} Hz is too slow "
                    f"for this loop: {why}, and a zero-order hold is stable only for pole x "
                    f"T_s < {ZOH_STABLE_POLE_T:g} (here {pole * period:.3g}); {fix}{adapted}"
