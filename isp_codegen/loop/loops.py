@@ -5,7 +5,8 @@ Building a :class:`~isp_codegen.loop.closed_loop.ClosedLoop` composes CasADi gra
 (or takes the library from the cache): :func:`closed_loop` and :func:`backend_for`
 build each once per process, keyed by controller (a law file's with its content's
 hash: ``ControllerInfo.identity``), plant, sampling and the gimbal's ``loop_key``.
-``simulate`` flies them and ``analysis.linearize`` linearizes them, so that this module, not ``simulate``, is what both import (no import circle through
+``simulate`` flies them and ``analysis.linearize`` linearizes them, so that this
+module, not ``simulate``, is what both import (no import circle through
 ``analysis.stability``, which ``simulate`` uses).
 """
 from __future__ import annotations
