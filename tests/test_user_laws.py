@@ -346,3 +346,19 @@ def test_law_c_escapes_what_reaches_a_comment(tmp_path):
 
     assert "*/" not in _comment("cam */ oops /* x")
     assert textwrap.dedent(_comment("a")) == "a"
+
+
+def test_the_hardware_loop_flies_a_laws_embedded_c_as_the_simulator_samples_it(law_file):
+    """With ideal sensors, the hardware loop (the law's C, sampled every step, fed the true
+    dw and specific force) is the simulated loop sampled at 1/step, to the C's rounding."""
+    from isp_codegen.board.hardware import simulate_hardware
+
+    name = _load(law_file, "exact_model")
+    model = gimbal_model("paper-imbalanced")
+    config = default_config(model)
+    motion = motion_from_spec("boat", config)
+    board = simulate_hardware(name, motion, 0.05, config, log_every=1, gimbal=model)
+    flown = simulate(name, motion, 0.05, config, controller_rate=1 / config.simulation.step,
+                     log_every=1, gimbal=model)
+    scale = np.max(np.abs(flown.tau))
+    np.testing.assert_allclose(board.tau, flown.tau[:len(board.tau)], rtol=0, atol=1e-8 * scale)

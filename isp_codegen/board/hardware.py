@@ -70,6 +70,7 @@ import numpy as np
 
 from .. import __version__
 from ..config import Config, HardwareSettings, default_config
+from ..controllers import BUILTIN_NAMES, controller_info, is_controller
 from ..errors import SimulationDiverged, UserError
 from ..files import json_safe
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
@@ -79,7 +80,6 @@ from ..loop.compiled import c_source as loop_source
 from ..loop.run_spec import RunSpec, sample_steps
 from ..loop.simulate import Result, RunLog, chunks, start_of_run
 from ..motion.knots import describe_knots, motion_knots
-from ..params import CONTROLLERS
 from . import embedded
 
 #: The driver (``c/hardware.c``): compiled after the closed loop's translation unit.
@@ -100,7 +100,39 @@ SENSORS = Layout([
     Block("sample_time", 1),         # T_s [s]
 ])
 #: Controller state fields not logged (bookkeeping of the reference's integration).
-_UNLOGGED_STATE = ("q_ref_carry", "dq_ref", "started")
+_UNLOGGED_STATE = ("q_ref_carry", "dq_ref", "ddq_ref", "started", "t")
+
+
+def controller_files(controller: str, model: GimbalModel) -> list[Path]:
+    """The embedded controller's .h and .c: a built-in's generated files, or a law written
+    in Python printed into the cache (``law_c``)."""
+    if controller_info(controller).written:
+        from .law_c import cached_sources
+
+        return cached_sources(controller, model)
+    return embedded.source_files(controller, model)
+
+
+def controller_manifest(controller: str, model: GimbalModel) -> dict:
+    """The fields of the embedded controller's structs (``embedded.manifest``'s shape)."""
+    info = controller_info(controller)
+    if info.written:
+        from .law_c import manifest
+
+        return manifest(info.user_law, model.n)
+    return embedded.manifest(controller, model)
+
+
+def controller_values(spec: RunSpec, sample_time: float, limit: np.ndarray,
+                      model: GimbalModel) -> dict[str, np.ndarray]:
+    """The embedded controller's parameter struct for the run (``parameter_values``)."""
+    info = controller_info(spec.controller)
+    if info.written:
+        from .law_c import parameter_values
+
+        return parameter_values(info.user_law, spec.law_params, model.n, sample_time, limit)
+    return embedded.parameter_values(spec.controller, spec.law_params, sample_time, limit,
+                                     gimbal=model)
 
 
 def struct_dtype(fields: list[dict], precision: str) -> np.dtype:
@@ -116,7 +148,7 @@ def hardware_loop(controller: str, plant: str, gimbal: GimbalModel | None) -> Cl
     """The closed loop in its hardware mode (once per process), on ``gimbal`` (None: the
     paper preset)."""
     gimbal = gimbal_model(gimbal)
-    key = (controller, plant, gimbal.loop_key)
+    key = (controller_info(controller).identity, plant, gimbal.loop_key)
     if key not in _LOOPS:
         _LOOPS[key] = ClosedLoop(controller, plant, gimbal=gimbal, hardware=True)
     return _LOOPS[key]
@@ -132,6 +164,8 @@ def _defines(loop: ClosedLoop, controller_source: Path, controller: str) -> str:
                for name, (offset, _) in SENSORS.offsets.items()),
              f"#define CTRL_PREFIX isp_{controller}",
              f'#define CTRL_SOURCE "{controller_source.name}"']
+    if loop.info.written:  # its step takes the base's dw and specific force beside w
+        lines.append("#define CTRL_TAKES_BASE_MOTION 1")
     return "\n".join(lines) + "\n"
 
 
@@ -142,7 +176,7 @@ def c_source(controller: str, plant: str = "full", gimbal: GimbalModel | None = 
     ``c/hardware.c``."""
     model = gimbal_model(gimbal)
     loop = hardware_loop(controller, plant, model)
-    files = embedded.source_files(controller, model)
+    files = controller_files(controller, model)
     source = next(path for path in files if path.suffix == ".c")
     return loop_source(loop) + _defines(loop, source, controller) + DRIVER_SOURCE.read_text()
 
@@ -179,7 +213,7 @@ def build(controller: str, plant: str = "full", precision: str = "double",
     """
     model = gimbal_model(gimbal)
     loop = hardware_loop(controller, plant, model)
-    key = (controller, plant, precision, model.loop_key)
+    key = (controller_info(controller).identity, plant, precision, model.loop_key)
     if key in _LIBRARIES:
         return _LIBRARIES[key]
     cc = compiler()
@@ -188,7 +222,7 @@ def build(controller: str, plant: str = "full", precision: str = "double",
     on = f" on the gimbal {model.name}"
     built = build_library(
         c_source(controller, plant, model), f"isp_hw_{controller}_{plant}_{precision}_{loop.key}",
-        includes=embedded.source_files(controller, model),
+        includes=controller_files(controller, model),
         flags=["-DISP_REAL_FLOAT"] if precision == "float" else [], cc=cc, notify=notify,
         message=f"compiling the embedded {controller} controller in the loop ({precision}{on})")
     handle = built.handle
@@ -204,7 +238,7 @@ def build(controller: str, plant: str = "full", precision: str = "double",
         _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
     sizes = np.zeros(3, dtype=np.int64)
     handle.isp_hw_sizes(sizes)
-    info = embedded.manifest(controller, model)
+    info = controller_manifest(controller, model)
     params_dtype = struct_dtype(info["params"], precision)
     state_dtype = struct_dtype(info["state"], precision)
     if (params_dtype.itemsize, state_dtype.itemsize) != (int(sizes[1]), int(sizes[2])):
@@ -241,8 +275,9 @@ def hardware_spec(controller: str, config: Config | None, duration: float, *,
     sampled at ``[hardware] sample_rate`` (``hardware.sample_rate`` names its errors; 0
     is a sample every step, and a period longer than the run is flown, its one sample
     at t = 0)."""
-    if controller not in CONTROLLERS:
-        raise UserError(f"unknown controller {controller!r}; choose from {', '.join(CONTROLLERS)}")
+    if not is_controller(controller):
+        raise UserError(f"unknown controller {controller!r}; choose from "
+                        f"{', '.join(BUILTIN_NAMES)} or a law file PATH.py:FUNCTION")
     model = gimbal_model(gimbal)
     config = config if config is not None else default_config(model)
     hw = hardware if hardware is not None else config.hardware
@@ -314,8 +349,7 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
     p = loop.parameter_vector(spec.bodies, None, spec.options,
                               motor_rate=2 * math.pi * hw.motor_bandwidth)
     limit = np.asarray(spec.options.torque_limit, dtype=float)
-    values = embedded.parameter_values(spec.controller, spec.law_params, sample_time, limit,
-                                       gimbal=model)
+    values = controller_values(spec, sample_time, limit, model)
     params = np.zeros(1, dtype=library.params_dtype)
     for name, value in values.items():
         params[name] = value

@@ -501,3 +501,38 @@ def copy_law_sources(controller: str, out_dir, gimbal: GimbalModel,
     texts = sources(controller, gimbal, config.params_of(controller), sample_time,
                     config.simulation.torque_limit if given else None, note)
     return write_sources(texts, out_dir)
+
+
+def manifest(law: Law, n: int) -> dict[str, list[dict]]:
+    """Every field of ``isp_<law>_params`` and ``isp_<law>_state`` in declaration order,
+    as ``embedded.manifest`` lists a built-in's: ``{"name", "shape", "ctype"}``."""
+    real = lambda name, shape=(n,): {"name": name, "shape": list(shape), "ctype": "isp_real"}
+    integer = lambda name: {"name": name, "shape": [], "ctype": "int"}
+    params = [real("sample_time", ()), *(real(name) for name in law.params), real("torque_limit"),
+              real("q_ref0"), integer("hold_initial")]
+    state = [real("q_ref"), real("q_ref_carry"), real("dq_ref"), real("ddq_ref"),
+             integer("started"), real("t", ()), *(real(name) for name in law.states)]
+    return {"params": params, "state": state}
+
+
+def cached_sources(controller: str, gimbal: GimbalModel) -> list:
+    """The law's .h and .c for ``gimbal`` in the cache (written once per content, each
+    file moved into place whole), for the hardware loop to compile: its parameters are
+    the loop's to fill, so the defaults are the law's declared ones."""
+    import hashlib
+
+    from ..config import default_config
+    from ..folders import usable_cache_dir
+    from .embedded import write_sources
+
+    law = controller_info(controller).user_law
+    config = default_config(gimbal)
+    texts = sources(controller, gimbal, config.params_of(controller), config.simulation.step,
+                    note="the law's declared parameters (the hardware loop sets its own)")
+    digest = hashlib.sha256("\0".join(texts.values()).encode()).hexdigest()[:16]
+    folder = usable_cache_dir() / "laws" / f"{law.name}-{digest}"
+    paths = [folder / name for name in texts]
+    if not all(path.exists() for path in paths):
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        write_sources(texts, folder)
+    return paths

@@ -84,7 +84,20 @@ static void hw_sample(hw_context* c, double* x, const double* m0, const double* 
     c->bias_walk[i] = hw[HW_BIAS_PHI] * c->bias_walk[i]
                       + hw[HW_BIAS_INNOVATION_STD] * xi[N_GYRO + i];
   }
+#ifdef CTRL_TAKES_BASE_MOTION
+  {
+    /* A law written in Python reads the base's dw and specific force too: the true ones
+     * at the sample (no accelerometer model). */
+    isp_real dw[3], force[3];
+    for (i = 0; i < 3; ++i) {
+      dw[i] = (isp_real)m0[3 + i];
+      force[i] = (isp_real)m0[6 + i];
+    }
+    CTRL(_step)(&c->cs, &c->cp, q, dq, w, dw, force, tau);
+  }
+#else
   CTRL(_step)(&c->cs, &c->cp, q, dq, w, tau);
+#endif
   for (i = 0; i < NQ; ++i) {
     if (hw[HW_DELAY] != 0) {
       x[X_TAU_HELD + i] = c->tau_pending[i];
