@@ -163,7 +163,7 @@ def test_parameters_of_another_gimbal_are_refused():
 
 
 @pytest.mark.parametrize("argv, problem", [
-    (["--controller", "lqr"], "invalid choice: 'lqr'"),
+    (["--controller", "lqr"], "unknown controller 'lqr'"),
     (["--controller", "pid", "--gimbal", "no/such/gimbal.toml"], "no such gimbal file"),
     (["--controller", "pid", "--gimbal", "pan-tlit"], "neither a gimbal preset"),
 ])
