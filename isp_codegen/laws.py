@@ -169,11 +169,6 @@ def law(params: dict[str, Any] | None = None, states: dict[str, Any] | None = No
     return decorate
 
 
-def file_sha256(path: Path) -> str:
-    """The SHA-256 of a law file's bytes (what a record holds)."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def looks_like_law_file(text: str) -> bool:
     """Whether ``--controller`` text names a law in a file (``PATH.py:FUNCTION``)."""
     path, sep, name = text.rpartition(":")

@@ -138,7 +138,7 @@ def law_files(arguments: dict[str, Any]) -> dict[str, dict[str, str]]:
 
 def load_recorded_laws(record: dict[str, Any], source: str) -> None:
     """Load the law files a record names, each refused when its bytes have changed."""
-    from ..laws import LawError, file_sha256, load_law
+    from ..laws import LawError, load_law
 
     laws = record.get("laws") or {}
     if not isinstance(laws, dict):
@@ -148,14 +148,7 @@ def load_recorded_laws(record: dict[str, Any], source: str) -> None:
                                                 for k in ("file", "function", "sha256"))):
             raise UserError(f"{source}: the record's law {name!r} needs file, function and sha256")
         path = Path(entry["file"])
-        try:
-            digest = file_sha256(path)
-        except OSError as exc:
-            raise UserError(f"{source}: the recorded law file {path} cannot be read: "
-                            f"{exc.strerror or exc}") from None
-        if digest != entry["sha256"]:
-            raise UserError(f"{source}: the law file {path} has changed since the record "
-                            f"(SHA-256 {digest[:12]}..., recorded {entry['sha256'][:12]}...)")
+        check_unchanged(path, entry["sha256"], "law file", source)
         try:
             load_law(f"{path}:{entry['function']}")
         except LawError as exc:
@@ -259,11 +252,16 @@ def _check_log(record: dict[str, Any], source: str) -> None:
         return
     spec = record.get("arguments", {}).get("motion", "")
     path = Path(spec[4:]) if spec.startswith("csv:") else Path(motion["path"])
+    check_unchanged(path, motion["sha256"], "log", source)
+
+
+def check_unchanged(path: Path, recorded: str, what: str, source: str) -> None:
+    """A file a record names (a log, a law file) must still hold the bytes it recorded."""
     try:
         digest = hashlib.sha256(path.read_bytes()).hexdigest()
     except OSError as exc:
-        raise UserError(f"{source}: the recorded log {path} cannot be read: "
+        raise UserError(f"{source}: the recorded {what} {path} cannot be read: "
                         f"{exc.strerror or exc}") from None
-    if digest != motion["sha256"]:
-        raise UserError(f"{source}: the log {path} has changed since the record (SHA-256 "
-                        f"{digest[:12]}..., recorded {motion['sha256'][:12]}...)")
+    if digest != recorded:
+        raise UserError(f"{source}: the {what} {path} has changed since the record (SHA-256 "
+                        f"{digest[:12]}..., recorded {recorded[:12]}...)")
