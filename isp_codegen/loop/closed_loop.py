@@ -42,6 +42,15 @@ first rows of the three-axis law, the third row idle (zero error, no gains, no
 cross gains, f and gamma zero in its row and column), so the two joints get
 exactly the law's two-axis form (:func:`law_on_joints`).
 
+A law written in Python (``isp_codegen.laws``: the built-in ``none``, a user's
+``PATH.py:FUNCTION``) is composed the same way: evaluated on this loop's symbols
+(``law_inputs.LawInputs``: the joints, the reference and its rates from
+``los_rates``, the base motion, its parameters and states, the gimbal's generated
+functions with the bodies of p bound), its torque limited as the built-ins' is and
+its states integrated with the plant. Its parameters are blocks ``law.<name>`` of p,
+one entry per joint; a law that reads the time gets it as a state ``t`` (dt/dt = 1,
+which RK4 integrates exactly).
+
 One RK4 step is a CasADi function of (x, the base motion at t, t + h/2, t + h,
 h, p), where p packs every parameter (gimbal, friction options, controller) so
 that changing a parameter never needs a new compile. The base motion at one
@@ -220,7 +229,8 @@ class ClosedLoop:
 
     Parameters
     ----------
-    controller : "afsmc", "pid" or "smc".
+    controller : "afsmc", "pid", "smc", or a law written in Python by its name ("none",
+        a user's loaded law: see the module docstring).
     plant : "full", or "simplified" (the paper's Eq. 12: on the paper's chain of balanced,
         principal bodies only; see the module docstring).
     sampled : the controller sampled with zero-order hold (see the module docstring).
