@@ -19,6 +19,7 @@ from .errors import UserError
 COMMAND_MODULES = (
     "isp_codegen.commands.derive",
     "isp_codegen.commands.gimbals",
+    "isp_codegen.commands.gimbal",
     "isp_codegen.commands.config",
     "isp_codegen.commands.simulate",
     "isp_codegen.commands.compare",
