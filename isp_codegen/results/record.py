@@ -92,13 +92,14 @@ def build(command: str, arguments: dict[str, Any], config, motion,
     from ..config_toml import default_toml
 
     describe = getattr(motion, "describe", None)
+    laws = law_files(arguments)
     return {
         "record_version": RECORD_VERSION,
         "tool": {"name": "isp_codegen", "version": __version__},
         "generated": {"stamp": generated_stamp(), "banner": model.banner()},
         "command": command,
         "arguments": json_safe(arguments),
-        "command_line": command_line(command, arguments),
+        "command_line": command_line(command, _with_law_files(arguments, laws)),
         "reproduce": f"isp {command} --from-record FILE (FILE: this JSON, a figure or the report)",
         "config_file": None if config_file is None else str(config_file),
         "reproduced_from": reproduced_from,
@@ -107,7 +108,7 @@ def build(command: str, arguments: dict[str, Any], config, motion,
                                     else gimbal),
         "gimbal": None if gimbal is None else json_safe(gimbal.describe()),
         "motion": describe() if callable(describe) else {"name": getattr(motion, "name", "?")},
-        "laws": law_files(arguments),
+        "laws": laws,
         "versions": {"python": platform.python_version(), "numpy": np.__version__,
                      "casadi": ca.__version__, "platform": platform.platform()},
     }
@@ -133,6 +134,23 @@ def law_files(arguments: dict[str, Any]) -> dict[str, dict[str, str]]:
         if law is not None and law.source is not None:
             out[name] = {"file": str(Path(law.source).resolve()),
                          "function": law.function.__name__, "sha256": law.sha256}
+    return out
+
+
+def _with_law_files(arguments: dict[str, Any], laws: dict[str, dict[str, str]]) -> dict:
+    """The arguments with each law loaded from a file named as ``FILE.py:FUNCTION``, as
+    a command line must name it."""
+    def named(name: str) -> str:
+        entry = laws.get(name)
+        return f"{entry['file']}:{entry['function']}" if entry else name
+
+    out = dict(arguments)
+    if isinstance(out.get("controller"), str):
+        out["controller"] = named(out["controller"])
+    elif isinstance(out.get("controller"), (list, tuple)):
+        out["controller"] = [named(n) for n in out["controller"]]
+    if isinstance(out.get("controllers"), str):
+        out["controllers"] = ",".join(named(n) for n in out["controllers"].split(","))
     return out
 
 
