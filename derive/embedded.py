@@ -238,8 +238,18 @@ def _sliding_fields(n: int, defaults: dict, fuzzy: bool) -> tuple[Field, ...]:
         fields.append(Field("outputs", (n, N_SETS), "N m", "Phi per axis as in afsmc; only "
                             "the PB column is used: u_f = Phi_PB sign(s)", default=d["outputs"]))
     fields += [
-        Field("f0", m, "-", "f at init (the paper gives none: identity)", default=d["f0"]),
+        Field("f0", m, "-", "f at init (the paper gives none: identity), and where f leaks to",
+              default=d["f0"]),
         Field("sigma0", v, "N m s/rad", "sigma at init", default=d["sigma0"]),
+        # The robust modifications of the adaptation (derive.controllers.robust_rates).
+        Field("f_leak", v, "1/s", "leakage of f towards f0: df_ij/dt -= f_leak_i (f_ij - f0_ij) "
+              "(0: none, the paper)", default=d["f_leak"]),
+        Field("e_mod", v, "1/rad", "e-modification: f_leak_i and leak_i each get "
+              "e_mod_i |s_i| added (0: none)", default=d["e_mod"]),
+        Field("f_bound", v, "-", "projection: |f_ij - f0_ij| <= f_bound_i (0: no bound)",
+              default=d["f_bound"]),
+        Field("sigma_max", v, "N m s/rad", "projection: sigma_i <= sigma_max_i (0: no bound)",
+              default=d["sigma_max"]),
     ]
     return tuple(fields)
 
@@ -259,7 +269,7 @@ def joint_law(law: LawSpec, n: int) -> LawSpec:
         raise ValueError(f"a law on {n} joints: the laws have {LAW_AXES} axes")
 
     def kept(name: str, size: int) -> list[int]:
-        if name in ("f", "gamma", "df"):       # 3 x 3 row-major
+        if name in ("f", "f0", "gamma", "df"):       # 3 x 3 row-major
             return [LAW_AXES * i + j for i in range(n) for j in range(n)]
         width = size // LAW_AXES               # 1, or the rows of breakpoints and outputs
         return [width * i + k for i in range(n) for k in range(width)]

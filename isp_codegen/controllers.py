@@ -41,6 +41,11 @@ TABLE3_SLIDING = {
     "f0": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
     #: Not in the paper: sigma starts at zero.
     "sigma0": (0.0, 0.0, 0.0),
+    #: Not in the paper: the robust modifications of the adaptation, all off (0).
+    "f_leak": (0.0, 0.0, 0.0),
+    "e_mod": (0.0, 0.0, 0.0),
+    "f_bound": (0.0, 0.0, 0.0),
+    "sigma_max": (0.0, 0.0, 0.0),
 }
 #: The smc baseline: the sliding-mode law with its adaptation off (``params.SmcParams``).
 SMC_DEFAULTS = dict(TABLE3_SLIDING, gamma=((0.0,) * 3,) * 3, eta=(0.0, 0.0, 0.0))
@@ -69,7 +74,8 @@ class ControllerInfo:
     defaults: dict
 
 
-_SLIDING_PARAMETERS = ("c", "a", "gamma", "eta", "leak", "breakpoints", "outputs")
+_SLIDING_PARAMETERS = ("c", "a", "gamma", "eta", "leak", "breakpoints", "outputs", "f0",
+                       "f_leak", "e_mod", "f_bound", "sigma_max")
 
 #: Every controller, in the order of every table and JSON object.
 REGISTRY: dict[str, ControllerInfo] = {

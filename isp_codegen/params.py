@@ -125,6 +125,13 @@ class AfsmcParams:
     s = de + c e;  tau = -((a + sigma) s + f u_f);
     df_ij/dt = gamma_ij s_i u_f,j;  dsigma_i/dt = eta_i s_i^2 - leak_i sigma_i.
 
+    The robust modifications of the adaptation, all 0 (off) by default as in the paper
+    (``derive.controllers.robust_rates`` argues the bound each gives):
+    ``f_leak`` adds -f_leak_i (f_ij - f0_ij) to df_ij/dt, the leakage of f as
+    ``sigma_leak`` is that of sigma; ``e_mod`` adds e_mod_i |s_i| to both leaks
+    (e-modification); ``f_bound`` > 0 projects f onto |f_ij - f0_ij| <= f_bound_i and
+    ``sigma_max`` > 0 sigma onto sigma_i <= sigma_max_i.
+
     ``breakpoints`` are the seven [a1..a7] per axis of Table 3: fuzzy set k
     (NB, NM, ZO, PM, PB for k = 1..5) has its feet at a_k and a_(k+2) and its
     peak at a_(k+1); s is clamped to [a2, a6] so that the outer sets saturate.
@@ -134,7 +141,10 @@ class AfsmcParams:
     NOTE: ClassVar[str] = (
         "Adaptive fuzzy sliding-mode controller (paper Eq. 16-29, 42, Table 3).\n"
         "s = de + c e; tau = -((a + sigma) s + f u_f); df_ij/dt = gamma_ij s_i u_f,j;\n"
-        "dsigma_i/dt = eta_i s_i^2 - sigma_leak_i sigma_i. Rows are [roll, pitch, yaw].")
+        "dsigma_i/dt = eta_i s_i^2 - sigma_leak_i sigma_i. Rows are [roll, pitch, yaw].\n"
+        "Robust adaptation, 0 = off: f_leak adds -f_leak_i (f_ij - f0_ij) to df_ij/dt;\n"
+        "e_mod adds e_mod_i |s_i| to both leaks; f_bound projects f onto\n"
+        "|f_ij - f0_ij| <= f_bound_i; sigma_max projects sigma onto sigma_i <= sigma_max_i.")
 
     c: np.ndarray = _table3(TABLE3_SLIDING, "c", unit="1/s", doc="sliding-surface slope",
                             limit=Limit(low=0.0, low_open=True,
@@ -159,6 +169,24 @@ class AfsmcParams:
                              doc="initial adaptive matrix f (the paper does not give it)")
     sigma0: np.ndarray = _table3(TABLE3_SLIDING, "sigma0", unit="N m s/rad",
                                  doc="initial sigma", limit=NON_NEGATIVE)
+    f_leak: np.ndarray = _table3(TABLE3_SLIDING, "f_leak", unit="1/s",
+                                 doc="leakage on the fuzzy gain f towards f0, as sigma_leak "
+                                 "on sigma (0: none)", limit=NON_NEGATIVE)
+    e_mod: np.ndarray = _table3(TABLE3_SLIDING, "e_mod", unit="1/rad",
+                                doc="e-modification: e_mod |s| added to both leaks (0: none)",
+                                limit=NON_NEGATIVE)
+    f_bound: np.ndarray = _table3(TABLE3_SLIDING, "f_bound", unit="-",
+                                  doc="projection |f_ij - f0_ij| <= f_bound_i (0: no bound)",
+                                  limit=NON_NEGATIVE)
+    sigma_max: np.ndarray = _table3(TABLE3_SLIDING, "sigma_max", unit="N m s/rad",
+                                    doc="projection sigma_i <= sigma_max_i (0: no bound)",
+                                    limit=NON_NEGATIVE)
+
+    def robust_modifications(self) -> dict[str, np.ndarray]:
+        """The law inputs of the robust adaptation, by the law's names (f0 included: f
+        leaks towards it)."""
+        return {"f0": self.f0, "f_leak": self.f_leak, "e_mod": self.e_mod,
+                "f_bound": self.f_bound, "sigma_max": self.sigma_max}
 
 
 @dataclass(frozen=True)

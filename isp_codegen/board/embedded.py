@@ -60,8 +60,10 @@ MANIFEST = "embedded.json"
 #: The law fields of each controller's parameter struct (the others: sample_time,
 #: torque_limit, q_ref0, hold_initial).
 LAW_FIELDS = {
-    "afsmc": ("c", "a", "gamma", "eta", "leak", "breakpoints", "outputs", "f0", "sigma0"),
-    "smc": ("c", "a", "gamma", "eta", "leak", "outputs", "f0", "sigma0"),
+    "afsmc": ("c", "a", "gamma", "eta", "leak", "breakpoints", "outputs", "f0", "sigma0",
+              "f_leak", "e_mod", "f_bound", "sigma_max"),
+    "smc": ("c", "a", "gamma", "eta", "leak", "outputs", "f0", "sigma0",
+            "f_leak", "e_mod", "f_bound", "sigma_max"),
     "pid": ("kp", "ki", "kd"),
 }
 #: C field -> attribute of the project's parameter dataclass, where the names differ.
@@ -354,9 +356,10 @@ class DiscreteController:
         self.values = parameter_values(controller, law_params, sample_time, torque_limit,
                                        q_ref0, hold_initial, self.gimbal)
         self.sample_time = float(sample_time)
-        # The law's inputs have the C's field names; f0 and sigma0 only start the states.
+        # The law's inputs have the C's field names; sigma0 only starts its state (f0
+        # starts f and is where f leaks to).
         constants = {k: v for k, v in law_values(controller, law_params).items()
-                     if k not in ("f0", "sigma0")}
+                     if k != "sigma0"}
         info = controller_info(controller)
         if info.sliding:
             constants.setdefault("breakpoints", np.asarray(law_params.breakpoints, float))

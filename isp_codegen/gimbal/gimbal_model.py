@@ -22,8 +22,8 @@ The scaling keeps each joint's closed-loop error dynamics those of the paper's
 joint, for an inertia r_k times the paper's (every torque r_k times as large):
 
 - PID: kp, ki, kd times r_k.
-- Sliding mode (afsmc, smc): a, eta, sigma0 and the fuzzy outputs [N m] times
-  r_k; c, the breakpoints (on s) and sigma_leak unchanged; gamma_kl times
+- Sliding mode (afsmc, smc): a, eta, sigma0, sigma_max and the fuzzy outputs [N m]
+  times r_k; c, the breakpoints (on s), sigma_leak, f_leak, e_mod and f_bound unchanged; gamma_kl times
   r_k / r_l^2 and f0_kl times r_k / r_l (f maps joint l's fuzzy output, scaled by
   r_l, to joint k's torque, scaled by r_k).
 - Cross-joint entries (gamma_kl, f0_kl for k != l) come from the paper's cross
@@ -303,6 +303,8 @@ class GimbalModel:
                 gamma=self._cross(p.gamma, r[:, None] / r[None, :] ** 2),
                 breakpoints=p.breakpoints[rows].copy(), outputs=r[:, None] * p.outputs[rows],
                 sigma_leak=p.sigma_leak[rows].copy(), sigma0=r * p.sigma0[rows],
+                f_leak=p.f_leak[rows].copy(), e_mod=p.e_mod[rows].copy(),
+                f_bound=p.f_bound[rows].copy(), sigma_max=r * p.sigma_max[rows],
                 f0=self._cross(p.f0, r[:, None] / r[None, :]))
         return out
 

@@ -111,7 +111,8 @@ class PythonLoop:
         e, de = xs["q"] - xs["q_ref"], xs["dq"] - dq_ref
         tau, dsigma, df, _, _ = self._f["afsmc_law"](
             e, de, xs["sigma"], xs["f"], ps["c"], ps["a"], ps["gamma"], ps["eta"], ps["leak"],
-            ps["breakpoints"], ps["outputs"])
+            ps["breakpoints"], ps["outputs"], ps["f0"], ps["f_leak"], ps["e_mod"],
+            ps["f_bound"], ps["sigma_max"])
         limit = ps["torque_limit"]
         tau = np.clip(np.ravel(tau), -limit, limit)
         if ps["friction_smoothing"][0] > 0:

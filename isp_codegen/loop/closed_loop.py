@@ -155,7 +155,9 @@ class Layout:
 
 def _sliding_params(n: int) -> list[Block]:
     return [Block("c", n), Block("a", n), Block("gamma", n * n), Block("eta", n),
-            Block("leak", n), Block("breakpoints", 7 * n), Block("outputs", 5 * n)]
+            Block("leak", n), Block("breakpoints", 7 * n), Block("outputs", 5 * n),
+            Block("f0", n * n), Block("f_leak", n), Block("e_mod", n), Block("f_bound", n),
+            Block("sigma_max", n)]
 
 
 def _pid_params(n: int) -> list[Block]:
@@ -192,7 +194,7 @@ def idle_padded(name: str, value, n: int):
     idle = LAW_AXES - n
     if idle == 0:
         return value
-    if name in ("f", "gamma"):  # n x n row-major -> 3 x 3, zero rows and columns
+    if name in ("f", "f0", "gamma"):  # n x n row-major -> 3 x 3, zero rows and columns
         rows = [ca.vertcat(value[n * i:n * (i + 1)], ca.DM.zeros(idle)) for i in range(n)]
         return ca.vertcat(*rows, ca.DM.zeros(LAW_AXES * idle))
     if name == "breakpoints":
@@ -439,7 +441,8 @@ class ClosedLoop:
                 raise TypeError(f"{self.controller} needs AfsmcParams")
             values.update(c=law_params.c, a=law_params.a, gamma=law_params.gamma,
                           eta=law_params.eta, leak=law_params.sigma_leak,
-                          breakpoints=law_params.breakpoints, outputs=law_params.outputs)
+                          breakpoints=law_params.breakpoints, outputs=law_params.outputs,
+                          **law_params.robust_modifications())
         return self.params.pack(values)
 
     def initial_state(self, q0: np.ndarray, law_params, dq0=None) -> np.ndarray:
