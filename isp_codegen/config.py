@@ -342,6 +342,10 @@ class HealthSettings:
                                    "trend is taken over", limit=SHARE)
     growth_share: float = setting(0.05, unit="-", doc="a gain growing more than this share over "
                                   "it is still growing", limit=SHARE)
+    #: an effective gain drifting out of the loop's stable region sooner than this at its
+    #: present rate is a problem ("gain_drift")
+    drift_horizon: float = setting(3600.0, unit="s", doc="an effective gain that would leave "
+                                   "the stable region sooner than this", limit=NON_NEGATIVE)
 
 
 @dataclass(frozen=True)

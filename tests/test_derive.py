@@ -95,6 +95,10 @@ def _law_inputs(rng) -> dict[str, np.ndarray]:
         "c": sliding.c, "a": sliding.a, "gamma": sliding.gamma.ravel(), "eta": sliding.eta,
         "leak": rng.uniform(0, 1, 3), "breakpoints": sliding.breakpoints.ravel(),
         "outputs": sliding.outputs.ravel(), "kp": pid.kp, "ki": pid.ki, "kd": pid.kd,
+        # The robust modifications, the projections active on some entries.
+        "f0": rng.uniform(-1, 2, 9), "f_leak": rng.uniform(0, 5, 3),
+        "e_mod": rng.uniform(0, 5, 3), "f_bound": rng.uniform(0.2, 1.5, 3),
+        "sigma_max": rng.uniform(1, 4, 3),
     }
 
 

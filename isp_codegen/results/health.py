@@ -39,6 +39,20 @@ the whole run):
   ``growth_share``. A gain that levels off scores near 0; one that grows like
   the cube root of time (eta s^2 against a steady disturbance) 9 % over the
   last quarter; one that grows linearly 25 %.
+- Effective gains (sliding-mode laws): each joint's effective derivative gain, the
+  slope of its torque in s where the loop is fastest, kd_i = a_i + sigma_i + f_ii k_i
+  with k_i the steepest slope of its fuzzy output between the peaks a2..a6 (0 for
+  smc's sign term; the cross gains f_ij, i != j, left out) [N m s/rad]; its drift,
+  the least-squares slope over the same window [N m s/rad per s]; and, where it still
+  rises, ``limit`` (the gain at which the linearized loop, with that joint's feedback
+  scaled, leaves its stable region: :func:`stable_gain_factors`, times the gain the
+  loop is linearized at, a_i + sigma0_i + f0_ii k_i) and ``time_to_limit_s``,
+  (limit - kd_end) / drift: when the loop would leave its stable region at that rate
+  (None for a loop already outside it at its configured gains: the "sampled_loop"
+  problem says so). Only a ``steady`` drift counts (its rise over the window more than
+  :data:`STEADY_RISE_SIGMAS` standard deviations of the gain about its line): a bounded
+  gain that wanders with the sea state is not creeping. "gain_drift" is a problem
+  when that time is shorter than ``drift_horizon``.
 - Angles: the smallest and largest joint angle q_i and reference q_ref,i over
   the run [rad], against ``joint_range_deg``.
 - By design: smc's sign(s) law switches every sample, so its torque always scores as
@@ -67,8 +81,8 @@ AT_LIMIT_RTOL = 1e-9
 FULL_TURN_DEG = (-180.0, 180.0)
 
 #: Problem kinds, in the order they are listed.
-KINDS = ("torque_limit", "limit_cycle", "chattering", "gain_growth", "reference_range",
-         "angle_range")
+KINDS = ("torque_limit", "limit_cycle", "chattering", "gain_growth", "gain_drift",
+         "reference_range", "angle_range")
 
 
 #: Controllers whose torque chatters by design, and why (said once, as a note).
@@ -222,6 +236,8 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     problems, notes = _by_design(problems, meta.get("controller"), joints)
     sampled_loop = sampled_loop_check(result, law_params, gimbal)
     problems += sampled_loop_problems(controller, sampled_loop)
+    effective = effective_gains(result, gains_keep, settings, law_params, axes, gimbal)
+    problems += drift_problems(controller, effective, settings)
     return {
         "joints": joints,
         "gains": gains,
@@ -231,12 +247,14 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
             "hf_share": settings.hf_share,
             "hf_cutoff_hz": float(hf_cutoff), "switching_rate_hz": settings.switching_rate,
             "growth_window": settings.growth_window, "growth_share": settings.growth_share,
+            "drift_horizon_s": settings.drift_horizon,
             "joint_range_deg": {joint: list(ranges_deg[joint]) for joint in axes},
         },
         "problems": problems,
         "notes": notes,
         "healthy": not problems,
         "sampled_loop": sampled_loop,
+        "effective_gains": effective,
     }
 
 
@@ -284,6 +302,167 @@ def _gains(result, keep: np.ndarray, settings, params,
             gains[f"f[{row},{col}]"] = {**trend,
                                         "growing": trend["growth_share"] > settings.growth_share}
     return gains
+
+
+def fuzzy_slopes(params, fuzzy: bool, n: int) -> np.ndarray:
+    """Each joint's steepest slope of its fuzzy output between the peaks a2..a6 [N m s/rad]
+    (0 for a law without fuzzy sets)."""
+    breakpoints, outputs = _param(params, "breakpoints"), _param(params, "outputs")
+    if not fuzzy or breakpoints is None or outputs is None:
+        return np.zeros(n)
+    peaks = breakpoints.reshape(n, -1)[:, 1:6]
+    return np.max(np.abs(np.diff(outputs.reshape(n, -1), axis=1) / np.diff(peaks, axis=1)),
+                  axis=1)
+
+
+def effective_gains(result, keep: np.ndarray, settings, law_params, axes: tuple[str, ...],
+                    gimbal=None) -> dict[str, dict[str, Any]] | None:
+    """Each joint's effective gain, its drift and, where it rises, the time at which the
+    loop would leave its stable region (module docstring). None without sliding states."""
+    from ..controllers import REGISTRY
+
+    states = getattr(result, "states", None) or {}
+    meta = getattr(result, "metadata", None) or {}
+    info = REGISTRY.get(meta.get("controller"))
+    if "sigma" not in states or "f" not in states or info is None:
+        return None
+    params = law_params if law_params is not None else meta.get("controller_params", {})
+    a = _param(params, "a")
+    if a is None:
+        return None
+    n = len(axes)
+    t = np.asarray(result.t, dtype=float)[keep]
+    sigma, f = np.asarray(states["sigma"])[keep], np.asarray(states["f"])[keep]
+    slopes = fuzzy_slopes(params, info.fuzzy, n)
+    kd = a[None, :] + sigma + np.stack([f[:, i, i] for i in range(n)], axis=1) * slopes
+    out: dict[str, dict[str, Any]] = {}
+    factors = None
+    for i, axis in enumerate(axes):
+        trend = gain_trend(t, kd[:, i], settings.growth_window, abs(float(kd[-1, i])))
+        drift = trend["slope_per_s"]
+        steady = _steady(t, kd[:, i], settings.growth_window, drift * trend["window_s"])
+        entry = {"start": trend["start"], "end": trend["end"], "drift_per_s": drift,
+                 "drift_per_hour": 3600.0 * drift, "window_s": trend["window_s"],
+                 "steady": steady, "limit": None, "time_to_limit_s": None}
+        if drift > 0 and steady and np.isfinite(kd[-1, i]):
+            if factors is None:
+                factors = stable_gain_factors(result, law_params, gimbal) or (lambda _: None)
+            factor = factors(i)
+            if factor is not None and np.isfinite(factor) and factor > 1:
+                # The factor is of the gains as configured (the linearization's: sigma0, f0).
+                start_kd = float(a[i] + float(np.asarray(params_value(params, "sigma0", n))[i])
+                                 + float(np.asarray(params_value(params, "f0", n)).reshape(n, n)[i, i])
+                                 * slopes[i])
+                limit = factor * start_kd
+                entry["limit"] = limit
+                entry["time_to_limit_s"] = max(0.0, (limit - trend["end"]) / drift)
+        out[axis] = entry
+    return out
+
+
+#: A drift is steady (a creep, not a bounded gain wandering with the sea) when its rise
+#: over the window exceeds this many standard deviations of the gain about its line.
+STEADY_RISE_SIGMAS = 3.0
+
+
+def _steady(t: np.ndarray, g: np.ndarray, window: float, rise: float) -> bool:
+    """Whether the gain's rise over the last ``window`` share of the run stands out of
+    its wandering about the fitted line (see :data:`STEADY_RISE_SIGMAS`)."""
+    last = t >= t[-1] - window * (t[-1] - t[0])
+    if np.count_nonzero(last) < 3 or not np.all(np.isfinite(g[last])):
+        return False
+    tw, gw = t[last] - t[last][0], g[last]
+    residual = gw - np.polyval(np.polyfit(tw, gw, 1), tw)
+    return bool(rise > STEADY_RISE_SIGMAS * float(np.std(residual)))
+
+
+def params_value(params, name: str, n: int) -> np.ndarray:
+    """A law parameter, or zeros (n x n identity for f0) when the record lacks it."""
+    value = _param(params, name)
+    if value is not None:
+        return value
+    return np.eye(n).ravel() if name == "f0" else np.zeros(n)
+
+
+#: Bisection of the stable gain factor: relative resolution and the largest factor tried.
+GAIN_FACTOR_RTOL = 1e-3
+GAIN_FACTOR_MAX = 1e3
+
+
+def stable_gain_factors(result, law_params=None, gimbal=None):
+    """A function of a joint's index: the factor on that joint's feedback (its row of
+    the linearized loop's K) at which the loop leaves its stable region; for a sampled
+    run (the hardware loop, a controller_rate) on :func:`sampled_loop_radius` at its
+    period and delay, for a continuous run on RK4's largest stable step against the
+    run's step. Bisected to :data:`GAIN_FACTOR_RTOL`; inf beyond
+    :data:`GAIN_FACTOR_MAX`. None when the run's record does not say enough."""
+    from dataclasses import replace
+
+    from ..analysis.linearize import linearize
+    from ..analysis.rk4 import max_stable_rk4_step
+    from ..analysis.stability import sampled_loop_radius
+
+    meta = getattr(result, "metadata", None) or {}
+    if "controller" not in meta:
+        return None
+    if meta.get("embedded"):
+        rate = meta.get("sample_rate_hz")
+        delay = 1 if (meta.get("hardware") or {}).get("computation_delay") else 0
+    else:
+        rate, delay = meta.get("controller_rate_hz"), 0
+    step = meta.get("step_s")
+    sampled = isinstance(rate, (int, float)) and rate > 0
+    if not sampled and not (isinstance(step, (int, float)) and step > 0):
+        return None
+    try:
+        spec = _sampled_spec(meta, law_params, gimbal)
+    except (KeyError, TypeError, ValueError):
+        return None
+    q0 = meta.get("q0")
+    joints = tuple(getattr(result, "joints", None) or ())
+    linear = linearize(spec, q0=None if q0 is None or (joints and len(q0) != len(joints))
+                       else q0)
+
+    def stable(joint: int, gain: float) -> bool:
+        k = linear.K.copy()
+        k[joint] *= gain
+        model = replace(linear, A=linear.A + linear.B_tau @ (k - linear.K), K=k)
+        if sampled:
+            return sampled_loop_radius(model, 1.0 / float(rate), delay) <= UNSTABLE_RADIUS
+        return max_stable_rk4_step(model.poles)[0] >= float(step)
+
+    def factor(joint: int) -> float:
+        if not stable(joint, 1.0):
+            return 1.0
+        low, high = 1.0, 2.0
+        while stable(joint, high):
+            low, high = high, 2 * high
+            if high > GAIN_FACTOR_MAX:
+                return math.inf
+        while high - low > GAIN_FACTOR_RTOL * low:
+            mid = 0.5 * (low + high)
+            low, high = (mid, high) if stable(joint, mid) else (low, mid)
+        return low
+
+    return factor
+
+
+def drift_problems(controller: str, effective: dict | None, settings) -> list[dict[str, Any]]:
+    """The "gain_drift" problem: an effective gain that would leave the stable region
+    within ``settings.drift_horizon`` at its present drift."""
+    if not effective:
+        return []
+    soon = [(axis, g) for axis, g in effective.items()
+            if g["time_to_limit_s"] is not None and g["time_to_limit_s"] < settings.drift_horizon]
+    if not soon:
+        return []
+    parts = [f"{axis} kd {g['end']:.4g} N m s/rad rising {g['drift_per_hour']:.3g} per hour "
+             f"reaches the stable limit {g['limit']:.4g} in {g['time_to_limit_s']:.4g} s"
+             for axis, g in soon]
+    return [{"kind": "gain_drift", "controller": controller, "where": [a for a, _ in soon],
+             "message": f"{controller}: effective gains drifting out of the stable region: "
+                        + "; ".join(parts) + f" [health.drift_horizon {settings.drift_horizon:g} s]"
+                        " - bound the adaptation (afsmc.f_leak, sigma_leak, e_mod, f_bound)"}]
 
 
 def _pct(x: float | None) -> str:
