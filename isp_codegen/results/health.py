@@ -514,10 +514,15 @@ def _problems(controller: str, joints: dict, gains: dict, figures: dict, setting
         parts = [f"{name} {gains[name]['start']:.3g} -> {gains[name]['end']:.3g} "
                  f"(+{_pct(gains[name]['growth_share'])} over the last "
                  f"{gains[name]['window_s']:.3g} s)" for name in growing]
-        hint = ""
-        if any(n.startswith("sigma") for n in growing) and leak is not None \
-                and not np.any(np.asarray(leak, dtype=float) > 0):
-            hint = f" - with {controller}.sigma_leak = 0 sigma has no bound"
+        hints = []
+        params = meta.get("controller_params", {})
+        for gain, key in (("sigma", "sigma_leak"), ("f", "f_leak")):
+            value = leak if gain == "sigma" else params.get(key)
+            if any(n.startswith(gain + "[") for n in growing) and value is not None \
+                    and not np.any(np.asarray(value, dtype=float) > 0) \
+                    and not np.any(np.asarray(params.get("e_mod", 0.0), dtype=float) > 0):
+                hints.append(f"with {controller}.{key} = 0 {gain} has no bound")
+        hint = (" - " + "; ".join(hints)) if hints else ""
         add("gain_growth", growing, "adaptive gains still growing at the end: " + "; ".join(parts)
             + f" [health.growth_share {_pct(settings.growth_share)}]" + hint)
 
