@@ -333,7 +333,8 @@ ONE_WAVE_RTOL = 1e-9
 def test_one_wave_through_the_hull_responses():
     """With one harmonic and no spreading, each axis is one sinusoid whose complex
     amplitude is excitation x slope x the second-order response wn^2 / (wn^2 - w^2 +
-    2 j zeta wn w), excitation [sin b, cos b, yaw_gain sin 2b] for the heading b. The
+    2 j zeta wn w), excitation [-j sin b, j cos b, yaw_gain sin 2b] for the heading b (roll
+    and pitch follow the slope, a quarter period from the elevation). The
     ratios of the axes' amplitudes (in magnitude and phase) need no slope or phase."""
     settings = BoatSettings(harmonics=1, spreading=False, heading_deg=30.0, yaw_gain=1.5,
                             natural_period=np.array([3.0, 2.5, 8.0]),
@@ -348,7 +349,7 @@ def test_one_wave_through_the_hull_responses():
     wn = 2 * np.pi / settings.natural_period
     response = wn ** 2 / (wn ** 2 - omega ** 2 + 2j * settings.damping * wn * omega)
     b = np.radians(30.0)
-    expected = np.array([np.sin(b), np.cos(b), 1.5 * np.sin(2 * b)]) * response
+    expected = np.array([-1j * np.sin(b), 1j * np.cos(b), 1.5 * np.sin(2 * b)]) * response
     np.testing.assert_allclose(c[0] / c[0][1], expected / expected[1], rtol=ONE_WAVE_RTOL)
     # One wave of height Hs: amplitude Hs / (2 sqrt 2) (variance Hs^2 / 16), slope
     # effective_slope * k a with the deep-water k = w^2 / g.
@@ -529,7 +530,8 @@ def test_boat_motion_is_its_sea_re_summed_from_every_config_key(spectrum, spread
     """The boat motion of a config with every [motion.boat] key changed is the sum its
     docstring defines, re-summed here component by component: draws (frequency in each
     band, phase, cos^2 direction) from the seed, amplitudes from the spectrum scaled to the
-    variance (Hs/4)^2, slope effective_slope k a, excitation [sin b, cos b, yaw_gain sin 2b],
+    variance (Hs/4)^2, slope effective_slope k a, excitation [-j sin b, j cos b,
+    yaw_gain sin 2b],
     each axis's second-order response, the trim; heave through its own response, surge and
     sway a quarter period ahead. Catches a key the motion ignores (peak_enhancement,
     heave_period, heave_damping had no effect test), a wrong spectrum constant, and
@@ -555,13 +557,13 @@ def test_boat_motion_is_its_sea_re_summed_from_every_config_key(spectrum, spread
     arg = np.outer(t, omega) + phase                       # (times, components)
     expected = np.empty((t.size, 3))
     for i, (period, zeta, gain) in enumerate(zip([2.7, 3.3, 6.0], [0.2, 0.35, 0.5],
-                                                  [np.sin(beta), np.cos(beta),
+                                                  [-1j * np.sin(beta), 1j * np.cos(beta),
                                                    1.7 * np.sin(2 * beta)])):
         wn = 2 * np.pi / period
-        h = wn ** 2 / (wn ** 2 - omega ** 2 + 2j * zeta * wn * omega)
+        h = gain * wn ** 2 / (wn ** 2 - omega ** 2 + 2j * zeta * wn * omega)
         slope = 0.6 * a * omega ** 2 / 9.80665
         expected[:, i] = np.radians([1.0, -2.0, 3.0][i]) + np.sum(
-            gain * slope * np.abs(h) * np.cos(arg + np.angle(h)), axis=1)
+            slope * np.abs(h) * np.cos(arg + np.angle(h)), axis=1)
     np.testing.assert_allclose(motion.attitude(t), expected, rtol=0, atol=BOAT_RESUM_ATOL)
     wz = 2 * np.pi / 2.0
     hz = 0.8 * wz ** 2 / (wz ** 2 - omega ** 2 + 2j * 0.25 * wz * omega)
@@ -588,3 +590,26 @@ def test_jonswap_with_unit_peak_enhancement_is_pierson_moskowitz():
     omega = np.linspace(0.5, 3.0, 7)
     np.testing.assert_allclose(mo.wave_spectrum(omega, 1.0, 5.0, "jonswap", 2.5),
                                _jonswap(omega, 1.0, 5.0, 2.5), rtol=1e-12)
+
+
+#: The issue's bound on a small slope-following hull's deck-parallel specific force: with
+#: the tilt in quadrature an independent estimate gives about 0.14 m/s^2 rms; with the old
+#: in-phase tilt it read 0.98 and 0.68 [m/s^2].
+SLOPE_FOLLOWER_RMS = 0.3  # [m/s^2]
+
+
+def test_a_small_slope_following_hull_reads_almost_no_deck_parallel_specific_force():
+    """At the free surface a - g is normal to the surface. A hull that follows the slope
+    (effective_slope 1, 0.3 s roll and pitch periods, no lever arm) rides with its deck
+    along the surface, so the specific force along its deck, x and y of B, is second order
+    in the slope: under 0.3 m/s^2 rms, while g sin(tilt) of the same tilt would be
+    several times that."""
+    settings = BoatSettings(effective_slope=1.0, natural_period=np.array([0.3, 0.3, 8.0]),
+                            lever_arm=np.zeros(3))
+    motion = mo.BoatMotion(settings)
+    t = np.linspace(0.0, 600.0, 60001)
+    force = motion.specific_force(t, mo.GRAVITY)
+    deck = np.sqrt(np.mean(force[:, :2] ** 2, axis=0))
+    assert np.all(deck < SLOPE_FOLLOWER_RMS), deck
+    tilt = np.sqrt(np.mean(motion.attitude(t)[:, :2] ** 2, axis=0))
+    assert np.all(mo.GRAVITY * tilt > 3 * deck)   # the tilt alone would read far more

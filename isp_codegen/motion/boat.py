@@ -74,9 +74,20 @@ class BoatMotion(_AttitudeMotion):
     from the ITTC cos^2 spreading around the mean heading beta_0.
 
     Each component's wave slope k_k a_k (deep water, k = w^2/g), times the
-    effective slope coefficient, excites the hull as a long-wave slope follower: roll by
-    sin(beta), pitch by cos(beta), yaw by ``yaw_gain`` sin(2 beta), each through a second-order response with
-    unit static gain, H_i(w) = wn_i^2 / (wn_i^2 - w^2 + 2 j zeta_i wn_i w).
+    effective slope coefficient, excites the hull as a long-wave slope follower, each
+    axis through a second-order response with unit static gain,
+    H_i(w) = wn_i^2 / (wn_i^2 - w^2 + 2 j zeta_i wn_i w). Roll and pitch follow the
+    surface's slope, which is in quadrature with its elevation: a wave from beta off
+    the bow travels along -(cos beta, sin beta), so at the hull
+    d eta/dx = Re(j k a cos(beta) e^{j w t}) and d eta/dy = Re(j k a sin(beta) e^{j w t});
+    the deck follows the surface with pitch = d eta/dx (bow up where the surface rises
+    ahead) and roll = -d eta/dy (z down: starboard up where it rises to starboard).
+    A small hull that follows the slope exactly (``effective_slope`` 1, short natural
+    periods, O at the centre of motion) then has a_c - g normal to its deck, to first
+    order in the slope, as a particle of the free surface does (a - g is normal to the
+    surface): it reads almost no deck-parallel specific force. Yaw takes ``yaw_gain``
+    sin(2 beta) of the slope in phase with the elevation (a free parameter, whose phase
+    nothing here fixes).
     The angle is the sum of the responses plus the mean trim; it and its
     derivatives are analytic (a finite sum of sinusoids), so the motion is
     smooth and reproducible from the seed. The boat keeps station (no forward
@@ -128,7 +139,9 @@ class BoatMotion(_AttitudeMotion):
         elevation = amplitude * np.exp(1j * phase)   # eta = Re sum elevation e^{j w t} [m]
         slope = s.effective_slope * amplitude * omega ** 2 / GRAVITY   # [rad]
         beta = np.radians(s.heading_deg) + direction
-        excitation = np.stack([np.sin(beta), np.cos(beta), s.yaw_gain * np.sin(2 * beta)])
+        # Roll -d eta/dy and pitch d eta/dx, in quadrature with the elevation (see above).
+        excitation = np.stack([-1j * np.sin(beta), 1j * np.cos(beta),
+                               s.yaw_gain * np.sin(2 * beta)])
         wn = 2 * np.pi / np.asarray(s.natural_period, dtype=float)[:, None]
         zeta = np.asarray(s.damping, dtype=float)[:, None]
         response = wn ** 2 / (wn ** 2 - omega ** 2 + 2j * zeta * wn * omega)  # (3, n)
