@@ -278,7 +278,9 @@ def _toml(tmp_path: Path, text: str) -> str:
 
 def test_a_diverged_controller_gets_a_row_and_the_others_complete(tmp_path, capsys):
     # kd = 20 on roll puts PID's pole at kd / I_Rx = 5e4 rad/s: RK4 at 1e-4 s diverges.
-    config = _toml(tmp_path, "[pid]\nkd = [20.0, 2.0, 2.0]\n")
+    # Without the half-step rerun (which would find it the integrator's and fly it at
+    # 5e-5 s: tests/test_convergence.py), the row stays diverged.
+    config = _toml(tmp_path, "[pid]\nkd = [20.0, 2.0, 2.0]\n[health]\nstep_convergence = false\n")
     out_dir = tmp_path / "out"
     status, out, err = _compare(capsys, "--motion", "sine", "--duration", SHORT, "--config",
                                 config, "--json", "--out", str(out_dir), "--plots")

@@ -15,6 +15,14 @@ n logged samples, T the time they span):
 - ``chattering``: total variation of the torque per second,
   sum |tau_(i+1) - tau_i| / T [N m/s]. A smooth torque of amplitude A at
   frequency f scores 4 A f; switching adds to it.
+- ``chattering_motor``: the total variation per second of what the motor sees, the
+  torque averaged over consecutive windows of ``motor_window`` (1 ms: a current loop of
+  about 1 kHz bandwidth, the small-gimbal preset's, integrates the commanded torque
+  over that long), sum |m_(k+1) - m_k| / T over the window means m_k [N m/s]. Unlike
+  ``chattering``, which sums every step-to-step jump and so grows as the step shrinks
+  for a torque that switches from step to step (the Coulomb relay's kicks, smc's
+  sign), it converges in the step: the window, not the step, sets what it resolves.
+  Windows are whole numbers of log intervals (at least one).
 - ``torque_hf_share``: share of the torque's power above ``hf_cutoff`` (20 Hz
   by default, well above the sea's band of a few tenths of a hertz and below
   the 500 Hz Nyquist frequency of the default log): the mean is removed, a
@@ -52,6 +60,9 @@ from ..params import AXES
 
 #: Default cutoff of the high-frequency torque share [Hz].
 DEFAULT_HF_CUTOFF = 20.0
+#: What the motor averages the commanded torque over for ``chattering_motor`` [s]: the
+#: time constant of a 1 kHz current loop, the small-gimbal preset's motor bandwidth.
+DEFAULT_MOTOR_WINDOW = 1e-3
 #: Relative size of the rounding left by ms - mean^2 (a few units in the last place of ms).
 _CANCELLATION = 16 * np.finfo(float).eps
 
@@ -128,7 +139,7 @@ def _per_axis(values, joints: tuple[str, ...] = AXES) -> dict[str, Any]:
 
 
 def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUTOFF,
-                    gimbal=None) -> dict[str, Any]:
+                    gimbal=None, motor_window: float = DEFAULT_MOTOR_WINDOW) -> dict[str, Any]:
     """The figures of merit of one run (definitions in the module docstring).
 
     Parameters
@@ -142,6 +153,8 @@ def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUT
         Cutoff of ``torque_hf_share`` [Hz].
     gimbal : GimbalModel, optional
         The gimbal flown, for its line of sight; None: the paper preset.
+    motor_window : float
+        The averaging window of ``chattering_motor`` [s].
 
     Returns
     -------
@@ -179,6 +192,7 @@ def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUT
         "torque_rms": _per_axis(rms, joints),
         "torque_peak": _per_axis(peak, joints),
         "chattering": _per_axis(variation, joints),
+        "chattering_motor": _per_axis(motor_variation(result, keep, t, motor_window), joints),
         "torque_hf_share": _per_axis(hf_share, joints),
         "pointing_error_mean": float(np.mean(los)),
         "pointing_error_rms": float(np.sqrt(np.mean(los ** 2))),
@@ -226,6 +240,29 @@ def _step_torque_figures(result, keep: np.ndarray, t: np.ndarray, hf_cutoff: flo
             hf_share.append((within[k] + (share_of_means[k] or 0.0) * between[k]) / total)
     return (np.sqrt(np.mean(ms, axis=0)), np.max(peak, axis=0), np.sum(tv, axis=0) / span,
             hf_share)
+
+
+def motor_variation(result, keep: np.ndarray, t: np.ndarray, window: float) -> np.ndarray:
+    """``chattering_motor`` (module docstring) of the kept rows [N m/s], per joint: from the
+    simulator's per-interval torque means when the Result has them, else from the logged
+    torque."""
+    extras = getattr(result, "extras", None) or {}
+    if "tau_step_mean" in extras:
+        mean = np.asarray(extras["tau_step_mean"])[keep]
+        rows = np.all(np.isfinite(np.asarray(extras["tau_step_ms"])[keep]), axis=1)
+        mean, t = mean[rows], t[rows]
+    else:
+        mean = np.asarray(result.tau)[keep]
+    if len(t) < 2:
+        return np.full(mean.shape[1], np.nan)
+    interval = float(np.median(np.diff(t)))
+    per_window = max(1, int(round(window / interval)))
+    blocks = len(mean) // per_window
+    if blocks < 2:
+        return np.zeros(mean.shape[1])
+    # Equal intervals: a window's mean torque is the mean of its intervals' means.
+    means = mean[:blocks * per_window].reshape(blocks, per_window, -1).mean(axis=1)
+    return np.sum(np.abs(np.diff(means, axis=0)), axis=0) / (blocks * per_window * interval)
 
 
 def reduction_percent(baseline: dict[str, float],

@@ -158,6 +158,7 @@ class ComparisonPlan:
         from ..results.metrics import compute_metrics
         from ..results.requirements import check
         from ..results.tables import base_motion
+        from .convergence import check_rows, rerun_diverged
 
         config, gimbal, beside, skip = self.config, self.gimbal, self.beside, self.skip
         motion = RatesMemo(self.motion)  # the same grid for every controller: evaluate it once
@@ -188,6 +189,10 @@ class ComparisonPlan:
                     lambda meter, n=name: fly(self.beside_specs[n], motion, progress=meter))
             except SimulationDiverged as exc:
                 beside_diverged[name] = exc
+        specs = dict(self.specs)   # a row rerun at half the step takes that run's spec
+        reruns = rerun_diverged(specs, motion, results, diverged) \
+            if config.health.step_convergence else {}
+        simulated = dict(results)
         if self.hardware:
             diverged.update(_hardware_rows(results, motion, config, self.hardware_specs,
                                            gimbal, progress))
@@ -206,12 +211,18 @@ class ComparisonPlan:
                 exc = diverged[name]
                 figures[name] = {"status": "diverged", "diverged_at_s": exc.t,
                                  "message": str(exc), "non_finite": list(exc.states)}
+        for name, verdict in reruns.items():
+            figures[name]["divergence"] = verdict
+        if config.health.step_convergence:
+            check_rows(specs, motion, simulated, figures, config.health, skip=skip,
+                       hf_cutoff=config.metrics.hf_cutoff, gimbal=gimbal)
         usages = {name: fuzzy_usage(results[name], self.specs[name].law_params)
                   for name, controller, _ in self.runs
                   if controller_info(controller).fuzzy and name in results}
         for name, usage in usages.items():
             figures[name]["fuzzy_usage"] = usage
         problems = problem_lines({n: f.get("health") for n, f in figures.items()})
+        problems += [v["message"] for v in reruns.values()]
         problems += [f"{name} on {beside.name}: {exc}" for name, exc in beside_diverged.items()]
         checked = check(self.requirements, {n: (f if f["status"] == "ok" else None)
                                             for n, f in figures.items()},
@@ -663,6 +674,8 @@ def format_table(payload: dict[str, Any]) -> str:
             if "fuzzy_usage" in f:
                 from ..analysis.fuzzy_usage import format_usage
                 lines += [*format_usage(name, f["fuzzy_usage"]), ""]
+    from .convergence import convergence_lines
+    lines += convergence_lines(every)
     if "beside" in payload:
         lines += _beside_table(payload, joints)
     if "against" in payload:
