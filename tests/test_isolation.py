@@ -62,7 +62,7 @@ def test_coulomb_friction_passes_far_more_than_the_linear_model(tmp_path):
     assert set(payload["controllers"]["pid"]) == set(AXES)
     for joint in AXES:
         curves = payload["controllers"]["pid"][joint]
-        assert set(curves) == {"nonlinear", "linear", "nonlinear_viscous_only"}
+        assert set(curves) == {"nonlinear", "linear", "nonlinear_viscous_only", "convergence"}
         # F = 0.01 N m of Coulomb friction against 0.01 rad/s of base rate: far above
         # the viscous 1e-4 N m the linear model has.
         assert all(n > 10 * lin for n, lin in zip(curves["nonlinear"], curves["linear"]))
@@ -208,3 +208,40 @@ def test_the_table_explains_its_shorthand_once():
     assert text.count("nl / no-C / lin: the nonlinear loop with the gimbal's friction / the "
                       "nonlinear loop without Coulomb friction / the linear model") == 1
     assert text.count("roll nl / no-C / lin") == 2
+
+
+#: The issue's independent measurement: the relay's describing function gives the
+#: Coulomb ratio 1 + 4 F / (pi A D) = 26.5 on the paper's roll axis below crossover; at
+#: the default step 1e-4 s the tool's 0.05 Hz figure (36.8) is not converged.
+DESCRIBING_FUNCTION_RATIO = 26.5
+
+
+def test_the_friction_ratio_at_0_05_hz_is_flagged_not_converged_at_the_default_step():
+    from isp_codegen.analysis.isolation import half_step
+
+    frequencies = np.array([0.05])
+    config = Config()
+    checked = sweep("afsmc", config, frequencies, converge=True)
+    fine = sweep("afsmc", half_step(config), frequencies)
+    # The convergence figure is the change measured by an independent sweep at h/2.
+    change = abs(fine.nonlinear[0, 0] - checked.nonlinear[0, 0]) / fine.nonlinear[0, 0]
+    assert checked.convergence[0, 0] == pytest.approx(change, rel=1e-6)
+    ratio = checked.nonlinear[0, 0] / checked.linear[0, 0]
+    off = abs(ratio / DESCRIBING_FUNCTION_RATIO - 1)
+    # Either within 5 % of the describing function, or flagged (the judged alternative).
+    assert off <= 0.05 or checked.convergence[0, 0] > config.health.convergence_rtol
+    # The halved step moves the ratio towards the describing function's.
+    assert abs(fine.nonlinear[0, 0] / fine.linear[0, 0] - DESCRIBING_FUNCTION_RATIO) < \
+        abs(ratio - DESCRIBING_FUNCTION_RATIO)
+
+
+def test_the_payload_lists_each_unconverged_point_and_the_switch_turns_it_off():
+    from isp_codegen.config import config_from_dict
+
+    payload = isolation_payload(["afsmc"], Config(), np.array([0.05]), viscous_only=False)
+    assert len(payload["controllers"]["afsmc"]["roll"]["convergence"]) == 1
+    assert any("afsmc roll" in line and "not converged" in line for line in payload["problems"])
+    off = isolation_payload(["pid"], config_from_dict({"health": {"step_convergence": False}}),
+                            np.array([5.0]), viscous_only=False)
+    assert "convergence" not in off["controllers"]["pid"]["roll"]
+    assert off["problems"] == []

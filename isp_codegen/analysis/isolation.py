@@ -21,6 +21,15 @@ amplitudes. Friction is what couples a balanced gimbal to the base at all:
 without any, base rotation about a joint's axis reaches the camera only
 through the small inertial cross-coupling, and both curves are ~0. For smc
 the linear model is that of its linear part only (sign(s) has none).
+
+Step convergence (``[health] step_convergence``, on by default): the friction curve is
+flown again at half the step (the log at the same instants, the fit over the same
+periods), and ``convergence`` holds, per frequency, the relative change of the ratio,
+|r(h/2) - r(h)| / |r(h/2)|. A change past ``[health] convergence_rtol`` is listed in
+``problems`` and marked in the table: Coulomb friction is a sign(dq) that fixed-step
+RK4 integrates at h |lambda| near its limit, and at the default step its ratio at low
+frequencies is not converged. The curve without Coulomb friction and the linear one
+are not checked (smooth, and exact).
 """
 from __future__ import annotations
 
@@ -113,13 +122,29 @@ def _camera_rate(model: GimbalModel, result, keep: np.ndarray) -> np.ndarray:
                                dw=result.dw[keep].T)[f"w_{model.joints[0]}"]).T
 
 
+def half_step(config: Config) -> Config:
+    """``config`` with its step halved and its log every twice as many steps (the same
+    instants)."""
+    sim = config.simulation
+    return replace(config, simulation=replace(sim, step=sim.step / 2, log_every=2 * sim.log_every))
+
+
+def point_log_every(config: Config, frequency: float) -> int:
+    """Log every this many steps at ``frequency``: SAMPLES_PER_PERIOD a period at least."""
+    step = config.simulation.step
+    return max(1, min(config.simulation.log_every,
+                      int(1.0 / (frequency * SAMPLES_PER_PERIOD * step))))
+
+
 def nonlinear_point(spec, model: GimbalModel, axis: int, frequency: float,
-                    amplitude: float, periods: int, settle: float, config: Config) -> float:
+                    amplitude: float, periods: int, settle: float, config: Config, *,
+                    log_every: int | None = None) -> float:
     """The isolation ratio of the compiled loop at one frequency, base turning about
     B's axis ``axis`` (0 x, 1 y, 2 z).
 
     ``spec`` is the run (``run_spec.RunSpec``: controller, gimbal, bodies, gains), its
-    duration and logging set here; ``config`` gives the step and logging period. On
+    duration and logging set here; ``config`` gives the step and logging period
+    (``log_every``: log every this many steps instead, as a half-step rerun does). On
     an imbalanced gimbal, q = 0 at rest is not an equilibrium: gravity's torque sets
     off a transient of the loop's slow modes that the fit would take for response.
     The same run on a still base is flown beside it and its camera rate taken out
@@ -129,9 +154,7 @@ def nonlinear_point(spec, model: GimbalModel, axis: int, frequency: float,
     from ..loop.simulate import fly
 
     omega = 2 * np.pi * frequency
-    step = config.simulation.step
-    log_every = max(1, min(config.simulation.log_every,
-                           int(1.0 / (frequency * SAMPLES_PER_PERIOD * step))))
+    log_every = point_log_every(config, frequency) if log_every is None else log_every
     duration = settle + periods / frequency
 
     def run(scale: float):
@@ -157,22 +180,27 @@ def nonlinear_point(spec, model: GimbalModel, axis: int, frequency: float,
 
 @dataclass
 class Sweep:
-    """One controller's isolation curves, per joint: frequency along the first axis."""
+    """One controller's isolation curves, per joint: frequency along the first axis;
+    ``convergence``, the nonlinear curve's relative change at half the step (None when
+    not checked)."""
 
     nonlinear: np.ndarray
     linear: np.ndarray
+    convergence: np.ndarray | None = None
 
 
 def sweep(controller: str, config: Config, frequencies: np.ndarray,
           amplitude: float = AMPLITUDE, periods: int = PERIODS,
           progress: Callable[[str], None] | None = None,
-          gimbal: GimbalModel | str | None = None, coulomb: bool = True) -> Sweep:
+          gimbal: GimbalModel | str | None = None, coulomb: bool = True,
+          converge: bool = False) -> Sweep:
     """Nonlinear and linear isolation of ``controller`` with ``config`` on ``gimbal``.
 
     Parameters
     ----------
     config : Config made for ``gimbal`` (None: the paper preset)
     coulomb : False flies the gimbal with its Coulomb friction set to zero
+    converge : also fly each point at half the step (``Sweep.convergence``)
 
     Returns
     -------
@@ -187,14 +215,21 @@ def sweep(controller: str, config: Config, frequencies: np.ndarray,
     settle = settle_time(linear)
     m = len(linear.joints)
     nonlinear = np.empty((len(frequencies), m))
+    convergence = np.empty((len(frequencies), m)) if converge else None
     for j in range(m):
         for k, f in enumerate(frequencies):
             nonlinear[k, j] = nonlinear_point(spec, model, linear.joint_axes[j], float(f),
                                               amplitude, periods, settle, config)
+            if converge:
+                fine = nonlinear_point(spec, model, linear.joint_axes[j], float(f), amplitude,
+                                       periods, settle, half_step(config),
+                                       log_every=2 * point_log_every(config, float(f)))
+                convergence[k, j] = abs(fine - nonlinear[k, j]) / abs(fine) if fine else 0.0
         if progress is not None:   # the two sweeps of isolation_payload told apart
             progress(f"{controller} {linear.joints[j]} "
                      f"({'with friction' if coulomb else 'without Coulomb friction'})")
-    return Sweep(nonlinear=nonlinear, linear=linear_isolation(linear, frequencies))
+    return Sweep(nonlinear=nonlinear, linear=linear_isolation(linear, frequencies),
+                 convergence=convergence)
 
 
 def isolation_payload(controllers, config: Config, frequencies: np.ndarray,
@@ -229,12 +264,34 @@ def isolation_payload(controllers, config: Config, frequencies: np.ndarray,
                      "viscous_only": "the same gimbal with coulomb = 0"},
         "controllers": {},
     }
+    health = config.health
+    converge = health.step_convergence
+    if converge:
+        out["step_convergence"] = {"step_s": config.simulation.step,
+                                   "half_step_s": config.simulation.step / 2,
+                                   "tolerance": health.convergence_rtol,
+                                   "curve": "nonlinear (with the gimbal's friction)"}
+    out["problems"] = []
     for controller in controllers:
         per_joint: dict[str, dict[str, list[float]]] = {j: {} for j in joints}
-        result = sweep(controller, config, frequencies, amplitude, periods, progress, model)
+        result = sweep(controller, config, frequencies, amplitude, periods, progress, model,
+                       converge=converge)
         for k, joint in enumerate(joints):
             per_joint[joint]["nonlinear"] = result.nonlinear[:, k].tolist()
             per_joint[joint]["linear"] = result.linear[:, k].tolist()
+            if converge:
+                changes = result.convergence[:, k]
+                per_joint[joint]["convergence"] = changes.tolist()
+                over = [(float(f), float(c)) for f, c in zip(frequencies, changes)
+                        if c > health.convergence_rtol]
+                if over:
+                    out["problems"].append(
+                        f"{controller} {joint}: the isolation with friction is not converged in "
+                        f"the step at " + ", ".join(f"{f:.3g} Hz ({100 * c:.2g}%)"
+                                                    for f, c in over)
+                        + f" when it halves to {config.simulation.step / 2:g} s "
+                        f"[health.convergence_rtol {100 * health.convergence_rtol:g}%] - use a "
+                        f"smaller step ([simulation] step)")
         if viscous_only:
             result = sweep(controller, config, frequencies, amplitude, periods, progress, model,
                            coulomb=False)
@@ -261,13 +318,24 @@ def format_isolation(payload: dict) -> str:
             cells = [f"{f:.3g}"]
             for curves in joints.values():
                 nv = curves.get("nonlinear_viscous_only")
-                cells.append(f"{curves['nonlinear'][k]:.2e} / "
+                tolerance = payload.get("step_convergence", {}).get("tolerance", math.inf)
+                mark = "*" if (curves.get("convergence") or [0.0] * (k + 1))[k] > tolerance \
+                    else ""
+                cells.append(f"{mark}{curves['nonlinear'][k]:.2e} / "
                              f"{'-' if nv is None else format(nv[k], '.2e')} / "
                              f"{curves['linear'][k]:.2e}")
             rows.append(cells)
         widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
         lines.append(name)
         lines += ["  " + "  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in [head, *rows]]
+        lines.append("")
+    if "step_convergence" in payload:
+        conv = payload["step_convergence"]
+        lines.append(f"*: not converged in the step: the nonlinear ratio with friction moves "
+                     f"more than {100 * conv['tolerance']:g}% when the step halves from "
+                     f"{conv['step_s']:g} to {conv['half_step_s']:g} s (JSON: "
+                     f"controllers.C.JOINT.convergence)")
+        lines += [f"  {line}" for line in payload.get("problems", [])]
         lines.append("")
     return "\n".join(lines)
 

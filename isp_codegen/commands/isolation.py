@@ -91,5 +91,7 @@ def run(args: argparse.Namespace) -> int:
         for path in (write_text_atomic(args.out / "isolation.json", saved),
                      plot_isolation(payload, args.out / "isolation.png", options)):
             print(f"wrote {path}", file=sys.stderr)
+    for problem in payload.get("problems", []):   # figures not converged in the step
+        print(f"isp: warning: {problem}", file=sys.stderr)
     sys.stdout.write(text if args.json else isolation.format_isolation(payload))
     return 0
