@@ -122,3 +122,19 @@ def test_a_window_compares_the_first_seconds_of_a_long_run():
         relative_change(fine["mae"]["pitch"], coarse["mae"]["pitch"]), rel=SAME_RUN_RTOL,
         abs=1e-12)
     assert np.isfinite(conv["torque_rms"]["roll"])
+
+
+def test_chattering_motor_holds_its_value_as_the_step_shrinks_fourfold():
+    """The issue's series: afsmc roll's step-to-step total variation rises from step to
+    step size (0.036, 0.068, 0.081 N m/s at 1e-4, 5e-5, 2.5e-5 s), the motor's holds."""
+    config = _config()
+    motion = motion_from_spec("boat", config)
+    motor, steps = [], []
+    for step in (1e-4, 5e-5, 2.5e-5):
+        figures = compute_metrics(simulate("afsmc", motion, 2.0, config, step=step,
+                                           log_every=int(round(1e-3 / step))))
+        motor.append(figures["chattering_motor"]["roll"])
+        steps.append(figures["chattering"]["roll"])
+    # Measured: 0.03 % apart; 1 % is what "converged" is held to here.
+    np.testing.assert_allclose(motor, motor[-1], rtol=0.01)
+    assert steps[-1] > 1.5 * steps[0]
