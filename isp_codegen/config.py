@@ -35,15 +35,16 @@ import numpy as np
 
 from .errors import UserError
 from .params import PLANTS, AfsmcParams, Gimbal, PidGains, SmcParams
+from .reading import read_toml
 from .settings import NON_NEGATIVE, POSITIVE, SHARE, Limit, limit_problem, setting, vector
 
 if TYPE_CHECKING:
     from .gimbal.gimbal_model import GimbalModel
 
 if sys.version_info >= (3, 11):
-    import tomllib
+    pass
 else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+    pass
 
 #: How the plant starts (see SimulationSettings.start).
 STARTS = ("reference", "rest")
@@ -413,17 +414,7 @@ def load_config(path: Path | None, gimbal: GimbalModel | None = None) -> Config:
     if path is None:
         return default_config(gimbal)
     path = Path(path)
-    try:
-        with path.open("rb") as handle:
-            data = tomllib.load(handle)
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such configuration file") from None
-    except OSError as exc:
-        raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{path}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise UserError(f"{path}: not UTF-8 text (byte {exc.start}): TOML files are UTF-8") from None
+    data, _ = read_toml(path, "configuration file")
     return config_from_dict(data, source=str(path), gimbal=gimbal)
 
 

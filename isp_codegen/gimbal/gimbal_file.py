@@ -43,11 +43,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import UserError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+from ..reading import MAX_TOML_BYTES, decode_utf8, parse_toml, read_bytes
 
 #: The axes a joint may turn about, and the camera may look along: unit vectors.
 AXES: dict[str, tuple[int, int, int]] = {
@@ -64,6 +60,8 @@ DEFAULT_GRAVITY = 9.81  # [m/s^2]
 #: trace: a flat plate sits exactly on the bound, and its printed moments are rounded.
 TRIANGLE_RTOL = 1e-9
 
+#: The largest integer a double holds (beyond it float() overflows).
+_LARGEST_INTEGER = int(sys.float_info.max)
 _TOP_KEYS = ("name", "description", "stabilize", "los_axis", "gravity", "joint")
 _JOINT_KEYS = ("name", "axis", "inertia", "mass", "com", "viscous", "coulomb")
 _IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
@@ -196,27 +194,13 @@ def read_gimbal_file(path: str | Path) -> GimbalDescription:
         message names the file and the key.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such gimbal file") from None
-    except IsADirectoryError:
-        raise UserError(f"{path}: is a folder, not a gimbal file") from None
-    except OSError as exc:
-        raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    raw = read_bytes(path, "gimbal file", MAX_TOML_BYTES)
     return parse_gimbal(raw, source=str(path))
 
 
 def parse_gimbal(raw: bytes, source: str = "<gimbal>") -> GimbalDescription:
     """Validate the bytes of a gimbal file (see the module's docstring for the format)."""
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise UserError(f"{source}: not UTF-8 text (byte {exc.start}): save it as UTF-8") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{source}: not valid TOML: {exc}") from None
+    data = parse_toml(decode_utf8(raw, source), source)
     return _description(data, source, hashlib.sha256(raw).hexdigest(), default_name=_stem(source))
 
 
@@ -383,6 +367,8 @@ def _axis(value: Any, key: str, fail) -> str:
 def _number(value: Any, key: str, fail) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         fail(key, f"must be a number, got {_kind(value)}")
+    if isinstance(value, int) and abs(value) > _LARGEST_INTEGER:
+        fail(key, "an integer beyond the range of a double (1.8e308)")
     if not math.isfinite(value):
         fail(key, f"must be finite, got {value}")
     return float(value)

@@ -24,10 +24,10 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import platform
 import re
 import shlex
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +36,7 @@ import numpy as np
 from .. import __version__
 from ..errors import UserError
 from ..files import json_safe
+from ..reading import MAX_RECORD_BYTES, parse_json, read_bytes, require_regular_file
 
 #: The layout of the record; a reader refuses records of a later version.
 RECORD_VERSION = 1
@@ -112,55 +113,136 @@ def build(command: str, arguments: dict[str, Any], config, motion,
     }
 
 
+#: What each part of a record must be (a record is read back only when it is).
+_RECORD_SCHEMA = {"record_version": (int,), "command": (str,), "arguments": (dict,),
+                  "config_toml": (str,), "motion": (dict, type(None)),
+                  "gimbal": (dict, type(None)), "config": (dict,)}
+#: What a recorded argument may be: a flag's value (text, a number, a switch, a list).
+_NUMBER_ARGUMENTS = {"duration", "step", "log_rate", "controller_rate", "skip", "amplitude"}
+_INTEGER_ARGUMENTS = {"log_every", "per_decade", "periods"}
+_TEXT_ARGUMENTS = {"motion", "plant", "gimbal", "beside", "controllers", "config"}
+_TEXT_LIST_ARGUMENTS = {"require"}
+
+
 def read(path: Path) -> dict[str, Any]:
-    """The record that ``path`` carries (.json, .csv.json, .npz, .png or .html)."""
+    """The record that ``path`` carries (.json, .csv.json, .npz, .png or .html).
+
+    Bounded (:mod:`isp_codegen.reading`) and checked part by part against the record's
+    schema; UserError naming the file and the part otherwise.
+    """
+
     path = Path(path)
+    source = str(path)
     suffix = path.suffix.lower()
+    if suffix not in (".json", ".npz", ".png", ".html", ".htm"):
+        raise UserError(f"{path}: --from-record reads a .json, .csv.json, .npz, .png or "
+                        f".html file")
     try:
         if suffix == ".json":
-            data = json.loads(path.read_text(encoding="utf-8"))
+            data = parse_json(read_bytes(path, "record", MAX_RECORD_BYTES), source)
             record = data.get("record") if isinstance(data, dict) else None
-            if record is None and isinstance(data, dict):
-                record = data.get("metadata", {}).get("record")  # a CSV's sidecar
+            if record is None and isinstance(data, dict) and "metadata" in data:
+                metadata = data["metadata"]  # a CSV's sidecar
+                if not isinstance(metadata, dict):
+                    raise UserError(f"{path}: metadata must be a JSON object, got "
+                                    f"{_kind(metadata)}")
+                record = metadata.get("record")
         elif suffix == ".npz":
-            with np.load(path) as data:
-                record = json.loads(str(data["metadata"])).get("record")
+            require_regular_file(path, "record")
+            with np.load(path, allow_pickle=False) as data:
+                if "metadata" not in data.files:
+                    raise UserError(f"{path}: holds no record of what produced it (no "
+                                    f"metadata array)")
+                metadata = data["metadata"]
+                if metadata.dtype.kind != "U" or metadata.size != 1:
+                    raise UserError(f"{path}: its metadata is not one text")
+                metadata = parse_json(str(metadata.reshape(())), f"{path} (its metadata)")
+            if not isinstance(metadata, dict):
+                raise UserError(f"{path}: its metadata must be a JSON object, got "
+                                f"{_kind(metadata)}")
+            record = metadata.get("record")
         elif suffix == ".png":
             from PIL import Image
 
+            require_regular_file(path, "record")
             with Image.open(path) as image:
                 text = image.text.get(PNG_KEY)
-            record = None if text is None else json.loads(text)
-        elif suffix in (".html", ".htm"):
-            html = path.read_text(encoding="utf-8")
+            record = None if text is None else parse_json(text, f"{path} ({PNG_KEY})")
+        else:
+            html = read_bytes(path, "report", MAX_RECORD_BYTES).decode("utf-8", "replace")
             match = re.search(rf'<script type="application/json" id="{HTML_ID}">(.*?)</script>',
                               html, re.S)
-            record = None if match is None else json.loads(match.group(1))
-        else:
-            raise UserError(f"{path}: --from-record reads a .json, .csv.json, .npz, .png or "
-                            f".html file")
+            record = None if match is None else parse_json(match.group(1), f"{path} ({HTML_ID})")
     except FileNotFoundError:
         raise UserError(f"{path}: no such file") from None
     except UserError:
         raise
-    except (OSError, ValueError, KeyError) as exc:
-        raise UserError(f"{path}: cannot read a record from it: {exc}") from None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise UserError(f"{path}: cannot read a record from it: "
+                        f"{getattr(exc, 'strerror', None) or exc or type(exc).__name__}") from None
     if not isinstance(record, dict) or "config_toml" not in record:
         raise UserError(f"{path}: holds no record of what produced it")
+    for key, kinds in _RECORD_SCHEMA.items():
+        if key in record and (not isinstance(record[key], kinds)
+                              or isinstance(record[key], bool)):
+            raise UserError(f"{path}: the record's {key} must be "
+                            f"{' or '.join(_kind_name(k) for k in kinds)}, got "
+                            f"{_kind(record[key])}")
     if record.get("record_version", 0) > RECORD_VERSION:
         raise UserError(f"{path}: a record of version {record['record_version']}, newer than "
                         f"this isp_codegen {__version__} reads ({RECORD_VERSION})")
+    for key, value in record.get("arguments", {}).items():
+        problem = _argument_problem(key, value)
+        if problem is not None:
+            raise UserError(f"{path}: the record's arguments.{key} {problem}")
     return record
+
+
+def _kind(value: Any) -> str:
+    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean",
+            int: "an integer", float: "a number", type(None): "null"}.get(
+        type(value), type(value).__name__)
+
+
+def _kind_name(kind: type) -> str:
+    return {dict: "an object", str: "a string", int: "an integer",
+            type(None): "null"}.get(kind, kind.__name__)
+
+
+def _argument_problem(key: str, value: Any) -> str | None:
+    """Why a recorded argument is not what its flag gives, or None."""
+    if value is None:
+        return None
+    if key in _NUMBER_ARGUMENTS:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        return None if ok else f"must be a number, got {_kind(value)}"
+    if key in _INTEGER_ARGUMENTS:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+        return None if ok else f"must be an integer, got {_kind(value)}"
+    if key in _TEXT_ARGUMENTS:
+        return None if isinstance(value, str) else f"must be a string, got {_kind(value)}"
+    if key in _TEXT_LIST_ARGUMENTS:
+        ok = isinstance(value, list) and all(isinstance(v, str) for v in value)
+        return None if ok else "must be a list of strings"
+    if key == "hardware":
+        return None if isinstance(value, bool) else f"must be true or false, got {_kind(value)}"
+    if key == "window":
+        ok = (isinstance(value, list) and len(value) == 2
+              and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value))
+        return None if ok else "must be a list of two numbers"
+    if key == "controller":
+        ok = isinstance(value, str) or (isinstance(value, list)
+                                        and all(isinstance(v, str) for v in value))
+        return None if ok else f"must be a string or a list of strings, got {_kind(value)}"
+    return None
 
 
 def config_of(record: dict[str, Any], source: str, gimbal=None):
     """The record's configuration, read back from its TOML (for ``gimbal``'s joints)."""
-    from ..config import config_from_dict, tomllib
+    from ..config import config_from_dict
+    from ..reading import parse_toml
 
-    try:
-        data = tomllib.loads(record["config_toml"])
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{source}: the record's config_toml is not valid TOML: {exc}") from None
+    data = parse_toml(record["config_toml"], f"{source}: the record's config_toml")
     return config_from_dict(data, source=f"{source} (its record)", gimbal=gimbal)
 
 
@@ -177,6 +259,7 @@ def apply(args: argparse.Namespace, command: str, defaults: dict[str, Any]):
     source = str(args.from_record)
     record = read(args.from_record)
     if record.get("command") != command:
+        # the schema checked the command is a string
         raise UserError(f"{source}: records an `isp {record.get('command')}`, not an "
                         f"`isp {command}`; run `isp {record.get('command')} --from-record "
                         f"{source}`")
@@ -201,15 +284,28 @@ def apply(args: argparse.Namespace, command: str, defaults: dict[str, Any]):
     return config_of(record, source, gimbal)
 
 
+def file_sha256(path: Path) -> str:
+    """The SHA-256 of the file's bytes, read in blocks (a log may be large)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(2**20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def _check_log(record: dict[str, Any], source: str) -> None:
     """A recorded log must still hold the same bytes."""
     motion = record.get("motion") or {}
     if motion.get("name") != "csv" or "sha256" not in motion:
         return
-    spec = record.get("arguments", {}).get("motion", "")
+    for key in ("sha256", "path"):
+        if not isinstance(motion.get(key), str):
+            raise UserError(f"{source}: the record's motion.{key} must be a string, got "
+                            f"{_kind(motion.get(key))}")
+    spec = record.get("arguments", {}).get("motion") or ""
     path = Path(spec[4:]) if spec.startswith("csv:") else Path(motion["path"])
     try:
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        digest = file_sha256(require_regular_file(path, "log"))
     except OSError as exc:
         raise UserError(f"{source}: the recorded log {path} cannot be read: "
                         f"{exc.strerror or exc}") from None

@@ -97,10 +97,11 @@ from typing import Any
 
 import numpy as np
 
-from ..config import Config, config_from_dict, default_config, load_config, tomllib
+from ..config import Config, config_from_dict, default_config, load_config
 from ..errors import SimulationDiverged, UserError
 from ..files import atomic_write, ensure_folder, json_safe, write_text_atomic
 from ..params import AXES, CONTROLLERS
+from ..reading import read_toml
 from . import sweep_bodies as bodies
 from . import sweep_sensitivity as sensitivity
 
@@ -208,15 +209,7 @@ def load_sweep(path: Path, gimbal: str | None = None) -> Sweep:
     every command's ``--gimbal``) flown in place of the file's ``sweep.gimbal``.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-        data = tomllib.loads(text)
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such sweep file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{path}: not valid TOML: {exc}") from None
+    data, _ = read_toml(path, "sweep file")
     if gimbal is not None and isinstance(data.get("sweep"), dict):
         from ..gimbal.gimbal_file import is_preset
 
