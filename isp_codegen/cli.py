@@ -13,7 +13,7 @@ import signal
 import sys
 import warnings
 
-from .errors import UserError
+from .errors import UserError, handled
 
 #: Sub-command modules, in the order `isp --help` lists them.
 COMMAND_MODULES = (
@@ -82,22 +82,41 @@ def setting_message(exc: UserError, args: argparse.Namespace) -> str:
 
 
 def _describe(exc: BaseException) -> str:
+    """One line for an error no specific check caught, naming what was being handled
+    (:func:`errors.handling`) when the error itself names no file."""
+    what = handled(exc)
     if isinstance(exc, OSError) and exc.filename is not None:
         return f"{exc.filename}: {exc.strerror or exc}"
-    if isinstance(exc, MemoryError):
-        return "out of memory: the run asked for more than this machine has (a shorter run, " \
-               "a coarser log or fewer harmonics?)"
-    if isinstance(exc, OverflowError):
-        return f"a number out of range: {exc} (a setting too large for a double?)"
-    return str(exc) or type(exc).__name__
+    if isinstance(exc, OSError) and exc.strerror:
+        text = exc.strerror
+    elif isinstance(exc, MemoryError):
+        text = ("out of memory: the run asked for more than this machine has (a shorter run, "
+                "a coarser log or fewer harmonics?)")
+    elif isinstance(exc, OverflowError):
+        text = f"a number out of range: {exc} (a setting too large for a double?)"
+    elif isinstance(exc, RecursionError):
+        text = "input nested too deeply to read"
+    else:
+        text = str(exc) or type(exc).__name__
+    return text if what is None else f"{what}: {text}"
 
 
 class _Terminated(BaseException):
-    """SIGTERM, raised as an exception so that every partial output is cleaned up."""
+    """SIGTERM or SIGHUP (a closed terminal), raised as an exception so that every partial
+    output is cleaned up; ``signum`` is the signal's number."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
 
 
 def _raise_terminated(signum, frame):
-    raise _Terminated
+    raise _Terminated(signum)
+
+
+#: The signals that end a run as SIGTERM does: cleaned up, exit status 128 + the signal.
+TERMINATING_SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP")
+                            if hasattr(signal, name))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,7 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     says what matters (a NumPy overflow warning is a symptom of the bad value)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    previous = {signum: signal.signal(signum, _raise_terminated)
+                for signum in TERMINATING_SIGNALS}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
@@ -114,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         except UserError as exc:
             sys.stderr.write(f"isp: error: {setting_message(exc, args)}\n")
             return 2
-        except (OSError, UnicodeError, OverflowError, MemoryError) as exc:
+        except (OSError, UnicodeError, OverflowError, MemoryError, RecursionError) as exc:
             # The last line of defence: what the operating system, a decoder or the
             # floating-point range refused is the user's input or environment, and
             # gets one line, never a traceback (the specific checks say more).
@@ -123,11 +143,13 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt:
             sys.stderr.write("isp: interrupted\n")
             return 130
-        except _Terminated:
-            sys.stderr.write("isp: terminated\n")
-            return 143
+        except _Terminated as exc:
+            hung_up = exc.signum == getattr(signal, "SIGHUP", None)
+            sys.stderr.write("isp: hung up\n" if hung_up else "isp: terminated\n")
+            return 128 + exc.signum
         finally:
-            signal.signal(signal.SIGTERM, previous)
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
     for message in dict.fromkeys(str(w.message).splitlines()[0] for w in caught):
         sys.stderr.write(f"isp: warning: {message}\n")
     return status

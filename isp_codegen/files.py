@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -26,34 +27,73 @@ def _umask() -> int:
     return mask
 
 
+#: Signals held back while a temporary is created and named, so that an interruption
+#: never falls between the two (the temporary would be left behind, unnamed).
+_DEFERRED_SIGNALS = {getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
+                     if hasattr(signal, name)}
+
+
+def check_target(path: Path) -> Path:
+    """``path`` itself when a file may be written there; UserError naming it otherwise:
+    a folder, a FIFO, a device or a socket in the way (a write would not make it a
+    file), or a missing folder."""
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"{path}: is a directory, not a file to write")
+    if path.exists() and not path.is_file():
+        raise UserError(f"{path}: not a regular file (a FIFO, device or socket): give a "
+                        f"file's path")
+    if not path.parent.is_dir():
+        raise UserError(f"{path}: folder {path.parent} does not exist")
+    return path
+
+
 def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp)`` to fill a temporary file, then move it onto ``path``.
 
     The temporary is created in ``path``'s folder (so the move is atomic) with the
-    mode a plain ``open`` would give (0666 less the umask), not mkstemp's 0600.
+    mode a plain ``open`` would give (0666 less the umask), not mkstemp's 0600. It
+    is created, filled and moved inside one guarded region: whatever stops the write
+    (an error, Ctrl-C, SIGTERM, SIGHUP) removes it. An operating-system error names
+    ``path``, never the temporary.
     """
-    path = Path(path)
-    if path.is_dir():
-        raise UserError(f"{path}: is a directory, not a file to write")
-    if not path.parent.is_dir():
-        raise UserError(f"{path}: folder {path.parent} does not exist")
+    path = check_target(path)
+    tmp: Path | None = None
     try:
-        fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise UserError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    tmp = Path(tmp_name)
-    try:
+        held = _hold_signals()
+        try:
+            fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
+                                            suffix=".tmp")
+            tmp = Path(tmp_name)
+        finally:
+            _release_signals(held)
         os.close(fd)
         os.chmod(tmp, 0o666 & ~_umask())
         write(tmp)
         os.replace(tmp, path)
+        tmp = None
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise UserError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    finally:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
     return path
+
+
+def _hold_signals():
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED_SIGNALS)
+
+
+def _release_signals(held) -> None:
+    if held is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through :func:`atomic_write`."""
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
 
 
 def write_text_atomic(path: Path, text: str) -> Path:

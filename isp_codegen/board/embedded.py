@@ -37,7 +37,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import textwrap
 from functools import lru_cache
 from pathlib import Path
@@ -48,6 +47,8 @@ import numpy as np
 from .. import model
 from ..controllers import CONTROLLERS, controller_info
 from ..errors import UserError
+from ..files import ensure_folder, write_text_atomic
+from ..gimbal.gimbal_file import c_comment_safe
 from ..gimbal.gimbal_functions import derived_folder, tell
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..params import AfsmcParams, PidGains
@@ -166,9 +167,9 @@ def _derived_into_cache(gimbal: GimbalModel) -> Path:
             raise UserError(f"deriving a gimbal file's embedded controllers needs SymPy "
                             f"({exc}): pip install sympy==1.14.0") from None
         write_gimbal_embedded_files(
-            desc.to_dict(), law_defaults_fields(gimbal), staging,
-            source=f"{Path(desc.source).name} (sha256 {desc.content_hash[:16]})",
-            regenerate=f"isp embed --gimbal {desc.source}")
+            desc.for_c(), law_defaults_fields(gimbal), staging,
+            source=c_comment_safe(f"{Path(desc.source).name} (sha256 {desc.content_hash[:16]})"),
+            regenerate=c_comment_safe(f"isp embed --gimbal {desc.source}"))
 
     return derived_folder(folder, MANIFEST, write, tell,
                           f"deriving the embedded controllers of the gimbal {desc.name!r} of "
@@ -242,7 +243,7 @@ def parameter_values(controller: str, law_params, sample_time: float,
 def _default_lines(fields: list[dict], values: dict[str, np.ndarray], note: str) -> list[str]:
     """The body of ``isp_<ctrl>_default_params`` for these values, formatted as
     ``derive/embedded.default_lines`` formats it (a test holds the two to the byte)."""
-    text = textwrap.wrap(f"Defaults: {note.replace('*/', '* /')}.", 88)
+    text = textwrap.wrap(f"Defaults: {c_comment_safe(note)}.", 88)
     lines = [f"  /* {text[0]}", *(f"   * {line}" for line in text[1:])]
     lines[-1] += " */"
     for field in fields:
@@ -301,19 +302,8 @@ def copy_sources(controller: str, out_dir: Path,
             texts[c_name], controller, fields, values,
             f"{config_source}: [{controller}] for the gimbal {m.name!r}, T_s = {sample_time:g} s "
             f"({origin}), [simulation] torque_limit (0: none), hold_initial = 1")
-    out_dir.mkdir(exist_ok=True)
-    written = []
-    for name, text in texts.items():
-        fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.")
-        os.close(fd)
-        try:
-            Path(tmp).write_text(text)
-            os.replace(tmp, out_dir / name)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        written.append(out_dir / name)
-    return written
+    ensure_folder(out_dir)
+    return [write_text_atomic(out_dir / name, text) for name, text in texts.items()]
 
 
 # --- The Python twin ---------------------------------------------------------------------

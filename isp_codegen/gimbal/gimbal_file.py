@@ -175,11 +175,26 @@ class GimbalDescription:
         """
         return np.array([0.0, 0.0, -self.gravity])
 
+    def for_c(self) -> dict[str, Any]:
+        """:meth:`to_dict` with the texts that the derivation writes into C comments
+        (the name, the description) made safe there (:func:`c_comment_safe`)."""
+        data = self.to_dict()
+        data["name"], data["description"] = (c_comment_safe(data["name"]),
+                                             c_comment_safe(data["description"]))
+        return data
+
     def to_dict(self) -> dict[str, Any]:
         """Plain data (what the derivation takes): joints from the base outward."""
         return {"name": self.name, "description": self.description,
                 "stabilize": self.stabilize, "los_axis": self.los_axis,
                 "gravity": self.gravity, "joints": [j.to_dict() for j in self.joints]}
+
+
+def c_comment_safe(text: str) -> str:
+    """``text`` as it may stand inside a C block comment: no ``*/`` to end it early, no
+    ``/*`` (``-Wcomment``), no line break or other control character, no trigraph."""
+    text = "".join(c if c.isprintable() else " " for c in text)
+    return text.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
 
 
 # --- Reading -----------------------------------------------------------------------

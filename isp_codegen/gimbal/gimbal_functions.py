@@ -30,7 +30,7 @@ import casadi as ca
 from .. import __version__
 from ..errors import UserError
 from ..folders import generated_dir, usable_cache_dir
-from .gimbal_file import GimbalDescription, is_preset, load_gimbal
+from .gimbal_file import GimbalDescription, c_comment_safe, is_preset, load_gimbal
 
 
 def preset_folder(name: str) -> Path:
@@ -59,6 +59,8 @@ def cache_key(gimbal: GimbalDescription) -> str:
     """Hash of the file's content and of everything that turns it into functions."""
     parts = [f"isp_codegen {__version__}", f"sympy {_version('sympy')}",
              f"casadi {ca.__version__}", _derivation_sources_digest(), gimbal.content_hash]
+    if gimbal.for_c() != gimbal.to_dict():  # a name made safe for C: derived anew since
+        parts.append("c-comment-safe")
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
 
 
@@ -89,9 +91,10 @@ def derive_into_cache(gimbal: GimbalDescription,
         except ImportError as exc:  # pragma: no cover - SymPy is a dependency
             raise UserError(f"deriving a gimbal file needs SymPy ({exc}): "
                             "pip install sympy==1.14.0") from None
-        write_files(gimbal.to_dict(), staging,
-                    source=f"{Path(gimbal.source).name} (sha256 {gimbal.content_hash[:16]})",
-                    regenerate=f"isp derive --gimbal {gimbal.source}")
+        write_files(gimbal.for_c(), staging,
+                    source=c_comment_safe(f"{Path(gimbal.source).name} "
+                                          f"(sha256 {gimbal.content_hash[:16]})"),
+                    regenerate=c_comment_safe(f"isp derive --gimbal {gimbal.source}"))
 
     folder = cache_folder(gimbal)
     return derived_folder(folder, "functions.json", write, notify,
