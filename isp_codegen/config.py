@@ -26,7 +26,6 @@ key (``gimbal.inertia``) and the problem.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -37,16 +36,12 @@ from .controllers import controller_info
 from .errors import UserError
 from .laws import LawParams, per_joint_values
 from .params import PLANTS, AfsmcParams, Gimbal, PidGains, SmcParams
-from .reading import read_toml
+from .reading import read_toml, tomllib  # noqa: F401 - callers take tomllib from here
 from .settings import NON_NEGATIVE, POSITIVE, SHARE, Limit, limit_problem, setting, vector
 
 if TYPE_CHECKING:
     from .gimbal.gimbal_model import GimbalModel
 
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover - exercised on Python 3.10 only
-    pass
 
 #: How the plant starts (see SimulationSettings.start).
 STARTS = ("reference", "rest")

@@ -91,6 +91,7 @@ import math
 import os
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -240,10 +241,16 @@ def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str 
         fail("sweep.motion must be a string: sine, boat or csv:PATH")
     if motion.startswith("csv:"):
         motion = "csv:" + str((folder / motion[4:]).resolve())
+        from ..reading import require_regular_file
+
+        require_regular_file(Path(motion[4:]), f"IMU log (sweep.motion of {source})")
     duration = _positive(table.get("duration", 10.0), "sweep.duration", fail)
     runs = table.get("runs", 1)
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         fail(f"sweep.runs must be a positive integer, got {runs!r}")
+    if runs > MAX_RUNS:
+        fail(f"sweep.runs = {runs} is more than a sweep holds ({MAX_RUNS}; each run is a row "
+             f"and a task in memory)")
     seed = table.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         fail(f"sweep.seed must be a non-negative integer, got {seed!r}")
@@ -302,6 +309,7 @@ def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str 
                   vary, grid, source, shapes, gimbal=gimbal,
                   gimbal_hash="" if model is None else model.description.content_hash,
                   joint_tables=joint_tables, free=free)
+    check_memory(sweep, fail)
     # Every grid point must make a config that loads and a gimbal that is one (a grid
     # value of the wrong type or without physical sense stops here); a draw that makes
     # no sense is a run of status "invalid" instead, so one unlucky draw does not stop
@@ -313,6 +321,45 @@ def sweep_from_dict(data: dict[str, Any], folder: Path = Path("."), source: str 
         if joints:
             bodies.drawn_gimbal(model.description, joints, source=where)
     return sweep
+
+
+#: Most draws a sweep file may ask for (sweep.runs), before the memory check below.
+MAX_RUNS = 10_000_000
+#: Memory one run takes while a sweep is under way [bytes], measured with tracemalloc
+#: and Dask's scheduler: its plan and task (the drawn values, about 2 kB), its future
+#: and the scheduler's task state (about 8 kB), its row of runs.csv held for the
+#: summary (about 3 kB), rounded up.
+BYTES_PER_RUN = 16 * 1024
+#: Share of the machine's available memory a sweep's runs may take.
+MEMORY_SHARE = 0.5
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to this process now (Linux's MemAvailable, else the
+    physical memory), or None when unknown."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return None
+
+
+def check_memory(sweep: Sweep, fail, available: int | None = None) -> None:
+    """Refuse, before anything is drawn or flown, a sweep whose runs would take more than
+    MEMORY_SHARE of the available memory (``available`` bytes; default: now's)."""
+    available = available_memory() if available is None else available
+    needed = sweep.n_runs * BYTES_PER_RUN
+    if available is not None and needed > MEMORY_SHARE * available:
+        fail(f"{sweep.n_runs} runs ({len(sweep.controllers)} controllers x "
+             f"{len(sweep.grid_points)} grid points x {sweep.runs} draws) need about "
+             f"{needed / 2**30:.3g} GiB while under way, more than half of the "
+             f"{available / 2**30:.3g} GiB available: split the sweep")
 
 
 def _positive(value, key, fail) -> float:
@@ -653,6 +700,10 @@ def _csv_line(cells: list[str]) -> str:
     return buffer.getvalue()
 
 
+#: Largest runs.csv read back on --resume [bytes]: MAX_RUNS rows of some 300 bytes.
+MAX_RUNS_CSV_BYTES = 4 * 2**30
+
+
 class RunsTable:
     """runs.csv: rows appended as they arrive, read back on --resume."""
 
@@ -660,32 +711,55 @@ class RunsTable:
         self.path, self.columns = path, columns
         self.rows: dict[int, list[str]] = {}
 
-    def read(self) -> None:
-        """The rows already there; a last line cut short by an interruption is dropped."""
+    def read(self, total: int | None = None) -> None:
+        """The rows already there; a last line cut short by an interruption is dropped.
+
+        A row whose run number is not one of the sweep's (0 to ``total`` - 1), or that
+        repeats one, is a damaged table: UserError naming the file and the line.
+        """
+        from ..reading import decode_utf8, read_bytes
+
         if not self.path.exists():
             return
-        text = self.path.read_text(encoding="utf-8")
+        text = decode_utf8(read_bytes(self.path, "sweep's runs.csv", MAX_RUNS_CSV_BYTES),
+                           str(self.path))
         if text and not text.endswith("\n"):
             text = text[:text.rfind("\n") + 1]
             atomic_write(self.path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-        lines = list(csv.reader(io.StringIO(text)))
+        try:
+            lines = list(csv.reader(io.StringIO(text)))
+        except csv.Error as exc:
+            raise UserError(f"{self.path}: not a CSV table: {exc}") from None
         if not lines:
             return
         if lines[0] != self.columns:
             raise UserError(f"{self.path}: its columns are not this sweep's (another sweep "
                             f"wrote it); use another --out")
-        for cells in lines[1:]:
-            if len(cells) == len(self.columns):
-                self.rows[int(cells[0])] = cells
+        for number, cells in enumerate(lines[1:], start=2):
+            if len(cells) != len(self.columns):
+                continue
+            run = cells[0]
+            if not (run.isascii() and run.isdigit()) or (total is not None and int(run) >= total):
+                raise UserError(f"{self.path}: line {number}: run {run!r} is not a run of this "
+                                f"sweep (0 to {(total or 1) - 1}); the table is damaged: use "
+                                f"another --out")
+            if int(run) in self.rows:
+                raise UserError(f"{self.path}: line {number}: run {run} appears twice; the "
+                                f"table is damaged: use another --out")
+            self.rows[int(run)] = cells
 
     def append(self, row: dict[str, Any]) -> None:
         cells = [format_cell(row.get(column)) for column in self.columns]
         new = not self.path.exists() or self.path.stat().st_size == 0
-        with self.path.open("a", encoding="utf-8", newline="") as handle:
-            if new:
-                handle.write(_csv_line(self.columns))
-            handle.write(_csv_line(cells))
-            handle.flush()
+        try:
+            with self.path.open("a", encoding="utf-8", newline="") as handle:
+                if new:
+                    handle.write(_csv_line(self.columns))
+                handle.write(_csv_line(cells))
+                handle.flush()
+        except OSError as exc:
+            raise UserError(f"{self.path}: cannot write: {exc.strerror or exc} (the rows "
+                            f"before run {row['run']} are kept; --resume goes on)") from None
         self.rows[int(row["run"])] = cells
 
     def rewrite_in_order(self) -> None:
@@ -891,15 +965,53 @@ def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
     table = RunsTable(out_dir / "runs.csv", sweep.columns())
     described = json.dumps(sweep.describe(), indent=2, sort_keys=True) + "\n"
     sweep_json = out_dir / "sweep.json"
-    if table.path.exists() and not resume:
-        raise UserError(f"{table.path} exists: add --resume to run only what it lacks, "
-                        f"or choose another --out")
-    if resume and sweep_json.exists() and sweep_json.read_text() != described:
-        raise UserError(f"{out_dir} holds another sweep (its sweep.json differs from "
-                        f"{sweep.source}); use another --out")
-    write_text_atomic(sweep_json, described)
-    if resume:
-        table.read()
+    with folder_lock(out_dir):
+        if table.path.exists() and not resume:
+            raise UserError(f"{table.path} exists: add --resume to run only what it lacks, "
+                            f"or choose another --out")
+        if resume and table.path.exists() and not sweep_json.exists():
+            raise UserError(f"{table.path} has no sweep.json beside it: which sweep wrote it "
+                            f"is not known; use another --out")
+        if resume and sweep_json.exists() and _read_text(sweep_json) != described:
+            raise UserError(f"{out_dir} holds another sweep (its sweep.json differs from "
+                            f"{sweep.source}); use another --out")
+        write_text_atomic(sweep_json, described)
+        if resume:
+            table.read(sweep.n_runs)
+        return _run_in_folder(sweep, out_dir, table, sweep_json, scheduler, workers, client,
+                              progress)
+
+
+def _read_text(path: Path) -> str:
+    from ..reading import MAX_TOML_BYTES, decode_utf8, read_bytes
+
+    return decode_utf8(read_bytes(path, "sweep.json", MAX_TOML_BYTES), str(path))
+
+
+@contextmanager
+def folder_lock(out_dir: Path):
+    """Hold a lock on the folder ``out_dir`` itself (flock on its descriptor, so no lock
+    file is left behind) while a sweep writes into it: a second sweep into the same
+    folder stops at once with a UserError instead of mixing its rows in."""
+    import fcntl
+
+    try:
+        fd = os.open(out_dir, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError as exc:
+        raise UserError(f"{out_dir}: cannot open the folder: {exc.strerror or exc}") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise UserError(f"{out_dir}: another sweep is writing into this folder now; wait "
+                            f"for it or use another --out") from None
+        yield
+    finally:
+        os.close(fd)   # closing releases the lock
+
+
+def _run_in_folder(sweep, out_dir, table, sweep_json, scheduler, workers, client, progress
+                   ) -> Outcome:
     todo = [r for r in plan(sweep) if r.run not in table.rows]
     total = sweep.n_runs
     start = time.perf_counter()
@@ -948,14 +1060,40 @@ def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
     return Outcome(len(todo), len(table.rows), total, failed, written, timing, ranked)
 
 
-def _fly_on_dask(sweep, todo, table, run_seconds, run_cpu_seconds, clock, total, scheduler,
-                 workers, client, progress) -> int:
+def _fly_on_dask(*args) -> int:
+    """:func:`_fly_on_dask_here` with Dask's scratch space in a temporary folder removed
+    after the run (not a ``dask-scratch-space`` left in TMPDIR) and Dask's own warnings
+    and log lines (ports, sockets, a slow scratch folder) kept inside the run: they say
+    nothing about the sweep, and the sweep's own problems are its rows'."""
+    import logging
+    import tempfile
+    import warnings
+
+    import dask
+
+    logger = logging.getLogger("distributed")
+    level = logger.level
+    with tempfile.TemporaryDirectory(prefix="isp-sweep-dask-") as scratch, \
+            warnings.catch_warnings(), \
+            dask.config.set({"temporary-directory": scratch}):
+        warnings.filterwarnings("ignore", module=r"distributed(\.|$)")
+        warnings.filterwarnings("ignore", module=r"dask(\.|$)")
+        logger.setLevel(logging.ERROR)
+        try:
+            return _fly_on_dask_here(*args, scratch=scratch)
+        finally:
+            logger.setLevel(level)
+
+
+def _fly_on_dask_here(sweep, todo, table, run_seconds, run_cpu_seconds, clock, total,
+                      scheduler, workers, client, progress, scratch: str) -> int:
     from distributed import Client, LocalCluster, as_completed
 
     cluster = own_client = None
     try:
         if client is None:
             if scheduler is not None:
+                probe_scheduler(scheduler)
                 try:
                     own_client = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
                 except (OSError, TimeoutError, ValueError) as exc:
@@ -965,7 +1103,8 @@ def _fly_on_dask(sweep, todo, table, run_seconds, run_cpu_seconds, clock, total,
                 _warm_cache(sweep)   # the local workers then load the compiled loops
                 cluster = LocalCluster(n_workers=workers or default_workers(),
                                        threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=40)
+                                       dashboard_address=None, silence_logs=40,
+                                       local_directory=scratch)
                 own_client = Client(cluster)
             client = own_client
         n_workers = max(1, len(client.scheduler_info().get("workers", {})))
@@ -991,6 +1130,39 @@ def _fly_on_dask(sweep, todo, table, run_seconds, run_cpu_seconds, clock, total,
             own_client.close()
         if cluster is not None:
             cluster.close()
+
+
+def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> None:
+    """Refuse ``address`` unless a Dask scheduler answers there within ``timeout`` [s].
+
+    A Dask scheduler sends its handshake as soon as a connection opens; something else
+    listening there (a web server) sends nothing and waits, and so would Dask's own
+    handshake, for ever. Only plain TCP addresses (``tcp://host:port``, ``host:port``)
+    are probed; for other schemes Dask's own time limit applies.
+    """
+    import socket
+
+    scheme, _, rest = address.rpartition("://")
+    if scheme not in ("", "tcp"):
+        return
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]") or "127.0.0.1"
+    if not port.isdigit():
+        raise UserError(f"--scheduler {address}: not an address (tcp://HOST:PORT)")
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout) as conn:
+            conn.settimeout(max(deadline - time.monotonic(), 0.1))
+            answer = conn.recv(16)
+    except TimeoutError:
+        raise UserError(f"--scheduler {address}: no Dask scheduler's handshake there within "
+                        f"{timeout:g} s (another kind of server?)") from None
+    except OSError as exc:
+        raise UserError(f"--scheduler {address}: cannot reach a Dask scheduler there "
+                        f"({exc.strerror or exc})") from None
+    if not answer:
+        raise UserError(f"--scheduler {address}: the server there closed the connection "
+                        f"without a Dask scheduler's handshake")
 
 
 def _warm_cache(sweep: Sweep) -> None:
