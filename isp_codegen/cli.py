@@ -96,6 +96,11 @@ def _describe(exc: BaseException) -> str:
         text = f"a number out of range: {exc} (a setting too large for a double?)"
     elif isinstance(exc, RecursionError):
         text = "input nested too deeply to read"
+    elif isinstance(exc, ArithmeticError):
+        text = f"a number out of range: {exc} (a setting too small or too large for a double?)"
+    elif type(exc).__name__ == "LinAlgError":
+        text = (f"a matrix of the model has non-finite entries ({exc}): a setting too large "
+                f"for a double?")
     else:
         text = str(exc) or type(exc).__name__
     return text if what is None else f"{what}: {text}"
@@ -134,10 +139,15 @@ def main(argv: list[str] | None = None) -> int:
         except UserError as exc:
             sys.stderr.write(f"isp: error: {setting_message(exc, args)}\n")
             return 2
-        except (OSError, UnicodeError, OverflowError, MemoryError, RecursionError) as exc:
+        except (OSError, UnicodeError, ArithmeticError, MemoryError, RecursionError) as exc:
             # The last line of defence: what the operating system, a decoder or the
             # floating-point range refused is the user's input or environment, and
             # gets one line, never a traceback (the specific checks say more).
+            sys.stderr.write(f"isp: error: {_describe(exc)}\n")
+            return 2
+        except ValueError as exc:
+            if type(exc).__name__ != "LinAlgError":  # numpy's, without importing numpy here
+                raise
             sys.stderr.write(f"isp: error: {_describe(exc)}\n")
             return 2
         except KeyboardInterrupt:

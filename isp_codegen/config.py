@@ -26,6 +26,7 @@ key (``gimbal.inertia``) and the problem.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -618,6 +619,10 @@ def _kind(value: Any) -> str:
         type(value), type(value).__name__)
 
 
+#: A value below the smallest normal double: no setting's, and one that underflows to 0
+#: in the first product (a rate of 1e-320 Hz times a step).
+_SUBNORMAL = (f"a number below the smallest normal double ({sys.float_info.min:.3g}): "
+              f"write 0 or a value in range")
 #: Keys whose values may be +inf (TOML's `inf`), meaning "none".
 _INFINITY_ALLOWED = frozenset({"simulation.torque_limit"})
 
@@ -641,6 +646,8 @@ def _coerce(raw: Any, default: Any, where: str, source: str, joints: str = "") -
         finite = np.isfinite(value) | ((value == np.inf) & (where in _INFINITY_ALLOWED))
         if not np.all(finite):
             raise UserError(f"{source}: {where} has a non-finite value")
+        if np.any((value != 0) & (np.abs(value) < sys.float_info.min)):
+            raise UserError(f"{source}: {where} has {_SUBNORMAL}")
         return value
     if isinstance(default, bool):
         if not isinstance(raw, bool):
@@ -663,6 +670,8 @@ def _coerce(raw: Any, default: Any, where: str, source: str, joints: str = "") -
                             f"{len(str(raw))} digits") from None
         if not math.isfinite(value):
             raise UserError(f"{source}: {where} must be finite, got {raw!r}")
+        if value != 0 and abs(value) < sys.float_info.min:
+            raise UserError(f"{source}: {where} is {_SUBNORMAL}, got {raw!r}")
         return value
     if isinstance(default, str):
         if not isinstance(raw, str):

@@ -15,6 +15,7 @@ from typing import ClassVar
 import numpy as np
 
 from .controllers import CONTROLLERS, SMC_DEFAULTS, TABLE3_PID, TABLE3_SLIDING
+from .plausibility import moment_problem
 from .settings import NON_NEGATIVE, Limit, setting
 
 __all__ = ["CONTROLLERS", "PLANTS", "AXES", "Gimbal", "PidGains", "AfsmcParams", "SmcParams"]
@@ -71,6 +72,10 @@ class Gimbal:
         for name in ("viscous", "coulomb"):
             if np.any(getattr(self, name) < 0):
                 raise ValueError(f"gimbal.{name} must not be negative")
+        for k, moment in enumerate(self.inertia):
+            problem = moment_problem(float(moment))
+            if problem is not None:
+                raise ValueError(f"gimbal.inertia: {INERTIA_NAMES[k]}: {problem}")
         for body in range(3):  # a rigid body's principal moments obey the triangle inequality
             moments = self.inertia[3 * body:3 * body + 3]
             for k in range(3):

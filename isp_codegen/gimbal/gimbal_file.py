@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import UserError
+from ..plausibility import MAX_COM_DISTANCE, MAX_GRAVITY, MAX_MASS, moment_problem
 from ..reading import MAX_TOML_BYTES, decode_utf8, parse_toml, read_bytes
 
 #: The axes a joint may turn about, and the camera may look along: unit vectors.
@@ -300,6 +301,9 @@ def _description(data: dict[str, Any], source: str, content_hash: str,
     gravity = _number(data.get("gravity", DEFAULT_GRAVITY), "gravity", fail)
     if gravity < 0:
         fail("gravity", f"must not be negative, got {gravity} m/s^2")
+    if gravity > MAX_GRAVITY:
+        fail("gravity", f"{gravity:.3g} m/s^2 is above any real gravity's (at most "
+             f"{MAX_GRAVITY:g} m/s^2; the Earth's is 9.81)")
     return GimbalDescription(name=name, stabilize=stabilize, los_axis=los_axis, gravity=gravity,
                              joints=joints, description=description, source=source,
                              content_hash=content_hash)
@@ -324,7 +328,13 @@ def _joint(table: dict[str, Any], k: int, fail) -> Joint:
     mass = _number(table.get("mass", 0.0), f"{where}.mass", fail)
     if mass < 0:
         fail(f"{where}.mass", f"must not be negative, got {mass} kg")
+    if mass > MAX_MASS:
+        fail(f"{where}.mass", f"{mass:.3g} kg is above any gimbal body's ({MAX_MASS:g} kg)")
     com = _numbers(table.get("com", [0.0, 0.0, 0.0]), 3, f"{where}.com", fail)
+    distance = math.hypot(*com)
+    if distance > MAX_COM_DISTANCE:
+        fail(f"{where}.com", f"{distance:.3g} m from the centre O, far outside any gimbal "
+             f"(at most {MAX_COM_DISTANCE:g} m); millimetres written as metres?")
     friction = {}
     for key in ("viscous", "coulomb"):
         friction[key] = _number(table.get(key, 0.0), f"{where}.{key}", fail)
@@ -349,6 +359,10 @@ def _check_inertia(inertia: tuple[float, ...], key: str, fail) -> None:
              f"{', '.join(f'{m:.4g}' for m in moments)} kg m^2): a rigid body needs all three > 0")
     # A real mass distribution has each principal moment at most the sum of the
     # other two (I1 + I2 - I3 = 2 * integral of the third coordinate squared dm).
+    for moment in (moments[0], moments[2]):
+        problem = moment_problem(float(moment))
+        if problem is not None:
+            fail(key, problem)
     largest, others = moments[2], moments[0] + moments[1]
     if largest - others > TRIANGLE_RTOL * float(np.sum(moments)):
         fail(key, f"breaks the triangle inequality: principal moment {largest:.4g} exceeds "

@@ -282,7 +282,8 @@ def sample_steps(key: str, rate: Any, step: float, n_steps: int | None = None, *
         raise SettingError(key, f"must be >= 0 Hz (0: {zero}), got {rate:g}")
     if rate == 0:
         return 1
-    ratio = 1.0 / (rate * step)
+    period_steps = rate * step
+    ratio = 1.0 / period_steps if period_steps > 0 else math.inf  # a rate below 1e-308
     if n_steps is None:
         if not ratio <= MAX_STEPS:
             raise SettingError(key, f"({rate:g} Hz) samples less than once in {MAX_STEPS:.0e} "

@@ -29,8 +29,9 @@ import numpy as np
 
 from .. import __version__
 from ..analysis.stability import check_step, limit_note
-from ..errors import SimulationDiverged, UserError
+from ..errors import SimulationDiverged, UserError, handling
 from ..files import atomic_write, json_safe, write_text_atomic
+from ..folders import cache_dir
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..motion.knots import describe_knots, interpolate, motion_knots
 from ..params import AXES
@@ -310,8 +311,10 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
     """Fly a validated run: chunks of steps through the backend, then the logged result."""
     model = spec.gimbal_model
     loop = closed_loop(spec.controller, spec.plant, spec.sampled, model)
-    runner = backend_for(spec.controller, spec.plant, backend, getattr(progress, "note", None),
-                         spec.sampled, model)
+    with handling(f"building the {spec.controller} closed loop in the compile cache "
+                  f"{cache_dir()}"):
+        runner = backend_for(spec.controller, spec.plant, backend,
+                             getattr(progress, "note", None), spec.sampled, model)
     p = loop.parameter_vector(spec.bodies, spec.law_params, spec.options, spec.sample_time)
     motion, gravity, q0, x = start_of_run(loop, motion, spec.start, q0, spec.law_params)
     # Warn before a step or sample period the linearized loop says will diverge.
@@ -325,7 +328,8 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
                            spec.sample_every, tau_prev)
         log.add(chunk.states, chunk.outputs, chunk.torque_stats, chunk.motion)
         if chunk.diverged_at is not None:
-            raise _diverged(loop, chunk.x, done + chunk.diverged_at, spec, x, limits)
+            raise _diverged(loop, chunk.x, done + chunk.diverged_at, spec, x, limits,
+                            chunk.motion)
         x = chunk.x
         if progress is not None:
             progress((done + n) * spec.step, spec.n_steps * spec.step)
@@ -492,7 +496,8 @@ def _fastest_pole(loop: ClosedLoop, spec: RunSpec, x_last: np.ndarray):
 
 
 def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpec,
-              x_before: np.ndarray, limits=None) -> SimulationDiverged:
+              x_before: np.ndarray, limits=None, motion_log: np.ndarray | None = None
+              ) -> SimulationDiverged:
     """The error for a run whose state went non-finite, with advice for its controller.
 
     The advice estimates the loop's fastest pole as the gain on de over the joint's
@@ -503,6 +508,12 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpe
     slope at s = 0; sigma is what the adaptation made of it by then. RK4 needs
     h |lambda| < 2.785, a zero-order hold lambda T_s < 2. ``limits``: the largest stable
     step and sample period from the linearized loop (``analysis.stability``), quoted.
+
+    The step is blamed only when that estimate says so (h |lambda| at or above RK4's
+    limit); otherwise the message says the step is inside the limit and names what the
+    run's own figures show instead (:func:`_inputs_note`): the base motion's peak rate
+    and acceleration in the chunk that diverged (``motion_log``, its logged rows), the
+    time scale of the motion against the step, the gravity, the smallest inertia.
     """
     h, controller = spec.step, loop.controller
     bad = []
@@ -532,14 +543,65 @@ def _diverged(loop: ClosedLoop, x_bad: np.ndarray, step_index: int, spec: RunSpe
                    f"for this loop: {why}, and a zero-order hold is stable only for pole x "
                    f"T_s < {ZOH_STABLE_POLE_T:g} (here {pole * period:.3g}); {fix}{adapted}"
                    + limit_note(limits, sampled=True))
-    else:
+    elif np.isfinite(pole) and h * pole >= RK4_STABLE_H_LAMBDA:
         suggest = _nice_below(min(h / 10, 0.5 * RK4_STABLE_H_LAMBDA / pole))
         message = (where + f"the step h = {h:g} s is too large for this closed loop: {why} "
                    f"(h |lambda| = {h * pole:.3g}; RK4 is stable below {RK4_STABLE_H_LAMBDA:g}); "
                    f"use a smaller one (e.g. --step {suggest:g}){adapted}"
                    + limit_note(limits, sampled=False))
+    else:
+        message = (where + f"not the step's stability: {why}, and h |lambda| = "
+                   f"{h * pole:.3g} is inside RK4's stable range (below "
+                   f"{RK4_STABLE_H_LAMBDA:g}); " + _inputs_note(loop, spec, motion_log)
+                   + adapted + limit_note(limits, sampled=False))
     return SimulationDiverged(message, t=t, step=step_index + 1, states=tuple(bad),
                               controller=controller)
+
+
+#: Beyond these the run's inputs leave any real gimbal's range (and a double's headroom
+#: through the dynamics' products): base rates [rad/s] (a gyro's full scale is some 35),
+#: base accelerations [rad/s^2], gravity [m/s^2] (Jupiter's is 25).
+PLAUSIBLE_BASE_RATE = 1e3
+PLAUSIBLE_BASE_ACCELERATION = 1e6
+PLAUSIBLE_GRAVITY = 1e3
+#: A motion whose rate changes by more than this share of itself within one step is not
+#: resolved by it (h times its time scale dw/w).
+RESOLVED_SHARE = 0.1
+
+
+def _inputs_note(loop: ClosedLoop, spec: RunSpec, motion_log: np.ndarray | None) -> str:
+    """What in the run's own figures makes it diverge when the step is not the cause."""
+    h = spec.step
+    w_peak = dw_peak = 0.0
+    if motion_log is not None and motion_log.size:
+        w = np.abs(np.asarray(motion_log)[:, W_SLICE])
+        dw = np.abs(np.asarray(motion_log)[:, DW_SLICE])
+        w_peak = float(np.max(np.where(np.isfinite(w), w, np.inf)))
+        dw_peak = float(np.max(np.where(np.isfinite(dw), dw, np.inf)))
+    gravity = float(loop.gimbal.gravity) if loop.uses_specific_force else 0.0
+    moments = [float(v) for key, value in spec.bodies.items() if "inertia" in key
+               for v in np.ravel(np.asarray(value, dtype=float))]
+    smallest = min((v for v in moments if v > 0), default=None)
+    largest = max(moments, default=None)
+    figures = (f"base rates up to {w_peak:.3g} rad/s, accelerations up to {dw_peak:.3g} "
+               f"rad/s^2" + (f", gravity {gravity:.3g} m/s^2" if gravity else "")
+               + ("" if smallest is None else f", inertias {smallest:.3g} to {largest:.3g} "
+                  f"kg m^2"))
+    if w_peak > PLAUSIBLE_BASE_RATE or dw_peak > PLAUSIBLE_BASE_ACCELERATION:
+        cause = "the base motion is beyond any real base's (check the motion or the log)"
+    elif gravity > PLAUSIBLE_GRAVITY:
+        cause = "the gravity is beyond any real one (check the gimbal's gravity)"
+    elif largest is not None and largest > 1e6:
+        cause = "an inertia is beyond any real gimbal's (check the gimbal's bodies)"
+    elif w_peak > 0 and h * dw_peak / w_peak > RESOLVED_SHARE:
+        scale = w_peak / dw_peak
+        cause = (f"the motion changes within {scale:.3g} s, which the step h = {h:g} s does "
+                 f"not resolve (use --step {_nice_below(RESOLVED_SHARE * scale):g} or a "
+                 f"slower motion)")
+    else:
+        cause = ("a state left the range the loop's linear estimate covers (`isp analyze` "
+                 "gives the linearized limits)")
+    return f"the run's figures: {figures}: {cause}"
 
 
 def _result(loop: ClosedLoop, log: RunLog, spec: RunSpec, metadata: dict) -> Result:

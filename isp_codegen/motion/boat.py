@@ -121,10 +121,11 @@ class BoatMotion(_AttitudeMotion):
         omega = edges[:-1] + width * rng.uniform(0.0, 1.0, n)
         phase = rng.uniform(0.0, 2 * np.pi, n)
         direction = _cos2_directions(rng, n) if s.spreading else np.zeros(n)
-        amplitude = np.sqrt(2 * wave_spectrum(omega, s.hs, s.tp, s.spectrum,
+        # The spectrum's shape at Hs = 1 m (S scales as Hs^2), scaled to Hs after: a tiny
+        # Hs would underflow S to 0 before the normalization divided by it.
+        amplitude = np.sqrt(2 * wave_spectrum(omega, 1.0, s.tp, s.spectrum,
                                               s.peak_enhancement) * width)
-        if s.hs > 0:
-            amplitude *= (s.hs / 4) / math.sqrt(0.5 * np.sum(amplitude ** 2))
+        amplitude *= (s.hs / 4) / math.sqrt(0.5 * np.sum(amplitude ** 2))
         elevation = amplitude * np.exp(1j * phase)   # eta = Re sum elevation e^{j w t} [m]
         slope = s.effective_slope * amplitude * omega ** 2 / GRAVITY   # [rad]
         beta = np.radians(s.heading_deg) + direction
