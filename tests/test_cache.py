@@ -57,9 +57,36 @@ def test_an_unusable_cache_falls_back_to_a_temporary_folder(setting, loop, tmp_p
     with pytest.warns(RuntimeWarning, match="not usable"):
         library = build(loop)
     assert not library.path.is_relative_to(target)
-    x = np.zeros(loop.state.size)
-    assert np.isfinite(x).all()  # the library loaded: isp_cl_run is callable
-    assert library.handle.isp_cl_run is not None
+    # The library built in the fallback folder flies: its steps are CasADi's own.
+    fast, slow, x0 = _fifty_steps(loop, library)
+    assert fast.diverged_at is None
+    assert np.max(np.abs(fast.x - x0)) > MOVED  # the loop moved: something was computed
+    np.testing.assert_allclose(fast.x, slow.x, rtol=BACKENDS_RTOL, atol=BACKENDS_ATOL)
+
+
+#: The compiled driver and CasADi's virtual machine evaluate the same expressions in
+#: another order: their states agree to rounding over a few dozen steps.
+BACKENDS_RTOL, BACKENDS_ATOL = 1e-10, 1e-13
+#: Fifty steps of 0.1 ms on the boat from a 0.1 rad error move the state by far more.
+MOVED = 1e-6
+
+
+def _fifty_steps(loop, library):
+    """Fifty steps of the paper's PID loop on the boat through ``library`` and through
+    CasADi, from the same state: (compiled chunk, CasADi chunk, start state)."""
+    from isp_codegen.loop.closed_loop import DW_SLICE, MOTION_SIZE, W_SLICE
+    from isp_codegen.loop.compiled import CasadiBackend, CompiledBackend
+    from isp_codegen.loop.run_spec import LoopOptions
+    from isp_codegen.params import Gimbal, PidGains
+
+    h, n = 1e-4, 50
+    p = loop.parameter_vector(Gimbal(), PidGains(), LoopOptions())
+    x0 = loop.initial_state(np.array([0.1, -0.05, 0.2]), PidGains())
+    grid = np.zeros((2 * n + 1, MOTION_SIZE))
+    grid[:, W_SLICE], grid[:, DW_SLICE] = BoatMotion().rates(0.5 * h * np.arange(2 * n + 1))
+    fast = CompiledBackend(loop, library).run(x0, grid, h, p, n, 10, 0)
+    slow = CasadiBackend(loop).run(x0, grid, h, p, n, 10, 0)
+    return fast, slow, x0
 
 
 @pytest.mark.parametrize("damage", ["truncated", "overwritten"])

@@ -426,21 +426,24 @@ def test_the_paper_presets_c_is_the_paper_derivations(models, recordings, tmp_pa
                                        else FLOAT_REFERENCE_ATOL)
 
 
-def test_reference_wraps_and_errors_stay_small_across_pi(models, tmp_path):
-    """A base yawing through 180 degrees: the reference wraps to [-pi, pi] and the error
-    of an encoder that wraps too stays small (no 2 pi jump in the torque), in the twin
-    and in the C alike."""
-    sample_time, r = 1e-3, 2.0  # [s], base yaw rate [rad/s]; the yaw joint turns at -r
-    start = -np.pi + 0.01
+@pytest.mark.parametrize("r", [2.0, -2.0])
+def test_reference_wraps_and_errors_stay_small_across_pi(r, models, tmp_path):
+    """A base yawing through 180 degrees, either way: the reference wraps to [-pi, pi]
+    and the error of an encoder that wraps too stays small (no 2 pi jump in the torque),
+    in the twin and in the C alike. Each way crosses pi from its own side, so the wrap
+    of an angle above pi and of one below -pi are both exercised."""
+    sample_time = 1e-3  # [s]; r: base yaw rate [rad/s], the yaw joint turns at -r
+    sign = np.sign(r)
+    start = -sign * (np.pi - 0.01)
     rows = []
     for k in range(40):
         q = np.array([0.0, 0.0, float(embedded.wrap_angle(start - r * sample_time * k))])
         rows.append(np.concatenate([q, [0.0, 0.0, -r], [0.0, 0.0, r]]))
     inputs = np.array(rows)
-    assert inputs[-1, 2] > 0 > inputs[0, 2]  # the encoder wrapped
+    assert sign * inputs[-1, 2] > 0 > sign * inputs[0, 2]  # the encoder wrapped
     twin = embedded.DiscreteController("pid", PidGains(), sample_time)
     tau = np.array([twin.step(row[:3], row[3:6], row[6:]) for row in inputs])
-    assert np.all(np.abs(twin.q_ref) <= np.pi) and twin.q_ref[2] > 0
+    assert np.all(np.abs(twin.q_ref) <= np.pi) and sign * twin.q_ref[2] > 0
     assert np.max(np.abs(tau)) < 1e-6
     out = _replay("pid", "double", inputs, tmp_path, _folder(models["paper"]), sample_time)
     np.testing.assert_allclose(out[:, :3], tau, rtol=0, atol=1e-12)

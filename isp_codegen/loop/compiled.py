@@ -208,6 +208,8 @@ def _compile(cc: str, source: str, library: Path, flags: tuple[str, ...] = CFLAG
         digest = Path(tmp) / "digest"
         digest.write_text(hashlib.sha256(out.read_bytes()).hexdigest() + "\n")
         os.replace(digest, _digest_path(library))
+        if library.is_dir() and not library.is_symlink():  # not ours: a folder in its place
+            shutil.rmtree(library)
         os.replace(out, library)  # atomic: a concurrent run sees all or nothing
 
 
