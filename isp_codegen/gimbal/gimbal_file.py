@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import UserError
-from ..plausibility import MAX_COM_DISTANCE, MAX_GRAVITY, MAX_MASS, moment_problem
+from ..plausibility import MAX_COM_DISTANCE, MAX_GRAVITY, MAX_MASS, MIN_MOMENT, moment_problem
 from ..reading import MAX_TOML_BYTES, decode_utf8, parse_toml, read_bytes
 
 #: The axes a joint may turn about, and the camera may look along: unit vectors.
@@ -359,10 +359,11 @@ def _check_inertia(inertia: tuple[float, ...], key: str, fail) -> None:
              f"{', '.join(f'{m:.4g}' for m in moments)} kg m^2): a rigid body needs all three > 0")
     # A real mass distribution has each principal moment at most the sum of the
     # other two (I1 + I2 - I3 = 2 * integral of the third coordinate squared dm).
-    for moment in (moments[0], moments[2]):
-        problem = moment_problem(float(moment))
-        if problem is not None:
-            fail(key, problem)
+    # The smallest moment against the lower bound, the largest against the upper one.
+    problem = moment_problem(float(moments[0])) if moments[0] < MIN_MOMENT \
+        else moment_problem(float(moments[2]))
+    if problem is not None:
+        fail(key, problem)
     largest, others = moments[2], moments[0] + moments[1]
     if largest - others > TRIANGLE_RTOL * float(np.sum(moments)):
         fail(key, f"breaks the triangle inequality: principal moment {largest:.4g} exceeds "
