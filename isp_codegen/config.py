@@ -37,15 +37,12 @@ from .controllers import controller_info
 from .errors import UserError
 from .laws import LawParams, per_joint_values
 from .params import PLANTS, AfsmcParams, Gimbal, PidGains, SmcParams
+from .reading import read_toml, tomllib  # noqa: F401 - callers take tomllib from here
 from .settings import NON_NEGATIVE, POSITIVE, SHARE, Limit, limit_problem, setting, vector
 
 if TYPE_CHECKING:
     from .gimbal.gimbal_model import GimbalModel
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
 
 #: How the plant starts (see SimulationSettings.start).
 STARTS = ("reference", "rest")
@@ -459,17 +456,7 @@ def load_config(path: Path | None, gimbal: GimbalModel | None = None) -> Config:
     if path is None:
         return default_config(gimbal)
     path = Path(path)
-    try:
-        with path.open("rb") as handle:
-            data = tomllib.load(handle)
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such configuration file") from None
-    except OSError as exc:
-        raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{path}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise UserError(f"{path}: not UTF-8 text (byte {exc.start}): TOML files are UTF-8") from None
+    data, _ = read_toml(path, "configuration file")
     return config_from_dict(data, source=str(path), gimbal=gimbal)
 
 
@@ -645,6 +632,10 @@ def _kind(value: Any) -> str:
         type(value), type(value).__name__)
 
 
+#: A value below the smallest normal double: no setting's, and one that underflows to 0
+#: in the first product (a rate of 1e-320 Hz times a step).
+_SUBNORMAL = (f"a number below the smallest normal double ({sys.float_info.min:.3g}): "
+              f"write 0 or a value in range")
 #: Keys whose values may be +inf (TOML's `inf`), meaning "none".
 _INFINITY_ALLOWED = frozenset({"simulation.torque_limit"})
 
@@ -668,6 +659,8 @@ def _coerce(raw: Any, default: Any, where: str, source: str, joints: str = "") -
         finite = np.isfinite(value) | ((value == np.inf) & (where in _INFINITY_ALLOWED))
         if not np.all(finite):
             raise UserError(f"{source}: {where} has a non-finite value")
+        if np.any((value != 0) & (np.abs(value) < sys.float_info.min)):
+            raise UserError(f"{source}: {where} has {_SUBNORMAL}")
         return value
     if isinstance(default, bool):
         if not isinstance(raw, bool):
@@ -690,6 +683,8 @@ def _coerce(raw: Any, default: Any, where: str, source: str, joints: str = "") -
                             f"{len(str(raw))} digits") from None
         if not math.isfinite(value):
             raise UserError(f"{source}: {where} must be finite, got {raw!r}")
+        if value != 0 and abs(value) < sys.float_info.min:
+            raise UserError(f"{source}: {where} is {_SUBNORMAL}, got {raw!r}")
         return value
     if isinstance(default, str):
         if not isinstance(raw, str):

@@ -43,11 +43,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import UserError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+from ..plausibility import MAX_COM_DISTANCE, MAX_GRAVITY, MAX_MASS, MIN_MOMENT, moment_problem
+from ..reading import MAX_TOML_BYTES, decode_utf8, parse_toml, read_bytes
 
 #: The axes a joint may turn about, and the camera may look along: unit vectors.
 AXES: dict[str, tuple[int, int, int]] = {
@@ -64,6 +61,8 @@ DEFAULT_GRAVITY = 9.81  # [m/s^2]
 #: trace: a flat plate sits exactly on the bound, and its printed moments are rounded.
 TRIANGLE_RTOL = 1e-9
 
+#: The largest integer a double holds (beyond it float() overflows).
+_LARGEST_INTEGER = int(sys.float_info.max)
 _TOP_KEYS = ("name", "description", "stabilize", "los_axis", "gravity", "joint")
 _JOINT_KEYS = ("name", "axis", "inertia", "mass", "com", "viscous", "coulomb")
 _IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
@@ -177,11 +176,26 @@ class GimbalDescription:
         """
         return np.array([0.0, 0.0, -self.gravity])
 
+    def for_c(self) -> dict[str, Any]:
+        """:meth:`to_dict` with the texts that the derivation writes into C comments
+        (the name, the description) made safe there (:func:`c_comment_safe`)."""
+        data = self.to_dict()
+        data["name"], data["description"] = (c_comment_safe(data["name"]),
+                                             c_comment_safe(data["description"]))
+        return data
+
     def to_dict(self) -> dict[str, Any]:
         """Plain data (what the derivation takes): joints from the base outward."""
         return {"name": self.name, "description": self.description,
                 "stabilize": self.stabilize, "los_axis": self.los_axis,
                 "gravity": self.gravity, "joints": [j.to_dict() for j in self.joints]}
+
+
+def c_comment_safe(text: str) -> str:
+    """``text`` as it may stand inside a C block comment: no ``*/`` to end it early, no
+    ``/*`` (``-Wcomment``), no line break or other control character, no trigraph."""
+    text = "".join(c if c.isprintable() else " " for c in text)
+    return text.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
 
 
 # --- Reading -----------------------------------------------------------------------
@@ -196,27 +210,13 @@ def read_gimbal_file(path: str | Path) -> GimbalDescription:
         message names the file and the key.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such gimbal file") from None
-    except IsADirectoryError:
-        raise UserError(f"{path}: is a folder, not a gimbal file") from None
-    except OSError as exc:
-        raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    raw = read_bytes(path, "gimbal file", MAX_TOML_BYTES)
     return parse_gimbal(raw, source=str(path))
 
 
 def parse_gimbal(raw: bytes, source: str = "<gimbal>") -> GimbalDescription:
     """Validate the bytes of a gimbal file (see the module's docstring for the format)."""
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise UserError(f"{source}: not UTF-8 text (byte {exc.start}): save it as UTF-8") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{source}: not valid TOML: {exc}") from None
+    data = parse_toml(decode_utf8(raw, source), source)
     return _description(data, source, hashlib.sha256(raw).hexdigest(), default_name=_stem(source))
 
 
@@ -301,6 +301,9 @@ def _description(data: dict[str, Any], source: str, content_hash: str,
     gravity = _number(data.get("gravity", DEFAULT_GRAVITY), "gravity", fail)
     if gravity < 0:
         fail("gravity", f"must not be negative, got {gravity} m/s^2")
+    if gravity > MAX_GRAVITY:
+        fail("gravity", f"{gravity:.3g} m/s^2 is above any real gravity's (at most "
+             f"{MAX_GRAVITY:g} m/s^2; the Earth's is 9.81)")
     return GimbalDescription(name=name, stabilize=stabilize, los_axis=los_axis, gravity=gravity,
                              joints=joints, description=description, source=source,
                              content_hash=content_hash)
@@ -325,7 +328,13 @@ def _joint(table: dict[str, Any], k: int, fail) -> Joint:
     mass = _number(table.get("mass", 0.0), f"{where}.mass", fail)
     if mass < 0:
         fail(f"{where}.mass", f"must not be negative, got {mass} kg")
+    if mass > MAX_MASS:
+        fail(f"{where}.mass", f"{mass:.3g} kg is above any gimbal body's ({MAX_MASS:g} kg)")
     com = _numbers(table.get("com", [0.0, 0.0, 0.0]), 3, f"{where}.com", fail)
+    distance = math.hypot(*com)
+    if distance > MAX_COM_DISTANCE:
+        fail(f"{where}.com", f"{distance:.3g} m from the centre O, far outside any gimbal "
+             f"(at most {MAX_COM_DISTANCE:g} m); millimetres written as metres?")
     friction = {}
     for key in ("viscous", "coulomb"):
         friction[key] = _number(table.get(key, 0.0), f"{where}.{key}", fail)
@@ -350,6 +359,11 @@ def _check_inertia(inertia: tuple[float, ...], key: str, fail) -> None:
              f"{', '.join(f'{m:.4g}' for m in moments)} kg m^2): a rigid body needs all three > 0")
     # A real mass distribution has each principal moment at most the sum of the
     # other two (I1 + I2 - I3 = 2 * integral of the third coordinate squared dm).
+    # The smallest moment against the lower bound, the largest against the upper one.
+    problem = moment_problem(float(moments[0])) if moments[0] < MIN_MOMENT \
+        else moment_problem(float(moments[2]))
+    if problem is not None:
+        fail(key, problem)
     largest, others = moments[2], moments[0] + moments[1]
     if largest - others > TRIANGLE_RTOL * float(np.sum(moments)):
         fail(key, f"breaks the triangle inequality: principal moment {largest:.4g} exceeds "
@@ -383,6 +397,8 @@ def _axis(value: Any, key: str, fail) -> str:
 def _number(value: Any, key: str, fail) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         fail(key, f"must be a number, got {_kind(value)}")
+    if isinstance(value, int) and abs(value) > _LARGEST_INTEGER:
+        fail(key, "an integer beyond the range of a double (1.8e308)")
     if not math.isfinite(value):
         fail(key, f"must be finite, got {value}")
     return float(value)
