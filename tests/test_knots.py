@@ -43,6 +43,8 @@ MOTIONS = {
     "boat-pm-rough": _boat(spectrum="pierson-moskowitz", hs=3.0, tp=3.0, seed=3),
     "boat-beam-1000": _boat(heading_deg=90.0, harmonics=1000, seed=11),
     "boat-fast-hull": _boat(natural_period=np.array([1.0, 0.8, 2.0]), seed=5),
+    # O far from the centre of motion: the swing dw x r + w x (w x r) dominates f's x and y.
+    "boat-long-lever": _boat(lever_arm=np.array([4.0, -1.5, -6.0]), hs=2.0, seed=9),
 }
 
 
@@ -180,12 +182,73 @@ def test_how_a_run_is_cut_into_chunks_does_not_change_it(monkeypatch):
 GRAVITY = 9.81
 
 
-def test_the_specific_force_travels_in_the_knots_exact_at_every_half_step():
-    """A loop that uses f gets knots at every half step carrying f: the driver's
+@pytest.mark.parametrize("name", sorted(MOTIONS))
+def test_the_specific_force_is_interpolated_within_the_accepted_error(name, rng):
+    """A loop that uses f gets it on the rates' own even grid: v and its two derivatives
+    at the knots, the lever arm's swing added from the interpolated w and dw; f is
+    within MOTION_RTOL of its peak of the motion's own specific force anywhere."""
+    motion = MOTIONS[name]
+    spacing = knot_spacing(motion, STEP, GRAVITY)
+    assert spacing is not None and spacing == knot_spacing(motion, STEP)
+    n_steps = int(round(20.0 / STEP))
+    knots = motion_knots(motion, 0, n_steps, STEP, GRAVITY)
+    t = np.sort(np.concatenate([rng.uniform(0.0, 20.0, 20000),
+                                0.5 * (knots.t[1:] + knots.t[:-1])]))
+    t = t[(t >= 0) & (t <= 20.0)]
+    exact = motion.specific_force(t, GRAVITY)
+    got = interpolate(knots, t)
+    error = np.max(np.abs(got[:, 6:9] - exact)) / np.max(np.abs(exact))
+    assert error < MOTION_RTOL, f"{name}: f off by {error:.2e} of its peak"
+    # The rates are those of the knots without f, to the bit.
+    np.testing.assert_array_equal(got[:, :6], interpolate(motion_knots(motion, 0, n_steps, STEP), t)[:, :6])
+
+
+@pytest.mark.parametrize("name", ["sine", "boat", "boat-long-lever"])
+def test_the_knots_carry_the_time_derivatives_of_the_specific_force(name):
+    """dv and ddv at the knots against central differences of v (DIFF_H; the truncation
+    and rounding of the second difference, eps |v| / DIFF_H^2, stay near 1e-7 of the peak)."""
+    motion = MOTIONS[name]
+    t = np.linspace(1.0, 9.0, 17)
+    v = lambda tt: motion.knot_values(tt, GRAVITY)[:, 9:12]
+    at = motion.knot_values(t, GRAVITY)
+    first = (v(t + DIFF_H) - v(t - DIFF_H)) / (2 * DIFF_H)
+    second = (v(t + DIFF_H) - 2 * v(t) + v(t - DIFF_H)) / DIFF_H ** 2
+    np.testing.assert_allclose(at[:, 12:15], first, rtol=0, atol=DIFF_RTOL * np.max(np.abs(first)))
+    np.testing.assert_allclose(at[:, 15:18], second, rtol=0,
+                               atol=10 * DIFF_RTOL * np.max(np.abs(second)))
+    # v is the specific force at the centre of motion: f less the lever arm's swing.
+    w, dw = motion.rates(t)
+    r = motion.lever_arm if motion.lever_arm is not None else np.zeros(3)
+    swing = np.cross(dw, r) + np.cross(w, np.cross(w, r))
+    np.testing.assert_allclose(at[:, 9:12] + swing, motion.specific_force(t, GRAVITY),
+                               rtol=0, atol=1e-12 * GRAVITY)
+
+
+class _ForceOnly:
+    """A motion that gives its specific force only at the instants asked (no knot_values)."""
+
+    def __init__(self, motion):
+        self.motion = motion
+        self.name, self.end_time = motion.name, motion.end_time
+
+    def rates(self, t):
+        return self.motion.rates(t)
+
+    def attitude(self, t):
+        return self.motion.attitude(t)
+
+    def specific_force(self, t, gravity):
+        return self.motion.specific_force(t, gravity)
+
+    def describe(self):
+        return self.motion.describe()
+
+
+def test_a_motion_of_its_specific_force_only_is_flown_at_every_half_step_exactly():
+    """Without knot_values the knots are every half step carrying f: the driver's
     interpolant gives the motion's own w, dw and f at each, to the bit."""
-    motion = MOTIONS["boat"]
-    assert knot_spacing(motion, STEP) is not None        # w, dw alone: an even grid
-    assert knot_spacing(motion, STEP, GRAVITY) is None   # with f: every half step
+    motion = _ForceOnly(MOTIONS["boat"])
+    assert knot_spacing(motion, STEP, GRAVITY) is None
     first, n = 30, 400
     knots = motion_knots(motion, first, n, STEP, GRAVITY)
     times = (first + 0.5 * np.arange(2 * n + 1)) * STEP
@@ -197,7 +260,7 @@ def test_the_specific_force_travels_in_the_knots_exact_at_every_half_step():
 
 def test_knots_without_gravity_carry_no_specific_force():
     knots = motion_knots(MOTIONS["boat"], 0, 1000, STEP)
-    assert np.all(knots.values[:, 9:12] == 0)
+    assert np.all(knots.values[:, 9:] == 0)
     assert np.all(interpolate(knots, np.linspace(0.0, 0.1, 50))[:, 6:9] == 0)
 
 
@@ -210,8 +273,8 @@ def test_a_grid_with_the_specific_force_keeps_it():
 
 @pytest.mark.parametrize("name", ["boat", "sine"])
 def test_an_imbalanced_gimbal_flies_the_motions_own_specific_force(name):
-    """The driver reads f from the knots: the logged f is the motion's at t = k h, and
-    the compiled loop (f interpolated in C) matches CasADi's (in NumPy)."""
+    """The driver interpolates f from the knots: the logged f is the motion's at t = k h
+    within MOTION_RTOL, and the compiled loop (in C) matches CasADi's (in NumPy)."""
     from isp_codegen.gimbal.gimbal_model import gimbal_model
 
     model = gimbal_model("paper-imbalanced")
@@ -221,7 +284,30 @@ def test_an_imbalanced_gimbal_flies_the_motions_own_specific_force(name):
     assert fast.specific_force is not None
     expected = motion.specific_force(np.arange(fast.t.size) * 10 * STEP, model.gravity)
     np.testing.assert_allclose(fast.specific_force, expected, rtol=0,
-                               atol=1e-12 * np.max(np.abs(expected)))
+                               atol=MOTION_RTOL * np.max(np.abs(expected)))
     np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(fast.tau, slow.tau, rtol=0, atol=1e-9)
-    assert fast.metadata["motion_in_the_loop"]["knots"] == "every half step (exact)"
+    assert fast.metadata["motion_in_the_loop"]["knots"] == "even grid"
+
+
+#: A run whose motion is interpolated between knots against the same run on the
+#: motion's exact values at every half step, relative to each figure's peak: the
+#: motion differs by under MOTION_RTOL of its peak, and the stable loops pass that on
+#: (as the golden runs' GOLDEN_RTOL, 1e-8, allows for a whole machine's rounding).
+INTERPOLATED_RUN_RTOL = 1e-8
+
+
+@pytest.mark.parametrize("gimbal,name", [("paper-imbalanced", "boat"), ("paper-imbalanced", "sine"),
+                                         ("pan-tilt", "boat"), ("pan-tilt", "boat-long-lever")])
+def test_a_run_on_interpolated_specific_force_is_the_run_on_the_exact_one(gimbal, name):
+    from isp_codegen.gimbal.gimbal_model import gimbal_model
+
+    model = gimbal_model(gimbal)
+    motion = MOTIONS[name]
+    knotted = simulate("afsmc", motion, 1.0, gimbal=model, log_every=20)
+    exact = simulate("afsmc", _ForceOnly(motion), 1.0, gimbal=model, log_every=20)
+    assert exact.metadata["motion_in_the_loop"]["knots"] == "every half step (exact)"
+    for what in ("q", "dq", "tau", "specific_force"):
+        a, b = getattr(knotted, what), getattr(exact, what)
+        worst = np.max(np.abs(a - b)) / np.max(np.abs(b))
+        assert worst < INTERPOLATED_RUN_RTOL, f"{gimbal}, {name}: {what} off by {worst:.2e}"

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..folders import usable_cache_dir
-from ..motion.knots import KNOT_SIZE, Knots, grid_knots, interpolate
+from ..motion.knots import FORCE_AT, KNOT_SIZE, LEVER_AT, Knots, grid_knots, interpolate
 from .closed_loop import MOTION_SIZE, ClosedLoop
 
 #: No -ffast-math (the driver's isfinite() checks must survive it) and no
@@ -82,7 +82,9 @@ def c_source(loop: ClosedLoop) -> str:
     defines = (f"#define NX {loop.state.size}\n#define NY {loop.outputs.size}\n"
                f"#define NQ {loop.n}\n"
                f"#define NPP {loop.prepare.numel_out(0)}\n"
-               f"#define MOTION_SIZE {MOTION_SIZE}\n#define SAMPLED {int(loop.sample is not None)}\n")
+               f"#define MOTION_SIZE {MOTION_SIZE}\n#define KNOT_SIZE {KNOT_SIZE}\n"
+               f"#define KNOT_FORCE_AT {FORCE_AT}\n#define KNOT_LEVER_AT {LEVER_AT}\n"
+               f"#define SAMPLED {int(loop.sample is not None)}\n")
     return (_CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + STATS_SOURCE.read_text()
             + DRIVER_SOURCE.read_text())
 

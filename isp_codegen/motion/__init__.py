@@ -20,6 +20,12 @@ A motion is any object with
   and surge and the swing of O about the centre of motion; an IMU log its
   accelerometer, or gravity through the attitude integrated from its rates.
   A motion without it gets the latter (:func:`with_specific_force`).
+- optionally ``knot_values(t, gravity) -> ndarray (n, 18)`` and ``lever_arm``
+  (shape (3,) in B [m], or None): the rates with two derivatives and the specific
+  force at the centre of motion with two, which the loop interpolates in C
+  between the motion's knots, adding the lever arm's swing (``motion.knots``);
+  every motion here has them. A motion without them is flown with its
+  ``specific_force`` at every half step.
 
 The motions live in ``sine``, ``boat`` and ``imu_log``;
 :func:`motion_from_spec` turns ``"sine"``, ``"boat"`` or ``"csv:PATH"`` into one.
@@ -118,10 +124,23 @@ class _WithGravity:
     def __getattr__(self, name: str):
         return getattr(self.motion, name)
 
-    def specific_force(self, t: np.ndarray, gravity: float) -> np.ndarray:
+    def _from_rates(self, gravity: float) -> GravityFromRates:
         if gravity not in self._gravity:
             self._gravity[gravity] = GravityFromRates(self.motion.rates, gravity)
-        return self._gravity[gravity](np.asarray(t, dtype=float).reshape(-1))
+        return self._gravity[gravity]
+
+    def specific_force(self, t: np.ndarray, gravity: float) -> np.ndarray:
+        return self._from_rates(gravity)(np.asarray(t, dtype=float).reshape(-1))
+
+    def knot_values(self, t: np.ndarray, gravity: float) -> np.ndarray:
+        """[w, dw, ddw, f, df, ddf] at t, shape (n, 18) (``motion.knots``); ddw is zero
+        for a motion without ``rates_with_jerk``, whose knots are every half step."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        if hasattr(self.motion, "rates_with_jerk"):
+            w, dw, ddw = self.motion.rates_with_jerk(t)
+        else:
+            (w, dw), ddw = self.motion.rates(t), np.zeros((t.size, 3))
+        return np.hstack([w, dw, ddw, self._from_rates(gravity).with_derivatives(t, w, dw)])
 
 
 def with_specific_force(motion: Motion) -> Motion:

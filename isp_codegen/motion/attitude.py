@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .gravity import specific_force_from_attitude
+from .gravity import base_rotation, specific_force_from_attitude
 
 
 def body_rates_from_euler(angles: np.ndarray, dangles: np.ndarray,
@@ -150,3 +150,37 @@ class _AttitudeMotion:
     def _euler_and_acceleration(self, t: np.ndarray):
         """(the Euler angles and their two derivatives, the linear acceleration) at t."""
         return self._euler(t), self._linear_acceleration(t)
+
+    def _euler_and_acceleration_derivatives(self, t: np.ndarray):
+        """(the Euler angles and their first three derivatives, the linear acceleration
+        and its first two derivatives or None) at t: what :meth:`knot_values` needs."""
+        return self._euler(t, 3), None
+
+    def knot_values(self, t: np.ndarray, gravity: float) -> np.ndarray:
+        """[w, dw, ddw, v, dv, ddv] at t, shape (n, 18): the body rates and their first
+        two derivatives (:meth:`rates_with_jerk`), and the specific force at the centre
+        of motion v = R^T (a_c - g) [m/s^2] in B with its first two time derivatives.
+
+        With R' = R [w]x: v' = -w x v + R^T a_c' and
+        v'' = -dw x v - w x v' - w x (R^T a_c') + R^T a_c''. The specific force at O adds
+        the lever arm's dw x r + w x (w x r) (:meth:`specific_force`), which the loop's
+        driver computes from its interpolated w and dw (``motion.knots``).
+        """
+        t = _times(t)
+        (angles, dangles, ddangles, dddangles), acceleration = \
+            self._euler_and_acceleration_derivatives(t)
+        w, dw = body_rates_from_euler(angles, dangles, ddangles)
+        ddw = body_rate_jerk(angles, dangles, ddangles, dddangles)
+        rotation = base_rotation(angles)
+        inertial = np.zeros((t.size, 3)) if acceleration is None else np.array(acceleration[0])
+        inertial[:, 2] -= gravity
+        v = np.einsum("nji,nj->ni", rotation, inertial)  # R^T (a_c - g)
+        if acceleration is None:
+            dv = -np.cross(w, v)
+            ddv = -np.cross(dw, v) - np.cross(w, dv)
+        else:
+            jerk = np.einsum("nji,nj->ni", rotation, acceleration[1])   # R^T a_c'
+            dv = jerk - np.cross(w, v)
+            ddv = (np.einsum("nji,nj->ni", rotation, acceleration[2]) - np.cross(w, jerk)
+                   - np.cross(dw, v) - np.cross(w, dv))
+        return np.hstack([w, dw, ddw, v, dv, ddv])

@@ -187,6 +187,17 @@ class BoatMotion(_AttitudeMotion):
         self._last = (self._key(t), *value)
         return value
 
+    def _euler_and_acceleration_derivatives(self, t):
+        """The Euler angles with three derivatives and the centre's acceleration with two,
+        at t, from one product: columns [C, jwC, -w^2 C, -jw^3 C, A, jwA, -w^2 A]."""
+        jw = 1j * self._omega
+        columns = [power[:, None] * coef for coef, powers in
+                   ((self._coef, (np.ones_like(jw), jw, jw ** 2, jw ** 3)),
+                    (self._accel_coef, (np.ones_like(jw), jw, jw ** 2))) for power in powers]
+        out = self._sums(t, np.hstack(columns))
+        euler = (out[:, 0:3] + self._trim, out[:, 3:6], out[:, 6:9], out[:, 9:12])
+        return euler, (out[:, 12:15], out[:, 15:18], out[:, 18:21])
+
     def centre_displacement(self, t: np.ndarray) -> np.ndarray:
         """Surge, sway and heave of the centre of motion [m] in the inertial frame (x along
         the mean heading, z down), shape (n, 3); its second derivative is what the

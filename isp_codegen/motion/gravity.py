@@ -146,3 +146,11 @@ class GravityFromRates:
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """f = -g_B at times t >= 0 [s], shape (n, 3) [m/s^2]."""
         return -self.gravity_in_base(t)
+
+    def with_derivatives(self, t: np.ndarray, w: np.ndarray, dw: np.ndarray) -> np.ndarray:
+        """[f, df, ddf] at times t >= 0 [s], shape (n, 9) [m/s^2, m/s^3, m/s^4], f = -g_B,
+        given the body rates w [rad/s] and dw [rad/s^2] there, each (n, 3): the ODE's
+        f' = -w x f and f'' = -dw x f - w x f'."""
+        f = self(t)
+        df = -np.cross(w, f)
+        return np.hstack([f, df, -np.cross(dw, f) - np.cross(w, df)])

@@ -214,9 +214,25 @@ class CsvMotion:
         t = _times(t)
         if self._accel is not None:
             return self._accel(t)
+        return self._gravity_from_rates(gravity)(t)
+
+    def knot_values(self, t: np.ndarray, gravity: float) -> np.ndarray:
+        """[w, dw, ddw, f, df, ddf] at t [s], shape (n, 18): the rates' spline and its two
+        derivatives, and the specific force (:meth:`specific_force`) with its two: the
+        accelerometer's spline's, else those of gravity through the integrated rates
+        (``GravityFromRates.with_derivatives``). The IMU is at O: no lever arm."""
+        t = _times(t)
+        w, dw, ddw = self.rates_with_jerk(t)
+        if self._accel is not None:
+            force = [self._accel(t, derivative=k) for k in range(3)]
+        else:
+            force = [self._gravity_from_rates(gravity).with_derivatives(t, w, dw)]
+        return np.hstack([w, dw, ddw, *force])
+
+    def _gravity_from_rates(self, gravity: float) -> GravityFromRates:
         if gravity not in self._gravity:
             self._gravity[gravity] = GravityFromRates(self.rates, gravity)
-        return self._gravity[gravity](t)
+        return self._gravity[gravity]
 
     def require(self, duration: float) -> None:
         """UserError when the log ends more than one sample interval before ``duration`` [s]."""

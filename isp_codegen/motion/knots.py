@@ -27,12 +27,18 @@ Where the knots come from:
   motion costs what it did when it was evaluated at every stage).
 
 The specific force f (a_O - g at O, in B) travels in the knots too, for a loop
-that uses it (an unbalanced gimbal's; ``motion_knots(..., gravity=g)``): such a
-loop's knots are always at every half step, with f exact at each, and the driver
-interpolates f linearly between knots, which at a knot is the knot's own value
-to the bit. So the loop sees the motion's exact w, dw and f, as before the
-motion was interpolated; MOTION_RTOL, a bound on the even grid of w and dw, is
-not involved. A loop that does not use f gets zeros in its columns.
+that uses it (an unbalanced gimbal's; ``motion_knots(..., gravity=g)``), on the
+same knots as the rates. A knot carries the specific force v at the base's
+centre of motion and its first two time derivatives, interpolated by the same
+quintic, and the lever arm r of O from that centre (in B, constant over a run);
+the driver adds the swing of O about the centre, dw x r + w x (w x r), from the
+interpolated w and dw (``motion.gravity.specific_force_from_attitude``). Where v
+comes from is the motion's ``knot_values``: the sine's attitude, the boat's
+attitude and heave, sway and surge, an IMU log's accelerometer (its spline:
+exact), or gravity through the attitude integrated from the rates. Between knots
+the error of f is below MOTION_RTOL of its peak, as for w and dw. A motion that
+gives only ``specific_force(t, gravity)`` gets knots at every half step, with f
+exact at each. A loop that does not use f gets zeros in its columns.
 """
 from __future__ import annotations
 
@@ -51,16 +57,22 @@ KNOTS_PER_RADIAN = 20.0
 MOTION_RTOL = 1e-9
 #: Widest spacing of an even grid [s]: a motion that barely moves still gets knots.
 MAX_KNOT_SPACING = 0.05
-#: Columns of a knot: w (3), dw (3), ddw (3), specific force f (3).
-KNOT_SIZE = 12
+#: Columns of a knot: w (3), dw (3), ddw (3); the specific force v at the centre of
+#: motion (3), dv (3), ddv (3); the lever arm r of O from that centre (3).
+KNOT_SIZE = 21
+#: Where each group of columns starts (see Knots).
+W_AT, DW_AT, DDW_AT, FORCE_AT, DFORCE_AT, DDFORCE_AT, LEVER_AT = range(0, KNOT_SIZE, 3)
 
 
 @dataclass(frozen=True)
 class Knots:
     """The base motion at increasing times ``t`` [s], shape (n,), n >= 2.
 
-    ``values`` (n, 12): w [rad/s], dw [rad/s^2], ddw [rad/s^3], each [p, q, r] in B,
-    and the specific force f [m/s^2] (x, y, z of B; zeros for a loop that does not use it).
+    ``values`` (n, KNOT_SIZE): w [rad/s], dw [rad/s^2], ddw [rad/s^3], each [p, q, r]
+    in B; the specific force v at the base's centre of motion [m/s^2] and its first two
+    time derivatives, each x, y, z of B; the lever arm r of O from that centre [m], in B.
+    The specific force at O is f = v + dw x r + w x (w x r); its columns are zeros for a
+    loop that does not use it.
     """
 
     t: np.ndarray
@@ -70,8 +82,9 @@ class Knots:
 def knot_spacing(motion, step: float, gravity: float | None = None) -> float | None:
     """Spacing [s] of the motion's even grid of knots, or None when the knots are
     its own samples (``knot_times``) or every half step (a motion of rates only, or
-    a loop that uses the specific force: ``gravity`` given)."""
-    if gravity is not None or hasattr(motion, "knot_times"):
+    one that gives its specific force only at given instants, for a loop that uses it:
+    ``gravity`` given and no ``knot_values``)."""
+    if hasattr(motion, "knot_times") or (gravity is not None and not _has_knot_values(motion)):
         return None
     bandwidth = getattr(motion, "bandwidth", None)
     if bandwidth is None or not hasattr(motion, "rates_with_jerk"):
@@ -81,12 +94,22 @@ def knot_spacing(motion, step: float, gravity: float | None = None) -> float | N
     return None if spacing <= step / 2 else spacing
 
 
+def _has_knot_values(motion) -> bool:
+    return callable(getattr(motion, "knot_values", None))
+
+
+def _own_samples(motion, gravity: float | None) -> bool:
+    """Whether the knots are the motion's own samples (an IMU log's)."""
+    return (hasattr(motion, "knot_times") and hasattr(motion, "rates_with_jerk")
+            and (gravity is None or _has_knot_values(motion)))
+
+
 def describe_knots(motion, step: float, gravity: float | None = None) -> dict:
     """Where the loop's motion comes from, for a run's metadata."""
     spacing = knot_spacing(motion, step, gravity)
     if spacing is not None:
         return {"knots": "even grid", "spacing_s": spacing, "rtol": MOTION_RTOL}
-    if gravity is None and hasattr(motion, "knot_times") and hasattr(motion, "rates_with_jerk"):
+    if _own_samples(motion, gravity):
         return {"knots": "the log's samples (exact)"}
     return {"knots": "every half step (exact)", "spacing_s": step / 2}
 
@@ -97,20 +120,15 @@ def motion_knots(motion, first_step: int, n_steps: int, step: float,
 
     Knots lie on one global grid (an even one, the log's samples or the half
     steps), so the interpolated motion does not depend on how a run is cut into
-    chunks. With ``gravity`` [m/s^2] (a loop that uses the specific force; the
-    motion gives ``specific_force(t, gravity)``, see ``motion.with_specific_force``)
-    the knots are every half step and carry f. Raises UserError when the motion is
-    not finite there.
+    chunks. With ``gravity`` [m/s^2] (a loop that uses the specific force) the knots
+    also carry it: from the motion's ``knot_values(t, gravity)`` (the knots' first 18
+    columns) and ``lever_arm``, or, for a motion that gives only
+    ``specific_force(t, gravity)`` (see ``motion.with_specific_force``), as f at every
+    half step. Raises UserError when the motion is not finite there.
     """
     t_start, t_end = first_step * step, (first_step + n_steps) * step
     spacing = knot_spacing(motion, step, gravity)
-    if gravity is not None:
-        times = (first_step + 0.5 * np.arange(2 * n_steps + 1)) * step
-        # First: a boat evaluates both at once and keeps the rates.
-        f = np.asarray(motion.specific_force(times, gravity), dtype=float)
-        w, dw = motion.rates(times)
-        return _checked(times, np.hstack([w, dw, np.zeros_like(w), f]))
-    if hasattr(motion, "knot_times") and hasattr(motion, "rates_with_jerk"):
+    if _own_samples(motion, gravity):
         times = np.asarray(motion.knot_times(t_start, t_end), dtype=float)
     elif spacing is not None:
         first = max(math.floor(t_start / spacing) - 1, 0)
@@ -119,10 +137,21 @@ def motion_knots(motion, first_step: int, n_steps: int, step: float,
     else:
         # The driver's own instants, computed as it computes them: (k + j/2) h.
         times = (first_step + 0.5 * np.arange(2 * n_steps + 1)) * step
-        w, dw = motion.rates(times)
-        return _checked(times, np.hstack([w, dw, np.zeros_like(w), np.zeros_like(w)]))
-    w, dw, ddw = motion.rates_with_jerk(times)
-    return _checked(times, np.hstack([w, dw, ddw, np.zeros_like(w)]))
+    values = np.zeros((times.size, KNOT_SIZE))
+    if gravity is not None and _has_knot_values(motion):
+        values[:, :LEVER_AT] = motion.knot_values(times, gravity)
+        lever_arm = getattr(motion, "lever_arm", None)
+        if lever_arm is not None:
+            values[:, LEVER_AT:] = np.asarray(lever_arm, dtype=float).reshape(3)
+        return _checked(times, values)
+    if gravity is not None:
+        # First: a boat evaluates both at once and keeps the rates.
+        values[:, FORCE_AT:DFORCE_AT] = motion.specific_force(times, gravity)
+    if spacing is None and not _own_samples(motion, gravity):
+        values[:, :DDW_AT] = np.hstack(motion.rates(times))
+    else:
+        values[:, :FORCE_AT] = np.hstack(motion.rates_with_jerk(times))
+    return _checked(times, values)
 
 
 def grid_knots(grid: np.ndarray, first_step: int, step: float) -> Knots:
@@ -132,14 +161,16 @@ def grid_knots(grid: np.ndarray, first_step: int, step: float) -> Knots:
     if grid.ndim != 2 or grid.shape[1] not in (6, 9):
         raise ValueError("a motion grid is (2n + 1, 6) [w, dw] or (2n + 1, 9) [w, dw, f]")
     times = (first_step + 0.5 * np.arange(grid.shape[0])) * step
-    zeros = np.zeros((grid.shape[0], 3))
-    f = grid[:, 6:9] if grid.shape[1] == 9 else zeros
-    return Knots(times, np.hstack([grid[:, :6], zeros, f]))
+    values = np.zeros((grid.shape[0], KNOT_SIZE))
+    values[:, :DDW_AT] = grid[:, :6]
+    if grid.shape[1] == 9:
+        values[:, FORCE_AT:DFORCE_AT] = grid[:, 6:9]
+    return Knots(times, values)
 
 
 def _checked(times: np.ndarray, values: np.ndarray) -> Knots:
     values = np.ascontiguousarray(values, dtype=np.float64)
-    if not np.all(np.isfinite(values[:, :9])):
+    if not np.all(np.isfinite(values[:, :FORCE_AT])):
         raise UserError("the base motion has non-finite rates")
     if not np.all(np.isfinite(values)):
         raise UserError("the base motion has a non-finite specific force (accelerometer)")
@@ -149,23 +180,30 @@ def _checked(times: np.ndarray, values: np.ndarray) -> Knots:
 def interpolate(knots: Knots, t: np.ndarray) -> np.ndarray:
     """[w, dw, f] at times ``t`` [s], shape (len(t), 9): the driver's interpolant, in NumPy.
 
-    On [t_i, t_(i+1)], with H = t_(i+1) - t_i and s = (t - t_i) / H, each rate is
-    the quintic that matches w, dw and ddw at both ends; dw is its derivative; the
-    specific force f is linear between the two knots' values.
+    On [t_i, t_(i+1)], with H = t_(i+1) - t_i and s = (t - t_i) / H, each rate and
+    each component of v is the quintic that matches its value and two derivatives at
+    both ends; dw is the derivative of w's; f = v + dw x r + w x (w x r), r the lever
+    arm of knot i.
     """
     t = np.atleast_1d(np.asarray(t, dtype=float))
     kt, kv = knots.t, knots.values
     i = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, kt.size - 2)
     h = (kt[i + 1] - kt[i])[:, None]
     s = ((t - kt[i]) / (kt[i + 1] - kt[i]))[:, None]
-    y0, d0, a0 = kv[i, 0:3], kv[i, 3:6], kv[i, 6:9]
-    y1, d1, a1 = kv[i + 1, 0:3], kv[i + 1, 3:6], kv[i + 1, 6:9]
     b, d = hermite_basis(s)
-    # At a knot every term but the knot's own is an exact zero: its values to the bit.
-    w = b[0] * y0 + b[3] * y1 + h * (b[1] * d0 + b[4] * d1 + h * (b[2] * a0 + b[5] * a1))
+
+    def quintic(at: int) -> np.ndarray:
+        y0, d0, a0 = kv[i, at:at + 3], kv[i, at + 3:at + 6], kv[i, at + 6:at + 9]
+        y1, d1, a1 = kv[i + 1, at:at + 3], kv[i + 1, at + 3:at + 6], kv[i + 1, at + 6:at + 9]
+        # At a knot every term but the knot's own is an exact zero: its values to the bit.
+        return b[0] * y0 + b[3] * y1 + h * (b[1] * d0 + b[4] * d1 + h * (b[2] * a0 + b[5] * a1))
+
+    y0, d0, a0 = kv[i, W_AT:DW_AT], kv[i, DW_AT:DDW_AT], kv[i, DDW_AT:FORCE_AT]
+    y1, d1, a1 = kv[i + 1, W_AT:DW_AT], kv[i + 1, DW_AT:DDW_AT], kv[i + 1, DDW_AT:FORCE_AT]
+    w = quintic(W_AT)
     dw = d[0] * (y0 - y1) * (1.0 / h) + d[1] * d0 + d[4] * d1 + h * (d[2] * a0 + d[5] * a1)
-    f0, f1 = kv[i, 9:12], kv[i + 1, 9:12]
-    f = (1.0 - s) * f0 + s * f1
+    r = kv[i, LEVER_AT:]
+    f = quintic(FORCE_AT) + (np.cross(dw, r) + np.cross(w, np.cross(w, r)))
     return np.hstack([w, dw, f])
 
 

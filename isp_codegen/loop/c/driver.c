@@ -2,13 +2,14 @@
  * isp_codegen: the closed loop's driver loop, compiled after CasADi's code for the
  * step, output and sample functions and after interval_stats.c (the torque statistics,
  * N_STATS), in one translation unit: see compiled.c_source.
- * NX, NY, NQ (joints), NPP, MOTION_SIZE and SAMPLED are #defined before it.
+ * NX, NY, NQ (joints), NPP, MOTION_SIZE, KNOT_SIZE, KNOT_FORCE_AT, KNOT_LEVER_AT (where
+ * v and r start in a knot's row) and SAMPLED are #defined before it.
  */
 /* Driver loop: n_steps RK4 steps from x (updated in place).
  * The base motion comes as knots (see isp_codegen/motion/knots.py): knot_t
- * (n_knots, increasing) and knot_v (n_knots rows of KNOT_SIZE: w, dw, ddw and the
- * specific force f), and is interpolated here at t_k, t_k + h/2 and t_k + h of each
- * step t_k = k h.
+ * (n_knots, increasing) and knot_v (n_knots rows of KNOT_SIZE: w, dw, ddw, the
+ * specific force v at the base's centre of motion, dv, ddv, and the lever arm r of O),
+ * and is interpolated here at t_k, t_k + h/2 and t_k + h of each step t_k = k h.
  * step_offset is the global index of the first step. Before global step k: a
  * sampled controller samples when k % sample_every == 0, then x, the outputs and
  * the motion [w, dw, f] are logged when k % log_every == 0.
@@ -17,12 +18,25 @@
 #include <math.h>
 #include <stdlib.h>
 
-#define KNOT_SIZE 12
+/* The quintic Hermite interpolant of the three columns from `at` of the knots' rows v0
+ * and v1 (value, then first and second derivatives, three columns each) at s, with the
+ * basis b (see motion_at). Mirrors the quintic of motion/knots.interpolate. */
+static void quintic3(const double* v0, const double* v1, int at, double h, const double* b,
+                     double* out) {
+  int c;
+  for (c = 0; c < 3; ++c) {
+    out[c] = b[0] * v0[at + c] + b[3] * v1[at + c]
+             + h * (b[1] * v0[at + 3 + c] + b[4] * v1[at + 3 + c]
+                    + h * (b[2] * v0[at + 6 + c] + b[5] * v1[at + 6 + c]));
+  }
+}
 
 /* [w, dw, f] at time t from the quintic Hermite interpolant of the knots: on
- * [t_i, t_i+1], each rate is the quintic that matches w, dw and ddw at both ends,
- * and dw is its derivative; the specific force f is linear between the knots. *cursor is the interval of the last call: time moves
- * forward, so the search is a step or two. Mirrors motion/knots.interpolate. */
+ * [t_i, t_i+1], each rate and each component of the specific force v at the centre of
+ * motion is the quintic that matches its value and two derivatives at both ends, and
+ * dw is the derivative of w's; f = v + dw x r + w x (w x r), r the lever arm of knot i
+ * (the same at every knot of a run). *cursor is the interval of the last call: time
+ * moves forward, so the search is a step or two. Mirrors motion/knots.interpolate. */
 static void motion_at(const double* knot_t, const double* knot_v, long long n_knots,
                       long long* cursor, double t, double* m) {
   long long i = *cursor;
@@ -33,30 +47,40 @@ static void motion_at(const double* knot_t, const double* knot_v, long long n_kn
   {
     const double* v0 = knot_v + i * KNOT_SIZE;
     const double* v1 = v0 + KNOT_SIZE;
+    const double* r = v0 + KNOT_LEVER_AT;
     const double h = knot_t[i + 1] - knot_t[i];
     const double s = (t - knot_t[i]) / h, inv_h = 1.0 / h;
     const double s2 = s * s, s3 = s2 * s;
-    const double b0 = 1 + s3 * (-10 + s * (15 - 6 * s));
-    const double b1 = s + s3 * (-6 + s * (8 - 3 * s));
-    const double b2 = 0.5 * s2 * (1 + s * (-3 + s * (3 - s)));
-    const double b3 = s3 * (10 + s * (-15 + 6 * s));
-    const double b4 = s3 * (-4 + s * (7 - 3 * s));
-    const double b5 = 0.5 * s3 * (1 + s * (-2 + s));
+    double b[6], v[3], wxr[3];
     const double d0 = s2 * (-30 + s * (60 - 30 * s));
     const double d1 = 1 + s2 * (-18 + s * (32 - 15 * s));
     const double d2 = 0.5 * s * (2 + s * (-9 + s * (12 - 5 * s)));
     const double d4 = s2 * (-12 + s * (28 - 15 * s));
     const double d5 = 0.5 * s2 * (3 + s * (-8 + 5 * s));
+    b[0] = 1 + s3 * (-10 + s * (15 - 6 * s));
+    b[1] = s + s3 * (-6 + s * (8 - 3 * s));
+    b[2] = 0.5 * s2 * (1 + s * (-3 + s * (3 - s)));
+    b[3] = s3 * (10 + s * (-15 + 6 * s));
+    b[4] = s3 * (-4 + s * (7 - 3 * s));
+    b[5] = 0.5 * s3 * (1 + s * (-2 + s));
     /* Written so that at a knot (s = 0 or 1) every other term is an exact zero and
-     * w, dw are the knot's own values to the last bit. */
+     * w, dw and v are the knot's own values to the last bit. */
+    quintic3(v0, v1, 0, h, b, m);
     for (c = 0; c < 3; ++c) {
       const double y0 = v0[c], y1 = v1[c];
       const double e0 = v0[3 + c], e1 = v1[3 + c];
       const double a0 = v0[6 + c], a1 = v1[6 + c];
-      m[c] = b0 * y0 + b3 * y1 + h * (b1 * e0 + b4 * e1 + h * (b2 * a0 + b5 * a1));
       m[3 + c] = d0 * (y0 - y1) * inv_h + d1 * e0 + d4 * e1 + h * (d2 * a0 + d5 * a1);
-      m[6 + c] = (1.0 - s) * v0[9 + c] + s * v1[9 + c];
     }
+    quintic3(v0, v1, KNOT_FORCE_AT, h, b, v);
+    /* The swing of O about the centre of motion, as NumPy's cross products order it:
+     * with r = 0 both terms are exact zeros and f is v to the bit. */
+    wxr[0] = m[1] * r[2] - m[2] * r[1];
+    wxr[1] = m[2] * r[0] - m[0] * r[2];
+    wxr[2] = m[0] * r[1] - m[1] * r[0];
+    m[6] = v[0] + ((m[4] * r[2] - m[5] * r[1]) + (m[1] * wxr[2] - m[2] * wxr[1]));
+    m[7] = v[1] + ((m[5] * r[0] - m[3] * r[2]) + (m[2] * wxr[0] - m[0] * wxr[2]));
+    m[8] = v[2] + ((m[3] * r[1] - m[4] * r[0]) + (m[0] * wxr[1] - m[1] * wxr[0]));
   }
 }
 
