@@ -147,6 +147,47 @@ def test_gravity_from_rates_extends_as_far_as_asked():
                                atol=INTEGRATED_RTOL * G)
 
 
+def _rolling_and_pitching(t):
+    """Rates of Euler angles phi = 0.4 sin(1.3 t), theta = 0.25 sin(0.9 t), psi = 0.3 t."""
+    t = np.asarray(t, float)
+    angles = np.column_stack([0.4 * np.sin(1.3 * t), 0.25 * np.sin(0.9 * t), 0.3 * t])
+    d = np.column_stack([0.52 * np.cos(1.3 * t), 0.225 * np.cos(0.9 * t), np.full_like(t, 0.3)])
+    dd = np.column_stack([-0.676 * np.sin(1.3 * t), -0.2025 * np.sin(0.9 * t), np.zeros_like(t)])
+    return angles, body_rates_from_euler(angles, d, dd)
+
+
+def test_gravity_asked_piece_by_piece_is_the_gravity_asked_at_once():
+    """Extended in many stretches (a run's chunks) or in one, the knots and their
+    derivatives are the same to the bit, and both turn g with the attitude."""
+    rates = lambda t: _rolling_and_pitching(t)[1]
+    whole = GravityFromRates(rates, G)
+    pieces = GravityFromRates(rates, G)
+    pieces.CHUNK = 777   # stretches that end between the chunks a caller asks
+    times = np.linspace(0.0, 7.0, 1401)
+    for end in np.linspace(0.3, 7.0, 23):
+        pieces(np.array([end]))
+    np.testing.assert_array_equal(pieces(times), whole(times))
+    expected = -G * base_rotation(_rolling_and_pitching(times)[0])[:, 2, :]
+    np.testing.assert_allclose(whole(times), expected, rtol=0, atol=INTEGRATED_RTOL * G)
+
+
+def test_the_gravity_integrator_in_c_is_its_python_twin_to_the_bit():
+    from isp_codegen.loop.compiled import compiler
+    from isp_codegen.motion import gravity
+
+    if compiler() is None:
+        pytest.skip("no C compiler")
+    count, h = 500, 1e-3
+    w = np.ascontiguousarray(_rolling_and_pitching(0.5 * h * np.arange(2 * count + 1))[1][0])
+    in_c, in_python = (np.zeros((count + 1, 3)) for _ in range(2))
+    in_c[0] = in_python[0] = [0.3, -0.2, 9.7]
+    gravity._rk4(w, count, h, in_c)
+    gravity._rk4(w, count, h, in_python, use_c=False)
+    assert gravity._rk4_in_c() is not None
+    np.testing.assert_array_equal(in_c, in_python)
+    assert np.linalg.norm(in_c[-1]) == pytest.approx(np.linalg.norm(in_c[0]), rel=1e-12)
+
+
 @pytest.mark.parametrize("cells", [("ax",), ("ax", "az")])
 def test_a_partial_accelerometer_is_not_one(tmp_path, cells):
     header = "t,p,q,r," + ",".join(cells)

@@ -2,44 +2,32 @@
 
 The driver runs N steps in C, logs every k-th state and output, and stops at
 the first non-finite state. It is compiled once with gcc into a shared library,
-cached on disk under a hash of the C source, the compiler and its flags, and
-loaded with ctypes. The cache folder is ``$ISP_CODEGEN_CACHE``, else
-``$XDG_CACHE_HOME/isp_codegen``, else ``~/.cache/isp_codegen``.
-``build_library`` is that compile-and-cache step for any translation unit; the
-hardware-in-the-loop driver (``hardware.build``) is compiled through it too.
-``$ISP_CODEGEN_CFLAGS`` adds flags of your own after CFLAGS (part of the cache
-key): ``-march=native`` lets gcc use the machine's FMA and AVX (the results then
-differ from the default build's by rounding; measure with ``isp bench``).
+cached on disk and loaded with ctypes: ``c_library.build_library`` (imported here
+too, as are ``CFLAGS``, ``cflags``, ``compiler`` and ``CompileError``, for the
+hardware-in-the-loop driver, ``hardware.build``, compiled through it as well).
 """
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import shutil
-import subprocess
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from ..errors import UserError
-from ..folders import usable_cache_dir
+from ..c_library import (  # noqa: F401 (CFLAGS, cflags, compiler, CompileError: this module's too)
+    CFLAGS,
+    CompiledLibrary,
+    CompileError,
+    build_library,
+    cflags,
+    compiler,
+)
 from ..motion.knots import FORCE_AT, KNOT_SIZE, LEVER_AT, Knots, grid_knots, interpolate
 from .closed_loop import MOTION_SIZE, ClosedLoop
-
-#: No -ffast-math (the driver's isfinite() checks must survive it) and no
-#: -march=native (a cache folder may be shared by machines of different CPUs);
-#: -fno-math-errno lets gcc pair sin and cos of one angle into one sincos call;
-#: -fno-semantic-interposition lets it inline CasADi's small helpers (casadi_sq,
-#: casadi_sign), which are global functions: in a shared library each would
-#: otherwise be a call through the PLT (about a fifth of the loop's time).
-CFLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fno-semantic-interposition", "-fPIC",
-          "-shared")
 
 #: The driver loop, a C file of the package compiled after CasADi's functions.
 DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "driver.c"
@@ -54,18 +42,6 @@ STATS_SOURCE = Path(__file__).resolve().parent / "c" / "interval_stats.c"
 _CASADI_PROLOGUE = ('#pragma GCC diagnostic push\n'
                     '#pragma GCC diagnostic ignored "-Wunused-parameter"\n')
 _CASADI_EPILOGUE = '#pragma GCC diagnostic pop\n'
-
-
-def cflags() -> tuple[str, ...]:
-    """CFLAGS, then the flags of ``$ISP_CODEGEN_CFLAGS`` (split as a shell splits words)."""
-    import shlex
-
-    return CFLAGS + tuple(shlex.split(os.environ.get("ISP_CODEGEN_CFLAGS", "")))
-
-
-def compiler() -> str | None:
-    """The C compiler to use ($CC, else gcc), or None when there is none."""
-    return shutil.which(os.environ.get("CC", "gcc"))
 
 
 def c_source(loop: ClosedLoop) -> str:
@@ -87,84 +63,6 @@ def c_source(loop: ClosedLoop) -> str:
                f"#define SAMPLED {int(loop.sample is not None)}\n")
     return (_CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + STATS_SOURCE.read_text()
             + DRIVER_SOURCE.read_text())
-
-
-@dataclass
-class CompiledLibrary:
-    path: Path
-    compiled: bool          # False when it came from the cache
-    seconds: float          # time spent compiling (or finding it in the cache)
-    handle: ctypes.CDLL
-
-
-class CompileError(UserError):
-    """No C compiler, or it failed: ``simulate`` falls back to CasADi, other commands stop."""
-
-
-def build_library(source: str, name: str, *, includes: Sequence[Path] = (),
-                  flags: Sequence[str] = (), cc: str | None = None,
-                  notify: Callable[[str], None] | None = None,
-                  message: str = "compiling C") -> CompiledLibrary:
-    """Compile one C translation unit into a shared library (or take it from the cache), load it.
-
-    The library is ``<name>_<key>.so`` in the cache folder (``folders.usable_cache_dir``:
-    a temporary folder, with a warning, when the configured one cannot be written). The
-    key is a hash of everything that changes the library: the source, the text of the
-    files it includes, the compiler and its version, and the flags (so the precision,
-    ``-DISP_REAL_FLOAT``). A cached library is loaded only when its SHA-256 matches the
-    one recorded when it was built; a damaged one (truncated, emptied, overwritten) is
-    rebuilt.
-
-    Parameters
-    ----------
-    source : the translation unit, C99.
-    name : the library's name before its key; characters other than letters, digits,
-        ``-`` and ``_`` become ``_``.
-    includes : every file the source includes by name (``#include "isp_pid.c"``),
-        directly or not: their text is part of the key and their folders are on the
-        include path.
-    flags : compiler flags after ``cflags()`` (part of the key).
-    cc : the C compiler; None: ``compiler()``.
-    notify : hears ``"<message>; cached in <folder>"`` once, before a compile that
-        is not in the cache.
-
-    Returns
-    -------
-    CompiledLibrary
-        ``compiled`` is False when the library came from the cache.
-
-    Raises
-    ------
-    CompileError
-        No compiler, the compiler failed (with its message), or the library just built
-        does not load.
-    """
-    start = time.perf_counter()
-    cc = cc or compiler()
-    if cc is None:
-        raise CompileError("no C compiler found (set CC or install gcc)")
-    version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
-    includes = [Path(path) for path in includes]
-    flags = (*cflags(), *flags)
-    key = hashlib.sha256("\0".join([source, *(path.read_text() for path in includes), cc, version,
-                                    *flags]).encode()).hexdigest()[:20]
-    # The folders are not in the key: the same files elsewhere build the same library.
-    search = [arg for folder in dict.fromkeys(str(path.parent) for path in includes)
-              for arg in ("-I", folder)]
-    folder = usable_cache_dir()
-    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
-    library = folder / f"{safe}_{key}.so"
-    compiled = False
-    handle = _load_verified(library)
-    if handle is None:
-        if notify is not None:
-            notify(f"{message}; cached in {folder}")
-        _compile(cc, source, library, (*flags, *search), f"{safe}.c")
-        compiled = True
-        handle = _load_verified(library)
-        if handle is None:
-            raise CompileError(f"{library}: the library just built does not load")
-    return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
 
 
 def build(loop: ClosedLoop, cc: str | None = None,
@@ -189,43 +87,6 @@ def build(loop: ClosedLoop, cc: str | None = None,
         ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
         _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
     return replace(built, seconds=time.perf_counter() - start)
-
-
-def _digest_path(library: Path) -> Path:
-    return library.with_name(library.name + ".sha256")
-
-
-def _compile(cc: str, source: str, library: Path, flags: tuple[str, ...] = CFLAGS,
-             source_name: str = "isp_cl.c") -> None:
-    """Build ``library`` from ``source``, written as ``source_name`` (the name the
-    compiler's messages give); its digest is in place before the library appears."""
-    with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
-        src = Path(tmp) / source_name
-        src.write_text(source)
-        out = Path(tmp) / library.name
-        proc = subprocess.run([cc, *flags, str(src), "-o", str(out), "-lm"],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise CompileError(f"{cc} failed: {proc.stderr.strip()[:2000]}")
-        digest = Path(tmp) / "digest"
-        digest.write_text(hashlib.sha256(out.read_bytes()).hexdigest() + "\n")
-        os.replace(digest, _digest_path(library))
-        os.replace(out, library)  # atomic: a concurrent run sees all or nothing
-
-
-def _load_verified(library: Path) -> ctypes.CDLL | None:
-    """The cached library, loaded, when it is whole; None when missing or damaged."""
-    try:
-        recorded = _digest_path(library).read_text().strip()
-        actual = hashlib.sha256(library.read_bytes()).hexdigest()
-    except OSError:
-        return None
-    if recorded != actual:
-        return None
-    try:
-        return ctypes.CDLL(str(library))
-    except OSError:
-        return None
 
 
 _DOUBLE_P = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")

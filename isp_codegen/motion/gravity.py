@@ -15,8 +15,10 @@ there and a base at rest and level reads f = [0, 0, -g].
 """
 from __future__ import annotations
 
+import ctypes
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -74,7 +76,10 @@ class GravityFromRates:
     """-g_B(t), g_B integrated from the body rates with the base level at t = 0.
 
     The knots are t_k = k h; the integration runs forward on demand, as far as
-    the latest time asked for, and is kept.
+    the latest time asked for, and is kept (arrays that grow by doubling, so that a
+    long run asked chunk by chunk costs its length, not its square). The RK4 runs in
+    C (``c/gravity_rk4.c``, compiled once and cached) where a C compiler is found,
+    else in its Python twin, which gives the same bits.
 
     Parameters
     ----------
@@ -91,40 +96,28 @@ class GravityFromRates:
 
     def __init__(self, rates: Callable, gravity: float, step: float = GRAVITY_STEP):
         self.rates, self.h = rates, float(step)
-        self._g = [(0.0, 0.0, float(gravity))]
-        self._w: list[tuple[float, float, float]] = []   # w at the knots integrated so far
-        self._arrays: tuple[np.ndarray, np.ndarray] | None = None
+        self._n = 1                      # knots integrated so far
+        self._g = np.zeros((1024, 3))    # g_B at the knots [m/s^2]
+        self._g[0, 2] = float(gravity)
+        self._dg = np.zeros((1024, 3))   # its derivative -w x g_B there, once w is known
 
     def _extend(self, knots: int) -> None:
         """Integrate until there are at least ``knots`` knots."""
         h = self.h
-        if len(self._g) < knots:
-            self._arrays = None
-        while len(self._g) < knots:
-            first = len(self._g) - 1
-            count = min(self.CHUNK, knots - len(self._g))
+        while self._n < knots:
+            first = self._n - 1
+            count = min(self.CHUNK, knots - self._n)
             half = (first + 0.5 * np.arange(2 * count + 1)) * h
-            w = np.asarray(self.rates(half)[0], float).reshape(-1, 3).tolist()
-            x, y, z = self._g[-1]
-            for k in range(count):
-                (ax, ay, az), (mx, my, mz), (bx, by, bz) = w[2 * k], w[2 * k + 1], w[2 * k + 2]
-                # -w x g, written out: this loop runs once per knot.
-                k1 = (az * y - ay * z, ax * z - az * x, ay * x - ax * y)
-                x2, y2, z2 = x + h / 2 * k1[0], y + h / 2 * k1[1], z + h / 2 * k1[2]
-                k2 = (mz * y2 - my * z2, mx * z2 - mz * x2, my * x2 - mx * y2)
-                x3, y3, z3 = x + h / 2 * k2[0], y + h / 2 * k2[1], z + h / 2 * k2[2]
-                k3 = (mz * y3 - my * z3, mx * z3 - mz * x3, my * x3 - mx * y3)
-                x4, y4, z4 = x + h * k3[0], y + h * k3[1], z + h * k3[2]
-                k4 = (bz * y4 - by * z4, bx * z4 - bz * x4, by * x4 - bx * y4)
-                x += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-                y += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-                z += h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-                self._g.append((x, y, z))
-                self._w.append((ax, ay, az))
-        if len(self._w) < len(self._g):   # the rate at the last knot, for its derivative
-            self._arrays = None
-            self._w.append(tuple(np.asarray(self.rates(np.array([(len(self._g) - 1) * h]))[0],
-                                            float).reshape(3).tolist()))
+            w = np.ascontiguousarray(np.asarray(self.rates(half)[0], float).reshape(-1, 3))
+            if self._g.shape[0] < first + count + 1:
+                size = max(2 * self._g.shape[0], first + count + 1)
+                self._g, self._dg = (np.resize(a, (size, 3)) for a in (self._g, self._dg))
+            g = self._g[first:first + count + 1]   # a view: the knots' rows
+            _rk4(w, count, h, g)
+            # The ODE's derivative at each knot, with the rate at that knot (the last
+            # knot's is computed again with the next stretch, to the same value).
+            self._dg[first:first + count + 1] = -np.cross(w[0::2], g)
+            self._n = first + count + 1
 
     def gravity_in_base(self, t: np.ndarray) -> np.ndarray:
         """g_B at times t >= 0 [s], shape (n, 3) [m/s^2]."""
@@ -132,11 +125,8 @@ class GravityFromRates:
         if t.size == 0:
             return np.zeros((0, 3))
         self._extend(int(math.floor(float(np.max(t)) / self.h)) + 2)
-        if self._arrays is None:
-            g = np.array(self._g)
-            self._arrays = (g, -np.cross(np.array(self._w[:len(g)]), g))  # dg: the ODE's
-        g, dg = self._arrays
-        k = np.clip(np.floor(t / self.h).astype(int), 0, len(g) - 2)
+        g, dg = self._g[:self._n], self._dg[:self._n]
+        k = np.clip(np.floor(t / self.h).astype(int), 0, self._n - 2)
         s = ((t - k * self.h) / self.h)[:, None]
         # Cubic Hermite between knots k and k + 1, with the ODE's derivatives.
         h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
@@ -154,3 +144,54 @@ class GravityFromRates:
         f = self(t)
         df = -np.cross(w, f)
         return np.hstack([f, df, -np.cross(dw, f) - np.cross(w, df)])
+
+
+#: The C of the RK4 (built once per process, or None without a compiler).
+RK4_SOURCE = Path(__file__).resolve().parent / "c" / "gravity_rk4.c"
+_RK4_C: list = []
+
+
+def _rk4_in_c():
+    """The C RK4 (``isp_gravity_rk4``), compiled or taken from the cache; None when no C
+    compiler is found or it fails (the Python twin then runs)."""
+    if not _RK4_C:
+        from ..c_library import CompileError, build_library
+
+        try:
+            function = build_library(RK4_SOURCE.read_text(), "isp_gravity_rk4").handle.isp_gravity_rk4
+        except CompileError:
+            function = None
+        else:
+            array = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+            function.restype = None
+            function.argtypes = [array, ctypes.c_longlong, ctypes.c_double, array]
+        _RK4_C.append(function)
+    return _RK4_C[0]
+
+
+def _rk4(w: np.ndarray, count: int, h: float, g: np.ndarray, use_c: bool = True) -> None:
+    """``count`` RK4 steps of h [s] of d(g_B)/dt = -w x g_B from row 0 of ``g`` into rows
+    1 to count, w [rad/s] at every half step (2 count + 1, 3); in C, else in Python."""
+    function = _rk4_in_c() if use_c else None
+    if function is not None and g.flags.c_contiguous:
+        function(w, count, h, g)
+        return
+    rows = w.tolist()
+    x, y, z = g[0].tolist()
+    out = []
+    for k in range(count):
+        (ax, ay, az), (mx, my, mz), (bx, by, bz) = rows[2 * k], rows[2 * k + 1], rows[2 * k + 2]
+        # -w x g, written out: this loop runs once per knot.
+        k1 = (az * y - ay * z, ax * z - az * x, ay * x - ax * y)
+        x2, y2, z2 = x + h / 2 * k1[0], y + h / 2 * k1[1], z + h / 2 * k1[2]
+        k2 = (mz * y2 - my * z2, mx * z2 - mz * x2, my * x2 - mx * y2)
+        x3, y3, z3 = x + h / 2 * k2[0], y + h / 2 * k2[1], z + h / 2 * k2[2]
+        k3 = (mz * y3 - my * z3, mx * z3 - mz * x3, my * x3 - mx * y3)
+        x4, y4, z4 = x + h * k3[0], y + h * k3[1], z + h * k3[2]
+        k4 = (bz * y4 - by * z4, bx * z4 - bz * x4, by * x4 - bx * y4)
+        x += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        y += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        z += h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+        out.append((x, y, z))
+    if out:
+        g[1:count + 1] = out
