@@ -37,11 +37,16 @@ def test_scipy_finishes_a_short_horizon_and_agrees(short_agreement):
 def test_bench_reports_every_figure_of_the_contract():
     figures = run_bench(compiled_steps=2000, casadi_steps=20, python_steps=5, repeats=1,
                         with_memory=False, with_end_to_end=True, with_agreement=False,
-                        scipy_horizon_s=0.01, scipy_budget_s=0.05)
+                        scipy_horizon_s=0.01, scipy_budget_s=0.05, end_to_end_s=0.05)
     for key in CONTRACT_KEYS:
         assert figures[key] > 0, key
     assert figures["step_ops"] > 1000 and figures["ns_per_op"] > 0
-    assert set(figures["end_to_end"]) == {"boat", "sine", "csv"}
+    assert set(figures["end_to_end"]) == {"paper", "paper-imbalanced", "pan-tilt"}
+    for gimbal, motions in figures["end_to_end"].items():
+        assert set(motions) == {"boat", "sine", "csv"}, gimbal
+        for e in motions.values():
+            # The ratio is the two speeds' quotient (the whole run's time over the loop's).
+            assert e["vs_bare_loop"] == pytest.approx(e["bare_loop_steps_per_s"] / e["steps_per_s"])
     scipy = figures["scipy"]
     # A bound far too short for the horizon: reported as not finished, with how far it got.
     assert scipy["finished"] is False and 0 <= scipy["simulated_s"] < scipy["horizon_s"]

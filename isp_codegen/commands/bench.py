@@ -42,9 +42,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"  SciPy solve_ivp    {ivp['equivalent_steps_per_s']:12,.0f} steps/s equivalent "
           f"({done}; compiled is {f['compiled_vs_scipy']:.0f}x faster)")
     if "end_to_end" in f:
-        for name, e in f["end_to_end"].items():
-            print(f"  simulate, {name:5s}    {e['steps_per_s']:12,.0f} steps/s   "
-                  f"({e['vs_bare_loop']:.3f}x the bare loop's time per step)")
+        print("  simulate, whole runs (afsmc, 1 kHz log) against the bare loop on the same gimbal:")
+        for gimbal, motions in f["end_to_end"].items():
+            for name, e in motions.items():
+                print(f"    {gimbal:17s} {name:5s} {e['steps_per_s']:12,.0f} steps/s   "
+                      f"({e['vs_bare_loop']:.3f}x the bare loop's "
+                      f"{e['bare_loop_steps_per_s']:,.0f} steps/s)")
     print(f"  compile: {f['compile_s_cold']:.2f} s cold, {f['compile_s_cached']:.3f} s from the cache")
     if "memory" in f:
         for name, m in f["memory"].items():

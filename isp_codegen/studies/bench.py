@@ -13,8 +13,10 @@ knots for every approach, see ``baselines``), done these ways:
 - ``scipy``: SciPy's adaptive ``solve_ivp`` (RK45) on that right-hand side,
   bounded in wall time and reported as not finished when it runs out;
 - ``end_to_end``: a whole ``simulate`` (motion sampled, interpolated in C, logged
-  at 1 kHz, the Result built), for the boat, the sine and an IMU log; its ratio
-  to the bare loop on the same motion is the cost of everything but the steps.
+  at 1 kHz, the Result built), for the boat, the sine and an IMU log of rates only,
+  on the paper's gimbal, its imbalanced twin and the pan-tilt (whose loops use the
+  specific force, also interpolated in C); its ratio to the bare loop on the same
+  gimbal and motion is the cost of everything but the steps.
 
 Each time is the median of ``repeats``, in CPU time of the calling thread
 (``time.thread_time``; the memory runs' wall times are wall clock).
@@ -37,13 +39,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..gimbal.gimbal_model import gimbal_model
 from ..loop import baselines
 from ..loop.closed_loop import ClosedLoop
 from ..loop.compiled import CompiledBackend, build
-from ..loop.loops import closed_loop
-from ..loop.run_spec import LoopOptions
+from ..loop.loops import backend_for, closed_loop
+from ..loop.run_spec import LoopOptions, RunSpec
 from ..loop.simulate import simulate
-from ..motion import CsvMotion, motion_from_spec
+from ..motion import CsvMotion, motion_from_spec, with_specific_force
 from ..motion.knots import motion_knots
 from ..params import AfsmcParams, Gimbal
 
@@ -51,6 +54,9 @@ STEP = 1e-4          # [s]
 LOG_EVERY = 10       # 1 kHz logging at STEP
 #: Simulated time of each in-process end-to-end run [s].
 END_TO_END_S = 10.0
+#: The gimbals and motions of the end-to-end runs (``end_to_end.GIMBAL.MOTION``).
+END_TO_END_GIMBALS = ("paper", "paper-imbalanced", "pan-tilt")
+END_TO_END_MOTIONS = ("boat", "sine", "csv")
 #: The memory runs [s], each in a fresh process.
 MEMORY_RUNS_S = (100.0, 1000.0)
 
@@ -123,22 +129,53 @@ def _imu_log(folder: Path, motion, duration: float) -> CsvMotion:
     return CsvMotion(path)
 
 
-def _end_to_end(s: _Setup, backend: CompiledBackend, repeats: int) -> dict:
-    """Whole simulate runs against the bare loop on the same motion and log rate."""
-    n = int(round(END_TO_END_S / STEP))
-    out = {}
+def _paired_median_times(first, second, repeats: int) -> tuple[float, float]:
+    """Median CPU times [s] of ``first`` and ``second``, called in turn ``repeats`` times,
+    so that a machine that slows down or speeds up meanwhile slows both alike."""
+    a, b = [], []
+    for _ in range(repeats):
+        a.append(_median_time(first, 1))
+        b.append(_median_time(second, 1))
+    return float(np.median(a)), float(np.median(b))
+
+
+def _end_to_end(repeats: int, seconds: float = END_TO_END_S) -> dict:
+    """Whole simulate runs against the bare loop on the same motion and log rate, for
+    every gimbal of END_TO_END_GIMBALS and motion of END_TO_END_MOTIONS.
+
+    The bare loop is the compiled driver alone on the run's knots (with the specific
+    force, on a gimbal whose loop uses it); a whole run adds sampling the motion, its
+    knots, the log and the Result. Each gimbal's and motion's first run is not timed
+    (it loads the library and fills the motion's tables).
+    """
+    n = int(round(seconds / STEP))
+    out: dict[str, dict] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        motions = {"boat": s.motion, "sine": motion_from_spec("sine"),
-                   "csv": _imu_log(Path(tmp), s.motion, END_TO_END_S)}
-        for name, motion in motions.items():
-            knots = motion_knots(motion, 0, n, STEP)
-            x0 = s.loop.initial_state(s.loop.gimbal.initial_reference(motion), s.params)
-            bare = _median_time(lambda x0=x0, knots=knots: backend.run(
-                x0, knots, STEP, s.p, n, LOG_EVERY, 0), repeats)
-            whole = _median_time(lambda motion=motion: simulate(
-                "afsmc", motion, END_TO_END_S, log_every=LOG_EVERY), repeats)
-            out[name] = {"steps_per_s": n / whole, "bare_loop_steps_per_s": n / bare,
-                         "vs_bare_loop": whole / bare}
+        boat = motion_from_spec("boat")
+        motions = {"boat": boat, "sine": motion_from_spec("sine"),
+                   "csv": _imu_log(Path(tmp), boat, seconds)}
+        for gimbal in END_TO_END_GIMBALS:
+            model = gimbal_model(gimbal)
+            spec = RunSpec.build("afsmc", duration=seconds, log_every=LOG_EVERY, gimbal=model)
+            loop = closed_loop("afsmc", spec.plant, spec.sampled, model)
+            backend = backend_for("afsmc", spec.plant, "compiled", sampled=spec.sampled,
+                                  gimbal=model)
+            p = loop.parameter_vector(spec.bodies, spec.law_params, spec.options,
+                                      spec.sample_time)
+            gravity = model.gravity if loop.uses_specific_force else None
+            out[gimbal] = {}
+            for name in END_TO_END_MOTIONS:
+                motion = motions[name]
+                knots = motion_knots(with_specific_force(motion), 0, n, STEP, gravity)
+                x0 = loop.initial_state(model.initial_reference(motion), spec.law_params)
+                bare_loop = lambda x0=x0, knots=knots, p=p, backend=backend: backend.run(
+                    x0, knots, STEP, p, n, LOG_EVERY, 0)
+                whole_run = lambda motion=motion, model=model: simulate(
+                    "afsmc", motion, seconds, log_every=LOG_EVERY, gimbal=model)
+                whole_run()
+                bare, whole = _paired_median_times(bare_loop, whole_run, repeats)
+                out[gimbal][name] = {"steps_per_s": n / whole, "bare_loop_steps_per_s": n / bare,
+                                     "vs_bare_loop": whole / bare}
     return out
 
 
@@ -165,7 +202,8 @@ def _memory_in_a_fresh_process(duration: float) -> dict:
 def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
               python_steps: int = 300, repeats: int = 5, with_memory: bool = True,
               scipy_horizon_s: float = 0.5, scipy_budget_s: float = 20.0,
-              with_end_to_end: bool = True, with_agreement: bool = True) -> dict:
+              with_end_to_end: bool = True, with_agreement: bool = True,
+              end_to_end_s: float = END_TO_END_S) -> dict:
     """Measure every figure of `isp bench`; returns a JSON-able dict (keys in the contract)."""
     s = _Setup(compiled_steps)
     loop = s.loop
@@ -227,10 +265,12 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
     out["rewrite_speedup"] = out["compiled_steps_per_s"] / out["compiled_composed_steps_per_s"]
     out["seconds_per_100s_simulated_compiled"] = 1e6 / out["compiled_steps_per_s"]
     if with_end_to_end:
-        e2e = _end_to_end(s, backend, repeats)
+        e2e = _end_to_end(repeats, end_to_end_s)
         out["end_to_end"] = e2e
-        out["end_to_end_steps_per_s"] = e2e["boat"]["steps_per_s"]
-        out["end_to_end_vs_bare_loop"] = e2e["boat"]["vs_bare_loop"]
+        out["end_to_end_steps_per_s"] = e2e["paper"]["boat"]["steps_per_s"]
+        out["end_to_end_vs_bare_loop"] = e2e["paper"]["boat"]["vs_bare_loop"]
+        out["end_to_end_worst_vs_bare_loop"] = max(
+            figures["vs_bare_loop"] for by_motion in e2e.values() for figures in by_motion.values())
     if with_agreement:
         out["agreement"] = agreement(python=python)
     if with_memory:
