@@ -18,6 +18,14 @@ GRAVITY = 9.80665
 #: Evaluate sums of harmonics in blocks of this many times: (block, harmonics)
 #: complex arrays stay a few MB even when the caller asks for a million times.
 _BLOCK = 4096
+#: Multiply-adds of one product of the sums (rows x 2 harmonics x columns) below which
+#: OpenBLAS keeps it on the calling thread (it threads those above 65536 x 4): waking
+#: its threads costs more than such a product, and on a loaded machine several times
+#: more (a chunk's knots of the boat with its specific force took 4 ms, 0.6 ms in blocks).
+_ONE_THREAD_PRODUCT = 200_000
+#: The most columns a product of the sums has: the angles with three derivatives and the
+#: centre's acceleration with two (``_euler_and_acceleration_derivatives``).
+_WIDEST = 21
 #: Times this close to an even grid [s] count as on it: the phase error w * tol
 #: (w < 10 rad/s) stays below 1e-11 rad, far under the integrator's error.
 _UNIFORM_TOL = 1e-12
@@ -160,7 +168,9 @@ class BoatMotion(_AttitudeMotion):
                 return cached[0]
         jw = 1j * self._omega
         # One product gives the angle and its derivatives: columns [C, jwC, -w^2 C, ...].
-        powers = (np.ones_like(jw), jw, jw ** 2, jw ** 3)[:order + 1]
+        # Always the four columns [C, jwC, -w^2 C, -jw^3 C]: the sums of a product of one
+        # width are the same bits whichever derivatives are kept (rates, rates_with_jerk).
+        powers = (np.ones_like(jw), jw, jw ** 2, jw ** 3)
         out = self._sums(t, np.hstack([power[:, None] * self._coef for power in powers]))
         euler = (out[:, 0:3] + self._trim, *(out[:, 3 * k:3 * k + 3] for k in range(1, order + 1)))
         if order == 2:
@@ -219,8 +229,11 @@ class BoatMotion(_AttitudeMotion):
         """Re sum_k coef[k, :] e^{j w_k t} at the times t, shape (len(t), coef columns)."""
         width = coef.shape[1]
         out = np.empty((t.size, width))
-        for start in range(0, t.size, _BLOCK):
-            block = t[start:start + _BLOCK]
+        # The same rows for every width, so that each time's sums do not depend on the
+        # columns asked with them (BLAS may sum a block's last rows in another order).
+        rows = max(1, min(_BLOCK, _ONE_THREAD_PRODUCT // (2 * coef.shape[0] * _WIDEST)))
+        for start in range(0, t.size, rows):
+            block = t[start:start + rows]
             rotor, shift = self._rotor(block)
             shifted = coef * shift[:, None]
             # Re(R @ C) as one real product: R viewed as [Re, Im] pairs, C as [Re, -Im].
