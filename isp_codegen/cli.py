@@ -15,23 +15,35 @@ import warnings
 
 from .errors import UserError
 
-#: Sub-command modules, in the order `isp --help` lists them.
-COMMAND_MODULES = (
-    "isp_codegen.commands.derive",
-    "isp_codegen.commands.gimbals",
-    "isp_codegen.commands.config",
-    "isp_codegen.commands.simulate",
-    "isp_codegen.commands.compare",
-    "isp_codegen.commands.bench",
-    "isp_codegen.commands.sweep",
-    "isp_codegen.commands.verify",
-    "isp_codegen.commands.embed",
-    "isp_codegen.commands.sample_rate",
-    "isp_codegen.commands.analyze",
-    "isp_codegen.commands.isolation",
-    "isp_codegen.commands.tune",
-    "isp_codegen.commands.sensitivity",
+#: The sub-commands, in the order `isp --help` lists them: name, module, and the help
+#: line the module's ``add_parser`` gives it (tests/test_cli_startup.py holds the two
+#: alike), so that `isp --help` lists them all without importing one.
+COMMANDS = (
+    ("derive", "isp_codegen.commands.derive", "regenerate generated/ from derive/ (needs SymPy)"),
+    ("gimbals", "isp_codegen.commands.gimbals", "list the gimbal presets, one line each"),
+    ("config", "isp_codegen.commands.config", "print the default configuration (TOML) to start from"),
+    ("simulate", "isp_codegen.commands.simulate", "one closed-loop run of a controller"),
+    ("compare", "isp_codegen.commands.compare",
+     "every controller on the same motion: the paper's Table 1 beside ours"),
+    ("bench", "isp_codegen.commands.bench", "speed of the closed loop, side by side"),
+    ("sweep", "isp_codegen.commands.sweep",
+     "many runs (Monte Carlo and grids over config keys) on every core or a Dask cluster"),
+    ("verify", "isp_codegen.commands.verify",
+     "check the simplifying assumptions numerically (exit 1 when one fails)"),
+    ("embed", "isp_codegen.commands.embed",
+     "write a controller's standalone C99 (isp_<ctrl>.h/.c) for a gimbal into a folder"),
+    ("sample-rate", "isp_codegen.commands.sample_rate",
+     "slowest sample rate at which each embedded controller holds the line of sight (bisection)"),
+    ("analyze", "isp_codegen.commands.analyze",
+     "poles, stable step, margins and equivalent gains of the linearized loop"),
+    ("isolation", "isp_codegen.commands.isolation",
+     "camera rate over base rate against frequency (sine sweeps, linear model)"),
+    ("tune", "isp_codegen.commands.tune", "tune a controller's gains on a motion (scipy.optimize)"),
+    ("sensitivity", "isp_codegen.commands.sensitivity",
+     "the afsmc-vs-pid comparison for other initial f0 and sigma0"),
 )
+#: Sub-command modules, in the order `isp --help` lists them.
+COMMAND_MODULES = tuple(module for _, module, _ in COMMANDS)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -47,12 +59,25 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(commands: tuple[str, ...] | None = None) -> argparse.ArgumentParser:
+    """The `isp` parser: the sub-commands named in ``commands`` (None: every one) built by
+    their modules, each other one listed by its name and help line only, its module not
+    imported (what `isp --help` shows needs no more)."""
     parser = _Parser(prog="isp", description="Inertially stabilized platform toolchain.")
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for module_name in COMMAND_MODULES:
-        importlib.import_module(module_name).add_parser(subparsers)
+    for name, module_name, help_line in COMMANDS:
+        if commands is None or name in commands:
+            importlib.import_module(module_name).add_parser(subparsers)
+        else:
+            subparsers.add_parser(name, help=help_line)
     return parser
+
+
+def _command_named(argv: list[str]) -> tuple[str, ...]:
+    """The sub-command ``argv`` runs, as ``build_parser`` takes it: () when it names none
+    (`isp --help`, a typo): every command is then listed, none imported."""
+    names = {name for name, _, _ in COMMANDS}
+    return (argv[0],) if argv and argv[0] in names else ()
 
 
 #: Settings (config keys) that a flag of the same command can set, and the flag.
@@ -104,7 +129,10 @@ def main(argv: list[str] | None = None) -> int:
     """Run one command. Warnings are held until it ends: one ``isp: warning:`` line
     each when it completes; dropped when it stops on bad input, whose one error line
     says what matters (a NumPy overflow warning is a symptom of the bad value)."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # Only the module of the command that runs is imported, and it imports what it
+    # needs when it runs: `isp --help` starts at once.
+    parser = build_parser(_command_named(argv))
     args = parser.parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
     with warnings.catch_warnings(record=True) as caught:

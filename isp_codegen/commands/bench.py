@@ -4,8 +4,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..studies.bench import run_bench
-
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("bench", help="speed of the closed loop, side by side")
@@ -19,6 +17,8 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..studies.bench import run_bench
+
     figures = run_bench(repeats=max(1, args.repeats), with_memory=not args.no_memory,
                         scipy_budget_s=max(0.1, args.scipy_budget))
     if args.json:

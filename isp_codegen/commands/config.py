@@ -12,9 +12,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..config import load_config
 from ..config_toml import default_toml, reference_markdown
 from ..files import ensure_folder, write_text_atomic
-from .gimbal_option import add_gimbal_argument, gimbal_and_config
+from .gimbal_option import DEFAULT_GIMBAL, add_gimbal_argument, gimbal_and_config
 
 
 def add_parser(subparsers) -> None:
@@ -33,6 +34,10 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.reference:
         text = reference_markdown()
+    elif args.gimbal == DEFAULT_GIMBAL:
+        # The paper's preset (a preset's name is never read as a file): its defaults are
+        # the config's own, and need no gimbal model (nor CasADi, which it loads).
+        text = default_toml(load_config(args.config))
     else:
         gimbal, config = gimbal_and_config(args)
         text = default_toml(config, None if gimbal.is_paper else gimbal)

@@ -15,7 +15,6 @@ from pathlib import Path
 from ..errors import UserError
 from ..files import ensure_folder
 from ..gimbal.gimbal_file import GimbalDescription, is_preset, load_gimbal, preset_names, read_preset
-from ..model import generated_dir
 
 
 def add_parser(subparsers) -> None:
@@ -50,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"`isp derive` needs SymPy ({exc}); install with "
                         f"`pip install sympy==1.14.0`") from None
     from ..derive import embedded as embedded_export
+    from ..model import generated_dir
 
     folder = ensure_folder(args.out) if args.out is not None else generated_dir()
     presets = [(read_preset(name), folder / "gimbals" / name) for name in preset_names()]

@@ -14,8 +14,6 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
-from ..loop.run_spec import RunSpec
-from ..loop.simulate import fly
 from ..params import CONTROLLERS, PLANTS
 from ..progress import Progress
 from .gimbal_option import DEFAULT_GIMBAL, add_gimbal_argument, gimbal_and_config
@@ -63,7 +61,8 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     # numpy-heavy set-up only when a run is asked for
     from ..files import json_safe
-    from ..loop.run_spec import SettingError
+    from ..loop.run_spec import RunSpec, SettingError
+    from ..loop.simulate import fly
     from ..motion import motion_from_spec
     from ..results import record as records
     from ..results.health import assess
