@@ -79,7 +79,7 @@ def test_the_flags_set_the_benchs_repeats_memory_and_scipy_budget(monkeypatch, c
     import json
 
     from isp_codegen import cli
-    from isp_codegen.commands import bench as command
+    from isp_codegen.studies import bench as study   # the command imports it as it runs
 
     asked = []
 
@@ -87,7 +87,7 @@ def test_the_flags_set_the_benchs_repeats_memory_and_scipy_budget(monkeypatch, c
         asked.append(kwargs)
         return {"repeats": kwargs["repeats"]}
 
-    monkeypatch.setattr(command, "run_bench", fake_bench)
+    monkeypatch.setattr(study, "run_bench", fake_bench)
     assert cli.main(["bench", "--json", "--repeats", "3", "--no-memory", "--scipy-budget",
                      "2.5"]) == 0
     assert json.loads(capsys.readouterr().out) == {"repeats": 3}
