@@ -21,11 +21,17 @@ derive: $(STAMP)
 check-generated: $(STAMP)
 	$(BIN)/isp derive --check
 
+# On every core (pytest-xdist), a test file's tests on one worker: the closed loops a
+# file builds (CasADi graphs, compiled libraries) are built once per file, and the
+# compile cache is shared safely (c_library: a lock per library, atomic renames).
+# PYTEST_ARGS="-n 0" runs it in one process.
+PYTEST_ARGS ?= -n auto --dist loadfile
+
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow"
+	$(BIN)/python -m pytest $(PYTEST_ARGS) -m "not slow"
 
 # ruff, configured in pyproject.toml ([tool.ruff]); tests/test_lint.py keeps the suite under it.
 lint: $(STAMP)

@@ -22,6 +22,7 @@ import subprocess
 import tempfile
 import time
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -117,14 +118,36 @@ def build_library(source: str, name: str, *, includes: Sequence[Path] = (),
     compiled = False
     handle = _load_verified(library)
     if handle is None:
-        if notify is not None:
-            notify(f"{message}; cached in {folder}")
-        _compile(cc, source, library, (*flags, *search), f"{safe}.c")
-        compiled = True
-        handle = _load_verified(library)
-        if handle is None:
-            raise CompileError(f"{library}: the library just built does not load")
+        with _building(library):
+            handle = _load_verified(library)   # another process may have built it meanwhile
+            if handle is None:
+                if notify is not None:
+                    notify(f"{message}; cached in {folder}")
+                _compile(cc, source, library, (*flags, *search), f"{safe}.c")
+                compiled = True
+                handle = _load_verified(library)
+                if handle is None:
+                    raise CompileError(f"{library}: the library just built does not load")
     return CompiledLibrary(library, compiled, time.perf_counter() - start, handle)
+
+
+@contextmanager
+def _building(library: Path):
+    """Hold the library's lock file (``<library>.lock``, left in place) while building it:
+    processes that want one library at once (a sweep's workers, parallel tests on an
+    empty cache) compile it once, the others waiting for it. Where there is no
+    ``fcntl`` (not POSIX) they compile it each, which the atomic renames keep safe."""
+    try:
+        import fcntl
+    except ImportError:
+        yield
+        return
+    with library.with_name(library.name + ".lock").open("a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def _digest_path(library: Path) -> Path:

@@ -79,7 +79,7 @@ def test_the_flags_set_the_benchs_repeats_memory_and_scipy_budget(monkeypatch, c
     import json
 
     from isp_codegen import cli
-    from isp_codegen.studies import bench as study   # the command imports it as it runs
+    from isp_codegen.studies import bench as study  # the command imports it as it runs
 
     asked = []
 

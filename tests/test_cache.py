@@ -101,3 +101,35 @@ def test_a_build_reports_the_seconds_it_took(loop, tmp_path, monkeypatch):
     before = time.perf_counter()
     unit = build_library("double isp_twice(double x) { return 2 * x; }\n", "isp_test_twice")
     assert 0 < unit.seconds <= time.perf_counter() - before
+
+
+_CONCURRENT_BUILD = """
+import json, sys
+from isp_codegen.c_library import build_library
+built = build_library("double isp_thrice(double x) {{ return 3 * x; }}\\n", "isp_test_thrice")
+built.handle.isp_thrice.restype = __import__("ctypes").c_double
+built.handle.isp_thrice.argtypes = [__import__("ctypes").c_double]
+print(json.dumps({{"compiled": built.compiled, "value": built.handle.isp_thrice(2.5)}}))
+"""
+
+
+def test_processes_that_build_one_library_at_once_compile_it_once(tmp_path):
+    """Four processes (a sweep's workers, parallel tests on CI's empty cache) ask for one
+    library at the same time: one compiles it, the others wait and load it; every one
+    gets a working library, and the cache holds it whole, with no temporary left."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "ISP_CODEGEN_CACHE": str(tmp_path)}
+    procs = [subprocess.Popen([sys.executable, "-c", _CONCURRENT_BUILD.format()], env=env,
+                              stdout=subprocess.PIPE, text=True) for _ in range(4)]
+    outcomes = [json.loads(proc.communicate(timeout=300)[0].strip().splitlines()[-1])
+                for proc in procs]
+    assert all(proc.returncode == 0 for proc in procs)
+    assert [o["value"] for o in outcomes] == [7.5] * 4
+    assert sum(o["compiled"] for o in outcomes) == 1
+    names = sorted(path.name for path in tmp_path.iterdir())
+    assert len(names) == 3 and names[0].startswith("isp_test_thrice_")
+    assert [name.rsplit(".so", 1)[1] for name in names] == ["", ".lock", ".sha256"]
