@@ -89,7 +89,9 @@ def test_embed_with_a_config_writes_its_gains_sample_period_and_torque_limit(tmp
     assert "p->kp[0] = ISP_R(1.5);" in source and "p->kp[1] = ISP_R(2.5);" in source
     assert "p->torque_limit[0] = ISP_R(0.004);" in source
     assert "p->torque_limit[1] = ISP_R(0.0);" in source
-    assert str(config_path) in source
+    # The note is wrapped at 88 columns, a long path at its hyphens (pytest-xdist's
+    # workers' folders are longer): read it with the comment's line breaks taken out.
+    assert str(config_path) in re.sub(r"\n   \* ", "", source)
     gcc = shutil.which("gcc")
     if gcc is None:
         pytest.skip("gcc is not available")
