@@ -314,8 +314,9 @@ def test_isolation_json_is_keyed_by_the_files_joints(gimbal_files, monkeypatch, 
     curves = payload["controllers"]["pid"]
     assert list(curves) == ["azimuth", "elevation"]
     for joint in curves.values():
-        assert {"nonlinear", "linear", "nonlinear_viscous_only"} == set(joint)
+        assert {"nonlinear", "linear", "nonlinear_viscous_only", "convergence"} == set(joint)
         assert all(0 < v < 1 for v in joint["linear"])
+        assert len(joint["convergence"]) == len(joint["nonlinear"])  # one per frequency
 
 
 def test_a_tuned_config_of_a_gimbal_file_flies_back_in_simulate(gimbal_files, tmp_path,
