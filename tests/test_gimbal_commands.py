@@ -18,10 +18,15 @@ from isp_codegen.gimbal.gimbal_model import gimbal_model
 
 CONTRACT_KEYS = ("mae", "rmse", "max_abs", "torque_rms", "chattering")
 #: The PID's torque on the imbalanced twin minus the balanced one, against the twin's
-#: load: the two runs' errors differ a little, and with them the other torques (observed
-#: 0.2-3 % of the load's peak on average after 0.2 s; a load left out or of the wrong
-#: sign would be 100-200 %).
+#: load, in 90 % of the samples after 0.2 s: the two runs' errors differ a little, and
+#: with them the other torques (observed 0.2-0.8 % of the load's peak on the boat). The
+#: other 10 % hold the Coulomb reversals, which the two runs reach a little apart: there
+#: the difference is the friction's 2F jump, up to 20 times the load's peak, so a mean
+#: would measure the reversals' timing, not the load. A load left out or of the wrong
+#: sign would be 100-200 %.
 LOAD_TRACKING_RTOL = 0.1
+#: The share of the samples held to it.
+LOAD_TRACKING_QUANTILE = 90
 #: A user's own gimbal: a roll-tilt head (x, then -y), a camera looking along x,
 #: a little nose-heavy; not like any preset.
 USER_GIMBAL = """\
@@ -137,7 +142,8 @@ def test_the_torque_difference_follows_the_imbalance_load(tmp_path):
     difference = (imbalanced["pid"].tau - balanced["pid"].tau)[settled]
     scale = np.abs(load[settled]).max(axis=0)
     assert np.all(scale > 1e-4)                       # a few g cm under gravity
-    assert np.all(np.abs(difference - load[settled]).mean(axis=0) < LOAD_TRACKING_RTOL * scale)
+    residual = np.percentile(np.abs(difference - load[settled]), LOAD_TRACKING_QUANTILE, axis=0)
+    assert np.all(residual < LOAD_TRACKING_RTOL * scale), residual / scale
     path = plot_beside(paper, twin, balanced, imbalanced, None, tmp_path / "beside.png")
     assert path.stat().st_size > 0
 

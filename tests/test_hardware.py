@@ -102,11 +102,13 @@ def test_seeded_noise_reproduces_bit_for_bit_and_another_seed_differs():
 
 
 #: Gyro noise densities [rad/s/sqrt(Hz)] at which the noise dominates the error (a good
-#: MEMS gyro is 5e-5): below ~1e-4 the MAE of one seed can go either way, as the noise
-#: dithers smc's switching (4.09e-4 rad at 1e-4 against 4.14e-4 without noise) or a random
-#: walk happens to offset a systematic error. afsmc stops at 1e-3: noise pumps its
-#: leak-free adaptation (sigma grows as eta s^2) until the loop goes unstable.
-NOISE_LEVELS = {"afsmc": (0.0, 3e-4, 1e-3), "pid": (0.0, 1e-3, 3e-3), "smc": (0.0, 1e-3, 3e-3)}
+#: MEMS gyro is 5e-5): below that the MAE of one seed can go either way, as the noise
+#: dithers the Coulomb friction's stick-slip or a random walk happens to offset a
+#: systematic error. On the slope-following boat pid's 1 s MAE is 7.9e-4 rad without
+#: noise and 7.6e-4 at 1e-3 (seed 1: dither), 8.9e-4 at 2e-3, 1.9e-3 at 5e-3. afsmc
+#: stops at 1e-3: noise pumps its adaptation (f grows, without f_leak) until the loop
+#: goes unstable (at 2e-3 it diverges within 1 s).
+NOISE_LEVELS = {"afsmc": (0.0, 3e-4, 1e-3), "pid": (0.0, 2e-3, 5e-3), "smc": (0.0, 1e-3, 3e-3)}
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)

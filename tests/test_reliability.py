@@ -200,7 +200,7 @@ def test_the_catch_all_words_each_kind(exc, words):
 def _run_main_with(monkeypatch, run) -> int:
     """cli.main on a command whose run is ``run`` (the parser is left out)."""
     parser = SimpleNamespace(parse_args=lambda argv: SimpleNamespace(run=run))
-    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    monkeypatch.setattr(cli, "build_parser", lambda commands=None: parser)
     return cli.main([])
 
 
@@ -373,8 +373,12 @@ def test_a_tiny_significant_wave_height_gives_a_tiny_sea():
     rates = [motion_from_spec("boat", config_from_dict({"motion": {"boat": {"hs": hs}}}))
              .rates(t)[0] for hs in (1e-6, 1e-200)]
     assert np.max(np.abs(rates[0])) > 0
-    # Second-order terms of angles of some 1e-7 rad: a relative 1e-6 covers them.
-    np.testing.assert_allclose(rates[1], 1e-194 * rates[0], rtol=1e-6, atol=0)
+    # Second-order terms of angles of some 1e-7 rad are some 1e-7 of the rates' peak:
+    # 1e-6 of the peak covers them (not of each entry: one that passes near zero keeps
+    # its second-order part at full size).
+    expected = 1e-194 * rates[0]
+    np.testing.assert_allclose(rates[1], expected, rtol=0,
+                               atol=1e-6 * np.max(np.abs(expected)))
 
 
 # --- divergence advice ---------------------------------------------------------------------

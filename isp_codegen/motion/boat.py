@@ -23,8 +23,8 @@ _BLOCK = 4096
 #: its threads costs more than such a product, and on a loaded machine several times
 #: more (a chunk's knots of the boat with its specific force took 4 ms, 0.6 ms in blocks).
 _ONE_THREAD_PRODUCT = 200_000
-#: The most columns a product of the sums has: the angles with three derivatives and the
-#: centre's acceleration with two (``_euler_and_acceleration_derivatives``).
+#: The columns a block's rows are sized for: the angles with three derivatives and the
+#: centre's acceleration with two (``_euler_and_acceleration_derivatives``, 12 + 9).
 _WIDEST = 21
 #: Times this close to an even grid [s] count as on it: the phase error w * tol
 #: (w < 10 rad/s) stays below 1e-11 rad, far under the integrator's error.
@@ -215,12 +215,15 @@ class BoatMotion(_AttitudeMotion):
         """The Euler angles with three derivatives and the centre's acceleration with two,
         at t, from one product: columns [C, jwC, -w^2 C, -jw^3 C, A, jwA, -w^2 A]."""
         jw = 1j * self._omega
-        columns = [power[:, None] * coef for coef, powers in
-                   ((self._coef, (np.ones_like(jw), jw, jw ** 2, jw ** 3)),
-                    (self._accel_coef, (np.ones_like(jw), jw, jw ** 2))) for power in powers]
-        out = self._sums(t, np.hstack(columns))
-        euler = (out[:, 0:3] + self._trim, out[:, 3:6], out[:, 6:9], out[:, 9:12])
-        return euler, (out[:, 12:15], out[:, 15:18], out[:, 18:21])
+        powers = (np.ones_like(jw), jw, jw ** 2, jw ** 3)
+        # Two products on each block's rotors: the angles' four columns alone give the
+        # same bits as rates_with_jerk's product of that width (a wider product may sum
+        # a column in another order: BLAS picks its kernels by the width).
+        angles, accelerations = self._sums(
+            t, np.hstack([power[:, None] * self._coef for power in powers]),
+            np.hstack([power[:, None] * self._accel_coef for power in powers[:3]]))
+        euler = (angles[:, 0:3] + self._trim, *(angles[:, 3 * k:3 * k + 3] for k in (1, 2, 3)))
+        return euler, tuple(accelerations[:, 3 * k:3 * k + 3] for k in range(3))
 
     def centre_displacement(self, t: np.ndarray) -> np.ndarray:
         """Surge, sway and heave of the centre of motion [m] in the inertial frame (x along
@@ -239,22 +242,24 @@ class BoatMotion(_AttitudeMotion):
             return None
         return self._last[1], self._last[2]
 
-    def _sums(self, t, coef: np.ndarray) -> np.ndarray:
-        """Re sum_k coef[k, :] e^{j w_k t} at the times t, shape (len(t), coef columns)."""
-        width = coef.shape[1]
-        out = np.empty((t.size, width))
+    def _sums(self, t, *coefs: np.ndarray):
+        """Re sum_k coef[k, :] e^{j w_k t} at the times t, shape (len(t), coef columns),
+        for each coefficient matrix given (a tuple when more than one): one reading of
+        each block's rotors serves them all."""
+        outs = [np.empty((t.size, coef.shape[1])) for coef in coefs]
         # The same rows for every width, so that each time's sums do not depend on the
         # columns asked with them (BLAS may sum a block's last rows in another order).
-        rows = max(1, min(_BLOCK, _ONE_THREAD_PRODUCT // (2 * coef.shape[0] * _WIDEST)))
+        rows = max(1, min(_BLOCK, _ONE_THREAD_PRODUCT // (2 * coefs[0].shape[0] * _WIDEST)))
         for start in range(0, t.size, rows):
             block = t[start:start + rows]
             rotor, shift = self._rotor(block)
-            shifted = coef * shift[:, None]
-            # Re(R @ C) as one real product: R viewed as [Re, Im] pairs, C as [Re, -Im].
-            real_coef = np.empty((2 * shifted.shape[0], width))
-            real_coef[0::2], real_coef[1::2] = shifted.real, -shifted.imag
-            out[start:start + block.size] = rotor.view(float) @ real_coef
-        return out
+            for coef, out in zip(coefs, outs):
+                shifted = coef * shift[:, None]
+                # Re(R @ C) as one real product: R viewed as [Re, Im] pairs, C as [Re, -Im].
+                real_coef = np.empty((2 * shifted.shape[0], coef.shape[1]))
+                real_coef[0::2], real_coef[1::2] = shifted.real, -shifted.imag
+                out[start:start + block.size] = rotor.view(float) @ real_coef
+        return outs[0] if len(outs) == 1 else tuple(outs)
 
     def _rotor(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(R, shift) with exp(j w_k t_i) = R[i, k] shift[k], R of shape (len(t), harmonics).
