@@ -345,7 +345,7 @@ class HealthSettings:
     #: present rate is a problem ("gain_drift")
     drift_horizon: float = setting(3600.0, unit="s", doc="an effective gain that would leave "
                                    "the stable region sooner than this", limit=NON_NEGATIVE)
-    #: isp compare's and isp isolation's half-step rerun (studies.convergence)
+    #: the half-step rerun of isp simulate, compare and isolation (studies.convergence)
     step_convergence: bool = setting(True, doc="rerun each run at half the step and report "
                                      "how much each figure moves (false: off, half the cost)")
     convergence_window: float = setting(10.0, unit="s", doc="the half-step rerun covers the "

@@ -50,6 +50,7 @@ import numpy as np
 
 from .controllers import register_law
 from .errors import UserError
+from .reading import read_bytes
 
 #: Names a law's parameters and states may not take: the namespaces' own attributes.
 RESERVED = frozenset({"names", "values"})
@@ -175,6 +176,8 @@ def looks_like_law_file(text: str) -> bool:
     return bool(sep) and path.endswith(".py") and bool(name)
 
 
+#: Largest law file read [bytes]: a law is a page of Python, not a data file.
+MAX_LAW_BYTES = 8 * 2**20
 #: Laws loaded from files in this process, by (resolved path, function name).
 _LOADED: dict[tuple[str, str], Law] = {}
 
@@ -194,12 +197,7 @@ def load_law(text: str) -> Law:
     if not (path_text.endswith(".py") and name):
         raise LawError(f"--controller {text!r}: a law in a file is PATH.py:FUNCTION")
     path = Path(path_text)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise LawError(f"{path}: no such law file") from None
-    except OSError as exc:
-        raise LawError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    data = read_bytes(path, "law file", MAX_LAW_BYTES)
     sha = hashlib.sha256(data).hexdigest()
     key = (str(path.resolve()), name)
     cached = _LOADED.get(key)

@@ -2,9 +2,12 @@
 chattering figure that converges."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
+from isp_codegen import cli
 from isp_codegen.config import config_from_dict
 from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import motion_from_spec
@@ -138,3 +141,80 @@ def test_chattering_motor_holds_its_value_as_the_step_shrinks_fourfold():
     # Measured: 0.03 % apart; 1 % is what "converged" is held to here.
     np.testing.assert_allclose(motor, motor[-1], rtol=0.01)
     assert steps[-1] > 1.5 * steps[0]
+
+
+def _simulate_json(capsys, tmp_path, *args, health=None):
+    """`isp simulate --json` with a config holding ``health``: (status, payload, stderr)."""
+    path = tmp_path / "c.toml"
+    path.write_text("[health]\n" + "".join(f"{k} = {v}\n" for k, v in (health or {}).items()))
+    status = cli.main(["simulate", "--motion", "sine", "--duration", str(DURATION), "--json",
+                       "--config", str(path), *args])
+    captured = capsys.readouterr()
+    return status, (json.loads(captured.out) if status == 0 else None), captured.err
+
+
+def test_simulate_carries_the_change_measured_independently_at_half_the_step(capsys, tmp_path):
+    status, payload, _ = _simulate_json(capsys, tmp_path, "--controller", "pid",
+                                        health={"convergence_window": 0.0})
+    assert status == 0
+    conv = payload["metrics"]["convergence"]
+    config = _config()
+    motion = motion_from_spec("sine", config)
+    coarse = compute_metrics(simulate("pid", motion, DURATION, config, step=STEP, log_every=10))
+    fine = compute_metrics(simulate("pid", motion, DURATION, config, step=STEP / 2,
+                                    log_every=20))
+    for figure in FIGURES:
+        for joint in ("roll", "pitch", "yaw"):
+            assert conv[figure][joint] == pytest.approx(
+                relative_change(fine[figure][joint], coarse[figure][joint]),
+                rel=SAME_RUN_RTOL, abs=1e-12), (figure, joint)
+
+
+def test_simulate_warns_of_a_figure_past_the_tolerance(capsys, tmp_path):
+    """pid at 5.5e-4 s, just inside its stable step (5.57e-4 s): the run completes, and
+    its MAE moves by some 30 % at half the step: the problem names it."""
+    status, payload, err = _simulate_json(capsys, tmp_path, "--controller", "pid",
+                                          "--step", "5.5e-4", "--duration", "2",
+                                          health={"convergence_window": 0.0})
+    assert status == 0
+    assert max(payload["metrics"]["convergence"]["mae"].values()) > 0.05
+    assert "not converged in the step" in err and "use a smaller --step" in err
+    assert any("not converged" in p for p in payload["problems"])
+
+
+def test_simulate_reruns_a_run_that_only_the_integrator_fails(capsys, tmp_path):
+    """As compare's row (above): pid with kd = 20 on roll diverges at 1e-4 s and holds at
+    5e-5 s; simulate's figures are the half-step run's, saying so."""
+    path = tmp_path / "kd.toml"
+    path.write_text("[pid]\nkd = [20.0, 2.0, 2.0]\n[health]\nconvergence_window = 0.0\n")
+    status = cli.main(["simulate", "--motion", "sine", "--duration", str(DURATION), "--json",
+                       "--config", str(path), "--controller", "pid"])
+    captured = capsys.readouterr()
+    assert status == 0, captured.err
+    payload = json.loads(captured.out)
+    assert payload["metrics"]["divergence"]["verdict"] == "integrator"
+    assert "the integrator" in captured.err
+    config = config_from_dict({"pid": {"kd": [20.0, 2.0, 2.0]}})
+    direct = compute_metrics(simulate("pid", motion_from_spec("sine", config), DURATION, config,
+                                      step=STEP / 2, log_every=20))
+    assert payload["metrics"]["mae"]["roll"] == pytest.approx(direct["mae"]["roll"],
+                                                              rel=SAME_RUN_RTOL)
+
+
+def test_tune_flies_its_tuned_gains_again_at_half_the_step():
+    """The tuner's J weighs chattering_motor, the figure that converges; its tuned gains
+    carry their change at half the step, as an independent half-step run gives it."""
+    from isp_codegen.analysis.tune import FIGURES as TUNED_FIGURES
+    from isp_codegen.analysis.tune import tune
+
+    assert "chattering_motor" in TUNED_FIGURES and "chattering" not in TUNED_FIGURES
+    config = _config()
+    motion = motion_from_spec("sine", config)
+    result = tune("pid", motion, DURATION, config, budget=3)
+    tuned = config.with_params("pid", result.best_params)
+    coarse = compute_metrics(simulate("pid", motion, DURATION, tuned, step=STEP, log_every=10))
+    fine = compute_metrics(simulate("pid", motion, DURATION, tuned, step=STEP / 2,
+                                    log_every=20))
+    assert result.convergence["mae"]["roll"] == pytest.approx(
+        relative_change(fine["mae"]["roll"], coarse["mae"]["roll"]), rel=SAME_RUN_RTOL,
+        abs=1e-12)

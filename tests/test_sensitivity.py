@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from isp_codegen import cli
-from isp_codegen.analysis.sensitivity import sensitivity
+from isp_codegen.analysis.sensitivity import format_sensitivity, sensitivity
 from isp_codegen.config import Config
 from isp_codegen.motion import motion_from_spec
+from isp_codegen.results.metrics import compute_metrics
 
 #: Short runs: the ordering of the errors shows within a second of the sine motion.
 DURATION = 1.0
@@ -25,11 +26,32 @@ def test_a_stiffer_equivalent_pd_tracks_better():
     assert steps[0] > steps[1] > steps[2]
 
 
-def test_a_variant_past_the_step_limit_is_reported_as_diverged():
-    payload = sensitivity(motion_from_spec("sine"), DURATION, Config(), (("f0 = 5 I", 5.0, 0.0),))
-    row = payload["variants"][0]
-    assert row["max_stable_rk4_step_s"] < Config().simulation.step
-    assert row["diverged"] and all(v is None for v in row["mae"].values())
+def test_a_variant_past_the_step_limit_is_flown_at_half_the_step_or_reported_diverged():
+    """f0 = 3 I puts the linearized loop's stable RK4 step (7.0e-5 s) between h/2 and h:
+    it diverges in the integrator only, and its row is the run at h/2, the same figures
+    as simulate's at that step, saying so. f0 = 20 I (1.1e-5 s) diverges at h/2 too: the
+    loop's, reported as diverged."""
+    from dataclasses import replace
+
+    from isp_codegen.loop.simulate import simulate
+
+    config = Config()
+    h = config.simulation.step
+    payload = sensitivity(motion_from_spec("sine"), DURATION, config,
+                          (("f0 = 3 I", 3.0, 0.0), ("f0 = 20 I", 20.0, 0.0)))
+    integrator, loop = payload["variants"]
+    assert h / 2 < integrator["max_stable_rk4_step_s"] < h
+    assert integrator["divergence"]["verdict"] == "integrator" and integrator["step_s"] == h / 2
+    at_half = replace(config, afsmc=replace(config.afsmc, f0=3.0 * np.eye(3)))
+    expected = compute_metrics(simulate("afsmc", motion_from_spec("sine"), DURATION, at_half,
+                                        step=h / 2,
+                                        log_every=2 * config.simulation.log_every))["mae"]
+    assert integrator["mae"] == pytest.approx(expected, rel=SAME_RUN_RTOL)
+    assert integrator["convergence"]["status"] == "ok"
+    assert "completes at 5e-05 s" in format_sensitivity(payload, "sine", DURATION)
+    assert loop["max_stable_rk4_step_s"] < h / 2
+    assert loop["diverged"] and "diverges at half the step" in loop["diverged"]
+    assert all(v is None for v in loop["mae"].values())
 
 
 def test_cli_json(capsys):

@@ -151,7 +151,7 @@ def test_torque_limit_and_skip_reach_every_tuning_run(tmp_path, capsys):
         config.simulation, torque_limit=np.full(3, 0.005)))
     expected = compute_metrics(simulate("pid", motion_from_spec("sine"), 0.5, limited), skip=0.2)
     plain = compute_metrics(simulate("pid", motion_from_spec("sine"), 0.5, config))
-    for key in ("mae", "torque_rms", "chattering"):
+    for key in ("mae", "torque_rms", "chattering_motor"):
         for joint in AXES:
             assert start[key][joint] == pytest.approx(expected[key][joint], rel=START_RTOL)
             assert start[key][joint] != pytest.approx(plain[key][joint], rel=1e-3), (key, joint)
@@ -250,7 +250,7 @@ def test_a_continuous_law_is_gated_by_its_rk4_step_not_a_sample_period():
             continue
         metrics = compute_metrics(simulate("pid", motion, duration, run_config))
         expected = [[metrics[key][j] for j in AXES] for key in ("mae", "torque_rms",
-                                                                "chattering")]
+                                                                "chattering_motor")]
         assert figures == pytest.approx(np.array(expected), rel=SAME_LOOP_RTOL), step
 
 

@@ -5,7 +5,12 @@ sigma0 (everything else the config's) on the same motion as one PID run, and
 reports afsmc's MAE per joint, the reduction against PID (100 (1 - afsmc /
 pid), as the paper states it) and the linearized loop's largest stable RK4
 step (f0 scales the fuzzy term's gain, so the fastest pole with it). A
-variant that diverges at the config's step is reported as such (its MAE None).
+variant that diverges at the config's step is flown again at half the step: one
+that completes there diverged in the integrator only, and the half-step run stands
+in for it, saying so (``divergence``); one that diverges there too is the loop's,
+reported as such (its MAE None). With ``[health] step_convergence`` each completed
+row also carries its figures' change at half the step (``convergence``,
+:mod:`isp_codegen.studies.convergence`).
 """
 from __future__ import annotations
 
@@ -47,15 +52,12 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
     """
     from ..errors import SimulationDiverged
     from ..gimbal.gimbal_model import gimbal_model
-    from ..loop.simulate import simulate
-    from ..results.metrics import compute_metrics, reduction_percent
+    from ..results.metrics import reduction_percent
     from .linearize import linearize, run_spec
     from .stability import StepWarning, stability_limits
 
     model = gimbal_model(gimbal)
-    skip, cutoff = config.metrics.skip, config.metrics.hf_cutoff
-    pid = compute_metrics(simulate("pid", motion, duration, config, gimbal=model), skip=skip,
-                          hf_cutoff=cutoff, gimbal=model)["mae"]
+    pid = _flown("pid", motion, duration, config, model)["figures"]["mae"]
     m = model.n
     ratios = model.inertia_ratios()
     spec = run_spec("afsmc", config, model)
@@ -66,13 +68,16 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
         limits = stability_limits(linearize(spec, law_params=params), sampled=False)
         row = {"label": label, "f0_scale": f0_scale, "sigma0": sigma0,
                "sigma0_per_joint": dict(zip(model.joints, params.sigma0.tolist())),
-               "max_stable_rk4_step_s": limits.max_stable_rk4_step_s, "diverged": None}
+               "max_stable_rk4_step_s": limits.max_stable_rk4_step_s, "diverged": None,
+               "step_s": None, "convergence": None, "divergence": None}
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", StepWarning)  # the row reports the limit
-                run = simulate("afsmc", motion, duration, run_config, gimbal=model)
-            mae = compute_metrics(run, skip=skip, hf_cutoff=cutoff, gimbal=model)["mae"]
-            row.update(mae=mae, reduction_percent=reduction_percent(pid, mae))
+                flown = _flown("afsmc", motion, duration, run_config, model)
+            mae = flown["figures"]["mae"]
+            row.update(mae=mae, reduction_percent=reduction_percent(pid, mae),
+                       step_s=flown["step_s"], convergence=flown["convergence"],
+                       divergence=flown["divergence"])
         except SimulationDiverged as exc:
             row.update(mae={j: None for j in pid}, reduction_percent={j: None for j in pid},
                        diverged=str(exc))
@@ -83,23 +88,74 @@ def sensitivity(motion, duration: float, config, variants=VARIANTS,
             "variants": rows}
 
 
+def _flown(controller: str, motion, duration: float, config, model) -> dict[str, Any]:
+    """One run of the comparison: {``figures`` (compute_metrics), ``step_s`` (as flown),
+    ``convergence`` (None when ``[health] step_convergence`` is off), ``divergence`` (the
+    verdict when the config's step diverged in the integrator only, else None)}.
+
+    Raises SimulationDiverged when the loop diverges (at half the step too)."""
+    from ..errors import SimulationDiverged
+    from ..loop.run_spec import RunSpec
+    from ..loop.simulate import fly
+    from ..results.metrics import compute_metrics
+    from ..studies.convergence import rerun_diverged, step_convergence
+
+    skip, cutoff, checked = (config.metrics.skip, config.metrics.hf_cutoff,
+                             config.health.step_convergence)
+    spec = RunSpec.build(controller, config, duration=duration, motion=motion, gimbal=model)
+    divergence = None
+    try:
+        result = fly(spec, motion)
+    except SimulationDiverged as exc:
+        if not checked:
+            raise
+        specs, results, diverged = {controller: spec}, {}, {controller: exc}
+        divergence = rerun_diverged(specs, motion, results, diverged)[controller]
+        if divergence["verdict"] != "integrator":
+            raise SimulationDiverged(divergence["message"], t=exc.t, step=exc.step,
+                                     states=exc.states, controller=controller) from None
+        result, spec = results[controller], specs[controller]
+    figures = compute_metrics(result, skip=skip, hf_cutoff=cutoff, gimbal=model)
+    convergence = step_convergence(spec, motion, result, config.health, skip=skip,
+                                   hf_cutoff=cutoff, gimbal=model) if checked else None
+    return {"figures": figures, "step_s": spec.step, "convergence": convergence,
+            "divergence": divergence}
+
+
 def format_sensitivity(payload: dict[str, Any], motion: str, duration: float) -> str:
     """The table for people (and the README): one column of MAEs, one of reductions."""
     joints = list(payload["pid_mae"])
     names = "/".join(joints)
-    head = ["afsmc variant", f"MAE {names} [rad]", f"vs PID {names} [%]", "max RK4 step [s]"]
+    head = ["afsmc variant", f"MAE {names} [rad]", f"vs PID {names} [%]", "max RK4 step [s]",
+            "flown at [s]", "MAE change at h/2"]
 
     def maes(values):
         return " ".join("diverged" if values[j] is None else f"{values[j]:.2e}" for j in joints)
 
-    rows = [["PID (reference)", maes(payload["pid_mae"]), "", ""]]
+    rows = [["PID (reference)", maes(payload["pid_mae"]), "", "", "", ""]]
+    notes = []
     for v in payload["variants"]:
         reductions = " ".join("-" if v["reduction_percent"][j] is None
                               else f"{v['reduction_percent'][j]:.0f}" for j in joints)
-        rows.append([v["label"], maes(v["mae"]), reductions, f"{v['max_stable_rk4_step_s']:.3g}"])
+        rows.append([v["label"], maes(v["mae"]), reductions, f"{v['max_stable_rk4_step_s']:.3g}",
+                     "-" if v.get("step_s") is None else f"{v['step_s']:.3g}",
+                     _converged_cell(v.get("convergence"))])
+        if v.get("divergence"):
+            notes.append(v["divergence"]["message"])
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
     fmt = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
                                   for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
     return "\n".join([f"Sensitivity to afsmc's initial adaptive gains: {motion}, {duration:g} s",
                       fmt(head), "  ".join("-" * w for w in widths),
-                      *(fmt(r) for r in rows)]) + "\n"
+                      *(fmt(r) for r in rows), *notes]) + "\n"
+
+
+def _converged_cell(convergence: dict[str, Any] | None) -> str:
+    """The table's verdict on a row's step convergence: the MAEs' largest change."""
+    if not convergence:
+        return "-"
+    if convergence.get("status") != "ok":
+        return "diverges"
+    changes = [c for c in convergence["mae"].values() if c is not None]
+    worst = max(changes, default=0.0)
+    return f"{100 * worst:.2g}%" + ("" if worst <= convergence["tolerance"] else " (!)")

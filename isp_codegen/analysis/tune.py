@@ -3,13 +3,17 @@
 The objective, for a run of the controller on the tuning motion::
 
     J = sum_i mae_i / mae_i^0  +  W_TORQUE sum_i torque_rms_i / torque_rms_i^0
-                               +  W_CHATTER sum_i chattering_i / chattering_i^0
+                               +  W_CHATTER sum_i chattering_motor_i / chattering_motor_i^0
 
 over the joints i of the gimbal flown (a preset or a gimbal file), where the
 superscript 0 marks the same figures with the starting gains (the gimbal's
 defaults, or the config's) on the same motion: J = m (1 +
 W_TORQUE + W_CHATTER) at the start, and each term says how many times better
-or worse than the start an axis's error, torque or chattering is. The torque
+or worse than the start an axis's error, torque or chattering is. The chattering is
+the torque's total variation over the motor's averaging window (``chattering_motor``),
+the figure that converges in the step: the step-to-step variation grows as the step
+shrinks for a torque that jumps at every step, so a tuner minimizing it would tune
+the integrator. The torque
 limit of ``[simulation] torque_limit`` (or ``isp tune --torque-limit``)
 saturates the torque in every run. Candidates the linearized loop predicts to
 be unstable at the run's step (``stability``: the largest stable RK4 step, or
@@ -22,7 +26,9 @@ fuzzy (or switching) outputs Phi per axis. The optimizer is scipy's bounded
 Nelder-Mead started at the starting gains (deterministic), or differential
 evolution (``method="de"``, seeded, with the starting gains in its first
 population); either stops after ``budget`` runs. The best candidate is never
-worse than the start, which is evaluated first.
+worse than the start, which is evaluated first. The tuned gains are flown again at
+half the step (``[health] step_convergence``): their figures' change says whether
+the step the tuning flew at holds for them (``TuneResult.convergence``).
 """
 from __future__ import annotations
 
@@ -50,6 +56,8 @@ BOUND_FACTOR = 100.0
 STEP_SAFETY = 1.25
 #: Score of a candidate that is predicted unstable or diverges.
 PENALTY = 1e3
+#: The figures J weighs, per joint (see the module docstring).
+FIGURES = ("mae", "torque_rms", "chattering_motor")
 #: Default number of closed-loop runs.
 BUDGET = 120
 METHODS = ("nelder-mead", "de")
@@ -58,7 +66,7 @@ METHODS = ("nelder-mead", "de")
 def objective_text() -> str:
     """The objective in words, for the docs, the JSON and the tuned file."""
     return (f"J = sum_i mae_i/mae0_i + {W_TORQUE:g} sum_i torque_rms_i/torque_rms0_i + "
-            f"{W_CHATTER:g} sum_i chattering_i/chattering0_i over the joints, the 0 figures "
+            f"{W_CHATTER:g} sum_i chattering_motor_i/chattering_motor0_i over the joints, the 0 figures "
             f"those of the starting gains on the same motion; unstable or diverging "
             f"candidates score {PENALTY:g}")
 
@@ -100,11 +108,11 @@ def with_gains(controller: str, params, values: np.ndarray):
 
 def _figures(metrics: dict, joints) -> np.ndarray:
     return np.array([[metrics[key][j] for j in joints]
-                     for key in ("mae", "torque_rms", "chattering")], dtype=float)
+                     for key in FIGURES], dtype=float)
 
 
 def score(figures: np.ndarray, reference: np.ndarray) -> float:
-    """J of ``figures`` (3, m: mae, torque_rms, chattering) against ``reference``'s."""
+    """J of ``figures`` (3, m: :data:`FIGURES`) against ``reference``'s."""
     weights = np.array([1.0, W_TORQUE, W_CHATTER])[:, None]
     usable = reference > 0     # a still axis has no error to reduce
     ratios = np.where(usable, figures / np.where(usable, reference, 1.0), 0.0)
@@ -126,6 +134,9 @@ class TuneResult:
     history: list[float] = field(default_factory=list)
     method: str = "nelder-mead"
     evaluations: int = 0
+    #: The tuned gains' figures at half the step (``studies.convergence.step_convergence``);
+    #: None when ``[health] step_convergence`` is off.
+    convergence: dict | None = None
 
 
 class Objective:
@@ -261,11 +272,22 @@ def tune(controller: str, motion, duration: float, config: Config, *,
     except _Budget:
         pass
     best_score, best, best_params, best_figures = objective.best
+    convergence = None
+    if config.health.step_convergence and best_params is not None:
+        from ..loop.run_spec import RunSpec
+        from ..loop.simulate import fly
+        from ..studies.convergence import step_convergence
+
+        spec = RunSpec.build(controller, config.with_params(controller, best_params),
+                             duration=duration, motion=motion, gimbal=objective.gimbal)
+        convergence = step_convergence(spec, motion, fly(spec, motion), config.health,
+                                       skip=skip, hf_cutoff=config.metrics.hf_cutoff,
+                                       gimbal=objective.gimbal)
     return TuneResult(controller=controller, start=objective.start, best=best,
                       start_score=start_score, best_score=best_score, best_params=best_params,
                       reference=objective.reference, best_figures=best_figures,
                       history=list(objective.history), method=method,
-                      evaluations=len(objective.history))
+                      evaluations=len(objective.history), convergence=convergence)
 
 
 def tune_payload(result: TuneResult, joints, motion_spec: str, duration: float) -> dict[str, Any]:
@@ -282,7 +304,7 @@ def tune_payload(result: TuneResult, joints, motion_spec: str, duration: float) 
 
     def figures(f):
         return {key: dict(zip(joints, f[k].tolist()))
-                for k, key in enumerate(("mae", "torque_rms", "chattering"))}
+                for k, key in enumerate(FIGURES)}
 
     return {
         "controller": result.controller, "motion": motion_spec, "duration_s": duration,
@@ -291,6 +313,6 @@ def tune_payload(result: TuneResult, joints, motion_spec: str, duration: float) 
         "start": {"gains": gains(result.start), "score": result.start_score,
                   "figures": figures(result.reference)},
         "best": {"gains": gains(result.best), "score": result.best_score,
-                 "figures": figures(result.best_figures)},
+                 "figures": figures(result.best_figures), "convergence": result.convergence},
         "history": result.history,
     }

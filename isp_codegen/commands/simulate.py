@@ -13,7 +13,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..errors import UserError
+from ..errors import SimulationDiverged, UserError
 from ..params import PLANTS
 from ..progress import Progress
 from .controller_option import add_controller_argument
@@ -68,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from ..results.health import assess
     from ..results.metrics import compute_metrics
     from ..results.requirements import check, parse_all, summary_lines
+    from ..studies.convergence import check_rows, convergence_lines, rerun_diverged
     from .common import base_motion, base_motion_lines, health_lines, motion_argument, warn_problems
 
     if args.from_record is not None:
@@ -103,8 +104,21 @@ def run(args: argparse.Namespace) -> int:
     record = records.build("simulate", arguments, config, motion, args.config,
                            getattr(args, "record_source", None), gimbal)
     progress = Progress(f"simulate {args.controller}")
+    divergence = None
     try:
         result = fly(spec, motion, progress=progress)
+    except SimulationDiverged as exc:
+        if not config.health.step_convergence:
+            raise
+        # The loop's, or only the integrator's? A run that completes at half the step
+        # stands in for it, saying so (studies.convergence.rerun_diverged).
+        specs, results, diverged = {spec.controller: spec}, {}, {spec.controller: exc}
+        divergence = rerun_diverged(specs, motion, results, diverged)[spec.controller]
+        if divergence["verdict"] != "integrator":
+            raise SimulationDiverged(f"{exc} ({divergence['message'].partition(': ')[2]})",
+                                     t=exc.t, step=exc.step, states=exc.states,
+                                     controller=exc.controller) from None
+        result, spec = results[spec.controller], specs[spec.controller]
     finally:
         progress.close()
     figures = compute_metrics(result, skip=skip, hf_cutoff=config.metrics.hf_cutoff,
@@ -112,13 +126,23 @@ def run(args: argparse.Namespace) -> int:
     health = assess(result, config.health, figures=figures, skip=skip,
                     hf_cutoff=config.metrics.hf_cutoff, torque_limit=spec.options.torque_limit,
                     law_params=spec.law_params, gimbal=gimbal)
+    row = {spec.controller: {"health": health}}
+    if config.health.step_convergence:
+        # Every figure with its change at half the step, as compare's rows carry it.
+        check_rows({spec.controller: spec}, motion, {spec.controller: result}, row,
+                   config.health, skip=skip, hf_cutoff=config.metrics.hf_cutoff, gimbal=gimbal)
+        figures["convergence"] = row[spec.controller]["convergence"]
+    problems = [p["message"] for p in health["problems"]]
+    if divergence is not None:
+        figures["divergence"] = divergence
+        problems.append(divergence["message"])
     checked = check(requirements, {spec.controller: figures})
     stats = base_motion(result, motion, config)
     status = 1 if any(not r["met"] for r in checked) else 0
     summary = {"controller": spec.controller, "motion": args.motion, "gimbal": gimbal.name,
                "joints": list(result.joints), "duration_s": spec.duration,
                "exit_status": status, "metrics": figures, "health": health,
-               "requirements": checked, "problems": [p["message"] for p in health["problems"]],
+               "requirements": checked, "problems": problems,
                "base_motion": stats, "record": record}
     result.metadata.update(record=record, health=health, requirements=checked,
                            base_motion=stats)
@@ -141,9 +165,11 @@ def run(args: argparse.Namespace) -> int:
         print()
         print("\n".join(health_lines({spec.controller: health})))
         print()
+        for line in convergence_lines(row):
+            print(line)
         print("\n".join(base_motion_lines(stats)))
     if args.out is not None:
         result.save(args.out, log_rate=args.log_rate)
         print(f"wrote {args.out}", file=sys.stderr)
-    warn_problems([p["message"] for p in health["problems"]])
+    warn_problems(problems)
     return status

@@ -98,6 +98,12 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")
     else:
         sys.stdout.write(format_tune(payload))
+    if result.convergence is not None:
+        from ..studies.convergence import counted_problem
+        from .common import warn_problems
+
+        found = counted_problem(f"{args.controller} tuned", result.convergence)
+        warn_problems([found["message"]] if found is not None else [])
     return 0
 
 
@@ -112,7 +118,12 @@ def format_tune(payload: dict) -> str:
         part = payload[which]
         lines.append(f"{'tuned' if which == 'best' else 'start'}:")
         for name, per_joint in part["gains"].items():
-            lines.append(f"  {name:12s} " + "  ".join(f"{j} {v:.4g}" for j, v in per_joint.items()))
+            lines.append(f"  {name:16s} " + "  ".join(f"{j} {v:.4g}" for j, v in per_joint.items()))
         for key, per_joint in part["figures"].items():
-            lines.append(f"  {key:12s} " + "  ".join(f"{j} {v:.3e}" for j, v in per_joint.items()))
+            lines.append(f"  {key:16s} " + "  ".join(f"{j} {v:.3e}" for j, v in per_joint.items()))
+    from ..studies.convergence import convergence_lines
+
+    convergence = payload["best"].get("convergence")
+    if convergence:
+        lines += ["", *convergence_lines({"tuned": {"convergence": convergence}})]
     return "\n".join(lines) + "\n"

@@ -50,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from ..reading import read_bytes
 from .gimbal_file import GimbalDescription, gimbal_from_tables, gimbal_toml
 
 #: Two joint axes meet when the distance between their lines is below this [m]: far
@@ -143,15 +144,7 @@ def _inertial(link: ET.Element, source: str) -> _Body:
 
 
 def _parse(path: Path) -> ET.Element:
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such URDF file") from None
-    except OSError as exc:
-        raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    if len(raw) > MAX_URDF_BYTES:
-        raise UserError(f"{path}: {len(raw)} bytes, more than a URDF of a gimbal "
-                        f"({MAX_URDF_BYTES} at most)")
+    raw = read_bytes(path, "URDF file", MAX_URDF_BYTES)
     if b"<!DOCTYPE" in raw or b"<!ENTITY" in raw:
         raise UserError(f"{path}: holds a DOCTYPE or ENTITY declaration, which a URDF has "
                         f"no use for (not expanded)")

@@ -188,6 +188,17 @@ def rerun_diverged(specs: dict, motion, results: dict, diverged: dict) -> dict[s
     return verdicts
 
 
+def counted_problem(name: str, convergence: dict[str, Any]) -> dict[str, Any] | None:
+    """:func:`problem` of the figures that count: those of
+    :data:`UNCONVERGED_BY_DEFINITION` are reported but raise none."""
+    counted = {**convergence, **{f: {} for f in UNCONVERGED_BY_DEFINITION}}
+    if convergence.get("status") == "ok":
+        counted["converged"] = all(c is None or c <= convergence["tolerance"]
+                                   for f in FIGURES if f not in UNCONVERGED_BY_DEFINITION
+                                   for c in convergence[f].values())
+    return problem(name, counted)
+
+
 def check_rows(specs: dict, motion, results: dict, figures: dict, settings, *, skip: float,
                hf_cutoff: float, gimbal=None) -> None:
     """Each row of ``results`` (a compare's simulated rows) gets ``convergence``
@@ -198,12 +209,7 @@ def check_rows(specs: dict, motion, results: dict, figures: dict, settings, *, s
         conv = step_convergence(specs[name], motion, result, settings, skip=skip,
                                 hf_cutoff=hf_cutoff, gimbal=gimbal)
         figures[name]["convergence"] = conv
-        counted = {**conv, **{f: {} for f in UNCONVERGED_BY_DEFINITION}}
-        if conv.get("status") == "ok":
-            counted["converged"] = all(c is None or c <= conv["tolerance"]
-                                       for f in FIGURES if f not in UNCONVERGED_BY_DEFINITION
-                                       for c in conv[f].values())
-        found = problem(name, counted)
+        found = counted_problem(name, conv)
         health = figures[name].get("health")
         if found is not None and health is not None:
             health["problems"].append(found)
