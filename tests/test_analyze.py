@@ -186,9 +186,13 @@ def test_no_warning_at_the_default_step():
             simulate(controller, motion_from_spec("sine"), 0.05, Config())
 
 
-def test_cli_names_the_predicted_limit_when_a_run_diverges(capsys):
+def test_cli_names_the_predicted_limit_when_a_run_diverges(capsys, tmp_path):
+    # Without the half-step rerun, which flies this run at 1e-4 s and says so
+    # (tests/test_convergence.py): the divergence's own message is what is read.
+    config = tmp_path / "c.toml"
+    config.write_text("[health]\nstep_convergence = false\n")
     status = cli.main(["simulate", "--controller", "afsmc", "--motion", "sine", "--duration",
-                       "1", "--step", "2e-4"])
+                       "1", "--step", "2e-4", "--config", str(config)])
     lines = capsys.readouterr().err.strip().splitlines()
     # A first compile (an empty cache) says so on a line of its own before the error.
     err = [line for line in lines if not line.startswith("compiling ")]

@@ -218,3 +218,13 @@ def test_tune_flies_its_tuned_gains_again_at_half_the_step():
     assert result.convergence["mae"]["roll"] == pytest.approx(
         relative_change(fine["mae"]["roll"], coarse["mae"]["roll"]), rel=SAME_RUN_RTOL,
         abs=1e-12)
+
+
+def test_simulate_says_a_loop_unstable_at_half_the_step_is_the_loops(capsys, tmp_path):
+    """afsmc sampled at 2 kHz diverges at h/2 too (its sample period, not the step, is past
+    the limit): exit 2, one line that says the loop is unstable, not the integrator."""
+    status, _, err = _simulate_json(capsys, tmp_path, "--controller", "afsmc",
+                                    "--controller-rate", "2000")
+    errors = [line for line in err.splitlines() if line.startswith("isp: error:")]
+    assert status == 2 and len(errors) == 1
+    assert "the loop is unstable, not the integrator" in errors[0]

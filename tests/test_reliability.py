@@ -400,7 +400,10 @@ def test_a_fast_sea_is_not_blamed_on_a_step_inside_rk4s_range(capsys, tmp_path):
     """afsmc on a 300 Hz sine: h |lambda| = 1.5 is inside RK4's range, so the advice
     must not call the step too large, and names the motion's time scale instead."""
     config = tmp_path / "c.toml"
-    config.write_text("[motion.sine]\nfrequency = [300.0, 300.0, 300.0]\n")
+    # Without the half-step rerun (which completes this 0.2 s run at 5e-5 s, saying so),
+    # so that the divergence's advice is what is read.
+    config.write_text("[motion.sine]\nfrequency = [300.0, 300.0, 300.0]\n"
+                      "[health]\nstep_convergence = false\n")
     message = _divergence(capsys, ["simulate", "--controller", "afsmc", "--motion", "sine",
                                    "--duration", "0.2", "--config", str(config)])
     assert _h_lambda(message) < 2.785
