@@ -385,7 +385,9 @@ def test_a_tiny_significant_wave_height_gives_a_tiny_sea():
 
 def _divergence(capsys, argv) -> str:
     assert cli.main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    # A first compile (an empty cache) says so on a line of its own before the error.
+    err = [line for line in capsys.readouterr().err.strip().splitlines()
+           if not line.startswith("compiling ")]
     assert len(err) == 1 and err[0].startswith("isp: error: the simulation diverged")
     return err[0]
 
