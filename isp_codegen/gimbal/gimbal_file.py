@@ -16,6 +16,29 @@ A gimbal file is TOML::
     com = [0.0, 0.0, 0.0]         # [m] centre of mass from O, in the body's frame, optional
     viscous = 0.01                # [N m s], optional (0)
     coulomb = 0.01                # [N m], optional (0)
+    friction = "sign"             # optional: "sign", "stick-slip" or "lugre" (below)
+    breakaway = 0.015             # [N m] >= coulomb: stick-slip and lugre only (coulomb)
+    stribeck_velocity = 0.0       # [rad/s] >= 0: stick-slip and lugre only (0: none)
+    sigma0 = 1e3                  # [N m/rad] > 0: lugre only (required)
+    sigma1 = 0.0                  # [N m s/rad] >= 0: lugre only (0)
+
+Friction models (:data:`FRICTION_MODELS`), each about the joint's signed axis, with
+viscous D = ``viscous``, Coulomb F_c = ``coulomb``, breakaway F_s = ``breakaway`` and
+Stribeck velocity v_s = ``stribeck_velocity``:
+
+- ``"sign"`` (the default): -D dq - F_c sign(dq), sign(0) = 0.
+- ``"stick-slip"``: exact stick and slip (Modelica's BearingFriction). Stuck, the
+  joint does not move at all (dq = 0, ddq = 0) and the friction is the constraint
+  torque that holds it; it breaks away when that torque would exceed F_s. Slipping
+  forward or backward, the friction is -D dq - F(dq) direction with the Stribeck
+  curve F(v) = F_c + (F_s - F_c) exp(-(v / v_s)^2) (v_s = 0: F = F_c, F_s then only
+  the breakaway level); it sticks again when dq reaches zero with the holding torque
+  at most F_s. The loop locates these instants inside its steps.
+- ``"lugre"``: the LuGre model (Canudas de Wit et al., 1995) with a bristle state z:
+  dz/dt = dq - sigma0 |dq| z / g(dq), g(v) = F_c + (F_s - F_c) exp(-(v / v_s)^2),
+  friction -(sigma0 z + sigma1 dz/dt + sigma2 dq), its parameters (sigma0, sigma1,
+  sigma2, Fc, Fs, vs) being (``sigma0``, ``sigma1``, ``viscous``, ``coulomb``,
+  ``breakaway``, ``stribeck_velocity``); needs coulomb > 0.
 
 At q = 0 every body frame coincides with the base frame B. Ixy, Ixz, Iyz are the
 tensor's own off-diagonal entries (Ixy = -integral of x y dm, as in URDF and
@@ -64,7 +87,13 @@ TRIANGLE_RTOL = 1e-9
 #: The largest integer a double holds (beyond it float() overflows).
 _LARGEST_INTEGER = int(sys.float_info.max)
 _TOP_KEYS = ("name", "description", "stabilize", "los_axis", "gravity", "joint")
-_JOINT_KEYS = ("name", "axis", "inertia", "mass", "com", "viscous", "coulomb")
+_JOINT_KEYS = ("name", "axis", "inertia", "mass", "com", "viscous", "coulomb", "friction",
+               "breakaway", "stribeck_velocity", "sigma0", "sigma1")
+#: The joint friction models (see the module docstring); "sign" is the default.
+FRICTION_MODELS = ("sign", "stick-slip", "lugre")
+#: The keys each model beyond "sign" takes (what else a joint's table may not give).
+_MODEL_KEYS = {"sign": (), "stick-slip": ("breakaway", "stribeck_velocity"),
+               "lugre": ("breakaway", "stribeck_velocity", "sigma0", "sigma1")}
 _IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 PRESET_DIR = Path(__file__).resolve().parent.parent / "gimbals"
 
@@ -88,7 +117,15 @@ class Joint:
         Centre of mass from O, in the body's frame [m].
     viscous, coulomb : float
         Joint friction -viscous dq - coulomb sign(dq) about the signed axis
-        [N m s], [N m].
+        [N m s], [N m] (the "sign" model; the others' D and F_c).
+    friction : str
+        The friction model, one of :data:`FRICTION_MODELS` (module docstring).
+    breakaway : float
+        F_s [N m], at least ``coulomb`` (stick-slip, lugre; ``coulomb`` otherwise).
+    stribeck_velocity : float
+        v_s [rad/s] of the Stribeck curve; 0: none.
+    sigma0, sigma1 : float
+        LuGre's bristle stiffness [N m/rad] and damping [N m s/rad] (0 for the others).
     """
 
     name: str
@@ -98,6 +135,16 @@ class Joint:
     com: tuple[float, float, float]
     viscous: float
     coulomb: float
+    friction: str = "sign"
+    breakaway: float | None = None
+    stribeck_velocity: float = 0.0
+    sigma0: float = 0.0
+    sigma1: float = 0.0
+
+    @property
+    def breakaway_torque(self) -> float:
+        """F_s [N m]: ``breakaway``, or ``coulomb`` when not given."""
+        return self.coulomb if self.breakaway is None else self.breakaway
 
     def inertia_tensor(self) -> np.ndarray:
         """The symmetric 3x3 tensor about the centre of mass, in the body's frame [kg m^2]."""
@@ -107,7 +154,18 @@ class Joint:
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "axis": self.axis, "inertia": list(self.inertia),
                 "mass": self.mass, "com": list(self.com), "viscous": self.viscous,
-                "coulomb": self.coulomb}
+                "coulomb": self.coulomb, **self.friction_dict()}
+
+    def friction_dict(self) -> dict[str, Any]:
+        """The friction model's keys as a file gives them (none for "sign")."""
+        if self.friction == "sign":
+            return {}
+        out: dict[str, Any] = {"friction": self.friction}
+        for key in _MODEL_KEYS[self.friction]:
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = value
+        return out
 
 
 @dataclass(frozen=True)
@@ -168,6 +226,20 @@ class GimbalDescription:
             "viscous": np.array([j.viscous for j in joints], dtype=float),
             "coulomb": np.array([j.coulomb for j in joints], dtype=float),
         }
+
+    def friction_models(self) -> tuple[str, ...]:
+        """Each joint's friction model, in state order."""
+        return tuple(j.friction for j in self.state_joints)
+
+    def friction_parameters(self) -> dict[str, np.ndarray]:
+        """The friction models' parameters in state order: ``breakaway`` (n) [N m],
+        ``stribeck_velocity`` (n) [rad/s], ``sigma0`` (n) [N m/rad], ``sigma1`` (n)
+        [N m s/rad]; a "sign" joint's breakaway is its coulomb, the rest 0."""
+        joints = self.state_joints
+        return {"breakaway": np.array([j.breakaway_torque for j in joints], dtype=float),
+                "stribeck_velocity": np.array([j.stribeck_velocity for j in joints], float),
+                "sigma0": np.array([j.sigma0 for j in joints], dtype=float),
+                "sigma1": np.array([j.sigma1 for j in joints], dtype=float)}
 
     def specific_force_at_rest(self) -> np.ndarray:
         """What an accelerometer at O reads with the base at rest and level [m/s^2], in B.
@@ -335,12 +407,48 @@ def _joint(table: dict[str, Any], k: int, fail) -> Joint:
     if distance > MAX_COM_DISTANCE:
         fail(f"{where}.com", f"{distance:.3g} m from the centre O, far outside any gimbal "
              f"(at most {MAX_COM_DISTANCE:g} m); millimetres written as metres?")
-    friction = {}
+    friction: dict[str, Any] = {}
     for key in ("viscous", "coulomb"):
         friction[key] = _number(table.get(key, 0.0), f"{where}.{key}", fail)
         if friction[key] < 0:
             fail(f"{where}.{key}", f"must not be negative, got {friction[key]}")
+    friction.update(_friction_model(table, where, friction["coulomb"], fail))
     return Joint(name=name, axis=axis, inertia=inertia, mass=mass, com=com, **friction)
+
+
+def _friction_model(table: dict[str, Any], where: str, coulomb: float, fail) -> dict[str, Any]:
+    """The ``friction`` key and its model's keys (module docstring), checked."""
+    model = _string(table.get("friction", "sign"), f"{where}.friction", fail)
+    if model not in FRICTION_MODELS:
+        fail(f"{where}.friction", f"unknown model {model!r} (one of "
+             f"{', '.join(repr(m) for m in FRICTION_MODELS)})")
+    for key in ("breakaway", "stribeck_velocity", "sigma0", "sigma1"):
+        if key in table and key not in _MODEL_KEYS[model]:
+            takes = [m for m, keys in _MODEL_KEYS.items() if key in keys]
+            fail(f"{where}.{key}", f"the friction model {model!r} takes no {key} (it is "
+                 f"for {' and '.join(repr(m) for m in takes)})")
+    out: dict[str, Any] = {"friction": model}
+    for key in ("stribeck_velocity", "sigma0", "sigma1"):
+        if key in table:
+            out[key] = _number(table[key], f"{where}.{key}", fail)
+            if out[key] < 0:
+                fail(f"{where}.{key}", f"must not be negative, got {out[key]}")
+    if "breakaway" in table:
+        out["breakaway"] = _number(table["breakaway"], f"{where}.breakaway", fail)
+        if out["breakaway"] < coulomb:
+            fail(f"{where}.breakaway", f"{out['breakaway']} N m is below the joint's coulomb "
+                 f"{coulomb} N m: the breakaway torque is at least the Coulomb torque")
+    if model == "lugre":
+        if "sigma0" not in table or out["sigma0"] <= 0:
+            fail(f"{where}.sigma0", "lugre needs the bristle stiffness sigma0 > 0 [N m/rad]")
+        if coulomb <= 0:
+            fail(f"{where}.coulomb", "lugre needs a Coulomb torque > 0 (g(v) >= coulomb "
+                 "divides its bristle law)")
+    if model == "lugre" and out.get("breakaway", coulomb) > coulomb \
+            and out.get("stribeck_velocity", 0.0) == 0:
+        fail(f"{where}.stribeck_velocity", "lugre with breakaway > coulomb needs a "
+             "Stribeck velocity > 0 [rad/s]")
+    return out
 
 
 def _joint_key(k: int, name: str) -> str:

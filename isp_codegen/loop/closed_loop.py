@@ -51,6 +51,24 @@ its states integrated with the plant. Its parameters are blocks ``law.<name>`` o
 one entry per joint; a law that reads the time gets it as a state ``t`` (dt/dt = 1,
 which RK4 integrates exactly).
 
+Joint friction follows each joint's model in the gimbal file (``friction``:
+``gimbal_file.FRICTION_MODELS``). A gimbal of "sign" joints only (every preset) flies
+the loop described above, unchanged: -D dq - F sign(dq) inside the generated
+dynamics (or F tanh(dq / eps) with ``friction_smoothing``). A "lugre" joint adds its
+bristle deflection z [rad] to the state (block ``bristle``) and its torque
+-(sigma0 z + sigma1 dz/dt) to the plant's (sigma2 dq is the joint's viscous term). A
+"stick-slip" joint adds its mode to the state (block ``friction_mode``: -1 slipping
+backward, 0 stuck, +1 slipping forward), constant within a step: slipping, its
+friction is -mode F(dq), F the Stribeck curve; stuck, its rate and acceleration are
+exactly zero, the other joints' accelerations solve M ddq = h with that constraint
+(the stuck rows of M ddq = h replaced by ddq_k = 0), and the constraint torque
+(M ddq - h)_k is the friction that holds it. ``friction`` (x, motion, p -> g, hold)
+gives each joint's event function g (slipping: mode dq; stuck: F_s - |hold|; other
+joints: 1) and holding torque: the driver (``friction_events``) locates the instant
+inside a step where a g crosses zero, switches the modes there and integrates the
+rest of the step. The outputs then carry ``friction`` too, each joint's friction
+torque beside its viscous one [N m].
+
 One RK4 step is a CasADi function of (x, the base motion at t, t + h/2, t + h,
 h, p), where p packs every parameter (gimbal, friction options, controller) so
 that changing a parameter never needs a new compile. The base motion at one
@@ -189,6 +207,14 @@ _MOMENTS = (0, 1, 2)
 _STRUCTURAL = ("body_inertia", "mass", "com")
 
 
+def _friction_params(n: int) -> list[Block]:
+    """The non-"sign" friction models' parameters (``GimbalDescription.friction_parameters``):
+    breakaway F_s [N m], Stribeck velocity v_s [rad/s], LuGre's sigma0 [N m/rad] and
+    sigma1 [N m s/rad]."""
+    return [Block("breakaway", n), Block("stribeck_velocity", n), Block("sigma0", n),
+            Block("sigma1", n)]
+
+
 def _common_params(n: int) -> list[Block]:
     # > 0: Coulomb friction F tanh(dq / eps) instead of F sign(dq) [rad/s]
     return [Block("friction_smoothing", 1),
@@ -257,6 +283,13 @@ class ClosedLoop:
         self.n = n = gimbal.n
         self.hoist = hoist
         self.info = info
+        #: Each joint's friction model (state order), ``gimbal_file.FRICTION_MODELS``.
+        self.friction_models = gimbal.description.friction_models()
+        #: Whether a joint's friction is stick-slip, its events located by the driver.
+        self.friction_events = "stick-slip" in self.friction_models
+        friction_plain = self.friction_models == ("sign",) * n
+        friction_states = ([Block("friction_mode", n)] if self.friction_events else []) + \
+            ([Block("bristle", n)] if "lugre" in self.friction_models else [])
         #: A law written in Python (``laws.Law``: ``none`` or a user's), else None.
         self.written = info.user_law
         self.law = None if self.written else model.load(info.law)
@@ -271,7 +304,7 @@ class ClosedLoop:
             law_reads_time(self.written, gimbal)
         clock = [Block("t", 1)] if self.uses_time else []
         self.state = Layout([Block("q", n), Block("dq", n), Block("q_ref", n), *law_states,
-                             *held, *clock])
+                             *held, *clock, *friction_states])
         self.law_state_names = [b.name for b in law_states]
         sample = [Block("sample_time", 1)] if sampled else []   # [s]
         if self.written:
@@ -282,11 +315,19 @@ class ClosedLoop:
         if hardware:  # the law's parameters and torque limit are the C's; the motor
             # lag's rate [rad/s]
             law_params, sample, common = [], [Block("motor_rate", 1)], common[:1]
-        self.params = Layout(_body_params(n) + common + law_params + sample)
+        friction_params = [] if friction_plain else _friction_params(n)
+        self.params = Layout(_body_params(n) + friction_params + common + law_params + sample)
         extras = [Block("s", n), Block("u_f", n)] if info.sliding and not hardware else []
+        extras += [] if friction_plain else [Block("friction", n)]
         self.outputs = Layout([Block("tau", n), Block("dq_ref", n), Block("ddq_ref", n),
                                *extras])
         self.los_rates = gimbal.function("los_rates")
+        if self.friction_models != ("sign",) * n and plant == "simplified":
+            raise ValueError(f"the simplified plant (Eq. 12) has sign() friction only; the "
+                             f"gimbal {gimbal.name} has {', '.join(self.friction_models)}")
+        if self.friction_events and hardware:
+            raise ValueError("stick-slip friction is not flown in the hardware loop yet "
+                             "(its events are located by the closed loop's driver)")
         #: Which body parameters are not structural zeros (see the module docstring):
         #: the file's non-zeros and what the model frees (``with_free_bodies``).
         free = gimbal.free_bodies
@@ -379,17 +420,105 @@ class ClosedLoop:
             dz = [ca.SX.zeros(v.shape) for v in dz] + [ca.SX.zeros(n)]
         if self.uses_time:
             dz = [*dz, ca.SX(1.0)]
+        if "friction" not in self.outputs.offsets:  # every joint "sign": the loop as it was
+            smooth = p["friction_smoothing"]
+            # Smooth Coulomb friction is added as a torque with the plant's own Coulomb
+            # term switched off: -F tanh(dq/eps) in place of -F sign(dq).
+            smoothing_on = smooth > 0
+            smooth_friction = -p["coulomb"] * ca.tanh(x["dq"] / ca.fmax(smooth, 1e-300))
+            plant_tau = tau + ca.if_else(smoothing_on, smooth_friction, ca.DM.zeros(n))
+            plant_coulomb = ca.if_else(smoothing_on, ca.DM.zeros(n), p["coulomb"])
+            ddq = self._plant(x, p, motion, plant_tau, plant_coulomb)
+            rhs = ca.vertcat(x["dq"], ddq, los["dq"], *dz)
+            outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras)
+            return rhs, outputs, ca.DM.ones(n), ca.DM.zeros(n)
+        dq_rate, ddq, friction, dfriction, g, hold = self._friction_plant(x, p, motion, tau)
+        rhs = ca.vertcat(dq_rate, ddq, los["dq"], *dz, *dfriction)
+        outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras, friction)
+        return rhs, outputs, g, hold
+
+    def _friction_plant(self, x, p, motion, tau):
+        """The plant with each joint's friction model (module docstring).
+
+        Returns (dq rate, ddq, friction torque, [rates of the friction states], event
+        functions g, holding torques), every one per joint; the rate of a stuck joint's
+        angle and its acceleration are exact zeros.
+        """
+        n = self.n
+        dq = x["dq"]
+        fc, fs, vs = p["coulomb"], p["breakaway"], p["stribeck_velocity"]
         smooth = p["friction_smoothing"]
-        # Smooth Coulomb friction is added as a torque with the plant's own Coulomb
-        # term switched off: -F tanh(dq/eps) in place of -F sign(dq).
-        smoothing_on = smooth > 0
-        smooth_friction = -p["coulomb"] * ca.tanh(x["dq"] / ca.fmax(smooth, 1e-300))
-        plant_tau = tau + ca.if_else(smoothing_on, smooth_friction, ca.DM.zeros(n))
-        plant_coulomb = ca.if_else(smoothing_on, ca.DM.zeros(n), p["coulomb"])
-        ddq = self._plant(x, p, motion, plant_tau, plant_coulomb)
-        rhs = ca.vertcat(x["dq"], ddq, los["dq"], *dz)
-        outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras)
-        return rhs, outputs
+        mode = x["friction_mode"] if self.friction_events else ca.DM.zeros(n)
+        torque, coulomb, friction, bristle_rate = [], [], [], []
+        stuck = []
+        for k, kind in enumerate(self.friction_models):
+            # The Stribeck curve F(v) = F_c + (F_s - F_c) exp(-(v/v_s)^2); v_s = 0: F_c.
+            curve = ca.if_else(vs[k] > 0, fc[k] + (fs[k] - fc[k]) * ca.exp(
+                -(dq[k] / ca.fmax(vs[k], 1e-300)) ** 2), fc[k])
+            if kind == "sign":
+                smooth_k = -fc[k] * ca.tanh(dq[k] / ca.fmax(smooth, 1e-300))
+                own = ca.if_else(smooth > 0, smooth_k, 0.0)
+                coulomb.append(ca.if_else(smooth > 0, 0.0, fc[k]))
+                friction.append(ca.if_else(smooth > 0, smooth_k, -fc[k] * ca.sign(dq[k])))
+                stuck.append(None)
+            elif kind == "lugre":
+                z = x["bristle"][k]
+                dz = dq[k] - p["sigma0"][k] * ca.fabs(dq[k]) * z / curve
+                own = -(p["sigma0"][k] * z + p["sigma1"][k] * dz)
+                coulomb.append(0.0)
+                friction.append(own)
+                bristle_rate.append(dz)
+                stuck.append(None)
+            else:  # stick-slip: slipping, -mode F(dq); stuck, the constraint (below)
+                own = -mode[k] * curve
+                coulomb.append(0.0)
+                friction.append(own)
+                stuck.append(mode[k] == 0)
+            torque.append(own)
+        if "lugre" in self.friction_models:  # a "sign" or stick-slip joint's z stays 0
+            rates = iter(bristle_rate)
+            bristle_rate = [next(rates) if m == "lugre" else 0.0 for m in self.friction_models]
+        dfriction = ([ca.DM.zeros(n)] if self.friction_events else []) + \
+            ([ca.vertcat(*bristle_rate)] if bristle_rate else [])   # modes: constant
+        plant_tau, plant_coulomb = tau + ca.vertcat(*torque), ca.vertcat(*coulomb)
+        if not self.friction_events:
+            ddq = self._plant(x, p, motion, plant_tau, plant_coulomb)
+            return dq, ddq, ca.vertcat(*friction), dfriction, ca.DM.ones(n), ca.DM.zeros(n)
+        # Stuck joints: the rows of M ddq = h replaced by ddq_k = 0.
+        bodies = {**self._bodies(p), "coulomb": plant_coulomb}
+        M = self.gimbal.function("mass_matrix")(
+            q=x["q"], body_inertia=bodies["body_inertia"], mass=bodies["mass"],
+            com=bodies["com"])["M"]
+        h = self.gimbal.function("generalized_forces")(
+            q=x["q"], dq=dq, w=motion[W_SLICE], dw=motion[DW_SLICE],
+            specific_force=motion[SPECIFIC_FORCE_SLICE], tau=plant_tau, **bodies)["h"]
+        rows, rhs = [], []
+        for k in range(n):
+            if stuck[k] is None:
+                rows.append(M[k, :])
+                rhs.append(h[k])
+            else:
+                unit = ca.DM.zeros(1, n)
+                unit[k] = 1.0
+                rows.append(ca.if_else(stuck[k], unit, M[k, :]))
+                rhs.append(ca.if_else(stuck[k], 0.0, h[k]))
+        solved = ca.solve(ca.vertcat(*rows), ca.vertcat(*rhs))
+        ddq, dq_rate, g, hold = [], [], [], []
+        residual = M @ solved - h   # on a stuck row: the friction torque that holds it
+        for k in range(n):
+            if stuck[k] is None:
+                ddq.append(solved[k])
+                dq_rate.append(dq[k])
+                g.append(ca.SX(1.0))
+                hold.append(ca.SX(0.0))
+                continue
+            ddq.append(ca.if_else(stuck[k], 0.0, solved[k]))
+            dq_rate.append(ca.if_else(stuck[k], 0.0, dq[k]))
+            hold.append(ca.if_else(stuck[k], residual[k], 0.0))
+            g.append(ca.if_else(stuck[k], fs[k] - ca.fabs(residual[k]), mode[k] * dq[k]))
+            friction[k] = ca.if_else(stuck[k], residual[k], friction[k])
+        return (ca.vertcat(*dq_rate), ca.vertcat(*ddq), ca.vertcat(*friction), dfriction,
+                ca.vertcat(*g), ca.vertcat(*hold))
 
     def _build(self):
         n = self.n
@@ -400,10 +529,16 @@ class ClosedLoop:
         h = ca.SX.sym("h")
         if self.hardware:  # a stage's motor torque depends on its instant in the step
             offset = ca.SX.sym("offset")
-            f = ca.Function("rhs", [xs, m0, ps, offset],
-                            list(self._rhs_and_outputs(xs, m0, ps, offset)))
+            rhs, outputs, g, hold = self._rhs_and_outputs(xs, m0, ps, offset)
+            f = ca.Function("rhs", [xs, m0, ps, offset], [rhs, outputs])
         else:
-            f = ca.Function("rhs", [xs, m0, ps], list(self._rhs_and_outputs(xs, m0, ps)))
+            rhs, outputs, g, hold = self._rhs_and_outputs(xs, m0, ps)
+            f = ca.Function("rhs", [xs, m0, ps], [rhs, outputs])
+        #: The stick-slip event functions and holding torques at a state (module
+        #: docstring); None without a stick-slip joint.
+        self.friction = ca.Function("isp_cl_friction", [xs, m0, ps], [g, hold],
+                                    ["x", "motion", "p"], ["g", "hold"]) \
+            if self.friction_events else None
 
         def stage(x_stage, at):
             """The rhs and outputs at a stage: ``at`` is (its motion, its fraction of h)."""
@@ -468,6 +603,8 @@ class ClosedLoop:
                                  f"structural zeros where these bodies are not zero")
         values.update(friction_smoothing=[options.friction_smoothing],
                       torque_limit=options.torque_limit)
+        if "breakaway" in self.params.offsets:
+            values.update(self.friction_parameters(values["coulomb"]))
         if self.hardware:
             values["motor_rate"] = [motor_rate]
             return self.params.pack(values)
@@ -491,6 +628,18 @@ class ClosedLoop:
                           **law_params.robust_modifications())
         return self.params.pack(values)
 
+    def friction_parameters(self, coulomb) -> dict[str, np.ndarray]:
+        """The friction models' parameters (``_friction_params``) of the gimbal's file; a
+        joint whose file gives no breakaway breaks away at this run's ``coulomb`` [N m]."""
+        values = self.gimbal.description.friction_parameters()
+        given = np.array([j.breakaway is not None for j in self.gimbal.description.state_joints])
+        coulomb = np.asarray(coulomb, float).reshape(-1)
+        values["breakaway"] = np.where(given, values["breakaway"], coulomb)
+        if np.any(values["breakaway"] < coulomb):
+            raise ValueError(f"a breakaway torque below its joint's coulomb: breakaway "
+                             f"{values['breakaway']}, coulomb {coulomb} N m")
+        return values
+
     def initial_state(self, q0: np.ndarray, law_params, dq0=None) -> np.ndarray:
         """Plant on the reference angles q0 [rad], moving at dq0 [rad/s] (default: at rest).
 
@@ -501,6 +650,12 @@ class ClosedLoop:
         n = self.n
         dq0 = np.zeros(n) if dq0 is None else dq0
         values = {"q": q0, "dq": dq0, "q_ref": q0}
+        if self.friction_events:  # slipping the way each joint moves; at rest, stuck (the
+            # driver releases at once a joint whose holding torque exceeds F_s)
+            values["friction_mode"] = np.where(
+                [m == "stick-slip" for m in self.friction_models], np.sign(dq0), 0.0)
+        if "bristle" in self.state.offsets:
+            values["bristle"] = np.zeros(n)
         if self.hardware:  # the motor at rest; the first sample, at t = 0, sets the command
             return self.state.pack({**values, "tau_held": np.zeros(n), "tau_motor": np.zeros(n)})
         if self.written:

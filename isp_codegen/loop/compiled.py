@@ -28,6 +28,7 @@ from ..c_library import (  # noqa: F401 (CFLAGS, cflags, compiler, CompileError:
 )
 from ..motion.knots import FORCE_AT, KNOT_SIZE, LEVER_AT, Knots, grid_knots, interpolate
 from .closed_loop import MOTION_SIZE, ClosedLoop
+from .friction_events import step_with_events
 
 #: The driver loop, a C file of the package compiled after CasADi's functions.
 DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "driver.c"
@@ -52,6 +53,15 @@ def c_source(loop: ClosedLoop) -> str:
     gen.add(loop.output)
     if loop.sample is not None:  # the hardware loop's driver samples the embedded C
         gen.add(loop.sample)
+    events = ""
+    if loop.friction is not None:  # stick-slip: the step as composed and the events
+        gen.add(loop.step)
+        gen.add(loop.friction)
+        mask = ", ".join(str(int(m == "stick-slip")) for m in loop.friction_models)
+        events = (f"#define FRICTION_EVENTS 1\n"
+                  f"#define MODE_AT {loop.state.offsets['friction_mode'][0]}\n"
+                  f"#define DQ_AT {loop.state.offsets['dq'][0]}\n"
+                  f"#define STICK_SLIP {{{mask}}}\n")
     with tempfile.TemporaryDirectory() as tmp:
         gen.generate(tmp + "/")
         source = (Path(tmp) / "isp_cl.c").read_text()
@@ -60,7 +70,7 @@ def c_source(loop: ClosedLoop) -> str:
                f"#define NPP {loop.prepare.numel_out(0)}\n"
                f"#define MOTION_SIZE {MOTION_SIZE}\n#define KNOT_SIZE {KNOT_SIZE}\n"
                f"#define KNOT_FORCE_AT {FORCE_AT}\n#define KNOT_LEVER_AT {LEVER_AT}\n"
-               f"#define SAMPLED {int(loop.sample is not None)}\n")
+               f"#define SAMPLED {int(loop.sample is not None)}\n" + events)
     return (_CASADI_PROLOGUE + source + _CASADI_EPILOGUE + defines + STATS_SOURCE.read_text()
             + DRIVER_SOURCE.read_text())
 
@@ -163,6 +173,8 @@ class CasadiBackend:
         xs, ys, ms, rows = [], [], [], []
         interval = None
         bad = None
+        events = None if self.loop.friction is None else \
+            self._event_stepper(knots, h, p, pp)
         for k in range(n_steps):
             m = grid[2 * k:2 * k + 3]
             if sample is not None and (k + step_offset) % sample_every == 0:
@@ -174,7 +186,10 @@ class CasadiBackend:
                 xs.append(x.copy())
                 ms.append(m[0])
                 ys.append(np.array(output(x, m[0], p)).ravel())
-            x_next, tau_step = step(x, m[0], m[1], m[2], pp)
+            if events is None:
+                x_next, tau_step = step(x, m[0], m[1], m[2], pp)
+            else:
+                x_next, tau_step = events(x, m, k + step_offset)
             x = np.array(x_next).ravel()
             if interval is not None:
                 interval.add(np.array(tau_step).ravel(), tau_prev)
@@ -185,6 +200,34 @@ class CasadiBackend:
             rows.append(interval.row())
         return Chunk(x, _stack(xs, self.loop.state.size), _stack(ys, self.loop.outputs.size),
                      _stack(rows, stats_size(n)), bad, _stack(ms, MOTION_SIZE))
+
+
+    def _event_stepper(self, knots: Knots, h: float, p: np.ndarray, pp):
+        """One step with its stick-slip events located (``friction_events``): the whole
+        step as the hoisted step takes it, a piece of it through the step as composed."""
+        loop = self.loop
+        mode_at, dq_at = loop.state.offsets["friction_mode"][0], loop.state.offsets["dq"][0]
+        stick_slip = np.array([m == "stick-slip" for m in loop.friction_models])
+
+        def friction(x, t):
+            g, hold = loop.friction(x, interpolate(knots, np.array([t]))[0], p)
+            return np.array(g).ravel(), np.array(hold).ravel()
+
+        def advance(x, m, k):
+            t0 = k * h
+
+            def step(x_start, t, dt, whole):
+                if whole:
+                    out = loop.step_hoisted(x_start, m[0], m[1], m[2], pp)
+                else:
+                    ms = interpolate(knots, np.array([t, t + 0.5 * dt, t + dt]))
+                    out = loop.step(x_start, ms[0], ms[1], ms[2], dt, p)
+                return np.array(out[0]).ravel(), np.array(out[1]).ravel()
+
+            return step_with_events(x, t0, h, step, friction, stick_slip, dq_at, mode_at,
+                                    loop.n)
+
+        return advance
 
 
 def stats_size(n_joints: int) -> int:

@@ -269,7 +269,7 @@ def simulate(controller: str, motion, duration: float | None = None, config=None
              progress: Callable[[float, float], None] | None = None, backend: str = "auto",
              options: LoopOptions | None = None, q0=None,
              controller_rate: float | None = None, start: str | None = None,
-             gimbal: str | GimbalModel | None = None) -> Result:
+             gimbal: str | GimbalModel | None = None, dq0=None) -> Result:
     """Fly ``controller`` ("afsmc", "pid", "smc") against ``motion`` for ``duration`` [s].
 
     Parameters
@@ -296,6 +296,8 @@ def simulate(controller: str, motion, duration: float | None = None, config=None
     start : "reference" (the plant's rates start on the reference's, dq = dq_ref,
         so no start-up kick) or "rest" (dq = 0); None: the config's
         ``[simulation] start``.
+    dq0 : the plant's joint rates at t = 0 [rad/s], in place of ``start``'s (a joint
+        thrown into a swing, for the friction models' tests).
 
     Raises ``run_spec.SettingError`` (a ``UserError``) for settings that cannot be
     flown, ``SimulationDiverged`` when the state becomes non-finite.
@@ -303,11 +305,11 @@ def simulate(controller: str, motion, duration: float | None = None, config=None
     spec = RunSpec.build(controller, config, duration=duration, step=step, log_every=log_every,
                          plant=plant, controller_rate=controller_rate, options=options,
                          motion=motion, start=start, gimbal=gimbal)
-    return fly(spec, motion, progress=progress, backend=backend, q0=q0)
+    return fly(spec, motion, progress=progress, backend=backend, q0=q0, dq0=dq0)
 
 
 def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | None = None,
-        backend: str = "auto", q0=None) -> Result:
+        backend: str = "auto", q0=None, dq0=None) -> Result:
     """Fly a validated run: chunks of steps through the backend, then the logged result."""
     model = spec.gimbal_model
     loop = closed_loop(spec.controller, spec.plant, spec.sampled, model)
@@ -316,7 +318,7 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
         runner = backend_for(spec.controller, spec.plant, backend,
                              getattr(progress, "note", None), spec.sampled, model)
     p = loop.parameter_vector(spec.bodies, spec.law_params, spec.options, spec.sample_time)
-    motion, gravity, q0, x = start_of_run(loop, motion, spec.start, q0, spec.law_params)
+    motion, gravity, q0, x = start_of_run(loop, motion, spec.start, q0, spec.law_params, dq0)
     # Warn before a step or sample period the linearized loop says will diverge.
     limits = check_step(spec, q0)
     log = RunLog(spec, loop)
@@ -343,7 +345,7 @@ def fly(spec: RunSpec, motion, *, progress: Callable[[float, float], None] | Non
     return _result(loop, log, spec, _metadata(loop, runner, motion, spec, q0))
 
 
-def start_of_run(loop: ClosedLoop, motion, start: str, q0=None, law_params=None):
+def start_of_run(loop: ClosedLoop, motion, start: str, q0=None, law_params=None, dq0=None):
     """Where a run of ``loop`` starts: (motion, gravity, q0, x0).
 
     ``motion`` comes back with its specific force when the loop uses it (and
@@ -364,7 +366,9 @@ def start_of_run(loop: ClosedLoop, motion, start: str, q0=None, law_params=None)
     if loop.uses_specific_force:
         motion = with_specific_force(motion)
         gravity = model.gravity
-    x = loop.initial_state(q0, law_params, initial_rates(motion, q0, start, loop))
+    rates = initial_rates(motion, q0, start, loop) if dq0 is None \
+        else np.asarray(dq0, dtype=float).reshape(loop.n)
+    x = loop.initial_state(q0, law_params, rates)
     return motion, gravity, q0, x
 
 

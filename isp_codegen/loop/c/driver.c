@@ -3,7 +3,9 @@
  * step, output and sample functions and after interval_stats.c (the torque statistics,
  * N_STATS), in one translation unit: see compiled.c_source.
  * NX, NY, NQ (joints), NPP, MOTION_SIZE, KNOT_SIZE, KNOT_FORCE_AT, KNOT_LEVER_AT (where
- * v and r start in a knot's row) and SAMPLED are #defined before it.
+ * v and r start in a knot's row) and SAMPLED are #defined before it; a loop with a
+ * stick-slip joint also #defines FRICTION_EVENTS, MODE_AT and DQ_AT (where the modes and
+ * the rates start in x) and STICK_SLIP (an initializer: 1 for each stick-slip joint).
  */
 /* Driver loop: n_steps RK4 steps from x (updated in place).
  * The base motion comes as knots (see isp_codegen/motion/knots.py): knot_t
@@ -119,6 +121,10 @@ static void loop_open(loop_work* lw, double h, const double* p, const double* kn
 #if SAMPLED
   grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_sample_work);
 #endif
+#ifdef FRICTION_EVENTS
+  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_step_work);
+  grow(&sz_arg, &sz_res, &sz_iw, &sz_w, isp_cl_friction_work);
+#endif
   lw->arg = malloc(sizeof(casadi_real*) * (size_t)sz_arg);
   lw->res = malloc(sizeof(casadi_real*) * (size_t)sz_res);
   lw->iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
@@ -164,6 +170,164 @@ static int loop_advance(loop_work* lw, double* x, const double* knot_t, const do
   return 0;
 }
 
+#ifdef FRICTION_EVENTS
+/* Stick-slip events located inside a step: the twin of loop/friction_events.py (its
+ * docstring gives the algorithm; the two agree to rounding). */
+#define MAX_EVENTS 16
+#define THETA_TOLERANCE 1e-13
+#define MAX_ITERATIONS 80
+static const int stick_slip[NQ] = STICK_SLIP;
+
+/* The event functions g and holding torques at state x and motion m. */
+static void friction_at(loop_work* lw, const double* x, const double* m, const double* p,
+                        double* g, double* hold) {
+  lw->arg[0] = x; lw->arg[1] = m; lw->arg[2] = p;
+  lw->res[0] = g; lw->res[1] = hold;
+  isp_cl_friction(lw->arg, lw->res, lw->iw, lw->w, 0);
+}
+
+/* RK4 from t over dt (the step as composed, h a parameter); the motion at t + dt to m_b. */
+static void step_piece(loop_work* lw, const double* x, const double* knot_t,
+                       const double* knot_v, long long n_knots, double t, double dt,
+                       const double* p, double* x_out, double* tau_out, double* m_b) {
+  double m_a[MOTION_SIZE], m_h[MOTION_SIZE];
+  motion_at(knot_t, knot_v, n_knots, &lw->cursor, t, m_a);
+  motion_at(knot_t, knot_v, n_knots, &lw->cursor, t + 0.5 * dt, m_h);
+  motion_at(knot_t, knot_v, n_knots, &lw->cursor, t + dt, m_b);
+  lw->arg[0] = x; lw->arg[1] = m_a; lw->arg[2] = m_h; lw->arg[3] = m_b;
+  lw->arg[4] = &dt; lw->arg[5] = p;
+  lw->res[0] = x_out; lw->res[1] = tau_out;
+  isp_cl_step(lw->arg, lw->res, lw->iw, lw->w, 0);
+}
+
+/* The modes switched at an event: a slipping joint that crossed is stuck (its rate
+ * exactly 0); then the stuck joint whose holding torque exceeds its breakaway torque
+ * most slips the way the torque pushes it, each joint at most once. */
+static void switch_modes(loop_work* lw, double* x, const int* crossed, const double* m,
+                         const double* p) {
+  double g[NQ], hold[NQ];
+  int released[NQ], k, round;
+  for (k = 0; k < NQ; ++k) {
+    released[k] = 0;
+    if (stick_slip[k] && crossed[k] && x[MODE_AT + k] != 0.0) {
+      x[MODE_AT + k] = 0.0;
+      x[DQ_AT + k] = 0.0;
+    }
+  }
+  for (round = 0; round < NQ; ++round) {
+    double worst = 0.0;
+    int at = -1;
+    friction_at(lw, x, m, p, g, hold);
+    for (k = 0; k < NQ; ++k) {
+      if (stick_slip[k] && x[MODE_AT + k] == 0.0 && !released[k] && g[k] < worst) {
+        worst = g[k];
+        at = k;
+      }
+    }
+    if (at < 0) break;
+    x[MODE_AT + at] = hold[at] > 0.0 ? -1.0 : 1.0;
+    released[at] = 1;
+  }
+}
+
+static double min_crossed(const double* g, const int* crossed) {
+  double out = INFINITY;
+  int k;
+  for (k = 0; k < NQ; ++k) {
+    if (crossed[k] && g[k] < out) out = g[k];
+  }
+  return out;
+}
+
+/* loop_advance with the step's stick-slip events located and switched. */
+static int loop_advance_events(loop_work* lw, double* x, const double* knot_t,
+                               const double* knot_v, long long n_knots, double h,
+                               double step_index, const double* p, double* tau_prev) {
+  const double t0 = step_index * h, t_end = t0 + h;
+  double t_a = t0, g0[NQ], g_end[NQ], hold[NQ], x_end[NX], tau_end[NQ], tau_sum[NQ];
+  double m_a[MOTION_SIZE], m_b[MOTION_SIZE];
+  int crossed[NQ], any, event, i, k, whole = 1;
+  for (k = 0; k < NQ; ++k) tau_sum[k] = 0.0;
+  for (i = 0; i < MOTION_SIZE; ++i) m_a[i] = lw->m0[i];
+  friction_at(lw, x, m_a, p, g0, hold);
+  any = 0;
+  for (k = 0; k < NQ; ++k) { crossed[k] = g0[k] < 0.0; any |= crossed[k]; }
+  if (any) {
+    switch_modes(lw, x, crossed, m_a, p);
+    friction_at(lw, x, m_a, p, g0, hold);
+  }
+  for (event = 0; event <= MAX_EVENTS; ++event) {
+    const double span = whole ? h : t_end - t_a;
+    double lo = 0.0, hi = 1.0, g_lo, g_hi, x_hi[NX], tau_hi[NQ], gs_hi[NQ];
+    int side = 0, iteration;
+    if (whole) {
+      motion_at(knot_t, knot_v, n_knots, &lw->cursor, (step_index + 0.5) * h, lw->m_half);
+      motion_at(knot_t, knot_v, n_knots, &lw->cursor, (step_index + 1.0) * h, lw->m1);
+      lw->arg[0] = x; lw->arg[1] = lw->m0; lw->arg[2] = lw->m_half; lw->arg[3] = lw->m1;
+      lw->arg[4] = lw->pp;
+      lw->res[0] = x_end; lw->res[1] = tau_end;
+      isp_cl_hoisted(lw->arg, lw->res, lw->iw, lw->w, 0);
+      for (i = 0; i < MOTION_SIZE; ++i) m_b[i] = lw->m1[i];
+    } else {
+      step_piece(lw, x, knot_t, knot_v, n_knots, t_a, span, p, x_end, tau_end, m_b);
+    }
+    friction_at(lw, x_end, m_b, p, g_end, hold);
+    any = 0;
+    for (k = 0; k < NQ; ++k) { crossed[k] = g_end[k] < 0.0; any |= crossed[k]; }
+    if (!any || event == MAX_EVENTS) {
+      for (k = 0; k < NQ; ++k) tau_sum[k] += tau_end[k] * (span / h);
+      for (i = 0; i < NX; ++i) x[i] = x_end[i];
+      break;
+    }
+    g_lo = min_crossed(g0, crossed);
+    if (g_lo < 0.0) g_lo = 0.0;
+    g_hi = min_crossed(g_end, crossed);
+    for (i = 0; i < NX; ++i) x_hi[i] = x_end[i];
+    for (k = 0; k < NQ; ++k) { tau_hi[k] = tau_end[k]; gs_hi[k] = g_end[k]; }
+    for (iteration = 0; iteration < MAX_ITERATIONS; ++iteration) {
+      double theta, value, x_th[NX], tau_th[NQ], g_th[NQ], m_th[MOTION_SIZE];
+      if (hi - lo <= THETA_TOLERANCE) break;
+      theta = g_hi != g_lo ? hi - g_hi * (hi - lo) / (g_hi - g_lo) : 0.5 * (lo + hi);
+      if (!(lo < theta && theta < hi)) theta = 0.5 * (lo + hi);
+      step_piece(lw, x, knot_t, knot_v, n_knots, t_a, theta * span, p, x_th, tau_th, m_th);
+      friction_at(lw, x_th, m_th, p, g_th, hold);
+      value = min_crossed(g_th, crossed);
+      if (value < 0.0) {
+        hi = theta; g_hi = value;
+        for (i = 0; i < NX; ++i) x_hi[i] = x_th[i];
+        for (k = 0; k < NQ; ++k) { tau_hi[k] = tau_th[k]; gs_hi[k] = g_th[k]; }
+        if (side == -1) g_lo *= 0.5;
+        side = -1;
+      } else {
+        lo = theta; g_lo = value;
+        if (side == 1) g_hi *= 0.5;
+        side = 1;
+        if (value == 0.0) {
+          hi = theta;
+          for (i = 0; i < NX; ++i) x_hi[i] = x_th[i];
+          for (k = 0; k < NQ; ++k) { tau_hi[k] = tau_th[k]; gs_hi[k] = g_th[k]; }
+          break;
+        }
+      }
+    }
+    for (k = 0; k < NQ; ++k) tau_sum[k] += tau_hi[k] * (hi * span / h);
+    t_a += hi * span;
+    for (i = 0; i < NX; ++i) x[i] = x_hi[i];
+    for (k = 0; k < NQ; ++k) crossed[k] = crossed[k] && gs_hi[k] <= 0.0;
+    motion_at(knot_t, knot_v, n_knots, &lw->cursor, t_a, m_a);
+    switch_modes(lw, x, crossed, m_a, p);
+    friction_at(lw, x, m_a, p, g0, hold);
+    whole = 0;
+  }
+  motion_at(knot_t, knot_v, n_knots, &lw->cursor, (step_index + 1.0) * h, lw->m0);
+  stats_add(&lw->stats, tau_sum, tau_prev);
+  for (i = 0; i < NX; ++i) {
+    if (!isfinite(x[i])) return 1;
+  }
+  return 0;
+}
+#endif
+
 /* Close the last log row's statistics and free the work vectors. */
 static void loop_close(loop_work* lw, double* stats_log, long long logged) {
   stats_close_row(&lw->stats, stats_log, logged);
@@ -192,7 +356,12 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
       loop_log(&lw, x, p, x_log, y_log, m_log, stats_log, logged);
       ++logged;
     }
+#ifdef FRICTION_EVENTS
+    if (loop_advance_events(&lw, x, knot_t, knot_v, n_knots, h, (double)(step_offset + k), p,
+                            tau_prev)) {
+#else
     if (loop_advance(&lw, x, knot_t, knot_v, n_knots, h, (double)(step_offset + k), tau_prev)) {
+#endif
       bad = k;
       break;
     }
