@@ -462,9 +462,11 @@ class ClosedLoop:
                 friction.append(ca.if_else(smooth > 0, smooth_k, -fc[k] * ca.sign(dq[k])))
                 stuck.append(None)
             elif kind == "lugre":
-                z = x["bristle"][k]
-                dz = dq[k] - p["sigma0"][k] * ca.fabs(dq[k]) * z / curve
-                own = -(p["sigma0"][k] * z + p["sigma1"][k] * dz)
+                # A run without Coulomb friction (curve 0): no bristle force, z stays.
+                z, on = x["bristle"][k], curve > 0
+                dz = ca.if_else(on, dq[k] - p["sigma0"][k] * ca.fabs(dq[k]) * z
+                                / ca.fmax(curve, 1e-300), 0.0)
+                own = ca.if_else(on, -(p["sigma0"][k] * z + p["sigma1"][k] * dz), 0.0)
                 coulomb.append(0.0)
                 friction.append(own)
                 bristle_rate.append(dz)
@@ -629,15 +631,23 @@ class ClosedLoop:
         return self.params.pack(values)
 
     def friction_parameters(self, coulomb) -> dict[str, np.ndarray]:
-        """The friction models' parameters (``_friction_params``) of the gimbal's file; a
-        joint whose file gives no breakaway breaks away at this run's ``coulomb`` [N m]."""
-        values = self.gimbal.description.friction_parameters()
-        given = np.array([j.breakaway is not None for j in self.gimbal.description.state_joints])
+        """The friction models' parameters (``_friction_params``) of the gimbal's file for
+        a run whose Coulomb torques are ``coulomb`` [N m] (state order).
+
+        A joint whose file gives no breakaway breaks away at its coulomb; one that gives
+        it keeps its ratio to the coulomb when a run changes that (a sweep of coulomb,
+        the isolation's curve without Coulomb friction, which so has no stiction
+        either); with a file's coulomb of 0 its breakaway is the file's.
+        """
+        desc = self.gimbal.description
+        values = desc.friction_parameters()
         coulomb = np.asarray(coulomb, float).reshape(-1)
-        values["breakaway"] = np.where(given, values["breakaway"], coulomb)
-        if np.any(values["breakaway"] < coulomb):
-            raise ValueError(f"a breakaway torque below its joint's coulomb: breakaway "
-                             f"{values['breakaway']}, coulomb {coulomb} N m")
+        file_coulomb = desc.parameters()["coulomb"]
+        given = np.array([j.breakaway is not None for j in desc.state_joints])
+        ratio = np.divide(values["breakaway"], file_coulomb, out=np.ones(self.n),
+                          where=file_coulomb > 0)
+        values["breakaway"] = np.where(~given, coulomb, np.where(
+            file_coulomb > 0, ratio * coulomb, values["breakaway"]))
         return values
 
     def initial_state(self, q0: np.ndarray, law_params, dq0=None) -> np.ndarray:

@@ -109,6 +109,10 @@ typedef struct {
   double m0[MOTION_SIZE], m_half[MOTION_SIZE], m1[MOTION_SIZE];
   interval_stats stats;
   long long cursor;
+#ifdef FRICTION_EVENTS
+  double g_next[NQ];  /* the event functions at the state the last step ended on */
+  int g_valid;        /* 0: not known (the run's start, a sample since) */
+#endif
 } loop_work;
 
 /* Allocate the work vectors, hoist h and p, and take the motion at the first step. */
@@ -130,6 +134,9 @@ static void loop_open(loop_work* lw, double h, const double* p, const double* kn
   lw->iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
   lw->w = malloc(sizeof(casadi_real) * (size_t)sz_w);
   lw->cursor = 0;
+#ifdef FRICTION_EVENTS
+  lw->g_valid = 0;
+#endif
   stats_reset(&lw->stats);
   lw->arg[0] = &h; lw->arg[1] = p;
   lw->res[0] = lw->pp;
@@ -249,7 +256,11 @@ static int loop_advance_events(loop_work* lw, double* x, const double* knot_t,
   int crossed[NQ], any, event, i, k, whole = 1;
   for (k = 0; k < NQ; ++k) tau_sum[k] = 0.0;
   for (i = 0; i < MOTION_SIZE; ++i) m_a[i] = lw->m0[i];
-  friction_at(lw, x, m_a, p, g0, hold);
+  if (lw->g_valid) {
+    for (k = 0; k < NQ; ++k) g0[k] = lw->g_next[k];
+  } else {
+    friction_at(lw, x, m_a, p, g0, hold);
+  }
   any = 0;
   for (k = 0; k < NQ; ++k) { crossed[k] = g0[k] < 0.0; any |= crossed[k]; }
   if (any) {
@@ -275,8 +286,12 @@ static int loop_advance_events(loop_work* lw, double* x, const double* knot_t,
     any = 0;
     for (k = 0; k < NQ; ++k) { crossed[k] = g_end[k] < 0.0; any |= crossed[k]; }
     if (!any || event == MAX_EVENTS) {
-      for (k = 0; k < NQ; ++k) tau_sum[k] += tau_end[k] * (span / h);
+      for (k = 0; k < NQ; ++k) {
+        tau_sum[k] += tau_end[k] * (span / h);
+        lw->g_next[k] = g_end[k];
+      }
       for (i = 0; i < NX; ++i) x[i] = x_end[i];
+      lw->g_valid = !any;
       break;
     }
     g_lo = min_crossed(g0, crossed);
@@ -350,6 +365,9 @@ CASADI_SYMBOL_EXPORT long long isp_cl_run(double* x, const double* knot_t,
       lw.res[0] = lw.x_next;
       isp_cl_sample(lw.arg, lw.res, lw.iw, lw.w, 0);
       for (i = 0; i < NX; ++i) x[i] = lw.x_next[i];
+#ifdef FRICTION_EVENTS
+      lw.g_valid = 0;  /* a new held torque: the stuck joints' holding torques change */
+#endif
     }
 #endif
     if ((k + step_offset) % log_every == 0) {
