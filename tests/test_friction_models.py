@@ -232,6 +232,34 @@ def test_the_compiled_driver_and_its_numpy_twin_agree(tmp_path):
     np.testing.assert_array_equal(compiled.dq == 0, casadi.dq == 0)
 
 
+class Swaying:
+    """A base swaying in pitch and yaw (rates A w cos(w t)): a moving reference."""
+
+    name = "swaying"
+    end_time = None
+
+    def rates(self, t):
+        t = np.atleast_1d(t)[:, None]
+        a, w = np.array([0.0, 0.3, 0.2]), np.array([1.0, 9.0, 7.0])
+        return a * w * np.cos(w * t), -a * w ** 2 * np.sin(w * t)
+
+    def describe(self):
+        return {"name": self.name}
+
+
+def test_a_sampled_controller_sticks_and_slips_the_same_in_c_and_numpy(tmp_path):
+    """pid sampled at 1 kHz (its held torque jumps at every sample, where a stuck joint's
+    holding torque is checked again) on a swaying base: the two drivers agree, and the
+    joints do stick and slip."""
+    model = tilt_file(tmp_path, coulomb=0.03, extra="breakaway = 0.05", name="tilt-sampled")
+    runs = [simulate("pid", Swaying(), 0.3, default_config(model), gimbal=model,
+                     backend=backend, log_every=1, controller_rate=1000.0)
+            for backend in ("compiled", "casadi")]
+    np.testing.assert_allclose(runs[0].q, runs[1].q, rtol=0, atol=1e-12)
+    stuck = runs[0].dq == 0
+    assert stuck.any() and (~stuck).any()
+
+
 def three_joint_file(tmp_path, breakaway):
     """The paper's chain with an off-diagonal roll inertia and imbalanced bodies; the
     pitch joint stick-slip, roll and yaw frictionless ("sign" with no coulomb)."""

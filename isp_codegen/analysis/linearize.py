@@ -291,7 +291,7 @@ def linearize(spec: RunSpec, q0=None, law_params=None) -> LinearModel:
     law_params = spec.law_params if law_params is None else law_params
     q0 = np.zeros(m) if q0 is None else np.asarray(q0, dtype=float)
     p = loop.parameter_vector(linear_bodies(spec), law_params, spec.options)
-    x0 = loop.initial_state(q0, law_params)
+    x0 = loop.slipping(loop.initial_state(q0, law_params))  # no stick-slip joint held
     motion = operating_motion(loop)
     values = _jacobians(loop, held)(x=x0, motion=motion, p=p, tau_in=np.zeros(m))
     a, b_w, b_dw, b_f, b_tau, k, c_cam, d_cam = (

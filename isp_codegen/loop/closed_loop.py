@@ -114,6 +114,7 @@ import casadi as ca
 import numpy as np
 
 from .. import model
+from ..errors import UserError
 from ..controllers import controller_info
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..laws import Law, LawParams
@@ -303,8 +304,10 @@ class ClosedLoop:
         self.uses_time = bool(self.written) and not hardware and \
             law_reads_time(self.written, gimbal)
         clock = [Block("t", 1)] if self.uses_time else []
+        # The friction states before the held torque: the linearization's held loop is
+        # this loop's state with tau_held appended.
         self.state = Layout([Block("q", n), Block("dq", n), Block("q_ref", n), *law_states,
-                             *held, *clock, *friction_states])
+                             *friction_states, *held, *clock])
         self.law_state_names = [b.name for b in law_states]
         sample = [Block("sample_time", 1)] if sampled else []   # [s]
         if self.written:
@@ -326,8 +329,9 @@ class ClosedLoop:
             raise ValueError(f"the simplified plant (Eq. 12) has sign() friction only; the "
                              f"gimbal {gimbal.name} has {', '.join(self.friction_models)}")
         if self.friction_events and hardware:
-            raise ValueError("stick-slip friction is not flown in the hardware loop yet "
-                             "(its events are located by the closed loop's driver)")
+            raise UserError(f"{gimbal.description.source}: friction: the hardware loop "
+                            f"does not fly stick-slip joints yet (use \"sign\" or \"lugre\" "
+                            f"there)")
         #: Which body parameters are not structural zeros (see the module docstring):
         #: the file's non-zeros and what the model frees (``with_free_bodies``).
         free = gimbal.free_bodies
@@ -433,7 +437,8 @@ class ClosedLoop:
             outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras)
             return rhs, outputs, ca.DM.ones(n), ca.DM.zeros(n)
         dq_rate, ddq, friction, dfriction, g, hold = self._friction_plant(x, p, motion, tau)
-        rhs = ca.vertcat(dq_rate, ddq, los["dq"], *dz, *dfriction)
+        laws = len(self.law_state_names)   # the friction states follow the law's
+        rhs = ca.vertcat(dq_rate, ddq, los["dq"], *dz[:laws], *dfriction, *dz[laws:])
         outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras, friction)
         return rhs, outputs, g, hold
 
@@ -649,6 +654,16 @@ class ClosedLoop:
         values["breakaway"] = np.where(~given, coulomb, np.where(
             file_coulomb > 0, ratio * coulomb, values["breakaway"]))
         return values
+
+    def slipping(self, x: np.ndarray) -> np.ndarray:
+        """x with every stick-slip joint slipping forward (no joint held): the state a
+        linearization takes, its Coulomb friction taken out (``linearize``)."""
+        if not self.friction_events:
+            return x
+        x = np.array(x, dtype=float)
+        start, _ = self.state.offsets["friction_mode"]
+        x[start:start + self.n] = [1.0 if m == "stick-slip" else 0.0 for m in self.friction_models]
+        return x
 
     def initial_state(self, q0: np.ndarray, law_params, dq0=None) -> np.ndarray:
         """Plant on the reference angles q0 [rad], moving at dq0 [rad/s] (default: at rest).
