@@ -183,7 +183,7 @@ def test_a_swinging_joint_stops_at_the_instant_and_angle_and_stays(tmp_path):
 def test_the_stop_instant_of_a_decelerating_joint_is_located_inside_the_step(tmp_path):
     """No gravity, Coulomb and viscous friction: the closed form stops the joint at
     t* = (I/D) ln(1 + D v0 / F) at theta* = (I/D) ((v0 + F/D)(1 - e^(-D t*/I)) - F t*/I);
-    a step of 0.05 s puts t* far inside one step, where only a located event finds it."""
+    a step of 0.01 s puts t* far inside one step, where only a located event finds it."""
     coulomb, viscous, v0 = 0.05, 2e-3, 1.5
     model = tilt_file(tmp_path, coulomb=coulomb, viscous=viscous, mass=0.0, name="tilt-free")
     inertia = I_YY
@@ -342,7 +342,7 @@ def chain_reference(model, dq0, t_end, breakaway, coulomb):
     stops.terminal, stops.direction = True, -1
     second = solve_ivp(rhs_free, (t_break, t_end), y_break, events=stops, dense_output=True,
                        **IVP)
-    return first, second, t_break
+    return first, second, t_break, lambda y: held(y)[1]
 
 
 # The passive imbalanced chain's linearization has an unstable pole (a body above its
@@ -361,11 +361,15 @@ def test_a_stuck_joint_in_a_chain_holds_and_breaks_away_at_the_instant(tmp_path)
     model = three_joint_file(tmp_path, breakaway=breakaway)
     duration = 0.3
     result = fly(model, duration, dq0)
-    first, second, t_break = chain_reference(model, dq0, duration, breakaway, 0.005)
+    first, second, t_break, hold_of = chain_reference(model, dq0, duration, breakaway, 0.005)
     before = result.t < t_break
     reference = first.sol(result.t[before]).T
     scale = np.max(np.abs(reference[:, :3]))
     assert np.max(np.abs(result.q[before] - reference[:, :3])) <= MOVING_RTOL * scale
+    # The friction that holds the pitch joint: the constrained system's torque.
+    holding = np.array([hold_of(y) for y in reference[::50]])
+    np.testing.assert_allclose(result.extras["friction"][before][::50, 1], holding,
+                               rtol=0, atol=MOVING_RTOL * breakaway)
     assert np.ptp(result.q[before, 1]) <= STUCK_ATOL
     moved = np.flatnonzero(result.dq[:, 1] != 0)[0]
     assert result.t[moved - 1] < t_break <= result.t[moved]

@@ -114,8 +114,8 @@ import casadi as ca
 import numpy as np
 
 from .. import model
-from ..errors import UserError
 from ..controllers import controller_info
+from ..errors import UserError
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..laws import Law, LawParams
 from ..params import PLANTS, AfsmcParams, PidGains
