@@ -260,6 +260,32 @@ def test_a_sampled_controller_sticks_and_slips_the_same_in_c_and_numpy(tmp_path)
     assert stuck.any() and (~stuck).any()
 
 
+#: The hardware loop at 1/step on ideal sensors against the simulator's sampled loop:
+#: the embedded controller's reference differs by O(T_s^2) (Heun against RK4), 1e-8 rad
+#: over 0.3 s (as tests/test_hardware_gimbal.py measures); a stop or breakaway a step
+#: apart would differ by far more.
+HARDWARE_ATOL = 3e-8   # [rad]
+
+
+def test_the_hardware_loop_locates_the_same_events(tmp_path):
+    """The embedded pid through ideal sensors at 1/step flies the sampled simulation's
+    stick and slip (its driver locates the events the same way)."""
+    from dataclasses import replace
+
+    from isp_codegen.board.hardware import simulate_hardware
+
+    model = tilt_file(tmp_path, coulomb=0.03, extra="breakaway = 0.05", name="tilt-hw")
+    config = default_config(model)
+    config = replace(config, simulation=replace(config.simulation, start="rest"))
+    hw = simulate_hardware("pid", Swaying(), 0.3, config, gimbal=model, log_every=1)
+    sampled = simulate("pid", Swaying(), 0.3, config, controller_rate=1e4, gimbal=model,
+                       log_every=1)
+    rows = len(hw.t)
+    np.testing.assert_allclose(hw.q, sampled.q[:rows], rtol=0, atol=HARDWARE_ATOL)
+    np.testing.assert_array_equal(hw.dq == 0, sampled.dq[:rows] == 0)
+    assert np.any(hw.dq[1:] == 0)   # it does stick
+
+
 def three_joint_file(tmp_path, breakaway):
     """The paper's chain with an off-diagonal roll inertia and imbalanced bodies; the
     pitch joint stick-slip, roll and yaw frictionless ("sign" with no coulomb)."""

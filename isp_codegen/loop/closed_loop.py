@@ -115,7 +115,6 @@ import numpy as np
 
 from .. import model
 from ..controllers import controller_info
-from ..errors import UserError
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..laws import Law, LawParams
 from ..params import PLANTS, AfsmcParams, PidGains
@@ -328,10 +327,6 @@ class ClosedLoop:
         if self.friction_models != ("sign",) * n and plant == "simplified":
             raise ValueError(f"the simplified plant (Eq. 12) has sign() friction only; the "
                              f"gimbal {gimbal.name} has {', '.join(self.friction_models)}")
-        if self.friction_events and hardware:
-            raise UserError(f"{gimbal.description.source}: friction: the hardware loop "
-                            f"does not fly stick-slip joints yet (use \"sign\" or \"lugre\" "
-                            f"there)")
         #: Which body parameters are not structural zeros (see the module docstring):
         #: the file's non-zeros and what the model frees (``with_free_bodies``).
         free = gimbal.free_bodies
@@ -542,9 +537,12 @@ class ClosedLoop:
             rhs, outputs, g, hold = self._rhs_and_outputs(xs, m0, ps)
             f = ca.Function("rhs", [xs, m0, ps], [rhs, outputs])
         #: The stick-slip event functions and holding torques at a state (module
-        #: docstring); None without a stick-slip joint.
-        self.friction = ca.Function("isp_cl_friction", [xs, m0, ps], [g, hold],
-                                    ["x", "motion", "p"], ["g", "hold"]) \
+        #: docstring; the hardware loop's at the instant of the state, its motor torque
+        #: ``tau_motor``); None without a stick-slip joint.
+        self.friction = ca.Function(
+            "isp_cl_friction", [xs, m0, ps],
+            list(ca.substitute([g, hold], [offset], [ca.SX(0.0)])) if self.hardware
+            else [g, hold], ["x", "motion", "p"], ["g", "hold"]) \
             if self.friction_events else None
 
         def stage(x_stage, at):

@@ -127,13 +127,21 @@ CASADI_SYMBOL_EXPORT long long isp_hw_run(hw_context* c, double* x, const double
     if ((k + step_offset) % sample_every == 0) {
       hw_sample(c, x, lw.m0, hw, draws + taken * N_DRAWS);
       ++taken;
+#ifdef FRICTION_EVENTS
+      lw.g_valid = 0;  /* a new command: the stuck joints' holding torques change */
+#endif
     }
     if ((k + step_offset) % log_every == 0) {
       loop_log(&lw, x, p, x_log, y_log, m_log, stats_log, logged);
       memcpy(state_log + logged * (long long)sizeof(c->cs), &c->cs, sizeof(c->cs));
       ++logged;
     }
+#ifdef FRICTION_EVENTS
+    if (loop_advance_events(&lw, x, knot_t, knot_v, n_knots, h, (double)(step_offset + k), p,
+                            tau_prev)) {
+#else
     if (loop_advance(&lw, x, knot_t, knot_v, n_knots, h, (double)(step_offset + k), tau_prev)) {
+#endif
       bad = k;
       break;
     }
