@@ -20,6 +20,7 @@ from isp_codegen.config import default_config
 from isp_codegen.errors import UserError
 from isp_codegen.gimbal.gimbal_file import gimbal_toml, parse_gimbal
 from isp_codegen.gimbal.gimbal_model import gimbal_model
+from isp_codegen.loop.loops import backend_for
 from isp_codegen.loop.simulate import simulate
 
 #: "Exactly stuck": a stuck joint's rate and acceleration are exact zeros, so RK4
@@ -31,6 +32,10 @@ STUCK_ATOL = 1e-12
 MOVING_RTOL = 1e-6
 #: The stopping angle [rad] and instant [s] against the independent solution.
 STOP_ATOL = 1e-6
+#: The located instant against the closed form [s]: the bracket is 1e-13 of the step;
+#: RK4's error in the rate (~1e-12 relative, or 1e-9 at a 0.01 s step) over the
+#: deceleration puts the crossing within ~1e-11 s.
+INSTANT_ATOL = 1e-9
 #: solve_ivp's tolerances (far below the ones above).
 IVP = {"rtol": 1e-12, "atol": 1e-14, "method": "DOP853"}
 
@@ -198,6 +203,14 @@ def test_the_stop_instant_of_a_decelerating_joint_is_located_inside_the_step(tmp
     # A coarse step: the stop still at its angle (RK4 over the located piece).
     coarse = fly(model, 0.5, [v0, 0.0], step=0.01)
     assert coarse.q[-1, 0] == pytest.approx(theta_star, abs=1e-6)
+    # The instant the driver located (its NumPy twin's record; the C's states agree with
+    # the twin's, test_the_compiled_driver_and_its_numpy_twin_agree).
+    for step in (None, 0.01):
+        twin = fly(model, 0.5, [v0, 0.0], backend="casadi", step=step)
+        located = backend_for("none", "full", "casadi", gimbal=model).located
+        assert [joints for _, joints in located] == [(0,)]
+        assert located[0][0] == pytest.approx(t_star, abs=INSTANT_ATOL)
+        assert twin.q[-1, 0] == pytest.approx(theta_star, abs=STOP_ATOL)
 
 
 def test_breakaway_reversal_and_sticking_of_a_pendulum(tmp_path):
@@ -221,6 +234,11 @@ def test_breakaway_reversal_and_sticking_of_a_pendulum(tmp_path):
     assert np.max(np.abs(result.q[final, 0] - stops[-1][1])) <= STOP_ATOL
     assert np.ptp(result.q[final, 0]) <= STUCK_ATOL
     assert located[-1][0] < last_stop <= located[-1][1]
+    # The instants the driver located (its NumPy twin, at a step of 2.5e-4 s to keep the
+    # test fast: measured 1.8e-9 s off at 5e-4 s, RK4's h^4 puts them at ~1e-10 s here).
+    fly(model, 1.4, [1.0, 0.0], backend="casadi", step=2.5e-4)
+    instants = [t for t, _ in backend_for("none", "full", "casadi", gimbal=model).located]
+    np.testing.assert_allclose(instants, [t for t, _ in stops[:3]], rtol=0, atol=INSTANT_ATOL)
 
 
 def test_the_compiled_driver_and_its_numpy_twin_agree(tmp_path):

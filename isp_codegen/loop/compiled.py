@@ -159,6 +159,9 @@ class CasadiBackend:
 
     def __init__(self, loop: ClosedLoop):
         self.loop = loop
+        #: The stick-slip events this backend located (``friction_events``): (instant
+        #: [s], the joints whose event it is), in order; a run from t = 0 starts it anew.
+        self.located: list[tuple[float, tuple[int, ...]]] = []
 
     def run(self, x, motion, h, p, n_steps, log_every, step_offset, sample_every=1,
             tau_prev=None) -> Chunk:
@@ -175,6 +178,8 @@ class CasadiBackend:
         bad = None
         events = None if self.loop.friction is None else \
             self._event_stepper(knots, h, p, pp)
+        if step_offset == 0:
+            self.located = []
         for k in range(n_steps):
             m = grid[2 * k:2 * k + 3]
             if sample is not None and (k + step_offset) % sample_every == 0:
@@ -225,7 +230,7 @@ class CasadiBackend:
                 return np.array(out[0]).ravel(), np.array(out[1]).ravel()
 
             return step_with_events(x, t0, h, step, friction, stick_slip, dq_at, mode_at,
-                                    loop.n)
+                                    loop.n, self.located)
 
         return advance
 

@@ -70,14 +70,15 @@ def switch_modes(x: np.ndarray, t: float, crossed: np.ndarray, friction: Callabl
 
 
 def step_with_events(x: np.ndarray, t0: float, h: float, step: Callable, friction: Callable,
-                     stick_slip: np.ndarray, dq_at: int, mode_at: int,
-                     n: int) -> tuple[np.ndarray, np.ndarray]:
+                     stick_slip: np.ndarray, dq_at: int, mode_at: int, n: int,
+                     located: list | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One driver step from t0 over h with its events located (module docstring).
 
     ``step(x, t, dt, whole)`` -> (x after RK4 from t over dt, the torque it applied),
     ``whole`` when it is the whole step from t0 (the driver's step as it is hoisted);
     ``friction(x, t)`` -> (g, hold). Returns (x at t0 + h, the step's torque: each
-    piece's weighted by its share of h).
+    piece's weighted by its share of h). ``located``, a list, gets (instant [s], the
+    joints whose event it is) of each event located inside the step.
     """
     t_a, t_end = t0, t0 + h
     tau = None
@@ -123,6 +124,8 @@ def step_with_events(x: np.ndarray, t0: float, h: float, step: Callable, frictio
                     break
         tau = _weighted(tau, tau_hi, hi * span / h)
         t_a += hi * span
+        if located is not None:
+            located.append((t_a, tuple(int(k) for k in np.flatnonzero(crossed))))
         x = switch_modes(x_hi, t_a, crossed & (gs_hi <= 0), friction, stick_slip, dq_at,
                          mode_at, n)
         g0, _ = friction(x, t_a)
