@@ -460,6 +460,10 @@ def test_sign_stays_the_default_and_a_file_round_trips(tmp_path):
     again = parse_gimbal(gimbal_toml(desc).encode())
     assert again.joints == desc.joints
     assert gimbal_model("paper").description.friction_models() == ("sign",) * 3
+    lugre = tilt_file(tmp_path, friction="lugre", name="tilt-lugre-file", extra=(
+        "breakaway = 0.2\nstribeck_velocity = 0.01\nsigma0 = 1e3\nsigma1 = 2.0")).description
+    assert parse_gimbal(gimbal_toml(lugre).encode()).joints == lugre.joints
+    assert lugre.friction_parameters()["sigma1"].tolist() == [2.0, 0.0]   # state: tilt, pan
 
 
 @pytest.mark.parametrize("line, message", [
