@@ -200,9 +200,11 @@ def test_the_stop_instant_of_a_decelerating_joint_is_located_inside_the_step(tmp
     assert result.q[-1, 0] == pytest.approx(theta_star, abs=STOP_ATOL)
     [(before, after)] = stop_instants(result)
     assert before < t_star <= after
+    assert result.states["friction_event_t"][-1, 0] == pytest.approx(t_star, abs=INSTANT_ATOL)
     # A coarse step: the stop still at its angle (RK4 over the located piece).
     coarse = fly(model, 0.5, [v0, 0.0], step=0.01)
     assert coarse.q[-1, 0] == pytest.approx(theta_star, abs=1e-6)
+    assert coarse.states["friction_event_t"][-1, 0] == pytest.approx(t_star, abs=INSTANT_ATOL)
     # The instant the driver located (its NumPy twin's record; the C's states agree with
     # the twin's, test_the_compiled_driver_and_its_numpy_twin_agree).
     for step in (None, 0.01):
@@ -211,6 +213,7 @@ def test_the_stop_instant_of_a_decelerating_joint_is_located_inside_the_step(tmp
         assert [joints for _, joints in located] == [(0,)]
         assert located[0][0] == pytest.approx(t_star, abs=INSTANT_ATOL)
         assert twin.q[-1, 0] == pytest.approx(theta_star, abs=STOP_ATOL)
+        assert twin.states["friction_event_t"][-1, 0] == located[0][0]
 
 
 def test_breakaway_reversal_and_sticking_of_a_pendulum(tmp_path):
@@ -234,11 +237,10 @@ def test_breakaway_reversal_and_sticking_of_a_pendulum(tmp_path):
     assert np.max(np.abs(result.q[final, 0] - stops[-1][1])) <= STOP_ATOL
     assert np.ptp(result.q[final, 0]) <= STUCK_ATOL
     assert located[-1][0] < last_stop <= located[-1][1]
-    # The instants the driver located (its NumPy twin, at a step of 2.5e-4 s to keep the
-    # test fast: measured 1.8e-9 s off at 5e-4 s, RK4's h^4 puts them at ~1e-10 s here).
-    fly(model, 1.4, [1.0, 0.0], backend="casadi", step=2.5e-4)
-    instants = [t for t, _ in backend_for("none", "full", "casadi", gimbal=model).located]
-    np.testing.assert_allclose(instants, [t for t, _ in stops[:3]], rtol=0, atol=INSTANT_ATOL)
+    # The instants the compiled driver located: each switch's, logged in the state.
+    instants = np.unique(result.states["friction_event_t"][:, 0])
+    instants = instants[instants > 0]
+    np.testing.assert_allclose(instants, [t for t, _ in stops], rtol=0, atol=INSTANT_ATOL)
 
 
 def test_the_compiled_driver_and_its_numpy_twin_agree(tmp_path):
@@ -248,6 +250,9 @@ def test_the_compiled_driver_and_its_numpy_twin_agree(tmp_path):
     casadi = fly(model, 0.4, [1.0, 0.5], backend="casadi")
     np.testing.assert_allclose(compiled.q, casadi.q, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(compiled.dq == 0, casadi.dq == 0)
+    np.testing.assert_allclose(compiled.states["friction_event_t"],
+                               casadi.states["friction_event_t"], rtol=0, atol=1e-12)
+    assert np.unique(compiled.states["friction_event_t"]).size > 2   # events on both joints
 
 
 class Swaying:
@@ -417,6 +422,8 @@ def test_a_stuck_joint_in_a_chain_holds_and_breaks_away_at_the_instant(tmp_path)
     assert np.ptp(result.q[before, 1]) <= STUCK_ATOL
     moved = np.flatnonzero(result.dq[:, 1] != 0)[0]
     assert result.t[moved - 1] < t_break <= result.t[moved]
+    assert result.states["friction_event_t"][moved, 1] == pytest.approx(t_break,
+                                                                        abs=INSTANT_ATOL)
     end = min(duration, second.t[-1])
     after = (result.t > t_break) & (result.t < end)
     reference = second.sol(result.t[after]).T

@@ -288,7 +288,8 @@ class ClosedLoop:
         #: Whether a joint's friction is stick-slip, its events located by the driver.
         self.friction_events = "stick-slip" in self.friction_models
         friction_plain = self.friction_models == ("sign",) * n
-        friction_states = ([Block("friction_mode", n)] if self.friction_events else []) + \
+        friction_states = ([Block("friction_mode", n), Block("friction_event_t", n)]
+                           if self.friction_events else []) + \
             ([Block("bristle", n)] if "lugre" in self.friction_models else [])
         #: A law written in Python (``laws.Law``: ``none`` or a user's), else None.
         self.written = info.user_law
@@ -480,8 +481,8 @@ class ClosedLoop:
         if "lugre" in self.friction_models:  # a "sign" or stick-slip joint's z stays 0
             rates = iter(bristle_rate)
             bristle_rate = [next(rates) if m == "lugre" else 0.0 for m in self.friction_models]
-        dfriction = ([ca.DM.zeros(n)] if self.friction_events else []) + \
-            ([ca.vertcat(*bristle_rate)] if bristle_rate else [])   # modes: constant
+        dfriction = ([ca.DM.zeros(2 * n)] if self.friction_events else []) + \
+            ([ca.vertcat(*bristle_rate)] if bristle_rate else [])   # modes, instants: constant
         plant_tau, plant_coulomb = tau + ca.vertcat(*torque), ca.vertcat(*coulomb)
         if not self.friction_events:
             ddq = self._plant(x, p, motion, plant_tau, plant_coulomb)
@@ -677,6 +678,7 @@ class ClosedLoop:
             # driver releases at once a joint whose holding torque exceeds F_s)
             values["friction_mode"] = np.where(
                 [m == "stick-slip" for m in self.friction_models], np.sign(dq0), 0.0)
+            values["friction_event_t"] = np.zeros(n)
         if "bristle" in self.state.offsets:
             values["bristle"] = np.zeros(n)
         if self.hardware:  # the motor at rest; the first sample, at t = 0, sets the command

@@ -48,9 +48,11 @@ def switch_modes(x: np.ndarray, t: float, crossed: np.ndarray, friction: Callabl
 
     ``crossed``: the joints whose event function went below zero; ``friction(x, t)`` ->
     (g, hold); ``stick_slip`` the joints of that model; ``dq_at`` and
-    ``mode_at`` where the rates and the modes start in x.
+    ``mode_at`` where the rates and the modes start in x (the instants of the last
+    switch follow the modes: a joint whose mode changes gets t there).
     """
     x = x.copy()
+    before = x[mode_at:mode_at + n].copy()
     for k in range(n):
         if stick_slip[k] and crossed[k] and x[mode_at + k] != 0:
             x[mode_at + k] = 0.0
@@ -66,6 +68,9 @@ def switch_modes(x: np.ndarray, t: float, crossed: np.ndarray, friction: Callabl
             break
         x[mode_at + at] = -np.sign(hold[at]) if hold[at] != 0 else 1.0
         released[at] = True
+    for k in range(n):
+        if x[mode_at + k] != before[k] or (released[k] and crossed[k]):
+            x[mode_at + n + k] = t
     return x
 
 

@@ -230,6 +230,8 @@ _CSV_MEANING = {
                  "joint friction torque beside the viscous one (stuck: the holding torque)"),
     "friction_mode": ("friction_mode", "", "-",
                       "stick-slip mode: -1 slipping backward, 0 stuck, +1 slipping forward"),
+    "friction_event_t": ("friction_event_time", "s", "s",
+                         "instant of the stick-slip joint's last stop, breakaway or reversal"),
     "bristle": ("lugre_bristle", "rad", "rad", "LuGre bristle deflection z"),
     "tau_step_mean": ("torque_step_mean", "Nm", "N m",
                       "mean of every integration step's torque from this row to the next"),

@@ -207,15 +207,18 @@ static void step_piece(loop_work* lw, const double* x, const double* knot_t,
   isp_cl_step(lw->arg, lw->res, lw->iw, lw->w, 0);
 }
 
-/* The modes switched at an event: a slipping joint that crossed is stuck (its rate
+/* The modes switched at an event at t: a slipping joint that crossed is stuck (its rate
  * exactly 0); then the stuck joint whose holding torque exceeds its breakaway torque
- * most slips the way the torque pushes it, each joint at most once. */
+ * most slips the way the torque pushes it, each joint at most once. A joint whose mode
+ * changed (or that stopped and broke away the same way) gets t as its last switch
+ * (the block after the modes). */
 static void switch_modes(loop_work* lw, double* x, const int* crossed, const double* m,
-                         const double* p) {
-  double g[NQ], hold[NQ];
+                         const double* p, double t) {
+  double g[NQ], hold[NQ], before[NQ];
   int released[NQ], k, round;
   for (k = 0; k < NQ; ++k) {
     released[k] = 0;
+    before[k] = x[MODE_AT + k];
     if (stick_slip[k] && crossed[k] && x[MODE_AT + k] != 0.0) {
       x[MODE_AT + k] = 0.0;
       x[DQ_AT + k] = 0.0;
@@ -234,6 +237,9 @@ static void switch_modes(loop_work* lw, double* x, const int* crossed, const dou
     if (at < 0) break;
     x[MODE_AT + at] = hold[at] > 0.0 ? -1.0 : 1.0;
     released[at] = 1;
+  }
+  for (k = 0; k < NQ; ++k) {
+    if (x[MODE_AT + k] != before[k] || (released[k] && crossed[k])) x[MODE_AT + NQ + k] = t;
   }
 }
 
@@ -264,7 +270,7 @@ static int loop_advance_events(loop_work* lw, double* x, const double* knot_t,
   any = 0;
   for (k = 0; k < NQ; ++k) { crossed[k] = g0[k] < 0.0; any |= crossed[k]; }
   if (any) {
-    switch_modes(lw, x, crossed, m_a, p);
+    switch_modes(lw, x, crossed, m_a, p, t_a);
     friction_at(lw, x, m_a, p, g0, hold);
   }
   for (event = 0; event <= MAX_EVENTS; ++event) {
@@ -330,7 +336,7 @@ static int loop_advance_events(loop_work* lw, double* x, const double* knot_t,
     for (i = 0; i < NX; ++i) x[i] = x_hi[i];
     for (k = 0; k < NQ; ++k) crossed[k] = crossed[k] && gs_hi[k] <= 0.0;
     motion_at(knot_t, knot_v, n_knots, &lw->cursor, t_a, m_a);
-    switch_modes(lw, x, crossed, m_a, p);
+    switch_modes(lw, x, crossed, m_a, p, t_a);
     friction_at(lw, x, m_a, p, g0, hold);
     whole = 0;
   }
