@@ -16,6 +16,31 @@ A gimbal file is TOML::
     com = [0.0, 0.0, 0.0]         # [m] centre of mass from O, in the body's frame, optional
     viscous = 0.01                # [N m s], optional (0)
     coulomb = 0.01                # [N m], optional (0)
+    # The real plant at this joint, all optional; each element is there only when
+    # its first key is set non-zero (every default: today's rigid joint, torque
+    # applied directly). See ``isp_codegen.loop.plant_elements``.
+    motor_inertia = 2e-5          # J_motor, the rotor's inertia about the axis [kg m^2]
+    shaft_stiffness = 50.0        # k between the rotor and the body [N m/rad]
+    shaft_damping = 0.0           # c between the rotor and the body [N m s/rad]
+    winding_resistance = 2.0      # R [ohm]: the motor's electrics
+    winding_inductance = 1e-3     # L [H] (0: the current follows at once)
+    torque_constant = 0.1         # k_t [N m/A]
+    back_emf_constant = 0.1       # k_e [V s/rad], optional (k_t)
+    bus_voltage = 24.0            # V [V], |winding voltage| <= V
+    current_bandwidth = 1000.0    # [Hz] of the PI current loop (needed when L > 0)
+    cogging_amplitude = 0.002     # [N m]: -A sin(N theta + phase), theta the rotor's angle
+    cogging_harmonic = 12         # N, periods per revolution (an integer >= 1)
+    cogging_phase = 0.0           # [rad]
+    cable_stiffness = 0.01        # the harness as a spring about the joint [N m/rad]
+    cable_neutral = 0.0           # the joint angle where it is relaxed [rad]
+    cable_hysteresis = 0.001      # its Dahl friction's limit [N m]
+    cable_hysteresis_stiffness = 1.0  # its Dahl friction's initial stiffness [N m/rad]
+
+The plant keys (``motor_inertia`` to ``cable_hysteresis_stiffness``, described in
+:data:`PLANT_KEYS`) make a :class:`JointPlant`; they are not the derivation's (a
+joint's bodies are): :meth:`Joint.to_dict` leaves them out, so a file's generated
+functions do not depend on them, and the closed loop composes them
+(``isp_codegen.loop.plant_elements``).
 
 At q = 0 every body frame coincides with the base frame B. Ixy, Ixz, Iyz are the
 tensor's own off-diagonal entries (Ixy = -integral of x y dm, as in URDF and
@@ -64,9 +89,107 @@ TRIANGLE_RTOL = 1e-9
 #: The largest integer a double holds (beyond it float() overflows).
 _LARGEST_INTEGER = int(sys.float_info.max)
 _TOP_KEYS = ("name", "description", "stabilize", "los_axis", "gravity", "joint")
-_JOINT_KEYS = ("name", "axis", "inertia", "mass", "com", "viscous", "coulomb")
+#: The plant keys of a joint: name -> (unit, what it is). Every one defaults to 0
+#: (``back_emf_constant``: to ``torque_constant``, the same constant in SI units).
+PLANT_KEYS: dict[str, tuple[str, str]] = {
+    "motor_inertia": ("kg m^2", "J_motor, the motor rotor's inertia about the joint's axis; "
+                      "> 0 makes the joint two masses: rotor, shaft, body"),
+    "shaft_stiffness": ("N m/rad", "k of the shaft between the rotor and the body"),
+    "shaft_damping": ("N m s/rad", "c of the shaft between the rotor and the body"),
+    "winding_resistance": ("ohm", "R of the motor's winding; > 0 gives the motor electrics"),
+    "winding_inductance": ("H", "L of the winding; 0: the current follows its reference at "
+                           "once within the voltage"),
+    "torque_constant": ("N m/A", "k_t: torque per winding current"),
+    "back_emf_constant": ("V s/rad", "k_e: voltage per rotor speed (default k_t)"),
+    "bus_voltage": ("V", "the largest winding voltage the drive gives"),
+    "current_bandwidth": ("Hz", "the PI current loop's bandwidth (kp = 2 pi f L, "
+                          "ki = 2 pi f R); needed when L > 0"),
+    "cogging_amplitude": ("N m", "A of the cogging torque -A sin(N theta + phase) between the "
+                          "rotor and the stator"),
+    "cogging_harmonic": ("per revolution", "N, the cogging's periods per revolution "
+                         "(an integer >= 1)"),
+    "cogging_phase": ("rad", "the cogging's phase at theta = 0"),
+    "cable_stiffness": ("N m/rad", "the cable harness as a spring about the joint"),
+    "cable_neutral": ("rad", "the joint angle at which the harness is relaxed"),
+    "cable_hysteresis": ("N m", "the limit of the harness's Dahl friction (its hysteresis)"),
+    "cable_hysteresis_stiffness": ("N m/rad", "the Dahl friction's stiffness at a reversal"),
+}
+_JOINT_KEYS = ("name", "axis", "inertia", "mass", "com", "viscous", "coulomb", *PLANT_KEYS)
+#: The largest cogging harmonic a file may ask for (a motor's slots times poles is far below).
+MAX_COGGING_HARMONIC = 10000
 _IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 PRESET_DIR = Path(__file__).resolve().parent.parent / "gimbals"
+
+
+@dataclass(frozen=True)
+class JointPlant:
+    """What a real joint has beyond a rigid body and its friction (:data:`PLANT_KEYS`).
+
+    All zero is today's ideal joint: the controller's torque applied directly to a
+    rigid body. Each element is present when its first key is non-zero:
+    :attr:`two_mass`, :attr:`electrics`, :attr:`cogging`, :attr:`cable`,
+    :attr:`cable_hysteresis_on`. Units are those of :data:`PLANT_KEYS`.
+    """
+
+    motor_inertia: float = 0.0
+    shaft_stiffness: float = 0.0
+    shaft_damping: float = 0.0
+    winding_resistance: float = 0.0
+    winding_inductance: float = 0.0
+    torque_constant: float = 0.0
+    back_emf_constant: float = 0.0
+    bus_voltage: float = 0.0
+    current_bandwidth: float = 0.0
+    cogging_amplitude: float = 0.0
+    cogging_harmonic: float = 0.0
+    cogging_phase: float = 0.0
+    cable_stiffness: float = 0.0
+    cable_neutral: float = 0.0
+    cable_hysteresis: float = 0.0
+    cable_hysteresis_stiffness: float = 0.0
+
+    @property
+    def two_mass(self) -> bool:
+        """Rotor and body joined by a shaft of stiffness k (states: the rotor's angle, rate)."""
+        return self.motor_inertia > 0
+
+    @property
+    def electrics(self) -> bool:
+        """Winding, back-EMF and bus voltage between the command and the torque."""
+        return self.winding_resistance > 0
+
+    @property
+    def inductive(self) -> bool:
+        """Electrics with an inductance (states: the current and its PI's integral)."""
+        return self.electrics and self.winding_inductance > 0
+
+    @property
+    def cogging(self) -> bool:
+        return self.cogging_amplitude > 0
+
+    @property
+    def cable(self) -> bool:
+        return self.cable_stiffness > 0 or self.cable_hysteresis > 0
+
+    @property
+    def cable_hysteresis_on(self) -> bool:
+        """The harness's Dahl friction (state: its torque)."""
+        return self.cable_hysteresis > 0
+
+    @property
+    def ideal(self) -> bool:
+        """No element: the rigid joint, the torque applied directly."""
+        return not (self.two_mass or self.electrics or self.cogging or self.cable)
+
+    def to_dict(self) -> dict[str, float]:
+        """The keys a file sets (those not at their defaults), in :data:`PLANT_KEYS` order."""
+        out = {}
+        for key in PLANT_KEYS:
+            value = getattr(self, key)
+            default = self.torque_constant if key == "back_emf_constant" else 0.0
+            if value != default:
+                out[key] = value
+        return out
 
 
 @dataclass(frozen=True)
@@ -89,6 +212,9 @@ class Joint:
     viscous, coulomb : float
         Joint friction -viscous dq - coulomb sign(dq) about the signed axis
         [N m s], [N m].
+    plant : JointPlant
+        The motor, shaft, cogging and cable at the joint (all zero: the ideal joint).
+        Not in :meth:`to_dict`, which is what the derivation takes.
     """
 
     name: str
@@ -98,6 +224,7 @@ class Joint:
     com: tuple[float, float, float]
     viscous: float
     coulomb: float
+    plant: JointPlant = JointPlant()
 
     def inertia_tensor(self) -> np.ndarray:
         """The symmetric 3x3 tensor about the centre of mass, in the body's frame [kg m^2]."""
@@ -168,6 +295,10 @@ class GimbalDescription:
             "viscous": np.array([j.viscous for j in joints], dtype=float),
             "coulomb": np.array([j.coulomb for j in joints], dtype=float),
         }
+
+    def plants(self) -> tuple[JointPlant, ...]:
+        """Each joint's :class:`JointPlant`, in state order."""
+        return tuple(j.plant for j in self.state_joints)
 
     def specific_force_at_rest(self) -> np.ndarray:
         """What an accelerometer at O reads with the base at rest and level [m/s^2], in B.
@@ -248,6 +379,7 @@ def gimbal_toml(gimbal: GimbalDescription) -> str:
     for joint in gimbal.joints:
         lines += ["", "[[joint]]"]
         lines += [f"{key} = {text(value)}" for key, value in joint.to_dict().items()]
+        lines += [f"{key} = {text(value)}" for key, value in joint.plant.to_dict().items()]
     return "\n".join(lines) + "\n"
 
 
@@ -340,7 +472,59 @@ def _joint(table: dict[str, Any], k: int, fail) -> Joint:
         friction[key] = _number(table.get(key, 0.0), f"{where}.{key}", fail)
         if friction[key] < 0:
             fail(f"{where}.{key}", f"must not be negative, got {friction[key]}")
-    return Joint(name=name, axis=axis, inertia=inertia, mass=mass, com=com, **friction)
+    return Joint(name=name, axis=axis, inertia=inertia, mass=mass, com=com, **friction,
+                 plant=_joint_plant(table, where, fail))
+
+
+def _joint_plant(table: dict[str, Any], where: str, fail) -> JointPlant:
+    """The plant keys of one joint's table, checked (:data:`PLANT_KEYS`)."""
+    values = {key: _number(table[key], f"{where}.{key}", fail)
+              for key in PLANT_KEYS if key in table}
+    signed = ("cogging_phase", "cable_neutral")
+    for key, value in values.items():
+        if key not in signed and value < 0:
+            fail(f"{where}.{key}", f"must not be negative, got {value} {PLANT_KEYS[key][0]}")
+    values.setdefault("back_emf_constant", values.get("torque_constant", 0.0))
+    plant = JointPlant(**values)
+
+    def need(key: str, because: str) -> None:
+        if not getattr(plant, key) > 0:
+            fail(f"{where}.{key}", f"missing or zero: {because} needs it > 0 "
+                 f"[{PLANT_KEYS[key][0]}]")
+
+    def unused(keys: tuple[str, ...], element: str, first: str) -> None:
+        for key in keys:
+            if key in values and values[key] != 0 and not (
+                    key == "back_emf_constant" and values[key] == plant.torque_constant):
+                fail(f"{where}.{key}", f"set without {element} ({first} = 0): it would "
+                     "do nothing")
+
+    if plant.two_mass:
+        need("shaft_stiffness", "a two-mass joint (motor_inertia > 0)")
+    else:
+        unused(("shaft_stiffness", "shaft_damping"), "a rotor", "motor_inertia")
+    if plant.electrics:
+        need("torque_constant", "the motor electrics (winding_resistance > 0)")
+        need("bus_voltage", "the motor electrics (winding_resistance > 0)")
+        if plant.winding_inductance > 0:
+            need("current_bandwidth", "a winding with inductance")
+    else:
+        unused(("winding_inductance", "torque_constant", "back_emf_constant", "bus_voltage",
+                "current_bandwidth"), "the motor electrics", "winding_resistance")
+    if plant.cogging:
+        harmonic = plant.cogging_harmonic
+        if harmonic != int(harmonic) or not 1 <= harmonic <= MAX_COGGING_HARMONIC:
+            fail(f"{where}.cogging_harmonic", f"must be a whole number of periods per "
+                 f"revolution, 1 to {MAX_COGGING_HARMONIC}, got {harmonic:g}")
+    else:
+        unused(("cogging_harmonic", "cogging_phase"), "cogging", "cogging_amplitude")
+    if plant.cable_hysteresis_on:
+        need("cable_hysteresis_stiffness", "the harness's hysteresis (cable_hysteresis > 0)")
+    else:
+        unused(("cable_hysteresis_stiffness",), "the harness's hysteresis", "cable_hysteresis")
+    if not plant.cable:
+        unused(("cable_neutral",), "a harness", "cable_stiffness")
+    return plant
 
 
 def _joint_key(k: int, name: str) -> str:

@@ -102,6 +102,7 @@ from ..laws import Law, LawParams
 from ..params import PLANTS, AfsmcParams, PidGains
 from .integrate import rk4_average, rk4_step
 from .law_inputs import LawInputs, evaluate
+from .plant_elements import PlantElements
 from .rewrite import SplitStep, split_step
 from .run_spec import LoopOptions
 
@@ -270,8 +271,12 @@ class ClosedLoop:
         self.uses_time = bool(self.written) and not hardware and \
             law_reads_time(self.written, gimbal)
         clock = [Block("t", 1)] if self.uses_time else []
-        self.state = Layout([Block("q", n), Block("dq", n), Block("q_ref", n), *law_states,
-                             *held, *clock])
+        #: The motor, shaft, cogging and cable of the joints whose file sets them
+        #: (``plant_elements``); inactive on today's ideal joints, which it leaves alone.
+        self.elements = PlantElements(gimbal)
+        plant_states = [Block(name, 1) for name in self.elements.state_names()]
+        self.state = Layout([Block("q", n), Block("dq", n), Block("q_ref", n), *plant_states,
+                             *law_states, *held, *clock])
         self.law_state_names = [b.name for b in law_states]
         sample = [Block("sample_time", 1)] if sampled else []   # [s]
         if self.written:
@@ -282,10 +287,12 @@ class ClosedLoop:
         if hardware:  # the law's parameters and torque limit are the C's; the motor
             # lag's rate [rad/s]
             law_params, sample, common = [], [Block("motor_rate", 1)], common[:1]
-        self.params = Layout(_body_params(n) + common + law_params + sample)
+        plant_params = [Block(name, 1) for name in self.elements.param_names()]
+        self.params = Layout(_body_params(n) + plant_params + common + law_params + sample)
         extras = [Block("s", n), Block("u_f", n)] if info.sliding and not hardware else []
+        plant_outputs = [Block(name, n) for name in self.elements.output_names()]
         self.outputs = Layout([Block("tau", n), Block("dq_ref", n), Block("ddq_ref", n),
-                               *extras])
+                               *extras, *plant_outputs])
         self.los_rates = gimbal.function("los_rates")
         #: Which body parameters are not structural zeros (see the module docstring):
         #: the file's non-zeros and what the model frees (``with_free_bodies``).
@@ -379,16 +386,23 @@ class ClosedLoop:
             dz = [ca.SX.zeros(v.shape) for v in dz] + [ca.SX.zeros(n)]
         if self.uses_time:
             dz = [*dz, ca.SX(1.0)]
+        # The command through the joints' motors, shafts, cogging and cables (none: tau).
+        elements = self.elements.torques(x, p, tau, motion[W_SLICE], motion[DW_SLICE]) \
+            if self.elements.active else None
+        joint_tau = tau if elements is None else elements.joint
         smooth = p["friction_smoothing"]
         # Smooth Coulomb friction is added as a torque with the plant's own Coulomb
         # term switched off: -F tanh(dq/eps) in place of -F sign(dq).
         smoothing_on = smooth > 0
         smooth_friction = -p["coulomb"] * ca.tanh(x["dq"] / ca.fmax(smooth, 1e-300))
-        plant_tau = tau + ca.if_else(smoothing_on, smooth_friction, ca.DM.zeros(n))
+        plant_tau = joint_tau + ca.if_else(smoothing_on, smooth_friction, ca.DM.zeros(n))
         plant_coulomb = ca.if_else(smoothing_on, ca.DM.zeros(n), p["coulomb"])
         ddq = self._plant(x, p, motion, plant_tau, plant_coulomb)
-        rhs = ca.vertcat(x["dq"], ddq, los["dq"], *dz)
-        outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras)
+        plant_rates = [] if elements is None else \
+            self.elements.rates(elements, x, p, ddq, motion[W_SLICE], motion[DW_SLICE])
+        plant_extras = [] if elements is None else elements.outputs
+        rhs = ca.vertcat(x["dq"], ddq, los["dq"], *plant_rates, *dz)
+        outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras, *plant_extras)
         return rhs, outputs
 
     def _build(self):
@@ -468,6 +482,7 @@ class ClosedLoop:
                                  f"structural zeros where these bodies are not zero")
         values.update(friction_smoothing=[options.friction_smoothing],
                       torque_limit=options.torque_limit)
+        values.update(self.elements.parameter_values())
         if self.hardware:
             values["motor_rate"] = [motor_rate]
             return self.params.pack(values)
@@ -500,7 +515,8 @@ class ClosedLoop:
         """
         n = self.n
         dq0 = np.zeros(n) if dq0 is None else dq0
-        values = {"q": q0, "dq": dq0, "q_ref": q0}
+        values = {"q": q0, "dq": dq0, "q_ref": q0,
+                  **self.elements.initial_values(np.asarray(q0, float), np.asarray(dq0, float))}
         if self.hardware:  # the motor at rest; the first sample, at t = 0, sets the command
             return self.state.pack({**values, "tau_held": np.zeros(n), "tau_motor": np.zeros(n)})
         if self.written:
