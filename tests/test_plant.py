@@ -1,0 +1,414 @@
+"""The plant a real joint has (``loop/plant_elements``), against closed forms.
+
+- A two-mass joint (rotor J_m, shaft k, c, body J_load) left without a motor torque
+  (``--controller none``) is a free pair of inertias on a spring: its poles are the
+  roots of s^2 + c (1/J_m + 1/J_L) s + k (1/J_m + 1/J_L), at the outermost joint
+  (stator on the base), a middle one (stator on a body that the rotor's reaction
+  turns) and the innermost; ``isp analyze --json`` lists them.
+- The camera's rate over the base's about that joint's axis is, with the bearing's
+  viscous friction b the only link to the base,
+  b / (J_L s + b + (c s + k) J_m s / (J_m s^2 + c s + k)): the isolation curve's
+  peak is that of this closed form.
+- The harness's spring k_c and its Dahl friction's stiffness sigma put a rigid
+  joint's poles at +-i sqrt((k_c + sigma) / J).
+- A motor with the electrics turns its joint up to the speed where the voltage-limited
+  torque k_t (V - k_e w) / R meets the friction b w: w = k_t V / (R b + k_t k_e);
+  without inductance its torque is that bound at every instant on the way.
+- Cogging -A sin(N theta) on a joint turning at the rate r (the base yawing, the
+  line of sight held still) is a torque at N r / (2 pi) Hz of amplitude A, which the
+  controller's torque cancels.
+- Every new key at its default (0): the loop, its step and a run are today's, bit
+  for bit.
+"""
+from __future__ import annotations
+
+import json
+import math
+import textwrap
+
+import numpy as np
+import pytest
+
+from isp_codegen.analysis.isolation import linear_isolation
+from isp_codegen.analysis.linearize import linearize_config
+from isp_codegen.cli import main
+from isp_codegen.config import default_config
+from isp_codegen.errors import UserError
+from isp_codegen.gimbal.gimbal_file import gimbal_toml, parse_gimbal
+from isp_codegen.gimbal.gimbal_model import GimbalModel
+from isp_codegen.laws import load_law
+from isp_codegen.loop.closed_loop import ClosedLoop
+from isp_codegen.loop.run_spec import LoopOptions
+from isp_codegen.loop.simulate import simulate
+
+#: Poles of an undamped or damped two-mass pair against the closed form: the
+#: linearization is exact (CasADi's Jacobian), eigenvalues to rounding of |A| ~ 1e7.
+POLE_RTOL = 1e-9
+#: The tool's linear isolation against the closed-form transfer function.
+ISOLATION_RTOL = 1e-6
+#: The terminal speed after 8 time constants (e^-8 = 3.4e-4 of the start's gap) with
+#: the cogging's ripple averaged over whole periods.
+SPEED_RTOL = 1e-3
+#: The cogging torque the PID cancels: its loop gain at ~1 Hz is large (its error's
+#: share there is below 1 %).
+CANCEL_RTOL = 0.02
+
+#: A three-joint chain no preset has: azimuth (z), elevation (x), cross (y); principal
+#: bodies, no imbalance, so M is diagonal at q = 0; no bearing friction, so the only
+#: damping is the shafts'.
+THREE = """
+name = "az-el-cross"
+stabilize = "attitude"
+los_axis = "y"
+
+[[joint]]
+name = "az"
+axis = "z"
+inertia = [7e-3, 6e-3, 9e-3, 0.0, 0.0, 0.0]
+motor_inertia = 3e-4
+shaft_stiffness = 400.0
+
+[[joint]]
+name = "el"
+axis = "x"
+inertia = [3e-3, 2.5e-3, 2e-3, 0.0, 0.0, 0.0]
+motor_inertia = 1.5e-4
+shaft_stiffness = 150.0
+shaft_damping = 2e-3
+
+[[joint]]
+name = "cross"
+axis = "y"
+inertia = [6e-4, 9e-4, 5e-4, 0.0, 0.0, 0.0]
+motor_inertia = 5e-5
+shaft_stiffness = 60.0
+"""
+
+#: Two joints: pan (z) two-mass with bearing friction (the isolation's only link to
+#: the base); tilt (y) rigid with a harness spring and its Dahl hysteresis.
+PAN_TILT = """
+name = "pan-tilt-flex"
+stabilize = "direction"
+los_axis = "x"
+
+[[joint]]
+name = "pan"
+axis = "z"
+inertia = [8e-3, 8e-3, 1.2e-2, 0.0, 0.0, 0.0]
+viscous = 0.02
+motor_inertia = 4e-4
+shaft_stiffness = 30.0
+shaft_damping = 1e-3
+
+[[joint]]
+name = "tilt"
+axis = "y"
+inertia = [2e-3, 3e-3, 2.5e-3, 0.0, 0.0, 0.0]
+cable_stiffness = 0.05
+cable_hysteresis = 0.004
+cable_hysteresis_stiffness = 0.7
+"""
+
+#: A motor on the pan joint: R, k_t = k_e, bus V; cogging of 12 periods a revolution.
+MOTOR = """
+name = "pan-tilt-motor"
+stabilize = "direction"
+
+[[joint]]
+name = "pan"
+axis = "z"
+inertia = [1e-2, 1e-2, 2e-2, 0.0, 0.0, 0.0]
+viscous = 0.01
+winding_resistance = 1.5
+torque_constant = 0.12
+bus_voltage = 2.0
+cogging_amplitude = 0.003
+cogging_harmonic = 12
+cogging_phase = 0.4
+
+[[joint]]
+name = "tilt"
+axis = "y"
+inertia = [4e-3, 5e-3, 4e-3, 0.0, 0.0, 0.0]
+viscous = 0.01
+"""
+
+#: The same motor with inductance and a PI current loop.
+INDUCTIVE = MOTOR.replace('name = "pan-tilt-motor"', 'name = "pan-tilt-inductive"').replace(
+    "cogging_amplitude = 0.003\ncogging_harmonic = 12\ncogging_phase = 0.4\n",
+    "winding_inductance = 2e-3\ncurrent_bandwidth = 400.0\nback_emf_constant = 0.1\n")
+
+CONSTANT_LAW = '''
+from isp_codegen import law
+
+
+@law(params={"torque": [0.0, 3.0]})   # state order [tilt, pan]: 3 N m asked of pan
+def spin(x):
+    """A constant torque command per joint."""
+    return 0 * x.q + x.p.torque
+'''
+
+
+def _model(tmp_path, text: str) -> GimbalModel:
+    path = tmp_path / (parse_gimbal(text.encode()).name + ".toml")
+    path.write_text(text)
+    return GimbalModel(str(path))
+
+
+def _two_mass_poles(jm: float, jl: float, k: float, c: float) -> np.ndarray:
+    scale = 1 / jm + 1 / jl
+    return np.roots([1.0, c * scale, k * scale])
+
+
+def _loads(model: GimbalModel) -> np.ndarray:
+    """Each joint's J_load: M_kk at q = 0 (M diagonal there, checked)."""
+    m = model.mass_matrix(np.zeros(model.n))
+    assert np.allclose(m, np.diag(np.diag(m)), rtol=0, atol=1e-15)
+    return np.diag(m)
+
+
+def test_two_mass_joints_resonate_at_the_closed_form_among_the_open_loop_poles(tmp_path):
+    model = _model(tmp_path, THREE)
+    linear = linearize_config("none", default_config(model), model)
+    poles = linear.poles
+    loads = dict(zip(model.joints, _loads(model)))
+    plants = dict(zip(model.joints, model.description.plants()))
+    for joint in model.joints:
+        plant = plants[joint]
+        for expected in _two_mass_poles(plant.motor_inertia, loads[joint],
+                                        plant.shaft_stiffness, plant.shaft_damping):
+            nearest = poles[np.argmin(np.abs(poles - expected))]
+            assert abs(nearest - expected) < POLE_RTOL * abs(expected), (joint, nearest, expected)
+
+
+def test_analyze_json_lists_the_resonance(tmp_path, capsys):
+    model = _model(tmp_path, THREE)
+    assert main(["analyze", "--controller", "none", "--gimbal", str(model.spec), "--json"]) == 0
+    poles = np.array([complex(*p) for p in
+                      json.loads(capsys.readouterr().out)["controllers"]["none"]["poles"]])
+    az = model.description.joints[0]
+    expected = math.sqrt(az.plant.shaft_stiffness * (1 / az.plant.motor_inertia
+                                                       + 1 / _loads(model)[-1]))
+    assert np.min(np.abs(poles - 1j * expected)) < POLE_RTOL * expected
+
+
+def _pan_isolation(model: GimbalModel, s: np.ndarray) -> np.ndarray:
+    pan = model.description.joints[0]
+    jm, k, c, b = (pan.plant.motor_inertia, pan.plant.shaft_stiffness,
+                   pan.plant.shaft_damping, pan.viscous)
+    jl = _loads(model)[-1]
+    return np.abs(b / (jl * s + b + (c * s + k) * jm * s / (jm * s ** 2 + c * s + k)))
+
+
+def test_the_isolation_curve_peaks_at_the_two_mass_resonance(tmp_path):
+    model = _model(tmp_path, PAN_TILT)
+    linear = linearize_config("none", default_config(model), model)
+    pan = model.description.joints[0].plant
+    resonance = math.sqrt(pan.shaft_stiffness * (1 / pan.motor_inertia
+                                                 + 1 / _loads(model)[-1])) / (2 * math.pi)
+    frequencies = resonance * np.linspace(0.5, 1.5, 201)
+    curve = linear_isolation(linear, frequencies)[:, model.joints.index("pan")]
+    expected = _pan_isolation(model, 2j * np.pi * frequencies)
+    np.testing.assert_allclose(curve, expected, rtol=ISOLATION_RTOL)
+    peak = frequencies[np.argmax(curve)]
+    # The peak is the lightly damped pole's: within the grid's step of the resonance.
+    assert abs(peak - resonance) <= 0.01 * resonance
+    # Three times what the joint would pass there were it rigid (rotor on the body).
+    rigid = model.description.joints[0].viscous / np.abs(
+        (_loads(model)[-1] + pan.motor_inertia) * 2j * np.pi * peak)
+    assert curve.max() > 3 * rigid
+
+
+def test_a_harness_spring_and_its_hysteresis_set_the_rigid_joints_pole(tmp_path):
+    model = _model(tmp_path, PAN_TILT)
+    poles = linearize_config("none", default_config(model), model).poles
+    tilt = model.description.joints[1]
+    stiffness = tilt.plant.cable_stiffness + tilt.plant.cable_hysteresis_stiffness
+    expected = 1j * math.sqrt(stiffness / _loads(model)[0])
+    assert np.min(np.abs(poles - expected)) < POLE_RTOL * abs(expected)
+
+
+def _spin(tmp_path, text: str, duration: float):
+    law = tmp_path / "spin.py"
+    law.write_text(CONSTANT_LAW)
+    name = load_law(f"{law}:spin").name
+    model = _model(tmp_path, text)
+    return model, simulate(name, Still(), duration, default_config(model), gimbal=model,
+                           step=1e-4, log_every=5)
+
+
+class Still:
+    """A base at rest, no attitude."""
+
+    name = "still"
+    end_time = None
+
+    def rates(self, t):
+        n = np.asarray(t, dtype=float).size
+        return np.zeros((n, 3)), np.zeros((n, 3))
+
+    def describe(self):
+        return {"name": self.name}
+
+
+def _terminal_speed(model: GimbalModel) -> float:
+    pan = model.description.joints[0]
+    plant = pan.plant
+    return plant.torque_constant * plant.bus_voltage / (
+        plant.winding_resistance * pan.viscous + plant.torque_constant * plant.back_emf_constant)
+
+
+def _mean_over_periods(t, x, period):
+    end = t[-1]
+    keep = t >= end - period * math.floor((end - t[0]) / period / 4)
+    return float(np.mean(x[keep][:-1]))
+
+
+def test_a_motor_at_speed_gives_at_most_kt_v_minus_ke_w_over_r(tmp_path):
+    model, run = _spin(tmp_path, MOTOR, 12.0)
+    pan = model.joints.index("pan")
+    plant = model.description.joints[0].plant
+    speed = run.dq[:, pan]
+    bound = plant.torque_constant * (plant.bus_voltage - plant.back_emf_constant * speed) \
+        / plant.winding_resistance
+    electric = run.extras["tau_electric"][:, pan]
+    assert run.tau[0, pan] == 3.0 and np.all(electric < run.tau[:, pan])  # voltage-limited
+    np.testing.assert_allclose(electric, bound, rtol=0, atol=1e-12)
+    period = 2 * math.pi / plant.cogging_harmonic / _terminal_speed(model)
+    mean = _mean_over_periods(run.t, speed, period)
+    assert abs(mean / _terminal_speed(model) - 1) < SPEED_RTOL
+
+
+def test_the_current_loop_saturates_at_the_bus_voltage(tmp_path):
+    model, run = _spin(tmp_path, INDUCTIVE, 12.0)
+    pan = model.joints.index("pan")
+    plant = model.description.joints[0].plant
+    w = _terminal_speed(model)
+    assert abs(run.dq[-1, pan] / w - 1) < SPEED_RTOL
+    # The winding at rest: i = (V - k_e w) / R, the torque the friction takes.
+    current = run.states["current_pan"][-1, 0]
+    assert abs(current * plant.winding_resistance
+               / (plant.bus_voltage - plant.back_emf_constant * w) - 1) < SPEED_RTOL
+
+
+class Yawing:
+    """The base yawing at a constant rate r [rad/s], no attitude."""
+
+    name = "yawing"
+    end_time = None
+
+    def __init__(self, rate: float):
+        self.rate = rate
+
+    def rates(self, t):
+        n = np.asarray(t, dtype=float).size
+        w = np.zeros((n, 3))
+        w[:, 2] = self.rate
+        return w, np.zeros((n, 3))
+
+    def describe(self):
+        return {"name": self.name, "rate": self.rate}
+
+
+def _amplitude_at(t: np.ndarray, x: np.ndarray, frequency: float) -> float:
+    arg = 2 * np.pi * frequency * t
+    basis = np.column_stack([np.sin(arg), np.cos(arg), np.ones_like(t)])
+    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    return float(np.hypot(coef[0], coef[1]))
+
+
+def test_cogging_is_a_torque_at_its_harmonic_of_the_joints_rotation(tmp_path):
+    model = _model(tmp_path, MOTOR)
+    rate = 0.6
+    run = simulate("pid", Yawing(rate), 6.0, default_config(model), gimbal=model,
+                   step=1e-4, log_every=10)
+    pan = model.joints.index("pan")
+    plant = model.description.joints[0].plant
+    assert abs(np.mean(run.dq[run.t > 2, pan]) + rate) < 1e-3   # the LOS held: q' = -r
+    harmonic = plant.cogging_harmonic * rate / (2 * math.pi)
+    keep = run.t >= run.t[-1] - 4 / harmonic * math.floor(harmonic)   # whole periods
+    t, tau = run.t[keep], run.tau[keep, pan] - np.mean(run.tau[keep, pan])
+    spectrum = np.abs(np.fft.rfft(tau * np.hanning(len(tau))))
+    frequencies = np.fft.rfftfreq(len(tau), t[1] - t[0])
+    assert abs(frequencies[np.argmax(spectrum)] - harmonic) <= frequencies[1]
+    assert abs(_amplitude_at(t, run.extras["tau_cogging"][keep, pan], harmonic)
+               / plant.cogging_amplitude - 1) < 1e-6
+    assert abs(_amplitude_at(t, tau, harmonic) / plant.cogging_amplitude - 1) < CANCEL_RTOL
+
+
+def _with_zero_keys(text: str) -> str:
+    zeros = "".join(f"{key} = 0.0\n" for key in (
+        "motor_inertia", "winding_resistance", "cogging_amplitude", "cable_stiffness",
+        "cable_hysteresis"))
+    return text.replace("viscous = 0.01\n", "viscous = 0.01\n" + zeros)
+
+
+def test_every_new_key_at_its_default_flies_todays_loop(tmp_path, rng):
+    from isp_codegen.gimbal.gimbal_file import PRESET_DIR
+
+    text = (PRESET_DIR / "paper.toml").read_text().replace('name = "paper"', 'name = "same"')
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    plain = _model(tmp_path / "a", text)
+    zeros = _model(tmp_path / "b", _with_zero_keys(text))
+    assert zeros.description.content_hash != plain.description.content_hash
+    loops = [ClosedLoop("afsmc", gimbal=m) for m in (plain, zeros)]
+    for layout in ("state", "params", "outputs"):
+        assert [(b.name, b.size) for b in getattr(loops[0], layout).blocks] == \
+            [(b.name, b.size) for b in getattr(loops[1], layout).blocks]
+    assert not loops[1].elements.active
+    law = plain.law_defaults()["afsmc"]
+    x = loops[0].initial_state(np.zeros(3), law) + 0.1 * rng.normal(size=loops[0].state.size)
+    motions = [rng.normal(size=9) for _ in range(3)]
+    p = loops[0].parameter_vector(plain.body_parameters(), law, LoopOptions())
+    steps = [np.array(loop.step(x, *motions, 1e-4, p)[0]).ravel() for loop in loops]
+    assert np.array_equal(steps[0], steps[1])
+    runs = [simulate("pid", Yawing(0.3), 0.2, default_config(m), gimbal=m) for m in (plain, zeros)]
+    assert np.max(np.abs(runs[0].q - runs[1].q)) <= 1e-12
+    assert np.max(np.abs(runs[0].tau - runs[1].tau)) <= 1e-12
+
+
+def test_the_compiled_loop_flies_the_elements_as_casadi_does(tmp_path):
+    """Every element on the pan joint (its shaft's mode at 3.1e3 rad/s, stable under the
+    PID): the compiled C and CasADi's evaluation of the same step agree."""
+    model = _model(tmp_path, INDUCTIVE.replace(
+        "back_emf_constant = 0.1\n",
+        "back_emf_constant = 0.1\nmotor_inertia = 2e-4\nshaft_stiffness = 2000.0\n"
+        "shaft_damping = 0.02\n"
+        "cogging_amplitude = 0.002\ncogging_harmonic = 7\n"))
+    runs = [simulate("pid", Yawing(0.4), 0.05, default_config(model), gimbal=model,
+                     backend=backend) for backend in ("compiled", "casadi")]
+    for name in ("q", "dq", "tau"):
+        a, b = getattr(runs[0], name), getattr(runs[1], name)
+        assert np.max(np.abs(a - b)) <= 1e-10 * max(np.max(np.abs(b)), 1.0), name
+
+
+@pytest.mark.parametrize("keys,problem", [
+    ("motor_inertia = 1e-4\n", "shaft_stiffness: missing or zero"),
+    ("shaft_stiffness = 10.0\n", "shaft_stiffness: set without a rotor"),
+    ("winding_resistance = 1.0\ntorque_constant = 0.1\n", "bus_voltage: missing or zero"),
+    ("winding_resistance = 1.0\ntorque_constant = 0.1\nbus_voltage = 12.0\n"
+     "winding_inductance = 1e-3\n", "current_bandwidth: missing or zero"),
+    ("cogging_amplitude = 0.01\ncogging_harmonic = 2.5\n", "cogging_harmonic: must be a whole"),
+    ("cable_hysteresis = 0.01\n", "cable_hysteresis_stiffness: missing or zero"),
+    ("cable_stiffness = -0.1\n", "cable_stiffness: must not be negative"),
+    ("motor_inertia = true\n", "motor_inertia: must be a number"),
+])
+def test_a_bad_plant_key_names_the_joint_and_the_key(keys, problem):
+    text = PAN_TILT.replace('cable_stiffness = 0.05\ncable_hysteresis = 0.004\n'
+                            'cable_hysteresis_stiffness = 0.7\n', keys)
+    with pytest.raises(UserError, match=r"joint\[1\] \(tilt\)\." + problem):
+        parse_gimbal(text.encode(), source="g.toml")
+
+
+def test_a_gimbal_file_written_back_keeps_its_plant():
+    gimbal = parse_gimbal(textwrap.dedent(MOTOR).encode())
+    again = parse_gimbal(gimbal_toml(gimbal).encode())
+    assert again.plants() == gimbal.plants()
+    assert again.joints[0].plant.back_emf_constant == again.joints[0].plant.torque_constant
+
+
+def test_the_plant_keys_do_not_reach_the_derivation():
+    rigid = parse_gimbal(PAN_TILT.encode())
+    assert "motor_inertia" not in rigid.joints[0].to_dict()
+    assert rigid.joints[0].plant.two_mass and rigid.joints[1].plant.cable_hysteresis_on
