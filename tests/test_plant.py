@@ -17,6 +17,8 @@
 - Cogging -A sin(N theta) on a joint turning at the rate r (the base yawing, the
   line of sight held still) is a torque at N r / (2 pi) Hz of amplitude A, which the
   controller's torque cancels.
+- The drive's notch (s^2 + 2 d z w s + w^2) / (s^2 + 2 z w s + w^2) passes a sine
+  command scaled by its modulus, d at the notch; its poles are -z w +- i w sqrt(1 - z^2).
 - Every new key at its default (0): the loop, its step and a run are today's, bit
   for bit.
 """
@@ -336,10 +338,66 @@ def test_cogging_is_a_torque_at_its_harmonic_of_the_joints_rotation(tmp_path):
     assert abs(_amplitude_at(t, tau, harmonic) / plant.cogging_amplitude - 1) < CANCEL_RTOL
 
 
+SINE_LAW = '''
+import casadi
+
+from isp_codegen import law
+
+
+@law(params={"amplitude": 0.01, "frequency": 1.0})
+def sine(x):
+    """A sine command on every joint."""
+    return x.p.amplitude * casadi.sin(2 * casadi.pi * x.p.frequency * x.t)
+'''
+
+NOTCH = MOTOR.replace('name = "pan-tilt-motor"', 'name = "pan-tilt-notch"').replace(
+    "winding_resistance = 1.5\ntorque_constant = 0.12\nbus_voltage = 2.0\n",
+    "notch_frequency = 40.0\nnotch_width = 0.3\nnotch_depth = 0.1\n")
+
+
+def _notch_gain(plant, frequency: float) -> float:
+    s, w = 2j * np.pi * frequency, 2 * np.pi * plant.notch_frequency
+    z, d = plant.notch_width, plant.notch_depth
+    return abs((s ** 2 + 2 * d * z * w * s + w ** 2) / (s ** 2 + 2 * z * w * s + w ** 2))
+
+
+@pytest.mark.parametrize("ratio", [1.0, 0.5, 2.0])
+def test_the_notch_passes_a_sine_command_by_its_modulus(tmp_path, ratio):
+    from isp_codegen.config import load_config
+
+    law = tmp_path / "sine.py"
+    law.write_text(SINE_LAW)
+    name = load_law(f"{law}:sine").name
+    model = _model(tmp_path, NOTCH)
+    plant = model.description.joints[0].plant
+    frequency = ratio * plant.notch_frequency
+    config_file = tmp_path / "sine.toml"
+    config_file.write_text(f"[sine]\nfrequency = [{frequency!r}, {frequency!r}]\n")
+    config = load_config(config_file, gimbal=model)
+    run = simulate(name, Still(), 0.3, config, gimbal=model, step=1e-4, log_every=1)
+    keep = run.t >= 0.3 - 4 / frequency - 1e-12
+    pan = model.joints.index("pan")
+    out = _amplitude_at(run.t[keep], run.extras["tau_electric"][keep, pan], frequency)
+    given = _amplitude_at(run.t[keep], run.tau[keep, pan], frequency)
+    assert abs(out / given / _notch_gain(plant, frequency) - 1) < 1e-5
+    tilt = model.joints.index("tilt")   # no notch there: the command itself
+    np.testing.assert_array_equal(run.extras["tau_electric"][:, tilt], run.tau[:, tilt])
+
+
+def test_the_notchs_poles_are_among_the_open_loop_poles(tmp_path):
+    model = _model(tmp_path, NOTCH)
+    plant = model.description.joints[0].plant
+    poles = linearize_config("none", default_config(model), model).poles
+    w, z = 2 * np.pi * plant.notch_frequency, plant.notch_width
+    for expected in (complex(-z * w, w * math.sqrt(1 - z * z)),
+                     complex(-z * w, -w * math.sqrt(1 - z * z))):
+        assert np.min(np.abs(poles - expected)) < POLE_RTOL * abs(expected)
+
+
 def _with_zero_keys(text: str) -> str:
     zeros = "".join(f"{key} = 0.0\n" for key in (
         "motor_inertia", "winding_resistance", "cogging_amplitude", "cable_stiffness",
-        "cable_hysteresis"))
+        "cable_hysteresis", "notch_frequency"))
     return text.replace("viscous = 0.01\n", "viscous = 0.01\n" + zeros)
 
 
@@ -393,6 +451,10 @@ def test_the_compiled_loop_flies_the_elements_as_casadi_does(tmp_path):
     ("cable_hysteresis = 0.01\n", "cable_hysteresis_stiffness: missing or zero"),
     ("cable_stiffness = -0.1\n", "cable_stiffness: must not be negative"),
     ("motor_inertia = true\n", "motor_inertia: must be a number"),
+    ("notch_frequency = 100.0\n", "notch_width: missing or zero"),
+    ("notch_frequency = 100.0\nnotch_width = 0.3\nnotch_depth = 1.0\n",
+     "notch_depth: must be below 1"),
+    ("notch_depth = 0.5\n", "notch_depth: set without a notch filter"),
 ])
 def test_a_bad_plant_key_names_the_joint_and_the_key(keys, problem):
     text = PAN_TILT.replace('cable_stiffness = 0.05\ncable_hysteresis = 0.004\n'

@@ -35,8 +35,11 @@ A gimbal file is TOML::
     cable_neutral = 0.0           # the joint angle where it is relaxed [rad]
     cable_hysteresis = 0.001      # its Dahl friction's limit [N m]
     cable_hysteresis_stiffness = 1.0  # its Dahl friction's initial stiffness [N m/rad]
+    notch_frequency = 200.0       # [Hz] the drive's notch filter on the torque command
+    notch_width = 0.3             # its damping z (width)
+    notch_depth = 0.0             # its gain at notch_frequency (0: a full notch)
 
-The plant keys (``motor_inertia`` to ``cable_hysteresis_stiffness``, described in
+The plant keys (``motor_inertia`` to ``notch_depth``, described in
 :data:`PLANT_KEYS`) make a :class:`JointPlant`; they are not the derivation's (a
 joint's bodies are): :meth:`Joint.to_dict` leaves them out, so a file's generated
 functions do not depend on them, and the closed loop composes them
@@ -113,6 +116,10 @@ PLANT_KEYS: dict[str, tuple[str, str]] = {
     "cable_neutral": ("rad", "the joint angle at which the harness is relaxed"),
     "cable_hysteresis": ("N m", "the limit of the harness's Dahl friction (its hysteresis)"),
     "cable_hysteresis_stiffness": ("N m/rad", "the Dahl friction's stiffness at a reversal"),
+    "notch_frequency": ("Hz", "f_n of the drive's notch filter on the torque command "
+                        "(s^2 + 2 d z w s + w^2) / (s^2 + 2 z w s + w^2), w = 2 pi f_n"),
+    "notch_width": ("-", "z, the notch's damping (its width: -3 dB at about f_n (1 +- z))"),
+    "notch_depth": ("-", "d, the notch's gain at f_n, 0 (a full notch) to below 1"),
 }
 _JOINT_KEYS = ("name", "axis", "inertia", "mass", "com", "viscous", "coulomb", *PLANT_KEYS)
 #: The largest cogging harmonic a file may ask for (a motor's slots times poles is far below).
@@ -147,6 +154,9 @@ class JointPlant:
     cable_neutral: float = 0.0
     cable_hysteresis: float = 0.0
     cable_hysteresis_stiffness: float = 0.0
+    notch_frequency: float = 0.0
+    notch_width: float = 0.0
+    notch_depth: float = 0.0
 
     @property
     def two_mass(self) -> bool:
@@ -177,9 +187,14 @@ class JointPlant:
         return self.cable_hysteresis > 0
 
     @property
+    def notch(self) -> bool:
+        """The drive's notch filter on the command (states: the filter's two)."""
+        return self.notch_frequency > 0
+
+    @property
     def ideal(self) -> bool:
         """No element: the rigid joint, the torque applied directly."""
-        return not (self.two_mass or self.electrics or self.cogging or self.cable)
+        return not (self.two_mass or self.electrics or self.cogging or self.cable or self.notch)
 
     def to_dict(self) -> dict[str, float]:
         """The keys a file sets (those not at their defaults), in :data:`PLANT_KEYS` order."""
@@ -524,6 +539,13 @@ def _joint_plant(table: dict[str, Any], where: str, fail) -> JointPlant:
         unused(("cable_hysteresis_stiffness",), "the harness's hysteresis", "cable_hysteresis")
     if not plant.cable:
         unused(("cable_neutral",), "a harness", "cable_stiffness")
+    if plant.notch:
+        need("notch_width", "a notch filter (notch_frequency > 0)")
+        if not plant.notch_depth < 1:
+            fail(f"{where}.notch_depth", f"must be below 1 (the gain at the notch), got "
+                 f"{plant.notch_depth:g}")
+    else:
+        unused(("notch_width", "notch_depth"), "a notch filter", "notch_frequency")
     return plant
 
 

@@ -2,7 +2,7 @@
 in CasADi into the closed loop (so into its compiled C, ``isp analyze``'s
 linearization and ``isp isolation``), for any gimbal file.
 
-A joint's file keys (``gimbal_file.PLANT_KEYS``) give it any of four elements; a
+A joint's file keys (``gimbal_file.PLANT_KEYS``) give it any of five elements; a
 joint that sets none is today's ideal joint, the command applied to the rigid body
 directly, and a gimbal none of whose joints sets any has exactly today's loop (the
 same CasADi graph: :attr:`PlantElements.active` is False and the loop composes
@@ -64,9 +64,18 @@ A structural mode: the two-mass joint (``motor_inertia`` > 0)
     the effective inertia M_kk where M is diagonal (principal bodies on orthogonal
     axes at q = 0, as on the presets).
 
+The drive's notch filter (``notch_frequency`` > 0)
+    The command passes a notch (s^2 + 2 d z w s + w^2) / (s^2 + 2 z w s + w^2),
+    w = 2 pi f_n, z its damping (width), d its gain at f_n (0: a full notch), before
+    the current loop: what a servo drive puts on its torque command against a
+    structural mode. Unity gain at 0 and at high frequency; states ``notch_<joint>``,
+    ``notch_rate_<joint>`` (its controllable canonical form). It is the drive's, so
+    the hardware loop has it too; the embedded controller's C does not.
+
 Outputs, when any joint has an element (n each, state order; an ideal joint's
-are its command and zeros): ``tau_electric`` the motor's torque k_t i (the command
-at a joint without electrics), ``tau_cogging``, ``tau_cable``, and ``tau_joint``,
+are its command and zeros): ``tau_electric`` the motor's torque k_t i (at a joint
+without electrics, the command through the notch if any), ``tau_cogging``,
+``tau_cable``, and ``tau_joint``,
 what the body receives at its joint from the motor side and the harness
 (tau_s + cable on a two-mass joint; motor + cogging + cable on a rigid one) [N m].
 """
@@ -89,9 +98,11 @@ _ELEMENT_KEYS = (
     ("cogging", ("cogging_amplitude", "cogging_harmonic", "cogging_phase")),
     ("cable", ("cable_stiffness", "cable_neutral")),
     ("cable_hysteresis_on", ("cable_hysteresis", "cable_hysteresis_stiffness")),
+    ("notch", ("notch_frequency", "notch_width", "notch_depth")),
 )
 #: The states each element adds at its joint, in this order.
-_ELEMENT_STATES = (("two_mass", ("rotor_angle", "rotor_rate")),
+_ELEMENT_STATES = (("notch", ("notch", "notch_rate")),
+                   ("two_mass", ("rotor_angle", "rotor_rate")),
                    ("inductive", ("current", "current_integral")),
                    ("cable_hysteresis_on", ("cable_friction",)))
 #: The loop's outputs when any joint has an element (module docstring).
@@ -162,6 +173,9 @@ class PlantElements:
                 values[f"current_integral_{joint}"] = [0.0]
             if plant.cable_hysteresis_on:
                 values[f"cable_friction_{joint}"] = [0.0]
+            if plant.notch:   # at rest with no command
+                values[f"notch_{joint}"] = [0.0]
+                values[f"notch_rate_{joint}"] = [0.0]
         return values
 
     # -- composition ----------------------------------------------------------------
@@ -192,8 +206,9 @@ class PlantElements:
                 theta, speed = x[f"rotor_angle_{joint}"], x[f"rotor_rate_{joint}"]
             else:
                 theta, speed = q[k], dq[k]
-            electric = self._motor(plant, joint, value, x, tau[k], speed, rates) \
-                if plant.electrics else tau[k]
+            command = self._notch(joint, value, x, tau[k], rates) if plant.notch else tau[k]
+            electric = self._motor(plant, joint, value, x, command, speed, rates) \
+                if plant.electrics else command
             cogging = -value("cogging_amplitude") * ca.sin(
                 value("cogging_harmonic") * theta + value("cogging_phase")) \
                 if plant.cogging else ca.SX(0.0)
@@ -225,6 +240,20 @@ class PlantElements:
         return _Torques(joint=joint_torque,
                         outputs=[ca.vertcat(*outputs[name]) for name in OUTPUTS],
                         rates=rates, rotor_net=rotor_net)
+
+    @staticmethod
+    def _notch(joint: str, value, x, command, rates):
+        """The command through the drive's notch filter [N m]; its rates into ``rates``.
+
+        (s^2 + 2 d z w s + w^2) / (s^2 + 2 z w s + w^2) as x1' = x2,
+        x2' = u - w^2 x1 - 2 z w x2, y = u + 2 (d - 1) z w x2 (module docstring).
+        """
+        omega = 2 * math.pi * value("notch_frequency")
+        width, depth = value("notch_width"), value("notch_depth")
+        level, rate = x[f"notch_{joint}"], x[f"notch_rate_{joint}"]
+        rates[f"notch_{joint}"] = rate
+        rates[f"notch_rate_{joint}"] = command - omega ** 2 * level - 2 * width * omega * rate
+        return command + 2 * (depth - 1) * width * omega * rate
 
     @staticmethod
     def _motor(plant: JointPlant, joint: str, value, x, command, speed, rates):

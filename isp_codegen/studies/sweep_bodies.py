@@ -79,8 +79,8 @@ def drawn_gimbal(gimbal: GimbalDescription, tables: dict[str, Any], source: str
     data = {"name": gimbal.name, "description": gimbal.description,
             "stabilize": gimbal.stabilize, "los_axis": gimbal.los_axis,
             "gravity": gimbal.gravity,
-            "joint": [{"name": j.name, "axis": j.axis, **tables[JOINT_KEY][j.name]}
-                      for j in gimbal.joints]}
+            "joint": [{"name": j.name, "axis": j.axis, **j.plant.to_dict(),
+                       **tables[JOINT_KEY][j.name]} for j in gimbal.joints]}
     return gimbal_from_tables(json.loads(json.dumps(data)), source=source)
 
 
