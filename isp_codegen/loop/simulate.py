@@ -231,6 +231,13 @@ _CSV_MEANING = {
     "tau_step_ms": ("torque_step_ms", "Nm2", "N^2 m^2", "mean square of those steps' torque"),
     "tau_step_peak": ("torque_step_peak", "Nm", "N m", "largest |torque| over those steps"),
     "tau_step_tv": ("torque_step_tv", "Nm", "N m", "total variation of the torque over those steps"),
+    # The joints' plant (loop.plant_elements), logged when a joint of the gimbal has one.
+    "tau_electric": ("motor_torque", "Nm", "N m", "the motor's torque k_t i (the command, "
+                     "through the drive's notch, at a joint without electrics)"),
+    "tau_cogging": ("cogging_torque", "Nm", "N m", "cogging torque between rotor and stator"),
+    "tau_cable": ("cable_torque", "Nm", "N m", "the cable harness's torque on the body"),
+    "tau_joint": ("joint_torque", "Nm", "N m", "what the body receives at its joint from the "
+                  "motor side and the harness (its friction apart)"),
 }
 #: Components that are not joints: the base rates p, q, r about x, y, z of B,
 #: and the specific force's x, y, z of B.
