@@ -5,6 +5,10 @@
   roots of s^2 + c (1/J_m + 1/J_L) s + k (1/J_m + 1/J_L), at the outermost joint
   (stator on the base), a middle one (stator on a body that the rotor's reaction
   turns) and the innermost; ``isp analyze --json`` lists them.
+- Without friction, shaft damping or a motor torque on a still base, a gimbal of
+  two-mass joints keeps its energy (the bodies', the rotors' 1/2 J_m (a . w_P + theta')^2,
+  the shafts' 1/2 k (theta - q)^2) and its angular momentum about the base's joint axis:
+  the rotors' reactions and their axial momentum turning with the parents are right.
 - The camera's rate over the base's about that joint's axis is, with the bearing's
   viscous friction b the only link to the base,
   b / (J_L s + b + (c s + k) J_m s / (J_m s^2 + c s + k)): the isolation curve's
@@ -181,6 +185,59 @@ def test_two_mass_joints_resonate_at_the_closed_form_among_the_open_loop_poles(t
                                         plant.shaft_stiffness, plant.shaft_damping):
             nearest = poles[np.argmin(np.abs(poles - expected))]
             assert abs(nearest - expected) < POLE_RTOL * abs(expected), (joint, nearest, expected)
+
+
+#: RK4 at h = 1e-5 s over 0.05 s on modes up to 1.2e3 rad/s (h w = 0.012): the
+#: energy's drift is ~(h w)^5 per radian of the fastest mode, far below this.
+CONSERVED_RTOL = 1e-8
+
+
+def test_a_free_gimbal_of_two_mass_joints_keeps_its_energy_and_momentum(tmp_path, rng):
+    import casadi as ca
+
+    from isp_codegen.analysis.linearize import run_spec
+    from isp_codegen.gimbal.gimbal_file import AXES
+
+    model = _model(tmp_path, THREE.replace("shaft_damping = 2e-3", "shaft_damping = 0.0"))
+    spec = run_spec("none", default_config(model), model)
+    loop = ClosedLoop("none", gimbal=model)
+    n, joints = model.n, model.joints
+    q0, dq0 = rng.uniform(-0.6, 0.6, n), rng.uniform(-2, 2, n)
+    x = loop.initial_state(q0, spec.law_params, dq0)
+    for joint in joints:   # the rotors turning against their bodies: the shafts swing
+        start, _ = loop.state.offsets[f"rotor_rate_{joint}"]
+        x[start] += rng.uniform(-3, 3)
+    p = loop.parameter_vector(spec.bodies, spec.law_params, spec.options)
+
+    # Energy and momentum written from the model's statement, on CasADi symbols.
+    xs = ca.SX.sym("x", loop.state.size)
+    v = loop.state.split(xs)
+    bodies = {k: spec.bodies[k] for k in ("body_inertia", "mass", "com")}
+    zero3 = ca.DM.zeros(3)
+    kinetic = model.function("kinetic_energy")(q=v["q"], dq=v["dq"], w=zero3, **bodies)["T"]
+    angular = model.function("kinematics")(q=v["q"], dq=v["dq"], ddq=ca.DM.zeros(n), w=zero3,
+                                           dw=zero3)
+    potential = 0
+    plants = model.description.plants()
+    outer_rotor = 0
+    for k, (joint, plant) in enumerate(zip(joints, plants)):
+        w_parent = angular[f"w_{joints[k + 1]}"] if k + 1 < n else zero3
+        spin = ca.dot(ca.DM(AXES[model.description.state_joints[k].axis]), w_parent) \
+            + v[f"rotor_rate_{joint}"]
+        kinetic += 0.5 * plant.motor_inertia * spin ** 2
+        potential += 0.5 * plant.shaft_stiffness * (v[f"rotor_angle_{joint}"] - v["q"][k]) ** 2
+        if k == n - 1:
+            outer_rotor = plant.motor_inertia * spin
+    momentum = ca.jacobian(kinetic, v["dq"])[n - 1] + outer_rotor   # about the base's axis
+    figures = ca.Function("figures", [xs], [kinetic + potential, momentum])
+
+    still = np.zeros(9)
+    start = [float(value) for value in figures(x)]
+    for _ in range(5000):
+        x = np.array(loop.step(x, still, still, still, 1e-5, p)[0]).ravel()
+    end = [float(value) for value in figures(x)]
+    assert abs(end[0] - start[0]) < CONSERVED_RTOL * start[0]
+    assert abs(end[1] - start[1]) < CONSERVED_RTOL * np.abs(start[1]) + 1e-15
 
 
 def test_analyze_json_lists_the_resonance(tmp_path, capsys):

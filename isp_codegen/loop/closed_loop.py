@@ -51,6 +51,14 @@ its states integrated with the plant. Its parameters are blocks ``law.<name>`` o
 one entry per joint; a law that reads the time gets it as a state ``t`` (dt/dt = 1,
 which RK4 integrates exactly).
 
+The plant at each joint beyond its rigid body (``plant_elements``: a two-mass rotor and
+shaft, the motor's electrics with its current loop and bus voltage, cogging, the cable
+harness, the drive's notch) comes from the gimbal file's per-joint keys: the joints that
+set them get their states after ``q_ref`` and their parameters after the bodies, the
+controller's torque passes through them to the dynamics' tau, and their torques are
+logged after the other outputs. A gimbal whose joints set none composes nothing of it:
+its loop is the same graph as before.
+
 One RK4 step is a CasADi function of (x, the base motion at t, t + h/2, t + h,
 h, p), where p packs every parameter (gimbal, friction options, controller) so
 that changing a parameter never needs a new compile. The base motion at one
