@@ -17,7 +17,8 @@
   joint's poles at +-i sqrt((k_c + sigma) / J).
 - A motor with the electrics turns its joint up to the speed where the voltage-limited
   torque k_t (V - k_e w) / R meets the friction b w: w = k_t V / (R b + k_t k_e);
-  without inductance its torque is that bound at every instant on the way.
+  without inductance its torque is that bound at every instant on the way, and the run
+  health reports the drive at its bus voltage.
 - Cogging -A sin(N theta) on a joint turning at the rate r (the base yawing, the
   line of sight held still) is a torque at N r / (2 pi) Hz of amplitude A, which the
   controller's torque cancels.
@@ -336,6 +337,13 @@ def test_a_motor_at_speed_gives_at_most_kt_v_minus_ke_w_over_r(tmp_path):
     period = 2 * math.pi / plant.cogging_harmonic / _terminal_speed(model)
     mean = _mean_over_periods(run.t, speed, period)
     assert abs(mean / _terminal_speed(model) - 1) < SPEED_RTOL
+    # The run health says so: the drive at its bus the whole run, pan only.
+    from isp_codegen.results.health import assess
+
+    health = assess(run, gimbal=model)
+    assert health["joints"]["pan"]["at_voltage_share"] == 1.0
+    assert health["joints"]["tilt"]["at_voltage_share"] is None
+    assert [p["where"] for p in health["problems"] if p["kind"] == "motor_voltage"] == [["pan"]]
 
 
 def test_the_current_loop_saturates_at_the_bus_voltage(tmp_path):

@@ -407,7 +407,8 @@ def _run_chunk(library: HardwareLibrary, context, x: np.ndarray, knots, spec: Ru
 def _diverged(spec: RunSpec, loop: ClosedLoop, x_bad: np.ndarray, step_index: int):
     bad = []
     for name, value in loop.state.split(np.asarray(x_bad)).items():
-        bad += [f"{name}[{loop.joints[k]}]" for k in np.flatnonzero(~np.isfinite(value))]
+        bad += [f"{name}[{loop.joints[k]}]" if value.size == loop.n else f"{name}[{k}]"
+                for k in np.flatnonzero(~np.isfinite(value))]
     t = (step_index + 1) * spec.step
     return SimulationDiverged(
         f"the embedded {spec.controller} controller in the loop diverged at t = {t:.6g} s "
@@ -442,5 +443,6 @@ def _result(loop: ClosedLoop, log: RunLog, states: np.ndarray, spec: RunSpec,
     for name in (f for f in states.dtype.names if f not in _UNLOGGED_STATE):
         key = "q_ref_controller" if name == "q_ref" else name
         logged[key] = np.asarray(states[name], dtype=float).reshape(log.n, *states.dtype[name].shape)
+    plant = {name: ys[name] for name in loop.elements.output_names()}  # the joints' plant
     return log.result(loop, spec, metadata, xs, ys, logged,
-                      {"ddq_ref": ys["ddq_ref"], "tau_command": xs["tau_held"]})
+                      {"ddq_ref": ys["ddq_ref"], "tau_command": xs["tau_held"], **plant})

@@ -77,7 +77,9 @@ are its command and zeros): ``tau_electric`` the motor's torque k_t i (at a join
 without electrics, the command through the notch if any), ``tau_cogging``,
 ``tau_cable``, and ``tau_joint``,
 what the body receives at its joint from the motor side and the harness
-(tau_s + cable on a two-mass joint; motor + cogging + cable on a rigid one) [N m].
+(tau_s + cable on a two-mass joint; motor + cogging + cable on a rigid one) [N m];
+``voltage``, the winding's voltage v [V] (0 at a joint without electrics), +-V when the
+drive is at its bus (what the run health reports, :func:`bus_voltages`).
 """
 from __future__ import annotations
 
@@ -106,7 +108,7 @@ _ELEMENT_STATES = (("notch", ("notch", "notch_rate")),
                    ("inductive", ("current", "current_integral")),
                    ("cable_hysteresis_on", ("cable_friction",)))
 #: The loop's outputs when any joint has an element (module docstring).
-OUTPUTS = ("tau_electric", "tau_cogging", "tau_cable", "tau_joint")
+OUTPUTS = ("tau_electric", "tau_cogging", "tau_cable", "tau_joint", "voltage")
 
 
 @dataclass
@@ -117,6 +119,12 @@ class _Torques:
     outputs: list           # OUTPUTS, in order
     rates: dict             # state name -> rate, for the states that do not need ddq
     rotor_net: dict         # joint index -> the rotor's net torque [N m] (two-mass joints)
+
+
+def bus_voltages(gimbal) -> np.ndarray:
+    """Each joint's bus voltage V [V], state order; inf at a joint without electrics."""
+    return np.array([plant.bus_voltage if plant.electrics else math.inf
+                     for plant in gimbal.description.plants()])
 
 
 class PlantElements:
@@ -196,6 +204,7 @@ class PlantElements:
         """
         q, dq = x["q"], x["dq"]
         outputs = {name: [] for name in OUTPUTS}
+        voltages = {}
         rates, rotor_net = {}, {}
         reaction = ca.SX.zeros(self.n)
         for k, (joint, plant) in enumerate(zip(self.joints, self.plants)):
@@ -207,7 +216,7 @@ class PlantElements:
             else:
                 theta, speed = q[k], dq[k]
             command = self._notch(joint, value, x, tau[k], rates) if plant.notch else tau[k]
-            electric = self._motor(plant, joint, value, x, command, speed, rates) \
+            electric = self._motor(plant, joint, value, x, command, speed, rates, voltages) \
                 if plant.electrics else command
             cogging = -value("cogging_amplitude") * ca.sin(
                 value("cogging_harmonic") * theta + value("cogging_phase")) \
@@ -234,7 +243,8 @@ class PlantElements:
                     reaction += ca.jacobian(w_parent, dq).T @ on_parent
             else:
                 into_body = electric + cogging + cable
-            for name, torque in zip(OUTPUTS, (electric, cogging, cable, into_body)):
+            for name, torque in zip(OUTPUTS, (electric, cogging, cable, into_body,
+                                              voltages.get(joint, ca.SX(0.0)))):
                 outputs[name].append(torque)
         joint_torque = ca.vertcat(*outputs["tau_joint"]) + reaction
         return _Torques(joint=joint_torque,
@@ -256,15 +266,16 @@ class PlantElements:
         return command + 2 * (depth - 1) * width * omega * rate
 
     @staticmethod
-    def _motor(plant: JointPlant, joint: str, value, x, command, speed, rates):
+    def _motor(plant: JointPlant, joint: str, value, x, command, speed, rates, voltages):
         """The motor's torque k_t i for the command [N m]; the current loop's rates into
-        ``rates`` (module docstring)."""
+        ``rates``, the winding's voltage [V] into ``voltages`` (module docstring)."""
         resistance, kt = value("winding_resistance"), value("torque_constant")
         emf, bus = value("back_emf_constant") * speed, value("bus_voltage")
         wanted = command / kt
         if not plant.inductive:
             current = ca.fmin(ca.fmax(wanted, (-bus - emf) / resistance),
                               (bus - emf) / resistance)
+            voltages[joint] = resistance * current + emf
             return kt * current
         inductance = value("winding_inductance")
         bandwidth = 2 * math.pi * value("current_bandwidth")
@@ -275,6 +286,7 @@ class PlantElements:
         voltage = ca.fmin(ca.fmax(free, -bus), bus)
         rates[f"current_{joint}"] = (voltage - resistance * current - emf) / inductance
         rates[f"current_integral_{joint}"] = error + (voltage - free) / kp
+        voltages[joint] = voltage
         return kt * current
 
     def rates(self, torques: _Torques, x: dict, p: dict, ddq, w, dw) -> list:

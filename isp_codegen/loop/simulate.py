@@ -238,6 +238,7 @@ _CSV_MEANING = {
     "tau_cable": ("cable_torque", "Nm", "N m", "the cable harness's torque on the body"),
     "tau_joint": ("joint_torque", "Nm", "N m", "what the body receives at its joint from the "
                   "motor side and the harness (its friction apart)"),
+    "voltage": ("winding_voltage", "V", "V", "the motor winding's voltage (0 without electrics)"),
 }
 #: Components that are not joints: the base rates p, q, r about x, y, z of B,
 #: and the specific force's x, y, z of B.

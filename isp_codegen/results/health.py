@@ -59,6 +59,11 @@ the whole run):
   chattering. That is the law, not a fault of the run: it is listed once under
   ``notes`` (:data:`BY_DESIGN`), not among the problems; smc at its torque limit
   (a limit cycle) and any other controller's chattering stay problems.
+- ``at_voltage_share`` (only on a gimbal whose joints have the motor's electrics,
+  ``loop.plant_elements``): share of the samples whose winding voltage is at its bus,
+  |v_i| >= V_i (1 - :data:`AT_LIMIT_RTOL`) [-], None at a joint without electrics.
+  "motor_voltage" is a problem when it passes ``at_limit_share``: there the torque the
+  motor gives is bounded by k_t (V - k_e w) / R, not by the command.
 - Sampled loop (a controller sampled at a rate, with or without a computation
   delay): the largest |z| of the linearized loop sampled so
   (:func:`sampled_loop_check`), "sampled_loop" when it is unstable or near it.
@@ -230,9 +235,13 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
             "range_assumed": axis not in settings.joint_range_set,
         }
 
+    voltage = voltage_shares(result, keep, gimbal)
+    for axis, share in zip(axes, voltage or ()):
+        joints[axis]["at_voltage_share"] = share
     gains = _gains(result, gains_keep, settings, law_params if law_params is not None
                    else meta.get("controller_params", {}), axes)
     problems = _problems(controller, joints, gains, figures, settings, hf_cutoff, meta)
+    problems += voltage_problems(controller, joints, settings, gimbal)
     problems, notes = _by_design(problems, meta.get("controller"), joints)
     sampled_loop = sampled_loop_check(result, law_params, gimbal)
     problems += sampled_loop_problems(controller, sampled_loop)
@@ -256,6 +265,39 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
         "sampled_loop": sampled_loop,
         "effective_gains": effective,
     }
+
+
+def voltage_shares(result, keep: np.ndarray, gimbal) -> list[float | None] | None:
+    """Per joint, the share of the kept samples whose motor winding is at its bus voltage;
+    None for a gimbal without the motor's electrics (or a run that did not log them)."""
+    extras = getattr(result, "extras", None) or {}
+    if gimbal is None or "voltage" not in extras:
+        return None
+    from ..loop.plant_elements import bus_voltages
+
+    bus = bus_voltages(gimbal)
+    if not np.isfinite(bus).any():
+        return None
+    volts = np.abs(np.asarray(extras["voltage"], dtype=float))[keep]
+    return [float(np.mean(volts[:, k] >= bus[k] * (1 - AT_LIMIT_RTOL)))
+            if math.isfinite(bus[k]) else None for k in range(len(bus))]
+
+
+def voltage_problems(controller: str, joints: dict, settings, gimbal) -> list[dict[str, Any]]:
+    """"motor_voltage": the joints whose motor is at its bus voltage more than
+    ``at_limit_share`` of the time."""
+    hit = [a for a, j in joints.items() if (j.get("at_voltage_share") or 0) > settings.at_limit_share]
+    if not hit:
+        return []
+    from ..loop.plant_elements import bus_voltages
+
+    bus = dict(zip(joints, bus_voltages(gimbal)))
+    parts = [f"{a} {_pct(joints[a]['at_voltage_share'])} of the time at its {bus[a]:g} V bus"
+             for a in hit]
+    return [{"kind": "motor_voltage", "controller": controller, "where": hit,
+             "message": f"{controller}: motor at its voltage limit: " + "; ".join(parts)
+             + f", where the torque it gives is k_t (V - k_e w) / R at its speed w, not the "
+               f"command [health.at_limit_share = {_pct(settings.at_limit_share)}]"}]
 
 
 def joint_ranges(settings, joints: tuple[str, ...], gimbal=None) -> dict[str, tuple[float, float]]:
