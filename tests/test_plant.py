@@ -244,12 +244,27 @@ def test_a_free_gimbal_of_two_mass_joints_keeps_its_energy_and_momentum(tmp_path
 def test_analyze_json_lists_the_resonance(tmp_path, capsys):
     model = _model(tmp_path, THREE)
     assert main(["analyze", "--controller", "none", "--gimbal", str(model.spec), "--json"]) == 0
-    poles = np.array([complex(*p) for p in
-                      json.loads(capsys.readouterr().out)["controllers"]["none"]["poles"]])
+    payload = json.loads(capsys.readouterr().out)["controllers"]["none"]
+    poles = np.array([complex(*p) for p in payload["poles"]])
     az = model.description.joints[0]
     expected = math.sqrt(az.plant.shaft_stiffness * (1 / az.plant.motor_inertia
                                                        + 1 / _loads(model)[-1]))
     assert np.min(np.abs(poles - 1j * expected)) < POLE_RTOL * expected
+    # ... and names each joint's passive mode (no loop: no crossover to be inside).
+    modes = payload["structural_modes"]
+    assert set(modes) == set(model.joints)
+    assert abs(modes["az"]["passive_hz"] * 2 * math.pi / expected - 1) < 1e-12
+    assert modes["az"]["inside_bandwidth"] is False
+
+
+def test_analyze_says_when_a_shaft_mode_is_inside_the_loops_bandwidth(tmp_path):
+    from isp_codegen.analysis.report import analyze
+
+    model = _model(tmp_path, PAN_TILT)
+    mode = analyze(["pid"], gimbal=model)["controllers"]["pid"]["structural_modes"]["pan"]
+    assert mode["crossover_hz"] > mode["passive_hz"] and mode["inside_bandwidth"]
+    paper = analyze(["pid"])["controllers"]["pid"]
+    assert "structural_modes" not in paper
 
 
 def _pan_isolation(model: GimbalModel, s: np.ndarray) -> np.ndarray:

@@ -63,6 +63,22 @@ def analyze_controller(controller: str, config, plant: str | None = None,
     }
     if controller_info(controller).sliding:
         out["equivalent_gains"] = equivalent_gains(controller, spec.law_params, linear.joints)
+    modes = structural_modes(spec, out["margins"])
+    if modes:   # only a gimbal with a two-mass joint (``loop.plant_elements``)
+        out["structural_modes"] = modes
+    return out
+
+
+def structural_modes(spec, margins: dict[str, Any]) -> dict[str, Any]:
+    """Each two-mass joint's passive shaft mode [Hz] beside the loop's crossover there,
+    and whether the mode lies inside the loop's bandwidth (below its crossover)."""
+    from ..loop.plant_elements import shaft_modes
+
+    out = {}
+    for joint, hz in shaft_modes(spec.gimbal_model, spec.bodies).items():
+        crossover = margins.get(joint, {}).get("crossover_hz")
+        out[joint] = {"passive_hz": hz, "crossover_hz": crossover,
+                      "inside_bandwidth": crossover is not None and hz < crossover}
     return out
 
 
@@ -143,5 +159,11 @@ def format_analysis(payload: dict[str, Any]) -> str:
                 elif name == "smc":
                     text += f"; plus {g['switching_nm']:.3g} N m sign(s): no linear region"
                 lines.append(text)
+        for joint, mode in c.get("structural_modes", {}).items():
+            where = (f"inside the loop's bandwidth (crossover {mode['crossover_hz']:.4g} Hz): "
+                     "the loop must not reach it" if mode["inside_bandwidth"] else
+                     f"crossover {_fmt(mode['crossover_hz'], '.4g')} Hz")
+            lines.append(f"  shaft mode of {joint}: {mode['passive_hz']:.4g} Hz passive "
+                         f"(sqrt(k (1/J_motor + 1/J_load))), {where}")
         lines.append("")
     return "\n".join(lines)

@@ -127,6 +127,35 @@ def bus_voltages(gimbal) -> np.ndarray:
                      for plant in gimbal.description.plants()])
 
 
+def shaft_modes(gimbal, bodies: dict | None = None, q=None) -> dict[str, float]:
+    """Each two-mass joint's passive shaft mode sqrt(k (1/J_m + 1/J_load)) / (2 pi) [Hz].
+
+    J_load = 1 / (a^T J M^-1 J^T a): the inertia the body presents to a torque about
+    its axis a with the other joints free (J = d w_body / d dq, M the mass matrix at
+    joint angles ``q``, default 0; ``bodies``: the body parameters, default the file's).
+    Where M is diagonal it is M_kk.
+    """
+    n = gimbal.n
+    q = np.zeros(n) if q is None else np.asarray(q, float)
+    bodies = bodies or gimbal.body_parameters()
+    inverse = np.linalg.inv(gimbal.mass_matrix(q, bodies))
+    kinematics = gimbal.function("kinematics")
+    zero = np.zeros(3)
+    modes = {}
+    for k, (joint, plant) in enumerate(zip(gimbal.joints, gimbal.description.plants())):
+        if not plant.two_mass:
+            continue
+        jacobian = np.column_stack([
+            np.array(kinematics(q=q, dq=np.eye(n)[:, j], ddq=np.zeros(n), w=zero,
+                                dw=zero)[f"w_{joint}"]).ravel() for j in range(n)])
+        # a in the body's frame: the axis is fixed in the parent and the body turns about it
+        torque = jacobian.T @ gimbal.axes()[k]
+        load = 1.0 / float(torque @ inverse @ torque)
+        modes[joint] = math.sqrt(plant.shaft_stiffness * (1 / plant.motor_inertia + 1 / load)) \
+            / (2 * math.pi)
+    return modes
+
+
 class PlantElements:
     """The plant elements of one gimbal's joints (see the module docstring).
 
