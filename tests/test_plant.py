@@ -241,6 +241,54 @@ def test_a_free_gimbal_of_two_mass_joints_keeps_its_energy_and_momentum(tmp_path
     assert abs(end[1] - start[1]) < CONSERVED_RTOL * np.abs(start[1]) + 1e-15
 
 
+#: A three-joint chain with products of inertia: M is not diagonal at q = 0.
+SKEW = """
+name = "skew"
+stabilize = "attitude"
+
+[[joint]]
+name = "pan"
+axis = "z"
+inertia = [7e-3, 6e-3, 9e-3, 4e-4, -3e-4, 2e-4]
+motor_inertia = 3e-4
+shaft_stiffness = 400.0
+
+[[joint]]
+name = "roll"
+axis = "x"
+inertia = [3e-3, 2.5e-3, 2e-3, 2e-4, 1e-4, -3e-4]
+motor_inertia = 1.5e-4
+shaft_stiffness = 150.0
+
+[[joint]]
+name = "tilt"
+axis = "y"
+inertia = [6e-4, 9e-4, 5e-4, 5e-5, -4e-5, 6e-5]
+motor_inertia = 5e-5
+shaft_stiffness = 60.0
+"""
+#: Each mode alone against the coupled three: M's off-diagonal entries (~2 % of the
+#: diagonal) couple them at second order, ~1e-5 here.
+COUPLED_RTOL = 1e-4
+
+
+def test_with_cross_coupled_bodies_j_load_is_the_inertia_the_body_presents(tmp_path):
+    """J_load = 1 / (a^T J M^-1 J^T a): at q = 0 body k turns with its own joint and
+    those between it and the base (state order k, k+1, ..., n-1), about their axes in B,
+    so J^T a has the entries a_j . a_k of those and 0 for the others."""
+    from isp_codegen.gimbal.gimbal_file import AXES
+
+    model = _model(tmp_path, SKEW)
+    inverse = np.linalg.inv(model.mass_matrix(np.zeros(model.n)))
+    axes = [np.array(AXES[j.axis], float) for j in model.description.state_joints]
+    poles = linearize_config("none", default_config(model), model).poles
+    for k, plant in enumerate(model.description.plants()):
+        torque = np.array([axes[j] @ axes[k] if j >= k else 0.0 for j in range(model.n)])
+        load = 1 / (torque @ inverse @ torque)
+        expected = math.sqrt(plant.shaft_stiffness * (1 / plant.motor_inertia + 1 / load))
+        assert np.min(np.abs(poles - 1j * expected)) < COUPLED_RTOL * expected
+
+
 def test_analyze_json_lists_the_resonance(tmp_path, capsys):
     model = _model(tmp_path, THREE)
     assert main(["analyze", "--controller", "none", "--gimbal", str(model.spec), "--json"]) == 0
