@@ -69,6 +69,14 @@ inside a step where a g crosses zero, switches the modes there and integrates th
 rest of the step. The outputs then carry ``friction`` too, each joint's friction
 torque beside its viscous one [N m].
 
+The plant at each joint beyond its rigid body (``plant_elements``: a two-mass rotor and
+shaft, the motor's electrics with its current loop and bus voltage, cogging, the cable
+harness, the drive's notch) comes from the gimbal file's per-joint keys: the joints that
+set them get their states after ``q_ref`` and their parameters after the bodies, the
+controller's torque passes through them to the dynamics' tau, and their torques are
+logged after the other outputs. A gimbal whose joints set none composes nothing of it:
+its loop is the same graph as before.
+
 One RK4 step is a CasADi function of (x, the base motion at t, t + h/2, t + h,
 h, p), where p packs every parameter (gimbal, friction options, controller) so
 that changing a parameter never needs a new compile. The base motion at one
@@ -120,6 +128,7 @@ from ..laws import Law, LawParams
 from ..params import PLANTS, AfsmcParams, PidGains
 from .integrate import rk4_average, rk4_step
 from .law_inputs import LawInputs, evaluate
+from .plant_elements import PlantElements
 from .rewrite import SplitStep, split_step
 from .run_spec import LoopOptions
 
@@ -306,8 +315,12 @@ class ClosedLoop:
         clock = [Block("t", 1)] if self.uses_time else []
         # The friction states before the held torque: the linearization's held loop is
         # this loop's state with tau_held appended.
-        self.state = Layout([Block("q", n), Block("dq", n), Block("q_ref", n), *law_states,
-                             *friction_states, *held, *clock])
+        #: The motor, shaft, cogging and cable of the joints whose file sets them
+        #: (``plant_elements``); inactive on today's ideal joints, which it leaves alone.
+        self.elements = PlantElements(gimbal)
+        plant_states = [Block(name, 1) for name in self.elements.state_names()]
+        self.state = Layout([Block("q", n), Block("dq", n), Block("q_ref", n), *plant_states,
+                             *law_states, *friction_states, *held, *clock])
         self.law_state_names = [b.name for b in law_states]
         sample = [Block("sample_time", 1)] if sampled else []   # [s]
         if self.written:
@@ -319,11 +332,14 @@ class ClosedLoop:
             # lag's rate [rad/s]
             law_params, sample, common = [], [Block("motor_rate", 1)], common[:1]
         friction_params = [] if friction_plain else _friction_params(n)
-        self.params = Layout(_body_params(n) + friction_params + common + law_params + sample)
+        plant_params = [Block(name, 1) for name in self.elements.param_names()]
+        self.params = Layout(_body_params(n) + friction_params + plant_params + common
+                             + law_params + sample)
         extras = [Block("s", n), Block("u_f", n)] if info.sliding and not hardware else []
         extras += [] if friction_plain else [Block("friction", n)]
+        plant_outputs = [Block(name, n) for name in self.elements.output_names()]
         self.outputs = Layout([Block("tau", n), Block("dq_ref", n), Block("ddq_ref", n),
-                               *extras])
+                               *extras, *plant_outputs])
         self.los_rates = gimbal.function("los_rates")
         if self.friction_models != ("sign",) * n and plant == "simplified":
             raise ValueError(f"the simplified plant (Eq. 12) has sign() friction only; the "
@@ -420,22 +436,34 @@ class ClosedLoop:
             dz = [ca.SX.zeros(v.shape) for v in dz] + [ca.SX.zeros(n)]
         if self.uses_time:
             dz = [*dz, ca.SX(1.0)]
+        # The command through the joints' motors, shafts, cogging and cables (none: tau).
+        elements = self.elements.torques(x, p, tau, motion[W_SLICE], motion[DW_SLICE]) \
+            if self.elements.active else None
+        joint_tau = tau if elements is None else elements.joint
+        plant_extras = [] if elements is None else elements.outputs
+
+        def plant_rates(ddq):
+            return [] if elements is None else \
+                self.elements.rates(elements, x, p, ddq, motion[W_SLICE], motion[DW_SLICE])
+
         if "friction" not in self.outputs.offsets:  # every joint "sign": the loop as it was
             smooth = p["friction_smoothing"]
             # Smooth Coulomb friction is added as a torque with the plant's own Coulomb
             # term switched off: -F tanh(dq/eps) in place of -F sign(dq).
             smoothing_on = smooth > 0
             smooth_friction = -p["coulomb"] * ca.tanh(x["dq"] / ca.fmax(smooth, 1e-300))
-            plant_tau = tau + ca.if_else(smoothing_on, smooth_friction, ca.DM.zeros(n))
+            plant_tau = joint_tau + ca.if_else(smoothing_on, smooth_friction, ca.DM.zeros(n))
             plant_coulomb = ca.if_else(smoothing_on, ca.DM.zeros(n), p["coulomb"])
             ddq = self._plant(x, p, motion, plant_tau, plant_coulomb)
-            rhs = ca.vertcat(x["dq"], ddq, los["dq"], *dz)
-            outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras)
+            rhs = ca.vertcat(x["dq"], ddq, los["dq"], *plant_rates(ddq), *dz)
+            outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras, *plant_extras)
             return rhs, outputs, ca.DM.ones(n), ca.DM.zeros(n)
-        dq_rate, ddq, friction, dfriction, g, hold = self._friction_plant(x, p, motion, tau)
+        dq_rate, ddq, friction, dfriction, g, hold = self._friction_plant(x, p, motion,
+                                                                          joint_tau)
         laws = len(self.law_state_names)   # the friction states follow the law's
-        rhs = ca.vertcat(dq_rate, ddq, los["dq"], *dz[:laws], *dfriction, *dz[laws:])
-        outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras, friction)
+        rhs = ca.vertcat(dq_rate, ddq, los["dq"], *plant_rates(ddq), *dz[:laws], *dfriction,
+                         *dz[laws:])
+        outputs = ca.vertcat(tau, los["dq"], los["ddq"], *extras, friction, *plant_extras)
         return rhs, outputs, g, hold
 
     def _friction_plant(self, x, p, motion, tau):
@@ -611,6 +639,7 @@ class ClosedLoop:
                       torque_limit=options.torque_limit)
         if "breakaway" in self.params.offsets:
             values.update(self.friction_parameters(values["coulomb"]))
+        values.update(self.elements.parameter_values())
         if self.hardware:
             values["motor_rate"] = [motor_rate]
             return self.params.pack(values)
@@ -673,7 +702,8 @@ class ClosedLoop:
         """
         n = self.n
         dq0 = np.zeros(n) if dq0 is None else dq0
-        values = {"q": q0, "dq": dq0, "q_ref": q0}
+        values = {"q": q0, "dq": dq0, "q_ref": q0,
+                  **self.elements.initial_values(np.asarray(q0, float), np.asarray(dq0, float))}
         if self.friction_events:  # slipping the way each joint moves; at rest, stuck (the
             # driver releases at once a joint whose holding torque exceeds F_s)
             values["friction_mode"] = np.where(
