@@ -11,7 +11,7 @@ import pytest
 
 from isp_codegen import cli
 from isp_codegen.analysis.equivalent import equivalent_gains, fuzzy_linear_region
-from isp_codegen.analysis.linearize import linearize_config
+from isp_codegen.analysis.linearize import linearize, linearize_config, run_spec
 from isp_codegen.analysis.margins import joint_margins
 from isp_codegen.analysis.rk4 import (
     RK4_REAL_LIMIT,
@@ -22,6 +22,8 @@ from isp_codegen.analysis.rk4 import (
 from isp_codegen.analysis.stability import StepWarning
 from isp_codegen.config import Config, config_from_dict
 from isp_codegen.errors import SimulationDiverged
+from isp_codegen.gimbal.gimbal_file import PRESET_DIR
+from isp_codegen.gimbal.gimbal_model import gimbal_model
 from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import motion_from_spec
 from isp_codegen.params import AXES
@@ -433,3 +435,35 @@ def test_s_zero_above_every_peak_is_saturated():
     breakpoints = np.array([-7, -6, -5, -4, -3, -2, -1.0])
     region = fuzzy_linear_region(breakpoints, np.arange(5.0))
     assert region == {"slope": 0.0, "region": None, "saturation": [-6.0, -2.0]}
+
+
+#: The passive tilt body's pole against its closed form: the same linear equation, only
+#: rounding differs.
+INVERTED_POLE_RTOL = 1e-9
+
+
+def test_a_loop_unstable_in_itself_is_not_blamed_on_the_step(tmp_path):
+    """pan-tilt's tilt body with its centre of mass d = 2 mm above the axis, no torque
+    (``none``): J s^2 + D s - m g d = 0, J = Iyy + m d^2, has a root in the right half
+    plane, which no step makes stable; the warning names that pole and blames no step."""
+    text = (PRESET_DIR / "pan-tilt.toml").read_text()
+    text = text.replace("com = [5e-4, 0.0, 2e-4]", "com = [0.0, 0.0, -2e-3]")
+    text = text.replace("inertia = [2.1e-4, 3.97e-4, 3.97e-4, 0.0, -4e-6, 0.0]",
+                        "inertia = [2.1e-4, 3.97e-4, 3.97e-4, 0.0, 0.0, 0.0]")
+    path = tmp_path / "top-heavy.toml"
+    path.write_text(text)
+    m, d, g, iyy, viscous = 0.35, 2e-3, 9.81, 3.97e-4, 2e-3
+    assert "mass = 0.35" in text and "viscous = 2e-3" in text and "gravity = 9.81" in text
+    inertia = iyy + m * d ** 2
+    pole = (-viscous + math.sqrt(viscous ** 2 + 4 * inertia * m * g * d)) / (2 * inertia)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        simulate("none", motion_from_spec("sine"), 0.05, gimbal=str(path))
+    messages = [str(w.message) for w in caught if issubclass(w.category, StepWarning)]
+    assert len(messages) == 1 and "unstable at the start" in messages[0]
+    assert "smaller --step" not in messages[0] and "not the step" in messages[0]
+    reported = float(messages[0].split("(pole ")[1].split("+")[0])
+    assert reported == pytest.approx(pole, rel=1e-3)   # printed to 4 digits
+    model = gimbal_model(str(path))
+    poles = linearize(run_spec("none", config_from_dict({}, gimbal=model), model)).poles
+    assert max(p.real for p in poles) == pytest.approx(pole, rel=INVERTED_POLE_RTOL)

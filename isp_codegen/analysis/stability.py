@@ -129,6 +129,16 @@ def check_step(spec, q0) -> StabilityLimits:
         if len(_CHECKED) >= _CHECKED_MAX:
             _CHECKED.clear()
         _CHECKED[key] = limits
+    if limits.limiting_pole is not None and limits.max_stable_rk4_step_s == 0.0:
+        # A pole in the right half plane: the loop itself grows (a body above its joint
+        # with no torque to hold it, say); no step or sample rate makes it stable.
+        pole = limits.limiting_pole
+        warnings.warn(
+            f"{controller}: the linearized loop is unstable at the start (pole "
+            f"{pole.real:.4g}{pole.imag:+.4g}j rad/s, growing e-fold in {1 / pole.real:.3g} s): "
+            f"the gimbal and its controller, not the step, make it grow (see `isp analyze`)",
+            StepWarning, stacklevel=3)
+        return limits
     if sample_period is None:
         limit, what = limits.max_stable_rk4_step_s, f"the RK4 step h = {step:g} s"
         value, advice = step, "use a smaller --step"
