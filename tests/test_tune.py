@@ -282,3 +282,30 @@ def test_differential_evolution_sizes_its_population_to_the_budget(monkeypatch):
     monkeypatch.setattr(tune_module, "Objective", _FlatObjective)
     result = tune("pid", None, 1.0, Config(), method="de", budget=37, seed=1)
     assert result.evaluations == 37
+
+
+def test_an_unwritable_output_is_refused_before_the_runs(tmp_path, capsys, monkeypatch):
+    """--out onto a folder in the way stops at once (exit 2, one line naming it), not
+    after the budget's runs; the default out/ folder is made."""
+    import isp_codegen.analysis.tune as tune_module
+
+    flown = []
+
+    class Flown(Exception):
+        """The stand-in tuner was reached: every check before it passed."""
+
+    def stand_in(*args, **kwargs):
+        flown.append(args)
+        raise Flown
+
+    monkeypatch.setattr(tune_module, "tune", stand_in)
+    (tmp_path / "in_the_way.toml").mkdir()
+    status = cli.main(["tune", "--controller", "pid", "--motion", "sine", "--duration", "0.1",
+                       "--out", str(tmp_path / "in_the_way.toml")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and flown == []
+    assert len(err) == 1 and "in_the_way.toml: is a directory" in err[0]
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(Flown):
+        cli.main(["tune", "--controller", "pid", "--motion", "sine", "--duration", "0.1"])
+    assert (tmp_path / "out").is_dir() and len(flown) == 1

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..config_toml import default_toml
 from ..errors import UserError
-from ..files import write_text_atomic
+from ..files import check_target, ensure_folder, write_text_atomic
 from .controller_option import add_controller_argument
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
 
@@ -65,6 +65,11 @@ def run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("out") / f"tuned_{args.controller}.toml"
     if out.suffix.lower() != ".toml":
         raise UserError(f"{out}: --out must end in .toml")
+    # Refuse an unwritable output before the runs, not after them (the folder made, as
+    # compare's --out is).
+    ensure_folder(out.parent)
+    for path in (out, out.with_suffix(".json"), out.with_name(out.stem + "_history.png")):
+        check_target(path)
     motion = motion_from_spec(args.motion, config)
     require_duration(motion, args.duration)
     motion = RatesMemo(motion)  # every run flies the same grid
