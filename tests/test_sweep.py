@@ -193,6 +193,39 @@ def test_a_sweep_writes_its_table_summary_and_figure(finished):
         timing["flying_s"] * 2 / 12 - timing["run_s_mean"], rel=1e-9, abs=1e-12)
 
 
+def test_each_controllers_first_run_carries_its_step_convergence(finished):
+    """summary.json's step_convergence: each controller's first run flown again at half
+    the step, its MAE's change the one an independent pair of runs gives (the run's
+    config printed by --config-of, flown at h and h/2 with the log at the same instants)."""
+    from isp_codegen.loop.simulate import simulate
+    from isp_codegen.motion import motion_from_spec
+    from isp_codegen.results.metrics import compute_metrics
+    from isp_codegen.studies.convergence import relative_change
+    from isp_codegen.studies.sweep import plan, run_config
+
+    path, out, outcome = finished
+    summary = json.loads((out / "summary.json").read_text())
+    sweep = load_sweep(path)
+    firsts = {}
+    for r in plan(sweep):
+        firsts.setdefault(r.controller, r.run)
+    assert set(summary["step_convergence"]) == {"afsmc", "pid"} == set(outcome.convergence)
+    for controller, run in firsts.items():
+        conv = summary["step_convergence"][controller]
+        assert conv["run"] == run and conv["status"] == "ok"
+        config = run_config(sweep, run)
+        motion = motion_from_spec("boat", config)
+        h, every = config.simulation.step, config.simulation.log_every
+        coarse = compute_metrics(simulate(controller, motion, 0.2, config, step=h,
+                                          log_every=every), skip=sweep.skip)
+        fine = compute_metrics(simulate(controller, motion, 0.2, config, step=h / 2,
+                                        log_every=2 * every), skip=sweep.skip)
+        for joint in ("roll", "pitch", "yaw"):
+            assert conv["mae"][joint] == pytest.approx(
+                relative_change(fine["mae"][joint], coarse["mae"][joint]),
+                rel=REPRODUCE_RTOL, abs=1e-15), (controller, joint)
+
+
 def test_the_parquet_table_is_the_csv_table(finished):
     pq = pytest.importorskip("pyarrow.parquet")
     _, out, _ = finished

@@ -70,7 +70,23 @@ def run(args: argparse.Namespace) -> int:
         print(sensitivity_table(outcome.sensitivity))
     print(f"{outcome.done} of {outcome.total} runs in {args.out / 'runs.csv'}"
           + (f"; {outcome.failed} did not finish (see status)" if outcome.failed else ""))
+    if outcome.convergence:
+        _report_convergence(outcome.convergence)
     return 1 if outcome.failed else 0
+
+
+def _report_convergence(convergence: dict) -> None:
+    """Each controller's first run against half its step: the table's lines, and a warning
+    for figures past the tolerance (``studies.convergence``)."""
+    from ..studies.convergence import convergence_lines, counted_problem
+    from .common import warn_problems
+
+    flown = {f"{c} (run {v['run']})": {"convergence": v} for c, v in convergence.items()
+             if v.get("status") != "not_flown"}
+    for line in convergence_lines(flown):
+        print(line)
+    found = [counted_problem(name, row["convergence"]) for name, row in flown.items()]
+    warn_problems([f["message"] for f in found if f is not None])
 
 
 def _check_run(sweep, run: int, flag: str) -> None:

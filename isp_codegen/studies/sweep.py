@@ -610,6 +610,54 @@ class Task:
     joints: dict[str, Any] = field(default_factory=dict)
 
 
+def task_spec(task: Task):
+    """(RunSpec, motion, Config, GimbalModel) of one task's run."""
+    from ..gimbal.gimbal_model import gimbal_model
+    from ..loop.run_spec import RunSpec
+    from ..motion import motion_from_spec
+
+    model = gimbal_model(None) if task.gimbal is None else \
+        bodies.flown_model(task.gimbal, task.free, task.gimbal_hash)
+    config = config_from_dict(task.config, source=f"run {task.run.run}", gimbal=model)
+    drawn = None
+    if task.joints:
+        drawn = bodies.drawn_gimbal(model.description, task.joints,
+                                    source=f"run {task.run.run}").parameters()
+    motion = motion_from_spec(task.motion, config)
+    spec = RunSpec.build(task.run.controller, config, duration=task.duration, motion=motion,
+                         gimbal=model, bodies=drawn)
+    return spec, motion, config, model
+
+
+def step_convergence(sweep: Sweep) -> dict[str, Any]:
+    """Each controller's first run (its first grid point and draw) flown at its step and
+    at half of it (``studies.convergence.step_convergence``, over ``[health]
+    convergence_window``): {controller: convergence} ({} when ``[health]
+    step_convergence`` is off). One run per controller stands for the sweep: its runs
+    share the step, and checking every one would double the sweep's cost."""
+    from ..errors import SimulationDiverged
+    from ..loop.simulate import fly
+    from .convergence import step_convergence as run_convergence
+
+    out: dict[str, Any] = {}
+    first = {}
+    for task in tasks(sweep):
+        first.setdefault(task.run.controller, task)
+    for controller, task in first.items():
+        try:
+            spec, motion, config, model = task_spec(task)
+            if not config.health.step_convergence:
+                continue
+            result = fly(spec, motion)
+        except (SimulationDiverged, UserError) as exc:
+            out[controller] = {"run": task.run.run, "status": "not_flown", "message": str(exc)}
+            continue
+        out[controller] = {"run": task.run.run, **run_convergence(
+            spec, motion, result, config.health, skip=task.skip,
+            hf_cutoff=config.metrics.hf_cutoff, gimbal=model)}
+    return out
+
+
 def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
     """Fly one run (on a worker): its row of runs.csv, and the wall and CPU seconds it
     took there (the two differ when the worker shares its core).
@@ -617,10 +665,7 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
     The compiled loop comes from this process's backends (compiled or loaded from
     the disk cache once per worker and controller, then reused).
     """
-    from ..gimbal.gimbal_model import gimbal_model
-    from ..loop.run_spec import RunSpec
     from ..loop.simulate import fly
-    from ..motion import motion_from_spec
     from ..results.metrics import compute_metrics
 
     start, cpu_start = time.perf_counter(), time.thread_time()
@@ -629,16 +674,7 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
     for key, value in task.values.items():
         row.update(_components(key, value))
     try:
-        model = gimbal_model(None) if task.gimbal is None else \
-            bodies.flown_model(task.gimbal, task.free, task.gimbal_hash)
-        config = config_from_dict(task.config, source=f"run {task.run.run}", gimbal=model)
-        drawn = None
-        if task.joints:
-            drawn = bodies.drawn_gimbal(model.description, task.joints,
-                                        source=f"run {task.run.run}").parameters()
-        motion = motion_from_spec(task.motion, config)
-        spec = RunSpec.build(task.run.controller, config, duration=task.duration, motion=motion,
-                             gimbal=model, bodies=drawn)
+        spec, motion, config, model = task_spec(task)
         result = fly(spec, motion)
         metrics = compute_metrics(result, skip=task.skip, hf_cutoff=config.metrics.hf_cutoff,
                                   gimbal=model)
@@ -826,6 +862,7 @@ def summarize(sweep: Sweep, records: list[dict[str, Any]]) -> dict[str, Any]:
                             "controllers": group([r for r in records if r["grid_point"] == g])}
                            for g, point in enumerate(sweep.grid_points)]
     summary["sweep"] = sweep.describe()
+    summary["step_convergence"] = step_convergence(sweep)
     return summary
 
 
@@ -934,6 +971,8 @@ class Outcome:
     timing: dict[str, Any]
     #: summary.json's "sensitivity" (None until every run is in).
     sensitivity: dict[str, Any] | None = None
+    #: summary.json's "step_convergence" (None until every run is in).
+    convergence: dict[str, Any] | None = None
 
 
 def default_workers() -> int:
@@ -1025,11 +1064,11 @@ def _run_in_folder(sweep, out_dir, table, sweep_json, scheduler, workers, client
     wall = time.perf_counter() - start
     written = [table.path, sweep_json]
     records = table.records()
-    ranked = None
+    ranked = convergence = None
     if len(table.rows) == total:
         table.rewrite_in_order()
         summary = summarize(sweep, records)
-        ranked = summary["sensitivity"]
+        ranked, convergence = summary["sensitivity"], summary["step_convergence"]
         written.append(write_text_atomic(out_dir / "summary.json", json.dumps(
             json_safe(summary), indent=2) + "\n"))
         written.append(plot_mae(sweep, records, out_dir / "mae_distributions.png"))
@@ -1057,7 +1096,8 @@ def _run_in_folder(sweep, out_dir, table, sweep_json, scheduler, workers, client
         written.append(write_text_atomic(out_dir / "timing.json",
                                          json.dumps(json_safe(timing), indent=2) + "\n"))
     failed = sum(r["status"] != "ok" for r in records)
-    return Outcome(len(todo), len(table.rows), total, failed, written, timing, ranked)
+    return Outcome(len(todo), len(table.rows), total, failed, written, timing, ranked,
+                   convergence)
 
 
 def _fly_on_dask(*args) -> int:
