@@ -1,0 +1,581 @@
+"""The grey-box fit of a gimbal's joint parameters and the torque's delay to a bench log.
+
+The model is the gimbal's own derived dynamics (its generated ``mass_matrix`` and
+``generalized_forces``): with the applied torque the logged command delayed by
+``d`` and held for a sample (a digital loop's zero-order hold, which is half a
+sample of delay more),
+
+    tau(t - d - T/2) = M(q; theta) ddq - h(q, dq, w, dw, f; theta)|tau=0
+
+for every joint, where theta holds the fitted parameters: per joint the moment of
+its body about its own axis (the body tensor's other entries kept), viscous D and
+Coulomb F friction. The right side is affine in theta (M and h are linear in the
+inertia components and in D, F), so for each delay the fit is a linear least-squares
+problem, whose regressor CasADi gives exactly (the Jacobian of the generated
+functions); the delay is found by minimizing the profiled residual, and the
+covariance of (theta, d) comes from the Jacobian of the whole residual.
+
+Derivatives of the encoder angles come from a zero-phase low-pass filter L
+(Butterworth, forward and backward) and five-point differences. The same filter is
+applied to each side: ddq and dq enter as L applied to q, the logged torque as
+L[tau], and each nonlinear term (sign(dq), the Coriolis and gravity terms) is
+computed from the filtered angles and then filtered again, so that both sides see
+L alike and the filter's gain within the band cancels.
+
+Samples where a joint turns slowly are left out of its equation (Coulomb friction
+there is stiction, which the model's F sign(dq) does not describe), and so are those
+within the filter's memory of them; a saturated torque is left out likewise.
+
+The 95% intervals use a heteroscedasticity- and autocorrelation-consistent
+(Newey-West) covariance: the residual of a filtered equation is coloured, and
+ordinary least squares would give intervals far too narrow.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from scipy import signal
+from scipy.interpolate import CubicSpline
+from scipy.optimize import minimize_scalar
+from scipy.stats import chi2
+
+from ..errors import UserError
+from .bench_log import BenchLog
+
+#: What ``--fit`` may name, and what it fits by default.
+FIT_PARAMETERS = ("axis_inertia", "viscous", "coulomb", "delay")
+DEFAULT_FIT = FIT_PARAMETERS
+#: Per-joint parameters, their units and the gimbal file's key.
+JOINT_PARAMETERS = {"axis_inertia": "kg m^2", "viscous": "N m s", "coulomb": "N m"}
+#: Two-sided 95% quantile of the normal distribution.
+Z95 = 1.959963984540054
+#: Order of the Butterworth low-pass (applied forward and backward: twice that).
+FILTER_ORDER = 4
+#: Default cutoff of the filter: this many times the highest frequency of the
+#: torque's spectrum that holds a share :data:`BAND_POWER` of its power, kept
+#: within [MIN_CUTOFF_HZ, sample rate x MAX_CUTOFF_SHARE].
+CUTOFF_OVER_BAND = 1.5
+BAND_POWER = 0.99
+MIN_CUTOFF_HZ = 2.0
+MAX_CUTOFF_SHARE = 0.1
+#: Largest delay searched [s] and the coarse grid's spacing [samples].
+MAX_DELAY_S = 0.05
+DELAY_GRID_SAMPLES = 0.25
+#: A sample is "moving" when |dq| exceeds this share of the joint's RMS rate.
+SLOW_SHARE = 0.15
+#: Samples within this many filter time constants (1 / cutoff) of a slow or
+#: saturated one are left out too: the filter spreads its error that far.
+MEMORY_TIME_CONSTANTS = 0.5
+#: A joint is not excited when its angle spans fewer than this many encoder counts,
+#: or fewer than :data:`MIN_MOVING_SHARE` of its samples are usable.
+MIN_COUNTS = 50
+MIN_MOVING_SHARE = 0.2
+#: A joint "never reverses" when fewer than this share of its usable samples turn
+#: the other way: then F sign(dq) is a constant torque, an offset as much as friction.
+MIN_REVERSE_SHARE = 0.02
+#: The torque is saturated where it sits at its extreme for this many samples in a row.
+PLATEAU_SAMPLES = 3
+#: A saturated share above this leaves the joint's parameters unidentified.
+MAX_SATURATED_SHARE = 0.2
+#: A parameter whose 95% interval is wider than this share of its value (either
+#: side) is reported as not determined by the log.
+MAX_RELATIVE_HALF_WIDTH = 0.5
+#: Lags of the residual's whiteness test (at the filter's Nyquist rate).
+WHITENESS_LAGS = 20
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One fitted unknown: ``joint`` (None for the delay), ``name``, where it sits."""
+
+    joint: str | None
+    name: str
+    unit: str
+    #: index into the generated functions' input ``kind`` (body_inertia, viscous, coulomb)
+    kind: str = ""
+    index: int = -1
+
+
+@dataclass
+class Estimate:
+    parameter: Parameter
+    value: float | None
+    ci95: tuple[float, float] | None
+    prior: float | None
+    identifiable: bool
+    reason: str = ""
+
+    def to_json(self) -> dict[str, Any]:
+        return {"value": self.value, "ci95": None if self.ci95 is None else list(self.ci95),
+                "unit": self.parameter.unit, "prior": self.prior,
+                "identifiable": self.identifiable, **({"reason": self.reason} if self.reason else {})}
+
+
+@dataclass
+class Fit:
+    """What :func:`identify` found (see :meth:`to_json`)."""
+
+    estimates: list[Estimate]
+    delay: Estimate
+    residual: dict[str, Any]
+    cutoff_hz: float
+    samples_used: dict[str, int]
+    log: BenchLog
+    prediction: dict[str, np.ndarray] = field(default_factory=dict)
+    validation: dict[str, Any] | None = None
+
+    def joint_values(self) -> dict[str, dict[str, float]]:
+        """The identified values, ``{joint: {param: value}}`` (unidentified left out)."""
+        out: dict[str, dict[str, float]] = {}
+        for e in self.estimates:
+            if e.identifiable and e.value is not None:
+                out.setdefault(e.parameter.joint, {})[e.parameter.name] = e.value
+        return out
+
+    def unidentified(self) -> list[Estimate]:
+        return [e for e in [*self.estimates, self.delay] if not e.identifiable]
+
+
+# --- signals ------------------------------------------------------------------------------
+
+def _lowpass(cutoff_hz: float, rate: float):
+    return signal.butter(FILTER_ORDER, cutoff_hz, fs=rate, output="sos")
+
+
+def _filtered(sos, x: np.ndarray) -> np.ndarray:
+    return signal.sosfiltfilt(sos, x, axis=0)
+
+
+def _derivative(x: np.ndarray, h: float) -> np.ndarray:
+    """Five-point central first derivative along axis 0 (ends: second order)."""
+    out = np.gradient(x, h, axis=0)
+    out[2:-2] = (x[:-4] - 8 * x[1:-3] + 8 * x[3:-1] - x[4:]) / (12 * h)
+    return out
+
+
+def _second_derivative(x: np.ndarray, h: float) -> np.ndarray:
+    """Five-point central second derivative along axis 0 (ends: from the first)."""
+    out = np.gradient(np.gradient(x, h, axis=0), h, axis=0)
+    out[2:-2] = (-x[:-4] + 16 * x[1:-3] - 30 * x[2:-2] + 16 * x[3:-1] - x[4:]) / (12 * h * h)
+    return out
+
+
+def default_cutoff(log: BenchLog) -> float:
+    """The filter's cutoff [Hz]: :data:`CUTOFF_OVER_BAND` times the band that holds
+    :data:`BAND_POWER` of the torque's power (summed over the joints)."""
+    rate = 1.0 / log.period
+    f, power = signal.periodogram(log.tau - log.tau.mean(axis=0), fs=rate, axis=0)
+    total = np.cumsum(power.sum(axis=1))
+    band = f[min(int(np.searchsorted(total, BAND_POWER * total[-1])), f.size - 1)]
+    return float(np.clip(CUTOFF_OVER_BAND * band, MIN_CUTOFF_HZ, MAX_CUTOFF_SHARE * rate))
+
+
+def encoder_resolution(q: np.ndarray) -> np.ndarray:
+    """Each joint's smallest step of angle in the log [rad] (its encoder's count)."""
+    steps = np.abs(np.diff(q, axis=0))
+    out = np.empty(q.shape[1])
+    for j in range(q.shape[1]):
+        moving = steps[:, j][steps[:, j] > 0]
+        out[j] = np.percentile(moving, 1) if moving.size else 0.0
+    return out
+
+
+def _grow(mask: np.ndarray, width: int) -> np.ndarray:
+    """True within ``width`` samples of a True in ``mask`` (per column)."""
+    if width <= 0:
+        return mask
+    kernel = np.ones(2 * width + 1)
+    return np.stack([np.convolve(mask[:, j].astype(float), kernel, mode="same") > 0
+                     for j in range(mask.shape[1])], axis=1)
+
+
+def saturated_samples(tau: np.ndarray, torque_limit: float | None) -> np.ndarray:
+    """Samples (m, n) where a joint's torque sits at its limit: at or beyond
+    ``torque_limit`` [N m] when given, else on a plateau at its own extreme."""
+    out = np.zeros(tau.shape, dtype=bool)
+    for j in range(tau.shape[1]):
+        magnitude = np.abs(tau[:, j])
+        if torque_limit is not None:
+            out[:, j] = magnitude >= torque_limit * (1 - 1e-9)
+            continue
+        at_peak = magnitude >= magnitude.max() * (1 - 1e-9)
+        # only runs of PLATEAU_SAMPLES or more: a single peak of a signal is no limit
+        run = np.convolve(at_peak.astype(int), np.ones(PLATEAU_SAMPLES, int), mode="valid")
+        starts = np.flatnonzero(run == PLATEAU_SAMPLES)
+        for s in starts:
+            out[s:s + PLATEAU_SAMPLES, j] = True
+    return out
+
+
+# --- the regressor ------------------------------------------------------------------------
+
+def _parameters(gimbal, fit: tuple[str, ...], joints: tuple[str, ...]) -> list[Parameter]:
+    axes = [j.axis.lstrip("-") for j in gimbal.description.state_joints]
+    names = list(gimbal.joints)
+    out = []
+    for joint in joints:
+        k = names.index(joint)
+        for name in ("axis_inertia", "viscous", "coulomb"):
+            if name not in fit:
+                continue
+            if name == "axis_inertia":
+                out.append(Parameter(joint, name, JOINT_PARAMETERS[name], "body_inertia",
+                                     6 * k + "xyz".index(axes[k])))
+            else:
+                out.append(Parameter(joint, name, JOINT_PARAMETERS[name], name, k))
+    return out
+
+
+def _regressor_function(gimbal, parameters: list[Parameter], bodies: dict[str, np.ndarray]):
+    """CasADi: (q, dq, ddq, w, dw, f) -> M ddq and h|tau=0 at theta = 0, and their
+    (exact, constant) Jacobians with respect to theta."""
+    n = gimbal.n
+    theta = ca.SX.sym("theta", len(parameters))
+    values = {key: ca.SX(ca.DM(np.asarray(bodies[key], float))) for key in
+              ("body_inertia", "mass", "com", "viscous", "coulomb")}
+    for i, p in enumerate(parameters):
+        values[p.kind][p.index] = theta[i]
+    q, dq, ddq = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("ddq", n)
+    w, dw, f = ca.SX.sym("w", 3), ca.SX.sym("dw", 3), ca.SX.sym("f", 3)
+    mass_matrix = gimbal.function("mass_matrix")(
+        q=q, body_inertia=values["body_inertia"], mass=values["mass"], com=values["com"])["M"]
+    inertial = mass_matrix @ ddq
+    forces = gimbal.function("generalized_forces")(
+        q=q, dq=dq, w=w, dw=dw, specific_force=f, tau=ca.SX.zeros(n), **values)["h"]
+    zero = ca.DM.zeros(len(parameters))
+    outputs = [ca.substitute(inertial, theta, zero), ca.jacobian(inertial, theta),
+               ca.substitute(forces, theta, zero), ca.jacobian(forces, theta)]
+    return ca.Function("identify_regressor", [q, dq, ddq, w, dw, f], outputs,
+                       ["q", "dq", "ddq", "w", "dw", "f"], ["a0", "ya", "h0", "yh"])
+
+
+@dataclass
+class _Problem:
+    """The fit's arrays over the samples kept (time along axis 0)."""
+
+    t: np.ndarray
+    constant: np.ndarray          # (m, n): M ddq - L[h] at theta = 0
+    regressor: np.ndarray         # (m, n, p)
+    torque: CubicSpline           # L[tau](t), (n,) per time
+    use: np.ndarray               # (m, n) bool
+    hold: float                   # half a sample [s]
+    _normal: tuple | None = None
+
+    def residual(self, theta: np.ndarray, delay: float) -> np.ndarray:
+        """(m, n): model minus the delayed torque, zero where not used."""
+        tau = self.torque(self.t - delay - self.hold)
+        return np.where(self.use, self.constant + self.regressor @ theta - tau, 0.0)
+
+    def solve(self, delay: float, weights: np.ndarray) -> tuple[np.ndarray, float]:
+        """Weighted least squares in theta at ``delay``; (theta, weighted sum of squares).
+
+        The regressor does not depend on the delay: its normal matrix is formed once
+        per weighting (columns scaled to unit norm) and each delay costs one product."""
+        key = tuple(weights)
+        if self._normal is None or self._normal[0] != key:
+            a = (self.regressor * weights[None, :, None])[self.use]
+            norms = np.linalg.norm(a, axis=0)
+            norms = np.where(norms > 0, norms, 1.0)
+            a = a / norms
+            self._normal = (key, a, norms, np.linalg.pinv(a.T @ a))
+        _, a, norms, inverse = self._normal
+        tau = self.torque(self.t - delay - self.hold)
+        b = ((tau - self.constant) * weights[None, :])[self.use]
+        scaled = inverse @ (a.T @ b)
+        return scaled / norms, float(np.sum((a @ scaled - b) ** 2))
+
+
+def _build(log: BenchLog, gimbal, parameters, bodies, cutoff: float,
+           exclude: np.ndarray) -> _Problem:
+    h = log.period
+    rate = 1.0 / h
+    sos = _lowpass(cutoff, rate)
+    q = _filtered(sos, log.q)
+    dq, ddq = _derivative(q, h), _second_derivative(q, h)
+    m, n = log.q.shape
+    if log.base_rates is not None:
+        w = _filtered(sos, log.base_rates)
+        dw = _derivative(w, h)
+    else:
+        w = dw = np.zeros((m, 3))
+    if log.base_accel is not None:
+        f = _filtered(sos, log.base_accel)
+    else:
+        f = np.tile(gimbal.description.specific_force_at_rest(), (m, 1))
+    function = _regressor_function(gimbal, parameters, bodies).map(m)
+    out = function(q=q.T, dq=dq.T, ddq=ddq.T, w=w.T, dw=dw.T, f=f.T)
+    p = len(parameters)
+    a0 = np.array(out["a0"]).T
+    ya = np.array(out["ya"]).reshape(n, m, p).transpose(1, 0, 2)
+    h0 = _filtered(sos, np.array(out["h0"]).T)
+    yh = _filtered(sos, np.array(out["yh"]).reshape(n, m, p).transpose(1, 0, 2))
+    memory = int(np.ceil(MEMORY_TIME_CONSTANTS * rate / cutoff))
+    trim = memory + int(np.ceil(MAX_DELAY_S * rate)) + 3
+    use = ~_grow(exclude, memory)
+    use[:trim] = use[-trim:] = False
+    return _Problem(t=log.t, constant=a0 - h0, regressor=ya - yh,
+                    torque=CubicSpline(log.t, _filtered(sos, log.tau), axis=0),
+                    use=use, hold=h / 2)
+
+
+# --- statistics ---------------------------------------------------------------------------
+
+def _newey_west(scores: np.ndarray, lags: int) -> np.ndarray:
+    """sum over |l| <= lags of (1 - |l| / (lags + 1)) sum_t s_t s_{t+l}^T, scores (m, k)."""
+    omega = scores.T @ scores
+    for lag in range(1, lags + 1):
+        gamma = scores[:-lag].T @ scores[lag:]
+        omega += (1 - lag / (lags + 1)) * (gamma + gamma.T)
+    return omega
+
+
+def _correlation_lags(residual: np.ndarray, use: np.ndarray, floor: int) -> int:
+    """Lags until every joint's residual autocorrelation first drops below 0.05, twice over."""
+    longest = floor
+    for j in range(residual.shape[1]):
+        r = residual[use[:, j], j]
+        if r.size < 10:
+            continue
+        r = r - r.mean()
+        spectrum = np.fft.rfft(r, 2 * r.size)
+        acf = np.fft.irfft(spectrum * np.conj(spectrum))[:r.size]
+        acf /= acf[0]
+        below = np.flatnonzero(np.abs(acf[: r.size // 4]) < 0.05)
+        if below.size:
+            longest = max(longest, 2 * int(below[0]))
+    return longest
+
+
+def whiteness(residual: np.ndarray, use: np.ndarray, step: int, joints) -> dict[str, Any]:
+    """Ljung-Box test of each joint's residual, taken every ``step`` samples (the
+    filter's Nyquist rate: faster, a low-passed residual is coloured by construction)."""
+    out = {}
+    for j, joint in enumerate(joints):
+        r = residual[use[:, j], j][::step]
+        if r.size <= 2 * WHITENESS_LAGS:
+            out[joint] = {"ljung_box_p": None, "lags_outside_95": None, "white": None}
+            continue
+        r = r - r.mean()
+        acf = np.array([np.dot(r[:-k], r[k:]) for k in range(1, WHITENESS_LAGS + 1)]) / np.dot(r, r)
+        stat = r.size * (r.size + 2) * np.sum(acf ** 2 / (r.size - np.arange(1, WHITENESS_LAGS + 1)))
+        p_value = float(chi2.sf(stat, WHITENESS_LAGS))
+        outside = float(np.mean(np.abs(acf) > Z95 / np.sqrt(r.size)))
+        out[joint] = {"ljung_box_p": p_value, "lags_outside_95": outside,
+                      "white": bool(p_value > 0.05), "acf": acf.tolist()}
+    return out
+
+
+# --- the fit ------------------------------------------------------------------------------
+
+def _checks(log: BenchLog, gimbal, joints, cutoff, torque_limit):
+    """Per joint: samples to exclude, and reasons its parameters cannot be identified."""
+    h = log.period
+    q_smooth = _filtered(_lowpass(cutoff, 1.0 / h), log.q)
+    dq = _derivative(q_smooth, h)
+    resolution = encoder_resolution(log.q)
+    saturated = saturated_samples(log.tau, torque_limit)
+    rms = np.sqrt(np.mean(dq ** 2, axis=0))
+    slow = np.abs(dq) <= SLOW_SHARE * rms[None, :]
+    exclude = slow | saturated
+    memory = int(np.ceil(MEMORY_TIME_CONSTANTS / (cutoff * h)))
+    usable = ~_grow(exclude, memory)
+    reasons: dict[str, dict[str, str]] = {}
+    names = list(gimbal.joints)
+    for joint in joints:
+        k = names.index(joint)
+        span = np.ptp(log.q[:, k])
+        counts = span / resolution[k] if resolution[k] > 0 else 0.0
+        sat = float(np.mean(saturated[:, k]))
+        share = float(np.mean(usable[:, k]))
+        why: dict[str, str] = {}
+        if counts < MIN_COUNTS:
+            text = (f"joint {joint} is not excited: its angle spans {counts:.0f} encoder counts "
+                    f"({span:.3g} rad), fewer than {MIN_COUNTS}")
+            why = dict.fromkeys(JOINT_PARAMETERS, text)
+        elif sat > MAX_SATURATED_SHARE:
+            text = (f"the torque of joint {joint} is saturated (at its limit "
+                    f"{np.max(np.abs(log.tau[:, k])):.4g} N m) on {100 * sat:.0f}% of the samples: "
+                    f"the motor's torque there is not the logged command")
+            why = dict.fromkeys(JOINT_PARAMETERS, text)
+        elif share < MIN_MOVING_SHARE:
+            text = (f"joint {joint} moves too little: only {100 * share:.0f}% of its samples turn "
+                    f"faster than {SLOW_SHARE:g} of its RMS rate, away from stiction and saturation")
+            why = dict.fromkeys(JOINT_PARAMETERS, text)
+        else:
+            moving = dq[usable[:, k], k]
+            reverse = min(np.mean(moving > 0), np.mean(moving < 0))
+            if reverse < MIN_REVERSE_SHARE:
+                why["coulomb"] = (f"joint {joint} never reverses ({100 * reverse:.1f}% of its "
+                                  f"moving samples turn the other way): Coulomb friction F sign(dq) "
+                                  f"is then a constant torque, which an offset explains as well")
+        reasons[joint] = why
+    return exclude, reasons, saturated
+
+
+def identify(log: BenchLog, gimbal, fit: tuple[str, ...] = DEFAULT_FIT,
+             joints: tuple[str, ...] | None = None, cutoff_hz: float | None = None,
+             torque_limit: float | None = None, delay_s: float | None = None) -> Fit:
+    """Fit the gimbal's joint parameters and the torque's delay to ``log``.
+
+    Parameters
+    ----------
+    log : BenchLog
+        Read for this gimbal's joints.
+    gimbal : GimbalModel
+        Its file gives the model and every parameter not fitted (the priors).
+    fit : tuple of str
+        Among :data:`FIT_PARAMETERS`.
+    joints : tuple of str, optional
+        The joints whose parameters to fit (default: all).
+    cutoff_hz : float, optional
+        The low-pass filter's cutoff [Hz] (default :func:`default_cutoff`).
+    torque_limit : float, optional
+        The motor's torque limit [N m]: logged torques at it are saturated.
+    delay_s : float, optional
+        The delay [s] when it is not fitted (default 0).
+
+    Returns
+    -------
+    Fit
+    """
+    unknown = [name for name in fit if name not in FIT_PARAMETERS]
+    if unknown:
+        raise UserError(f"--fit: unknown parameter {', '.join(unknown)} (known: "
+                        f"{', '.join(FIT_PARAMETERS)})")
+    joints = tuple(gimbal.joints) if joints is None else tuple(joints)
+    rate = 1.0 / log.period
+    cutoff = default_cutoff(log) if cutoff_hz is None else float(cutoff_hz)
+    if not 0 < cutoff < rate / 2:
+        raise UserError(f"--cutoff {cutoff:g} Hz: must lie between 0 and half the log's sample "
+                        f"rate ({rate / 2:g} Hz)")
+    bodies = gimbal.body_parameters()
+    exclude, reasons, saturated = _checks(log, gimbal, joints, cutoff, torque_limit)
+    names = list(gimbal.joints)
+    # A joint none of whose parameters can be identified: fixed at the file, rows dropped.
+    dropped = [j for j in joints if len(reasons[j]) == len(JOINT_PARAMETERS)]
+    for joint in dropped:
+        exclude[:, names.index(joint)] = True
+    fitted_joints = tuple(j for j in joints if j not in dropped)
+    parameters = _parameters(gimbal, fit, fitted_joints)
+    if not parameters and "delay" not in fit:
+        raise UserError(f"{log.path}: nothing to fit: " + "; ".join(
+            dict.fromkeys(r for j in joints for r in reasons[j].values())))
+    if all(exclude[:, k].all() for k in range(gimbal.n)):
+        raise UserError(f"{log.path}: no joint is excited: " + "; ".join(
+            dict.fromkeys(r for j in joints for r in reasons[j].values())))
+    problem = _build(log, gimbal, parameters, bodies, cutoff, exclude)
+
+    fit_delay = "delay" in fit
+    weights = np.ones(gimbal.n)
+    delay = 0.0 if delay_s is None else float(delay_s)
+    for _ in range(2):   # unit weights, then each joint's equation by its residual's scale
+        if fit_delay:
+            delay = _best_delay(problem, weights, rate)
+        theta, _ = problem.solve(delay, weights)
+        residual = problem.residual(theta, delay)
+        scale = np.array([np.sqrt(np.mean(residual[problem.use[:, k], k] ** 2))
+                          if problem.use[:, k].any() else 1.0 for k in range(gimbal.n)])
+        weights = 1.0 / np.where(scale > 0, scale, 1.0)
+
+    covariance = _covariance(problem, theta, delay, weights, fit_delay, rate, cutoff)
+    sigma = np.sqrt(np.clip(np.diag(covariance), 0, None))
+    priors = {"axis_inertia": lambda p: bodies["body_inertia"][p.index],
+              "viscous": lambda p: bodies["viscous"][p.index],
+              "coulomb": lambda p: bodies["coulomb"][p.index]}
+    estimates = []
+    for i, p in enumerate(parameters):
+        ci = (theta[i] - Z95 * sigma[i], theta[i] + Z95 * sigma[i])
+        reason = reasons[p.joint].get(p.name, "")
+        if not reason and not (sigma[i] * Z95 <= MAX_RELATIVE_HALF_WIDTH * abs(theta[i])):
+            reason = (f"the log does not determine {p.joint}.{p.name}: its 95% interval "
+                      f"[{ci[0]:.3g}, {ci[1]:.3g}] {p.unit} is wider than "
+                      f"{100 * MAX_RELATIVE_HALF_WIDTH:.0f}% of the value {theta[i]:.3g}")
+        if not reason and p.name != "coulomb" and theta[i] <= 0:
+            reason = f"the fit gives {p.joint}.{p.name} = {theta[i]:.3g} {p.unit}, not positive"
+        estimates.append(Estimate(p, None if reason else float(theta[i]),
+                                  None if reason else (float(ci[0]), float(ci[1])),
+                                  float(priors[p.name](p)), not reason, reason))
+    for joint in dropped:
+        for p in _parameters(gimbal, fit, (joint,)):
+            estimates.append(Estimate(p, None, None, float(priors[p.name](p)), False,
+                                      reasons[joint][p.name]))
+    delay_parameter = Parameter(None, "delay", "s")
+    if fit_delay:
+        d_sigma = sigma[-1]
+        delay_estimate = Estimate(delay_parameter, float(delay),
+                                  (float(delay - Z95 * d_sigma), float(delay + Z95 * d_sigma)),
+                                  None, True)
+        if delay >= MAX_DELAY_S * (1 - 1e-6):
+            delay_estimate = Estimate(delay_parameter, None, None, None, False,
+                                      f"the delay reaches the largest searched, {MAX_DELAY_S:g} s")
+    else:
+        delay_estimate = Estimate(delay_parameter, delay, None, None, True, "")
+
+    residual = problem.residual(theta, delay)
+    tau = problem.torque(problem.t - delay - problem.hold)
+    step = max(1, int(rate / (2 * cutoff)))
+    stats = _residual_stats(residual, tau, problem.use, gimbal.joints, step)
+    return _finish(estimates, delay_estimate, stats, cutoff, problem, gimbal, log, tau, residual,
+                   saturated)
+
+
+def _finish(estimates, delay_estimate, stats, cutoff, problem, gimbal, log, tau, residual,
+            saturated) -> Fit:
+    fit = Fit(estimates=estimates, delay=delay_estimate, residual=stats, cutoff_hz=cutoff,
+              samples_used={j: int(problem.use[:, k].sum()) for k, j in enumerate(gimbal.joints)},
+              log=log, prediction={"t": problem.t, "measured": tau,
+                                   "predicted": np.where(problem.use, tau + residual,
+                                                         np.nan), "use": problem.use})
+    fit.residual["saturated_share"] = {j: float(np.mean(saturated[:, k]))
+                                       for k, j in enumerate(gimbal.joints)}
+    return fit
+
+
+def _best_delay(problem: _Problem, weights: np.ndarray, rate: float) -> float:
+    """The delay in [0, MAX_DELAY_S] of least profiled residual (grid, then Brent)."""
+    grid = np.arange(0.0, MAX_DELAY_S + 1e-12, DELAY_GRID_SAMPLES / rate)
+    costs = np.array([problem.solve(d, weights)[1] for d in grid])
+    k = int(np.argmin(costs))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    if hi <= lo:
+        return float(grid[k])
+    found = minimize_scalar(lambda d: problem.solve(d, weights)[1], bounds=(lo, hi),
+                            method="bounded", options={"xatol": 1e-4 / rate})
+    return float(found.x) if found.fun <= costs[k] else float(grid[k])
+
+
+def _covariance(problem: _Problem, theta, delay, weights, fit_delay, rate, cutoff) -> np.ndarray:
+    """Newey-West covariance of (theta[, delay]) from the weighted residual's Jacobian."""
+    use = problem.use
+    residual = problem.residual(theta, delay) * weights[None, :]
+    jac = problem.regressor * weights[None, :, None]
+    if fit_delay:
+        # d/dd of -L[tau](t - d - T/2) is +L[tau]'(t - d - T/2)
+        slope = problem.torque(problem.t - delay - problem.hold, 1) * weights[None, :]
+        jac = np.concatenate([jac, slope[:, :, None]], axis=2)
+    jac = np.where(use[:, :, None], jac, 0.0)
+    residual = np.where(use, residual, 0.0)
+    scores = np.einsum("mnp,mn->mp", jac, residual)
+    information = np.einsum("mnp,mnq->pq", jac, jac)
+    lags = _correlation_lags(residual, use, floor=int(np.ceil(4 * rate / cutoff)))
+    omega = _newey_west(scores, lags)
+    inverse = np.linalg.pinv(information)
+    return inverse @ omega @ inverse
+
+
+def _residual_stats(residual, tau, use, joints, step) -> dict[str, Any]:
+    out: dict[str, Any] = {"rms": {}, "torque_rms": {}, "explained": {}}
+    for k, joint in enumerate(joints):
+        rows = use[:, k]
+        if not rows.any():
+            out["rms"][joint] = out["torque_rms"][joint] = out["explained"][joint] = None
+            continue
+        r, t = residual[rows, k], tau[rows, k]
+        out["rms"][joint] = float(np.sqrt(np.mean(r ** 2)))
+        out["torque_rms"][joint] = float(np.sqrt(np.mean((t - t.mean()) ** 2)))
+        out["explained"][joint] = float(1 - np.sum(r ** 2) / np.sum((t - t.mean()) ** 2))
+    out["whiteness"] = whiteness(residual, use, step, joints)
+    return out
