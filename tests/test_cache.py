@@ -57,9 +57,36 @@ def test_an_unusable_cache_falls_back_to_a_temporary_folder(setting, loop, tmp_p
     with pytest.warns(RuntimeWarning, match="not usable"):
         library = build(loop)
     assert not library.path.is_relative_to(target)
-    x = np.zeros(loop.state.size)
-    assert np.isfinite(x).all()  # the library loaded: isp_cl_run is callable
-    assert library.handle.isp_cl_run is not None
+    # The library built in the fallback folder flies: its steps are CasADi's own.
+    fast, slow, x0 = _fifty_steps(loop, library)
+    assert fast.diverged_at is None
+    assert np.max(np.abs(fast.x - x0)) > MOVED  # the loop moved: something was computed
+    np.testing.assert_allclose(fast.x, slow.x, rtol=BACKENDS_RTOL, atol=BACKENDS_ATOL)
+
+
+#: The compiled driver and CasADi's virtual machine evaluate the same expressions in
+#: another order: their states agree to rounding over a few dozen steps.
+BACKENDS_RTOL, BACKENDS_ATOL = 1e-10, 1e-13
+#: Fifty steps of 0.1 ms on the boat from a 0.1 rad error move the state by far more.
+MOVED = 1e-6
+
+
+def _fifty_steps(loop, library):
+    """Fifty steps of the paper's PID loop on the boat through ``library`` and through
+    CasADi, from the same state: (compiled chunk, CasADi chunk, start state)."""
+    from isp_codegen.loop.closed_loop import DW_SLICE, MOTION_SIZE, W_SLICE
+    from isp_codegen.loop.compiled import CasadiBackend, CompiledBackend
+    from isp_codegen.loop.run_spec import LoopOptions
+    from isp_codegen.params import Gimbal, PidGains
+
+    h, n = 1e-4, 50
+    p = loop.parameter_vector(Gimbal(), PidGains(), LoopOptions())
+    x0 = loop.initial_state(np.array([0.1, -0.05, 0.2]), PidGains())
+    grid = np.zeros((2 * n + 1, MOTION_SIZE))
+    grid[:, W_SLICE], grid[:, DW_SLICE] = BoatMotion().rates(0.5 * h * np.arange(2 * n + 1))
+    fast = CompiledBackend(loop, library).run(x0, grid, h, p, n, 10, 0)
+    slow = CasadiBackend(loop).run(x0, grid, h, p, n, 10, 0)
+    return fast, slow, x0
 
 
 @pytest.mark.parametrize("damage", ["truncated", "overwritten"])
@@ -101,3 +128,35 @@ def test_a_build_reports_the_seconds_it_took(loop, tmp_path, monkeypatch):
     before = time.perf_counter()
     unit = build_library("double isp_twice(double x) { return 2 * x; }\n", "isp_test_twice")
     assert 0 < unit.seconds <= time.perf_counter() - before
+
+
+_CONCURRENT_BUILD = """
+import json, sys
+from isp_codegen.c_library import build_library
+built = build_library("double isp_thrice(double x) {{ return 3 * x; }}\\n", "isp_test_thrice")
+built.handle.isp_thrice.restype = __import__("ctypes").c_double
+built.handle.isp_thrice.argtypes = [__import__("ctypes").c_double]
+print(json.dumps({{"compiled": built.compiled, "value": built.handle.isp_thrice(2.5)}}))
+"""
+
+
+def test_processes_that_build_one_library_at_once_compile_it_once(tmp_path):
+    """Four processes (a sweep's workers, parallel tests on CI's empty cache) ask for one
+    library at the same time: one compiles it, the others wait and load it; every one
+    gets a working library, and the cache holds it whole, with no temporary left."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "ISP_CODEGEN_CACHE": str(tmp_path)}
+    procs = [subprocess.Popen([sys.executable, "-c", _CONCURRENT_BUILD.format()], env=env,
+                              stdout=subprocess.PIPE, text=True) for _ in range(4)]
+    outcomes = [json.loads(proc.communicate(timeout=300)[0].strip().splitlines()[-1])
+                for proc in procs]
+    assert all(proc.returncode == 0 for proc in procs)
+    assert [o["value"] for o in outcomes] == [7.5] * 4
+    assert sum(o["compiled"] for o in outcomes) == 1
+    names = sorted(path.name for path in tmp_path.iterdir())
+    assert len(names) == 3 and names[0].startswith("isp_test_thrice_")
+    assert [name.rsplit(".so", 1)[1] for name in names] == ["", ".lock", ".sha256"]

@@ -18,6 +18,14 @@ GRAVITY = 9.80665
 #: Evaluate sums of harmonics in blocks of this many times: (block, harmonics)
 #: complex arrays stay a few MB even when the caller asks for a million times.
 _BLOCK = 4096
+#: Multiply-adds of one product of the sums (rows x 2 harmonics x columns) below which
+#: OpenBLAS keeps it on the calling thread (it threads those above 65536 x 4): waking
+#: its threads costs more than such a product, and on a loaded machine several times
+#: more (a chunk's knots of the boat with its specific force took 4 ms, 0.6 ms in blocks).
+_ONE_THREAD_PRODUCT = 200_000
+#: The most columns a product of the sums has: the angles with three derivatives and the
+#: centre's acceleration with two (``_euler_and_acceleration_derivatives``).
+_WIDEST = 21
 #: Times this close to an even grid [s] count as on it: the phase error w * tol
 #: (w < 10 rad/s) stays below 1e-11 rad, far under the integrator's error.
 _UNIFORM_TOL = 1e-12
@@ -74,9 +82,20 @@ class BoatMotion(_AttitudeMotion):
     from the ITTC cos^2 spreading around the mean heading beta_0.
 
     Each component's wave slope k_k a_k (deep water, k = w^2/g), times the
-    effective slope coefficient, excites the hull as a long-wave slope follower: roll by
-    sin(beta), pitch by cos(beta), yaw by ``yaw_gain`` sin(2 beta), each through a second-order response with
-    unit static gain, H_i(w) = wn_i^2 / (wn_i^2 - w^2 + 2 j zeta_i wn_i w).
+    effective slope coefficient, excites the hull as a long-wave slope follower, each
+    axis through a second-order response with unit static gain,
+    H_i(w) = wn_i^2 / (wn_i^2 - w^2 + 2 j zeta_i wn_i w). Roll and pitch follow the
+    surface's slope, which is in quadrature with its elevation: a wave from beta off
+    the bow travels along -(cos beta, sin beta), so at the hull
+    d eta/dx = Re(j k a cos(beta) e^{j w t}) and d eta/dy = Re(j k a sin(beta) e^{j w t});
+    the deck follows the surface with pitch = d eta/dx (bow up where the surface rises
+    ahead) and roll = -d eta/dy (z down: starboard up where it rises to starboard).
+    A small hull that follows the slope exactly (``effective_slope`` 1, short natural
+    periods, O at the centre of motion) then has a_c - g normal to its deck, to first
+    order in the slope, as a particle of the free surface does (a - g is normal to the
+    surface): it reads almost no deck-parallel specific force. Yaw takes ``yaw_gain``
+    sin(2 beta) of the slope in phase with the elevation (a free parameter, whose phase
+    nothing here fixes).
     The angle is the sum of the responses plus the mean trim; it and its
     derivatives are analytic (a finite sum of sinusoids), so the motion is
     smooth and reproducible from the seed. The boat keeps station (no forward
@@ -121,14 +140,17 @@ class BoatMotion(_AttitudeMotion):
         omega = edges[:-1] + width * rng.uniform(0.0, 1.0, n)
         phase = rng.uniform(0.0, 2 * np.pi, n)
         direction = _cos2_directions(rng, n) if s.spreading else np.zeros(n)
-        amplitude = np.sqrt(2 * wave_spectrum(omega, s.hs, s.tp, s.spectrum,
+        # The spectrum's shape at Hs = 1 m (S scales as Hs^2), scaled to Hs after: a tiny
+        # Hs would underflow S to 0 before the normalization divided by it.
+        amplitude = np.sqrt(2 * wave_spectrum(omega, 1.0, s.tp, s.spectrum,
                                               s.peak_enhancement) * width)
-        if s.hs > 0:
-            amplitude *= (s.hs / 4) / math.sqrt(0.5 * np.sum(amplitude ** 2))
+        amplitude *= (s.hs / 4) / math.sqrt(0.5 * np.sum(amplitude ** 2))
         elevation = amplitude * np.exp(1j * phase)   # eta = Re sum elevation e^{j w t} [m]
         slope = s.effective_slope * amplitude * omega ** 2 / GRAVITY   # [rad]
         beta = np.radians(s.heading_deg) + direction
-        excitation = np.stack([np.sin(beta), np.cos(beta), s.yaw_gain * np.sin(2 * beta)])
+        # Roll -d eta/dy and pitch d eta/dx, in quadrature with the elevation (see above).
+        excitation = np.stack([-1j * np.sin(beta), 1j * np.cos(beta),
+                               s.yaw_gain * np.sin(2 * beta)])
         wn = 2 * np.pi / np.asarray(s.natural_period, dtype=float)[:, None]
         zeta = np.asarray(s.damping, dtype=float)[:, None]
         response = wn ** 2 / (wn ** 2 - omega ** 2 + 2j * zeta * wn * omega)  # (3, n)
@@ -160,7 +182,9 @@ class BoatMotion(_AttitudeMotion):
                 return cached[0]
         jw = 1j * self._omega
         # One product gives the angle and its derivatives: columns [C, jwC, -w^2 C, ...].
-        powers = (np.ones_like(jw), jw, jw ** 2, jw ** 3)[:order + 1]
+        # Always the four columns [C, jwC, -w^2 C, -jw^3 C]: the sums of a product of one
+        # width are the same bits whichever derivatives are kept (rates, rates_with_jerk).
+        powers = (np.ones_like(jw), jw, jw ** 2, jw ** 3)
         out = self._sums(t, np.hstack([power[:, None] * self._coef for power in powers]))
         euler = (out[:, 0:3] + self._trim, *(out[:, 3 * k:3 * k + 3] for k in range(1, order + 1)))
         if order == 2:
@@ -187,6 +211,17 @@ class BoatMotion(_AttitudeMotion):
         self._last = (self._key(t), *value)
         return value
 
+    def _euler_and_acceleration_derivatives(self, t):
+        """The Euler angles with three derivatives and the centre's acceleration with two,
+        at t, from one product: columns [C, jwC, -w^2 C, -jw^3 C, A, jwA, -w^2 A]."""
+        jw = 1j * self._omega
+        columns = [power[:, None] * coef for coef, powers in
+                   ((self._coef, (np.ones_like(jw), jw, jw ** 2, jw ** 3)),
+                    (self._accel_coef, (np.ones_like(jw), jw, jw ** 2))) for power in powers]
+        out = self._sums(t, np.hstack(columns))
+        euler = (out[:, 0:3] + self._trim, out[:, 3:6], out[:, 6:9], out[:, 9:12])
+        return euler, (out[:, 12:15], out[:, 15:18], out[:, 18:21])
+
     def centre_displacement(self, t: np.ndarray) -> np.ndarray:
         """Surge, sway and heave of the centre of motion [m] in the inertial frame (x along
         the mean heading, z down), shape (n, 3); its second derivative is what the
@@ -208,8 +243,11 @@ class BoatMotion(_AttitudeMotion):
         """Re sum_k coef[k, :] e^{j w_k t} at the times t, shape (len(t), coef columns)."""
         width = coef.shape[1]
         out = np.empty((t.size, width))
-        for start in range(0, t.size, _BLOCK):
-            block = t[start:start + _BLOCK]
+        # The same rows for every width, so that each time's sums do not depend on the
+        # columns asked with them (BLAS may sum a block's last rows in another order).
+        rows = max(1, min(_BLOCK, _ONE_THREAD_PRODUCT // (2 * coef.shape[0] * _WIDEST)))
+        for start in range(0, t.size, rows):
+            block = t[start:start + rows]
             rotor, shift = self._rotor(block)
             shifted = coef * shift[:, None]
             # Re(R @ C) as one real product: R viewed as [Re, Im] pairs, C as [Re, -Im].
