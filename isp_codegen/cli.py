@@ -42,6 +42,10 @@ COMMANDS = (
     ("tune", "isp_codegen.commands.tune", "tune a controller's gains on a motion (scipy.optimize)"),
     ("sensitivity", "isp_codegen.commands.sensitivity",
      "the afsmc-vs-pid comparison for other initial f0 and sigma0"),
+    ("experiment", "isp_codegen.commands.experiment",
+     "an excitation plan (CSV) to play on a rig for isp identify"),
+    ("identify", "isp_codegen.commands.identify",
+     "fit a gimbal's inertias, friction and torque delay to a bench log"),
 )
 #: Sub-command modules, in the order `isp --help` lists them.
 COMMAND_MODULES = tuple(module for _, module, _ in COMMANDS)

@@ -80,6 +80,8 @@ MIN_REVERSE_SHARE = 0.02
 PLATEAU_SAMPLES = 3
 #: A saturated share above this leaves the joint's parameters unidentified.
 MAX_SATURATED_SHARE = 0.2
+#: Fewest whole shooting segments (no saturated sample) the output-error stage needs.
+MIN_SEGMENTS = 8
 #: A parameter whose 95% interval is wider than this share of its value (either
 #: side) is reported as not determined by the log.
 MAX_RELATIVE_HALF_WIDTH = 0.5
@@ -107,6 +109,8 @@ class Estimate:
     prior: float | None
     identifiable: bool
     reason: str = ""
+    #: the first (equation-error) stage's value, where there was one
+    equation_error: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {"value": self.value, "ci95": None if self.ci95 is None else list(self.ci95),
@@ -126,6 +130,7 @@ class Fit:
     log: BenchLog
     prediction: dict[str, np.ndarray] = field(default_factory=dict)
     validation: dict[str, Any] | None = None
+    output_error: Any = None
 
     def joint_values(self) -> dict[str, dict[str, float]]:
         """The identified values, ``{joint: {param: value}}`` (unidentified left out)."""
@@ -459,7 +464,10 @@ def identify(log: BenchLog, gimbal, fit: tuple[str, ...] = DEFAULT_FIT,
     for joint in dropped:
         exclude[:, names.index(joint)] = True
     fitted_joints = tuple(j for j in joints if j not in dropped)
-    parameters = _parameters(gimbal, fit, fitted_joints)
+    # A parameter the log cannot tell (a joint that never reverses: its Coulomb term) is
+    # kept at the file's value, not fitted: fitted, it would absorb an offset.
+    parameters = [p for p in _parameters(gimbal, fit, fitted_joints)
+                  if p.name not in reasons[p.joint]]
     if not parameters and "delay" not in fit:
         raise UserError(f"{log.path}: nothing to fit: " + "; ".join(
             dict.fromkeys(r for j in joints for r in reasons[j].values())))
@@ -479,38 +487,52 @@ def identify(log: BenchLog, gimbal, fit: tuple[str, ...] = DEFAULT_FIT,
         scale = np.array([np.sqrt(np.mean(residual[problem.use[:, k], k] ** 2))
                           if problem.use[:, k].any() else 1.0 for k in range(gimbal.n)])
         weights = 1.0 / np.where(scale > 0, scale, 1.0)
+    theta_equation, delay_equation = theta.copy(), delay
 
-    covariance = _covariance(problem, theta, delay, weights, fit_delay, rate, cutoff)
-    sigma = np.sqrt(np.clip(np.diag(covariance), 0, None))
+    refined = _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay, cutoff,
+                            saturated)
+    if refined is not None:
+        theta, delay = refined.theta, refined.delay
+        sigma = np.sqrt(np.clip(np.diag(refined.covariance), 0, None))
+    else:
+        covariance = _covariance(problem, theta, delay, weights, fit_delay, rate, cutoff)
+        sigma = np.sqrt(np.clip(np.diag(covariance), 0, None))
+    # The interval: the statistical one, widened by the two estimators' disagreement (a
+    # model-form error the statistics of either cannot see), in quadrature.
+    spread = np.abs(np.append(theta - theta_equation, delay - delay_equation))
+    half = np.hypot(Z95 * sigma, spread if refined is not None else 0.0)
     priors = {"axis_inertia": lambda p: bodies["body_inertia"][p.index],
               "viscous": lambda p: bodies["viscous"][p.index],
               "coulomb": lambda p: bodies["coulomb"][p.index]}
     estimates = []
     for i, p in enumerate(parameters):
-        ci = (theta[i] - Z95 * sigma[i], theta[i] + Z95 * sigma[i])
-        reason = reasons[p.joint].get(p.name, "")
-        if not reason and not (sigma[i] * Z95 <= MAX_RELATIVE_HALF_WIDTH * abs(theta[i])):
+        ci = (theta[i] - half[i], theta[i] + half[i])
+        reason = ""
+        if not (half[i] <= MAX_RELATIVE_HALF_WIDTH * abs(theta[i])):
             reason = (f"the log does not determine {p.joint}.{p.name}: its 95% interval "
                       f"[{ci[0]:.3g}, {ci[1]:.3g}] {p.unit} is wider than "
                       f"{100 * MAX_RELATIVE_HALF_WIDTH:.0f}% of the value {theta[i]:.3g}")
-        if not reason and p.name != "coulomb" and theta[i] <= 0:
+        if not reason and theta[i] <= 0:
             reason = f"the fit gives {p.joint}.{p.name} = {theta[i]:.3g} {p.unit}, not positive"
-        estimates.append(Estimate(p, None if reason else float(theta[i]),
-                                  None if reason else (float(ci[0]), float(ci[1])),
-                                  float(priors[p.name](p)), not reason, reason))
-    for joint in dropped:
+        estimate = Estimate(p, None if reason else float(theta[i]),
+                            None if reason else (float(ci[0]), float(ci[1])),
+                            float(priors[p.name](p)), not reason, reason)
+        estimate.equation_error = float(theta_equation[i])
+        estimates.append(estimate)
+    for joint in joints:
+        fitted = {p.name for p in parameters if p.joint == joint}
         for p in _parameters(gimbal, fit, (joint,)):
-            estimates.append(Estimate(p, None, None, float(priors[p.name](p)), False,
-                                      reasons[joint][p.name]))
+            if p.name not in fitted:
+                estimates.append(Estimate(p, None, None, float(priors[p.name](p)), False,
+                                          reasons[joint][p.name]))
     delay_parameter = Parameter(None, "delay", "s")
     if fit_delay:
-        d_sigma = sigma[-1]
         delay_estimate = Estimate(delay_parameter, float(delay),
-                                  (float(delay - Z95 * d_sigma), float(delay + Z95 * d_sigma)),
-                                  None, True)
+                                  (float(delay - half[-1]), float(delay + half[-1])), None, True)
         if delay >= MAX_DELAY_S * (1 - 1e-6):
             delay_estimate = Estimate(delay_parameter, None, None, None, False,
                                       f"the delay reaches the largest searched, {MAX_DELAY_S:g} s")
+        delay_estimate.equation_error = float(delay_equation)
     else:
         delay_estimate = Estimate(delay_parameter, delay, None, None, True, "")
 
@@ -518,8 +540,55 @@ def identify(log: BenchLog, gimbal, fit: tuple[str, ...] = DEFAULT_FIT,
     tau = problem.torque(problem.t - delay - problem.hold)
     step = max(1, int(rate / (2 * cutoff)))
     stats = _residual_stats(residual, tau, problem.use, gimbal.joints, step)
-    return _finish(estimates, delay_estimate, stats, cutoff, problem, gimbal, log, tau, residual,
-                   saturated)
+    result = _finish(estimates, delay_estimate, stats, cutoff, problem, gimbal, log, tau,
+                     residual, saturated)
+    result.output_error = refined
+    if refined is not None:
+        result.residual["angle"] = _angle_stats(refined, gimbal.joints,
+                                                encoder_resolution(log.q))
+    return result
+
+
+def _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay, cutoff, saturated):
+    """The output-error refinement (:mod:`.output_error`) from the equation-error fit, or
+    None when the log leaves it too few whole segments (then the first fit stands)."""
+    from . import output_error
+
+    h = log.period
+    samples = max(int(round(output_error.SEGMENT_S / h)), 20)
+    keep = ~saturated.any(axis=1)
+    m = log.samples
+    base = (log.base_rates if log.base_rates is not None else np.zeros((m, 3)),
+            _derivative(_filtered(_lowpass(cutoff, 1 / h), log.base_rates), h)
+            if log.base_rates is not None else np.zeros((m, 3)),
+            log.base_accel if log.base_accel is not None
+            else np.tile(gimbal.description.specific_force_at_rest(), (m, 1)))
+    shooting = output_error.Shooting(log, gimbal, parameters, bodies, samples, keep, base,
+                                     fit_delay, int(np.ceil(MAX_DELAY_S / h)) + 1)
+    if shooting.segments < MIN_SEGMENTS:
+        return None
+    dq = _derivative(_filtered(_lowpass(cutoff, 1 / h), log.q), h)
+    noise = np.maximum(encoder_resolution(log.q), 1e-12) / np.sqrt(12)
+    return output_error.fit_output_error(shooting, theta, delay, dq, noise,
+                                         max_delay=MAX_DELAY_S)
+
+
+def _angle_stats(refined, joints, resolution) -> dict[str, Any]:
+    """The output-error residual (simulated minus logged angle) per joint."""
+    out: dict[str, Any] = {"rms_rad": {}, "rms_counts": {}, "ljung_box_p": {}, "segments":
+                           int(refined.starts.size), "iterations": refined.iterations}
+    for k, joint in enumerate(joints):
+        r = refined.residual[:, :, k]
+        out["rms_rad"][joint] = float(np.sqrt(np.mean(r ** 2)))
+        out["rms_counts"][joint] = float(out["rms_rad"][joint] / resolution[k]) \
+            if resolution[k] > 0 else None
+        rows = r - r.mean(axis=1, keepdims=True)
+        acf = np.array([np.sum(rows[:, :-lag] * rows[:, lag:]) for lag in
+                        range(1, WHITENESS_LAGS + 1)]) / max(np.sum(rows ** 2), 1e-300)
+        count = rows.size
+        stat = count * (count + 2) * np.sum(acf ** 2 / (count - np.arange(1, WHITENESS_LAGS + 1)))
+        out["ljung_box_p"][joint] = float(chi2.sf(stat, WHITENESS_LAGS))
+    return out
 
 
 def _finish(estimates, delay_estimate, stats, cutoff, problem, gimbal, log, tau, residual,

@@ -1,0 +1,120 @@
+"""`isp experiment`: the excitation to play on a rig to identify a gimbal's joints.
+
+``isp experiment --gimbal G [--joint J ...] --out PLAN.csv`` writes, per joint, a torque
+plan (multisine by default, or a chirp or a PRBS) over a stated band and duration,
+scaled to stay within the motor's torque (``--torque-limit``, else the config's
+``[simulation] torque_limit``) and the joint's range (``--range``), on top of a weak
+holding PD whose gains the file's header states, with what to log
+(:mod:`isp_codegen.identify.experiment`). The log then goes to ``isp identify``.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import sys
+from pathlib import Path
+
+from ..errors import UserError
+from .gimbal_option import add_gimbal_argument
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0: {text!r}")
+    return value
+
+
+def _nonnegative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0: {text!r}")
+    return value
+
+
+def _numbers(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}") \
+            from None
+    if not all(math.isfinite(v) and v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"every value must be finite and > 0: {text!r}")
+    return values
+
+
+def add_parser(subparsers) -> None:
+    from ..identify import experiment as ex
+
+    p = subparsers.add_parser("experiment", help="an excitation plan (CSV) to play on a rig for "
+                              "isp identify")
+    add_gimbal_argument(p)
+    p.add_argument("--joint", action="append", default=None, metavar="JOINT",
+                   help="a joint to excite (repeat for several; default every joint)")
+    p.add_argument("--out", type=Path, required=True, help="the plan to write (CSV)")
+    p.add_argument("--signal", choices=ex.SIGNALS, default="multisine",
+                   help="multisine (default), chirp or prbs")
+    p.add_argument("--band", type=_numbers, default=list(ex.DEFAULT_BAND), metavar="LOW,HIGH",
+                   help=f"band [Hz] (default {ex.DEFAULT_BAND[0]:g},{ex.DEFAULT_BAND[1]:g})")
+    p.add_argument("--duration", type=_positive, default=ex.DEFAULT_DURATION,
+                   help=f"[s] (default {ex.DEFAULT_DURATION:g})")
+    p.add_argument("--rate", type=_positive, default=ex.DEFAULT_RATE,
+                   help=f"the rig's loop rate [Hz] (default {ex.DEFAULT_RATE:g})")
+    p.add_argument("--torque-limit", type=_numbers, default=None, metavar="TAU[,TAU...]",
+                   help="the motors' torque limit [N m], one, or one per joint (state order); "
+                        "default the config's [simulation] torque_limit")
+    p.add_argument("--range", type=_positive, default=ex.DEFAULT_RANGE, dest="joint_range",
+                   help=f"largest excursion from the joint's zero [rad] (default "
+                        f"{ex.DEFAULT_RANGE:g})")
+    p.add_argument("--hold-hz", type=_nonnegative, default=ex.DEFAULT_HOLD_HZ,
+                   help=f"bandwidth of the holding PD [Hz]; 0: none (default "
+                        f"{ex.DEFAULT_HOLD_HZ:g})")
+    p.add_argument("--hold-damping", type=_positive, default=ex.DEFAULT_HOLD_DAMPING,
+                   help=f"damping ratio of the holding PD (default {ex.DEFAULT_HOLD_DAMPING:g})")
+    p.add_argument("--config", type=Path, default=None,
+                   help="TOML config whose [simulation] torque_limit is the default limit")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..files import write_text_atomic
+    from ..identify import experiment as ex
+    from .gimbal_option import gimbal_and_config
+
+    gimbal, config = gimbal_and_config(args)
+    n = gimbal.n
+    if args.torque_limit is not None:
+        if len(args.torque_limit) not in (1, n):
+            raise UserError(f"--torque-limit: give one value or {n} (one per joint: "
+                            f"{', '.join(gimbal.joints)}), got {len(args.torque_limit)}")
+        limit = np.broadcast_to(np.asarray(args.torque_limit, float), (n,)).copy()
+    else:
+        limit = np.asarray(config.simulation.torque_limit, float)
+        if not np.all(np.isfinite(limit)):
+            raise UserError("--torque-limit: needed (the motors' torque [N m]); the config's "
+                            "[simulation] torque_limit is inf (none)")
+    if len(args.band) != 2:
+        raise UserError(f"--band: give LOW,HIGH [Hz], got {len(args.band)} values")
+    bodies = gimbal.body_parameters()
+    plan = ex.excitation(gimbal.joints, gimbal.effective_inertia(), bodies["viscous"], limit,
+                         signal=args.signal, band=tuple(args.band), duration=args.duration,
+                         rate=args.rate, hold_hz=args.hold_hz, hold_damping=args.hold_damping,
+                         joint_range=args.joint_range, excite=args.joint)
+    command = shlex.join(["isp", *sys.argv[1:]]) if sys.argv[1:2] == ["experiment"] else \
+        f"isp experiment --gimbal {args.gimbal}"
+    write_text_atomic(args.out, ex.plan_csv(plan, gimbal.name, args.hold_hz, args.hold_damping,
+                                            command))
+    for k, joint in enumerate(gimbal.joints):
+        print(f"{joint}: peak {plan.peak_angle[k]:.3g} rad, peak torque {plan.peak_torque[k]:.3g} "
+              f"N m, kp {plan.kp[k]:.4g} N m/rad, kd {plan.kd[k]:.4g} N m s/rad", file=sys.stderr)
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
