@@ -648,3 +648,65 @@ def _residual_stats(residual, tau, use, joints, step) -> dict[str, Any]:
         out["explained"][joint] = float(1 - np.sum(r ** 2) / np.sum((t - t.mean()) ** 2))
     out["whiteness"] = whiteness(residual, use, step, joints)
     return out
+
+
+def fitted_bodies(fit: Fit, gimbal) -> dict[str, np.ndarray]:
+    """The gimbal's body parameters (state order) with the identified values in place."""
+    bodies = {k: np.array(v, float) for k, v in gimbal.body_parameters().items()}
+    for e in fit.estimates:
+        if e.identifiable and e.value is not None:
+            bodies[e.parameter.kind][e.parameter.index] = e.value
+    return bodies
+
+
+def validate(fit: Fit, log: BenchLog, gimbal) -> dict[str, Any]:
+    """The fitted model on a second log: each segment's start fitted, the parameters and
+    the delay held at the fit's, the angles' residual per joint.
+
+    Returns
+    -------
+    dict
+        ``log``, ``rms_rad`` and ``rms_counts`` per joint, ``fit_percent`` per joint
+        (100 (1 - |residual| / |angle - its mean|), the System Identification
+        Toolbox's NRMSE fit, over the segments), ``segments``.
+    """
+    from . import output_error
+
+    bodies = fitted_bodies(fit, gimbal)
+    delay = fit.delay.value if fit.delay.value is not None else 0.0
+    saturated = saturated_samples(log.tau, None)
+    h = log.period
+    cutoff = default_cutoff(log)
+    keep = ~saturated.any(axis=1)
+    m = log.samples
+    base = (log.base_rates if log.base_rates is not None else np.zeros((m, 3)),
+            _derivative(_filtered(_lowpass(cutoff, 1 / h), log.base_rates), h)
+            if log.base_rates is not None else np.zeros((m, 3)),
+            log.base_accel if log.base_accel is not None
+            else np.tile(gimbal.description.specific_force_at_rest(), (m, 1)))
+    samples = max(int(round(output_error.SEGMENT_S / h)), 20)
+    shooting = output_error.Shooting(log, gimbal, [], bodies, samples, keep, base, True,
+                                     int(np.ceil(MAX_DELAY_S / h)) + 1)
+    if shooting.segments < 1:
+        raise UserError(f"{log.path}: no whole segment of {samples} samples without a "
+                        f"saturated torque to validate on")
+    dq = _derivative(_filtered(_lowpass(cutoff, 1 / h), log.q), h)
+    noise = np.maximum(encoder_resolution(log.q), 1e-12) / np.sqrt(12)
+    result = output_error.fit_output_error(shooting, np.zeros(0), delay, dq, noise,
+                                           fix_parameters=True)
+    resolution = encoder_resolution(log.q)
+    measured = shooting.logged()
+    out: dict[str, Any] = {"log": str(log.path), "segments": shooting.segments, "rms_rad": {},
+                           "rms_counts": {}, "fit_percent": {}}
+    for k, joint in enumerate(gimbal.joints):
+        r = result.residual[:, :, k]
+        spread = measured[:, :, k] - measured[:, :, k].mean()
+        out["rms_rad"][joint] = float(np.sqrt(np.mean(r ** 2)))
+        out["rms_counts"][joint] = float(out["rms_rad"][joint] / resolution[k]) \
+            if resolution[k] > 0 else None
+        norm = np.linalg.norm(spread)
+        out["fit_percent"][joint] = float(100 * (1 - np.linalg.norm(r) / norm)) if norm > 0 \
+            else None
+    out["prediction"] = {"starts": result.starts, "simulated": result.simulated,
+                         "measured": measured}
+    return out
