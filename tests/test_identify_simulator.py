@@ -66,7 +66,8 @@ class Rig:
     kd: tuple[float, ...] = (0.0, 0.0, 0.0)
     delay: float = 2e-3
     substeps: int = 4
-    torque_limit: float = np.inf
+    #: |command| <= limit, one for all joints or one per joint (file order) [N m]
+    torque_limit: float | tuple[float, ...] = np.inf
 
 
 def simulate_bench(gimbal: GimbalDescription, rig: Rig, excitation: np.ndarray) -> dict:
@@ -99,8 +100,8 @@ def simulate_bench(gimbal: GimbalDescription, rig: Rig, excitation: np.ndarray) 
     resolution = 2 * np.pi / ENCODER_COUNTS
     q_enc = ca.floor(x[:n] / resolution + 0.5) * resolution
     command = ff - ca.DM(rig.kp) * q_enc - ca.DM(rig.kd) * (q_enc - q_prev) / period
-    command = ca.fmin(ca.fmax(command, -rig.torque_limit), rig.torque_limit) \
-        if np.isfinite(rig.torque_limit) else command
+    limit = ca.DM(np.broadcast_to(np.asarray(rig.torque_limit, float), (n,)).copy())
+    command = ca.fmin(ca.fmax(command, -limit), limit)
     if lag:
         applied, new_line = line[:n], ca.vertcat(line[n:], command)
     else:

@@ -80,6 +80,19 @@ def add_parser(subparsers) -> None:
                    help=f"damping ratio of the holding PD (default {ex.DEFAULT_HOLD_DAMPING:g})")
     p.add_argument("--config", type=Path, default=None,
                    help="TOML config whose [simulation] torque_limit is the default limit")
+    rehearsal = p.add_argument_group("rehearsal: the plan flown on a gimbal of known "
+                                     "parameters, logged as a rig would")
+    rehearsal.add_argument("--rehearse", default=None, metavar="NAME|FILE",
+                           help="the gimbal to fly the plan on (its file's values are the truth)")
+    rehearsal.add_argument("--log", type=Path, default=None, metavar="LOG.csv",
+                           help="the bench log to write (with --rehearse)")
+    rehearsal.add_argument("--delay", type=_nonnegative, default=2e-3,
+                           help="the torque's delay [s] (default 0.002)")
+    rehearsal.add_argument("--encoder-bits", type=int, default=16,
+                           help="the encoders' resolution [bits per turn] (default 16)")
+    rehearsal.add_argument("--angle-noise", type=_nonnegative, default=0.0,
+                           help="white noise on the encoder's angle [rad] (default 0)")
+    rehearsal.add_argument("--seed", type=int, default=0, help="the noise's seed (default 0)")
     p.set_defaults(run=run)
 
 
@@ -113,8 +126,37 @@ def run(args: argparse.Namespace) -> int:
         f"isp experiment --gimbal {args.gimbal}"
     write_text_atomic(args.out, ex.plan_csv(plan, gimbal.name, args.hold_hz, args.hold_damping,
                                             command))
+    if args.log is not None and args.rehearse is None:
+        raise UserError("--log belongs to --rehearse GIMBAL (the gimbal to fly the plan on)")
     for k, joint in enumerate(gimbal.joints):
         print(f"{joint}: peak {plan.peak_angle[k]:.3g} rad, peak torque {plan.peak_torque[k]:.3g} "
               f"N m, kp {plan.kp[k]:.4g} N m/rad, kd {plan.kd[k]:.4g} N m s/rad", file=sys.stderr)
     print(f"wrote {args.out}", file=sys.stderr)
+    if args.rehearse is not None:
+        _rehearse(args, plan, gimbal, command)
     return 0
+
+
+def _rehearse(args, plan, gimbal, command) -> None:
+    from ..files import write_text_atomic
+    from ..gimbal.gimbal_model import gimbal_model
+    from ..identify.rehearsal import log_csv, rehearse
+
+    if args.log is None:
+        raise UserError("--rehearse needs --log LOG.csv (the bench log to write)")
+    if not 8 <= args.encoder_bits <= 32:
+        raise UserError(f"--encoder-bits {args.encoder_bits}: must be 8 to 32")
+    if args.delay > 0.05:
+        raise UserError(f"--delay {args.delay:g}: at most 0.05 s (what isp identify searches)")
+    truth = gimbal_model(args.rehearse)
+    if truth.joints != gimbal.joints:
+        raise UserError(f"--rehearse {args.rehearse}: its joints ({', '.join(truth.joints)}) are "
+                        f"not --gimbal's ({', '.join(gimbal.joints)})")
+    log = rehearse(plan, truth, delay=args.delay, encoder_bits=args.encoder_bits,
+                   angle_noise=args.angle_noise, seed=args.seed)
+    header = [f"rehearsal of a bench: {command}",
+              f"gimbal {truth.name} ({args.rehearse}), torque delay {args.delay:g} s, "
+              f"{args.encoder_bits}-bit encoders, angle noise {args.angle_noise:g} rad, "
+              f"seed {args.seed}"]
+    write_text_atomic(args.log, log_csv(log, gimbal.joints, header))
+    print(f"wrote {args.log}", file=sys.stderr)

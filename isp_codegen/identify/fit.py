@@ -72,7 +72,7 @@ MEMORY_TIME_CONSTANTS = 0.5
 #: A joint is not excited when its angle spans fewer than this many encoder counts,
 #: or fewer than :data:`MIN_MOVING_SHARE` of its samples are usable.
 MIN_COUNTS = 50
-MIN_MOVING_SHARE = 0.2
+MIN_MOVING_SHARE = 0.05
 #: A joint "never reverses" when fewer than this share of its usable samples turn
 #: the other way: then F sign(dq) is a constant torque, an offset as much as friction.
 MIN_REVERSE_SHARE = 0.02
@@ -80,6 +80,9 @@ MIN_REVERSE_SHARE = 0.02
 PLATEAU_SAMPLES = 3
 #: A saturated share above this leaves the joint's parameters unidentified.
 MAX_SATURATED_SHARE = 0.2
+#: The delay's interval is at least this many samples either side: where in the sample
+#: period the motor's torque changes is known no better than the model of the hold.
+DELAY_FLOOR_SAMPLES = 0.05
 #: Fewest whole shooting segments (no saturated sample) the output-error stage needs.
 MIN_SEGMENTS = 8
 #: A parameter whose 95% interval is wider than this share of its value (either
@@ -186,6 +189,26 @@ def encoder_resolution(q: np.ndarray) -> np.ndarray:
         moving = steps[:, j][steps[:, j] > 0]
         out[j] = np.percentile(moving, 1) if moving.size else 0.0
     return out
+
+
+def quantized(q: np.ndarray, resolution: np.ndarray) -> np.ndarray:
+    """Per joint: True when the log's angle steps are whole multiples of ``resolution``
+    (an encoder's counts, unfiltered and noiseless), so that counts mean something."""
+    steps = np.diff(q, axis=0)
+    out = np.zeros(q.shape[1], dtype=bool)
+    for j in range(q.shape[1]):
+        if resolution[j] > 0:
+            ratio = steps[:, j] / resolution[j]
+            out[j] = bool(np.mean(np.abs(ratio - np.round(ratio)) < 0.01) > 0.95)
+    return out
+
+
+def angle_noise(q: np.ndarray) -> np.ndarray:
+    """Each joint's white angle noise [rad], from its second difference (whose motion part
+    is negligible at a rig's rate): std(q[k+1] - 2 q[k] + q[k-1]) / sqrt(6). A rounded
+    angle's is about the count over sqrt(12)."""
+    second = np.diff(q, 2, axis=0)
+    return np.maximum(np.std(second, axis=0) / np.sqrt(6), 1e-12)
 
 
 def _grow(mask: np.ndarray, width: int) -> np.ndarray:
@@ -380,7 +403,8 @@ def _checks(log: BenchLog, gimbal, joints, cutoff, torque_limit):
     h = log.period
     q_smooth = _filtered(_lowpass(cutoff, 1.0 / h), log.q)
     dq = _derivative(q_smooth, h)
-    resolution = encoder_resolution(log.q)
+    # a count: the encoder's, or for a noisy (or filtered) angle its noise
+    resolution = np.maximum(encoder_resolution(log.q), angle_noise(log.q))
     saturated = saturated_samples(log.tau, torque_limit)
     rms = np.sqrt(np.mean(dq ** 2, axis=0))
     slow = np.abs(dq) <= SLOW_SHARE * rms[None, :]
@@ -406,7 +430,8 @@ def _checks(log: BenchLog, gimbal, joints, cutoff, torque_limit):
                     f"the motor's torque there is not the logged command")
             why = dict.fromkeys(JOINT_PARAMETERS, text)
         elif share < MIN_MOVING_SHARE:
-            text = (f"joint {joint} moves too little: only {100 * share:.0f}% of its samples turn "
+            text = (f"joint {joint} is not excited enough: only {100 * share:.0f}% of its "
+                    f"samples turn "
                     f"faster than {SLOW_SHARE:g} of its RMS rate, away from stiction and saturation")
             why = dict.fromkeys(JOINT_PARAMETERS, text)
         else:
@@ -489,18 +514,32 @@ def identify(log: BenchLog, gimbal, fit: tuple[str, ...] = DEFAULT_FIT,
         weights = 1.0 / np.where(scale > 0, scale, 1.0)
     theta_equation, delay_equation = theta.copy(), delay
 
+    from .output_error import SEGMENT_S
+
     refined = _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay, cutoff,
-                            saturated)
+                            saturated, SEGMENT_S)
     if refined is not None:
         theta, delay = refined.theta, refined.delay
         sigma = np.sqrt(np.clip(np.diag(refined.covariance), 0, None))
+        # The same fit on segments twice as long: how much the answer hangs on a setting.
+        longer = _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay,
+                               cutoff, saturated, 2 * SEGMENT_S)
+        others = [np.append(theta_equation, delay_equation)]
+        if longer is not None:
+            others.append(np.append(longer.theta, longer.delay))
+        # The interval: the statistical one, widened in quadrature by the largest
+        # disagreement with the other estimates (the equation-error fit, the longer
+        # segments): a model-form error that the statistics of one fit cannot see.
+        spread = np.max([np.abs(np.append(theta, delay) - other) for other in others], axis=0)
     else:
         covariance = _covariance(problem, theta, delay, weights, fit_delay, rate, cutoff)
         sigma = np.sqrt(np.clip(np.diag(covariance), 0, None))
-    # The interval: the statistical one, widened by the two estimators' disagreement (a
-    # model-form error the statistics of either cannot see), in quadrature.
-    spread = np.abs(np.append(theta - theta_equation, delay - delay_equation))
-    half = np.hypot(Z95 * sigma, spread if refined is not None else 0.0)
+        spread = np.zeros(sigma.size)
+    if not fit_delay:
+        spread, sigma = spread[:len(parameters)], sigma[:len(parameters)]
+    half = np.hypot(Z95 * sigma[:spread.size], spread)
+    if fit_delay:
+        half[-1] = max(half[-1], DELAY_FLOOR_SAMPLES * log.period)
     priors = {"axis_inertia": lambda p: bodies["body_inertia"][p.index],
               "viscous": lambda p: bodies["viscous"][p.index],
               "coulomb": lambda p: bodies["coulomb"][p.index]}
@@ -544,31 +583,42 @@ def identify(log: BenchLog, gimbal, fit: tuple[str, ...] = DEFAULT_FIT,
                      residual, saturated)
     result.output_error = refined
     if refined is not None:
-        result.residual["angle"] = _angle_stats(refined, gimbal.joints,
-                                                encoder_resolution(log.q))
+        resolution = encoder_resolution(log.q)
+        result.residual["angle"] = _angle_stats(
+            refined, gimbal.joints, np.where(quantized(log.q, resolution), resolution, 0.0))
     return result
 
 
-def _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay, cutoff, saturated):
+def _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay, cutoff, saturated,
+                  segment_s):
     """The output-error refinement (:mod:`.output_error`) from the equation-error fit, or
     None when the log leaves it too few whole segments (then the first fit stands)."""
     from . import output_error
 
     h = log.period
-    samples = max(int(round(output_error.SEGMENT_S / h)), 20)
-    keep = ~saturated.any(axis=1)
+    samples = max(int(round(segment_s / h)), 20)
+    # Segments are cut where a fitted joint's torque saturates; a joint none of whose
+    # parameters is fitted (unexcited, saturated) follows its logged motion, prescribed.
+    fitted = sorted({list(gimbal.joints).index(p.joint) for p in parameters})
+    keep = ~saturated[:, fitted].any(axis=1) if fitted else np.ones(log.samples, bool)
     m = log.samples
     base = (log.base_rates if log.base_rates is not None else np.zeros((m, 3)),
             _derivative(_filtered(_lowpass(cutoff, 1 / h), log.base_rates), h)
             if log.base_rates is not None else np.zeros((m, 3)),
             log.base_accel if log.base_accel is not None
             else np.tile(gimbal.description.specific_force_at_rest(), (m, 1)))
+    q_smooth = _filtered(_lowpass(cutoff, 1 / h), log.q)
+    dq = _derivative(q_smooth, h)
+    kept = np.array([k not in fitted for k in range(gimbal.n)])
+    prescribed = (kept, q_smooth, dq, _second_derivative(q_smooth, h)) \
+        if fitted and kept.any() else None
     shooting = output_error.Shooting(log, gimbal, parameters, bodies, samples, keep, base,
-                                     fit_delay, int(np.ceil(MAX_DELAY_S / h)) + 1)
+                                     fit_delay, int(np.ceil(MAX_DELAY_S / h)) + 1, prescribed)
     if shooting.segments < MIN_SEGMENTS:
         return None
-    dq = _derivative(_filtered(_lowpass(cutoff, 1 / h), log.q), h)
-    noise = np.maximum(encoder_resolution(log.q), 1e-12) / np.sqrt(12)
+    noise = angle_noise(log.q)
+    if fitted:
+        noise = np.where(np.isin(np.arange(gimbal.n), fitted), noise, np.inf)
     return output_error.fit_output_error(shooting, theta, delay, dq, noise,
                                          max_delay=MAX_DELAY_S)
 
@@ -691,10 +741,11 @@ def validate(fit: Fit, log: BenchLog, gimbal) -> dict[str, Any]:
         raise UserError(f"{log.path}: no whole segment of {samples} samples without a "
                         f"saturated torque to validate on")
     dq = _derivative(_filtered(_lowpass(cutoff, 1 / h), log.q), h)
-    noise = np.maximum(encoder_resolution(log.q), 1e-12) / np.sqrt(12)
+    noise = angle_noise(log.q)
     result = output_error.fit_output_error(shooting, np.zeros(0), delay, dq, noise,
                                            fix_parameters=True)
-    resolution = encoder_resolution(log.q)
+    resolution = np.where(quantized(log.q, encoder_resolution(log.q)),
+                          encoder_resolution(log.q), 0.0)
     measured = shooting.logged()
     out: dict[str, Any] = {"log": str(log.path), "segments": shooting.segments, "rms_rad": {},
                            "rms_counts": {}, "fit_percent": {}}

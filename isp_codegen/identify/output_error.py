@@ -29,8 +29,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-#: Length of a shooting segment [s].
-SEGMENT_S = 0.25
+#: Length of a shooting segment [s] (the fit is repeated on segments twice as long to
+#: measure how much its answer hangs on this setting).
+SEGMENT_S = 0.125
 #: RK4 steps per part of a sample (before and after the torque's switch).
 SUBSTEPS = 2
 #: Gauss-Newton iterations at most; stop when the cost falls by less than this share.
@@ -38,6 +39,7 @@ MAX_ITERATIONS = 15
 COST_TOLERANCE = 1e-7
 #: Initial Levenberg-Marquardt damping (share of the normal matrix's diagonal).
 DAMPING = 1e-3
+_DEBUG = False
 
 
 @dataclass
@@ -53,12 +55,19 @@ class OutputErrorResult:
     converged: bool
 
 
-def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = True):
+def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = True,
+                  prescribed=None):
     """CasADi: one sample of the model with its sensitivities.
 
-    (x (2n), S (2n x k), ta, tb (n), phi, w, dw, f (3), theta (p)) -> (x+, S+), with
-    k = 2n + p + 1 the sensitivity's columns (start, theta, phi)."""
+    (x (2n), S (2n x k), ta, tb (n), phi, w, dw, f (3), theta (p), m (4n)) -> (x+, S+),
+    with k = 2n + p + 1 the sensitivity's columns (start, theta, phi). Joints marked in
+    ``prescribed`` (n bools) are not integrated: they follow the motion ``m`` (their
+    logged q, dq, ddq at the sample's start and ddq at its end, each n), and the others
+    answer it (their rows of M ddq = h, the prescribed accelerations given)."""
     n = gimbal.n
+    prescribed = np.zeros(n, dtype=bool) if prescribed is None else np.asarray(prescribed, bool)
+    own = [k for k in range(n) if not prescribed[k]]
+    given = [k for k in range(n) if prescribed[k]]
     p = len(parameters)
     theta = ca.SX.sym("theta", p)
     values = {key: ca.SX(ca.DM(np.asarray(bodies[key], float))) for key in
@@ -69,36 +78,68 @@ def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = 
     ta, tb = ca.SX.sym("ta", n), ca.SX.sym("tb", n)
     phi = ca.SX.sym("phi")
     w, dw, f = ca.SX.sym("w", 3), ca.SX.sym("dw", 3), ca.SX.sym("f", 3)
+    motion = ca.SX.sym("m", 4 * n)
     dynamics = gimbal.function("dynamics")
+    mass_matrix = gimbal.function("mass_matrix")
+    forces = gimbal.function("generalized_forces")
 
-    def rate(state, tau):
-        ddq = dynamics(q=state[:n], dq=state[n:], w=w, dw=dw, specific_force=f, tau=tau,
-                       **values)["ddq"]
-        return ca.vertcat(state[n:], ddq)
+    def imposed(state, time):
+        """The state with the prescribed joints' q, dq at ``time`` into the sample, and
+        their ddq there (Taylor from the start, ddq interpolated)."""
+        q0, dq0, a0, a1 = (motion[i * n:(i + 1) * n] for i in range(4))
+        accel = a0 + (a1 - a0) * (time / period)
+        q = ca.vertcat(*[q0[k] + dq0[k] * time + a0[k] * time ** 2 / 2 + (a1[k] - a0[k])
+                         * time ** 3 / (6 * period) if prescribed[k] else state[k]
+                         for k in range(n)])
+        dq = ca.vertcat(*[dq0[k] + a0[k] * time + (a1[k] - a0[k]) * time ** 2 / (2 * period)
+                          if prescribed[k] else state[n + k] for k in range(n)])
+        return q, dq, accel
 
-    def rk4(state, tau, length):
+    def rate(state, tau, time):
+        if not given:
+            ddq = dynamics(q=state[:n], dq=state[n:], w=w, dw=dw, specific_force=f, tau=tau,
+                           **values)["ddq"]
+            return ca.vertcat(state[n:], ddq)
+        q, dq, accel = imposed(state, time)
+        mass = mass_matrix(q=q, body_inertia=values["body_inertia"], mass=values["mass"],
+                           com=values["com"])["M"]
+        h = forces(q=q, dq=dq, w=w, dw=dw, specific_force=f, tau=tau, **values)["h"]
+        rhs = h[own] - mass[own, given] @ accel[given]
+        solved = ca.solve(mass[own, own], rhs)
+        ddq = ca.vertcat(*[accel[k] if prescribed[k] else solved[own.index(k)]
+                           for k in range(n)])
+        return ca.vertcat(dq, ddq)
+
+    def rk4(state, tau, start, length):
         h = length / SUBSTEPS
+        time = start
         for _ in range(SUBSTEPS):
-            k1 = rate(state, tau)
-            k2 = rate(state + h / 2 * k1, tau)
-            k3 = rate(state + h / 2 * k2, tau)
-            k4 = rate(state + h * k3, tau)
+            k1 = rate(state, tau, time)
+            k2 = rate(state + h / 2 * k1, tau, time + h / 2)
+            k3 = rate(state + h / 2 * k2, tau, time + h / 2)
+            k4 = rate(state + h * k3, tau, time + h)
             state = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            time = time + h
         return state
 
     phi_used = phi if with_delay else ca.SX(0)
-    after = rk4(rk4(x, ta, phi_used * period), tb, (1 - phi_used) * period)
+    after = rk4(rk4(x, ta, 0, phi_used * period), tb, phi_used * period,
+                (1 - phi_used) * period)
+    if given:
+        q_end, dq_end, _ = imposed(after, period)
+        after = ca.vertcat(q_end, dq_end)
     k = 2 * n + p + 1
     S = ca.SX.sym("S", 2 * n, k)
     jx = ca.jacobian(after, x)
     jp = ca.jacobian(after, ca.vertcat(theta, phi))
     S_next = jx @ S + ca.horzcat(ca.SX.zeros(2 * n, 2 * n), jp)
     name = "isp_identify_step" if with_delay else "isp_identify_step_nodelay"
-    sensitive = ca.Function(name + "_sens", [x, S, ta, tb, phi, w, dw, f, theta],
-                            [after, S_next], ["x", "S", "ta", "tb", "phi", "w", "dw", "f", "theta"],
+    sensitive = ca.Function(name + "_sens", [x, S, ta, tb, phi, w, dw, f, theta, motion],
+                            [after, S_next],
+                            ["x", "S", "ta", "tb", "phi", "w", "dw", "f", "theta", "m"],
                             ["x_next", "S_next"])
-    plain = ca.Function(name, [x, ta, tb, phi, w, dw, f, theta], [after],
-                        ["x", "ta", "tb", "phi", "w", "dw", "f", "theta"], ["x_next"])
+    plain = ca.Function(name, [x, ta, tb, phi, w, dw, f, theta, motion], [after],
+                        ["x", "ta", "tb", "phi", "w", "dw", "f", "theta", "m"], ["x_next"])
     return sensitive, plain
 
 
@@ -122,7 +163,7 @@ class Shooting:
 
     def __init__(self, log, gimbal, parameters, bodies, segment_samples: int, keep: np.ndarray,
                  base: tuple[np.ndarray, np.ndarray, np.ndarray], fit_delay: bool,
-                 max_lag: int):
+                 max_lag: int, prescribed=None):
         self.n = gimbal.n
         self.p = len(parameters)
         self.period = log.period
@@ -137,7 +178,16 @@ class Shooting:
         self.starts = starts
         self.w, self.dw, self.f = base
         self.fit_delay = fit_delay
-        functions = step_function(gimbal, parameters, bodies, log.period, with_delay=fit_delay)
+        # prescribed: (mask (n,), q, dq, ddq (m, n) of the log, filtered) or None
+        self.prescribed = prescribed
+        mask = None if prescribed is None else prescribed[0]
+        if prescribed is None:
+            self.motion = np.zeros((m, 4 * self.n))
+        else:
+            _, pq, pdq, pddq = prescribed
+            self.motion = np.hstack([pq, pdq, pddq, np.vstack([pddq[1:], pddq[-1:]])])
+        functions = step_function(gimbal, parameters, bodies, log.period, with_delay=fit_delay,
+                                  prescribed=mask)
         self.step, self.plain = (compiled(f).map(max(len(starts), 1)) for f in functions)
 
     @property
@@ -146,7 +196,12 @@ class Shooting:
 
     def initial_states(self, dq: np.ndarray) -> np.ndarray:
         """Each segment's start (2n, segments) from the logged angle and a rate estimate."""
-        return np.vstack([self.q[self.starts].T, dq[self.starts].T])
+        x = np.vstack([self.q[self.starts].T, dq[self.starts].T])
+        if self.prescribed is not None:
+            mask, pq, pdq, _ = self.prescribed
+            x[:self.n][mask] = pq[self.starts][:, mask].T
+            x[self.n:][mask] = pdq[self.starts][:, mask].T
+        return x
 
     def simulate(self, x0: np.ndarray, theta: np.ndarray, delay: float,
                  sensitivities: bool = True):
@@ -169,7 +224,7 @@ class Shooting:
                 break
             idx = self.starts + i
             inputs = (self.tau[idx - lag - 1].T, self.tau[idx - lag].T, phi, self.w[idx].T,
-                      self.dw[idx].T, self.f[idx].T, theta_dm)
+                      self.dw[idx].T, self.f[idx].T, theta_dm, self.motion[idx].T)
             if sensitivities:
                 x, S = (np.asarray(v) for v in self.step(x, S, *inputs))
             else:
@@ -208,7 +263,8 @@ def fit_output_error(shooting: Shooting, theta0: np.ndarray, delay0: float, dq: 
     lam = DAMPING
     converged = False
     iterations = 0
-    for iterations in range(1, MAX_ITERATIONS + 1):
+    while iterations < MAX_ITERATIONS:
+        iterations += 1
         # per segment: A (Ns n x 2n) on the start, B (Ns n x p+1) on the globals (scaled)
         J = jac * weight[None, None, :, None]
         A = J[..., :2 * n].reshape(Sg, Ns * n, 2 * n)
@@ -226,7 +282,7 @@ def fit_output_error(shooting: Shooting, theta0: np.ndarray, delay0: float, dq: 
         accepted = False
         for _ in range(12):
             Haa_d = Haa + lam * np.einsum("sjj->sj", Haa)[:, :, None] * np.eye(2 * n)[None]
-            Haa_d += 1e-30 * np.eye(2 * n)[None]
+            Haa_d += _ridge(Haa)
             inv = np.linalg.inv(Haa_d)
             schur = Hbb - np.einsum("sja,sjk,skb->ab", Hab, inv, Hab)
             schur_d = schur + lam * np.diag(np.diag(Hbb))
@@ -248,6 +304,7 @@ def fit_output_error(shooting: Shooting, theta0: np.ndarray, delay0: float, dq: 
             converged = True
             break
         decrease = (cost - cost_new) / max(cost, 1e-300)
+        if _DEBUG: print("it", iterations, cost_new, lam, theta_new, delay_new)
         x, theta, delay = x_new, theta_new, delay_new
         angles, r, jac = evaluate(x, theta, delay)
         cost = float(np.sum(r ** 2))
@@ -264,6 +321,14 @@ def fit_output_error(shooting: Shooting, theta0: np.ndarray, delay0: float, dq: 
                              iterations=iterations, converged=converged)
 
 
+def _ridge(H: np.ndarray) -> np.ndarray:
+    """A ridge of 1e-12 of each segment's mean diagonal: a start that the residual does not
+    see (a prescribed joint's) stays put instead of making the block singular."""
+    size = H.shape[-1]
+    scale = np.einsum("sjj->s", H) / size
+    return 1e-12 * np.where(scale > 0, scale, 1.0)[:, None, None] * np.eye(size)[None]
+
+
 def _clustered_covariance(jac, residual, weight, n, p, period, Sg, Ns) -> np.ndarray:
     """Sandwich covariance of (theta, delay), clustered by segment, the starts profiled out."""
     J = jac * weight[None, None, :, None]
@@ -271,7 +336,8 @@ def _clustered_covariance(jac, residual, weight, n, p, period, Sg, Ns) -> np.nda
     B = J[..., 2 * n:].reshape(Sg, Ns * n, p + 1).copy()
     B[:, :, p] /= period                  # d/d(delay) = d/d(phi) / T
     r = (residual * weight).reshape(Sg, Ns * n)
-    Haa = np.einsum("sij,sik->sjk", A, A) + 1e-30 * np.eye(2 * n)[None]
+    Haa = np.einsum("sij,sik->sjk", A, A)
+    Haa = Haa + _ridge(Haa)
     Hab = np.einsum("sij,sik->sjk", A, B)
     inv = np.linalg.inv(Haa)
     # the globals' Jacobian with each segment's start projected out
