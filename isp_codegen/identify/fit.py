@@ -80,9 +80,10 @@ MIN_REVERSE_SHARE = 0.02
 PLATEAU_SAMPLES = 3
 #: A saturated share above this leaves the joint's parameters unidentified.
 MAX_SATURATED_SHARE = 0.2
-#: The delay's interval is at least this many samples either side: where in the sample
-#: period the motor's torque changes is known no better than the model of the hold.
-DELAY_FLOOR_SAMPLES = 0.05
+#: The delay's interval is at least this many samples either side: where within a sample
+#: the motor's torque changes depends on what the model leaves out (the current loop's
+#: rise, the PWM period), so a delay is known to a share of a sample at best.
+DELAY_FLOOR_SAMPLES = 0.25
 #: Fewest whole shooting segments (no saturated sample) the output-error stage needs.
 MIN_SEGMENTS = 8
 #: A parameter whose 95% interval is wider than this share of its value (either
@@ -590,7 +591,7 @@ def identify(log: BenchLog, gimbal, fit: tuple[str, ...] = DEFAULT_FIT,
 
 
 def _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay, cutoff, saturated,
-                  segment_s):
+                  segment_s, substeps=None):
     """The output-error refinement (:mod:`.output_error`) from the equation-error fit, or
     None when the log leaves it too few whole segments (then the first fit stands)."""
     from . import output_error
@@ -613,7 +614,8 @@ def _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay, cuto
     prescribed = (kept, q_smooth, dq, _second_derivative(q_smooth, h)) \
         if fitted and kept.any() else None
     shooting = output_error.Shooting(log, gimbal, parameters, bodies, samples, keep, base,
-                                     fit_delay, int(np.ceil(MAX_DELAY_S / h)) + 1, prescribed)
+                                     fit_delay, int(np.ceil(MAX_DELAY_S / h)) + 1, prescribed,
+                                     substeps or output_error.SUBSTEPS)
     if shooting.segments < MIN_SEGMENTS:
         return None
     noise = angle_noise(log.q)

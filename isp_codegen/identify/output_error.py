@@ -37,9 +37,10 @@ SUBSTEPS = 2
 #: Gauss-Newton iterations at most; stop when the cost falls by less than this share.
 MAX_ITERATIONS = 15
 COST_TOLERANCE = 1e-7
+#: ... or when no parameter moved by more than this share of its standard deviation.
+STEP_TOLERANCE = 0.05
 #: Initial Levenberg-Marquardt damping (share of the normal matrix's diagonal).
 DAMPING = 1e-3
-_DEBUG = False
 
 
 @dataclass
@@ -56,7 +57,7 @@ class OutputErrorResult:
 
 
 def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = True,
-                  prescribed=None):
+                  prescribed=None, substeps: int = SUBSTEPS):
     """CasADi: one sample of the model with its sensitivities.
 
     (x (2n), S (2n x k), ta, tb (n), phi, w, dw, f (3), theta (p), m (4n)) -> (x+, S+),
@@ -111,9 +112,9 @@ def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = 
         return ca.vertcat(dq, ddq)
 
     def rk4(state, tau, start, length):
-        h = length / SUBSTEPS
+        h = length / substeps
         time = start
-        for _ in range(SUBSTEPS):
+        for _ in range(substeps):
             k1 = rate(state, tau, time)
             k2 = rate(state + h / 2 * k1, tau, time + h / 2)
             k3 = rate(state + h / 2 * k2, tau, time + h / 2)
@@ -163,7 +164,7 @@ class Shooting:
 
     def __init__(self, log, gimbal, parameters, bodies, segment_samples: int, keep: np.ndarray,
                  base: tuple[np.ndarray, np.ndarray, np.ndarray], fit_delay: bool,
-                 max_lag: int, prescribed=None):
+                 max_lag: int, prescribed=None, substeps: int = SUBSTEPS):
         self.n = gimbal.n
         self.p = len(parameters)
         self.period = log.period
@@ -187,7 +188,7 @@ class Shooting:
             _, pq, pdq, pddq = prescribed
             self.motion = np.hstack([pq, pdq, pddq, np.vstack([pddq[1:], pddq[-1:]])])
         functions = step_function(gimbal, parameters, bodies, log.period, with_delay=fit_delay,
-                                  prescribed=mask)
+                                  prescribed=mask, substeps=substeps)
         self.step, self.plain = (compiled(f).map(max(len(starts), 1)) for f in functions)
 
     @property
@@ -304,7 +305,6 @@ def fit_output_error(shooting: Shooting, theta0: np.ndarray, delay0: float, dq: 
             converged = True
             break
         decrease = (cost - cost_new) / max(cost, 1e-300)
-        if _DEBUG: print("it", iterations, cost_new, lam, theta_new, delay_new)
         x, theta, delay = x_new, theta_new, delay_new
         angles, r, jac = evaluate(x, theta, delay)
         cost = float(np.sum(r ** 2))
@@ -312,6 +312,12 @@ def fit_output_error(shooting: Shooting, theta0: np.ndarray, delay0: float, dq: 
         if decrease < COST_TOLERANCE:
             converged = True
             break
+        if db.size:
+            # the globals moved by a small share of their own standard deviation: done
+            spread = np.sqrt(np.abs(np.diag(np.linalg.pinv(schur))) * cost / max(r.size, 1))
+            if np.all(np.abs(db) <= STEP_TOLERANCE * spread):
+                converged = True
+                break
 
     residual = angles - measured
     sigma = np.sqrt(np.mean(residual ** 2, axis=(0, 1)))
