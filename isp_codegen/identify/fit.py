@@ -84,6 +84,10 @@ MAX_SATURATED_SHARE = 0.2
 #: the motor's torque changes depends on what the model leaves out (the current loop's
 #: rise, the PWM period), so a delay is known to a share of a sample at best.
 DELAY_FLOOR_SAMPLES = 0.25
+#: The smoothed-friction variant's velocity is this many times the smallest RK4 is stable at.
+SMOOTHING_MARGIN = 2.0
+#: ... on RK4 steps this many to a part of a sample (finer than the fit's: a sharper tanh).
+SMOOTHED_SUBSTEPS = 4
 #: Fewest whole shooting segments (no saturated sample) the output-error stage needs.
 MIN_SEGMENTS = 8
 #: A parameter whose 95% interval is wider than this share of its value (either
@@ -525,9 +529,15 @@ def identify(log: BenchLog, gimbal, fit: tuple[str, ...] = DEFAULT_FIT,
         # The same fit on segments twice as long: how much the answer hangs on a setting.
         longer = _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay,
                                cutoff, saturated, 2 * SEGMENT_S)
+        # ... and with Coulomb friction smoothed (stiction modelled as a creep rather
+        # than the chatter of sign(dq)): how much the answer hangs on the sticking.
+        smooth = _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay,
+                               cutoff, saturated, SEGMENT_S, SMOOTHED_SUBSTEPS,
+                               smoothing=_smoothing(gimbal, parameters, theta, bodies, log))
         others = [np.append(theta_equation, delay_equation)]
-        if longer is not None:
-            others.append(np.append(longer.theta, longer.delay))
+        for other in (longer, smooth):
+            if other is not None:
+                others.append(np.append(other.theta, other.delay))
         # The interval: the statistical one, widened in quadrature by the largest
         # disagreement with the other estimates (the equation-error fit, the longer
         # segments): a model-form error that the statistics of one fit cannot see.
@@ -590,8 +600,20 @@ def identify(log: BenchLog, gimbal, fit: tuple[str, ...] = DEFAULT_FIT,
     return result
 
 
+def _smoothing(gimbal, parameters, theta, bodies, log) -> np.ndarray:
+    """Per joint the velocity [rad/s] of F tanh(dq / v): as small as RK4 stays stable on
+    at the fit's substep, h F / (M_kk v) = RK4's limit 2.78 over :data:`SMOOTHING_MARGIN`."""
+    coulomb = np.array(bodies["coulomb"], float)
+    for i, p in enumerate(parameters):
+        if p.name == "coulomb":
+            coulomb[p.index] = abs(theta[i])
+    inertia = gimbal.effective_inertia()
+    h = log.period / SMOOTHED_SUBSTEPS
+    return np.maximum(SMOOTHING_MARGIN * h * coulomb / (2.78 * inertia), 1e-9)
+
+
 def _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay, cutoff, saturated,
-                  segment_s, substeps=None):
+                  segment_s, substeps=None, smoothing=None):
     """The output-error refinement (:mod:`.output_error`) from the equation-error fit, or
     None when the log leaves it too few whole segments (then the first fit stands)."""
     from . import output_error
@@ -615,7 +637,7 @@ def _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay, cuto
         if fitted and kept.any() else None
     shooting = output_error.Shooting(log, gimbal, parameters, bodies, samples, keep, base,
                                      fit_delay, int(np.ceil(MAX_DELAY_S / h)) + 1, prescribed,
-                                     substeps or output_error.SUBSTEPS)
+                                     substeps or output_error.SUBSTEPS, smoothing)
     if shooting.segments < MIN_SEGMENTS:
         return None
     noise = angle_noise(log.q)

@@ -57,14 +57,16 @@ class OutputErrorResult:
 
 
 def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = True,
-                  prescribed=None, substeps: int = SUBSTEPS):
+                  prescribed=None, substeps: int = SUBSTEPS, smoothing=None):
     """CasADi: one sample of the model with its sensitivities.
 
     (x (2n), S (2n x k), ta, tb (n), phi, w, dw, f (3), theta (p), m (4n)) -> (x+, S+),
     with k = 2n + p + 1 the sensitivity's columns (start, theta, phi). Joints marked in
     ``prescribed`` (n bools) are not integrated: they follow the motion ``m`` (their
     logged q, dq, ddq at the sample's start and ddq at its end, each n), and the others
-    answer it (their rows of M ddq = h, the prescribed accelerations given)."""
+    answer it (their rows of M ddq = h, the prescribed accelerations given). With
+    ``smoothing`` (n velocities [rad/s]) Coulomb friction is F tanh(dq / smoothing), a
+    joint that sticks then creeping instead of chattering about zero."""
     n = gimbal.n
     prescribed = np.zeros(n, dtype=bool) if prescribed is None else np.asarray(prescribed, bool)
     own = [k for k in range(n) if not prescribed[k]]
@@ -96,7 +98,14 @@ def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = 
                           if prescribed[k] else state[n + k] for k in range(n)])
         return q, dq, accel
 
+    coulomb = values["coulomb"]
+    if smoothing is not None:
+        values = {**values, "coulomb": ca.SX.zeros(n)}
+        eps = ca.DM(np.asarray(smoothing, float))
+
     def rate(state, tau, time):
+        if smoothing is not None:
+            tau = tau - coulomb * ca.tanh(state[n:] / eps)
         if not given:
             ddq = dynamics(q=state[:n], dq=state[n:], w=w, dw=dw, specific_force=f, tau=tau,
                            **values)["ddq"]
@@ -164,7 +173,7 @@ class Shooting:
 
     def __init__(self, log, gimbal, parameters, bodies, segment_samples: int, keep: np.ndarray,
                  base: tuple[np.ndarray, np.ndarray, np.ndarray], fit_delay: bool,
-                 max_lag: int, prescribed=None, substeps: int = SUBSTEPS):
+                 max_lag: int, prescribed=None, substeps: int = SUBSTEPS, smoothing=None):
         self.n = gimbal.n
         self.p = len(parameters)
         self.period = log.period
@@ -188,7 +197,7 @@ class Shooting:
             _, pq, pdq, pddq = prescribed
             self.motion = np.hstack([pq, pdq, pddq, np.vstack([pddq[1:], pddq[-1:]])])
         functions = step_function(gimbal, parameters, bodies, log.period, with_delay=fit_delay,
-                                  prescribed=mask, substeps=substeps)
+                                  prescribed=mask, substeps=substeps, smoothing=smoothing)
         self.step, self.plain = (compiled(f).map(max(len(starts), 1)) for f in functions)
 
     @property
