@@ -54,11 +54,14 @@ JOINT_PARAMETERS = {"axis_inertia": "kg m^2", "viscous": "N m s", "coulomb": "N 
 Z95 = 1.959963984540054
 #: Order of the Butterworth low-pass (applied forward and backward: twice that).
 FILTER_ORDER = 4
-#: Default cutoff of the filter: this many times the highest frequency of the
-#: torque's spectrum that holds a share :data:`BAND_POWER` of its power, kept
-#: within [MIN_CUTOFF_HZ, sample rate x MAX_CUTOFF_SHARE].
+#: Default cutoff of the filter (:func:`default_cutoff`): this many times the band of
+#: the excitation, kept within [MIN_CUTOFF_HZ, sample rate x MAX_CUTOFF_SHARE].
 CUTOFF_OVER_BAND = 1.5
 BAND_POWER = 0.99
+#: The band's edge: the torque's spectrum this many times its noise floor; Welch's
+#: segments of this length [s] (a resolution of 1/WELCH_SECONDS Hz).
+NOISE_MARGIN = 30.0
+WELCH_SECONDS = 2.0
 MIN_CUTOFF_HZ = 2.0
 MAX_CUTOFF_SHARE = 0.1
 #: Largest delay searched [s] and the coarse grid's spacing [samples].
@@ -177,12 +180,27 @@ def _second_derivative(x: np.ndarray, h: float) -> np.ndarray:
 
 
 def default_cutoff(log: BenchLog) -> float:
-    """The filter's cutoff [Hz]: :data:`CUTOFF_OVER_BAND` times the band that holds
-    :data:`BAND_POWER` of the torque's power (summed over the joints)."""
+    """The filter's cutoff [Hz]: :data:`CUTOFF_OVER_BAND` times the excitation's band.
+
+    The band is the highest frequency where the torque's spectrum (Welch, each joint's
+    normalized to its own power, summed) stands :data:`NOISE_MARGIN` times above its
+    floor, the median over the top half of the frequencies: a holding loop on encoder
+    counts adds white torque noise up to the Nyquist frequency, which a share of the
+    power would count as band. Without a floor (a noiseless log) the band holds
+    :data:`BAND_POWER` of the power."""
     rate = 1.0 / log.period
-    f, power = signal.periodogram(log.tau - log.tau.mean(axis=0), fs=rate, axis=0)
-    total = np.cumsum(power.sum(axis=1))
-    band = f[min(int(np.searchsorted(total, BAND_POWER * total[-1])), f.size - 1)]
+    tau = log.tau - log.tau.mean(axis=0)
+    segment = min(tau.shape[0], int(round(WELCH_SECONDS * rate)))
+    f, power = signal.welch(tau, fs=rate, nperseg=segment, axis=0)
+    scale = power.sum(axis=0)
+    power = (power / np.where(scale > 0, scale, 1.0)).sum(axis=1)
+    floor = float(np.median(power[f >= rate / 4]))
+    above = np.flatnonzero(power > NOISE_MARGIN * floor) if floor > 0 else np.zeros(0, int)
+    if above.size:
+        band = f[above[-1]]
+    else:
+        total = np.cumsum(power)
+        band = f[min(int(np.searchsorted(total, BAND_POWER * total[-1])), f.size - 1)]
     return float(np.clip(CUTOFF_OVER_BAND * band, MIN_CUTOFF_HZ, MAX_CUTOFF_SHARE * rate))
 
 

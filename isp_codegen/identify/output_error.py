@@ -39,6 +39,8 @@ MAX_ITERATIONS = 15
 COST_TOLERANCE = 1e-7
 #: ... or when no parameter moved by more than this share of its standard deviation.
 STEP_TOLERANCE = 0.05
+#: The body parameters in the step's ``bodies`` input, in this order (state order each).
+BODY_KEYS = ("body_inertia", "mass", "com", "viscous", "coulomb")
 #: Initial Levenberg-Marquardt damping (share of the normal matrix's diagonal).
 DAMPING = 1e-3
 
@@ -57,7 +59,7 @@ class OutputErrorResult:
 
 
 def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = True,
-                  prescribed=None, substeps: int = SUBSTEPS, smoothing=None):
+                  prescribed=None, substeps: int = SUBSTEPS, smoothing: bool = False):
     """CasADi: one sample of the model with its sensitivities.
 
     (x (2n), S (2n x k), ta, tb (n), phi, w, dw, f (3), theta (p), m (4n)) -> (x+, S+),
@@ -65,7 +67,7 @@ def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = 
     ``prescribed`` (n bools) are not integrated: they follow the motion ``m`` (their
     logged q, dq, ddq at the sample's start and ddq at its end, each n), and the others
     answer it (their rows of M ddq = h, the prescribed accelerations given). With
-    ``smoothing`` (n velocities [rad/s]) Coulomb friction is F tanh(dq / smoothing), a
+    ``smoothing`` Coulomb friction is F tanh(dq / eps), eps (n) [rad/s] an input (last), a
     joint that sticks then creeping instead of chattering about zero."""
     n = gimbal.n
     prescribed = np.zeros(n, dtype=bool) if prescribed is None else np.asarray(prescribed, bool)
@@ -73,8 +75,13 @@ def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = 
     given = [k for k in range(n) if prescribed[k]]
     p = len(parameters)
     theta = ca.SX.sym("theta", p)
-    values = {key: ca.SX(ca.DM(np.asarray(bodies[key], float))) for key in
-              ("body_inertia", "mass", "com", "viscous", "coulomb")}
+    # The bodies are an input (BODY_KEYS concatenated), so that one compiled library
+    # serves every gimbal file of the same chain and the same fitted set.
+    sizes = [np.asarray(bodies[key]).size for key in BODY_KEYS]
+    body = ca.SX.sym("bodies", sum(sizes))
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    values = {key: ca.SX(body[int(offsets[i]):int(offsets[i + 1])])
+              for i, key in enumerate(BODY_KEYS)}
     for i, par in enumerate(parameters):
         values[par.kind][par.index] = theta[i]
     x = ca.SX.sym("x", 2 * n)
@@ -99,12 +106,12 @@ def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = 
         return q, dq, accel
 
     coulomb = values["coulomb"]
-    if smoothing is not None:
+    eps = ca.SX.sym("eps", n)     # the smoothing's velocities, an input: one library for all
+    if smoothing:
         values = {**values, "coulomb": ca.SX.zeros(n)}
-        eps = ca.DM(np.asarray(smoothing, float))
 
     def rate(state, tau, time):
-        if smoothing is not None:
+        if smoothing:
             tau = tau - coulomb * ca.tanh(state[n:] / eps)
         if not given:
             ddq = dynamics(q=state[:n], dq=state[n:], w=w, dw=dw, specific_force=f, tau=tau,
@@ -144,13 +151,20 @@ def step_function(gimbal, parameters, bodies, period: float, with_delay: bool = 
     jp = ca.jacobian(after, ca.vertcat(theta, phi))
     S_next = jx @ S + ca.horzcat(ca.SX.zeros(2 * n, 2 * n), jp)
     name = "isp_identify_step" if with_delay else "isp_identify_step_nodelay"
-    sensitive = ca.Function(name + "_sens", [x, S, ta, tb, phi, w, dw, f, theta, motion],
+    sensitive = ca.Function(name + "_sens",
+                            [x, S, ta, tb, phi, w, dw, f, theta, motion, body, eps],
                             [after, S_next],
-                            ["x", "S", "ta", "tb", "phi", "w", "dw", "f", "theta", "m"],
-                            ["x_next", "S_next"])
-    plain = ca.Function(name, [x, ta, tb, phi, w, dw, f, theta, motion], [after],
-                        ["x", "ta", "tb", "phi", "w", "dw", "f", "theta", "m"], ["x_next"])
+                            ["x", "S", "ta", "tb", "phi", "w", "dw", "f", "theta", "m",
+                             "bodies", "eps"], ["x_next", "S_next"])
+    plain = ca.Function(name, [x, ta, tb, phi, w, dw, f, theta, motion, body, eps], [after],
+                        ["x", "ta", "tb", "phi", "w", "dw", "f", "theta", "m", "bodies", "eps"],
+                        ["x_next"])
     return sensitive, plain
+
+
+def body_vector(bodies) -> ca.DM:
+    """The step's ``bodies`` input: :data:`BODY_KEYS` of ``bodies`` concatenated."""
+    return ca.DM(np.concatenate([np.asarray(bodies[key], float).ravel() for key in BODY_KEYS]))
 
 
 def compiled(function: ca.Function) -> ca.Function:
@@ -161,7 +175,9 @@ def compiled(function: ca.Function) -> ca.Function:
     generator = ca.CodeGenerator(f"{function.name()}.c", {"with_header": False})
     generator.add(function)
     try:
-        library = build_library(generator.dump(), function.name(),
+        # -O1: these functions are long and straight; -O3 takes minutes on a 3-joint
+        # gimbal for a few per cent of speed
+        library = build_library(generator.dump(), function.name(), flags=("-O1",),
                                 message="compiling the identification's model")
     except CompileError:
         return function
@@ -188,6 +204,7 @@ class Shooting:
         self.starts = starts
         self.w, self.dw, self.f = base
         self.fit_delay = fit_delay
+        self.body_vector = body_vector(bodies)
         # prescribed: (mask (n,), q, dq, ddq (m, n) of the log, filtered) or None
         self.prescribed = prescribed
         mask = None if prescribed is None else prescribed[0]
@@ -197,7 +214,9 @@ class Shooting:
             _, pq, pdq, pddq = prescribed
             self.motion = np.hstack([pq, pdq, pddq, np.vstack([pddq[1:], pddq[-1:]])])
         functions = step_function(gimbal, parameters, bodies, log.period, with_delay=fit_delay,
-                                  prescribed=mask, substeps=substeps, smoothing=smoothing)
+                                  prescribed=mask, substeps=substeps,
+                                  smoothing=smoothing is not None)
+        self.eps = ca.DM(np.ones(self.n) if smoothing is None else np.asarray(smoothing, float))
         self.step, self.plain = (compiled(f).map(max(len(starts), 1)) for f in functions)
 
     @property
@@ -234,7 +253,8 @@ class Shooting:
                 break
             idx = self.starts + i
             inputs = (self.tau[idx - lag - 1].T, self.tau[idx - lag].T, phi, self.w[idx].T,
-                      self.dw[idx].T, self.f[idx].T, theta_dm, self.motion[idx].T)
+                      self.dw[idx].T, self.f[idx].T, theta_dm, self.motion[idx].T,
+                      self.body_vector, self.eps)
             if sensitivities:
                 x, S = (np.asarray(v) for v in self.step(x, S, *inputs))
             else:

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from .experiment import Plan
-from .output_error import compiled, step_function
+from .output_error import body_vector, compiled, step_function
 
 
 def rehearse(plan: Plan, gimbal, delay: float = 2e-3, encoder_bits: int = 16,
@@ -33,7 +33,9 @@ def rehearse(plan: Plan, gimbal, delay: float = 2e-3, encoder_bits: int = 16,
     """
     n = gimbal.n
     period = 1.0 / plan.rate
-    step = compiled(step_function(gimbal, [], gimbal.body_parameters(), period)[1])
+    bodies = gimbal.body_parameters()
+    step = compiled(step_function(gimbal, [], bodies, period)[1])
+    body = body_vector(bodies)
     lag = int(np.floor(delay / period + 1e-12))
     phi = delay / period - lag
     resolution = 2 * np.pi / 2 ** encoder_bits
@@ -60,7 +62,7 @@ def rehearse(plan: Plan, gimbal, delay: float = 2e-3, encoder_bits: int = 16,
         before = tau[k - lag - 1] if k - lag - 1 >= 0 else np.zeros(n)
         after = tau[k - lag] if k - lag >= 0 else np.zeros(n)
         x = np.asarray(step(x, before, after, phi, zero3, zero3, rest, ca.DM.zeros(0),
-                            no_motion)).ravel()
+                            no_motion, body, np.ones(n))).ravel()
         if not np.all(np.isfinite(x)):
             break
     return {"t": plan.t.copy(), "tau": tau, "q": q_log}
