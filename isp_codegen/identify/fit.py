@@ -26,9 +26,14 @@ Samples where a joint turns slowly are left out of its equation (Coulomb frictio
 there is stiction, which the model's F sign(dq) does not describe), and so are those
 within the filter's memory of them; a saturated torque is left out likewise.
 
-The 95% intervals use a heteroscedasticity- and autocorrelation-consistent
-(Newey-West) covariance: the residual of a filtered equation is coloured, and
-ordinary least squares would give intervals far too narrow.
+This equation-error fit starts the output-error fit (:mod:`.output_error`), whose
+values :func:`identify` reports: the generated dynamics flown on the logged torque
+must reproduce the logged angles. The 95% interval is that fit's (clustered by
+shooting segment), widened in quadrature by its largest disagreement with this fit,
+with the same fit on segments twice as long and with the fit of smoothed Coulomb
+friction. Where the log leaves too few whole segments, this fit stands alone, its
+intervals from a heteroscedasticity- and autocorrelation-consistent (Newey-West)
+covariance (the residual of a filtered equation is coloured).
 """
 from __future__ import annotations
 
@@ -600,6 +605,13 @@ def identify(log: BenchLog, gimbal, fit: tuple[str, ...] = DEFAULT_FIT,
         if delay >= MAX_DELAY_S * (1 - 1e-6):
             delay_estimate = Estimate(delay_parameter, None, None, None, False,
                                       f"the delay reaches the largest searched, {MAX_DELAY_S:g} s")
+        elif half[-1] > max(MAX_RELATIVE_HALF_WIDTH * delay,
+                            1.000001 * DELAY_FLOOR_SAMPLES * log.period):
+            delay_estimate = Estimate(
+                delay_parameter, None, None, None, False,
+                f"the log does not determine the delay: its 95% interval "
+                f"[{1e3 * (delay - half[-1]):.3g}, {1e3 * (delay + half[-1]):.3g}] ms is wider "
+                f"than {100 * MAX_RELATIVE_HALF_WIDTH:.0f}% of the value {1e3 * delay:.3g} ms")
         delay_estimate.equation_error = float(delay_equation)
     else:
         delay_estimate = Estimate(delay_parameter, delay, None, None, True, "")
