@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup derive check-generated test test-fast lint bench run golden clean embedded embedded-arm mutation
+.PHONY: setup derive check-generated test test-fast lint bench run golden clean embedded embedded-arm mutation docs
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -47,6 +47,18 @@ golden: $(STAMP)
 mutation: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,mutation]'
 	nice -n 19 $(BIN)/python tests/mutation_run.py $(MUTATION_ARGS)
+
+# The documentation site (docs/, Sphinx with MyST and numpydoc) into build/docs: warnings are
+# errors (-W, every one reported: --keep-going; -E: every page read afresh, so that none
+# hides its warnings in the cache of an earlier build), every cross-reference must resolve (-n), and
+# docs/check_links.py then checks every internal link and anchor of the built pages. The
+# command-line reference and the tutorial pages are written at build time from the tool
+# itself (docs/_ext/isp_docs.py; the tutorials run, a minute at most on a warm cache).
+DOCS_OUT ?= build/docs
+
+docs: $(STAMP)
+	$(BIN)/python -m sphinx -E -W --keep-going -n -q -b html docs $(DOCS_OUT)
+	$(BIN)/python docs/check_links.py $(DOCS_OUT)
 
 bench: $(STAMP)
 	$(BIN)/isp bench

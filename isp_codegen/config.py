@@ -142,6 +142,7 @@ class HardwareSettings:
 
 #: ``[hardware] preset = "small-gimbal"``: a camera gimbal of a few hundred grams on a
 #: small boat, with typical parts (datasheet values; the README says more):
+#:
 #: - sample rate 10 kHz with one sample of computation delay: a loop run in the
 #:   interrupt of a 10 kHz motor PWM, as FOC drivers of gimbal motors do, its torque
 #:   written out at the next interrupt;

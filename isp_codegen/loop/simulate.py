@@ -450,7 +450,7 @@ class RunLog:
         self.n = end
 
     def unpacked(self, loop: ClosedLoop) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-        """The logged states and outputs, by block, each (rows, *block shape)."""
+        """The logged states and outputs, by block, each of shape ``(rows, *block_shape)``."""
         return (loop.state.unpack_log(self.states[:self.n]),
                 loop.outputs.unpack_log(self.outputs[:self.n]))
 

@@ -38,6 +38,7 @@ step-to-step jump, and the power above the cutoff is the windowed share of the
 interval means plus all the variance inside the intervals (which lies above the
 log rate, hence above the cutoff). Without them (a Result built by hand), the
 logged samples are used as they are.
+
 - ``pointing_error_mean``, ``pointing_error_rms``, ``pointing_error_max``: the
   mean, the root mean square sqrt(sum a_i^2 / n) (the figure a pointing
   requirement is usually written in) and the largest of the angle a [rad] between
