@@ -78,11 +78,11 @@ status = isp("verify --gimbal my_gimbal.toml", show=25)
 # ## 3. Compare every controller on a boat
 #
 # Two seconds of synthetic boat motion; `--out` writes the table, the JSON and (with
-# `--plots`) the figures.
+# `--plots`) the figures, `--report` one self-contained HTML file to send to a colleague.
 
 # %%
-status = isp("compare --gimbal my_gimbal.toml --motion boat --duration 2 --out out --plots",
-             show=14)
+status = isp("compare --gimbal my_gimbal.toml --motion boat --duration 2 --out out --plots "
+             "--report out/report.html", show=14)
 result = json.loads(Path("out/compare.json").read_text())
 for name, run in result["controllers"].items():
     print(f"{name:6s} MAE pan {run['mae']['pan']:.2e} rad, tilt {run['mae']['tilt']:.2e} rad")
