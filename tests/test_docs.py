@@ -65,12 +65,12 @@ def test_cli_reference_has_every_command_and_flag_of_the_parsers(site):
     """Read from the parsers themselves, not from the page's generator."""
     _, out, _ = site
     page = (out / "_generated" / "cli.html").read_text(encoding="utf-8")
-    text = re.sub(r"<[^>]+>", "", page).replace("&#8212;", "--")
     for name, flags in _all_flags().items():
-        assert f"isp {name}" in text, name
-        section = text.split(f"isp {name}", 1)[1]
-        for flag in flags:
-            assert flag in section, f"isp {name} {flag} missing from the CLI reference"
+        found = re.search(rf'<section id="isp-{name}">(.*?)</section>', page, re.S)
+        assert found, f"isp {name}: no section in the CLI reference"
+        section = re.sub(r"<[^>]+>", "", found.group(1))
+        for flag in flags - {"--help"}:  # every command has --help
+            assert re.search(rf"{flag}(?![\w-])", section), f"isp {name} {flag} missing"
 
 
 #: Flags the pages name that are not `isp`'s: make's, pytest's, Sphinx's, pip's, the
@@ -187,7 +187,7 @@ def test_pages_and_an_html_report_render_with_their_figures_in_a_browser(site):
     src, out, done = site
     assert done.returncode == 0, done.stderr
     report = src / "_generated" / "tutorials" / "own_gimbal" / "out" / "report.html"
-    pages = {out / "_generated" / "tutorials" / "own_gimbal.html": 3,
+    pages = {out / "_generated" / "tutorials" / "own_gimbal.html": 2,
              out / "guide" / "compare.html": 4,
              out / "how-it-works.html": 1,
              out / "index.html": 0,

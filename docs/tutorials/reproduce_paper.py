@@ -10,10 +10,15 @@
 
 # %%
 import json
-from pathlib import Path
+
+import matplotlib
 
 import isp_codegen
 from isp_codegen import model
+from isp_codegen.folders import generated_dir  # generated/, in a checkout or a wheel
+
+matplotlib.use("Agg")  # figures to files: no display needed
+import matplotlib.pyplot as plt
 
 # %% [markdown]
 # ## 1. The equations, checked
@@ -22,8 +27,6 @@ from isp_codegen import model
 # at random states, and writes the verdicts to `generated/crosscheck.json`.
 
 # %%
-from isp_codegen.folders import generated_dir  # generated/, in a checkout or a wheel
-
 checks = json.loads((generated_dir() / "crosscheck.json").read_text())
 for entry in checks:
     print(f"{entry['id']:14s} {entry['paper_eq']:18s} {entry['verdict']:9s} "
@@ -60,11 +63,6 @@ for axis in ("roll", "pitch", "yaw"):
           f"reduction {reduction:.0f} %")
 
 # %%
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
 fig, ax = plt.subplots(figsize=(6, 3))
 axes = ["roll", "pitch", "yaw"]
 for k, name in enumerate(("afsmc", "pid", "smc")):
