@@ -34,7 +34,8 @@ root_doc = "index"
 exclude_patterns = ["_build", "tutorials/*.py", "README.md"]
 myst_heading_anchors = 4
 myst_enable_extensions = ["dollarmath"]
-suppress_warnings = []
+# Flags stay as typed: no "--" turned into a dash, no quotes curled.
+smartquotes = False
 
 # The docstrings' own sections ("Parameters", "Returns") are numpydoc's; the class pages
 # list their members without a table of their own (autodoc's member list is enough).

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 from pathlib import Path
 
 from isp_codegen.cli import COMMANDS, build_parser
@@ -36,7 +37,12 @@ def _flag_line(action: argparse.Action) -> str:
 
 
 def _cell(text) -> str:
-    return str(text).replace("|", "\\|").replace("\n", " ")
+    """``text`` as one table cell: its pipes escaped (in code spans too, as a table's cell
+    needs), Markdown's other marks escaped outside code spans, on one line."""
+    parts = str(text).replace("\n", " ").split("`")
+    for i in range(0, len(parts), 2):  # outside code spans
+        parts[i] = re.sub(r"([\\*_<>\[\]$])", r"\\\1", parts[i])
+    return "`".join(parts).replace("|", "\\|")
 
 
 def cli_markdown() -> str:
@@ -50,12 +56,12 @@ def cli_markdown() -> str:
              "diverged, a check failed or a requirement was not met (where the command has "
              "them), and 2 on bad input, with one `isp: error: ...` line.", ""]
     for name, _module, help_line in COMMANDS:
-        lines += [f"- [`isp {name}`](#isp-{name}): {help_line}"]
+        lines += [f"- [`isp {name}`](#isp-{name}): {_cell(help_line)}"]
     lines.append("")
     for name, _module, help_line in COMMANDS:
         cmd = sub.choices[name]
         usage = cmd.format_usage().replace("usage: ", "").strip()
-        lines += [f"(isp-{name})=", f"## `isp {name}`", "", help_line[0].upper() + help_line[1:] + ".",
+        lines += [f"(isp-{name})=", f"## `isp {name}`", "", _cell(help_line[0].upper() + help_line[1:]) + ".",
                   "", "```text", usage, "```", ""]
         rows = [a for a in cmd._actions if not isinstance(a, argparse._HelpAction)]
         if rows:
@@ -66,7 +72,7 @@ def cli_markdown() -> str:
                 text = action.help or ""
                 if action.choices and not isinstance(action, argparse._SubParsersAction):
                     text += f" (one of: {', '.join(str(c) for c in action.choices)})"
-                lines.append(f"| {_flag_line(action)} | {_cell(shown)} | {_cell(text)} |")
+                lines.append(f"| {_cell(_flag_line(action))} | {_cell(shown)} | {_cell(text)} |")
             lines.append("")
     return "\n".join(lines) + "\n"
 
