@@ -143,6 +143,27 @@ def test_own_gimbal_tutorial_wrote_its_outputs_for_its_two_joints(site):
     assert mae["min"] <= mae["median"] <= mae["max"]
 
 
+def test_every_key_and_file_a_tutorial_run_wrote_has_its_page(site):
+    """The outputs page names each key of compare.json (its top and each controller's)
+    and of the sweep's summary.json, and each file compare and sweep wrote, as the runs of
+    the tutorial wrote them (not a list kept by hand)."""
+    src, _, done = site
+    assert done.returncode == 0, done.stderr
+    page = (DOCS / "reference" / "outputs.md").read_text(encoding="utf-8")
+    work = src / "_generated" / "tutorials" / "own_gimbal"
+    compare = json.loads((work / "out" / "compare.json").read_text())
+    summary = json.loads((work / "sweep" / "summary.json").read_text())
+    keys = {*compare, *compare["controllers"]["afsmc"], *summary}
+    files = {p.name for p in (work / "out").iterdir()} | {p.name for p in (work / "sweep").iterdir()}
+    files -= {"report.html"}  # --report's name is the user's
+    missing = sorted(k for k in keys | files if f"`{k}`" not in page)
+    assert missing == []
+    columns = (work / "sweep" / "runs.csv").read_text().splitlines()[0].split(",")
+    for column in columns:
+        generic = re.sub(r"_(pan|tilt)$", "_<joint>", column)
+        assert generic.startswith("joint.") or f"`{generic}`" in page, column
+
+
 def _browser() -> str | None:
     for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
         path = shutil.which(name)

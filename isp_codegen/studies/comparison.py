@@ -270,8 +270,35 @@ class Comparison:
 
 
 def compare(motion, duration: float | None = None, **settings) -> Comparison:
-    """Every controller on ``motion`` for ``duration`` [s]: ``ComparisonPlan.build`` (its
-    keywords) then ``fly``. ``record`` and ``progress`` go to ``fly``."""
+    """Every controller on ``motion`` for ``duration`` [s]: what `isp compare` flies.
+
+    ``ComparisonPlan.build`` then ``fly``, as the command does: every run is specified
+    and checked before the first one flies.
+
+    Parameters
+    ----------
+    motion : str or motion object
+        ``"sine"``, ``"boat"``, ``"csv:PATH"`` (an IMU log), or a motion object.
+    duration : float or None
+        Simulated time [s]; None: the config's (60 s by default).
+    **settings
+        The keywords of ``ComparisonPlan.build``: ``gimbal`` (a preset's name, a gimbal
+        file or a ``GimbalModel``; None: the paper's), ``config``, ``controllers``,
+        ``step`` [s], ``skip`` [s], ``log_rate`` [Hz], ``require`` (``"NAME=VALUE"``
+        upper bounds), ``hardware``, ``beside``, ``tuned``; and ``record`` and
+        ``progress``, which go to ``fly``.
+
+    Returns
+    -------
+    Comparison
+        ``to_json()`` is `isp compare --json`'s object (per controller ``mae``, ``rmse``,
+        ... keyed by the joints' names, [rad] and [N m]); ``to_table()`` what it prints.
+
+    Raises
+    ------
+    UserError
+        A setting, a motion, a requirement or a gimbal that cannot be flown.
+    """
     record, progress = settings.pop("record", None), settings.pop("progress", None)
     return ComparisonPlan.build(motion, duration, **settings).fly(record=record,
                                                                   progress=progress)
