@@ -4,6 +4,9 @@
   ``isp`` runs (``isp_codegen.cli.build_parser``): every command, flag, metavar, default
   and help line, so that no flag lacks a page and none is documented that the tool does
   not have.
+- ``configuration.md`` is not written here: it is ``isp config --reference``'s output,
+  committed; the build warns (an error under -W) when it is not what the settings
+  declare today.
 - ``_generated/tutorials/NAME.md``: each tutorial script (``tutorials/NAME.py``, jupytext's
   percent format) run cell by cell by ``tutorial_runner``, with its printed output and its
   figures.
@@ -15,7 +18,11 @@ import os
 import re
 from pathlib import Path
 
+from sphinx.util import logging
+
 from isp_codegen.cli import COMMANDS, build_parser
+
+logger = logging.getLogger(__name__)
 
 GENERATED = "_generated"
 
@@ -83,9 +90,21 @@ def _write_if_changed(path: Path, text: str) -> None:
         path.write_text(text, encoding="utf-8")
 
 
+def check_configuration_reference(src: Path) -> None:
+    """``configuration.md`` is ``isp config --reference``'s output, committed so that it
+    reads on its own: the site shows it only as the settings declare it today."""
+    from isp_codegen.config_toml import reference_markdown
+
+    page = src / "configuration.md"
+    if page.read_text(encoding="utf-8") != reference_markdown():
+        logger.warning("docs/configuration.md is stale: run `isp config --reference --out "
+                       "docs/configuration.md`", location=str(page))
+
+
 def write_pages(app) -> None:
     src = Path(app.srcdir)
     _write_if_changed(src / GENERATED / "cli.md", cli_markdown())
+    check_configuration_reference(src)
     if os.environ.get("ISP_DOCS_SKIP_TUTORIALS"):
         return
     from tutorial_runner import render_tutorial
