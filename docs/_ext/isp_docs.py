@@ -98,7 +98,7 @@ def check_configuration_reference(src: Path) -> None:
     page = src / "configuration.md"
     if page.read_text(encoding="utf-8") != reference_markdown():
         logger.warning("docs/configuration.md is stale: run `isp config --reference --out "
-                       "docs/configuration.md`", location=str(page))
+                       "docs/configuration.md`")
 
 
 def write_pages(app) -> None:
