@@ -68,4 +68,4 @@ html_theme = "alabaster"
 html_title = "isp_codegen"
 html_static_path = []
 html_theme_options = {"description": "Line-of-sight stabilizers: derive, generate, fly, embed",
-                      "fixed_sidebar": True, "page_width": "1240px", "body_max_width": "none"}
+                      "fixed_sidebar": True, "page_width": "1100px", "body_max_width": "none"}

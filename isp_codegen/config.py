@@ -110,7 +110,7 @@ class HardwareSettings:
     NOTE: ClassVar[str] = (
         "`isp compare --hardware`: the embedded C controller, sampled, through these\n"
         "sensors and motor; each item off by default. preset = \"small-gimbal\" starts\n"
-        "from typical values (README, \"On your board\"); keys beside it override them.")
+        "from typical values (the guide's \"On your board\"); keys beside it override them.")
 
     preset: str = setting("", doc='"" or "small-gimbal"',
                           limit=Limit(choices=("",) + HARDWARE_PRESETS))
@@ -141,7 +141,7 @@ class HardwareSettings:
 
 
 #: ``[hardware] preset = "small-gimbal"``: a camera gimbal of a few hundred grams on a
-#: small boat, with typical parts (datasheet values; the README says more):
+#: small boat, with typical parts (datasheet values; the guide's "On your board" says more):
 #:
 #: - sample rate 10 kHz with one sample of computation delay: a loop run in the
 #:   interrupt of a 10 kHz motor PWM, as FOC drivers of gimbal motors do, its torque
@@ -321,7 +321,7 @@ class HealthSettings:
 
     NOTE: ClassVar[str] = (
         "What the run health check of `isp simulate` and `isp compare` calls a problem:\n"
-        "each one is a warning line and an entry in the JSON (see the README).")
+        "each one is a warning line and an entry in the JSON (the guide's \"Run health\").")
 
     joint_range_deg: dict[str, tuple[float, float]] = setting(
         default_factory=lambda: dict(PAPER_JOINT_RANGE_DEG), unit="deg",

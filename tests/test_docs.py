@@ -211,7 +211,7 @@ def test_pages_and_an_html_report_render_with_their_figures_in_a_browser(site):
     pages = {out / "_generated" / "tutorials" / "own_gimbal.html": 2,
              out / "guide" / "compare.html": 4,
              out / "how-it-works.html": 1,
-             out / "index.html": 0,
+             out / "index.html": 1,
              report: 4}
     for page, least in pages.items():
         found = _render(browser, page)
