@@ -89,8 +89,13 @@ class SimulationSettings:
 
 
 #: Rates of the joints the embedded controller is fed: "ideal" the true ones,
-#: "encoder" the difference of the encoder angles over the sample period.
-JOINT_RATE_SOURCES = ("ideal", "encoder")
+#: "encoder" the difference of the encoder angles over the sample period, "observer" a
+#: tracking observer on the encoder angles (``observer_bandwidth``).
+JOINT_RATE_SOURCES = ("ideal", "encoder", "observer")
+#: What the hardware loop's controller closes on: "indirect" the base gyro and the
+#: encoders (the reference integrated from the base rates), "direct" a rate gyro on the
+#: payload (the rate error its reading, the pointing error its integral).
+STABILIZATIONS = ("indirect", "direct")
 PRECISIONS = ("double", "float")
 HARDWARE_PRESETS = ("small-gimbal",)
 
@@ -135,6 +140,40 @@ class HardwareSettings:
                                     limit=POSITIVE)
     motor_bandwidth: float = setting(0.0, unit="Hz", doc="current loop as a first-order lag; "
                                      "0: none", limit=Limit(low=0.0, note="0: off"))
+    #: -3 dB corner of a Butterworth pair (damping 1/sqrt(2)) on the gyro's true rate
+    gyro_bandwidth: float = setting(0.0, unit="Hz", doc="base gyro's bandwidth (second order); "
+                                    "0: ideal", limit=Limit(low=0.0, note="0: off"))
+    #: -3 dB corner of a Butterworth pair before the sampler, on every gyro channel
+    anti_alias_bandwidth: float = setting(0.0, unit="Hz", doc="anti-alias filter before "
+                                          "sampling (second order); 0: none",
+                                          limit=Limit(low=0.0, note="0: off"))
+    observer_bandwidth: float = setting(100.0, unit="Hz", doc='joint_rate = "observer": the '
+                                        "tracking observer's bandwidth (critically damped)",
+                                        limit=POSITIVE)
+    stabilization: str = setting("indirect", doc='"indirect" (base gyro and encoders) or '
+                                 '"direct" (a payload rate gyro)',
+                                 limit=Limit(choices=STABILIZATIONS))
+    payload_gyro_bandwidth: float = setting(0.0, unit="Hz", doc="payload gyro's bandwidth "
+                                            "(second order); 0: ideal",
+                                            limit=Limit(low=0.0, note="0: off"))
+    payload_gyro_noise_density: float = setting(0.0, unit="rad/s/sqrt(Hz)", doc="payload "
+                                                "gyro's white noise (angle random walk)",
+                                                limit=Limit(low=0.0, note="0: off"))
+    payload_gyro_bias: np.ndarray = vector(0.0, 0.0, 0.0, unit="rad/s",
+                                           doc="constant bias of the payload gyro, in the "
+                                           "camera's frame")
+    payload_gyro_bias_instability: float = setting(
+        0.0, unit="rad/s", doc="std of the payload gyro's Gauss-Markov bias; 0: none",
+        limit=Limit(low=0.0, note="0: off"))
+    payload_gyro_bias_time: float = setting(100.0, unit="s", doc="correlation time of that "
+                                            "bias", limit=POSITIVE)
+    payload_gyro_scale_factor: np.ndarray = vector(0.0, 0.0, 0.0, unit="1",
+                                                   doc="scale-factor error per axis (0.01: "
+                                                   "reads 1 % high)")
+    #: the gyro's axes are the camera's turned by exp([theta]x)
+    payload_gyro_misalignment: np.ndarray = vector(0.0, 0.0, 0.0, unit="rad",
+                                                   doc="rotation vector from the camera's "
+                                                   "axes to the gyro's")
     precision: str = setting("double", doc='"double" or "float": the build of the C that flies',
                              limit=Limit(choices=PRECISIONS))
     seed: int = setting(0, doc="seed of the gyro noise and bias instability", limit=NON_NEGATIVE)

@@ -289,7 +289,12 @@ def test_defaults_are_the_documented_values():
         "preset": "", "sample_rate": 0.0, "computation_delay": False, "encoder_counts": 0,
         "joint_rate": "ideal", "gyro_noise_density": 0.0, "gyro_bias": [0.0, 0.0, 0.0],
         "gyro_bias_instability": 0.0, "gyro_bias_time": 100.0, "motor_bandwidth": 0.0,
-        "precision": "double", "seed": 0}
+        "gyro_bandwidth": 0.0, "anti_alias_bandwidth": 0.0, "observer_bandwidth": 100.0,
+        "stabilization": "indirect", "payload_gyro_bandwidth": 0.0,
+        "payload_gyro_noise_density": 0.0, "payload_gyro_bias": [0.0, 0.0, 0.0],
+        "payload_gyro_bias_instability": 0.0, "payload_gyro_bias_time": 100.0,
+        "payload_gyro_scale_factor": [0.0, 0.0, 0.0],
+        "payload_gyro_misalignment": [0.0, 0.0, 0.0], "precision": "double", "seed": 0}
 
 
 def test_controller_defaults_are_the_papers_table_3():
@@ -317,12 +322,19 @@ def test_small_gimbal_preset_is_the_documented_one():
     """README, "Does it hold with my sensors?": the preset's values."""
     from dataclasses import asdict
 
-    assert asdict(SMALL_GIMBAL) | {"gyro_bias": None} == {
+    vectors = ("gyro_bias", "payload_gyro_bias", "payload_gyro_scale_factor",
+               "payload_gyro_misalignment")
+    assert asdict(SMALL_GIMBAL) | dict.fromkeys(vectors) == {
         "preset": "small-gimbal", "sample_rate": 10000.0, "computation_delay": True,
         "encoder_counts": 16384, "joint_rate": "ideal", "gyro_noise_density": 4.9e-5,
         "gyro_bias": None, "gyro_bias_instability": 2.4e-5, "gyro_bias_time": 100.0,
-        "motor_bandwidth": 1000.0, "precision": "double", "seed": 0}
-    np.testing.assert_array_equal(SMALL_GIMBAL.gyro_bias, np.zeros(3))
+        "motor_bandwidth": 1000.0, "gyro_bandwidth": 0.0, "anti_alias_bandwidth": 0.0,
+        "observer_bandwidth": 100.0, "stabilization": "indirect",
+        "payload_gyro_bandwidth": 0.0, "payload_gyro_noise_density": 0.0,
+        "payload_gyro_bias_instability": 0.0, "payload_gyro_bias_time": 100.0,
+        "precision": "double", "seed": 0} | dict.fromkeys(vectors)
+    for name in vectors:
+        np.testing.assert_array_equal(getattr(SMALL_GIMBAL, name), np.zeros(3))
 
 
 def test_config_config_prints_the_files_settings_with_the_defaults_filled_in(tmp_path, capsys):

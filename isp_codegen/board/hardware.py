@@ -73,6 +73,7 @@ from ..config import Config, HardwareSettings, default_config
 from ..controllers import BUILTIN_NAMES, controller_info, is_controller
 from ..errors import SimulationDiverged, UserError
 from ..files import json_safe
+from ..gimbal.gimbal_file import AXES as AXIS_VECTORS
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..loop.closed_loop import MOTION_SIZE, Block, ClosedLoop, Layout
 from ..loop.compiled import CompileError, build_library, compiler, stats_size
@@ -88,6 +89,18 @@ DRIVER_SOURCE = Path(__file__).resolve().parent / "c" / "hardware.c"
 N_GYRO = 3
 #: Per-sample normal draws: the gyro's white noise (3), then the bias walk's innovations (3).
 N_DRAWS = 2 * N_GYRO
+#: The payload gyro's normal draws come from NumPy's generator seeded [seed, this].
+PAYLOAD_STREAM = 1
+#: A gyro channel's filter (``filter_blocks``): up to two second-order stages, 4 states.
+FILTER_STATES = 4
+#: Its numbers: Phi (4 x 4, row-major), Gamma and Gamma_end (4 each: the weights of the
+#: input at the step's start and end), C (4), the steady state per unit input.
+FILTER_LAYOUT = Layout([Block("phi", FILTER_STATES * FILTER_STATES), Block("gamma", FILTER_STATES),
+                        Block("gamma_end", FILTER_STATES), Block("c", FILTER_STATES),
+                        Block("steady", FILTER_STATES)])
+FILTER_SIZE = FILTER_LAYOUT.size
+#: The damping of each second-order stage (Butterworth: -3 dB at its natural frequency).
+FILTER_DAMPING = 1.0 / math.sqrt(2.0)
 #: The sensor settings the driver reads (``driver_settings``), each [hardware] item's numbers.
 SENSORS = Layout([
     Block("delay", 1),               # 1: one sample of computation delay, 0: none
@@ -98,6 +111,20 @@ SENSORS = Layout([
     Block("bias_phi", 1),            # Gauss-Markov exp(-T_s / tau)
     Block("bias_innovation_std", 1),  # Gauss-Markov sigma_b sqrt(1 - phi^2) [rad/s]
     Block("sample_time", 1),         # T_s [s]
+    # Appended by the sensors' dynamics and the payload gyro (each off: 0).
+    Block("observer", 1),            # 1: joint rates from the tracking observer
+    Block("observer_k1", 1),         # its gains: 2 w_o [1/s] and w_o^2 [1/s^2]
+    Block("observer_k2", 1),
+    Block("base_filter_on", 1),      # 1: the base gyro's filter (filter_blocks) is on
+    Block("base_filter", FILTER_SIZE),  # Phi, Gamma, C, steady state per unit input
+    Block("payload_filter_on", 1),
+    Block("payload_filter", FILTER_SIZE),
+    Block("direct", 1),              # 1: direct stabilization on the payload gyro
+    Block("payload_bias", N_GYRO),   # constant bias [rad/s], in the camera's frame
+    Block("payload_white_std", 1),   # N / sqrt(T_s) [rad/s]
+    Block("payload_bias_phi", 1),
+    Block("payload_innovation_std", 1),
+    Block("payload_matrix", N_GYRO * N_GYRO),  # (I + diag(scale)) R^T, row-major
 ])
 #: Controller state fields not logged (bookkeeping of the reference's integration).
 _UNLOGGED_STATE = ("q_ref_carry", "dq_ref", "ddq_ref", "started", "t")
@@ -162,6 +189,9 @@ def _defines(loop: ClosedLoop, controller_source: Path, controller: str) -> str:
              f"#define N_HW {SENSORS.size}", f"#define N_DRAWS {N_DRAWS}",
              *(f"#define HW_{name.upper()} {offset}"
                for name, (offset, _) in SENSORS.offsets.items()),
+             f"#define HW_FILTER_STATES {FILTER_STATES}",
+             *(f"#define HW_FILTER_{name.upper()} {offset}"
+               for name, (offset, _) in FILTER_LAYOUT.offsets.items()),
              f"#define CTRL_PREFIX isp_{controller}",
              f'#define CTRL_SOURCE "{controller_source.name}"']
     if loop.info.written:  # its step takes the base's dw and specific force beside w
@@ -178,7 +208,78 @@ def c_source(controller: str, plant: str = "full", gimbal: GimbalModel | None = 
     loop = hardware_loop(controller, plant, model)
     files = controller_files(controller, model)
     source = next(path for path in files if path.suffix == ".c")
-    return loop_source(loop) + _defines(loop, source, controller) + DRIVER_SOURCE.read_text()
+    return (loop_source(loop, extra=payload_functions(model)) + _defines(loop, source, controller)
+            + DRIVER_SOURCE.read_text())
+
+
+def held_rows(model: GimbalModel) -> tuple[int, ...]:
+    """The components of the camera's rate (in its frame) that the gimbal holds: all
+    three for ``stabilize = "attitude"``, else the two across its line of sight (as the
+    derivation's ``los`` holds them)."""
+    if model.description.stabilize == "attitude":
+        return (0, 1, 2)
+    along = np.array(AXIS_VECTORS[model.description.los_axis], float)
+    return tuple(k for k in range(3) if along[k] == 0)
+
+
+def payload_functions(model: GimbalModel) -> tuple[ca.Function, ca.Function]:
+    """The payload gyro's kinematics, from the gimbal's generated ``kinematics``:
+    ``isp_hw_camera_rate(q, dq, w)``, the camera's (innermost body's) inertial rate
+    [rad/s] in its own frame, w_cam = J(q) dq + b(q, w); and ``isp_hw_rate_error(q, g)``,
+    the joint rates (S J)^-1 S g [rad/s] that turn the camera at g about its held axes
+    (S: :func:`held_rows`), which for g = w_cam are dq minus the line-of-sight rates."""
+    n = model.n
+    q, dq, w, g = (ca.SX.sym(name, size) for name, size in
+                   (("q", n), ("dq", n), ("w", 3), ("g", 3)))
+    kinematics = model.function("kinematics")
+    camera = kinematics(q=q, dq=dq, ddq=ca.SX.zeros(n), w=w, dw=ca.SX.zeros(3))
+    w_cam = camera["w_" + model.joints[0]]
+    rows = list(held_rows(model))
+    jacobian = ca.jacobian(w_cam, dq)[rows, :]
+    return (ca.Function("isp_hw_camera_rate", [q, dq, w], [w_cam], ["q", "dq", "w"], ["w_cam"]),
+            ca.Function("isp_hw_rate_error", [q, g], [ca.solve(jacobian, g[rows])],
+                        ["q", "g"], ["de"]))
+
+
+def filter_blocks(bandwidths: tuple[float, ...], step: float) -> np.ndarray:
+    """A gyro channel's filter over one plant step ``step`` [s] (:data:`FILTER_LAYOUT`):
+    the stages of ``bandwidths`` [Hz] that are > 0 in cascade, each the second-order
+    y'' = w_n^2 (u - y) - 2 zeta w_n y' (w_n = 2 pi f, zeta = :data:`FILTER_DAMPING`),
+    states (y, y') per stage, exact over the step for its input linear between its
+    values at the step's ends u0, u1 (first-order hold: expm of the augmented
+    [[A, B, 0], [0, 0, 1/h], [0, 0, 0]] h = [[Phi, G1, G2], ...], and
+    x1 = Phi x0 + (G1 - G2) u0 + G2 u1). All zeros when no stage is on."""
+    from scipy.linalg import expm
+
+    stages = [2 * math.pi * f for f in bandwidths if f > 0]
+    if not stages:
+        return np.zeros(FILTER_SIZE)
+    a = np.zeros((FILTER_STATES + 2, FILTER_STATES + 2))   # then u, then its slope
+    steady = np.zeros(FILTER_STATES)
+    for k, wn in enumerate(stages):
+        i, source = 2 * k, (FILTER_STATES if k == 0 else 2 * (k - 1))
+        a[i, i + 1] = 1.0
+        a[i + 1, i] = -wn * wn
+        a[i + 1, i + 1] = -2.0 * FILTER_DAMPING * wn
+        a[i + 1, source] += wn * wn
+        steady[i] = 1.0
+    a[FILTER_STATES, FILTER_STATES + 1] = 1.0 / step
+    discrete = expm(a * step)
+    g1, g2 = discrete[:FILTER_STATES, FILTER_STATES], discrete[:FILTER_STATES, FILTER_STATES + 1]
+    c = np.zeros(FILTER_STATES)
+    c[2 * (len(stages) - 1)] = 1.0
+    return FILTER_LAYOUT.pack({"phi": discrete[:FILTER_STATES, :FILTER_STATES].ravel(),
+                               "gamma": g1 - g2, "gamma_end": g2, "c": c, "steady": steady})
+
+
+def rotation(vector) -> np.ndarray:
+    """exp([v]x): the rotation by the rotation vector v [rad] (Rodrigues)."""
+    v = np.asarray(vector, dtype=float)
+    angle = float(np.linalg.norm(v))
+    if angle == 0.0:
+        return np.eye(3)
+    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) / angle
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
 
 
 @dataclass
@@ -234,8 +335,8 @@ def build(controller: str, plant: str = "full", precision: str = "double",
     handle.isp_hw_run.argtypes = [
         ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_longlong, ctypes.c_double,
         _DOUBLE_P, _DOUBLE_P, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
-        ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_void_p,
-        _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
+        ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P,
+        ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.POINTER(ctypes.c_longlong)]
     sizes = np.zeros(3, dtype=np.int64)
     handle.isp_hw_sizes(sizes)
     info = controller_manifest(controller, model)
@@ -251,10 +352,31 @@ def build(controller: str, plant: str = "full", precision: str = "double",
     return library
 
 
-def driver_settings(hw: HardwareSettings, sample_time: float) -> np.ndarray:
-    """The driver's sensor settings (the blocks of :data:`SENSORS`) from [hardware]."""
+def driver_settings(hw: HardwareSettings, sample_time: float,
+                    step: float | None = None) -> np.ndarray:
+    """The driver's sensor settings (the blocks of :data:`SENSORS`) from [hardware];
+    ``step`` [s]: the plant's, over which the gyros' filters advance (None: T_s)."""
     phi = math.exp(-sample_time / hw.gyro_bias_time)
+    payload_phi = math.exp(-sample_time / hw.payload_gyro_bias_time)
+    step = sample_time if step is None else step
+    base_filter = filter_blocks((hw.gyro_bandwidth, hw.anti_alias_bandwidth), step)
+    direct = hw.stabilization == "direct"
+    payload_filter = filter_blocks((hw.payload_gyro_bandwidth, hw.anti_alias_bandwidth), step) \
+        if direct else np.zeros(FILTER_SIZE)
+    w_o = 2 * math.pi * hw.observer_bandwidth
+    scale = np.diag(1.0 + np.asarray(hw.payload_gyro_scale_factor, dtype=float))
     return SENSORS.pack({
+        "observer": [1.0 if hw.joint_rate == "observer" else 0.0],
+        "observer_k1": [2.0 * w_o], "observer_k2": [w_o * w_o],
+        "base_filter_on": [float(base_filter.any())], "base_filter": base_filter,
+        "payload_filter_on": [float(payload_filter.any())], "payload_filter": payload_filter,
+        "direct": [1.0 if direct else 0.0],
+        "payload_bias": np.asarray(hw.payload_gyro_bias, dtype=float),
+        "payload_white_std": [hw.payload_gyro_noise_density / math.sqrt(sample_time)],
+        "payload_bias_phi": [payload_phi],
+        "payload_innovation_std": [hw.payload_gyro_bias_instability
+                                   * math.sqrt(1.0 - payload_phi * payload_phi)],
+        "payload_matrix": (scale @ rotation(hw.payload_gyro_misalignment).T).ravel(),
         "delay": [1.0 if hw.computation_delay else 0.0],
         "encoder_counts": [float(hw.encoder_counts)],
         "encoder_rates": [1.0 if hw.joint_rate == "encoder" else 0.0],
@@ -285,6 +407,11 @@ def hardware_spec(controller: str, config: Config | None, duration: float, *,
     spec = RunSpec.build(controller, config, duration=duration, step=step, log_every=log_every,
                          plant=plant, controller_rate=0.0, motion=motion, gimbal=model,
                          start=start)
+    if hw.stabilization == "direct" and controller_info(controller).written:
+        raise UserError(f'hardware.stabilization = "direct" flies the built-in controllers '
+                        f"(their law reads the pointing and rate errors alone); the law "
+                        f"{controller} reads the joint angles themselves: fly it "
+                        f'"indirect"')
     every = sample_steps("hardware.sample_rate", hw.sample_rate, spec.step, zero="every step")
     return dataclasses.replace(spec, controller_rate=1.0 / (every * spec.step), sample_every=every)
 
@@ -353,9 +480,15 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
     params = np.zeros(1, dtype=library.params_dtype)
     for name, value in values.items():
         params[name] = value
-    sensors = driver_settings(hw, sample_time)
+    sensors = driver_settings(hw, sample_time, spec.step)
     rng = np.random.default_rng(hw.seed)
-    bias_walk0 = np.ascontiguousarray(hw.gyro_bias_instability * rng.standard_normal(N_GYRO))
+    bias_walk0 = hw.gyro_bias_instability * rng.standard_normal(N_GYRO)
+    # The payload gyro's draws: a stream of their own, so the base gyro's stay as they were.
+    direct = hw.stabilization == "direct"
+    payload_rng = np.random.default_rng([hw.seed, PAYLOAD_STREAM]) if direct else None
+    payload_walk0 = (hw.payload_gyro_bias_instability * payload_rng.standard_normal(N_GYRO)
+                     if direct else np.zeros(N_GYRO))
+    bias_walk0 = np.ascontiguousarray(np.concatenate([bias_walk0, payload_walk0]))
     context = ctypes.create_string_buffer(library.context_size)
     library.handle.isp_hw_init(context, params.ctypes.data, bias_walk0)
 
@@ -363,45 +496,95 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
     motion, gravity, q0, x = start_of_run(loop, motion, spec.start, q0)
     log = RunLog(spec, loop)
     states = np.empty(log.states.shape[0], dtype=library.state_dtype)
+    board = np.empty((log.states.shape[0], loop.n))
     tau_prev = np.full(loop.n, np.nan)
     for done, n in chunks(spec):
         knots = motion_knots(motion, done, n, spec.step, gravity)
         first = -(-done // spec.sample_every)        # first sample index at or after done
         last = -(-(done + n) // spec.sample_every)    # first sample index at or after done + n
-        draws = np.ascontiguousarray(rng.standard_normal((max(last - first, 1), N_DRAWS)))
-        chunk = _run_chunk(library, context, x, knots, spec, p, sensors, done, n, draws, tau_prev)
-        x_log, y_log, m_log, state_log, stats, bad = chunk
+        shape = (max(last - first, 1), N_DRAWS)
+        draws = np.ascontiguousarray(rng.standard_normal(shape))
+        payload_draws = np.ascontiguousarray(payload_rng.standard_normal(shape)) if direct \
+            else np.zeros(shape)
+        chunk = _run_chunk(library, context, x, knots, spec, p, sensors, done, n, draws,
+                           payload_draws, tau_prev)
+        x_log, y_log, m_log, state_log, board_log, stats, bad = chunk
         states[log.n:log.n + len(x_log)] = state_log
+        board[log.n:log.n + len(x_log)] = board_log
         log.add(x_log, y_log, stats, m_log)
         if bad is not None:
             raise _diverged(spec, loop, x, done + bad)
         if progress is not None:
             progress((done + n) * spec.step, spec.n_steps * spec.step)
-    return _result(loop, log, states[:log.n], spec, _metadata(spec, hw, loop, model, motion, q0,
-                                                               limit))
+    metadata = _metadata(spec, hw, loop, model, motion, q0, limit)
+    result = _result(loop, log, states[:log.n], spec, metadata)
+    if direct:  # the board's pointing error: the integral of the payload gyro's rate error
+        result.extras["e_board"] = board[:log.n]
+    metadata["pointing_drift"] = pointing_drift(result, hw, loop, model)
+    return result
+
+
+def pointing_drift(result: Result, hw: HardwareSettings, loop: ClosedLoop,
+                   model: GimbalModel) -> dict:
+    """How fast the line of sight drifts from its true reference in the run, and what the
+    gyro bias predicts for it.
+
+    ``measured_rad_s``: the camera's rate of drift [rad/s], |S J(q) de/dt| with de/dt
+    each joint's least-squares slope of e = q - q_ref over the run and S J the camera's
+    held rates per joint rate (:func:`payload_functions`) at the run's mean reference.
+    ``predicted_rad_s``: indirect, |S R b|, the base gyro's constant bias b seen in the
+    camera's frame (the reference integrates w + b, so the camera turns at -S R b);
+    direct, |S b_p|, the payload gyro's (the loop nulls the reading, so the camera turns
+    at -b_p, to first order in its scale factor and misalignment). ``bias_rad_s``: |b|
+    (indirect) or |b_p| (direct)."""
+    camera_rate, _ = payload_functions(model)
+    t = np.asarray(result.t, dtype=float)
+    e = np.asarray(result.q, dtype=float) - np.asarray(result.q_ref, dtype=float)
+    q_mean = np.asarray(result.q_ref, dtype=float).mean(axis=0)
+    rows = list(held_rows(model))
+    if t.size >= 2 and t[-1] > t[0]:
+        centred = t - t.mean()
+        slope = centred @ (e - e.mean(axis=0)) / float(centred @ centred)
+    else:
+        slope = np.zeros(loop.n)
+    measured = np.asarray(camera_rate(q_mean, slope, np.zeros(3))).ravel()[rows]
+    direct = hw.stabilization == "direct"
+    if direct:
+        bias = np.asarray(hw.payload_gyro_bias, dtype=float)
+        predicted = bias[rows]
+    else:
+        bias = np.asarray(hw.gyro_bias, dtype=float)
+        predicted = np.asarray(camera_rate(q_mean, np.zeros(loop.n), bias)).ravel()[rows]
+    return {"stabilization": hw.stabilization,
+            "measured_rad_s": float(np.linalg.norm(measured)),
+            "predicted_rad_s": float(np.linalg.norm(predicted)),
+            "bias_rad_s": float(np.linalg.norm(bias)),
+            "source": "payload gyro" if direct else "base gyro"}
 
 
 def _run_chunk(library: HardwareLibrary, context, x: np.ndarray, knots, spec: RunSpec,
                p: np.ndarray, sensors: np.ndarray, done: int, n: int, draws: np.ndarray,
-               tau_prev: np.ndarray):
+               payload_draws: np.ndarray, tau_prev: np.ndarray):
     """One call of the driver: n steps from global step ``done``, x updated in place.
-    (x, y, motion, controller state and statistics logs, index of a diverged step)."""
+    (x, y, motion, controller state, board's pointing error and statistics logs, index
+    of a diverged step)."""
     loop = library.loop
     n_log_max = n // spec.log_every + 2
     x_log = np.empty((n_log_max, loop.state.size))
     y_log = np.empty((n_log_max, loop.outputs.size))
     m_log = np.empty((n_log_max, MOTION_SIZE))
     state_log = np.empty(n_log_max, dtype=library.state_dtype)
+    board_log = np.empty((n_log_max, loop.n))
     stats = np.empty((n_log_max, stats_size(loop.n)))
     n_logged = ctypes.c_longlong(0)
     bad = library.handle.isp_hw_run(
         context, x, np.ascontiguousarray(knots.t, dtype=np.float64),
         np.ascontiguousarray(knots.values, dtype=np.float64), len(knots.t), spec.step, p,
-        sensors, n, spec.log_every, done, spec.sample_every, draws, x_log, y_log, m_log,
-        state_log.ctypes.data, stats, tau_prev, ctypes.byref(n_logged))
+        sensors, n, spec.log_every, done, spec.sample_every, draws, payload_draws, x_log,
+        y_log, m_log, state_log.ctypes.data, board_log, stats, tau_prev, ctypes.byref(n_logged))
     count = n_logged.value
-    return (x_log[:count], y_log[:count], m_log[:count], state_log[:count], stats[:count],
-            None if bad < 0 else int(bad))
+    return (x_log[:count], y_log[:count], m_log[:count], state_log[:count], board_log[:count],
+            stats[:count], None if bad < 0 else int(bad))
 
 
 def _diverged(spec: RunSpec, loop: ClosedLoop, x_bad: np.ndarray, step_index: int):

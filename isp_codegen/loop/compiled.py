@@ -45,8 +45,10 @@ _CASADI_PROLOGUE = ('#pragma GCC diagnostic push\n'
 _CASADI_EPILOGUE = '#pragma GCC diagnostic pop\n'
 
 
-def c_source(loop: ClosedLoop) -> str:
-    """C of the step and output functions and the driver loop, one translation unit."""
+def c_source(loop: ClosedLoop, extra: tuple[ca.Function, ...] = ()) -> str:
+    """C of the step and output functions and the driver loop, one translation unit;
+    ``extra``: more functions for a driver that includes this one (the hardware loop's
+    sensors), generated with them."""
     gen = ca.CodeGenerator("isp_cl.c", {"with_header": False, "verbose": False})
     gen.add(loop.prepare)
     gen.add(loop.step_hoisted)
@@ -62,6 +64,8 @@ def c_source(loop: ClosedLoop) -> str:
                   f"#define MODE_AT {loop.state.offsets['friction_mode'][0]}\n"
                   f"#define DQ_AT {loop.state.offsets['dq'][0]}\n"
                   f"#define STICK_SLIP {{{mask}}}\n")
+    for function in extra:
+        gen.add(function)
     with tempfile.TemporaryDirectory() as tmp:
         gen.generate(tmp + "/")
         source = (Path(tmp) / "isp_cl.c").read_text()

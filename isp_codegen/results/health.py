@@ -247,6 +247,7 @@ def assess(result, settings=None, *, figures: dict | None = None, skip: float = 
     problems += sampled_loop_problems(controller, sampled_loop)
     effective = effective_gains(result, gains_keep, settings, law_params, axes, gimbal)
     problems += drift_problems(controller, effective, settings)
+    problems += pointing_drift_problems(controller, meta.get("pointing_drift"))
     return {
         "joints": joints,
         "gains": gains,
@@ -720,6 +721,22 @@ def sampled_loop_check(result, law_params=None, gimbal=None) -> dict[str, Any] |
             "largest_abs_z_gain_x2": doubled, "gain_margin_factor": SAMPLED_GAIN_MARGIN,
             "unstable": radius > UNSTABLE_RADIUS,
             "near": radius <= UNSTABLE_RADIUS < doubled}
+
+
+def pointing_drift_problems(controller: str, drift: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The "pointing_drift" problem of a hardware run stabilized indirectly on a base gyro
+    with a bias (its ``metadata["pointing_drift"]``, ``hardware.pointing_drift``): the
+    reference integrates the bias, and the line of sight drifts with it."""
+    if not drift or drift.get("stabilization") != "indirect" or not drift.get("predicted_rad_s"):
+        return []
+    return [{"kind": "pointing_drift", "controller": controller, "where": [],
+             "message": f"{controller}: the line of sight drifts at "
+                        f"{drift['measured_rad_s']:.3g} rad/s: the base gyro's bias "
+                        f"({drift['bias_rad_s']:.3g} rad/s, {drift['predicted_rad_s']:.3g} "
+                        f"rad/s about the held axes) is integrated into the reference; a "
+                        f"payload gyro ([hardware] stabilization = \"direct\") closes the "
+                        f"loop on the camera's own rate",
+             "drift_rad_s": drift["measured_rad_s"], "predicted_rad_s": drift["predicted_rad_s"]}]
 
 
 def sampled_loop_problems(controller: str, check: dict[str, Any] | None) -> list[dict[str, Any]]:
