@@ -53,7 +53,13 @@ sample k (time t_k = k T_s):
    build does not lose the small increments T_s dq_ref against |q_ref|; do not
    compile with ``-ffast-math``, which removes the compensation. Angles are
    kept in [-pi, pi] (f is 2 pi periodic), and so is the error e.
-2. Errors e = wrap(q[k] - q_ref[k]), de = dq[k] - dq_ref[k].
+2. Errors e = wrap(q[k] - q_ref[k]), de = dq[k] - dq_ref[k]; then the
+   controller's own filter where its corner f [Hz] is > 0 (0, the default,
+   leaves de as it is): PID's ``derivative_filter`` on de, the sliding laws'
+   ``s_filter`` on s = de + c e, each first-order, y' = w_c (x - y) with
+   w_c = 2 pi f, by backward Euler over T_s (y += a (x - y),
+   a = w_c T_s / (1 + w_c T_s)), started on x at the first call; the law gets
+   de = y (PID) or de = y - c e (its s is then y).
 3. Law (Eq. 16-29, 42 or the PID): the torque, limited to +-torque_limit, and
    the rates of the adaptive states.
 4. Adaptive states by forward Euler over T_s, as the simulator's sampled
@@ -250,6 +256,8 @@ def _sliding_fields(n: int, defaults: dict, fuzzy: bool) -> tuple[Field, ...]:
               default=d["f_bound"]),
         Field("sigma_max", v, "N m s/rad", "projection: sigma_i <= sigma_max_i (0: no bound)",
               default=d["sigma_max"]),
+        Field("s_filter", v, "Hz", "corner of a first-order low-pass on s before the law "
+              "(backward Euler over T_s); 0: none", default=(0.0,) * n),
     ]
     return tuple(fields)
 
@@ -303,7 +311,8 @@ def embedded_controllers(n: int = LAW_AXES,
     laws = {law.name: joint_law(law, n) for law in controller_laws()}
     v = (n,)
     sliding_state = (Field("sigma", v, "N m s/rad", "adaptive gain sigma (Eq. 29)"),
-                     Field("f", (n, n), "-", "adaptive gains f_ij (Eq. 28)"))
+                     Field("f", (n, n), "-", "adaptive gains f_ij (Eq. 28)"),
+                     Field("s_filtered", v, "rad/s", "s through s_filter at the last sample"))
     pid = defaults["pid"]
     return [
         Controller(
@@ -319,8 +328,12 @@ def embedded_controllers(n: int = LAW_AXES,
                 Field("kp", v, "N m/rad", "proportional gain", default=pid["kp"]),
                 Field("ki", v, "N m/(rad s)", "integral gain", default=pid["ki"]),
                 Field("kd", v, "N m s/rad", "derivative gain", default=pid["kd"]),
+                Field("derivative_filter", v, "Hz", "corner of a first-order low-pass on de "
+                      "before kd (backward Euler over T_s); 0: none", default=(0.0,) * n),
             ) + _common_params_tail(n),
-            _reference_state(n) + (Field("integral", v, "rad s", "integral of e"),),
+            _reference_state(n) + (Field("integral", v, "rad s", "integral of e"),
+                                   Field("de_filtered", v, "rad/s",
+                                         "de through derivative_filter at the last sample")),
             (("dintegral", "integral"),), n),
         Controller(
             "smc", "switching sliding-mode baseline, u_f = Phi_PB sign(s), adaptation off "
@@ -697,6 +710,13 @@ def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms,
         for k in range(f.size()):
             updates.append(f"  {_element('s->', field_name, f.shape, k)} += "
                            f"p->sample_time * {_element('', rate, f.shape, k)};")
+    # The controller's filters (off at 0): PID's on de, the sliding laws' on s.
+    filtered = next(((field, name) for field, name in (("derivative_filter", "de_filtered"),
+                                                        ("s_filter", "s_filtered"))
+                     if any(f.name == field for f in ctrl.params)), None)
+    if filtered is not None:
+        init_states.append(f"  for (i = 0; i < {n}; ++i) s->{filtered[1]}[i] = ISP_R(0);")
+    filter_lines = [] if filtered is None else _filter_lines(filtered[0], filtered[1], n)
     rate_decls = " ".join(f"isp_real {rate}{''.join(f'[{d}]' for d in state[fn].shape)};"
                           for rate, fn in ctrl.integrated)
     rate_args = ", ".join(rate for rate, _ in ctrl.integrated)
@@ -747,11 +767,13 @@ def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms,
         "}", "",
         _SIGNATURES["step"].format(c=c, n=n) + " {",
         f"  isp_real e[{n}], de[{n}]; {rate_decls}",
+        *(["  const int first = !s->started;"] if filtered is not None else []),
         "  int i;",
         f"  isp_{c}_advance_reference(s, p, q, w);",
         f"  for (i = 0; i < {n}; ++i) {{",
         f"    e[i] = isp_{c}_wrap(q[i] - s->q_ref[i]);",
         "    de[i] = dq[i] - s->dq_ref[i];",
+        *filter_lines,
         "  }",
         f"  isp_{c}_law(p, s, e, de, tau, {rate_args});",
         f"  for (i = 0; i < {n}; ++i) {{",
@@ -762,6 +784,28 @@ def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms,
         *updates,
         "}", ""]
     return _banner(banner if banner is not None else banner_lines()) + "\n".join(lines)
+
+
+def _filter_lines(field: str, state: str, n: int) -> list[str]:
+    """The step's first-order low-pass, inside its loop over the joints: y' = w_c (x - y),
+    w_c = 2 pi f, by backward Euler over T_s (y += a (x - y), a = w_c T_s / (1 + w_c T_s):
+    stable and unity at DC for any T_s), started on x at the first call. PID's filters de
+    (x = de); the sliding laws' filter s = de + c e, handed to the law as
+    de = s_filtered - c e (the law reads de only through s). Off at f = 0: de as it was."""
+    x = "de[i]" if field == "derivative_filter" else "de[i] + p->c[i] * e[i]"
+    back = "s->de_filtered[i]" if field == "derivative_filter" \
+        else "s->s_filtered[i] - p->c[i] * e[i]"
+    return [
+        f"    if (p->{field}[i] > 0) {{",
+        f"      const isp_real x = {x};",
+        "      if (first) {",
+        f"        s->{state}[i] = x;",
+        "      } else {",
+        f"        const isp_real wt = ISP_TWO_PI * p->{field}[i] * p->sample_time;",
+        f"        s->{state}[i] += wt / (ISP_R(1) + wt) * (x - s->{state}[i]);",
+        "      }",
+        f"      de[i] = {back};",
+        "    }"]
 
 
 def manifest(controllers: list[Controller]) -> dict:

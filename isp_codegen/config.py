@@ -126,8 +126,9 @@ class HardwareSettings:
                                       "computed")
     encoder_counts: int = setting(0, unit="counts/turn", doc="encoder resolution; 0: exact "
                                   "angles", limit=Limit(low=0.0, note="0: exact"))
-    joint_rate: str = setting("ideal", doc='"ideal" or "encoder" (encoder difference over the '
-                              'sample)', limit=Limit(choices=JOINT_RATE_SOURCES))
+    joint_rate: str = setting("ideal", doc='"ideal", "encoder" (encoder difference over the '
+                              'sample) or "observer" (a tracking observer on the encoder)',
+                              limit=Limit(choices=JOINT_RATE_SOURCES))
     #: the integrated angle's random walk is N sqrt(t) [rad/sqrt(s)]
     gyro_noise_density: float = setting(0.0, unit="rad/s/sqrt(Hz)", doc="white noise (angle "
                                         "random walk)", limit=Limit(low=0.0, note="0: off"))
@@ -174,6 +175,12 @@ class HardwareSettings:
     payload_gyro_misalignment: np.ndarray = vector(0.0, 0.0, 0.0, unit="rad",
                                                    doc="rotation vector from the camera's "
                                                    "axes to the gyro's")
+    #: the embedded controller's own filters (in its C: `isp embed` writes them too)
+    derivative_filter: float = setting(0.0, unit="Hz", doc="pid: first-order low-pass on de "
+                                       "before kd; 0: none", limit=Limit(low=0.0, note="0: off"))
+    sliding_filter: float = setting(0.0, unit="Hz", doc="afsmc, smc: first-order low-pass on "
+                                    "the sliding variable s; 0: none",
+                                    limit=Limit(low=0.0, note="0: off"))
     precision: str = setting("double", doc='"double" or "float": the build of the C that flies',
                              limit=Limit(choices=PRECISIONS))
     seed: int = setting(0, doc="seed of the gyro noise and bias instability", limit=NON_NEGATIVE)

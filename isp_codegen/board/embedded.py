@@ -67,6 +67,10 @@ LAW_FIELDS = {
             "f_leak", "e_mod", "f_bound", "sigma_max"),
     "pid": ("kp", "ki", "kd"),
 }
+#: The controller's own filter (first-order, backward Euler over T_s; 0: off) and its
+#: state: PID's on de, the sliding laws' on s = de + c e.
+FILTER_FIELDS = {"afsmc": "s_filter", "smc": "s_filter", "pid": "derivative_filter"}
+FILTER_STATES = {"s_filter": "s_filtered", "derivative_filter": "de_filtered"}
 #: C field -> attribute of the project's parameter dataclass, where the names differ.
 _PARAM_SOURCES = {"leak": "sigma_leak"}
 
@@ -195,8 +199,8 @@ def config_sample_time(config: Config) -> tuple[float, str]:
 
 def parameter_values(controller: str, law_params, sample_time: float,
                      torque_limit=None, q_ref0=None, hold_initial: bool = True,
-                     gimbal: GimbalModel | str | os.PathLike[str] | None = None
-                     ) -> dict[str, np.ndarray]:
+                     gimbal: GimbalModel | str | os.PathLike[str] | None = None,
+                     filter_hz: float = 0.0) -> dict[str, np.ndarray]:
     """Every field of ``isp_<ctrl>_params`` for ``gimbal`` from the project's parameters.
 
     Parameters
@@ -211,6 +215,8 @@ def parameter_values(controller: str, law_params, sample_time: float,
         None: zeros.
     hold_initial : take the first measured angles as the reference.
     gimbal : GimbalModel, a preset's name or a gimbal file; None: the paper preset.
+    filter_hz : the controller's filter on every joint [Hz] (:data:`FILTER_FIELDS`: PID's
+        on de, the sliding laws' on s); 0: none.
 
     Returns
     -------
@@ -230,7 +236,8 @@ def parameter_values(controller: str, law_params, sample_time: float,
     extra = {"sample_time": sample_time,
              "torque_limit": np.zeros(n) if torque_limit is None else torque_limit,
              "q_ref0": np.zeros(n) if q_ref0 is None else q_ref0,
-             "hold_initial": 1.0 if hold_initial else 0.0}
+             "hold_initial": 1.0 if hold_initial else 0.0,
+             FILTER_FIELDS[controller]: np.full(n, float(filter_hz))}
     values = {}
     for field in fields:
         name = field["name"]
@@ -293,8 +300,11 @@ def copy_sources(controller: str, out_dir: Path,
     if config is not None:
         sample_time, origin = config_sample_time(config)
         fields = manifest(controller, m)["params"]
+        filter_hz = (config.hardware.derivative_filter if controller == "pid"
+                     else config.hardware.sliding_filter)
         values = parameter_values(controller, getattr(config, controller), sample_time,
-                                  config.simulation.torque_limit, gimbal=m)
+                                  config.simulation.torque_limit, gimbal=m,
+                                  filter_hz=filter_hz)
         c_name = f"isp_{controller}.c"
         texts[c_name] = with_defaults(
             texts[c_name], controller, fields, values,
@@ -350,13 +360,16 @@ class DiscreteController:
 
     def __init__(self, controller: str, law_params, sample_time: float,
                  torque_limit=None, q_ref0=None, hold_initial: bool = True,
-                 gimbal: GimbalModel | str | os.PathLike[str] | None = None):
+                 gimbal: GimbalModel | str | os.PathLike[str] | None = None,
+                 filter_hz: float = 0.0):
         _check_controller(controller)
         self.gimbal = gimbal_model(gimbal)
         self.n = n = self.gimbal.n
         self.controller = controller
         self.values = parameter_values(controller, law_params, sample_time, torque_limit,
-                                       q_ref0, hold_initial, self.gimbal)
+                                       q_ref0, hold_initial, self.gimbal, filter_hz)
+        self.filter_hz = self.values[FILTER_FIELDS[controller]]
+        self.c = np.asarray(getattr(law_params, "c", np.zeros(n)), dtype=float)
         self.sample_time = float(sample_time)
         # The law's inputs have the C's field names; sigma0 only starts its state (f0
         # starts f and is where f leaks to).
@@ -379,6 +392,7 @@ class DiscreteController:
         self.dq_ref = np.zeros(self.n)
         self.started = False
         self.s = np.full(self.n, np.nan)  # the sliding variable at the last sample (sliding laws)
+        self.filtered = np.zeros(self.n)  # the controller's filter's state (de or s)
         if controller_info(self.controller).sliding:
             self.states = {"sigma": v["sigma0"].copy(), "f": v["f0"].ravel().copy()}
         else:
@@ -393,6 +407,7 @@ class DiscreteController:
         order, base rates w [p, q, r] in B [rad/s], shape (3,); returns tau [N m], shape (n,)."""
         q, dq, w = (np.asarray(v, dtype=float) for v in (q, dq, w))
         T = self.sample_time
+        first = not self.started
         if not self.started:
             if self.values["hold_initial"] != 0:
                 self.q_ref = wrap_angle(q)
@@ -408,6 +423,14 @@ class DiscreteController:
         self.dq_ref = self.reference_rate(self.q_ref, w)
         e = wrap_angle(q - self.q_ref)
         de = dq - self.dq_ref
+        on = self.filter_hz > 0
+        if on.any():  # the C's filter (derive/embedded._filter_lines), joint by joint
+            sliding = controller_info(self.controller).sliding
+            x = de + self.c * e if sliding else de
+            wt = 2 * np.pi * self.filter_hz * T
+            updated = x if first else self.filtered + wt / (1 + wt) * (x - self.filtered)
+            self.filtered = np.where(on, updated, self.filtered)
+            de = np.where(on, self.filtered - self.c * e if sliding else self.filtered, de)
         packed = np.concatenate([e, de, *(self.states[k] for k in self._state_sizes)])
         out = np.array(self._law(packed)).ravel()
         n = self.n

@@ -151,15 +151,25 @@ def controller_manifest(controller: str, model: GimbalModel) -> dict:
 
 
 def controller_values(spec: RunSpec, sample_time: float, limit: np.ndarray,
-                      model: GimbalModel) -> dict[str, np.ndarray]:
-    """The embedded controller's parameter struct for the run (``parameter_values``)."""
+                      model: GimbalModel, hw: HardwareSettings | None = None
+                      ) -> dict[str, np.ndarray]:
+    """The embedded controller's parameter struct for the run (``parameter_values``), its
+    filter (PID's on de, the sliding laws' on s) from ``hw`` (None: off)."""
     info = controller_info(spec.controller)
     if info.written:
         from .law_c import parameter_values
 
         return parameter_values(info.user_law, spec.law_params, model.n, sample_time, limit)
     return embedded.parameter_values(spec.controller, spec.law_params, sample_time, limit,
-                                     gimbal=model)
+                                     gimbal=model,
+                                     filter_hz=0.0 if hw is None else filter_hz(spec.controller,
+                                                                                hw))
+
+
+def filter_hz(controller: str, hw: HardwareSettings) -> float:
+    """The embedded controller's filter corner [Hz]: ``derivative_filter`` for pid,
+    ``sliding_filter`` for the sliding laws."""
+    return hw.derivative_filter if controller == "pid" else hw.sliding_filter
 
 
 def struct_dtype(fields: list[dict], precision: str) -> np.dtype:
@@ -407,6 +417,9 @@ def hardware_spec(controller: str, config: Config | None, duration: float, *,
     spec = RunSpec.build(controller, config, duration=duration, step=step, log_every=log_every,
                          plant=plant, controller_rate=0.0, motion=motion, gimbal=model,
                          start=start)
+    if controller_info(controller).written and (hw.derivative_filter or hw.sliding_filter):
+        raise UserError(f"hardware.derivative_filter and hardware.sliding_filter are filters "
+                        f"of the built-in controllers' C; the law {controller} has neither")
     if hw.stabilization == "direct" and controller_info(controller).written:
         raise UserError(f'hardware.stabilization = "direct" flies the built-in controllers '
                         f"(their law reads the pointing and rate errors alone); the law "
@@ -476,7 +489,7 @@ def fly_hardware(spec: RunSpec, hw: HardwareSettings, motion, *,
     p = loop.parameter_vector(spec.bodies, None, spec.options,
                               motor_rate=2 * math.pi * hw.motor_bandwidth)
     limit = np.asarray(spec.options.torque_limit, dtype=float)
-    values = controller_values(spec, sample_time, limit, model)
+    values = controller_values(spec, sample_time, limit, model, hw)
     params = np.zeros(1, dtype=library.params_dtype)
     for name, value in values.items():
         params[name] = value
