@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -386,3 +387,21 @@ def test_the_payload_keys_are_inert_while_indirect_and_the_observers_without_it(
                               gimbal=pan_tilt) for hw in (base, loaded)]
     np.testing.assert_array_equal(runs[0].q, runs[1].q)
     np.testing.assert_array_equal(runs[0].tau, runs[1].tau)
+
+
+LAW_FILE = f"{Path(__file__).parents[1] / 'examples' / 'laws' / 'computed_torque.py'}:computed_torque"
+
+
+@pytest.mark.parametrize("keys", [{"stabilization": "direct"}, {"derivative_filter": 100.0}])
+def test_a_law_written_in_python_is_refused_what_only_the_built_in_c_does(keys):
+    """Direct stabilization hands the law errors, not joint angles, and the controller
+    filters live in the built-in controllers' C: a written law is refused either, with
+    the key named, before anything flies."""
+    from isp_codegen.board.hardware import hardware_spec
+    from isp_codegen.errors import UserError
+    from isp_codegen.laws import load_law
+
+    config = default_config()
+    config = replace(config, hardware=replace(config.hardware, **keys))
+    with pytest.raises(UserError, match=next(iter(keys))):
+        hardware_spec(load_law(LAW_FILE).name, config, 0.1, motion=Still())
