@@ -36,6 +36,29 @@ driver's numbers for them are the blocks of :data:`SENSORS`:
   constant within a step): tau(t0 + s) = u + (tau(t0) - u) exp(-2 pi f s).
 - Torque limit: [simulation]'s, applied inside the controller (its
   ``torque_limit`` field), as a board's firmware does.
+- Sensor dynamics: ``gyro_bandwidth`` (the base gyro) and ``anti_alias_bandwidth``
+  (before the sampler, on every gyro channel), second-order Butterworth stages on the
+  true rate, exact over each plant step for the rate linear within it
+  (:func:`filter_blocks`), started in steady state; the bias and the noise are added at
+  the sample. ``joint_rate = "observer"``: a critically damped tracking observer of
+  ``observer_bandwidth`` on the encoder angles (k1 = 2 w_o, k2 = w_o^2, forward Euler
+  over T_s, started on the first angle at rest).
+- Stabilization: ``"indirect"``, the above. ``"direct"``: a rate gyro on the payload
+  reads g = (I + diag(s)) R^T w_cam + b_p + b(t) + n (w_cam the camera's inertial rate
+  in its frame, through its bandwidth and the anti-alias filter; s the scale-factor
+  errors; R = exp([theta]x) its misalignment; b_p, b(t), n as the base gyro's, from a
+  stream of draws of their own, ``[seed, PAYLOAD_STREAM]``). The board maps it to the
+  joints, de = (S J(q_m))^-1 S g at the encoder angles (:func:`payload_functions`),
+  integrates it into the pointing error e (rectangle rule over T_s, 0 at the first
+  sample) and hands the controller q = q_hold + e, dq = de on a base it reads as still
+  (w = 0): its reference stays at q_hold, the first sample's angles, and its errors are
+  e and de. The base gyro is not read; e is logged (``extras["e_board"]``).
+- The controller's filters (``derivative_filter``, ``sliding_filter``): its own, in
+  its C (``derive/embedded.py``), filled into its parameter struct.
+
+Every run's metadata holds ``pointing_drift`` (:func:`pointing_drift`): how fast the
+line of sight drifts, and what the gyro bias predicts; health reports a
+"pointing_drift" problem for an indirect loop whose base gyro has a bias.
 
 The tracking error and every metric are taken against the true line-of-sight
 reference (integrated from the true base rates, as in ``simulate``), not against the
