@@ -89,8 +89,13 @@ class SimulationSettings:
 
 
 #: Rates of the joints the embedded controller is fed: "ideal" the true ones,
-#: "encoder" the difference of the encoder angles over the sample period.
-JOINT_RATE_SOURCES = ("ideal", "encoder")
+#: "encoder" the difference of the encoder angles over the sample period, "observer" a
+#: tracking observer on the encoder angles (``observer_bandwidth``).
+JOINT_RATE_SOURCES = ("ideal", "encoder", "observer")
+#: What the hardware loop's controller closes on: "indirect" the base gyro and the
+#: encoders (the reference integrated from the base rates), "direct" a rate gyro on the
+#: payload (the rate error its reading, the pointing error its integral).
+STABILIZATIONS = ("indirect", "direct")
 PRECISIONS = ("double", "float")
 HARDWARE_PRESETS = ("small-gimbal",)
 
@@ -121,8 +126,9 @@ class HardwareSettings:
                                       "computed")
     encoder_counts: int = setting(0, unit="counts/turn", doc="encoder resolution; 0: exact "
                                   "angles", limit=Limit(low=0.0, note="0: exact"))
-    joint_rate: str = setting("ideal", doc='"ideal" or "encoder" (encoder difference over the '
-                              'sample)', limit=Limit(choices=JOINT_RATE_SOURCES))
+    joint_rate: str = setting("ideal", doc='"ideal", "encoder" (encoder difference over the '
+                              'sample) or "observer" (a tracking observer on the encoder)',
+                              limit=Limit(choices=JOINT_RATE_SOURCES))
     #: the integrated angle's random walk is N sqrt(t) [rad/sqrt(s)]
     gyro_noise_density: float = setting(0.0, unit="rad/s/sqrt(Hz)", doc="white noise (angle "
                                         "random walk)", limit=Limit(low=0.0, note="0: off"))
@@ -135,6 +141,46 @@ class HardwareSettings:
                                     limit=POSITIVE)
     motor_bandwidth: float = setting(0.0, unit="Hz", doc="current loop as a first-order lag; "
                                      "0: none", limit=Limit(low=0.0, note="0: off"))
+    #: -3 dB corner of a Butterworth pair (damping 1/sqrt(2)) on the gyro's true rate
+    gyro_bandwidth: float = setting(0.0, unit="Hz", doc="base gyro's bandwidth (second order); "
+                                    "0: ideal", limit=Limit(low=0.0, note="0: off"))
+    #: -3 dB corner of a Butterworth pair before the sampler, on every gyro channel
+    anti_alias_bandwidth: float = setting(0.0, unit="Hz", doc="anti-alias filter before "
+                                          "sampling (second order); 0: none",
+                                          limit=Limit(low=0.0, note="0: off"))
+    observer_bandwidth: float = setting(100.0, unit="Hz", doc='joint_rate = "observer": the '
+                                        "tracking observer's bandwidth (critically damped)",
+                                        limit=POSITIVE)
+    stabilization: str = setting("indirect", doc='"indirect" (base gyro and encoders) or '
+                                 '"direct" (a payload rate gyro)',
+                                 limit=Limit(choices=STABILIZATIONS))
+    payload_gyro_bandwidth: float = setting(0.0, unit="Hz", doc="payload gyro's bandwidth "
+                                            "(second order); 0: ideal",
+                                            limit=Limit(low=0.0, note="0: off"))
+    payload_gyro_noise_density: float = setting(0.0, unit="rad/s/sqrt(Hz)", doc="payload "
+                                                "gyro's white noise (angle random walk)",
+                                                limit=Limit(low=0.0, note="0: off"))
+    payload_gyro_bias: np.ndarray = vector(0.0, 0.0, 0.0, unit="rad/s",
+                                           doc="constant bias of the payload gyro, in the "
+                                           "camera's frame")
+    payload_gyro_bias_instability: float = setting(
+        0.0, unit="rad/s", doc="std of the payload gyro's Gauss-Markov bias; 0: none",
+        limit=Limit(low=0.0, note="0: off"))
+    payload_gyro_bias_time: float = setting(100.0, unit="s", doc="correlation time of that "
+                                            "bias", limit=POSITIVE)
+    payload_gyro_scale_factor: np.ndarray = vector(0.0, 0.0, 0.0, unit="1",
+                                                   doc="scale-factor error per axis (0.01: "
+                                                   "reads 1 % high)")
+    #: the gyro's axes are the camera's turned by exp([theta]x)
+    payload_gyro_misalignment: np.ndarray = vector(0.0, 0.0, 0.0, unit="rad",
+                                                   doc="rotation vector from the camera's "
+                                                   "axes to the gyro's")
+    #: the embedded controller's own filters (in its C: `isp embed` writes them too)
+    derivative_filter: float = setting(0.0, unit="Hz", doc="pid: first-order low-pass on de "
+                                       "before kd; 0: none", limit=Limit(low=0.0, note="0: off"))
+    sliding_filter: float = setting(0.0, unit="Hz", doc="afsmc, smc: first-order low-pass on "
+                                    "the sliding variable s; 0: none",
+                                    limit=Limit(low=0.0, note="0: off"))
     precision: str = setting("double", doc='"double" or "float": the build of the C that flies',
                              limit=Limit(choices=PRECISIONS))
     seed: int = setting(0, doc="seed of the gyro noise and bias instability", limit=NON_NEGATIVE)
