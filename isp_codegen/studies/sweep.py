@@ -617,13 +617,63 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
     The compiled loop comes from this process's backends (compiled or loaded from
     the disk cache once per worker and controller, then reused).
     """
-    from ..gimbal.gimbal_model import gimbal_model
-    from ..loop.run_spec import RunSpec
     from ..loop.simulate import fly
-    from ..motion import motion_from_spec
-    from ..results.metrics import compute_metrics
 
     start, cpu_start = time.perf_counter(), time.thread_time()
+    row, prepared = _prepare_task(task)
+    if prepared is not None:
+        try:
+            outcome = fly(prepared[2], prepared[3])
+        except UserError as exc:   # SimulationDiverged too
+            outcome = exc
+        _finish_row(row, task, prepared, outcome)
+    return row, time.perf_counter() - start, time.thread_time() - cpu_start
+
+
+def fly_tasks(batch: list[Task], lanes: int | None = None
+              ) -> list[tuple[dict[str, Any], float, float]]:
+    """Fly several runs (on a worker), those that share a step and a loop's structure
+    batched across SIMD lanes (``loop.batch.fly_many``; each row the same as
+    :func:`fly_task` gives it): each run's row, and the batch's wall and CPU seconds
+    shared equally among its runs."""
+    from ..loop.batch import LANES, fly_many
+
+    start, cpu_start = time.perf_counter(), time.thread_time()
+    rows, ready = [], []
+    for task in batch:
+        row, prepared = _prepare_task(task)
+        rows.append(row)
+        if prepared is not None:
+            ready.append((row, task, prepared))
+    outcomes = fly_many([p[2] for _, _, p in ready], [p[3] for _, _, p in ready],
+                        LANES if lanes is None else lanes)
+    for (row, task, prepared), outcome in zip(ready, outcomes):
+        _finish_row(row, task, prepared, outcome)
+    share = 1 / max(len(batch), 1)
+    seconds, cpu = time.perf_counter() - start, time.thread_time() - cpu_start
+    return [(row, seconds * share, cpu * share) for row in rows]
+
+
+def batches(work: list[Task], lanes: int, workers: int) -> list[list[Task]]:
+    """The runs grouped for :func:`fly_tasks`: runs of one controller, in run order, at
+    most ``lanes`` a group and few enough that every worker has groups to fly."""
+    by_controller: dict[str, list[Task]] = {}
+    for task in work:
+        by_controller.setdefault(task.run.controller, []).append(task)
+    out = []
+    for tasks_of in by_controller.values():
+        size = max(1, min(lanes, -(-len(tasks_of) // max(workers, 1))))
+        out.extend(tasks_of[k:k + size] for k in range(0, len(tasks_of), size))
+    return out
+
+
+def _prepare_task(task: Task):
+    """A run's row so far, and (gimbal model, config, RunSpec, motion) to fly it; None in
+    their place when the draw is invalid (the row then says so)."""
+    from ..gimbal.gimbal_model import gimbal_model
+    from ..loop.run_spec import RunSpec
+    from ..motion import motion_from_spec
+
     row: dict[str, Any] = {"run": task.run.run, "controller": task.run.controller,
                            "grid_point": task.run.grid_point, "draw": task.run.draw}
     for key, value in task.values.items():
@@ -639,21 +689,36 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
         motion = motion_from_spec(task.motion, config)
         spec = RunSpec.build(task.run.controller, config, duration=task.duration, motion=motion,
                              gimbal=model, bodies=drawn)
-        result = fly(spec, motion)
-        metrics = compute_metrics(result, skip=task.skip, hf_cutoff=config.metrics.hf_cutoff,
-                                  gimbal=model)
-    except SimulationDiverged as exc:
-        row.update(status="diverged", message=str(exc))
     except UserError as exc:
         row.update(status="invalid", message=str(exc))
-    else:
-        for name in _PER_JOINT_METRICS:
-            for joint in result.joints:
-                row[f"{name}_{joint}"] = metrics[name][joint]
-        row.update(pointing_mean=metrics["pointing_error_mean"],
-                   pointing_rms=metrics["pointing_error_rms"],
-                   pointing_max=metrics["pointing_error_max"], status="ok", message="")
-    return row, time.perf_counter() - start, time.thread_time() - cpu_start
+        return row, None
+    return row, (model, config, spec, motion)
+
+
+def _finish_row(row: dict[str, Any], task: Task, prepared, outcome) -> None:
+    """The run's metrics (or why it has none) into its row; ``outcome`` is its Result or
+    the error its flight raised."""
+    from ..results.metrics import compute_metrics
+
+    model, config = prepared[0], prepared[1]
+    if isinstance(outcome, SimulationDiverged):
+        row.update(status="diverged", message=str(outcome))
+        return
+    if isinstance(outcome, UserError):
+        row.update(status="invalid", message=str(outcome))
+        return
+    try:
+        metrics = compute_metrics(outcome, skip=task.skip, hf_cutoff=config.metrics.hf_cutoff,
+                                  gimbal=model)
+    except UserError as exc:
+        row.update(status="invalid", message=str(exc))
+        return
+    for name in _PER_JOINT_METRICS:
+        for joint in outcome.joints:
+            row[f"{name}_{joint}"] = metrics[name][joint]
+    row.update(pointing_mean=metrics["pointing_error_mean"],
+               pointing_rms=metrics["pointing_error_rms"],
+               pointing_max=metrics["pointing_error_max"], status="ok", message="")
 
 
 def _components(key: str, value: Any) -> dict[str, Any]:
@@ -946,7 +1011,8 @@ def default_workers() -> int:
 
 def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
               workers: int | None = None, resume: bool = False, client=None,
-              progress: Callable[[float, float], None] | None = None) -> Outcome:
+              progress: Callable[[float, float], None] | None = None,
+              lanes: int | None = None) -> Outcome:
     """Fly the sweep's runs on Dask and write the folder (see the module docstring).
 
     Parameters
@@ -957,6 +1023,8 @@ def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
         the above is used, and it is left open).
     resume : run only the runs runs.csv does not hold yet.
     progress : called as ``progress(done, total)`` in runs after each one.
+    lanes : runs flown together in one batch across SIMD lanes (:func:`fly_tasks`);
+        None: ``loop.batch.LANES``; 1 flies each run alone. The rows are the same.
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
@@ -979,7 +1047,7 @@ def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
         if resume:
             table.read(sweep.n_runs)
         return _run_in_folder(sweep, out_dir, table, sweep_json, scheduler, workers, client,
-                              progress)
+                              progress, lanes)
 
 
 def _read_text(path: Path) -> str:
@@ -1010,8 +1078,8 @@ def folder_lock(out_dir: Path):
         os.close(fd)   # closing releases the lock
 
 
-def _run_in_folder(sweep, out_dir, table, sweep_json, scheduler, workers, client, progress
-                   ) -> Outcome:
+def _run_in_folder(sweep, out_dir, table, sweep_json, scheduler, workers, client, progress,
+                   lanes=None) -> Outcome:
     todo = [r for r in plan(sweep) if r.run not in table.rows]
     total = sweep.n_runs
     start = time.perf_counter()
@@ -1021,7 +1089,7 @@ def _run_in_folder(sweep, out_dir, table, sweep_json, scheduler, workers, client
     n_workers = 0
     if todo:
         n_workers = _fly_on_dask(sweep, todo, table, run_seconds, run_cpu_seconds, clock,
-                                 total, scheduler, workers, client, progress)
+                                 total, scheduler, workers, client, progress, lanes)
     wall = time.perf_counter() - start
     written = [table.path, sweep_json]
     records = table.records()
@@ -1086,7 +1154,7 @@ def _fly_on_dask(*args) -> int:
 
 
 def _fly_on_dask_here(sweep, todo, table, run_seconds, run_cpu_seconds, clock, total,
-                      scheduler, workers, client, progress, scratch: str) -> int:
+                      scheduler, workers, client, progress, lanes, scratch: str) -> int:
     from distributed import Client, LocalCluster, as_completed
 
     cluster = own_client = None
@@ -1100,7 +1168,7 @@ def _fly_on_dask_here(sweep, todo, table, run_seconds, run_cpu_seconds, clock, t
                     raise UserError(f"--scheduler {scheduler}: cannot reach a Dask scheduler "
                                     f"there ({exc})") from None
             else:
-                _warm_cache(sweep)   # the local workers then load the compiled loops
+                _warm_cache(sweep, lanes)   # the local workers then load the compiled loops
                 cluster = LocalCluster(n_workers=workers or default_workers(),
                                        threads_per_worker=1, processes=True,
                                        dashboard_address=None, silence_logs=40,
@@ -1108,20 +1176,23 @@ def _fly_on_dask_here(sweep, todo, table, run_seconds, run_cpu_seconds, clock, t
                 own_client = Client(cluster)
             client = own_client
         n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-        work = tasks(sweep, todo)
+        from ..loop.batch import LANES
+
+        lanes = LANES if lanes is None else max(1, int(lanes))
+        work = batches(tasks(sweep, todo), lanes, n_workers)
         clock["submitted"] = time.perf_counter()
-        futures = client.map(fly_task, work, pure=False)
+        futures = client.map(fly_tasks, work, [lanes] * len(work), pure=False)
         done = len(table.rows)
         try:
             for future in as_completed(futures):
-                row, seconds, cpu_seconds = future.result()
-                table.append(row)
-                run_seconds.append(seconds)
-                run_cpu_seconds.append(cpu_seconds)
-                clock["last"] = time.perf_counter()
-                done += 1
-                if progress is not None:
-                    progress(done, total)
+                for row, seconds, cpu_seconds in future.result():
+                    table.append(row)
+                    run_seconds.append(seconds)
+                    run_cpu_seconds.append(cpu_seconds)
+                    clock["last"] = time.perf_counter()
+                    done += 1
+                    if progress is not None:
+                        progress(done, total)
         finally:
             client.cancel(futures)
         return n_workers
@@ -1165,13 +1236,22 @@ def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> None:
                         f"without a Dask scheduler's handshake")
 
 
-def _warm_cache(sweep: Sweep) -> None:
+def _warm_cache(sweep: Sweep, lanes: int | None = None) -> None:
     """Compile each controller's loop here once, into the disk cache the workers share
-    (a worker whose run needs another loop, a varied plant, compiles that one)."""
+    (a worker whose run needs another loop, a varied plant, compiles that one), and its
+    batched loop when its runs fly in batches."""
+    from ..loop.batch import LANES, BatchUnsupported, batch_backend
+    from ..loop.compiled import CompileError
     from ..loop.loops import backend_for
     from ..loop.run_spec import RunSpec
 
+    lanes = LANES if lanes is None else lanes
     config = config_from_dict(json.loads(json.dumps(sweep.base)), gimbal=sweep.model)
     for controller in sweep.controllers:
         spec = RunSpec.build(controller, config, duration=sweep.duration, gimbal=sweep.model)
         backend_for(controller, spec.plant, sampled=spec.sampled, gimbal=spec.gimbal_model)
+        if lanes > 1 and len(sweep.grid_points) * sweep.runs > 1:
+            try:
+                batch_backend(spec, lanes)
+            except (BatchUnsupported, CompileError):
+                pass   # its runs fly one at a time (fly_many falls back)
