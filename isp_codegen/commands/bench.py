@@ -41,6 +41,10 @@ def run(args: argparse.Namespace) -> int:
         f"NOT finished: {ivp['simulated_s']:.3g} of {ivp['horizon_s']:g} s in {ivp['budget_s']:g} s"
     print(f"  SciPy solve_ivp    {ivp['equivalent_steps_per_s']:12,.0f} steps/s equivalent "
           f"({done}; compiled is {f['compiled_vs_scipy']:.0f}x faster)")
+    if "batch_steps_per_s" in f:
+        print(f"  batched, {f['batch_lanes']} runs at a time {f['batch_steps_per_s']:9,.0f} steps/s   "
+              f"({f['batch_vs_single']:.2f}x one run at a time, "
+              f"{f['batch_single_steps_per_s']:,.0f} steps/s, one core)")
     if "end_to_end" in f:
         print("  simulate, whole runs (afsmc, 1 kHz log) against the bare loop on the same gimbal:")
         for gimbal, motions in f["end_to_end"].items():

@@ -12,6 +12,9 @@ knots for every approach, see ``baselines``), done these ways:
 - ``python``: RK4 in Python over SymPy-lambdify'd NumPy of the same model;
 - ``scipy``: SciPy's adaptive ``solve_ivp`` (RK45) on that right-hand side,
   bounded in wall time and reported as not finished when it runs out;
+- ``batch``: ``batch_lanes`` runs with their own gains in one call of the batched
+  driver (``loop.batch``, the step across SIMD lanes) against the same runs one at a
+  time (``batch_steps_per_s``, ``batch_vs_single``: per core, side by side);
 - ``end_to_end``: a whole ``simulate`` (motion sampled, interpolated in C, logged
   at 1 kHz, the Result built), for the boat, the sine and an IMU log of rates only,
   on the paper's gimbal, its imbalanced twin and the pan-tilt (whose loops use the
@@ -179,6 +182,44 @@ def _end_to_end(repeats: int, seconds: float = END_TO_END_S) -> dict:
     return out
 
 
+def batch_figures(s: _Setup, n_steps: int, repeats: int, lanes: int | None = None) -> dict:
+    """Batched runs against one run at a time, same model, same thread, side by side.
+
+    ``lanes`` runs of the bench's loop (afsmc, full plant, the paper's gimbal), each
+    with its own gains (the fixed gain a scaled by 1 + 0.01 k for run k, within the
+    range a sweep draws) over the boat's knots, n_steps each: once in one call of the
+    batched driver (``loop.batch``), once run after run in the single driver. Steps per
+    second count every run's steps, on this thread's CPU clock (one core).
+    """
+    from dataclasses import replace
+
+    from ..loop.batch import LANES, BatchBackend, build_batch
+
+    lanes = LANES if lanes is None else lanes
+    loop = s.loop
+    single = CompiledBackend(loop, build(loop))
+    built = build_batch(loop, lanes)
+    batch = BatchBackend(loop, built, lanes)
+    ps = np.array([loop.parameter_vector(Gimbal(), replace(s.params, a=s.params.a * (1 + 0.01 * k)),
+                                         LoopOptions()) for k in range(lanes)])
+    xs = np.array([s.x0] * lanes)
+    knots = [s.knots] * lanes
+
+    def one_at_a_time():
+        for k in range(lanes):
+            single.run(xs[k], s.knots, STEP, ps[k], n_steps, LOG_EVERY, 0)
+
+    def batched():
+        batch.run(xs, knots, STEP, ps, n_steps, LOG_EVERY, 0, 1,
+                  np.full((lanes, loop.n), np.nan), np.ones(lanes, dtype=np.int64))
+
+    batched()   # loads the library and touches its pages before timing
+    t_single, t_batch = _paired_median_times(one_at_a_time, batched, repeats)
+    return {"batch_lanes": lanes, "batch_steps_per_s": lanes * n_steps / t_batch,
+            "batch_single_steps_per_s": lanes * n_steps / t_single,
+            "batch_vs_single": t_single / t_batch, "batch_compile_s": built.seconds}
+
+
 def memory_run(duration: float, log_every: int = LOG_EVERY) -> dict:
     """One boat run of ``duration`` [s] in this process: its peak RSS and its log's size."""
     start = time.perf_counter()
@@ -203,7 +244,8 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
               python_steps: int = 300, repeats: int = 5, with_memory: bool = True,
               scipy_horizon_s: float = 0.5, scipy_budget_s: float = 20.0,
               with_end_to_end: bool = True, with_agreement: bool = True,
-              end_to_end_s: float = END_TO_END_S) -> dict:
+              end_to_end_s: float = END_TO_END_S, with_batch: bool = True,
+              batch_steps: int = 50_000) -> dict:
     """Measure every figure of `isp bench`; returns a JSON-able dict (keys in the contract)."""
     s = _Setup(compiled_steps)
     loop = s.loop
@@ -271,6 +313,8 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
         out["end_to_end_vs_bare_loop"] = e2e["paper"]["boat"]["vs_bare_loop"]
         out["end_to_end_worst_vs_bare_loop"] = max(
             figures["vs_bare_loop"] for by_motion in e2e.values() for figures in by_motion.values())
+    if with_batch:
+        out.update(batch_figures(s, min(batch_steps, compiled_steps), repeats))
     if with_agreement:
         out["agreement"] = agreement(python=python)
     if with_memory:

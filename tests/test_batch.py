@@ -1,0 +1,135 @@
+"""Batched runs across SIMD lanes: each run the same, to the last bit, as flown alone."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from isp_codegen.config import tomllib
+from isp_codegen.errors import SimulationDiverged
+from isp_codegen.loop.batch import (
+    LANES,
+    BatchUnsupported,
+    batch_key,
+    fly_batch,
+    fly_many,
+    lane_step_source,
+)
+from isp_codegen.loop.simulate import fly
+from isp_codegen.studies.sweep import (
+    _prepare_task,
+    batches,
+    fly_task,
+    fly_tasks,
+    sweep_from_dict,
+    tasks,
+)
+
+#: Nine runs on the pan-tilt (a loop that uses the specific force): their own seas, tilt
+#: bodies and gains, some gains high enough that the run diverges. 2.1 s is 21000
+#: steps, two of simulate's chunks; nine runs are a full batch of LANES and one more.
+SWEEP = """
+[sweep]
+controllers = ["afsmc"]
+motion = "boat"
+duration = 2.1
+runs = 9
+seed = 3
+gimbal = "pan-tilt"
+[sweep.vary]
+"motion.boat.seed" = { integers = [0, 1000] }
+"afsmc.a" = { log_uniform = [0.3, 100.0] }
+"joint.tilt.mass" = { scale_uniform = 0.2 }
+"""
+
+
+@pytest.fixture(scope="module")
+def runs():
+    sweep = sweep_from_dict(tomllib.loads(SWEEP))
+    work = tasks(sweep)
+    prepared = [_prepare_task(task)[1] for task in work]
+    return work, [p[2] for p in prepared], [p[3] for p in prepared]
+
+
+def _alone(spec, motion):
+    try:
+        return fly(spec, motion)
+    except SimulationDiverged as exc:
+        return exc
+
+
+def test_a_batched_run_is_bit_for_bit_the_run_flown_alone(runs):
+    """Every logged array of each run (states, outputs, motion, torque statistics) is
+    equal to the last bit, and a run that diverges diverges at the same step with the
+    same message, whatever the other lanes do (the lane step does the scalar step's
+    operations in its order without contraction; libm's calls are the same calls)."""
+    _, specs, motions = runs
+    assert len({batch_key(spec) for spec in specs}) == 1
+    assert len(specs) == LANES + 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # the step warnings of the diverging draws
+        batched = fly_batch(specs, motions)
+        alone = [_alone(spec, motion) for spec, motion in zip(specs, motions)]
+    kinds = [type(r).__name__ for r in alone]
+    assert "SimulationDiverged" in kinds and "Result" in kinds   # both kinds are tested
+    for k, (got, want) in enumerate(zip(batched, alone)):
+        assert type(got) is type(want), k
+        if isinstance(want, SimulationDiverged):
+            assert str(got) == str(want)
+            assert got.step == want.step
+            continue
+        a, b = got.arrays(), want.arrays()
+        assert a.keys() == b.keys()
+        for name in b:
+            assert np.array_equal(a[name], b[name], equal_nan=True), (k, name)
+        assert got.metadata["batch_lanes"] == LANES
+
+
+def test_a_sweeps_rows_are_the_same_batched_or_alone(runs):
+    work, _, _ = runs
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        batched = [row for row, _, _ in fly_tasks(work[:4])]
+        alone = [fly_task(task)[0] for task in work[:4]]
+    assert batched == alone
+
+
+def test_runs_of_other_schedules_fly_in_their_own_groups(runs):
+    """fly_many groups by batch_key: a run of another duration flies alone (through
+    fly), the rest batched, each result the same as alone."""
+    _, specs, motions = runs
+    from dataclasses import replace
+
+    short = replace(specs[1], duration=0.1, n_steps=1000)
+    chosen = [specs[1], short, specs[4]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        got = fly_many(chosen, [motions[1], motions[1], motions[4]])
+        want = [_alone(s, m) for s, m in zip(chosen, [motions[1], motions[1], motions[4]])]
+    for g, w in zip(got, want):
+        assert type(g) is type(w)
+        if not isinstance(w, Exception):
+            assert np.array_equal(g.q, w.q) and np.array_equal(g.tau, w.tau)
+    assert len(got[1].t) == len(want[1].t) == 101
+
+
+def test_batches_group_one_controllers_runs_and_feed_every_worker():
+    sweep = sweep_from_dict(tomllib.loads(SWEEP.replace('["afsmc"]', '["afsmc", "pid"]')
+                                          .replace("runs = 9", "runs = 20")))
+    work = tasks(sweep)
+    groups = batches(work, 8, workers=2)
+    assert sorted(t.run.run for g in groups for t in g) == list(range(40))
+    assert all(len({t.run.controller for t in g}) == 1 for g in groups)
+    assert max(len(g) for g in groups) == 8
+    few = batches(work[:6], 8, workers=2)   # 3 runs each: one group per worker
+    assert [len(g) for g in few] == [2, 1, 2, 1]
+
+
+def test_a_statement_the_translation_does_not_know_is_refused():
+    source = ("int isp_cl_hoisted(const casadi_real** arg, casadi_real** res, casadi_int* iw,"
+              " casadi_real* w, int mem){\n  return casadi_f1(arg, res, iw, w, mem);\n}\n"
+              "static int casadi_f1(const casadi_real** arg) {\n  casadi_real a0;\n"
+              "  a0=arg[0]? arg[0][0] : 0;\n  casadi_copy(a0, 3, w);\n  return 0;\n}\n")
+    with pytest.raises(BatchUnsupported, match="casadi_copy"):
+        lane_step_source(source, 5, 2)
