@@ -9,12 +9,13 @@ import pytest
 from isp_codegen.config import tomllib
 from isp_codegen.errors import SimulationDiverged
 from isp_codegen.loop.batch import (
+    BATCH_RTOL,
     LANES,
     BatchUnsupported,
     batch_key,
     fly_batch,
     fly_many,
-    lane_step_source,
+    vector_step_source,
 )
 from isp_codegen.loop.simulate import fly
 from isp_codegen.studies.sweep import (
@@ -28,7 +29,7 @@ from isp_codegen.studies.sweep import (
 
 #: Nine runs on the pan-tilt (a loop that uses the specific force): their own seas, tilt
 #: bodies and gains, some gains high enough that the run diverges. 2.1 s is 21000
-#: steps, two of simulate's chunks; nine runs are a full batch of LANES and one more.
+#: steps, two of simulate's chunks; nine runs are two full batches of LANES and one more.
 SWEEP = """
 [sweep]
 controllers = ["afsmc"]
@@ -59,21 +60,28 @@ def _alone(spec, motion):
         return exc
 
 
-def test_a_batched_run_is_bit_for_bit_the_run_flown_alone(runs):
+@pytest.fixture(scope="module")
+def flown(runs):
+    _, specs, motions = runs
+    assert len({batch_key(spec) for spec in specs}) == 1
+    assert len(specs) == 2 * LANES + 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # the step warnings of the diverging draws
+        alone = [_alone(spec, motion) for spec, motion in zip(specs, motions)]
+        exact = fly_batch(specs, motions, exact=True)
+        fast = fly_batch(specs, motions)
+    kinds = [type(r).__name__ for r in alone]
+    assert "SimulationDiverged" in kinds and "Result" in kinds   # both kinds are tested
+    return alone, exact, fast
+
+
+def test_an_exact_batched_run_is_bit_for_bit_the_run_flown_alone(flown):
     """Every logged array of each run (states, outputs, motion, torque statistics) is
     equal to the last bit, and a run that diverges diverges at the same step with the
     same message, whatever the other lanes do (the lane step does the scalar step's
     operations in its order without contraction; libm's calls are the same calls)."""
-    _, specs, motions = runs
-    assert len({batch_key(spec) for spec in specs}) == 1
-    assert len(specs) == LANES + 1
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")   # the step warnings of the diverging draws
-        batched = fly_batch(specs, motions)
-        alone = [_alone(spec, motion) for spec, motion in zip(specs, motions)]
-    kinds = [type(r).__name__ for r in alone]
-    assert "SimulationDiverged" in kinds and "Result" in kinds   # both kinds are tested
-    for k, (got, want) in enumerate(zip(batched, alone)):
+    alone, exact, _ = flown
+    for k, (got, want) in enumerate(zip(exact, alone)):
         assert type(got) is type(want), k
         if isinstance(want, SimulationDiverged):
             assert str(got) == str(want)
@@ -83,16 +91,57 @@ def test_a_batched_run_is_bit_for_bit_the_run_flown_alone(runs):
         assert a.keys() == b.keys()
         for name in b:
             assert np.array_equal(a[name], b[name], equal_nan=True), (k, name)
-        assert got.metadata["batch_lanes"] == LANES
+        assert got.metadata["batch_lanes"] == LANES and got.metadata["batch_exact"]
 
 
-def test_a_sweeps_rows_are_the_same_batched_or_alone(runs):
+#: A diverging run blows up exponentially: the step it goes non-finite at may move by
+#: a step or two with the rounding of sin, cos and tanh.
+DIVERGED_STEPS = 2
+
+
+def test_a_fast_batched_run_agrees_with_the_run_flown_alone_to_rounding(flown):
+    """The fast lanes' sin, cos and tanh round within 1-2 ulp of libm's: each logged
+    array agrees to BATCH_RTOL of its largest value, and the diverging runs diverge
+    within DIVERGED_STEPS of the same step."""
+    alone, _, fast = flown
+    worst = 0.0
+    for k, (got, want) in enumerate(zip(fast, alone)):
+        assert type(got) is type(want), k
+        if isinstance(want, SimulationDiverged):
+            assert abs(got.step - want.step) <= DIVERGED_STEPS
+            continue
+        a, b = got.arrays(), want.arrays()
+        assert a.keys() == b.keys()
+        for name in b:
+            scale = np.max(np.abs(b[name][np.isfinite(b[name])]), initial=0.0) or 1.0
+            diff = np.nanmax(np.abs(a[name] - b[name]), initial=0.0) / scale
+            assert diff < BATCH_RTOL, (k, name, diff)
+            worst = max(worst, diff)
+            assert np.array_equal(np.isnan(a[name]), np.isnan(b[name])), (k, name)
+        assert not got.metadata["batch_exact"]
+    assert worst > 0.0   # the fast functions are in use: not libm's bits
+
+
+#: The sweep's metrics (means, RMS and peaks of the logged error and torque) of a fast
+#: batched run against the run alone: the states' BATCH_RTOL, relative to each metric.
+METRIC_RTOL = BATCH_RTOL
+
+
+def test_a_sweeps_rows_agree_batched_or_alone(runs):
     work, _, _ = runs
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         batched = [row for row, _, _ in fly_tasks(work[:4])]
         alone = [fly_task(task)[0] for task in work[:4]]
-    assert batched == alone
+        exact = [row for row, _, _ in fly_tasks(work[:4], exact=True)]
+    assert exact == alone
+    for got, want in zip(batched, alone):
+        assert got.keys() == want.keys() and got["status"] == want["status"]
+        for key, value in want.items():
+            if isinstance(value, float):
+                assert got[key] == pytest.approx(value, rel=METRIC_RTOL, abs=0.0), key
+            elif key != "message":
+                assert got[key] == value, key
 
 
 def test_runs_of_other_schedules_fly_in_their_own_groups(runs):
@@ -105,7 +154,7 @@ def test_runs_of_other_schedules_fly_in_their_own_groups(runs):
     chosen = [specs[1], short, specs[4]]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        got = fly_many(chosen, [motions[1], motions[1], motions[4]])
+        got = fly_many(chosen, [motions[1], motions[1], motions[4]], exact=True)
         want = [_alone(s, m) for s, m in zip(chosen, [motions[1], motions[1], motions[4]])]
     for g, w in zip(got, want):
         assert type(g) is type(w)
@@ -118,11 +167,11 @@ def test_batches_group_one_controllers_runs_and_feed_every_worker():
     sweep = sweep_from_dict(tomllib.loads(SWEEP.replace('["afsmc"]', '["afsmc", "pid"]')
                                           .replace("runs = 9", "runs = 20")))
     work = tasks(sweep)
-    groups = batches(work, 8, workers=2)
+    groups = batches(work, 4, workers=2)
     assert sorted(t.run.run for g in groups for t in g) == list(range(40))
     assert all(len({t.run.controller for t in g}) == 1 for g in groups)
-    assert max(len(g) for g in groups) == 8
-    few = batches(work[:6], 8, workers=2)   # 3 runs each: one group per worker
+    assert max(len(g) for g in groups) == 4
+    few = batches(work[:6], 4, workers=2)   # 3 runs each: one group per worker
     assert [len(g) for g in few] == [2, 1, 2, 1]
 
 
@@ -132,4 +181,4 @@ def test_a_statement_the_translation_does_not_know_is_refused():
               "static int casadi_f1(const casadi_real** arg) {\n  casadi_real a0;\n"
               "  a0=arg[0]? arg[0][0] : 0;\n  casadi_copy(a0, 3, w);\n  return 0;\n}\n")
     with pytest.raises(BatchUnsupported, match="casadi_copy"):
-        lane_step_source(source, 5, 2)
+        vector_step_source(source, 5, 2)

@@ -2,29 +2,37 @@
 
 A sweep flies many runs of one loop (the same controller, plant, gimbal structure and
 step) that differ in their parameters (bodies, gains), their base motion (a sea's seed)
-or their start. :func:`lane_step_source` writes the rewritten RK4 step
+or their start. :func:`vector_step_source` writes the rewritten RK4 step
 (``ClosedLoop.step_hoisted``) in lane-major form: each of CasADi's scalar work values
-becomes a column of ``LANES`` doubles (lane l of value i at ``[i * LANES + l]``) and
-each run of consecutive instructions a loop across the lanes, which the compiler
-turns into vector instructions (two doubles in SSE2, four in AVX2, eight in
-AVX-512). The step is compiled once per instruction set of the x86-64 family
-(``target_clones``: the baseline, AVX2 and AVX-512, the one the CPU has chosen when
-the library loads), so a cache folder stays portable across machines.
+becomes one vector of ``LANES`` doubles (GCC's and Clang's vector extension; lane l of
+input or output element i at ``[i * LANES + l]``), each of its statements one vector
+operation of the same kind: comparisons as masks turned into CasADi's 1.0 or 0.0, the
+rewrite's selects as bitwise ands. The step is compiled once per instruction set of
+the x86-64 family (``target_clones``: the baseline, x86-64-v3 with AVX2 and x86-64-v4
+with AVX-512, the one the CPU has chosen when the library loads), so a cache folder
+stays portable across machines. Four lanes, one 256-bit register a value: eight
+(one AVX-512 register) measure slower, the step's live values no longer fitting the
+registers (``isp bench``, README).
 
-The lane loops compute each value with the same operation on the same operands in the
-same order as CasADi's scalar C, and the library is compiled with
-``-ffp-contract=off`` (no fused multiply-adds, as the scalar build under ``-std=c99``):
-vector additions, multiplications, divisions and square roots round as their scalar
-forms do, comparisons and selects are exact, and the calls into libm (sin, cos, tanh)
-run one lane at a time, as in a single run. A run's result is therefore the same to
-the last bit whether it flew alone or in a batch (tests/test_batch.py checks it);
-the batched driver (c/batch_driver.c) interpolates each lane's own knots with the
-single run's ``motion_at`` and logs and takes its statistics with the same C.
+Arithmetic: each lane computes each value with the same operation on the same
+operands in the same order as CasADi's scalar C, compiled with ``-ffp-contract=off``
+(no fused multiply-adds, as the scalar build under ``-std=c99``): vector additions,
+multiplications, divisions and comparisons round as their scalar forms do. Only sin,
+cos and tanh differ, and only in the default, fast mode: computed in vector arithmetic
+(fdlibm's and Cephes' kernels, within 1 and 2 ulp of glibc's), where glibc's, one lane
+at a time, took half of a batch's time. A batched run then differs from the run
+flown alone by rounding in those functions, which the loop carries forward: the
+states of the runs in tests/test_batch.py agree to ``BATCH_RTOL``. With
+``exact=True`` the lanes call glibc's sin, cos (one sincos a lane, as gcc pairs them
+in the scalar step) and tanh, and each run is the single run's to the last bit.
 
-A lane whose state goes non-finite stops there (its log ends as a single run's would)
-and the others go on. :func:`fly_batch` flies runs that share a :func:`batch_key`;
+The batched driver (c/batch_driver.c) interpolates each lane's own knots with the
+single run's ``motion_at`` and logs and takes its statistics with the same C. A lane
+whose state goes non-finite stops there (its log ends as a single run's would) and
+the others go on. :func:`fly_batch` flies runs that share a :func:`batch_key`;
 :func:`fly_many` groups any runs by it and flies each group in batches (a group of
-one, or a loop this driver cannot batch, flies alone through ``simulate.fly``).
+one, a loop this driver cannot batch, or no compiler: one at a time, ``simulate.fly``).
+Not batched: the hardware loop (its driver samples the embedded C).
 """
 from __future__ import annotations
 
@@ -33,6 +41,7 @@ import re
 import time
 from collections.abc import Sequence
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -41,16 +50,18 @@ from ..errors import SimulationDiverged, UserError
 from .closed_loop import MOTION_SIZE, ClosedLoop
 from .compiled import Chunk, c_source, stats_size
 
-#: Lanes of a batch: eight doubles fill one AVX-512 register, two AVX2 ones.
-LANES = 8
+#: Lanes of a batch: four doubles fill one AVX2 register (see the module docstring).
+LANES = 4
+#: A batched run's state against the same run flown alone, relative to the state's
+#: largest component, in the fast mode: rounding of sin, cos and tanh (1 to 2 ulp,
+#: some 1e-16 relative) carried through the loop's steps, measured at about 1e-15 on
+#: the runs of tests/test_batch.py; the bound leaves room for a loop that amplifies it.
+BATCH_RTOL = 1e-9
 #: What the batched library adds to the project's flags: no contraction of a * b + c
 #: into one fused multiply-add (which rounds once where the scalar step rounds twice).
 BATCH_FLAGS = ("-ffp-contract=off",)
-#: Functions whose calls vectorize inline (CasADi's helpers and what they call):
-#: their lane loops fuse with the arithmetic around them.
-_INLINE_CALLS = {"casadi_sq", "casadi_sign", "casadi_fabs", "fabs", "sqrt"}
 #: The instruction sets the lane step is compiled for (gcc's function multi-versioning).
-_CLONES = '__attribute__((target_clones("default", "avx2", "avx512f")))'
+_CLONES = '__attribute__((target_clones("default", "arch=x86-64-v3", "arch=x86-64-v4")))'
 
 
 class BatchUnsupported(Exception):
@@ -61,9 +72,7 @@ _DECL = re.compile(r"^\s*casadi_real (a\d+(?:, a\d+)*);$")
 _INPUT = re.compile(r"^\s*(a\d+)=arg\[(\d+)\]\? arg\[\2\]\[(\d+)\] : 0;$")
 _ASSIGN = re.compile(r"^\s*(a\d+)=(.*);$")
 _OUTPUT = re.compile(r"^\s*if \(res\[(\d+)\]!=0\) res\[\1\]\[(\d+)\]=(.*);$")
-_WORK = re.compile(r"\b(a\d+)\b")
 _TRIG = re.compile(r"^(sin|cos)\((a\d+)\)$")
-_CALL = re.compile(r"\b([A-Za-z_]\w*)\(")
 
 
 def _function_body(source: str, exported: str) -> list[str]:
@@ -79,33 +88,146 @@ def _function_body(source: str, exported: str) -> list[str]:
     return source[start.end():end].splitlines()
 
 
-def lane_step_source(casadi_source: str, n_in: int, n_out: int) -> str:
-    """``isp_cl_lanes(in, out)``: CasADi's C of ``isp_cl_hoisted`` across BL lanes.
+_OPERAND = r"(a\d+|-?\d+\.?\d*(?:e[-+]?\d+)?)"
+_VECTOR_FORMS = [
+    (re.compile(rf"^\({_OPERAND}([*+/-]){_OPERAND}\)$"), "({0}{1}{2})"),
+    (re.compile(rf"^\({_OPERAND}(<=|<|==|!=){_OPERAND}\)$"), "isp_bool({0}{1}{2})"),
+    (re.compile(rf"^\({_OPERAND}&&{_OPERAND}\)$"), "isp_bool(({0}!=0)&({1}!=0))"),
+    (re.compile(rf"^\({_OPERAND}\|\|{_OPERAND}\)$"), "isp_bool(({0}!=0)|({1}!=0))"),
+    (re.compile(rf"^\(!{_OPERAND}\)$"), "isp_bool({0}==0)"),
+    (re.compile(rf"^\(-{_OPERAND}\)$"), "(-{0})"),
+    (re.compile(rf"^\({_OPERAND}\?{_OPERAND}:0\)$"), "isp_and({0}!=0,{1})"),
+    (re.compile(rf"^casadi_sq\({_OPERAND}\)$"), "({0}*{0})"),
+    (re.compile(rf"^(?:casadi_fabs|fabs)\({_OPERAND}\)$"), "isp_fabs({0})"),
+    (re.compile(rf"^casadi_sign\({_OPERAND}\)$"), "isp_sign({0})"),
+    (re.compile(rf"^(sqrt|sin|cos|tanh|exp|log|atan2|atan|asin|acos)\({_OPERAND}\)$"),
+     "isp_{0}({1})"),
+    (re.compile(r"^(a\d+)$"), "{0}"),
+    (re.compile(rf"^{_OPERAND}$"), "isp_splat({0})"),
+]
 
-    ``in[i]``/``out[j]`` hold the step's input i / output j lane-major (element e of
-    lane l at ``[e * BL + l]``). Every statement of CasADi's function is kept, its work
-    values indexed by lane; consecutive statements go in one loop across the lanes,
-    except that a statement calling libm (sin, cos, tanh) goes in a loop of such
-    statements, so the arithmetic loops hold no call and vectorize.
 
-    Raises
-    ------
-    BatchUnsupported
-        A statement of a form this translation does not know (it then keeps away from
-        a step it might get wrong).
+_VECTOR_HELPERS = r"""
+typedef double isp_v __attribute__((vector_size(8 * BL)));
+typedef __typeof__((isp_v){0} < (isp_v){0}) isp_m;
+/* The lane blocks as the driver allocates them: aligned to a double only. */
+typedef double isp_vu __attribute__((vector_size(8 * BL), aligned(8)));
+/* Macros, not functions: each expands inside isp_cl_lanes, compiled for the
+ * instruction set of its clone (a helper function would be the baseline's, and the
+ * compiler splits a baseline's 8-wide vectors into scalars). */
+#define isp_splat(c) ({ isp_v s_; int k_; for (k_ = 0; k_ < BL; ++k_) s_[k_] = (c); s_; })
+/* A comparison's mask as CasADi's 1.0 or 0.0; x where m holds, else +0.0. */
+#define isp_bool(m) ((isp_v)((m) & (isp_m)isp_splat(1.0)))
+#define isp_and(m, x) ((isp_v)((m) & (isp_m)(x)))
+#define isp_sel(m, a, b) ((isp_v)(((m) & (isp_m)(a)) | (~(m) & (isp_m)(b))))
+#define isp_fabs(x) ((isp_v)((isp_m)(x) & ~(isp_m)isp_splat(-0.0)))
+/* casadi_sign: x<0 ? -1 : x>0 ? 1 : x */
+#define isp_sign(x) isp_sel((x) < 0, isp_splat(-1.0), isp_sel((x) > 0, isp_splat(1.0), (x)))
+/* libm, lane by lane (GNU statement expressions). */
+#define ISP_LANEWISE(f, x) ({ isp_v r_ = (x); int l_; \
+  for (l_ = 0; l_ < BL; ++l_) r_[l_] = f(r_[l_]); r_; })
+#define isp_sqrt(x) ISP_LANEWISE(sqrt, x)
+#define isp_sin(x) ISP_LANEWISE(sin, x)
+#define isp_cos(x) ISP_LANEWISE(cos, x)
+#define isp_tanh(x) ISP_LANEWISE(tanh, x)
+#define isp_exp(x) ISP_LANEWISE(exp, x)
+#define isp_log(x) ISP_LANEWISE(log, x)
+#define isp_atan(x) ISP_LANEWISE(atan, x)
+#define isp_asin(x) ISP_LANEWISE(asin, x)
+#define isp_acos(x) ISP_LANEWISE(acos, x)
+/* sin and cos of every lane in vector arithmetic (ISP_FAST_SINCOS): the argument
+ * reduced by pi/2 in three parts (Cody and Waite, as fdlibm's __ieee754_rem_pio2 for
+ * |x| < 2^20 pi/2), then fdlibm's kernels __kernel_sin and __kernel_cos (errors below
+ * one ulp, not always libm's rounding); a lane beyond that range, or not finite, takes
+ * libm's sin and cos. */
+#define isp_vsincos(x, s, c) do { \
+  const isp_v x_ = (x); \
+  const isp_v fn_ = (x_ * 6.36619772367581382433e-01 + 0x1.8p52) - 0x1.8p52; \
+  const isp_m q_ = __builtin_convertvector(fn_, isp_m); \
+  isp_v r_, w_, t_, y0_, y1_, z_, v_, rs_, ww_, rc_, hz_, one_, ks_, kc_, so_, co_; \
+  isp_m big_; \
+  int l_; \
+  r_ = x_ - fn_ * 1.57079632673412561417e+00; \
+  t_ = r_; w_ = fn_ * 6.07710050630396597660e-11; r_ = t_ - w_; \
+  w_ = fn_ * 2.02226624879595063154e-21 - ((t_ - r_) - w_); \
+  t_ = r_; w_ = fn_ * 2.02226624871116645580e-21; r_ = t_ - w_; \
+  w_ = fn_ * 8.47842766036889956997e-32 - ((t_ - r_) - w_); \
+  y0_ = r_ - w_; y1_ = (r_ - y0_) - w_; \
+  z_ = y0_ * y0_; v_ = z_ * y0_; \
+  rs_ = 8.33333333332248946124e-03 + z_ * (-1.98412698298579493134e-04 + z_ * \
+        (2.75573137070700676789e-06 + z_ * (-2.50507602534068634195e-08 + z_ * \
+        1.58969099521155010221e-10))); \
+  ks_ = y0_ - ((z_ * (0.5 * y1_ - v_ * rs_) - y1_) - v_ * -1.66666666666666324348e-01); \
+  ww_ = z_ * z_; \
+  rc_ = z_ * (4.16666666666666019037e-02 + z_ * (-1.38888888888741095749e-03 + z_ * \
+        2.48015872894767294178e-05)) + ww_ * ww_ * (-2.75573143513906633035e-07 + z_ * \
+        (2.08757232129817482790e-09 + z_ * -1.13596475577881948265e-11)); \
+  hz_ = 0.5 * z_; one_ = isp_splat(1.0); ww_ = one_ - hz_; \
+  kc_ = ww_ + (((one_ - ww_) - hz_) + (z_ * rc_ - y0_ * y1_)); \
+  so_ = isp_sel((q_ & 1) != 0, kc_, ks_); \
+  co_ = isp_sel((q_ & 1) != 0, ks_, kc_); \
+  so_ = (isp_v)((isp_m)so_ ^ ((q_ & 2) << 62)); \
+  co_ = (isp_v)((isp_m)co_ ^ (((q_ + 1) & 2) << 62)); \
+  big_ = ~(isp_fabs(x_) < 0x1p20); \
+  for (l_ = 0; l_ < BL; ++l_) { \
+    if (big_[l_]) { so_[l_] = sin(x_[l_]); co_[l_] = cos(x_[l_]); } \
+  } \
+  *(s) = so_; *(c) = co_; \
+  } while (0)
+/* tanh of every lane in vector arithmetic (Cephes' tanh: a rational in x^2 below
+ * |x| = 0.625, else 1 - 2 / (exp(2|x|) + 1) with Cephes' exp, 2^n put into the
+ * exponent's bits; +-1 beyond |x| = 22, where tanh rounds to it), a few ulp from
+ * libm's; a lane not finite takes libm's. */
+#define isp_vtanh(x) ({ \
+  const isp_v x_ = (x), a_ = isp_fabs(x_), z_ = x_ * x_; \
+  const isp_v small_ = x_ + x_ * z_ * (((-9.64399179425052238628e-1 * z_ \
+      - 9.92877231001918586564e1) * z_ - 1.61468768441708447952e3) \
+      / (((z_ + 1.12811678491632931402e2) * z_ + 2.23548839060100448583e3) * z_ \
+         + 4.84406305325125486048e3)); \
+  const isp_v e_ = isp_sel(a_ < 22.0, 2.0 * a_, isp_splat(0.0)); \
+  const isp_v n_ = (e_ * 1.4426950408889634073599 + 0x1.8p52) - 0x1.8p52; \
+  const isp_v r_ = (e_ - n_ * 6.93145751953125e-1) - n_ * 1.42860682030941723212e-6; \
+  const isp_v rr_ = r_ * r_; \
+  const isp_v p_ = r_ * ((1.26177193074810590878e-4 * rr_ + 3.02994407707441961300e-2) * rr_ \
+      + 9.99999999999999999910e-1); \
+  const isp_v q_ = ((3.00198505138664455042e-6 * rr_ + 2.52448340349684104192e-3) * rr_ \
+      + 2.27265548208155028766e-1) * rr_ + 2.00000000000000000009e0; \
+  const isp_v m_ = 1.0 + 2.0 * (p_ / (q_ - p_)); \
+  const isp_v s_ = m_ * (isp_v)((__builtin_convertvector(n_, isp_m) + 1023) << 52); \
+  const isp_v big_ = isp_sel(a_ < 22.0, 1.0 - 2.0 / (s_ + 1.0), isp_splat(1.0)); \
+  const isp_v signed_ = (isp_v)((isp_m)big_ | ((isp_m)x_ & (isp_m)isp_splat(-0.0))); \
+  isp_v t_ = isp_sel(a_ < 0.625, small_, signed_); \
+  const isp_m odd_ = ~(a_ < INFINITY); \
+  int l_; \
+  t_ = isp_sel(x_ == 0.0, x_, t_);   /* tanh(-0) = -0 */ \
+  for (l_ = 0; l_ < BL; ++l_) if (odd_[l_]) t_[l_] = tanh(x_[l_]); \
+  t_; })
+#define isp_sincos(x, s, c) do { isp_v x_ = (x); int l_; \
+  for (l_ = 0; l_ < BL; ++l_) { (*(s))[l_] = sin(x_[l_]); (*(c))[l_] = cos(x_[l_]); } \
+  } while (0)
+"""
+
+
+def vector_step_source(casadi_source: str, n_in: int, n_out: int, exact: bool = False) -> str:
+    """``isp_cl_lanes`` as :func:`lane_step_source`, each work value one vector of BL
+    doubles (GCC's vector extension) that the compiler keeps in registers: each of
+    CasADi's statements one vector operation of the same kind (comparisons as masks
+    turned into CasADi's 1.0/0.0, selects as bitwise ands), libm's calls lane by lane,
+    sin and cos of one angle in one loop.
+
+    ``exact``: sin, cos and tanh are libm's, lane by lane (sin and cos of one angle one
+    sincos call, as gcc pairs them in the scalar step; glibc's sincos gives sin's and
+    cos's own values): each run's result is then the single run's to the last bit.
+    Otherwise they are computed in vector arithmetic, ``isp_vsincos`` and ``isp_vtanh``
+    (fdlibm's and Cephes' kernels, within 1 and 2 ulp of glibc's, not always its
+    rounding).
     """
+    sincos = "isp_sincos" if exact else "isp_vsincos"
     lines = _function_body(casadi_source, "isp_cl_hoisted")
     decls: list[str] = []
-    groups: list[tuple[bool, list[str]]] = []   # (vectorizes, statements)
-    pairs: list[str] = []                        # the held halves of sin/cos pairs
-    partner: dict[tuple[str, str], str] = {}     # (angle, sin or cos) -> where it is held
-
-    def add(statement: str, vector: bool) -> None:
-        if groups and groups[-1][0] == vector:
-            groups[-1][1].append(statement)
-        else:
-            groups.append((vector, [statement]))
-
+    body: list[str] = []
+    pairs: list[str] = []
+    partner: dict[tuple[str, str], str] = {}
     for line in lines:
         text = line.strip()
         if not text or text.startswith("/*"):
@@ -119,53 +241,55 @@ def lane_step_source(casadi_source: str, n_in: int, n_out: int) -> str:
             index = int(m.group(2))
             if index >= n_in:
                 raise BatchUnsupported(f"input {index} of the step is not a lane block")
-            add(f"{m.group(1)}[l]=in[{index}][{int(m.group(3))}*BL+l];", True)
+            body.append(f"{m.group(1)}=*(const isp_vu*)(in[{index}]+{int(m.group(3))}*BL);")
             continue
         if m := _OUTPUT.match(line):
             index = int(m.group(1))
-            if index >= n_out:
-                raise BatchUnsupported(f"output {index} of the step is not a lane block")
-            value = _WORK.sub(r"\1[l]", m.group(3))
-            add(f"out[{index}][{int(m.group(2))}*BL+l]={value};", True)
+            value = _vector_expr(m.group(3), text)
+            body.append(f"*(isp_vu*)(out[{index}]+{int(m.group(2))}*BL)={value};")
             continue
         if m := _ASSIGN.match(line):
             target, expr = m.groups()
-            if "arg" in expr or "res" in expr or "[" in expr:
-                raise BatchUnsupported(f"a statement the lanes do not translate: {text}")
             trig = _TRIG.match(expr)
             if trig and (trig.group(2), trig.group(1)) in partner:
                 # The other half of a sin/cos pair already computed (the angle unchanged).
-                add(f"{target}[l]={partner.pop((trig.group(2), trig.group(1)))}[l];", True)
+                body.append(f"{target}={partner.pop((trig.group(2), trig.group(1)))};")
             elif trig and trig.group(2) != target:
-                # sin and cos of one angle in one loop: gcc pairs them into one sincos
-                # call, as it does in the scalar step (glibc's sincos gives sin's and
-                # cos's own values).
-                other = "sin" if trig.group(1) == "cos" else "cos"
+                # sin and cos of one angle together: one sincos call a lane, as gcc
+                # pairs them in the scalar step (glibc's sincos gives sin's and cos's
+                # own values).
+                kind, angle = trig.groups()
+                other = "sin" if kind == "cos" else "cos"
                 held = f"pair{len(pairs)}"
                 pairs.append(held)
-                add(f"{held}[l]={other}({trig.group(2)}[l]);", False)
-                add(f"{target}[l]={trig.group(1)}({trig.group(2)}[l]);", False)
-                partner[(trig.group(2), other)] = held
+                sin, cos = (target, held) if kind == "sin" else (held, target)
+                body.append(f"{sincos}({angle}, &{sin}, &{cos});")
+                partner[(angle, other)] = held
             else:
-                calls = set(_CALL.findall(expr))
-                value = _WORK.sub(r"\1[l]", expr)
-                add(f"{target}[l]={value};", calls <= _INLINE_CALLS)
+                value = _vector_expr(expr, text)
+                if not exact:
+                    value = value.replace("isp_tanh(", "isp_vtanh(")
+                body.append(f"{target}={value};")
             for key in [key for key in partner if key[0] == target]:
                 del partner[key]   # the angle changed: its pair no longer holds
             continue
         raise BatchUnsupported(f"a statement the lanes do not translate: {text}")
-    out = [f"static {_CLONES_GUARD}void isp_cl_lanes(const double* const* in, "
-           f"double* const* out) {{",
-           "  int l;"]
-    names = decls + pairs
-    for k in range(0, len(names), 8):
-        out.append("  double " + ", ".join(f"{d}[BL]" for d in names[k:k + 8]) + ";")
-    for _, statements in groups:
-        out.append("  for (l = 0; l < BL; ++l) {")
-        out.extend(f"    {s}" for s in statements)
-        out.append("  }")
+    decls += pairs
+    out = [_VECTOR_HELPERS,
+           f"static {_CLONES_GUARD}void isp_cl_lanes(const double* const* in, "
+           f"double* const* out) {{"]
+    for k in range(0, len(decls), 8):
+        out.append("  isp_v " + ", ".join(decls[k:k + 8]) + ";")
+    out.extend(f"  {s}" for s in body)
     out.append("}")
     return _CLONES_PROLOGUE + "\n".join(out) + "\n"
+
+
+def _vector_expr(expr: str, text: str) -> str:
+    for pattern, form in _VECTOR_FORMS:
+        if m := pattern.match(expr.strip()):
+            return form.format(*m.groups())
+    raise BatchUnsupported(f"a statement the lanes do not translate: {text}")
 
 
 #: target_clones where gcc or clang on x86-64 ELF can dispatch them (an ifunc resolved
@@ -177,10 +301,10 @@ _CLONES_PROLOGUE = (
     "#else\n#define ISP_LANE_CLONES\n#endif\n")
 _CLONES_GUARD = "ISP_LANE_CLONES "
 
-BATCH_SOURCE = __import__("pathlib").Path(__file__).resolve().parent / "c" / "batch_driver.c"
+BATCH_SOURCE = Path(__file__).resolve().parent / "c" / "batch_driver.c"
 
 
-def batch_source(loop: ClosedLoop, lanes: int = LANES) -> str:
+def batch_source(loop: ClosedLoop, lanes: int = LANES, exact: bool = False) -> str:
     """The batched translation unit: the single run's (``compiled.c_source``), the
     lane-major step, the batched driver."""
     if loop.hardware:
@@ -190,7 +314,7 @@ def batch_source(loop: ClosedLoop, lanes: int = LANES) -> str:
     if (n_in, n_out) != (5, 2):
         raise BatchUnsupported(f"a step of {n_in} inputs and {n_out} outputs (the batched "
                                f"driver steps x, the motion thrice and pp to x and tau)")
-    return (source + f"#define BL {int(lanes)}\n" + lane_step_source(source, n_in, n_out)
+    return (source + f"#define BL {int(lanes)}\n" + vector_step_source(source, n_in, n_out, exact)
             + BATCH_SOURCE.read_text())
 
 
@@ -199,16 +323,18 @@ _LONG_P = np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS")
 _LIBRARIES: dict[tuple, CompiledLibrary] = {}
 
 
-def build_batch(loop: ClosedLoop, lanes: int = LANES, notify=None) -> CompiledLibrary:
+def build_batch(loop: ClosedLoop, lanes: int = LANES, exact: bool = False,
+                notify=None) -> CompiledLibrary:
     """Compile the loop's batched library (or load it from the cache), once per process."""
-    key = (loop.controller, loop.plant, loop.sampled, loop.key, lanes)
+    key = (loop.controller, loop.plant, loop.sampled, loop.key, lanes, exact)
     if key in _LIBRARIES:
         return _LIBRARIES[key]
     start = time.perf_counter()
     mode = "sampled" if loop.sampled else "continuous"
     built = build_library(
-        batch_source(loop, lanes),
-        f"isp_batch{lanes}_{loop.controller}_{loop.plant}_{mode}_{loop.key}",
+        batch_source(loop, lanes, exact),
+        f"isp_batch{lanes}{'_exact' if exact else ''}_{loop.controller}_{loop.plant}_{mode}_"
+        f"{loop.key}",
         flags=BATCH_FLAGS, notify=notify,
         message=f"compiling the {loop.controller} closed loop ({loop.plant} plant on the "
                 f"gimbal {loop.gimbal.name}) to C, {lanes} runs at a time")
@@ -229,8 +355,9 @@ class BatchBackend:
 
     name = "compiled"
 
-    def __init__(self, loop: ClosedLoop, library: CompiledLibrary, lanes: int = LANES):
-        self.loop, self.library, self.lanes = loop, library, lanes
+    def __init__(self, loop: ClosedLoop, library: CompiledLibrary, lanes: int = LANES,
+                 exact: bool = False):
+        self.loop, self.library, self.lanes, self.exact = loop, library, lanes, exact
 
     def run(self, xs: np.ndarray, knots: Sequence, h: float, ps: np.ndarray, n_steps: int,
             log_every: int, step_offset: int, sample_every: int, tau_prev: np.ndarray,
@@ -278,7 +405,7 @@ def batch_key(spec) -> tuple:
             spec.sample_every)
 
 
-def batch_backend(spec, lanes: int = LANES) -> BatchBackend:
+def batch_backend(spec, lanes: int = LANES, exact: bool = False) -> BatchBackend:
     """The batched backend of ``spec``'s loop (compiled, or loaded from the cache).
 
     Raises BatchUnsupported for a loop this driver does not fly, CompileError when
@@ -286,10 +413,11 @@ def batch_backend(spec, lanes: int = LANES) -> BatchBackend:
     from .loops import closed_loop
 
     loop = closed_loop(spec.controller, spec.plant, spec.sampled, spec.gimbal_model)
-    return BatchBackend(loop, build_batch(loop, lanes), lanes)
+    return BatchBackend(loop, build_batch(loop, lanes, exact), lanes, exact)
 
 
-def fly_batch(specs: Sequence, motions: Sequence, lanes: int = LANES) -> list:
+def fly_batch(specs: Sequence, motions: Sequence, lanes: int = LANES,
+              exact: bool = False) -> list:
     """Fly runs that share one :func:`batch_key`, up to ``lanes`` at a time.
 
     Returns, per run in order, its ``simulate.Result`` or the exception a single
@@ -298,7 +426,7 @@ def fly_batch(specs: Sequence, motions: Sequence, lanes: int = LANES) -> list:
     """
     if len({batch_key(spec) for spec in specs}) > 1:
         raise ValueError("the runs of one batch must share their batch_key")
-    backend = batch_backend(specs[0], lanes)
+    backend = batch_backend(specs[0], lanes, exact)
     out: list = []
     for first in range(0, len(specs), lanes):
         out.extend(_fly_lanes(backend, specs[first:first + lanes],
@@ -369,11 +497,13 @@ def _fly_lanes(backend: BatchBackend, specs, motions) -> list:
                     np.full((1, stats_size(loop.n)), np.nan), m_end[None, :])
         metadata = sim._metadata(loop, backend, motion, spec, q0)
         metadata["batch_lanes"] = backend.lanes
+        metadata["batch_exact"] = backend.exact
         out[i] = sim._result(loop, log, spec, metadata)
     return out
 
 
-def fly_many(specs: Sequence, motions: Sequence, lanes: int = LANES) -> list:
+def fly_many(specs: Sequence, motions: Sequence, lanes: int = LANES,
+             exact: bool = False) -> list:
     """Fly any runs: those that share a :func:`batch_key` in batches of ``lanes``, the
     rest (a group of one, a loop the batched driver does not fly, no C compiler) one at
     a time through ``simulate.fly``. Returns each run's Result or exception, in order
@@ -389,7 +519,7 @@ def fly_many(specs: Sequence, motions: Sequence, lanes: int = LANES) -> list:
         if len(indices) > 1 and lanes > 1:
             try:
                 flown = fly_batch([specs[i] for i in indices], [motions[i] for i in indices],
-                                  lanes)
+                                  lanes, exact)
             except (BatchUnsupported, CompileError):
                 flown = None
         if flown is None:

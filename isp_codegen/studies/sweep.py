@@ -630,12 +630,13 @@ def fly_task(task: Task) -> tuple[dict[str, Any], float, float]:
     return row, time.perf_counter() - start, time.thread_time() - cpu_start
 
 
-def fly_tasks(batch: list[Task], lanes: int | None = None
+def fly_tasks(batch: list[Task], lanes: int | None = None, exact: bool = False
               ) -> list[tuple[dict[str, Any], float, float]]:
     """Fly several runs (on a worker), those that share a step and a loop's structure
-    batched across SIMD lanes (``loop.batch.fly_many``; each row the same as
-    :func:`fly_task` gives it): each run's row, and the batch's wall and CPU seconds
-    shared equally among its runs."""
+    batched across SIMD lanes (``loop.batch.fly_many``): each run's row, and the batch's
+    wall and CPU seconds shared equally among its runs. Each row is :func:`fly_task`'s
+    to ``loop.batch.BATCH_RTOL`` (the lanes' own sin, cos and tanh), to the last bit
+    with ``exact``."""
     from ..loop.batch import LANES, fly_many
 
     start, cpu_start = time.perf_counter(), time.thread_time()
@@ -646,7 +647,7 @@ def fly_tasks(batch: list[Task], lanes: int | None = None
         if prepared is not None:
             ready.append((row, task, prepared))
     outcomes = fly_many([p[2] for _, _, p in ready], [p[3] for _, _, p in ready],
-                        LANES if lanes is None else lanes)
+                        LANES if lanes is None else lanes, exact)
     for (row, task, prepared), outcome in zip(ready, outcomes):
         _finish_row(row, task, prepared, outcome)
     share = 1 / max(len(batch), 1)
@@ -1024,7 +1025,8 @@ def run_sweep(sweep: Sweep, out_dir: Path, *, scheduler: str | None = None,
     resume : run only the runs runs.csv does not hold yet.
     progress : called as ``progress(done, total)`` in runs after each one.
     lanes : runs flown together in one batch across SIMD lanes (:func:`fly_tasks`);
-        None: ``loop.batch.LANES``; 1 flies each run alone. The rows are the same.
+        None: ``loop.batch.LANES``; 1 flies each run alone. The rows agree to
+        ``loop.batch.BATCH_RTOL`` (the lanes' own sin, cos and tanh).
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
