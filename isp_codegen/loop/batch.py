@@ -59,7 +59,7 @@ LANES = 4
 BATCH_RTOL = 1e-9
 #: What the batched library adds to the project's flags: no contraction of a * b + c
 #: into one fused multiply-add (which rounds once where the scalar step rounds twice).
-BATCH_FLAGS = ("-ffp-contract=off",)
+BATCH_FLAGS = ("-ffp-contract=off", "-fschedule-insns", "-fsched-pressure")
 #: The instruction sets the lane step is compiled for (gcc's function multi-versioning).
 _CLONES = '__attribute__((target_clones("default", "arch=x86-64-v3", "arch=x86-64-v4")))'
 
@@ -228,6 +228,8 @@ def vector_step_source(casadi_source: str, n_in: int, n_out: int, exact: bool = 
     body: list[str] = []
     pairs: list[str] = []
     partner: dict[tuple[str, str], str] = {}
+    masks: dict[str, str] = {}       # work value -> the mask it was made from
+    mask_names: list[str] = []
     for line in lines:
         text = line.strip()
         if not text or text.startswith("/*"):
@@ -254,6 +256,7 @@ def vector_step_source(casadi_source: str, n_in: int, n_out: int, exact: bool = 
             if trig and (trig.group(2), trig.group(1)) in partner:
                 # The other half of a sin/cos pair already computed (the angle unchanged).
                 body.append(f"{target}={partner.pop((trig.group(2), trig.group(1)))};")
+                masks.pop(target, None)
             elif trig and trig.group(2) != target:
                 # sin and cos of one angle together: one sincos call a lane, as gcc
                 # pairs them in the scalar step (glibc's sincos gives sin's and cos's
@@ -264,12 +267,29 @@ def vector_step_source(casadi_source: str, n_in: int, n_out: int, exact: bool = 
                 pairs.append(held)
                 sin, cos = (target, held) if kind == "sin" else (held, target)
                 body.append(f"{sincos}({angle}, &{sin}, &{cos});")
+                masks.pop(target, None)
                 partner[(angle, other)] = held
             else:
-                value = _vector_expr(expr, text)
+                mask = _mask_expr(expr, masks)
+                if mask is not None:
+                    # A comparison, kept as its mask too: a select or a logical
+                    # operation on it later takes the mask (one instruction less).
+                    name = f"mask{len(mask_names)}"
+                    mask_names.append(name)
+                    body.append(f"const isp_m {name}={mask};")
+                    value = f"isp_bool({name})"
+                else:
+                    select = _SELECT.match(expr)
+                    if select and select.group(1) in masks:
+                        value = f"isp_and({masks[select.group(1)]},{select.group(2)})"
+                    else:
+                        value = _vector_expr(expr, text)
                 if not exact:
                     value = value.replace("isp_tanh(", "isp_vtanh(")
                 body.append(f"{target}={value};")
+                masks.pop(target, None)
+                if mask is not None:
+                    masks[target] = name
             for key in [key for key in partner if key[0] == target]:
                 del partner[key]   # the angle changed: its pair no longer holds
             continue
@@ -283,6 +303,28 @@ def vector_step_source(casadi_source: str, n_in: int, n_out: int, exact: bool = 
     out.extend(f"  {s}" for s in body)
     out.append("}")
     return _CLONES_PROLOGUE + "\n".join(out) + "\n"
+
+
+_COMPARE = re.compile(rf"^\({_OPERAND}(<=|<|==|!=){_OPERAND}\)$")
+_LOGIC = re.compile(rf"^\({_OPERAND}(&&|\|\|){_OPERAND}\)$")
+_NOT = re.compile(rf"^\(!{_OPERAND}\)$")
+_SELECT = re.compile(rf"^\({_OPERAND}\?{_OPERAND}:0\)$")
+
+
+def _mask_expr(expr: str, masks: dict[str, str]) -> str | None:
+    """The mask (``isp_m``) of a comparison or logical operation, from the masks of its
+    operands where they are known; None for any other statement."""
+    def truth(operand: str) -> str:
+        return masks.get(operand, f"({operand}!=0)")
+
+    if m := _COMPARE.match(expr):
+        return f"({m.group(1)}{m.group(2)}{m.group(3)})"
+    if m := _LOGIC.match(expr):
+        op = "&" if m.group(2) == "&&" else "|"
+        return f"({truth(m.group(1))}{op}{truth(m.group(3))})"
+    if m := _NOT.match(expr):
+        return f"(~{truth(m.group(1))})"
+    return None
 
 
 def _vector_expr(expr: str, text: str) -> str:
