@@ -45,6 +45,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  batched, {f['batch_lanes']} runs at a time {f['batch_steps_per_s']:9,.0f} steps/s   "
               f"({f['batch_vs_single']:.2f}x one run at a time, "
               f"{f['batch_single_steps_per_s']:,.0f} steps/s, one core)")
+        print(f"  batched, libm's sin/cos/tanh {f['batch_exact_steps_per_s']:9,.0f} steps/s   "
+              f"({f['batch_exact_vs_single']:.2f}x; bit for bit the runs alone)")
     if "end_to_end" in f:
         print("  simulate, whole runs (afsmc, 1 kHz log) against the bare loop on the same gimbal:")
         for gimbal, motions in f["end_to_end"].items():

@@ -187,9 +187,11 @@ def batch_figures(s: _Setup, n_steps: int, repeats: int, lanes: int | None = Non
 
     ``lanes`` runs of the bench's loop (afsmc, full plant, the paper's gimbal), each
     with its own gains (the fixed gain a scaled by 1 + 0.01 k for run k, within the
-    range a sweep draws) over the boat's knots, n_steps each: once in one call of the
-    batched driver (``loop.batch``), once run after run in the single driver. Steps per
-    second count every run's steps, on this thread's CPU clock (one core).
+    range a sweep draws) over the boat's knots, n_steps each: in one call of the
+    batched driver (``loop.batch``: its fast lanes, and its exact ones, which call
+    libm's sin, cos and tanh lane by lane), and run after run in the single driver,
+    the three in turn. Steps per second count every run's steps, on this thread's CPU
+    clock (one core).
     """
     from dataclasses import replace
 
@@ -198,8 +200,9 @@ def batch_figures(s: _Setup, n_steps: int, repeats: int, lanes: int | None = Non
     lanes = LANES if lanes is None else lanes
     loop = s.loop
     single = CompiledBackend(loop, build(loop))
-    built = build_batch(loop, lanes)
-    batch = BatchBackend(loop, built, lanes)
+    fast_library = build_batch(loop, lanes)
+    fast = BatchBackend(loop, fast_library, lanes)
+    exact = BatchBackend(loop, build_batch(loop, lanes, exact=True), lanes, exact=True)
     ps = np.array([loop.parameter_vector(Gimbal(), replace(s.params, a=s.params.a * (1 + 0.01 * k)),
                                          LoopOptions()) for k in range(lanes)])
     xs = np.array([s.x0] * lanes)
@@ -209,15 +212,25 @@ def batch_figures(s: _Setup, n_steps: int, repeats: int, lanes: int | None = Non
         for k in range(lanes):
             single.run(xs[k], s.knots, STEP, ps[k], n_steps, LOG_EVERY, 0)
 
-    def batched():
-        batch.run(xs, knots, STEP, ps, n_steps, LOG_EVERY, 0, 1,
-                  np.full((lanes, loop.n), np.nan), np.ones(lanes, dtype=np.int64))
+    def batched(backend):
+        return lambda: backend.run(xs, knots, STEP, ps, n_steps, LOG_EVERY, 0, 1,
+                                   np.full((lanes, loop.n), np.nan),
+                                   np.ones(lanes, dtype=np.int64))
 
-    batched()   # loads the library and touches its pages before timing
-    t_single, t_batch = _paired_median_times(one_at_a_time, batched, repeats)
-    return {"batch_lanes": lanes, "batch_steps_per_s": lanes * n_steps / t_batch,
-            "batch_single_steps_per_s": lanes * n_steps / t_single,
-            "batch_vs_single": t_single / t_batch, "batch_compile_s": built.seconds}
+    batched(fast)()   # loads the libraries and touches their pages before timing
+    batched(exact)()
+    times: dict[str, list[float]] = {"single": [], "fast": [], "exact": []}
+    for _ in range(repeats):
+        times["single"].append(_median_time(one_at_a_time, 1))
+        times["fast"].append(_median_time(batched(fast), 1))
+        times["exact"].append(_median_time(batched(exact), 1))
+    t = {name: float(np.median(values)) for name, values in times.items()}
+    return {"batch_lanes": lanes, "batch_steps_per_s": lanes * n_steps / t["fast"],
+            "batch_single_steps_per_s": lanes * n_steps / t["single"],
+            "batch_vs_single": t["single"] / t["fast"],
+            "batch_exact_steps_per_s": lanes * n_steps / t["exact"],
+            "batch_exact_vs_single": t["single"] / t["exact"],
+            "batch_compile_s": fast_library.seconds}
 
 
 def memory_run(duration: float, log_every: int = LOG_EVERY) -> dict:
