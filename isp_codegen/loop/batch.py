@@ -55,11 +55,12 @@ LANES = 4
 #: A batched run's state against the same run flown alone, relative to the state's
 #: largest component, in the fast mode: rounding of sin, cos and tanh (1 to 2 ulp,
 #: some 1e-16 relative) carried through the loop's steps, measured at about 1e-15 on
-#: the runs of tests/test_batch.py; the bound leaves room for a loop that amplifies it.
+#: the runs of tests/test_batch.py over 2.1 s and 1e-14 over 20 s; the bound leaves room
+#: for a loop that amplifies it more.
 BATCH_RTOL = 1e-9
 #: What the batched library adds to the project's flags: no contraction of a * b + c
 #: into one fused multiply-add (which rounds once where the scalar step rounds twice).
-BATCH_FLAGS = ("-ffp-contract=off", "-fschedule-insns", "-fsched-pressure")
+BATCH_FLAGS = ("-ffp-contract=off", "-fschedule-insns", "-fsched-pressure", "-fno-trapping-math")
 #: The instruction sets the lane step is compiled for (gcc's function multi-versioning).
 _CLONES = '__attribute__((target_clones("default", "arch=x86-64-v3", "arch=x86-64-v4")))'
 
