@@ -182,3 +182,21 @@ def test_a_statement_the_translation_does_not_know_is_refused():
               "  a0=arg[0]? arg[0][0] : 0;\n  casadi_copy(a0, 3, w);\n  return 0;\n}\n")
     with pytest.raises(BatchUnsupported, match="casadi_copy"):
         vector_step_source(source, 5, 2)
+
+
+def test_a_sampled_controllers_batched_runs_are_its_runs_alone():
+    """smc is sampled at every step (the batched driver's sample call, lane by lane):
+    exact lanes give each run to the last bit."""
+    text = (SWEEP.replace('["afsmc"]', '["smc"]').replace("runs = 9", "runs = 3")
+            .replace("duration = 2.1", "duration = 0.3")
+            .replace('"afsmc.a" = { log_uniform = [0.3, 100.0] }\n', ""))
+    prepared = [_prepare_task(task)[1] for task in tasks(sweep_from_dict(tomllib.loads(text)))]
+    specs, motions = [p[2] for p in prepared], [p[3] for p in prepared]
+    assert specs[0].sampled and specs[0].sample_every == 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        batched = fly_batch(specs, motions, exact=True)
+        alone = [fly(spec, motion) for spec, motion in zip(specs, motions)]
+    for got, want in zip(batched, alone):
+        a, b = got.arrays(), want.arrays()
+        assert all(np.array_equal(a[name], b[name], equal_nan=True) for name in b)

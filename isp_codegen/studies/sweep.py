@@ -52,6 +52,12 @@ moment on its own, and on bodies near a flat plate (the paper's yaw body is
 within 6 % of one) breaks the triangle inequality in a large share of the
 draws, each an ``invalid`` row. A grid's values are whole values of the key.
 
+A worker flies a sweep's runs of one controller in batches of ``loop.batch.LANES``
+(:func:`fly_tasks`): runs that share a step and a loop's structure step together
+across SIMD lanes, each with its own bodies, gains and sea, and their rows agree with
+the runs flown alone to ``loop.batch.BATCH_RTOL`` (``run_sweep(lanes=1)`` flies each
+alone; ``loop.batch`` says why and how far they differ).
+
 Runs are numbered grid point by grid point, draw by draw, controller by
 controller: run = (g * runs + d) * len(controllers) + c. Draw d is the same for
 every controller and grid point (common random numbers), so controllers are
