@@ -19,7 +19,9 @@ from isp_codegen.loop.batch import (
 )
 from isp_codegen.loop.simulate import fly
 from isp_codegen.studies.sweep import (
+    BATCH_MIN_SECONDS,
     _prepare_task,
+    batched_controllers,
     batches,
     fly_task,
     fly_tasks,
@@ -173,6 +175,22 @@ def test_batches_group_one_controllers_runs_and_feed_every_worker():
     assert max(len(g) for g in groups) == 4
     few = batches(work[:6], 4, workers=2)   # 3 runs each: one group per worker
     assert [len(g) for g in few] == [2, 1, 2, 1]
+    alone = batches(work, 4, workers=2, batched={"pid"})
+    assert all(len(g) == 1 for g in alone if g[0].run.controller == "afsmc")
+    assert max(len(g) for g in alone if g[0].run.controller == "pid") == 4
+
+
+def test_a_sweep_batches_a_controller_whose_runs_repay_the_compile():
+    """20 runs of 2.1 s are 42 s of simulated time, below BATCH_MIN_SECONDS: flown
+    alone; as many runs of the duration that reaches it, batched; lanes=1: none."""
+    small = sweep_from_dict(tomllib.loads(SWEEP.replace("runs = 9", "runs = 20")))
+    from isp_codegen.studies.sweep import plan
+
+    assert batched_controllers(small, plan(small), 4) == set()
+    long = sweep_from_dict(tomllib.loads(SWEEP.replace("runs = 9", "runs = 20").replace(
+        "duration = 2.1", f"duration = {BATCH_MIN_SECONDS / 20}")))
+    assert batched_controllers(long, plan(long), 4) == {"afsmc"}
+    assert batched_controllers(long, plan(long), 1) == set()
 
 
 def test_a_statement_the_translation_does_not_know_is_refused():

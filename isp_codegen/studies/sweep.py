@@ -661,15 +661,36 @@ def fly_tasks(batch: list[Task], lanes: int | None = None, exact: bool = False
     return [(row, seconds * share, cpu * share) for row in rows]
 
 
-def batches(work: list[Task], lanes: int, workers: int) -> list[list[Task]]:
+#: Simulated seconds of a controller's runs from which a sweep batches them: the batched
+#: loop is a compile of its own (some 20 s, once, then cached), which batching repays
+#: (about 0.4 s of CPU a minute of simulated time, on the pan-tilt) from about here.
+BATCH_MIN_SECONDS = 1000.0
+
+
+def batched_controllers(sweep: Sweep, runs: list[Run], lanes: int) -> set[str]:
+    """The controllers whose runs a sweep flies in batches (lanes > 1 and
+    BATCH_MIN_SECONDS of simulated time among ``runs``)."""
+    if lanes <= 1:
+        return set()
+    count: dict[str, int] = {}
+    for r in runs:
+        count[r.controller] = count.get(r.controller, 0) + 1
+    return {c for c, n in count.items() if n > 1 and n * sweep.duration >= BATCH_MIN_SECONDS}
+
+
+def batches(work: list[Task], lanes: int, workers: int,
+            batched: set[str] | None = None) -> list[list[Task]]:
     """The runs grouped for :func:`fly_tasks`: runs of one controller, in run order, at
-    most ``lanes`` a group and few enough that every worker has groups to fly."""
+    most ``lanes`` a group and few enough that every worker has groups to fly; a
+    controller not in ``batched`` (None: every one) one run a group."""
     by_controller: dict[str, list[Task]] = {}
     for task in work:
         by_controller.setdefault(task.run.controller, []).append(task)
     out = []
-    for tasks_of in by_controller.values():
+    for controller, tasks_of in by_controller.items():
         size = max(1, min(lanes, -(-len(tasks_of) // max(workers, 1))))
+        if batched is not None and controller not in batched:
+            size = 1
         out.extend(tasks_of[k:k + size] for k in range(0, len(tasks_of), size))
     return out
 
@@ -1165,6 +1186,8 @@ def _fly_on_dask_here(sweep, todo, table, run_seconds, run_cpu_seconds, clock, t
                       scheduler, workers, client, progress, lanes, scratch: str) -> int:
     from distributed import Client, LocalCluster, as_completed
 
+    from ..loop.batch import LANES
+
     cluster = own_client = None
     try:
         if client is None:
@@ -1176,7 +1199,9 @@ def _fly_on_dask_here(sweep, todo, table, run_seconds, run_cpu_seconds, clock, t
                     raise UserError(f"--scheduler {scheduler}: cannot reach a Dask scheduler "
                                     f"there ({exc})") from None
             else:
-                _warm_cache(sweep, lanes)   # the local workers then load the compiled loops
+                # the local workers then load the compiled loops
+                _warm_cache(sweep, batched_controllers(sweep, todo, LANES if lanes is None
+                                                       else lanes), lanes)
                 cluster = LocalCluster(n_workers=workers or default_workers(),
                                        threads_per_worker=1, processes=True,
                                        dashboard_address=None, silence_logs=40,
@@ -1184,10 +1209,9 @@ def _fly_on_dask_here(sweep, todo, table, run_seconds, run_cpu_seconds, clock, t
                 own_client = Client(cluster)
             client = own_client
         n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-        from ..loop.batch import LANES
-
         lanes = LANES if lanes is None else max(1, int(lanes))
-        work = batches(tasks(sweep, todo), lanes, n_workers)
+        work = batches(tasks(sweep, todo), lanes, n_workers,
+                       batched_controllers(sweep, todo, lanes))
         clock["submitted"] = time.perf_counter()
         futures = client.map(fly_tasks, work, [lanes] * len(work), pure=False)
         done = len(table.rows)
@@ -1244,10 +1268,11 @@ def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> None:
                         f"without a Dask scheduler's handshake")
 
 
-def _warm_cache(sweep: Sweep, lanes: int | None = None) -> None:
+def _warm_cache(sweep: Sweep, batched: set[str] = frozenset(), lanes: int | None = None
+                ) -> None:
     """Compile each controller's loop here once, into the disk cache the workers share
-    (a worker whose run needs another loop, a varied plant, compiles that one), and its
-    batched loop when its runs fly in batches."""
+    (a worker whose run needs another loop, a varied plant, compiles that one), and the
+    batched loop of each controller in ``batched``."""
     from ..loop.batch import LANES, BatchUnsupported, batch_backend
     from ..loop.compiled import CompileError
     from ..loop.loops import backend_for
@@ -1258,7 +1283,7 @@ def _warm_cache(sweep: Sweep, lanes: int | None = None) -> None:
     for controller in sweep.controllers:
         spec = RunSpec.build(controller, config, duration=sweep.duration, gimbal=sweep.model)
         backend_for(controller, spec.plant, sampled=spec.sampled, gimbal=spec.gimbal_model)
-        if lanes > 1 and len(sweep.grid_points) * sweep.runs > 1:
+        if controller in batched:
             try:
                 batch_backend(spec, lanes)
             except (BatchUnsupported, CompileError):
