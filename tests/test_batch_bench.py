@@ -4,11 +4,11 @@ from __future__ import annotations
 import pytest
 
 from isp_codegen.loop.batch import LANES
-from isp_codegen.studies.bench import _Setup, batch_figures
+from isp_codegen.studies.bench import batch_figures
 
 
 def test_the_batched_figures_are_the_ratio_of_the_measured_rates():
-    figures = batch_figures(_Setup(500), n_steps=500, repeats=1)
+    figures = batch_figures(n_steps=500, repeats=1)
     assert figures["batch_lanes"] == LANES
     for key in ("batch_steps_per_s", "batch_single_steps_per_s", "batch_exact_steps_per_s"):
         assert figures[key] > 0.0

@@ -47,6 +47,10 @@ def run(args: argparse.Namespace) -> int:
               f"{f['batch_single_steps_per_s']:,.0f} steps/s, one core)")
         print(f"  batched, libm's sin/cos/tanh {f['batch_exact_steps_per_s']:9,.0f} steps/s   "
               f"({f['batch_exact_vs_single']:.2f}x; bit for bit the runs alone)")
+        for gimbal, b in list(f.get("batch_by_gimbal", {}).items())[1:]:
+            print(f"    on the {gimbal}: {b['batch_steps_per_s']:,.0f} steps/s batched, "
+                  f"{b['batch_vs_single']:.2f}x ({b['batch_exact_vs_single']:.2f}x exact) "
+                  f"one run at a time's {b['batch_single_steps_per_s']:,.0f}")
     if "end_to_end" in f:
         print("  simulate, whole runs (afsmc, 1 kHz log) against the bare loop on the same gimbal:")
         for gimbal, motions in f["end_to_end"].items():

@@ -14,7 +14,8 @@ knots for every approach, see ``baselines``), done these ways:
   bounded in wall time and reported as not finished when it runs out;
 - ``batch``: ``batch_lanes`` runs with their own gains in one call of the batched
   driver (``loop.batch``, the step across SIMD lanes) against the same runs one at a
-  time (``batch_steps_per_s``, ``batch_vs_single``: per core, side by side);
+  time (``batch_steps_per_s``, ``batch_vs_single``: per core, side by side), on the
+  paper's gimbal and, under ``batch_by_gimbal``, the pan-tilt;
 - ``end_to_end``: a whole ``simulate`` (motion sampled, interpolated in C, logged
   at 1 kHz, the Result built), for the boat, the sine and an IMU log of rates only,
   on the paper's gimbal, its imbalanced twin and the pan-tilt (whose loops use the
@@ -182,13 +183,18 @@ def _end_to_end(repeats: int, seconds: float = END_TO_END_S) -> dict:
     return out
 
 
-def batch_figures(s: _Setup, n_steps: int, repeats: int, lanes: int | None = None) -> dict:
+#: The gimbals of the batched figures (``batch_by_gimbal``); the first is the top level's.
+BATCH_GIMBALS = ("paper", "pan-tilt")
+
+
+def batch_figures(n_steps: int, repeats: int, lanes: int | None = None,
+                  gimbal: str = "paper") -> dict:
     """Batched runs against one run at a time, same model, same thread, side by side.
 
-    ``lanes`` runs of the bench's loop (afsmc, full plant, the paper's gimbal), each
-    with its own gains (the fixed gain a scaled by 1 + 0.01 k for run k, within the
-    range a sweep draws) over the boat's knots, n_steps each: in one call of the
-    batched driver (``loop.batch``: its fast lanes, and its exact ones, which call
+    ``lanes`` runs of afsmc on the full plant of ``gimbal`` (its default gains and
+    bodies), each with its own gains (the fixed gain a scaled by 1 + 0.01 k for run k,
+    within the range a sweep draws) over the boat's knots, n_steps each: in one call of
+    the batched driver (``loop.batch``: its fast lanes, and its exact ones, which call
     libm's sin, cos and tanh lane by lane), and run after run in the single driver,
     the three in turn. Steps per second count every run's steps, on this thread's CPU
     clock (one core).
@@ -198,22 +204,30 @@ def batch_figures(s: _Setup, n_steps: int, repeats: int, lanes: int | None = Non
     from ..loop.batch import LANES, BatchBackend, build_batch
 
     lanes = LANES if lanes is None else lanes
-    loop = s.loop
-    single = CompiledBackend(loop, build(loop))
+    model = gimbal_model(gimbal)
+    spec = RunSpec.build("afsmc", duration=n_steps * STEP, gimbal=model)
+    loop = closed_loop("afsmc", spec.plant, spec.sampled, model)
+    single = backend_for("afsmc", spec.plant, "compiled", sampled=spec.sampled, gimbal=model)
     fast_library = build_batch(loop, lanes)
     fast = BatchBackend(loop, fast_library, lanes)
     exact = BatchBackend(loop, build_batch(loop, lanes, exact=True), lanes, exact=True)
-    ps = np.array([loop.parameter_vector(Gimbal(), replace(s.params, a=s.params.a * (1 + 0.01 * k)),
-                                         LoopOptions()) for k in range(lanes)])
-    xs = np.array([s.x0] * lanes)
-    knots = [s.knots] * lanes
+    params = spec.law_params
+    ps = np.array([loop.parameter_vector(spec.bodies, replace(params, a=np.asarray(params.a)
+                                                                * (1 + 0.01 * k)),
+                                         spec.options, spec.sample_time)
+                   for k in range(lanes)])
+    motion = motion_from_spec("boat")
+    gravity = model.gravity if loop.uses_specific_force else None
+    knots = motion_knots(with_specific_force(motion), 0, n_steps, STEP, gravity)
+    x0 = loop.initial_state(model.initial_reference(motion), params)
+    xs = np.array([x0] * lanes)
 
     def one_at_a_time():
         for k in range(lanes):
-            single.run(xs[k], s.knots, STEP, ps[k], n_steps, LOG_EVERY, 0)
+            single.run(xs[k], knots, STEP, ps[k], n_steps, LOG_EVERY, 0)
 
     def batched(backend):
-        return lambda: backend.run(xs, knots, STEP, ps, n_steps, LOG_EVERY, 0, 1,
+        return lambda: backend.run(xs, [knots] * lanes, STEP, ps, n_steps, LOG_EVERY, 0, 1,
                                    np.full((lanes, loop.n), np.nan),
                                    np.ones(lanes, dtype=np.int64))
 
@@ -327,7 +341,10 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
         out["end_to_end_worst_vs_bare_loop"] = max(
             figures["vs_bare_loop"] for by_motion in e2e.values() for figures in by_motion.values())
     if with_batch:
-        out.update(batch_figures(s, min(batch_steps, compiled_steps), repeats))
+        by_gimbal = {gimbal: batch_figures(min(batch_steps, compiled_steps), repeats,
+                                           gimbal=gimbal) for gimbal in BATCH_GIMBALS}
+        out.update(by_gimbal[BATCH_GIMBALS[0]])
+        out["batch_by_gimbal"] = by_gimbal
     if with_agreement:
         out["agreement"] = agreement(python=python)
     if with_memory:
