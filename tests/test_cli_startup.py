@@ -2,7 +2,7 @@
 none of the heavy libraries; each command imports what it needs when it runs.
 
 Checked by what a fresh interpreter has in ``sys.modules`` after the command, never by
-timing it (`isp --help` takes about 0.05 s of CPU here: README, "Speed").
+timing it (`isp --help` takes about 0.05 s of CPU here: docs/guide/sweeps.md, "Speed").
 """
 from __future__ import annotations
 

@@ -287,11 +287,12 @@ def test_the_sweep_says_which_parameter_drives_the_tilt_error(tilt_sweep, capsys
         assert all(r["status"] == "ok" for r in csv.DictReader(handle))
 
 
-def test_the_readmes_example_sweep_draws_only_bodies():
-    # The README's first sweep ("Many runs: isp sweep"), its grid's first point and 200
-    # of its draws: inertia +-20 % written as the README says, none of them invalid.
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
-    section = readme[readme.index("### Many runs: `isp sweep`"):]
+def test_the_guides_example_sweep_draws_only_bodies():
+    # The sweeps guide's first sweep ("Many runs: isp sweep"), its grid's first point and
+    # 200 of its draws: inertia +-20 % written as the guide says, none of them invalid.
+    guide = (Path(__file__).resolve().parents[1] / "docs" / "guide" / "sweeps.md").read_text(
+        encoding="utf-8")
+    section = guide[guide.index("## Many runs: `isp sweep`"):]
     example = section[section.index("```toml") + len("```toml"):section.index("```\n", 8)]
     assert '"gimbal.inertia" = { scale_uniform = 0.2 }' in example
     sweep = _sweep(example.replace("runs = 100", f"runs = {N_DRAWS}"))

@@ -12,6 +12,10 @@ knots for every approach, see ``baselines``), done these ways:
 - ``python``: RK4 in Python over SymPy-lambdify'd NumPy of the same model;
 - ``scipy``: SciPy's adaptive ``solve_ivp`` (RK45) on that right-hand side,
   bounded in wall time and reported as not finished when it runs out;
+- ``batch``: ``batch_lanes`` runs with their own gains in one call of the batched
+  driver (``loop.batch``, the step across SIMD lanes) against the same runs one at a
+  time (``batch_steps_per_s``, ``batch_vs_single``: per core, side by side), on the
+  paper's gimbal and, under ``batch_by_gimbal``, the pan-tilt;
 - ``end_to_end``: a whole ``simulate`` (motion sampled, interpolated in C, logged
   at 1 kHz, the Result built), for the boat, the sine and an IMU log of rates only,
   on the paper's gimbal, its imbalanced twin and the pan-tilt (whose loops use the
@@ -179,6 +183,70 @@ def _end_to_end(repeats: int, seconds: float = END_TO_END_S) -> dict:
     return out
 
 
+#: The gimbals of the batched figures (``batch_by_gimbal``); the first is the top level's.
+BATCH_GIMBALS = ("paper", "pan-tilt")
+
+
+def batch_figures(n_steps: int, repeats: int, lanes: int | None = None,
+                  gimbal: str = "paper") -> dict:
+    """Batched runs against one run at a time, same model, same thread, side by side.
+
+    ``lanes`` runs of afsmc on the full plant of ``gimbal`` (its default gains and
+    bodies), each with its own gains (the fixed gain a scaled by 1 + 0.01 k for run k,
+    within the range a sweep draws) over the boat's knots, n_steps each: in one call of
+    the batched driver (``loop.batch``: its fast lanes, and its exact ones, which call
+    libm's sin, cos and tanh lane by lane), and run after run in the single driver,
+    the three in turn. Steps per second count every run's steps, on this thread's CPU
+    clock (one core).
+    """
+    from dataclasses import replace
+
+    from ..loop.batch import LANES, BatchBackend, build_batch
+
+    lanes = LANES if lanes is None else lanes
+    model = gimbal_model(gimbal)
+    spec = RunSpec.build("afsmc", duration=n_steps * STEP, gimbal=model)
+    loop = closed_loop("afsmc", spec.plant, spec.sampled, model)
+    single = backend_for("afsmc", spec.plant, "compiled", sampled=spec.sampled, gimbal=model)
+    fast_library = build_batch(loop, lanes)
+    fast = BatchBackend(loop, fast_library, lanes)
+    exact = BatchBackend(loop, build_batch(loop, lanes, exact=True), lanes, exact=True)
+    params = spec.law_params
+    ps = np.array([loop.parameter_vector(spec.bodies, replace(params, a=np.asarray(params.a)
+                                                                * (1 + 0.01 * k)),
+                                         spec.options, spec.sample_time)
+                   for k in range(lanes)])
+    motion = motion_from_spec("boat")
+    gravity = model.gravity if loop.uses_specific_force else None
+    knots = motion_knots(with_specific_force(motion), 0, n_steps, STEP, gravity)
+    x0 = loop.initial_state(model.initial_reference(motion), params)
+    xs = np.array([x0] * lanes)
+
+    def one_at_a_time():
+        for k in range(lanes):
+            single.run(xs[k], knots, STEP, ps[k], n_steps, LOG_EVERY, 0)
+
+    def batched(backend):
+        return lambda: backend.run(xs, [knots] * lanes, STEP, ps, n_steps, LOG_EVERY, 0, 1,
+                                   np.full((lanes, loop.n), np.nan),
+                                   np.ones(lanes, dtype=np.int64))
+
+    batched(fast)()   # loads the libraries and touches their pages before timing
+    batched(exact)()
+    times: dict[str, list[float]] = {"single": [], "fast": [], "exact": []}
+    for _ in range(repeats):
+        times["single"].append(_median_time(one_at_a_time, 1))
+        times["fast"].append(_median_time(batched(fast), 1))
+        times["exact"].append(_median_time(batched(exact), 1))
+    t = {name: float(np.median(values)) for name, values in times.items()}
+    return {"batch_lanes": lanes, "batch_steps_per_s": lanes * n_steps / t["fast"],
+            "batch_single_steps_per_s": lanes * n_steps / t["single"],
+            "batch_vs_single": t["single"] / t["fast"],
+            "batch_exact_steps_per_s": lanes * n_steps / t["exact"],
+            "batch_exact_vs_single": t["single"] / t["exact"],
+            "batch_compile_s": fast_library.seconds}
+
+
 def memory_run(duration: float, log_every: int = LOG_EVERY) -> dict:
     """One boat run of ``duration`` [s] in this process: its peak RSS and its log's size."""
     start = time.perf_counter()
@@ -203,7 +271,8 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
               python_steps: int = 300, repeats: int = 5, with_memory: bool = True,
               scipy_horizon_s: float = 0.5, scipy_budget_s: float = 20.0,
               with_end_to_end: bool = True, with_agreement: bool = True,
-              end_to_end_s: float = END_TO_END_S) -> dict:
+              end_to_end_s: float = END_TO_END_S, with_batch: bool = True,
+              batch_steps: int = 50_000) -> dict:
     """Measure every figure of `isp bench`; returns a JSON-able dict (keys in the contract)."""
     s = _Setup(compiled_steps)
     loop = s.loop
@@ -271,6 +340,11 @@ def run_bench(compiled_steps: int = 200_000, casadi_steps: int = 5_000,
         out["end_to_end_vs_bare_loop"] = e2e["paper"]["boat"]["vs_bare_loop"]
         out["end_to_end_worst_vs_bare_loop"] = max(
             figures["vs_bare_loop"] for by_motion in e2e.values() for figures in by_motion.values())
+    if with_batch:
+        by_gimbal = {gimbal: batch_figures(min(batch_steps, compiled_steps), repeats,
+                                           gimbal=gimbal) for gimbal in BATCH_GIMBALS}
+        out.update(by_gimbal[BATCH_GIMBALS[0]])
+        out["batch_by_gimbal"] = by_gimbal
     if with_agreement:
         out["agreement"] = agreement(python=python)
     if with_memory:
