@@ -17,26 +17,7 @@ from pathlib import Path
 
 from ..errors import UserError
 from .gimbal_option import add_gimbal_argument
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0: {text!r}")
-    return value
-
-
-def _nonnegative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0: {text!r}")
-    return value
+from .number_types import nonnegative, positive
 
 
 def _numbers(text: str) -> list[float]:
@@ -63,20 +44,20 @@ def add_parser(subparsers) -> None:
                    help="multisine (default), chirp or prbs")
     p.add_argument("--band", type=_numbers, default=list(ex.DEFAULT_BAND), metavar="LOW,HIGH",
                    help=f"band [Hz] (default {ex.DEFAULT_BAND[0]:g},{ex.DEFAULT_BAND[1]:g})")
-    p.add_argument("--duration", type=_positive, default=ex.DEFAULT_DURATION,
+    p.add_argument("--duration", type=positive, default=ex.DEFAULT_DURATION,
                    help=f"[s] (default {ex.DEFAULT_DURATION:g})")
-    p.add_argument("--rate", type=_positive, default=ex.DEFAULT_RATE,
+    p.add_argument("--rate", type=positive, default=ex.DEFAULT_RATE,
                    help=f"the rig's loop rate [Hz] (default {ex.DEFAULT_RATE:g})")
     p.add_argument("--torque-limit", type=_numbers, default=None, metavar="TAU[,TAU...]",
                    help="the motors' torque limit [N m], one, or one per joint (state order); "
                         "default the config's [simulation] torque_limit")
-    p.add_argument("--range", type=_positive, default=ex.DEFAULT_RANGE, dest="joint_range",
+    p.add_argument("--range", type=positive, default=ex.DEFAULT_RANGE, dest="joint_range",
                    help=f"largest excursion from the joint's zero [rad] (default "
                         f"{ex.DEFAULT_RANGE:g})")
-    p.add_argument("--hold-hz", type=_nonnegative, default=ex.DEFAULT_HOLD_HZ,
+    p.add_argument("--hold-hz", type=nonnegative, default=ex.DEFAULT_HOLD_HZ,
                    help=f"bandwidth of the holding PD [Hz]; 0: none (default "
                         f"{ex.DEFAULT_HOLD_HZ:g})")
-    p.add_argument("--hold-damping", type=_positive, default=ex.DEFAULT_HOLD_DAMPING,
+    p.add_argument("--hold-damping", type=positive, default=ex.DEFAULT_HOLD_DAMPING,
                    help=f"damping ratio of the holding PD (default {ex.DEFAULT_HOLD_DAMPING:g})")
     p.add_argument("--config", type=Path, default=None,
                    help="TOML config whose [simulation] torque_limit is the default limit")
@@ -86,11 +67,11 @@ def add_parser(subparsers) -> None:
                            help="the gimbal to fly the plan on (its file's values are the truth)")
     rehearsal.add_argument("--log", type=Path, default=None, metavar="LOG.csv",
                            help="the bench log to write (with --rehearse)")
-    rehearsal.add_argument("--delay", type=_nonnegative, default=2e-3,
+    rehearsal.add_argument("--delay", type=nonnegative, default=2e-3,
                            help="the torque's delay [s] (default 0.002)")
     rehearsal.add_argument("--encoder-bits", type=int, default=16,
                            help="the encoders' resolution [bits per turn] (default 16)")
-    rehearsal.add_argument("--angle-noise", type=_nonnegative, default=0.0,
+    rehearsal.add_argument("--angle-noise", type=nonnegative, default=0.0,
                            help="white noise on the encoder's angle [rad] (default 0)")
     rehearsal.add_argument("--seed", type=int, default=0, help="the noise's seed (default 0)")
     p.set_defaults(run=run)

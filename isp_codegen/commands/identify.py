@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 from ..errors import UserError
 from .gimbal_option import add_gimbal_argument
+from .number_types import positive
 
 #: What the contract lists for ``--fit``; those not fitted yet are refused by name.
 CONTRACT_PARAMETERS = ("axis_inertia", "viscous", "coulomb", "stribeck", "delay", "imbalance",
@@ -26,15 +26,6 @@ CONTRACT_PARAMETERS = ("axis_inertia", "viscous", "coulomb", "stribeck", "delay"
 #: Seconds of the log the figure shows (from its first whole segment).
 PLOT_SECONDS = 2.0
 
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0: {text!r}")
-    return value
 
 
 def add_parser(subparsers) -> None:
@@ -52,9 +43,9 @@ def add_parser(subparsers) -> None:
                    help="a second bench log to fly the fitted model on")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG",
                    help="draw the logged angles against the fitted model's")
-    p.add_argument("--cutoff", type=_positive, default=None, metavar="HZ",
+    p.add_argument("--cutoff", type=positive, default=None, metavar="HZ",
                    help="the derivative filter's cutoff [Hz] (default from the torque's band)")
-    p.add_argument("--torque-limit", type=_positive, default=None, metavar="N_M",
+    p.add_argument("--torque-limit", type=positive, default=None, metavar="N_M",
                    help="the motor's torque limit [N m]: logged torques at it are saturated "
                         "(default: a torque held at its extreme is)")
     p.set_defaults(run=run)

@@ -170,6 +170,21 @@ def _filtered(sos, x: np.ndarray) -> np.ndarray:
     return signal.sosfiltfilt(sos, x, axis=0)
 
 
+
+def _base_motion(log: BenchLog, gimbal, cutoff: float) -> tuple[np.ndarray, ...]:
+    """(w [rad/s], dw [rad/s^2], specific force [m/s^2]) of the base at each sample, in B:
+    the logged IMU's (its rates differentiated through the same low-pass as the angles),
+    or a still, level base."""
+    m, h = log.samples, log.period
+    if log.base_rates is None:
+        w = dw = np.zeros((m, 3))
+    else:
+        w = log.base_rates
+        dw = _derivative(_filtered(_lowpass(cutoff, 1 / h), log.base_rates), h)
+    force = log.base_accel if log.base_accel is not None \
+        else np.tile(gimbal.description.specific_force_at_rest(), (m, 1))
+    return w, dw, force
+
 def _derivative(x: np.ndarray, h: float) -> np.ndarray:
     """Five-point central first derivative along axis 0 (ends: second order)."""
     out = np.gradient(x, h, axis=0)
@@ -654,12 +669,7 @@ def _output_error(log, gimbal, parameters, bodies, theta, delay, fit_delay, cuto
     # parameters is fitted (unexcited, saturated) follows its logged motion, prescribed.
     fitted = sorted({list(gimbal.joints).index(p.joint) for p in parameters})
     keep = ~saturated[:, fitted].any(axis=1) if fitted else np.ones(log.samples, bool)
-    m = log.samples
-    base = (log.base_rates if log.base_rates is not None else np.zeros((m, 3)),
-            _derivative(_filtered(_lowpass(cutoff, 1 / h), log.base_rates), h)
-            if log.base_rates is not None else np.zeros((m, 3)),
-            log.base_accel if log.base_accel is not None
-            else np.tile(gimbal.description.specific_force_at_rest(), (m, 1)))
+    base = _base_motion(log, gimbal, cutoff)
     q_smooth = _filtered(_lowpass(cutoff, 1 / h), log.q)
     dq = _derivative(q_smooth, h)
     kept = np.array([k not in fitted for k in range(gimbal.n)])
@@ -782,12 +792,7 @@ def validate(fit: Fit, log: BenchLog, gimbal) -> dict[str, Any]:
     h = log.period
     cutoff = default_cutoff(log)
     keep = ~saturated.any(axis=1)
-    m = log.samples
-    base = (log.base_rates if log.base_rates is not None else np.zeros((m, 3)),
-            _derivative(_filtered(_lowpass(cutoff, 1 / h), log.base_rates), h)
-            if log.base_rates is not None else np.zeros((m, 3)),
-            log.base_accel if log.base_accel is not None
-            else np.tile(gimbal.description.specific_force_at_rest(), (m, 1)))
+    base = _base_motion(log, gimbal, cutoff)
     samples = max(int(round(output_error.SEGMENT_S / h)), 20)
     shooting = output_error.Shooting(log, gimbal, [], bodies, samples, keep, base, True,
                                      int(np.ceil(MAX_DELAY_S / h)) + 1)
