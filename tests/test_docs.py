@@ -125,6 +125,34 @@ def test_tutorial_dynamics_agree_with_an_independent_newton_euler_model(site):
     np.testing.assert_allclose(printed, expected, rtol=5e-5)
 
 
+#: The bench-log tutorial's fit against the preset its log was rehearsed on: identify's
+#: own tolerances (tests/test_identify.py), the issue's 2 % on inertia, 10 % on viscous
+#: and 5 % on Coulomb friction.
+BENCH_INERTIA_RTOL, BENCH_VISCOUS_RTOL, BENCH_COULOMB_RTOL = 0.02, 0.10, 0.05
+
+
+def test_bench_log_tutorial_recovers_the_presets_parameters(site):
+    """The tutorial fits the CAD file (axis moments 12 % off, no friction) to a log
+    rehearsed on the pan-tilt preset: its fitted file holds the preset's axis moments
+    (Izz of the pan body, Iyy of the tilt body: principal, about their axes) and friction."""
+    from isp_codegen.config import tomllib
+    from isp_codegen.gimbal.gimbal_file import PRESET_DIR
+
+    src, _, done = site
+    assert done.returncode == 0, done.stderr
+    work = src / "_generated" / "tutorials" / "bench_log"
+    fitted = {j["name"]: j for j in tomllib.loads((work / "fitted.toml").read_text())["joint"]}
+    preset = {j["name"]: j for j in tomllib.loads(
+        (PRESET_DIR / "pan-tilt.toml").read_text())["joint"]}
+    for name, axis_moment in (("pan", 2), ("tilt", 1)):
+        got, truth = fitted[name], preset[name]
+        assert got["inertia"][axis_moment] == pytest.approx(truth["inertia"][axis_moment],
+                                                            rel=BENCH_INERTIA_RTOL), name
+        assert got["viscous"] == pytest.approx(truth["viscous"], rel=BENCH_VISCOUS_RTOL), name
+        assert got["coulomb"] == pytest.approx(truth["coulomb"], rel=BENCH_COULOMB_RTOL), name
+    assert sorted(p.name for p in (work / "firmware").iterdir()) == ["isp_pid.c", "isp_pid.h"]
+
+
 def test_own_gimbal_tutorial_wrote_its_outputs_for_its_two_joints(site):
     """The file's joints are listed base outward (pan, tilt); the state order, and so the
     embedded header's indices, runs from the camera inward: tilt 0, pan 1."""
