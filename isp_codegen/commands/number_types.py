@@ -6,7 +6,8 @@ import argparse
 import math
 
 
-def _finite(text: str) -> float:
+def finite(text: str) -> float:
+    """A finite number."""
     try:
         value = float(text)
     except ValueError:
@@ -18,7 +19,7 @@ def _finite(text: str) -> float:
 
 def positive(text: str) -> float:
     """A finite number > 0."""
-    value = _finite(text)
+    value = finite(text)
     if value <= 0:
         raise argparse.ArgumentTypeError(f"must be a finite number > 0: {text!r}")
     return value
@@ -26,7 +27,7 @@ def positive(text: str) -> float:
 
 def nonnegative(text: str) -> float:
     """A finite number >= 0."""
-    value = _finite(text)
+    value = finite(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be a finite number >= 0: {text!r}")
     return value

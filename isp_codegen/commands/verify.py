@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -28,36 +27,13 @@ from ..errors import UserError
 from ..params import CONTROLLERS
 from ..verify.gimbal_checks import DEFAULT_MAX_LINEAR_ACCEL, DEFAULT_MAX_TILT_DEG, GimbalEnvelope
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
+from .number_types import finite, nonnegative, positive
 
 #: Largest envelope sample accepted: ~1 GB of intermediate arrays beyond this.
 MAX_SAMPLES = 2_000_000
 DEFAULT_SAMPLES = 20000
 DEFAULT_SEED = 0
 _ENV = checks.Envelope()
-
-
-def _finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
-    return value
-
-
-def _nonnegative(text: str) -> float:
-    value = _finite(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
-    return value
-
-
-def _positive(text: str) -> float:
-    value = _finite(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
-    return value
 
 
 def _seed(text: str) -> int:
@@ -97,28 +73,28 @@ def add_parser(subparsers) -> None:
     p.add_argument("--motion", default=None, metavar="M",
                    help="base motion for Assumption 4 and the closed loop: sine, boat or "
                         "csv:PATH (default: none; Assumption 4 is then not checked)")
-    p.add_argument("--duration", type=_positive, default=checks.DEFAULT_DURATION, metavar="S",
+    p.add_argument("--duration", type=positive, default=checks.DEFAULT_DURATION, metavar="S",
                    help=f"seconds of motion (default {checks.DEFAULT_DURATION:g})")
     p.add_argument("--controller", default="afsmc", choices=CONTROLLERS,
                    help="controller flown in the closed-loop comparison (default afsmc)")
     p.add_argument("--no-closed-loop", action="store_true",
                    help="with --motion, check Assumption 4 only, without flying the two plants")
     env = p.add_argument_group("operating envelope (angles in degrees)")
-    env.add_argument("--pitch-range", type=_finite, nargs=2, default=_ENV.pitch_deg,
+    env.add_argument("--pitch-range", type=finite, nargs=2, default=_ENV.pitch_deg,
                      metavar=("LOW", "HIGH"),
                      help="pitch joint range [deg] (default: the paper's -10 0)")
-    env.add_argument("--roll-range", type=_finite, nargs=2, default=_ENV.roll_deg,
+    env.add_argument("--roll-range", type=finite, nargs=2, default=_ENV.roll_deg,
                      metavar=("LOW", "HIGH"), help="roll joint range [deg] (default -180 180)")
-    env.add_argument("--yaw-range", type=_finite, nargs=2, default=_ENV.yaw_deg,
+    env.add_argument("--yaw-range", type=finite, nargs=2, default=_ENV.yaw_deg,
                      metavar=("LOW", "HIGH"), help="yaw joint range [deg] (default -180 180)")
-    env.add_argument("--max-joint-rate", type=_nonnegative, default=_ENV.joint_rate,
+    env.add_argument("--max-joint-rate", type=nonnegative, default=_ENV.joint_rate,
                      metavar="RAD_S", help=f"|dq| limit [rad/s] (default {_ENV.joint_rate:g})")
-    env.add_argument("--max-base-rate", type=_nonnegative, default=_ENV.base_rate,
+    env.add_argument("--max-base-rate", type=nonnegative, default=_ENV.base_rate,
                      metavar="RAD_S", help=f"|w| limit [rad/s] (default {_ENV.base_rate:g})")
-    env.add_argument("--max-base-accel", type=_nonnegative, default=_ENV.base_accel,
+    env.add_argument("--max-base-accel", type=nonnegative, default=_ENV.base_accel,
                      metavar="RAD_S2",
                      help=f"|dw| limit [rad/s^2] (default {_ENV.base_accel:g})")
-    env.add_argument("--max-torque", type=_nonnegative, default=_ENV.torque, metavar="NM",
+    env.add_argument("--max-torque", type=nonnegative, default=_ENV.torque, metavar="NM",
                      help=f"|tau| limit [N m] (default {_ENV.torque:g}); the gimbal's checks "
                           f"use the config's simulation.torque_limit where finite")
     add_gimbal_argument(p)
@@ -127,10 +103,10 @@ def add_parser(subparsers) -> None:
                      help="a joint's range [deg] for the gimbal's checks (repeatable; default: "
                           "the config's [health] joint_range_deg entry where it sets one, else "
                           "the ranges above for joints named roll, pitch, yaw, else a full turn)")
-    env.add_argument("--max-tilt", type=_nonnegative, default=DEFAULT_MAX_TILT_DEG,
+    env.add_argument("--max-tilt", type=nonnegative, default=DEFAULT_MAX_TILT_DEG,
                      metavar="DEG", help=f"largest base tilt from level [deg] (default "
                                          f"{DEFAULT_MAX_TILT_DEG:g})")
-    env.add_argument("--max-linear-accel", type=_nonnegative, default=DEFAULT_MAX_LINEAR_ACCEL,
+    env.add_argument("--max-linear-accel", type=nonnegative, default=DEFAULT_MAX_LINEAR_ACCEL,
                      metavar="M_S2", help=f"largest linear acceleration of O [m/s^2] (default "
                                           f"{DEFAULT_MAX_LINEAR_ACCEL:g})")
     p.set_defaults(run=run)
@@ -150,7 +126,7 @@ def _joint_ranges(args: argparse.Namespace, joints: tuple[str, ...],
             raise UserError(f"--joint-range {name}: no such joint (the gimbal's joints: "
                             f"{', '.join(joints)})")
         try:
-            ranges[name] = (_finite(low), _finite(high))
+            ranges[name] = (finite(low), finite(high))
         except argparse.ArgumentTypeError as exc:
             raise UserError(f"--joint-range {name}: {exc}") from None
         sources[name] = "--joint-range"
