@@ -94,27 +94,14 @@ def _flown(controller: str, motion, duration: float, config, model) -> dict[str,
     verdict when the config's step diverged in the integrator only, else None)}.
 
     Raises SimulationDiverged when the loop diverges (at half the step too)."""
-    from ..errors import SimulationDiverged
     from ..loop.run_spec import RunSpec
-    from ..loop.simulate import fly
     from ..results.metrics import compute_metrics
-    from ..studies.convergence import rerun_diverged, step_convergence
+    from ..studies.convergence import fly_checked, step_convergence
 
     skip, cutoff, checked = (config.metrics.skip, config.metrics.hf_cutoff,
                              config.health.step_convergence)
     spec = RunSpec.build(controller, config, duration=duration, motion=motion, gimbal=model)
-    divergence = None
-    try:
-        result = fly(spec, motion)
-    except SimulationDiverged as exc:
-        if not checked:
-            raise
-        specs, results, diverged = {controller: spec}, {}, {controller: exc}
-        divergence = rerun_diverged(specs, motion, results, diverged)[controller]
-        if divergence["verdict"] != "integrator":
-            raise SimulationDiverged(divergence["message"], t=exc.t, step=exc.step,
-                                     states=exc.states, controller=controller) from None
-        result, spec = results[controller], specs[controller]
+    result, spec, divergence = fly_checked(spec, motion, check=checked)
     figures = compute_metrics(result, skip=skip, hf_cutoff=cutoff, gimbal=model)
     convergence = step_convergence(spec, motion, result, config.health, skip=skip,
                                    hf_cutoff=cutoff, gimbal=model) if checked else None

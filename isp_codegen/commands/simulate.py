@@ -13,7 +13,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..errors import SimulationDiverged, UserError
+from ..errors import UserError
 from ..params import PLANTS
 from ..progress import Progress
 from .controller_option import add_controller_argument
@@ -62,13 +62,12 @@ def run(args: argparse.Namespace) -> int:
     # numpy-heavy set-up only when a run is asked for
     from ..files import json_safe
     from ..loop.run_spec import RunSpec, SettingError
-    from ..loop.simulate import fly
     from ..motion import motion_from_spec
     from ..results import record as records
     from ..results.health import assess
     from ..results.metrics import compute_metrics
     from ..results.requirements import check, parse_all, summary_lines
-    from ..studies.convergence import check_rows, convergence_lines, rerun_diverged
+    from ..studies.convergence import check_rows, convergence_lines, fly_checked
     from .common import base_motion, base_motion_lines, health_lines, motion_argument, warn_problems
 
     if args.from_record is not None:
@@ -104,21 +103,10 @@ def run(args: argparse.Namespace) -> int:
     record = records.build("simulate", arguments, config, motion, args.config,
                            getattr(args, "record_source", None), gimbal)
     progress = Progress(f"simulate {args.controller}")
-    divergence = None
     try:
-        result = fly(spec, motion, progress=progress)
-    except SimulationDiverged as exc:
-        if not config.health.step_convergence:
-            raise
-        # The loop's, or only the integrator's? A run that completes at half the step
-        # stands in for it, saying so (studies.convergence.rerun_diverged).
-        specs, results, diverged = {spec.controller: spec}, {}, {spec.controller: exc}
-        divergence = rerun_diverged(specs, motion, results, diverged)[spec.controller]
-        if divergence["verdict"] != "integrator":
-            raise SimulationDiverged(f"{exc} ({divergence['message'].partition(': ')[2]})",
-                                     t=exc.t, step=exc.step, states=exc.states,
-                                     controller=exc.controller) from None
-        result, spec = results[spec.controller], specs[spec.controller]
+        # A run that only the integrator fails is flown at half the step, saying so.
+        result, spec, divergence = fly_checked(spec, motion, progress=progress,
+                                               check=config.health.step_convergence)
     finally:
         progress.close()
     figures = compute_metrics(result, skip=skip, hf_cutoff=config.metrics.hf_cutoff,

@@ -199,6 +199,36 @@ def counted_problem(name: str, convergence: dict[str, Any]) -> dict[str, Any] | 
     return problem(name, counted)
 
 
+def fly_checked(spec, motion, *, check: bool = True, progress=None):
+    """``spec`` flown; a run that diverges is flown again at half the step
+    (:func:`rerun_diverged`).
+
+    Returns
+    -------
+    (result, spec flown, divergence)
+        ``divergence`` None when the run completed at its step, else its verdict (the
+        result and spec are then the half-step run's).
+
+    Raises SimulationDiverged when it diverges at half the step too (the loop's), its
+    message saying so, or at once when ``check`` is False.
+    """
+    from ..loop.simulate import fly
+
+    try:
+        return fly(spec, motion, progress=progress), spec, None
+    except SimulationDiverged as exc:
+        if not check:
+            raise
+        name = spec.controller
+        specs, results, diverged = {name: spec}, {}, {name: exc}
+        divergence = rerun_diverged(specs, motion, results, diverged)[name]
+        if divergence["verdict"] != "integrator":
+            raise SimulationDiverged(f"{exc} ({divergence['message'].partition(': ')[2]})",
+                                     t=exc.t, step=exc.step, states=exc.states,
+                                     controller=exc.controller) from None
+        return results[name], specs[name], divergence
+
+
 def check_rows(specs: dict, motion, results: dict, figures: dict, settings, *, skip: float,
                hf_cutoff: float, gimbal=None) -> None:
     """Each row of ``results`` (a compare's simulated rows) gets ``convergence``
