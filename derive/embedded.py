@@ -60,8 +60,14 @@ sample k (time t_k = k T_s):
    w_c = 2 pi f, by backward Euler over T_s (y += a (x - y),
    a = w_c T_s / (1 + w_c T_s)), started on x at the first call; the law gets
    de = y (PID) or de = y - c e (its s is then y).
-3. Law (Eq. 16-29, 42 or the PID): the torque, limited to +-torque_limit, and
-   the rates of the adaptive states.
+3. Law (Eq. 16-29, 42 or the PID): the torque and the rates of the adaptive
+   states. Where ``notch_frequency`` f_n [Hz] is > 0 (0, the default, leaves the
+   torque as it is) the torque passes the controller's notch, a biquad: the analog
+   (s^2 + 2 d z w_n s + w_n^2) / (s^2 + 2 z w_n s + w_n^2) (z ``notch_width``, d
+   ``notch_depth``) by the bilinear transform with w_n prewarped at T_s, so that
+   its gain at f_n is d; init() computes its coefficients (call it again after
+   changing them), and it starts in steady state on the first torque. Then the
+   torque is limited to +-torque_limit.
 4. Adaptive states by forward Euler over T_s, as the simulator's sampled
    controller does: sigma += T_s dsigma, f += T_s df (integral += T_s e).
 
@@ -208,6 +214,23 @@ def _common_params_tail(n: int) -> tuple[Field, ...]:
         Field("hold_initial", (), "-", "1: the first call takes the measured angles as the "
               "reference (hold the line of sight the camera has when the loop starts); "
               "0: start from q_ref0", ctype="int", default=1),
+        # The controller's notch on its torque command (_notch_lines); init() computes its
+        # coefficients from these.
+        Field("notch_frequency", (n,), "Hz", "centre of a notch on the torque command "
+              "(bilinear, prewarped at 1/T_s; below 1/(2 T_s)); 0: none", default=(0.0,) * n),
+        Field("notch_width", (n,), "-", "the notch's damping z (-3 dB at about f (1 +- z)), > 0",
+              default=(0.5,) * n),
+        Field("notch_depth", (n,), "-", "the notch's gain at its centre, 0 (full) to below 1",
+              default=(0.1,) * n),
+    )
+
+
+def _notch_state(n: int) -> tuple[Field, ...]:
+    return (
+        Field("notch_b", (n, 3), "-", "the notch's numerator [b0, b1, b2] (init() from "
+              "notch_frequency, notch_width, notch_depth and sample_time)"),
+        Field("notch_a", (n, 2), "-", "its denominator [a1, a2] (a0 = 1)"),
+        Field("notch_z", (n, 2), "N m", "its memory (transposed direct form II)"),
     )
 
 
@@ -312,7 +335,8 @@ def embedded_controllers(n: int = LAW_AXES,
     v = (n,)
     sliding_state = (Field("sigma", v, "N m s/rad", "adaptive gain sigma (Eq. 29)"),
                      Field("f", (n, n), "-", "adaptive gains f_ij (Eq. 28)"),
-                     Field("s_filtered", v, "rad/s", "s through s_filter at the last sample"))
+                     Field("s_filtered", v, "rad/s", "s through s_filter at the last sample"),
+                     *_notch_state(n))
     pid = defaults["pid"]
     return [
         Controller(
@@ -333,7 +357,8 @@ def embedded_controllers(n: int = LAW_AXES,
             ) + _common_params_tail(n),
             _reference_state(n) + (Field("integral", v, "rad s", "integral of e"),
                                    Field("de_filtered", v, "rad/s",
-                                         "de through derivative_filter at the last sample")),
+                                         "de through derivative_filter at the last sample"),
+                                   *_notch_state(n)),
             (("dintegral", "integral"),), n),
         Controller(
             "smc", "switching sliding-mode baseline, u_f = Phi_PB sign(s), adaptation off "
@@ -717,6 +742,9 @@ def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms,
     if filtered is not None:
         init_states.append(f"  for (i = 0; i < {n}; ++i) s->{filtered[1]}[i] = ISP_R(0);")
     filter_lines = [] if filtered is None else _filter_lines(filtered[0], filtered[1], n)
+    notched = any(f.name == "notch_frequency" for f in ctrl.params)
+    if notched:
+        init_states += _notch_init_lines(n)
     rate_decls = " ".join(f"isp_real {rate}{''.join(f'[{d}]' for d in state[fn].shape)};"
                           for rate, fn in ctrl.integrated)
     rate_args = ", ".join(rate for rate, _ in ctrl.integrated)
@@ -767,7 +795,7 @@ def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms,
         "}", "",
         _SIGNATURES["step"].format(c=c, n=n) + " {",
         f"  isp_real e[{n}], de[{n}]; {rate_decls}",
-        *(["  const int first = !s->started;"] if filtered is not None else []),
+        *(["  const int first = !s->started;"] if filtered is not None or notched else []),
         "  int i;",
         f"  isp_{c}_advance_reference(s, p, q, w);",
         f"  for (i = 0; i < {n}; ++i) {{",
@@ -776,6 +804,7 @@ def source_text(ctrl: Controller, los_dq: sp.Matrix, q_syms, w_syms,
         *filter_lines,
         "  }",
         f"  isp_{c}_law(p, s, e, de, tau, {rate_args});",
+        *(_notch_lines(n) if notched else []),
         f"  for (i = 0; i < {n}; ++i) {{",
         "    const isp_real limit = p->torque_limit[i];",
         "    if (limit > 0) tau[i] = tau[i] > limit ? limit : (tau[i] < -limit ? -limit : tau[i]);",
@@ -806,6 +835,54 @@ def _filter_lines(field: str, state: str, n: int) -> list[str]:
         "      }",
         f"      de[i] = {back};",
         "    }"]
+
+
+def _notch_init_lines(n: int) -> list[str]:
+    """init()'s coefficients of the notch on the torque command: the analog notch
+    (s^2 + 2 d z w_n s + w_n^2) / (s^2 + 2 z w_n s + w_n^2) by the bilinear transform,
+    w_n prewarped at T_s (W = tan(pi f T_s)), so that its gain at f is d exactly
+    (``isp_codegen/board/filters.py`` has the same formulas, for the tools). Off (f = 0):
+    the identity, never used."""
+    return [
+        f"  for (i = 0; i < {n}; ++i) {{",
+        "    s->notch_b[i][0] = ISP_R(1);",
+        "    s->notch_b[i][1] = ISP_R(0);",
+        "    s->notch_b[i][2] = ISP_R(0);",
+        "    s->notch_a[i][0] = ISP_R(0);",
+        "    s->notch_a[i][1] = ISP_R(0);",
+        "    if (p->notch_frequency[i] > 0) {",
+        "      const isp_real w = ISP_TAN(ISP_PI * p->notch_frequency[i] * p->sample_time);",
+        "      const isp_real w2 = w * w;",
+        "      const isp_real zw = ISP_R(2) * p->notch_width[i] * w;",
+        "      const isp_real a0 = ISP_R(1) + zw + w2;",
+        "      s->notch_b[i][0] = (ISP_R(1) + p->notch_depth[i] * zw + w2) / a0;",
+        "      s->notch_b[i][1] = ISP_R(2) * (w2 - ISP_R(1)) / a0;",
+        "      s->notch_b[i][2] = (ISP_R(1) - p->notch_depth[i] * zw + w2) / a0;",
+        "      s->notch_a[i][0] = s->notch_b[i][1];",
+        "      s->notch_a[i][1] = (ISP_R(1) - zw + w2) / a0;",
+        "    }",
+        "    s->notch_z[i][0] = ISP_R(0);",
+        "    s->notch_z[i][1] = ISP_R(0);",
+        "  }"]
+
+
+def _notch_lines(n: int) -> list[str]:
+    """The step's notch on the law's torque, before the limit: on each joint the biquad
+    in transposed direct form II, started in steady state on the first command (its
+    output equals it). Off at notch_frequency = 0: tau as it was."""
+    return [
+        f"  for (i = 0; i < {n}; ++i) {{",
+        "    if (p->notch_frequency[i] > 0) {",
+        "      const isp_real x = tau[i];",
+        "      if (first) {",
+        "        s->notch_z[i][0] = (ISP_R(1) - s->notch_b[i][0]) * x;",
+        "        s->notch_z[i][1] = (s->notch_b[i][2] - s->notch_a[i][1]) * x;",
+        "      }",
+        "      tau[i] = s->notch_b[i][0] * x + s->notch_z[i][0];",
+        "      s->notch_z[i][0] = s->notch_b[i][1] * x - s->notch_a[i][0] * tau[i] + s->notch_z[i][1];",
+        "      s->notch_z[i][1] = s->notch_b[i][2] * x - s->notch_a[i][1] * tau[i];",
+        "    }",
+        "  }"]
 
 
 def manifest(controllers: list[Controller]) -> dict:
