@@ -181,6 +181,19 @@ class HardwareSettings:
     sliding_filter: float = setting(0.0, unit="Hz", doc="afsmc, smc: first-order low-pass on "
                                     "the sliding variable s; 0: none",
                                     limit=Limit(low=0.0, note="0: off"))
+    #: the embedded controller's notch on its torque command: discrete, in its C (a
+    #: biquad, bilinear and prewarped at the sample rate), not the gimbal file's drive
+    #: notch (``notch_frequency`` of a joint, continuous, in the plant); a number for
+    #: every joint or a list of one per joint
+    controller_notch_frequency: float | np.ndarray = setting(
+        0.0, unit="Hz", doc="the controller's notch on its torque command, per joint (a number: "
+        "every joint); below half the sample rate; 0: none",
+        limit=Limit(low=0.0, note="0: off"))
+    controller_notch_width: float | np.ndarray = setting(
+        0.5, unit="-", doc="its damping z, per joint (-3 dB at about f (1 +- z))", limit=POSITIVE)
+    controller_notch_depth: float | np.ndarray = setting(
+        0.1, unit="-", doc="its gain at its frequency, per joint (0: a full notch)",
+        limit=Limit(low=0.0, high=1.0, high_open=True))
     precision: str = setting("double", doc='"double" or "float": the build of the C that flies',
                              limit=Limit(choices=PRECISIONS))
     seed: int = setting(0, doc="seed of the gyro noise and bias instability", limit=NON_NEGATIVE)
@@ -685,10 +698,22 @@ _SUBNORMAL = (f"a number below the smallest normal double ({sys.float_info.min:.
               f"write 0 or a value in range")
 #: Keys whose values may be +inf (TOML's `inf`), meaning "none".
 _INFINITY_ALLOWED = frozenset({"simulation.torque_limit"})
+#: Keys that take a number for every joint or a list of one per joint (its length is
+#: checked against the joints in ``_check_physics``).
+_NUMBER_OR_PER_JOINT = frozenset({"hardware.controller_notch_frequency",
+                                  "hardware.controller_notch_width",
+                                  "hardware.controller_notch_depth"})
 
 
 def _coerce(raw: Any, default: Any, where: str, source: str, joints: str = "") -> Any:
     """``raw`` converted to the type and shape of ``default``."""
+    if where in _NUMBER_OR_PER_JOINT:
+        if isinstance(raw, list):  # one per joint: a flat list, its length checked later
+            if not raw or any(isinstance(v, list) for v in raw):
+                raise UserError(f"{source}: {where} must be a number or a list of numbers "
+                                f"(one per joint)")
+            return _coerce(raw, np.zeros(len(raw)), where, source)
+        default = float(np.ravel(default)[0]) if isinstance(default, np.ndarray) else default
     if isinstance(default, np.ndarray):
         try:
             is_number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -773,6 +798,12 @@ def _check_physics(config: Config, source: str) -> None:
             if problem is not None:
                 fail(f"{prefix}.{f.name}", problem)
 
+    for key in _NUMBER_OR_PER_JOINT:
+        section, name = key.split(".")
+        value = getattr(getattr(config, section), name)
+        if np.ndim(value) and np.shape(value) != (config.n_joints,):
+            fail(key, f"must be a number or a list of {config.n_joints} (one per joint), got "
+                 f"{np.size(value)} values")
     sim = config.simulation
     if sim.step > sim.duration:
         fail("simulation.step", f"({sim.step} s) is longer than simulation.duration")

@@ -295,7 +295,8 @@ def test_defaults_are_the_documented_values():
         "payload_gyro_bias_instability": 0.0, "payload_gyro_bias_time": 100.0,
         "payload_gyro_scale_factor": [0.0, 0.0, 0.0],
         "payload_gyro_misalignment": [0.0, 0.0, 0.0], "derivative_filter": 0.0,
-        "sliding_filter": 0.0, "precision": "double", "seed": 0}
+        "sliding_filter": 0.0, "controller_notch_frequency": 0.0, "controller_notch_width": 0.5,
+        "controller_notch_depth": 0.1, "precision": "double", "seed": 0}
 
 
 def test_controller_defaults_are_the_papers_table_3():
@@ -333,7 +334,8 @@ def test_small_gimbal_preset_is_the_documented_one():
         "observer_bandwidth": 100.0, "stabilization": "indirect",
         "payload_gyro_bandwidth": 0.0, "payload_gyro_noise_density": 0.0,
         "payload_gyro_bias_instability": 0.0, "payload_gyro_bias_time": 100.0,
-        "derivative_filter": 0.0, "sliding_filter": 0.0,
+        "derivative_filter": 0.0, "sliding_filter": 0.0, "controller_notch_frequency": 0.0,
+        "controller_notch_width": 0.5, "controller_notch_depth": 0.1,
         "precision": "double", "seed": 0} | dict.fromkeys(vectors)
     for name in vectors:
         np.testing.assert_array_equal(getattr(SMALL_GIMBAL, name), np.zeros(3))

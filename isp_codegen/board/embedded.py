@@ -21,10 +21,12 @@ The API (``gimbal``: a GimbalModel, a preset's name or a gimbal file; None: the
 - :func:`source_files` ``(controller, gimbal=None) -> [.h, .c]``: the files to compile;
 - :func:`manifest` ``(controller, gimbal=None) -> {"params": [...], "state": [...], ...}``:
   every field ``{"name", "shape", "ctype", "unit", "doc", ["default"]}`` in declaration
-  order, shapes (n,), (n, n), (n, 7), (n, 5) or () for that gimbal;
+  order, shapes (n,), (n, n), (n, 7), (n, 5), (n, 3), (n, 2) or () for that gimbal;
 - :func:`parameter_values` ``(controller, law_params, sample_time, torque_limit=None,
-  q_ref0=None, hold_initial=True, gimbal=None) -> {field: array}``: the parameter
-  struct packed from the project's parameters (sized for the gimbal's joints);
+  q_ref0=None, hold_initial=True, gimbal=None, filter_hz=0, notch=None) -> {field:
+  array}``: the parameter struct packed from the project's parameters (sized for the
+  gimbal's joints); ``notch``: the controller's notch on its torque command
+  (:func:`notch_settings` reads it from [hardware]; :mod:`.filters` its transfer function);
 - :func:`copy_sources` ``(controller, out_dir, gimbal=None, config=None)``: what
   ``isp embed`` writes, the defaults of ``default_params`` the config's when given;
 - :class:`DiscreteController` ``(controller, law_params, sample_time, ..., gimbal=None)``:
@@ -52,6 +54,7 @@ from ..gimbal.gimbal_file import c_comment_safe
 from ..gimbal.gimbal_functions import derived_folder, tell
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..params import AfsmcParams, PidGains
+from .filters import notch_coefficients
 
 if TYPE_CHECKING:
     from ..config import Config
@@ -73,6 +76,14 @@ FILTER_FIELDS = {"afsmc": "s_filter", "smc": "s_filter", "pid": "derivative_filt
 FILTER_STATES = {"s_filter": "s_filtered", "derivative_filter": "de_filtered"}
 #: C field -> attribute of the project's parameter dataclass, where the names differ.
 _PARAM_SOURCES = {"leak": "sigma_leak"}
+#: The controller's notch on its torque command (``filters``): its fields in the C's
+#: parameter struct, each per joint, and the [hardware] keys they are filled from.
+NOTCH_FIELDS = ("notch_frequency", "notch_width", "notch_depth")
+NOTCH_KEYS = ("controller_notch_frequency", "controller_notch_width", "controller_notch_depth")
+#: Its state in the C's state struct: the coefficients init() computes and the memory.
+NOTCH_STATES = ("notch_b", "notch_a", "notch_z")
+#: Off: no notch (the width and the depth are then not read).
+NOTCH_OFF = (0.0, 0.5, 0.1)
 
 
 def embedded_dir() -> Path:
@@ -197,10 +208,34 @@ def config_sample_time(config: Config) -> tuple[float, str]:
     return float(config.simulation.step), "[simulation] step"
 
 
+def notch_settings(hw, n: int, sample_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The controller's notch of ``[hardware]`` (``HardwareSettings``) for n joints: its
+    (frequency [Hz], width, depth), each shape (n,) (a number holds for every joint),
+    checked against the sample period ``sample_time`` [s]: a notch at or above the
+    Nyquist frequency 1 / (2 T_s) is a ``UserError`` naming the key."""
+    values = []
+    for key in NOTCH_KEYS:
+        raw = np.asarray(getattr(hw, key), dtype=float)
+        if raw.ndim == 0:
+            raw = np.full(n, float(raw))
+        if raw.shape != (n,):
+            raise UserError(f"hardware.{key} must be a number or a list of {n} (one per joint), "
+                            f"got {raw.size} values")
+        values.append(raw)
+    frequency, width, depth = values
+    on = frequency > 0
+    nyquist = 0.5 / sample_time
+    if np.any(frequency[on] >= nyquist):
+        raise UserError(f"hardware.controller_notch_frequency ({np.max(frequency):g} Hz) must be "
+                        f"below the Nyquist frequency of the controller's {1 / sample_time:g} Hz "
+                        f"sample rate ({nyquist:g} Hz)")
+    return frequency, width, depth
+
+
 def parameter_values(controller: str, law_params, sample_time: float,
                      torque_limit=None, q_ref0=None, hold_initial: bool = True,
                      gimbal: GimbalModel | str | os.PathLike[str] | None = None,
-                     filter_hz: float = 0.0) -> dict[str, np.ndarray]:
+                     filter_hz: float = 0.0, notch=None) -> dict[str, np.ndarray]:
     """Every field of ``isp_<ctrl>_params`` for ``gimbal`` from the project's parameters.
 
     Parameters
@@ -217,6 +252,9 @@ def parameter_values(controller: str, law_params, sample_time: float,
     gimbal : GimbalModel, a preset's name or a gimbal file; None: the paper preset.
     filter_hz : the controller's filter on every joint [Hz] (:data:`FILTER_FIELDS`: PID's
         on de, the sliding laws' on s); 0: none.
+    notch : the controller's notch on its torque command, (frequency [Hz], width,
+        depth), each a number for every joint or shape (n,) (:mod:`.filters`; frequency
+        0: none on that joint); None: none.
 
     Returns
     -------
@@ -238,6 +276,8 @@ def parameter_values(controller: str, law_params, sample_time: float,
              "q_ref0": np.zeros(n) if q_ref0 is None else q_ref0,
              "hold_initial": 1.0 if hold_initial else 0.0,
              FILTER_FIELDS[controller]: np.full(n, float(filter_hz))}
+    for name, value in zip(NOTCH_FIELDS, NOTCH_OFF if notch is None else notch):
+        extra[name] = np.broadcast_to(np.asarray(value, dtype=float), (n,))
     values = {}
     for field in fields:
         name = field["name"]
@@ -302,14 +342,16 @@ def copy_sources(controller: str, out_dir: Path,
         fields = manifest(controller, m)["params"]
         filter_hz = (config.hardware.derivative_filter if controller == "pid"
                      else config.hardware.sliding_filter)
+        notch = notch_settings(config.hardware, m.n, sample_time)
         values = parameter_values(controller, getattr(config, controller), sample_time,
                                   config.simulation.torque_limit, gimbal=m,
-                                  filter_hz=filter_hz)
+                                  filter_hz=filter_hz, notch=notch)
         c_name = f"isp_{controller}.c"
         texts[c_name] = with_defaults(
             texts[c_name], controller, fields, values,
             f"{config_source}: [{controller}] for the gimbal {m.name!r}, T_s = {sample_time:g} s "
-            f"({origin}), [simulation] torque_limit (0: none), hold_initial = 1")
+            f"({origin}), [simulation] torque_limit (0: none), [hardware]'s filters and "
+            f"controller notch, hold_initial = 1")
     return write_sources(texts, out_dir)
 
 
@@ -361,14 +403,17 @@ class DiscreteController:
     def __init__(self, controller: str, law_params, sample_time: float,
                  torque_limit=None, q_ref0=None, hold_initial: bool = True,
                  gimbal: GimbalModel | str | os.PathLike[str] | None = None,
-                 filter_hz: float = 0.0):
+                 filter_hz: float = 0.0, notch=None):
         _check_controller(controller)
         self.gimbal = gimbal_model(gimbal)
         self.n = n = self.gimbal.n
         self.controller = controller
         self.values = parameter_values(controller, law_params, sample_time, torque_limit,
-                                       q_ref0, hold_initial, self.gimbal, filter_hz)
+                                       q_ref0, hold_initial, self.gimbal, filter_hz, notch)
         self.filter_hz = self.values[FILTER_FIELDS[controller]]
+        # The notch's biquad per joint (None: off there), as init() computes it.
+        self.notch = [None if f <= 0 else notch_coefficients(f, z, d, 1.0 / sample_time)
+                      for f, z, d in zip(*(self.values[name] for name in NOTCH_FIELDS))]
         self.c = np.asarray(getattr(law_params, "c", np.zeros(n)), dtype=float)
         self.sample_time = float(sample_time)
         # The law's inputs have the C's field names; sigma0 only starts its state (f0
@@ -393,6 +438,7 @@ class DiscreteController:
         self.started = False
         self.s = np.full(self.n, np.nan)  # the sliding variable at the last sample (sliding laws)
         self.filtered = np.zeros(self.n)  # the controller's filter's state (de or s)
+        self.notch_z = np.zeros((self.n, 2))  # the notch's memory (transposed direct form II)
         if controller_info(self.controller).sliding:
             self.states = {"sigma": v["sigma0"].copy(), "f": v["f0"].ravel().copy()}
         else:
@@ -442,6 +488,16 @@ class DiscreteController:
             offset += size
         if controller_info(self.controller).sliding:
             self.s = out[offset:offset + n]
+        tau = tau.copy()
+        for i, coefficients in enumerate(self.notch):  # the C's notch (_notch_lines)
+            if coefficients is None:
+                continue
+            (b0, b1, b2), (_, a1, a2) = coefficients
+            x, z = tau[i], self.notch_z[i]
+            if first:
+                z[0], z[1] = (1.0 - b0) * x, (b2 - a2) * x
+            tau[i] = b0 * x + z[0]
+            z[0], z[1] = b1 * x - a1 * tau[i] + z[1], b2 * x - a2 * tau[i]
         limit = self.values["torque_limit"]
         return np.where(limit > 0, np.clip(tau, -limit, limit), tau)
 

@@ -53,8 +53,10 @@ driver's numbers for them are the blocks of :data:`SENSORS`:
   sample) and hands the controller q = q_hold + e, dq = de on a base it reads as still
   (w = 0): its reference stays at q_hold, the first sample's angles, and its errors are
   e and de. The base gyro is not read; e is logged (``extras["e_board"]``).
-- The controller's filters (``derivative_filter``, ``sliding_filter``): its own, in
-  its C (``derive/embedded.py``), filled into its parameter struct.
+- The controller's filters (``derivative_filter``, ``sliding_filter``) and its notch
+  on the torque command (``controller_notch_frequency``, ``_width``, ``_depth``, per
+  joint; ``filters``): its own, in its C (``derive/embedded.py``), filled into its
+  parameter struct; the notch must lie below the Nyquist frequency of the sample rate.
 
 Every run's metadata holds ``pointing_drift`` (:func:`pointing_drift`): how fast the
 line of sight drifts, and what the gyro bias predicts; health reports a
@@ -150,7 +152,7 @@ SENSORS = Layout([
     Block("payload_matrix", N_GYRO * N_GYRO),  # (I + diag(scale)) R^T, row-major
 ])
 #: Controller state fields not logged (bookkeeping of the reference's integration).
-_UNLOGGED_STATE = ("q_ref_carry", "dq_ref", "ddq_ref", "started", "t")
+_UNLOGGED_STATE = ("q_ref_carry", "dq_ref", "ddq_ref", "started", "t", *embedded.NOTCH_STATES)
 
 
 def controller_files(controller: str, model: GimbalModel) -> list[Path]:
@@ -177,16 +179,17 @@ def controller_values(spec: RunSpec, sample_time: float, limit: np.ndarray,
                       model: GimbalModel, hw: HardwareSettings | None = None
                       ) -> dict[str, np.ndarray]:
     """The embedded controller's parameter struct for the run (``parameter_values``), its
-    filter (PID's on de, the sliding laws' on s) from ``hw`` (None: off)."""
+    filter (PID's on de, the sliding laws' on s) and its notch on the torque command
+    from ``hw`` (None: off)."""
     info = controller_info(spec.controller)
     if info.written:
         from .law_c import parameter_values
 
         return parameter_values(info.user_law, spec.law_params, model.n, sample_time, limit)
-    return embedded.parameter_values(spec.controller, spec.law_params, sample_time, limit,
-                                     gimbal=model,
-                                     filter_hz=0.0 if hw is None else filter_hz(spec.controller,
-                                                                                hw))
+    return embedded.parameter_values(
+        spec.controller, spec.law_params, sample_time, limit, gimbal=model,
+        filter_hz=0.0 if hw is None else filter_hz(spec.controller, hw),
+        notch=None if hw is None else embedded.notch_settings(hw, model.n, sample_time))
 
 
 def filter_hz(controller: str, hw: HardwareSettings) -> float:
@@ -443,12 +446,17 @@ def hardware_spec(controller: str, config: Config | None, duration: float, *,
     if controller_info(controller).written and (hw.derivative_filter or hw.sliding_filter):
         raise UserError(f"hardware.derivative_filter and hardware.sliding_filter are filters "
                         f"of the built-in controllers' C; the law {controller} has neither")
+    if controller_info(controller).written and np.any(
+            np.asarray(hw.controller_notch_frequency, dtype=float) > 0):
+        raise UserError(f"hardware.controller_notch_frequency is a notch of the built-in "
+                        f"controllers' C; the law {controller} has none")
     if hw.stabilization == "direct" and controller_info(controller).written:
         raise UserError(f'hardware.stabilization = "direct" flies the built-in controllers '
                         f"(their law reads the pointing and rate errors alone); the law "
                         f"{controller} reads the joint angles themselves: fly it "
                         f'"indirect"')
     every = sample_steps("hardware.sample_rate", hw.sample_rate, spec.step, zero="every step")
+    embedded.notch_settings(hw, model.n, every * spec.step)  # a notch it cannot sample: refused
     return dataclasses.replace(spec, controller_rate=1.0 / (every * spec.step), sample_every=every)
 
 

@@ -493,6 +493,9 @@ def copy_law_sources(controller: str, out_dir, gimbal: GimbalModel,
     check_out_dir(out_dir)
     given = config is not None
     config = config if given else default_config(gimbal)
+    if np.any(np.asarray(config.hardware.controller_notch_frequency, dtype=float) > 0):
+        raise UserError(f"hardware.controller_notch_frequency is a notch of the built-in "
+                        f"controllers' C; the law {controller} has none")
     sample_time, origin = config_sample_time(config)
     note = (f"{config_source}: [{controller}] for the gimbal {gimbal.name!r}, T_s = "
             f"{sample_time:g} s ({origin}), [simulation] torque_limit (0: none), hold_initial = 1"

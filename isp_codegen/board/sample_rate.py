@@ -8,7 +8,9 @@ same controller's with the same sensors sampled at ``1 / BASE_STEP``, the fastes
 rate tried. The rate is searched over whole multiples of the plant step
 ``BASE_STEP`` (the sample period k BASE_STEP, k = 1, 2, 4, ... until the criterion
 fails, then bisection on k), assuming that a controller that holds at a rate holds
-at every faster one. Each probe is one run of the compiled hardware loop, on any
+at every faster one (a rate at or below twice the controller's notch frequency,
+``[hardware] controller_notch_frequency``, does not hold: the board cannot sample
+that notch). Each probe is one run of the compiled hardware loop, on any
 gimbal (``gimbal``, its config made for its joints); the per-joint figures are keyed
 by its joints' names.
 """
@@ -23,6 +25,7 @@ from ..config import Config, HardwareSettings, default_config
 from ..errors import SimulationDiverged
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..results.metrics import compute_metrics
+from .embedded import notch_settings
 from .hardware import simulate_hardware
 
 #: Plant step of the search [s]: 100 kHz is the fastest rate tried.
@@ -58,6 +61,10 @@ class SlowestRate:
 def _probe(controller: str, every: int, hardware: HardwareSettings, motion, duration: float,
            config: Config, threshold: float | None, gimbal: GimbalModel | None = None) -> Probe:
     rate = 1.0 / (every * BASE_STEP)
+    n = gimbal_model(gimbal).n
+    if np.any(notch_settings(hardware, n, BASE_STEP)[0] >= 0.5 * rate):
+        # The controller's notch cannot be sampled at this rate: the board would refuse it.
+        return Probe(rate, False, None, None, "the controller's notch is above Nyquist")
     try:
         run = simulate_hardware(controller, motion, duration, config, step=BASE_STEP,
                                 log_every=LOG_EVERY, hardware=replace(hardware, sample_rate=rate),
