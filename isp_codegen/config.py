@@ -708,32 +708,43 @@ _NUMBER_OR_PER_JOINT = frozenset({"hardware.controller_notch_frequency",
 def _coerce(raw: Any, default: Any, where: str, source: str, joints: str = "") -> Any:
     """``raw`` converted to the type and shape of ``default``."""
     if where in _NUMBER_OR_PER_JOINT:
-        if isinstance(raw, list):  # one per joint: a flat list, its length checked later
-            if not raw or any(isinstance(v, list) for v in raw):
-                raise UserError(f"{source}: {where} must be a number or a list of numbers "
-                                f"(one per joint)")
-            return _coerce(raw, np.zeros(len(raw)), where, source)
-        default = float(np.ravel(default)[0]) if isinstance(default, np.ndarray) else default
+        if not isinstance(raw, list):
+            return _scalar(raw, 0.0, where, source)
+        if not raw or any(isinstance(v, list) for v in raw):
+            raise UserError(f"{source}: {where} must be a number or a list of numbers "
+                            f"(one per joint)")
+        # One per joint: a flat list (its length checked against the joints later).
+        return _array(raw, np.zeros(len(raw)), where, source, joints)
     if isinstance(default, np.ndarray):
-        try:
-            is_number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)
-            if not isinstance(raw, list) or not _all_leaves(raw, is_number):
-                raise TypeError
-            value = np.array(raw, dtype=float)
-        except OverflowError:
-            raise UserError(f"{source}: {where} holds a number too large for a double") from None
-        except (TypeError, ValueError):
-            raise UserError(f"{source}: {where} must be {_shape_words(default.shape)} of numbers") \
-                from None
-        if value.shape != default.shape:
-            raise UserError(f"{source}: {where} must be {_shape_words(default.shape)}, "
-                            f"got shape {value.shape}{joints}")
-        finite = np.isfinite(value) | ((value == np.inf) & (where in _INFINITY_ALLOWED))
-        if not np.all(finite):
-            raise UserError(f"{source}: {where} has a non-finite value")
-        if np.any((value != 0) & (np.abs(value) < sys.float_info.min)):
-            raise UserError(f"{source}: {where} has {_SUBNORMAL}")
-        return value
+        return _array(raw, default, where, source, joints)
+    return _scalar(raw, default, where, source)
+
+
+def _array(raw: Any, default: np.ndarray, where: str, source: str, joints: str = "") -> np.ndarray:
+    """``raw`` converted to a float array of the shape of ``default``."""
+    try:
+        is_number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)
+        if not isinstance(raw, list) or not _all_leaves(raw, is_number):
+            raise TypeError
+        value = np.array(raw, dtype=float)
+    except OverflowError:
+        raise UserError(f"{source}: {where} holds a number too large for a double") from None
+    except (TypeError, ValueError):
+        raise UserError(f"{source}: {where} must be {_shape_words(default.shape)} of numbers") \
+            from None
+    if value.shape != default.shape:
+        raise UserError(f"{source}: {where} must be {_shape_words(default.shape)}, "
+                        f"got shape {value.shape}{joints}")
+    finite = np.isfinite(value) | ((value == np.inf) & (where in _INFINITY_ALLOWED))
+    if not np.all(finite):
+        raise UserError(f"{source}: {where} has a non-finite value")
+    if np.any((value != 0) & (np.abs(value) < sys.float_info.min)):
+        raise UserError(f"{source}: {where} has {_SUBNORMAL}")
+    return value
+
+
+def _scalar(raw: Any, default: Any, where: str, source: str) -> Any:
+    """``raw`` converted to the type of the scalar ``default``."""
     if isinstance(default, bool):
         if not isinstance(raw, bool):
             raise UserError(f"{source}: {where} must be true or false, got {raw!r}")

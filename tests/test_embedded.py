@@ -139,8 +139,9 @@ REFERENCE_RULE_TORQUE_ATOL = 1e-6  # [N m], at r = 1
 ALLOWED_UNDEFINED = {f"{name}{suffix}" for name in ("sin", "cos", "tan", "sincos", "floor",
                                                     "fabs", "sqrt") for suffix in ("", "f")}
 #: A float build must not promote to double anywhere (soft-float double on a
-#: single-precision FPU): gcc says so where it would.
-NO_PROMOTION = {"double": [], "float": ["-Wdouble-promotion"]}
+#: single-precision FPU): gcc says so where it would. Neither build converts implicitly
+#: where a value could change (-Wconversion: the notch's coefficients, the casts).
+NO_PROMOTION = {"double": ["-Wconversion"], "float": ["-Wdouble-promotion", "-Wconversion"]}
 #: The Cortex-M4F build of `make embedded-arm`.
 CORTEX_M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Os",
               "-DISP_REAL_FLOAT"]
