@@ -186,8 +186,9 @@ class HardwareSettings:
     #: notch (``notch_frequency`` of a joint, continuous, in the plant); a number for
     #: every joint or a list of one per joint
     controller_notch_frequency: float | np.ndarray = setting(
-        0.0, unit="Hz", doc="the controller's notch on its torque command, per joint (a number: "
-        "every joint); below half the sample rate; 0: none",
+        0.0, unit="Hz", doc="the embedded controller's notch on its torque command (discrete, in "
+        "its C; not the gimbal file's drive notch), per joint (a number: every joint); below "
+        "half the sample rate; 0: none",
         limit=Limit(low=0.0, note="0: off"))
     controller_notch_width: float | np.ndarray = setting(
         0.5, unit="-", doc="its damping z, per joint (-3 dB at about f (1 +- z))", limit=POSITIVE)
