@@ -32,8 +32,13 @@ from scipy import signal
 
 from isp_codegen import cli
 from isp_codegen.board import embedded
-from isp_codegen.board.filters import (analog_notch, frequency_response, notch_coefficients,
-                                       notch_filter, prewarped_frequency)
+from isp_codegen.board.filters import (
+    analog_notch,
+    frequency_response,
+    notch_coefficients,
+    notch_filter,
+    prewarped_frequency,
+)
 from isp_codegen.board.hardware import simulate_hardware
 from isp_codegen.config import default_config, load_config
 from isp_codegen.errors import SimulationDiverged
@@ -336,3 +341,15 @@ def test_a_number_is_every_joints_and_a_list_is_per_joint(tmp_path):
     np.testing.assert_array_equal(frequency, [150.0, 0.0])
     np.testing.assert_array_equal(width, [0.5, 0.5])
     np.testing.assert_array_equal(depth, [0.2, 0.2])
+
+
+def test_a_sample_rate_below_twice_the_notch_does_not_hold():
+    """`isp sample-rate`'s probe at 100 Hz with the notch at 60 Hz (above its 50 Hz
+    Nyquist frequency): not flown, does not hold, says why."""
+    from isp_codegen.board.sample_rate import BASE_STEP, _probe
+
+    config = default_config()
+    hw = replace(config.hardware, controller_notch_frequency=60.0)
+    probe = _probe("pid", round(0.01 / BASE_STEP), hw, BoatMotion(), 0.1, config, None)
+    assert probe.rate_hz == pytest.approx(100.0, rel=1e-12)
+    assert not probe.holds and probe.pointing_max is None and probe.note == "notch above Nyquist"

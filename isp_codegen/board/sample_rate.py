@@ -64,7 +64,7 @@ def _probe(controller: str, every: int, hardware: HardwareSettings, motion, dura
     n = gimbal_model(gimbal).n
     if np.any(notch_settings(hardware, n, BASE_STEP)[0] >= 0.5 * rate):
         # The controller's notch cannot be sampled at this rate: the board would refuse it.
-        return Probe(rate, False, None, None, "the controller's notch is above Nyquist")
+        return Probe(rate, False, None, None, "notch above Nyquist")
     try:
         run = simulate_hardware(controller, motion, duration, config, step=BASE_STEP,
                                 log_every=LOG_EVERY, hardware=replace(hardware, sample_rate=rate),

@@ -90,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
         reference = continuous[r.controller]["mae"]
         for p in r.probes:
             if p.mae is None:
-                print(f"  {r.controller:5s} {r.sensors:13s} {p.rate_hz:9.1f} Hz  diverged")
+                print(f"  {r.controller:5s} {r.sensors:13s} {p.rate_hz:9.1f} Hz  "
+                      f"{p.note or 'diverged'}")
                 continue
             ratio = max(p.mae[a] / reference[a] for a in reference if reference[a] > 0)
             print(f"  {r.controller:5s} {r.sensors:13s} {p.rate_hz:9.1f} Hz  "
