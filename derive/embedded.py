@@ -90,6 +90,7 @@ import casadi as ca
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
+from isp_codegen.board.filters import c_init_lines, c_step_lines
 from isp_codegen.controllers import SMC_DEFAULTS, TABLE3_PID, TABLE3_SLIDING
 
 from .controllers import N_BREAKPOINTS, N_SETS, LawSpec, controller_laws
@@ -840,49 +841,18 @@ def _filter_lines(field: str, state: str, n: int) -> list[str]:
 def _notch_init_lines(n: int) -> list[str]:
     """init()'s coefficients of the notch on the torque command: the analog notch
     (s^2 + 2 d z w_n s + w_n^2) / (s^2 + 2 z w_n s + w_n^2) by the bilinear transform,
-    w_n prewarped at T_s (W = tan(pi f T_s)), so that its gain at f is d exactly
-    (``isp_codegen/board/filters.py`` has the same formulas, for the tools). Off (f = 0):
-    the identity, never used."""
-    return [
-        f"  for (i = 0; i < {n}; ++i) {{",
-        "    s->notch_b[i][0] = ISP_R(1);",
-        "    s->notch_b[i][1] = ISP_R(0);",
-        "    s->notch_b[i][2] = ISP_R(0);",
-        "    s->notch_a[i][0] = ISP_R(0);",
-        "    s->notch_a[i][1] = ISP_R(0);",
-        "    if (p->notch_frequency[i] > 0) {",
-        "      const isp_real w = ISP_TAN(ISP_PI * p->notch_frequency[i] * p->sample_time);",
-        "      const isp_real w2 = w * w;",
-        "      const isp_real zw = ISP_R(2) * p->notch_width[i] * w;",
-        "      const isp_real a0 = ISP_R(1) + zw + w2;",
-        "      s->notch_b[i][0] = (ISP_R(1) + p->notch_depth[i] * zw + w2) / a0;",
-        "      s->notch_b[i][1] = ISP_R(2) * (w2 - ISP_R(1)) / a0;",
-        "      s->notch_b[i][2] = (ISP_R(1) - p->notch_depth[i] * zw + w2) / a0;",
-        "      s->notch_a[i][0] = s->notch_b[i][1];",
-        "      s->notch_a[i][1] = (ISP_R(1) - zw + w2) / a0;",
-        "    }",
-        "    s->notch_z[i][0] = ISP_R(0);",
-        "    s->notch_z[i][1] = ISP_R(0);",
-        "  }"]
+    w_n prewarped at T_s (W = tan(pi f T_s)), so that its gain at f is d exactly. The
+    lines are ``isp_codegen/board/filters.py``'s, which the laws written in Python share
+    (a leaf of the run time, as ``isp_codegen.controllers`` is). Off (f = 0): the
+    identity, never used."""
+    return c_init_lines(n)
 
 
 def _notch_lines(n: int) -> list[str]:
-    """The step's notch on the law's torque, before the limit: on each joint the biquad
-    in transposed direct form II, started in steady state on the first command (its
-    output equals it). Off at notch_frequency = 0: tau as it was."""
-    return [
-        f"  for (i = 0; i < {n}; ++i) {{",
-        "    if (p->notch_frequency[i] > 0) {",
-        "      const isp_real x = tau[i];",
-        "      if (first) {",
-        "        s->notch_z[i][0] = (ISP_R(1) - s->notch_b[i][0]) * x;",
-        "        s->notch_z[i][1] = (s->notch_b[i][2] - s->notch_a[i][1]) * x;",
-        "      }",
-        "      tau[i] = s->notch_b[i][0] * x + s->notch_z[i][0];",
-        "      s->notch_z[i][0] = s->notch_b[i][1] * x - s->notch_a[i][0] * tau[i] + s->notch_z[i][1];",
-        "      s->notch_z[i][1] = s->notch_b[i][2] * x - s->notch_a[i][1] * tau[i];",
-        "    }",
-        "  }"]
+    """The step's notch on the law's torque, before the limit (``filters.c_step_lines``):
+    on each joint the biquad in transposed direct form II, started in steady state on
+    the first command. Off at notch_frequency = 0: tau as it was."""
+    return c_step_lines(n)
 
 
 def manifest(controllers: list[Controller]) -> dict:

@@ -15,7 +15,8 @@ controller_notch_frequency, _width, _depth; ``isp_codegen/board/filters.py``, th
   the mode: the hardware loop rings up at f_r = sqrt(k (1/J_m + 1/J_L)) / (2 pi) and
   diverges; with the controller's notch at f_r it flies, the torque at f_r cut by
   more than :data:`RESONANCE_DROP`.
-- Bad settings are one line, exit 2.
+- A law written in Python runs the same notch in its C and its twin.
+- Bad settings are one line, exit 2; a sample rate below 2 f_n does not hold.
 """
 from __future__ import annotations
 
@@ -353,3 +354,59 @@ def test_a_sample_rate_below_twice_the_notch_does_not_hold():
     probe = _probe("pid", round(0.01 / BASE_STEP), hw, BoatMotion(), 0.1, config, None)
     assert probe.rate_hz == pytest.approx(100.0, rel=1e-12)
     assert not probe.holds and probe.pointing_max is None and probe.note == "notch above Nyquist"
+
+
+# --- A law written in Python ------------------------------------------------------------
+
+RATE_DAMPER = '''
+from isp_codegen import law
+
+
+@law(params={"kd": 1.0})
+def rate_damper(x):
+    """tau = -kd (dq - dq_ref)"""
+    return -x.p.kd * (x.dq - x.dq_ref)
+'''
+
+
+def test_a_written_laws_c_runs_the_same_notch(tmp_path):
+    """A law tau = -kd (dq - dq_ref), embedded for the paper preset with `isp embed
+    --config` and the notch of :data:`NOTCH`: on a still base (dq_ref = 0) its C's torque
+    is the biquad of -kd dq, joint by joint, and the law's twin's with the same notch
+    (both to 1e-12 of the peak), in a build clean under -Wconversion."""
+    from isp_codegen.board.law_c import LawTwin
+    from isp_codegen.laws import load_law
+
+    law_file = tmp_path / "damper.py"
+    law_file.write_text(RATE_DAMPER)
+    name = load_law(f"{law_file}:rate_damper").name
+    config_file = tmp_path / "c.toml"
+    config_file.write_text(f"[simulation]\nstep = {SAMPLE_TIME!r}\n[{name}]\nkd = [1.0, 2.0, 3.0]\n"
+                           "[hardware]\n" + "".join(f"{k} = {v!r}\n" for k, v in NOTCH.items()))
+    out = tmp_path / "c"
+    assert cli.main(["embed", "--controller", f"{law_file}:rate_damper", "--config",
+                     str(config_file), "--out", str(out)]) == 0
+    exe = out / "replay"
+    proc = subprocess.run([_gcc(), *STRICT, "-O2", f"-I{out}", f'-DLAW_HEADER="isp_{name}.h"',
+                           f"-DLAW=isp_{name}", "-DN=3", str(Path(__file__).parent / "c" / "replay_law.c"),
+                           str(out / f"isp_{name}.c"), "-lm", "-o", str(exe)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    rng = np.random.default_rng(29)
+    dq = rng.standard_normal((300, 3))
+    inputs = np.hstack([np.zeros((300, 3)), dq, np.zeros((300, 9))])
+    text = "\n".join(" ".join(repr(float(v)) for v in row) for row in inputs) + "\n"
+    lines = subprocess.run([str(exe)], input=text, capture_output=True, text=True,
+                           check=True).stdout.splitlines()
+    tau = np.array([[float(v) for v in line.split()] for line in lines])[:, :3]
+    law = -dq * KD
+    expected = np.column_stack([notch_filter(law[:, i], *notch_coefficients(
+        *(NOTCH[key][i] for key in embedded.NOTCH_KEYS), 1 / SAMPLE_TIME)) for i in range(3)])
+    scale = float(np.abs(expected).max())
+    np.testing.assert_allclose(tau, expected, rtol=0, atol=DOUBLE_RTOL * scale)
+    model = gimbal_model("paper")
+    config = load_config(config_file, gimbal=model)
+    twin = LawTwin(name, model, config.params_of(name), SAMPLE_TIME,
+                   notch=tuple(NOTCH[key] for key in embedded.NOTCH_KEYS))
+    replayed = np.array([twin.step(*np.split(row, [3, 6, 9, 12])) for row in inputs])
+    np.testing.assert_allclose(replayed, expected, rtol=0, atol=DOUBLE_RTOL * scale)

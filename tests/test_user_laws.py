@@ -317,7 +317,8 @@ def test_embed_writes_strict_heap_free_c_that_replays_the_twin(law, law_file, un
         assert not kinds & set("BbDdCG"), symbols      # no mutable data, no heap
         undefined = {line.split()[-1] for line in symbols.splitlines() if " U " in line}
         assert not undefined - {"sin", "cos", "sincos", "sinf", "cosf", "sincosf", "floor",
-                                "floorf", "fmin", "fmax", "fminf", "fmaxf"}, undefined
+                                "floorf", "fmin", "fmax", "fminf", "fmaxf",
+                                "tan", "tanf"}, undefined   # tan: the notch's init()
     # Recorded inputs: a sampled run of the law on the boat, at the C's default T_s.
     sample = config.simulation.step
     run = simulate(name, motion_from_spec("boat", config), 0.3, config, gimbal=model,

@@ -54,7 +54,7 @@ from ..gimbal.gimbal_file import c_comment_safe
 from ..gimbal.gimbal_functions import derived_folder, tell
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..params import AfsmcParams, PidGains
-from .filters import notch_coefficients
+from .filters import notch_coefficients, twin_step
 
 if TYPE_CHECKING:
     from ..config import Config
@@ -488,16 +488,7 @@ class DiscreteController:
             offset += size
         if controller_info(self.controller).sliding:
             self.s = out[offset:offset + n]
-        tau = tau.copy()
-        for i, coefficients in enumerate(self.notch):  # the C's notch (_notch_lines)
-            if coefficients is None:
-                continue
-            (b0, b1, b2), (_, a1, a2) = coefficients
-            x, z = tau[i], self.notch_z[i]
-            if first:
-                z[0], z[1] = (1.0 - b0) * x, (b2 - a2) * x
-            tau[i] = b0 * x + z[0]
-            z[0], z[1] = b1 * x - a1 * tau[i] + z[1], b2 * x - a2 * tau[i]
+        tau = twin_step(tau, self.notch_z, self.notch, first)  # the C's notch
         limit = self.values["torque_limit"]
         return np.where(limit > 0, np.clip(tau, -limit, limit), tau)
 

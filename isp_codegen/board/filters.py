@@ -23,6 +23,10 @@ unity at DC and at Nyquist, stable for z > 0 and f_n < 1 / (2 T_s). The C
 (``derive/embedded.py``) computes these in ``init`` and runs the biquad in transposed
 direct form II, started in steady state on the first sample's command.
 
+The C's lines are here too (:func:`c_init_lines`, :func:`c_step_lines`), shared by the
+built-in controllers' derivation (``derive/embedded.py``) and the laws written in Python
+(``law_c.py``), so that both fly the same notch.
+
 A leaf: NumPy only, for the board, its twin and the analysis of the sampled loop.
 """
 from __future__ import annotations
@@ -111,3 +115,72 @@ def notch_filter(x, b, a) -> np.ndarray:
         z0 = b[1] * x[k] - a[1] * y[k] + z1
         z1 = b[2] * x[k] - a[2] * y[k]
     return y
+
+
+# --- The C ---------------------------------------------------------------------------
+# In the controller's parameter struct p: notch_frequency[n], notch_width[n],
+# notch_depth[n], sample_time; in its state struct s: notch_b[n][3], notch_a[n][2]
+# (a1, a2), notch_z[n][2]. ISP_R, ISP_TAN and ISP_PI are the file's macros (isp_real's
+# precision), ``i`` an int of the function, ``first`` nonzero at the first step.
+
+def c_init_lines(n: int) -> list[str]:
+    """init()'s lines: each joint's coefficients (the module's formulas, in this order of
+    operations, as :func:`notch_coefficients`), the identity where the notch is off, and
+    the memory cleared."""
+    return [
+        f"  for (i = 0; i < {n}; ++i) {{",
+        "    s->notch_b[i][0] = ISP_R(1);",
+        "    s->notch_b[i][1] = ISP_R(0);",
+        "    s->notch_b[i][2] = ISP_R(0);",
+        "    s->notch_a[i][0] = ISP_R(0);",
+        "    s->notch_a[i][1] = ISP_R(0);",
+        "    if (p->notch_frequency[i] > 0) {",
+        "      const isp_real w = ISP_TAN(ISP_PI * p->notch_frequency[i] * p->sample_time);",
+        "      const isp_real w2 = w * w;",
+        "      const isp_real zw = ISP_R(2) * p->notch_width[i] * w;",
+        "      const isp_real a0 = ISP_R(1) + zw + w2;",
+        "      s->notch_b[i][0] = (ISP_R(1) + p->notch_depth[i] * zw + w2) / a0;",
+        "      s->notch_b[i][1] = ISP_R(2) * (w2 - ISP_R(1)) / a0;",
+        "      s->notch_b[i][2] = (ISP_R(1) - p->notch_depth[i] * zw + w2) / a0;",
+        "      s->notch_a[i][0] = s->notch_b[i][1];",
+        "      s->notch_a[i][1] = (ISP_R(1) - zw + w2) / a0;",
+        "    }",
+        "    s->notch_z[i][0] = ISP_R(0);",
+        "    s->notch_z[i][1] = ISP_R(0);",
+        "  }"]
+
+
+def c_step_lines(n: int) -> list[str]:
+    """step()'s lines, on the law's torque tau[n] before the limit: each joint's biquad in
+    transposed direct form II, started in steady state on the first command (its output
+    equals it); tau as it was where the notch is off."""
+    return [
+        f"  for (i = 0; i < {n}; ++i) {{",
+        "    if (p->notch_frequency[i] > 0) {",
+        "      const isp_real x = tau[i];",
+        "      if (first) {",
+        "        s->notch_z[i][0] = (ISP_R(1) - s->notch_b[i][0]) * x;",
+        "        s->notch_z[i][1] = (s->notch_b[i][2] - s->notch_a[i][1]) * x;",
+        "      }",
+        "      tau[i] = s->notch_b[i][0] * x + s->notch_z[i][0];",
+        "      s->notch_z[i][0] = s->notch_b[i][1] * x - s->notch_a[i][0] * tau[i] + s->notch_z[i][1];",
+        "      s->notch_z[i][1] = s->notch_b[i][2] * x - s->notch_a[i][1] * tau[i];",
+        "    }",
+        "  }"]
+
+
+def twin_step(tau: np.ndarray, memory: np.ndarray, coefficients: list, first: bool) -> np.ndarray:
+    """:func:`c_step_lines` in NumPy: ``tau`` (n,) through each joint's biquad
+    (``coefficients[i]``: (b, a) of :func:`notch_coefficients`, None: off), ``memory``
+    (n, 2) updated in place; returns the filtered torque (a new array)."""
+    tau = np.array(tau, dtype=float)
+    for i, pair in enumerate(coefficients):
+        if pair is None:
+            continue
+        (b0, b1, b2), (_, a1, a2) = pair
+        x, z = tau[i], memory[i]
+        if first:
+            z[0], z[1] = (1.0 - b0) * x, (b2 - a2) * x
+        tau[i] = b0 * x + z[0]
+        z[0], z[1] = b1 * x - a1 * tau[i] + z[1], b2 * x - a2 * tau[i]
+    return tau

@@ -182,14 +182,15 @@ def controller_values(spec: RunSpec, sample_time: float, limit: np.ndarray,
     filter (PID's on de, the sliding laws' on s) and its notch on the torque command
     from ``hw`` (None: off)."""
     info = controller_info(spec.controller)
+    notch = None if hw is None else embedded.notch_settings(hw, model.n, sample_time)
     if info.written:
         from .law_c import parameter_values
 
-        return parameter_values(info.user_law, spec.law_params, model.n, sample_time, limit)
+        return parameter_values(info.user_law, spec.law_params, model.n, sample_time, limit,
+                                notch=notch)
     return embedded.parameter_values(
         spec.controller, spec.law_params, sample_time, limit, gimbal=model,
-        filter_hz=0.0 if hw is None else filter_hz(spec.controller, hw),
-        notch=None if hw is None else embedded.notch_settings(hw, model.n, sample_time))
+        filter_hz=0.0 if hw is None else filter_hz(spec.controller, hw), notch=notch)
 
 
 def filter_hz(controller: str, hw: HardwareSettings) -> float:
@@ -446,10 +447,6 @@ def hardware_spec(controller: str, config: Config | None, duration: float, *,
     if controller_info(controller).written and (hw.derivative_filter or hw.sliding_filter):
         raise UserError(f"hardware.derivative_filter and hardware.sliding_filter are filters "
                         f"of the built-in controllers' C; the law {controller} has neither")
-    if controller_info(controller).written and np.any(
-            np.asarray(hw.controller_notch_frequency, dtype=float) > 0):
-        raise UserError(f"hardware.controller_notch_frequency is a notch of the built-in "
-                        f"controllers' C; the law {controller} has none")
     if hw.stabilization == "direct" and controller_info(controller).written:
         raise UserError(f'hardware.stabilization = "direct" flies the built-in controllers '
                         f"(their law reads the pointing and rate errors alone); the law "

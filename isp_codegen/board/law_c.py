@@ -11,7 +11,8 @@ with the same discrete rules as the built-in controllers (``derive/embedded.py``
 2. the law, given the reference nearest the measured angles (q - wrap(q - q_ref):
    the same angles up to whole turns, where the line-of-sight rates are the same, so
    that the law's error q - q_ref is the wrapped one);
-3. the torque limited to +-torque_limit (0: none);
+3. the controller's notch on the torque where ``notch_frequency`` > 0 (the built-ins'
+   biquad, ``filters``), then the torque limited to +-torque_limit (0: none);
 4. the law's states by forward Euler over T_s, and t += T_s, as the simulator's
    sampled controller advances them.
 
@@ -48,7 +49,8 @@ from ..errors import UserError
 from ..gimbal.gimbal_model import GimbalModel
 from ..laws import Law, LawParams
 from ..loop.law_inputs import LawInputs, evaluate
-from .embedded import wrap_angle
+from .embedded import NOTCH_FIELDS, NOTCH_OFF, wrap_angle
+from .filters import c_init_lines, c_step_lines, notch_coefficients, twin_step
 
 #: The C of each unary operation of CasADi's expression graphs, on its argument {0}.
 _UNARY = {
@@ -179,9 +181,12 @@ def law_functions(law: Law, gimbal: GimbalModel) -> LawFunctions:
 
 
 def parameter_values(law: Law, law_params: LawParams, n: int, sample_time: float,
-                     torque_limit=None, q_ref0=None, hold_initial: bool = True) -> dict:
+                     torque_limit=None, q_ref0=None, hold_initial: bool = True,
+                     notch=None) -> dict:
     """Every field of ``isp_<law>_params``: the law's parameters, T_s [s], the torque
-    limit [N m] (inf or 0: none), q_ref0 [rad] and hold_initial."""
+    limit [N m] (inf or 0: none), q_ref0 [rad], hold_initial and the notch on the torque
+    command (frequency [Hz], width, depth), each a number or (n,), as
+    ``embedded.parameter_values`` takes it (None: off)."""
     values = {"sample_time": np.array(float(sample_time))}
     values.update({name: np.asarray(getattr(law_params, name), dtype=float).reshape(n)
                    for name in law.params})
@@ -189,11 +194,14 @@ def parameter_values(law: Law, law_params: LawParams, n: int, sample_time: float
     values["torque_limit"] = np.where(np.isfinite(limit), limit, 0.0)
     values["q_ref0"] = np.zeros(n) if q_ref0 is None else np.asarray(q_ref0, dtype=float)
     values["hold_initial"] = np.array(1.0 if hold_initial else 0.0)
+    for name, value in zip(NOTCH_FIELDS, NOTCH_OFF if notch is None else notch):
+        values[name] = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
     return values
 
 
 def sources(controller: str, gimbal: GimbalModel, law_params: LawParams,
-            sample_time: float, torque_limit=None, note: str = "") -> dict[str, str]:
+            sample_time: float, torque_limit=None, note: str = "",
+            notch=None) -> dict[str, str]:
     """``{isp_<law>.h: text, isp_<law>.c: text}`` for the written law ``controller`` on
     ``gimbal``, its ``default_params`` filled with these values (``note`` says whence)."""
     law = controller_info(controller).user_law
@@ -205,7 +213,7 @@ def sources(controller: str, gimbal: GimbalModel, law_params: LawParams,
                         f"C's macros are upper case: rename one")
     functions = law_functions(law, gimbal)
     prefix = f"isp_{law.name}"
-    values = parameter_values(law, law_params, n, sample_time, torque_limit)
+    values = parameter_values(law, law_params, n, sample_time, torque_limit, notch=notch)
     header = _header(law, gimbal, prefix, functions.reads)
     source = _source(law, gimbal, prefix, functions, values, note)
     return {f"{prefix}.h": header, f"{prefix}.c": source}
@@ -267,6 +275,9 @@ typedef struct {{
   isp_real torque_limit[{n}];  /* [N m] |tau_i| <= torque_limit_i; 0: no limit on that axis */
   isp_real q_ref0[{n}];  /* [rad] the reference at the first call when hold_initial is 0 */
   int hold_initial;  /* 1: the first call takes the measured angles as the reference */
+  isp_real notch_frequency[{n}];  /* [Hz] a notch on the torque command (filters.py); 0: none */
+  isp_real notch_width[{n}];  /* [-] its damping z */
+  isp_real notch_depth[{n}];  /* [-] its gain at notch_frequency */
 }} {prefix}_params;
 
 typedef struct {{
@@ -277,6 +288,9 @@ typedef struct {{
   int started;  /* 0 until the first call of step() */
   isp_real t;  /* [s] time since the first call */
 {states}
+  isp_real notch_b[{n}][3];  /* the notch's numerator (init() from notch_*, sample_time) */
+  isp_real notch_a[{n}][2];  /* its denominator [a1, a2] */
+  isp_real notch_z[{n}][2];  /* [N m] its memory (transposed direct form II) */
 }} {prefix}_state;
 
 void {prefix}_default_params({prefix}_params *p);
@@ -322,6 +336,9 @@ def _source(law: Law, gimbal: GimbalModel, prefix: str, functions: LawFunctions,
     for name in (*law.params, "torque_limit", "q_ref0"):
         defaults += [f"  p->{name}[{k}] = {_literal(v)};" for k, v in enumerate(values[name])]
     defaults.append(f"  p->hold_initial = {int(values['hold_initial'])};")
+    for name in NOTCH_FIELDS:
+        defaults += [f"  p->{name}[{k}] = {_literal(v)};" for k, v in enumerate(values[name])]
+    notch_init, notch_step = "\n".join(c_init_lines(n)), "\n".join(c_step_lines(n))
     wrapped = textwrap.wrap(_comment(f"Defaults: {note or 'the law declared defaults'}."), 84)
     init_states = "\n".join(f"  s->{name}[{k}] = {_literal(v)};"
                             for name, value in law.per_joint("states", n).items()
@@ -371,6 +388,7 @@ void {prefix}_init({prefix}_state *s, const {prefix}_params *p) {{
   s->started = 0;
   s->t = ISP_R(0);
 {init_states}
+{notch_init}
 }}
 
 void {prefix}_set_reference({prefix}_state *s, const isp_real q_ref[{n}]) {{
@@ -386,6 +404,7 @@ void {prefix}_step({prefix}_state *s, const {prefix}_params *p, const isp_real q
     const isp_real specific_force[3], isp_real tau[{n}]) {{
   isp_real q_pred[{n}], dq_pred[{n}], ddq_pred[{n}], q_near[{n}];
   isp_real rates[{max(len(states), 1)}];
+  const int first = !s->started;
   int i;
   if (!s->started) {{
     for (i = 0; i < {n}; ++i) {{
@@ -409,6 +428,7 @@ void {prefix}_step({prefix}_state *s, const {prefix}_params *p, const isp_real q
   /* The reference nearest the measured angles: the law's error is the wrapped one. */
   for (i = 0; i < {n}; ++i) q_near[i] = q[i] - {prefix}_wrap(q[i] - s->q_ref[i]);
   {prefix}_law(p, s, q, dq, q_near, w, dw, specific_force, tau, rates);
+{notch_step}
   for (i = 0; i < {n}; ++i) {{
     const isp_real limit = p->torque_limit[i];
     if (limit > 0) tau[i] = tau[i] > limit ? limit : (tau[i] < -limit ? -limit : tau[i]);
@@ -433,12 +453,15 @@ class LawTwin:
     """
 
     def __init__(self, controller: str, gimbal: GimbalModel, law_params: LawParams,
-                 sample_time: float, torque_limit=None, q_ref0=None, hold_initial: bool = True):
+                 sample_time: float, torque_limit=None, q_ref0=None, hold_initial: bool = True,
+                 notch=None):
         self.law = controller_info(controller).user_law
         self.n = gimbal.n
         self.functions = law_functions(self.law, gimbal)
         self.values = parameter_values(self.law, law_params, self.n, sample_time, torque_limit,
-                                       q_ref0, hold_initial)
+                                       q_ref0, hold_initial, notch)
+        self.notch = [None if f <= 0 else notch_coefficients(f, z, d, 1.0 / sample_time)
+                      for f, z, d in zip(*(self.values[name] for name in NOTCH_FIELDS))]
         self.params = np.concatenate([self.values[name] for name in self.law.params]) \
             if self.law.params else np.zeros(0)
         self.reset()
@@ -448,6 +471,7 @@ class LawTwin:
         self.q_ref, self.carry = self.values["q_ref0"].copy(), np.zeros(n)
         self.dq_ref, self.ddq_ref = np.zeros(n), np.zeros(n)
         self.started, self.t = False, 0.0
+        self.notch_z = np.zeros((n, 2))
         initial = self.law.per_joint("states", n)
         self.states = np.concatenate(list(initial.values())) if initial else np.zeros(0)
 
@@ -459,6 +483,7 @@ class LawTwin:
         """One sample (see the C's step); returns tau [N m], shape (n,)."""
         q, dq, w, dw, force = (np.asarray(v, dtype=float) for v in (q, dq, w, dw, specific_force))
         T = float(self.values["sample_time"])
+        first = not self.started
         if not self.started:
             if self.values["hold_initial"] != 0:
                 self.q_ref = wrap_angle(q)
@@ -474,7 +499,7 @@ class LawTwin:
         q_near = q - wrap_angle(q - self.q_ref)
         tau, rates = self.functions.law(q, dq, q_near, self.dq_ref, self.ddq_ref, w, dw, force,
                                         self.t, self.states, self.params)
-        tau = np.array(tau).ravel()
+        tau = twin_step(np.array(tau).ravel(), self.notch_z, self.notch, first)
         limit = self.values["torque_limit"]
         tau = np.where(limit > 0, np.clip(tau, -limit, limit), tau)
         self.states = self.states + T * np.array(rates).ravel()
@@ -488,21 +513,20 @@ def copy_law_sources(controller: str, out_dir, gimbal: GimbalModel,
     ``[<law>]`` parameters, sample period and torque limit; None: the law's declared
     defaults at the default step, no limit)."""
     from ..config import default_config
-    from .embedded import check_out_dir, config_sample_time, write_sources
+    from .embedded import check_out_dir, config_sample_time, notch_settings, write_sources
 
     check_out_dir(out_dir)
     given = config is not None
     config = config if given else default_config(gimbal)
-    if np.any(np.asarray(config.hardware.controller_notch_frequency, dtype=float) > 0):
-        raise UserError(f"hardware.controller_notch_frequency is a notch of the built-in "
-                        f"controllers' C; the law {controller} has none")
     sample_time, origin = config_sample_time(config)
     note = (f"{config_source}: [{controller}] for the gimbal {gimbal.name!r}, T_s = "
-            f"{sample_time:g} s ({origin}), [simulation] torque_limit (0: none), hold_initial = 1"
+            f"{sample_time:g} s ({origin}), [simulation] torque_limit (0: none), [hardware]'s "
+            f"controller notch, hold_initial = 1"
             if given else f"the law's declared parameters, T_s = {sample_time:g} s ({origin}), "
-                          f"no torque limit, hold_initial = 1")
+                          f"no torque limit, no notch, hold_initial = 1")
+    notch = notch_settings(config.hardware, gimbal.n, sample_time) if given else None
     texts = sources(controller, gimbal, config.params_of(controller), sample_time,
-                    config.simulation.torque_limit if given else None, note)
+                    config.simulation.torque_limit if given else None, note, notch)
     return write_sources(texts, out_dir)
 
 
@@ -512,9 +536,10 @@ def manifest(law: Law, n: int) -> dict[str, list[dict]]:
     real = lambda name, shape=(n,): {"name": name, "shape": list(shape), "ctype": "isp_real"}
     integer = lambda name: {"name": name, "shape": [], "ctype": "int"}
     params = [real("sample_time", ()), *(real(name) for name in law.params), real("torque_limit"),
-              real("q_ref0"), integer("hold_initial")]
+              real("q_ref0"), integer("hold_initial"), *(real(name) for name in NOTCH_FIELDS)]
     state = [real("q_ref"), real("q_ref_carry"), real("dq_ref"), real("ddq_ref"),
-             integer("started"), real("t", ()), *(real(name) for name in law.states)]
+             integer("started"), real("t", ()), *(real(name) for name in law.states),
+             real("notch_b", (n, 3)), real("notch_a", (n, 2)), real("notch_z", (n, 2))]
     return {"params": params, "state": state}
 
 
