@@ -410,3 +410,27 @@ def test_a_written_laws_c_runs_the_same_notch(tmp_path):
                    notch=tuple(NOTCH[key] for key in embedded.NOTCH_KEYS))
     replayed = np.array([twin.step(*np.split(row, [3, 6, 9, 12])) for row in inputs])
     np.testing.assert_allclose(replayed, expected, rtol=0, atol=DOUBLE_RTOL * scale)
+
+
+#: The hardware loop's C against the twin on the logged measurements: rounding (as
+#: tests/test_sensors_filters.py's bound).
+HARDWARE_TWIN_RTOL = 1e-10
+
+
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler")
+def test_the_hardware_loop_flies_the_notch_of_the_config():
+    """[hardware] with the notch of :data:`NOTCH`, ideal sensors at the step rate, from
+    rest on the boat: each sample's commanded torque is the twin's with that notch on the
+    run's own q, dq, w, and not the twin's without it."""
+    config = default_config()
+    config = replace(config, simulation=replace(config.simulation, start="rest"),
+                     hardware=replace(config.hardware, **NOTCH))
+    run = simulate_hardware("pid", BoatMotion(), 0.1, config, step=SAMPLE_TIME, log_every=1)
+    notch = tuple(NOTCH[key] for key in embedded.NOTCH_KEYS)
+    tau = run.extras["tau_command"]
+    for given, close in ((notch, True), (None, False)):
+        twin = embedded.DiscreteController("pid", config.pid, SAMPLE_TIME, notch=given)
+        expected = np.array([twin.step(run.q[k], run.dq[k], run.w[k]) for k in range(len(run.t))])
+        scale = float(np.abs(expected).max())
+        miss = float(np.abs(tau - expected).max())
+        assert (miss <= HARDWARE_TWIN_RTOL * scale) == close, (miss, scale)
