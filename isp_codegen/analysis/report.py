@@ -4,6 +4,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from ..controllers import controller_info
 from .equivalent import equivalent_gains
 from .linearize import OPERATING_POINT, linearize, run_spec
@@ -20,7 +22,7 @@ def _pair(z: complex) -> list[float]:
 
 
 def analyze_controller(controller: str, config, plant: str | None = None,
-                       gimbal=None) -> dict[str, Any]:
+                       gimbal=None, hardware: bool = False) -> dict[str, Any]:
     """The linear analysis of ``controller`` with ``config``'s gains on ``gimbal``.
 
     Parameters
@@ -29,6 +31,8 @@ def analyze_controller(controller: str, config, plant: str | None = None,
     config : Config made for ``gimbal`` (its bodies on the paper preset, gains, options)
     plant : "full" or "simplified" (the paper preset only); None: the config's
     gimbal : GimbalModel, a preset's name or a gimbal file; None: the paper preset
+    hardware : also the margins with ``config``'s ``[hardware]`` board in the loop
+        (``hardware_margins``: its delay, sensor lags and the controller's filters)
 
     Returns
     -------
@@ -41,7 +45,9 @@ def analyze_controller(controller: str, config, plant: str | None = None,
         applies to how ``isp simulate`` flies it by default: the sample period
         for smc, which is sampled at 1/step, the RK4 step otherwise),
         ``margins`` per joint, and for afsmc and smc ``equivalent_gains`` per
-        joint; every per-joint figure keyed by the gimbal's joint names.
+        joint; ``zero_pole_states`` (the states the poles at 0 live on); with
+        ``hardware``, ``hardware_margins``; every per-joint figure keyed by the
+        gimbal's joint names.
     """
     spec = run_spec(controller, config, gimbal, plant)
     linear = linearize(spec)
@@ -63,10 +69,60 @@ def analyze_controller(controller: str, config, plant: str | None = None,
     }
     if controller_info(controller).sliding:
         out["equivalent_gains"] = equivalent_gains(controller, spec.law_params, linear.joints)
+    out["zero_pole_states"] = zero_pole_states(linear)
+    if hardware:
+        out["hardware_margins"] = board_margins(spec, linear, config, out["margins"])
     modes = structural_modes(spec, out["margins"])
     if modes:   # only a gimbal with a two-mass joint (``loop.plant_elements``)
         out["structural_modes"] = modes
     return out
+
+
+#: A pole this close to 0 [rad/s] is one at 0 (as the text counts them).
+ZERO_POLE_RAD_S = 1e-9
+#: A state carries a pole at 0 when its weight in their left invariant subspace (the
+#: norm of its row of an orthonormal basis) is above this.
+ZERO_POLE_WEIGHT = 1e-6
+#: What the states that carry poles at 0 are, for the text (the names before "[").
+STATE_MEANINGS = {"q_ref": "the reference", "sigma": "the adaptive gains",
+                  "f": "the adaptive gains", "integral": "the PID integral",
+                  "q": "the joint angles", "dq": "the joint rates"}
+
+
+def zero_pole_states(linear) -> list[str]:
+    """The states the poles at 0 live on: those with weight in the left invariant
+    subspace of A's eigenvalues at 0 (w^T A = 0 and its Jordan chains: the states whose
+    own value nothing in the loop pulls back; a frozen state or the reference on a still
+    base, a free joint's angle and rate, a state of a plant element that drifts)."""
+    from scipy.linalg import schur
+
+    if linear.A.size == 0:
+        return []
+    _, basis, count = schur(linear.A.T, output="complex",
+                            sort=lambda z: abs(z) <= ZERO_POLE_RAD_S)
+    if count == 0:
+        return []
+    weight = np.linalg.norm(basis[:, :count], axis=1)
+    return [name for name, w in zip(linear.state_names, weight) if w > ZERO_POLE_WEIGHT]
+
+
+def _zero_pole_text(states: list[str]) -> str:
+    """"q_ref, sigma, f: the reference, the adaptive gains" from the states' names."""
+    bases = list(dict.fromkeys(n.split("[")[0] for n in states))
+    meanings = list(dict.fromkeys(STATE_MEANINGS.get(b, b) for b in bases))
+    return f"{', '.join(bases)}: {', '.join(meanings)}"
+
+
+def board_margins(spec, linear, config, margins: dict[str, Any]) -> dict[str, Any]:
+    """``hardware_margins`` of the run's loop with ``config``'s ``[hardware]`` board, at
+    its sample period (the plant's step at ``sample_rate`` 0)."""
+    from ..loop.loops import closed_loop
+    from .hardware_margins import hardware_margins, sample_period
+
+    loop = closed_loop(spec.controller, spec.plant, False, spec.gimbal_model)
+    period = sample_period(config, spec.step)
+    return hardware_margins(linear, tuple(loop.law_state_names), config.hardware,
+                            spec.controller, period, margins)
 
 
 def structural_modes(spec, margins: dict[str, Any]) -> dict[str, Any]:
@@ -94,7 +150,7 @@ class Analysis(dict):
 
 
 def analyze(controllers=None, config=None, plant: str | None = None,
-            gimbal=None) -> Analysis:
+            gimbal=None, hardware: bool = False) -> Analysis:
     """The linear analysis of `isp analyze`: the gimbal, the operating point and each
     controller's analysis (``analyze_controller``).
 
@@ -104,6 +160,7 @@ def analyze(controllers=None, config=None, plant: str | None = None,
     config : a Config made for ``gimbal`` (None: its defaults).
     plant : "full" or "simplified"; None: the config's.
     gimbal : a preset's name, a gimbal file or a ``GimbalModel``; None: the paper's.
+    hardware : also each controller's ``hardware_margins`` (``config``'s [hardware]).
     """
     from ..config import default_config
     from ..gimbal.gimbal_model import gimbal_model
@@ -114,12 +171,32 @@ def analyze(controllers=None, config=None, plant: str | None = None,
     controllers = list(CONTROLLERS) if controllers is None else list(controllers)
     return Analysis({"gimbal": model.describe(), "joints": list(model.joints),
                      "operating_point": OPERATING_POINT,
-                     "controllers": {c: analyze_controller(c, config, plant, model)
+                     "controllers": {c: analyze_controller(c, config, plant, model, hardware)
                                      for c in controllers}})
 
 
 def _fmt(value, spec: str = ".4g") -> str:
     return "-" if value is None else format(value, spec)
+
+
+def _board_lines(board: dict[str, Any], width: int) -> list[str]:
+    """The margins with the board, each beside the continuous loop's (in brackets)."""
+    gain = lambda v: "inf" if v is None else f"{v:.3g} dB"   # noqa: E731
+    lines = [f"  margins with the board ({board['sample_rate_hz']:.5g} Hz, delay "
+             f"{board['delay_s']:.4g} s with the hold's half sample; without it in brackets):"]
+    for joint, m in board["joints"].items():
+        w, o = m["with"], m["without"]
+        lines.append(f"    {joint:{width}s} gain {gain(w['gain_db']):>9s} ({gain(o['gain_db'])})"
+                     f"   phase {_fmt(w['phase_deg'], '.3g'):>5s} deg ({_fmt(o['phase_deg'], '.3g')})"
+                     f"   crossover {_fmt(w['crossover_hz'], '.4g')} Hz "
+                     f"({_fmt(o['crossover_hz'], '.4g')})   delay margin "
+                     f"{_fmt(w['delay_margin_s'], '.3g')} s ({_fmt(o['delay_margin_s'], '.3g')})")
+        if m["phase_cost_deg"]:
+            lines.append(f"    {'':{width}s} phase at crossover: " + ", ".join(
+                f"{name} {deg:+.3g} deg" for name, deg in m["phase_cost_deg"].items()))
+    if board["outside"]:
+        lines.append(f"    outside the loop on a still base: {', '.join(board['outside'])}")
+    return lines
 
 
 def format_analysis(payload: dict[str, Any]) -> str:
@@ -134,9 +211,8 @@ def format_analysis(payload: dict[str, Any]) -> str:
         lines.append(f"{name} ({c['plant']} plant)")
         lines.append("  poles [rad/s]: " + ", ".join(
             f"{z.real:.4g}" if abs(z.imag) < 1e-9 else f"{z.real:.4g}{z.imag:+.4g}j"
-            for z in moving) + (f"; and {len(c['poles']) - len(moving)} at 0 (states that "
-                                f"stand still on a still base: the reference"
-                                f"{', the adaptive gains' if c['frozen_states'] else ''})"
+            for z in moving) + (f"; and {len(c['poles']) - len(moving)} at 0 (on "
+                                f"{_zero_pole_text(c.get('zero_pole_states', []))})"
                                 if len(moving) < len(c["poles"]) else ""))
         lines.append(f"  fastest pole {c['fastest_pole_rad_s']:.4g} rad/s: largest stable RK4 "
                      f"step {_fmt(c['max_stable_rk4_step_s'])} s; sampled with zero-order hold: "
@@ -147,6 +223,8 @@ def format_analysis(payload: dict[str, Any]) -> str:
             lines.append(f"    {joint:{width}s} gain {gain:>10s}   phase "
                          f"{_fmt(m['phase_deg'], '.3g'):>5s} deg"
                          f"   crossover {_fmt(m['crossover_hz'], '.4g')} Hz")
+        if "hardware_margins" in c:
+            lines += _board_lines(c["hardware_margins"], width)
         if "equivalent_gains" in c:
             lines.append("  equivalent linear gains at s = 0:")
             for joint, g in c["equivalent_gains"].items():

@@ -19,6 +19,10 @@ def add_parser(subparsers) -> None:
                    help="full (default) or simplified plant")
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--hardware", action="store_true",
+                   help="also the margins with the config's [hardware] board in the loop: its "
+                        "sample rate and computation delay, sensor lags and the controller's "
+                        "filters")
     add_gimbal_argument(p)
     p.set_defaults(run=run)
 
@@ -28,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
 
     gimbal, config = gimbal_and_config(args)
     controllers = [args.controller] if args.controller else list(CONTROLLERS)
-    analysis = analyze(controllers, config, args.plant, gimbal)
+    analysis = analyze(controllers, config, args.plant, gimbal, hardware=args.hardware)
     if args.json:
         sys.stdout.write(json.dumps(analysis.to_json(), indent=2, allow_nan=False) + "\n")
     else:
