@@ -78,6 +78,8 @@ SENSOR_DAMPING = 1.0 / math.sqrt(2.0)
 GRID_PER_DECADE = 400
 GRID_LOWEST_RAD_S = 1e-3
 BRENT_XTOL = 1e-14
+RESONANCE_POINTS = 161
+RESONANCE_WIDTHS = 20.0
 #: The split of the loop into plant and controller is exact: the couplings it drops
 #: (the plant reading a controller state other than through tau, the controller a plant
 #: state other than q and dq) are zero to this, relative to the largest entry.
@@ -311,14 +313,20 @@ def loop_response(split: LoopSplit, elements: list[Element], joint: int,
 
 
 def frequency_grid(split: LoopSplit, highest: float) -> np.ndarray:
-    """Log-spaced w [rad/s] from ``GRID_LOWEST_RAD_S`` to ``highest``, with each pole's
-    resonance |Im p| and 0.1 % either side added, so a lightly damped peak is not stepped over."""
+    """Log-spaced w [rad/s] from ``GRID_LOWEST_RAD_S`` to ``highest``, and about each
+    lightly damped pole p (|Re p| < |Im p|) ``RESONANCE_POINTS`` more across
+    |Im p| +- ``RESONANCE_WIDTHS`` |Re p| (its peak's half-power width is 2 |Re p|), so a
+    narrow peak's two crossings are not stepped over."""
     decades = math.log10(highest / GRID_LOWEST_RAD_S)
-    w = np.logspace(math.log10(GRID_LOWEST_RAD_S), math.log10(highest),
-                    max(2, int(math.ceil(decades * GRID_PER_DECADE)) + 1))
-    peaks = np.abs(split.poles.imag)
-    peaks = peaks[(peaks > GRID_LOWEST_RAD_S) & (peaks < highest)]
-    return np.unique(np.concatenate([w, peaks, peaks * 0.999, peaks * 1.001]))
+    parts = [np.logspace(math.log10(GRID_LOWEST_RAD_S), math.log10(highest),
+                         max(2, int(math.ceil(decades * GRID_PER_DECADE)) + 1))]
+    for p in split.poles:
+        wn, width = abs(p.imag), max(abs(p.real), 1e-9 * abs(p.imag))
+        if GRID_LOWEST_RAD_S < wn < highest and width < wn:
+            parts.append(wn + width * np.linspace(-RESONANCE_WIDTHS, RESONANCE_WIDTHS,
+                                                  RESONANCE_POINTS))
+    w = np.unique(np.concatenate(parts))
+    return w[(w >= GRID_LOWEST_RAD_S) & (w <= highest)]
 
 
 def grid_margins(response: Callable[[np.ndarray], np.ndarray],

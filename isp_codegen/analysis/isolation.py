@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from ..config import Config, SineSettings
+from ..errors import UserError
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
 from ..motion import SineMotion
 from .linearize import (
@@ -72,10 +73,28 @@ SAMPLES_PER_PERIOD = 40
 _ZERO_POLE = 1e-9
 
 
-def default_frequencies(per_decade: int = PER_DECADE) -> np.ndarray:
-    """LOW_HZ to HIGH_HZ, ``per_decade`` frequencies a decade, both ends included [Hz]."""
-    count = int(round(per_decade * math.log10(HIGH_HZ / LOW_HZ))) + 1
-    return np.logspace(math.log10(LOW_HZ), math.log10(HIGH_HZ), count)
+def default_frequencies(per_decade: int = PER_DECADE, low: float = LOW_HZ,
+                        high: float = HIGH_HZ) -> np.ndarray:
+    """``low`` to ``high`` [Hz] (default LOW_HZ to HIGH_HZ), ``per_decade`` frequencies a
+    decade (at least the two ends), both ends included [Hz]."""
+    count = max(2, int(round(per_decade * math.log10(high / low))) + 1)
+    return np.logspace(math.log10(low), math.log10(high), count)
+
+
+def check_band(low: float, high: float, step: float) -> None:
+    """The sweep's band [Hz]: positive, ``low`` < ``high``, and ``high`` below the Nyquist
+    frequency 1 / (2 ``step``) of the plant's step [s]; a ``UserError`` naming the flag."""
+    if not (math.isfinite(low) and low > 0):
+        raise UserError(f"--min-frequency must be a positive frequency in Hz, got {low:g}")
+    if not (math.isfinite(high) and high > 0):
+        raise UserError(f"--max-frequency must be a positive frequency in Hz, got {high:g}")
+    if not low < high:
+        raise UserError(f"--min-frequency {low:g} Hz must be below --max-frequency {high:g} Hz")
+    nyquist = 0.5 / step
+    if not high < nyquist:
+        raise UserError(f"--max-frequency {high:g} Hz must be below the step's Nyquist "
+                        f"frequency 1 / (2 x {step:g} s) = {nyquist:g} Hz: use a smaller "
+                        f"[simulation] step")
 
 
 def fundamental(t: np.ndarray, x: np.ndarray, frequency: float) -> np.ndarray:
@@ -354,7 +373,8 @@ class Isolation(dict):
 def isolation(controllers=None, config: Config | None = None, *,
               gimbal: GimbalModel | str | None = None, per_decade: int = PER_DECADE,
               amplitude: float = AMPLITUDE, periods: int = PERIODS,
-              progress: Callable[[str], None] | None = None) -> Isolation:
+              progress: Callable[[str], None] | None = None,
+              min_frequency: float = LOW_HZ, max_frequency: float = HIGH_HZ) -> Isolation:
     """Disturbance rejection against frequency on ``gimbal`` (``isolation_payload`` at
     :func:`default_frequencies`), as an :class:`Isolation`.
 
@@ -362,9 +382,11 @@ def isolation(controllers=None, config: Config | None = None, *,
     ----------
     controllers : names (default: every controller).
     config : a Config made for ``gimbal`` (None: its defaults).
-    per_decade : frequencies per decade from 0.05 to 50 Hz.
+    per_decade : frequencies per decade from ``min_frequency`` to ``max_frequency``.
     amplitude : the base rate's amplitude [rad/s].
     periods : periods fitted at each frequency.
+    min_frequency, max_frequency : the sweep's band [Hz] (default 0.05 to 50 Hz; checked
+        by :func:`check_band` against the config's step).
     """
     from ..config import default_config
     from ..params import CONTROLLERS
@@ -372,5 +394,7 @@ def isolation(controllers=None, config: Config | None = None, *,
     model = gimbal_model(gimbal)
     config = config if config is not None else default_config(model)
     controllers = list(CONTROLLERS) if controllers is None else list(controllers)
-    return Isolation(isolation_payload(controllers, config, default_frequencies(per_decade),
+    check_band(min_frequency, max_frequency, config.simulation.step)
+    frequencies = default_frequencies(per_decade, min_frequency, max_frequency)
+    return Isolation(isolation_payload(controllers, config, frequencies,
                                        amplitude, periods, progress=progress, gimbal=model))

@@ -80,30 +80,40 @@ def analyze_controller(controller: str, config, plant: str | None = None,
 
 #: A pole this close to 0 [rad/s] is one at 0 (as the text counts them).
 ZERO_POLE_RAD_S = 1e-9
-#: A state carries a pole at 0 when its weight in their left invariant subspace (the
-#: norm of its row of an orthonormal basis) is above this.
-ZERO_POLE_WEIGHT = 1e-6
 #: What the states that carry poles at 0 are, for the text (the names before "[").
 STATE_MEANINGS = {"q_ref": "the reference", "sigma": "the adaptive gains",
                   "f": "the adaptive gains", "integral": "the PID integral",
                   "q": "the joint angles", "dq": "the joint rates"}
 
 
-def zero_pole_states(linear) -> list[str]:
-    """The states the poles at 0 live on: those with weight in the left invariant
-    subspace of A's eigenvalues at 0 (w^T A = 0 and its Jordan chains: the states whose
-    own value nothing in the loop pulls back; a frozen state or the reference on a still
-    base, a free joint's angle and rate, a state of a plant element that drifts)."""
+def _zero_subspace(a: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (n, k) of the invariant subspace of ``a``'s k eigenvalues at
+    0 (their eigenvectors and Jordan chains), from an ordered Schur form."""
     from scipy.linalg import schur
+
+    _, basis, count = schur(a, output="complex", sort=lambda z: abs(z) <= ZERO_POLE_RAD_S)
+    return basis[:, :count]
+
+
+def zero_pole_states(linear) -> list[str]:
+    """The states the k poles at 0 live on, one per pole: the k states that best span the
+    right invariant subspace of A's eigenvalues at 0 (the motions that stand still),
+    each row weighted by the state's weight in the left one (w^T A = 0: what nothing
+    pulls back), chosen by a column-pivoted QR. So the reference's pole is q_ref's,
+    not the joint angle's that follows it; a frozen adaptive gain's its own; a free
+    joint's two its angle and rate; a joint with viscous friction and no stiffness
+    its angle; an integral no gain reads its own."""
+    from scipy.linalg import qr
 
     if linear.A.size == 0:
         return []
-    _, basis, count = schur(linear.A.T, output="complex",
-                            sort=lambda z: abs(z) <= ZERO_POLE_RAD_S)
-    if count == 0:
+    right = _zero_subspace(linear.A)
+    if right.shape[1] == 0:
         return []
-    weight = np.linalg.norm(basis[:, :count], axis=1)
-    return [name for name, w in zip(linear.state_names, weight) if w > ZERO_POLE_WEIGHT]
+    left = np.linalg.norm(_zero_subspace(linear.A.T), axis=1)
+    _, _, pivots = qr((right * left[:, None]).T, mode="economic", pivoting=True)
+    chosen = set(pivots[:right.shape[1]].tolist())
+    return [name for k, name in enumerate(linear.state_names) if k in chosen]
 
 
 def _zero_pole_text(states: list[str]) -> str:

@@ -17,7 +17,8 @@ from .gimbal_option import DEFAULT_GIMBAL, add_gimbal_argument, gimbal_and_confi
 
 #: The flags that define the sweep (the record's), and their defaults.
 RUN_FLAGS = {"controller": None, "config": None, "per_decade": None, "periods": None,
-             "amplitude": None, "gimbal": DEFAULT_GIMBAL}
+             "amplitude": None, "gimbal": DEFAULT_GIMBAL, "min_frequency": None,
+             "max_frequency": None}
 
 
 def add_parser(subparsers) -> None:
@@ -27,7 +28,12 @@ def add_parser(subparsers) -> None:
                             action="extend", nargs="+", default=None)
     p.add_argument("--config", type=Path, default=None, help="TOML file (see `isp config`)")
     p.add_argument("--per-decade", type=int, default=None,
-                   help="frequencies per decade from 0.05 to 50 Hz (default 3)")
+                   help="frequencies per decade over the band (default 3)")
+    p.add_argument("--min-frequency", type=float, default=None, metavar="HZ",
+                   help="lowest frequency of the sweep [Hz] (default 0.05)")
+    p.add_argument("--max-frequency", type=float, default=None, metavar="HZ",
+                   help="highest frequency of the sweep [Hz] (default 50; below the step's "
+                        "Nyquist frequency)")
     p.add_argument("--periods", type=int, default=None,
                    help="periods fitted at each frequency (default 2)")
     p.add_argument("--amplitude", type=float, default=None,
@@ -64,10 +70,17 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--amplitude must be in (0, 10) rad/s, got {amplitude:g}")
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         raise UserError(f"{args.out}: --out must be a folder, and this is a file")
+    low = args.min_frequency if args.min_frequency is not None else isolation.LOW_HZ
+    high = args.max_frequency if args.max_frequency is not None else isolation.HIGH_HZ
+    isolation.check_band(low, high, config.simulation.step)
     controllers = args.controller or list(CONTROLLERS)
-    frequencies = isolation.default_frequencies(per_decade)
+    frequencies = isolation.default_frequencies(per_decade, low, high)
     arguments = {"controller": controllers, "per_decade": per_decade, "periods": periods,
                  "amplitude": amplitude, "gimbal": args.gimbal}
+    # recorded only when given, so a record of the default band reads as before
+    arguments.update({key: value for key, value in (("min_frequency", args.min_frequency),
+                                                    ("max_frequency", args.max_frequency))
+                      if value is not None})
     sweep = SimpleNamespace(describe=lambda: {
         "name": "sine sweep", "frequencies_hz": [float(f) for f in frequencies],
         "base_rate_amplitude_rad_s": amplitude, "periods": periods})

@@ -120,7 +120,8 @@ _RECORD_SCHEMA = {"record_version": (int,), "command": (str,), "arguments": (dic
                   "config_toml": (str,), "motion": (dict, type(None)),
                   "gimbal": (dict, type(None)), "config": (dict,)}
 #: What a recorded argument may be: a flag's value (text, a number, a switch, a list).
-_NUMBER_ARGUMENTS = {"duration", "step", "log_rate", "controller_rate", "skip", "amplitude"}
+_NUMBER_ARGUMENTS = {"duration", "step", "log_rate", "controller_rate", "skip", "amplitude",
+                     "min_frequency", "max_frequency"}
 _INTEGER_ARGUMENTS = {"log_every", "per_decade", "periods"}
 _TEXT_ARGUMENTS = {"motion", "plant", "gimbal", "beside", "controllers", "config"}
 _TEXT_LIST_ARGUMENTS = {"require"}
