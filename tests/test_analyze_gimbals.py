@@ -305,7 +305,7 @@ def test_isolation_json_is_keyed_by_the_files_joints(gimbal_files, monkeypatch, 
     it, and the axis of B the base turns about for each (elevation about -y: y)."""
     from isp_codegen.analysis import isolation
 
-    monkeypatch.setattr(isolation, "default_frequencies", lambda per_decade: np.array([20.0]))
+    monkeypatch.setattr(isolation, "default_frequencies", lambda per_decade, *band: np.array([20.0]))
     payload = _json(capsys, "isolation", "--gimbal", str(gimbal_files["elev-azim"]),
                     "--controller", "pid")
     assert payload["joints"] == ["azimuth", "elevation"]

@@ -185,7 +185,7 @@ def test_the_boards_hold_and_computation_delay_through_the_config(tmp_path):
     for joint in model.joints:
         # |L0(j w)| sinc(w T / 2) = 1 moves the crossover a little; the phase is
         # L0's less w (T + T / 2).
-        gain = lambda w, joint=joint: abs(_pd(joint, w)) * abs(  # noqa: E731
+        gain = lambda w, joint=joint: abs(_pd(joint, w)) * abs(
             math.sin(w * period / 2) / (w * period / 2)) - 1
         wc = brentq(gain, 0.5 * _pd_crossover(joint), 2 * _pd_crossover(joint), xtol=1e-14)
         expected = _pd_phase_margin(joint, wc) - math.degrees(1.5 * wc * period)

@@ -148,7 +148,7 @@ def test_cli_flags_reach_the_sweep(monkeypatch, capsys):
 
     asked = []
 
-    def one_frequency(per_decade=isolation.PER_DECADE):
+    def one_frequency(per_decade=isolation.PER_DECADE, *band):
         asked.append(per_decade)
         return np.array([20.0])
 
@@ -175,7 +175,7 @@ def test_the_figure_records_the_sweep_and_reruns_it(monkeypatch, tmp_path, capsy
     from isp_codegen.analysis import isolation
 
     monkeypatch.setattr(isolation, "default_frequencies",
-                        lambda per_decade=isolation.PER_DECADE: np.array([20.0]))
+                        lambda per_decade=isolation.PER_DECADE, *band: np.array([20.0]))
     assert cli.main(["isolation", "--controller", "pid", "--periods", "1", "--amplitude", "0.1",
                      "--out", str(tmp_path), "--json"]) == 0
     first = capsys.readouterr()

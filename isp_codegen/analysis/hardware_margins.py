@@ -342,7 +342,7 @@ def grid_margins(response: Callable[[np.ndarray], np.ndarray],
     """
     from scipy.optimize import brentq
 
-    scalar = lambda x: complex(response(np.array([x]))[0])   # noqa: E731
+    scalar = lambda x: complex(response(np.array([x]))[0])
     values = response(w)
     mag = np.abs(values) - 1.0
     crossings = [brentq(lambda x: abs(scalar(x)) - 1.0, w[i], w[i + 1], xtol=BRENT_XTOL,

@@ -191,7 +191,7 @@ def _fmt(value, spec: str = ".4g") -> str:
 
 def _board_lines(board: dict[str, Any], width: int) -> list[str]:
     """The margins with the board, each beside the continuous loop's (in brackets)."""
-    gain = lambda v: "inf" if v is None else f"{v:.3g} dB"   # noqa: E731
+    gain = lambda v: "inf" if v is None else f"{v:.3g} dB"
     lines = [f"  margins with the board ({board['sample_rate_hz']:.5g} Hz, delay "
              f"{board['delay_s']:.4g} s with the hold's half sample; without it in brackets):"]
     for joint, m in board["joints"].items():
