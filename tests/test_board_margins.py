@@ -219,6 +219,51 @@ def test_a_second_order_sensor_lag_costs_its_own_phase_at_crossover(tmp_path, ke
         assert board["with"]["phase_deg"] < board["without"]["phase_deg"]
 
 
+#: The sampled loop's margins at the period where its eigenvalues reach |z| = 1 (found to
+#: 1e-15 s): 0 to the rounding of the bisection's period.
+LIMIT_ATOL = 1e-6
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_the_sampled_loops_margins_vanish_where_its_eigenvalues_reach_the_unit_circle(
+        tmp_path, delay):
+    """Two independent routes to the sampled loop's stability: its eigenvalues
+    (``stability.sampled_loop_radius``) and its frequency response (the Nyquist
+    criterion): at the period where the first says |z| = 1 the second's gain or phase
+    margin is 0 on the joint that sets it, and a little below it every margin is positive."""
+    from isp_codegen.analysis.stability import sampled_loop_radius
+    from isp_codegen.config import HardwareSettings
+
+    model = _model(tmp_path, PAN_TILT)
+    # with an integral gain (at ki = 0 the integral no gain reads is a pole at z = 1)
+    config, _ = _config(tmp_path, model, PD.replace("ki = [0.0, 0.0]", "ki = [2.0, 3.0]"))
+    linear, split = _split(model, config, "pid")
+    periods = np.logspace(-4, 0, 81)
+    radius = np.array([sampled_loop_radius(linear, t, delay) for t in periods])
+    k = int(np.flatnonzero(radius >= 1)[0])
+    limit = brentq(lambda t: sampled_loop_radius(linear, t, delay) - 1, periods[k - 1],
+                   periods[k], xtol=1e-15)
+
+    def margins(period):
+        elements, _ = hm.loop_elements(HardwareSettings(computation_delay=bool(delay)), "pid",
+                                       period)
+        loop = hm.sampled_loop(split, elements, period)
+        nyquist = math.pi / period
+        grid = hm.frequency_grid(split, nyquist)
+        grid = grid[grid < nyquist * (1 - hm.NYQUIST_MARGIN)]
+        return [hm.grid_margins(lambda w, j=j: hm.broken(hm.sampled_matrix(loop, elements, w), j),
+                                grid, nyquist) for j in range(model.n)]
+
+    at_limit = margins(limit)
+    nearest = min(min(abs(m["gain_db"]) if m["gain_db"] is not None else math.inf,
+                      abs(m["phase_deg"]) if m["phase_deg"] is not None else math.inf)
+                  for m in at_limit)
+    assert nearest < LIMIT_ATOL
+    for m in margins(0.99 * limit):
+        assert m["phase_deg"] is None or m["phase_deg"] > 0
+        assert m["gain_db"] is None or m["gain_db"] > 0
+
+
 @pytest.mark.parametrize("controller", ["pid", "afsmc"])
 def test_without_an_element_the_margins_are_python_controls(tmp_path, controller):
     model = _model(tmp_path, COUPLED)

@@ -31,6 +31,15 @@ controller's filters, the board's integration of the payload gyro) enter through
 exact response at z = e^{j w T}: the sampled loop's response without its aliases, which
 holds below the Nyquist frequency pi / T; the crossings are searched up to it.
 
+That continuous loop neglects aliasing, which matters as the crossover nears pi / T. The
+sampled loop itself (:func:`sampled_loop`), sampled as ``stability.sampled_loop_radius``
+samples it (the torque held over each period, the plant, the controller's states and
+the continuous elements discretized exactly), gives the margins without that
+approximation, broken at the held torque, M(z) = D(z) C_d(z) G(z) for z = e^{j w T} up to
+pi / T: at the period where the sampled loop's eigenvalues reach |z| = 1 its gain or phase
+margin is 0 (a test), where the continuous loop with the half-sample delay still reads
+40 deg for a loop like kd / (J s), whose sampled loop dies at w_c T = 2 and not pi.
+
 The elements (:func:`loop_elements`; T the sample period, 1 / ``sample_rate`` or the
 plant's step at 0):
 
@@ -78,6 +87,9 @@ SENSOR_DAMPING = 1.0 / math.sqrt(2.0)
 GRID_PER_DECADE = 400
 GRID_LOWEST_RAD_S = 1e-3
 BRENT_XTOL = 1e-14
+#: The sampled loop's band ends at the Nyquist frequency pi / T (z = -1); its grid
+#: stops this share short of it.
+NYQUIST_MARGIN = 1e-9
 RESONANCE_POINTS = 161
 RESONANCE_WIDTHS = 20.0
 #: The split of the loop into plant and controller is exact: the couplings it drops
@@ -94,18 +106,36 @@ class Element:
     channel : one of :data:`CHANNELS`
     response : the frequency response at w [rad/s] (ndarray) -> complex ndarray
     setting : the ``[hardware]`` key(s) it comes from
+    realization : (A, B, C) of a continuous SISO element (the motor, a sensor's lag: it
+        acts between the hold and the sampler, and the sampled loop discretizes it with
+        the plant); None for one that acts on the samples (its ``response`` is at
+        z = e^{j w T}, as the sampled loop takes it) or for the hold
     """
 
     name: str
     channel: str
     response: Callable[[np.ndarray], np.ndarray]
     setting: str
+    realization: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def second_order(bandwidth_hz: float, damping: float = SENSOR_DAMPING):
     """w_n^2 / (s^2 + 2 zeta w_n s + w_n^2) at s = j w, w_n = 2 pi f."""
     wn = 2 * math.pi * bandwidth_hz
     return lambda w: wn * wn / ((1j * w) ** 2 + 2 * damping * wn * 1j * w + wn * wn)
+
+
+def second_order_states(bandwidth_hz: float, damping: float = SENSOR_DAMPING):
+    """(A, B, C) of :func:`second_order`: states (y, y')."""
+    wn = 2 * math.pi * bandwidth_hz
+    return (np.array([[0.0, 1.0], [-wn * wn, -2 * damping * wn]]), np.array([[0.0], [wn * wn]]),
+            np.array([[1.0, 0.0]]))
+
+
+def first_order_states(bandwidth_hz: float):
+    """(A, B, C) of :func:`first_order`."""
+    wc = 2 * math.pi * bandwidth_hz
+    return np.array([[-wc]]), np.array([[wc]]), np.array([[1.0]])
 
 
 def notch(frequency_hz: float, damping: float, depth: float):
@@ -186,15 +216,17 @@ def loop_elements(hw, controller: str, period: float) -> tuple[list[Element], li
                                 "computation_delay"))
     if hw.motor_bandwidth > 0:
         elements.append(Element("motor lag", "torque", first_order(hw.motor_bandwidth),
-                                "motor_bandwidth"))
+                                "motor_bandwidth", first_order_states(hw.motor_bandwidth)))
     outside = []
     if hw.stabilization == "direct":
         if hw.payload_gyro_bandwidth > 0:
             elements.append(Element("payload gyro", "both", second_order(
-                hw.payload_gyro_bandwidth), "payload_gyro_bandwidth"))
+                hw.payload_gyro_bandwidth), "payload_gyro_bandwidth",
+                second_order_states(hw.payload_gyro_bandwidth)))
         if hw.anti_alias_bandwidth > 0:
             elements.append(Element("anti-alias filter", "both", second_order(
-                hw.anti_alias_bandwidth), "anti_alias_bandwidth"))
+                hw.anti_alias_bandwidth), "anti_alias_bandwidth",
+                second_order_states(hw.anti_alias_bandwidth)))
         elements.append(Element("pointing integration", "angle", rectangle_integral(period),
                                 "stabilization"))
         if hw.gyro_bandwidth > 0:
@@ -301,7 +333,103 @@ def loop_matrix(split: LoopSplit, elements: list[Element], w: np.ndarray) -> np.
 def loop_response(split: LoopSplit, elements: list[Element], joint: int,
                   w: np.ndarray) -> np.ndarray:
     """L_j(j w), the loop broken at ``joint``'s torque input, the others closed."""
-    big = loop_matrix(split, elements, w)
+    return broken(loop_matrix(split, elements, w), joint)
+
+
+def _series(first, second):
+    """State space (A, B, C, D) of ``second`` after ``first``."""
+    a1, b1, c1, d1 = first
+    a2, b2, c2, d2 = second
+    n1, n2 = a1.shape[0], a2.shape[0]
+    a = np.block([[a1, np.zeros((n1, n2))], [b2 @ c1, a2]])
+    return a, np.vstack([b1, b2 @ d1]), np.hstack([d2 @ c1, c2]), d2 @ d1
+
+
+def _chain(elements: list[Element], copies: int):
+    """The continuous elements in cascade, one copy per channel (block diagonal), as
+    (A, B, C, D) with ``copies`` inputs and outputs; the identity when there are none."""
+    from scipy.linalg import block_diag
+
+    out = (np.zeros((0, 0)), np.zeros((0, copies)), np.zeros((copies, 0)), np.eye(copies))
+    for e in elements:
+        a, b, c = e.realization
+        out = _series(out, (block_diag(*[a] * copies), block_diag(*[b] * copies),
+                            block_diag(*[c] * copies), np.zeros((copies, copies))))
+    return out
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """The loop sampled at ``period`` (as ``stability.sampled_loop_radius`` samples it: the
+    torque held over each period, every other state continuous) with the board's
+    continuous elements discretized with it: X_k+1 = Phi X_k + Gamma u_k, the measured
+    signals after their continuous lags ``y_k = c_y X_k`` (2m) and the controller's states
+    ``c_x X_k``; its torque tau_k = d_ctrl S_d y_k + k_ctrl c_x X_k."""
+
+    period: float
+    phi: np.ndarray
+    gamma: np.ndarray
+    c_y: np.ndarray
+    c_x: np.ndarray
+    d_ctrl: np.ndarray
+    k_ctrl: np.ndarray
+
+
+def sampled_loop(split: LoopSplit, elements: list[Element], period: float) -> SampledLoop:
+    """The sampled loop of ``split`` with ``elements``' continuous ones (torque side: after
+    the hold; measured side: before the sampler) discretized with the plant."""
+    from .rk4 import zero_order_hold as hold
+
+    m = split.b_plant.shape[1]
+    continuous = [e for e in elements if e.realization is not None]
+    torque = _chain([e for e in continuous if e.channel == "torque"], m)
+    angle = _chain([e for e in continuous if e.channel in ("angle", "both")], m)
+    rate = _chain([e for e in continuous if e.channel in ("rate", "both")], m)
+    from scipy.linalg import block_diag
+
+    sensors = tuple(block_diag(x, y) for x, y in zip(angle, rate))
+    plant = (split.a_plant, split.b_plant, split.out_plant, np.zeros((2 * m, m)))
+    a_g, b_g, c_g, d_g = _series(_series(torque, plant), sensors)
+    ng, nc = a_g.shape[0], split.a_ctrl.shape[0]
+    a = np.block([[a_g, np.zeros((ng, nc))], [split.b_ctrl @ c_g, split.a_ctrl]])
+    b = np.vstack([b_g, split.b_ctrl @ d_g])
+    phi, gamma = hold(a, b, period)
+    return SampledLoop(period=period, phi=phi, gamma=gamma,
+                       c_y=np.hstack([c_g, np.zeros((2 * m, nc))]),
+                       c_x=np.hstack([np.zeros((nc, ng)), np.eye(nc)]),
+                       d_ctrl=split.d_ctrl, k_ctrl=split.k_ctrl)
+
+
+def sampled_matrix(loop: SampledLoop, elements: list[Element], w: np.ndarray) -> np.ndarray:
+    """M(e^{j w T}): held torque in -> the torque the controller computes (after the
+    elements that act on the samples: the delay, the rate estimate, the filters),
+    shape (len(w), m, m). The hold is the discretization's."""
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    m = loop.d_ctrl.shape[0]
+    n = loop.phi.shape[0]
+    z = np.exp(1j * w * loop.period)
+    states = np.linalg.solve(z[:, None, None] * np.eye(n) - loop.phi[None],
+                             np.broadcast_to(loop.gamma.astype(complex), (len(w), *loop.gamma.shape)))
+    sampled = [e for e in elements if e.realization is None and e.name != "zero-order hold"]
+    torque, angle, rate = (np.ones(len(w), complex) for _ in range(3))
+    for e in sampled:
+        r = np.asarray(e.response(w), complex)
+        if e.channel == "torque":
+            torque = torque * r
+        if e.channel in ("angle", "both"):
+            angle = angle * r
+        if e.channel in ("rate", "both"):
+            rate = rate * r
+    channels = np.concatenate([np.repeat(angle[:, None], m, 1), np.repeat(rate[:, None], m, 1)],
+                              axis=1)
+    y = loop.c_y[None] @ states                                     # (N, 2m, m)
+    tau = (loop.d_ctrl[None] * channels[:, None, :]) @ y + loop.k_ctrl[None] @ (loop.c_x[None]
+                                                                                @ states)
+    return torque[:, None, None] * tau
+
+
+def broken(big: np.ndarray, joint: int) -> np.ndarray:
+    """-(M_jj + M_jo (I - M_oo)^-1 M_oj): the loop broken at ``joint``, the others closed."""
     m = big.shape[1]
     o = [k for k in range(m) if k != joint]
     out = big[:, joint, joint]
@@ -330,7 +458,7 @@ def frequency_grid(split: LoopSplit, highest: float) -> np.ndarray:
 
 
 def grid_margins(response: Callable[[np.ndarray], np.ndarray],
-                 w: np.ndarray) -> dict[str, Any]:
+                 w: np.ndarray, nyquist: float | None = None) -> dict[str, Any]:
     """Margins of the loop gain ``response`` (w [rad/s] -> L(j w)) found on the grid ``w``
     and refined by Brent's method, chosen as python-control chooses them: the gain margin
     closest to 1 (smallest |log GM|) over the phase crossovers (L real and negative), the
@@ -357,6 +485,8 @@ def grid_margins(response: Callable[[np.ndarray], np.ndarray],
                    rtol=4 * np.finfo(float).eps)
         if scalar(x).real < 0:
             phase.append(x)
+    if nyquist is not None and scalar(nyquist).real < 0:
+        phase.append(nyquist)
     out: dict[str, Any] = {"gain_db": None, "phase_deg": None, "crossover_hz": None,
                            "phase_crossover_hz": None, "delay_margin_s": None}
     if phase:
@@ -396,7 +526,9 @@ def hardware_margins(linear: LinearModel, controller_states: tuple[str, ...], hw
         hold's half sample) [s], ``elements`` (name, channel, setting), ``outside`` (the
         settings on that act outside the loop), ``nyquist_hz`` (the crossings are
         searched below it), and ``joints.JOINT`` with ``without`` (the continuous loop's
-        margins and its ``delay_margin_s``), ``with`` (the board's), and
+        margins and its ``delay_margin_s``), ``with`` (the board's, the continuous loop
+        with its elements), ``sampled`` (the same margins of the sampled loop itself,
+        :func:`sampled_loop`: exact where ``with`` neglects aliasing), and
         ``phase_cost_deg.ELEMENT``: the phase the element takes from L at the board's
         crossover, arg L(j w_c) - arg L_without-it(j w_c) [deg] (at the continuous
         loop's crossover when the board's loop has none), and ``phase_cost_deg.total``.
@@ -405,6 +537,9 @@ def hardware_margins(linear: LinearModel, controller_states: tuple[str, ...], hw
     split = split_loop(linear, controller_states)
     nyquist = math.pi / period
     grid = frequency_grid(split, nyquist)
+    sampled = sampled_loop(split, elements, period)
+    # z = -1 itself is the end of the sampled loop's band; stop a hair short of it
+    sampled_grid = grid[grid < nyquist * (1 - NYQUIST_MARGIN)]
     out: dict[str, Any] = {
         "sample_rate_hz": 1.0 / period,
         "delay_s": period * ((1.0 if hw.computation_delay else 0.0) + 0.5),
@@ -420,6 +555,8 @@ def hardware_margins(linear: LinearModel, controller_states: tuple[str, ...], hw
         else:
             plain["delay_margin_s"] = None
         board = grid_margins(lambda w, j=j: loop_response(split, elements, j, w), grid)
+        exact = grid_margins(lambda w, j=j: broken(sampled_matrix(sampled, elements, w), j),
+                             sampled_grid, nyquist)
         at_hz = board["crossover_hz"] if board["crossover_hz"] is not None \
             else plain["crossover_hz"]
         cost: dict[str, float | None] = {}
@@ -431,5 +568,6 @@ def hardware_margins(linear: LinearModel, controller_states: tuple[str, ...], hw
                 cost[e.name] = float(np.degrees(np.angle(
                     full / loop_response(split, rest, j, wc)[0])))
             cost["total"] = float(np.degrees(np.angle(full / loop_response(split, [], j, wc)[0])))
-        out["joints"][joint] = {"without": plain, "with": board, "phase_cost_deg": cost}
+        out["joints"][joint] = {"without": plain, "with": board, "sampled": exact,
+                                "phase_cost_deg": cost}
     return out

@@ -201,6 +201,12 @@ def _board_lines(board: dict[str, Any], width: int) -> list[str]:
                      f"   crossover {_fmt(w['crossover_hz'], '.4g')} Hz "
                      f"({_fmt(o['crossover_hz'], '.4g')})   delay margin "
                      f"{_fmt(w['delay_margin_s'], '.3g')} s ({_fmt(o['delay_margin_s'], '.3g')})")
+        if "sampled" in m:
+            x = m["sampled"]
+            lines.append(f"    {'':{width}s} sampled loop: gain {gain(x['gain_db'])}   phase "
+                         f"{_fmt(x['phase_deg'], '.3g')} deg   crossover "
+                         f"{_fmt(x['crossover_hz'], '.4g')} Hz   delay margin "
+                         f"{_fmt(x['delay_margin_s'], '.3g')} s")
         if m["phase_cost_deg"]:
             lines.append(f"    {'':{width}s} phase at crossover: " + ", ".join(
                 f"{name} {deg:+.3g} deg" for name, deg in m["phase_cost_deg"].items()))
