@@ -264,6 +264,31 @@ def test_the_sampled_loops_margins_vanish_where_its_eigenvalues_reach_the_unit_c
         assert m["gain_db"] is None or m["gain_db"] > 0
 
 
+def test_one_more_element_is_one_more_transfer_function_on_its_joint(tmp_path):
+    """The hook for a controller's notch: a "torque" element with one response per joint
+    multiplies that joint's loop by it (the joints do not couple here) and leaves the
+    other's as it was."""
+    model = _model(tmp_path, PAN_TILT)
+    config, _ = _config(tmp_path, model, PD)
+    _, split = _split(model, config, "pid")
+    notch = hm.notch(5.0, 0.4, 0.1)
+    tilt = model.joints.index("tilt")
+
+    def per_joint(w):
+        out = np.ones((len(w), model.n), complex)
+        out[:, tilt] = notch(w)
+        return out
+
+    element = hm.Element("controller notch", "torque", per_joint, "test")
+    w = np.logspace(0, 3, 40)
+    for j in range(model.n):
+        ratio = hm.loop_response(split, [element], j, w) / hm.loop_response(split, [], j, w)
+        np.testing.assert_allclose(ratio, notch(w) if j == tilt else np.ones(len(w)),
+                                   rtol=1e-12)
+    # its depth at the centre: d
+    assert abs(notch(np.array([2 * math.pi * 5.0]))[0] - 0.1) < 1e-12
+
+
 @pytest.mark.parametrize("controller", ["pid", "afsmc"])
 def test_without_an_element_the_margins_are_python_controls(tmp_path, controller):
     model = _model(tmp_path, COUPLED)

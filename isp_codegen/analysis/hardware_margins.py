@@ -104,7 +104,8 @@ class Element:
 
     name : what it is ("computation delay", ...), the key of its phase cost
     channel : one of :data:`CHANNELS`
-    response : the frequency response at w [rad/s] (ndarray) -> complex ndarray
+    response : the frequency response at w [rad/s], shape (N,) -> complex, shape (N,) (the
+        same on every joint) or (N, m) (one per joint, state order)
     setting : the ``[hardware]`` key(s) it comes from
     realization : (A, B, C) of a continuous SISO element (the motor, a sensor's lag: it
         acts between the hold and the sampler, and the sampled loop discretizes it with
@@ -248,8 +249,10 @@ def loop_elements(hw, controller: str, period: float) -> tuple[list[Element], li
         if info.sliding and hw.sliding_filter > 0:
             elements.append(Element("sliding filter", "both", backward_euler(
                 hw.sliding_filter, period), "sliding_filter"))
-    # The controller's notch on its command, when [hardware] has one:
-    # elements.append(Element("controller notch", "torque", notch(f, zeta, depth), "notch_*"))
+    # The embedded controller's notch on its command goes here, one more entry: a
+    # "torque" element with realization None (it acts on the samples) whose response is
+    # its biquad at z = e^{j w T}, (N, m) for a notch per joint; :func:`notch` is its
+    # analog prototype (s^2 + 2 d zeta w s + w^2) / (s^2 + 2 zeta w s + w^2).
     return elements, outside
 
 
@@ -310,24 +313,31 @@ def _resolvent(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.linalg.solve(lhs, np.broadcast_to(b.astype(complex), (len(w), *b.shape)))
 
 
-def loop_matrix(split: LoopSplit, elements: list[Element], w: np.ndarray) -> np.ndarray:
-    """M(j w) = T C S P (module docstring), shape (len(w), m, m)."""
-    w = np.atleast_1d(np.asarray(w, dtype=float))
-    m = split.b_plant.shape[1]
-    plant = split.out_plant[None] @ _resolvent(split.a_plant, split.b_plant, w)   # (N, 2m, m)
-    ctrl = split.d_ctrl[None] + split.k_ctrl[None] @ _resolvent(split.a_ctrl, split.b_ctrl, w)
-    torque, angle, rate = (np.ones(len(w), complex) for _ in range(3))
+def _channels(elements: list[Element], w: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The elements' product on each joint's torque, (N, m), and on its measured angle and
+    rate, (N, 2m) (angles, then rates). An element's response is (N,), the same on every
+    joint, or (N, m), one per joint (state order)."""
+    torque, angle, rate = (np.ones((len(w), m), complex) for _ in range(3))
     for e in elements:
         r = np.asarray(e.response(w), complex)
+        r = np.broadcast_to(r[:, None] if r.ndim == 1 else r, (len(w), m))
         if e.channel == "torque":
             torque = torque * r
         if e.channel in ("angle", "both"):
             angle = angle * r
         if e.channel in ("rate", "both"):
             rate = rate * r
-    sensors = np.concatenate([np.repeat(angle[:, None], m, 1), np.repeat(rate[:, None], m, 1)],
-                             axis=1)
-    return torque[:, None, None] * (ctrl * sensors[:, None, :]) @ plant
+    return torque, np.concatenate([angle, rate], axis=1)
+
+
+def loop_matrix(split: LoopSplit, elements: list[Element], w: np.ndarray) -> np.ndarray:
+    """M(j w) = T C S P (module docstring), shape (len(w), m, m)."""
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    m = split.b_plant.shape[1]
+    plant = split.out_plant[None] @ _resolvent(split.a_plant, split.b_plant, w)   # (N, 2m, m)
+    ctrl = split.d_ctrl[None] + split.k_ctrl[None] @ _resolvent(split.a_ctrl, split.b_ctrl, w)
+    torque, sensors = _channels(elements, w, m)
+    return torque[:, :, None] * (ctrl * sensors[:, None, :]) @ plant
 
 
 def loop_response(split: LoopSplit, elements: list[Element], joint: int,
@@ -411,21 +421,11 @@ def sampled_matrix(loop: SampledLoop, elements: list[Element], w: np.ndarray) ->
     states = np.linalg.solve(z[:, None, None] * np.eye(n) - loop.phi[None],
                              np.broadcast_to(loop.gamma.astype(complex), (len(w), *loop.gamma.shape)))
     sampled = [e for e in elements if e.realization is None and e.name != "zero-order hold"]
-    torque, angle, rate = (np.ones(len(w), complex) for _ in range(3))
-    for e in sampled:
-        r = np.asarray(e.response(w), complex)
-        if e.channel == "torque":
-            torque = torque * r
-        if e.channel in ("angle", "both"):
-            angle = angle * r
-        if e.channel in ("rate", "both"):
-            rate = rate * r
-    channels = np.concatenate([np.repeat(angle[:, None], m, 1), np.repeat(rate[:, None], m, 1)],
-                              axis=1)
+    torque, channels = _channels(sampled, w, m)
     y = loop.c_y[None] @ states                                     # (N, 2m, m)
     tau = (loop.d_ctrl[None] * channels[:, None, :]) @ y + loop.k_ctrl[None] @ (loop.c_x[None]
                                                                                 @ states)
-    return torque[:, None, None] * tau
+    return torque[:, :, None] * tau
 
 
 def broken(big: np.ndarray, joint: int) -> np.ndarray:
