@@ -129,10 +129,16 @@ def board_margins(spec, linear, config, margins: dict[str, Any]) -> dict[str, An
     from ..loop.loops import closed_loop
     from .hardware_margins import hardware_margins, sample_period
 
+    from ..errors import UserError
+
     loop = closed_loop(spec.controller, spec.plant, False, spec.gimbal_model)
     period = sample_period(config, spec.step)
-    return hardware_margins(linear, tuple(loop.law_state_names), config.hardware,
-                            spec.controller, period, margins)
+    try:
+        return hardware_margins(linear, tuple(loop.law_state_names), config.hardware,
+                                spec.controller, period, margins)
+    except ValueError as exc:   # a law that reads the plant other than through q and dq
+        raise UserError(f"--hardware: {spec.controller}: {exc}, which the board's margins "
+                        f"need (its sensors act on q and dq)") from None
 
 
 def structural_modes(spec, margins: dict[str, Any]) -> dict[str, Any]:
