@@ -38,7 +38,11 @@ the continuous elements discretized exactly), gives the margins without that
 approximation, broken at the held torque, M(z) = D(z) C_d(z) G(z) for z = e^{j w T} up to
 pi / T: at the period where the sampled loop's eigenvalues reach |z| = 1 its gain or phase
 margin is 0 (a test), where the continuous loop with the half-sample delay still reads
-40 deg for a loop like kd / (J s), whose sampled loop dies at w_c T = 2 and not pi.
+40 deg for a loop like kd / (J s), whose sampled loop dies at w_c T = 2 and not pi. As in
+that limit, the controller's own states (PID's integral) integrate the continuous
+measured signals (after their continuous lags) rather than the board's samples; the
+elements on the samples act on the torque's direct dependence on q and dq, which is
+where the rate estimate and the filters on de and s act (the integral reads e alone).
 
 The elements (:func:`loop_elements`; T the sample period, 1 / ``sample_rate`` or the
 plant's step at 0):
