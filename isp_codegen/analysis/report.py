@@ -126,10 +126,9 @@ def _zero_pole_text(states: list[str]) -> str:
 def board_margins(spec, linear, config, margins: dict[str, Any]) -> dict[str, Any]:
     """``hardware_margins`` of the run's loop with ``config``'s ``[hardware]`` board, at
     its sample period (the plant's step at ``sample_rate`` 0)."""
+    from ..errors import UserError
     from ..loop.loops import closed_loop
     from .hardware_margins import hardware_margins, sample_period
-
-    from ..errors import UserError
 
     loop = closed_loop(spec.controller, spec.plant, False, spec.gimbal_model)
     period = sample_period(config, spec.step)
