@@ -83,7 +83,10 @@ ZERO_POLE_RAD_S = 1e-9
 #: What the states that carry poles at 0 are, for the text (the names before "[").
 STATE_MEANINGS = {"q_ref": "the reference", "sigma": "the adaptive gains",
                   "f": "the adaptive gains", "integral": "the PID integral",
-                  "q": "the joint angles", "dq": "the joint rates"}
+                  "q": "the joint angles", "dq": "the joint rates",
+                  "friction_mode": "the stick-slip joints' modes",
+                  "friction_event_t": "their last switch instants",
+                  "bristle": "the LuGre bristles"}
 
 
 def _zero_subspace(a: np.ndarray) -> np.ndarray:
