@@ -384,6 +384,14 @@ def test_the_poles_at_zero_are_named_by_their_states(tmp_path):
     assert bases == {"q_ref", "sigma", "f"}
     text = format_analysis({"operating_point": "-", "controllers": {"afsmc": out}})
     assert "(on q_ref, sigma, f: the reference, the adaptive gains)" in text
+    # Stick-slip friction's mode and switch instant stand still at the point: named,
+    # not taken for adaptive gains.
+    sticky = _model(tmp_path, PAN_TILT.replace('name = "margins-pan-tilt"',
+                                               'name = "margins-pan-tilt-sticky"').replace(
+        "viscous = 0.03", 'viscous = 0.03\ncoulomb = 0.02\nfriction = "stick-slip"'))
+    config, _ = _config(tmp_path, sticky, PD)
+    bases = {n.split("[")[0] for n in zero_pole_states(linearize_config("pid", config, sticky))}
+    assert bases == {"q_ref", "integral", "friction_mode", "friction_event_t"}
 
 
 #: A two-mass pan joint: rotor J_m on a shaft of stiffness k to the body J_L, the
