@@ -100,6 +100,17 @@ viscous = 0.005
 """
 
 
+LAW = '''
+from isp_codegen import law
+
+
+@law(params={"kp": [4.0, 6.0], "kd": [0.08, 0.15]})
+def pd(x):
+    """A PD on the joint errors."""
+    return -(x.p.kp * (x.q - x.q_ref) + x.p.kd * (x.dq - x.dq_ref))
+'''
+
+
 def _model(tmp_path, text: str) -> GimbalModel:
     path = tmp_path / (parse_gimbal(text.encode()).name + ".toml")
     path.write_text(text)
@@ -365,6 +376,15 @@ def test_analyze_hardware_json_is_additive_and_a_bad_rate_is_one_line(tmp_path, 
     assert main(args + ["--hardware"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("isp: error:") and "hardware.sample_rate" in err[0]
+    # A law written in Python has no filters in its C, as the hardware loop says too.
+    law = tmp_path / "pd.py"
+    law.write_text(LAW)
+    path.write_text(PD + "\n[hardware]\nderivative_filter = 100.0\n")
+    written = ["analyze", "--controller", f"{law}:pd", "--gimbal", str(model.spec), "--config",
+               str(path), "--hardware"]
+    assert main(written) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "hardware.derivative_filter" in err[0]
 
 
 def test_the_poles_at_zero_are_named_by_their_states(tmp_path):

@@ -133,6 +133,13 @@ def board_margins(spec, linear, config, margins: dict[str, Any]) -> dict[str, An
     from ..loop.loops import closed_loop
     from .hardware_margins import hardware_margins, sample_period
 
+    hw = config.hardware
+    if controller_info(spec.controller).written and (hw.derivative_filter or hw.sliding_filter
+                                                     or hw.stabilization == "direct"):
+        # as the hardware loop refuses them (board.hardware.hardware_spec)
+        raise UserError(f"hardware.derivative_filter, hardware.sliding_filter and "
+                        f'hardware.stabilization = "direct" are the built-in controllers\' '
+                        f"C's; the law {spec.controller} has none of them: turn them off for it")
     loop = closed_loop(spec.controller, spec.plant, False, spec.gimbal_model)
     period = sample_period(config, spec.step)
     try:
