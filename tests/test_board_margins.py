@@ -230,6 +230,28 @@ def test_a_second_order_sensor_lag_costs_its_own_phase_at_crossover(tmp_path, ke
         assert board["with"]["phase_deg"] < board["without"]["phase_deg"]
 
 
+def test_the_controllers_notch_costs_its_biquads_phase_at_crossover_on_its_joint(tmp_path):
+    """[hardware] controller_notch_* on the tilt joint only: at the board's crossover the
+    notch takes arg H(e^{j w_c T}) of its biquad (board/filters.py, the embedded C's) on
+    tilt and nothing on pan (a number per joint, state order [tilt, pan])."""
+    from isp_codegen.board.filters import frequency_response, notch_coefficients
+
+    model = _model(tmp_path, PAN_TILT)
+    rate, f_n, width, depth = 2000.0, 60.0, 0.7, 0.05
+    config, _ = _config(tmp_path, model, PD + f"\n[hardware]\nsample_rate = {rate}\n"
+                        f"controller_notch_frequency = [{f_n}, 0.0]\n"
+                        f"controller_notch_width = {width}\ncontroller_notch_depth = {depth}\n")
+    out = analyze_controller("pid", config, gimbal=model, hardware=True)["hardware_margins"]
+    assert [e["name"] for e in out["elements"]] == ["zero-order hold", "controller notch"]
+    b, a = notch_coefficients(f_n, width, depth, rate)
+    tilt, pan = out["joints"]["tilt"], out["joints"]["pan"]
+    f_c = tilt["with"]["crossover_hz"]
+    expected = math.degrees(np.angle(frequency_response(b, a, f_c, rate)))
+    assert expected < -1.0   # the notch's phase lag below its centre is what is measured
+    assert tilt["phase_cost_deg"]["controller notch"] == pytest.approx(expected, rel=1e-9)
+    assert pan["phase_cost_deg"]["controller notch"] == pytest.approx(0.0, abs=1e-12)
+
+
 #: The sampled loop's margins at the period where its eigenvalues reach |z| = 1 (found to
 #: 1e-15 s): 0 to the rounding of the bisection's period.
 LIMIT_ATOL = 1e-6

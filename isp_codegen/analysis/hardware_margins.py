@@ -205,10 +205,12 @@ def observer_rate(bandwidth_hz: float, period: float):
     return response
 
 
-def loop_elements(hw, controller: str, period: float) -> tuple[list[Element], list[str]]:
+def loop_elements(hw, controller: str, period: float,
+                  n_joints: int | None = None) -> tuple[list[Element], list[str]]:
     """The board's elements in the loop (:class:`Element`) for ``controller`` with
     ``[hardware]`` settings ``hw`` at the sample period ``period`` [s], and the settings
-    that are on but act outside the loop (on a still base).
+    that are on but act outside the loop (on a still base). ``n_joints``: the gimbal's, for
+    the controller's notch (a setting per joint); None leaves the notch out.
 
     This is the one place the board's elements are listed: one more is one more entry.
     """
@@ -253,11 +255,33 @@ def loop_elements(hw, controller: str, period: float) -> tuple[list[Element], li
         if info.sliding and hw.sliding_filter > 0:
             elements.append(Element("sliding filter", "both", backward_euler(
                 hw.sliding_filter, period), "sliding_filter"))
-    # The embedded controller's notch on its command goes here, one more entry: a
-    # "torque" element with realization None (it acts on the samples) whose response is
-    # its biquad at z = e^{j w T}, (N, m) for a notch per joint; :func:`notch` is its
-    # analog prototype (s^2 + 2 d zeta w s + w^2) / (s^2 + 2 zeta w s + w^2).
+    if n_joints is not None:
+        notch = controller_notch(hw, n_joints, period)
+        if notch is not None:
+            elements.append(notch)
     return elements, outside
+
+
+def controller_notch(hw, n_joints: int, period: float) -> Element | None:
+    """The embedded controller's notch on its torque command (``[hardware]
+    controller_notch_*``, board/filters.py): its biquad at z = e^{j w T} per joint (1 on a
+    joint without one), acting on the samples; None when no joint has one."""
+    from ..board.embedded import notch_settings
+    from ..board.filters import frequency_response, notch_coefficients
+
+    frequency, width, depth = notch_settings(hw, n_joints, period)
+    if not np.any(frequency > 0):
+        return None
+    biquads = [notch_coefficients(f, z, d, 1.0 / period) if f > 0 else None
+               for f, z, d in zip(frequency, width, depth)]
+
+    def response(w):
+        hz = np.asarray(w, dtype=float) / (2 * math.pi)
+        return np.column_stack([np.ones(hz.shape, complex) if biquad is None else
+                                frequency_response(*biquad, hz, 1.0 / period)
+                                for biquad in biquads])
+
+    return Element("controller notch", "torque", response, "controller_notch_frequency")
 
 
 @dataclass(frozen=True)
@@ -537,7 +561,7 @@ def hardware_margins(linear: LinearModel, controller_states: tuple[str, ...], hw
         crossover, arg L(j w_c) - arg L_without-it(j w_c) [deg] (at the continuous
         loop's crossover when the board's loop has none), and ``phase_cost_deg.total``.
     """
-    elements, outside = loop_elements(hw, controller, period)
+    elements, outside = loop_elements(hw, controller, period, len(linear.joints))
     split = split_loop(linear, controller_states)
     nyquist = math.pi / period
     grid = frequency_grid(split, nyquist)

@@ -224,7 +224,7 @@ def _board_lines(board: dict[str, Any], width: int) -> list[str]:
                          f"{_fmt(x['delay_margin_s'], '.3g')} s")
         if m["phase_cost_deg"]:
             lines.append(f"    {'':{width}s} phase at crossover: " + ", ".join(
-                f"{name} {deg:+.3g} deg" for name, deg in m["phase_cost_deg"].items()))
+                f"{name} {deg + 0.0:+.3g} deg" for name, deg in m["phase_cost_deg"].items()))
     if board["outside"]:
         lines.append(f"    outside the loop on a still base: {', '.join(board['outside'])}")
     return lines
