@@ -218,3 +218,116 @@ def test_a_sampled_controllers_batched_runs_are_its_runs_alone():
     for got, want in zip(batched, alone):
         a, b = got.arrays(), want.arrays()
         assert all(np.array_equal(a[name], b[name], equal_nan=True) for name in b)
+
+
+def test_lanes_interpolated_together_or_each_on_its_own_are_the_same_bits(runs, monkeypatch):
+    """Runs whose knots share their times have their motion interpolated for all lanes at
+    once (motion_at_lanes); runs whose knots do not, lane by lane (motion_at). The two
+    give every logged array to the last bit, a diverging lane included."""
+    import isp_codegen.loop.batch as batch
+
+    _, specs, motions = runs
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        together = fly_batch(specs[:LANES], motions[:LANES])
+        monkeypatch.setattr(batch, "shared_knot_lanes", lambda *args: None)
+        apart = fly_batch(specs[:LANES], motions[:LANES])
+    kinds = [type(r).__name__ for r in together]
+    assert kinds == [type(r).__name__ for r in apart]
+    for got, want in zip(apart, together):
+        if isinstance(want, SimulationDiverged):
+            assert got.step == want.step
+            continue
+        a, b = got.arrays(), want.arrays()
+        assert all(np.array_equal(a[name], b[name], equal_nan=True) for name in b)
+
+
+def test_the_lanes_share_knots_only_when_their_times_are_equal():
+    from isp_codegen.loop.batch import shared_knot_lanes
+
+    t = np.linspace(0.0, 1.0, 5)
+    values = [np.full((5, 21), float(k)) for k in range(3)]
+    lanes = shared_knot_lanes([t, t.copy(), t.copy()], values, 4)
+    assert lanes.shape == (5, 21, 4)
+    assert np.array_equal(lanes[:, :, 2], values[2]) and np.array_equal(lanes[:, :, 3], values[0])
+    assert shared_knot_lanes([t, t + np.r_[0, 0, 1e-12, 0, 0]], values[:2], 4) is None
+    assert shared_knot_lanes([t, t[:4]], [values[0], values[1][:4]], 4) is None
+
+
+#: The rewrite's select (a comparison and two masked halves added), scalar C as CasADi
+#: prints it, on operands that include signed zeros, infinities and NaN.
+_SELECT_SOURCE = """
+int isp_cl_hoisted(const casadi_real** arg, casadi_real** res, casadi_int* iw,
+ casadi_real* w, int mem){
+  return casadi_f1(arg, res, iw, w, mem);
+}
+static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3;
+  a0=arg[0]? arg[0][0] : 0;
+  a1=arg[0]? arg[0][1] : 0;
+  a2=(a1<a0);
+  a3=(a2?a0:0);
+  a2=(!a2);
+  a2=(a2?a1:0);
+  a3=(a3+a2);
+  a2=(a3<a1);
+  a3=(a2?a3:0);
+  a2=(!a2);
+  a2=(a2?a1:0);
+  a3=(a3+a2);
+  if (res[0]!=0) res[0][0]=a3;
+  a2=(a0<=a1);
+  a3=(a2?a1:0);
+  a2=(!a2);
+  a1=(a2?a0:0);
+  a1=(a3+a1);
+  if (res[1]!=0) res[1][0]=a1;
+  return 0;
+}
+"""
+
+
+def test_the_fused_selects_are_the_scalar_selects_to_the_bit(tmp_path):
+    """The vector step fuses each select of the rewrite into (p < q ? a : b) + 0.0; on
+    every pair of operands from signed zeros, infinities, NaN and ordinary values, its
+    lanes equal the scalar statements' results to the bit (max(max(x, y), y) and
+    x <= y ? y : x here, both fused: the second overwrites its own operand)."""
+    import ctypes
+    import itertools
+    import subprocess
+
+    from isp_codegen.c_library import cflags
+
+    vector = vector_step_source(_SELECT_SOURCE, 2, 2)
+    assert vector.count("=(isp_select(") == 2   # both selects fused
+    scalar_body = _SELECT_SOURCE.split("casadi_real a0, a1, a2, a3;")[1].rsplit("return 0;", 1)[0]
+    c = (f"#define BL {LANES}\n" + vector + "\n#include <math.h>\n"
+         "typedef double casadi_real;\n"
+         "void scalar(const double* x, double* y0, double* y1) {\n"
+         "  const casadi_real* arg[1]; casadi_real* res[2]; casadi_real a0, a1, a2, a3;\n"
+         "  arg[0] = x; res[0] = y0; res[1] = y1;\n" + scalar_body + "}\n"
+         "void lanes(const double* x, double* y0, double* y1) {\n"
+         "  const double* in[1]; double* out[2]; in[0] = x; out[0] = y0; out[1] = y1;\n"
+         "  isp_cl_lanes(in, out);\n}\n")
+    source = tmp_path / "select.c"
+    source.write_text(c)
+    library = tmp_path / "select.so"
+    subprocess.run(["gcc", *cflags(), "-ffp-contract=off", "-fno-trapping-math", "-shared",
+                    "-o", str(library), str(source)], check=True)
+    handle = ctypes.CDLL(str(library))
+    special = [0.0, -0.0, 1.0, -1.0, 2.5, np.inf, -np.inf, np.nan, 1e-310]
+    pairs = list(itertools.product(special, repeat=2))
+    pairs += [pairs[0]] * (-len(pairs) % LANES)
+    for first in range(0, len(pairs), LANES):
+        chunk = np.array(pairs[first:first + LANES])          # (LANES, 2)
+        block = np.ascontiguousarray(chunk.T)                 # lane-major: [i * BL + l]
+        got0, got1 = np.empty(LANES), np.empty(LANES)
+        handle.lanes(block.ctypes.data_as(ctypes.c_void_p), got0.ctypes.data_as(
+            ctypes.c_void_p), got1.ctypes.data_as(ctypes.c_void_p))
+        for lane, (x, y) in enumerate(chunk):
+            want0, want1 = np.empty(1), np.empty(1)
+            pair = np.array([x, y])
+            handle.scalar(pair.ctypes.data_as(ctypes.c_void_p), want0.ctypes.data_as(
+                ctypes.c_void_p), want1.ctypes.data_as(ctypes.c_void_p))
+            assert got0[lane:lane + 1].tobytes() == want0.tobytes(), (x, y)
+            assert got1[lane:lane + 1].tobytes() == want1.tobytes(), (x, y)

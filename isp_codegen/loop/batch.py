@@ -122,6 +122,10 @@ typedef double isp_vu __attribute__((vector_size(8 * BL), aligned(8)));
 #define isp_and(m, x) ((isp_v)((m) & (isp_m)(x)))
 #define isp_sel(m, a, b) ((isp_v)(((m) & (isp_m)(a)) | (~(m) & (isp_m)(b))))
 #define isp_fabs(x) ((isp_v)((isp_m)(x) & ~(isp_m)isp_splat(-0.0)))
+/* p op q ? a : b, lane by lane: written so, the compiler makes it one max, min or blend. */
+#define isp_select(p, op, q, a, b) ({ const isp_v p_ = (p), q_ = (q), a_ = (a), b_ = (b); \
+  isp_v r_; int l_; for (l_ = 0; l_ < BL; ++l_) r_[l_] = p_[l_] op q_[l_] ? a_[l_] : b_[l_]; \
+  r_; })
 /* casadi_sign: x<0 ? -1 : x>0 ? 1 : x */
 #define isp_sign(x) isp_sel((x) < 0, isp_splat(-1.0), isp_sel((x) > 0, isp_splat(1.0), (x)))
 /* libm, lane by lane (GNU statement expressions). */
@@ -230,6 +234,7 @@ def vector_step_source(casadi_source: str, n_in: int, n_out: int, exact: bool = 
     pairs: list[str] = []
     partner: dict[tuple[str, str], str] = {}
     masks: dict[str, str] = {}       # work value -> the mask it was made from
+    selects = _Selects()
     mask_names: list[str] = []
     for line in lines:
         text = line.strip()
@@ -245,6 +250,8 @@ def vector_step_source(casadi_source: str, n_in: int, n_out: int, exact: bool = 
             if index >= n_in:
                 raise BatchUnsupported(f"input {index} of the step is not a lane block")
             body.append(f"{m.group(1)}=*(const isp_vu*)(in[{index}]+{int(m.group(3))}*BL);")
+            masks.pop(m.group(1), None)
+            selects.assigned(m.group(1), None)
             continue
         if m := _OUTPUT.match(line):
             index = int(m.group(1))
@@ -258,6 +265,7 @@ def vector_step_source(casadi_source: str, n_in: int, n_out: int, exact: bool = 
                 # The other half of a sin/cos pair already computed (the angle unchanged).
                 body.append(f"{target}={partner.pop((trig.group(2), trig.group(1)))};")
                 masks.pop(target, None)
+                selects.assigned(target, None)
             elif trig and trig.group(2) != target:
                 # sin and cos of one angle together: one sincos call a lane, as gcc
                 # pairs them in the scalar step (glibc's sincos gives sin's and cos's
@@ -269,26 +277,36 @@ def vector_step_source(casadi_source: str, n_in: int, n_out: int, exact: bool = 
                 sin, cos = (target, held) if kind == "sin" else (held, target)
                 body.append(f"{sincos}({angle}, &{sin}, &{cos});")
                 masks.pop(target, None)
+                selects.assigned(target, None)
                 partner[(angle, other)] = held
             else:
                 mask = _mask_expr(expr, masks)
+                piece = None
                 if mask is not None:
                     # A comparison, kept as its mask too: a select or a logical
                     # operation on it later takes the mask (one instruction less).
                     name = f"mask{len(mask_names)}"
                     mask_names.append(name)
                     body.append(f"const isp_m {name}={mask};")
+                    selects.define_mask(name, expr, masks)
                     value = f"isp_bool({name})"
                 else:
                     select = _SELECT.match(expr)
+                    fused = selects.fused(expr)
                     if select and select.group(1) in masks:
                         value = f"isp_and({masks[select.group(1)]},{select.group(2)})"
+                        piece = (masks[select.group(1)], select.group(2))
+                    elif fused is not None:
+                        value = fused
                     else:
                         value = _vector_expr(expr, text)
                 if not exact:
                     value = value.replace("isp_tanh(", "isp_vtanh(")
+                if piece is not None and piece[1] == target:
+                    selects.before_assign(target, body, decls)
                 body.append(f"{target}={value};")
                 masks.pop(target, None)
+                selects.assigned(target, piece)
                 if mask is not None:
                     masks[target] = name
             for key in [key for key in partner if key[0] == target]:
@@ -306,6 +324,96 @@ def vector_step_source(casadi_source: str, n_in: int, n_out: int, exact: bool = 
     return _CLONES_PROLOGUE + "\n".join(out) + "\n"
 
 
+class _Selects:
+    """The rewrite's selects, fused: ``fmax``/``fmin`` and every ``c ? a : b`` come out of
+    the rewrite (rewrite.py) as ``m = (p<q); y = (m?a:0); m = (!m); m = (m?b:0);
+    y = (y+m)``, a comparison and two masked halves added. Their sum is
+    ``(p<q ? a : b) + 0.0`` exactly (the other half is +0.0; the sum of +0.0 and x is
+    x + 0.0, -0.0 turned +0.0 as the scalar sum turns it), which the compiler emits as
+    one max, min or blend and one addition, where the halves take four instructions.
+    This tracks, for each work value, the mask and operand of the half it holds and the
+    comparison each mask was made from, with the versions of the values they read, so
+    that a sum is fused only when every value it reads is still the one the halves read.
+    """
+
+    def __init__(self):
+        self.version: dict[str, int] = {}
+        self.compare: dict[str, tuple] = {}    # mask -> (p, its version, op, q, its version)
+        self.negation: dict[str, str] = {}     # mask -> the mask it negates
+        self.half: dict[str, tuple] = {}       # value -> (mask, operand, its version)
+        self.keeps = 0
+        self.kept: dict[str, str] = {}         # value -> the copy its last value is kept in
+
+    def before_assign(self, target: str, body: list[str], decls: list[str]) -> None:
+        """Before ``target`` is overwritten: when a comparison or a half still reads its
+        value (the rewrite's ``y = (m?y:0)`` overwrites its own operand), keep the value
+        in a fresh copy and read that instead (the compiler drops an unused copy)."""
+        now = self._now(target)
+        self.kept.pop(target, None)
+        read_by = [mask for mask, (p, pv, _, q, qv) in self.compare.items()
+                   if (p == target and pv == now) or (q == target and qv == now)]
+        halves = [value for value, (_, operand, version) in self.half.items()
+                  if operand == target and version == now and value != target]
+        keep = f"keep{self.keeps}"
+        self.keeps += 1
+        decls.append(keep)
+        body.append(f"{keep}={target};")
+        self.kept[target] = keep
+        for mask in read_by:
+            p, pv, op, q, qv = self.compare[mask]
+            self.compare[mask] = ((keep, 0) if p == target else (p, pv)) + (op,) + \
+                ((keep, 0) if q == target else (q, qv))
+        for value in halves:
+            self.half[value] = (self.half[value][0], keep, 0)
+
+    def _now(self, operand: str) -> int:
+        return self.version.get(operand, 0)
+
+    def define_mask(self, name: str, expr: str, masks: dict[str, str]) -> None:
+        if m := _COMPARE.match(expr):
+            p, op, q = m.groups()
+            self.compare[name] = (p, self._now(p), op, q, self._now(q))
+        elif (m := _NOT.match(expr)) and m.group(1) in masks:
+            self.negation[name] = masks[m.group(1)]
+
+    def assigned(self, target: str, half: tuple[str, str] | None) -> None:
+        self.version[target] = self._now(target) + 1
+        self.half.pop(target, None)
+        if half is not None:
+            mask, operand = half
+            if operand == target:   # it read the value before this assignment
+                operand = self.kept[target]
+            self.half[target] = (mask, operand, self._now(operand))
+
+    def fused(self, expr: str) -> str | None:
+        """The fused select for ``(y+m)`` of two halves, or None."""
+        m = _SUM.match(expr)
+        if m is None or m.group(1) not in self.half or m.group(2) not in self.half:
+            return None
+        first, second = self.half[m.group(1)], self.half[m.group(2)]
+        if self.negation.get(second[0]) == first[0]:
+            taken, other = first, second
+        elif self.negation.get(first[0]) == second[0]:
+            taken, other = second, first
+        else:
+            return None
+        compare = self.compare.get(taken[0])
+        if compare is None:
+            return None
+        p, p_version, op, q, q_version = compare
+        if (self._now(p), self._now(q)) != (p_version, q_version) or \
+                self._now(taken[1]) != taken[2] or self._now(other[1]) != other[2]:
+            return None
+        return (f"(isp_select({_vector_operand(p)},{op},{_vector_operand(q)},"
+                f"{_vector_operand(taken[1])},{_vector_operand(other[1])})+0.0)")
+
+
+def _vector_operand(operand: str) -> str:
+    return f"isp_splat({operand})" if _NUMBER.match(operand) else operand
+
+
+_NUMBER = re.compile(r"^-?\d")
+_SUM = re.compile(r"^\((a\d+)\+(a\d+)\)$")
 _COMPARE = re.compile(rf"^\({_OPERAND}(<=|<|==|!=){_OPERAND}\)$")
 _LOGIC = re.compile(rf"^\({_OPERAND}(&&|\|\|){_OPERAND}\)$")
 _NOT = re.compile(rf"^\(!{_OPERAND}\)$")
@@ -385,7 +493,7 @@ def build_batch(loop: ClosedLoop, lanes: int = LANES, exact: bool = False,
     handle.isp_cl_batch_run.restype = ctypes.c_longlong
     handle.isp_cl_batch_run.argtypes = [
         ctypes.c_longlong, _DOUBLE_P, ctypes.c_void_p, ctypes.c_void_p, _LONG_P,
-        ctypes.c_double, _DOUBLE_P, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
+        ctypes.c_void_p, ctypes.c_double, _DOUBLE_P, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
         ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P,
         ctypes.c_longlong, _DOUBLE_P, _LONG_P, _LONG_P, _LONG_P]
     built = replace(built, seconds=time.perf_counter() - start)
@@ -428,14 +536,29 @@ class BatchBackend:
         t_ptr = (ctypes.c_void_p * n)(*[a.ctypes.data for a in t_arrays])
         v_ptr = (ctypes.c_void_p * n)(*[a.ctypes.data for a in v_arrays])
         n_knots = np.array([len(a) for a in t_arrays], dtype=np.int64)
+        lane_knots = shared_knot_lanes(t_arrays, v_arrays, self.lanes)
         bad = np.empty(n, dtype=np.int64)
         logged = np.empty(n, dtype=np.int64)
         self.library.handle.isp_cl_batch_run(
-            n, x, t_ptr, v_ptr, n_knots, h, p, p.shape[1], n_steps, log_every, step_offset,
-            sample_every, x_log, y_log, m_log, stats, rows, tau_prev, alive, bad, logged)
+            n, x, t_ptr, v_ptr, n_knots, None if lane_knots is None else lane_knots.ctypes.data,
+            h, p, p.shape[1], n_steps, log_every, step_offset, sample_every, x_log, y_log,
+            m_log, stats, rows, tau_prev, alive, bad, logged)
         return [Chunk(x[j], x_log[j, :logged[j]], y_log[j, :logged[j]],
                       stats[j, :logged[j]], None if bad[j] < 0 else int(bad[j]),
                       m_log[j, :logged[j]]) if started[j] else None for j in range(n)]
+
+
+def shared_knot_lanes(times: Sequence[np.ndarray], values: Sequence[np.ndarray],
+                      lanes: int) -> np.ndarray | None:
+    """The lanes' knot values lane-major, shape (knots, KNOT_SIZE, lanes), when every
+    lane's knots lie at the same times (runs of one step on one kind of motion: the
+    driver then interpolates all lanes at once); lanes past ``len(values)`` repeat the
+    first's. None when the times differ."""
+    first = times[0]
+    if any(t.shape != first.shape or not np.array_equal(t, first) for t in times[1:]):
+        return None
+    padded = list(values) + [values[0]] * (lanes - len(values))
+    return np.ascontiguousarray(np.stack(padded, axis=-1))
 
 
 def batch_key(spec) -> tuple:

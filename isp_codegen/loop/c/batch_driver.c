@@ -17,7 +17,7 @@
 #include <stdlib.h>
 
 /* A lane's scalar work: CasADi's work vectors for prepare, output and sample, its knots'
- * cursor, its torque statistics and its motion at the step's start, middle and end. */
+ * cursor and its motion at the step's start, middle and end. */
 typedef struct {
   const casadi_real** arg;
   casadi_real** res;
@@ -25,7 +25,6 @@ typedef struct {
   casadi_real* w;
   double pp[NPP + 1], x[NX], x_next[NX], tau[NQ];
   double m0[MOTION_SIZE], m_half[MOTION_SIZE], m1[MOTION_SIZE];
-  interval_stats stats;
   long long cursor;
 } lane_work;
 
@@ -42,7 +41,6 @@ static void lane_open(lane_work* lw, double h, const double* p, const double* kn
   lw->iw = malloc(sizeof(casadi_int) * (size_t)sz_iw);
   lw->w = malloc(sizeof(casadi_real) * (size_t)sz_w);
   lw->cursor = 0;
-  stats_reset(&lw->stats);
   lw->arg[0] = &h; lw->arg[1] = p;
   lw->res[0] = lw->pp;
   isp_cl_prepare(lw->arg, lw->res, lw->iw, lw->w, 0);
@@ -63,6 +61,113 @@ static void from_lanes(const double* block, int n, int l, double* v) {
   for (i = 0; i < n; ++i) v[i] = block[i * BL + l];
 }
 
+/* motion_at for every lane at once, for lanes whose knots share their times knot_t:
+ * kv holds knot i's value c of lane l at [(i * KNOT_SIZE + c) * BL + l], and the motion
+ * goes to the lane-major block mb ([c * BL + l]). The interval and its basis are found
+ * once; each lane's values are then motion_at's to the last bit (the same operations on
+ * the same operands in the same order, vector for scalar, no contraction). */
+static ISP_LANE_CLONES void motion_at_lanes(const double* knot_t, const double* kv,
+                                            long long n_knots, long long* cursor, double t,
+                                            double* mb) {
+  long long i = *cursor;
+  int c;
+  while (i + 2 < n_knots && t >= knot_t[i + 1]) ++i;
+  while (i > 0 && t < knot_t[i]) --i;
+  *cursor = i;
+  {
+    const isp_vu* v0 = (const isp_vu*)(kv + i * KNOT_SIZE * BL);
+    const isp_vu* v1 = v0 + KNOT_SIZE;
+    const isp_vu* r = v0 + KNOT_LEVER_AT;
+    isp_vu* m = (isp_vu*)mb;
+    const double h = knot_t[i + 1] - knot_t[i];
+    const double s = (t - knot_t[i]) / h, inv_h = 1.0 / h;
+    const double s2 = s * s, s3 = s2 * s;
+    const double d0 = s2 * (-30 + s * (60 - 30 * s));
+    const double d1 = 1 + s2 * (-18 + s * (32 - 15 * s));
+    const double d2 = 0.5 * s * (2 + s * (-9 + s * (12 - 5 * s)));
+    const double d4 = s2 * (-12 + s * (28 - 15 * s));
+    const double d5 = 0.5 * s2 * (3 + s * (-8 + 5 * s));
+    const double b0 = 1 + s3 * (-10 + s * (15 - 6 * s));
+    const double b1 = s + s3 * (-6 + s * (8 - 3 * s));
+    const double b2 = 0.5 * s2 * (1 + s * (-3 + s * (3 - s)));
+    const double b3 = s3 * (10 + s * (-15 + 6 * s));
+    const double b4 = s3 * (-4 + s * (7 - 3 * s));
+    const double b5 = 0.5 * s3 * (1 + s * (-2 + s));
+    isp_v v[3], wxr[3];
+    for (c = 0; c < 3; ++c) {   /* quintic3 at 0 (w) and at KNOT_FORCE_AT (v) */
+      m[c] = b0 * v0[c] + b3 * v1[c]
+             + h * (b1 * v0[3 + c] + b4 * v1[3 + c] + h * (b2 * v0[6 + c] + b5 * v1[6 + c]));
+      v[c] = b0 * v0[KNOT_FORCE_AT + c] + b3 * v1[KNOT_FORCE_AT + c]
+             + h * (b1 * v0[KNOT_FORCE_AT + 3 + c] + b4 * v1[KNOT_FORCE_AT + 3 + c]
+                    + h * (b2 * v0[KNOT_FORCE_AT + 6 + c] + b5 * v1[KNOT_FORCE_AT + 6 + c]));
+    }
+    for (c = 0; c < 3; ++c) {
+      const isp_v y0 = v0[c], y1 = v1[c];
+      const isp_v e0 = v0[3 + c], e1 = v1[3 + c];
+      const isp_v a0 = v0[6 + c], a1 = v1[6 + c];
+      m[3 + c] = d0 * (y0 - y1) * inv_h + d1 * e0 + d4 * e1 + h * (d2 * a0 + d5 * a1);
+    }
+    wxr[0] = m[1] * r[2] - m[2] * r[1];
+    wxr[1] = m[2] * r[0] - m[0] * r[2];
+    wxr[2] = m[0] * r[1] - m[1] * r[0];
+    m[6] = v[0] + ((m[4] * r[2] - m[5] * r[1]) + (m[1] * wxr[2] - m[2] * wxr[1]));
+    m[7] = v[1] + ((m[5] * r[0] - m[3] * r[2]) + (m[2] * wxr[0] - m[0] * wxr[2]));
+    m[8] = v[2] + ((m[3] * r[1] - m[4] * r[0]) + (m[0] * wxr[1] - m[1] * wxr[0]));
+  }
+}
+
+/* stats_add for every lane: lane l's sums of the block's torques, as stats_add sums a
+ * single run's (the same operations in the same order). A lane's row, once closed
+ * (when it diverges), is not read again. */
+typedef struct { double sum[NQ * BL], sq[NQ * BL], peak[NQ * BL], tv[NQ * BL]; long long n; }
+  lane_stats;
+
+static ISP_LANE_CLONES void stats_add_lanes(lane_stats* s, const double* taub,
+                                            double* tau_prevb) {
+  int i;
+  for (i = 0; i < NQ; ++i) {
+    const isp_v tau = *(const isp_vu*)(taub + i * BL);
+    const isp_v prev = *(const isp_vu*)(tau_prevb + i * BL);
+    const isp_v magnitude = isp_fabs(tau);
+    isp_vu* sum = (isp_vu*)(s->sum + i * BL);
+    isp_vu* sq = (isp_vu*)(s->sq + i * BL);
+    isp_vu* peak = (isp_vu*)(s->peak + i * BL);
+    isp_vu* tv = (isp_vu*)(s->tv + i * BL);
+    *sum = *sum + tau;
+    *sq = *sq + tau * tau;
+    *peak = isp_sel(magnitude > *peak, magnitude, *peak);
+    /* isfinite(prev): |prev| below infinity (false for NaN) */
+    *tv = isp_sel(isp_fabs(prev) < INFINITY, *tv + isp_fabs(tau - prev), *tv);
+    *(isp_vu*)(tau_prevb + i * BL) = tau;
+  }
+  s->n += 1;
+}
+
+/* Lane l's statistics as a single run's interval_stats (for stats_write). */
+static void lane_stats_of(const lane_stats* s, int l, interval_stats* out) {
+  int i;
+  for (i = 0; i < NQ; ++i) {
+    out->sum[i] = s->sum[i * BL + l];
+    out->sq[i] = s->sq[i * BL + l];
+    out->peak[i] = s->peak[i * BL + l];
+    out->tv[i] = s->tv[i * BL + l];
+  }
+  out->n = s->n;
+}
+
+static void lane_stats_reset(lane_stats* s) {
+  int i;
+  for (i = 0; i < NQ * BL; ++i) s->sum[i] = s->sq[i] = s->peak[i] = s->tv[i] = 0.0;
+  s->n = 0;
+}
+
+/* Close lane l's row `logged - 1` (as stats_close_row). */
+static void lane_stats_close(const lane_stats* s, int l, double* stats_log, long long logged) {
+  interval_stats one;
+  lane_stats_of(s, l, &one);
+  stats_close_row(&one, stats_log, logged);
+}
+
 /* n_steps RK4 steps of n_lanes runs (n_lanes <= BL), each as isp_cl_run would step it.
  * Per lane l: x + l NX (updated in place), its knots knot_t[l], knot_v[l] (n_knots[l]
  * rows), its parameters p + l n_p, its logs at x_log + l n_log_max NX (and the same for
@@ -71,16 +176,21 @@ static void from_lanes(const double* block, int n, int l, double* v) {
  * x the non-finite result (as a single run's), alive[l] = 0, and is not stepped again,
  * while the others go on. n_logged[l]: the rows lane l logged. Lanes past n_lanes, and
  * dead lanes, compute on a copy of a live lane's inputs and are discarded.
+ * knot_lanes: NULL, or (when every lane's knots share the times knot_t[0]) all BL
+ * lanes' knot values lane-major, [(i * KNOT_SIZE + c) * BL + l] (lanes past n_lanes a
+ * live lane's): the motion of all lanes is then interpolated at once (motion_at_lanes).
  * Returns the number of lanes still alive. */
 CASADI_SYMBOL_EXPORT long long isp_cl_batch_run(long long n_lanes, double* x,
     const double* const* knot_t, const double* const* knot_v, const long long* n_knots,
+    const double* knot_lanes,
     double h, const double* p, long long n_p, long long n_steps, long long log_every,
     long long step_offset, long long sample_every, double* x_log, double* y_log,
     double* m_log, double* stats_log, long long n_log_max, double* tau_prev,
     long long* alive, long long* bad, long long* n_logged) {
   lane_work* lanes = malloc(sizeof(lane_work) * (size_t)n_lanes);
+  lane_stats* stats = malloc(sizeof(lane_stats));
   /* Lane-major blocks: the state, the motion at the step's start, middle and end, the
-   * hoisted parameters, and the step's results. */
+   * hoisted parameters, the step's results and the torque before it. */
   double* xb = malloc(sizeof(double) * NX * BL);
   double* m0b = malloc(sizeof(double) * MOTION_SIZE * BL);
   double* mhb = malloc(sizeof(double) * MOTION_SIZE * BL);
@@ -88,7 +198,8 @@ CASADI_SYMBOL_EXPORT long long isp_cl_batch_run(long long n_lanes, double* x,
   double* ppb = malloc(sizeof(double) * (NPP + 1) * BL);
   double* xnb = malloc(sizeof(double) * NX * BL);
   double* taub = malloc(sizeof(double) * NQ * BL);
-  long long k, n_alive = 0;
+  double* tau_prevb = malloc(sizeof(double) * NQ * BL);
+  long long k, n_alive = 0, cursor = 0;
   int l, i, filler = -1;
   (void)sample_every;
   for (l = 0; l < n_lanes; ++l) {
@@ -106,42 +217,67 @@ CASADI_SYMBOL_EXPORT long long isp_cl_batch_run(long long n_lanes, double* x,
   /* Every lane of the blocks starts from a live lane's values: the filler's for those
    * that are not stepped (past n_lanes, or dead). */
   for (l = 0; l < BL; ++l) {
-    const lane_work* src = lanes + ((l < n_lanes && alive[l]) ? l : filler);
+    const int from = (l < n_lanes && alive[l]) ? l : filler;
+    const lane_work* src = lanes + from;
     to_lanes(src->x, NX, l, xb);
     to_lanes(src->pp, NPP, l, ppb);
     to_lanes(src->m0, MOTION_SIZE, l, m0b);
+    to_lanes(tau_prev + from * NQ, NQ, l, tau_prevb);
+  }
+  /* Lanes whose motion is not interpolated (past n_lanes, dead) start with the motion
+   * at the step's start, finite, in every block. */
+  for (i = 0; i < MOTION_SIZE * BL; ++i) mhb[i] = m1b[i] = m0b[i];
+  lane_stats_reset(stats);
+  if (knot_lanes) {   /* the cursor motion_at_lanes starts from: the lanes' own */
+    cursor = lanes[filler].cursor;
   }
   for (k = 0; k < n_steps && n_alive > 0; ++k) {
     const long long global = step_offset + k;
     const double t_half = ((double)global + 0.5) * h, t_end = ((double)global + 1.0) * h;
-    for (l = 0; l < n_lanes; ++l) {
-      lane_work* lw = lanes + l;
-      if (!alive[l]) continue;
 #if SAMPLED
-      if (global % sample_every == 0) {
+    if (global % sample_every == 0) {
+      for (l = 0; l < n_lanes; ++l) {
+        lane_work* lw = lanes + l;
+        if (!alive[l]) continue;
+        from_lanes(xb, NX, l, lw->x);
+        from_lanes(m0b, MOTION_SIZE, l, lw->m0);
         lw->arg[0] = lw->x; lw->arg[1] = lw->m0; lw->arg[2] = p + l * n_p;
         lw->res[0] = lw->x_next;
         isp_cl_sample(lw->arg, lw->res, lw->iw, lw->w, 0);
-        for (i = 0; i < NX; ++i) lw->x[i] = lw->x_next[i];
-        to_lanes(lw->x, NX, l, xb);
+        to_lanes(lw->x_next, NX, l, xb);
       }
+    }
 #endif
-      if (global % log_every == 0) {
+    if (global % log_every == 0) {
+      for (l = 0; l < n_lanes; ++l) {
+        lane_work* lw = lanes + l;
         const long long row = n_logged[l];
         double* xl = x_log + (l * n_log_max + row) * NX;
-        stats_open_row(&lw->stats, stats_log + l * n_log_max * N_STATS, row);
-        for (i = 0; i < NX; ++i) xl[i] = lw->x[i];
-        for (i = 0; i < MOTION_SIZE; ++i)
-          m_log[(l * n_log_max + row) * MOTION_SIZE + i] = lw->m0[i];
-        lw->arg[0] = lw->x; lw->arg[1] = lw->m0; lw->arg[2] = p + l * n_p;
+        double* ml = m_log + (l * n_log_max + row) * MOTION_SIZE;
+        if (!alive[l]) continue;
+        lane_stats_close(stats, l, stats_log + l * n_log_max * N_STATS, row);
+        for (i = 0; i < N_STATS; ++i) stats_log[(l * n_log_max + row) * N_STATS + i] = NAN;
+        from_lanes(xb, NX, l, xl);
+        from_lanes(m0b, MOTION_SIZE, l, ml);
+        lw->arg[0] = xl; lw->arg[1] = ml; lw->arg[2] = p + l * n_p;
         lw->res[0] = y_log + (l * n_log_max + row) * NY;
         isp_cl_output(lw->arg, lw->res, lw->iw, lw->w, 0);
         n_logged[l] = row + 1;
       }
-      motion_at(knot_t[l], knot_v[l], n_knots[l], &lw->cursor, t_half, lw->m_half);
-      motion_at(knot_t[l], knot_v[l], n_knots[l], &lw->cursor, t_end, lw->m1);
-      to_lanes(lw->m_half, MOTION_SIZE, l, mhb);
-      to_lanes(lw->m1, MOTION_SIZE, l, m1b);
+      lane_stats_reset(stats);
+    }
+    if (knot_lanes) {
+      motion_at_lanes(knot_t[0], knot_lanes, n_knots[0], &cursor, t_half, mhb);
+      motion_at_lanes(knot_t[0], knot_lanes, n_knots[0], &cursor, t_end, m1b);
+    } else {
+      for (l = 0; l < n_lanes; ++l) {
+        lane_work* lw = lanes + l;
+        if (!alive[l]) continue;
+        motion_at(knot_t[l], knot_v[l], n_knots[l], &lw->cursor, t_half, lw->m_half);
+        motion_at(knot_t[l], knot_v[l], n_knots[l], &lw->cursor, t_end, lw->m1);
+        to_lanes(lw->m_half, MOTION_SIZE, l, mhb);
+        to_lanes(lw->m1, MOTION_SIZE, l, m1b);
+      }
     }
     {
       const double* in[5];
@@ -150,31 +286,51 @@ CASADI_SYMBOL_EXPORT long long isp_cl_batch_run(long long n_lanes, double* x,
       out[0] = xnb; out[1] = taub;
       isp_cl_lanes(in, out);
     }
-    for (l = 0; l < n_lanes; ++l) {
-      lane_work* lw = lanes + l;
-      if (!alive[l]) continue;
-      from_lanes(xnb, NX, l, lw->x);
-      from_lanes(taub, NQ, l, lw->tau);
-      for (i = 0; i < MOTION_SIZE; ++i) lw->m0[i] = lw->m1[i];
-      stats_add(&lw->stats, lw->tau, tau_prev + l * NQ);
-      for (i = 0; i < NX; ++i) {
-        if (!isfinite(lw->x[i])) break;
+    stats_add_lanes(stats, taub, tau_prevb);
+    {
+      /* The new state becomes the state: the blocks swap, unless a live lane's new state
+       * is not finite. That lane keeps this result and stops here: its row is closed,
+       * and its columns take a live lane's state and parameters from now on. */
+      double* swap;
+      int died = 0;
+      for (l = 0; l < n_lanes; ++l) {
+        if (!alive[l]) continue;
+        for (i = 0; i < NX; ++i) {
+          if (!isfinite(xnb[i * BL + l])) break;
+        }
+        if (i < NX) {
+          from_lanes(xnb, NX, l, lanes[l].x);
+          lane_stats_close(stats, l, stats_log + l * n_log_max * N_STATS, n_logged[l]);
+          for (i = 0; i < NQ; ++i) tau_prev[l * NQ + i] = taub[i * BL + l];
+          bad[l] = k;
+          alive[l] = 0;
+          --n_alive;
+          died = 1;
+        }
       }
-      if (i < NX) {   /* diverged: the lane keeps this result and stops here */
-        bad[l] = k;
-        alive[l] = 0;
-        --n_alive;
-        continue;
+      swap = xb; xb = xnb; xnb = swap;
+      swap = m0b; m0b = m1b; m1b = swap;
+      if (died && n_alive > 0) {
+        for (l = 0; l < n_lanes; ++l) if (alive[l]) { filler = l; break; }
+        for (l = 0; l < BL; ++l) {
+          if (l < n_lanes && alive[l]) continue;
+          for (i = 0; i < NX; ++i) xb[i * BL + l] = xb[i * BL + filler];
+          for (i = 0; i < NPP; ++i) ppb[i * BL + l] = ppb[i * BL + filler];
+        }
       }
-      for (i = 0; i < NX; ++i) xb[i * BL + l] = lw->x[i];
-      for (i = 0; i < MOTION_SIZE; ++i) m0b[i * BL + l] = lw->m1[i];
     }
   }
   for (l = 0; l < n_lanes; ++l) {
-    stats_close_row(&lanes[l].stats, stats_log + l * n_log_max * N_STATS, n_logged[l]);
-    for (i = 0; i < NX; ++i) x[l * NX + i] = lanes[l].x[i];
+    if (alive[l]) {
+      lane_stats_close(stats, l, stats_log + l * n_log_max * N_STATS, n_logged[l]);
+      from_lanes(xb, NX, l, x + l * NX);
+      from_lanes(tau_prevb, NQ, l, tau_prev + l * NQ);
+    } else if (bad[l] >= 0) {
+      for (i = 0; i < NX; ++i) x[l * NX + i] = lanes[l].x[i];
+    }
     lane_free(lanes + l);
   }
-  free(lanes); free(xb); free(m0b); free(mhb); free(m1b); free(ppb); free(xnb); free(taub);
+  free(lanes); free(stats); free(xb); free(m0b); free(mhb); free(m1b); free(ppb); free(xnb);
+  free(taub); free(tau_prevb);
   return n_alive;
 }
