@@ -335,9 +335,18 @@ class GimbalModel:
         return out
 
     def line_of_sight(self, q: np.ndarray) -> np.ndarray:
-        """The camera's line of sight in B, unit vectors of shape (m, 3), for q (m, n) [rad]."""
-        camera = self.base_R_bodies(q)[0]
-        return camera @ np.array(AXIS_VECTORS[self.description.los_axis], float)
+        """The camera's line of sight in B, unit vectors of shape (m, 3), for q (m, n) [rad].
+
+        base_R_camera e is R_outer (... (R_camera_joint e)): the vector turned joint by joint
+        from the camera's joint outward (Rodrigues on vectors: a sweep's metrics take this
+        for every logged sample, and three-vectors cost a fifth of 3x3 products)."""
+        q = np.atleast_2d(np.asarray(q, float))
+        axes = self.axes()
+        v = np.tile(np.array(AXIS_VECTORS[self.description.los_axis], float), (q.shape[0], 1))
+        for k in range(self.n):                # the camera's own joint first
+            axis, c, s = axes[k], np.cos(q[:, k])[:, None], np.sin(q[:, k])[:, None]
+            v = c * v + s * np.cross(axis, v) + (1 - c) * (v @ axis)[:, None] * axis
+        return v
 
     def joint_axes_in_base(self, q: np.ndarray) -> np.ndarray:
         """Each joint's axis in B at q (n,) [rad], shape (n, 3), state order."""

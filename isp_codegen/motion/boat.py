@@ -273,11 +273,13 @@ class BoatMotion(_AttitudeMotion):
             k = np.arange(t.size)
             # Reuse the table when these times lie on its grid (the spacing a
             # caller computes varies in the last bits from chunk to chunk).
-            if self._table_key is None or \
+            if self._table_key is None or len(self._table) < t.size or \
                     np.max(np.abs(t - (t[0] + k * self._table_key))) > _UNIFORM_TOL:
                 h = (t[-1] - t[0]) / (t.size - 1)
                 if h > 0 and np.max(np.abs(t - (t[0] + k * h))) <= _UNIFORM_TOL:
-                    self._table = np.exp(np.outer(np.arange(_BLOCK) * h, jw))
+                    # As many rows as the blocks of _sums use (a complex exp costs some
+                    # 80 ns: a table of _BLOCK rows would cost a whole run's knots again).
+                    self._table = np.exp(np.outer(np.arange(t.size) * h, jw))
                     self._table_key = h
                 else:
                     return np.exp(np.outer(t, jw)), np.ones_like(jw)
