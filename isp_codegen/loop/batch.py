@@ -494,8 +494,8 @@ def build_batch(loop: ClosedLoop, lanes: int = LANES, exact: bool = False,
     handle.isp_cl_batch_run.argtypes = [
         ctypes.c_longlong, _DOUBLE_P, ctypes.c_void_p, ctypes.c_void_p, _LONG_P,
         ctypes.c_void_p, ctypes.c_double, _DOUBLE_P, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
-        ctypes.c_longlong, ctypes.c_longlong, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P,
-        ctypes.c_longlong, _DOUBLE_P, _LONG_P, _LONG_P, _LONG_P]
+        ctypes.c_longlong, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p,
+        ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, _LONG_P, _LONG_P, _LONG_P]
     built = replace(built, seconds=time.perf_counter() - start)
     _LIBRARIES[key] = built
     return built
@@ -512,13 +512,16 @@ class BatchBackend:
 
     def run(self, xs: np.ndarray, knots: Sequence, h: float, ps: np.ndarray, n_steps: int,
             log_every: int, step_offset: int, sample_every: int, tau_prev: np.ndarray,
-            alive: np.ndarray) -> list[Chunk | None]:
+            alive: np.ndarray, logs: Sequence | None = None) -> list[Chunk | None]:
         """Advance each live lane's state by n_steps from global step ``step_offset``.
 
         ``xs`` (n, nx) the states, ``knots`` one ``Knots`` per lane covering the chunk,
         ``ps`` (n, np) the parameter vectors, ``tau_prev`` (n, joints) float64 updated in
-        place, ``alive`` (n,) int64: lanes to step, cleared for a lane that diverges.
-        Returns one Chunk per lane (None for a lane not alive at the start)."""
+        place, ``alive`` (n,) int64: lanes to step, cleared for a lane that diverges;
+        ``logs``: per lane its run's ``simulate.RunLog`` (or None), whose next rows the
+        lane's rows are written into, in place (then :meth:`RunLog.take` only counts them).
+        Returns one Chunk per lane (None for a lane not alive at the start); a lane with a
+        log has its Chunk's arrays as views of that log's new rows."""
         loop = self.loop
         n = len(xs)
         if not 1 <= n <= self.lanes:
@@ -526,11 +529,18 @@ class BatchBackend:
         x = np.ascontiguousarray(xs, dtype=np.float64).copy()
         p = np.ascontiguousarray(ps, dtype=np.float64)
         started = alive.copy()
-        rows = n_steps // log_every + 2
-        x_log = np.empty((n, rows, loop.state.size))
-        y_log = np.empty((n, rows, loop.outputs.size))
-        m_log = np.empty((n, rows, MOTION_SIZE))
-        stats = np.empty((n, rows, stats_size(loop.n)))
+        # The rows a lane logs: the global steps k with k % log_every == 0 in this chunk.
+        rows = -(-(step_offset + n_steps) // log_every) - -(-step_offset // log_every)
+        widths = (loop.state.size, loop.outputs.size, MOTION_SIZE, stats_size(loop.n))
+        blocks = []   # per lane: (states, outputs, motion, stats), each (rows or more, width)
+        for j in range(n):
+            log = None if logs is None else logs[j]
+            if log is not None and log.n + rows <= len(log.states):
+                blocks.append(log.next_rows())
+            else:
+                blocks.append(tuple(np.empty((rows + 1, width)) for width in widths))
+        pointers = [(ctypes.c_void_p * n)(*[b[k].ctypes.data for b in blocks])
+                    for k in range(4)]
         t_arrays = [np.ascontiguousarray(k.t, dtype=np.float64) for k in knots]
         v_arrays = [np.ascontiguousarray(k.values, dtype=np.float64) for k in knots]
         t_ptr = (ctypes.c_void_p * n)(*[a.ctypes.data for a in t_arrays])
@@ -541,11 +551,11 @@ class BatchBackend:
         logged = np.empty(n, dtype=np.int64)
         self.library.handle.isp_cl_batch_run(
             n, x, t_ptr, v_ptr, n_knots, None if lane_knots is None else lane_knots.ctypes.data,
-            h, p, p.shape[1], n_steps, log_every, step_offset, sample_every, x_log, y_log,
-            m_log, stats, rows, tau_prev, alive, bad, logged)
-        return [Chunk(x[j], x_log[j, :logged[j]], y_log[j, :logged[j]],
-                      stats[j, :logged[j]], None if bad[j] < 0 else int(bad[j]),
-                      m_log[j, :logged[j]]) if started[j] else None for j in range(n)]
+            h, p, p.shape[1], n_steps, log_every, step_offset, sample_every, pointers[0],
+            pointers[1], pointers[2], pointers[3], tau_prev, alive, bad, logged)
+        return [Chunk(x[j], blocks[j][0][:logged[j]], blocks[j][1][:logged[j]],
+                      blocks[j][3][:logged[j]], None if bad[j] < 0 else int(bad[j]),
+                      blocks[j][2][:logged[j]]) if started[j] else None for j in range(n)]
 
 
 def shared_knot_lanes(times: Sequence[np.ndarray], values: Sequence[np.ndarray],
@@ -642,10 +652,11 @@ def _fly_lanes(backend: BatchBackend, specs, motions) -> list:
         chunks = backend.run(np.array([lane[5] for lane in lanes]),
                              [knots[j] if alive[j] else knots[live[0]] for j in range(n)],
                              spec0.step, np.array([lane[6] for lane in lanes]), steps,
-                             spec0.log_every, done, spec0.sample_every, tau_prev, alive)
+                             spec0.log_every, done, spec0.sample_every, tau_prev, alive,
+                             [lane[8] for lane in lanes])
         for j in live:
             lane, chunk = lanes[j], chunks[j]
-            lane[8].add(chunk.states, chunk.outputs, chunk.torque_stats, chunk.motion)
+            lane[8].take(chunk.states, chunk.outputs, chunk.torque_stats, chunk.motion)
             if chunk.diverged_at is not None:
                 out[lane[0]] = sim._diverged(loop, chunk.x, done + chunk.diverged_at, lane[1],
                                              lane[5], lane[7], chunk.motion)

@@ -449,6 +449,20 @@ class RunLog:
         self.motion[self.n:end] = motion
         self.n = end
 
+    def next_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Views of the rows after the last added, (states, outputs, motion, stats), for a
+        driver to write into in place; then :meth:`take`."""
+        return (self.states[self.n:], self.outputs[self.n:], self.motion[self.n:],
+                self.stats[self.n:])
+
+    def take(self, states, outputs, stats, motion) -> None:
+        """:meth:`add`, unless the rows were written in place through :meth:`next_rows`
+        (``states`` a view of the log's next rows): then only counted."""
+        if len(states) and np.shares_memory(states[:1], self.states[self.n:self.n + 1]):
+            self.n += len(states)
+        else:
+            self.add(states, outputs, stats, motion)
+
     def unpacked(self, loop: ClosedLoop) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """The logged states and outputs, by block, each of shape ``(rows, *block_shape)``."""
         return (loop.state.unpack_log(self.states[:self.n]),

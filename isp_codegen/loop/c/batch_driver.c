@@ -170,8 +170,9 @@ static void lane_stats_close(const lane_stats* s, int l, double* stats_log, long
 
 /* n_steps RK4 steps of n_lanes runs (n_lanes <= BL), each as isp_cl_run would step it.
  * Per lane l: x + l NX (updated in place), its knots knot_t[l], knot_v[l] (n_knots[l]
- * rows), its parameters p + l n_p, its logs at x_log + l n_log_max NX (and the same for
- * y_log, m_log, stats_log), tau_prev + l NQ. alive[l] is 1 for a lane to step; a lane
+ * rows), its parameters p + l n_p, its logs from x_logs[l] (rows of NX; and the same for
+ * y_logs, m_logs, stats_logs: a lane's rows may go straight into its run's log),
+ * tau_prev + l NQ. alive[l] is 1 for a lane to step; a lane
  * whose state goes non-finite gets bad[l] = the index (in this call) of that step, its
  * x the non-finite result (as a single run's), alive[l] = 0, and is not stepped again,
  * while the others go on. n_logged[l]: the rows lane l logged. Lanes past n_lanes, and
@@ -184,8 +185,8 @@ CASADI_SYMBOL_EXPORT long long isp_cl_batch_run(long long n_lanes, double* x,
     const double* const* knot_t, const double* const* knot_v, const long long* n_knots,
     const double* knot_lanes,
     double h, const double* p, long long n_p, long long n_steps, long long log_every,
-    long long step_offset, long long sample_every, double* x_log, double* y_log,
-    double* m_log, double* stats_log, long long n_log_max, double* tau_prev,
+    long long step_offset, long long sample_every, double* const* x_logs,
+    double* const* y_logs, double* const* m_logs, double* const* stats_logs, double* tau_prev,
     long long* alive, long long* bad, long long* n_logged) {
   lane_work* lanes = malloc(sizeof(lane_work) * (size_t)n_lanes);
   lane_stats* stats = malloc(sizeof(lane_stats));
@@ -252,15 +253,15 @@ CASADI_SYMBOL_EXPORT long long isp_cl_batch_run(long long n_lanes, double* x,
       for (l = 0; l < n_lanes; ++l) {
         lane_work* lw = lanes + l;
         const long long row = n_logged[l];
-        double* xl = x_log + (l * n_log_max + row) * NX;
-        double* ml = m_log + (l * n_log_max + row) * MOTION_SIZE;
+        double* xl = x_logs[l] + row * NX;
+        double* ml = m_logs[l] + row * MOTION_SIZE;
         if (!alive[l]) continue;
-        lane_stats_close(stats, l, stats_log + l * n_log_max * N_STATS, row);
-        for (i = 0; i < N_STATS; ++i) stats_log[(l * n_log_max + row) * N_STATS + i] = NAN;
+        lane_stats_close(stats, l, stats_logs[l], row);
+        for (i = 0; i < N_STATS; ++i) stats_logs[l][row * N_STATS + i] = NAN;
         from_lanes(xb, NX, l, xl);
         from_lanes(m0b, MOTION_SIZE, l, ml);
         lw->arg[0] = xl; lw->arg[1] = ml; lw->arg[2] = p + l * n_p;
-        lw->res[0] = y_log + (l * n_log_max + row) * NY;
+        lw->res[0] = y_logs[l] + row * NY;
         isp_cl_output(lw->arg, lw->res, lw->iw, lw->w, 0);
         n_logged[l] = row + 1;
       }
@@ -300,7 +301,7 @@ CASADI_SYMBOL_EXPORT long long isp_cl_batch_run(long long n_lanes, double* x,
         }
         if (i < NX) {
           from_lanes(xnb, NX, l, lanes[l].x);
-          lane_stats_close(stats, l, stats_log + l * n_log_max * N_STATS, n_logged[l]);
+          lane_stats_close(stats, l, stats_logs[l], n_logged[l]);
           for (i = 0; i < NQ; ++i) tau_prev[l * NQ + i] = taub[i * BL + l];
           bad[l] = k;
           alive[l] = 0;
@@ -322,7 +323,7 @@ CASADI_SYMBOL_EXPORT long long isp_cl_batch_run(long long n_lanes, double* x,
   }
   for (l = 0; l < n_lanes; ++l) {
     if (alive[l]) {
-      lane_stats_close(stats, l, stats_log + l * n_log_max * N_STATS, n_logged[l]);
+      lane_stats_close(stats, l, stats_logs[l], n_logged[l]);
       from_lanes(xb, NX, l, x + l * NX);
       from_lanes(tau_prevb, NQ, l, tau_prev + l * NQ);
     } else if (bad[l] >= 0) {
