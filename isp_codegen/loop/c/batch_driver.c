@@ -168,6 +168,17 @@ static void lane_stats_close(const lane_stats* s, int l, double* stats_log, long
   stats_close_row(&one, stats_log, logged);
 }
 
+/* Which lanes of the block xb (NX values a lane) are all finite: bit l of the result
+ * for lane l (|x| < infinity is false for an infinity and for NaN). */
+static ISP_LANE_CLONES unsigned lanes_finite(const double* xb) {
+  isp_m ok = isp_splat(0.0) == 0.0;   /* every lane true */
+  unsigned bits = 0;
+  int i, l;
+  for (i = 0; i < NX; ++i) ok &= isp_fabs(*(const isp_vu*)(xb + i * BL)) < INFINITY;
+  for (l = 0; l < BL; ++l) bits |= (ok[l] != 0) << l;
+  return bits;
+}
+
 /* n_steps RK4 steps of n_lanes runs (n_lanes <= BL), each as isp_cl_run would step it.
  * Per lane l: x + l NX (updated in place), its knots knot_t[l], knot_v[l] (n_knots[l]
  * rows), its parameters p + l n_p, its logs from x_logs[l] (rows of NX; and the same for
@@ -294,12 +305,10 @@ CASADI_SYMBOL_EXPORT long long isp_cl_batch_run(long long n_lanes, double* x,
        * and its columns take a live lane's state and parameters from now on. */
       double* swap;
       int died = 0;
+      const unsigned finite = lanes_finite(xnb);
       for (l = 0; l < n_lanes; ++l) {
         if (!alive[l]) continue;
-        for (i = 0; i < NX; ++i) {
-          if (!isfinite(xnb[i * BL + l])) break;
-        }
-        if (i < NX) {
+        if (!((finite >> l) & 1u)) {
           from_lanes(xnb, NX, l, lanes[l].x);
           lane_stats_close(stats, l, stats_logs[l], n_logged[l]);
           for (i = 0; i < NQ; ++i) tau_prev[l * NQ + i] = taub[i * BL + l];
