@@ -57,6 +57,8 @@ KNOTS_PER_RADIAN = 20.0
 MOTION_RTOL = 1e-9
 #: Widest spacing of an even grid [s]: a motion that barely moves still gets knots.
 MAX_KNOT_SPACING = 0.05
+#: Rungs of the spacings' ladder per halving (see on_spacing_ladder): 8, rungs 9 % apart.
+SPACING_LADDER = 8
 #: Columns of a knot: w (3), dw (3), ddw (3); the specific force v at the centre of
 #: motion (3), dv (3), ddv (3); the lever arm r of O from that centre (3).
 KNOT_SIZE = 21
@@ -91,7 +93,18 @@ def knot_spacing(motion, step: float, gravity: float | None = None) -> float | N
         return None
     spacing = MAX_KNOT_SPACING if bandwidth <= 0 else \
         min(MAX_KNOT_SPACING, 1.0 / (KNOTS_PER_RADIAN * bandwidth))
+    spacing = on_spacing_ladder(spacing)
     return None if spacing <= step / 2 else spacing
+
+
+def on_spacing_ladder(spacing: float) -> float:
+    """The widest spacing of the ladder MAX_KNOT_SPACING 2^(-k / SPACING_LADDER) (k = 0,
+    1, ...) at most ``spacing`` [s]: seas of nearly the same bandwidth (a sweep's seeds,
+    within a few per cent) then share their knots' times, and their runs fly together in
+    one batch with their motion interpolated at once (loop.batch), at most 9 % more knots
+    than the bandwidth asks for."""
+    rungs = math.ceil(SPACING_LADDER * math.log2(MAX_KNOT_SPACING / spacing) - 1e-9)
+    return MAX_KNOT_SPACING * 2.0 ** (-max(rungs, 0) / SPACING_LADDER)
 
 
 def _has_knot_values(motion) -> bool:
