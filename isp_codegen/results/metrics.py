@@ -174,7 +174,10 @@ def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUT
     """
     t = np.asarray(result.t, dtype=float)
     keep = t >= t[0] + skip - 1e-12 * max(1.0, abs(t[-1]))
-    if np.count_nonzero(keep) < 2:
+    first = int(np.argmax(keep)) if keep.any() else t.size
+    if keep[first:].all():   # the log's times increase: a slice, views not copies
+        keep = slice(first, None)
+    if t[keep].size < 2:
         raise ValueError(f"fewer than two samples after skipping {skip} s of a {t[-1] - t[0]:g} s run")
     t = t[keep]
     e = np.asarray(result.e)[keep]
@@ -204,7 +207,7 @@ def compute_metrics(result, skip: float = 0.0, hf_cutoff: float = DEFAULT_HF_CUT
     }
 
 
-def _step_torque_figures(result, keep: np.ndarray, t: np.ndarray, hf_cutoff: float):
+def _step_torque_figures(result, keep: np.ndarray | slice, t: np.ndarray, hf_cutoff: float):
     """Torque RMS, peak, total variation per second and HF share over every step.
 
     Uses the simulator's per-interval statistics (the steps from each logged row
@@ -243,7 +246,7 @@ def _step_torque_figures(result, keep: np.ndarray, t: np.ndarray, hf_cutoff: flo
             hf_share)
 
 
-def motor_variation(result, keep: np.ndarray, t: np.ndarray, window: float) -> np.ndarray:
+def motor_variation(result, keep: np.ndarray | slice, t: np.ndarray, window: float) -> np.ndarray:
     """``chattering_motor`` (module docstring) of the kept rows [N m/s], per joint: from the
     simulator's per-interval torque means when the Result has them, else from the logged
     torque."""
