@@ -624,7 +624,8 @@ class ClosedLoop:
 
         ``bodies``: the gimbal's body parameters (``GimbalModel.body_parameters``), or
         the paper preset's ``[gimbal]`` section (a ``params.Gimbal``), which that turns
-        into them. Vectors of the law and the options have one entry per joint
+        into them; with its plant parameters too (``<key>_<joint>``) where they are not
+        the file's. Vectors of the law and the options have one entry per joint
         (matrices n x n, n x 7, n x 5). The hardware loop takes no law parameters
         (``law_params`` is not read) and ``motor_rate`` [rad/s], its motor lag's
         2 pi f (0: none).
@@ -639,7 +640,10 @@ class ClosedLoop:
                       torque_limit=options.torque_limit)
         if "breakaway" in self.params.offsets:
             values.update(self.friction_parameters(values["coulomb"]))
-        values.update(self.elements.parameter_values())
+        # The file's plant parameters, unless the bodies carry their own (a sweep's drawn
+        # gimbal: ``plant_elements.plant_parameters``).
+        for name, value in self.elements.parameter_values().items():
+            values.setdefault(name, value)
         if self.hardware:
             values["motor_rate"] = [motor_rate]
             return self.params.pack(values)

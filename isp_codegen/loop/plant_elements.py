@@ -111,6 +111,39 @@ _ELEMENT_STATES = (("notch", ("notch", "notch_rate")),
 OUTPUTS = ("tau_electric", "tau_cogging", "tau_cable", "tau_joint", "voltage")
 
 
+def parameter_keys(plant: JointPlant) -> list[str]:
+    """The plant keys of the elements ``plant`` has, those the loop takes in p."""
+    return [key for test, keys in _ELEMENT_KEYS if getattr(plant, test) for key in keys]
+
+
+def element_of(key: str) -> tuple[str, str] | None:
+    """(element, the key that turns it on) of a plant key, e.g. ("two_mass",
+    "motor_inertia") for "shaft_stiffness"; None for a key that is not a plant
+    parameter."""
+    first = {"two_mass": "motor_inertia", "electrics": "winding_resistance",
+             "inductive": "winding_inductance", "cogging": "cogging_amplitude",
+             "cable": "cable_stiffness", "cable_hysteresis_on": "cable_hysteresis",
+             "notch": "notch_frequency"}
+    for test, keys in _ELEMENT_KEYS:
+        if key in keys:
+            return test, first[test]
+    return None
+
+
+def elements_present(gimbal_description) -> tuple[tuple[bool, ...], ...]:
+    """Which elements each joint has (the loop's structure), in _ELEMENT_KEYS order."""
+    return tuple(tuple(bool(getattr(plant, test)) for test, _ in _ELEMENT_KEYS)
+                 for plant in gimbal_description.plants())
+
+
+def plant_parameters(gimbal_description) -> dict[str, list[float]]:
+    """The plant parameters of a gimbal description as p holds them (``<key>_<joint>``, in
+    state order): what a drawn gimbal of a sweep passes beside its bodies."""
+    return {f"{key}_{joint}": [float(getattr(plant, key))]
+            for joint, plant in zip(gimbal_description.state_names, gimbal_description.plants())
+            for key in parameter_keys(plant)}
+
+
 @dataclass
 class _Torques:
     """One evaluation's torques (SX, n each) and what the rates need after the dynamics."""
@@ -181,7 +214,7 @@ class PlantElements:
                 for quantity in quantities]
 
     def _keys(self, plant: JointPlant) -> list[str]:
-        return [key for test, keys in _ELEMENT_KEYS if getattr(plant, test) for key in keys]
+        return parameter_keys(plant)
 
     def param_names(self) -> list[str]:
         """The parameters the elements read, joint by joint in state order."""

@@ -181,11 +181,20 @@ class RunSpec:
 
 
 def _checked_bodies(bodies: dict[str, Any], model: GimbalModel) -> dict[str, np.ndarray]:
-    """A run's own bodies, as float arrays shaped like the gimbal's (a caller's mistake
-    otherwise: ValueError)."""
-    wanted = model.description.parameters()
-    if set(bodies) != set(wanted):
-        raise ValueError(f"bodies needs {', '.join(wanted)}, got {', '.join(bodies)}")
+    """A run's own bodies, as float arrays shaped like the gimbal's, with its own plant
+    parameters where it has them (``plant_elements.plant_parameters``: a sweep's drawn
+    gimbal); a caller's mistake otherwise: ValueError."""
+    from .plant_elements import plant_parameters
+
+    wanted = {**model.description.parameters(),
+              **{name: np.asarray(value, float)
+                 for name, value in plant_parameters(model.description).items()}}
+    body_names = set(model.description.parameters())
+    if not body_names <= set(bodies) <= set(wanted):
+        raise ValueError(f"bodies needs {', '.join(body_names)} (and may have the plant's "
+                         f"{', '.join(set(wanted) - body_names) or 'none'}), got "
+                         f"{', '.join(bodies)}")
+    wanted = {name: wanted[name] for name in bodies}
     out = {name: np.asarray(bodies[name], dtype=float).reshape(-1) for name in wanted}
     for name, value in out.items():
         if value.size != wanted[name].size:

@@ -619,6 +619,7 @@ class Task:
 def task_spec(task: Task):
     """(RunSpec, motion, Config, GimbalModel) of one task's run."""
     from ..gimbal.gimbal_model import gimbal_model
+    from ..loop.plant_elements import plant_parameters
     from ..loop.run_spec import RunSpec
     from ..motion import motion_from_spec
 
@@ -627,8 +628,9 @@ def task_spec(task: Task):
     config = config_from_dict(task.config, source=f"run {task.run.run}", gimbal=model)
     drawn = None
     if task.joints:
-        drawn = bodies.drawn_gimbal(model.description, task.joints,
-                                    source=f"run {task.run.run}").parameters()
+        description = bodies.drawn_gimbal(model.description, task.joints,
+                                          source=f"run {task.run.run}")
+        drawn = {**description.parameters(), **plant_parameters(description)}
     motion = motion_from_spec(task.motion, config)
     spec = RunSpec.build(task.run.controller, config, duration=task.duration, motion=motion,
                          gimbal=model, bodies=drawn)

@@ -16,13 +16,15 @@ the config: a sweep varies them under keys that name a joint and a field of its
     joint.<joint>.com[.i]       # i = 0..2: x, y, z of the body's frame [m]
     joint.<joint>.viscous       # [N m s]
     joint.<joint>.coulomb       # [N m]
+    joint.<joint>.<plant key>   # shaft_stiffness, torque_constant, cable_stiffness, ...:
+                                # those of the elements the joint has in its file
 
 (``joint.tilt.mass``, ``joint.tilt.com.0``, ``joint.pan.inertia.2``). A relative
 distribution is relative to the file's value. The ``paper`` preset takes its
 bodies from the config's [gimbal] (``gimbal.inertia`` ...), as the paper's
 functions do, so it has no joint keys; any other gimbal has no [gimbal].
 
-A drawn body changes the run's physics through the loop's parameter vector p
+A drawn body or plant value changes the run's physics through the loop's parameter vector p
 (``ClosedLoop.parameter_vector``), never through a new derivation or compile:
 the generated functions take every body parameter as an input, and a component
 the file sets to zero, a structural zero of its loop, is freed for the sweep
@@ -30,7 +32,10 @@ the file sets to zero, a structural zero of its loop, is freed for the sweep
 controller flies every draw. A draw that no body can have (an inertia tensor not
 positive definite or beyond the triangle inequality, a negative mass or
 friction) fails the gimbal file's own checks, and its run is ``invalid`` with
-their message.
+their message. A plant key varies only an element the joint has in its file (the
+loop's structure: its states and their equations): a key of one it lacks is refused
+when the sweep is read, and a draw at zero, which would remove the element, is an
+``invalid`` run.
 """
 from __future__ import annotations
 
@@ -43,6 +48,7 @@ import numpy as np
 from ..errors import UserError
 from ..gimbal.gimbal_file import GimbalDescription, gimbal_from_tables, gimbal_toml, is_preset
 from ..gimbal.gimbal_model import GimbalModel, gimbal_model
+from ..loop.plant_elements import element_of, elements_present, parameter_keys
 
 #: The first part of a key that varies a joint's body.
 JOINT_KEY = "joint"
@@ -66,10 +72,17 @@ def resolve_gimbal(value: Any, folder: Path, fail) -> str:
 
 def joint_tables(gimbal: GimbalDescription) -> dict[str, Any]:
     """The gimbal's bodies as the sweep keys reach them: ``{"joint": {name: {field: value}}}``,
-    plain lists and floats, the joints in the file's order (from the base outward)."""
-    return {JOINT_KEY: {j.name: {field: value for field, value in j.to_dict().items()
-                                 if field in _FIELDS}
-                        for j in gimbal.joints}}
+    plain lists and floats, the joints in the file's order (from the base outward): the
+    body fields and the plant keys of the elements the joint has."""
+    tables = {}
+    for j in gimbal.joints:
+        table = {field: value for field, value in j.to_dict().items() if field in _FIELDS}
+        set_in_file = j.plant.to_dict()
+        # back_emf_constant left to its default follows torque_constant (a drawn k_t too)
+        table.update({key: float(getattr(j.plant, key)) for key in parameter_keys(j.plant)
+                      if key != "back_emf_constant" or key in set_in_file})
+        tables[j.name] = table
+    return {JOINT_KEY: tables}
 
 
 def drawn_gimbal(gimbal: GimbalDescription, tables: dict[str, Any], source: str
@@ -81,7 +94,14 @@ def drawn_gimbal(gimbal: GimbalDescription, tables: dict[str, Any], source: str
             "gravity": gimbal.gravity,
             "joint": [{"name": j.name, "axis": j.axis, **j.plant.to_dict(),
                        **tables[JOINT_KEY][j.name]} for j in gimbal.joints]}
-    return gimbal_from_tables(json.loads(json.dumps(data)), source=source)
+    drawn = gimbal_from_tables(json.loads(json.dumps(data)), source=source)
+    for j, was, now in zip(gimbal.state_names, elements_present(gimbal),
+                           elements_present(drawn)):
+        if was != now:   # a drawn key at zero turns its element off: another loop
+            raise UserError(f"{source}: joint {j}: a drawn plant key at zero would remove an "
+                            f"element of the joint (its loop is the file's; keep the draws "
+                            f"above zero)")
+    return drawn
 
 
 def drawn_gimbal_toml(gimbal: GimbalDescription, tables: dict[str, Any], source: str) -> str:
@@ -122,6 +142,22 @@ def check_keys_for(model: GimbalModel | None, keys: list[str], fail) -> None:
     if model is not None and model.is_paper and joint_keys:
         fail(f"{joint_keys[0]}: the paper's gimbal takes its bodies from the config's [gimbal]: "
              f"vary gimbal.inertia, gimbal.viscous or gimbal.coulomb")
+    if model is not None and not model.is_paper:
+        for key in joint_keys:
+            parts = key.split(".")
+            joint = next((j for j in model.description.joints
+                          if len(parts) > 2 and j.name == parts[1]), None)
+            element = element_of(parts[2]) if joint is not None else None
+            if parts[2] == "back_emf_constant" and element is not None and \
+                    parts[2] not in joint.plant.to_dict() and joint.plant.electrics:
+                fail(f"{key}: the joint {joint.name} leaves back_emf_constant to its default "
+                     f"(torque_constant, which it follows when that is drawn): set it in the "
+                     f"file to vary it on its own")
+            if element is not None and parts[2] not in parameter_keys(joint.plant):
+                fail(f"{key}: the joint {joint.name} of {model.name} has no "
+                     f"{element[0].replace('_on', '').replace('_', '-')} element in its "
+                     f"file ({element[1]} = 0): a sweep varies the plant elements the "
+                     f"file has (set {element[1]} there first)")
     if model is not None and not model.is_paper and body_keys:
         fail(f"{body_keys[0]}: the gimbal {model.name} takes its bodies from its file, not "
              f"from [gimbal]: vary joint.<joint>.<field> (joints: "
