@@ -148,12 +148,14 @@ def check_keys_for(model: GimbalModel | None, keys: list[str], fail) -> None:
             joint = next((j for j in model.description.joints
                           if len(parts) > 2 and j.name == parts[1]), None)
             element = element_of(parts[2]) if joint is not None else None
-            if parts[2] == "back_emf_constant" and element is not None and \
+            if element is None:
+                continue   # not a plant key (the body fields; a bad key fails later)
+            if parts[2] == "back_emf_constant" and \
                     parts[2] not in joint.plant.to_dict() and joint.plant.electrics:
                 fail(f"{key}: the joint {joint.name} leaves back_emf_constant to its default "
                      f"(torque_constant, which it follows when that is drawn): set it in the "
                      f"file to vary it on its own")
-            if element is not None and parts[2] not in parameter_keys(joint.plant):
+            if parts[2] not in parameter_keys(joint.plant):
                 fail(f"{key}: the joint {joint.name} of {model.name} has no "
                      f"{element[0].replace('_on', '').replace('_', '-')} element in its "
                      f"file ({element[1]} = 0): a sweep varies the plant elements the "
