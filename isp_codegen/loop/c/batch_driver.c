@@ -69,51 +69,15 @@ static void from_lanes(const double* block, int n, int l, double* v) {
 static ISP_LANE_CLONES void motion_at_lanes(const double* knot_t, const double* kv,
                                             long long n_knots, long long* cursor, double t,
                                             double* mb) {
-  long long i = *cursor;
-  int c;
-  while (i + 2 < n_knots && t >= knot_t[i + 1]) ++i;
-  while (i > 0 && t < knot_t[i]) --i;
-  *cursor = i;
-  {
-    const isp_vu* v0 = (const isp_vu*)(kv + i * KNOT_SIZE * BL);
-    const isp_vu* v1 = v0 + KNOT_SIZE;
-    const isp_vu* r = v0 + KNOT_LEVER_AT;
-    isp_vu* m = (isp_vu*)mb;
-    const double h = knot_t[i + 1] - knot_t[i];
-    const double s = (t - knot_t[i]) / h, inv_h = 1.0 / h;
-    const double s2 = s * s, s3 = s2 * s;
-    const double d0 = s2 * (-30 + s * (60 - 30 * s));
-    const double d1 = 1 + s2 * (-18 + s * (32 - 15 * s));
-    const double d2 = 0.5 * s * (2 + s * (-9 + s * (12 - 5 * s)));
-    const double d4 = s2 * (-12 + s * (28 - 15 * s));
-    const double d5 = 0.5 * s2 * (3 + s * (-8 + 5 * s));
-    const double b0 = 1 + s3 * (-10 + s * (15 - 6 * s));
-    const double b1 = s + s3 * (-6 + s * (8 - 3 * s));
-    const double b2 = 0.5 * s2 * (1 + s * (-3 + s * (3 - s)));
-    const double b3 = s3 * (10 + s * (-15 + 6 * s));
-    const double b4 = s3 * (-4 + s * (7 - 3 * s));
-    const double b5 = 0.5 * s3 * (1 + s * (-2 + s));
-    isp_v v[3], wxr[3];
-    for (c = 0; c < 3; ++c) {   /* quintic3 at 0 (w) and at KNOT_FORCE_AT (v) */
-      m[c] = b0 * v0[c] + b3 * v1[c]
-             + h * (b1 * v0[3 + c] + b4 * v1[3 + c] + h * (b2 * v0[6 + c] + b5 * v1[6 + c]));
-      v[c] = b0 * v0[KNOT_FORCE_AT + c] + b3 * v1[KNOT_FORCE_AT + c]
-             + h * (b1 * v0[KNOT_FORCE_AT + 3 + c] + b4 * v1[KNOT_FORCE_AT + 3 + c]
-                    + h * (b2 * v0[KNOT_FORCE_AT + 6 + c] + b5 * v1[KNOT_FORCE_AT + 6 + c]));
-    }
-    for (c = 0; c < 3; ++c) {
-      const isp_v y0 = v0[c], y1 = v1[c];
-      const isp_v e0 = v0[3 + c], e1 = v1[3 + c];
-      const isp_v a0 = v0[6 + c], a1 = v1[6 + c];
-      m[3 + c] = d0 * (y0 - y1) * inv_h + d1 * e0 + d4 * e1 + h * (d2 * a0 + d5 * a1);
-    }
-    wxr[0] = m[1] * r[2] - m[2] * r[1];
-    wxr[1] = m[2] * r[0] - m[0] * r[2];
-    wxr[2] = m[0] * r[1] - m[1] * r[0];
-    m[6] = v[0] + ((m[4] * r[2] - m[5] * r[1]) + (m[1] * wxr[2] - m[2] * wxr[1]));
-    m[7] = v[1] + ((m[5] * r[0] - m[3] * r[2]) + (m[2] * wxr[0] - m[0] * wxr[2]));
-    m[8] = v[2] + ((m[3] * r[1] - m[4] * r[0]) + (m[0] * wxr[1] - m[1] * wxr[0]));
-  }
+  const long long i = knot_interval(knot_t, n_knots, cursor, t);
+  const isp_vu* v0 = (const isp_vu*)(kv + i * KNOT_SIZE * BL);
+  const isp_vu* v1 = v0 + KNOT_SIZE;
+  const isp_vu* r = v0 + KNOT_LEVER_AT;
+  isp_vu* m = (isp_vu*)mb;
+  const double h = knot_t[i + 1] - knot_t[i];
+  const double s = (t - knot_t[i]) / h;
+  ISP_MOTION_BASIS(s, h);
+  ISP_MOTION_AT(isp_v, v0, v1, r, h, m);
 }
 
 /* stats_add for every lane: lane l's sums of the block's torques, as stats_add sums a

@@ -20,70 +20,76 @@
 #include <math.h>
 #include <stdlib.h>
 
-/* The quintic Hermite interpolant of the three columns from `at` of the knots' rows v0
- * and v1 (value, then first and second derivatives, three columns each) at s, with the
- * basis b (see motion_at). Mirrors the quintic of motion/knots.interpolate. */
-static void quintic3(const double* v0, const double* v1, int at, double h, const double* b,
-                     double* out) {
-  int c;
-  for (c = 0; c < 3; ++c) {
-    out[c] = b[0] * v0[at + c] + b[3] * v1[at + c]
-             + h * (b[1] * v0[at + 3 + c] + b[4] * v1[at + 3 + c]
-                    + h * (b[2] * v0[at + 6 + c] + b[5] * v1[at + 6 + c]));
-  }
-}
+/* motion_at's interpolant, written once for the scalar driver and the batched driver's
+ * lanes (loop/c/batch_driver.c), which must do its operations in its order to give its
+ * bits: ISP_MOTION_BASIS declares the basis at s in [0, 1] of an interval of length h
+ * (b0..b5 of the value, d0..d5 of its derivative, inv_h = 1 / h), ISP_MOTION_AT fills
+ * m[0..8] (values of type T: double, or a vector of lanes) from the knots' rows v0, v1
+ * and the lever arm r. On [t_i, t_i+1], each rate and each component of the specific
+ * force v at the centre of motion is the quintic that matches its value and two
+ * derivatives at both ends (value, then first and second derivatives, three columns
+ * each), dw is the derivative of w's, and f = v + dw x r + w x (w x r). Written so that
+ * at a knot (s = 0 or 1) every other term is an exact zero and w, dw and v are the
+ * knot's own values to the last bit; the swing of O about the centre of motion as
+ * NumPy's cross products order it: with r = 0 both terms are exact zeros and f is v to
+ * the bit. Mirrors motion/knots.interpolate. */
+#define ISP_MOTION_BASIS(s, h) \
+  const double s2 = (s) * (s), s3 = s2 * (s), inv_h = 1.0 / (h); \
+  const double d0 = s2 * (-30 + (s) * (60 - 30 * (s))); \
+  const double d1 = 1 + s2 * (-18 + (s) * (32 - 15 * (s))); \
+  const double d2 = 0.5 * (s) * (2 + (s) * (-9 + (s) * (12 - 5 * (s)))); \
+  const double d4 = s2 * (-12 + (s) * (28 - 15 * (s))); \
+  const double d5 = 0.5 * s2 * (3 + (s) * (-8 + 5 * (s))); \
+  const double b0 = 1 + s3 * (-10 + (s) * (15 - 6 * (s))); \
+  const double b1 = (s) + s3 * (-6 + (s) * (8 - 3 * (s))); \
+  const double b2 = 0.5 * s2 * (1 + (s) * (-3 + (s) * (3 - (s)))); \
+  const double b3 = s3 * (10 + (s) * (-15 + 6 * (s))); \
+  const double b4 = s3 * (-4 + (s) * (7 - 3 * (s))); \
+  const double b5 = 0.5 * s3 * (1 + (s) * (-2 + (s)))
+#define ISP_QUINTIC(v0, v1, at, h) \
+  (b0 * (v0)[at] + b3 * (v1)[at] \
+   + (h) * (b1 * (v0)[(at) + 3] + b4 * (v1)[(at) + 3] \
+            + (h) * (b2 * (v0)[(at) + 6] + b5 * (v1)[(at) + 6])))
+#define ISP_MOTION_AT(T, v0, v1, r, h, m) do { \
+  T v_[3], wxr_[3]; \
+  int c_; \
+  for (c_ = 0; c_ < 3; ++c_) { \
+    (m)[c_] = ISP_QUINTIC(v0, v1, c_, h); \
+    (m)[3 + c_] = d0 * ((v0)[c_] - (v1)[c_]) * inv_h + d1 * (v0)[3 + c_] \
+                  + d4 * (v1)[3 + c_] + (h) * (d2 * (v0)[6 + c_] + d5 * (v1)[6 + c_]); \
+    v_[c_] = ISP_QUINTIC(v0, v1, KNOT_FORCE_AT + c_, h); \
+  } \
+  wxr_[0] = (m)[1] * (r)[2] - (m)[2] * (r)[1]; \
+  wxr_[1] = (m)[2] * (r)[0] - (m)[0] * (r)[2]; \
+  wxr_[2] = (m)[0] * (r)[1] - (m)[1] * (r)[0]; \
+  (m)[6] = v_[0] + (((m)[4] * (r)[2] - (m)[5] * (r)[1]) + ((m)[1] * wxr_[2] - (m)[2] * wxr_[1])); \
+  (m)[7] = v_[1] + (((m)[5] * (r)[0] - (m)[3] * (r)[2]) + ((m)[2] * wxr_[0] - (m)[0] * wxr_[2])); \
+  (m)[8] = v_[2] + (((m)[3] * (r)[1] - (m)[4] * (r)[0]) + ((m)[0] * wxr_[1] - (m)[1] * wxr_[0])); \
+  } while (0)
 
-/* [w, dw, f] at time t from the quintic Hermite interpolant of the knots: on
- * [t_i, t_i+1], each rate and each component of the specific force v at the centre of
- * motion is the quintic that matches its value and two derivatives at both ends, and
- * dw is the derivative of w's; f = v + dw x r + w x (w x r), r the lever arm of knot i
- * (the same at every knot of a run). *cursor is the interval of the last call: time
- * moves forward, so the search is a step or two. Mirrors motion/knots.interpolate. */
-static void motion_at(const double* knot_t, const double* knot_v, long long n_knots,
-                      long long* cursor, double t, double* m) {
+/* The knots' interval that holds t: *cursor is the interval of the last call; time moves
+ * forward, so the search is a step or two. */
+static long long knot_interval(const double* knot_t, long long n_knots, long long* cursor,
+                               double t) {
   long long i = *cursor;
-  int c;
   while (i + 2 < n_knots && t >= knot_t[i + 1]) ++i;
   while (i > 0 && t < knot_t[i]) --i;
   *cursor = i;
-  {
-    const double* v0 = knot_v + i * KNOT_SIZE;
-    const double* v1 = v0 + KNOT_SIZE;
-    const double* r = v0 + KNOT_LEVER_AT;
-    const double h = knot_t[i + 1] - knot_t[i];
-    const double s = (t - knot_t[i]) / h, inv_h = 1.0 / h;
-    const double s2 = s * s, s3 = s2 * s;
-    double b[6], v[3], wxr[3];
-    const double d0 = s2 * (-30 + s * (60 - 30 * s));
-    const double d1 = 1 + s2 * (-18 + s * (32 - 15 * s));
-    const double d2 = 0.5 * s * (2 + s * (-9 + s * (12 - 5 * s)));
-    const double d4 = s2 * (-12 + s * (28 - 15 * s));
-    const double d5 = 0.5 * s2 * (3 + s * (-8 + 5 * s));
-    b[0] = 1 + s3 * (-10 + s * (15 - 6 * s));
-    b[1] = s + s3 * (-6 + s * (8 - 3 * s));
-    b[2] = 0.5 * s2 * (1 + s * (-3 + s * (3 - s)));
-    b[3] = s3 * (10 + s * (-15 + 6 * s));
-    b[4] = s3 * (-4 + s * (7 - 3 * s));
-    b[5] = 0.5 * s3 * (1 + s * (-2 + s));
-    /* Written so that at a knot (s = 0 or 1) every other term is an exact zero and
-     * w, dw and v are the knot's own values to the last bit. */
-    quintic3(v0, v1, 0, h, b, m);
-    for (c = 0; c < 3; ++c) {
-      const double y0 = v0[c], y1 = v1[c];
-      const double e0 = v0[3 + c], e1 = v1[3 + c];
-      const double a0 = v0[6 + c], a1 = v1[6 + c];
-      m[3 + c] = d0 * (y0 - y1) * inv_h + d1 * e0 + d4 * e1 + h * (d2 * a0 + d5 * a1);
-    }
-    quintic3(v0, v1, KNOT_FORCE_AT, h, b, v);
-    /* The swing of O about the centre of motion, as NumPy's cross products order it:
-     * with r = 0 both terms are exact zeros and f is v to the bit. */
-    wxr[0] = m[1] * r[2] - m[2] * r[1];
-    wxr[1] = m[2] * r[0] - m[0] * r[2];
-    wxr[2] = m[0] * r[1] - m[1] * r[0];
-    m[6] = v[0] + ((m[4] * r[2] - m[5] * r[1]) + (m[1] * wxr[2] - m[2] * wxr[1]));
-    m[7] = v[1] + ((m[5] * r[0] - m[3] * r[2]) + (m[2] * wxr[0] - m[0] * wxr[2]));
-    m[8] = v[2] + ((m[3] * r[1] - m[4] * r[0]) + (m[0] * wxr[1] - m[1] * wxr[0]));
-  }
+  return i;
+}
+
+/* [w, dw, f] at time t from the quintic Hermite interpolant of the knots (the lever arm
+ * r of knot i, the same at every knot of a run). */
+static void motion_at(const double* knot_t, const double* knot_v, long long n_knots,
+                      long long* cursor, double t, double* m) {
+  const long long i = knot_interval(knot_t, n_knots, cursor, t);
+  const double* v0 = knot_v + i * KNOT_SIZE;
+  const double* v1 = v0 + KNOT_SIZE;
+  const double* r = v0 + KNOT_LEVER_AT;
+  const double h = knot_t[i + 1] - knot_t[i];
+  const double s = (t - knot_t[i]) / h;
+  ISP_MOTION_BASIS(s, h);
+  ISP_MOTION_AT(double, v0, v1, r, h, m);
 }
 
 static void grow(casadi_int* a, casadi_int* r, casadi_int* i, casadi_int* w,
