@@ -331,3 +331,60 @@ def test_the_fused_selects_are_the_scalar_selects_to_the_bit(tmp_path):
                 ctypes.c_void_p), want1.ctypes.data_as(ctypes.c_void_p))
             assert got0[lane:lane + 1].tobytes() == want0.tobytes(), (x, y)
             assert got1[lane:lane + 1].tobytes() == want1.tobytes(), (x, y)
+
+
+#: Arguments of each kind: below ISP_NO_REDUCTION and 0.625 (the short paths), on the
+#: other branches (reduced by pi/2; tanh's exponential and its +-1), and the odd ones.
+_NEAR = [0.0, -0.0, 1e-300, -3e-9, 0.1, -0.5, 0.61, 0.779]
+_FAR = [0.8, -2.0, 3.0, 100.0, 1e6, 30.0, -25.0, np.inf, np.nan]
+
+
+def test_the_vector_functions_short_paths_give_the_full_paths_bits(tmp_path):
+    """isp_vsincos skips the reduction where every lane is below ISP_NO_REDUCTION, and
+    isp_vtanh computes one branch where every lane is on it: each lane's sin, cos and
+    tanh are then the bits the full computation gives it beside lanes that take the
+    other branches."""
+    import ctypes
+    import subprocess
+
+    from isp_codegen.c_library import cflags
+    from isp_codegen.loop.batch import _VECTOR_HELPERS
+
+    c = (f"#define BL {LANES}\n#include <math.h>\n" + _VECTOR_HELPERS +
+         "void f(const double* x, double* s, double* c, double* t) {\n"
+         "  isp_v sv, cv; const isp_v xv = *(const isp_vu*)x;\n"
+         "  isp_vsincos(xv, &sv, &cv);\n"
+         "  *(isp_vu*)s = sv; *(isp_vu*)c = cv; *(isp_vu*)t = isp_vtanh(xv);\n}\n")
+    source = tmp_path / "vector.c"
+    source.write_text(c)
+    library = tmp_path / "vector.so"
+    subprocess.run(["gcc", *cflags(), "-ffp-contract=off", "-fno-trapping-math",
+                    *(["-march=x86-64-v3"] if _x86() else []), "-shared", "-o", str(library),
+                    str(source)], check=True)
+    handle = ctypes.CDLL(str(library))
+
+    def lanes(values):
+        x = np.ascontiguousarray(values, dtype=float)
+        out = [np.empty(LANES) for _ in range(3)]
+        handle.f(*(a.ctypes.data_as(ctypes.c_void_p) for a in [x, *out]))
+        return out
+
+    for k in range(0, len(_NEAR), LANES):
+        near = (_NEAR[k:k + LANES] + _NEAR[:LANES])[:LANES]
+        short = lanes(near)                           # every lane on the short paths
+        for far in _FAR:
+            mixed = lanes([far] + near[1:])           # lane 0 forces the full paths
+            for got, want in zip(short, mixed):
+                assert got[1:].tobytes() == want[1:].tobytes(), (near, far)
+    beyond = [25.0, -30.0, 22.0, -1e300]              # tanh's +-1 branch in every lane
+    short_t = lanes(beyond)[2]
+    for lane in range(LANES):
+        mixed = list(beyond)
+        mixed[(lane + 1) % LANES] = 0.3               # one lane on the rational: full path
+        assert short_t[lane].tobytes() == lanes(mixed)[2][lane].tobytes(), beyond[lane]
+
+
+def _x86() -> bool:
+    import platform
+
+    return platform.machine() in ("x86_64", "AMD64")

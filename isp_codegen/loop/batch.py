@@ -140,24 +140,35 @@ typedef double isp_vu __attribute__((vector_size(8 * BL), aligned(8)));
 #define isp_atan(x) ISP_LANEWISE(atan, x)
 #define isp_asin(x) ISP_LANEWISE(asin, x)
 #define isp_acos(x) ISP_LANEWISE(acos, x)
+/* Below this |x| (under pi/4 = 0.785398...) the reduction by pi/2 is the identity. */
+#define ISP_NO_REDUCTION 0.78
 /* sin and cos of every lane in vector arithmetic (ISP_FAST_SINCOS): the argument
  * reduced by pi/2 in three parts (Cody and Waite, as fdlibm's __ieee754_rem_pio2 for
  * |x| < 2^20 pi/2), then fdlibm's kernels __kernel_sin and __kernel_cos (errors below
  * one ulp, not always libm's rounding); a lane beyond that range, or not finite, takes
- * libm's sin and cos. */
+ * libm's sin and cos. Where every lane is below ISP_NO_REDUCTION (a gimbal's and a
+ * sea's angles mostly are) the reduction and the quadrant's selects are skipped: they
+ * are the identity there, to the bit. */
 #define isp_vsincos(x, s, c) do { \
   const isp_v x_ = (x); \
-  const isp_v fn_ = (x_ * 6.36619772367581382433e-01 + 0x1.8p52) - 0x1.8p52; \
-  const isp_m q_ = __builtin_convertvector(fn_, isp_m); \
-  isp_v r_, w_, t_, y0_, y1_, z_, v_, rs_, ww_, rc_, hz_, one_, ks_, kc_, so_, co_; \
-  isp_m big_; \
-  int l_; \
-  r_ = x_ - fn_ * 1.57079632673412561417e+00; \
-  t_ = r_; w_ = fn_ * 6.07710050630396597660e-11; r_ = t_ - w_; \
-  w_ = fn_ * 2.02226624879595063154e-21 - ((t_ - r_) - w_); \
-  t_ = r_; w_ = fn_ * 2.02226624871116645580e-21; r_ = t_ - w_; \
-  w_ = fn_ * 8.47842766036889956997e-32 - ((t_ - r_) - w_); \
-  y0_ = r_ - w_; y1_ = (r_ - y0_) - w_; \
+  const isp_m near_ = isp_fabs(x_) < ISP_NO_REDUCTION; \
+  isp_v fn_, r_, w_, t_, y0_, y1_, z_, v_, rs_, ww_, rc_, hz_, one_, ks_, kc_, so_, co_; \
+  isp_m q_, big_; \
+  int l_, near_all_ = 1; \
+  for (l_ = 0; l_ < BL; ++l_) near_all_ &= near_[l_] != 0; \
+  if (near_all_) { \
+    /* every lane below pi/4: the reduction's n is 0, and it gives y0 = x, y1 = +0 \
+     * to the bit (x - 0 n, and the corrections are +0): skip it */ \
+    y0_ = x_; y1_ = isp_splat(0.0); \
+  } else { \
+    fn_ = (x_ * 6.36619772367581382433e-01 + 0x1.8p52) - 0x1.8p52; \
+    r_ = x_ - fn_ * 1.57079632673412561417e+00; \
+    t_ = r_; w_ = fn_ * 6.07710050630396597660e-11; r_ = t_ - w_; \
+    w_ = fn_ * 2.02226624879595063154e-21 - ((t_ - r_) - w_); \
+    t_ = r_; w_ = fn_ * 2.02226624871116645580e-21; r_ = t_ - w_; \
+    w_ = fn_ * 8.47842766036889956997e-32 - ((t_ - r_) - w_); \
+    y0_ = r_ - w_; y1_ = (r_ - y0_) - w_; \
+  } \
   z_ = y0_ * y0_; v_ = z_ * y0_; \
   rs_ = 8.33333333332248946124e-03 + z_ * (-1.98412698298579493134e-04 + z_ * \
         (2.75573137070700676789e-06 + z_ * (-2.50507602534068634195e-08 + z_ * \
@@ -169,43 +180,62 @@ typedef double isp_vu __attribute__((vector_size(8 * BL), aligned(8)));
         (2.08757232129817482790e-09 + z_ * -1.13596475577881948265e-11)); \
   hz_ = 0.5 * z_; one_ = isp_splat(1.0); ww_ = one_ - hz_; \
   kc_ = ww_ + (((one_ - ww_) - hz_) + (z_ * rc_ - y0_ * y1_)); \
-  so_ = isp_sel((q_ & 1) != 0, kc_, ks_); \
-  co_ = isp_sel((q_ & 1) != 0, ks_, kc_); \
-  so_ = (isp_v)((isp_m)so_ ^ ((q_ & 2) << 62)); \
-  co_ = (isp_v)((isp_m)co_ ^ (((q_ + 1) & 2) << 62)); \
-  big_ = ~(isp_fabs(x_) < 0x1p20); \
-  for (l_ = 0; l_ < BL; ++l_) { \
-    if (big_[l_]) { so_[l_] = sin(x_[l_]); co_[l_] = cos(x_[l_]); } \
+  if (near_all_) { \
+    so_ = ks_; co_ = kc_;   /* quadrant 0: no swap, no sign */ \
+  } else { \
+    q_ = __builtin_convertvector(fn_, isp_m); \
+    so_ = isp_sel((q_ & 1) != 0, kc_, ks_); \
+    co_ = isp_sel((q_ & 1) != 0, ks_, kc_); \
+    so_ = (isp_v)((isp_m)so_ ^ ((q_ & 2) << 62)); \
+    co_ = (isp_v)((isp_m)co_ ^ (((q_ + 1) & 2) << 62)); \
+    big_ = ~(isp_fabs(x_) < 0x1p20); \
+    for (l_ = 0; l_ < BL; ++l_) { \
+      if (big_[l_]) { so_[l_] = sin(x_[l_]); co_[l_] = cos(x_[l_]); } \
+    } \
   } \
   *(s) = so_; *(c) = co_; \
   } while (0)
 /* tanh of every lane in vector arithmetic (Cephes' tanh: a rational in x^2 below
  * |x| = 0.625, else 1 - 2 / (exp(2|x|) + 1) with Cephes' exp, 2^n put into the
  * exponent's bits; +-1 beyond |x| = 22, where tanh rounds to it), a few ulp from
- * libm's; a lane not finite takes libm's. */
+ * libm's; a lane not finite takes libm's. Where every lane is on one branch (the
+ * rational, or +-1) only that branch is computed: the same bits as the selects of
+ * both. */
 #define isp_vtanh(x) ({ \
-  const isp_v x_ = (x), a_ = isp_fabs(x_), z_ = x_ * x_; \
-  const isp_v small_ = x_ + x_ * z_ * (((-9.64399179425052238628e-1 * z_ \
-      - 9.92877231001918586564e1) * z_ - 1.61468768441708447952e3) \
-      / (((z_ + 1.12811678491632931402e2) * z_ + 2.23548839060100448583e3) * z_ \
-         + 4.84406305325125486048e3)); \
-  const isp_v e_ = isp_sel(a_ < 22.0, 2.0 * a_, isp_splat(0.0)); \
-  const isp_v n_ = (e_ * 1.4426950408889634073599 + 0x1.8p52) - 0x1.8p52; \
-  const isp_v r_ = (e_ - n_ * 6.93145751953125e-1) - n_ * 1.42860682030941723212e-6; \
-  const isp_v rr_ = r_ * r_; \
-  const isp_v p_ = r_ * ((1.26177193074810590878e-4 * rr_ + 3.02994407707441961300e-2) * rr_ \
-      + 9.99999999999999999910e-1); \
-  const isp_v q_ = ((3.00198505138664455042e-6 * rr_ + 2.52448340349684104192e-3) * rr_ \
-      + 2.27265548208155028766e-1) * rr_ + 2.00000000000000000009e0; \
-  const isp_v m_ = 1.0 + 2.0 * (p_ / (q_ - p_)); \
-  const isp_v s_ = m_ * (isp_v)((__builtin_convertvector(n_, isp_m) + 1023) << 52); \
-  const isp_v big_ = isp_sel(a_ < 22.0, 1.0 - 2.0 / (s_ + 1.0), isp_splat(1.0)); \
-  const isp_v signed_ = (isp_v)((isp_m)big_ | ((isp_m)x_ & (isp_m)isp_splat(-0.0))); \
-  isp_v t_ = isp_sel(a_ < 0.625, small_, signed_); \
-  const isp_m odd_ = ~(a_ < INFINITY); \
-  int l_; \
-  t_ = isp_sel(x_ == 0.0, x_, t_);   /* tanh(-0) = -0 */ \
-  for (l_ = 0; l_ < BL; ++l_) if (odd_[l_]) t_[l_] = tanh(x_[l_]); \
+  const isp_v x_ = (x), a_ = isp_fabs(x_); \
+  const isp_m below_ = a_ < 0.625, beyond_ = (a_ >= 22.0) & (a_ < INFINITY); \
+  isp_v t_; \
+  int l_, below_all_ = 1, beyond_all_ = 1; \
+  for (l_ = 0; l_ < BL; ++l_) { below_all_ &= below_[l_] != 0; beyond_all_ &= beyond_[l_] != 0; } \
+  if (beyond_all_) {   /* every lane rounds to +-1: the sign of x on 1.0 */ \
+    t_ = (isp_v)((isp_m)isp_splat(1.0) | ((isp_m)x_ & (isp_m)isp_splat(-0.0))); \
+  } else { \
+    const isp_v z_ = x_ * x_; \
+    const isp_v small_ = x_ + x_ * z_ * (((-9.64399179425052238628e-1 * z_ \
+        - 9.92877231001918586564e1) * z_ - 1.61468768441708447952e3) \
+        / (((z_ + 1.12811678491632931402e2) * z_ + 2.23548839060100448583e3) * z_ \
+           + 4.84406305325125486048e3)); \
+    if (below_all_) {   /* every lane on the rational: the exponential is not needed */ \
+      t_ = small_; \
+    } else { \
+      const isp_v e_ = isp_sel(a_ < 22.0, 2.0 * a_, isp_splat(0.0)); \
+      const isp_v n_ = (e_ * 1.4426950408889634073599 + 0x1.8p52) - 0x1.8p52; \
+      const isp_v r_ = (e_ - n_ * 6.93145751953125e-1) - n_ * 1.42860682030941723212e-6; \
+      const isp_v rr_ = r_ * r_; \
+      const isp_v p_ = r_ * ((1.26177193074810590878e-4 * rr_ + 3.02994407707441961300e-2) \
+          * rr_ + 9.99999999999999999910e-1); \
+      const isp_v q_ = ((3.00198505138664455042e-6 * rr_ + 2.52448340349684104192e-3) * rr_ \
+          + 2.27265548208155028766e-1) * rr_ + 2.00000000000000000009e0; \
+      const isp_v m_ = 1.0 + 2.0 * (p_ / (q_ - p_)); \
+      const isp_v s_ = m_ * (isp_v)((__builtin_convertvector(n_, isp_m) + 1023) << 52); \
+      const isp_v big_ = isp_sel(a_ < 22.0, 1.0 - 2.0 / (s_ + 1.0), isp_splat(1.0)); \
+      const isp_v signed_ = (isp_v)((isp_m)big_ | ((isp_m)x_ & (isp_m)isp_splat(-0.0))); \
+      const isp_m odd_ = ~(a_ < INFINITY); \
+      t_ = isp_sel(below_, small_, signed_); \
+      for (l_ = 0; l_ < BL; ++l_) if (odd_[l_]) t_[l_] = tanh(x_[l_]); \
+    } \
+    t_ = isp_sel(x_ == 0.0, x_, t_);   /* tanh(-0) = -0 */ \
+  } \
   t_; })
 #define isp_sincos(x, s, c) do { isp_v x_ = (x); int l_; \
   for (l_ = 0; l_ < BL; ++l_) { (*(s))[l_] = sin(x_[l_]); (*(c))[l_] = cos(x_[l_]); } \
