@@ -219,6 +219,18 @@ SMALL_GIMBAL = HardwareSettings(
     joint_rate="ideal", gyro_noise_density=4.9e-5, gyro_bias_instability=2.4e-5,
     gyro_bias_time=100.0, motor_bandwidth=1000.0)
 
+#: The ``[hardware]`` settings that are the embedded controller's own (its filters, its
+#: notch, its build), not the board's sensors and motor: a set of sensors that stands in
+#: for the config's (``isp sample-rate``'s ideal and small-gimbal) keeps them.
+CONTROLLER_HARDWARE_KEYS = ("derivative_filter", "sliding_filter", "controller_notch_frequency",
+                            "controller_notch_width", "controller_notch_depth", "precision")
+
+
+def with_controller_of(sensors: HardwareSettings, own: HardwareSettings) -> HardwareSettings:
+    """``sensors`` with ``own``'s controller settings (:data:`CONTROLLER_HARDWARE_KEYS`):
+    the same firmware on another board."""
+    return replace(sensors, **{key: getattr(own, key) for key in CONTROLLER_HARDWARE_KEYS})
+
 
 @dataclass(frozen=True)
 class SineSettings:

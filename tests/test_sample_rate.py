@@ -14,7 +14,7 @@ import pytest
 
 from isp_codegen import cli
 from isp_codegen.board import sample_rate as search
-from isp_codegen.config import SMALL_GIMBAL, HardwareSettings, load_config
+from isp_codegen.config import CONTROLLER_HARDWARE_KEYS, SMALL_GIMBAL, HardwareSettings, load_config
 from isp_codegen.loop.simulate import simulate
 from isp_codegen.motion import motion_from_spec
 from isp_codegen.results.metrics import compute_metrics
@@ -56,7 +56,8 @@ def test_flags_and_the_hardware_section_reach_the_search(hardware_section, monke
     path = tmp_path / "board.toml"
     text = "[pid]\nkp = [4.0, 7.0, 9.0]\n"
     if hardware_section:
-        text += "[hardware]\nencoder_counts = 8192\ngyro_bias = [1e-3, -2e-3, 5e-4]\n"
+        text += ("[hardware]\nencoder_counts = 8192\ngyro_bias = [1e-3, -2e-3, 5e-4]\n"
+                 "derivative_filter = 300.0\ncontroller_notch_frequency = [150.0, 0.0, 0.0]\n")
     path.write_text(text)
     status = cli.main(["sample-rate", "--controller", "smc", "--controller", "pid", "--motion",
                        "sine", "--duration", "0.05", "--config", str(path), "--json"])
@@ -65,13 +66,20 @@ def test_flags_and_the_hardware_section_reach_the_search(hardware_section, monke
     config = load_config(path)
     sets = ["ideal", "small-gimbal"] + (["config"] if hardware_section else [])
     assert [(c[0], c[1]) for c in calls] == [(c, s) for c in ("smc", "pid") for s in sets]
-    sensors = {"ideal": HardwareSettings(), "small-gimbal": SMALL_GIMBAL,
+    # Every set flies the config's controller (its filters and notch) on its own sensors.
+    own = {key: getattr(config.hardware, key) for key in CONTROLLER_HARDWARE_KEYS}
+    sensors = {"ideal": dataclasses.replace(HardwareSettings(), **own),
+               "small-gimbal": dataclasses.replace(SMALL_GIMBAL, **own),
                "config": config.hardware}
     for _, name, hardware, motion, duration, used in calls:
         assert _same(hardware, sensors[name]) and motion == "sine" and duration == 0.05
         assert list(used.pid.kp) == [4.0, 7.0, 9.0]
+        assert hardware.derivative_filter == (300.0 if hardware_section else 0.0)
+        assert hardware.encoder_counts == (8192 if name == "config" else
+                                           sensors[name].encoder_counts)
     if hardware_section:
         assert sensors["config"].encoder_counts == 8192
+        assert SMALL_GIMBAL.encoder_counts != 8192 and HardwareSettings().encoder_counts != 8192
     assert [r["controller"] for r in payload["results"]] == [c[0] for c in calls]
     expected = compute_metrics(simulate("pid", motion_from_spec("sine", config), 0.05, config,
                                         step=search.BASE_STEP, log_every=search.LOG_EVERY))

@@ -1,5 +1,7 @@
 """`isp sample-rate`: the slowest sample rate at which each embedded controller holds the
-line of sight, for ideal sensors, the small-gimbal preset and the config's [hardware].
+line of sight, for ideal sensors, the small-gimbal preset and the config's [hardware]; each
+set of sensors flies the config's controller (its filters, its notch: the
+``config.CONTROLLER_HARDWARE_KEYS`` of its [hardware]).
 
 ``--gimbal G`` flies any gimbal (default the paper's), its config loaded for its joints:
 every per-joint figure is keyed by its joints' names.
@@ -16,7 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from ..board.embedded import CONTROLLERS
-from ..config import SMALL_GIMBAL, HardwareSettings
+from ..config import SMALL_GIMBAL, HardwareSettings, with_controller_of
 from ..errors import UserError
 from .controller_option import add_controller_argument
 from .gimbal_option import add_gimbal_argument, gimbal_and_config
@@ -51,7 +53,9 @@ def run(args: argparse.Namespace) -> int:
     motion = motion_from_spec(args.motion, config)
     require_duration(motion, args.duration)
     motion = RatesMemo(motion)
-    sensor_sets = {"ideal": HardwareSettings(), "small-gimbal": SMALL_GIMBAL}
+    # The controller's own settings (its filters and notch) fly on every set of sensors.
+    sensor_sets = {"ideal": with_controller_of(HardwareSettings(), config.hardware),
+                   "small-gimbal": with_controller_of(SMALL_GIMBAL, config.hardware)}
     if config.to_dict()["hardware"] != config.__class__().to_dict()["hardware"]:
         sensor_sets["config"] = config.hardware
     results, continuous = [], {}
