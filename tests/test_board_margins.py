@@ -497,3 +497,13 @@ def test_isolation_refuses_a_bad_band_in_one_line(flags, message, capsys):
     assert main(["isolation", "--controller", "pid", *flags]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("isp: error:") and message in err[0]
+
+
+def test_the_zero_poles_text_says_what_plant_states_are():
+    from isp_codegen.analysis.report import _zero_pole_text
+
+    assert _zero_pole_text(["q_ref[0]", "q_ref[1]", "cable_friction_roll[0]",
+                            "current_integral_pan[0]", "mystery[0]"]) == (
+        "q_ref, cable_friction_roll, current_integral_pan, mystery: the reference, the cable "
+        "harness's Dahl friction, the current loops' integrals")
+    assert _zero_pole_text(["mystery[0]"]) == "mystery"

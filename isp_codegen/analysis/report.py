@@ -119,11 +119,29 @@ def zero_pole_states(linear) -> list[str]:
     return [name for k, name in enumerate(linear.state_names) if k in chosen]
 
 
+#: What a plant element's state at a joint is (its name is ``<state>_<joint>``).
+PLANT_STATE_MEANINGS = {"cable_friction": "the cable harness's Dahl friction",
+                        "rotor_angle": "the rotors' angles", "rotor_rate": "the rotors' rates",
+                        "current_integral": "the current loops' integrals",
+                        "current": "the motor currents", "notch_rate": "the drive notch",
+                        "notch": "the drive notch"}
+
+
+def _meaning(base: str) -> str | None:
+    if base in STATE_MEANINGS:
+        return STATE_MEANINGS[base]
+    for prefix, meaning in PLANT_STATE_MEANINGS.items():   # longest prefixes first
+        if base.startswith(prefix + "_"):
+            return meaning
+    return None
+
+
 def _zero_pole_text(states: list[str]) -> str:
-    """"q_ref, sigma, f: the reference, the adaptive gains" from the states' names."""
+    """"q_ref, sigma, f: the reference, the adaptive gains" from the states' names (a
+    state without a known meaning is named only)."""
     bases = list(dict.fromkeys(n.split("[")[0] for n in states))
-    meanings = list(dict.fromkeys(STATE_MEANINGS.get(b, b) for b in bases))
-    return f"{', '.join(bases)}: {', '.join(meanings)}"
+    meanings = list(dict.fromkeys(m for m in map(_meaning, bases) if m is not None))
+    return f"{', '.join(bases)}: {', '.join(meanings)}" if meanings else ", ".join(bases)
 
 
 def board_margins(spec, linear, config, margins: dict[str, Any]) -> dict[str, Any]:
