@@ -144,14 +144,12 @@ def first_order_states(bandwidth_hz: float):
 
 
 def notch(frequency_hz: float, damping: float, depth: float):
-    """(s^2 + 2 d zeta w s + w^2) / (s^2 + 2 zeta w s + w^2) at s = j w: gain d at w = 2 pi f."""
-    wn = 2 * math.pi * frequency_hz
+    """(s^2 + 2 d zeta w s + w^2) / (s^2 + 2 zeta w s + w^2) at s = j w: gain d at w = 2 pi f
+    (the analog prototype of the controller's notch, ``board.filters.analog_notch``)."""
+    from ..board.filters import analog_notch
 
-    def response(w):
-        s = 1j * w
-        return (s * s + 2 * depth * damping * wn * s + wn * wn) / (s * s + 2 * damping * wn * s
-                                                                    + wn * wn)
-    return response
+    num, den = analog_notch(frequency_hz, damping, depth)
+    return lambda w: np.polyval(num, 1j * np.asarray(w)) / np.polyval(den, 1j * np.asarray(w))
 
 
 def zero_order_hold(period: float):

@@ -208,6 +208,12 @@ def config_sample_time(config: Config) -> tuple[float, str]:
     return float(config.simulation.step), "[simulation] step"
 
 
+def filter_hz(controller: str, hw) -> float:
+    """The embedded controller's filter corner [Hz] of ``[hardware]`` (``HardwareSettings``):
+    ``derivative_filter`` for pid, ``sliding_filter`` for the sliding laws."""
+    return hw.derivative_filter if controller == "pid" else hw.sliding_filter
+
+
 def notch_settings(hw, n: int, sample_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The controller's notch of ``[hardware]`` (``HardwareSettings``) for n joints: its
     (frequency [Hz], width, depth), each shape (n,) (a number holds for every joint),
@@ -340,12 +346,10 @@ def copy_sources(controller: str, out_dir: Path,
     if config is not None:
         sample_time, origin = config_sample_time(config)
         fields = manifest(controller, m)["params"]
-        filter_hz = (config.hardware.derivative_filter if controller == "pid"
-                     else config.hardware.sliding_filter)
         notch = notch_settings(config.hardware, m.n, sample_time)
         values = parameter_values(controller, getattr(config, controller), sample_time,
                                   config.simulation.torque_limit, gimbal=m,
-                                  filter_hz=filter_hz, notch=notch)
+                                  filter_hz=filter_hz(controller, config.hardware), notch=notch)
         c_name = f"isp_{controller}.c"
         texts[c_name] = with_defaults(
             texts[c_name], controller, fields, values,

@@ -190,13 +190,8 @@ def controller_values(spec: RunSpec, sample_time: float, limit: np.ndarray,
                                 notch=notch)
     return embedded.parameter_values(
         spec.controller, spec.law_params, sample_time, limit, gimbal=model,
-        filter_hz=0.0 if hw is None else filter_hz(spec.controller, hw), notch=notch)
-
-
-def filter_hz(controller: str, hw: HardwareSettings) -> float:
-    """The embedded controller's filter corner [Hz]: ``derivative_filter`` for pid,
-    ``sliding_filter`` for the sliding laws."""
-    return hw.derivative_filter if controller == "pid" else hw.sliding_filter
+        filter_hz=0.0 if hw is None else embedded.filter_hz(spec.controller, hw),
+        notch=notch)
 
 
 def struct_dtype(fields: list[dict], precision: str) -> np.dtype:

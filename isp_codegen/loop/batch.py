@@ -379,7 +379,6 @@ class _Selects:
         value (the rewrite's ``y = (m?y:0)`` overwrites its own operand), keep the value
         in a fresh copy and read that instead (the compiler drops an unused copy)."""
         now = self._now(target)
-        self.kept.pop(target, None)
         read_by = [mask for mask, (p, pv, _, q, qv) in self.compare.items()
                    if (p == target and pv == now) or (q == target and qv == now)]
         halves = [value for value, (_, operand, version) in self.half.items()

@@ -117,16 +117,12 @@ def parameter_keys(plant: JointPlant) -> list[str]:
 
 
 def element_of(key: str) -> tuple[str, str] | None:
-    """(element, the key that turns it on) of a plant key, e.g. ("two_mass",
+    """(element, the key that turns it on: its first) of a plant key, e.g. ("two_mass",
     "motor_inertia") for "shaft_stiffness"; None for a key that is not a plant
     parameter."""
-    first = {"two_mass": "motor_inertia", "electrics": "winding_resistance",
-             "inductive": "winding_inductance", "cogging": "cogging_amplitude",
-             "cable": "cable_stiffness", "cable_hysteresis_on": "cable_hysteresis",
-             "notch": "notch_frequency"}
     for test, keys in _ELEMENT_KEYS:
         if key in keys:
-            return test, first[test]
+            return test, keys[0]
     return None
 
 
@@ -213,13 +209,9 @@ class PlantElements:
                 for test, quantities in _ELEMENT_STATES if getattr(plant, test)
                 for quantity in quantities]
 
-    def _keys(self, plant: JointPlant) -> list[str]:
-        return parameter_keys(plant)
-
     def param_names(self) -> list[str]:
         """The parameters the elements read, joint by joint in state order."""
-        return [f"{key}_{joint}" for joint, plant in zip(self.joints, self.plants)
-                for key in self._keys(plant)]
+        return list(self.parameter_values())
 
     def output_names(self) -> tuple[str, ...]:
         return OUTPUTS if self.active else ()
@@ -227,8 +219,7 @@ class PlantElements:
     # -- numbers --------------------------------------------------------------------
     def parameter_values(self) -> dict[str, list[float]]:
         """The values of :meth:`param_names` from the gimbal's file."""
-        return {f"{key}_{joint}": [float(getattr(plant, key))]
-                for joint, plant in zip(self.joints, self.plants) for key in self._keys(plant)}
+        return plant_parameters(self.gimbal.description)
 
     def initial_values(self, q0: np.ndarray, dq0: np.ndarray) -> dict[str, list[float]]:
         """The elements' states at the start: each rotor on its body (the shaft relaxed)

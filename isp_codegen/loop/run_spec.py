@@ -186,10 +186,10 @@ def _checked_bodies(bodies: dict[str, Any], model: GimbalModel) -> dict[str, np.
     gimbal); a caller's mistake otherwise: ValueError."""
     from .plant_elements import plant_parameters
 
-    wanted = {**model.description.parameters(),
-              **{name: np.asarray(value, float)
-                 for name, value in plant_parameters(model.description).items()}}
-    body_names = set(model.description.parameters())
+    body = model.description.parameters()
+    wanted = {**body, **{name: np.asarray(value, float)
+                         for name, value in plant_parameters(model.description).items()}}
+    body_names = set(body)
     if not body_names <= set(bodies) <= set(wanted):
         raise ValueError(f"bodies needs {', '.join(body_names)} (and may have the plant's "
                          f"{', '.join(set(wanted) - body_names) or 'none'}), got "

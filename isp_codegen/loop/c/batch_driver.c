@@ -23,7 +23,7 @@ typedef struct {
   casadi_real** res;
   casadi_int* iw;
   casadi_real* w;
-  double pp[NPP + 1], x[NX], x_next[NX], tau[NQ];
+  double pp[NPP + 1], x[NX], x_next[NX];
   double m0[MOTION_SIZE], m_half[MOTION_SIZE], m1[MOTION_SIZE];
   long long cursor;
 } lane_work;
